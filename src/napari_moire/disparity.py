@@ -1,0 +1,237 @@
+"""Stage 4: disparity and depth from the ring centre of a rotated stereo pair."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._validate import (
+    as_dot_image,
+    as_gray_image,
+    as_point,
+    check_angle,
+    check_positive,
+    check_same_shape,
+)
+from .dots import to_dots
+from .geometry import disparity_from_fixed_point, image_center
+from .hough import RingCenters, find_ring_centers
+from .superimpose import superimpose
+
+__all__ = ["DisparityResult", "measure_disparity", "depth_from_disparity", "as_dots"]
+
+#: A ring centre counts only when this many standard deviations more dots than
+#: chance are paired by the fitted rotation (Poisson noise on the chance count).
+RING_SIGNIFICANCE = 5.0
+
+
+@dataclass(frozen=True)
+class DisparityResult:
+    """Disparity measured from the ring centre of a rotated stereo pair.
+
+    Attributes
+    ----------
+    disparity : float
+        d = x_left − x_right in pixels (positive for a scene in front of the
+        cameras); NaN when no rings were found.
+    vector : ndarray (2,)
+        The disparity vector δ as ``(row, col)`` (``right(p) = left(p + δ)``);
+        its row component is the vertical disparity. NaN when not found.
+    center : ndarray (2,)
+        The ring centre (fixed point), ``(row, col)``; NaN when not found.
+    score : float
+        Local lines crossing at the centre (accumulator count).
+    support : int
+        Dots whose rotated partner is where the fitted rotation puts it.
+    chance : float
+        Partners expected by chance at the same density (``support`` ≫ ``chance``
+        for real rings).
+    found : bool
+        Whether rings were found.
+    reason : str
+        Why not, when ``found`` is False.
+    angle : float
+        The rotation used, degrees, counter-clockwise positive.
+    rotation_center : ndarray (2,)
+        The point the right image was rotated about, ``(row, col)``.
+    regions : dict or None
+        With ``labels``: label value → :class:`DisparityResult` of that region.
+    rings : RingCenters
+        The full detection (accumulator, local lines), for display.
+    """
+
+    disparity: float
+    vector: np.ndarray
+    center: np.ndarray
+    score: float
+    support: int
+    chance: float
+    found: bool
+    reason: str
+    angle: float
+    rotation_center: np.ndarray
+    regions: dict | None = None
+    rings: RingCenters | None = field(default=None, repr=False)
+
+
+def as_dots(image, name: str, density: float = 0.05, **to_dots_options) -> np.ndarray:
+    """Bool images are dot images already; anything else goes through :func:`to_dots`."""
+    arr = np.asarray(image)
+    if arr.dtype == bool:
+        return as_dot_image(arr, name)
+    return to_dots(as_gray_image(arr, name), density=density, **to_dots_options)
+
+
+def _measure_dots(left, right, angle, center, detect) -> DisparityResult:
+    moire = superimpose(left, right, angle=angle, center=center)
+    rings = find_ring_centers(moire, max_centers=1, angle=angle, **detect)
+    nan2 = np.full(2, np.nan)
+    reason = rings.reason
+    if rings.found:
+        support, chance = int(rings.support[0]), float(rings.chance[0])
+        if support > chance + RING_SIGNIFICANCE * np.sqrt(max(chance, 1.0)):
+            q = rings.centers[0]
+            vector = disparity_from_fixed_point(q, angle, center)
+            return DisparityResult(float(vector[1]), vector, q.copy(), float(rings.scores[0]),
+                                   support, chance, True, "", angle, center.copy(), None, rings)
+        reason = (
+            f"no rings: the best centre pairs {support} dots, no more than the "
+            f"{chance:.0f} expected by chance"
+        )
+    score = float(rings.scores[0]) if rings.found else float(rings.accumulator.max())
+    support = int(rings.support[0]) if rings.found else 0
+    chance = float(rings.chance[0]) if rings.found else 0.0
+    return DisparityResult(np.nan, nan2, nan2.copy(), score, support, chance, False, reason,
+                           angle, center.copy(), None, rings)
+
+
+def measure_disparity(
+    left,
+    right,
+    angle: float = 5.0,
+    labels=None,
+    *,
+    center=None,
+    density: float = 0.05,
+    threshold: float = 10.0,
+    window: int = 16,
+    angle_step: float = 5.0,
+    smoothing: int = 20,
+    max_displacement: float | None = None,
+    **to_dots_options,
+) -> DisparityResult:
+    """Measure the disparity of a stereo pair from its circular Moiré rings.
+
+    The right image is rotated by `angle` about `center` and superimposed on the
+    left one; the rings' centre q* is found (:func:`find_ring_centers` with the
+    rotation known), and the disparity vector follows in closed form,
+    δ = (I − A⁻¹)(q* − c) (METHOD.md §3), for any direction of δ.
+
+    Parameters
+    ----------
+    left, right : array_like, 2-D, same shape
+        Bool arrays are taken as dot images; any other real image (RGB too) is
+        converted with :func:`to_dots` at `density`.
+    angle : float, optional
+        Rotation in degrees, counter-clockwise positive (paper: 5). Larger angles
+        reach larger disparities: the centre lies |δ| / (2 sin(θ/2)) from `center`.
+    labels : array_like of int, optional
+        A label image (0 = background), e.g. a napari Labels layer: each region
+        is measured on its own and reported in ``.regions``.
+    center : (row, col), optional
+        Rotation centre; default the image centre.
+    density : float, optional
+        Dot density for gray inputs.
+    threshold : float, optional
+        Least number of local lines crossing at a candidate centre. The rings are
+        then confirmed by the dots themselves: the fitted rotation must pair
+        ``RING_SIGNIFICANCE`` (5) standard deviations more dots than chance.
+    window, angle_step, smoothing, max_displacement : optional
+        Passed to :func:`find_ring_centers`.
+    **to_dots_options
+        ``method``, ``average``, ``equalize``, ``bits`` for :func:`to_dots`.
+
+    Returns
+    -------
+    DisparityResult
+        ``.disparity`` (d = x_left − x_right, px; NaN with a ``.reason`` when no
+        rings are found), ``.vector`` (row, col), ``.center``, ``.score``, and
+        ``.regions`` when `labels` is given.
+
+    Examples
+    --------
+    >>> from napari_moire import random_dots
+    >>> scene = random_dots((128, 160), seed=2)
+    >>> left, right = scene[:, 10:138], scene[:, 13:141]  # right[:, x] == left[:, x + 3]
+    >>> result = measure_disparity(left, right, angle=5.0)
+    >>> round(result.disparity, 1)
+    3.0
+    """
+    angle = check_angle(angle)
+    left_dots = as_dots(left, "left", density, **to_dots_options)
+    right_dots = as_dots(right, "right", density, **to_dots_options)
+    check_same_shape(left_dots, right_dots, ("left", "right"))
+    c = image_center(left_dots.shape) if center is None else as_point(center, "center")
+    detect = dict(window=window, angle_step=angle_step, smoothing=smoothing,
+                  threshold=threshold, max_displacement=max_displacement)
+    result = _measure_dots(left_dots, right_dots, angle, c, detect)
+    if labels is None:
+        return result
+    labels = np.asarray(labels)
+    if labels.shape != left_dots.shape:
+        raise ValueError(
+            f"labels {labels.shape} must have the shape of the images {left_dots.shape}"
+        )
+    if not (np.issubdtype(labels.dtype, np.integer) or labels.dtype == bool):
+        raise TypeError(f"labels must be an integer label image, got dtype {labels.dtype}")
+    regions = {}
+    for value in np.unique(labels):
+        if value == 0:
+            continue
+        mask = labels == value
+        regions[int(value)] = _measure_dots(left_dots & mask, right_dots & mask, angle, c, detect)
+    return DisparityResult(**{**result.__dict__, "regions": regions})
+
+
+def depth_from_disparity(disparity, focal_px: float, baseline: float, doffs: float = 0.0):
+    """Depth Z = f·B / (d + doffs) from disparity.
+
+    Parameters
+    ----------
+    disparity : float or array_like
+        Disparity d = x_left − x_right in pixels (NaN allowed: no depth there).
+    focal_px : float
+        Focal length in pixels, > 0.
+    baseline : float
+        Distance between the camera centres, > 0; the depth comes out in its unit.
+    doffs : float, optional
+        Difference of the principal points' x coordinates (Middlebury ``doffs``), px.
+
+    Returns
+    -------
+    float or ndarray
+        Depth in the unit of `baseline`; NaN where d + doffs <= 0 (at or beyond
+        infinity) or where `disparity` is NaN.
+
+    Examples
+    --------
+    >>> depth_from_disparity(10.0, focal_px=1000.0, baseline=100.0)
+    10000.0
+    >>> depth_from_disparity([0.0, 50.0], 994.978, 193.001, doffs=31.086).round(1)
+    array([6177.4, 2368.2])
+    """
+    focal_px = check_positive(focal_px, "focal_px")
+    baseline = check_positive(baseline, "baseline")
+    doffs = float(doffs)
+    if not np.isfinite(doffs):
+        raise ValueError(f"doffs must be finite, got {doffs}")
+    d = np.asarray(disparity)
+    if d.dtype == object or not (np.issubdtype(d.dtype, np.number) or d.dtype == bool):
+        raise TypeError(f"disparity must be numeric, got dtype {d.dtype}")
+    if np.issubdtype(d.dtype, np.complexfloating):
+        raise TypeError("disparity must be real, got a complex array")
+    total = d.astype(np.float64) + doffs
+    with np.errstate(divide="ignore", invalid="ignore"):
+        depth = np.where(total > 0, focal_px * baseline / np.where(total > 0, total, 1.0), np.nan)
+    return float(depth) if depth.ndim == 0 else depth

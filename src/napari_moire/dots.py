@@ -1,0 +1,227 @@
+"""Stage 1: gray images to (pseudo-)random dot images."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from ._validate import as_gray_image, check_fraction, check_int
+
+__all__ = ["random_dots", "to_dots", "enhance", "park_miller_uniform"]
+
+_PM_MODULUS = 2**31 - 1
+_PM_MULTIPLIER = 16807
+_PM_BLOCK = 1024
+
+
+def park_miller_uniform(n: int, seed: int) -> np.ndarray:
+    """Draw `n` uniforms in (0, 1) from the Park–Miller minimal standard generator.
+
+    The multiplicative congruential method x_{k+1} = 16807 x_k mod (2^31 - 1),
+    u_k = x_k / (2^31 - 1), computed with jump-ahead blocks so it is vectorised
+    but gives exactly the sequential stream.
+
+    Parameters
+    ----------
+    n : int
+        Number of draws.
+    seed : int
+        Any integer; it is mapped to the start state x_0 = (seed - 1) mod (2^31 - 2) + 1,
+        so seeds 1 ... 2^31 - 2 are the states themselves.
+
+    Returns
+    -------
+    ndarray of float64, shape (n,)
+
+    Examples
+    --------
+    >>> park_miller_uniform(3, seed=1)  # x_0 = 1: 16807, 282475249, 1622650073
+    array([7.82636926e-06, 1.31537788e-01, 7.55605322e-01])
+    """
+    n = check_int(n, "n", minimum=0)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be an integer, got {seed!r}")
+    x0 = (int(seed) - 1) % (_PM_MODULUS - 1) + 1  # seed 1 -> x_0 = 1; never 0
+    m, a, b = _PM_MODULUS, _PM_MULTIPLIER, _PM_BLOCK
+    within = np.empty(b, dtype=np.int64)  # a^1 .. a^b
+    within[0] = a
+    for i in range(1, b):
+        within[i] = within[i - 1] * a % m
+    step = int(within[-1])  # a^b
+    n_blocks = -(-n // b)
+    starts = np.empty(max(n_blocks, 1), dtype=np.int64)  # x_0 * a^(b j)
+    starts[0] = x0
+    for j in range(1, n_blocks):
+        starts[j] = starts[j - 1] * step % m
+    states = (starts[:n_blocks, None] * within[None, :]) % m
+    return states.ravel()[:n] / m
+
+
+def random_dots(shape, density: float = 0.05, seed: int | None = None) -> np.ndarray:
+    """Make a random-dot image with the paper's multiplicative congruential method.
+
+    Pixel ``k`` (row-major order) is a dot when the k-th Park–Miller draw
+    (x ← 16807·x mod 2^31−1, see :func:`park_miller_uniform`) is below `density`.
+
+    Parameters
+    ----------
+    shape : tuple of int
+        ``(rows, cols)`` of the image.
+    density : float, optional
+        Expected fraction of dot pixels, in (0, 1).
+    seed : int, optional
+        Start state of the generator; the same seed always gives the same image.
+        ``None`` draws one from the operating system.
+
+    Returns
+    -------
+    dots : ndarray of bool, shape `shape`
+
+    Examples
+    --------
+    >>> dots = random_dots((128, 128), density=0.05, seed=1)
+    >>> dots.dtype, dots.shape
+    (dtype('bool'), (128, 128))
+    >>> bool(abs(dots.mean() - 0.05) < 0.01)
+    True
+    """
+    try:
+        shape = tuple(int(s) for s in shape)
+    except TypeError:
+        raise TypeError(f"shape must be a (rows, cols) tuple, got {shape!r}") from None
+    if len(shape) != 2 or min(shape) < 1:
+        raise ValueError(f"shape must be (rows, cols) with both >= 1, got {shape}")
+    density = check_fraction(density, "density")
+    if seed is None:
+        seed = int(np.random.SeedSequence().generate_state(1)[0])
+    uniform = park_miller_uniform(shape[0] * shape[1], seed)
+    return (uniform < density).reshape(shape)
+
+
+def enhance(image, average: int = 0, equalize: bool = False) -> np.ndarray:
+    """Enhance a gray image before conversion: averaging and histogram equalisation.
+
+    Parameters
+    ----------
+    image : array_like, 2-D (or RGB/RGBA)
+        Any real dtype.
+    average : int, optional
+        Side of the square mean filter in pixels (0 or 1: no averaging). Averaging
+        suppresses pixel noise, which the Laplacian would otherwise turn into dots.
+    equalize : bool, optional
+        Apply histogram equalisation (``skimage.exposure.equalize_hist``).
+
+    Returns
+    -------
+    enhanced : ndarray of float64
+        Same shape as the (gray) input.
+
+    Examples
+    --------
+    >>> enhance(np.arange(16.0).reshape(4, 4), average=3).shape
+    (4, 4)
+    """
+    gray = as_gray_image(image)
+    average = check_int(average, "average", minimum=0)
+    if average > 1:
+        gray = ndimage.uniform_filter(gray, size=average, mode="reflect")
+    if equalize:
+        from skimage.exposure import equalize_hist
+
+        if np.ptp(gray) > 0:
+            gray = equalize_hist(gray, nbins=256)
+    return gray
+
+
+def _select_top(response: np.ndarray, density: float) -> np.ndarray:
+    """The `density` fraction of pixels with the highest response (ties by position)."""
+    n = response.size
+    k = int(round(density * n))
+    k = min(max(k, 1), n - 1)
+    order = np.argpartition(-response.ravel(), k - 1, kind="introselect")[:k]
+    dots = np.zeros(n, dtype=bool)
+    dots[order] = True
+    return dots.reshape(response.shape)
+
+
+_LAPLACIAN = np.array([[0.0, 1.0, 0.0], [1.0, -4.0, 1.0], [0.0, 1.0, 0.0]])
+
+
+def to_dots(
+    image,
+    method: str = "highpass",
+    density: float = 0.05,
+    *,
+    average: int = 0,
+    equalize: bool = False,
+    bits=None,
+) -> np.ndarray:
+    """Convert a gray image to a pseudo-random dot image.
+
+    Parameters
+    ----------
+    image : array_like, 2-D (or RGB/RGBA, converted to gray)
+        Any real dtype.
+    method : {"highpass", "bitslice"}
+        ``"highpass"``: 3×3 Laplacian, then the pixels with the strongest
+        negative Laplacian (bright, sharp detail) become dots; the threshold is
+        the quantile that gives exactly `density`. ``"bitslice"``: the image is
+        scaled to 8 bits and a pixel is a dot when all chosen bit planes are set.
+    density : float, optional
+        Target fraction of dots, in (0, 1). With ``"bitslice"`` and ``bits=None``
+        the set of lowest bit planes whose dot density is closest to it is chosen.
+    average, equalize : optional
+        Enhancement before conversion, see :func:`enhance`.
+    bits : int or sequence of int, optional
+        Bit planes (0 = least significant) for ``"bitslice"``.
+
+    Returns
+    -------
+    dots : ndarray of bool, same (gray) shape as `image`
+
+    Raises
+    ------
+    ValueError
+        For an unknown method, a density outside (0, 1), or an image with no
+        contrast (a constant image has no structure to turn into dots).
+
+    Examples
+    --------
+    >>> from skimage.data import camera
+    >>> dots = to_dots(camera()[::4, ::4], density=0.05)
+    >>> dots.shape, round(float(dots.mean()), 3)
+    ((128, 128), 0.05)
+    """
+    if method not in ("highpass", "bitslice"):
+        raise ValueError(f"method must be 'highpass' or 'bitslice', got {method!r}")
+    density = check_fraction(density, "density")
+    gray = enhance(image, average=average, equalize=equalize)
+    if np.ptp(gray) == 0:
+        raise ValueError(
+            "the image is constant (blank or saturated): it has no structure to turn "
+            "into dots; use random_dots for a synthetic pattern"
+        )
+    if method == "highpass":
+        response = -ndimage.convolve(gray, _LAPLACIAN, mode="reflect")
+        return _select_top(response, density)
+
+    lo, hi = gray.min(), gray.max()
+    levels = np.round((gray - lo) / (hi - lo) * 255).astype(np.uint8)
+    planes = [(levels >> b) & 1 for b in range(8)]
+    if bits is None:
+        candidates = []
+        combined = np.ones(levels.shape, dtype=bool)
+        for b in range(8):
+            combined = combined & (planes[b] == 1)
+            candidates.append(combined.copy())
+        return min(candidates, key=lambda d: abs(d.mean() - density))
+    bits = [bits] if np.isscalar(bits) else list(bits)
+    if not bits:
+        raise ValueError("bits must name at least one bit plane (0-7)")
+    dots = np.ones(levels.shape, dtype=bool)
+    for b in bits:
+        b = check_int(b, "bit plane", minimum=0)
+        if b > 7:
+            raise ValueError(f"bit planes are 0 (least significant) to 7, got {b}")
+        dots &= planes[b] == 1
+    return dots

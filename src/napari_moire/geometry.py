@@ -1,0 +1,89 @@
+"""Rotation about a point, and the fixed-point ⇄ disparity algebra.
+
+Coordinates are ``(row, col)``. A positive angle rotates counter-clockwise on
+screen (rows pointing down), as :func:`skimage.transform.rotate` does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._validate import as_point, check_angle
+
+__all__ = [
+    "rotation_matrix",
+    "image_center",
+    "fixed_point_from_disparity",
+    "disparity_from_fixed_point",
+]
+
+
+def rotation_matrix(angle: float) -> np.ndarray:
+    """2×2 matrix that rotates ``(row, col)`` vectors by `angle` degrees.
+
+    Positive `angle` is counter-clockwise on screen (row axis pointing down).
+
+    Examples
+    --------
+    >>> np.round(rotation_matrix(90.0) @ [0.0, 1.0], 6)  # +col (right) turns to -row (up)
+    array([-1.,  0.])
+    """
+    t = np.deg2rad(float(angle))
+    c, s = np.cos(t), np.sin(t)
+    return np.array([[c, -s], [s, c]])
+
+
+def image_center(shape) -> np.ndarray:
+    """The ``(row, col)`` centre of an image of `shape`: ((rows-1)/2, (cols-1)/2)."""
+    return (np.asarray(shape[:2], dtype=np.float64) - 1.0) / 2.0
+
+
+def fixed_point_from_disparity(vector, angle: float, center) -> np.ndarray:
+    """Where the rings of a rotated stereo pair are centred, for a disparity vector.
+
+    With ``right(p) = left(p + δ)`` and the right image rotated by `angle` about
+    `center` c, the ring centre is q* = c + (I − A⁻¹)⁻¹ δ (METHOD.md §3).
+
+    Parameters
+    ----------
+    vector : (row, col)
+        Disparity vector δ; horizontal disparity d is ``(0, d)``.
+    angle : float
+        Rotation in degrees, counter-clockwise positive.
+    center : (row, col)
+        Rotation centre.
+
+    Returns
+    -------
+    ndarray, shape (2,)
+        The fixed point, ``(row, col)``.
+
+    Examples
+    --------
+    >>> q = fixed_point_from_disparity((0.0, 4.73), 5.0, (64.0, 64.0))
+    >>> np.round(q - 64.0, 2)  # mostly perpendicular: 4.73 / (2 tan 2.5°) = 54.17
+    array([54.17,  2.37])
+    """
+    angle = check_angle(angle)
+    delta = as_point(vector, "vector")
+    c = as_point(center, "center")
+    inv = np.linalg.inv(rotation_matrix(angle))
+    return c + np.linalg.solve(np.eye(2) - inv, delta)
+
+
+def disparity_from_fixed_point(fixed_point, angle: float, center) -> np.ndarray:
+    """The disparity vector δ = (I − A⁻¹)(q* − c) of a detected ring centre q*.
+
+    Inverse of :func:`fixed_point_from_disparity`.
+
+    Examples
+    --------
+    >>> q = fixed_point_from_disparity((0.0, 3.0), 5.0, (64.0, 64.0))
+    >>> np.round(disparity_from_fixed_point(q, 5.0, (64.0, 64.0)), 9)
+    array([0., 3.])
+    """
+    angle = check_angle(angle)
+    q = as_point(fixed_point, "fixed_point")
+    c = as_point(center, "center")
+    inv = np.linalg.inv(rotation_matrix(angle))
+    return (np.eye(2) - inv) @ (q - c)

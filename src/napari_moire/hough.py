@@ -1,0 +1,512 @@
+"""Stage 3: find the centres of circular Moiré rings with a two-stage Hough transform.
+
+1. **Local line Hough.** Every pair of dots at most `max_displacement` apart
+   defines a short line. The pairs are binned by the window (`window` × `window`)
+   that holds their midpoint and by their offset; the strongest offset of a
+   window is its dominant local line, the dipole of the Glass pattern, tangent to
+   the rings. Its direction is quantised to `angle_step` degrees (the paper's
+   line-Hough resolution).
+2. **Normal voting.** Each local line votes along its normal into an accumulator
+   that covers the image plus a margin (fixed points often lie outside). The
+   accumulator is smoothed with a `smoothing` × `smoothing` box and scaled so that
+   a value counts lines: the normals of concentric rings all cross at their centre.
+   Peaks of at least `threshold` lines are ring centres.
+3. **Refinement** (``refine=True``). The supporting normals are intersected by
+   robust least squares, then the centre is fitted to the dots themselves: a
+   rotation about q* moves a dot at p by M(p − q*) with M = A − I, so every dot
+   whose predicted partner p + M(p − q*) is present is a vote, and q* (and M,
+   when the rotation is unknown) follow from a Tukey-weighted linear least-squares
+   fit, iterated. This pair-level fit is what makes the centre sub-pixel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from ._validate import as_dot_image, check_angle, check_int, check_positive
+from .geometry import rotation_matrix
+
+__all__ = ["RingCenters", "LocalLines", "find_ring_centers", "local_lines", "normal_votes"]
+
+
+@dataclass(frozen=True)
+class LocalLines:
+    """Dominant local lines, one per window that has one (stage 1).
+
+    Attributes
+    ----------
+    positions : ndarray (K, 2)
+        ``(row, col)`` of each line: the mean midpoint of its supporting dot pairs.
+    displacements : ndarray (K, 2)
+        Sub-pixel mean dot-pair offset ``(row, col)`` along the line (its sign is
+        arbitrary: a superimposed image does not say which dot came first).
+    directions : ndarray (K, 2)
+        Unit tangent ``(row, col)``, quantised to the line-Hough resolution.
+    counts : ndarray (K,)
+        Dot pairs that support the line.
+    """
+
+    positions: np.ndarray
+    displacements: np.ndarray
+    directions: np.ndarray
+    counts: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.counts)
+
+
+@dataclass(frozen=True)
+class RingCenters:
+    """Ring centres found by :func:`find_ring_centers`, strongest first.
+
+    Attributes
+    ----------
+    centers : ndarray (N, 2)
+        Sub-pixel ``(row, col)`` of each centre, in pixels of the input image
+        (may lie outside it). Empty (0, 2) when no rings were found.
+    scores : ndarray (N,)
+        Local lines whose normals cross at each centre (the smoothed accumulator
+        at the peak); the paper declares rings at >= 25.
+    accumulator : ndarray (H + 2m, W + 2m)
+        The smoothed normal-vote accumulator, in lines.
+    accumulator_origin : tuple of float
+        ``(row, col)`` of ``accumulator[0, 0]`` in image pixels (``(-m, -m)``);
+        use it as the ``translate`` of a napari image layer to overlay it.
+    support : ndarray (N,)
+        Dots whose rotated partner was found for each refined centre (0 when the
+        centre was not refined). With ``refine=True`` the centres are ordered by it.
+    chance : ndarray (N,)
+        How many of those partners would be found by chance in a dot image of the
+        same density with no rings (``support`` far above it means real rings).
+    rotations : ndarray (N,)
+        Magnitude of the rotation (degrees) fitted for each centre, or the given
+        `angle`; NaN when not refined.
+    lines : LocalLines
+        The local lines of stage 1.
+    reason : str
+        Why nothing was found, when `centers` is empty; else ``""``.
+    """
+
+    centers: np.ndarray
+    scores: np.ndarray
+    accumulator: np.ndarray
+    accumulator_origin: tuple
+    support: np.ndarray
+    chance: np.ndarray
+    rotations: np.ndarray
+    lines: LocalLines = field(repr=False)
+    reason: str = ""
+
+    def __len__(self) -> int:
+        return len(self.centers)
+
+    @property
+    def found(self) -> bool:
+        """True when at least one ring centre was found."""
+        return len(self.centers) > 0
+
+
+def _empty_lines() -> LocalLines:
+    z = np.zeros((0, 2))
+    return LocalLines(z, z.copy(), z.copy(), np.zeros(0, dtype=np.int64))
+
+
+#: Gaussian blur (px) of each window's offset histogram before its peak is taken:
+#: true pairs spread over neighbouring offsets (rounding, the field's variation).
+PEAK_SIGMA = 0.7
+
+
+def local_lines(
+    points: np.ndarray,
+    shape,
+    window: int = 16,
+    angle_step: float = 5.0,
+    max_displacement: int = 12,
+    min_displacement: float = 2.0,
+    min_count: int = 2,
+) -> LocalLines:
+    """Stage 1: the dominant line of each window, from the offsets of dot pairs.
+
+    Parameters
+    ----------
+    points : ndarray (N, 2)
+        ``(row, col)`` of the dots.
+    shape : (rows, cols)
+        Image shape, which sets the window grid.
+    window : int
+        Window side in pixels.
+    angle_step : float
+        Angular resolution of the line directions, degrees.
+    max_displacement, min_displacement : float
+        Dot pairs farther apart than `max_displacement` are not lines; offsets
+        shorter than `min_displacement` cannot give a direction and are ignored.
+    min_count : int
+        Dot pairs within 1.5 px of a window's strongest offset needed for a line.
+
+    Returns
+    -------
+    LocalLines
+    """
+    points = np.asarray(points, dtype=np.float64)
+    if len(points) < 2:
+        return _empty_lines()
+    d = int(np.ceil(max_displacement))
+    pairs = cKDTree(points).query_pairs(float(max_displacement), output_type="ndarray")
+    if len(pairs) == 0:
+        return _empty_lines()
+    offsets = (points[pairs[:, 1]] - points[pairs[:, 0]]).astype(np.int64)
+    mids = (points[pairs[:, 1]] + points[pairs[:, 0]]) / 2.0
+    n_wr = -(-int(shape[0]) // window)
+    n_wc = -(-int(shape[1]) // window)
+    win = (
+        np.clip((mids[:, 0] // window).astype(np.int64), 0, n_wr - 1) * n_wc
+        + np.clip((mids[:, 1] // window).astype(np.int64), 0, n_wc - 1)
+    )
+    side = 2 * d + 1
+    n_win = n_wr * n_wc
+    cell = (offsets[:, 0] + d) * side + (offsets[:, 1] + d)
+    mirror = (d - offsets[:, 0]) * side + (d - offsets[:, 1])
+    hist = np.bincount(
+        np.concatenate([win * side * side + cell, win * side * side + mirror]),
+        minlength=n_win * side * side,
+    ).reshape(n_win, side, side).astype(np.float64)
+    hist = ndimage.gaussian_filter(hist, (0, PEAK_SIGMA, PEAK_SIGMA), mode="constant", truncate=2.0)
+    rr, cc = np.mgrid[-d : d + 1, -d : d + 1]
+    hist[:, np.hypot(rr, cc) < min_displacement] = 0.0
+    hist[:, np.hypot(rr, cc) > max_displacement] = 0.0
+    best = hist.reshape(n_win, -1).argmax(axis=1)
+    peak = np.stack([best // side - d, best % side - d], axis=1).astype(np.float64)
+
+    # Pairs within 1.5 px of their window's peak offset (either sign) support it.
+    pk = peak[win]
+    forward = np.hypot(*(offsets - pk).T)
+    backward = np.hypot(*(offsets + pk).T)
+    oriented = np.where((forward <= backward)[:, None], offsets, -offsets)
+    supports = np.minimum(forward, backward) <= 1.5
+    counts = np.bincount(win[supports], minlength=n_win)
+    keep = counts >= min_count
+    if not keep.any():
+        return _empty_lines()
+
+    def window_mean(values):
+        sums = np.stack(
+            [np.bincount(win[supports], weights=values[supports, k], minlength=n_win) for k in (0, 1)],
+            axis=1,
+        )
+        return sums[keep] / counts[keep, None]
+
+    displacements = window_mean(oriented.astype(np.float64))
+    positions = window_mean(mids)
+    step = np.deg2rad(angle_step)
+    theta = np.arctan2(displacements[:, 0], displacements[:, 1])
+    theta = np.round(theta / step) * step
+    directions = np.stack([np.sin(theta), np.cos(theta)], axis=1)
+    return LocalLines(positions, displacements, directions, counts[keep])
+
+
+def normal_votes(
+    lines: LocalLines, shape, margin: int, smoothing: int = 20, batch: int = 256
+) -> np.ndarray:
+    """Stage 2: each local line votes along its normal; the smoothed accumulator.
+
+    The accumulator covers rows ``-margin .. rows + margin - 1`` (and likewise
+    columns) at one cell per pixel. Each line adds 1 to every cell its normal
+    crosses; the sum over a `smoothing` × `smoothing` box divided by `smoothing`
+    then counts the lines passing near a cell.
+
+    Returns
+    -------
+    ndarray (rows + 2 margin, cols + 2 margin) of float64
+    """
+    h = int(shape[0]) + 2 * margin
+    w = int(shape[1]) + 2 * margin
+    acc = np.zeros(h * w, dtype=np.float64)
+    if len(lines):
+        normals = np.stack([-lines.directions[:, 1], lines.directions[:, 0]], axis=1)
+        half = float(np.hypot(h, w))
+        for start in range(0, len(lines), batch):
+            pos = lines.positions[start : start + batch] + margin
+            nrm = normals[start : start + batch]
+            step = 1.0 / np.abs(nrm).max(axis=1)  # one sample per row or column crossed
+            n_samples = int(np.ceil(2 * half / step.min())) + 1
+            t = (np.arange(n_samples) - n_samples // 2)[None, :] * step[:, None]
+            rows = np.floor(pos[:, :1] + t * nrm[:, :1] + 0.5).astype(np.int64)
+            cols = np.floor(pos[:, 1:] + t * nrm[:, 1:] + 0.5).astype(np.int64)
+            inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+            acc += np.bincount((rows * w + cols)[inside], minlength=h * w)
+    acc = acc.reshape(h, w)
+    if smoothing > 1:
+        acc = ndimage.uniform_filter(acc, size=smoothing, mode="constant") * smoothing
+    return acc
+
+
+def _tukey(residual: np.ndarray, scale: float) -> np.ndarray:
+    u = np.clip(residual / scale, 0.0, 1.0)
+    return (1.0 - u**2) ** 2
+
+
+def _intersect_normals(lines: LocalLines, q: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Robust least-squares point nearest to the normals passing within `radius` of q."""
+    if not len(lines):
+        return q, np.zeros(0, dtype=bool)
+    tangents = lines.displacements / np.linalg.norm(lines.displacements, axis=1, keepdims=True)
+    near = np.zeros(len(lines), dtype=bool)
+    for _ in range(5):
+        dist = np.abs(np.sum(tangents * (q - lines.positions), axis=1))
+        near = dist <= radius
+        if near.sum() < 2:
+            break
+        wts = _tukey(dist[near], radius)
+        t = tangents[near]
+        normal_matrix = np.einsum("k,ki,kj->ij", wts, t, t)
+        rhs = np.einsum("k,ki,kj,kj->i", wts, t, t, lines.positions[near])
+        if abs(np.linalg.det(normal_matrix)) < 1e-9 * max(1.0, np.trace(normal_matrix)) ** 2:
+            break
+        q = np.linalg.solve(normal_matrix, rhs)
+    return q, near
+
+
+def _similarity(a: float, b: float) -> np.ndarray:
+    return np.array([[a, -b], [b, a]])
+
+
+_FINAL_TOLERANCE = 1.0
+
+
+@dataclass
+class _PairFit:
+    center: np.ndarray
+    matrix: np.ndarray
+    support: int
+    queried: int = 0
+
+
+def _fit_rotation_field(
+    points: np.ndarray,
+    tree: cKDTree,
+    query: np.ndarray,
+    center: np.ndarray,
+    matrix: np.ndarray,
+    fit_matrix: bool,
+    reach: float,
+) -> _PairFit:
+    """Fit q* (and M when `fit_matrix`) so that dots p have partners at p + M(p − q*)."""
+    q = center.astype(np.float64).copy()
+    m = matrix.astype(np.float64).copy()
+    support = queried = 0
+    schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.2)] + [(np.inf, _FINAL_TOLERANCE)] * 12
+    for radius, tol in schedule:
+        pts = points[query]
+        disp = (pts - q) @ m.T
+        near = np.hypot(disp[:, 0], disp[:, 1]) <= radius
+        dist, idx = tree.query(pts[near] + disp[near], distance_upper_bound=tol)
+        ok = np.isfinite(dist) & (idx != query[near])
+        if ok.sum() < 6:
+            return _PairFit(q, m, 0)
+        base = pts[near][ok]
+        offset = points[idx[ok]] - base
+        wts = _tukey(dist[ok], tol)
+        if fit_matrix:
+            # o = M p - t with M = [[a, -b], [b, a]]: linear in (a, b, t_r, t_c).
+            design = np.zeros((2 * len(base), 4))
+            design[0::2, 0] = base[:, 0]
+            design[0::2, 1] = -base[:, 1]
+            design[0::2, 2] = -1.0
+            design[1::2, 0] = base[:, 1]
+            design[1::2, 1] = base[:, 0]
+            design[1::2, 3] = -1.0
+            sw = np.sqrt(np.repeat(wts, 2))
+            sol, *_ = np.linalg.lstsq(design * sw[:, None], offset.ravel() * sw, rcond=None)
+            m_new = _similarity(sol[0], sol[1])
+            if abs(np.linalg.det(m_new)) < 1e-12:
+                return _PairFit(q, m, 0)
+            q_new = np.linalg.solve(m_new, sol[2:])
+        else:
+            m_new = m
+            estimates = base - offset @ np.linalg.inv(m).T
+            q_new = np.average(estimates, axis=0, weights=wts)
+        moved = float(np.hypot(*(q_new - q)))
+        q, m, support, queried = q_new, m_new, int(ok.sum()), int(near.sum())
+        if radius == np.inf and moved < 1e-4:
+            break
+    return _PairFit(q, m, support, queried)
+
+
+def _check_params(window, angle_step, smoothing, threshold, max_centers, shape):
+    window = check_int(window, "window", minimum=4)
+    if window > min(shape):
+        raise ValueError(
+            f"window ({window} px) is larger than the image ({shape[0]}x{shape[1]}); "
+            "use a smaller window or a larger image"
+        )
+    angle_step = check_positive(angle_step, "angle_step")
+    if angle_step > 45:
+        raise ValueError(f"angle_step must be at most 45 degrees, got {angle_step}")
+    smoothing = check_int(smoothing, "smoothing", minimum=1)
+    threshold = check_positive(threshold, "threshold", allow_zero=True)
+    max_centers = check_int(max_centers, "max_centers", minimum=1)
+    return window, angle_step, smoothing, threshold, max_centers
+
+
+def find_ring_centers(
+    moire,
+    max_centers: int = 1,
+    *,
+    window: int = 16,
+    angle_step: float = 5.0,
+    smoothing: int = 20,
+    threshold: float = 25.0,
+    max_displacement: float | None = None,
+    margin: int | None = None,
+    angle: float | None = None,
+    refine: bool = True,
+) -> RingCenters:
+    """Find the centres of circular Moiré rings in a superimposed dot image.
+
+    The paper's two-stage Hough transform (local line Hough in windows, votes
+    along the normals, smoothed accumulator, peaks), followed by a pair-level
+    least-squares refinement of each centre (see the module docstring).
+
+    Parameters
+    ----------
+    moire : array_like of bool (or 0/1), 2-D
+        A superimposed dot image, e.g. from :func:`superimpose`.
+    max_centers : int, optional
+        Most ring systems to report (several regions give several peaks).
+    window : int, optional
+        Side of the local line-Hough windows, px (paper: 16).
+    angle_step : float, optional
+        Line-Hough angular resolution, degrees (paper: 5).
+    smoothing : int, optional
+        Side of the box that smooths the accumulator, px (paper: 20).
+    threshold : float, optional
+        Least number of crossing lines for a centre (paper: 25).
+    max_displacement : float, optional
+        Longest dot pair that counts as a local line, px; default 3/4 of `window`.
+        Rings are seen where the rotation moves dots by less than this.
+    margin : int, optional
+        How far the accumulator extends beyond each image edge, px; default half
+        the larger image side.
+    angle : float, optional
+        The rotation (degrees, counter-clockwise positive) that made the Moiré
+        image, when known: the refinement then fits only the centre, which is
+        more accurate. Default: fitted from the dots.
+    refine : bool, optional
+        Refine each peak to sub-pixel precision (default). ``False`` returns the
+        accumulator peaks, as the paper does.
+
+    Returns
+    -------
+    RingCenters
+        ``.centers`` (row, col), ``.scores``, ``.accumulator`` and
+        ``.accumulator_origin``, strongest first; empty with a ``.reason`` when
+        no peak reaches `threshold`.
+
+    Examples
+    --------
+    >>> from napari_moire import random_dots, superimpose
+    >>> dots = random_dots((128, 128), seed=1)
+    >>> moire = superimpose(dots, dots, angle=3.0, center=(50.0, 70.0))
+    >>> result = find_ring_centers(moire)
+    >>> np.round(result.centers, 1)
+    array([[50., 70.]])
+    """
+    image = as_dot_image(moire, "moire")
+    window, angle_step, smoothing, threshold, max_centers = _check_params(
+        window, angle_step, smoothing, threshold, max_centers, image.shape
+    )
+    if max_displacement is None:
+        max_displacement = 0.75 * window
+    max_displacement = check_positive(max_displacement, "max_displacement")
+    if max_displacement < 3:
+        raise ValueError(f"max_displacement must be at least 3 px, got {max_displacement}")
+    margin = max(image.shape) // 2 if margin is None else check_int(margin, "margin", minimum=0)
+    if angle is not None:
+        angle = check_angle(angle)
+
+    points = np.argwhere(image).astype(np.float64)
+    lines = local_lines(points, image.shape, window, angle_step, max_displacement)
+    acc = normal_votes(lines, image.shape, margin, smoothing)
+    origin = (-float(margin), -float(margin))
+
+    from skimage.feature import peak_local_max
+
+    peaks = np.zeros((0, 2), dtype=np.int64)
+    if acc.max() >= max(threshold, 1e-9):
+        peaks = peak_local_max(
+            acc,
+            min_distance=max(1, smoothing // 2),
+            threshold_abs=max(threshold, 1e-9),
+            num_peaks=max_centers if not refine else 2 * max_centers + 2,
+            exclude_border=False,
+        )
+    if len(peaks) == 0:
+        reason = (
+            f"no ring centre: the strongest accumulator peak has {acc.max():.1f} lines, "
+            f"below the threshold of {threshold:g}"
+            if len(lines)
+            else "no ring centre: no local lines (too few dots, or no dot pairs)"
+        )
+        empty = np.zeros((0, 2))
+        return RingCenters(empty, np.zeros(0), acc, origin, np.zeros(0, dtype=np.int64),
+                           np.zeros(0), np.zeros(0), lines, reason)
+
+    scores = acc[peaks[:, 0], peaks[:, 1]]
+    centers = peaks.astype(np.float64) + np.asarray(origin)
+    support = np.zeros(len(peaks), dtype=np.int64)
+    chance = np.zeros(len(peaks))
+    rotations = np.full(len(peaks), np.nan)
+    if refine:
+        tree = cKDTree(points)
+        query = np.arange(len(points))
+        if len(query) > 40000:  # a regular subsample is plenty for a 4-parameter fit
+            query = query[:: int(np.ceil(len(query) / 40000))]
+        density = len(points) / image.size
+        for k, peak in enumerate(centers.copy()):
+            q0, near = _intersect_normals(lines, peak, smoothing / 2.0)
+            if np.hypot(*(q0 - peak)) > smoothing:
+                q0 = peak
+            fit = _refine_one(points, tree, query, lines, q0, near, angle, max_displacement)
+            centers[k] = q0
+            if fit is not None and np.hypot(*(fit.center - peak)) <= 2 * smoothing:
+                centers[k] = fit.center
+                support[k] = fit.support
+                chance[k] = fit.queried * (1.0 - np.exp(-density * np.pi * _FINAL_TOLERANCE**2))
+                a, b = fit.matrix[0, 0], fit.matrix[1, 0]
+                rotations[k] = abs(np.rad2deg(np.arctan2(b, 1.0 + a)))
+        # Several peaks can refine to one centre: keep the best supported of each.
+        order = np.lexsort((-scores, -support))
+        kept = []
+        for k in order:
+            if all(np.hypot(*(centers[k] - centers[j])) > smoothing / 2.0 for j in kept):
+                kept.append(k)
+        keep = np.array(kept[:max_centers], dtype=np.int64)
+        centers, scores, support = centers[keep], scores[keep], support[keep]
+        chance, rotations = chance[keep], rotations[keep]
+    return RingCenters(centers, scores, acc, origin, support, chance, rotations, lines)
+
+
+def _refine_one(points, tree, query, lines, q0, near, angle, reach):
+    """The pair-level fit from a start point, trying both rotation senses if unknown."""
+    if angle is not None:
+        m0 = rotation_matrix(angle) - np.eye(2)
+        fit = _fit_rotation_field(points, tree, query, q0, m0, False, reach)
+        return fit if fit.support else None
+    if near.sum() < 2:
+        return None
+    lever = np.linalg.norm(lines.positions[near] - q0, axis=1)
+    length = np.linalg.norm(lines.displacements[near], axis=1)
+    far = lever > 2.0 * length.min()
+    ratio = np.median(length[far] / lever[far]) if far.any() else np.median(length / np.maximum(lever, 1))
+    theta = 2.0 * np.arcsin(np.clip(ratio / 2.0, 0.0, 1.0))
+    best = None
+    for sense in (1.0, -1.0):
+        m0 = rotation_matrix(np.rad2deg(sense * theta)) - np.eye(2)
+        fit = _fit_rotation_field(points, tree, query, q0, m0, True, reach)
+        if fit.support and (best is None or fit.support > best.support):
+            best = fit
+    return best
