@@ -114,7 +114,7 @@ def measure_disparity(
     *,
     center=None,
     density: float = 0.05,
-    threshold: float = 10.0,
+    threshold: float = 5.0,
     window: int = 16,
     angle_step: float = 5.0,
     smoothing: int = 20,
@@ -144,8 +144,9 @@ def measure_disparity(
     density : float, optional
         Dot density for gray inputs.
     threshold : float, optional
-        Least number of local lines crossing at a candidate centre. The rings are
-        then confirmed by the dots themselves: the fitted rotation must pair
+        Least number of local lines crossing at a candidate centre; it only gates
+        candidates (default 5, lower than the paper's 25). The rings are then
+        confirmed by the dots themselves: the fitted rotation must pair
         ``RING_SIGNIFICANCE`` (5) standard deviations more dots than chance.
     window, angle_step, smoothing, max_displacement : optional
         Passed to :func:`find_ring_centers`.

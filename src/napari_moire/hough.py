@@ -14,9 +14,11 @@
 3. **Refinement** (``refine=True``). The supporting normals are intersected by
    robust least squares, then the centre is fitted to the dots themselves: a
    rotation about q* moves a dot at p by M(p − q*) with M = A − I, so every dot
-   whose predicted partner p + M(p − q*) is present is a vote, and q* (and M,
-   when the rotation is unknown) follow from a Tukey-weighted linear least-squares
-   fit, iterated. This pair-level fit is what makes the centre sub-pixel.
+   whose predicted partner p + M(p − q*) is present (within 1.2 px) is a vote,
+   and q* (and M, when the rotation is unknown) follow from a linear
+   least-squares fit over those pairs, iterated from near the peak outwards
+   until the inliers no longer change. This pair-level fit is what makes the
+   centre sub-pixel.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ class LocalLines:
     Attributes
     ----------
     positions : ndarray (K, 2)
-        ``(row, col)`` of each line: the mean midpoint of its supporting dot pairs.
+        ``(row, col)`` of each line: the centre of its window.
     displacements : ndarray (K, 2)
         Sub-pixel mean dot-pair offset ``(row, col)`` along the line (its sign is
         arbitrary: a superimposed image does not say which dot came first).
@@ -71,17 +73,22 @@ class RingCenters:
     scores : ndarray (N,)
         Local lines whose normals cross at each centre (the smoothed accumulator
         at the peak); the paper declares rings at >= 25.
-    accumulator : ndarray (H + 2m, W + 2m)
-        The smoothed normal-vote accumulator, in lines.
+    accumulator : ndarray
+        The smoothed normal-vote accumulator, in lines; it covers the image and
+        a margin m around it, with cells of ``accumulator_scale`` pixels.
     accumulator_origin : tuple of float
-        ``(row, col)`` of ``accumulator[0, 0]`` in image pixels (``(-m, -m)``);
-        use it as the ``translate`` of a napari image layer to overlay it.
+        ``(row, col)`` image position of the centre of cell ``[0, 0]``;
+        cell ``[i, j]`` is at ``origin + (i, j) * accumulator_scale``. Use them as
+        the ``translate`` and ``scale`` of a napari image layer to overlay it.
+    accumulator_scale : float
+        Cell side in image pixels (1 for images up to 256 px).
     support : ndarray (N,)
         Dots whose rotated partner was found for each refined centre (0 when the
         centre was not refined). With ``refine=True`` the centres are ordered by it.
     chance : ndarray (N,)
-        How many of those partners would be found by chance in a dot image of the
-        same density with no rings (``support`` far above it means real rings).
+        How many partners are found by chance: the count when every predicted
+        partner is moved 4.5 px aside (same local dot density, no rings).
+        ``support`` far above it means real rings.
     rotations : ndarray (N,)
         Magnitude of the rotation (degrees) fitted for each centre, or the given
         `angle`; NaN when not refined.
@@ -95,6 +102,7 @@ class RingCenters:
     scores: np.ndarray
     accumulator: np.ndarray
     accumulator_origin: tuple
+    accumulator_scale: float
     support: np.ndarray
     chance: np.ndarray
     rotations: np.ndarray
@@ -128,6 +136,7 @@ def local_lines(
     max_displacement: int = 12,
     min_displacement: float = 2.0,
     min_count: int = 2,
+    tree: cKDTree | None = None,
 ) -> LocalLines:
     """Stage 1: the dominant line of each window, from the offsets of dot pairs.
 
@@ -145,7 +154,10 @@ def local_lines(
         Dot pairs farther apart than `max_displacement` are not lines; offsets
         shorter than `min_displacement` cannot give a direction and are ignored.
     min_count : int
-        Dot pairs within 1.5 px of a window's strongest offset needed for a line.
+        Dot pairs within one pixel (3x3 cells) of a window's strongest offset
+        needed for a line.
+    tree : scipy.spatial.cKDTree, optional
+        A tree of `points`, if the caller has one.
 
     Returns
     -------
@@ -155,92 +167,107 @@ def local_lines(
     if len(points) < 2:
         return _empty_lines()
     d = int(np.ceil(max_displacement))
-    pairs = cKDTree(points).query_pairs(float(max_displacement), output_type="ndarray")
+    tree = cKDTree(points) if tree is None else tree
+    pairs = tree.query_pairs(float(max_displacement), output_type="ndarray")
     if len(pairs) == 0:
         return _empty_lines()
-    offsets = (points[pairs[:, 1]] - points[pairs[:, 0]]).astype(np.int64)
-    mids = (points[pairs[:, 1]] + points[pairs[:, 0]]) / 2.0
+    side = 2 * d + 1
     n_wr = -(-int(shape[0]) // window)
     n_wc = -(-int(shape[1]) // window)
-    win = (
-        np.clip((mids[:, 0] // window).astype(np.int64), 0, n_wr - 1) * n_wc
-        + np.clip((mids[:, 1] // window).astype(np.int64), 0, n_wc - 1)
-    )
-    side = 2 * d + 1
     n_win = n_wr * n_wc
-    cell = (offsets[:, 0] + d) * side + (offsets[:, 1] + d)
-    mirror = (d - offsets[:, 0]) * side + (d - offsets[:, 1])
-    hist = np.bincount(
-        np.concatenate([win * side * side + cell, win * side * side + mirror]),
-        minlength=n_win * side * side,
-    ).reshape(n_win, side, side).astype(np.float64)
-    hist = ndimage.gaussian_filter(hist, (0, PEAK_SIGMA, PEAK_SIGMA), mode="constant", truncate=2.0)
+    # Linear pixel index in a grid wide enough that offsets decode unambiguously;
+    # int32 arithmetic where it fits (it halves the memory traffic of ~10^6 pairs).
+    stride = int(shape[1]) + side
+    itype = np.int32 if (int(shape[0]) + side) * stride < 2**31 else np.int64
+    grid = np.rint(points).astype(itype)
+    linear = grid[:, 0] * itype(stride) + grid[:, 1]
+    first = np.ascontiguousarray(pairs[:, 0])
+    diff = linear[pairs[:, 1]] - linear[first]
+    off_r = (diff + itype(d)) // itype(stride)
+    cell = off_r * itype(side) + (diff - off_r * itype(stride)) + itype(d * (side + 1))
+    window_of = (grid[:, 0] // window).astype(np.int64) * n_wc + grid[:, 1] // window
+    raw = np.bincount(window_of[first] * (side * side) + cell, minlength=n_win * side * side)
+    raw = raw.reshape(n_win, side, side).astype(np.float64)
+    raw += raw[:, ::-1, ::-1]  # a pair has no first dot: count o and -o alike
+    smooth = ndimage.gaussian_filter(raw, (0, PEAK_SIGMA, PEAK_SIGMA), mode="constant", truncate=2.0)
     rr, cc = np.mgrid[-d : d + 1, -d : d + 1]
-    hist[:, np.hypot(rr, cc) < min_displacement] = 0.0
-    hist[:, np.hypot(rr, cc) > max_displacement] = 0.0
-    best = hist.reshape(n_win, -1).argmax(axis=1)
-    peak = np.stack([best // side - d, best % side - d], axis=1).astype(np.float64)
+    length = np.hypot(rr, cc)
+    smooth[:, (length < min_displacement) | (length > max_displacement)] = 0.0
+    best = smooth.reshape(n_win, -1).argmax(axis=1)
+    peak_r, peak_c = best // side, best % side
 
-    # Pairs within 1.5 px of their window's peak offset (either sign) support it.
-    pk = peak[win]
-    forward = np.hypot(*(offsets - pk).T)
-    backward = np.hypot(*(offsets + pk).T)
-    oriented = np.where((forward <= backward)[:, None], offsets, -offsets)
-    supports = np.minimum(forward, backward) <= 1.5
-    counts = np.bincount(win[supports], minlength=n_win)
+    # Sub-pixel offset: centroid of the raw counts in the 3x3 cells around the peak.
+    dr, dc = (a.ravel() for a in np.mgrid[-1:2, -1:2])
+    nr, nc = peak_r[:, None] + dr, peak_c[:, None] + dc
+    inside = (nr >= 0) & (nr < side) & (nc >= 0) & (nc < side)
+    flat = raw.reshape(n_win, -1)
+    block = np.where(
+        inside,
+        np.take_along_axis(flat, np.clip(nr, 0, side - 1) * side + np.clip(nc, 0, side - 1), 1),
+        0.0,
+    )
+    counts = block.sum(axis=1)
     keep = counts >= min_count
     if not keep.any():
         return _empty_lines()
-
-    def window_mean(values):
-        sums = np.stack(
-            [np.bincount(win[supports], weights=values[supports, k], minlength=n_win) for k in (0, 1)],
-            axis=1,
-        )
-        return sums[keep] / counts[keep, None]
-
-    displacements = window_mean(oriented.astype(np.float64))
-    positions = window_mean(mids)
+    block, counts = block[keep], counts[keep]
+    displacements = np.stack(
+        [
+            peak_r[keep] - d + (block * dr).sum(axis=1) / counts,
+            peak_c[keep] - d + (block * dc).sum(axis=1) / counts,
+        ],
+        axis=1,
+    )
+    index = np.flatnonzero(keep)
+    top = np.stack([index // n_wc, index % n_wc], axis=1) * window
+    bottom = np.minimum(top + window, np.asarray(shape[:2]))
+    positions = (top + bottom - 1) / 2.0
     step = np.deg2rad(angle_step)
-    theta = np.arctan2(displacements[:, 0], displacements[:, 1])
-    theta = np.round(theta / step) * step
+    theta = np.round(np.arctan2(displacements[:, 0], displacements[:, 1]) / step) * step
     directions = np.stack([np.sin(theta), np.cos(theta)], axis=1)
-    return LocalLines(positions, displacements, directions, counts[keep])
+    return LocalLines(positions, displacements, directions, np.rint(counts / 2).astype(np.int64))
 
 
 def normal_votes(
-    lines: LocalLines, shape, margin: int, smoothing: int = 20, batch: int = 256
+    lines: LocalLines,
+    shape,
+    margin: int,
+    smoothing: int = 20,
+    bin_size: int = 1,
+    batch: int = 256,
 ) -> np.ndarray:
     """Stage 2: each local line votes along its normal; the smoothed accumulator.
 
-    The accumulator covers rows ``-margin .. rows + margin - 1`` (and likewise
-    columns) at one cell per pixel. Each line adds 1 to every cell its normal
-    crosses; the sum over a `smoothing` × `smoothing` box divided by `smoothing`
-    then counts the lines passing near a cell.
+    The accumulator covers image rows ``-margin .. rows + margin - 1`` (and
+    likewise columns) with cells of `bin_size` × `bin_size` pixels. Each line
+    adds 1 to every cell its normal crosses; the sum over a box of `smoothing`
+    pixels divided by its side in cells then counts the lines passing near a cell.
 
     Returns
     -------
-    ndarray (rows + 2 margin, cols + 2 margin) of float64
+    ndarray of float64, shape ``ceil((rows + 2 margin) / bin_size)`` × ``ceil((cols + 2 margin) / bin_size)``
     """
-    h = int(shape[0]) + 2 * margin
-    w = int(shape[1]) + 2 * margin
+    h = -(-(int(shape[0]) + 2 * margin) // bin_size)
+    w = -(-(int(shape[1]) + 2 * margin) // bin_size)
     acc = np.zeros(h * w, dtype=np.float64)
     if len(lines):
         normals = np.stack([-lines.directions[:, 1], lines.directions[:, 0]], axis=1)
         half = float(np.hypot(h, w))
         for start in range(0, len(lines), batch):
-            pos = lines.positions[start : start + batch] + margin
+            # In cell units; pixel p falls in cell floor((p + margin) / bin_size).
+            pos = (lines.positions[start : start + batch] + margin + 0.5) / bin_size
             nrm = normals[start : start + batch]
             step = 1.0 / np.abs(nrm).max(axis=1)  # one sample per row or column crossed
             n_samples = int(np.ceil(2 * half / step.min())) + 1
             t = (np.arange(n_samples) - n_samples // 2)[None, :] * step[:, None]
-            rows = np.floor(pos[:, :1] + t * nrm[:, :1] + 0.5).astype(np.int64)
-            cols = np.floor(pos[:, 1:] + t * nrm[:, 1:] + 0.5).astype(np.int64)
+            rows = np.floor(pos[:, :1] + t * nrm[:, :1]).astype(np.int64)
+            cols = np.floor(pos[:, 1:] + t * nrm[:, 1:]).astype(np.int64)
             inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
             acc += np.bincount((rows * w + cols)[inside], minlength=h * w)
     acc = acc.reshape(h, w)
-    if smoothing > 1:
-        acc = ndimage.uniform_filter(acc, size=smoothing, mode="constant") * smoothing
+    box = max(1, int(round(smoothing / bin_size)))
+    if box > 1:
+        acc = ndimage.uniform_filter(acc, size=box, mode="constant") * box
     return acc
 
 
@@ -274,7 +301,16 @@ def _similarity(a: float, b: float) -> np.ndarray:
     return np.array([[a, -b], [b, a]])
 
 
-_FINAL_TOLERANCE = 1.0
+#: Partner search radius of the last refinement iterations, px. Wide enough for the
+#: rounding of both images and of the rotation (hard inliers, equal weights:
+#: residual-dependent weights would lock onto the start point).
+_FINAL_TOLERANCE = 1.2
+
+
+#: Constant offsets (px) of the predicted partners that give the chance level:
+#: far enough that no true partner is hit, near enough that the local dot
+#: density (and clustering) is the same.
+_NULL_SHIFTS = np.array([[4.5, 0.0], [0.0, 4.5], [-4.5, 0.0], [0.0, -4.5]])
 
 
 @dataclass
@@ -282,7 +318,22 @@ class _PairFit:
     center: np.ndarray
     matrix: np.ndarray
     support: int
-    queried: int = 0
+    chance: float = 0.0
+
+
+def _partner_counts(points, tree, query, center, matrix, tol) -> tuple[int, float]:
+    """Dots with a partner where the rotation field puts it, and the chance level.
+
+    The chance level is the mean count when every prediction is moved by one
+    of `_NULL_SHIFTS`: an empirical null that follows the local dot density.
+    """
+    pts = points[query]
+    predicted = pts + (pts - center) @ matrix.T
+    counts = []
+    for shift in np.vstack([[0.0, 0.0], _NULL_SHIFTS]):
+        dist, idx = tree.query(predicted + shift, distance_upper_bound=tol)
+        counts.append(int(np.count_nonzero(np.isfinite(dist) & (idx != query))))
+    return counts[0], float(np.mean(counts[1:]))
 
 
 def _fit_rotation_field(
@@ -293,12 +344,12 @@ def _fit_rotation_field(
     matrix: np.ndarray,
     fit_matrix: bool,
     reach: float,
+    iterations: int = 20,
 ) -> _PairFit:
     """Fit q* (and M when `fit_matrix`) so that dots p have partners at p + M(p − q*)."""
     q = center.astype(np.float64).copy()
     m = matrix.astype(np.float64).copy()
-    support = queried = 0
-    schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.2)] + [(np.inf, _FINAL_TOLERANCE)] * 12
+    schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.2)] + [(np.inf, _FINAL_TOLERANCE)] * iterations
     for radius, tol in schedule:
         pts = points[query]
         disp = (pts - q) @ m.T
@@ -309,7 +360,6 @@ def _fit_rotation_field(
             return _PairFit(q, m, 0)
         base = pts[near][ok]
         offset = points[idx[ok]] - base
-        wts = _tukey(dist[ok], tol)
         if fit_matrix:
             # o = M p - t with M = [[a, -b], [b, a]]: linear in (a, b, t_r, t_c).
             design = np.zeros((2 * len(base), 4))
@@ -319,8 +369,7 @@ def _fit_rotation_field(
             design[1::2, 0] = base[:, 1]
             design[1::2, 1] = base[:, 0]
             design[1::2, 3] = -1.0
-            sw = np.sqrt(np.repeat(wts, 2))
-            sol, *_ = np.linalg.lstsq(design * sw[:, None], offset.ravel() * sw, rcond=None)
+            sol, *_ = np.linalg.lstsq(design, offset.ravel(), rcond=None)
             m_new = _similarity(sol[0], sol[1])
             if abs(np.linalg.det(m_new)) < 1e-12:
                 return _PairFit(q, m, 0)
@@ -328,12 +377,13 @@ def _fit_rotation_field(
         else:
             m_new = m
             estimates = base - offset @ np.linalg.inv(m).T
-            q_new = np.average(estimates, axis=0, weights=wts)
+            q_new = estimates.mean(axis=0)
         moved = float(np.hypot(*(q_new - q)))
-        q, m, support, queried = q_new, m_new, int(ok.sum()), int(near.sum())
-        if radius == np.inf and moved < 1e-4:
+        q, m = q_new, m_new
+        if radius == np.inf and moved < 1e-3:
             break
-    return _PairFit(q, m, support, queried)
+    support, chance = _partner_counts(points, tree, query, q, m, _FINAL_TOLERANCE)
+    return _PairFit(q, m, support, chance)
 
 
 def _check_params(window, angle_step, smoothing, threshold, max_centers, shape):
@@ -362,6 +412,7 @@ def find_ring_centers(
     threshold: float = 25.0,
     max_displacement: float | None = None,
     margin: int | None = None,
+    bin_size: int | None = None,
     angle: float | None = None,
     refine: bool = True,
 ) -> RingCenters:
@@ -386,11 +437,18 @@ def find_ring_centers(
     threshold : float, optional
         Least number of crossing lines for a centre (paper: 25).
     max_displacement : float, optional
-        Longest dot pair that counts as a local line, px; default 3/4 of `window`.
-        Rings are seen where the rotation moves dots by less than this.
+        Longest dot pair that counts as a local line, px. Rings are seen where
+        the rotation moves dots by less than this, within max_displacement /
+        (2 sin(θ/2)) of the centre. Default 3/4 of `window` up to 256-px images;
+        half of it above, where that disk holds plenty of windows and the pair
+        search (which grows with its square) dominates the run time.
     margin : int, optional
         How far the accumulator extends beyond each image edge, px; default half
         the larger image side.
+    bin_size : int, optional
+        Accumulator cell side, px; default 1 (the paper's resolution) up to
+        256-px images, then coarser so the accumulator stays about 512 cells
+        wide. The refinement does not depend on it.
     angle : float, optional
         The rotation (degrees, counter-clockwise positive) that made the Moiré
         image, when known: the refinement then fits only the centre, which is
@@ -402,8 +460,8 @@ def find_ring_centers(
     Returns
     -------
     RingCenters
-        ``.centers`` (row, col), ``.scores``, ``.accumulator`` and
-        ``.accumulator_origin``, strongest first; empty with a ``.reason`` when
+        ``.centers`` (row, col), ``.scores``, ``.accumulator`` with its
+        ``.accumulator_origin`` and ``.accumulator_scale``, strongest first; empty with a ``.reason`` when
         no peak reaches `threshold`.
 
     Examples
@@ -420,18 +478,23 @@ def find_ring_centers(
         window, angle_step, smoothing, threshold, max_centers, image.shape
     )
     if max_displacement is None:
-        max_displacement = 0.75 * window
+        max_displacement = (0.75 if max(image.shape) <= 256 else 0.5) * window
     max_displacement = check_positive(max_displacement, "max_displacement")
     if max_displacement < 3:
         raise ValueError(f"max_displacement must be at least 3 px, got {max_displacement}")
     margin = max(image.shape) // 2 if margin is None else check_int(margin, "margin", minimum=0)
+    if bin_size is None:
+        bin_size = max(1, -(-max(image.shape) // 256))
+    bin_size = check_int(bin_size, "bin_size", minimum=1)
     if angle is not None:
         angle = check_angle(angle)
 
     points = np.argwhere(image).astype(np.float64)
-    lines = local_lines(points, image.shape, window, angle_step, max_displacement)
-    acc = normal_votes(lines, image.shape, margin, smoothing)
-    origin = (-float(margin), -float(margin))
+    tree = cKDTree(points) if len(points) else None
+    lines = local_lines(points, image.shape, window, angle_step, max_displacement, tree=tree)
+    acc = normal_votes(lines, image.shape, margin, smoothing, bin_size)
+    cell_center = -float(margin) + (bin_size - 1) / 2.0
+    origin = (cell_center, cell_center)
 
     from skimage.feature import peak_local_max
 
@@ -439,9 +502,9 @@ def find_ring_centers(
     if acc.max() >= max(threshold, 1e-9):
         peaks = peak_local_max(
             acc,
-            min_distance=max(1, smoothing // 2),
+            min_distance=max(1, int(round(smoothing / bin_size)) // 2),
             threshold_abs=max(threshold, 1e-9),
-            num_peaks=max_centers if not refine else 2 * max_centers + 2,
+            num_peaks=max_centers if not refine else max(8, 3 * max_centers),
             exclude_border=False,
         )
     if len(peaks) == 0:
@@ -452,49 +515,62 @@ def find_ring_centers(
             else "no ring centre: no local lines (too few dots, or no dot pairs)"
         )
         empty = np.zeros((0, 2))
-        return RingCenters(empty, np.zeros(0), acc, origin, np.zeros(0, dtype=np.int64),
-                           np.zeros(0), np.zeros(0), lines, reason)
+        return RingCenters(empty, np.zeros(0), acc, origin, float(bin_size),
+                           np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), lines, reason)
 
     scores = acc[peaks[:, 0], peaks[:, 1]]
-    centers = peaks.astype(np.float64) + np.asarray(origin)
+    centers = peaks * float(bin_size) + np.asarray(origin)
     support = np.zeros(len(peaks), dtype=np.int64)
     chance = np.zeros(len(peaks))
     rotations = np.full(len(peaks), np.nan)
     if refine:
-        tree = cKDTree(points)
-        query = np.arange(len(points))
-        if len(query) > 40000:  # a regular subsample is plenty for a 4-parameter fit
-            query = query[:: int(np.ceil(len(query) / 40000))]
-        density = len(points) / image.size
+        # Screen every peak with a quick fit on a few thousand dots, then fit the
+        # best-supported distinct ones on more dots.
+        fits = []
         for k, peak in enumerate(centers.copy()):
             q0, near = _intersect_normals(lines, peak, smoothing / 2.0)
             if np.hypot(*(q0 - peak)) > smoothing:
                 q0 = peak
-            fit = _refine_one(points, tree, query, lines, q0, near, angle, max_displacement)
-            centers[k] = q0
-            if fit is not None and np.hypot(*(fit.center - peak)) <= 2 * smoothing:
-                centers[k] = fit.center
-                support[k] = fit.support
-                chance[k] = fit.queried * (1.0 - np.exp(-density * np.pi * _FINAL_TOLERANCE**2))
-                a, b = fit.matrix[0, 0], fit.matrix[1, 0]
-                rotations[k] = abs(np.rad2deg(np.arctan2(b, 1.0 + a)))
-        # Several peaks can refine to one centre: keep the best supported of each.
-        order = np.lexsort((-scores, -support))
+            fit = _refine_one(points, tree, _every_nth(len(points), 3000), lines, q0, near,
+                              angle, max_displacement)
+            if fit is not None and np.hypot(*(fit.center - peak)) > 2 * smoothing:
+                fit = None
+            fits.append(fit)
+            centers[k] = q0 if fit is None else fit.center
+            support[k] = 0 if fit is None else fit.support
         kept = []
-        for k in order:
+        for k in np.lexsort((-scores, -support)):
             if all(np.hypot(*(centers[k] - centers[j])) > smoothing / 2.0 for j in kept):
                 kept.append(k)
         keep = np.array(kept[:max_centers], dtype=np.int64)
+        query = _every_nth(len(points), 12000)
+        for k in keep:
+            if fits[k] is None:
+                continue
+            fit = _fit_rotation_field(points, tree, query, fits[k].center, fits[k].matrix,
+                                      angle is None, max_displacement)
+            fit = fit if fit.support else fits[k]
+            centers[k] = fit.center
+            support[k] = fit.support
+            chance[k] = fit.chance
+            a, b = fit.matrix[0, 0], fit.matrix[1, 0]
+            rotations[k] = abs(np.rad2deg(np.arctan2(b, 1.0 + a)))
         centers, scores, support = centers[keep], scores[keep], support[keep]
         chance, rotations = chance[keep], rotations[keep]
-    return RingCenters(centers, scores, acc, origin, support, chance, rotations, lines)
+    return RingCenters(centers, scores, acc, origin, float(bin_size), support, chance,
+                       rotations, lines)
+
+
+def _every_nth(n: int, most: int) -> np.ndarray:
+    """Indices 0..n-1 thinned to at most `most` by a regular stride (spatially even)."""
+    return np.arange(0, n, max(1, -(-n // most)))
 
 
 def _refine_one(points, tree, query, lines, q0, near, angle, reach):
-    """The pair-level fit from a start point, trying both rotation senses if unknown."""
+    """A quick pair-level fit from a start point, both rotation senses if unknown."""
     if angle is not None:
         m0 = rotation_matrix(angle) - np.eye(2)
-        fit = _fit_rotation_field(points, tree, query, q0, m0, False, reach)
+        fit = _fit_rotation_field(points, tree, query, q0, m0, False, reach, iterations=6)
         return fit if fit.support else None
     if near.sum() < 2:
         return None
@@ -506,7 +582,7 @@ def _refine_one(points, tree, query, lines, q0, near, angle, reach):
     best = None
     for sense in (1.0, -1.0):
         m0 = rotation_matrix(np.rad2deg(sense * theta)) - np.eye(2)
-        fit = _fit_rotation_field(points, tree, query, q0, m0, True, reach)
+        fit = _fit_rotation_field(points, tree, query, q0, m0, True, reach, iterations=6)
         if fit.support and (best is None or fit.support > best.support):
             best = fit
     return best
