@@ -16,8 +16,8 @@ from ._validate import (
 )
 from .dots import to_dots
 from .geometry import disparity_from_fixed_point, image_center
-from .hough import RingCenters, find_ring_centers
-from .superimpose import superimpose
+from .hough import RingCenters, detect_and_refine, detection_params, known_apart
+from .superimpose import rotate_dots
 
 __all__ = ["DisparityResult", "measure_disparity", "depth_from_disparity", "as_dots"]
 
@@ -43,10 +43,12 @@ class DisparityResult:
     score : float
         Local lines crossing at the centre (accumulator count).
     support : int
-        Dots whose rotated partner is where the fitted rotation puts it.
+        Left-image dots whose rotated right-image partner is where the fitted
+        rotation puts it.
     chance : float
-        Partners expected by chance at the same density (``support`` ≫ ``chance``
-        for real rings).
+        Partners found by chance (predictions moved 4.5 px aside); the rings are
+        accepted when ``support`` exceeds it by ``RING_SIGNIFICANCE`` standard
+        deviations.
     found : bool
         Whether rings were found.
     reason : str
@@ -84,26 +86,26 @@ def as_dots(image, name: str, density: float = 0.05, **to_dots_options) -> np.nd
 
 
 def _measure_dots(left, right, angle, center, detect) -> DisparityResult:
-    moire = superimpose(left, right, angle=angle, center=center)
-    rings = find_ring_centers(moire, max_centers=1, angle=angle, **detect)
+    rotated = rotate_dots(right, angle, center)
+    # The two dot sets are known apart here: the final fit pairs left dots with
+    # rotated right dots only, which removes chance pairings within each image.
+    moire = left | rotated
+    params = detection_params(moire.shape, max_centers=1, angle=angle, **detect)
+    rings = detect_and_refine(moire, params, known_apart(np.argwhere(left), np.argwhere(rotated)))
     nan2 = np.full(2, np.nan)
-    reason = rings.reason
-    if rings.found:
-        support, chance = int(rings.support[0]), float(rings.chance[0])
-        if support > chance + RING_SIGNIFICANCE * np.sqrt(max(chance, 1.0)):
-            q = rings.centers[0]
-            vector = disparity_from_fixed_point(q, angle, center)
-            return DisparityResult(float(vector[1]), vector, q.copy(), float(rings.scores[0]),
-                                   support, chance, True, "", angle, center.copy(), None, rings)
-        reason = (
-            f"no rings: the best centre pairs {support} dots, no more than the "
-            f"{chance:.0f} expected by chance"
-        )
-    score = float(rings.scores[0]) if rings.found else float(rings.accumulator.max())
-    support = int(rings.support[0]) if rings.found else 0
-    chance = float(rings.chance[0]) if rings.found else 0.0
-    return DisparityResult(np.nan, nan2, nan2.copy(), score, support, chance, False, reason,
-                           angle, center.copy(), None, rings)
+    if not rings.found:
+        return DisparityResult(np.nan, nan2, nan2.copy(), float(rings.accumulator.max()), 0, 0.0,
+                               False, rings.reason, angle, center.copy(), None, rings)
+    support, chance = int(rings.support[0]), float(rings.chance[0])
+    if support <= chance + RING_SIGNIFICANCE * np.sqrt(max(chance, 1.0)):
+        reason = (f"no rings: the best centre pairs {support} dots, not significantly more "
+                  f"than the {chance:.0f} expected by chance")
+        return DisparityResult(np.nan, nan2, nan2.copy(), float(rings.scores[0]), support, chance,
+                               False, reason, angle, center.copy(), None, rings)
+    q = rings.centers[0]
+    vector = disparity_from_fixed_point(q, angle, center)
+    return DisparityResult(float(vector[1]), vector, q.copy(), float(rings.scores[0]), support,
+                           chance, True, "", angle, center.copy(), None, rings)
 
 
 def measure_disparity(

@@ -14,7 +14,7 @@
 3. **Refinement** (``refine=True``). The supporting normals are intersected by
    robust least squares, then the centre is fitted to the dots themselves: a
    rotation about q* moves a dot at p by M(p − q*) with M = A − I, so every dot
-   whose predicted partner p + M(p − q*) is present (within 1.2 px) is a vote,
+   whose predicted partner p + M(p − q*) is present (within 1–1.5 px) is a vote,
    and q* (and M, when the rotation is unknown) follow from a linear
    least-squares fit over those pairs, iterated from near the peak outwards
    until the inliers no longer change. This pair-level fit is what makes the
@@ -137,6 +137,7 @@ def local_lines(
     min_displacement: float = 2.0,
     min_count: int = 2,
     tree: cKDTree | None = None,
+    explained=(),
 ) -> LocalLines:
     """Stage 1: the dominant line of each window, from the offsets of dot pairs.
 
@@ -158,6 +159,9 @@ def local_lines(
         needed for a line.
     tree : scipy.spatial.cKDTree, optional
         A tree of `points`, if the caller has one.
+    explained : sequence of (center, matrix), optional
+        Ring systems found already: dot pairs that one of them explains (offset
+        within 1.5 px of M(p − q*) for either dot as p) are left out.
 
     Returns
     -------
@@ -169,6 +173,11 @@ def local_lines(
     d = int(np.ceil(max_displacement))
     tree = cKDTree(points) if tree is None else tree
     pairs = tree.query_pairs(float(max_displacement), output_type="ndarray")
+    for center, matrix in explained:
+        a, b = points[pairs[:, 0]], points[pairs[:, 1]]
+        forward = np.hypot(*(b - a - (a - center) @ matrix.T).T)
+        backward = np.hypot(*(a - b - (b - center) @ matrix.T).T)
+        pairs = pairs[np.minimum(forward, backward) > _TOLERANCE_BETWEEN]
     if len(pairs) == 0:
         return _empty_lines()
     side = 2 * d + 1
@@ -189,7 +198,8 @@ def local_lines(
     raw = np.bincount(window_of[first] * (side * side) + cell, minlength=n_win * side * side)
     raw = raw.reshape(n_win, side, side).astype(np.float64)
     raw += raw[:, ::-1, ::-1]  # a pair has no first dot: count o and -o alike
-    smooth = ndimage.gaussian_filter(raw, (0, PEAK_SIGMA, PEAK_SIGMA), mode="constant", truncate=2.0)
+    smooth = ndimage.gaussian_filter(raw, (0, PEAK_SIGMA, PEAK_SIGMA), mode="constant",
+                                     truncate=2.0)
     rr, cc = np.mgrid[-d : d + 1, -d : d + 1]
     length = np.hypot(rr, cc)
     smooth[:, (length < min_displacement) | (length > max_displacement)] = 0.0
@@ -245,7 +255,8 @@ def normal_votes(
 
     Returns
     -------
-    ndarray of float64, shape ``ceil((rows + 2 margin) / bin_size)`` × ``ceil((cols + 2 margin) / bin_size)``
+    ndarray of float64
+        Shape ``ceil((rows + 2 margin) / bin_size)`` × ``ceil((cols + 2 margin) / bin_size)``.
     """
     h = -(-(int(shape[0]) + 2 * margin) // bin_size)
     w = -(-(int(shape[1]) + 2 * margin) // bin_size)
@@ -276,7 +287,7 @@ def _tukey(residual: np.ndarray, scale: float) -> np.ndarray:
     return (1.0 - u**2) ** 2
 
 
-def _intersect_normals(lines: LocalLines, q: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+def _intersect_normals(lines: LocalLines, q: np.ndarray, radius: float):
     """Robust least-squares point nearest to the normals passing within `radius` of q."""
     if not len(lines):
         return q, np.zeros(0, dtype=bool)
@@ -301,10 +312,15 @@ def _similarity(a: float, b: float) -> np.ndarray:
     return np.array([[a, -b], [b, a]])
 
 
-#: Partner search radius of the last refinement iterations, px. Wide enough for the
-#: rounding of both images and of the rotation (hard inliers, equal weights:
-#: residual-dependent weights would lock onto the start point).
-_FINAL_TOLERANCE = 1.2
+#: Partner search radius (px) of the last refinement iterations: hard inliers,
+#: equal weights (residual-dependent weights would lock onto the start point).
+#: Dots of one superimposed image pair among themselves, and a wide radius
+#: finds chance partners for half of them, so it stays at one pixel there; two
+#: dot images known apart afford 1.5 px, which covers the rounding of both
+#: images and of the rotation without truncating it (a truncated residual
+#: biases sub-pixel shifts).
+_TOLERANCE_WITHIN = 1.0
+_TOLERANCE_BETWEEN = 1.5
 
 
 #: Constant offsets (px) of the predicted partners that give the chance level:
@@ -321,45 +337,81 @@ class _PairFit:
     chance: float = 0.0
 
 
-def _partner_counts(points, tree, query, center, matrix, tol) -> tuple[int, float]:
+@dataclass(frozen=True)
+class DotPairing:
+    """Where to look for the rotated partner of each dot.
+
+    In a superimposed image every dot is a base and every dot a candidate
+    partner (``base_index`` says which partner is the base itself, to skip it).
+    When the two dot images are known apart (:func:`measure_disparity` has
+    them), the bases are the unrotated dots and the partners the rotated ones,
+    which removes the chance pairings of rotated dots with each other.
+    """
+
+    bases: np.ndarray
+    partners: np.ndarray
+    tree: cKDTree
+    base_index: np.ndarray | None = None
+    tolerance: float = _TOLERANCE_BETWEEN
+
+    @classmethod
+    def within(cls, points: np.ndarray, tree: cKDTree, query: np.ndarray) -> DotPairing:
+        """Pair the dots of one superimposed image among themselves."""
+        return cls(points[query], points, tree, query, _TOLERANCE_WITHIN)
+
+    @classmethod
+    def between(cls, bases: np.ndarray, partners: np.ndarray) -> DotPairing:
+        """Pair each of `bases` with one of `partners` (the rotated image's dots)."""
+        return cls(bases, partners, cKDTree(partners))
+
+    def find(self, predicted: np.ndarray, tol: float, subset=slice(None)):
+        """Mask of bases (in `subset`) with a partner within `tol`, and the partners."""
+        dist, idx = self.tree.query(predicted, distance_upper_bound=tol)
+        ok = np.isfinite(dist)
+        if self.base_index is not None:
+            ok &= idx != self.base_index[subset]
+        return ok, self.partners[np.minimum(idx, len(self.partners) - 1)]
+
+
+def _partner_counts(pairing: DotPairing, center, matrix, tol) -> tuple[int, float]:
     """Dots with a partner where the rotation field puts it, and the chance level.
 
     The chance level is the mean count when every prediction is moved by one
     of `_NULL_SHIFTS`: an empirical null that follows the local dot density.
     """
-    pts = points[query]
-    predicted = pts + (pts - center) @ matrix.T
-    counts = []
-    for shift in np.vstack([[0.0, 0.0], _NULL_SHIFTS]):
-        dist, idx = tree.query(predicted + shift, distance_upper_bound=tol)
-        counts.append(int(np.count_nonzero(np.isfinite(dist) & (idx != query))))
+    predicted = pairing.bases + (pairing.bases - center) @ matrix.T
+    counts = [int(pairing.find(predicted + shift, tol)[0].sum())
+              for shift in np.vstack([[0.0, 0.0], _NULL_SHIFTS])]
     return counts[0], float(np.mean(counts[1:]))
 
 
 def _fit_rotation_field(
-    points: np.ndarray,
-    tree: cKDTree,
-    query: np.ndarray,
+    pairing: DotPairing,
     center: np.ndarray,
     matrix: np.ndarray,
     fit_matrix: bool,
     reach: float,
     iterations: int = 20,
+    with_chance: bool = True,
 ) -> _PairFit:
-    """Fit q* (and M when `fit_matrix`) so that dots p have partners at p + M(p − q*)."""
+    """Fit q* (and M when `fit_matrix`) so that dots p have partners at p + M(p − q*).
+
+    With `with_chance`, the support is counted afresh at the fitted centre together
+    with its chance level; without, it is the inlier count of the last iteration.
+    """
     q = center.astype(np.float64).copy()
     m = matrix.astype(np.float64).copy()
-    schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.2)] + [(np.inf, _FINAL_TOLERANCE)] * iterations
-    for radius, tol in schedule:
-        pts = points[query]
+    pts = pairing.bases
+    support = 0
+    schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)]
+    for radius, tol in schedule + [(np.inf, pairing.tolerance)] * iterations:
         disp = (pts - q) @ m.T
-        near = np.hypot(disp[:, 0], disp[:, 1]) <= radius
-        dist, idx = tree.query(pts[near] + disp[near], distance_upper_bound=tol)
-        ok = np.isfinite(dist) & (idx != query[near])
+        near = np.flatnonzero(np.hypot(disp[:, 0], disp[:, 1]) <= radius)
+        ok, partner = pairing.find(pts[near] + disp[near], tol, near)
         if ok.sum() < 6:
             return _PairFit(q, m, 0)
         base = pts[near][ok]
-        offset = points[idx[ok]] - base
+        offset = partner[ok] - base
         if fit_matrix:
             # o = M p - t with M = [[a, -b], [b, a]]: linear in (a, b, t_r, t_c).
             design = np.zeros((2 * len(base), 4))
@@ -376,14 +428,23 @@ def _fit_rotation_field(
             q_new = np.linalg.solve(m_new, sol[2:])
         else:
             m_new = m
-            estimates = base - offset @ np.linalg.inv(m).T
-            q_new = estimates.mean(axis=0)
+            q_new = (base - offset @ np.linalg.inv(m).T).mean(axis=0)
         moved = float(np.hypot(*(q_new - q)))
-        q, m = q_new, m_new
+        q, m, support = q_new, m_new, int(ok.sum())
         if radius == np.inf and moved < 1e-3:
             break
-    support, chance = _partner_counts(points, tree, query, q, m, _FINAL_TOLERANCE)
+    if not with_chance:
+        return _PairFit(q, m, support)
+    support, chance = _partner_counts(pairing, q, m, pairing.tolerance)
     return _PairFit(q, m, support, chance)
+
+
+def known_apart(bases, partners) -> DotPairing:
+    """The pairing of unrotated `bases` with rotated `partners` (``(row, col)`` dots),
+    at most 12000 bases (a regular subsample)."""
+    bases = np.asarray(bases, dtype=np.float64)
+    return DotPairing.between(bases[_every_nth(len(bases), 12000)],
+                              np.asarray(partners, dtype=np.float64))
 
 
 def _check_params(window, angle_step, smoothing, threshold, max_centers, shape):
@@ -461,8 +522,8 @@ def find_ring_centers(
     -------
     RingCenters
         ``.centers`` (row, col), ``.scores``, ``.accumulator`` with its
-        ``.accumulator_origin`` and ``.accumulator_scale``, strongest first; empty with a ``.reason`` when
-        no peak reaches `threshold`.
+        ``.accumulator_origin`` and ``.accumulator_scale``, strongest first;
+        empty with a ``.reason`` when no peak reaches `threshold`.
 
     Examples
     --------
@@ -474,91 +535,187 @@ def find_ring_centers(
     array([[50., 70.]])
     """
     image = as_dot_image(moire, "moire")
+    params = detection_params(image.shape, max_centers, window, angle_step, smoothing, threshold,
+                              max_displacement, margin, bin_size, angle, refine)
+    return detect_and_refine(image, params)
+
+
+@dataclass(frozen=True)
+class DetectionParams:
+    """Validated parameters of :func:`find_ring_centers`, defaults resolved."""
+
+    max_centers: int
+    window: int
+    angle_step: float
+    smoothing: int
+    threshold: float
+    max_displacement: float
+    margin: int
+    bin_size: int
+    angle: float | None
+    refine: bool
+
+
+def detection_params(shape, max_centers=1, window=16, angle_step=5.0, smoothing=20,
+                     threshold=25.0, max_displacement=None, margin=None, bin_size=None,
+                     angle=None, refine=True) -> DetectionParams:
+    """Check the parameters of :func:`find_ring_centers` for an image of `shape`."""
     window, angle_step, smoothing, threshold, max_centers = _check_params(
-        window, angle_step, smoothing, threshold, max_centers, image.shape
+        window, angle_step, smoothing, threshold, max_centers, shape
     )
     if max_displacement is None:
-        max_displacement = (0.75 if max(image.shape) <= 256 else 0.5) * window
+        max_displacement = (0.75 if max(shape) <= 256 else 0.5) * window
     max_displacement = check_positive(max_displacement, "max_displacement")
     if max_displacement < 3:
         raise ValueError(f"max_displacement must be at least 3 px, got {max_displacement}")
-    margin = max(image.shape) // 2 if margin is None else check_int(margin, "margin", minimum=0)
+    margin = max(shape) // 2 if margin is None else check_int(margin, "margin", minimum=0)
     if bin_size is None:
-        bin_size = max(1, -(-max(image.shape) // 256))
+        bin_size = max(1, -(-max(shape) // 256))
     bin_size = check_int(bin_size, "bin_size", minimum=1)
     if angle is not None:
         angle = check_angle(angle)
+    return DetectionParams(max_centers, window, angle_step, smoothing, threshold,
+                           max_displacement, margin, bin_size, angle, bool(refine))
 
-    points = np.argwhere(image).astype(np.float64)
-    tree = cKDTree(points) if len(points) else None
-    lines = local_lines(points, image.shape, window, angle_step, max_displacement, tree=tree)
-    acc = normal_votes(lines, image.shape, margin, smoothing, bin_size)
-    cell_center = -float(margin) + (bin_size - 1) / 2.0
-    origin = (cell_center, cell_center)
 
+@dataclass(frozen=True)
+class _Votes:
+    lines: LocalLines
+    accumulator: np.ndarray
+    peaks: np.ndarray  # (K, 2) image (row, col) of accumulator peaks, strongest first
+    scores: np.ndarray
+
+
+def _vote(points, tree, shape, params: DetectionParams, n_peaks: int, explained=()) -> _Votes:
+    """Stages 1 and 2: local lines, normal votes, and the accumulator's peaks."""
     from skimage.feature import peak_local_max
 
+    p = params
+    lines = local_lines(points, shape, p.window, p.angle_step, p.max_displacement, tree=tree,
+                        explained=explained)
+    acc = normal_votes(lines, shape, p.margin, p.smoothing, p.bin_size)
     peaks = np.zeros((0, 2), dtype=np.int64)
-    if acc.max() >= max(threshold, 1e-9):
+    if acc.max() >= max(p.threshold, 1e-9):
         peaks = peak_local_max(
             acc,
-            min_distance=max(1, int(round(smoothing / bin_size)) // 2),
-            threshold_abs=max(threshold, 1e-9),
-            num_peaks=max_centers if not refine else max(8, 3 * max_centers),
+            min_distance=max(1, int(round(p.smoothing / p.bin_size)) // 2),
+            threshold_abs=max(p.threshold, 1e-9),
+            num_peaks=n_peaks,
             exclude_border=False,
         )
-    if len(peaks) == 0:
+    return _Votes(lines, acc, peaks * float(p.bin_size) + _origin(p), acc[tuple(peaks.T)])
+
+
+def _origin(params: DetectionParams) -> np.ndarray:
+    """Image (row, col) of the centre of accumulator cell [0, 0]."""
+    return np.full(2, -float(params.margin) + (params.bin_size - 1) / 2.0)
+
+
+def _screen(points, tree, votes: _Votes, params: DetectionParams, bases: np.ndarray):
+    """Quick fits from every peak on a few thousand of the `bases`; the best supported.
+
+    Returns ``(index of the peak, start point, fit or None)``.
+    """
+    p = params
+    screen = DotPairing.within(points, tree, bases[_every_nth(len(bases), 3000)])
+    best = None
+    for k, peak in enumerate(votes.peaks):
+        q0, near = _intersect_normals(votes.lines, peak, p.smoothing / 2.0)
+        if np.hypot(*(q0 - peak)) > p.smoothing:
+            q0 = peak
+        fit = _refine_one(screen, votes.lines, q0, near, p.angle, p.max_displacement)
+        if fit is not None and np.hypot(*(fit.center - peak)) > 2 * p.smoothing:
+            fit = None
+        key = (0 if fit is None else fit.support, votes.scores[k])
+        if best is None or key > best[0]:
+            best = (key, k, q0, fit)
+    return best[1:]
+
+
+def detect_and_refine(image: np.ndarray, params: DetectionParams,
+                      final_pairing: DotPairing | None = None) -> RingCenters:
+    """:func:`find_ring_centers` on a checked dot image.
+
+    Without refinement, the accumulator's peaks are the centres. With it, ring
+    systems are taken one at a time: the best-supported peak is refined on the
+    dots, then the dot pairs it explains are left out and the others vote again
+    for the next system, which is fitted on the dots the earlier ones leave
+    unpaired and must pair significantly more of them than chance.
+    `final_pairing` replaces the pairing of the superimposed dots among
+    themselves in the final fit of the first system.
+    """
+    p = params
+    points = np.argwhere(image).astype(np.float64)
+    tree = cKDTree(points) if len(points) else None
+    first = _vote(points, tree, image.shape, p, p.max_centers if not p.refine else
+                  max(8, 3 * p.max_centers))
+    origin = tuple(_origin(p))
+
+    def result(centers, scores, support, chance, rotations, reason=""):
+        return RingCenters(np.asarray(centers, dtype=np.float64).reshape(-1, 2),
+                           np.asarray(scores, dtype=np.float64), first.accumulator, origin,
+                           float(p.bin_size), np.asarray(support, dtype=np.int64),
+                           np.asarray(chance, dtype=np.float64),
+                           np.asarray(rotations, dtype=np.float64), first.lines, reason)
+
+    if len(first.peaks) == 0:
         reason = (
-            f"no ring centre: the strongest accumulator peak has {acc.max():.1f} lines, "
-            f"below the threshold of {threshold:g}"
-            if len(lines)
+            f"no ring centre: the strongest accumulator peak has {first.accumulator.max():.1f} "
+            f"lines, below the threshold of {p.threshold:g}"
+            if len(first.lines)
             else "no ring centre: no local lines (too few dots, or no dot pairs)"
         )
-        empty = np.zeros((0, 2))
-        return RingCenters(empty, np.zeros(0), acc, origin, float(bin_size),
-                           np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), lines, reason)
+        return result([], [], [], [], [], reason)
+    if not p.refine:
+        n = len(first.peaks)
+        return result(first.peaks, first.scores, np.zeros(n), np.zeros(n), np.full(n, np.nan))
 
-    scores = acc[peaks[:, 0], peaks[:, 1]]
-    centers = peaks * float(bin_size) + np.asarray(origin)
-    support = np.zeros(len(peaks), dtype=np.int64)
-    chance = np.zeros(len(peaks))
-    rotations = np.full(len(peaks), np.nan)
-    if refine:
-        # Screen every peak with a quick fit on a few thousand dots, then fit the
-        # best-supported distinct ones on more dots.
-        fits = []
-        for k, peak in enumerate(centers.copy()):
-            q0, near = _intersect_normals(lines, peak, smoothing / 2.0)
-            if np.hypot(*(q0 - peak)) > smoothing:
-                q0 = peak
-            fit = _refine_one(points, tree, _every_nth(len(points), 3000), lines, q0, near,
-                              angle, max_displacement)
-            if fit is not None and np.hypot(*(fit.center - peak)) > 2 * smoothing:
-                fit = None
-            fits.append(fit)
-            centers[k] = q0 if fit is None else fit.center
-            support[k] = 0 if fit is None else fit.support
-        kept = []
-        for k in np.lexsort((-scores, -support)):
-            if all(np.hypot(*(centers[k] - centers[j])) > smoothing / 2.0 for j in kept):
-                kept.append(k)
-        keep = np.array(kept[:max_centers], dtype=np.int64)
-        query = _every_nth(len(points), 12000)
-        for k in keep:
-            if fits[k] is None:
-                continue
-            fit = _fit_rotation_field(points, tree, query, fits[k].center, fits[k].matrix,
-                                      angle is None, max_displacement)
-            fit = fit if fit.support else fits[k]
-            centers[k] = fit.center
-            support[k] = fit.support
-            chance[k] = fit.chance
-            a, b = fit.matrix[0, 0], fit.matrix[1, 0]
-            rotations[k] = abs(np.rad2deg(np.arctan2(b, 1.0 + a)))
-        centers, scores, support = centers[keep], scores[keep], support[keep]
-        chance, rotations = chance[keep], rotations[keep]
-    return RingCenters(centers, scores, acc, origin, float(bin_size), support, chance,
-                       rotations, lines)
+    found = {"centers": [], "scores": [], "support": [], "chance": [], "rotations": []}
+    models = []
+    votes = first
+    unexplained = np.ones(len(points), dtype=bool)
+    for k in range(p.max_centers):
+        if k > 0:
+            votes = _vote(points, tree, image.shape, p, 8, explained=models)
+            if len(votes.peaks) == 0:
+                break
+        bases = np.flatnonzero(unexplained)
+        index, q0, quick = _screen(points, tree, votes, p, bases)
+        if quick is None:
+            if k == 0:  # nothing to refine: report the peak, as the paper would
+                found["centers"].append(q0)
+                found["scores"].append(votes.scores[index])
+                found["support"].append(0)
+                found["chance"].append(0.0)
+                found["rotations"].append(np.nan)
+            break
+        pairing = final_pairing if k == 0 and final_pairing is not None else (
+            DotPairing.within(points, tree, bases[_every_nth(len(bases), 12000)]))
+        fit = _fit_rotation_field(pairing, quick.center, quick.matrix, p.angle is None,
+                                  p.max_displacement)
+        if fit.support == 0:
+            fit = quick
+        if k > 0 and (
+            fit.support <= fit.chance + 5.0 * np.sqrt(max(fit.chance, 1.0))
+            or min(np.hypot(*(fit.center - c)) for c in found["centers"]) < p.smoothing / 2
+        ):
+            break
+        a, b = fit.matrix[0, 0], fit.matrix[1, 0]
+        found["centers"].append(fit.center)
+        found["scores"].append(votes.scores[index])
+        found["support"].append(fit.support)
+        found["chance"].append(fit.chance)
+        found["rotations"].append(abs(np.rad2deg(np.arctan2(b, 1.0 + a))))
+        models.append((fit.center, fit.matrix))
+        unexplained &= ~_has_partner(points, tree, fit)
+    return result(**found)
+
+
+def _has_partner(points, tree, fit: _PairFit) -> np.ndarray:
+    """Mask of the dots whose partner under `fit`'s rotation field is present."""
+    predicted = points + (points - fit.center) @ fit.matrix.T
+    dist, idx = tree.query(predicted, distance_upper_bound=_TOLERANCE_WITHIN)
+    return np.isfinite(dist) & (idx != np.arange(len(points)))
 
 
 def _every_nth(n: int, most: int) -> np.ndarray:
@@ -566,23 +723,27 @@ def _every_nth(n: int, most: int) -> np.ndarray:
     return np.arange(0, n, max(1, -(-n // most)))
 
 
-def _refine_one(points, tree, query, lines, q0, near, angle, reach):
+def _refine_one(pairing, lines, q0, near, angle, reach):
     """A quick pair-level fit from a start point, both rotation senses if unknown."""
     if angle is not None:
         m0 = rotation_matrix(angle) - np.eye(2)
-        fit = _fit_rotation_field(points, tree, query, q0, m0, False, reach, iterations=6)
+        fit = _fit_rotation_field(pairing, q0, m0, False, reach, 3, False)
         return fit if fit.support else None
     if near.sum() < 2:
         return None
     lever = np.linalg.norm(lines.positions[near] - q0, axis=1)
     length = np.linalg.norm(lines.displacements[near], axis=1)
     far = lever > 2.0 * length.min()
-    ratio = np.median(length[far] / lever[far]) if far.any() else np.median(length / np.maximum(lever, 1))
+    if not far.any():
+        far = lever > 0
+    if not far.any():
+        return None
+    ratio = np.median(length[far] / lever[far])
     theta = 2.0 * np.arcsin(np.clip(ratio / 2.0, 0.0, 1.0))
     best = None
     for sense in (1.0, -1.0):
         m0 = rotation_matrix(np.rad2deg(sense * theta)) - np.eye(2)
-        fit = _fit_rotation_field(points, tree, query, q0, m0, True, reach, iterations=6)
+        fit = _fit_rotation_field(pairing, q0, m0, True, reach, 3, False)
         if fit.support and (best is None or fit.support > best.support):
             best = fit
     return best
