@@ -15,8 +15,8 @@ from ._validate import (
     check_same_shape,
 )
 from .dots import to_dots
-from .geometry import disparity_from_fixed_point, image_center
-from .hough import RingCenters, detect_and_refine, detection_params, known_apart
+from .geometry import disparity_from_fixed_point, fixed_point_from_disparity, image_center
+from .hough import RingCenters, detect_and_refine, detection_params, fit_ring_center, known_apart
 from .superimpose import rotate_dots
 
 __all__ = ["DisparityResult", "measure_disparity", "depth_from_disparity", "as_dots"]
@@ -41,7 +41,7 @@ class DisparityResult:
     center : ndarray (2,)
         The ring centre (fixed point), ``(row, col)``; NaN when not found.
     score : float
-        Local lines crossing at the centre (accumulator count).
+        Local lines crossing at the centre (accumulator count); NaN with `guess`.
     support : int
         Left-image dots whose rotated right-image partner is where the fitted
         rotation puts it.
@@ -85,27 +85,34 @@ def as_dots(image, name: str, density: float = 0.05, **to_dots_options) -> np.nd
     return to_dots(as_gray_image(arr, name), density=density, **to_dots_options)
 
 
-def _measure_dots(left, right, angle, center, detect) -> DisparityResult:
+def _measure_dots(left, right, angle, center, detect, guess=None) -> DisparityResult:
     rotated = rotate_dots(right, angle, center)
     # The two dot sets are known apart here: the final fit pairs left dots with
     # rotated right dots only, which removes chance pairings within each image.
-    moire = left | rotated
-    params = detection_params(moire.shape, max_centers=1, angle=angle, **detect)
-    rings = detect_and_refine(moire, params, known_apart(np.argwhere(left), np.argwhere(rotated)))
+    pairing = known_apart(np.argwhere(left), np.argwhere(rotated))
     nan2 = np.full(2, np.nan)
-    if not rings.found:
-        return DisparityResult(np.nan, nan2, nan2.copy(), float(rings.accumulator.max()), 0, 0.0,
-                               False, rings.reason, angle, center.copy(), None, rings)
-    support, chance = int(rings.support[0]), float(rings.chance[0])
+    rings = None
+    if guess is None:
+        params = detection_params(left.shape, max_centers=1, angle=angle, **detect)
+        rings = detect_and_refine(left | rotated, params, pairing)
+        if not rings.found:
+            return DisparityResult(np.nan, nan2, nan2.copy(), float(rings.accumulator.max()), 0,
+                                   0.0, False, rings.reason, angle, center.copy(), None, rings)
+        q, support, chance = rings.centers[0], int(rings.support[0]), float(rings.chance[0])
+        score = float(rings.scores[0])
+    else:
+        start = fixed_point_from_disparity(guess, angle, center)
+        q, support, chance = fit_ring_center(pairing, start, angle,
+                                             detect["max_displacement"] or 12.0)
+        score = np.nan
     if support <= chance + RING_SIGNIFICANCE * np.sqrt(max(chance, 1.0)):
         reason = (f"no rings: the best centre pairs {support} dots, not significantly more "
                   f"than the {chance:.0f} expected by chance")
-        return DisparityResult(np.nan, nan2, nan2.copy(), float(rings.scores[0]), support, chance,
-                               False, reason, angle, center.copy(), None, rings)
-    q = rings.centers[0]
+        return DisparityResult(np.nan, nan2, nan2.copy(), score, support, chance, False, reason,
+                               angle, center.copy(), None, rings)
     vector = disparity_from_fixed_point(q, angle, center)
-    return DisparityResult(float(vector[1]), vector, q.copy(), float(rings.scores[0]), support,
-                           chance, True, "", angle, center.copy(), None, rings)
+    return DisparityResult(float(vector[1]), vector, q.copy(), score, support, chance, True, "",
+                           angle, center.copy(), None, rings)
 
 
 def measure_disparity(
@@ -121,6 +128,7 @@ def measure_disparity(
     angle_step: float = 5.0,
     smoothing: int = 20,
     max_displacement: float | None = None,
+    guess=None,
     **to_dots_options,
 ) -> DisparityResult:
     """Measure the disparity of a stereo pair from its circular Moiré rings.
@@ -152,6 +160,10 @@ def measure_disparity(
         ``RING_SIGNIFICANCE`` (5) standard deviations more dots than chance.
     window, angle_step, smoothing, max_displacement : optional
         Passed to :func:`find_ring_centers`.
+    guess : (row, col), optional
+        A disparity vector known to within about a pixel (e.g. from a coarse
+        search): the ring centre is then fitted from where that disparity puts
+        it, without the Hough search (``.score`` is NaN).
     **to_dots_options
         ``method``, ``average``, ``equalize``, ``bits`` for :func:`to_dots`.
 
@@ -178,7 +190,9 @@ def measure_disparity(
     c = image_center(left_dots.shape) if center is None else as_point(center, "center")
     detect = dict(window=window, angle_step=angle_step, smoothing=smoothing,
                   threshold=threshold, max_displacement=max_displacement)
-    result = _measure_dots(left_dots, right_dots, angle, c, detect)
+    if guess is not None:
+        guess = as_point(guess, "guess")
+    result = _measure_dots(left_dots, right_dots, angle, c, detect, guess)
     if labels is None:
         return result
     labels = np.asarray(labels)
@@ -193,7 +207,8 @@ def measure_disparity(
         if value == 0:
             continue
         mask = labels == value
-        regions[int(value)] = _measure_dots(left_dots & mask, right_dots & mask, angle, c, detect)
+        regions[int(value)] = _measure_dots(left_dots & mask, right_dots & mask, angle, c, detect,
+                                            guess)
     return DisparityResult(**{**result.__dict__, "regions": regions})
 
 

@@ -29,7 +29,16 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from ._validate import as_dot_image, check_angle, check_int, check_positive
+from ._validate import (
+    as_dot_image,
+    check_angle,
+    check_flag,
+    check_int,
+    check_positive,
+    check_sparse,
+    check_work_size,
+    slice_by_slice,
+)
 from .geometry import rotation_matrix
 
 __all__ = ["RingCenters", "LocalLines", "find_ring_centers", "local_lines", "normal_votes"]
@@ -447,6 +456,34 @@ def known_apart(bases, partners) -> DotPairing:
                               np.asarray(partners, dtype=np.float64))
 
 
+def fit_ring_center(pairing: DotPairing, start, angle: float, reach: float = 12.0):
+    """Refine a ring centre from a start point, for a known rotation.
+
+    Parameters
+    ----------
+    pairing : DotPairing
+        E.g. ``known_apart(np.argwhere(left), np.argwhere(rotated_right))``.
+    start : (row, col)
+        Start point, within about ten pixels of the centre at 5° (the fit
+        converges while the rotation field it predicts is off by under a pixel).
+    angle : float
+        The rotation, degrees, counter-clockwise positive.
+    reach : float
+        Displacement (px) out to which the first iterations look for partners.
+
+    Returns
+    -------
+    center : ndarray (2,)
+    support : int
+        Bases with a partner where the fitted field puts it (0: the fit failed).
+    chance : float
+        The same count with every prediction moved 4.5 px aside.
+    """
+    m = rotation_matrix(check_angle(angle)) - np.eye(2)
+    fit = _fit_rotation_field(pairing, np.asarray(start, dtype=np.float64), m, False, reach)
+    return fit.center, fit.support, fit.chance
+
+
 def _check_params(window, angle_step, smoothing, threshold, max_centers, shape):
     window = check_int(window, "window", minimum=4)
     if window > min(shape):
@@ -463,6 +500,7 @@ def _check_params(window, angle_step, smoothing, threshold, max_centers, shape):
     return window, angle_step, smoothing, threshold, max_centers
 
 
+@slice_by_slice("moire", combine="tuple")
 def find_ring_centers(
     moire,
     max_centers: int = 1,
@@ -486,7 +524,9 @@ def find_ring_centers(
     Parameters
     ----------
     moire : array_like of bool (or 0/1), 2-D
-        A superimposed dot image, e.g. from :func:`superimpose`.
+        A superimposed dot image, e.g. from :func:`superimpose`; dots must cover at
+        most half of it. A stack ``(slices, rows, cols)`` is searched slice by
+        slice, and a tuple of results, one per slice, is returned.
     max_centers : int, optional
         Most ring systems to report (several regions give several peaks).
     window : int, optional
@@ -535,6 +575,7 @@ def find_ring_centers(
     array([[50., 70.]])
     """
     image = as_dot_image(moire, "moire")
+    check_sparse(image, "moire")
     params = detection_params(image.shape, max_centers, window, angle_step, smoothing, threshold,
                               max_displacement, margin, bin_size, angle, refine)
     return detect_and_refine(image, params)
@@ -572,10 +613,14 @@ def detection_params(shape, max_centers=1, window=16, angle_step=5.0, smoothing=
     if bin_size is None:
         bin_size = max(1, -(-max(shape) // 256))
     bin_size = check_int(bin_size, "bin_size", minimum=1)
+    check_work_size([-(-(n + 2 * margin) // bin_size) for n in shape[:2]],
+                    f"the accumulator (margin {margin} px, bin_size {bin_size})",
+                    "use a smaller margin or a larger bin_size")
     if angle is not None:
         angle = check_angle(angle)
     return DetectionParams(max_centers, window, angle_step, smoothing, threshold,
-                           max_displacement, margin, bin_size, angle, bool(refine))
+                           max_displacement, margin, bin_size, angle,
+                           check_flag(refine, "refine"))
 
 
 @dataclass(frozen=True)
