@@ -752,7 +752,8 @@ def detect_and_refine(image: np.ndarray, params: DetectionParams,
         found["chance"].append(fit.chance)
         found["rotations"].append(abs(np.rad2deg(np.arctan2(b, 1.0 + a))))
         models.append((fit.center, fit.matrix))
-        unexplained &= ~_has_partner(points, tree, fit)
+        if k + 1 < p.max_centers:
+            unexplained &= ~_has_partner(points, tree, fit)
     return result(**found)
 
 
