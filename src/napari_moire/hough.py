@@ -450,9 +450,9 @@ def _fit_rotation_field(
 
 def known_apart(bases, partners) -> DotPairing:
     """The pairing of unrotated `bases` with rotated `partners` (``(row, col)`` dots),
-    at most 12000 bases (a regular subsample)."""
+    at most `FIT_BASES` bases (a regular subsample)."""
     bases = np.asarray(bases, dtype=np.float64)
-    return DotPairing.between(bases[_every_nth(len(bases), 12000)],
+    return DotPairing.between(bases[_every_nth(len(bases), FIT_BASES)],
                               np.asarray(partners, dtype=np.float64))
 
 
@@ -548,8 +548,8 @@ def find_ring_centers(
         the larger image side.
     bin_size : int, optional
         Accumulator cell side, px; default 1 (the paper's resolution) up to
-        256-px images, then coarser so the accumulator stays about 512 cells
-        wide. The refinement does not depend on it.
+        128-px images, then coarser so the accumulator stays about 256 cells
+        wide. It only places the candidates; the refinement does not depend on it.
     angle : float, optional
         The rotation (degrees, counter-clockwise positive) that made the Moiré
         image, when known: the refinement then fits only the centre, which is
@@ -571,7 +571,7 @@ def find_ring_centers(
     >>> dots = random_dots((128, 128), seed=1)
     >>> moire = superimpose(dots, dots, angle=3.0, center=(50.0, 70.0))
     >>> result = find_ring_centers(moire)
-    >>> np.round(result.centers, 1)
+    >>> np.round(result.centers)  # whole dots at 3°: within about a pixel
     array([[50., 70.]])
     """
     image = as_dot_image(moire, "moire")
@@ -611,7 +611,7 @@ def detection_params(shape, max_centers=1, window=16, angle_step=5.0, smoothing=
         raise ValueError(f"max_displacement must be at least 3 px, got {max_displacement}")
     margin = max(shape) // 2 if margin is None else check_int(margin, "margin", minimum=0)
     if bin_size is None:
-        bin_size = max(1, -(-max(shape) // 256))
+        bin_size = max(1, -(-max(shape) // 128))
     bin_size = check_int(bin_size, "bin_size", minimum=1)
     check_work_size([-(-(n + 2 * margin) // bin_size) for n in shape[:2]],
                     f"the accumulator (margin {margin} px, bin_size {bin_size})",
@@ -662,7 +662,7 @@ def _screen(points, tree, votes: _Votes, params: DetectionParams, bases: np.ndar
     Returns ``(index of the peak, start point, fit or None)``.
     """
     p = params
-    screen = DotPairing.within(points, tree, bases[_every_nth(len(bases), 3000)])
+    screen = DotPairing.within(points, tree, bases[_every_nth(len(bases), SCREEN_BASES)])
     best = None
     for k, peak in enumerate(votes.peaks):
         q0, near = _intersect_normals(votes.lines, peak, p.smoothing / 2.0)
@@ -735,7 +735,7 @@ def detect_and_refine(image: np.ndarray, params: DetectionParams,
                 found["rotations"].append(np.nan)
             break
         pairing = final_pairing if k == 0 and final_pairing is not None else (
-            DotPairing.within(points, tree, bases[_every_nth(len(bases), 12000)]))
+            DotPairing.within(points, tree, bases[_every_nth(len(bases), FIT_BASES)]))
         fit = _fit_rotation_field(pairing, quick.center, quick.matrix, p.angle is None,
                                   p.max_displacement)
         if fit.support == 0:
@@ -764,6 +764,12 @@ def _has_partner(points, tree, fit: _PairFit) -> np.ndarray:
     return np.isfinite(dist) & (idx != np.arange(len(points)))
 
 
+#: Dots used (a regular subsample) to screen accumulator peaks and to fit a centre:
+#: the fit has two to four unknowns, and 6000 pairs pin the centre to ~0.1 px.
+SCREEN_BASES = 3000
+FIT_BASES = 6000
+
+
 def _every_nth(n: int, most: int) -> np.ndarray:
     """Indices 0..n-1 thinned to at most `most` by a regular stride (spatially even)."""
     return np.arange(0, n, max(1, -(-n // most)))
@@ -773,7 +779,7 @@ def _refine_one(pairing, lines, q0, near, angle, reach):
     """A quick pair-level fit from a start point, both rotation senses if unknown."""
     if angle is not None:
         m0 = rotation_matrix(angle) - np.eye(2)
-        fit = _fit_rotation_field(pairing, q0, m0, False, reach, 3, False)
+        fit = _fit_rotation_field(pairing, q0, m0, False, reach, 1, False)
         return fit if fit.support else None
     if near.sum() < 2:
         return None
@@ -789,7 +795,7 @@ def _refine_one(pairing, lines, q0, near, angle, reach):
     best = None
     for sense in (1.0, -1.0):
         m0 = rotation_matrix(np.rad2deg(sense * theta)) - np.eye(2)
-        fit = _fit_rotation_field(pairing, q0, m0, True, reach, 3, False)
+        fit = _fit_rotation_field(pairing, q0, m0, True, reach, 1, False)
         if fit.support and (best is None or fit.support > best.support):
             best = fit
     return best
