@@ -77,7 +77,7 @@ def real_image_rows(shift: int = 2, noise_sigma: float = 10.0) -> list[dict]:
     scene = resize(camera().astype(np.float64), (256, 256), anti_aliasing=True)
     left = scene[64:192, 64:192]
     right = scene[64:192, 64 + shift : 192 + shift]
-    noisy = right + np.random.default_rng(0).normal(0.0, noise_sigma / 255.0, right.shape)
+    noisy = right + np.random.default_rng(0).normal(0.0, noise_sigma, right.shape)  # gray levels
     rows = []
     for name, other in (("shifted copy", right), (f"shifted + noise σ={noise_sigma:g}", noisy)):
         result = measure_disparity(left, other, angle=ANGLE, average=3)
