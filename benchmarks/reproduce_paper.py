@@ -13,10 +13,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import napari_moire as nm  # noqa: E402
 from _report import ROOT, machine, table  # noqa: E402
 from bench_disparity import PAPER_T1, PAPER_T2, table1, table2  # noqa: E402
-
-import napari_moire as nm  # noqa: E402
 from napari_moire.geometry import fixed_point_from_disparity, image_center  # noqa: E402
 from napari_moire.synthetic import random_dot_stereo_pair  # noqa: E402
 
