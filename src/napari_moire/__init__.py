@@ -12,6 +12,20 @@ from .disparity import DisparityResult, depth_from_disparity, measure_disparity
 from .dots import enhance, random_dots, to_dots
 from .geometry import disparity_from_fixed_point, fixed_point_from_disparity
 from .hough import RingCenters, find_ring_centers
+from .similarity import (
+    BatchIdentifyResult,
+    IdentifyResult,
+    MatchResult,
+    NoiseExperimentResult,
+    identify,
+    identify_many,
+    match,
+    noise_experiment,
+    normalized_correlation,
+    plot_noise_experiment,
+    sum_abs_diff,
+)
+from .stereo import DepthMap, DisparityMap, depth_map, disparity_map, textured_stereo_pair
 from .superimpose import rotate_dots, superimpose
 
 try:
@@ -32,4 +46,20 @@ __all__ = [
     "rotate_dots",
     "superimpose",
     "to_dots",
+    "DepthMap",
+    "DisparityMap",
+    "depth_map",
+    "disparity_map",
+    "textured_stereo_pair",
+    "BatchIdentifyResult",
+    "IdentifyResult",
+    "MatchResult",
+    "NoiseExperimentResult",
+    "identify",
+    "identify_many",
+    "match",
+    "noise_experiment",
+    "normalized_correlation",
+    "plot_noise_experiment",
+    "sum_abs_diff",
 ]

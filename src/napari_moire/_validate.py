@@ -6,7 +6,10 @@ for the right kind with impossible values, with a message that says what to do.
 
 from __future__ import annotations
 
+import functools
+import inspect
 import numbers
+from decimal import Decimal
 
 import numpy as np
 
@@ -19,14 +22,43 @@ __all__ = [
     "check_fraction",
     "check_angle",
     "check_int",
+    "check_real",
+    "check_flag",
+    "check_shape",
+    "check_sparse",
+    "check_work_size",
+    "check_options",
     "as_point",
+    "slice_by_slice",
+    "MAX_DOT_FRACTION",
+    "MAX_MAGNITUDE",
+    "MAX_WORK_CELLS",
 ]
+
+#: Largest magnitude of a gray value: a 3x3 Laplacian (weights summing to 8 in
+#: magnitude) and min-max scaling of values below it cannot overflow float64.
+MAX_MAGNITUDE = float(np.finfo(np.float64).max) / 16
+
+#: Largest fraction of dot pixels in an image given to ring detection. Dots must be
+#: the minority: at half coverage and above the Glass pattern has no contrast left
+#: (rings are found up to about 35 % and never at 50 %), and the dot-pair search,
+#: which grows with the square of the density, only costs time and memory.
+MAX_DOT_FRACTION = 0.5
+
+#: Most cells that a parameter may make a working array (an accumulator) have:
+#: 512 MiB of float64, far above what the defaults use (a few hundred cells a side).
+MAX_WORK_CELLS = 2**26
 
 
 def _as_real_array(image, name: str) -> np.ndarray:
     if isinstance(image, (str, bytes)) or image is None:
         raise TypeError(f"{name} must be an image array, got {type(image).__name__}")
-    arr = np.asarray(image)
+    try:
+        arr = np.asarray(image)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(
+            f"{name} must be an image array (rows of equal length), could not make one: {exc}"
+        ) from None
     if arr.dtype == object or not (
         np.issubdtype(arr.dtype, np.number) or arr.dtype == bool
     ):
@@ -53,6 +85,11 @@ def as_gray_image(image, name: str = "image", min_size: int = 1) -> np.ndarray:
     if arr.ndim == 3 and arr.shape[-1] in (3, 4):
         rgb = arr[..., :3].astype(np.float64)
         arr = rgb @ np.array([0.2125, 0.7154, 0.0721])
+    if arr.ndim == 3 and arr.shape[-1] == 2:
+        raise ValueError(
+            f"{name} has shape {arr.shape}: two channels (gray + alpha?) are not an image; "
+            f"pass the gray channel, {name}[..., 0]"
+        )
     if arr.ndim != 2:
         raise ValueError(
             f"{name} must be a 2-D image (or RGB/RGBA with 3/4 channels last), "
@@ -63,7 +100,13 @@ def as_gray_image(image, name: str = "image", min_size: int = 1) -> np.ndarray:
             f"{name} is {arr.shape[0]}x{arr.shape[1]} px; at least "
             f"{min_size}x{min_size} px is needed"
         )
-    return np.array(arr, dtype=np.float64)
+    gray = np.array(arr, dtype=np.float64)
+    if np.abs(gray).max() > MAX_MAGNITUDE:
+        raise ValueError(
+            f"{name} has values of magnitude {np.abs(gray).max():.3g}, near the float64 limit, "
+            "where filtering overflows; rescale it first (e.g. image / np.abs(image).max())"
+        )
+    return gray
 
 
 def as_dot_image(image, name: str = "dots", min_size: int = 1) -> np.ndarray:
@@ -83,8 +126,9 @@ def as_dot_image(image, name: str = "dots", min_size: int = 1) -> np.ndarray:
         values = np.unique(arr)
         if not np.isin(values, (0, 1)).all():
             raise ValueError(
-                f"{name} is not a dot image (it holds values other than 0 and 1); "
-                "convert gray images with napari_moire.to_dots first"
+                f"{name} is not a dot image (it holds values other than 0 and 1, "
+                f"e.g. {values[~np.isin(values, (0, 1))][0]}); convert gray images with "
+                "napari_moire.to_dots first, or pass `image > 0` if it is a 0/255 dot image"
             )
     return np.array(arr != 0)
 
@@ -103,12 +147,67 @@ def check_same_shape(a: np.ndarray, b: np.ndarray, names=("a", "b")) -> None:
 
 
 def _check_real_scalar(value, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise TypeError(f"{name} must be a real number, got {value!r}")
     value = float(value)
     if not np.isfinite(value):
         raise ValueError(f"{name} must be finite, got {value}")
     return value
+
+
+def check_real(value, name: str) -> float:
+    """`value` as a finite float (Python or numpy real scalar, or a 0-d array)."""
+    return _check_real_scalar(value, name)
+
+
+def check_flag(value, name: str) -> bool:
+    """`value` as a bool; only True/False (or numpy bools) are accepted, not "no" or 2."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise TypeError(f"{name} must be True or False, got {value!r}")
+
+
+def check_shape(shape, name: str = "shape", ndims=(2,)) -> tuple[int, ...]:
+    """`shape` as a tuple of positive ints with one of the lengths `ndims`."""
+    described = " or ".join(("(rows, cols)", "(slices, rows, cols)")[n - 2] for n in ndims)
+    if isinstance(shape, (str, bytes)) or not np.iterable(shape):
+        raise TypeError(f"{name} must be a tuple {described} of integers, got {shape!r}")
+    shape = tuple(shape)
+    if len(shape) not in ndims:
+        raise ValueError(f"{name} must be {described}, got {shape!r}")
+    return tuple(check_int(s, name, minimum=1) for s in shape)
+
+
+def check_sparse(dots: np.ndarray, name: str) -> None:
+    """Refuse a dot image in which dots are not the minority (see MAX_DOT_FRACTION)."""
+    fraction = float(np.count_nonzero(dots)) / dots.size
+    if fraction > MAX_DOT_FRACTION:
+        raise ValueError(
+            f"{name} is {fraction:.0%} dots: rings can only be seen in sparse dots "
+            f"(at most {MAX_DOT_FRACTION:.0%}; the paper uses 5% per image). Make the "
+            "dot images at a lower density, or invert an image of dark dots on white (~image)"
+        )
+
+
+def check_work_size(shape, what: str, advice: str) -> None:
+    """Refuse parameters that would make a working array of `shape` exceed MAX_WORK_CELLS."""
+    cells = int(np.prod([int(n) for n in shape], dtype=object))
+    if cells > MAX_WORK_CELLS:
+        size = " x ".join(f"{int(n):.3g}" if n > 10**6 else str(int(n)) for n in shape)
+        gib = Decimal(cells) * 8 / 2**30  # Decimal: parameters like 1e200 overflow floats
+        raise ValueError(f"{what} would be {size} cells ({gib:.3g} GiB); {advice}")
+
+
+def check_options(options: dict, allowed, what: str) -> None:
+    """Refuse keyword options not in `allowed` (a misspelt option must not pass silently)."""
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        raise TypeError(
+            f"unknown option{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} for {what}; "
+            f"the options are {', '.join(allowed)}"
+        )
 
 
 def check_positive(value, name: str, allow_zero: bool = False) -> float:
@@ -137,7 +236,9 @@ def check_angle(value, name: str = "angle") -> float:
 
 
 def check_int(value, name: str, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
         if isinstance(value, numbers.Real) and float(value).is_integer():
             value = int(value)
         else:
@@ -159,3 +260,87 @@ def as_point(value, name: str) -> np.ndarray:
     if not np.isfinite(point).all():
         raise ValueError(f"{name} must be finite, got {value!r}")
     return point
+
+
+def _stack_length(value, name: str, rgb: bool) -> int | None:
+    """Slices of `value` if it is a stack of images, None if it is (or may be) one image.
+
+    An image is 2-D, or 3-D with 3 or 4 channels last (RGB/RGBA) when `rgb`; one more
+    leading axis makes a stack, if its images are larger than 4 x 4 px (so that a
+    (rows, cols, 2) array is not taken for a stack of 2-px-wide images). More leading
+    axes are refused.
+    """
+    try:
+        shape = np.shape(value)
+    except (TypeError, ValueError):
+        return None  # not array-like: the function's own checks say what is wrong
+    image_ndim = 3 if rgb and len(shape) >= 3 and shape[-1] in (3, 4) else 2
+    if len(shape) <= image_ndim or shape[0] == 0:
+        return None
+    if len(shape) == image_ndim + 1 and min(shape[1:3]) <= 4:
+        return None  # (rows, cols, 2) or a 3-px-wide "stack": not a stack of images
+    if len(shape) > image_ndim + 1:
+        kind = "RGB images" if image_ndim == 3 else "images"
+        raise ValueError(
+            f"{name} has shape {shape}: more than one axis of {kind}; pass one image or "
+            f"a stack (slices, rows, cols{', channels' if image_ndim == 3 else ''}), "
+            "e.g. reshape a (time, z, rows, cols) array with .reshape(-1, rows, cols)"
+        )
+    return shape[0]
+
+
+def slice_by_slice(*names: str, combine: str, rgb: bool = False, broadcast: tuple = ()):
+    """Decorate a function of 2-D images so that it also takes stacks, slice by slice.
+
+    When the image arguments `names` are stacks (one axis more than an image:
+    ``(slices, rows, cols)``, or ``(slices, rows, cols, 3|4)`` when `rgb`), the
+    function runs on each slice and the results are combined: ``"stack"`` stacks
+    arrays along a new first axis, ``"tuple"`` returns a tuple, one result per
+    slice. All stacked arguments need the same number of slices; an argument named
+    in `broadcast` (e.g. ``labels``) may instead be one 2-D image used for every
+    slice. Slices are taken lazily, so a dask stack is computed one slice at a time.
+    """
+    if combine not in ("stack", "tuple"):
+        raise ValueError(f"combine must be 'stack' or 'tuple', got {combine!r}")
+
+    def decorate(func):
+        signature = inspect.signature(func)
+
+        @functools.wraps(func)
+        def wrapper(*args, **kwargs):
+            bound = signature.bind(*args, **kwargs)
+            lengths = {n: _stack_length(bound.arguments.get(n), n, rgb) for n in names}
+            stacked = {n: k for n, k in lengths.items() if k is not None}
+            if not stacked:
+                return func(*args, **kwargs)
+            if len(stacked) < len(names) or len(set(stacked.values())) > 1:
+                described = ", ".join(
+                    f"{n} {np.shape(bound.arguments.get(n))}" for n in names
+                )
+                raise ValueError(
+                    f"stacks must go together with the same number of slices, got {described}; "
+                    "pass images of the same kind (all single images, or stacks of equal length)"
+                )
+            count = next(iter(stacked.values()))
+            per_slice = dict(stacked)
+            for n in broadcast:
+                value = bound.arguments.get(n)
+                if value is not None and np.ndim(value) == 3:
+                    if np.shape(value)[0] != count:
+                        raise ValueError(
+                            f"{n} has {np.shape(value)[0]} slices but the images have "
+                            f"{count}; pass one 2-D {n} for all slices or one per slice"
+                        )
+                    per_slice[n] = count
+            results = []
+            for t in range(count):
+                arguments = dict(bound.arguments)
+                for n in per_slice:
+                    arguments[n] = bound.arguments[n][t]
+                call = inspect.BoundArguments(signature, arguments)
+                results.append(func(*call.args, **call.kwargs))
+            return np.stack(results) if combine == "stack" else tuple(results)
+
+        return wrapper
+
+    return decorate

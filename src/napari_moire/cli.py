@@ -22,7 +22,11 @@ class CLIError(Exception):
 
 
 def read_image(path) -> np.ndarray:
-    """Read a 2-D image file (PNG, TIFF, PGM, JPEG, ...); RGB(A) stays RGB(A)."""
+    """Read a 2-D image file (PNG, TIFF, PGM, JPEG, ...); RGB(A) stays RGB(A).
+
+    Gray + alpha images (two channels) give their gray channel. Anything that is
+    not one decodable 2-D image raises :class:`CLIError` with the reason.
+    """
     path = Path(path)
     if not path.exists():
         raise CLIError(f"{path}: no such file")
@@ -30,12 +34,24 @@ def read_image(path) -> np.ndarray:
         raise CLIError(f"{path}: not a file")
     import imageio.v3 as iio
 
+    if path.stat().st_size == 0:
+        raise CLIError(f"{path}: the file is empty (0 bytes)")
     try:
         image = np.asarray(iio.imread(path))
     except Exception as exc:  # imageio raises many types for undecodable files
-        raise CLIError(f"{path}: cannot read it as an image ({type(exc).__name__}: {exc})") from None
+        detail = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        if "Could not find a backend" in detail:  # imageio's words for "unknown contents"
+            detail = "no image reader recognises its contents"
+        raise CLIError(
+            f"{path}: cannot read it as an image; is it damaged, or not an image file? "
+            f"({detail})"
+        ) from None
     if image.dtype == object or image.size == 0:
         raise CLIError(f"{path}: not an image with pixel data")
+    if image.ndim == 3 and image.shape[0] in (3, 4) and _samples_first(path):
+        image = np.moveaxis(image, 0, -1)  # a TIFF with separate colour planes is RGB(A)
+    if image.ndim == 3 and image.shape[-1] == 2:  # gray + alpha
+        image = image[..., 0]
     if image.ndim == 3 and image.shape[-1] not in (3, 4):
         raise CLIError(
             f"{path}: holds a stack of shape {image.shape}; pass one 2-D image"
@@ -45,12 +61,30 @@ def read_image(path) -> np.ndarray:
     return image
 
 
+def _samples_first(path: Path) -> bool:
+    """Whether a TIFF stores colour samples as separate planes before rows and columns."""
+    if path.suffix.lower() not in (".tif", ".tiff"):
+        return False
+    import tifffile
+
+    try:
+        with tifffile.TiffFile(path) as tif:
+            return tif.series[0].axes.startswith("S")
+    except Exception:  # not readable by tifffile: imageio read it, so keep its layout
+        return False
+
+
 def new_output(path, force: bool) -> Path:
     """`path` as a Path, refusing to overwrite an existing file unless `force`."""
     path = Path(path)
+    if path.is_dir():
+        raise CLIError(f"{path} is a folder; give a file name for the output")
     if path.exists() and not force:
         raise CLIError(f"{path} exists; choose another name or pass --force to overwrite it")
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CLIError(f"cannot create the folder {path.parent}: {exc.strerror or exc}") from None
     return path
 
 
@@ -98,22 +132,52 @@ def cmd_disparity(args) -> int:
     return EXIT_OK if result.found else EXIT_NO_RINGS
 
 
+def _significant(result):
+    """`result` without the centres whose dots pair no better than chance.
+
+    find_ring_centers reports the strongest accumulator peak even in images without
+    rings (large images collect many chance crossings); the CLI holds centres to the
+    test measure_disparity uses: the fitted rotation must pair RING_SIGNIFICANCE
+    standard deviations more dots than chance.
+    """
+    import dataclasses
+
+    from .disparity import RING_SIGNIFICANCE
+
+    keep = result.support > result.chance + RING_SIGNIFICANCE * np.sqrt(
+        np.maximum(result.chance, 1.0))
+    if keep.all():
+        return result
+    reason = result.reason
+    if not keep.any():
+        reason = (f"the best centre pairs {result.support[0]} dots, not significantly more "
+                  f"than the {result.chance[0]:.0f} expected by chance")
+    return dataclasses.replace(
+        result, centers=result.centers[keep], scores=result.scores[keep],
+        support=result.support[keep], chance=result.chance[keep],
+        rotations=result.rotations[keep], reason=reason)
+
+
 def cmd_center(args) -> int:
     from . import find_ring_centers, to_dots
+    from ._validate import as_gray_image
 
-    image = read_image(args.image)
-    values = np.unique(image)
+    image = as_gray_image(read_image(args.image), str(args.image))
+    values, counts = np.unique(image, return_counts=True)
     if len(values) == 1:
-        raise CLIError(f"{args.image}: the image is blank (every pixel is {values[0]})")
-    binary = image.ndim == 2 and len(values) == 2
-    dots = image == values.max() if binary else to_dots(image, density=args.density)
-    result = find_ring_centers(dots, max_centers=args.max_centers, threshold=args.threshold,
-                               angle=args.angle)
+        raise CLIError(f"{args.image}: the image is blank (every pixel is {values[0]:g})")
+    if len(values) == 2:  # a dot image: the rarer value marks the dots (white or black dots)
+        dots = image == values[np.argmin(counts)]
+    else:
+        dots = to_dots(image, density=args.density)
+    result = _significant(find_ring_centers(dots, max_centers=args.max_centers,
+                                            threshold=args.threshold, angle=args.angle))
     if args.json:
         _print_json({
             "centers_row_col": result.centers.tolist(),
             "scores": result.scores.tolist(),
             "support": result.support.tolist(),
+            "chance": result.chance.tolist(),
             "rotations": [_number(v) for v in result.rotations],
             "reason": result.reason,
         })
@@ -125,12 +189,84 @@ def cmd_center(args) -> int:
     return EXIT_OK if result.found else EXIT_NO_RINGS
 
 
+def cmd_disparity_map(args) -> int:
+    from .stereo import disparity_map
+
+    left = read_image(args.left)
+    right = read_image(args.right)
+    out = new_output(args.out, args.force)
+    options = dict(tile=args.tile, max_disparity=args.max_disparity,
+                   min_disparity=args.min_disparity, angle=args.angle, dots=args.dots,
+                   min_confidence=args.min_confidence)
+
+    def bar(done, total):
+        filled = done * 40 // total
+        print(f"\r[{'#' * filled}{'.' * (40 - filled)}] {done}/{total} tiles", end="",
+              file=sys.stderr, flush=True)
+        if done == total:
+            print(file=sys.stderr)
+
+    if args.scheduler or args.chunks:
+        chunks = args.chunks or 4 * args.tile
+        lazy = disparity_map(left, right, chunks=chunks, **options)
+        if args.scheduler:
+            from distributed import Client, progress
+
+            with Client(args.scheduler) as client:
+                futures = client.compute([lazy.disparity, lazy.tile_valid])
+                progress(futures, file=sys.stderr)
+                print(file=sys.stderr)
+                client.gather(futures)
+                result = lazy.compute()
+        else:
+            from dask.diagnostics import ProgressBar
+
+            with ProgressBar(out=sys.stderr):
+                result = lazy.compute()
+    else:
+        result = disparity_map(left, right, progress=bar, **options)
+    import tifffile
+
+    tifffile.imwrite(out, np.asarray(result.disparity, dtype=np.float32))
+    valid = np.asarray(result.tile_valid)
+    summary = {
+        "out": str(out),
+        "tiles": int(valid.size),
+        "valid_tiles": int(valid.sum()),
+        "median_disparity": _number(np.median(result.tile_disparity[valid]))
+        if valid.any() else None,
+    }
+    if args.json:
+        _print_json(summary)
+    else:
+        median = summary["median_disparity"]
+        print(f"{summary['valid_tiles']}/{summary['tiles']} tiles valid"
+              + (f", median disparity {median:.2f} px" if median is not None else "")
+              + f"; map written to {out}")
+    return EXIT_OK if valid.any() else EXIT_NO_RINGS
+
+
 def cmd_demo(args) -> int:
     from ._demo import run_demo
+    from ._validate import check_int
 
+    seeds = check_int(args.seeds, "--seeds", minimum=1)
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CLIError(f"--out {out} is a file; give a folder for the figure")
     figure = new_output(out / "moire_demo.png", args.force)
-    run_demo(figure, seeds=args.seeds)
+    run_demo(figure, seeds=seeds)
+    return EXIT_OK
+
+
+def cmd_gui(args) -> int:
+    try:
+        import napari  # noqa: F401
+
+        from ._widgets._launch import launch_gui
+    except ImportError as exc:
+        raise CLIError(f"the GUI needs napari ({exc}); pip install 'napari-moire[all]'") from None
+    launch_gui(args.sample)
     return EXIT_OK
 
 
@@ -167,16 +303,52 @@ def build_parser() -> argparse.ArgumentParser:
     disp.set_defaults(run=cmd_disparity)
 
     center = sub.add_parser("center", help="ring centres of a Moiré (superimposed) image file")
-    center.add_argument("image", help="a dot image (0/1 or 0/255) or a gray image")
+    center.add_argument("image", help="a dot image (two values, the rarer one marks the dots, "
+                        "e.g. 0/255) or a gray image")
     center.add_argument("--angle", type=float, default=None,
                         help="the rotation that made the image, degrees, if known")
     center.add_argument("--max-centers", type=int, default=1, help="ring systems to report")
-    center.add_argument("--threshold", type=float, default=25.0,
-                        help="least number of crossing lines (default: %(default)s)")
+    center.add_argument("--threshold", type=float, default=5.0,
+                        help="least number of crossing lines for a candidate centre; the dots "
+                             "then confirm it (default: %(default)s; the paper's 25 misses "
+                             "centres near the border)")
     center.add_argument("--density", type=float, default=0.05,
                         help="dot density for gray images (default: %(default)s)")
     center.add_argument("--json", action="store_true", help="print JSON")
     center.set_defaults(run=cmd_center)
+
+    dmap = sub.add_parser("disparity-map",
+                          help="disparity map of a rectified stereo pair (float32 TIFF)")
+    dmap.add_argument("left", help="left image file")
+    dmap.add_argument("right", help="right image file")
+    dmap.add_argument("--out", required=True, help="output TIFF (float32, NaN where invalid)")
+    dmap.add_argument("--tile", type=int, default=48, help="tile side, px (default: %(default)s)")
+    dmap.add_argument("--max-disparity", type=int, default=64,
+                      help="largest disparity searched, px (default: %(default)s)")
+    dmap.add_argument("--min-disparity", type=int, default=0,
+                      help="smallest disparity searched, px (default: %(default)s)")
+    dmap.add_argument("--angle", type=float, default=5.0,
+                      help="Moiré rotation, degrees, counter-clockwise (default: %(default)s)")
+    from .stereo import DOT_METHODS
+
+    dmap.add_argument("--dots", choices=DOT_METHODS, default=DOT_METHODS[0],
+                      help="gray-to-dots conversion (default: %(default)s)")
+    dmap.add_argument("--min-confidence", type=float, default=3.0,
+                      help="least Moiré confidence for a valid tile (default: %(default)s)")
+    dmap.add_argument("--chunks", type=int, default=None,
+                      help="process with dask in chunks of about this many px")
+    dmap.add_argument("--scheduler", default=None,
+                      help="address of a dask.distributed scheduler to compute on")
+    dmap.add_argument("--force", action="store_true", help="overwrite an existing output")
+    dmap.add_argument("--json", action="store_true", help="print a JSON summary")
+    dmap.set_defaults(run=cmd_disparity_map)
+
+    from .samples import SAMPLES
+
+    gui = sub.add_parser("gui", help="open napari with a sample and the pipeline widget docked")
+    gui.add_argument("--sample", default="two_regions", choices=[*SAMPLES, "none"],
+                     help="sample to load (default: %(default)s)")
+    gui.set_defaults(run=cmd_gui)
     return parser
 
 
@@ -189,6 +361,13 @@ def main(argv=None) -> int:
         print(f"napari-moire: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except (ValueError, TypeError) as exc:
+        print(f"napari-moire: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except MemoryError:
+        print("napari-moire: error: not enough memory for these images; crop or downscale "
+              "them (or use disparity-map --chunks)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:  # e.g. the output folder is read-only or the disk is full
         print(f"napari-moire: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 

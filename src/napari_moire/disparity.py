@@ -11,8 +11,13 @@ from ._validate import (
     as_gray_image,
     as_point,
     check_angle,
+    check_fraction,
+    check_options,
     check_positive,
+    check_real,
     check_same_shape,
+    check_sparse,
+    slice_by_slice,
 )
 from .dots import to_dots
 from .geometry import disparity_from_fixed_point, fixed_point_from_disparity, image_center
@@ -77,8 +82,16 @@ class DisparityResult:
     rings: RingCenters | None = field(default=None, repr=False)
 
 
+#: Options of :func:`to_dots` that measure_disparity passes on.
+TO_DOTS_OPTIONS = ("method", "average", "equalize", "bits")
+
+
+@slice_by_slice("image", combine="stack", rgb=True)
 def as_dots(image, name: str, density: float = 0.05, **to_dots_options) -> np.ndarray:
-    """Bool images are dot images already; anything else goes through :func:`to_dots`."""
+    """Bool images are dot images already; anything else goes through :func:`to_dots`.
+
+    A stack ``(slices, rows, cols[, channels])`` gives a bool stack.
+    """
     arr = np.asarray(image)
     if arr.dtype == bool:
         return as_dot_image(arr, name)
@@ -115,6 +128,7 @@ def _measure_dots(left, right, angle, center, detect, guess=None) -> DisparityRe
                            angle, center.copy(), None, rings)
 
 
+@slice_by_slice("left", "right", combine="tuple", rgb=True, broadcast=("labels",))
 def measure_disparity(
     left,
     right,
@@ -142,13 +156,17 @@ def measure_disparity(
     ----------
     left, right : array_like, 2-D, same shape
         Bool arrays are taken as dot images; any other real image (RGB too) is
-        converted with :func:`to_dots` at `density`.
+        converted with :func:`to_dots` at `density`. Dots must cover at most half
+        of each image. Two stacks ``(slices, rows, cols[, channels])`` of the same
+        length are measured slice by slice: a tuple of results, one per slice, is
+        returned.
     angle : float, optional
         Rotation in degrees, counter-clockwise positive (paper: 5). Larger angles
         reach larger disparities: the centre lies |δ| / (2 sin(θ/2)) from `center`.
     labels : array_like of int, optional
         A label image (0 = background), e.g. a napari Labels layer: each region
-        is measured on its own and reported in ``.regions``.
+        is measured on its own and reported in ``.regions``. With stacks, one 2-D
+        label image for every slice, or a stack of them.
     center : (row, col), optional
         Rotation centre; default the image centre.
     density : float, optional
@@ -184,9 +202,13 @@ def measure_disparity(
     3.0
     """
     angle = check_angle(angle)
+    density = check_fraction(density, "density")
+    check_options(to_dots_options, TO_DOTS_OPTIONS, "measure_disparity (passed to to_dots)")
     left_dots = as_dots(left, "left", density, **to_dots_options)
     right_dots = as_dots(right, "right", density, **to_dots_options)
     check_same_shape(left_dots, right_dots, ("left", "right"))
+    check_sparse(left_dots, "left (as dots)")
+    check_sparse(right_dots, "right (as dots)")
     c = image_center(left_dots.shape) if center is None else as_point(center, "center")
     detect = dict(window=window, angle_step=angle_step, smoothing=smoothing,
                   threshold=threshold, max_displacement=max_displacement)
@@ -241,9 +263,7 @@ def depth_from_disparity(disparity, focal_px: float, baseline: float, doffs: flo
     """
     focal_px = check_positive(focal_px, "focal_px")
     baseline = check_positive(baseline, "baseline")
-    doffs = float(doffs)
-    if not np.isfinite(doffs):
-        raise ValueError(f"doffs must be finite, got {doffs}")
+    doffs = check_real(doffs, "doffs")
     d = np.asarray(disparity)
     if d.dtype == object or not (np.issubdtype(d.dtype, np.number) or d.dtype == bool):
         raise TypeError(f"disparity must be numeric, got dtype {d.dtype}")

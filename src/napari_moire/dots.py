@@ -5,16 +5,45 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from ._validate import as_gray_image, check_fraction, check_int
+from ._validate import (
+    as_gray_image,
+    check_flag,
+    check_fraction,
+    check_int,
+    check_shape,
+    slice_by_slice,
+)
 
-__all__ = ["random_dots", "to_dots", "enhance", "park_miller_uniform"]
+__all__ = ["random_dots", "to_dots", "enhance", "park_miller_uniform", "park_miller_state"]
 
 _PM_MODULUS = 2**31 - 1
 _PM_MULTIPLIER = 16807
 _PM_BLOCK = 1024
 
 
-def park_miller_uniform(n: int, seed: int) -> np.ndarray:
+def park_miller_state(seed: int) -> int:
+    """The Park–Miller start state x_0 in [1, 2^31 - 2] for an integer `seed`.
+
+    The seed goes through the SplitMix64 finaliser first: the generator is linear
+    in its state (x_0 = 2 gives the stream of x_0 = 1 doubled, mod 1), so
+    neighbouring seeds used as states would give strongly correlated dot images.
+
+    Examples
+    --------
+    >>> park_miller_state(1), park_miller_state(2)
+    (1294668924, 2046307919)
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be an integer, got {seed!r}")
+    mask = 2**64 - 1
+    z = (int(seed) + 0x9E3779B97F4A7C15) & mask
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & mask
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & mask
+    z ^= z >> 31
+    return z % (_PM_MODULUS - 1) + 1
+
+
+def park_miller_uniform(n: int, seed: int | None = None, *, state: int | None = None):
     """Draw `n` uniforms in (0, 1) from the Park–Miller minimal standard generator.
 
     The multiplicative congruential method x_{k+1} = 16807 x_k mod (2^31 - 1),
@@ -25,9 +54,10 @@ def park_miller_uniform(n: int, seed: int) -> np.ndarray:
     ----------
     n : int
         Number of draws.
-    seed : int
-        Any integer; it is mapped to the start state x_0 = (seed - 1) mod (2^31 - 2) + 1,
-        so seeds 1 ... 2^31 - 2 are the states themselves.
+    seed : int, optional
+        Any integer, hashed to the start state (:func:`park_miller_state`).
+    state : int, optional
+        The start state x_0 itself, in [1, 2^31 - 2] (instead of `seed`).
 
     Returns
     -------
@@ -35,13 +65,18 @@ def park_miller_uniform(n: int, seed: int) -> np.ndarray:
 
     Examples
     --------
-    >>> park_miller_uniform(3, seed=1)  # x_0 = 1: 16807, 282475249, 1622650073
+    >>> park_miller_uniform(3, state=1)  # x = 16807, 282475249, 1622650073
     array([7.82636926e-06, 1.31537788e-01, 7.55605322e-01])
     """
     n = check_int(n, "n", minimum=0)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"seed must be an integer, got {seed!r}")
-    x0 = (int(seed) - 1) % (_PM_MODULUS - 1) + 1  # seed 1 -> x_0 = 1; never 0
+    if (seed is None) == (state is None):
+        raise TypeError("give exactly one of seed (any integer) or state (the start state)")
+    if state is None:
+        x0 = park_miller_state(seed)
+    else:
+        x0 = check_int(state, "state", minimum=1)
+        if x0 >= _PM_MODULUS:
+            raise ValueError(f"state must be below 2^31 - 1, got {x0}")
     m, a, b = _PM_MODULUS, _PM_MULTIPLIER, _PM_BLOCK
     within = np.empty(b, dtype=np.int64)  # a^1 .. a^b
     within[0] = a
@@ -66,12 +101,14 @@ def random_dots(shape, density: float = 0.05, seed: int | None = None) -> np.nda
     Parameters
     ----------
     shape : tuple of int
-        ``(rows, cols)`` of the image.
+        ``(rows, cols)`` of the image, or ``(slices, rows, cols)`` for a stack (the
+        stream runs on from one slice to the next, so every slice differs).
     density : float, optional
         Expected fraction of dot pixels, in (0, 1).
     seed : int, optional
-        Start state of the generator; the same seed always gives the same image.
-        ``None`` draws one from the operating system.
+        Any integer, hashed to the generator's start state
+        (:func:`park_miller_state`); the same seed always gives the same image,
+        different seeds unrelated ones. ``None`` draws one from the operating system.
 
     Returns
     -------
@@ -84,27 +121,26 @@ def random_dots(shape, density: float = 0.05, seed: int | None = None) -> np.nda
     (dtype('bool'), (128, 128))
     >>> bool(abs(dots.mean() - 0.05) < 0.01)
     True
+    >>> random_dots((4, 32, 32), seed=1).shape  # a stack of four different slices
+    (4, 32, 32)
     """
-    try:
-        shape = tuple(int(s) for s in shape)
-    except TypeError:
-        raise TypeError(f"shape must be a (rows, cols) tuple, got {shape!r}") from None
-    if len(shape) != 2 or min(shape) < 1:
-        raise ValueError(f"shape must be (rows, cols) with both >= 1, got {shape}")
+    shape = check_shape(shape, "shape", ndims=(2, 3))
     density = check_fraction(density, "density")
     if seed is None:
         seed = int(np.random.SeedSequence().generate_state(1)[0])
-    uniform = park_miller_uniform(shape[0] * shape[1], seed)
+    uniform = park_miller_uniform(int(np.prod(shape)), seed)
     return (uniform < density).reshape(shape)
 
 
+@slice_by_slice("image", combine="stack", rgb=True)
 def enhance(image, average: int = 0, equalize: bool = False) -> np.ndarray:
     """Enhance a gray image before conversion: averaging and histogram equalisation.
 
     Parameters
     ----------
-    image : array_like, 2-D (or RGB/RGBA)
-        Any real dtype.
+    image : array_like, 2-D (or RGB/RGBA, 3 or 4 channels last)
+        Any real dtype. A stack ``(slices, rows, cols[, channels])`` is enhanced
+        slice by slice into a stack.
     average : int, optional
         Side of the square mean filter in pixels (0 or 1: no averaging). Averaging
         suppresses pixel noise, which the Laplacian would otherwise turn into dots.
@@ -123,6 +159,7 @@ def enhance(image, average: int = 0, equalize: bool = False) -> np.ndarray:
     """
     gray = as_gray_image(image)
     average = check_int(average, "average", minimum=0)
+    equalize = check_flag(equalize, "equalize")
     if average > 1:
         gray = ndimage.uniform_filter(gray, size=average, mode="reflect")
     if equalize:
@@ -147,6 +184,7 @@ def _select_top(response: np.ndarray, density: float) -> np.ndarray:
 _LAPLACIAN = np.array([[0.0, 1.0, 0.0], [1.0, -4.0, 1.0], [0.0, 1.0, 0.0]])
 
 
+@slice_by_slice("image", combine="stack", rgb=True)
 def to_dots(
     image,
     method: str = "highpass",
@@ -160,8 +198,11 @@ def to_dots(
 
     Parameters
     ----------
-    image : array_like, 2-D (or RGB/RGBA, converted to gray)
-        Any real dtype.
+    image : array_like, 2-D (or RGB/RGBA, 3 or 4 channels last, converted to gray)
+        Any real dtype. A stack ``(slices, rows, cols[, channels])`` is converted
+        slice by slice (each slice at `density`) into one bool stack; a gray
+        stack's images must therefore be wider than 4 px (else the last axis reads
+        as channels).
     method : {"highpass", "bitslice"}
         ``"highpass"``: 3×3 Laplacian, then the pixels with the strongest
         negative Laplacian (bright, sharp detail) become dots; the threshold is
@@ -177,7 +218,7 @@ def to_dots(
 
     Returns
     -------
-    dots : ndarray of bool, same (gray) shape as `image`
+    dots : ndarray of bool, same (gray) shape as `image`; ``(slices, rows, cols)`` for a stack
 
     Raises
     ------
@@ -191,6 +232,8 @@ def to_dots(
     >>> dots = to_dots(camera()[::4, ::4], density=0.05)
     >>> dots.shape, round(float(dots.mean()), 3)
     ((128, 128), 0.05)
+    >>> to_dots(np.stack([camera()[:64, :64], camera()[64:128, :64]])).shape
+    (2, 64, 64)
     """
     if method not in ("highpass", "bitslice"):
         raise ValueError(f"method must be 'highpass' or 'bitslice', got {method!r}")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import as_point, check_angle
+from ._validate import as_point, check_angle, check_real, check_shape
 
 __all__ = [
     "rotation_matrix",
@@ -28,14 +28,25 @@ def rotation_matrix(angle: float) -> np.ndarray:
     >>> np.round(rotation_matrix(90.0) @ [0.0, 1.0], 6)  # +col (right) turns to -row (up)
     array([-1.,  0.])
     """
-    t = np.deg2rad(float(angle))
+    t = np.deg2rad(check_real(angle, "angle"))
     c, s = np.cos(t), np.sin(t)
     return np.array([[c, -s], [s, c]])
 
 
 def image_center(shape) -> np.ndarray:
-    """The ``(row, col)`` centre of an image of `shape`: ((rows-1)/2, (cols-1)/2)."""
-    return (np.asarray(shape[:2], dtype=np.float64) - 1.0) / 2.0
+    """The ``(row, col)`` centre of an image of `shape`: ((rows-1)/2, (cols-1)/2).
+
+    `shape` is ``(rows, cols)``, or an image's shape with channels after them.
+
+    Examples
+    --------
+    >>> image_center((128, 128))
+    array([63.5, 63.5])
+    """
+    if isinstance(shape, (str, bytes)) or not np.iterable(shape) or len(tuple(shape)) < 2:
+        raise TypeError(f"shape must be an image shape (rows, cols, ...), got {shape!r}")
+    rows, cols = check_shape(tuple(shape)[:2], "shape")
+    return np.array([rows - 1.0, cols - 1.0]) / 2.0
 
 
 def fixed_point_from_disparity(vector, angle: float, center) -> np.ndarray:
@@ -62,7 +73,7 @@ def fixed_point_from_disparity(vector, angle: float, center) -> np.ndarray:
     --------
     >>> q = fixed_point_from_disparity((0.0, 4.73), 5.0, (64.0, 64.0))
     >>> np.round(q - 64.0, 2)  # mostly perpendicular: 4.73 / (2 tan 2.5°) = 54.17
-    array([54.17,  2.37])
+    array([54.17,  2.36])
     """
     angle = check_angle(angle)
     delta = as_point(vector, "vector")
@@ -79,7 +90,7 @@ def disparity_from_fixed_point(fixed_point, angle: float, center) -> np.ndarray:
     Examples
     --------
     >>> q = fixed_point_from_disparity((0.0, 3.0), 5.0, (64.0, 64.0))
-    >>> np.round(disparity_from_fixed_point(q, 5.0, (64.0, 64.0)), 9)
+    >>> np.round(disparity_from_fixed_point(q, 5.0, (64.0, 64.0)), 9) + 0.0  # + 0.0: no -0.
     array([0., 3.])
     """
     angle = check_angle(angle)

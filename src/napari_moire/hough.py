@@ -609,6 +609,10 @@ def detection_params(shape, max_centers=1, window=16, angle_step=5.0, smoothing=
     max_displacement = check_positive(max_displacement, "max_displacement")
     if max_displacement < 3:
         raise ValueError(f"max_displacement must be at least 3 px, got {max_displacement}")
+    side = 2 * int(np.ceil(min(max_displacement, 2.0**62))) + 1
+    check_work_size([-(-shape[0] // window) * -(-shape[1] // window), side, side],
+                    f"the dot-pair offset histogram (max_displacement {max_displacement:g} px)",
+                    "use a smaller max_displacement (the default is 3/4 of window)")
     margin = max(shape) // 2 if margin is None else check_int(margin, "margin", minimum=0)
     if bin_size is None:
         bin_size = max(1, -(-max(shape) // 128))
@@ -616,6 +620,11 @@ def detection_params(shape, max_centers=1, window=16, angle_step=5.0, smoothing=
     check_work_size([-(-(n + 2 * margin) // bin_size) for n in shape[:2]],
                     f"the accumulator (margin {margin} px, bin_size {bin_size})",
                     "use a smaller margin or a larger bin_size")
+    if smoothing > max(shape[:2]) + 2 * margin:
+        raise ValueError(
+            f"smoothing ({smoothing} px) is larger than the accumulator "
+            f"({max(shape[:2]) + 2 * margin} px); use a smaller smoothing (the paper uses 20)"
+        )
     if angle is not None:
         angle = check_angle(angle)
     return DetectionParams(max_centers, window, angle_step, smoothing, threshold,

@@ -4,12 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import as_dot_image, as_point, check_angle, check_same_shape
+from ._validate import (
+    as_dot_image,
+    as_point,
+    check_angle,
+    check_real,
+    check_same_shape,
+    slice_by_slice,
+)
 from .geometry import image_center, rotation_matrix
 
 __all__ = ["rotate_dots", "superimpose"]
 
 
+@slice_by_slice("dots", combine="stack")
 def rotate_dots(dots, angle: float = 5.0, center=None, shift=(0.0, 0.0)) -> np.ndarray:
     """Rotate a dot image about `center`, then shift it, moving every dot whole.
 
@@ -20,6 +28,7 @@ def rotate_dots(dots, angle: float = 5.0, center=None, shift=(0.0, 0.0)) -> np.n
     Parameters
     ----------
     dots : array_like of bool (or 0/1), 2-D
+        A stack ``(slices, rows, cols)`` is rotated slice by slice.
     angle : float, optional
         Degrees, counter-clockwise positive on screen (as ``skimage.transform.rotate``).
     center : (row, col), optional
@@ -38,25 +47,25 @@ def rotate_dots(dots, angle: float = 5.0, center=None, shift=(0.0, 0.0)) -> np.n
     array([[0, 2]])
     """
     dots = as_dot_image(dots, "dots")
-    angle = float(np.asarray(angle))
-    if not np.isfinite(angle):
-        raise ValueError(f"angle must be finite, got {angle}")
+    angle = check_real(angle, "angle")
     c = image_center(dots.shape) if center is None else as_point(center, "center")
     s = as_point(shift, "shift")
     points = np.argwhere(dots).astype(np.float64)
-    moved = (points - c) @ rotation_matrix(angle).T + c + s
-    idx = np.rint(moved).astype(np.int64)
+    moved = np.rint((points - c) @ rotation_matrix(angle).T + c + s)
+    # Compare as floats before the cast: far-away centres or shifts overflow int64.
     inside = (
-        (idx[:, 0] >= 0)
-        & (idx[:, 0] < dots.shape[0])
-        & (idx[:, 1] >= 0)
-        & (idx[:, 1] < dots.shape[1])
+        (moved[:, 0] >= 0)
+        & (moved[:, 0] < dots.shape[0])
+        & (moved[:, 1] >= 0)
+        & (moved[:, 1] < dots.shape[1])
     )
+    idx = moved[inside].astype(np.int64)
     out = np.zeros(dots.shape, dtype=bool)
-    out[idx[inside, 0], idx[inside, 1]] = True
+    out[idx[:, 0], idx[:, 1]] = True
     return out
 
 
+@slice_by_slice("a", "b", combine="stack")
 def superimpose(a, b, angle: float = 5.0, center=None, shift=(0.0, 0.0)) -> np.ndarray:
     """Overlay dot image `a` with dot image `b` rotated by `angle` about `center`.
 
@@ -65,7 +74,9 @@ def superimpose(a, b, angle: float = 5.0, center=None, shift=(0.0, 0.0)) -> np.n
     Parameters
     ----------
     a, b : array_like of bool (or 0/1), 2-D, same shape
-        Dot images, e.g. from :func:`to_dots` or :func:`random_dots`.
+        Dot images, e.g. from :func:`to_dots` or :func:`random_dots`. Two stacks
+        ``(slices, rows, cols)`` of the same length are superimposed slice by
+        slice into a stack.
     angle : float, optional
         Rotation of `b` in degrees, counter-clockwise positive on screen;
         the paper uses 5° for disparity and 3° for matching.
@@ -77,7 +88,7 @@ def superimpose(a, b, angle: float = 5.0, center=None, shift=(0.0, 0.0)) -> np.n
     Returns
     -------
     ndarray of bool
-        The superimposed dot image.
+        The superimposed dot image (a stack for stacks).
 
     Examples
     --------

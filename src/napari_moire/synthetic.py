@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import check_fraction, check_int
+from ._validate import check_fraction, check_int, check_real, check_shape
 from .dots import park_miller_uniform, random_dots
 
 __all__ = ["random_dot_stereo_pair"]
@@ -40,14 +40,15 @@ def random_dot_stereo_pair(
     ----------
     shape : (rows, cols)
     disparity : float
-        Horizontal disparity d of the scene (of the top region with `split_row`).
+        Horizontal disparity d of the scene (of the top region with `split_row`);
+        smaller in magnitude than the image width (else the images share nothing).
     density : float
         Dot density in (0, 1).
     seed : int, optional
         Generator seed; the same seed gives the same pair.
     split_row : int, optional
-        Two regions, as in the paper's Table 2: rows above `split_row` have
-        `disparity`, the rest `bottom_disparity`.
+        Two regions, as in the paper's Table 2: rows above `split_row` (0 to
+        ``rows``) have `disparity`, the rest `bottom_disparity`.
     bottom_disparity : float
         Disparity of the bottom region with `split_row`.
 
@@ -61,11 +62,19 @@ def random_dot_stereo_pair(
     >>> bool((right[:, :-2] == left[:, 2:]).all())
     True
     """
-    rows, cols = (check_int(s, "shape", minimum=1) for s in shape)
+    rows, cols = check_shape(shape, "shape")
     density = check_fraction(density, "density")
-    disparities = [float(disparity), float(bottom_disparity)]
-    if not np.isfinite(disparities).all():
-        raise ValueError("disparities must be finite")
+    disparities = [check_real(disparity, "disparity"),
+                   check_real(bottom_disparity, "bottom_disparity")]
+    if max(abs(d) for d in disparities) >= cols:
+        raise ValueError(
+            f"disparities {disparities} must be smaller than the image width ({cols} px): "
+            "the two images would share no content"
+        )
+    if split_row is not None:
+        split_row = check_int(split_row, "split_row", minimum=0)
+        if split_row > rows:
+            raise ValueError(f"split_row must be between 0 and the rows ({rows}), got {split_row}")
     if seed is None:
         seed = int(np.random.SeedSequence().generate_state(1)[0])
     pad = int(np.ceil(max(abs(d) for d in disparities))) + 1

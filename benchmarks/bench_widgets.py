@@ -1,0 +1,142 @@
+"""Live Moiré in the Superimpose widget: the re-render time per slider step at 512².
+
+Budget (issue 3): well under 100 ms for a 512 × 512 pair, so the rings move while
+the angle slider is dragged. Measured in one run:
+
+- the core call a slider step makes (``napari_moire.superimpose`` on cached dots,
+  forward nearest-neighbour point mapping), against the conventional image-rotation
+  peers ``skimage.transform.rotate(order=0)`` and ``cv2.warpAffine`` (nearest)
+  followed by the same OR;
+- with ``--viewer`` (needs a display, e.g. ``xvfb-run -a``): the whole widget step,
+  setting the slider value, re-rendering, updating the layer in place and letting
+  napari redraw the canvas.
+
+Writes section 'bench_widgets' of docs/benchmarks.md. ``--quick``: fewer repeats.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+from skimage.transform import rotate
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _report import median_time, table, write_section  # noqa: E402
+from napari_moire import random_dots, superimpose  # noqa: E402
+from napari_moire.synthetic import random_dot_stereo_pair  # noqa: E402
+
+SIZE = 512
+BUDGET_MS = 100.0
+ANGLES = np.linspace(2.0, 8.0, 25)
+
+
+def skimage_step(a, b, angle):
+    return a | (rotate(b.astype(np.float32), angle, order=0, preserve_range=True) > 0.5)
+
+
+def cv2_step(a, b, angle):
+    center = ((b.shape[1] - 1) / 2.0, (b.shape[0] - 1) / 2.0)
+    matrix = cv2.getRotationMatrix2D(center, angle, 1.0)
+    rotated = cv2.warpAffine(b.astype(np.uint8), matrix, b.shape[::-1], flags=cv2.INTER_NEAREST)
+    return a | (rotated > 0)
+
+
+def sweep(step, a, b):
+    def run():
+        for angle in ANGLES:
+            step(a, b, float(angle))
+    return run
+
+
+def core_rows(repeats):
+    rows = []
+    for density in (0.05, 0.2):
+        a = random_dots((SIZE, SIZE), density, seed=1)
+        b = random_dots((SIZE, SIZE), density, seed=2)
+        per_step = {
+            name: 1000 * median_time(sweep(fn, a, b), repeats=repeats) / len(ANGLES)
+            for name, fn in (("napari-moire", lambda x, y, t: superimpose(x, y, t)),
+                             ("skimage rotate", skimage_step), ("cv2 warpAffine", cv2_step))
+        }
+        ours = per_step["napari-moire"]
+        rows.append([f"{density:.2f}", int(a.sum()), f"{ours:.2f}",
+                     f"{per_step['skimage rotate']:.2f} ({per_step['skimage rotate'] / ours:.1f}×)",
+                     f"{per_step['cv2 warpAffine']:.2f} ({per_step['cv2 warpAffine'] / ours:.2f}×)",
+                     "yes" if ours < BUDGET_MS else "**no**"])
+    return rows
+
+
+def viewer_rows(repeats):
+    """The widget's slider step with a shown viewer (rendering included)."""
+    import napari
+    from qtpy.QtWidgets import QApplication
+
+    from napari_moire._widgets._superimpose import SuperimposeWidget
+
+    left, right = random_dot_stereo_pair((SIZE, SIZE), 3.0, seed=1)
+    viewer = napari.Viewer(show=True)
+    try:
+        viewer.add_image(left, name="left")
+        viewer.add_image(right, name="right")
+        widget = SuperimposeWidget(viewer)
+        viewer.window.add_dock_widget(widget)
+        widget.run_blocking()
+        app = QApplication.instance()
+        render_ms = []
+
+        def drag():
+            for angle in ANGLES:
+                widget.parameters.angle.value = round(float(angle), 1)
+                render_ms.append(widget.last_render_ms)
+                app.processEvents()  # napari redraws the updated layer
+
+        per_step = 1000 * median_time(drag, repeats=repeats) / len(ANGLES)
+        widget_only = float(np.median(render_ms))
+    finally:
+        viewer.close()
+    return [[f"{SIZE}×{SIZE}", f"{widget_only:.2f}", f"{per_step:.2f}",
+             "yes" if per_step < BUDGET_MS else "**no**"]]
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats")
+    parser.add_argument("--viewer", action="store_true",
+                        help="also time the widget with a shown napari viewer (needs a display)")
+    args = parser.parse_args(argv)
+    repeats = 2 if args.quick else 5
+
+    body = [
+        f"Time per slider step, ms (median of {repeats} sweeps over {len(ANGLES)} angles "
+        f"from 2° to 8°, {SIZE}×{SIZE} random dots). Budget: well under {BUDGET_MS:.0f} ms.",
+        "",
+        "### The core call of a step, against image-rotation peers (same inputs, same run)",
+        "",
+        table(["density", "dots", "napari-moire superimpose", "skimage rotate(order=0) + OR",
+               "cv2.warpAffine(nearest) + OR", "within budget"], core_rows(repeats)),
+        "",
+        "Ratios in parentheses: peer time / napari-moire time. napari-moire maps only the "
+        "dots (forward nearest neighbour), so its cost grows with the number of dots; the "
+        "peers resample every pixel.",
+    ]
+    if args.viewer:
+        body += [
+            "",
+            "### The widget with a shown napari viewer (Xvfb, Mesa software OpenGL)",
+            "",
+            table(["image", "re-render in the widget (ms)",
+                   "whole step: slider → layer update → redraw (ms)", "within budget"],
+                  viewer_rows(repeats)),
+        ]
+    else:
+        body += ["", "_Widget-with-viewer timing not run (pass `--viewer` under a display)._"]
+    write_section("bench_widgets", "Live Moiré re-render in the Superimpose widget (issue 3)",
+                  "\n".join(body))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,191 @@
+"""Superimpose: two dot layers, one rotated (and shifted) onto the other (stage 2).
+
+The angle slider re-renders the output layer live: the inputs' dots are cached
+and :func:`napari_moire.superimpose` (forward point mapping) is fast enough to
+run on every slider step (see benchmarks/bench_widgets.py).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from magicgui.widgets import CheckBox, FloatSlider, FloatSpinBox
+
+from .. import superimpose
+from ..geometry import image_center
+from ._base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
+from ._layers import StageOutput, dot_array, is_output, output_tuple, points_in_pixels
+
+__all__ = ["SuperimposeWidget", "superimpose_steps", "superimpose_layers", "moire_name"]
+
+
+def moire_name(a, b) -> str:
+    """Name of the Moiré layer made from layers `a` and `b`."""
+    return f"Moiré ({a.name}, {b.name})"
+
+
+def rotation_center(a, center_points=None) -> np.ndarray:
+    """The rotation centre in pixels of `a`: the first (selected) point, else the image centre."""
+    if center_points is None:
+        return image_center(dot_shape(a))
+    pixels = points_in_pixels(center_points, a)
+    if len(pixels) == 0:
+        raise ValueError(
+            f"the Points layer {center_points.name!r} has no points: add one where the "
+            "rotation centre should be, or set the centre to 'none' (image centre)"
+        )
+    return pixels[0]
+
+
+def dot_shape(layer) -> tuple:
+    data = layer.data[0] if getattr(layer, "multiscale", False) else layer.data
+    return tuple(data.shape[:2])
+
+
+def _output(a, b, moire, angle, center, shift) -> StageOutput:
+    name = moire_name(a, b)
+    info = {"angle": float(angle), "center": [float(c) for c in center],
+            "shift": [float(s) for s in shift], "pair": [a.name, b.name]}
+    layer = output_tuple(moire, name, "image", a, info=info, colormap="gray",
+                         contrast_limits=(0, 1))
+    row = {"layer": name, "angle (deg)": float(angle), "centre row": float(center[0]),
+           "centre col": float(center[1]), "shift row": float(shift[0]),
+           "shift col": float(shift[1]), "dots": int(moire.sum())}
+    message = (f"{name}: {b.name} rotated {angle:+.2f}° about (row {center[0]:.1f}, "
+               f"col {center[1]:.1f})")
+    return StageOutput([layer], [row], moire, message)
+
+
+def superimpose_steps(a, b, angle: float = 5.0, center_points=None, shift_row: float = 0.0,
+                      shift_col: float = 0.0, density: float = 0.05):
+    """Steps of :func:`superimpose_layers` (a generator, for the widget's worker)."""
+    dots_a = dot_array(a, density)
+    dots_b = dot_array(b, density)
+    yield "dots ready"
+    center = rotation_center(a, center_points)
+    moire = superimpose(dots_a, dots_b, angle, center, (shift_row, shift_col))
+    yield "superimposed"
+    return _output(a, b, moire, angle, center, (shift_row, shift_col))
+
+
+def superimpose_layers(a, b, angle: float = 5.0, center_points=None, shift_row: float = 0.0,
+                       shift_col: float = 0.0, density: float = 0.05) -> StageOutput:
+    """Overlay layer `a` with layer `b` rotated by `angle` about a centre, then shifted.
+
+    Parameters
+    ----------
+    a, b : napari.layers.Image
+        Dot layers (bool, or two-valued); any other image is converted with the
+        high-pass method at `density`. Same shape.
+    angle : float
+        Rotation of `b`, degrees, counter-clockwise positive on screen.
+    center_points : napari.layers.Points, optional
+        The rotation centre is its first selected point (else its first point),
+        mapped into `a`'s pixels through world coordinates; default the image centre.
+    shift_row, shift_col : float
+        Translation of `b` after the rotation, px.
+    density : float
+        Dot density for gray inputs.
+
+    Returns
+    -------
+    StageOutput
+        One Image LayerDataTuple ``"Moiré (<a>, <b>)"`` whose metadata records the
+        angle and centre (the Find ring centres widget reads them).
+    """
+    return run_steps(superimpose_steps(a, b, angle, center_points, shift_row, shift_col,
+                                       density))
+
+
+class SuperimposeWidget(StageWidget):
+    """Dock widget: two layers, angle slider with live re-rendering, centre, shift."""
+
+    title = "Superimpose"
+    n_steps = 2
+    steps = staticmethod(superimpose_steps)
+
+    def __init__(self, napari_viewer):
+        viewer = napari_viewer
+        a = layer_picker(viewer, "a", label="fixed layer", order=prefer_left, tooltip=(
+            "Dot layer shown unrotated (e.g. the left image). Gray images are converted "
+            "with the high-pass method at the density below."))
+        b = layer_picker(viewer, "b", label="rotated layer", order=prefer_right, tooltip=(
+            "Dot layer that is rotated and shifted (e.g. the right image); same shape."))
+        points = layer_picker(viewer, "center_points", ("points",), optional=True,
+                              none_first=True, label="centre from", tooltip=(
+                                  "Rotation centre: the first selected (else first) point of "
+                                  "this Points layer; 'none' = the image centre"))
+        angle = FloatSlider(name="angle", label="angle (deg)", value=5.0, min=-20.0, max=20.0,
+                            step=0.1, tooltip=(
+                                "Rotation of the second layer in degrees, counter-clockwise "
+                                "positive; 3–5° in the paper. Dragging re-renders live."))
+        shift_row = FloatSpinBox(name="shift_row", label="shift rows (px)", value=0.0,
+                                 min=-512.0, max=512.0, step=0.5,
+                                 tooltip="Shift of the rotated layer down, in pixels")
+        shift_col = FloatSpinBox(name="shift_col", label="shift cols (px)", value=0.0,
+                                 min=-512.0, max=512.0, step=0.5,
+                                 tooltip="Shift of the rotated layer to the right, in pixels")
+        density = FloatSpinBox(name="density", value=0.05, min=0.001, max=0.5, step=0.005,
+                               tooltip="Dot density used when an input is a gray image (0–1)")
+        self.live = CheckBox(name="live", label="live update", value=True,
+                             tooltip="Re-render the Moiré layer while the angle or shift "
+                                     "changes (after a first Run)")
+        super().__init__(viewer, [a, b, points],
+                         [angle, shift_row, shift_col, density, self.live])
+        self._dots_cache: dict = {}
+        self.last_render_ms = float("nan")
+        for widget in (angle, shift_row, shift_col):
+            widget.changed.connect(self.render_live)
+
+    def arguments(self) -> dict:
+        arguments = super().arguments()
+        arguments.pop("live")
+        return arguments
+
+    def _cached_dots(self, layer, density):
+        key = id(layer)
+        data = layer.data
+        cached = self._dots_cache.get(key)
+        if cached is None or cached[0] is not data or cached[1] != density:
+            cached = (data, density, dot_array(layer, density))
+            self._dots_cache[key] = cached
+        return cached[2]
+
+    def _live_target(self):
+        """The Moiré layer of the last run, if it is still there and made from these inputs."""
+        if self.output is None or not self.live.value:
+            return None
+        a, b = self.inputs.a.value, self.inputs.b.value
+        if a is None or b is None:
+            return None
+        name = moire_name(a, b)
+        if name not in self.viewer.layers or not is_output(self.viewer.layers[name]):
+            return None
+        return self.viewer.layers[name]
+
+    def render_live(self, *_):
+        """Recompute the Moiré image for the current angle/shift and update it in place."""
+        layer = self._live_target()
+        if layer is None or self.worker is not None:
+            return None
+        values = self.arguments()
+        start = time.perf_counter()
+        try:
+            a, b = values["a"], values["b"]
+            dots_a = self._cached_dots(a, values["density"])
+            dots_b = self._cached_dots(b, values["density"])
+            center = rotation_center(a, values["center_points"])
+            shift = (values["shift_row"], values["shift_col"])
+            moire = superimpose(dots_a, dots_b, values["angle"], center, shift)
+        except (ValueError, TypeError) as exc:
+            self.status.value = f"not re-rendered: {exc}"
+            return None
+        output = _output(a, b, moire, values["angle"], center, shift)
+        data, meta, _kind = output.layers[0]
+        layer.data = data
+        layer.metadata = meta["metadata"]
+        self.output = output
+        self.last_render_ms = 1000 * (time.perf_counter() - start)
+        self.status.value = f"{output.message} · re-rendered in {self.last_render_ms:.0f} ms"
+        return layer

@@ -1,0 +1,192 @@
+"""Contract of napari_moire.disparity: measure_disparity and depth_from_disparity."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from skimage.data import camera
+from skimage.transform import resize
+
+from napari_moire import DisparityResult, depth_from_disparity, measure_disparity, random_dots
+from napari_moire.geometry import fixed_point_from_disparity, image_center
+from napari_moire.synthetic import random_dot_stereo_pair
+
+
+def shifted_pair(d, shape=(128, 128), seed=2, vertical=0):
+    """right[y, x] == left[y + vertical, x + d]: disparity +d, vector (vertical, d)."""
+    pad = 8
+    scene = random_dots((shape[0] + 2 * pad, shape[1] + 2 * pad), 0.05, seed=seed)
+    left = scene[pad : pad + shape[0], pad : pad + shape[1]]
+    right = scene[pad + vertical : pad + vertical + shape[0], pad + d : pad + d + shape[1]]
+    return left, right
+
+
+@pytest.mark.parametrize("d", [-4, -1, 1, 2, 5])
+def test_sign_convention_right_x_equals_left_x_plus_d(d, unchanged):
+    left, right = shifted_pair(d)
+    xs = np.arange(max(0, -d), min(128, 128 - d))
+    np.testing.assert_array_equal(right[:, xs], left[:, xs + d])
+    with unchanged(left, right):
+        result = measure_disparity(left, right, angle=5.0)
+    assert result.found, result.reason
+    assert result.disparity == pytest.approx(d, abs=0.1)
+    np.testing.assert_allclose(result.vector, [0.0, d], atol=0.1)
+    # The centre is where METHOD.md's closed form puts it.
+    c = image_center(left.shape)
+    np.testing.assert_allclose(result.center, fixed_point_from_disparity((0, d), 5.0, c),
+                               atol=1.5)
+    np.testing.assert_array_equal(result.rotation_center, c)
+    assert result.angle == 5.0 and result.support > result.chance
+
+
+@pytest.mark.parametrize("vertical, d", [(2, 0), (-1, 3)])
+def test_vertical_disparity_is_the_row_component_of_the_vector(vertical, d):
+    left, right = shifted_pair(d, vertical=vertical, seed=3)
+    result = measure_disparity(left, right, angle=5.0)
+    np.testing.assert_allclose(result.vector, [vertical, d], atol=0.15)
+    assert result.disparity == pytest.approx(d, abs=0.15)
+
+
+def test_negative_angle_and_other_centre_give_the_same_disparity():
+    left, right = shifted_pair(3)
+    for angle, center in [(-5.0, None), (4.0, (50.0, 70.0))]:
+        result = measure_disparity(left, right, angle=angle, center=center)
+        assert result.disparity == pytest.approx(3, abs=0.1)
+
+
+def test_result_is_a_frozen_dataclass():
+    result = measure_disparity(*shifted_pair(2))
+    assert isinstance(result, DisparityResult) and result.regions is None
+    assert result.vector.shape == result.center.shape == (2,)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        result.disparity = 0.0
+
+
+def test_labels_give_regions_keyed_by_label_value():
+    left, right = random_dot_stereo_pair((128, 128), 4, seed=5, split_row=64,
+                                         bottom_disparity=1)
+    labels = np.full((128, 128), 7, dtype=np.int32)
+    labels[:64] = 3
+    labels[:4] = 0  # background is not a region
+    result = measure_disparity(left, right, angle=5.0, labels=labels)
+    assert set(result.regions) == {3, 7}
+    assert result.regions[3].disparity == pytest.approx(4, abs=0.1)
+    assert result.regions[7].disparity == pytest.approx(1, abs=0.1)
+    assert all(isinstance(r, DisparityResult) for r in result.regions.values())
+
+
+def test_unrelated_images_give_nan_and_a_reason():
+    # Seeds in a small ratio share dots (Park–Miller is linear in the seed): not 1, 2.
+    a, b = random_dots((128, 128), seed=11), random_dots((128, 128), seed=12345)
+    result = measure_disparity(a, b, angle=5.0)
+    assert not result.found and result.reason.startswith("no ring")
+    assert np.isnan(result.disparity)
+    assert np.isnan(result.vector).all() and np.isnan(result.center).all()
+
+
+def test_blank_dot_images_give_nan_and_a_reason():
+    blank = np.zeros((64, 64), bool)
+    result = measure_disparity(blank, blank)
+    assert not result.found and np.isnan(result.disparity) and result.reason
+
+
+@pytest.fixture(scope="module")
+def camera_pair():
+    scene = resize(camera().astype(np.float64), (256, 256), anti_aliasing=True)
+    return scene[64:192, 64:192], scene[64:192, 66:194]  # disparity +2
+
+
+@pytest.mark.parametrize("dtype, scale", [(np.float64, 1), (np.float32, 1), (np.uint8, 255),
+                                          (np.uint16, 65535), (np.int32, 1000)])
+def test_gray_images_of_every_dtype_go_through_to_dots(camera_pair, dtype, scale, unchanged):
+    left, right = ((im * scale).astype(dtype) for im in camera_pair)
+    with unchanged(left, right):
+        result = measure_disparity(left, right, angle=5.0, average=3)
+    assert result.disparity == pytest.approx(2, abs=0.15)
+
+
+def test_rgb_images_are_converted_to_gray(camera_pair):
+    left, right = (np.repeat(im[..., None], 3, axis=-1) for im in camera_pair)
+    assert measure_disparity(left, right, average=3).disparity == pytest.approx(2, abs=0.15)
+
+
+def test_stacks_give_one_result_per_slice():
+    pairs = [shifted_pair(d, seed=s) for d, s in ((1, 1), (3, 2), (-2, 3))]
+    left = np.stack([p[0] for p in pairs])
+    right = np.stack([p[1] for p in pairs])
+    results = measure_disparity(left, right, angle=5.0)
+    assert isinstance(results, tuple) and len(results) == 3
+    np.testing.assert_allclose([r.disparity for r in results], [1, 3, -2], atol=0.1)
+    labels = np.ones((128, 128), int)  # one label image for every slice
+    with_labels = measure_disparity(left, right, labels=labels)
+    assert [set(r.regions) for r in with_labels] == [{1}] * 3
+    with pytest.raises(ValueError, match="slices"):
+        measure_disparity(left, right, labels=np.ones((2, 128, 128), int))
+
+
+def test_dask_arrays_are_computed():
+    da = pytest.importorskip("dask.array")
+    left, right = shifted_pair(2)
+    result = measure_disparity(da.from_array(left, chunks=64), da.from_array(right, chunks=64))
+    assert result.disparity == pytest.approx(measure_disparity(left, right).disparity)
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        (dict(angle=0.0), ValueError, "non-zero rotation"),
+        (dict(density=1.5), ValueError, "density"),
+        (dict(window=200), ValueError, "larger than the image"),
+        (dict(center=(np.nan, 1.0)), ValueError, "finite"),
+        (dict(averag=3), TypeError, "unknown option averag"),
+        (dict(labels=np.ones((10, 10), int)), ValueError, "labels"),
+        (dict(labels=np.ones((128, 128))), TypeError, "integer label image"),
+    ],
+)
+def test_measure_disparity_refuses_bad_parameters(kwargs, error, match):
+    left, right = shifted_pair(2)
+    with pytest.raises(error, match=match):
+        measure_disparity(left, right, **kwargs)
+
+
+@pytest.mark.parametrize(
+    "left, right, error, match",
+    [
+        (np.zeros((64, 64)), np.zeros((64, 64)), ValueError, "constant"),
+        (random_dots((64, 64), seed=1), random_dots((64, 60), seed=1), ValueError, "same shape"),
+        (np.ones((64, 64), bool), np.ones((64, 64), bool), ValueError, "100% dots"),
+        (np.zeros((64, 64), complex), np.zeros((64, 64)), TypeError, "complex"),
+        (np.full((64, 64), np.inf), np.zeros((64, 64)), ValueError, "NaN or infinite"),
+    ],
+)
+def test_measure_disparity_refuses_bad_images(left, right, error, match):
+    with pytest.raises(error, match=match):
+        measure_disparity(left, right)
+
+
+def test_depth_formula():
+    assert depth_from_disparity(10.0, focal_px=1000.0, baseline=100.0) == 10000.0
+    assert depth_from_disparity(2.0, 500.0, 0.2, doffs=3.0) == pytest.approx(500 * 0.2 / 5)
+    depth = depth_from_disparity([1.0, 0.0, -2.0, np.nan, 4.0], 100.0, 1.0, doffs=1.0)
+    np.testing.assert_allclose(depth, [50.0, 100.0, np.nan, np.nan, 20.0])
+    grid = depth_from_disparity(np.full((3, 4), 8, np.int16), 80.0, 2.0)
+    assert grid.shape == (3, 4) and np.allclose(grid, 20.0)
+    assert depth_from_disparity(np.float32(4), np.array(10.0), 1) == pytest.approx(2.5)
+
+
+@pytest.mark.parametrize(
+    "args, kwargs, error, match",
+    [
+        ((1.0, 0.0, 1.0), {}, ValueError, "focal_px must be > 0"),
+        ((1.0, -5.0, 1.0), {}, ValueError, "focal_px must be > 0"),
+        ((1.0, 1.0, 0.0), {}, ValueError, "baseline must be > 0"),
+        ((1.0, 1.0, np.nan), {}, ValueError, "baseline must be finite"),
+        ((1.0, 1.0, 1.0), dict(doffs=np.inf), ValueError, "doffs must be finite"),
+        ((1.0, 1.0, 1.0), dict(doffs="a"), TypeError, "doffs must be a real number"),
+        (("a", 1.0, 1.0), {}, TypeError, "numeric"),
+        ((1j, 1.0, 1.0), {}, TypeError, "real"),
+    ],
+)
+def test_depth_refuses_bad_input(args, kwargs, error, match):
+    with pytest.raises(error, match=match):
+        depth_from_disparity(*args, **kwargs)

@@ -1,0 +1,263 @@
+"""Contract of napari_moire.dots: Park–Miller draws, random dots, enhancement, to_dots."""
+
+import numpy as np
+import pytest
+from scipy import ndimage
+from skimage.color import rgb2gray
+from skimage.data import camera
+
+from napari_moire import enhance, random_dots, to_dots
+from napari_moire.dots import park_miller_state, park_miller_uniform
+
+M = 2**31 - 1
+
+
+def sequential_park_miller(n, x0):
+    x, out = x0, []
+    for _ in range(n):
+        x = 16807 * x % M
+        out.append(x / M)
+    return np.array(out)
+
+
+@pytest.fixture(scope="module")
+def gray():
+    return camera()[::4, ::4]  # 128x128 uint8
+
+
+# --- park_miller_uniform ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize("state", [1, 2, 12345, M - 2])
+def test_park_miller_equals_the_sequential_recurrence(state):
+    n = 2 * 1024 + 17  # crosses the jump-ahead blocks
+    np.testing.assert_array_equal(park_miller_uniform(n, state=state),
+                                  sequential_park_miller(n, state))
+
+
+def test_park_miller_minimal_standard_check_value():
+    # Park & Miller (1988): from x_0 = 1 the 10000th state is 1043618065.
+    assert round(park_miller_uniform(10000, state=1)[-1] * M) == 1043618065
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, -7, M + 1, 2**70])
+def test_park_miller_seed_is_hashed_to_a_valid_state(seed):
+    state = park_miller_state(seed)
+    assert 1 <= state <= M - 1
+    np.testing.assert_array_equal(park_miller_uniform(50, seed),
+                                  sequential_park_miller(50, state))
+
+
+def test_neighbouring_seeds_give_unrelated_dot_images():
+    # Used as states, seeds 1 and 2 would share half their dots (x -> 2x mod 1).
+    a, b = random_dots((128, 128), seed=1), random_dots((128, 128), seed=2)
+    assert (a & b).sum() / a.sum() < 0.08  # chance: 5 %
+
+
+def test_park_miller_shapes_and_bad_arguments():
+    assert park_miller_uniform(0, 1).shape == (0,)
+    assert park_miller_uniform(3, np.int64(4)).dtype == np.float64
+    with pytest.raises(ValueError, match="n must be >= 0"):
+        park_miller_uniform(-1, 1)
+    with pytest.raises(TypeError, match="seed must be an integer"):
+        park_miller_uniform(3, 1.5)
+    with pytest.raises(TypeError, match="seed must be an integer"):
+        park_miller_uniform(3, True)
+    with pytest.raises(TypeError, match="exactly one of seed"):
+        park_miller_uniform(3)
+    with pytest.raises(ValueError, match="state must be below"):
+        park_miller_uniform(3, state=M)
+
+
+# --- random_dots -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("density", [0.01, 0.05, 0.3, 0.9])
+def test_random_dots_density_within_binomial_tolerance(density):
+    dots = random_dots((200, 300), density=density, seed=4)
+    n = dots.size
+    assert dots.dtype == bool and dots.shape == (200, 300)
+    assert abs(dots.mean() - density) < 4 * np.sqrt(density * (1 - density) / n)
+
+
+def test_random_dots_is_the_park_miller_stream_in_row_major_order():
+    dots = random_dots((7, 11), density=0.4, seed=99)
+    expected = (sequential_park_miller(77, park_miller_state(99)) < 0.4).reshape(7, 11)
+    np.testing.assert_array_equal(dots, expected)
+
+
+def test_random_dots_reproducible_per_seed_and_different_across_seeds():
+    a = random_dots((64, 64), seed=5)
+    np.testing.assert_array_equal(a, random_dots((64, 64), seed=5))
+    assert not np.array_equal(a, random_dots((64, 64), seed=6))
+    unseeded = random_dots((64, 64))
+    assert unseeded.dtype == bool and unseeded.shape == (64, 64)
+
+
+def test_random_dots_stack_continues_the_stream():
+    stack = random_dots((3, 16, 20), density=0.2, seed=8)
+    assert stack.shape == (3, 16, 20)
+    flat = random_dots((1, 3 * 16 * 20), density=0.2, seed=8).reshape(3, 16, 20)
+    np.testing.assert_array_equal(stack, flat)
+    assert not np.array_equal(stack[0], stack[1])
+
+
+@pytest.mark.parametrize(
+    "shape, error, match",
+    [
+        ((0, 5), ValueError, "shape must be >= 1"),
+        ((5,), ValueError, r"\(rows, cols\)"),
+        ((1, 2, 3, 4), ValueError, r"\(rows, cols\)"),
+        ((3.5, 4), TypeError, "integer"),
+        ("ab", TypeError, "tuple"),
+        (5, TypeError, "tuple"),
+    ],
+)
+def test_random_dots_refuses_bad_shapes(shape, error, match):
+    with pytest.raises(error, match=match):
+        random_dots(shape)
+
+
+@pytest.mark.parametrize("density", [0, 1, -0.1, 1.5, float("nan")])
+def test_random_dots_refuses_densities_outside_the_open_unit_interval(density):
+    with pytest.raises(ValueError, match="density"):
+        random_dots((8, 8), density=density)
+
+
+# --- enhance -----------------------------------------------------------------------------
+
+
+def test_enhance_average_is_a_mean_filter(gray, unchanged):
+    with unchanged(gray):
+        out = enhance(gray, average=3)
+    expected = ndimage.uniform_filter(gray.astype(np.float64), 3, mode="reflect")
+    np.testing.assert_allclose(out, expected)
+    assert out.dtype == np.float64
+    np.testing.assert_array_equal(enhance(gray, average=1), gray.astype(np.float64))
+
+
+def test_enhance_equalize_spreads_the_histogram(gray):
+    dark = (gray // 4).astype(np.uint8)  # values 0..63
+    out = enhance(dark, equalize=True)
+    assert out.min() >= 0 and out.max() <= 1 and out.max() - out.min() > 0.9
+    flat = np.full((8, 8), 7.0)
+    np.testing.assert_array_equal(enhance(flat, equalize=True), flat)  # nothing to equalise
+
+
+def test_enhance_refuses_bad_options(gray):
+    with pytest.raises(ValueError, match="average"):
+        enhance(gray, average=-1)
+    with pytest.raises(TypeError, match="average must be an integer"):
+        enhance(gray, average=2.5)
+    with pytest.raises(TypeError, match="equalize must be True or False"):
+        enhance(gray, equalize="no")
+
+
+# --- to_dots -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("density", [0.01, 0.05, 0.2, 0.5])
+def test_to_dots_highpass_has_exactly_the_requested_density(gray, density):
+    dots = to_dots(gray, density=density)
+    assert dots.dtype == bool and dots.shape == gray.shape
+    assert dots.sum() == round(density * gray.size)
+
+
+def test_to_dots_highpass_takes_the_strongest_negative_laplacian(gray):
+    dots = to_dots(gray, density=0.05)
+    laplacian = ndimage.convolve(gray.astype(np.float64), [[0, 1, 0], [1, -4, 1], [0, 1, 0]],
+                                 mode="reflect")
+    assert (-laplacian[dots]).min() >= (-laplacian[~dots]).max()
+
+
+@pytest.mark.parametrize(
+    "dtype", [np.uint8, np.uint16, np.int16, np.int32, np.int64, np.float32, np.float64]
+)
+def test_to_dots_accepts_every_real_dtype(gray, dtype, unchanged):
+    image = (gray.astype(np.float64) * (3 if np.dtype(dtype).itemsize > 1 else 1)).astype(dtype)
+    with unchanged(image):
+        dots = to_dots(image, density=0.05)
+    np.testing.assert_array_equal(dots, to_dots(gray.astype(np.float64) * 3, density=0.05))
+
+
+def test_to_dots_accepts_bool_and_read_only_views(gray):
+    mask = gray > 128
+    assert to_dots(mask, density=0.05).sum() == round(0.05 * gray.size)
+    view = np.asfortranarray(gray)[::-1, ::2]
+    view.flags.writeable = False
+    np.testing.assert_array_equal(to_dots(view), to_dots(np.ascontiguousarray(view)))
+
+
+def test_to_dots_rgb_goes_to_gray_with_the_luminance_weights(rng):
+    rgb = rng.random((64, 80, 3))
+    np.testing.assert_array_equal(to_dots(rgb), to_dots(rgb2gray(rgb)))
+    alpha = rng.random((64, 80, 1))
+    np.testing.assert_array_equal(to_dots(np.concatenate([rgb, alpha], axis=-1)), to_dots(rgb))
+    rgb8 = (rgb * 255).astype(np.uint8)
+    assert to_dots(rgb8).shape == (64, 80)
+
+
+def test_to_dots_bitslice_takes_the_chosen_bit_planes():
+    ramp = np.tile(np.arange(256, dtype=np.uint8), (4, 1))  # spans 0..255: no rescaling
+    np.testing.assert_array_equal(to_dots(ramp, method="bitslice", bits=7), ramp >= 128)
+    np.testing.assert_array_equal(to_dots(ramp, method="bitslice", bits=[0]), ramp % 2 == 1)
+    np.testing.assert_array_equal(to_dots(ramp, method="bitslice", bits=(6, 7)), ramp >= 192)
+
+
+def test_to_dots_bitslice_default_picks_the_planes_nearest_the_density(rng):
+    noise = rng.integers(0, 256, (128, 128)).astype(np.uint8)
+    noise[0, 0], noise[0, 1] = 0, 255
+    dots = to_dots(noise, method="bitslice", density=0.12)
+    assert abs(dots.mean() - 0.125) < 0.01  # three lowest planes all set: 1/8
+
+
+def test_to_dots_stack_is_converted_slice_by_slice(gray, rng):
+    stack = np.stack([gray, gray[::-1], gray.T])
+    out = to_dots(stack, density=0.05)
+    assert out.shape == stack.shape and out.dtype == bool
+    for k in range(3):
+        np.testing.assert_array_equal(out[k], to_dots(stack[k], density=0.05))
+    rgb_stack = rng.random((2, 32, 40, 3))
+    assert to_dots(rgb_stack).shape == (2, 32, 40)
+
+
+def test_to_dots_takes_a_dask_array(gray):
+    da = pytest.importorskip("dask.array")
+    lazy = da.from_array(gray, chunks=32)
+    np.testing.assert_array_equal(to_dots(lazy), to_dots(gray))
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        (dict(method="laplace"), ValueError, "method must be"),
+        (dict(density=0.0), ValueError, "density"),
+        (dict(density=1.0), ValueError, "density"),
+        (dict(method="bitslice", bits=8), ValueError, "bit planes are 0"),
+        (dict(method="bitslice", bits=[]), ValueError, "at least one bit plane"),
+        (dict(method="bitslice", bits=1.5), TypeError, "bit plane must be an integer"),
+    ],
+)
+def test_to_dots_refuses_bad_parameters(gray, kwargs, error, match):
+    with pytest.raises(error, match=match):
+        to_dots(gray, **kwargs)
+
+
+@pytest.mark.parametrize(
+    "image, error, match",
+    [
+        (np.zeros((16, 16)), ValueError, "constant"),
+        (np.full((16, 16), 255, np.uint8), ValueError, "constant"),
+        (np.full((16, 16), np.nan), ValueError, "NaN"),
+        (np.zeros((0, 16)), ValueError, "empty"),
+        (np.arange(10.0), ValueError, "2-D"),
+        (np.zeros((16, 16), complex), TypeError, "complex"),
+        (np.array([["a", "b"]]), TypeError, "real numbers"),
+        (None, TypeError, "image array"),
+        ([[1, 2], [3]], TypeError, "image array"),
+        (np.zeros((2, 3, 16, 16)), ValueError, "more than one axis"),
+    ],
+)
+def test_to_dots_refuses_bad_images(image, error, match):
+    with pytest.raises(error, match=match):
+        to_dots(image)

@@ -1,0 +1,186 @@
+"""Contract of napari_moire.hough: local lines, normal votes and find_ring_centers."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from napari_moire import RingCenters, find_ring_centers, random_dots, superimpose
+from napari_moire.geometry import fixed_point_from_disparity, image_center
+from napari_moire.hough import local_lines, normal_votes
+from napari_moire.synthetic import random_dot_stereo_pair
+
+
+@pytest.fixture(scope="module")
+def rings_at_40_90():
+    dots = random_dots((128, 128), 0.05, seed=1)
+    return superimpose(dots, dots, angle=5.0, center=(40.0, 90.0))
+
+
+def test_result_is_a_frozen_dataclass_with_consistent_fields(rings_at_40_90, unchanged):
+    with unchanged(rings_at_40_90):
+        rings = find_ring_centers(rings_at_40_90, max_centers=3)
+    assert isinstance(rings, RingCenters) and rings.found and rings.reason == ""
+    n = len(rings)
+    assert rings.centers.shape == (n, 2)
+    for name in ("scores", "support", "chance", "rotations"):
+        assert getattr(rings, name).shape == (n,)
+    assert (rings.scores >= 25).all()
+    assert (np.diff(rings.support) <= 0).all() or n == 1  # strongest first
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        rings.centers = np.zeros((0, 2))
+
+
+def test_accumulator_placement_maps_cells_to_image_pixels(rings_at_40_90):
+    rings = find_ring_centers(rings_at_40_90)
+    assert rings.accumulator_scale == 1.0
+    peak = np.unravel_index(rings.accumulator.argmax(), rings.accumulator.shape)
+    at = np.asarray(rings.accumulator_origin) + np.asarray(peak) * rings.accumulator_scale
+    assert np.hypot(*(at - (40.0, 90.0))) <= 10  # within half the 20-px smoothing box
+    # The accumulator covers the image plus a margin of half the larger side.
+    assert rings.accumulator.shape == (128 + 2 * 64, 128 + 2 * 64)
+    assert rings.accumulator_origin == (-64.0, -64.0)
+
+
+def test_accumulator_placement_with_coarse_cells():
+    dots = random_dots((384, 384), 0.05, seed=2)
+    rings = find_ring_centers(superimpose(dots, dots, angle=5.0, center=(140.0, 250.0)))
+    assert rings.accumulator_scale > 1  # large images get coarser cells
+    peak = np.unravel_index(rings.accumulator.argmax(), rings.accumulator.shape)
+    at = np.asarray(rings.accumulator_origin) + np.asarray(peak) * rings.accumulator_scale
+    assert np.hypot(*(at - (140.0, 250.0))) <= 10
+    assert np.hypot(*(rings.centers[0] - (140.0, 250.0))) < 0.5
+
+
+def test_without_refinement_the_centres_are_accumulator_peaks(rings_at_40_90):
+    rings = find_ring_centers(rings_at_40_90, refine=False)
+    cells = (rings.centers - np.asarray(rings.accumulator_origin)) / rings.accumulator_scale
+    np.testing.assert_array_equal(cells, np.round(cells))
+    idx = tuple(np.round(cells).astype(int).T)
+    np.testing.assert_array_equal(rings.scores, rings.accumulator[idx])
+    assert np.hypot(*(rings.centers[0] - (40.0, 90.0))) < 8
+    assert np.isnan(rings.rotations).all() and (rings.support == 0).all()
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_two_ring_systems_give_two_centres(seed):
+    # The paper's Fig. 5: the top half shifted by 3 px, the bottom half not.
+    c = image_center((128, 128))
+    left, right = random_dot_stereo_pair((128, 128), 3, seed=seed, split_row=64)
+    rings = find_ring_centers(superimpose(left, right, 5.0, c), max_centers=2, angle=5.0,
+                              threshold=5)
+    truths = [fixed_point_from_disparity((0.0, 3.0), 5.0, c), c]
+    assert len(rings) == 2
+    for truth in truths:
+        assert np.hypot(*(rings.centers - truth).T).min() < 2.0
+
+
+def test_unrelated_images_give_no_centre_and_a_reason():
+    # Seeds in a small ratio share dots (Park–Miller is linear in the seed): not 1, 2.
+    a, b = random_dots((128, 128), seed=11), random_dots((128, 128), seed=12345)
+    rings = find_ring_centers(superimpose(a, b, angle=5.0))
+    assert not rings.found and len(rings) == 0
+    assert rings.centers.shape == (0, 2) and rings.scores.shape == (0,)
+    assert "below the threshold of 25" in rings.reason
+    assert rings.accumulator.max() < 25
+
+
+@pytest.mark.parametrize("image", [np.zeros((64, 64), bool),
+                                   np.pad(np.ones((1, 1), bool), 30)])
+def test_images_without_dot_pairs_give_no_centre(image):
+    rings = find_ring_centers(image)
+    assert not rings.found and "no local lines" in rings.reason
+    assert len(rings.lines) == 0 and not rings.accumulator.any()
+
+
+def test_0_1_numbers_are_dots_like_bools(rings_at_40_90):
+    as_bool = find_ring_centers(rings_at_40_90)
+    for kind in (np.uint8, np.float32):
+        other = find_ring_centers(rings_at_40_90.astype(kind))
+        np.testing.assert_array_equal(other.centers, as_bool.centers)
+
+
+def test_stack_gives_one_result_per_slice(rings_at_40_90):
+    other = superimpose(*(random_dots((128, 128), seed=4),) * 2, angle=5.0, center=(70.0, 60.0))
+    stack = np.stack([rings_at_40_90, other])
+    results = find_ring_centers(stack)
+    assert isinstance(results, tuple) and len(results) == 2
+    np.testing.assert_array_equal(results[0].centers, find_ring_centers(rings_at_40_90).centers)
+    np.testing.assert_array_equal(results[1].centers, find_ring_centers(other).centers)
+
+
+def test_local_lines_are_tangent_to_the_rings(rings_at_40_90):
+    points = np.argwhere(rings_at_40_90).astype(float)
+    lines = local_lines(points, rings_at_40_90.shape)
+    assert len(lines) > 20
+    assert lines.positions.shape == lines.displacements.shape == lines.directions.shape
+    np.testing.assert_allclose(np.linalg.norm(lines.directions, axis=1), 1.0)
+    radial = lines.positions - (40.0, 90.0)
+    radius = np.linalg.norm(radial, axis=1)
+    cosine = np.abs(np.sum(radial * lines.directions, axis=1)) / radius
+    near = (radius > 15) & (radius < 100)
+    # Most lines are tangent (perpendicular to the radius, within the 5° bins and noise),
+    # and their length is the rotation's displacement θ·r.
+    assert np.median(cosine[near]) < np.sin(np.deg2rad(10))
+    length = np.linalg.norm(lines.displacements, axis=1)
+    assert np.median(length[near] / (np.deg2rad(5.0) * radius[near])) == pytest.approx(1, abs=0.1)
+
+
+def test_local_lines_of_too_few_points_is_empty():
+    assert len(local_lines(np.zeros((0, 2)), (32, 32))) == 0
+    assert len(local_lines(np.array([[5.0, 5.0]]), (32, 32))) == 0
+
+
+def test_normal_votes_follow_the_normal_of_a_line():
+    from napari_moire.hough import LocalLines
+
+    # One line at (10, 20) tangent to the columns: its normal is the column through it.
+    line = LocalLines(np.array([[10.0, 20.0]]), np.array([[0.0, 3.0]]),
+                      np.array([[0.0, 1.0]]), np.array([5]))
+    acc = normal_votes(line, (32, 40), margin=4, smoothing=1)
+    assert acc.shape == (32 + 8, 40 + 8)
+    voted = np.argwhere(acc > 0)
+    assert set(voted[:, 1]) == {20 + 4}  # one column, shifted by the margin
+    assert len(voted) == acc.shape[0]  # every row of the accumulator crossed once
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        (dict(window=3), ValueError, "window must be >= 4"),
+        (dict(window=200), ValueError, "larger than the image"),
+        (dict(window=8.5), TypeError, "window must be an integer"),
+        (dict(angle_step=0), ValueError, "angle_step"),
+        (dict(angle_step=50), ValueError, "at most 45"),
+        (dict(smoothing=0), ValueError, "smoothing"),
+        (dict(threshold=-1), ValueError, "threshold"),
+        (dict(threshold=np.nan), ValueError, "finite"),
+        (dict(max_centers=0), ValueError, "max_centers"),
+        (dict(max_displacement=2), ValueError, "at least 3 px"),
+        (dict(margin=-1), ValueError, "margin"),
+        (dict(margin=10**5), ValueError, "accumulator .* cells"),
+        (dict(bin_size=0), ValueError, "bin_size"),
+        (dict(angle=0.0), ValueError, "non-zero rotation"),
+        (dict(refine="no"), TypeError, "refine must be True or False"),
+    ],
+)
+def test_find_ring_centers_refuses_bad_parameters(rings_at_40_90, kwargs, error, match):
+    with pytest.raises(error, match=match):
+        find_ring_centers(rings_at_40_90, **kwargs)
+
+
+@pytest.mark.parametrize(
+    "image, error, match",
+    [
+        (np.ones((64, 64), bool), ValueError, "100% dots"),
+        (~random_dots((64, 64), 0.05, seed=1), ValueError, r"invert"),
+        (np.full((64, 64), 255, np.uint8), ValueError, "not a dot image"),
+        (np.zeros((64,), bool), ValueError, "2-D"),
+        (np.zeros((0, 64), bool), ValueError, "empty"),
+        (np.full((64, 64), np.nan), ValueError, "NaN"),
+        ("moire.png", TypeError, "image array"),
+    ],
+)
+def test_find_ring_centers_refuses_bad_images(image, error, match):
+    with pytest.raises(error, match=match):
+        find_ring_centers(image)

@@ -1,0 +1,113 @@
+"""Sample data: the truths the samples claim, their layers, and that each one opens in napari."""
+
+from __future__ import annotations
+
+import fnmatch
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from napari_moire import samples
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_random_dot_pair_is_shifted_by_its_disparity():
+    sample = samples.random_dot_pair(disparity=3.0)
+    assert sample.left.dtype == bool and sample.left.shape == (128, 128)
+    np.testing.assert_array_equal(sample.right[:, :-3], sample.left[:, 3:])
+
+
+def test_two_region_pair_shifts_only_the_top():
+    sample = samples.two_region_pair(top_disparity=4.0)
+    top, bottom = slice(0, 64), slice(64, 128)
+    np.testing.assert_array_equal(sample.right[top, :-4], sample.left[top, 4:])
+    np.testing.assert_array_equal(sample.right[bottom], sample.left[bottom])
+    assert set(np.unique(sample.labels[top])) == {1}
+    assert set(np.unique(sample.labels[bottom])) == {2}
+    assert sample.region_disparity == {1: 4.0, 2: 0.0}
+
+
+def test_camera_pair_is_a_two_pixel_shift_plus_noise():
+    sample = samples.camera_pair()
+    assert sample.left.dtype == np.uint8 and sample.left.shape == (128, 126)
+    np.testing.assert_array_equal(sample.right[:, :-2], sample.left[:, 2:])
+    noise = sample.noisy_right.astype(float) - sample.right
+    assert 7 < noise.std() < 11
+
+
+def test_motorcycle_pair_has_ground_truth_and_camera():
+    sample = samples.motorcycle_pair()
+    assert sample.left.shape == (500, 741, 3) and sample.right.shape == (500, 741, 3)
+    assert sample.ground_truth.shape == (500, 741)
+    assert np.isnan(sample.ground_truth).any() and not np.isinf(sample.ground_truth).any()
+    assert sample.camera == samples.MIDDLEBURY_MOTORCYCLE
+    assert sample.camera.focal_px == 994.978 and sample.camera.doffs == 31.086
+
+
+def test_face_set_reads_the_bundled_orl_images():
+    faces = samples.face_set()
+    assert faces.names == ["s1", "s2", "s3", "s4", "s5"]
+    assert all(img.shape == (112, 92) and img.dtype == np.uint8 for img in faces.gallery)
+    assert all(img.shape == (112, 92) for img in faces.second_photos)
+    truth = faces.gallery[faces.probe_index].astype(float)
+    assert 7 < (faces.probe - truth).std() < 11
+    others = [k for k in range(5) if k != faces.probe_index]
+    assert all(np.abs(faces.gallery[k].astype(float) - truth).mean() > 10 for k in others)
+
+
+def test_bundled_files_are_packaged():
+    """Every file in sample_data/ is matched by pyproject's package-data (non-editable
+    installs have it), and is read through importlib.resources, not a path."""
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert "napari_moire.sample_data" in config["packages"]
+    patterns = config["package-data"]["napari_moire.sample_data"]
+    bundled = sorted(p.name for p in (ROOT / "sample_data").iterdir() if p.suffix != ".py"
+                     and p.name != "__pycache__")
+    assert bundled, "sample_data/ is empty"
+    for name in bundled:
+        assert any(fnmatch.fnmatch(name, pattern) for pattern in patterns), name
+    assert "napari.yaml" in config["package-data"]["napari_moire"]
+    package = resources.files("napari_moire.sample_data")
+    assert package.joinpath("orl_s1_1.pgm").read_bytes().startswith(b"P5")
+    assert "Olivetti Research Laboratory" in package.joinpath("README.md").read_text()
+
+
+@pytest.mark.parametrize("key", list(samples.SAMPLES))
+def test_layer_tuples_are_named_with_contrast(key):
+    layers = samples.SAMPLES[key]()
+    names = [meta["name"] for _, meta, _ in layers]
+    assert len(set(names)) == len(names)
+    for data, meta, kind in layers:
+        assert kind in ("image", "labels")
+        if kind == "image" and not meta.get("rgb"):
+            assert "colormap" in meta and "contrast_limits" in meta
+            low, high = meta["contrast_limits"]
+            assert low < high and np.nanmin(data) <= high
+
+
+EXPECTED_LAYERS = {
+    "random_dots": ["left", "right"],
+    "two_regions": ["left", "right", "regions"],
+    "camera": ["camera", "camera shifted", "camera shifted + noise"],
+    "motorcycle": ["motorcycle left", "motorcycle right", "ground-truth disparity"],
+    "faces": ["face s1", "face s2", "face s3", "face s4", "face s5", "probe"],
+}
+
+
+@pytest.mark.parametrize("key", list(EXPECTED_LAYERS))
+def test_each_sample_opens_in_napari(make_napari_viewer, key):
+    viewer = make_napari_viewer()
+    viewer.open_sample("napari-moire", key)
+    assert [layer.name for layer in viewer.layers] == EXPECTED_LAYERS[key]
+    kinds = {type(layer).__name__ for layer in viewer.layers}
+    assert kinds <= {"Image", "Labels"}
+    if key == "motorcycle":
+        assert viewer.layers["motorcycle left"].rgb
+        assert viewer.layers["ground-truth disparity"].colormap.name == "turbo"
+    if key == "faces":  # laid out side by side, not stacked
+        columns = [layer.translate[1] for layer in viewer.layers]
+        assert len(set(columns)) == len(columns)

@@ -1,0 +1,157 @@
+"""Contract of napari_moire.superimpose: rotate_dots and superimpose, and their rings."""
+
+import numpy as np
+import pytest
+from scipy import ndimage
+from skimage.transform import rotate
+
+from napari_moire import find_ring_centers, random_dots, rotate_dots, superimpose
+from napari_moire.geometry import rotation_matrix
+
+
+def single_dot(shape, at):
+    image = np.zeros(shape, dtype=bool)
+    image[at] = True
+    return image
+
+
+@pytest.mark.parametrize("angle", [30.0, -30.0, 75.0, 5.0])
+@pytest.mark.parametrize("center", [None, (20.0, 45.0)])
+def test_rotate_dots_turns_like_skimage_rotate(angle, center):
+    shape, at = (61, 81), (12, 60)
+    blob = ndimage.gaussian_filter(single_dot(shape, at).astype(float), 1.5)
+    sk_center = None if center is None else (center[1], center[0])  # skimage wants (col, row)
+    turned = rotate(blob, angle, center=sk_center, order=1)
+    expected = np.array(ndimage.center_of_mass(turned))
+    (got,) = np.argwhere(rotate_dots(single_dot(shape, at), angle, center=center))
+    assert np.hypot(*(got - expected)) < 0.75
+
+
+def test_rotate_dots_positive_angle_is_counter_clockwise_on_screen():
+    a = single_dot((5, 5), (2, 4))  # right of the centre
+    np.testing.assert_array_equal(np.argwhere(rotate_dots(a, 90.0)), [[0, 2]])  # goes up
+    np.testing.assert_array_equal(np.argwhere(rotate_dots(a, -90.0)), [[4, 2]])  # goes down
+
+
+@pytest.mark.parametrize("shape", [(33, 33), (32, 32)])
+def test_rotate_dots_by_90_degrees_about_the_centre_is_rot90(shape):
+    dots = random_dots(shape, 0.2, seed=3)
+    np.testing.assert_array_equal(rotate_dots(dots, 90.0), np.rot90(dots))
+    np.testing.assert_array_equal(rotate_dots(dots, 180.0), np.rot90(dots, 2))
+
+
+def test_rotate_dots_shift_moves_dots_whole_and_drops_those_leaving():
+    dots = random_dots((40, 50), 0.1, seed=2)
+    out = rotate_dots(dots, 0.0, shift=(2, -3))
+    expected = np.zeros_like(dots)
+    expected[2:, :-3] = dots[:-2, 3:]
+    np.testing.assert_array_equal(out, expected)
+    assert not rotate_dots(dots, 5.0, shift=(1e300, 0)).any()  # far away: all gone
+    assert not rotate_dots(dots, 5.0, center=(1e18, 0)).any()
+
+
+def test_rotate_dots_keeps_dots_as_single_pixels():
+    dots = random_dots((128, 128), 0.05, seed=1)
+    out = rotate_dots(dots, 5.0)
+    assert out.dtype == bool and out.shape == dots.shape
+    # Forward nearest-pixel mapping: each dot goes to the pixel nearest A(p − c) + c.
+    c = np.array([63.5, 63.5])
+    targets = np.rint((np.argwhere(dots) - c) @ rotation_matrix(5.0).T + c).astype(int)
+    targets = targets[((targets >= 0) & (targets < 128)).all(axis=1)]
+    np.testing.assert_array_equal(np.argwhere(out), np.unique(targets, axis=0))
+    assert len(targets) - out.sum() < 0.01 * len(targets)  # few dots round together
+
+
+def test_rotate_dots_accepts_0_1_numbers_and_refuses_gray():
+    dots = random_dots((32, 32), 0.1, seed=4)
+    for kind in (np.uint8, np.int64, np.float32):
+        np.testing.assert_array_equal(rotate_dots(dots.astype(kind), 7.0), rotate_dots(dots, 7.0))
+    with pytest.raises(ValueError, match="not a dot image.*image > 0"):
+        rotate_dots(dots.astype(np.uint8) * 255, 7.0)
+    with pytest.raises(ValueError, match="finite"):
+        rotate_dots(dots, np.nan)
+    with pytest.raises(TypeError, match="angle must be a real number"):
+        rotate_dots(dots, "5")
+
+
+def test_superimpose_is_a_or_rotated_b(unchanged):
+    a = random_dots((64, 64), seed=1)
+    b = random_dots((64, 64), seed=2)
+    with unchanged(a, b):
+        moire = superimpose(a, b, angle=4.0, center=(10.0, 20.0), shift=(1.0, -2.0))
+    expected = a | rotate_dots(b, 4.0, center=(10.0, 20.0), shift=(1.0, -2.0))
+    np.testing.assert_array_equal(moire, expected)
+    assert moire.dtype == bool
+
+
+def test_superimpose_default_center_is_the_image_center():
+    a = random_dots((40, 60), seed=5)
+    np.testing.assert_array_equal(superimpose(a, a, 5.0),
+                                  superimpose(a, a, 5.0, center=(19.5, 29.5)))
+
+
+def test_superimpose_stacks_slice_by_slice():
+    a = random_dots((3, 32, 32), seed=1)
+    b = random_dots((3, 32, 32), seed=2)
+    out = superimpose(a, b, angle=5.0)
+    assert out.shape == (3, 32, 32)
+    for k in range(3):
+        np.testing.assert_array_equal(out[k], superimpose(a[k], b[k], angle=5.0))
+    with pytest.raises(ValueError, match="same number of slices"):
+        superimpose(a, b[:2])
+    with pytest.raises(ValueError, match="same number of slices"):
+        superimpose(a, b[0])
+
+
+def test_superimpose_takes_dask_arrays():
+    da = pytest.importorskip("dask.array")
+    a = random_dots((48, 48), seed=1)
+    np.testing.assert_array_equal(superimpose(da.from_array(a, chunks=16), a, 5.0),
+                                  superimpose(a, a, 5.0))
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        (dict(angle=0.0), ValueError, "non-zero rotation"),
+        (dict(angle=120.0), ValueError, "non-zero rotation"),
+        (dict(angle=np.nan), ValueError, "finite"),
+        (dict(center=(1.0,)), ValueError, r"\(row, col\)"),
+        (dict(shift=(np.inf, 0.0)), ValueError, "finite"),
+    ],
+)
+def test_superimpose_refuses_bad_parameters(kwargs, error, match):
+    a = random_dots((32, 32), seed=1)
+    with pytest.raises(error, match=match):
+        superimpose(a, a, **kwargs)
+
+
+def test_superimpose_refuses_mismatched_shapes():
+    with pytest.raises(ValueError, match="same shape"):
+        superimpose(random_dots((32, 32), seed=1), random_dots((32, 31), seed=1))
+
+
+# The rings of two identical dot images are centred on the rotation centre. With dots
+# rounded to whole pixels each dot pair carries ±0.5 px of noise, amplified by 1/θ at the
+# centre: the information limit (a least-squares fit on the true pairs) is about 0.15 px
+# at 5° but up to ~0.8 px at 3°, hence the two tolerances.
+CENTERS = [(64.0, 64.0), (50.0, 70.0), (20.5, 100.25), (-30.0, 60.0), (64.0, 170.0)]
+
+
+@pytest.mark.parametrize("center", CENTERS)
+@pytest.mark.parametrize("angle, tolerance", [(5.0, 0.5), (-5.0, 0.5), (3.0, 1.5)])
+def test_identical_images_give_rings_centred_on_the_rotation_centre(center, angle, tolerance):
+    dots = random_dots((128, 128), 0.05, seed=2)
+    moire = superimpose(dots, dots, angle=angle, center=center)
+    # Centres outside the image collect fewer lines than the paper's threshold of 25.
+    rings = find_ring_centers(moire, angle=angle, threshold=10)
+    assert rings.found, rings.reason
+    assert np.hypot(*(rings.centers[0] - center)) < tolerance
+
+
+@pytest.mark.parametrize("angle", [4.0, -4.0])
+def test_rings_give_the_rotation_when_it_is_not_given(angle):
+    dots = random_dots((128, 128), 0.05, seed=3)
+    rings = find_ring_centers(superimpose(dots, dots, angle=angle, center=(60.0, 70.0)))
+    assert np.hypot(*(rings.centers[0] - (60.0, 70.0))) < 1.0
+    assert abs(rings.rotations[0] - abs(angle)) < 0.1

@@ -1,0 +1,84 @@
+"""The Match widget: a probe against candidate layers, ranked with yes/no."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from napari_moire import identify, match
+from napari_moire._widgets._match import MatchWidget
+
+FACES = ["face s1", "face s2", "face s3", "face s4", "face s5"]
+
+
+def test_probe_is_identified_among_the_faces(viewer_with, run_widget, freeze):
+    viewer = viewer_with("faces")
+    intact = freeze(viewer)
+    widget = MatchWidget(viewer)
+    assert widget.inputs.probe.value is viewer.layers["probe"]
+    assert [layer.name for layer in widget.inputs.candidates.value] == FACES
+    run_widget(widget)
+
+    probe = viewer.layers["probe"].data
+    expected = identify(probe, [viewer.layers[name].data for name in FACES])
+    rows = widget.table.rows
+    assert [row["rank"] for row in rows] == [1, 2, 3, 4, 5]
+    assert [row["candidate"] for row in rows] == [FACES[k] for k in expected.order]
+    assert rows[0]["candidate"] == "face s3" and rows[0]["match"] is True
+    assert [row["match"] for row in rows[1:]] == [False] * 4
+    np.testing.assert_allclose([row["score"] for row in rows], expected.scores[expected.order])
+
+    moire = viewer.layers["Moiré (probe, best candidate)"]
+    np.testing.assert_array_equal(moire.data, match(probe, viewer.layers["face s3"].data).moire)
+    np.testing.assert_allclose(moire.translate, viewer.layers["probe"].translate)
+    assert widget.status.value.startswith("best: face s3, a match")
+    intact()
+
+
+def test_one_candidate_that_does_not_match(viewer_with, run_widget, notifications):
+    viewer = viewer_with("faces")
+    widget = MatchWidget(viewer)
+    widget.inputs.candidates.value = [viewer.layers["face s1"]]
+    run_widget(widget)
+    (row,) = widget.table.rows
+    assert row["candidate"] == "face s1" and row["match"] is False
+    assert notifications["info"] and "no candidate matches" in notifications["info"][0]
+    assert not notifications["error"]
+
+
+def test_paper_method_uses_its_threshold(viewer_with, run_widget):
+    viewer = viewer_with("faces")
+    widget = MatchWidget(viewer)
+    widget.parameters.method.value = "paper"
+    assert widget.parameters.threshold.enabled and not widget.parameters.tolerance.enabled
+    widget.parameters.threshold.value = 5.0
+    widget.parameters.average.value = 3
+    run_widget(widget)
+    probe = viewer.layers["probe"].data
+    expected = identify(probe, [viewer.layers[name].data for name in FACES], method="paper",
+                        threshold=5.0, average=3)
+    scores = {row["candidate"]: row["score"] for row in widget.table.rows}
+    assert scores["face s3"] == pytest.approx(expected.scores[2])
+    assert all(row["threshold"] == 5.0 for row in widget.table.rows)
+
+
+def test_probe_among_candidates_and_no_candidates_are_refused(viewer_with, run_widget,
+                                                              notifications):
+    viewer = viewer_with("faces")
+    widget = MatchWidget(viewer)
+    widget.inputs.candidates.value = [viewer.layers["probe"], viewer.layers["face s1"]]
+    run_widget(widget)
+    widget.inputs.candidates.value = []
+    run_widget(widget)
+    assert "also among the candidates" in notifications["error"][0]
+    assert "choose one or more candidate" in notifications["error"][1]
+    assert widget.table.rows == []
+
+
+def test_candidates_of_another_size_are_an_error(viewer_with, run_widget, notifications):
+    viewer = viewer_with("faces")
+    viewer.open_sample("napari-moire", "random_dots")
+    widget = MatchWidget(viewer)
+    widget.inputs.candidates.value = [viewer.layers["left"]]
+    run_widget(widget)
+    assert notifications["error"] and "size" in notifications["error"][0]
