@@ -10,6 +10,7 @@ import pytest
 
 npe2 = pytest.importorskip("npe2")
 
+#: The widgets of issue 3 (others, e.g. issue 4's disparity map, may join them).
 WIDGETS = {"Moiré pipeline", "Convert to dots", "Superimpose", "Find ring centres",
            "Measure disparity / depth", "Match"}
 
@@ -30,7 +31,7 @@ def test_npe2_validate_with_imports():
 def test_contributions():
     manifest = _manifest()
     assert {str(c) for c in manifest.categories} == {"Image Processing", "Measurement"}
-    assert {w.display_name for w in manifest.contributions.widgets} == WIDGETS
+    assert {w.display_name for w in manifest.contributions.widgets} >= WIDGETS
     assert {s.key for s in manifest.contributions.sample_data} == {
         "random_dots", "two_regions", "camera", "motorcycle", "faces"}
     menus = manifest.contributions.menus
@@ -61,7 +62,7 @@ def test_widgets_in_plugins_and_layers_menus(make_napari_viewer):
     window = viewer.window
     plugins = _menu_titles(window.plugins_menu)
     layers = _menu_titles(window.layers_menu)
-    for name in WIDGETS:
+    for name in {w.display_name for w in _manifest().contributions.widgets}:
         assert any(name in title for title in plugins), (name, plugins)
         assert any(name in title for title in layers), (name, layers)
     _dock, widget = window.add_plugin_dock_widget("napari-moire", "Find ring centres")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import doctest
 import fnmatch
 import tomllib
 from importlib import resources
@@ -13,6 +14,11 @@ import pytest
 from napari_moire import samples
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_docstring_examples():
+    result = doctest.testmod(samples, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0
 
 
 def test_random_dot_pair_is_shifted_by_its_disparity():

@@ -270,6 +270,150 @@ def cmd_gui(args) -> int:
     return EXIT_OK
 
 
+def _text_progress(unit: str):
+    """A ``progress(done, total)`` callback drawing a bar on stderr."""
+
+    def bar(done, total):
+        filled = done * 40 // total
+        print(f"\r[{'#' * filled}{'.' * (40 - filled)}] {done}/{total} {unit}", end="",
+              file=sys.stderr, flush=True)
+        if done == total:
+            print(file=sys.stderr)
+
+    return bar
+
+
+def _read_folder(folder) -> tuple[list, list]:
+    """The images under `folder` (as identify reads a gallery folder) and their names."""
+    from .similarity import image_files
+
+    folder = Path(folder)
+    if not folder.exists():
+        raise CLIError(f"{folder}: no such folder")
+    files = image_files(folder)
+    return [read_image(p) for p in files], [p.relative_to(folder).as_posix() for p in files]
+
+
+def _match_options(args) -> dict:
+    return dict(method=args.method, average=args.average, tolerance=args.tolerance,
+                max_shift=args.max_shift, max_rotation=args.max_rotation,
+                threshold=args.threshold, density=args.density)
+
+
+def _write_ranking(rows: list[dict], args) -> None:
+    """The ranking as CSV, or JSON (--json or an --out ending in .json), to stdout or --out."""
+    import csv
+    import io
+
+    as_json = args.json or (args.out is not None and Path(args.out).suffix.lower() == ".json")
+    if as_json:
+        text = json.dumps(rows, indent=2) + "\n"
+    else:
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+        text = buffer.getvalue()
+    if args.out is None:
+        print(text, end="")
+        return
+    out = new_output(args.out, args.force)
+    out.write_text(text, encoding="utf-8")
+
+
+def cmd_identify(args) -> int:
+    from . import identify, identify_many
+
+    gallery, names = _read_folder(args.gallery)
+    top = len(names) if args.top is None else args.top
+    if top < 1:
+        raise CLIError("--top must be at least 1")
+    if args.out is not None:
+        new_output(args.out, args.force)  # refuse before the work, not after it
+    probe_path = Path(args.probe)
+    if probe_path.is_dir():
+        probes, probe_names = _read_folder(probe_path)
+        batch = identify_many(probes, gallery, args.angle, scheduler="processes",
+                              num_workers=args.workers, client=args.scheduler, progress=True,
+                              **_match_options(args))
+        rankings = [(probe_names[i], batch.order[i], batch.scores[i], batch.is_match[i])
+                    for i in range(len(probes))]
+    else:
+        result = identify(read_image(probe_path), gallery, args.angle,
+                          progress=_text_progress("gallery images"), **_match_options(args))
+        rankings = [(probe_path.name, result.order, result.scores, result.is_match)]
+    rows = [{"probe": probe, "rank": rank + 1, "gallery": names[k],
+             "score": round(float(scores[k]), 6), "is_match": bool(matched[k])}
+            for probe, order, scores, matched in rankings
+            for rank, k in enumerate(order[:top])]
+    _write_ranking(rows, args)
+    if args.out is not None:
+        identified = sum(bool(matched[order[0]]) for _, order, _, matched in rankings)
+        print(f"{identified}/{len(rankings)} probe(s) matched a gallery image; "
+              f"ranking written to {args.out}")
+    any_match = any(bool(np.any(matched)) for *_, matched in rankings)
+    return EXIT_OK if any_match else EXIT_NO_RINGS
+
+
+def cmd_noise_experiment(args) -> int:
+    from . import noise_experiment, plot_noise_experiment
+    from .similarity import SIGMA_PER_PAPER_LEVEL
+
+    if args.gallery is None:
+        from .samples import face_set
+
+        faces = face_set()
+        gallery, names = faces.gallery, faces.names
+    else:
+        gallery, names = _read_folder(args.gallery)
+    try:
+        sigmas = [float(v) for v in args.sigmas.split(",") if v.strip()]
+    except ValueError:
+        raise CLIError(
+            f"--sigmas must be numbers separated by commas, got {args.sigmas!r}") from None
+    figure = new_output(args.out, args.force)
+    result = noise_experiment(gallery, args.probe, sigmas, range(args.seeds), args.angle,
+                              progress=_text_progress("noisy probes"), **_match_options(args))
+    plot_noise_experiment(result, figure,
+                          title=f"{names[args.probe]} + noise vs {len(gallery)} gallery images")
+    rows = result.table()
+    if args.json:
+        _print_json({"probe": names[args.probe], "method": result.method, "levels": rows,
+                     "plot": str(figure)})
+    else:
+        print(f"probe {names[args.probe]} against {len(gallery)} images, {args.seeds} seed(s) "
+              "per level; paper level = sigma / 1.47 (an assumption)")
+        print(" sigma  level  true score  best other  threshold  rank-1  true match")
+        for r in rows:
+            print(f"{r['sigma']:6.1f} {r['sigma'] / SIGMA_PER_PAPER_LEVEL:6.1f} "
+                  f"{r['true_score']:11.3f} {r['best_other_score']:11.3f} "
+                  f"{r['threshold']:10.3f} {r['rank1']:6.0%} {r['true_match_rate']:10.0%}")
+        print(f"plot written to {figure}")
+    return EXIT_OK
+
+
+def _add_match_options(parser) -> None:
+    parser.add_argument("--angle", type=float, default=3.0,
+                        help="Moiré rotation, degrees, counter-clockwise (default: %(default)s)")
+    parser.add_argument("--method", choices=("pairs", "paper"), default="pairs",
+                        help="score: ring pairs beyond chance, or the paper's accumulator "
+                        "count (default: %(default)s)")
+    parser.add_argument("--density", type=float, default=0.05,
+                        help="dot density (default: %(default)s)")
+    parser.add_argument("--average", type=int, default=None,
+                        help="mean-filter size before the Laplacian, px (default: 3 for "
+                        "pairs, 0 for paper)")
+    parser.add_argument("--tolerance", type=float, default=1.5,
+                        help="partner distance scale, px (default: %(default)s)")
+    parser.add_argument("--max-shift", type=int, default=2,
+                        help="largest shift searched, px (default: %(default)s)")
+    parser.add_argument("--max-rotation", type=float, default=2.0,
+                        help="largest rotation searched, degrees (default: %(default)s)")
+    parser.add_argument("--threshold", type=float, default=None,
+                        help="least score for a match (default: 0.3 for pairs; 25 lines "
+                        "per 64 windows for paper)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="napari-moire",
@@ -342,6 +486,42 @@ def build_parser() -> argparse.ArgumentParser:
     dmap.add_argument("--force", action="store_true", help="overwrite an existing output")
     dmap.add_argument("--json", action="store_true", help="print a JSON summary")
     dmap.set_defaults(run=cmd_disparity_map)
+
+    ident = sub.add_parser("identify", help="rank a gallery folder by Moiré similarity to a "
+                           "probe (CSV or JSON ranking)")
+    ident.add_argument("probe", help="probe image file, or a folder of probes (ranked in "
+                       "parallel with dask)")
+    ident.add_argument("gallery", help="folder of gallery images (sub-folders too), all of "
+                       "the probe's size")
+    _add_match_options(ident)
+    ident.add_argument("--top", type=int, default=None,
+                       help="rows per probe (default: the whole gallery)")
+    ident.add_argument("--workers", type=int, default=None,
+                       help="local processes for a folder of probes (default: one per core)")
+    ident.add_argument("--scheduler", default=None,
+                       help="address of a dask.distributed scheduler, for a folder of probes")
+    ident.add_argument("--out", default=None,
+                       help="write the ranking to this file (.json: JSON) instead of stdout")
+    ident.add_argument("--force", action="store_true", help="overwrite an existing --out")
+    ident.add_argument("--json", action="store_true", help="JSON instead of CSV")
+    ident.set_defaults(run=cmd_identify)
+
+    noise = sub.add_parser("noise-experiment",
+                           help="the paper's Figs. 10-11: scores as a probe gets noisier")
+    noise.add_argument("gallery", nargs="?", default=None,
+                       help="folder of gallery images (default: the five bundled ORL faces)")
+    noise.add_argument("--probe", type=int, default=0,
+                       help="gallery index of the image made noisy (default: %(default)s)")
+    noise.add_argument("--sigmas", default="0,5,10,20,30,40,60,80",
+                       help="Gaussian noise levels, gray levels (default: %(default)s)")
+    noise.add_argument("--seeds", type=int, default=3,
+                       help="noisy probes per level (default: %(default)s)")
+    _add_match_options(noise)
+    noise.add_argument("--out", default="noise_experiment.png",
+                       help="PNG plot (default: %(default)s)")
+    noise.add_argument("--force", action="store_true", help="overwrite an existing plot")
+    noise.add_argument("--json", action="store_true", help="print the table as JSON")
+    noise.set_defaults(run=cmd_noise_experiment)
 
     from .samples import SAMPLES
 

@@ -79,4 +79,5 @@ contributions:
       - command: napari-moire.pipeline_widget
       - command: napari-moire.detect_widget
       - command: napari-moire.measure_widget
+      - command: napari-moire.stereo_widget
       - command: napari-moire.match_widget

@@ -3,40 +3,45 @@
 Dots of image `a` and dots of image `b` rotated by a small angle θ (3°) about the
 image centre c are superimposed. When the two images are the same, every dot p
 of `a` has its partner — the same dot of `b` after the rotation — at
-p + M(p − c), M = A − I: displaced tangentially by about θ·|p − c|, and the eye
-sees rings centred on c. When the images differ, there are no rings.
+p + M(p − c), M = A − I: displaced tangentially by θ·|p − c|, and the eye sees
+rings centred on c. When the images differ, there are no rings.
 
 Two ways to turn that into a score (``method``):
 
 ``"pairs"`` (default)
-    Count the ring pairs themselves. For each dot p of `a`, the nearest dot of
-    rotated `b` to where the ring system at c puts its partner (direction *and*
-    length θ·r) gives a weight exp(−d² / 2·tolerance²). The score is the mean
-    weight: the fraction of `a`'s dots that find their partner, 1 for an image
-    matched with itself. Because the program made the superposition, it knows
-    which dot came from which image and pairs `a` with `b` only: pairs within
-    one image carry no similarity, and since the dots of a real image cluster
-    along its edges (the 3×3 Laplacian puts them there), they would otherwise
-    outnumber the true pairs. Chance is measured, not assumed: the same score
-    with every predicted partner moved aside (eight directions, beyond the
-    search and the weight's reach) keeps the local dot density and clustering
-    but breaks the alignment. The decision is ``score ≥ chance + k·sd`` with
-    k = `min_significance`; sd shrinks as 1/√(dots), so the threshold follows
-    image size and dot density by itself.
+    Count the ring pairs themselves, at the centre and rotation that are known.
+    Each dot p of `a` looks for its partner where the ring system at c puts it
+    (direction *and* length θ·r); a partner d pixels from there weighs
+    exp(−d² / 2·tolerance²), nothing beyond 3·tolerance. The mean weight
+    ``paired`` is the fraction of `a`'s dots that find their partner. Because the
+    program made the superposition it knows which dot came from which image, and
+    pairs `a`'s dots with rotated `b`'s only: pairs within one image say nothing
+    about similarity, and as the dots of a real image cluster along its edges (the
+    3×3 Laplacian puts them there) such pairs would outnumber the true ones — in
+    the superimposed image of two different faces, a third of the dots have a
+    "partner" where the rings would put it. ``chance`` is what a dot placed at
+    random would get (the mean of `b`'s partner weight over the image), and the
+    score ``(paired − chance) / (1 − chance)`` runs from 0 (chance) to 1 (the
+    image with itself), whatever the texture of `b`, so galleries of sparse and
+    busy images rank fairly. A match needs a score of at least `threshold`
+    (0.3, the share of a perfect ring system that counts; the paper's 25 of 64
+    windows is 0.39) and `min_significance` standard errors above chance; the
+    standard error shrinks as 1/√dots, so the threshold rises for small images
+    and low densities, where fewer dots make the score uncertain.
 ``"paper"``
     The paper's rule: the two-stage Hough transform of the superimposed image
     (local lines in 16×16 windows, 5°, votes along their normals, 20×20
-    smoothing) and the accumulator count at the centre; a match when the peak
-    is at the centre and counts at least 25 lines (for 64 windows, scaled with
-    the number of windows of the image).
+    smoothing) and the accumulator count at the centre; a match when the
+    accumulator's peak is at the centre and counts at least 25 lines for 64
+    windows (the paper's 128×128 images), scaled with the image's windows.
 
 Small shifts and rotations between the two images move the ring centre away
-from c (a shift δ moves it by |δ| / (2 sin(θ/2)), 19·|δ| at 3°), which the
-paper does not survive. ``"pairs"`` searches integer shifts up to `max_shift`
-and rotations up to `max_rotation` and keeps the best alignment; its shift and
-rotation are reported. Noise becomes dots under the Laplacian, so gray images
-are averaged (`average`) before conversion, the paper's enhancement stage.
-Brightness and contrast changes do not change the dots at all: the Laplacian's
+from c (a shift δ moves it |δ| / (2 sin(θ/2)) away, 19·|δ| at 3°), which the
+paper's rule does not survive. ``"pairs"`` searches integer shifts up to
+`max_shift` and rotations up to `max_rotation` and keeps the best alignment,
+which it reports. Noise becomes dots under the Laplacian, so gray images are
+averaged (`average`) before the conversion: the paper's enhancement stage.
+Brightness and contrast changes do not change the dots: the Laplacian's
 threshold is the quantile that gives the dot density.
 
 The conventional measures of the paper's eqs. (2) and (3) are here too:
@@ -53,7 +58,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
+from scipy import ndimage
 
 from ._validate import (
     MAX_DOT_FRACTION,
@@ -64,6 +69,7 @@ from ._validate import (
     check_options,
     check_positive,
     check_same_shape,
+    check_sparse,
 )
 from .disparity import as_dots
 from .geometry import image_center, rotation_matrix
@@ -81,6 +87,7 @@ __all__ = [
     "identify_many",
     "noise_experiment",
     "plot_noise_experiment",
+    "image_files",
     "read_images",
     "add_noise",
     "sum_abs_diff",
@@ -100,16 +107,16 @@ DEFAULT_AVERAGE = {"pairs": 3, "paper": 0}
 PAPER_THRESHOLD = 25.0
 PAPER_WINDOWS = 64
 
-#: Fewer dots in `a` than this cannot support a decision (the chance level and
-#: its spread are not measurable).
+#: Default least ``"pairs"`` score for a match: the share of a perfect ring system,
+#: beyond chance, that counts as rings.
+PAIRS_THRESHOLD = 0.3
+
+#: Fewer dots of `a` than this cannot support a decision.
 MIN_DOTS = 20
 
 #: Most dots of `a` paired (a regular subsample above it): the score's standard
 #: error is then about 1/sqrt(4000) = 1.6 % of its range.
 MAX_BASES = 4000
-
-#: Directions of the offsets that measure chance.
-NULL_DIRECTIONS = 8
 
 #: Image file name endings :func:`read_images` reads.
 IMAGE_SUFFIXES = (".pgm", ".pbm", ".ppm", ".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp")
@@ -128,37 +135,37 @@ class MatchResult:
     Attributes
     ----------
     score : float
-        ``"pairs"``: fraction of the dots of `a` whose ring partner is found in
-        rotated `b` (Gaussian-weighted by the distance to where the ring system
-        puts it), at the best alignment; 1 for an image with itself. ``"paper"``:
-        the accumulator count at the centre, in lines.
+        ``"pairs"``: ``(paired − chance) / (1 − chance)`` at the best alignment,
+        0 at chance and 1 for an image with itself. ``"paper"``: the accumulator
+        count at the centre, in lines.
     is_match : bool
-        The decision.
+        The decision: ``score >= threshold``.
     center : ndarray (2,)
-        ``(row, col)`` of the image centre, where the rings of matching images are
-        centred (the rotation centre).
+        ``(row, col)`` of the image centre, the rotation centre, where the rings
+        of matching images are centred.
     threshold : float
         The score needed for a match, in the units of `score`.
+    paired : float
+        Fraction of the dots of `a` that find their ring partner in rotated `b`
+        (Gaussian-weighted by the distance to where the ring system puts it), at
+        the best alignment.
     chance : float
-        The pair score of the same dots with the alignment broken (NaN when
-        there are too few dots).
-    chance_sd : float
-        Its spread; ``threshold = chance + min_significance · chance_sd`` for ``"pairs"``.
+        The fraction a dot placed at random would get.
     significance : float
-        ``(pair score − chance) / chance_sd``: how many spreads above chance.
+        ``(paired − chance)`` in standard errors of a chance score (NaN without dots).
     dots : int
-        Dots of `a` that were paired.
+        Dots of `a` that were paired (a regular subsample of at most 4000).
     shift : ndarray (2,)
         ``(row, col)`` shift δ of the best alignment: ``b(p) ≈ a(p + δ)``
-        (before `rotation`). Without the search, the ring centre of the
-        superimposed image sits at ``fixed_point_from_disparity(shift, angle, center)``.
+        (before `rotation`). Unsearched, the rings of such a pair are centred at
+        ``fixed_point_from_disparity(shift, angle, center)``, not at the centre.
     rotation : float
         Rotation of `b` relative to `a` at the best alignment, degrees,
         counter-clockwise positive on screen.
     accumulator_count : float
-        The paper's score: local lines crossing at the centre in the smoothed
-        accumulator of `moire` (NaN when the image is smaller than a window or
-        too dense for the Hough stage).
+        The paper's score: local lines crossing at the centre, the maximum of the
+        smoothed accumulator of `moire` within smoothing/2 of it (NaN when the
+        image is smaller than a window or its dots too dense for the Hough stage).
     method : str
         ``"pairs"`` or ``"paper"``.
     angle : float
@@ -173,8 +180,8 @@ class MatchResult:
     is_match: bool
     center: np.ndarray
     threshold: float
+    paired: float
     chance: float
-    chance_sd: float
     significance: float
     dots: int
     shift: np.ndarray
@@ -343,7 +350,7 @@ class _Settings:
 
 
 def _settings(shape, angle=3.0, *, method="pairs", density=0.05, average=None, equalize=False,
-              conversion="highpass", bits=None, tolerance=2.0, max_shift=2, max_rotation=2.0,
+              conversion="highpass", bits=None, tolerance=1.5, max_shift=2, max_rotation=2.0,
               min_significance=5.0, threshold=None, window=16, angle_step=5.0,
               smoothing=20) -> _Settings:
     angle = check_angle(angle)
@@ -405,22 +412,41 @@ def _dots(image, name: str, s: _Settings) -> np.ndarray:
             f"{name} has shape {np.shape(image)}: pass one 2-D image (or RGB/RGBA); "
             "for a stack of gallery images use identify"
         )
+    check_sparse(dots, name)
     return dots
 
 
 @dataclass(frozen=True)
 class _Reference:
-    """A gallery-side image: its dots rotated by θ about the centre, in a KD-tree."""
+    """A gallery-side image prepared once: its dots rotated by θ, and their partner map.
 
-    dots: np.ndarray
+    The partner map holds, for each pixel, the weight a dot of `a` predicted there
+    gets: exp(−d² / 2·tolerance²) of the distance d to the nearest rotated dot of
+    `b`, 0 beyond 3·tolerance. It is stored with a zero border of `pad` pixels so
+    that shifted look-ups need no bounds checks.
+    """
+
     rotated: np.ndarray
-    tree: cKDTree | None
+    partner_map: np.ndarray
+    pad: int
+    chance: float
+    chance_var: float
 
 
 def _reference(dots: np.ndarray, s: _Settings) -> _Reference:
     rotated = rotate_dots(dots, s.angle, s.center)
-    points = np.argwhere(rotated).astype(np.float64)
-    return _Reference(dots, rotated, cKDTree(points) if len(points) else None)
+    if rotated.any():
+        distance = ndimage.distance_transform_edt(~rotated)
+        weights = np.exp(-0.5 * (distance / s.tolerance) ** 2)
+        weights[distance > 3.0 * s.tolerance] = 0.0
+    else:
+        weights = np.zeros(rotated.shape)
+    # Rotated predictions stray at most θ + max_rotation (radians) times the image's
+    # half-diagonal outside it, then the shifts: the border covers both.
+    stray = np.deg2rad(abs(s.angle) + max(map(abs, s.rotations))) * np.hypot(*s.shape) / 2
+    pad = int(np.ceil(stray)) + s.max_shift + 2
+    return _Reference(rotated, np.pad(weights, pad), pad, float(weights.mean()),
+                      float(weights.var()))
 
 
 def _bases(dots: np.ndarray) -> np.ndarray:
@@ -430,66 +456,66 @@ def _bases(dots: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _PairScore:
-    score: float
+    """The pair statistics of the best alignment."""
+
+    paired: float
     chance: float
-    chance_sd: float
+    sd: float
     dots: int
     shift: np.ndarray
     rotation: float
 
     @property
-    def significance(self) -> float:
-        if not np.isfinite(self.chance):
-            return np.nan
-        return (self.score - self.chance) / self.chance_sd
+    def score(self) -> float:
+        return (self.paired - self.chance) / (1.0 - self.chance) if self.dots else np.nan
 
-    def threshold(self, s: _Settings) -> float:
-        return self.chance + s.min_significance * self.chance_sd
+    @property
+    def significance(self) -> float:
+        return (self.paired - self.chance) / self.sd if self.sd > 0 else np.nan
 
 
 def _pair_score(bases: np.ndarray, ref: _Reference, s: _Settings) -> _PairScore:
-    """The best-aligned pair score of `bases` (dots of a) against rotated b, and chance.
+    """Pair the dots of `a` (`bases`) with rotated `b` at every searched alignment; the best.
 
-    A dot of `a` at q appears in `b` rotated by φ and shifted by δ at
-    c + R_φ(q − c) − δ, and in the rotated `b` at c + R_{θ+φ}(q − c) − R_θ δ.
+    A dot of `a` at q appears in `b` rotated by φ and shifted by δ (``b(p) = a(p + δ)``
+    for φ = 0) at c + R_φ(q − c) − δ, so in the rotated `b` at
+    c + R_{θ+φ}(q − c) − t with t = R_θ δ. The search runs over whole-pixel t, so
+    every shift reuses the bilinear weights of its rotation's predictions.
     """
-    c = s.center
-    none = _PairScore(0.0, np.nan, np.nan, len(bases), np.zeros(2), 0.0)
-    if ref.tree is None or len(bases) == 0:
-        return none
-    turn = rotation_matrix(s.angle)
     shifts = _shift_grid(s.max_shift)
-    moved = shifts @ turn.T
-    rel = bases - c
-    predicted = [rel @ rotation_matrix(s.angle + phi).T + c for phi in s.rotations]
-    aligned = np.concatenate([p[None] - moved[:, None] for p in predicted])  # (R*S, N, 2)
-    reach = 3.0 * s.tolerance
-    null_radius = s.max_shift * np.sqrt(2.0) + reach + 1.0
-    phase = 2 * np.pi * np.arange(NULL_DIRECTIONS) / NULL_DIRECTIONS
-    null_offsets = null_radius * np.stack([np.sin(phase), np.cos(phase)], axis=1)
-    plain = rel @ turn.T + c
-    null = plain[None] + null_offsets[:, None]  # (K, N, 2)
-    candidates = np.concatenate([aligned, null])
-    dist, _ = ref.tree.query(candidates.reshape(-1, 2), distance_upper_bound=reach)
-    weights = np.exp(-0.5 * (dist.reshape(candidates.shape[:2]) / s.tolerance) ** 2)
+    n = len(bases)
+    if n == 0:
+        return _PairScore(0.0, ref.chance, 0.0, 0, np.zeros(2), 0.0)
     rows, cols = s.shape[:2]
-    inside = ((candidates[..., 0] >= -0.5) & (candidates[..., 0] < rows - 0.5)
-              & (candidates[..., 1] >= -0.5) & (candidates[..., 1] < cols - 0.5))
-    counted = inside.sum(axis=1)
-    fractions = np.where(inside, weights, 0.0).sum(axis=1) / np.maximum(counted, 1)
-    n_aligned = len(aligned)
-    best = int(np.argmax(fractions[:n_aligned]))
-    rotation = s.rotations[best // len(shifts)]
-    shift = shifts[best % len(shifts)]
-    if counted[best] < MIN_DOTS:
-        return _PairScore(float(fractions[best]), np.nan, np.nan, int(counted[best]), shift,
-                          rotation)
-    null_fractions = fractions[n_aligned:]
-    null_weights = weights[n_aligned:][inside[n_aligned:]]
-    binomial_sd = np.sqrt(null_weights.var() / max(counted[n_aligned:].mean(), 1.0))
-    spread = max(float(null_fractions.std(ddof=1)), float(binomial_sd), 1e-6)
-    return _PairScore(float(fractions[best]), float(null_fractions.mean()), spread,
-                      int(counted[best]), shift, rotation)
+    width = ref.partner_map.shape[1]
+    flat_map = ref.partner_map.ravel()
+    rel = bases - s.center
+    t_rows = shifts[:, 0].astype(np.int64)[:, None]
+    t_cols = shifts[:, 1].astype(np.int64)[:, None]
+    best = (-1.0, 0, 0, 0.0)  # paired, dots, shift index, rotation
+    for phi in s.rotations:
+        predicted = rel @ rotation_matrix(s.angle + phi).T + s.center
+        corner = np.floor(predicted)
+        fr, fc = (predicted - corner).T
+        r0 = corner[:, 0].astype(np.int64)[None] - t_rows  # (shifts, dots)
+        c0 = corner[:, 1].astype(np.int64)[None] - t_cols
+        pr = predicted[:, 0][None] - t_rows
+        pc = predicted[:, 1][None] - t_cols
+        inside = (pr >= -0.5) & (pr <= rows - 0.5) & (pc >= -0.5) & (pc <= cols - 0.5)
+        index = np.clip((r0 + ref.pad) * width + c0 + ref.pad, 0, flat_map.size - width - 2)
+        weights = (flat_map[index] * ((1 - fr) * (1 - fc))
+                   + flat_map[index + 1] * ((1 - fr) * fc)
+                   + flat_map[index + width] * (fr * (1 - fc))
+                   + flat_map[index + width + 1] * (fr * fc))
+        counted = inside.sum(axis=1)
+        paired = np.where(inside, weights, 0.0).sum(axis=1) / np.maximum(counted, 1)
+        k = int(np.argmax(paired))
+        if paired[k] > best[0]:
+            best = (float(paired[k]), int(counted[k]), k, phi)
+    paired, dots, k, phi = best
+    shift = np.linalg.solve(rotation_matrix(s.angle), shifts[k])
+    sd = np.sqrt(ref.chance_var / dots) if dots else 0.0
+    return _PairScore(paired, ref.chance, float(sd), dots, shift, phi)
 
 
 def _windows(shape, window: int) -> int:
@@ -503,49 +529,61 @@ def _paper_threshold(s: _Settings) -> float:
 
 
 def _accumulator_count(moire: np.ndarray, s: _Settings, required: bool):
-    """The paper's count at the centre and the strongest peak; (NaN, None) if not applicable.
+    """The paper's score: the accumulator's maximum within smoothing/2 of the centre.
 
-    Not applicable (unless `required`, which lets find_ring_centers say why) when the
-    image is smaller than a window or the superimposed dots are too dense.
+    Returns ``(count, at_centre)``: `at_centre` tells whether that is the strongest
+    peak of the whole accumulator. ``(NaN, False)`` when the Hough stage does not
+    apply (the image is smaller than a window, or the superimposed dots are too
+    dense) and `required` is False; when it is True, find_ring_centers says why.
     """
     if not required and (min(moire.shape) < s.window or moire.mean() > MAX_DOT_FRACTION):
-        return np.nan, None
+        return np.nan, False
     rings = find_ring_centers(moire, max_centers=1, window=s.window, angle_step=s.angle_step,
                               smoothing=s.smoothing, threshold=0.0, refine=False)
-    cell = np.rint((s.center - np.asarray(rings.accumulator_origin))
-                   / rings.accumulator_scale).astype(int)
-    count = float(rings.accumulator[cell[0], cell[1]])
-    peak = rings.centers[0] if rings.found else None
-    return count, peak
+    acc = rings.accumulator
+    grid = [np.asarray(rings.accumulator_origin)[k] + rings.accumulator_scale * np.arange(n)
+            for k, n in enumerate(acc.shape)]
+    near = np.hypot(grid[0][:, None] - s.center[0],
+                    grid[1][None, :] - s.center[1]) <= max(s.smoothing / 2.0,
+                                                           rings.accumulator_scale)
+    count = float(acc[near].max())
+    return count, bool(count >= acc.max())
+
+
+def _pairs_threshold(pairs: _PairScore, s: _Settings) -> float:
+    """Least score for a match: `threshold`, raised where too few dots make it uncertain."""
+    floor = PAIRS_THRESHOLD if s.threshold is None else s.threshold
+    if pairs.chance >= 1.0:
+        return np.inf
+    return max(floor, s.min_significance * pairs.sd / (1.0 - pairs.chance))
 
 
 def _decide_pairs(pairs: _PairScore, s: _Settings) -> tuple[bool, float, str]:
-    if not np.isfinite(pairs.chance):
+    if pairs.dots < MIN_DOTS:
         return False, np.nan, (
-            f"no match: only {pairs.dots} dots of a could be paired, at least {MIN_DOTS} "
-            "are needed to tell rings from chance (a larger image or a higher density helps)"
+            f"no match: only {pairs.dots} dots of a could be paired, at least {MIN_DOTS} are "
+            "needed to tell rings from chance (a larger image or a higher density helps)"
         )
-    threshold = pairs.threshold(s)
+    threshold = _pairs_threshold(pairs, s)
     if pairs.score >= threshold:
         return True, threshold, ""
     return False, threshold, (
-        f"no match: the best alignment pairs {pairs.score:.1%} of the dots, chance is "
-        f"{pairs.chance:.1%} ± {pairs.chance_sd:.1%}, so {pairs.significance:.1f} spreads above "
-        f"chance where {s.min_significance:g} are needed"
+        f"no match: at the best alignment {pairs.paired:.1%} of the dots find their ring "
+        f"partner, {pairs.chance:.1%} would by chance; the score {pairs.score:.3f} is below "
+        f"the {threshold:.3f} needed"
     )
 
 
-def _decide_paper(count: float, peak, s: _Settings) -> tuple[bool, float, str]:
+def _decide_paper(count: float, at_centre: bool, s: _Settings) -> tuple[bool, float, str]:
     threshold = _paper_threshold(s)
     if count < threshold:
         return False, threshold, (
             f"no match: {count:.1f} local lines cross at the centre, {threshold:.1f} are needed"
         )
-    if peak is None or np.hypot(*(peak - s.center)) > s.smoothing / 2.0:
-        where = "nowhere" if peak is None else f"at row {peak[0]:.0f}, col {peak[1]:.0f}"
+    if not at_centre:
         return False, threshold, (
-            f"no match: the accumulator's peak is {where}, not at the centre "
-            f"(row {s.center[0]:.1f}, col {s.center[1]:.1f})"
+            "no match: the accumulator's strongest peak is not at the centre "
+            f"(within {s.smoothing / 2:g} px of row {s.center[0]:.1f}, col {s.center[1]:.1f})"
         )
     return True, threshold, ""
 
@@ -561,11 +599,11 @@ def match(
     equalize: bool = False,
     conversion: str = "highpass",
     bits=None,
-    tolerance: float = 2.0,
+    tolerance: float = 1.5,
     max_shift: int = 2,
     max_rotation: float = 2.0,
-    min_significance: float = 5.0,
     threshold: float | None = None,
+    min_significance: float = 5.0,
     window: int = 16,
     angle_step: float = 5.0,
     smoothing: int = 20,
@@ -574,21 +612,20 @@ def match(
 
     The dots of `b` are rotated by `angle` about the image centre and
     superimposed on the dots of `a`; rings centred on the centre mean a match
-    (see the module docstring for the two scoring methods).
+    (the module docstring explains both scoring methods).
 
     Parameters
     ----------
     a, b : array_like, 2-D (or RGB/RGBA), same shape
         Bool arrays are dot images; any other real image is converted with
         :func:`~napari_moire.to_dots` (3×3 Laplacian at `density`, after a mean
-        filter of `average` px).
+        filter of `average` px). Neither is modified.
     angle : float, optional
-        Moiré rotation θ, degrees, counter-clockwise positive (paper: 3).
+        Moiré rotation θ, degrees, counter-clockwise positive on screen (paper: 3).
     method : {"pairs", "paper"}, optional
-        ``"pairs"``: the fraction of dots whose ring partner is present, best over
-        small shifts and rotations, decided against measured chance. ``"paper"``:
-        the paper's accumulator count at the centre and its threshold (25 lines for
-        a 128×128 image); no search.
+        ``"pairs"``: the share of the dots whose ring partner is present, beyond
+        chance, best over small shifts and rotations. ``"paper"``: the paper's
+        accumulator count at the centre and its threshold; no search.
     density : float, optional
         Dot density for gray images (paper: 0.05).
     average : int, optional
@@ -596,7 +633,7 @@ def match(
         noise from becoming dots; default 3 for ``"pairs"``, 0 (none) for ``"paper"``.
     equalize, conversion, bits : optional
         Histogram equalisation, ``"highpass"`` or ``"bitslice"`` conversion, and
-        bit planes, as :func:`~napari_moire.to_dots` (``conversion`` is its ``method``).
+        bit planes, as in :func:`~napari_moire.to_dots` (`conversion` is its `method`).
     tolerance : float, optional
         Scale (px) of the Gaussian weight of a partner's distance from where the
         ring system puts it; partners beyond 3·`tolerance` do not count. Larger
@@ -607,11 +644,15 @@ def match(
     max_rotation : float, optional
         Largest rotation (degrees) searched between `a` and `b` (``"pairs"``), in
         steps that move the image corners by at most `tolerance`.
-    min_significance : float, optional
-        Spreads above chance the pair score needs for a match (``"pairs"``).
     threshold : float, optional
-        ``"paper"`` only: least accumulator count at the centre; default 25 lines
-        per 64 windows (the paper's 128×128 images), scaled by the image's windows.
+        Least score for a match. ``"pairs"``: default 0.3; it is raised to
+        `min_significance` standard errors above chance when few dots make the
+        score uncertain. ``"paper"``: default 25 lines per 64 windows (the
+        paper's 128×128 images), scaled by the number of `window` × `window`
+        windows of the image.
+    min_significance : float, optional
+        Standard errors of a chance score by which ``paired`` must exceed chance
+        (``"pairs"``).
     window, angle_step, smoothing : optional
         The Hough stage (paper: 16 px, 5°, 20 px), which gives ``accumulator_count``.
 
@@ -619,19 +660,20 @@ def match(
     -------
     MatchResult
         ``.score``, ``.is_match``, ``.center`` (row, col), ``.threshold`` and what
-        the decision rested on (``.chance``, ``.significance``,
-        ``.accumulator_count``, the alignment ``.shift`` / ``.rotation``); with a
+        the decision rested on (``.paired``, ``.chance``, ``.significance``,
+        ``.accumulator_count``, the alignment ``.shift`` and ``.rotation``), with a
         ``.reason`` when it is not a match.
 
     Raises
     ------
     ValueError
-        For images of different shapes, constant gray images, or impossible options.
+        For images of different shapes, constant gray images, dot images that are
+        not sparse, or impossible options.
 
     Examples
     --------
     >>> from napari_moire.samples import face_set
-    >>> faces = face_set(probe_index=2, noise_sigma=10.0)   # ORL faces; probe = face 2 + noise
+    >>> faces = face_set(probe_index=2, noise_sigma=10.0)  # ORL faces; probe: face 2 + noise
     >>> same = match(faces.probe, faces.gallery[2])
     >>> same.is_match, same.center
     (True, array([55.5, 45.5]))
@@ -650,17 +692,16 @@ def match(
     ref = _reference(b_dots, s)
     moire = a_dots | ref.rotated
     pairs = _pair_score(_bases(a_dots), ref, s)
-    count, peak = _accumulator_count(moire, s, required=s.method == "paper")
+    count, at_centre = _accumulator_count(moire, s, required=s.method == "paper")
     if s.method == "pairs":
         is_match, thr, reason = _decide_pairs(pairs, s)
         score = pairs.score
     else:
-        is_match, thr, reason = _decide_paper(count, peak, s)
+        is_match, thr, reason = _decide_paper(count, at_centre, s)
         score = count
-    return MatchResult(float(score), bool(is_match), s.center, float(thr), pairs.chance,
-                       pairs.chance_sd, float(pairs.significance), pairs.dots,
-                       pairs.shift.copy(), float(pairs.rotation), count, s.method, s.angle,
-                       reason, moire)
+    return MatchResult(float(score), bool(is_match), s.center, float(thr), pairs.paired,
+                       pairs.chance, float(pairs.significance), pairs.dots, pairs.shift,
+                       float(pairs.rotation), count, s.method, s.angle, reason, moire)
 
 
 def _match_inputs(a, b, angle, **options):
@@ -690,8 +731,35 @@ def _natural_key(text: str):
     return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", text)]
 
 
+def image_files(folder) -> list:
+    """The image files under `folder` (recursively), in natural order of their relative paths.
+
+    Natural order sorts ``s2`` before ``s10``. File name endings: ``IMAGE_SUFFIXES``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     for name in ("s10.png", "s2.pgm", "notes.txt"):
+    ...         _ = (Path(folder) / name).write_bytes(b"")
+    ...     [p.name for p in image_files(folder)]
+    ['s2.pgm', 's10.png']
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ValueError(f"{folder} is not a folder; pass a folder of image files")
+    files = sorted((p for p in folder.rglob("*")
+                    if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES),
+                   key=lambda p: _natural_key(p.relative_to(folder).as_posix()))
+    if not files:
+        raise ValueError(
+            f"{folder} holds no image files ({', '.join(IMAGE_SUFFIXES)}); check the path"
+        )
+    return files
+
+
 def read_images(folder) -> tuple[list, tuple]:
-    """Read every image file under `folder` (recursively), in natural name order.
+    """Read every image file under `folder` (see :func:`image_files`).
 
     Parameters
     ----------
@@ -718,15 +786,7 @@ def read_images(folder) -> tuple[list, tuple]:
     import imageio.v3 as iio
 
     folder = Path(folder)
-    if not folder.is_dir():
-        raise ValueError(f"{folder} is not a folder; pass a folder of image files")
-    files = sorted((p for p in folder.rglob("*")
-                    if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES),
-                   key=lambda p: _natural_key(p.relative_to(folder).as_posix()))
-    if not files:
-        raise ValueError(
-            f"{folder} holds no image files ({', '.join(IMAGE_SUFFIXES)}); check the path"
-        )
+    files = image_files(folder)
     images = []
     for path in files:
         try:
@@ -799,15 +859,15 @@ def _score_probe(probe, refs: list, s: _Settings, progress=None, label: str = "p
                np.zeros((n, 2)), np.zeros(n))
     for k, ref in enumerate(refs):
         pairs = _pair_score(bases, ref, s)
+        out.significance[k] = pairs.significance
+        out.shifts[k] = pairs.shift
+        out.rotations[k] = pairs.rotation
         if s.method == "pairs":
             out.is_match[k], out.thresholds[k], _ = _decide_pairs(pairs, s)
             out.scores[k] = pairs.score
-            out.significance[k] = pairs.significance
-            out.shifts[k] = pairs.shift
-            out.rotations[k] = pairs.rotation
         else:
-            count, peak = _accumulator_count(dots | ref.rotated, s, required=True)
-            out.is_match[k], out.thresholds[k], _ = _decide_paper(count, peak, s)
+            count, at_centre = _accumulator_count(dots | ref.rotated, s, required=True)
+            out.is_match[k], out.thresholds[k], _ = _decide_paper(count, at_centre, s)
             out.scores[k] = count
         if progress is not None:
             progress(k + 1, n)
@@ -916,7 +976,7 @@ def identify_many(
     --------
     >>> from napari_moire.samples import face_set
     >>> faces = face_set()
-    >>> batch = identify_many(faces.second, faces.gallery, scheduler="synchronous",
+    >>> batch = identify_many(faces.second_photos, faces.gallery, scheduler="synchronous",
     ...                       progress=False)
     >>> batch.scores.shape, batch.best.shape
     ((5, 5), (5,))
@@ -1122,8 +1182,9 @@ def plot_noise_experiment(result: NoiseExperimentResult, path=None, title: str |
     --------
     >>> from napari_moire.samples import face_set
     >>> result = noise_experiment(face_set().gallery, sigmas=(0, 40), seeds=(0,))
-    >>> len(plot_noise_experiment(result).axes)
-    2
+    >>> figure = plot_noise_experiment(result)
+    >>> figure.axes[0].get_xlabel()
+    'Gaussian noise σ (gray levels)'
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -1141,7 +1202,7 @@ def plot_noise_experiment(result: NoiseExperimentResult, path=None, title: str |
             ax.fill_between(x, values.min(axis=1), values.max(axis=1), color=color, alpha=0.2)
     ax.plot(x, result.thresholds.mean(axis=1), "--", color="0.4", label="match threshold")
     ax.set_xlabel("Gaussian noise σ (gray levels)")
-    unit = "fraction of dots paired" if result.method == "pairs" else "lines at the centre"
+    unit = "ring pairs beyond chance" if result.method == "pairs" else "lines at the centre"
     ax.set_ylabel(f"score ({unit})")
     ax.grid(alpha=0.3)
     ax.legend(loc="best")

@@ -136,10 +136,6 @@ def test_a_user_layer_named_like_an_output_is_never_overwritten(make_napari_view
     assert len(made) == 1 and made[0].data.dtype == bool and made[0].data.shape == (96, 96)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "widget bug: after the viewer is closed, the worker's aborted/finished callbacks set "
-    "the status label and buttons of the deleted dock widget (RuntimeError: wrapped C/C++ "
-    "object of type QLabel has been deleted)"))
 def test_closing_the_viewer_while_running(make_napari_viewer, qtbot):
     from napari_moire._widgets._pipeline import PipelineWidget
 

@@ -62,17 +62,23 @@ def test_paper_method_uses_its_threshold(viewer_with, run_widget):
     assert all(row["threshold"] == 5.0 for row in widget.table.rows)
 
 
-def test_probe_among_candidates_and_no_candidates_are_refused(viewer_with, run_widget,
-                                                              notifications):
+def test_no_candidates_is_refused(viewer_with, run_widget, notifications):
     viewer = viewer_with("faces")
     widget = MatchWidget(viewer)
-    widget.inputs.candidates.value = [viewer.layers["probe"], viewer.layers["face s1"]]
-    run_widget(widget)
     widget.inputs.candidates.value = []
     run_widget(widget)
-    assert "also among the candidates" in notifications["error"][0]
-    assert "choose one or more candidate" in notifications["error"][1]
+    assert "choose one or more candidate" in notifications["error"][0]
     assert widget.table.rows == []
+
+
+def test_the_probe_as_its_own_candidate_matches_perfectly(viewer_with, run_widget):
+    viewer = viewer_with("faces")
+    widget = MatchWidget(viewer)
+    widget.inputs.candidates.value = [viewer.layers["face s1"], viewer.layers["probe"]]
+    run_widget(widget)
+    best, other = widget.table.rows
+    assert best["candidate"] == "probe" and best["match"] is True
+    assert other["candidate"] == "face s1" and best["score"] > other["score"]
 
 
 def test_candidates_of_another_size_are_an_error(viewer_with, run_widget, notifications):

@@ -1,7 +1,7 @@
 """napari dock widgets of napari-moire: thin clients of the core library.
 
 One module per stage (``_convert``, ``_superimpose``, ``_detect``, ``_measure``,
-``_match``, ``_pipeline``). Each has a plain function on layers that scripts can
+``_match``, ``_pipeline``, ``_stereo``). Each has a plain function on layers that scripts can
 call (it returns a :class:`StageOutput`; :func:`add_outputs` puts its layers in a
 viewer) and the dock widget that runs the same steps in a worker thread
 (``widget.run()``; ``widget.run_blocking()`` in scripts).
@@ -13,6 +13,7 @@ from ._layers import StageOutput, add_outputs
 from ._match import MatchWidget, match_layers
 from ._measure import MeasureWidget, measure_layers
 from ._pipeline import PipelineWidget, run_pipeline
+from ._stereo import StereoWidget, disparity_map_layers
 from ._superimpose import SuperimposeWidget, superimpose_layers
 
 __all__ = [
@@ -22,9 +23,11 @@ __all__ = [
     "MeasureWidget",
     "PipelineWidget",
     "StageOutput",
+    "StereoWidget",
     "SuperimposeWidget",
     "add_outputs",
     "convert_to_dots",
+    "disparity_map_layers",
     "find_centers",
     "match_layers",
     "measure_layers",

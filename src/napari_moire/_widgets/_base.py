@@ -144,10 +144,22 @@ class StageWidget(Container):
         self.cancel_button.changed.connect(self.cancel)
         self._load_settings()
         self.parameters.changed.connect(self._save_settings)
+        self._closed = False
         events = viewer.layers.events
-        for event in (events.inserted, events.removed, events.reordered, events.renamed):
+        self._layer_events = (events.inserted, events.removed, events.reordered,
+                              events.renamed)
+        for event in self._layer_events:
             event.connect(self.reset_choices)
+        self.native.destroyed.connect(self._on_destroyed)
         self.reset_choices()
+
+    def _on_destroyed(self, *_):
+        """The dock (or the viewer) was closed: stop listening, stop the worker."""
+        self._closed = True
+        for event in self._layer_events:
+            event.disconnect(self.reset_choices)
+        if self.worker is not None:
+            self.worker.quit()
 
     # -- parameters remembered between runs -----------------------------------------------
     @property
@@ -245,10 +257,14 @@ class StageWidget(Container):
             self.status.value = "cancelling: stops after the current step…"
 
     def _on_step(self, message):
+        if self._closed:
+            return
         self.progress.value = min(self.progress.value + 1, self.progress.max)
         self.status.value = str(message)
 
     def _present(self, output: StageOutput, protect):
+        if self._closed:
+            return
         try:
             self.present(output, protect)
         except (ValueError, TypeError) as exc:  # e.g. napari refusing a layer's metadata
@@ -266,10 +282,13 @@ class StageWidget(Container):
         add_outputs(self.viewer, output.layers, protect=protect)
 
     def _on_aborted(self):
-        self.status.value = "cancelled: nothing was added"
+        if not self._closed:
+            self.status.value = "cancelled: nothing was added"
 
     def _on_finished(self):
         self.worker = None
+        if self._closed:
+            return
         self.run_button.enabled = True
         self.cancel_button.enabled = False
         self.progress.visible = False
@@ -279,6 +298,8 @@ class StageWidget(Container):
             message = str(exc)
         else:
             message = f"unexpected {type(exc).__name__}: {exc}"
+        if self._closed:
+            return
         self.status.value = f"error: {message}"
         from napari.utils.notifications import show_error
 

@@ -7,6 +7,8 @@ is added so the rings (or their absence) can be seen.
 
 from __future__ import annotations
 
+import inspect
+
 from magicgui.widgets import ComboBox, FloatSpinBox, SpinBox
 
 from .. import identify, match
@@ -15,6 +17,9 @@ from ._layers import StageOutput, image_array, output_tuple
 from ._table import ResultsTable
 
 __all__ = ["MatchWidget", "match_steps", "match_layers", "MATCH_METHODS"]
+
+#: Defaults of :func:`napari_moire.match`, which the widget and the functions start from.
+CORE = {name: p.default for name, p in inspect.signature(match).parameters.items()}
 
 #: Choices of the method drop-down: (label, value of ``method``).
 MATCH_METHODS = [
@@ -40,18 +45,16 @@ def _options(method, density, average, tolerance, max_shift, max_rotation, min_s
     return options
 
 
-def match_steps(probe, candidates=(), angle: float = 3.0, method: str = "pairs",
-                density: float = 0.05, average: int = -1, tolerance: float = 2.0,
-                max_shift: int = 2, max_rotation: float = 2.0, min_significance: float = 5.0,
-                threshold: float = 0.0):
+def match_steps(probe, candidates=(), angle: float = CORE["angle"],
+                method: str = CORE["method"], density: float = CORE["density"],
+                average: int = -1, tolerance: float = CORE["tolerance"],
+                max_shift: int = CORE["max_shift"], max_rotation: float = CORE["max_rotation"],
+                min_significance: float = CORE["min_significance"], threshold: float = 0.0):
     """Steps of :func:`match_layers` (a generator, for the widget's worker)."""
     probe_array = image_array(probe)
     candidates = list(candidates)
     if not candidates:
         raise ValueError("choose one or more candidate layers to compare the probe with")
-    if any(layer is probe for layer in candidates):
-        raise ValueError(f"the probe {probe.name!r} is also among the candidates; "
-                         "deselect it")
     gallery = [image_array(layer) for layer in candidates]
     yield "images read"
     options = _options(method, density, average, tolerance, max_shift, max_rotation,
@@ -91,10 +94,12 @@ def match_steps(probe, candidates=(), angle: float = 3.0, method: str = "pairs",
     return StageOutput([layer], rows, ranking, message, notice)
 
 
-def match_layers(probe, candidates, angle: float = 3.0, method: str = "pairs",
-                 density: float = 0.05, average: int = -1, tolerance: float = 2.0,
-                 max_shift: int = 2, max_rotation: float = 2.0,
-                 min_significance: float = 5.0, threshold: float = 0.0) -> StageOutput:
+def match_layers(probe, candidates, angle: float = CORE["angle"],
+                 method: str = CORE["method"], density: float = CORE["density"],
+                 average: int = -1, tolerance: float = CORE["tolerance"],
+                 max_shift: int = CORE["max_shift"], max_rotation: float = CORE["max_rotation"],
+                 min_significance: float = CORE["min_significance"],
+                 threshold: float = 0.0) -> StageOutput:
     """Rank candidate layers by their Moiré similarity to a probe layer, with yes/no.
 
     Parameters
@@ -106,7 +111,7 @@ def match_layers(probe, candidates, angle: float = 3.0, method: str = "pairs",
     angle : float
         Moiré rotation, degrees, counter-clockwise positive (paper: 3).
     method, density, tolerance, max_shift, max_rotation, min_significance
-        Options of :func:`napari_moire.match`.
+        Options of :func:`napari_moire.match` (same defaults).
     average : int
         Mean filter (px) before the Laplacian; −1: the method's default.
     threshold : float
@@ -137,32 +142,36 @@ class MatchWidget(StageWidget):
         candidates = layers_picker(viewer, "candidates", tooltip=(
             "Layers to compare the probe with (select one or many; Ctrl/Shift-click); "
             "same size as the probe"))
-        angle = FloatSpinBox(name="angle", label="angle (deg)", value=3.0, min=-45.0,
+        angle = FloatSpinBox(name="angle", label="angle (deg)", value=CORE["angle"], min=-45.0,
                              max=45.0, step=0.5,
                              tooltip="Moiré rotation of the candidate, degrees, "
                                      "counter-clockwise (paper: 3)")
-        method = ComboBox(name="method", choices=MATCH_METHODS, value="pairs", tooltip=(
+        method = ComboBox(name="method", choices=MATCH_METHODS, value=CORE["method"], tooltip=(
             "ring pairs: fraction of the probe's dots whose ring partner is in the rotated "
             "candidate, best over small shifts/rotations, decided against measured chance; "
             "paper: the Hough accumulator count at the centre (≥ 25 lines per 128² image)"))
-        density = FloatSpinBox(name="density", value=0.05, min=0.001, max=0.5, step=0.005,
+        density = FloatSpinBox(name="density", value=CORE["density"], min=0.001, max=0.5,
+                               step=0.005,
                                tooltip="Dot density of the 3×3-Laplacian dots (0–1)")
         average = SpinBox(name="average", label="mean filter (px)", value=-1, min=-1, max=15,
                           tooltip="Mean filter before the Laplacian, pixels, against noise; "
                                   "−1 = the method's default (3 for ring pairs, 0 for paper)")
-        tolerance = FloatSpinBox(name="tolerance", label="tolerance (px)", value=2.0, min=0.25,
-                                 max=10.0, step=0.25,
+        tolerance = FloatSpinBox(name="tolerance", label="tolerance (px)",
+                                 value=CORE["tolerance"], min=0.25, max=10.0, step=0.25,
                                  tooltip="How far (pixels) a ring partner may be from where "
                                          "the rings put it; larger forgives deformation")
-        max_shift = SpinBox(name="max_shift", label="max shift (px)", value=2, min=0, max=20,
+        max_shift = SpinBox(name="max_shift", label="max shift (px)", value=CORE["max_shift"],
+                            min=0, max=20,
                             tooltip="Largest shift between probe and candidate searched, "
                                     "pixels per axis (ring pairs)")
-        max_rotation = FloatSpinBox(name="max_rotation", label="max rotation (deg)", value=2.0,
+        max_rotation = FloatSpinBox(name="max_rotation", label="max rotation (deg)",
+                                    value=CORE["max_rotation"],
                                     min=0.0, max=20.0, step=0.5,
                                     tooltip="Largest rotation between probe and candidate "
                                             "searched, degrees (ring pairs)")
         min_significance = FloatSpinBox(name="min_significance", label="significance",
-                                        value=5.0, min=0.0, max=100.0, step=0.5,
+                                        value=CORE["min_significance"], min=0.0, max=100.0,
+                                        step=0.5,
                                         tooltip="Spreads above chance a score needs to be a "
                                                 "match (ring pairs)")
         threshold = FloatSpinBox(name="threshold", label="threshold (lines)", value=0.0,

@@ -106,7 +106,7 @@ def disparity_points(left, entries, camera=None) -> tuple:
         centres, f"{left.name} disparity", "points", left, features=features,
         symbol="ring", size=size, face_color="cyan", border_width=0,
         text={"string": "{label}", "color": "cyan", "size": 12, "anchor": "lower_left",
-              "translation": (-size / 2, size / 2)})
+              "translation": (-size / 2, 0.8 * size)})
 
 
 def summarize(left, result, camera: CameraParameters | None = None):
