@@ -51,10 +51,14 @@ def test_identify_prints_a_csv_ranking(folders, capsys):
 
 def test_identify_json_and_top(folders, capsys):
     code = main(["identify", str(folders / "probe.png"), str(folders / "gallery"), "--json",
-                 "--top", "2", "--method", "paper"])
+                 "--top", "2"])
     rows = json.loads(capsys.readouterr().out)
     assert code == 0 and len(rows) == 2 and rows[0]["gallery"] == "s4/1.pgm"
-    assert isinstance(rows[0]["is_match"], bool)
+    assert isinstance(rows[0]["is_match"], bool) and rows[0]["score"] > rows[1]["score"]
+    clean = str(folders / "gallery" / "s3" / "1.pgm")
+    code = main(["identify", clean, str(folders / "gallery"), "--json", "--method", "paper"])
+    rows = json.loads(capsys.readouterr().out)
+    assert code == 0 and rows[0]["gallery"] == "s3/1.pgm" and rows[0]["score"] > 10  # lines
 
 
 def test_identify_out_refuses_to_overwrite_without_force(folders, tmp_path, capsys):

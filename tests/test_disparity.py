@@ -190,3 +190,15 @@ def test_depth_formula():
 def test_depth_refuses_bad_input(args, kwargs, error, match):
     with pytest.raises(error, match=match):
         depth_from_disparity(*args, **kwargs)
+
+
+@pytest.mark.parametrize("d", [3.0, 25.0])
+def test_large_images_are_searched_near_the_centre_first_then_whole(d):
+    # 768 px: small disparities are found in the central box, a 25-px one (centre
+    # 287 px from the image centre at 5°) only by the whole-image search.
+    left, right = random_dot_stereo_pair((768, 768), d, seed=21)
+    result = measure_disparity(left, right, angle=5.0)
+    assert result.found
+    assert abs(result.disparity - d) < 0.05
+    searched_whole_image = result.rings.accumulator_origin[0] < -300  # margin of 384 px
+    assert searched_whole_image == (d > 10)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -98,16 +98,56 @@ def as_dots(image, name: str, density: float = 0.05, **to_dots_options) -> np.nd
     return to_dots(as_gray_image(arr, name), density=density, **to_dots_options)
 
 
+def _significant(support: int, chance: float) -> bool:
+    return support > chance + RING_SIGNIFICANCE * np.sqrt(max(chance, 1.0))
+
+
+def _central_box(shape, center, params, angle):
+    """Rows/cols around `center` holding every ring a disparity under the pair-search
+    reach can make (its centre within reach / (2 sin(θ/2)), its rings as far again),
+    or None when that box is not much smaller than the image."""
+    reach = 2.0 * params.max_displacement / (2.0 * np.sin(np.deg2rad(abs(angle)) / 2.0))
+    half = int(np.ceil(reach)) + params.window
+    if 2 * half >= 0.75 * min(shape):
+        return None
+    r0, c0 = (max(0, int(round(v)) - half) for v in center)
+    return r0, min(shape[0], r0 + 2 * half), c0, min(shape[1], c0 + 2 * half)
+
+
+def _detect(moire, left_points, rotated_points, angle, center, detect) -> RingCenters:
+    """Ring centres of the Moiré image, the final fit pairing left with rotated dots.
+
+    Large images are searched first in the box around `center` where the rings of
+    small disparities lie (the fit still uses every dot); the whole image only
+    when no significant rings are found there.
+    """
+    params = detection_params(moire.shape, max_centers=1, angle=angle, **detect)
+    box = _central_box(moire.shape, center, params, angle)
+    if box is not None:
+        r0, r1, c0, c1 = box
+        offset = np.array([r0, c0], dtype=np.float64)
+        crop = moire[r0:r1, c0:c1]
+        crop_params = replace(detection_params(crop.shape, max_centers=1, angle=angle, **detect),
+                              max_displacement=params.max_displacement)
+        rings = detect_and_refine(crop, crop_params,
+                                  known_apart(left_points - offset, rotated_points - offset))
+        if rings.found and _significant(int(rings.support[0]), float(rings.chance[0])):
+            lines = replace(rings.lines, positions=rings.lines.positions + offset)
+            origin = tuple(np.asarray(rings.accumulator_origin) + offset)
+            return replace(rings, centers=rings.centers + offset, accumulator_origin=origin,
+                           lines=lines)
+    return detect_and_refine(moire, params, known_apart(left_points, rotated_points))
+
+
 def _measure_dots(left, right, angle, center, detect, guess=None) -> DisparityResult:
     rotated = rotate_dots(right, angle, center)
     # The two dot sets are known apart here: the final fit pairs left dots with
     # rotated right dots only, which removes chance pairings within each image.
-    pairing = known_apart(np.argwhere(left), np.argwhere(rotated))
+    left_points, rotated_points = np.argwhere(left), np.argwhere(rotated)
     nan2 = np.full(2, np.nan)
     rings = None
     if guess is None:
-        params = detection_params(left.shape, max_centers=1, angle=angle, **detect)
-        rings = detect_and_refine(left | rotated, params, pairing)
+        rings = _detect(left | rotated, left_points, rotated_points, angle, center, detect)
         if not rings.found:
             return DisparityResult(np.nan, nan2, nan2.copy(), float(rings.accumulator.max()), 0,
                                    0.0, False, rings.reason, angle, center.copy(), None, rings)
@@ -115,10 +155,10 @@ def _measure_dots(left, right, angle, center, detect, guess=None) -> DisparityRe
         score = float(rings.scores[0])
     else:
         start = fixed_point_from_disparity(guess, angle, center)
-        q, support, chance = fit_ring_center(pairing, start, angle,
-                                             detect["max_displacement"] or 12.0)
+        q, support, chance = fit_ring_center(known_apart(left_points, rotated_points), start,
+                                             angle, detect["max_displacement"] or 12.0)
         score = np.nan
-    if support <= chance + RING_SIGNIFICANCE * np.sqrt(max(chance, 1.0)):
+    if not _significant(support, chance):
         reason = (f"no rings: the best centre pairs {support} dots, not significantly more "
                   f"than the {chance:.0f} expected by chance")
         return DisparityResult(np.nan, nan2, nan2.copy(), score, support, chance, False, reason,

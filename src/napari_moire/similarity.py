@@ -18,8 +18,8 @@ Two ways to turn that into a score (``method``):
     pairs `a`'s dots with rotated `b`'s only: pairs within one image say nothing
     about similarity, and as the dots of a real image cluster along its edges (the
     3×3 Laplacian puts them there) such pairs would outnumber the true ones — in
-    the superimposed image of two different faces, a third of the dots have a
-    "partner" where the rings would put it. ``chance`` is what a dot placed at
+    the superimposed image of two different faces, more than half of the dots
+    have a "partner" where the rings would put it. ``chance`` is what a dot placed at
     random would get (the mean of `b`'s partner weight over the image), and the
     score ``(paired − chance) / (1 − chance)`` runs from 0 (chance) to 1 (the
     image with itself), whatever the texture of `b`, so galleries of sparse and
@@ -483,39 +483,35 @@ def _pair_score(bases: np.ndarray, ref: _Reference, s: _Settings) -> _PairScore:
     every shift reuses the bilinear weights of its rotation's predictions.
     """
     shifts = _shift_grid(s.max_shift)
-    n = len(bases)
-    if n == 0:
+    if len(bases) == 0:
         return _PairScore(0.0, ref.chance, 0.0, 0, np.zeros(2), 0.0)
     rows, cols = s.shape[:2]
     width = ref.partner_map.shape[1]
     flat_map = ref.partner_map.ravel()
-    rel = bases - s.center
-    t_rows = shifts[:, 0].astype(np.int64)[:, None]
-    t_cols = shifts[:, 1].astype(np.int64)[:, None]
-    best = (-1.0, 0, 0, 0.0)  # paired, dots, shift index, rotation
-    for phi in s.rotations:
-        predicted = rel @ rotation_matrix(s.angle + phi).T + s.center
-        corner = np.floor(predicted)
-        fr, fc = (predicted - corner).T
-        r0 = corner[:, 0].astype(np.int64)[None] - t_rows  # (shifts, dots)
-        c0 = corner[:, 1].astype(np.int64)[None] - t_cols
-        pr = predicted[:, 0][None] - t_rows
-        pc = predicted[:, 1][None] - t_cols
-        inside = (pr >= -0.5) & (pr <= rows - 0.5) & (pc >= -0.5) & (pc <= cols - 0.5)
-        index = np.clip((r0 + ref.pad) * width + c0 + ref.pad, 0, flat_map.size - width - 2)
-        weights = (flat_map[index] * ((1 - fr) * (1 - fc))
-                   + flat_map[index + 1] * ((1 - fr) * fc)
-                   + flat_map[index + width] * (fr * (1 - fc))
-                   + flat_map[index + width + 1] * (fr * fc))
-        counted = inside.sum(axis=1)
-        paired = np.where(inside, weights, 0.0).sum(axis=1) / np.maximum(counted, 1)
-        k = int(np.argmax(paired))
-        if paired[k] > best[0]:
-            best = (float(paired[k]), int(counted[k]), k, phi)
-    paired, dots, k, phi = best
-    shift = np.linalg.solve(rotation_matrix(s.angle), shifts[k])
+    turns = np.stack([rotation_matrix(s.angle + phi) for phi in s.rotations])
+    predicted = np.einsum("rij,nj->rni", turns, bases - s.center) + s.center  # (R, N, 2)
+    corner = np.floor(predicted)
+    fr, fc = np.moveaxis(predicted - corner, -1, 0)  # (R, N): bilinear weights, every shift
+    t_rows = shifts[:, 0].astype(np.int64)[None, :, None]
+    t_cols = shifts[:, 1].astype(np.int64)[None, :, None]
+    r0 = corner[..., 0].astype(np.int64)[:, None] - t_rows  # (R, S, N)
+    c0 = corner[..., 1].astype(np.int64)[:, None] - t_cols
+    pr = predicted[..., 0][:, None] - t_rows
+    pc = predicted[..., 1][:, None] - t_cols
+    inside = (pr >= -0.5) & (pr <= rows - 0.5) & (pc >= -0.5) & (pc <= cols - 0.5)
+    index = np.clip((r0 + ref.pad) * width + c0 + ref.pad, 0, flat_map.size - width - 2)
+    fr, fc = fr[:, None], fc[:, None]
+    weights = (flat_map[index] * ((1 - fr) * (1 - fc)) + flat_map[index + 1] * ((1 - fr) * fc)
+               + flat_map[index + width] * (fr * (1 - fc))
+               + flat_map[index + width + 1] * (fr * fc))
+    counted = inside.sum(axis=-1)  # (R, S)
+    paired = np.where(inside, weights, 0.0).sum(axis=-1) / np.maximum(counted, 1)
+    k_rot, k_shift = np.unravel_index(int(np.argmax(paired)), paired.shape)
+    dots = int(counted[k_rot, k_shift])
+    shift = np.linalg.solve(rotation_matrix(s.angle), shifts[k_shift])
     sd = np.sqrt(ref.chance_var / dots) if dots else 0.0
-    return _PairScore(paired, ref.chance, float(sd), dots, shift, phi)
+    return _PairScore(float(paired[k_rot, k_shift]), ref.chance, float(sd), dots, shift,
+                      s.rotations[k_rot])
 
 
 def _windows(shape, window: int) -> int:
