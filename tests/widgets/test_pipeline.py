@@ -111,23 +111,28 @@ def test_screenshot_shows_the_detected_centres(viewer_with, run_widget, qtbot):
         < 0.1 * cyan.sum()
 
 
-def test_napari_moire_gui_docks_the_pipeline(monkeypatch, qtbot):
+@pytest.fixture
+def gui_viewers(monkeypatch, make_napari_viewer):
+    """`napari.Viewer` made by napari's own fixture (which cleans up after the test),
+    and `napari.run` a no-op, so launch_gui runs as it would, headless."""
     import napari
 
+    monkeypatch.setattr(napari, "Viewer", lambda **kwargs: make_napari_viewer(**kwargs))
     monkeypatch.setattr(napari, "run", lambda *args, **kwargs: None)
+    return napari
+
+
+def test_napari_moire_gui_docks_the_pipeline(gui_viewers, qtbot):
     viewer = launch_gui("two_regions")
-    try:
-        assert [layer.name for layer in viewer.layers] == ["left", "right", "regions"]
-        docks = dict(viewer.window.dock_widgets)
-        (widget,) = [w for name, w in docks.items() if "pipeline" in name.lower()]
-        # napari hands plugins a proxy of the viewer: the widget must work through it
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")
-            widget.run_blocking()
-        rows = {row["region"]: row for row in widget.table.rows}
-        assert rows["region 1"]["disparity (px)"] == pytest.approx(4.0, abs=0.1)
-    finally:
-        viewer.close()
+    assert [layer.name for layer in viewer.layers] == ["left", "right", "regions"]
+    docks = dict(viewer.window.dock_widgets)
+    (widget,) = [w for name, w in docks.items() if "pipeline" in name.lower()]
+    # napari hands plugins a proxy of the viewer: the widget must work through it
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        widget.run_blocking()
+    rows = {row["region"]: row for row in widget.table.rows}
+    assert rows["region 1"]["disparity (px)"] == pytest.approx(4.0, abs=0.1)
 
 
 def test_unknown_gui_sample_is_refused():
@@ -135,16 +140,11 @@ def test_unknown_gui_sample_is_refused():
         launch_gui("nope", run=False)
 
 
-def test_cli_gui_subcommand(monkeypatch):
-    import napari
-
+def test_cli_gui_subcommand(gui_viewers, monkeypatch):
     from napari_moire import cli
 
     opened = []
-    monkeypatch.setattr(napari, "run", lambda *args, **kwargs: opened.extend(
-        napari.current_viewer().layers))
-    try:
-        assert cli.main(["gui", "--sample", "random_dots"]) == 0
-        assert [layer.name for layer in opened] == ["left", "right"]
-    finally:
-        napari.current_viewer().close()
+    monkeypatch.setattr(gui_viewers, "run", lambda *args, **kwargs: opened.extend(
+        gui_viewers.current_viewer().layers))
+    assert cli.main(["gui", "--sample", "random_dots"]) == 0
+    assert [layer.name for layer in opened] == ["left", "right"]
