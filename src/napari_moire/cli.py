@@ -199,13 +199,6 @@ def cmd_disparity_map(args) -> int:
                    min_disparity=args.min_disparity, angle=args.angle, dots=args.dots,
                    min_confidence=args.min_confidence)
 
-    def bar(done, total):
-        filled = done * 40 // total
-        print(f"\r[{'#' * filled}{'.' * (40 - filled)}] {done}/{total} tiles", end="",
-              file=sys.stderr, flush=True)
-        if done == total:
-            print(file=sys.stderr)
-
     if args.scheduler or args.chunks:
         chunks = args.chunks or 4 * args.tile
         lazy = disparity_map(left, right, chunks=chunks, **options)
@@ -224,7 +217,7 @@ def cmd_disparity_map(args) -> int:
             with ProgressBar(out=sys.stderr):
                 result = lazy.compute()
     else:
-        result = disparity_map(left, right, progress=bar, **options)
+        result = disparity_map(left, right, progress=_text_progress("tiles"), **options)
     import tifffile
 
     tifffile.imwrite(out, np.asarray(result.disparity, dtype=np.float32))
