@@ -45,7 +45,7 @@ def run_json(argv, capsys):
 def test_disparity_of_a_pair_of_files(files, ext, capsys):
     code, out = run_json(["disparity", str(files / f"left.{ext}"), str(files / f"right.{ext}")],
                          capsys)
-    assert code == 0 and out["found"] is True and out["reason"] == ""
+    assert code == 0 and out["found"] is True and out["reason"].startswith("rings:")
     assert out["disparity"] == pytest.approx(3.0, abs=0.1)
     assert out["vector_row_col"][1] == pytest.approx(3.0, abs=0.1)
     c = image_center((128, 128))

@@ -136,7 +136,8 @@ def test_dask_arrays_are_computed():
     [
         (dict(angle=0.0), ValueError, "non-zero rotation"),
         (dict(density=1.5), ValueError, "density"),
-        (dict(window=200), ValueError, "larger than the image"),
+        (dict(max_disparity=200), ValueError, "must not exceed the image"),
+        (dict(max_disparity=0), ValueError, "max_disparity"),
         (dict(center=(np.nan, 1.0)), ValueError, "finite"),
         (dict(averag=3), TypeError, "unknown option averag"),
         (dict(labels=np.ones((10, 10), int)), ValueError, "labels"),
@@ -193,12 +194,9 @@ def test_depth_refuses_bad_input(args, kwargs, error, match):
 
 
 @pytest.mark.parametrize("d", [3.0, 25.0])
-def test_large_images_are_searched_near_the_centre_first_then_whole(d):
-    # 768 px: small disparities are found in the central box, a 25-px one (centre
-    # 287 px from the image centre at 5°) only by the whole-image search.
+def test_large_images_measure_small_and_large_disparities(d):
+    # 768 px at 5°: the default search reaches 2 sin(2.5°) (543 + 384) ≈ 81 px.
     left, right = random_dot_stereo_pair((768, 768), d, seed=21)
     result = measure_disparity(left, right, angle=5.0)
     assert result.found
     assert abs(result.disparity - d) < 0.05
-    searched_whole_image = result.rings.accumulator_origin[0] < -300  # margin of 384 px
-    assert searched_whole_image == (d > 10)

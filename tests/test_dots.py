@@ -156,11 +156,34 @@ def test_enhance_refuses_bad_options(gray):
 # --- to_dots -----------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("density", [0.01, 0.05, 0.2, 0.5])
-def test_to_dots_highpass_has_exactly_the_requested_density(gray, density):
+@pytest.mark.parametrize("density", [0.01, 0.05, 0.2, 0.4])
+def test_to_dots_highpass_has_exactly_the_requested_density_without_ties(rng, density):
+    gray = rng.random((96, 112))
     dots = to_dots(gray, density=density)
     assert dots.dtype == bool and dots.shape == gray.shape
     assert dots.sum() == round(density * gray.size)
+
+
+@pytest.mark.parametrize("density", [0.01, 0.05, 0.2])
+def test_to_dots_highpass_leaves_out_pixels_tied_at_the_threshold(gray, density):
+    # camera() is 8-bit: many Laplacian values tie; none of a tied level may be a dot
+    # by position, so the density is at most the requested one, and close to it.
+    dots = to_dots(gray, density=density)
+    response = -ndimage.convolve(gray.astype(np.float64), [[0, 1, 0], [1, -4, 1], [0, 1, 0]],
+                                 mode="reflect")
+    assert dots.sum() <= round(density * gray.size)
+    assert dots.sum() >= 0.7 * density * gray.size
+    assert response[dots].min() > response[~dots].max()
+
+
+def test_to_dots_puts_no_dots_on_flat_areas():
+    # A textured patch on a plain background: dots only on the patch, however many
+    # were asked for (flat pixels have no structure; ties would fill them by position).
+    image = np.full((128, 128), 0.5)
+    image[50:70, 50:75] = np.random.default_rng(3).random((20, 25))
+    dots = to_dots(image, density=0.05)
+    assert 0 < dots.sum() < 0.05 * image.size
+    assert not dots[:45].any() and not dots[75:].any()
 
 
 def test_to_dots_highpass_takes_the_strongest_negative_laplacian(gray):
@@ -182,7 +205,7 @@ def test_to_dots_accepts_every_real_dtype(gray, dtype, unchanged):
 
 def test_to_dots_accepts_bool_and_read_only_views(gray):
     mask = gray > 128
-    assert to_dots(mask, density=0.05).sum() == round(0.05 * gray.size)
+    assert 0 < to_dots(mask, density=0.05).sum() <= round(0.05 * gray.size)
     view = np.asfortranarray(gray)[::-1, ::2]
     view.flags.writeable = False
     np.testing.assert_array_equal(to_dots(view), to_dots(np.ascontiguousarray(view)))

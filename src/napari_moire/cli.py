@@ -105,6 +105,8 @@ def _disparity_payload(result) -> dict:
         "score": _number(result.score),
         "support": result.support,
         "chance": _number(result.chance),
+        "significance": _number(result.significance),
+        "confidence": _number(result.confidence),
         "found": result.found,
         "reason": result.reason,
         "angle": result.angle,
@@ -125,37 +127,11 @@ def cmd_disparity(args) -> int:
         dr, dc = result.vector
         print(f"disparity  {result.disparity:+.3f} px  (vector row {dr:+.3f}, col {dc:+.3f})")
         print(f"centre     row {result.center[0]:.2f}, col {result.center[1]:.2f}")
-        print(f"support    {result.score:.1f} lines, {result.support} dot pairs "
-              f"(chance {result.chance:.0f})")
+        print(f"support    {result.support} dot pairs, {result.chance:.0f} by chance "
+              f"({result.significance:.0f} sd); confidence {result.confidence:.2f}")
     else:
         print(f"no rings found: {result.reason}")
     return EXIT_OK if result.found else EXIT_NO_RINGS
-
-
-def _significant(result):
-    """`result` without the centres whose dots pair no better than chance.
-
-    find_ring_centers reports the strongest accumulator peak even in images without
-    rings (large images collect many chance crossings); the CLI holds centres to the
-    test measure_disparity uses: the fitted rotation must pair RING_SIGNIFICANCE
-    standard deviations more dots than chance.
-    """
-    import dataclasses
-
-    from .disparity import RING_SIGNIFICANCE
-
-    keep = result.support > result.chance + RING_SIGNIFICANCE * np.sqrt(
-        np.maximum(result.chance, 1.0))
-    if keep.all():
-        return result
-    reason = result.reason
-    if not keep.any():
-        reason = (f"the best centre pairs {result.support[0]} dots, not significantly more "
-                  f"than the {result.chance[0]:.0f} expected by chance")
-    return dataclasses.replace(
-        result, centers=result.centers[keep], scores=result.scores[keep],
-        support=result.support[keep], chance=result.chance[keep],
-        rotations=result.rotations[keep], reason=reason)
 
 
 def cmd_center(args) -> int:
@@ -170,8 +146,8 @@ def cmd_center(args) -> int:
         dots = image == values[np.argmin(counts)]
     else:
         dots = to_dots(image, density=args.density)
-    result = _significant(find_ring_centers(dots, max_centers=args.max_centers,
-                                            threshold=args.threshold, angle=args.angle))
+    result = find_ring_centers(dots, max_centers=args.max_centers, threshold=args.threshold,
+                               angle=args.angle)
     if args.json:
         _print_json({
             "centers_row_col": result.centers.tolist(),

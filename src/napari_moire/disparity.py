@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -12,6 +12,7 @@ from ._validate import (
     as_point,
     check_angle,
     check_fraction,
+    check_int,
     check_options,
     check_positive,
     check_real,
@@ -20,16 +21,24 @@ from ._validate import (
     slice_by_slice,
 )
 from .dots import to_dots
-from .geometry import disparity_from_fixed_point, fixed_point_from_disparity, image_center
-from .hough import RingCenters, detect_and_refine, detection_params, fit_ring_center, known_apart
-from .superimpose import rotate_dots
+from .geometry import (
+    disparity_from_fixed_point,
+    fixed_point_from_disparity,
+    image_center,
+    rotate_points,
+)
+from .rings import (
+    AMBIGUITY,
+    MIN_EXCESS,
+    OffsetVotes,
+    RingEvidence,
+    fit_ring_center,
+    known_apart,
+    offset_votes,
+    second_solution,
+)
 
 __all__ = ["DisparityResult", "measure_disparity", "depth_from_disparity", "as_dots"]
-
-#: A ring centre counts only when this many standard deviations more dots than
-#: chance are paired by the fitted rotation (Poisson noise on the chance count).
-RING_SIGNIFICANCE = 5.0
-
 
 @dataclass(frozen=True)
 class DisparityResult:
@@ -46,26 +55,32 @@ class DisparityResult:
     center : ndarray (2,)
         The ring centre (fixed point), ``(row, col)``; NaN when not found.
     score : float
-        Local lines crossing at the centre (accumulator count); NaN with `guess`.
+        Left–right dot pairs voting for the centre (the fixed-point accumulator at
+        its peak); NaN with `guess`.
     support : int
         Left-image dots whose rotated right-image partner is where the fitted
         rotation puts it.
     chance : float
-        Partners found by chance (predictions moved 4.5 px aside); the rings are
-        accepted when ``support`` exceeds it by ``RING_SIGNIFICANCE`` standard
-        deviations.
+        Partners found by chance (the same rotation field moved a few pixels
+        aside); see :class:`~napari_moire.rings.RingEvidence`.
     found : bool
-        Whether rings were found.
+        Whether rings were found and the answer is unambiguous.
     reason : str
-        Why not, when ``found`` is False.
+        Why not, when ``found`` is False; else what the decision rested on.
     angle : float
         The rotation used, degrees, counter-clockwise positive.
     rotation_center : ndarray (2,)
         The point the right image was rotated about, ``(row, col)``.
     regions : dict or None
         With ``labels``: label value → :class:`DisparityResult` of that region.
-    rings : RingCenters
-        The full detection (accumulator, local lines), for display.
+    significance : float
+        ``(support − chance)`` in standard deviations of the chance count.
+    confidence : float
+        Fraction of the dots not paired by chance that the ring system explains,
+        in [0, 1] (:attr:`~napari_moire.rings.RingEvidence.confidence`).
+    second : float
+        Excess of the strongest other disparity relative to the best one's (0: no
+        rival; at :data:`~napari_moire.rings.AMBIGUITY` and above, not found).
     """
 
     disparity: float
@@ -79,7 +94,9 @@ class DisparityResult:
     angle: float
     rotation_center: np.ndarray
     regions: dict | None = None
-    rings: RingCenters | None = field(default=None, repr=False)
+    significance: float = 0.0
+    confidence: float = 0.0
+    second: float = 0.0
 
 
 #: Options of :func:`to_dots` that measure_disparity passes on.
@@ -98,74 +115,91 @@ def as_dots(image, name: str, density: float = 0.05, **to_dots_options) -> np.nd
     return to_dots(as_gray_image(arr, name), density=density, **to_dots_options)
 
 
-def _significant(support: int, chance: float) -> bool:
-    return support > chance + RING_SIGNIFICANCE * np.sqrt(max(chance, 1.0))
+def default_max_disparity(shape, angle: float) -> int:
+    """Largest |δ| (px, each coordinate) searched by default: the disparities whose
+    ring centre lies within the image or half its size beyond its edges, where the
+    paper's accumulator would see it (|q* − c| = |δ| / (2 sin(θ/2)), METHOD.md §3)."""
+    rows, cols = shape[:2]
+    rho = np.hypot(rows, cols) / 2.0 + max(rows, cols) / 2.0
+    reach = 2.0 * np.sin(np.deg2rad(abs(angle)) / 2.0) * rho
+    return int(max(2, min(np.ceil(reach), max(rows, cols) // 2)))
 
 
-def _central_box(shape, center, params, angle):
-    """Rows/cols around `center` holding every ring a disparity under the pair-search
-    reach can make (its centre within reach / (2 sin(θ/2)), its rings as far again),
-    or None when that box is not much smaller than the image."""
-    reach = 2.0 * params.max_displacement / (2.0 * np.sin(np.deg2rad(abs(angle)) / 2.0))
-    half = int(np.ceil(reach)) + params.window
-    if 2 * half >= 0.75 * min(shape):
-        return None
-    r0, c0 = (max(0, int(round(v)) - half) for v in center)
-    return r0, min(shape[0], r0 + 2 * half), c0, min(shape[1], c0 + 2 * half)
-
-
-def _detect(moire, left_points, rotated_points, angle, center, detect) -> RingCenters:
-    """Ring centres of the Moiré image, the final fit pairing left with rotated dots.
-
-    Large images are searched first in the box around `center` where the rings of
-    small disparities lie (the fit still uses every dot); the whole image only
-    when no significant rings are found there.
-    """
-    params = detection_params(moire.shape, max_centers=1, angle=angle, **detect)
-    box = _central_box(moire.shape, center, params, angle)
-    if box is not None:
-        r0, r1, c0, c1 = box
-        offset = np.array([r0, c0], dtype=np.float64)
-        crop = moire[r0:r1, c0:c1]
-        crop_params = replace(detection_params(crop.shape, max_centers=1, angle=angle, **detect),
-                              max_displacement=params.max_displacement)
-        rings = detect_and_refine(crop, crop_params,
-                                  known_apart(left_points - offset, rotated_points - offset))
-        if rings.found and _significant(int(rings.support[0]), float(rings.chance[0])):
-            lines = replace(rings.lines, positions=rings.lines.positions + offset)
-            origin = tuple(np.asarray(rings.accumulator_origin) + offset)
-            return replace(rings, centers=rings.centers + offset, accumulator_origin=origin,
-                           lines=lines)
-    return detect_and_refine(moire, params, known_apart(left_points, rotated_points))
-
-
-def _measure_dots(left, right, angle, center, detect, guess=None) -> DisparityResult:
-    rotated = rotate_dots(right, angle, center)
-    # The two dot sets are known apart here: the final fit pairs left dots with
-    # rotated right dots only, which removes chance pairings within each image.
-    left_points, rotated_points = np.argwhere(left), np.argwhere(rotated)
+def _not_found(reason, angle, center, evidence=None, score=np.nan, second=0.0):
+    ev = evidence if evidence is not None else RingEvidence.none()
     nan2 = np.full(2, np.nan)
-    rings = None
+    return DisparityResult(disparity=np.nan, vector=nan2, center=nan2.copy(), score=score,
+                           support=ev.support, chance=ev.chance, found=False, reason=reason,
+                           angle=angle, rotation_center=center.copy(),
+                           significance=ev.significance, confidence=ev.confidence,
+                           second=second)
+
+
+def _rival(left_points, votes: OffsetVotes, best) -> float:
+    """How nearly another disparity explains the dots, relative to `best`: the
+    strongest other offset between the images, or the strongest repeat of the left
+    image within itself (a repeat beyond the search range makes an alias too)."""
+    _, cross = second_solution(votes, best)
+    own = offset_votes(left_points, left_points, votes.reach)
+    _, repeat = second_solution(own, (0.0, 0.0))
+    top = votes.best()[1] - votes.background
+    own_top = own.best()[1] - own.background
+    # Express the repeat on the cross scale: a perfect repeat pairs as many dots as a match.
+    repeat *= own_top / top if top > 0 else 0.0
+    return max(cross, repeat)
+
+
+def measure_points(left_points, right_points, angle: float, center, max_disparity: int,
+                   guess=None) -> DisparityResult:
+    """Measure the disparity of two dot sets (``(row, col)``, sub-pixel allowed).
+
+    The right dots are rotated by `angle` about `center`; every left–right pair of
+    dots at most `max_disparity` apart votes for the fixed point that would explain
+    it (:func:`~napari_moire.rings.offset_votes`); the fixed point is fitted on the
+    pairs from the strongest vote (:func:`~napari_moire.rings.fit_ring_center`) and
+    accepted by :meth:`~napari_moire.rings.RingEvidence.reason`, unless another
+    disparity explains nearly as many dots (:data:`~napari_moire.rings.AMBIGUITY`)
+    or the answer lies on the edge of the search range.
+    """
+    left_points = np.asarray(left_points, dtype=np.float64).reshape(-1, 2)
+    right_points = np.asarray(right_points, dtype=np.float64).reshape(-1, 2)
+    for name, pts in (("left", left_points), ("right", right_points)):
+        if len(pts) < MIN_EXCESS:
+            return _not_found(f"no rings: the {name} image has {len(pts)} dots, at least "
+                              f"{MIN_EXCESS:g} are needed", angle, center)
+    pairing = known_apart(left_points, rotate_points(right_points, angle, center))
+    score, second = np.nan, 0.0
     if guess is None:
-        rings = _detect(left | rotated, left_points, rotated_points, angle, center, detect)
-        if not rings.found:
-            return DisparityResult(np.nan, nan2, nan2.copy(), float(rings.accumulator.max()), 0,
-                                   0.0, False, rings.reason, angle, center.copy(), None, rings)
-        q, support, chance = rings.centers[0], int(rings.support[0]), float(rings.chance[0])
-        score = float(rings.scores[0])
+        votes = offset_votes(left_points, right_points, max_disparity)
+        start, score = votes.best()
+        if np.abs(start).max() >= max_disparity:
+            fit = fit_ring_center(pairing, fixed_point_from_disparity(start, angle, center), angle)
+            return _not_found(
+                f"no answer: the best disparity ({start[1]:+.0f}, vertical {start[0]:+.0f} px) "
+                f"lies on the edge of the search range (±{max_disparity} px); a larger "
+                "max_disparity or angle reaches further", angle, center, fit.evidence, score)
+        second = _rival(left_points, votes, start)
     else:
-        start = fixed_point_from_disparity(guess, angle, center)
-        q, support, chance = fit_ring_center(known_apart(left_points, rotated_points), start,
-                                             angle, detect["max_displacement"] or 12.0)
-        score = np.nan
-    if not _significant(support, chance):
-        reason = (f"no rings: the best centre pairs {support} dots, not significantly more "
-                  f"than the {chance:.0f} expected by chance")
-        return DisparityResult(np.nan, nan2, nan2.copy(), score, support, chance, False, reason,
-                               angle, center.copy(), None, rings)
-    vector = disparity_from_fixed_point(q, angle, center)
-    return DisparityResult(float(vector[1]), vector, q.copy(), score, support, chance, True, "",
-                           angle, center.copy(), None, rings)
+        start = guess
+    fit = fit_ring_center(pairing, fixed_point_from_disparity(start, angle, center), angle,
+                          reach=np.inf)
+    ev = fit.evidence
+    reason = ev.reason()
+    if reason:
+        return _not_found(reason, angle, center, ev, score, second)
+    if second >= AMBIGUITY:
+        return _not_found(
+            f"ambiguous: another disparity pairs {100 * second:.0f} % as many dots beyond chance "
+            "(repeated texture, or a single edge); no single answer", angle, center, ev, score,
+            second)
+    vector = disparity_from_fixed_point(fit.center, angle, center)
+    return DisparityResult(
+        disparity=float(vector[1]), vector=vector, center=fit.center.copy(), score=score,
+        support=ev.support, chance=ev.chance, found=True,
+        reason=(f"rings: {ev.support} of {ev.bases} dots paired, {ev.chance:.1f} by chance "
+                f"({ev.significance:.0f} sd)"),
+        angle=angle, rotation_center=center.copy(), significance=ev.significance,
+        confidence=ev.confidence, second=second)
 
 
 @slice_by_slice("left", "right", combine="tuple", rgb=True, broadcast=("labels",))
@@ -177,20 +211,16 @@ def measure_disparity(
     *,
     center=None,
     density: float = 0.05,
-    threshold: float = 5.0,
-    window: int = 16,
-    angle_step: float = 5.0,
-    smoothing: int = 20,
-    max_displacement: float | None = None,
+    max_disparity: int | None = None,
     guess=None,
     **to_dots_options,
 ) -> DisparityResult:
     """Measure the disparity of a stereo pair from its circular Moiré rings.
 
-    The right image is rotated by `angle` about `center` and superimposed on the
-    left one; the rings' centre q* is found (:func:`find_ring_centers` with the
-    rotation known), and the disparity vector follows in closed form,
-    δ = (I − A⁻¹)(q* − c) (METHOD.md §3), for any direction of δ.
+    The right image's dots are rotated by `angle` about `center` and superimposed
+    on the left one's; the rings' centre q* is found and the disparity vector
+    follows in closed form, δ = (I − A⁻¹)(q* − c) (METHOD.md §3), for any
+    direction of δ.
 
     Parameters
     ----------
@@ -201,8 +231,8 @@ def measure_disparity(
         length are measured slice by slice: a tuple of results, one per slice, is
         returned.
     angle : float, optional
-        Rotation in degrees, counter-clockwise positive (paper: 5). Larger angles
-        reach larger disparities: the centre lies |δ| / (2 sin(θ/2)) from `center`.
+        Rotation in degrees, counter-clockwise positive (paper: 5); any angle with
+        0 < |angle| < 180 works, since the two dot sets are known apart.
     labels : array_like of int, optional
         A label image (0 = background), e.g. a napari Labels layer: each region
         is measured on its own and reported in ``.regions``. With stacks, one 2-D
@@ -211,17 +241,15 @@ def measure_disparity(
         Rotation centre; default the image centre.
     density : float, optional
         Dot density for gray inputs.
-    threshold : float, optional
-        Least number of local lines crossing at a candidate centre; it only gates
-        candidates (default 5, lower than the paper's 25). The rings are then
-        confirmed by the dots themselves: the fitted rotation must pair
-        ``RING_SIGNIFICANCE`` (5) standard deviations more dots than chance.
-    window, angle_step, smoothing, max_displacement : optional
-        Passed to :func:`find_ring_centers`.
+    max_disparity : int, optional
+        Largest |δ| searched, px in each coordinate; default the disparities whose
+        ring centre lies within the image or half its size beyond its edges
+        (:func:`default_max_disparity`: 14 px for a 128² pair at 5°). An answer on
+        the edge of that range is no answer.
     guess : (row, col), optional
         A disparity vector known to within about a pixel (e.g. from a coarse
-        search): the ring centre is then fitted from where that disparity puts
-        it, without the Hough search (``.score`` is NaN).
+        search): the ring centre is fitted from where that disparity puts it,
+        without the search (``.score`` is NaN, and no ambiguity check is made).
     **to_dots_options
         ``method``, ``average``, ``equalize``, ``bits`` for :func:`to_dots`.
 
@@ -229,8 +257,26 @@ def measure_disparity(
     -------
     DisparityResult
         ``.disparity`` (d = x_left − x_right, px; NaN with a ``.reason`` when no
-        rings are found), ``.vector`` (row, col), ``.center``, ``.score``, and
-        ``.regions`` when `labels` is given.
+        rings are found or the answer is ambiguous), ``.vector`` (row, col),
+        ``.center``, ``.confidence``, and ``.regions`` when `labels` is given.
+
+    Notes
+    -----
+    Because the dots of each image are known apart, every left dot p and right
+    dot r at most `max_disparity` apart give one vote for the fixed point
+    c + (I − A⁻¹)⁻¹(p − r) — the normal-vote accumulator of the paper with each
+    vote exact. The centre is then fitted on all pairs that the rotation about it
+    explains (:func:`~napari_moire.rings.fit_ring_center`); algebraically the fit is
+    the mean offset p − r of those pairs, mapped to the fixed point. The answer
+    is accepted by the one acceptance rule (:class:`~napari_moire.rings.RingEvidence`:
+    5 sd and 10 dots beyond a chance level measured on the same dots) and refused
+    as ambiguous when another disparity, or a repeat of the left image within
+    itself, explains :data:`~napari_moire.rings.AMBIGUITY` as many dots.
+
+    References
+    ----------
+    .. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
+           KOMMIT 2002, §3.1–3.2.
 
     Examples
     --------
@@ -250,11 +296,21 @@ def measure_disparity(
     check_sparse(left_dots, "left (as dots)")
     check_sparse(right_dots, "right (as dots)")
     c = image_center(left_dots.shape) if center is None else as_point(center, "center")
-    detect = dict(window=window, angle_step=angle_step, smoothing=smoothing,
-                  threshold=threshold, max_displacement=max_displacement)
+    if max_disparity is None:
+        max_disparity = default_max_disparity(left_dots.shape, angle)
+    max_disparity = check_int(max_disparity, "max_disparity", minimum=1)
+    if max_disparity > max(left_dots.shape):
+        raise ValueError(f"max_disparity ({max_disparity} px) must not exceed the image size "
+                         f"({left_dots.shape[0]}x{left_dots.shape[1]})")
     if guess is not None:
         guess = as_point(guess, "guess")
-    result = _measure_dots(left_dots, right_dots, angle, c, detect, guess)
+
+    def measure(mask=None):
+        lp = np.argwhere(left_dots if mask is None else left_dots & mask)
+        rp = np.argwhere(right_dots if mask is None else right_dots & mask)
+        return measure_points(lp, rp, angle, c, max_disparity, guess)
+
+    result = measure()
     if labels is None:
         return result
     labels = np.asarray(labels)
@@ -264,14 +320,8 @@ def measure_disparity(
         )
     if not (np.issubdtype(labels.dtype, np.integer) or labels.dtype == bool):
         raise TypeError(f"labels must be an integer label image, got dtype {labels.dtype}")
-    regions = {}
-    for value in np.unique(labels):
-        if value == 0:
-            continue
-        mask = labels == value
-        regions[int(value)] = _measure_dots(left_dots & mask, right_dots & mask, angle, c, detect,
-                                            guess)
-    return DisparityResult(**{**result.__dict__, "regions": regions})
+    regions = {int(v): measure(labels == v) for v in np.unique(labels) if v != 0}
+    return replace(result, regions=regions)
 
 
 def depth_from_disparity(disparity, focal_px: float, baseline: float, doffs: float = 0.0):

@@ -171,14 +171,22 @@ def enhance(image, average: int = 0, equalize: bool = False) -> np.ndarray:
 
 
 def _select_top(response: np.ndarray, density: float) -> np.ndarray:
-    """The `density` fraction of pixels with the highest response (ties by position)."""
+    """The `density` fraction of pixels with the highest positive response, fewer where
+    the image cannot give them.
+
+    Pixels tied at the threshold are all left out (a tie carries no ranking: picking
+    some of them by position would put the same block of dots at the same place in
+    two unrelated images), and so are pixels with no response at all (flat areas).
+    """
     n = response.size
-    k = int(round(density * n))
-    k = min(max(k, 1), n - 1)
-    order = np.argpartition(-response.ravel(), k - 1, kind="introselect")[:k]
-    dots = np.zeros(n, dtype=bool)
-    dots[order] = True
-    return dots.reshape(response.shape)
+    k = min(max(int(round(density * n)), 1), n - 1)
+    flat = response.ravel()
+    threshold = np.partition(flat, n - k)[n - k]
+    dots = flat > threshold
+    if np.count_nonzero(flat >= threshold) - k <= 0:  # no tie straddles the threshold
+        dots = flat >= threshold
+    floor = 1e-9 * float(np.abs(flat).max())
+    return (dots & (flat > floor)).reshape(response.shape)
 
 
 _LAPLACIAN = np.array([[0.0, 1.0, 0.0], [1.0, -4.0, 1.0], [0.0, 1.0, 0.0]])
@@ -206,7 +214,10 @@ def to_dots(
     method : {"highpass", "bitslice"}
         ``"highpass"``: 3×3 Laplacian, then the pixels with the strongest
         negative Laplacian (bright, sharp detail) become dots; the threshold is
-        the quantile that gives exactly `density`. ``"bitslice"``: the image is
+        the quantile that gives `density`. Pixels with no response (flat areas)
+        and pixels tied at the threshold never become dots, so an image with
+        large flat areas or few gray levels gets fewer dots than asked for: dots
+        only where the image has structure. ``"bitslice"``: the image is
         scaled to 8 bits and a pixel is a dot when all chosen bit planes are set.
     density : float, optional
         Target fraction of dots, in (0, 1). With ``"bitslice"`` and ``bits=None``

@@ -12,6 +12,7 @@ from ._validate import as_point, check_angle, check_real, check_shape
 
 __all__ = [
     "rotation_matrix",
+    "rotate_points",
     "image_center",
     "fixed_point_from_disparity",
     "disparity_from_fixed_point",
@@ -31,6 +32,18 @@ def rotation_matrix(angle: float) -> np.ndarray:
     t = np.deg2rad(check_real(angle, "angle"))
     c, s = np.cos(t), np.sin(t)
     return np.array([[c, -s], [s, c]])
+
+
+def rotate_points(points, angle: float, center) -> np.ndarray:
+    """Rotate ``(row, col)`` points by `angle` degrees about `center`: A(p − c) + c.
+
+    Examples
+    --------
+    >>> np.round(rotate_points([[2.0, 4.0]], 90.0, (2.0, 2.0)), 6) + 0.0  # right of c goes up
+    array([[0., 2.]])
+    """
+    c = np.asarray(center, dtype=np.float64)
+    return (np.asarray(points, dtype=np.float64).reshape(-1, 2) - c) @ rotation_matrix(angle).T + c
 
 
 def image_center(shape) -> np.ndarray:

@@ -40,6 +40,16 @@ from ._validate import (
     slice_by_slice,
 )
 from .geometry import rotation_matrix
+from .rings import (
+    FIT_BASES,
+    TOLERANCE_BETWEEN,
+    TOLERANCE_WITHIN,
+    DotPairing,
+    RingEvidence,
+    RotationFit,
+    every_nth,
+    fit_rotation_field,
+)
 
 __all__ = ["RingCenters", "LocalLines", "find_ring_centers", "local_lines", "normal_votes"]
 
@@ -95,9 +105,8 @@ class RingCenters:
         Dots whose rotated partner was found for each refined centre (0 when the
         centre was not refined). With ``refine=True`` the centres are ordered by it.
     chance : ndarray (N,)
-        How many partners are found by chance: the count when every predicted
-        partner is moved 4.5 px aside (same local dot density, no rings).
-        ``support`` far above it means real rings.
+        How many partners are found by chance: the mean count when the fitted
+        rotation field is moved a few pixels aside (same dots, same local density).
     rotations : ndarray (N,)
         Magnitude of the rotation (degrees) fitted for each centre, or the given
         `angle`; NaN when not refined.
@@ -105,6 +114,13 @@ class RingCenters:
         The local lines of stage 1.
     reason : str
         Why nothing was found, when `centers` is empty; else ``""``.
+    significance : ndarray (N,)
+        ``(support − chance) / spread`` in standard deviations of the chance count;
+        a refined centre is reported only when it passes the acceptance rule of
+        :class:`~napari_moire.rings.RingEvidence` (NaN-free; 0 when not refined).
+    confidence : ndarray (N,)
+        Fraction of the dots not paired by chance that each centre's rotation
+        explains (:attr:`~napari_moire.rings.RingEvidence.confidence`).
     """
 
     centers: np.ndarray
@@ -117,6 +133,8 @@ class RingCenters:
     rotations: np.ndarray
     lines: LocalLines = field(repr=False)
     reason: str = ""
+    significance: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    confidence: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __len__(self) -> int:
         return len(self.centers)
@@ -186,7 +204,7 @@ def local_lines(
         a, b = points[pairs[:, 0]], points[pairs[:, 1]]
         forward = np.hypot(*(b - a - (a - center) @ matrix.T).T)
         backward = np.hypot(*(a - b - (b - center) @ matrix.T).T)
-        pairs = pairs[np.minimum(forward, backward) > _TOLERANCE_BETWEEN]
+        pairs = pairs[np.minimum(forward, backward) > TOLERANCE_BETWEEN]
     if len(pairs) == 0:
         return _empty_lines()
     side = 2 * d + 1
@@ -315,173 +333,6 @@ def _intersect_normals(lines: LocalLines, q: np.ndarray, radius: float):
             break
         q = np.linalg.solve(normal_matrix, rhs)
     return q, near
-
-
-def _similarity(a: float, b: float) -> np.ndarray:
-    return np.array([[a, -b], [b, a]])
-
-
-#: Partner search radius (px) of the last refinement iterations: hard inliers,
-#: equal weights (residual-dependent weights would lock onto the start point).
-#: Dots of one superimposed image pair among themselves, and a wide radius
-#: finds chance partners for half of them, so it stays at one pixel there; two
-#: dot images known apart afford 1.5 px, which covers the rounding of both
-#: images and of the rotation without truncating it (a truncated residual
-#: biases sub-pixel shifts).
-_TOLERANCE_WITHIN = 1.0
-_TOLERANCE_BETWEEN = 1.5
-
-
-#: Constant offsets (px) of the predicted partners that give the chance level:
-#: far enough that no true partner is hit, near enough that the local dot
-#: density (and clustering) is the same.
-_NULL_SHIFTS = np.array([[4.5, 0.0], [0.0, 4.5], [-4.5, 0.0], [0.0, -4.5]])
-
-
-@dataclass
-class _PairFit:
-    center: np.ndarray
-    matrix: np.ndarray
-    support: int
-    chance: float = 0.0
-
-
-@dataclass(frozen=True)
-class DotPairing:
-    """Where to look for the rotated partner of each dot.
-
-    In a superimposed image every dot is a base and every dot a candidate
-    partner (``base_index`` says which partner is the base itself, to skip it).
-    When the two dot images are known apart (:func:`measure_disparity` has
-    them), the bases are the unrotated dots and the partners the rotated ones,
-    which removes the chance pairings of rotated dots with each other.
-    """
-
-    bases: np.ndarray
-    partners: np.ndarray
-    tree: cKDTree
-    base_index: np.ndarray | None = None
-    tolerance: float = _TOLERANCE_BETWEEN
-
-    @classmethod
-    def within(cls, points: np.ndarray, tree: cKDTree, query: np.ndarray) -> DotPairing:
-        """Pair the dots of one superimposed image among themselves."""
-        return cls(points[query], points, tree, query, _TOLERANCE_WITHIN)
-
-    @classmethod
-    def between(cls, bases: np.ndarray, partners: np.ndarray) -> DotPairing:
-        """Pair each of `bases` with one of `partners` (the rotated image's dots)."""
-        return cls(bases, partners, cKDTree(partners))
-
-    def find(self, predicted: np.ndarray, tol: float, subset=slice(None)):
-        """Mask of bases (in `subset`) with a partner within `tol`, and the partners."""
-        dist, idx = self.tree.query(predicted, distance_upper_bound=tol)
-        ok = np.isfinite(dist)
-        if self.base_index is not None:
-            ok &= idx != self.base_index[subset]
-        return ok, self.partners[np.minimum(idx, len(self.partners) - 1)]
-
-
-def _partner_counts(pairing: DotPairing, center, matrix, tol) -> tuple[int, float]:
-    """Dots with a partner where the rotation field puts it, and the chance level.
-
-    The chance level is the mean count when every prediction is moved by one
-    of `_NULL_SHIFTS`: an empirical null that follows the local dot density.
-    """
-    predicted = pairing.bases + (pairing.bases - center) @ matrix.T
-    counts = [int(pairing.find(predicted + shift, tol)[0].sum())
-              for shift in np.vstack([[0.0, 0.0], _NULL_SHIFTS])]
-    return counts[0], float(np.mean(counts[1:]))
-
-
-def _fit_rotation_field(
-    pairing: DotPairing,
-    center: np.ndarray,
-    matrix: np.ndarray,
-    fit_matrix: bool,
-    reach: float,
-    iterations: int = 20,
-    with_chance: bool = True,
-) -> _PairFit:
-    """Fit q* (and M when `fit_matrix`) so that dots p have partners at p + M(p − q*).
-
-    With `with_chance`, the support is counted afresh at the fitted centre together
-    with its chance level; without, it is the inlier count of the last iteration.
-    """
-    q = center.astype(np.float64).copy()
-    m = matrix.astype(np.float64).copy()
-    pts = pairing.bases
-    support = 0
-    schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)]
-    for radius, tol in schedule + [(np.inf, pairing.tolerance)] * iterations:
-        disp = (pts - q) @ m.T
-        near = np.flatnonzero(np.hypot(disp[:, 0], disp[:, 1]) <= radius)
-        ok, partner = pairing.find(pts[near] + disp[near], tol, near)
-        if ok.sum() < 6:
-            return _PairFit(q, m, 0)
-        base = pts[near][ok]
-        offset = partner[ok] - base
-        if fit_matrix:
-            # o = M p - t with M = [[a, -b], [b, a]]: linear in (a, b, t_r, t_c).
-            design = np.zeros((2 * len(base), 4))
-            design[0::2, 0] = base[:, 0]
-            design[0::2, 1] = -base[:, 1]
-            design[0::2, 2] = -1.0
-            design[1::2, 0] = base[:, 1]
-            design[1::2, 1] = base[:, 0]
-            design[1::2, 3] = -1.0
-            sol, *_ = np.linalg.lstsq(design, offset.ravel(), rcond=None)
-            m_new = _similarity(sol[0], sol[1])
-            if abs(np.linalg.det(m_new)) < 1e-12:
-                return _PairFit(q, m, 0)
-            q_new = np.linalg.solve(m_new, sol[2:])
-        else:
-            m_new = m
-            q_new = (base - offset @ np.linalg.inv(m).T).mean(axis=0)
-        moved = float(np.hypot(*(q_new - q)))
-        q, m, support = q_new, m_new, int(ok.sum())
-        if radius == np.inf and moved < 1e-3:
-            break
-    if not with_chance:
-        return _PairFit(q, m, support)
-    support, chance = _partner_counts(pairing, q, m, pairing.tolerance)
-    return _PairFit(q, m, support, chance)
-
-
-def known_apart(bases, partners) -> DotPairing:
-    """The pairing of unrotated `bases` with rotated `partners` (``(row, col)`` dots),
-    at most `FIT_BASES` bases (a regular subsample)."""
-    bases = np.asarray(bases, dtype=np.float64)
-    return DotPairing.between(bases[_every_nth(len(bases), FIT_BASES)],
-                              np.asarray(partners, dtype=np.float64))
-
-
-def fit_ring_center(pairing: DotPairing, start, angle: float, reach: float = 12.0):
-    """Refine a ring centre from a start point, for a known rotation.
-
-    Parameters
-    ----------
-    pairing : DotPairing
-        E.g. ``known_apart(np.argwhere(left), np.argwhere(rotated_right))``.
-    start : (row, col)
-        Start point, within about ten pixels of the centre at 5° (the fit
-        converges while the rotation field it predicts is off by under a pixel).
-    angle : float
-        The rotation, degrees, counter-clockwise positive.
-    reach : float
-        Displacement (px) out to which the first iterations look for partners.
-
-    Returns
-    -------
-    center : ndarray (2,)
-    support : int
-        Bases with a partner where the fitted field puts it (0: the fit failed).
-    chance : float
-        The same count with every prediction moved 4.5 px aside.
-    """
-    m = rotation_matrix(check_angle(angle)) - np.eye(2)
-    fit = _fit_rotation_field(pairing, np.asarray(start, dtype=np.float64), m, False, reach)
-    return fit.center, fit.support, fit.chance
 
 
 def _check_params(window, angle_step, smoothing, threshold, max_centers, shape):
@@ -671,7 +522,7 @@ def _screen(points, tree, votes: _Votes, params: DetectionParams, bases: np.ndar
     Returns ``(index of the peak, start point, fit or None)``.
     """
     p = params
-    screen = DotPairing.within(points, tree, bases[_every_nth(len(bases), SCREEN_BASES)])
+    screen = DotPairing.within(points, tree, bases[every_nth(len(bases), SCREEN_BASES)])
     best = None
     for k, peak in enumerate(votes.peaks):
         q0, near = _intersect_normals(votes.lines, peak, p.smoothing / 2.0)
@@ -680,23 +531,21 @@ def _screen(points, tree, votes: _Votes, params: DetectionParams, bases: np.ndar
         fit = _refine_one(screen, votes.lines, q0, near, p.angle, p.max_displacement)
         if fit is not None and np.hypot(*(fit.center - peak)) > 2 * p.smoothing:
             fit = None
-        key = (0 if fit is None else fit.support, votes.scores[k])
+        key = (0 if fit is None else fit.inliers, votes.scores[k])
         if best is None or key > best[0]:
             best = (key, k, q0, fit)
     return best[1:]
 
 
-def detect_and_refine(image: np.ndarray, params: DetectionParams,
-                      final_pairing: DotPairing | None = None) -> RingCenters:
+def detect_and_refine(image: np.ndarray, params: DetectionParams) -> RingCenters:
     """:func:`find_ring_centers` on a checked dot image.
 
     Without refinement, the accumulator's peaks are the centres. With it, ring
     systems are taken one at a time: the best-supported peak is refined on the
     dots, then the dot pairs it explains are left out and the others vote again
-    for the next system, which is fitted on the dots the earlier ones leave
-    unpaired and must pair significantly more of them than chance.
-    `final_pairing` replaces the pairing of the superimposed dots among
-    themselves in the final fit of the first system.
+    for the next system. Each refined system must pass the one acceptance rule
+    (:meth:`~napari_moire.rings.RingEvidence.reason`) on the dots the earlier
+    ones leave unpaired; the first one that fails ends the search.
     """
     p = params
     points = np.argwhere(image).astype(np.float64)
@@ -705,12 +554,14 @@ def detect_and_refine(image: np.ndarray, params: DetectionParams,
                   max(8, 3 * p.max_centers))
     origin = tuple(_origin(p))
 
-    def result(centers, scores, support, chance, rotations, reason=""):
+    def result(centers, scores, evidence, rotations, reason=""):
         return RingCenters(np.asarray(centers, dtype=np.float64).reshape(-1, 2),
                            np.asarray(scores, dtype=np.float64), first.accumulator, origin,
-                           float(p.bin_size), np.asarray(support, dtype=np.int64),
-                           np.asarray(chance, dtype=np.float64),
-                           np.asarray(rotations, dtype=np.float64), first.lines, reason)
+                           float(p.bin_size), np.array([e.support for e in evidence], np.int64),
+                           np.array([e.chance for e in evidence], np.float64),
+                           np.asarray(rotations, dtype=np.float64), first.lines, reason,
+                           np.array([e.significance for e in evidence], np.float64),
+                           np.array([e.confidence for e in evidence], np.float64))
 
     if len(first.peaks) == 0:
         reason = (
@@ -719,15 +570,16 @@ def detect_and_refine(image: np.ndarray, params: DetectionParams,
             if len(first.lines)
             else "no ring centre: no local lines (too few dots, or no dot pairs)"
         )
-        return result([], [], [], [], [], reason)
+        return result([], [], [], [], reason)
     if not p.refine:
         n = len(first.peaks)
-        return result(first.peaks, first.scores, np.zeros(n), np.zeros(n), np.full(n, np.nan))
+        return result(first.peaks, first.scores, [RingEvidence.none()] * n, np.full(n, np.nan))
 
-    found = {"centers": [], "scores": [], "support": [], "chance": [], "rotations": []}
+    found = {"centers": [], "scores": [], "evidence": [], "rotations": []}
     models = []
     votes = first
     unexplained = np.ones(len(points), dtype=bool)
+    reason = ""
     for k in range(p.max_centers):
         if k > 0:
             votes = _vote(points, tree, image.shape, p, 8, explained=models)
@@ -735,61 +587,48 @@ def detect_and_refine(image: np.ndarray, params: DetectionParams,
                 break
         bases = np.flatnonzero(unexplained)
         index, q0, quick = _screen(points, tree, votes, p, bases)
+        pairing = DotPairing.within(points, tree, bases[every_nth(len(bases), FIT_BASES)])
         if quick is None:
-            if k == 0:  # nothing to refine: report the peak, as the paper would
-                found["centers"].append(q0)
-                found["scores"].append(votes.scores[index])
-                found["support"].append(0)
-                found["chance"].append(0.0)
-                found["rotations"].append(np.nan)
+            reason = ("no ring centre: no accumulator peak has dots paired by a rotation about "
+                      "it (the crossing lines are chance alignments)")
             break
-        pairing = final_pairing if k == 0 and final_pairing is not None else (
-            DotPairing.within(points, tree, bases[_every_nth(len(bases), FIT_BASES)]))
-        fit = _fit_rotation_field(pairing, quick.center, quick.matrix, p.angle is None,
-                                  p.max_displacement)
-        if fit.support == 0:
-            fit = quick
-        if k > 0 and (
-            fit.support <= fit.chance + 5.0 * np.sqrt(max(fit.chance, 1.0))
-            or min(np.hypot(*(fit.center - c)) for c in found["centers"]) < p.smoothing / 2
-        ):
+        fit = fit_rotation_field(pairing, quick.center, quick.matrix, p.angle is None,
+                                 p.max_displacement)
+        if fit.inliers == 0:
+            fit = fit_rotation_field(pairing, quick.center, quick.matrix, False, np.inf, 0)
+        reason = fit.evidence.reason()
+        if reason:
+            break
+        if k > 0 and min(np.hypot(*(fit.center - c)) for c in found["centers"]) < p.smoothing / 2:
             break
         a, b = fit.matrix[0, 0], fit.matrix[1, 0]
         found["centers"].append(fit.center)
         found["scores"].append(votes.scores[index])
-        found["support"].append(fit.support)
-        found["chance"].append(fit.chance)
+        found["evidence"].append(fit.evidence)
         found["rotations"].append(abs(np.rad2deg(np.arctan2(b, 1.0 + a))))
         models.append((fit.center, fit.matrix))
         if k + 1 < p.max_centers:
             unexplained &= ~_has_partner(points, tree, fit)
-    return result(**found)
+    return result(**found, reason="" if found["centers"] else reason)
 
 
-def _has_partner(points, tree, fit: _PairFit) -> np.ndarray:
+def _has_partner(points, tree, fit: RotationFit) -> np.ndarray:
     """Mask of the dots whose partner under `fit`'s rotation field is present."""
     predicted = points + (points - fit.center) @ fit.matrix.T
-    dist, idx = tree.query(predicted, distance_upper_bound=_TOLERANCE_WITHIN)
+    dist, idx = tree.query(predicted, distance_upper_bound=TOLERANCE_WITHIN)
     return np.isfinite(dist) & (idx != np.arange(len(points)))
 
 
-#: Dots used (a regular subsample) to screen accumulator peaks and to fit a centre:
-#: the fit has two to four unknowns, and 6000 pairs pin the centre to ~0.1 px.
+#: Dots used (a regular subsample) to screen accumulator peaks.
 SCREEN_BASES = 3000
-FIT_BASES = 6000
-
-
-def _every_nth(n: int, most: int) -> np.ndarray:
-    """Indices 0..n-1 thinned to at most `most` by a regular stride (spatially even)."""
-    return np.arange(0, n, max(1, -(-n // most)))
 
 
 def _refine_one(pairing, lines, q0, near, angle, reach):
     """A quick pair-level fit from a start point, both rotation senses if unknown."""
     if angle is not None:
         m0 = rotation_matrix(angle) - np.eye(2)
-        fit = _fit_rotation_field(pairing, q0, m0, False, reach, 1, False)
-        return fit if fit.support else None
+        fit = fit_rotation_field(pairing, q0, m0, False, reach, 1, False)
+        return fit if fit.inliers else None
     if near.sum() < 2:
         return None
     lever = np.linalg.norm(lines.positions[near] - q0, axis=1)
@@ -804,7 +643,7 @@ def _refine_one(pairing, lines, q0, near, angle, reach):
     best = None
     for sense in (1.0, -1.0):
         m0 = rotation_matrix(np.rad2deg(sense * theta)) - np.eye(2)
-        fit = _fit_rotation_field(pairing, q0, m0, True, reach, 1, False)
-        if fit.support and (best is None or fit.support > best.support):
+        fit = fit_rotation_field(pairing, q0, m0, True, reach, 1, False)
+        if fit.inliers and (best is None or fit.inliers > best.inliers):
             best = fit
     return best

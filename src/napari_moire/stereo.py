@@ -64,7 +64,7 @@ from ._validate import (
 from .disparity import depth_from_disparity
 from .dots import enhance
 from .geometry import disparity_from_fixed_point, fixed_point_from_disparity
-from .hough import fit_ring_center, known_apart
+from .rings import fit_ring_center, known_apart
 from .superimpose import rotate_dots
 
 __all__ = [
@@ -473,7 +473,8 @@ def _rings(left_dots, right_dots, fraction, p: _Params):
     bases = np.argwhere(left_dots).astype(np.float64)
     partners = np.argwhere(rotate_dots(right_dots, p.angle, center))
     start = fixed_point_from_disparity((0.0, fraction * f), p.angle, center)
-    q, support, chance = fit_ring_center(known_apart(bases, partners), start, p.angle)
+    fit = fit_ring_center(known_apart(bases, partners), start, p.angle)
+    q, support, chance = fit.center, fit.evidence.support, fit.evidence.chance
     if support == 0:
         return None, 0.0, np.full(2, np.nan), np.zeros(2)
     confidence = (support - chance) / math.sqrt(max(chance, 1.0))

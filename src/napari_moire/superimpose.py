@@ -12,7 +12,7 @@ from ._validate import (
     check_same_shape,
     slice_by_slice,
 )
-from .geometry import image_center, rotation_matrix
+from .geometry import image_center, rotate_points
 
 __all__ = ["rotate_dots", "superimpose"]
 
@@ -51,7 +51,7 @@ def rotate_dots(dots, angle: float = 5.0, center=None, shift=(0.0, 0.0)) -> np.n
     c = image_center(dots.shape) if center is None else as_point(center, "center")
     s = as_point(shift, "shift")
     points = np.argwhere(dots).astype(np.float64)
-    moved = np.rint((points - c) @ rotation_matrix(angle).T + c + s)
+    moved = np.rint(rotate_points(points, angle, c) + s)
     # Compare as floats before the cast: far-away centres or shifts overflow int64.
     inside = (
         (moved[:, 0] >= 0)

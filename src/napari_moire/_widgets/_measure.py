@@ -140,8 +140,7 @@ def measure_steps(left, right, angle: float = 5.0, regions=None, density: float 
     right_dots = dot_array(right, density)
     label_array = labels_array(regions, left_dots.shape)
     yield "dots ready"
-    result = measure_disparity(left_dots, right_dots, angle, label_array, threshold=threshold,
-                               window=window, smoothing=smoothing)
+    result = measure_disparity(left_dots, right_dots, angle, label_array)
     yield "measured"
     rows, points, message, notice = summarize(left, result, camera)
     return StageOutput([points], rows, result, message, notice)

@@ -51,8 +51,7 @@ def pipeline_steps(left, right, regions=None, angle: float = 5.0, density: float
     rings = find_ring_centers(moire, n_regions, angle=angle, threshold=PIPELINE_THRESHOLD)
     layers += ring_center_layers(left, rings, text=False, show_accumulator=False, name=name)
     yield "ring centres found"
-    result = measure_disparity(dots["left"], dots["right"], angle, label_array,
-                               threshold=PIPELINE_THRESHOLD)
+    result = measure_disparity(dots["left"], dots["right"], angle, label_array)
     rows, points, message, notice = summarize(left, result)
     layers.append(points)
     yield "measured"

@@ -1,0 +1,406 @@
+"""Stage 3b: the ring system fitted on dot pairs, and the one rule that says it is real.
+
+A rotation by A about a fixed point q* moves a dot at p to p + M(p − q*), with
+M = A − I. Every dot whose partner is where that field puts it supports q*.
+This module holds the three things every caller needs about such a field:
+
+* **pairing** — where to look for each dot's partner (:class:`DotPairing`):
+  among the dots of one superimposed image, or from one image's dots to the
+  other's when the two are known apart;
+* **fitting** — q* (and M when the rotation is unknown) by least squares over
+  the pairs, iterated until the inliers no longer change (:func:`fit_rotation_field`);
+* **deciding** — :class:`RingEvidence` and :data:`SIGNIFICANCE`: the fitted field
+  must pair far more dots than the same field moved a few pixels aside
+  (the chance level measured on the same dots, so it follows their local
+  density and clustering), by enough dots to matter, and no second field may
+  explain nearly as many (:func:`second_solution`).
+
+Every public function that says "found" (``find_ring_centers``' refinement,
+``measure_disparity``, ``disparity_map``'s tiles, the CLI) decides with
+:meth:`RingEvidence.reason`.
+
+References
+----------
+.. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
+       KOMMIT 2002, §3.2 (ring centres) and §3 (fixed points of a rotation).
+.. [2] L. Glass, "Moiré effect from random dots", Nature 223, 578–580 (1969).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from ._validate import check_angle
+from .geometry import rotation_matrix
+
+__all__ = [
+    "AMBIGUITY",
+    "MIN_EXCESS",
+    "SIGNIFICANCE",
+    "DotPairing",
+    "RingEvidence",
+    "RotationFit",
+    "fit_ring_center",
+    "fit_rotation_field",
+    "known_apart",
+    "offset_votes",
+    "ring_evidence",
+    "second_solution",
+]
+
+#: Partner search radius (px) within one superimposed image: its dots pair among
+#: themselves, and a wider radius finds chance partners for half of them.
+TOLERANCE_WITHIN = 1.0
+#: Partner search radius (px) when the two dot images are known apart: it covers
+#: the rounding of both images and of the rotation without truncating it (a
+#: truncated residual biases sub-pixel shifts).
+TOLERANCE_BETWEEN = 1.5
+
+#: Offsets (px) of the predicted partners that give the chance level: far enough
+#: that no true partner is hit (beyond 2 × TOLERANCE_BETWEEN), near enough that the
+#: local dot density and clustering are the same; 16 of them, so that their spread
+#: is measured rather than assumed.
+NULL_OFFSETS = np.vstack([
+    4.5 * np.column_stack([np.sin(a), np.cos(a)]) for a in [np.arange(8) * np.pi / 4]
+] + [
+    7.0 * np.column_stack([np.sin(a), np.cos(a)]) for a in [(np.arange(8) + 0.5) * np.pi / 4]
+])
+
+#: Standard deviations of the chance count by which a ring system's support must
+#: exceed it. The fits maximise support over a few thousand effectively distinct
+#: candidate centres; 5 sigma keeps the look-elsewhere rate below 1e-3.
+SIGNIFICANCE = 5.0
+#: Dots that a ring system must pair beyond chance: no decision on a handful of dots.
+MIN_EXCESS = 10.0
+#: A second solution (another disparity, ≥ SECOND_APART px away) whose excess over
+#: chance is at least this fraction of the best one makes the answer ambiguous
+#: (repeated texture, or one edge that cannot say where along it the match is).
+AMBIGUITY = 0.6
+SECOND_APART = 3.0
+
+
+@dataclass(frozen=True)
+class DotPairing:
+    """Where to look for the rotated partner of each dot.
+
+    In a superimposed image every dot is a base and every dot a candidate
+    partner (``base_index`` says which partner is the base itself, to skip it).
+    When the two dot images are known apart, the bases are the unrotated dots
+    and the partners the rotated ones, which removes the chance pairings of
+    rotated dots with each other.
+    """
+
+    bases: np.ndarray
+    partners: np.ndarray
+    tree: cKDTree
+    base_index: np.ndarray | None = None
+    tolerance: float = TOLERANCE_BETWEEN
+
+    @classmethod
+    def within(cls, points: np.ndarray, tree: cKDTree, query: np.ndarray) -> DotPairing:
+        """Pair the dots of one superimposed image among themselves."""
+        return cls(points[query], points, tree, query, TOLERANCE_WITHIN)
+
+    @classmethod
+    def between(cls, bases: np.ndarray, partners: np.ndarray) -> DotPairing:
+        """Pair each of `bases` with one of `partners` (the rotated image's dots)."""
+        return cls(bases, partners, cKDTree(partners))
+
+    def find(self, predicted: np.ndarray, tol: float, subset=slice(None)):
+        """Mask of bases (in `subset`) with a partner within `tol`, and the partners."""
+        dist, idx = self.tree.query(predicted, distance_upper_bound=tol)
+        ok = np.isfinite(dist)
+        if self.base_index is not None:
+            ok &= idx != self.base_index[subset]
+        return ok, self.partners[np.minimum(idx, len(self.partners) - 1)]
+
+
+#: Bases used (a regular subsample) to fit a centre: the fit has two to four
+#: unknowns, and 6000 pairs pin the centre to ~0.1 px.
+FIT_BASES = 6000
+
+
+def every_nth(n: int, most: int) -> np.ndarray:
+    """Indices 0..n-1 thinned to at most `most` by a regular stride (spatially even)."""
+    return np.arange(0, n, max(1, -(-n // most)))
+
+
+def known_apart(bases, partners) -> DotPairing:
+    """The pairing of unrotated `bases` with rotated `partners` (``(row, col)`` dots),
+    at most :data:`FIT_BASES` bases (a regular subsample)."""
+    bases = np.asarray(bases, dtype=np.float64).reshape(-1, 2)
+    return DotPairing.between(bases[every_nth(len(bases), FIT_BASES)],
+                              np.asarray(partners, dtype=np.float64).reshape(-1, 2))
+
+
+@dataclass(frozen=True)
+class RingEvidence:
+    """How strongly a rotation field is supported by the dots, against chance.
+
+    Attributes
+    ----------
+    support : int
+        Bases whose partner is where the field puts it.
+    chance : float
+        Mean of the same count over the field moved by each of ``NULL_OFFSETS``
+        (same dots, same local density: what a field that explains nothing pairs).
+    spread : float
+        Standard deviation of the chance count: the larger of its spread over the
+        offsets and its Poisson value √chance (at least 1).
+    bases : int
+        Dots tested.
+    """
+
+    support: int
+    chance: float
+    spread: float
+    bases: int
+
+    @classmethod
+    def none(cls, bases: int = 0) -> RingEvidence:
+        """No field (nothing to test)."""
+        return cls(0, 0.0, 1.0, bases)
+
+    @property
+    def excess(self) -> float:
+        """Dots paired beyond chance."""
+        return self.support - self.chance
+
+    @property
+    def significance(self) -> float:
+        """The excess in standard deviations of the chance count."""
+        return self.excess / self.spread
+
+    @property
+    def confidence(self) -> float:
+        """Fraction of the dots not paired by chance that the field explains, in [0, 1]:
+        (support − chance) / (bases − chance); 1 when every dot has its partner."""
+        room = self.bases - self.chance
+        return float(np.clip(self.excess / room, 0.0, 1.0)) if room > 0 else 0.0
+
+    @property
+    def accepted(self) -> bool:
+        """Whether these are real rings (see :meth:`reason`)."""
+        return not self.reason()
+
+    def reason(self) -> str:
+        """``""`` when the rings are real, else why not (the one acceptance rule)."""
+        if self.bases == 0:
+            return "no rings: there are no dots to pair"
+        if self.significance < SIGNIFICANCE:
+            return (f"no rings: the best ring centre pairs {self.support} of {self.bases} dots, "
+                    f"not significantly more than the {self.chance:.1f} ± {self.spread:.1f} "
+                    f"paired by chance ({self.significance:.1f} sd, {SIGNIFICANCE:g} needed)")
+        if self.excess < MIN_EXCESS:
+            return (f"no rings: the best ring centre pairs only {self.excess:.1f} dots beyond "
+                    f"chance ({MIN_EXCESS:g} needed): too few dots to decide")
+        return ""
+
+    def to_record(self) -> dict:
+        """The evidence as a flat dict (for tables and JSON)."""
+        return {"support": int(self.support), "chance": float(self.chance),
+                "significance": float(self.significance), "confidence": self.confidence}
+
+
+def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None) -> RingEvidence:
+    """Support of the rotation field about `center` with ``M = matrix``, against chance.
+
+    Parameters
+    ----------
+    pairing : DotPairing
+    center : (row, col)
+        The fixed point q*.
+    matrix : ndarray (2, 2)
+        M = A − I, so that a base p has its partner at p + M(p − q*).
+    tol : float, optional
+        Partner search radius; default the pairing's own.
+
+    Returns
+    -------
+    RingEvidence
+    """
+    tol = pairing.tolerance if tol is None else tol
+    bases = pairing.bases
+    if len(bases) == 0 or len(pairing.partners) == 0:
+        return RingEvidence.none(len(bases))
+    predicted = bases + (bases - np.asarray(center, dtype=np.float64)) @ np.asarray(matrix).T
+    counts = np.array([pairing.find(predicted + shift, tol)[0].sum()
+                       for shift in np.vstack([[0.0, 0.0], NULL_OFFSETS])], dtype=np.float64)
+    chance = float(counts[1:].mean())
+    spread = max(float(counts[1:].std(ddof=1)), np.sqrt(max(chance, 1.0)))
+    return RingEvidence(int(counts[0]), chance, spread, len(bases))
+
+
+@dataclass(frozen=True)
+class RotationFit:
+    """A rotation field p ↦ p + M(p − center) fitted on dot pairs."""
+
+    center: np.ndarray
+    matrix: np.ndarray
+    inliers: int
+    evidence: RingEvidence | None = None
+
+
+def _similarity(a: float, b: float) -> np.ndarray:
+    return np.array([[a, -b], [b, a]])
+
+
+def _solve_field(base: np.ndarray, offset: np.ndarray, matrix: np.ndarray, fit_matrix: bool):
+    """Least-squares (q, M) from pairs ``offset = M (base − q)``; None when degenerate."""
+    if not fit_matrix:
+        return (base - offset @ np.linalg.inv(matrix).T).mean(axis=0), matrix
+    # o = M p - t with M = [[a, -b], [b, a]]: linear in (a, b, t_r, t_c).
+    design = np.zeros((2 * len(base), 4))
+    design[0::2, 0] = base[:, 0]
+    design[0::2, 1] = -base[:, 1]
+    design[0::2, 2] = -1.0
+    design[1::2, 0] = base[:, 1]
+    design[1::2, 1] = base[:, 0]
+    design[1::2, 3] = -1.0
+    sol, *_ = np.linalg.lstsq(design, offset.ravel(), rcond=None)
+    m_new = _similarity(sol[0], sol[1])
+    if abs(np.linalg.det(m_new)) < 1e-12:
+        return None
+    return np.linalg.solve(m_new, sol[2:]), m_new
+
+
+def fit_rotation_field(pairing: DotPairing, center, matrix, fit_matrix: bool, reach: float,
+                       iterations: int = 8, with_evidence: bool = True) -> RotationFit:
+    """Fit q* (and M when `fit_matrix`) so that dots p have partners at p + M(p − q*).
+
+    The first iterations use only the bases near the start point (where the field
+    moves dots by at most `reach`, 2 × and 4 × `reach`), then all of them, with hard
+    inliers and equal weights (residual-dependent weights would lock onto the
+    start point), until the centre moves by less than 0.001 px.
+
+    Returns
+    -------
+    RotationFit
+        ``inliers`` 0 when the fit failed (fewer than 6 pairs); with
+        `with_evidence`, the :class:`RingEvidence` at the fitted field.
+    """
+    q = np.asarray(center, dtype=np.float64).copy()
+    m = np.asarray(matrix, dtype=np.float64).copy()
+    pts = pairing.bases
+    inliers = 0
+    schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)]
+    for radius, tol in schedule + [(np.inf, pairing.tolerance)] * iterations:
+        disp = (pts - q) @ m.T
+        near = np.flatnonzero(np.hypot(disp[:, 0], disp[:, 1]) <= radius)
+        ok, partner = pairing.find(pts[near] + disp[near], tol, near)
+        solved = _solve_field(pts[near][ok], partner[ok] - pts[near][ok], m, fit_matrix) \
+            if ok.sum() >= 6 else None
+        if solved is None:
+            return RotationFit(q, m, 0, RingEvidence.none(len(pts)) if with_evidence else None)
+        moved = float(np.hypot(*(solved[0] - q)))
+        (q, m), inliers = solved, int(ok.sum())
+        if radius == np.inf and moved < 1e-3:
+            break
+    return RotationFit(q, m, inliers, ring_evidence(pairing, q, m) if with_evidence else None)
+
+
+def fit_ring_center(pairing: DotPairing, start, angle: float, reach: float = 12.0) -> RotationFit:
+    """Refine a ring centre from a start point, for a known rotation.
+
+    Parameters
+    ----------
+    pairing : DotPairing
+        E.g. ``known_apart(np.argwhere(left), np.argwhere(rotated_right))``.
+    start : (row, col)
+        Start point, within about ten pixels of the centre at 5° (the fit
+        converges while the rotation field it predicts is off by under a pixel).
+    angle : float
+        The rotation, degrees, counter-clockwise positive.
+    reach : float
+        Displacement (px) out to which the first iterations look for partners.
+
+    Returns
+    -------
+    RotationFit
+        ``.center`` and ``.evidence`` (decide with ``.evidence.reason()``).
+    """
+    m = rotation_matrix(check_angle(angle)) - np.eye(2)
+    return fit_rotation_field(pairing, np.asarray(start, dtype=np.float64), m, False, reach)
+
+
+@dataclass(frozen=True)
+class OffsetVotes:
+    """Votes of dot pairs for the offset between two dot sets (a 2-D histogram).
+
+    ``counts[i, j]`` counts the (base, partner) pairs with ``base − partner``
+    within half a pixel of ``(i − reach, j − reach)``, summed over the 3 × 3 cells
+    around it (the pairing tolerance).
+    """
+
+    counts: np.ndarray
+    reach: int
+
+    def offset(self, cell) -> np.ndarray:
+        """The ``(row, col)`` offset of a cell."""
+        return np.asarray(cell, dtype=np.float64) - self.reach
+
+    def best(self) -> tuple[np.ndarray, float]:
+        """The most voted offset and its votes."""
+        cell = np.unravel_index(np.argmax(self.counts), self.counts.shape)
+        return self.offset(cell), float(self.counts[cell])
+
+    @property
+    def background(self) -> float:
+        """The typical count of an offset that explains nothing (the median cell)."""
+        return float(np.median(self.counts))
+
+
+def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
+    """Histogram of the offsets ``base − partner`` of all pairs at most `reach` apart.
+
+    For two views of one scene, ``right(p) = left(p + δ)`` puts each left dot's
+    partner at p − δ: the offsets of true pairs pile up at δ, those of chance
+    pairs spread evenly. With a known rotation each such offset is one vote for a
+    fixed point (:func:`~napari_moire.geometry.fixed_point_from_disparity`), so
+    this is the normal-vote accumulator of the paper with the dots known apart.
+
+    Parameters
+    ----------
+    bases, partners : ndarray (N, 2), (K, 2)
+        ``(row, col)`` dots; at most `most` bases are used (a regular subsample).
+    reach : int
+        Largest offset (px, each coordinate).
+
+    Returns
+    -------
+    OffsetVotes
+    """
+    reach = int(reach)
+    bases = np.asarray(bases, dtype=np.float64).reshape(-1, 2)
+    bases = bases[every_nth(len(bases), most)]
+    partners = np.asarray(partners, dtype=np.float64).reshape(-1, 2)
+    side = 2 * reach + 1
+    counts = np.zeros((side, side))
+    if len(bases) and len(partners):
+        pairs = cKDTree(bases).sparse_distance_matrix(cKDTree(partners), reach + 0.5, p=np.inf,
+                                                      output_type="ndarray")
+        off = np.rint(bases[pairs["i"]] - partners[pairs["j"]]).astype(np.int64) + reach
+        inside = ((off >= 0) & (off < side)).all(axis=1)
+        np.add.at(counts, (off[inside, 0], off[inside, 1]), 1.0)
+        counts = ndimage.uniform_filter(counts, 3, mode="constant") * 9.0
+    return OffsetVotes(counts, reach)
+
+
+def second_solution(votes: OffsetVotes, best) -> tuple[np.ndarray, float]:
+    """The strongest offset at least ``SECOND_APART`` px from `best`, and the ratio of
+    its excess over the background to that of `best` (0 when there is none)."""
+    offsets = np.stack(np.indices(votes.counts.shape), axis=-1) - votes.reach
+    far = np.hypot(*(offsets - np.asarray(best)).transpose(2, 0, 1)) >= SECOND_APART
+    if not far.any():
+        return np.full(2, np.nan), 0.0
+    masked = np.where(far, votes.counts, -np.inf)
+    cell = np.unravel_index(np.argmax(masked), masked.shape)
+    bg = votes.background
+    top = votes.counts[tuple(np.clip(np.rint(np.asarray(best) + votes.reach).astype(int), 0,
+                                     votes.counts.shape[0] - 1))] - bg
+    ratio = (masked[cell] - bg) / top if top > 0 else 0.0
+    return votes.offset(cell), float(max(ratio, 0.0))
