@@ -153,7 +153,6 @@ def test_measure_disparity_refuses_bad_parameters(kwargs, error, match):
 @pytest.mark.parametrize(
     "left, right, error, match",
     [
-        (np.zeros((64, 64)), np.zeros((64, 64)), ValueError, "constant"),
         (random_dots((64, 64), seed=1), random_dots((64, 60), seed=1), ValueError, "same shape"),
         (np.ones((64, 64), bool), np.ones((64, 64), bool), ValueError, "100% dots"),
         (np.zeros((64, 64), complex), np.zeros((64, 64)), TypeError, "complex"),
@@ -163,6 +162,12 @@ def test_measure_disparity_refuses_bad_parameters(kwargs, error, match):
 def test_measure_disparity_refuses_bad_images(left, right, error, match):
     with pytest.raises(error, match=match):
         measure_disparity(left, right)
+
+
+def test_a_constant_image_has_no_dots_and_no_answer():
+    result = measure_disparity(np.zeros((64, 64)), np.zeros((64, 64)))
+    assert not result.found and np.isnan(result.disparity)
+    assert result.reason.startswith("no rings: the left image has 0 dots")
 
 
 def test_depth_formula():

@@ -170,7 +170,7 @@ CASES = [
          r"^works: bool array of shape \(64, 64\)"),
     # --- to_dots / enhance parameters ---
     Case("to_dots", "method='laplace'", lambda _: nm.to_dots(GRAY, method="laplace"),
-         r"^ValueError: method must be 'highpass' or 'bitslice'"),
+         r"^ValueError: method must be one of 'highpass', 'blobs', 'bitslice'"),
     Case("to_dots", "density=0", lambda _: nm.to_dots(GRAY, density=0),
          r"^ValueError: density must lie strictly between 0 and 1"),
     Case("to_dots", "density=1", lambda _: nm.to_dots(GRAY, density=1),
@@ -289,12 +289,12 @@ CASES = [
         nm.measure_disparity(DOTS, OTHER)), r"^not found: no ring"),
     Case("measure_disparity", "blank dot images", lambda _: no_rings(
         nm.measure_disparity(np.zeros((64, 64), bool), np.zeros((64, 64), bool))),
-         r"^not found: no ring centre"),
+         r"^not found: no rings: the left image has 0 dots"),
     Case("measure_disparity", "left and right of different shapes",
          lambda _: nm.measure_disparity(LEFT, RIGHT[:, :60]),
          r"^ValueError: left \(64, 64\) and right \(64, 60\) must have the same shape"),
-    Case("measure_disparity", "an 8 x 8 crop", lambda _: nm.measure_disparity(
-        GRAY[:8, :8], GRAY[:8, :8]), r"^ValueError: window \(16 px\) is larger than the image"),
+    Case("measure_disparity", "an 8 x 8 crop", lambda _: no_rings(nm.measure_disparity(
+        GRAY[:8, :8], GRAY[:8, :8])), r"^not found: no rings: the left image has \d dots"),
     Case("measure_disparity", "a misspelt option (averge=3)",
          lambda _: nm.measure_disparity(LEFT, RIGHT, averge=3),
          r"^TypeError: unknown option averge .*the options are method, average"),
@@ -303,7 +303,7 @@ CASES = [
          r"^ValueError: density must lie strictly"),
     Case("measure_disparity", "gray images converted at density 0.7",
          lambda _: nm.measure_disparity(GRAY, GRAY, density=0.7),
-         r"^ValueError: left \(as dots\) is 70% dots"),
+         r"^works: DisparityResult, found=True"),
     Case("measure_disparity", "labels of another shape",
          lambda _: nm.measure_disparity(LEFT, RIGHT, labels=np.ones((8, 8), int)),
          r"^ValueError: labels \(8, 8\) must have the shape of the images"),

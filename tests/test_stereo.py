@@ -136,9 +136,10 @@ def test_horizontal_gradient_is_reported():
 
 def test_validity_follows_min_confidence(pair):
     loose = disparity_map(*pair, tile=32, max_disparity=40, min_confidence=0.0)
-    strict = disparity_map(*pair, tile=32, max_disparity=40, min_confidence=25.0)
     measured = np.isfinite(loose.tile_confidence) & loose.tile_valid
-    expected = measured & (loose.tile_confidence >= 25.0)
+    cut = float(np.median(loose.tile_confidence[measured]))
+    strict = disparity_map(*pair, tile=32, max_disparity=40, min_confidence=cut)
+    expected = measured & (loose.tile_confidence >= cut)
     assert 0 < expected.sum() < measured.sum()
     np.testing.assert_array_equal(strict.tile_valid, expected)
     weak = measured & ~expected

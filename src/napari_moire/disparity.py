@@ -16,11 +16,10 @@ from ._validate import (
     check_options,
     check_positive,
     check_real,
-    check_same_shape,
     check_sparse,
     slice_by_slice,
 )
-from .dots import to_dots
+from .dots import dot_positions, to_dots
 from .geometry import (
     disparity_from_fixed_point,
     fixed_point_from_disparity,
@@ -30,12 +29,14 @@ from .geometry import (
 from .rings import (
     AMBIGUITY,
     MIN_EXCESS,
+    SECOND_APART,
     OffsetVotes,
     RingEvidence,
+    RotationFit,
     fit_ring_center,
     known_apart,
     offset_votes,
-    second_solution,
+    rival_peaks,
 )
 
 __all__ = ["DisparityResult", "measure_disparity", "depth_from_disparity", "as_dots"]
@@ -115,6 +116,22 @@ def as_dots(image, name: str, density: float = 0.05, **to_dots_options) -> np.nd
     return to_dots(as_gray_image(arr, name), density=density, **to_dots_options)
 
 
+def _points(image, name: str, density: float, to_dots_options: dict):
+    """The dots of one view as ``(row, col)`` points, and the view's shape.
+
+    A bool image is a dot image already; any other image gives its "blobs" dots
+    with sub-pixel positions (or those of the `to_dots` method asked for).
+    """
+    arr = np.asarray(image)
+    if arr.dtype == bool:
+        dots = as_dot_image(arr, name)
+        check_sparse(dots, name)
+        return np.argwhere(dots).astype(np.float64), dots.shape
+    gray = as_gray_image(arr, name)
+    options = {"method": "blobs", **to_dots_options}
+    return dot_positions(gray, density=density, **options), gray.shape
+
+
 def default_max_disparity(shape, angle: float) -> int:
     """Largest |δ| (px, each coordinate) searched by default: the disparities whose
     ring centre lies within the image or half its size beyond its edges, where the
@@ -135,18 +152,28 @@ def _not_found(reason, angle, center, evidence=None, score=np.nan, second=0.0):
                            second=second)
 
 
-def _rival(left_points, votes: OffsetVotes, best) -> float:
-    """How nearly another disparity explains the dots, relative to `best`: the
-    strongest other offset between the images, or the strongest repeat of the left
-    image within itself (a repeat beyond the search range makes an alias too)."""
-    _, cross = second_solution(votes, best)
-    own = offset_votes(left_points, left_points, votes.reach)
-    _, repeat = second_solution(own, (0.0, 0.0))
-    top = votes.best()[1] - votes.background
-    own_top = own.best()[1] - own.background
-    # Express the repeat on the cross scale: a perfect repeat pairs as many dots as a match.
-    repeat *= own_top / top if top > 0 else 0.0
-    return max(cross, repeat)
+def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, center) -> float:
+    """How nearly a second solution explains the dots: the largest excess over chance,
+    relative to `best`'s, of the fits that converge at least SECOND_APART px away.
+
+    They start from the other peaks of the votes, and from the best disparity plus
+    each strong repeat of the left image within itself (a repeated texture makes an
+    alias there even beyond the search range). A fit started on the halo that the
+    dots' regular spacing leaves around the answer falls back onto it, or pairs no
+    more than chance.
+    """
+    found = disparity_from_fixed_point(best.center, angle, center)
+    extent = np.ptp(left_points, axis=0).min()
+    own = offset_votes(left_points, left_points, max(votes.reach, int(extent // 2)))
+    starts = [*rival_peaks(votes, found), *(found + rival_peaks(own, (0.0, 0.0)))]
+    ratio = 0.0
+    for start in starts:
+        fit = fit_ring_center(pairing, fixed_point_from_disparity(start, angle, center), angle,
+                              reach=np.inf)
+        apart = np.hypot(*(disparity_from_fixed_point(fit.center, angle, center) - found))
+        if fit.inliers and apart >= SECOND_APART:
+            ratio = max(ratio, fit.evidence.excess / best.evidence.excess)
+    return ratio
 
 
 def measure_points(left_points, right_points, angle: float, center, max_disparity: int,
@@ -178,7 +205,6 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
                 f"no answer: the best disparity ({start[1]:+.0f}, vertical {start[0]:+.0f} px) "
                 f"lies on the edge of the search range (±{max_disparity} px); a larger "
                 "max_disparity or angle reaches further", angle, center, fit.evidence, score)
-        second = _rival(left_points, votes, start)
     else:
         start = guess
     fit = fit_ring_center(pairing, fixed_point_from_disparity(start, angle, center), angle,
@@ -186,7 +212,9 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
     ev = fit.evidence
     reason = ev.reason()
     if reason:
-        return _not_found(reason, angle, center, ev, score, second)
+        return _not_found(reason, angle, center, ev, score)
+    if guess is None:
+        second = _rival(pairing, left_points, votes, fit, angle, center)
     if second >= AMBIGUITY:
         return _not_found(
             f"ambiguous: another disparity pairs {100 * second:.0f} % as many dots beyond chance "
@@ -290,34 +318,35 @@ def measure_disparity(
     angle = check_angle(angle)
     density = check_fraction(density, "density")
     check_options(to_dots_options, TO_DOTS_OPTIONS, "measure_disparity (passed to to_dots)")
-    left_dots = as_dots(left, "left", density, **to_dots_options)
-    right_dots = as_dots(right, "right", density, **to_dots_options)
-    check_same_shape(left_dots, right_dots, ("left", "right"))
-    check_sparse(left_dots, "left (as dots)")
-    check_sparse(right_dots, "right (as dots)")
-    c = image_center(left_dots.shape) if center is None else as_point(center, "center")
+    left_points, shape = _points(left, "left", density, to_dots_options)
+    right_points, right_shape = _points(right, "right", density, to_dots_options)
+    if shape != right_shape:
+        raise ValueError(f"left {shape} and right {right_shape} must have the same shape")
+    c = image_center(shape) if center is None else as_point(center, "center")
     if max_disparity is None:
-        max_disparity = default_max_disparity(left_dots.shape, angle)
+        max_disparity = default_max_disparity(shape, angle)
     max_disparity = check_int(max_disparity, "max_disparity", minimum=1)
-    if max_disparity > max(left_dots.shape):
+    if max_disparity > max(shape):
         raise ValueError(f"max_disparity ({max_disparity} px) must not exceed the image size "
-                         f"({left_dots.shape[0]}x{left_dots.shape[1]})")
+                         f"({shape[0]}x{shape[1]})")
     if guess is not None:
         guess = as_point(guess, "guess")
 
     def measure(mask=None):
-        lp = np.argwhere(left_dots if mask is None else left_dots & mask)
-        rp = np.argwhere(right_dots if mask is None else right_dots & mask)
+        def inside(points):
+            cells = np.rint(points).astype(np.int64)
+            return points[mask[cells[:, 0], cells[:, 1]]]
+
+        lp, rp = (left_points, right_points) if mask is None else (inside(left_points),
+                                                                   inside(right_points))
         return measure_points(lp, rp, angle, c, max_disparity, guess)
 
     result = measure()
     if labels is None:
         return result
     labels = np.asarray(labels)
-    if labels.shape != left_dots.shape:
-        raise ValueError(
-            f"labels {labels.shape} must have the shape of the images {left_dots.shape}"
-        )
+    if labels.shape != shape:
+        raise ValueError(f"labels {labels.shape} must have the shape of the images {shape}")
     if not (np.issubdtype(labels.dtype, np.integer) or labels.dtype == bool):
         raise TypeError(f"labels must be an integer label image, got dtype {labels.dtype}")
     regions = {int(v): measure(labels == v) for v in np.unique(labels) if v != 0}

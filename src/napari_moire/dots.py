@@ -6,6 +6,7 @@ import numpy as np
 from scipy import ndimage
 
 from ._validate import (
+    as_dot_image,
     as_gray_image,
     check_flag,
     check_fraction,
@@ -14,7 +15,8 @@ from ._validate import (
     slice_by_slice,
 )
 
-__all__ = ["random_dots", "to_dots", "enhance", "park_miller_uniform", "park_miller_state"]
+__all__ = ["random_dots", "to_dots", "dot_positions", "enhance", "park_miller_uniform",
+           "park_miller_state"]
 
 _PM_MODULUS = 2**31 - 1
 _PM_MULTIPLIER = 16807
@@ -192,6 +194,72 @@ def _select_top(response: np.ndarray, density: float) -> np.ndarray:
 _LAPLACIAN = np.array([[0.0, 1.0, 0.0], [1.0, -4.0, 1.0], [0.0, 1.0, 0.0]])
 
 
+#: The ways :func:`to_dots` turns a gray image into dots.
+DOT_METHODS = ("highpass", "blobs", "bitslice")
+#: Scale (px) of the Laplacian of Gaussian whose maxima are the "blobs" dots.
+BLOB_SIGMA = 1.0
+
+
+def _blob_positions(gray: np.ndarray, density: float) -> np.ndarray:
+    """Sub-pixel ``(row, col)`` of the strongest maxima of −LoG(σ = BLOB_SIGMA)."""
+    response = -ndimage.gaussian_laplace(gray, BLOB_SIGMA, mode="reflect")
+    inner = response[1:-1, 1:-1]
+    peaks = inner == ndimage.maximum_filter(response, size=3, mode="nearest")[1:-1, 1:-1]
+    floor = 1e-9 * float(np.abs(response).max())
+    rows, cols = np.nonzero(peaks & (inner > floor))
+    rows, cols = rows + 1, cols + 1
+    values = response[rows, cols]
+    k = min(max(int(round(density * gray.size)), 1), len(values))
+    if k < len(values):  # the strongest k; values tied at the threshold all left out
+        threshold = np.partition(values, len(values) - k)[len(values) - k]
+        keep = values > threshold if np.count_nonzero(values >= threshold) > k else \
+            values >= threshold
+        rows, cols, values = rows[keep], cols[keep], values[keep]
+
+    def vertex(before, at, after):  # the vertex of the parabola through three samples
+        curvature = before - 2.0 * at + after
+        return np.where(curvature < 0, 0.5 * (before - after) / np.where(curvature < 0,
+                                                                         curvature, -1.0), 0.0)
+
+    dr = vertex(response[rows - 1, cols], values, response[rows + 1, cols])
+    dc = vertex(response[rows, cols - 1], values, response[rows, cols + 1])
+    return np.column_stack([rows + np.clip(dr, -0.5, 0.5), cols + np.clip(dc, -0.5, 0.5)])
+
+
+def dot_positions(image, method: str = "blobs", density: float = 0.05, *, average: int = 0,
+                  equalize: bool = False, bits=None) -> np.ndarray:
+    """The dots of a gray image as ``(row, col)`` positions, sub-pixel for ``"blobs"``.
+
+    Bool images are dot images already: their dots' pixel positions. Otherwise
+    the dots of :func:`to_dots` with the same parameters, where ``"blobs"`` places
+    each dot at the vertex of a parabola through the response around its maximum
+    (along rows and along columns), so that dots of two views of one surface
+    correspond to a fraction of a pixel.
+
+    Returns
+    -------
+    ndarray (N, 2) of float64
+
+    Examples
+    --------
+    >>> from skimage.data import camera
+    >>> points = dot_positions(camera()[::4, ::4], density=0.02)
+    >>> points.shape[1], bool((points % 1 != 0).any())
+    (2, True)
+    """
+    arr = np.asarray(image)
+    if arr.dtype == bool:
+        return np.argwhere(as_dot_image(arr, "image")).astype(np.float64)
+    if method != "blobs":
+        return np.argwhere(to_dots(arr, method, density, average=average, equalize=equalize,
+                                   bits=bits)).astype(np.float64)
+    density = check_fraction(density, "density")
+    gray = enhance(arr, average=average, equalize=equalize)
+    if np.ptp(gray) == 0 or min(gray.shape) < 3:
+        return np.zeros((0, 2))
+    return _blob_positions(gray, density)
+
+
 @slice_by_slice("image", combine="stack", rgb=True)
 def to_dots(
     image,
@@ -211,8 +279,11 @@ def to_dots(
         slice by slice (each slice at `density`) into one bool stack; a gray
         stack's images must therefore be wider than 4 px (else the last axis reads
         as channels).
-    method : {"highpass", "bitslice"}
-        ``"highpass"``: 3×3 Laplacian, then the pixels with the strongest
+    method : {"highpass", "blobs", "bitslice"}
+        ``"blobs"``: one dot per bright blob, at the local maxima of a
+        Laplacian-of-Gaussian (σ = 1 px) response, the strongest `density`
+        fraction of them (see :func:`dot_positions`, which gives their sub-pixel
+        positions). ``"highpass"``: 3×3 Laplacian, then the pixels with the strongest
         negative Laplacian (bright, sharp detail) become dots; the threshold is
         the quantile that gives `density`. Pixels with no response (flat areas)
         and pixels tied at the threshold never become dots, so an image with
@@ -246,8 +317,9 @@ def to_dots(
     >>> to_dots(np.stack([camera()[:64, :64], camera()[64:128, :64]])).shape
     (2, 64, 64)
     """
-    if method not in ("highpass", "bitslice"):
-        raise ValueError(f"method must be 'highpass' or 'bitslice', got {method!r}")
+    if method not in DOT_METHODS:
+        raise ValueError(f"method must be one of {', '.join(map(repr, DOT_METHODS))}, "
+                         f"got {method!r}")
     density = check_fraction(density, "density")
     gray = enhance(image, average=average, equalize=equalize)
     if np.ptp(gray) == 0:
@@ -258,6 +330,11 @@ def to_dots(
     if method == "highpass":
         response = -ndimage.convolve(gray, _LAPLACIAN, mode="reflect")
         return _select_top(response, density)
+    if method == "blobs":
+        dots = np.zeros(gray.shape, dtype=bool)
+        cells = np.rint(_blob_positions(gray, density)).astype(np.int64)
+        dots[cells[:, 0], cells[:, 1]] = True
+        return dots
 
     lo, hi = gray.min(), gray.max()
     levels = np.round((gray - lo) / (hi - lo) * 255).astype(np.uint8)

@@ -9,11 +9,12 @@ This module holds the three things every caller needs about such a field:
   other's when the two are known apart;
 * **fitting** — q* (and M when the rotation is unknown) by least squares over
   the pairs, iterated until the inliers no longer change (:func:`fit_rotation_field`);
-* **deciding** — :class:`RingEvidence` and :data:`SIGNIFICANCE`: the fitted field
-  must pair far more dots than the same field moved a few pixels aside
-  (the chance level measured on the same dots, so it follows their local
-  density and clustering), by enough dots to matter, and no second field may
-  explain nearly as many (:func:`second_solution`).
+* **deciding** — :class:`RingEvidence`: the fitted field must pair far more dots
+  (:data:`SIGNIFICANCE`) than fields a few pixels of disparity away (the chance
+  level measured on the same dots, so it follows their local density and
+  clustering), by enough dots to matter (:data:`MIN_EXCESS`) and a fair share of
+  them (:data:`MIN_CONFIDENCE`); and no second field may explain nearly as many
+  (:data:`AMBIGUITY`; :func:`rival_peaks` gives where to look).
 
 Every public function that says "found" (``find_ring_centers``' refinement,
 ``measure_disparity``, ``disparity_map``'s tiles, the CLI) decides with
@@ -39,6 +40,7 @@ from .geometry import rotation_matrix
 
 __all__ = [
     "AMBIGUITY",
+    "MIN_CONFIDENCE",
     "MIN_EXCESS",
     "SIGNIFICANCE",
     "DotPairing",
@@ -49,7 +51,7 @@ __all__ = [
     "known_apart",
     "offset_votes",
     "ring_evidence",
-    "second_solution",
+    "rival_peaks",
 ]
 
 #: Partner search radius (px) within one superimposed image: its dots pair among
@@ -60,15 +62,21 @@ TOLERANCE_WITHIN = 1.0
 #: truncated residual biases sub-pixel shifts).
 TOLERANCE_BETWEEN = 1.5
 
-#: Offsets (px) of the predicted partners that give the chance level: far enough
-#: that no true partner is hit (beyond 2 × TOLERANCE_BETWEEN), near enough that the
-#: local dot density and clustering are the same; 16 of them, so that their spread
-#: is measured rather than assumed.
-NULL_OFFSETS = np.vstack([
-    4.5 * np.column_stack([np.sin(a), np.cos(a)]) for a in [np.arange(8) * np.pi / 4]
-] + [
-    7.0 * np.column_stack([np.sin(a), np.cos(a)]) for a in [(np.arange(8) + 0.5) * np.pi / 4]
-])
+#: Disparity offsets (px, whole pixels) of the rotation fields that give the chance
+#: level: far enough that no true partner is hit (beyond 2 × TOLERANCE_BETWEEN), near
+#: enough that the local dot density and clustering are the same, 16 of them in all
+#: directions. They are whole pixels so that a field and its nulls sit alike on the
+#: pixel lattice: dots at whole pixels have 9 lattice neighbours within 1.5 px of a
+#: lattice-aligned prediction against 7.07 on average elsewhere, and nulls off the
+#: lattice would make every whole-pixel disparity look 27 % better than chance.
+NULL_OFFSETS = np.array([[5, 0], [0, 5], [-5, 0], [0, -5], [4, 4], [4, -4], [-4, 4], [-4, -4],
+                         [6, 3], [3, 6], [-3, 6], [-6, 3], [-6, -3], [-3, -6], [3, -6], [6, -3]],
+                        dtype=np.float64)
+
+
+#: Scales of the displacement of null fields within one superimposed image: the same
+#: rotation centre and direction, a partner at half or twice the distance.
+NULL_SCALES = (0.5, 2.0)
 
 #: Standard deviations of the chance count by which a ring system's support must
 #: exceed it. The fits maximise support over a few thousand effectively distinct
@@ -76,11 +84,19 @@ NULL_OFFSETS = np.vstack([
 SIGNIFICANCE = 5.0
 #: Dots that a ring system must pair beyond chance: no decision on a handful of dots.
 MIN_EXCESS = 10.0
+#: Least :attr:`RingEvidence.confidence`: the fraction of the dots not paired by chance
+#: that a ring system must explain. On large images a fit that aligns edges pairs a
+#: few per cent more than chance by many standard deviations without any rings; real
+#: ring systems explain most of their dots (real stereo tiles: 0.3–1).
+MIN_CONFIDENCE = 0.15
 #: A second solution (another disparity, ≥ SECOND_APART px away) whose excess over
 #: chance is at least this fraction of the best one makes the answer ambiguous
 #: (repeated texture, or one edge that cannot say where along it the match is).
 AMBIGUITY = 0.6
 SECOND_APART = 3.0
+#: Least displacement (px) of a dot whose partner is sought among the dots of its own
+#: image (2 × TOLERANCE_WITHIN).
+MIN_DISPLACEMENT = 2.0
 
 
 @dataclass(frozen=True)
@@ -146,11 +162,17 @@ class RingEvidence:
     support : int
         Bases whose partner is where the field puts it.
     chance : float
-        Mean of the same count over the field moved by each of ``NULL_OFFSETS``
-        (same dots, same local density: what a field that explains nothing pairs).
+        What a field that explains nothing pairs: the mean count of the fields
+        whose disparity differs by each of ``NULL_OFFSETS`` (same dots, same
+        clustering), scaled up where the partners are denser around the field's
+        predictions than around theirs (a textured patch on a plain background);
+        within one superimposed image, at least the count with every displacement
+        halved or doubled (``NULL_SCALES``: concentric edges, not a Glass pattern).
     spread : float
-        Standard deviation of the chance count: the larger of its spread over the
-        offsets and its Poisson value √chance (at least 1).
+        Standard deviation of the chance count, √chance (Poisson; at least 1). Its
+        spread over the offsets is not used: along an edge the offsets hit more
+        dots than across it, a systematic difference that the rival-solution test
+        judges over the whole search range instead (:func:`rival_peaks`).
     bases : int
         Dots tested.
     """
@@ -198,6 +220,9 @@ class RingEvidence:
         if self.excess < MIN_EXCESS:
             return (f"no rings: the best ring centre pairs only {self.excess:.1f} dots beyond "
                     f"chance ({MIN_EXCESS:g} needed): too few dots to decide")
+        if self.confidence < MIN_CONFIDENCE:
+            return (f"no rings: the best ring centre explains only {100 * self.confidence:.0f} % "
+                    f"of the dots that chance does not ({100 * MIN_CONFIDENCE:.0f} % needed)")
         return ""
 
     def to_record(self) -> dict:
@@ -227,13 +252,59 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
     bases = pairing.bases
     if len(bases) == 0 or len(pairing.partners) == 0:
         return RingEvidence.none(len(bases))
-    predicted = bases + (bases - np.asarray(center, dtype=np.float64)) @ np.asarray(matrix).T
+    matrix = np.asarray(matrix, dtype=np.float64)
+    displacement = (bases - np.asarray(center, dtype=np.float64)) @ matrix.T
+    if pairing.base_index is not None:
+        # Within one image a dot moved by less than MIN_DISPLACEMENT lands on its own
+        # clump (edge dots are neighbours): no evidence of a rotation either way.
+        moved = np.hypot(displacement[:, 0], displacement[:, 1]) >= MIN_DISPLACEMENT
+        pairing = DotPairing(bases[moved], pairing.partners, pairing.tree,
+                             pairing.base_index[moved], pairing.tolerance)
+        bases, displacement = pairing.bases, displacement[moved]
+        if len(bases) == 0:
+            return RingEvidence.none()
+    predicted = bases + displacement
+    # A field with disparity δ + k predicts A(p − δ − k − c) + c: the predictions move by −A k.
+    shifts = -NULL_OFFSETS @ (matrix + np.eye(2)).T
     counts = np.array([pairing.find(predicted + shift, tol)[0].sum()
-                       for shift in np.vstack([[0.0, 0.0], NULL_OFFSETS])], dtype=np.float64)
+                       for shift in np.vstack([[0.0, 0.0], shifts])], dtype=np.float64)
     chance = float(counts[1:].mean())
-    spread = max(float(counts[1:].std(ddof=1)), np.sqrt(max(chance, 1.0)))
-    return RingEvidence(int(counts[0]), chance, spread, len(bases))
+    if pairing.base_index is not None:
+        # Dots chained along a circle about q pair with their neighbours under any
+        # rotation about q; the dipoles of a Glass pattern have one length, θ·r.
+        scaled = [pairing.find(bases + s * displacement, tol)[0].sum() for s in NULL_SCALES]
+        chance = max(chance, float(np.mean(scaled)))
+    # The offsets move predictions off a small textured patch onto empty background;
+    # scale their count by how much denser the partners are where the field predicts.
+    at_field, at_nulls = _partner_density(pairing.partners, predicted, shifts)
+    if at_nulls > 0:
+        chance = max(chance, chance * at_field / at_nulls)
+    return RingEvidence(int(counts[0]), chance, float(np.sqrt(max(chance, 1.0))), len(bases))
 
+
+#: Side (px) of the window over which the partners' local density is measured.
+DENSITY_WINDOW = 9
+
+
+def _partner_density(partners: np.ndarray, predicted: np.ndarray, shifts: np.ndarray):
+    """Total local density of the partners at the predictions, and its mean over the
+    predictions moved by each of `shifts` (0, 0 when the extent is too large to grid)."""
+    moved = predicted[None] + shifts[:, None]
+    everything = np.vstack([partners, predicted, moved.reshape(-1, 2)])
+    lo = np.floor(everything.min(axis=0)).astype(int) - 1
+    hi = np.ceil(everything.max(axis=0)).astype(int) + 2
+    if np.prod((hi - lo).astype(float)) > 2**26:  # far-flung predictions: offsets alone
+        return 0.0, 0.0
+    grid = np.zeros(hi - lo)
+    cells = np.rint(partners).astype(int) - lo
+    np.add.at(grid, (cells[:, 0], cells[:, 1]), 1.0)
+    density = ndimage.uniform_filter(grid, DENSITY_WINDOW, mode="constant")
+
+    def total(points):
+        at = np.rint(points).astype(int) - lo
+        return float(density[at[..., 0], at[..., 1]].sum())
+
+    return total(predicted), total(moved) / len(shifts)
 
 @dataclass(frozen=True)
 class RotationFit:
@@ -390,17 +461,14 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
     return OffsetVotes(counts, reach)
 
 
-def second_solution(votes: OffsetVotes, best) -> tuple[np.ndarray, float]:
-    """The strongest offset at least ``SECOND_APART`` px from `best`, and the ratio of
-    its excess over the background to that of `best` (0 when there is none)."""
-    offsets = np.stack(np.indices(votes.counts.shape), axis=-1) - votes.reach
-    far = np.hypot(*(offsets - np.asarray(best)).transpose(2, 0, 1)) >= SECOND_APART
-    if not far.any():
-        return np.full(2, np.nan), 0.0
-    masked = np.where(far, votes.counts, -np.inf)
-    cell = np.unravel_index(np.argmax(masked), masked.shape)
-    bg = votes.background
-    top = votes.counts[tuple(np.clip(np.rint(np.asarray(best) + votes.reach).astype(int), 0,
-                                     votes.counts.shape[0] - 1))] - bg
-    ratio = (masked[cell] - bg) / top if top > 0 else 0.0
-    return votes.offset(cell), float(max(ratio, 0.0))
+def rival_peaks(votes: OffsetVotes, best, most: int = 3) -> np.ndarray:
+    """Offsets of the strongest local maxima of `votes` at least ``SECOND_APART`` px
+    from `best`, strongest first: where a second solution would start from."""
+    counts = votes.counts
+    peaks = (counts == ndimage.maximum_filter(counts, size=3, mode="constant")) & \
+        (counts > votes.background)
+    cells = np.argwhere(peaks)
+    offsets = votes.offset(cells)
+    far = np.hypot(*(offsets - np.asarray(best, dtype=np.float64)).T) >= SECOND_APART
+    cells, offsets = cells[far], offsets[far]
+    return offsets[np.argsort(-counts[tuple(cells.T)], kind="stable")[:most]]

@@ -475,7 +475,7 @@ def _rings(left_dots, right_dots, fraction, p: _Params):
     start = fixed_point_from_disparity((0.0, fraction * f), p.angle, center)
     fit = fit_ring_center(known_apart(bases, partners), start, p.angle)
     q, support, chance = fit.center, fit.evidence.support, fit.evidence.chance
-    if support == 0:
+    if fit.inliers == 0:
         return None, 0.0, np.full(2, np.nan), np.zeros(2)
     confidence = (support - chance) / math.sqrt(max(chance, 1.0))
     vector = disparity_from_fixed_point(q, p.angle, center) / f
@@ -499,10 +499,10 @@ def _half_gradient(bases, partners, q, center, p: _Params) -> np.ndarray:
         for half in (bases[:, axis] < center[axis], bases[:, axis] >= center[axis]):
             if half.sum() < MIN_DOTS // 2:
                 break
-            q_half, support, _ = fit_ring_center(known_apart(bases[half], partners), q, p.angle)
-            if support == 0:
+            fit = fit_ring_center(known_apart(bases[half], partners), q, p.angle)
+            if fit.inliers == 0:
                 break
-            disparity.append(disparity_from_fixed_point(q_half, p.angle, center)[1])
+            disparity.append(disparity_from_fixed_point(fit.center, p.angle, center)[1])
             position.append(bases[half, axis].mean())
         else:
             gradient[axis] = (disparity[1] - disparity[0]) / (position[1] - position[0])
