@@ -132,14 +132,20 @@ def _points(image, name: str, density: float, to_dots_options: dict):
     return dot_positions(gray, density=density, **options), gray.shape
 
 
+#: Most disparity (px) searched by default, whatever the angle and size: the search
+#: costs time with the square of the range. Pass ``max_disparity`` to reach further.
+MAX_DEFAULT_DISPARITY = 64
+
+
 def default_max_disparity(shape, angle: float) -> int:
     """Largest |δ| (px, each coordinate) searched by default: the disparities whose
     ring centre lies within the image or half its size beyond its edges, where the
-    paper's accumulator would see it (|q* − c| = |δ| / (2 sin(θ/2)), METHOD.md §3)."""
+    paper's accumulator would see it (|q* − c| = |δ| / (2 sin(θ/2)), METHOD.md §3),
+    at most half the image and ``MAX_DEFAULT_DISPARITY``."""
     rows, cols = shape[:2]
     rho = np.hypot(rows, cols) / 2.0 + max(rows, cols) / 2.0
     reach = 2.0 * np.sin(np.deg2rad(abs(angle)) / 2.0) * rho
-    return int(max(2, min(np.ceil(reach), max(rows, cols) // 2)))
+    return int(max(2, min(np.ceil(reach), max(rows, cols) // 2, MAX_DEFAULT_DISPARITY)))
 
 
 def _not_found(reason, angle, center, evidence=None, score=np.nan, second=0.0):
@@ -164,7 +170,8 @@ def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, c
     """
     found = disparity_from_fixed_point(best.center, angle, center)
     extent = np.ptp(left_points, axis=0).min()
-    own = offset_votes(left_points, left_points, max(votes.reach, int(extent // 2)))
+    own = offset_votes(left_points, left_points,
+                       max(votes.reach, min(2 * votes.reach, int(extent // 2))), most=1000)
     starts = [*rival_peaks(votes, found), *(found + rival_peaks(own, (0.0, 0.0)))]
     ratio = 0.0
     for start in starts:
@@ -272,8 +279,8 @@ def measure_disparity(
     max_disparity : int, optional
         Largest |δ| searched, px in each coordinate; default the disparities whose
         ring centre lies within the image or half its size beyond its edges
-        (:func:`default_max_disparity`: 14 px for a 128² pair at 5°). An answer on
-        the edge of that range is no answer.
+        (:func:`default_max_disparity`: 14 px for a 128² pair at 5°, at most 64 px).
+        An answer on the edge of that range is no answer.
     guess : (row, col), optional
         A disparity vector known to within about a pixel (e.g. from a coarse
         search): the ring centre is fitted from where that disparity puts it,

@@ -1,0 +1,181 @@
+"""A "found" must be right: every reproduction of the trust issue, as a regression test.
+
+Each case is either answered correctly or not found with a reason; unrelated inputs are
+never found. Inputs come from numpy's default_rng and scikit-image, not from the
+package's own generators, so that nothing here is tuned to them.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from skimage import data
+from skimage.color import rgb2gray
+
+import napari_moire as nm
+from napari_moire.cli import main
+from napari_moire.rings import MIN_CONFIDENCE, MIN_EXCESS, SIGNIFICANCE, RingEvidence
+
+
+def right_or_not_found(result, truth, tol):
+    if result.found:
+        assert abs(result.disparity - truth) < tol, result
+    else:
+        assert np.isnan(result.disparity) and result.reason.startswith(("no ", "ambiguous"))
+
+
+@pytest.fixture(scope="module")
+def motorcycle():
+    left, right, gt = data.stereo_motorcycle()
+    return rgb2gray(left), rgb2gray(right), gt
+
+
+def test_motorcycle_region_is_right_or_not_found(motorcycle):
+    left, right, gt = motorcycle
+    labels = np.zeros(left.shape, int)
+    labels[40:140, 40:140] = 1
+    truth = float(np.median(gt[40:140, 40:140][np.isfinite(gt[40:140, 40:140])]))
+    region = nm.measure_disparity(left, right, labels=labels).regions[1]
+    right_or_not_found(region, truth, 0.5)
+    if region.found:
+        assert abs(region.vector[0]) < 1.0
+
+
+def test_a_photo_shifted_by_whole_pixels_is_measured_in_a_region(motorcycle):
+    left = motorcycle[0]
+    shifted = np.zeros_like(left)
+    shifted[:, :-9] = left[:, 9:]  # right[:, x] == left[:, x + 9]: disparity +9
+    labels = np.zeros(left.shape, int)
+    labels[40:140, 40:140] = 1
+    region = nm.measure_disparity(left, shifted, labels=labels).regions[1]
+    assert region.found and region.disparity == pytest.approx(9.0, abs=0.05)
+    crop = nm.measure_disparity(left[40:140, 40:140], shifted[40:140, 40:140])
+    assert crop.found and crop.disparity == pytest.approx(9.0, abs=0.05)
+
+
+def test_blank_and_nearly_blank_images_are_not_found():
+    rng = np.random.default_rng(1)
+    dots = rng.random((128, 128)) < 0.05
+    blank = np.zeros((128, 128), bool)
+    few = blank.copy()
+    few[[10, 50, 90], [10, 60, 30]] = True
+    for left, right in ((blank, dots), (few, dots), (dots, blank), (dots, few)):
+        for guess in (None, (0.0, 2.0)):
+            result = nm.measure_disparity(left, right, guess=guess)
+            assert not result.found and "dots, at least" in result.reason
+    labels = np.zeros((128, 128), int)
+    labels[:40, :40] = 1
+    left = dots.copy()
+    left[:40, :40] = False
+    region = nm.measure_disparity(left, dots, labels=labels).regions[1]
+    assert not region.found and region.chance == 0 and "left image has 0 dots" in region.reason
+
+
+def test_sparse_unrelated_dots_are_never_found():
+    rng = np.random.default_rng(2)
+    found = sum(nm.measure_disparity(rng.random((128, 128)) < 0.005,
+                                     rng.random((128, 128)) < 0.005).found for _ in range(200))
+    assert found == 0
+
+
+def patch_on_flat(rng, size=128, side=24):
+    image = np.full((size, size + 10), 0.5)
+    r0 = (size - side) // 2
+    image[r0:r0 + side, r0:r0 + side] = rng.random((side, side))
+    return image
+
+
+def test_a_textured_patch_on_a_flat_background_is_right_or_not_found():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        big = patch_on_flat(rng)
+        left, right = big[:, 3:131], big[:, 0:128]  # right[:, x] == left[:, x - 3]
+        right_or_not_found(nm.measure_disparity(left, right), -3.0, 0.05)
+
+
+def test_different_patches_on_a_flat_background_are_never_found():
+    rng = np.random.default_rng(4)
+    for size in (128, 256):
+        found = sum(nm.measure_disparity(patch_on_flat(rng, size)[:, :size],
+                                         patch_on_flat(rng, size)[:, :size]).found
+                    for _ in range(50))
+        assert found == 0
+
+
+def test_a_noiseless_periodic_texture_is_ambiguous_not_answered():
+    yy, xx = np.mgrid[0:128, 0:168]
+    pattern = np.sin(2 * np.pi * xx / 23) + np.sin(2 * np.pi * yy / 17)
+    for shift in (5, 16, 30):
+        result = nm.measure_disparity(pattern[:, 40:], pattern[:, 40 - shift:168 - shift])
+        # Any answer would be one of shift + k·23 picked arbitrarily.
+        assert not result.found, result
+
+
+@pytest.mark.parametrize("angle", [45.0, 70.0, 89.999, -60.0])
+def test_unrelated_noise_at_large_angles_is_never_found(angle):
+    rng = np.random.default_rng(5)
+    assert not any(nm.measure_disparity(rng.random((128, 128)), rng.random((128, 128)),
+                                        angle=angle).found for _ in range(30))
+
+
+def test_a_plain_photograph_holds_no_ring_centre(tmp_path, capsys):
+    import imageio.v3 as iio
+
+    path = tmp_path / "astronaut.png"
+    iio.imwrite(path, data.astronaut())
+    assert main(["center", str(path)]) == 3
+    assert "no rings" in capsys.readouterr().out
+    for photo in (data.camera(), rgb2gray(data.coffee()), data.brick()):
+        assert not nm.find_ring_centers(nm.to_dots(photo)).found
+
+
+ANGLES = [0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 13.0, 20.0, 30.0, 45.0, 60.0, 75.0, 89.999, -5.0, -45.0]
+
+
+@pytest.mark.parametrize("angle", ANGLES)
+def test_an_image_against_itself_is_found_at_every_angle(angle):
+    for image in (rgb2gray(data.astronaut())[::2, ::2], data.camera()[::2, ::2]):
+        result = nm.measure_disparity(image, image, angle=angle)
+        assert result.found, (angle, result.reason)
+        assert abs(result.disparity) < 1e-6 and abs(result.vector[0]) < 1e-6
+
+
+@pytest.mark.parametrize("shift", [2, 3])
+@pytest.mark.parametrize("density", [0.02, 0.05, 0.1])
+def test_a_photo_against_its_shifted_copy_is_found(shift, density):
+    rgba = data.astronaut()[100:356, 100:356 + shift]
+    rgba = np.concatenate([rgba, np.full(rgba.shape[:2] + (1,), 255, rgba.dtype)], axis=-1)
+    left, right = rgba[:, shift:], rgba[:, :-shift]  # right[:, x] == left[:, x - shift]
+    for a, b in ((left, right), (rgb2gray(left[..., :3]), rgb2gray(right[..., :3]))):
+        result = nm.measure_disparity(a, b, density=density)
+        assert result.found and result.disparity == pytest.approx(-shift, abs=0.01)
+
+
+def test_the_acceptance_rule_has_one_home_and_needs_every_criterion():
+    strong = RingEvidence(support=200, chance=40.0, spread=np.sqrt(40.0), bases=220)
+    assert strong.accepted and strong.confidence == pytest.approx(160 / 180)
+    weak_sd = RingEvidence(support=40 + int(SIGNIFICANCE * np.sqrt(40)) - 1, chance=40.0,
+                           spread=np.sqrt(40.0), bases=400)
+    assert "sd" in weak_sd.reason()
+    few = RingEvidence(support=int(MIN_EXCESS), chance=0.5, spread=1.0, bases=12)
+    assert "too few dots" in few.reason()
+    diluted = RingEvidence(support=1800, chance=1600.0, spread=40.0, bases=4000)
+    assert diluted.confidence < MIN_CONFIDENCE and "explains only" in diluted.reason()
+    assert "no dots" in RingEvidence.none().reason()
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(1.0, 89.0), st.sampled_from([-1, 1]),
+       st.sampled_from(["noise", "dots", "patch"]))
+def test_no_found_result_on_unrelated_inputs(seed, angle, sense, kind):
+    rng = np.random.default_rng(seed)
+
+    def make():
+        if kind == "noise":
+            return rng.random((96, 96))
+        if kind == "dots":
+            return rng.random((96, 96)) < rng.uniform(0.005, 0.2)
+        return patch_on_flat(rng, 96, int(rng.integers(8, 30)))[:, :96]
+
+    result = nm.measure_disparity(make(), make(), angle=sense * angle)
+    assert not result.found, result
