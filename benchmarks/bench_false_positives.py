@@ -22,9 +22,8 @@ from skimage import data
 from skimage.color import rgb2gray
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _report import table, write_section  # noqa: E402
-
 import napari_moire as nm  # noqa: E402
+from _report import table, write_section  # noqa: E402
 
 SIZE = 128
 
@@ -73,7 +72,8 @@ def same_photo_elsewhere(rng):
     """Two crops of one photograph at least 40 px apart (same statistics, no match)."""
     img = PHOTOS[rng.integers(len(PHOTOS))]
     while True:
-        a, b = rng.integers(0, img.shape[0] - SIZE + 1, 2), rng.integers(0, img.shape[1] - SIZE + 1, 2)
+        a = rng.integers(0, img.shape[0] - SIZE + 1, 2)
+        b = rng.integers(0, img.shape[1] - SIZE + 1, 2)
         if np.hypot(a[0] - a[1], b[0] - b[1]) >= 40:
             break
     return img[a[0]:a[0] + SIZE, b[0]:b[0] + SIZE], img[a[1]:a[1] + SIZE, b[1]:b[1] + SIZE], {}

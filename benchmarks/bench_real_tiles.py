@@ -29,10 +29,9 @@ from skimage.color import rgb2gray
 from skimage.registration import phase_cross_correlation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import napari_moire as nm  # noqa: E402
 from _report import table, write_section  # noqa: E402
 from _scenes import scenes  # noqa: E402
-
-import napari_moire as nm  # noqa: E402
 from napari_moire.disparity import default_max_disparity  # noqa: E402
 from napari_moire.rings import offset_votes  # noqa: E402
 
