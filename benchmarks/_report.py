@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import fcntl
+import hashlib
 import os
 import platform
 import re
@@ -16,7 +17,8 @@ import statistics
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
 REPORT = ROOT / "docs" / "benchmarks.md"
 ORL_DIR = ROOT.parent / "shared" / "datasets" / "orl_faces"
 
@@ -70,14 +72,42 @@ def table(header: list[str], rows: list[list]) -> str:
     return "\n".join(lines)
 
 
-def write_section(name: str, title: str, body: str) -> None:
-    """Replace (or append) section `name` of docs/benchmarks.md with `body`."""
+PACKAGE = ROOT / "src" / "napari_moire"
+#: What the numbers of a section depend on, by default: the package without its front
+#: ends (widgets, CLI, samples), which cannot move a measured figure.
+FRONT_ENDS = ("_widgets", "_qt", "_napari", "cli.py", "samples.py", "widgets.py", "_demo.py")
+
+
+def core_sources() -> list[str]:
+    """The package's core modules, as paths relative to the package folder."""
+    return sorted(str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py")
+                  if not any(part in FRONT_ENDS for part in p.relative_to(PACKAGE).parts))
+
+
+def digest(script: str, sources) -> str:
+    """A short hash of a benchmark script and the package sources its figures rest on."""
+    h = hashlib.sha256()
+    for path in [HERE / script] + [PACKAGE / s for s in sorted(sources)]:
+        h.update(path.name.encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def write_section(name: str, title: str, body: str, sources=None) -> None:
+    """Replace (or append) section `name` of docs/benchmarks.md with `body`.
+
+    The section records a digest of its script and of `sources` (package modules,
+    default :func:`core_sources`); tests/test_docs_current.py fails when they change
+    and the section was not written again.
+    """
     REPORT.parent.mkdir(parents=True, exist_ok=True)
     stamp = _dt.datetime.now().strftime("%Y-%m-%d %H:%M")
+    sources = core_sources() if sources is None else list(sources)
     block = (
         f"<!-- begin {name} -->\n## {title}\n\n"
-        f"_Run {stamp} by `benchmarks/{name}.py` on: {machine()}._\n\n"
-        f"{body.strip()}\n<!-- end {name} -->"
+        f"_Run {stamp} by `python benchmarks/{name}.py` on: {machine()}._\n\n"
+        f"{body.strip()}\n"
+        f"<!-- digest {digest(name + '.py', sources)} of {' '.join(sorted(sources))} -->\n"
+        f"<!-- end {name} -->"
     )
     with open(REPORT.with_suffix(".lock"), "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)

@@ -1,0 +1,38 @@
+"""Every benchmark table in docs/benchmarks.md was written by its script from the current code.
+
+Each section records a digest of its script and of the package modules its figures rest
+on (benchmarks/_report.py); when either changed, the table may be stale and this test
+names the script to run again.
+"""
+
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+import _report  # noqa: E402
+
+TEXT = _report.REPORT.read_text(encoding="utf-8")
+SECTIONS = re.findall(r"<!-- begin (\S+) -->(.*?)<!-- end \1 -->", TEXT, re.S)
+
+
+def test_every_benchmark_script_has_a_section():
+    scripts = {p.stem for p in (ROOT / "benchmarks").glob("bench_*.py")}
+    assert scripts <= {name for name, _ in SECTIONS}
+
+
+@pytest.mark.parametrize("name, body", SECTIONS, ids=[name for name, _ in SECTIONS])
+def test_section_is_current(name, body):
+    match = re.search(r"<!-- digest (\w+) of ([^>]*) -->", body)
+    assert match, f"section {name} records no digest: run python benchmarks/{name}.py"
+    sources = match.group(2).split()
+    missing = [s for s in sources if not (_report.PACKAGE / s).exists()]
+    assert not missing, (f"section {name} rests on modules that are gone ({missing}): "
+                         f"run python benchmarks/{name}.py")
+    assert match.group(1) == _report.digest(name + ".py", sources), (
+        f"docs/benchmarks.md section {name} is stale (its script or the code it measures "
+        f"changed): run python benchmarks/{name}.py")
+
