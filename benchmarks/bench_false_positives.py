@@ -28,6 +28,11 @@ from _report import table, write_section  # noqa: E402
 SIZE = 128
 
 
+#: The package modules whose code these figures rest on.
+SOURCES = ("rings.py", "disparity.py", "dots.py", "geometry.py", "_validate.py",
+                   "hough.py", "superimpose.py")
+
+
 def _photos():
     names = ["camera", "astronaut", "coffee", "chelsea", "rocket", "coins", "moon", "page",
              "text", "brick", "grass", "gravel", "hubble_deep_field", "immunohistochemistry"]
@@ -238,7 +243,7 @@ def report(rows_unrelated, rows_related):
         table(["case", "trials", "found", "wrong (|err| > 1 px) among found"], rows_related),
     ])
     write_section("bench_false_positives", "False positives: unrelated and adversarial inputs",
-                  body)
+                  body, SOURCES)
 
 
 if __name__ == "__main__":

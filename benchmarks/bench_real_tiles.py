@@ -38,6 +38,10 @@ from napari_moire.rings import offset_votes  # noqa: E402
 TILE, STRIDE, ANGLE = 48, 24, 5.0
 
 
+#: The package modules whose code these figures rest on.
+SOURCES = ("rings.py", "disparity.py", "dots.py", "geometry.py", "_validate.py")
+
+
 def tiles(gt, rng, every=1):
     """(row, col, residual-free true disparity, cut shift) of the protocol's tiles."""
     out = []
@@ -176,7 +180,7 @@ def report(results, conf_rows, every):
                      f"{np.median(err[sel]):.3f}" if sel.any() else "–"])
     body.append(table(["confidence", "answers", "gross (> 1 px)", "median |err|"], crow))
     write_section("bench_real_tiles", "Real stereo tiles: napari-moire vs phase correlation",
-                  "\n".join(body))
+                  "\n".join(body), SOURCES)
 
 
 if __name__ == "__main__":

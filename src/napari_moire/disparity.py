@@ -34,8 +34,10 @@ from .rings import (
     RingEvidence,
     RotationFit,
     fit_ring_center,
+    fit_rotation_field,
     known_apart,
     offset_votes,
+    ring_evidence,
     rival_peaks,
 )
 
@@ -175,11 +177,12 @@ def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, c
     starts = [*rival_peaks(votes, found), *(found + rival_peaks(own, (0.0, 0.0)))]
     ratio = 0.0
     for start in starts:
-        fit = fit_ring_center(pairing, fixed_point_from_disparity(start, angle, center), angle,
-                              reach=np.inf)
+        fit = fit_rotation_field(pairing, fixed_point_from_disparity(start, angle, center),
+                                 best.matrix, False, np.inf, with_evidence=False)
         apart = np.hypot(*(disparity_from_fixed_point(fit.center, angle, center) - found))
         if fit.inliers and apart >= SECOND_APART:
-            ratio = max(ratio, fit.evidence.excess / best.evidence.excess)
+            excess = ring_evidence(pairing, fit.center, fit.matrix).excess
+            ratio = max(ratio, excess / best.evidence.excess)
     return ratio
 
 
