@@ -10,6 +10,7 @@ from __future__ import annotations
 import datetime as _dt
 import fcntl
 import hashlib
+import json
 import os
 import platform
 import re
@@ -92,12 +93,18 @@ def digest(script: str, sources) -> str:
     return h.hexdigest()[:16]
 
 
-def write_section(name: str, title: str, body: str, sources=None) -> None:
+README = ROOT / "README.md"
+
+
+def write_section(name: str, title: str, body: str, sources=None, headlines=()) -> None:
     """Replace (or append) section `name` of docs/benchmarks.md with `body`.
 
     The section records a digest of its script and of `sources` (package modules,
-    default :func:`core_sources`); tests/test_docs_current.py fails when they change
-    and the section was not written again.
+    default :func:`core_sources`), and its `headlines` — rows ``(task, napari-moire,
+    peers)`` for the README's table, which is rendered again from every section
+    (:func:`render_headlines`). tests/test_docs_current.py fails when the sources
+    change and the section was not written again, or when the README's table is not
+    the rendering of the sections.
     """
     REPORT.parent.mkdir(parents=True, exist_ok=True)
     stamp = _dt.datetime.now().strftime("%Y-%m-%d %H:%M")
@@ -107,6 +114,7 @@ def write_section(name: str, title: str, body: str, sources=None) -> None:
         f"_Run {stamp} by `python benchmarks/{name}.py` on: {machine()}._\n\n"
         f"{body.strip()}\n"
         f"<!-- digest {digest(name + '.py', sources)} of {' '.join(sorted(sources))} -->\n"
+        f"<!-- headlines {json.dumps([list(map(str, row)) for row in headlines])} -->\n"
         f"<!-- end {name} -->"
     )
     with open(REPORT.with_suffix(".lock"), "w") as lock:
@@ -120,4 +128,23 @@ def write_section(name: str, title: str, body: str, sources=None) -> None:
         else:
             text = text.rstrip() + "\n\n" + block + "\n"
         REPORT.write_text(text, encoding="utf-8")
-    print(f"wrote section '{name}' of {REPORT}")
+        readme = README.read_text(encoding="utf-8")
+        README.write_text(_HEADLINES.sub(lambda _: render_headlines(text), readme),
+                          encoding="utf-8")
+    print(f"wrote section '{name}' of {REPORT} and the README's table")
+
+
+_HEADLINES = re.compile(r"<!-- begin headlines -->.*?<!-- end headlines -->", re.S)
+
+
+def render_headlines(report_text: str) -> str:
+    """The README's table of headline figures, from every section's headlines."""
+    rows = []
+    for name, body in re.findall(r"<!-- begin (\S+) -->(.*?)<!-- end \1 -->", report_text,
+                                 re.S):
+        found = re.search(r"<!-- headlines (.*?) -->", body)
+        rows += [row + [f"`benchmarks/{name}.py`"] for row in
+                 (json.loads(found.group(1)) if found else [])]
+    return ("<!-- begin headlines -->\n"
+            + table(["task", "napari-moire", "peers (same inputs, same run)", "script"], rows)
+            + "\n<!-- end headlines -->")

@@ -242,8 +242,17 @@ def report(rows_unrelated, rows_related):
         "",
         table(["case", "trials", "found", "wrong (|err| > 1 px) among found"], rows_related),
     ])
+    worst = max(rows_unrelated, key=lambda row: row[2])
+    trials = rows_unrelated[0][1]
+    wrong = max(rows_related, key=lambda row: float(row[3].rstrip(" %")))
+    headlines = [
+        (f"unrelated and adversarial pairs ({len(rows_unrelated)} cases × {trials} trials): "
+         "worst rate of \"found\"", f"{worst[3]} ({worst[0]})", "target ≤ 0.5 %"),
+        ("pairs with a true answer: worst rate of wrong (> 1 px) answers among found",
+         f"{wrong[3]} ({wrong[0]})", "—"),
+    ]
     write_section("bench_false_positives", "False positives: unrelated and adversarial inputs",
-                  body, SOURCES)
+                  body, SOURCES, headlines)
 
 
 if __name__ == "__main__":

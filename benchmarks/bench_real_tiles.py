@@ -128,7 +128,8 @@ def run(every=1, seed=0):
                 t0 = time.perf_counter()
                 errs[key].append(fn(lt, rt) - residual)
                 times[key] += time.perf_counter() - t0
-        results[name] = ({k: summarize(v) for k, v in errs.items()}, len(errs["moire"]), times)
+        results[name] = ({k: summarize(v) for k, v in errs.items()}, len(errs["moire"]), times,
+                         errs)
         print(name, len(errs["moire"]), {k: round(v["median"], 3) for k, v in
                                          results[name][0].items()})
     return results, conf_rows
@@ -136,7 +137,7 @@ def run(every=1, seed=0):
 
 def report(results, conf_rows, every):
     rows = []
-    for name, (s, n, times) in results.items():
+    for name, (s, n, times, _) in results.items():
         rows.append([name, n,
                      f"{s['moire']['median']:.3f}", f"{100 * s['moire']['no_answer']:.1f} %",
                      f"{100 * s['moire']['gross']:.1f} %",
@@ -164,7 +165,7 @@ def report(results, conf_rows, every):
                "(reported): median |err|", "no answer"],
               [[name, f"{s['coarse']['median']:.3f}", f"{100 * s['coarse']['gross']:.1f} %",
                 f"{s['moire']['median']:.3f}", f"{100 * s['moire']['no_answer']:.1f} %"]
-               for name, (s, n, _) in results.items()]),
+               for name, (s, n, _, _) in results.items()]),
         "",
         "### Calibration: gross errors among answers, by confidence",
         "",
@@ -179,8 +180,21 @@ def report(results, conf_rows, every):
                      f"{100 * (err[sel] > 1).mean():.1f} %" if sel.any() else "–",
                      f"{np.median(err[sel]):.3f}" if sel.any() else "–"])
     body.append(table(["confidence", "answers", "gross (> 1 px)", "median |err|"], crow))
+    pooled = {k: summarize(np.concatenate([e[k] for *_, e in results.values()]))
+              for k in ("moire", "skimage", "cv2")}
+    headlines = [
+        (f"real stereo tiles ({', '.join(results)}; 48 px, residual ≤ 2.5 px): pooled median "
+         "|error| / no answer",
+         f"{pooled['moire']['median']:.3f} px / {100 * pooled['moire']['no_answer']:.1f} %",
+         f"skimage phase_cross_correlation {pooled['skimage']['median']:.3f} px, "
+         f"cv2.phaseCorrelate {pooled['cv2']['median']:.3f} px"),
+        ("same tiles: gross errors (> 1 px) among napari-moire's answers",
+         f"{100 * pooled['moire']['gross']:.1f} %",
+         f"phase correlation (answers every tile): {100 * pooled['skimage']['gross']:.1f} % / "
+         f"{100 * pooled['cv2']['gross']:.1f} %"),
+    ]
     write_section("bench_real_tiles", "Real stereo tiles: napari-moire vs phase correlation",
-                  "\n".join(body), SOURCES)
+                  "\n".join(body), SOURCES, headlines)
 
 
 if __name__ == "__main__":

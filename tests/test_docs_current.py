@@ -36,3 +36,10 @@ def test_section_is_current(name, body):
         f"docs/benchmarks.md section {name} is stale (its script or the code it measures "
         f"changed): run python benchmarks/{name}.py")
 
+
+
+def test_readme_table_is_the_rendering_of_the_sections():
+    readme = _report.README.read_text(encoding="utf-8")
+    assert _report.render_headlines(TEXT) in readme, (
+        "README's table of figures is not what the benchmark sections say: "
+        "run any benchmark script (each renders it again)")
