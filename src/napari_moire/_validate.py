@@ -16,7 +16,6 @@ import numpy as np
 __all__ = [
     "as_gray_image",
     "as_dot_image",
-    "as_image_stack_or_image",
     "check_same_shape",
     "check_positive",
     "check_fraction",
@@ -28,16 +27,34 @@ __all__ = [
     "check_sparse",
     "check_work_size",
     "check_options",
+    "check_average",
+    "check_bin_size",
+    "check_blob_scale",
+    "check_center_inside",
+    "check_tile",
+    "check_upsample",
     "as_point",
     "slice_by_slice",
     "MAX_DOT_FRACTION",
     "MAX_MAGNITUDE",
     "MAX_WORK_CELLS",
+    "MAX_TILE",
+    "MAX_UPSAMPLE",
 ]
 
-#: Largest magnitude of a gray value: a 3x3 Laplacian (weights summing to 8 in
-#: magnitude) and min-max scaling of values below it cannot overflow float64.
-MAX_MAGNITUDE = float(np.finfo(np.float64).max) / 16
+#: Gray values beyond this magnitude (or nonzero images whose largest magnitude is
+#: below its inverse) are scaled by a power of two into [1, 2) by :func:`as_gray_image`:
+#: squares of gradients (Harris) and 3x3 Laplacians of them stay far from float64's
+#: overflow and underflow, and the scaling is exact, so ordinary images are untouched.
+MAX_MAGNITUDE = 2.0**32
+
+#: Largest tile side of a disparity map, px: the coarse search tries a slant per
+#: 4 / tile of disparity gradient, so larger tiles only cost time (one disparity
+#: per region is what `labels` gives).
+MAX_TILE = 1024
+
+#: Largest factor of the finer dot grid of the dense-map step (2 is plenty).
+MAX_UPSAMPLE = 4
 
 #: Largest fraction of dot pixels in an image given to ring detection. Dots must be
 #: the minority: at half coverage and above the Glass pattern has no contrast left
@@ -53,6 +70,12 @@ MAX_WORK_CELLS = 2**26
 def _as_real_array(image, name: str) -> np.ndarray:
     if isinstance(image, (str, bytes)) or image is None:
         raise TypeError(f"{name} must be an image array, got {type(image).__name__}")
+    if isinstance(image, np.ma.MaskedArray) and np.ma.count_masked(image):
+        raise ValueError(
+            f"{name} is a masked array with {np.ma.count_masked(image)} masked pixels, and "
+            "masks are not used: fill them (image.filled(0)) or crop them away; to measure "
+            "parts of an image on their own, pass a label image (labels=)"
+        )
     try:
         arr = np.asarray(image)
     except (TypeError, ValueError) as exc:
@@ -101,11 +124,9 @@ def as_gray_image(image, name: str = "image", min_size: int = 1) -> np.ndarray:
             f"{min_size}x{min_size} px is needed"
         )
     gray = np.array(arr, dtype=np.float64)
-    if np.abs(gray).max() > MAX_MAGNITUDE:
-        raise ValueError(
-            f"{name} has values of magnitude {np.abs(gray).max():.3g}, near the float64 limit, "
-            "where filtering overflows; rescale it first (e.g. image / np.abs(image).max())"
-        )
+    peak = float(np.abs(gray).max())
+    if peak > MAX_MAGNITUDE or 0 < peak < 1 / MAX_MAGNITUDE:
+        gray = np.ldexp(gray, -int(np.frexp(peak)[1]) + 1)  # exact: a power of two
     return gray
 
 
@@ -133,11 +154,6 @@ def as_dot_image(image, name: str = "dots", min_size: int = 1) -> np.ndarray:
     return np.array(arr != 0)
 
 
-def as_image_stack_or_image(image, name: str = "image") -> np.ndarray:
-    """Return `image` as an array, checked for dtype, emptiness and finiteness only."""
-    return _as_real_array(image, name)
-
-
 def check_same_shape(a: np.ndarray, b: np.ndarray, names=("a", "b")) -> None:
     if a.shape != b.shape:
         raise ValueError(
@@ -160,6 +176,102 @@ def _check_real_scalar(value, name: str) -> float:
 def check_real(value, name: str) -> float:
     """`value` as a finite float (Python or numpy real scalar, or a 0-d array)."""
     return _check_real_scalar(value, name)
+
+
+def _image_extent(shape) -> tuple[int, int] | None:
+    """(rows, cols) of an image of `shape` (RGB(A) last axis ignored), None if not one."""
+    shape = tuple(shape)
+    if len(shape) == 2 or (len(shape) == 3 and shape[-1] in (3, 4)):
+        return int(shape[0]), int(shape[1])
+    return None
+
+
+def check_average(average, shape) -> int:
+    """`average` (a mean-filter side, px) as an int, at most a quarter of the image (or 3).
+
+    A wider mean filter blurs the dots away and leaves the image's edges (where the
+    filter is padded) to decide where the dots are: on a 128 x 128 pair, 127 and 255
+    measure -2 and -3 px for a true +3.
+    """
+    average = check_int(average, "average", minimum=0)
+    extent = _image_extent(shape)
+    if extent is not None and average > max(3, min(extent) // 4):
+        raise ValueError(
+            f"average ({average} px) must be at most a quarter of the image's shorter side "
+            f"({max(3, min(extent) // 4)} px for {extent[0]}x{extent[1]}): a wider mean "
+            "filter blurs the dots away; the paper uses 3"
+        )
+    return average
+
+
+def check_tile(tile, shape=None) -> int:
+    """`tile` (a disparity-map tile side, px) as an int from 8 to MAX_TILE, within `shape`."""
+    tile = check_int(tile, "tile", minimum=8)
+    if tile > MAX_TILE:
+        raise ValueError(
+            f"tile must be at most {MAX_TILE} px, got {tile}; for one disparity per region "
+            "pass labels= instead"
+        )
+    extent = None if shape is None else _image_extent(shape)
+    if extent is not None and min(extent) < 8:
+        raise ValueError(
+            f"the images are {extent[0]}x{extent[1]} px: too small for a disparity map, "
+            "which needs at least one tile of 8x8 px"
+        )
+    if extent is not None and tile > min(extent):
+        raise ValueError(
+            f"tile ({tile} px) is larger than the images ({extent[0]}x{extent[1]}): no tile "
+            f"would fit; use a tile of at most {min(extent)} px (the default is 48)"
+        )
+    return tile
+
+
+def check_blob_scale(sigma, name: str, extent: int, within: str) -> float:
+    """`sigma` (a blob scale, px) as a float > 0, at most a quarter of `extent` px (or 2)."""
+    sigma = check_positive(sigma, name)
+    if sigma > max(extent / 4, 2.0):
+        raise ValueError(
+            f"{name} ({sigma:g} px) must be at most a quarter of {within} "
+            f"({max(extent / 4, 2.0):g} px): a blob that large fills it"
+        )
+    return sigma
+
+
+def check_upsample(upsample) -> int:
+    """`upsample` as an int from 1 to MAX_UPSAMPLE."""
+    upsample = check_int(upsample, "upsample", minimum=1)
+    if upsample > MAX_UPSAMPLE:
+        raise ValueError(f"upsample must be 1 to {MAX_UPSAMPLE} (2 is plenty), got {upsample}")
+    return upsample
+
+
+def check_bin_size(bin_size, smoothing: int) -> int:
+    """`bin_size` (accumulator cell side, px) as an int from 1 to twice `smoothing`.
+
+    A detected peak is refined on the dots only within 2 x `smoothing` of it; a
+    coarser cell leaves the true centre out of reach, and the result is a centre
+    far from the rings with support at chance (bin 64 or 128 on a 128 x 128 image).
+    """
+    bin_size = check_int(bin_size, "bin_size", minimum=1)
+    if bin_size > 2 * smoothing:
+        raise ValueError(
+            f"bin_size ({bin_size} px) must be at most twice smoothing ({2 * smoothing} px): "
+            "coarser cells put the peak beyond the reach of the refinement"
+        )
+    return bin_size
+
+
+def check_center_inside(center, shape, name: str = "center") -> np.ndarray:
+    """`center` as a (row, col) point that lies inside an image of `shape`."""
+    point = as_point(center, name)
+    rows, cols = (int(n) for n in shape[:2])
+    if not (-0.5 <= point[0] <= rows - 0.5 and -0.5 <= point[1] <= cols - 0.5):
+        raise ValueError(
+            f"{name} ({point[0]:g}, {point[1]:g}) lies outside the {rows}x{cols} image; the "
+            "rings form around the rotation centre, so it must lie in the image (the "
+            "default is the image centre)"
+        )
+    return point
 
 
 def check_flag(value, name: str) -> bool:

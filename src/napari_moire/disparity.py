@@ -11,6 +11,7 @@ from ._validate import (
     as_gray_image,
     as_point,
     check_angle,
+    check_center_inside,
     check_fraction,
     check_options,
     check_positive,
@@ -249,7 +250,8 @@ def measure_disparity(
     check_same_shape(left_dots, right_dots, ("left", "right"))
     check_sparse(left_dots, "left (as dots)")
     check_sparse(right_dots, "right (as dots)")
-    c = image_center(left_dots.shape) if center is None else as_point(center, "center")
+    c = (image_center(left_dots.shape) if center is None
+         else check_center_inside(center, left_dots.shape))
     detect = dict(window=window, angle_step=angle_step, smoothing=smoothing,
                   threshold=threshold, max_displacement=max_displacement)
     if guess is not None:

@@ -7,6 +7,7 @@ from scipy import ndimage
 
 from ._validate import (
     as_gray_image,
+    check_average,
     check_flag,
     check_fraction,
     check_int,
@@ -158,7 +159,7 @@ def enhance(image, average: int = 0, equalize: bool = False) -> np.ndarray:
     (4, 4)
     """
     gray = as_gray_image(image)
-    average = check_int(average, "average", minimum=0)
+    average = check_average(average, gray.shape)
     equalize = check_flag(equalize, "equalize")
     if average > 1:
         gray = ndimage.uniform_filter(gray, size=average, mode="reflect")

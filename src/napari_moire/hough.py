@@ -32,6 +32,7 @@ from scipy.spatial import cKDTree
 from ._validate import (
     as_dot_image,
     check_angle,
+    check_bin_size,
     check_flag,
     check_int,
     check_positive,
@@ -615,8 +616,8 @@ def detection_params(shape, max_centers=1, window=16, angle_step=5.0, smoothing=
                     "use a smaller max_displacement (the default is 3/4 of window)")
     margin = max(shape) // 2 if margin is None else check_int(margin, "margin", minimum=0)
     if bin_size is None:
-        bin_size = max(1, -(-max(shape) // 128))
-    bin_size = check_int(bin_size, "bin_size", minimum=1)
+        bin_size = max(1, min(-(-max(shape) // 128), 2 * smoothing))
+    bin_size = check_bin_size(bin_size, smoothing)
     check_work_size([-(-(n + 2 * margin) // bin_size) for n in shape[:2]],
                     f"the accumulator (margin {margin} px, bin_size {bin_size})",
                     "use a smaller margin or a larger bin_size")

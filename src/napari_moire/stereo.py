@@ -56,10 +56,14 @@ from ._validate import (
     as_gray_image,
     as_point,
     check_angle,
+    check_blob_scale,
     check_fraction,
     check_int,
     check_positive,
+    check_real,
     check_same_shape,
+    check_tile,
+    check_upsample,
 )
 from .disparity import depth_from_disparity
 from .dots import enhance
@@ -342,9 +346,9 @@ def stereo_dots(image, density: float = 0.025, dots: str = "blobs", *, sigma: fl
     """
     density = check_fraction(density, "density")
     dots = _check_dots(dots)
-    sigma = check_positive(sigma, "sigma")
-    upsample = check_int(upsample, "upsample", minimum=1)
-    gray = enhance(image, average=check_int(average, "average", minimum=0))
+    upsample = check_upsample(upsample)
+    gray = enhance(image, average=average)
+    sigma = check_blob_scale(sigma, "sigma", min(gray.shape), "the image's shorter side")
     if upsample > 1:
         rr, cc = np.meshgrid(_fine_grid(0, gray.shape[0], upsample),
                              _fine_grid(0, gray.shape[1], upsample), indexing="ij")
@@ -686,7 +690,7 @@ def _lazy_records(left, right, p: _Params, chunks):
 
 def _params(tile, min_disparity, max_disparity, angle, dots, density, sigma, average,
             min_confidence, max_residual, upsample, max_slant) -> _Params:
-    tile = check_int(tile, "tile", minimum=8)
+    tile = check_tile(tile)
     min_disparity = check_int(min_disparity, "min_disparity", minimum=-(2**31))
     max_disparity = check_int(max_disparity, "max_disparity", minimum=-(2**31))
     if max_disparity - min_disparity < 2:
@@ -695,9 +699,7 @@ def _params(tile, min_disparity, max_disparity, angle, dots, density, sigma, ave
             "by at least 2 px: the search range must contain the disparities with a margin"
         )
     angle = check_angle(angle)
-    upsample = check_int(upsample, "upsample", minimum=1)
-    if upsample > 4:
-        raise ValueError(f"upsample must be 1 to 4 (2 is plenty), got {upsample}")
+    upsample = check_upsample(upsample)
     max_slant = check_positive(max_slant, "max_slant", allow_zero=True)
     if max_slant > 1:
         raise ValueError(
@@ -707,7 +709,7 @@ def _params(tile, min_disparity, max_disparity, angle, dots, density, sigma, ave
         raise ValueError(f"density must be at most 0.25, got {density}: two superimposed dot "
                          "images must stay sparse for their rings to show (the default is 0.025)")
     return _Params(tile, min_disparity, max_disparity, angle, _check_dots(dots),
-                   density, check_positive(sigma, "sigma"),
+                   density, check_blob_scale(sigma, "sigma", tile, "the tile"),
                    check_int(average, "average", minimum=0),
                    check_positive(min_confidence, "min_confidence", allow_zero=True),
                    check_positive(max_residual, "max_residual"), upsample,
@@ -834,6 +836,7 @@ def disparity_map(
                 min_confidence, max_residual, upsample, max_slant)
     if progress is not None and not callable(progress):
         raise TypeError(f"progress must be a callable progress(done, total), got {progress!r}")
+    check_tile(p.tile, np.shape(left))
     lazy = chunks is not None or _is_dask(left) or _is_dask(right)
     if labels is not None:
         return _region_map(left, right, labels, p, progress)
@@ -931,9 +934,7 @@ def depth_map(result: DisparityMap, focal_px: float, baseline: float, doffs: flo
         raise TypeError(f"result must be a DisparityMap from disparity_map, got {type(result)}")
     focal_px = check_positive(focal_px, "focal_px")
     baseline = check_positive(baseline, "baseline")
-    doffs = float(doffs)
-    if not np.isfinite(doffs):
-        raise ValueError(f"doffs must be finite, got {doffs}")
+    doffs = check_real(doffs, "doffs")
     shape = result.disparity.shape
     if principal_point is None:
         principal = (np.asarray(shape, dtype=np.float64) - 1.0) / 2.0
@@ -992,7 +993,8 @@ def textured_stereo_pair(shape, disparity, density: float = 0.05, blob_sigma: fl
     if min(rows, cols) < 1:
         raise ValueError(f"shape must be positive, got {shape!r}")
     density = check_fraction(density, "density")
-    blob_sigma = check_positive(blob_sigma, "blob_sigma")
+    blob_sigma = check_blob_scale(blob_sigma, "blob_sigma", min(rows, cols),
+                                  "the image's shorter side")
     rng = np.random.default_rng(seed)
     pad = 4 * blob_sigma
     if callable(disparity):
