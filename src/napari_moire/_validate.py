@@ -33,6 +33,7 @@ __all__ = [
     "check_center_inside",
     "check_tile",
     "check_upsample",
+    "image_extent",
     "as_point",
     "slice_by_slice",
     "MAX_DOT_FRACTION",
@@ -178,8 +179,16 @@ def check_real(value, name: str) -> float:
     return _check_real_scalar(value, name)
 
 
-def _image_extent(shape) -> tuple[int, int] | None:
-    """(rows, cols) of an image of `shape` (RGB(A) last axis ignored), None if not one."""
+def image_extent(image) -> tuple[int, int] | None:
+    """(rows, cols) of an image (RGB(A) last axis ignored) without reading its pixels;
+    None when `image` is not shaped like one (its own checks then say why)."""
+    try:
+        return _extent(np.shape(image))
+    except (TypeError, ValueError):
+        return None
+
+
+def _extent(shape) -> tuple[int, int] | None:
     shape = tuple(shape)
     if len(shape) == 2 or (len(shape) == 3 and shape[-1] in (3, 4)):
         return int(shape[0]), int(shape[1])
@@ -194,7 +203,7 @@ def check_average(average, shape) -> int:
     measure -2 and -3 px for a true +3.
     """
     average = check_int(average, "average", minimum=0)
-    extent = _image_extent(shape)
+    extent = _extent(shape)
     if extent is not None and average > max(3, min(extent) // 4):
         raise ValueError(
             f"average ({average} px) must be at most a quarter of the image's shorter side "
@@ -212,7 +221,7 @@ def check_tile(tile, shape=None) -> int:
             f"tile must be at most {MAX_TILE} px, got {tile}; for one disparity per region "
             "pass labels= instead"
         )
-    extent = None if shape is None else _image_extent(shape)
+    extent = None if shape is None else _extent(shape)
     if extent is not None and min(extent) < 8:
         raise ValueError(
             f"the images are {extent[0]}x{extent[1]} px: too small for a disparity map, "

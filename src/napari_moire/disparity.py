@@ -18,6 +18,7 @@ from ._validate import (
     check_real,
     check_same_shape,
     check_sparse,
+    image_extent,
     slice_by_slice,
 )
 from .dots import to_dots
@@ -245,6 +246,10 @@ def measure_disparity(
     angle = check_angle(angle)
     density = check_fraction(density, "density")
     check_options(to_dots_options, TO_DOTS_OPTIONS, "measure_disparity (passed to to_dots)")
+    detect = dict(window=window, angle_step=angle_step, smoothing=smoothing,
+                  threshold=threshold, max_displacement=max_displacement)
+    if image_extent(left) is not None:  # refuse sizes the search cannot hold before work
+        detection_params(image_extent(left), max_centers=1, angle=angle, **detect)
     left_dots = as_dots(left, "left", density, **to_dots_options)
     right_dots = as_dots(right, "right", density, **to_dots_options)
     check_same_shape(left_dots, right_dots, ("left", "right"))
@@ -252,8 +257,6 @@ def measure_disparity(
     check_sparse(right_dots, "right (as dots)")
     c = (image_center(left_dots.shape) if center is None
          else check_center_inside(center, left_dots.shape))
-    detect = dict(window=window, angle_step=angle_step, smoothing=smoothing,
-                  threshold=threshold, max_displacement=max_displacement)
     if guess is not None:
         guess = as_point(guess, "guess")
     result = _measure_dots(left_dots, right_dots, angle, c, detect, guess)

@@ -30,6 +30,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from ._validate import (
+    MAX_WORK_CELLS,
     as_dot_image,
     check_angle,
     check_bin_size,
@@ -611,9 +612,11 @@ def detection_params(shape, max_centers=1, window=16, angle_step=5.0, smoothing=
     if max_displacement < 3:
         raise ValueError(f"max_displacement must be at least 3 px, got {max_displacement}")
     side = 2 * int(np.ceil(min(max_displacement, 2.0**62))) + 1
+    largest = int(np.sqrt(MAX_WORK_CELLS / side**2))  # windows a side of a square image
     check_work_size([-(-shape[0] // window) * -(-shape[1] // window), side, side],
                     f"the dot-pair offset histogram (max_displacement {max_displacement:g} px)",
-                    "use a smaller max_displacement (the default is 3/4 of window)")
+                    f"crop or downscale the image (to at most about {window * largest} x "
+                    f"{window * largest} px), or use a smaller max_displacement")
     margin = max(shape) // 2 if margin is None else check_int(margin, "margin", minimum=0)
     if bin_size is None:
         bin_size = max(1, min(-(-max(shape) // 128), 2 * smoothing))
