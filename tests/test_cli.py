@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from napari_moire import random_dots, superimpose
-from napari_moire.cli import CLIError, main, new_output, read_image
+from napari_moire.cli import CLIError, OutputFile, main
+from napari_moire.io import ImageFileError, read_image
 from napari_moire.geometry import fixed_point_from_disparity, image_center
 from napari_moire.synthetic import random_dot_stereo_pair
 
@@ -110,15 +111,15 @@ def test_demo_writes_the_figure_and_refuses_to_overwrite(tmp_path, capsys):
     assert (out / "moire_demo.png").stat().st_mtime_ns == before  # untouched
 
 
-def test_new_output_refuses_existing_files_and_folders(tmp_path):
+def test_output_file_refuses_existing_files_and_folders(tmp_path):
     taken = tmp_path / "taken.png"
     taken.write_bytes(b"mine")
     with pytest.raises(CLIError, match="exists"):
-        new_output(taken, force=False)
-    assert new_output(taken, force=True) == taken and taken.read_bytes() == b"mine"
+        OutputFile(taken, force=False)
+    assert OutputFile(taken, force=True).path == taken and taken.read_bytes() == b"mine"
     with pytest.raises(CLIError, match="is a folder"):
-        new_output(tmp_path, force=True)
-    assert new_output(tmp_path / "a" / "b.png", force=False).parent.is_dir()
+        OutputFile(tmp_path, force=True)
+    assert OutputFile(tmp_path / "a" / "b.png", force=False).path.parent.is_dir()
 
 
 @pytest.mark.parametrize("channels", [1, 2, 3, 4])
@@ -130,13 +131,16 @@ def test_read_image_keeps_gray_and_rgb_and_drops_alpha_of_gray(tmp_path, channel
     assert got.shape == expected
 
 
-def test_read_image_turns_planar_rgb_tiff_to_rgb_and_refuses_stacks(tmp_path):
+def test_read_image_turns_planar_rgb_tiff_to_rgb_and_asks_for_a_page(tmp_path):
     planes = (np.random.default_rng(0).random((3, 20, 30)) * 255).astype(np.uint8)
     tifffile.imwrite(tmp_path / "planar.tif", planes, photometric="rgb", planarconfig="separate")
     np.testing.assert_array_equal(read_image(tmp_path / "planar.tif"), np.moveaxis(planes, 0, -1))
     tifffile.imwrite(tmp_path / "pages.tif", planes, photometric="minisblack")
-    with pytest.raises(CLIError, match=r"holds a stack of shape \(3, 20, 30\)"):
+    with pytest.raises(ImageFileError, match=r"holds 3 pages .*--page N .*0 to 2"):
         read_image(tmp_path / "pages.tif")
+    np.testing.assert_array_equal(read_image(tmp_path / "pages.tif", page=2), planes[2])
+    with pytest.raises(ImageFileError, match="page 3 does not exist"):
+        read_image(tmp_path / "pages.tif", page=3)
 
 
 def test_bad_arguments_exit_2(files, capsys):

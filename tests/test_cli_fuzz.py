@@ -1,8 +1,8 @@
-"""Fuzz target for the CLI's image reader: damaged files give CLIError and exit 2, never a crash.
+"""Fuzz target for the image reader: damaged files give ImageFileError and exit 2, never a crash.
 
 Random bytes, truncated PNG / TIFF / PGM / JPEG files and files with flipped bytes are
 written to disk and read as the CLI reads them. ``read_image`` either returns a 2-D
-(or RGB/RGBA) array or raises :class:`CLIError`; when it refuses a file, the command
+(or RGB/RGBA) array or raises :class:`~napari_moire.io.ImageFileError`; when it refuses a file, the command
 exits with 2 and an error line, without a traceback.
 """
 
@@ -14,7 +14,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from napari_moire.cli import CLIError, main, read_image
+from napari_moire.cli import main
+from napari_moire.io import ImageFileError, read_image
 
 tifffile = pytest.importorskip("tifffile")
 
@@ -50,7 +51,7 @@ def check_file(folder, name: str, data: bytes) -> None:
     path.write_bytes(data)
     try:
         image = read_image(path)
-    except CLIError as error:
+    except ImageFileError as error:
         assert str(path) in str(error)
         assert main(["center", str(path)]) == 2
         return

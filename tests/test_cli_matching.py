@@ -3,6 +3,7 @@
 import csv
 import io
 import json
+import re
 
 import imageio.v3 as iio
 import numpy as np
@@ -81,7 +82,7 @@ def test_identify_a_folder_of_probes_with_dask(folders, capsys):
     assert code == 0
     assert [(r["probe"], r["gallery"]) for r in rows] == [
         ("p0.png", "s1/1.pgm"), ("p2.png", "s3/1.pgm"), ("p4.png", "s5/1.pgm")]
-    assert "100% Completed" in captured.err
+    assert re.search(r"^(\d+)/\1 dask tasks$", captured.err, re.M)  # plain lines in a log
 
 
 def test_identify_on_a_distributed_scheduler(folders, capsys):

@@ -1,100 +1,152 @@
 """The ``napari-moire`` command: the Moiré pipeline from a shell, no napari needed.
 
 Exit codes: 0 done; 2 bad usage or input (missing/unreadable file, bad
-parameter, output exists without ``--force``); 3 ran, but no rings were found.
+parameter, output exists without ``--force``); 3 ran, but no rings were found;
+130 interrupted (Ctrl-C). Outputs are written in one step at the end, never over an
+existing file without ``--force`` (see :class:`OutputFile`).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import inspect
 import json
 import math
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_NO_RINGS = 0, 2, 3
+from .io import read_image, shown_path
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_NO_RINGS, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 
 class CLIError(Exception):
     """A problem the user can fix; printed without a traceback, exit code 2."""
 
 
-def read_image(path) -> np.ndarray:
-    """Read a 2-D image file (PNG, TIFF, PGM, JPEG, ...); RGB(A) stays RGB(A).
+class OutputFile:
+    """A new output file: checked before the work, written in one step after it.
 
-    Gray + alpha images (two channels) give their gray channel. Anything that is
-    not one decodable 2-D image raises :class:`CLIError` with the reason.
+    The result is written to a temporary file in the target folder and then linked
+    into place only if the name is still free (``os.link`` fails on any existing
+    entry, a dangling symbolic link included), or renamed over it with `force`; an
+    existing name is never overwritten without `force`, and a run that fails leaves
+    no partial file. Folders made for the output are removed again by
+    :meth:`discard` when the run fails.
     """
-    path = Path(path)
-    if not path.exists():
-        raise CLIError(f"{path}: no such file")
-    if not path.is_file():
-        raise CLIError(f"{path}: not a file")
-    import imageio.v3 as iio
 
-    if path.stat().st_size == 0:
-        raise CLIError(f"{path}: the file is empty (0 bytes)")
-    try:
-        image = np.asarray(iio.imread(path))
-    except Exception as exc:  # imageio raises many types for undecodable files
-        detail = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-        if "Could not find a backend" in detail:  # imageio's words for "unknown contents"
-            detail = "no image reader recognises its contents"
-        raise CLIError(
-            f"{path}: cannot read it as an image; is it damaged, or not an image file? "
-            f"({detail})"
-        ) from None
-    if image.dtype == object or image.size == 0:
-        raise CLIError(f"{path}: not an image with pixel data")
-    if image.ndim == 3 and image.shape[0] in (3, 4) and _samples_first(path):
-        image = np.moveaxis(image, 0, -1)  # a TIFF with separate colour planes is RGB(A)
-    if image.ndim == 3 and image.shape[-1] == 2:  # gray + alpha
-        image = image[..., 0]
-    if image.ndim == 3 and image.shape[-1] not in (3, 4):
-        raise CLIError(
-            f"{path}: holds a stack of shape {image.shape}; pass one 2-D image"
-        )
-    if image.ndim not in (2, 3):
-        raise CLIError(f"{path}: expected a 2-D image, got shape {image.shape}")
+    def __init__(self, path, force: bool):
+        self.path, self.force = Path(path), force
+        self.name = shown_path(self.path)
+        if self.path.is_dir():
+            raise CLIError(f"{self.name} is a folder; give a file name for the output")
+        if os.path.lexists(self.path) and not force:
+            what = ("is a symbolic link (to a missing file)"
+                    if self.path.is_symlink() and not self.path.exists() else "exists")
+            raise CLIError(f"{self.name} {what}; choose another name or pass --force to "
+                           "overwrite it")
+        missing = [p for p in (self.path.parent, *self.path.parent.parents) if not p.exists()]
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise CLIError(f"cannot create the folder {shown_path(self.path.parent)}: "
+                           f"{exc.strerror or exc}") from None
+        self.created = missing  # deepest first
+
+    @contextlib.contextmanager
+    def writing(self):
+        """A temporary path to write the result to; put in place when the block ends."""
+        fd, temporary = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.",
+                                         suffix=self.path.suffix)
+        os.close(fd)
+        temporary = Path(temporary)
+        try:
+            yield temporary
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes it private
+            self._place(temporary)
+        finally:
+            temporary.unlink(missing_ok=True)
+
+    def _place(self, temporary: Path) -> None:
+        if self.force:
+            os.replace(temporary, self.path)  # replaces a symbolic link, not its target
+            return
+        try:
+            os.link(temporary, self.path)
+        except FileExistsError:
+            raise CLIError(
+                f"{self.name} appeared while this ran and is left alone; the result was not "
+                "saved: rerun with another name, or pass --force to overwrite it") from None
+        except OSError:  # no hard links on this file system: claim the name, then rename
+            try:
+                os.close(os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
+            except FileExistsError:
+                raise CLIError(f"{self.name} appeared while this ran and is left alone; "
+                               "rerun with another name or --force") from None
+            os.replace(temporary, self.path)
+
+    def discard(self) -> None:
+        """Remove the folders made for this output (when they are still empty)."""
+        for folder in self.created:
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+
+
+def _output(args, path) -> OutputFile:
+    """An OutputFile for `path`, discarded by :func:`main` if the run fails."""
+    output = OutputFile(path, args.force)
+    args.outputs.append(output)
+    return output
+
+
+def _read(path, args, blank_ok: bool = False, min_side: int = 1) -> np.ndarray:
+    """An input image for a command, refused in the user's terms if it cannot be used."""
+    image = read_image(path, page=getattr(args, "page", None))
+    name = shown_path(path)
+    if not blank_ok:
+        values = np.unique(image)
+        if len(values) == 1:
+            raise CLIError(f"{name}: the image is blank (every pixel is {values[0]:g}): "
+                           "there is nothing to measure in it")
+    if min(image.shape[:2]) < min_side:
+        raise CLIError(f"{name}: the image is {image.shape[0]}x{image.shape[1]} px; at least "
+                       f"{min_side}x{min_side} px is needed")
     return image
 
 
-def _samples_first(path: Path) -> bool:
-    """Whether a TIFF stores colour samples as separate planes before rows and columns."""
-    if path.suffix.lower() not in (".tif", ".tiff"):
-        return False
-    import tifffile
-
-    try:
-        with tifffile.TiffFile(path) as tif:
-            return tif.series[0].axes.startswith("S")
-    except Exception:  # not readable by tifffile: imageio read it, so keep its layout
-        return False
-
-
-def new_output(path, force: bool) -> Path:
-    """`path` as a Path, refusing to overwrite an existing file unless `force`."""
-    path = Path(path)
-    if path.is_dir():
-        raise CLIError(f"{path} is a folder; give a file name for the output")
-    if path.exists() and not force:
-        raise CLIError(f"{path} exists; choose another name or pass --force to overwrite it")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CLIError(f"cannot create the folder {path.parent}: {exc.strerror or exc}") from None
-    return path
+def _default(function, parameter: str):
+    return inspect.signature(function).parameters[parameter].default
 
 
 def _number(value) -> float | None:
     value = float(value)
-    return None if math.isnan(value) else value
+    return value if math.isfinite(value) else None
+
+
+def _finite(payload):
+    """`payload` with NaN and infinities as None: JSON has no NaN (null is its "none")."""
+    if isinstance(payload, dict):
+        return {k: _finite(v) for k, v in payload.items()}
+    if isinstance(payload, (list, tuple)):
+        return [_finite(v) for v in payload]
+    if isinstance(payload, (float, np.floating)):
+        return _number(payload)
+    return payload
+
+
+def _json(payload) -> str:
+    return json.dumps(_finite(payload), indent=2, allow_nan=False)
 
 
 def _print_json(payload) -> None:
-    print(json.dumps(payload, indent=2))
+    print(_json(payload))
 
 
 def _disparity_payload(result) -> dict:
@@ -115,8 +167,9 @@ def _disparity_payload(result) -> dict:
 def cmd_disparity(args) -> int:
     from . import measure_disparity
 
-    left = read_image(args.left)
-    right = read_image(args.right)
+    min_side = _default(measure_disparity, "window")
+    left = _read(args.left, args, min_side=min_side)
+    right = _read(args.right, args, min_side=min_side)
     result = measure_disparity(left, right, angle=args.angle, density=args.density,
                                average=args.average, equalize=args.equalize)
     if args.json:
@@ -160,16 +213,17 @@ def _significant(result):
 
 def cmd_center(args) -> int:
     from . import find_ring_centers, to_dots
-    from ._validate import as_gray_image
+    from ._validate import as_gray_image, check_fraction
 
-    image = as_gray_image(read_image(args.image), str(args.image))
+    density = check_fraction(args.density, "density")  # also when the image is a dot image
+    image = as_gray_image(_read(args.image, args, min_side=_default(find_ring_centers,
+                                                                      "window")),
+                          shown_path(args.image))
     values, counts = np.unique(image, return_counts=True)
-    if len(values) == 1:
-        raise CLIError(f"{args.image}: the image is blank (every pixel is {values[0]:g})")
     if len(values) == 2:  # a dot image: the rarer value marks the dots (white or black dots)
         dots = image == values[np.argmin(counts)]
     else:
-        dots = to_dots(image, density=args.density)
+        dots = to_dots(image, density=density)
     result = _significant(find_ring_centers(dots, max_centers=args.max_centers,
                                             threshold=args.threshold, angle=args.angle))
     if args.json:
@@ -192,9 +246,9 @@ def cmd_center(args) -> int:
 def cmd_disparity_map(args) -> int:
     from .stereo import disparity_map
 
-    left = read_image(args.left)
-    right = read_image(args.right)
-    out = new_output(args.out, args.force)
+    left = _read(args.left, args)
+    right = _read(args.right, args)
+    out = _output(args, args.out)
     options = dict(tile=args.tile, max_disparity=args.max_disparity,
                    min_disparity=args.min_disparity, angle=args.angle, dots=args.dots,
                    min_confidence=args.min_confidence)
@@ -203,27 +257,27 @@ def cmd_disparity_map(args) -> int:
         chunks = args.chunks or 4 * args.tile
         lazy = disparity_map(left, right, chunks=chunks, **options)
         if args.scheduler:
-            from distributed import Client, progress
-
-            with Client(args.scheduler) as client:
+            with _client(args.scheduler) as client:
                 futures = client.compute([lazy.disparity, lazy.tile_valid])
-                progress(futures, file=sys.stderr)
-                print(file=sys.stderr)
+                if _is_terminal():
+                    from distributed import progress
+
+                    progress(futures, file=sys.stderr)
+                    print(file=sys.stderr)
                 client.gather(futures)
                 result = lazy.compute()
         else:
-            from dask.diagnostics import ProgressBar
-
-            with ProgressBar(out=sys.stderr):
+            with _DaskProgress("dask tasks"):
                 result = lazy.compute()
     else:
         result = disparity_map(left, right, progress=_text_progress("tiles"), **options)
     import tifffile
 
-    tifffile.imwrite(out, np.asarray(result.disparity, dtype=np.float32))
+    with out.writing() as temporary:
+        tifffile.imwrite(temporary, np.asarray(result.disparity, dtype=np.float32))
     valid = np.asarray(result.tile_valid)
     summary = {
-        "out": str(out),
+        "out": str(out.path),
         "tiles": int(valid.size),
         "valid_tiles": int(valid.sum()),
         "median_disparity": _number(np.median(result.tile_disparity[valid]))
@@ -235,7 +289,7 @@ def cmd_disparity_map(args) -> int:
         median = summary["median_disparity"]
         print(f"{summary['valid_tiles']}/{summary['tiles']} tiles valid"
               + (f", median disparity {median:.2f} px" if median is not None else "")
-              + f"; map written to {out}")
+              + f"; map written to {out.name}")
     return EXIT_OK if valid.any() else EXIT_NO_RINGS
 
 
@@ -246,9 +300,11 @@ def cmd_demo(args) -> int:
     seeds = check_int(args.seeds, "--seeds", minimum=1)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
-        raise CLIError(f"--out {out} is a file; give a folder for the figure")
-    figure = new_output(out / "moire_demo.png", args.force)
-    run_demo(figure, seeds=seeds)
+        raise CLIError(f"--out {shown_path(out)} is a file; give a folder for the figure")
+    figure = _output(args, out / "moire_demo.png")
+    with figure.writing() as temporary:
+        run_demo(temporary, seeds=seeds,
+                 echo=lambda text: print(text.replace(str(temporary), figure.name)))
     return EXIT_OK
 
 
@@ -263,17 +319,74 @@ def cmd_gui(args) -> int:
     return EXIT_OK
 
 
+def _is_terminal() -> bool:
+    return bool(getattr(sys.stderr, "isatty", lambda: False)())
+
+
 def _text_progress(unit: str):
-    """A ``progress(done, total)`` callback drawing a bar on stderr."""
+    """A ``progress(done, total)`` callback for stderr: a bar redrawn in place (``\\r``)
+    on a terminal; elsewhere (a log, a pipe) a plain line at every tenth and the end."""
+    terminal = _is_terminal()
+    shown = [-1]
 
     def bar(done, total):
-        filled = done * 40 // total
-        print(f"\r[{'#' * filled}{'.' * (40 - filled)}] {done}/{total} {unit}", end="",
-              file=sys.stderr, flush=True)
-        if done == total:
-            print(file=sys.stderr)
+        if terminal:
+            filled = done * 40 // total
+            print(f"\r[{'#' * filled}{'.' * (40 - filled)}] {done}/{total} {unit}", end="",
+                  file=sys.stderr, flush=True)
+            if done == total:
+                print(file=sys.stderr)
+            return
+        tenth = done * 10 // total
+        if tenth > shown[0] and (tenth > 0 or done == total):
+            shown[0] = tenth
+            print(f"{done}/{total} {unit}", file=sys.stderr, flush=True)
 
     return bar
+
+
+class _DaskProgress:
+    """dask's local schedulers report finished tasks to a :func:`_text_progress` bar."""
+
+    def __init__(self, unit: str):
+        from dask.callbacks import Callback
+
+        bar, counts = _text_progress(unit), {}
+
+        def start_state(dsk, state):
+            counts["total"] = sum(len(state[k]) for k in ("ready", "waiting", "running",
+                                                          "finished"))
+
+        def posttask(key, result, dsk, state, worker_id):
+            bar(len(state["finished"]), max(counts["total"], len(state["finished"])))
+
+        self._callback = Callback(start_state=start_state, posttask=posttask)
+
+    def __enter__(self):
+        return self._callback.__enter__()
+
+    def __exit__(self, *exc):
+        return self._callback.__exit__(*exc)
+
+
+#: Seconds to wait for a dask.distributed scheduler to answer before giving up.
+SCHEDULER_TIMEOUT = 5
+
+
+def _client(address: str):
+    """A dask.distributed Client for `address`, or a CLIError within SCHEDULER_TIMEOUT s."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise CLIError("--scheduler needs dask.distributed: "
+                       "pip install 'napari-moire[distributed]'") from None
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT)
+    except (OSError, TimeoutError, ValueError) as exc:
+        detail = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise CLIError(f"cannot reach the dask scheduler at {address!r} within "
+                       f"{SCHEDULER_TIMEOUT} s ({detail}); check the address and that the "
+                       "scheduler runs") from None
 
 
 def _read_folder(folder) -> tuple[list, list]:
@@ -282,9 +395,10 @@ def _read_folder(folder) -> tuple[list, list]:
 
     folder = Path(folder)
     if not folder.exists():
-        raise CLIError(f"{folder}: no such folder")
+        raise CLIError(f"{shown_path(folder)}: no such folder")
     files = image_files(folder)
-    return [read_image(p) for p in files], [p.relative_to(folder).as_posix() for p in files]
+    return ([read_image(p) for p in files],
+            [p.relative_to(folder).as_posix() for p in files])
 
 
 def _match_options(args) -> dict:
@@ -293,57 +407,65 @@ def _match_options(args) -> dict:
                 threshold=args.threshold, density=args.density)
 
 
-def _write_ranking(rows: list[dict], args) -> None:
-    """The ranking as CSV, or JSON (--json or an --out ending in .json), to stdout or --out."""
-    import csv
-    import io
+def _write_ranking(rows: list[dict], args, out: OutputFile | None) -> None:
+    """The ranking as CSV, or JSON (--json or an --out ending in .json), to stdout or `out`.
 
-    as_json = args.json or (args.out is not None and Path(args.out).suffix.lower() == ".json")
-    if as_json:
-        text = json.dumps(rows, indent=2) + "\n"
+    A score that is not a number (a blank probe) is JSON null and an empty CSV field.
+    """
+    import csv
+    from io import StringIO
+
+    rows = _finite(rows)
+    if args.json or (out is not None and out.path.suffix.lower() == ".json"):
+        text = _json(rows) + "\n"
     else:
-        buffer = io.StringIO()
+        buffer = StringIO()
         writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
         writer.writeheader()
         writer.writerows(rows)
         text = buffer.getvalue()
-    if args.out is None:
+    if out is None:
         print(text, end="")
         return
-    out = new_output(args.out, args.force)
-    out.write_text(text, encoding="utf-8")
+    with out.writing() as temporary:
+        temporary.write_text(text, encoding="utf-8")
 
 
 def cmd_identify(args) -> int:
     from . import identify, identify_many
 
+    probe_path = Path(args.probe)
+    if (args.workers is not None or args.scheduler) and not probe_path.is_dir():
+        raise CLIError("--workers and --scheduler are for a folder of probes; "
+                       f"{shown_path(probe_path)} is one file")
     gallery, names = _read_folder(args.gallery)
     top = len(names) if args.top is None else args.top
-    if top < 1:
-        raise CLIError("--top must be at least 1")
-    if args.out is not None:
-        new_output(args.out, args.force)  # refuse before the work, not after it
-    probe_path = Path(args.probe)
+    out = None if args.out is None else _output(args, args.out)  # refused before the work
     if probe_path.is_dir():
         probes, probe_names = _read_folder(probe_path)
-        batch = identify_many(probes, gallery, args.angle, scheduler="processes",
-                              num_workers=args.workers, client=args.scheduler, progress=True,
-                              **_match_options(args))
+        options = dict(scheduler="processes", num_workers=args.workers, progress=False,
+                       **_match_options(args))
+        if args.scheduler:
+            with _client(args.scheduler) as client:
+                batch = identify_many(probes, gallery, args.angle, client=client, **options)
+        else:
+            with _DaskProgress("dask tasks"):
+                batch = identify_many(probes, gallery, args.angle, **options)
         rankings = [(probe_names[i], batch.order[i], batch.scores[i], batch.is_match[i])
                     for i in range(len(probes))]
     else:
-        result = identify(read_image(probe_path), gallery, args.angle,
+        result = identify(_read(probe_path, args, blank_ok=True), gallery, args.angle,
                           progress=_text_progress("gallery images"), **_match_options(args))
         rankings = [(probe_path.name, result.order, result.scores, result.is_match)]
     rows = [{"probe": probe, "rank": rank + 1, "gallery": names[k],
              "score": round(float(scores[k]), 6), "is_match": bool(matched[k])}
             for probe, order, scores, matched in rankings
             for rank, k in enumerate(order[:top])]
-    _write_ranking(rows, args)
-    if args.out is not None:
+    _write_ranking(rows, args, out)
+    if out is not None:
         identified = sum(bool(matched[order[0]]) for _, order, _, matched in rankings)
         print(f"{identified}/{len(rankings)} probe(s) matched a gallery image; "
-              f"ranking written to {args.out}")
+              f"ranking written to {out.name}")
     any_match = any(bool(np.any(matched)) for *_, matched in rankings)
     return EXIT_OK if any_match else EXIT_NO_RINGS
 
@@ -364,15 +486,16 @@ def cmd_noise_experiment(args) -> int:
     except ValueError:
         raise CLIError(
             f"--sigmas must be numbers separated by commas, got {args.sigmas!r}") from None
-    figure = new_output(args.out, args.force)
+    figure = _output(args, args.out)
     result = noise_experiment(gallery, args.probe, sigmas, range(args.seeds), args.angle,
                               progress=_text_progress("noisy probes"), **_match_options(args))
-    plot_noise_experiment(result, figure,
-                          title=f"{names[args.probe]} + noise vs {len(gallery)} gallery images")
+    with figure.writing() as temporary:
+        plot_noise_experiment(result, temporary, title=f"{names[args.probe]} + noise vs "
+                              f"{len(gallery)} gallery images")
     rows = result.table()
     if args.json:
         _print_json({"probe": names[args.probe], "method": result.method, "levels": rows,
-                     "plot": str(figure)})
+                     "plot": str(figure.path)})
     else:
         print(f"probe {names[args.probe]} against {len(gallery)} images, {args.seeds} seed(s) "
               "per level; paper level = sigma / 1.47 (an assumption)")
@@ -381,8 +504,33 @@ def cmd_noise_experiment(args) -> int:
             print(f"{r['sigma']:6.1f} {r['sigma'] / SIGMA_PER_PAPER_LEVEL:6.1f} "
                   f"{r['true_score']:11.3f} {r['best_other_score']:11.3f} "
                   f"{r['threshold']:10.3f} {r['rank1']:6.0%} {r['true_match_rate']:10.0%}")
-        print(f"plot written to {figure}")
+        print(f"plot written to {figure.name}")
     return EXIT_OK
+
+
+def _count(minimum: int):
+    """An argparse type: an integer of at least `minimum`."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+        return value
+
+    return parse
+
+
+_SCHEDULER_HELP = ("address of a dask.distributed scheduler (tcp://host:8786) to compute on; "
+                   "a trust boundary: dask exchanges pickled data, so connect only to a "
+                   f"cluster you control (gives up after {SCHEDULER_TIMEOUT} s)")
+
+
+def _add_page(parser) -> None:
+    parser.add_argument("--page", type=_count(0), default=None,
+                        help="page of a multi-page TIFF, from 0 (required for one)")
 
 
 def _add_match_options(parser) -> None:
@@ -411,7 +559,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="napari-moire",
         description="Disparity, depth and matching from circular Moiré patterns.",
-        epilog="Exit codes: 0 done, 2 bad input, 3 no rings found.",
+        epilog="Exit codes: 0 done, 2 bad input, 3 no rings found, 130 interrupted.",
     )
     from . import __version__
 
@@ -436,6 +584,7 @@ def build_parser() -> argparse.ArgumentParser:
     disp.add_argument("--average", type=int, default=0,
                       help="mean-filter size before the Laplacian, px (default: off)")
     disp.add_argument("--equalize", action="store_true", help="equalise histograms first")
+    _add_page(disp)
     disp.add_argument("--json", action="store_true", help="print JSON")
     disp.set_defaults(run=cmd_disparity)
 
@@ -451,6 +600,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "centres near the border)")
     center.add_argument("--density", type=float, default=0.05,
                         help="dot density for gray images (default: %(default)s)")
+    _add_page(center)
     center.add_argument("--json", action="store_true", help="print JSON")
     center.set_defaults(run=cmd_center)
 
@@ -472,10 +622,10 @@ def build_parser() -> argparse.ArgumentParser:
                       help="gray-to-dots conversion (default: %(default)s)")
     dmap.add_argument("--min-confidence", type=float, default=3.0,
                       help="least Moiré confidence for a valid tile (default: %(default)s)")
-    dmap.add_argument("--chunks", type=int, default=None,
+    dmap.add_argument("--chunks", type=_count(1), default=None,
                       help="process with dask in chunks of about this many px")
-    dmap.add_argument("--scheduler", default=None,
-                      help="address of a dask.distributed scheduler to compute on")
+    dmap.add_argument("--scheduler", default=None, help=_SCHEDULER_HELP)
+    _add_page(dmap)
     dmap.add_argument("--force", action="store_true", help="overwrite an existing output")
     dmap.add_argument("--json", action="store_true", help="print a JSON summary")
     dmap.set_defaults(run=cmd_disparity_map)
@@ -487,12 +637,12 @@ def build_parser() -> argparse.ArgumentParser:
     ident.add_argument("gallery", help="folder of gallery images (sub-folders too), all of "
                        "the probe's size")
     _add_match_options(ident)
-    ident.add_argument("--top", type=int, default=None,
+    ident.add_argument("--top", type=_count(1), default=None,
                        help="rows per probe (default: the whole gallery)")
-    ident.add_argument("--workers", type=int, default=None,
+    ident.add_argument("--workers", type=_count(1), default=None,
                        help="local processes for a folder of probes (default: one per core)")
     ident.add_argument("--scheduler", default=None,
-                       help="address of a dask.distributed scheduler, for a folder of probes")
+                       help=f"for a folder of probes: {_SCHEDULER_HELP}")
     ident.add_argument("--out", default=None,
                        help="write the ranking to this file (.json: JSON) instead of stdout")
     ident.add_argument("--force", action="store_true", help="overwrite an existing --out")
@@ -525,24 +675,36 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split("\n"))
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.outputs = []
+    code = EXIT_BAD_INPUT
     try:
-        return args.run(args)
-    except CLIError as exc:
-        print(f"napari-moire: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except (ValueError, TypeError) as exc:
-        print(f"napari-moire: error: {exc}", file=sys.stderr)
+        code = args.run(args)
+        return code
+    except KeyboardInterrupt:
+        print("napari-moire: interrupted; nothing was written", file=sys.stderr)
+        code = EXIT_INTERRUPTED
+        return code
+    except (CLIError, ValueError, TypeError) as exc:
+        print(f"napari-moire: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except MemoryError:
         print("napari-moire: error: not enough memory for these images; crop or downscale "
               "them (or use disparity-map --chunks)", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as exc:  # e.g. the output folder is read-only or the disk is full
-        print(f"napari-moire: error: {exc}", file=sys.stderr)
+        print(f"napari-moire: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    finally:
+        if code not in (EXIT_OK, EXIT_NO_RINGS):
+            for output in args.outputs:
+                output.discard()
 
 
 if __name__ == "__main__":
