@@ -1,6 +1,8 @@
 """The ``napari-moire`` command end to end: demo, disparity, center; exit codes 0 / 2 / 3."""
 
+import io
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -13,8 +15,8 @@ import pytest
 
 from napari_moire import random_dots, superimpose
 from napari_moire.cli import CLIError, OutputFile, main
-from napari_moire.io import ImageFileError, read_image
 from napari_moire.geometry import fixed_point_from_disparity, image_center
+from napari_moire.io import ImageFileError, read_image
 from napari_moire.synthetic import random_dot_stereo_pair
 
 tifffile = pytest.importorskip("tifffile")
@@ -168,3 +170,130 @@ def test_installed_entry_point_runs_the_demo(tmp_path):
     again = subprocess.run([command, "demo", "--seeds", "1", "--out", str(tmp_path)],
                            capture_output=True, text=True, timeout=300)
     assert again.returncode == 2 and "pass --force" in again.stderr
+
+
+# --- outputs: written in one step, never over another file, nothing left on failure ----------
+
+
+def disparity_map_args(files, out, *extra):
+    return ["disparity-map", str(files / "left.png"), str(files / "right.png"), "--tile", "64",
+            "--max-disparity", "8", "--out", str(out), *extra]
+
+
+def test_outputs_are_complete_files_with_the_usual_permissions(files, tmp_path):
+    out = tmp_path / "map.tif"
+    assert main(disparity_map_args(files, out)) in (0, 3)
+    assert tifffile.imread(out).shape == (128, 128)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["map.tif"]  # no temporary file
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_force_replaces_a_symbolic_link_not_its_target(files, tmp_path):
+    target = tmp_path / "precious.tif"
+    target.write_bytes(b"keep")
+    (tmp_path / "link.tif").symlink_to(target)
+    assert main(disparity_map_args(files, tmp_path / "link.tif")) == 2
+    assert main(disparity_map_args(files, tmp_path / "link.tif", "--force")) in (0, 3)
+    assert target.read_bytes() == b"keep" and not (tmp_path / "link.tif").is_symlink()
+
+
+def test_an_interrupted_write_leaves_no_partial_file(files, tmp_path, monkeypatch, capsys):
+    def half_written(path, data, **options):
+        Path(path).write_bytes(b"II*\x00 half")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(tifffile, "imwrite", half_written)
+    out = tmp_path / "new" / "map.tif"
+    assert main(disparity_map_args(files, out)) == 130
+    err = capsys.readouterr().err
+    assert err.splitlines()[-1] == "napari-moire: interrupted; nothing was written"
+    assert "Traceback" not in err and not (tmp_path / "new").exists()
+
+
+def test_ctrl_c_ends_with_one_line_and_exit_130(tmp_path):
+    import signal
+    import time
+
+    command = [sys.executable, "-m", "napari_moire.cli", "demo", "--seeds", "50",
+               "--out", str(tmp_path / "demo")]
+    run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert run.stdout.readline().startswith("napari-moire demo:")  # it is working
+    time.sleep(0.5)
+    run.send_signal(signal.SIGINT)
+    _, err = run.communicate(timeout=60)
+    assert run.returncode == 130
+    assert err.strip() == "napari-moire: interrupted; nothing was written"
+    assert not (tmp_path / "demo").exists()
+
+
+def test_an_unreachable_scheduler_fails_within_its_stated_timeout(files, tmp_path, capsys):
+    import time
+
+    from napari_moire.cli import SCHEDULER_TIMEOUT
+
+    start = time.perf_counter()
+    assert main(disparity_map_args(files, tmp_path / "m.tif", "--scheduler",
+                                   "tcp://127.0.0.1:9")) == 2
+    assert time.perf_counter() - start < SCHEDULER_TIMEOUT + 5
+    assert f"within {SCHEDULER_TIMEOUT} s" in capsys.readouterr().err
+    assert not (tmp_path / "m.tif").exists()
+
+
+def test_scheduler_help_says_it_is_a_trust_boundary(capsys):
+    for command in ("disparity-map", "identify"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        assert "trust boundary" in " ".join(capsys.readouterr().out.split())
+
+
+# --- progress: a bar redrawn in place on a terminal, plain lines in a log --------------------
+
+
+class Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+@pytest.mark.parametrize("terminal", [False, True])
+def test_progress_redraws_only_on_a_terminal(files, tmp_path, monkeypatch, terminal):
+    err = Terminal() if terminal else io.StringIO()
+    monkeypatch.setattr(sys, "stderr", err)
+    assert main(disparity_map_args(files, tmp_path / "m.tif", "--tile", "16")) in (0, 3)
+    text = err.getvalue()
+    if terminal:
+        assert text.count("\r") == 64 and text.endswith("64/64 tiles\n")
+    else:
+        assert "\r" not in text
+        assert text.splitlines() == [f"{k}/64 tiles" for k in (7, 13, 20, 26, 32, 39, 45,
+                                                               52, 58, 64)]
+
+
+# --- reading images ----------------------------------------------------------------------
+
+
+def test_the_reader_limit_is_pillows_decompression_bomb_limit():
+    from PIL import Image
+
+    from napari_moire.io import MAX_PIXELS
+
+    assert MAX_PIXELS == 2 * Image.MAX_IMAGE_PIXELS
+
+
+def test_json_is_valid_when_a_number_is_not_finite(files, capsys, monkeypatch):
+    import dataclasses
+    import functools
+
+    import napari_moire
+
+    real = napari_moire.measure_disparity
+
+    @functools.wraps(real)
+    def no_score(*args, **kwargs):
+        return dataclasses.replace(real(*args, **kwargs), score=np.inf)
+
+    monkeypatch.setattr(napari_moire, "measure_disparity", no_score)
+    code = main(["disparity", str(files / "left.png"), str(files / "right.png"), "--json"])
+    text = capsys.readouterr().out
+    assert code == 0 and "Infinity" not in text and json.loads(text)["score"] is None

@@ -2,8 +2,8 @@
 
 Random bytes, truncated PNG / TIFF / PGM / JPEG files and files with flipped bytes are
 written to disk and read as the CLI reads them. ``read_image`` either returns a 2-D
-(or RGB/RGBA) array or raises :class:`~napari_moire.io.ImageFileError`; when it refuses a file, the command
-exits with 2 and an error line, without a traceback.
+(or RGB/RGBA) array or raises :class:`~napari_moire.io.ImageFileError`; when it refuses a
+file, the command exits with 2 and an error line, without a traceback.
 """
 
 import io

@@ -1,4 +1,4 @@
-"""Issue 6: bad input is refused with a message that says what to do; nothing is lost.
+"""Bad input is refused with a message that says what to do; nothing is lost.
 
 ``CASES`` lists every bad (or merely unusual) input tried on the core library and the
 CLI, with what the user sees. The table in docs/reliability.md is generated from them:
@@ -8,12 +8,18 @@ CLI, with what the user sees. The table in docs/reliability.md is generated from
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
+import json
+import os
 import re
+import struct
 import sys
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -23,7 +29,7 @@ import napari_moire as nm
 from napari_moire.cli import main
 from napari_moire.dots import park_miller_uniform
 from napari_moire.geometry import fixed_point_from_disparity, rotation_matrix
-from napari_moire.stereo import textured_stereo_pair
+from napari_moire.stereo import depth_map, stereo_dots, textured_stereo_pair
 from napari_moire.synthetic import random_dot_stereo_pair
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "reliability.md"
@@ -113,6 +119,116 @@ def with_files(*makers, then):
     return run
 
 
+def cli_json(*argv: str) -> Callable[[Path], str]:
+    """A CLI call printing JSON: its exit code and the scores it printed."""
+
+    def run(folder: Path) -> str:
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+            code = main([a.replace("{dir}", str(folder)) for a in argv])
+        rows = json.loads(out.getvalue())
+        return f"exit {code}: valid JSON, scores {[row['score'] for row in rows]}"
+
+    return run
+
+
+def patched(target: str, then, **how):
+    """`then`, with `target` patched (e.g. to raise KeyboardInterrupt as Ctrl-C does)."""
+
+    def run(folder: Path):
+        with mock.patch(target, **how):
+            return then(folder)
+
+    return run
+
+
+def claims_size(name: str, rows: int, cols: int) -> Callable[[Path], None]:
+    """A small PNG or TIFF file whose header claims `rows` x `cols` pixels."""
+
+    def make(folder: Path) -> None:
+        small = np.zeros((4, 4), np.uint8)
+        if name.endswith(".png"):
+            import imageio.v3 as iio
+
+            data = bytearray(iio.imwrite("<bytes>", small, extension=".png"))
+            data[16:24] = struct.pack(">II", cols, rows)  # IHDR width, height
+            data[29:33] = struct.pack(">I", zlib.crc32(bytes(data[12:29])))
+        else:
+            import tifffile
+
+            buffer = io.BytesIO()
+            tifffile.imwrite(buffer, small)
+            data = bytearray(buffer.getvalue())
+            with tifffile.TiffFile(io.BytesIO(bytes(data))) as tif:
+                tags = tif.pages[0].tags
+                for tag, value in (("ImageWidth", cols), ("ImageLength", rows)):
+                    offset = tags[tag].valueoffset
+                    data[offset:offset + 2] = struct.pack("<H", value)
+        (folder / name).write_bytes(bytes(data))
+
+    return make
+
+
+def symlink(name: str, target: str) -> Callable[[Path], None]:
+    return lambda folder: os.symlink(folder / target, folder / name)
+
+
+def scaled_map(scale: float) -> str:
+    left, right = textured_stereo_pair((96, 192), 14.4, seed=7)
+    plain = nm.disparity_map(left, right, tile=48, max_disparity=30)
+    scaled = nm.disparity_map(left * scale, right * scale, tile=48, max_disparity=30)
+    same = np.array_equal(plain.tile_valid, scaled.tile_valid)
+    return (f"works: {int(scaled.tile_valid.sum())} of {scaled.tile_valid.size} tiles valid, "
+            f"{'the same tiles as' if same else 'other tiles than'} unscaled")
+
+
+def mid_run_claim(folder: Path):
+    """disparity_map that lets another program create the output while it computes."""
+    real = nm.disparity_map
+
+    def claim(*args, **kwargs):
+        (folder / "map.tif").write_bytes(b"another run's map")
+        return real(*args, **kwargs)
+
+    return claim
+
+
+def race(folder: Path) -> str:
+    with mock.patch("napari_moire.stereo.disparity_map", mid_run_claim(folder)):
+        shown = cli("disparity-map", "{dir}/left.png", "{dir}/right.png", "--tile", "32",
+                    "--max-disparity", "8", "--out", "{dir}/map.tif")(folder)
+    kept = (folder / "map.tif").read_bytes() == b"another run's map"
+    leftovers = sorted(p.name for p in folder.iterdir() if p.name.startswith("."))
+    return f"{shown} [the other file {'kept' if kept else 'LOST'}; temporary files: {leftovers}]"
+
+
+def folders_left(*argv: str, made: str) -> Callable[[Path], str]:
+    """A failing CLI call writing under the new folder `made`: does the folder remain?"""
+
+    def run(folder: Path) -> str:
+        shown = cli(*argv)(folder)
+        return f"{shown} [{made}/ {'LEFT BEHIND' if (folder / made).exists() else 'removed'}]"
+
+    return run
+
+
+def not_written_through(folder: Path) -> str:
+    os.symlink(folder / "target.tif", folder / "link.tif")
+    shown = cli("disparity-map", "{dir}/left.png", "{dir}/right.png", "--tile", "32",
+                "--max-disparity", "8", "--out", "{dir}/link.tif")(folder)
+    return f"{shown} [target {'CREATED' if (folder / 'target.tif').exists() else 'not created'}]"
+
+
+def nan_scores(*args, **kwargs):
+    """identify, with scores that are not numbers."""
+    import dataclasses
+
+    result = nm.similarity.identify(*args, **kwargs)
+    return dataclasses.replace(result, scores=np.full(len(result.scores), np.nan))
+
+
+GALLERY = (lambda d: (d / "gallery").mkdir(), write("gallery/a.png", GRAY),
+           write("gallery/b.png", GRAY[::-1]))
 PNG_DOTS = write("moire.png", (MOIRE * 255).astype(np.uint8))
 PNG_LEFT = write("left.png", (LEFT * 255).astype(np.uint8))
 PNG_RIGHT = write("right.png", (RIGHT * 255).astype(np.uint8))
@@ -143,7 +259,19 @@ CASES = [
     Case("to_dots", "infinite values", lambda _: nm.to_dots(np.full((8, 8), np.inf)),
          r"^ValueError: image contains NaN or infinite"),
     Case("to_dots", "values near the float64 limit (1e308)",
-         lambda _: nm.to_dots(GRAY * 1e305), r"^ValueError: .*magnitude .*rescale it"),
+         lambda _: works(nm.to_dots(GRAY * 1e305)), r"^works: bool array of shape \(64, 64\)"),
+    Case("to_dots", "values scaled by 2**1000 and 2**-1000: the dots of the unscaled image",
+         lambda _: works(all(np.array_equal(nm.to_dots(GRAY * 2.0**e), nm.to_dots(GRAY))
+                             for e in (1000, -1000))), r"^works: True$"),
+    Case("to_dots", "a masked array with masked pixels",
+         lambda _: nm.to_dots(np.ma.masked_less(GRAY, 50)),
+         r"^ValueError: image is a masked array with \d+ masked pixels, and masks are not used: "
+         r"fill them"),
+    Case("to_dots", "a masked array with nothing masked",
+         lambda _: works(nm.to_dots(np.ma.masked_array(GRAY))), r"^works: bool array"),
+    Case("measure_disparity", "a masked dot image",
+         lambda _: nm.measure_disparity(np.ma.masked_array(LEFT, mask=LEFT), RIGHT),
+         r"^ValueError: left is a masked array"),
     Case("to_dots", "blank image (all 0)", lambda _: nm.to_dots(np.zeros((64, 64))),
          r"^ValueError: the image is constant \(blank or saturated\)"),
     Case("to_dots", "saturated image (all 255)",
@@ -189,6 +317,15 @@ CASES = [
          r"^TypeError: average must be an integer"),
     Case("enhance", "equalize='no'", lambda _: nm.enhance(GRAY, equalize="no"),
          r"^TypeError: equalize must be True or False"),
+    Case("enhance", "average=10**7", lambda _: nm.enhance(GRAY, average=10**7),
+         r"^ValueError: average \(10000000 px\) must be at most a quarter of the image's "
+         r"shorter side \(16 px for 64x64\)"),
+    Case("enhance", "average=10**9", lambda _: nm.enhance(GRAY, average=10**9),
+         r"^ValueError: average \(1000000000 px\) must be at most a quarter"),
+    Case("measure_disparity", "average=127 on a 128 x 128 gray pair",
+         lambda _: nm.measure_disparity(camera()[:128, :128], camera()[:128, 3:131],
+                                        average=127),
+         r"^ValueError: average \(127 px\) must be at most a quarter .*\(32 px for 128x128\)"),
     # --- random dots ---
     Case("random_dots", "shape=(0, 64)", lambda _: nm.random_dots((0, 64)),
          r"^ValueError: shape must be >= 1"),
@@ -279,6 +416,10 @@ CASES = [
     Case("find_ring_centers", "margin=100000",
          lambda _: nm.find_ring_centers(MOIRE, margin=100000),
          r"^ValueError: the accumulator .* GiB\); use a smaller margin or a larger bin_size"),
+    Case("find_ring_centers", "bin_size=64", lambda _: nm.find_ring_centers(MOIRE, bin_size=64),
+         r"^ValueError: bin_size \(64 px\) must be at most twice smoothing \(40 px\)"),
+    Case("find_ring_centers", "bin_size=1000",
+         lambda _: nm.find_ring_centers(MOIRE, bin_size=1000), r"^ValueError: bin_size \(1000"),
     Case("find_ring_centers", "refine='no'", lambda _: nm.find_ring_centers(MOIRE, refine="no"),
          r"^TypeError: refine must be True or False"),
     Case("find_ring_centers", "a (2, 64, 64) stack",
@@ -295,6 +436,16 @@ CASES = [
          r"^ValueError: left \(64, 64\) and right \(64, 60\) must have the same shape"),
     Case("measure_disparity", "an 8 x 8 crop", lambda _: nm.measure_disparity(
         GRAY[:8, :8], GRAY[:8, :8]), r"^ValueError: window \(16 px\) is larger than the image"),
+    Case("measure_disparity", "a rotation centre outside a 1024 x 1024 image",
+         lambda _: nm.measure_disparity(nm.random_dots((1024, 1024), seed=1),
+                                        nm.random_dots((1024, 1024), seed=1),
+                                        center=(5000, 5000)),
+         r"^ValueError: center \(5000, 5000\) lies outside the 1024x1024 image"),
+    Case("measure_disparity", "7800 x 7800 images",
+         lambda _: nm.measure_disparity(np.broadcast_to(False, (7800, 7800)),
+                                        np.broadcast_to(False, (7800, 7800))),
+         r"^ValueError: the dot-pair offset histogram .*crop or downscale the image \(to at "
+         r"most about 7696 x 7696 px\)"),
     Case("measure_disparity", "a misspelt option (averge=3)",
          lambda _: nm.measure_disparity(LEFT, RIGHT, averge=3),
          r"^TypeError: unknown option averge .*the options are method, average"),
@@ -325,6 +476,32 @@ CASES = [
          r"^TypeError: progress must be a callable"),
     Case("disparity_map", "density=0.45", lambda _: nm.disparity_map(LEFT, RIGHT, density=0.45),
          r"^ValueError: density must be at most 0.25"),
+    Case("disparity_map", "tile=10**10", lambda _: nm.disparity_map(LEFT, RIGHT, tile=10**10),
+         r"^ValueError: tile \(10000000000 px\) is larger than the images \(64x64\)"),
+    Case("disparity_map", "tile=2000 on 4000 x 4000 images",
+         lambda _: nm.disparity_map(*[np.broadcast_to(0.0, (4000, 4000))] * 2, tile=2000),
+         r"^ValueError: tile must be at most 1024 px"),
+    Case("disparity_map", "1 x 1 images", lambda _: nm.disparity_map([[0.5]], [[0.5]]),
+         r"^ValueError: the images are 1x1 px: too small for a disparity map"),
+    Case("disparity_map", "sigma=1e4", lambda _: nm.disparity_map(LEFT, RIGHT, sigma=1e4),
+         r"^ValueError: sigma \(10000 px\) must be at most a quarter of the tile \(12 px\)"),
+    Case("disparity_map", "gray images scaled by 1e150", lambda _: scaled_map(1e150),
+         r"^works: [1-9] of 8 tiles valid, the same tiles as unscaled"),
+    Case("disparity_map", "gray images scaled by 1e-150", lambda _: scaled_map(1e-150),
+         r"^works: [1-9] of 8 tiles valid, the same tiles as unscaled"),
+    Case("stereo_dots", "upsample=10**6", lambda _: stereo_dots(GRAY, upsample=10**6),
+         r"^ValueError: upsample must be 1 to 4"),
+    Case("stereo_dots", "sigma=1e8", lambda _: stereo_dots(GRAY, sigma=1e8),
+         r"^ValueError: sigma \(1e\+08 px\) must be at most a quarter of the image's shorter"),
+    Case("textured_stereo_pair", "blob_sigma=1e8",
+         lambda _: textured_stereo_pair((64, 64), 3, blob_sigma=1e8),
+         r"^ValueError: blob_sigma \(1e\+08 px\) must be at most a quarter"),
+    Case("depth_map", "doffs='5'", lambda _: depth_map(
+        nm.disparity_map(LEFT, RIGHT, tile=32, max_disparity=8), 100.0, 1.0, doffs="5"),
+         r"^TypeError: doffs must be a real number, got '5'"),
+    Case("depth_map", "doffs=None", lambda _: depth_map(
+        nm.disparity_map(LEFT, RIGHT, tile=32, max_disparity=8), 100.0, 1.0, doffs=None),
+         r"^TypeError: doffs must be a real number, got None"),
     Case("textured_stereo_pair", "disparity='a'",
          lambda _: textured_stereo_pair((32, 32), "a"),
          r"^TypeError: disparity must be a number, a map or a callable"),
@@ -354,7 +531,35 @@ CASES = [
     Case("napari-moire center", "a 3-page TIFF", with_files(
         write("stack.tif", np.stack([MOIRE] * 3).astype(np.uint8), photometric="minisblack"),
         then=cli("center", "{dir}/stack.tif")),
-         r"^exit 2: .*stack.tif: holds a stack of shape \(3, 128, 128\); pass one 2-D image"),
+         r"^exit 2: .*stack.tif: holds 3 pages \(images\); choose one with --page N .*0 to 2"),
+    Case("napari-moire center", "a 3-page TIFF, --page 1", with_files(
+        write("stack.tif", (np.stack([~MOIRE, MOIRE, ~MOIRE]) * 255).astype(np.uint8),
+              photometric="minisblack"),
+        then=cli("center", "{dir}/stack.tif", "--page", "1")), r"^exit 0: centre  row"),
+    Case("napari-moire center", "a 2-page TIFF, --page 2", with_files(
+        write("stack.tif", np.stack([MOIRE] * 2).astype(np.uint8), photometric="minisblack"),
+        then=cli("center", "{dir}/stack.tif", "--page", "2")),
+         r"^exit 2: .*has 2 pages, so page 2 does not exist"),
+    Case("napari-moire center", "a PNG whose header claims 100000 x 100000 px", with_files(
+        claims_size("bomb.png", 100_000, 100_000), then=cli("center", "{dir}/bomb.png")),
+         r"^exit 2: .*bomb.png: the image holds more than the 178,956,970 pixels this reader "
+         r"decodes"),
+    Case("napari-moire center", "a TIFF whose header claims 65535 x 65535 px", with_files(
+        claims_size("bomb.tif", 65535, 65535), then=cli("center", "{dir}/bomb.tif")),
+         r"^exit 2: .*bomb.tif: the image is 65535x65535 px \(4,294,836,225 pixels\), more "
+         r"than the 178,956,970"),
+    Case("napari-moire center", "a symbolic link loop", with_files(
+        symlink("loop.png", "loop.png"), then=cli("center", "{dir}/loop.png")),
+         r"^exit 2: napari-moire: error: DIR/loop.png: a symbolic link loop"),
+    Case("napari-moire center", "a symbolic link to a missing file", with_files(
+        symlink("gone.png", "nothing.png"), then=cli("center", "{dir}/gone.png")),
+         r"^exit 2: napari-moire: error: DIR/gone.png: a symbolic link to a missing file$"),
+    Case("napari-moire center", "a file name with a newline",
+         cli("center", "{dir}/two\nlines.png"),
+         r"^exit 2: napari-moire: error: 'DIR/two\\nlines.png': no such file$"),
+    Case("napari-moire center", "--density 2 with a dot image", with_files(
+        PNG_DOTS, then=cli("center", "{dir}/moire.png", "--density", "2")),
+         r"^exit 2: napari-moire: error: density must lie strictly between 0 and 1"),
     Case("napari-moire center", "a blank image", with_files(
         write("blank.png", np.zeros((64, 64), np.uint8)), then=cli("center", "{dir}/blank.png")),
          r"^exit 2: .*blank.png: the image is blank \(every pixel is 0\)"),
@@ -382,6 +587,62 @@ CASES = [
         PNG_LEFT, PNG_RIGHT,
         then=cli("disparity", "{dir}/left.png", "{dir}/right.png", "--density", "2")),
          r"^exit 2: napari-moire: error: density must lie strictly between 0 and 1"),
+    Case("napari-moire disparity", "a blank image", with_files(
+        PNG_LEFT, write("blank.png", np.zeros((64, 64), np.uint8)),
+        then=cli("disparity", "{dir}/left.png", "{dir}/blank.png")),
+         r"^exit 2: napari-moire: error: DIR/blank.png: the image is blank \(every pixel is 0\): "
+         r"there is nothing to measure in it$"),
+    Case("napari-moire disparity", "2 x 2 images", with_files(
+        write("tiny.png", np.array([[0, 255], [255, 0]], np.uint8)),
+        then=cli("disparity", "{dir}/tiny.png", "{dir}/tiny.png")),
+         r"^exit 2: .*tiny.png: the image is 2x2 px; at least 16x16 px is needed$"),
+    Case("napari-moire disparity", "Ctrl-C", with_files(PNG_LEFT, PNG_RIGHT, then=patched(
+        "napari_moire.measure_disparity", autospec=True, side_effect=KeyboardInterrupt,
+        then=cli("disparity", "{dir}/left.png", "{dir}/right.png"))),
+         r"^exit 130: napari-moire: interrupted; nothing was written$"),
+    Case("napari-moire disparity-map", "--tile 5000", with_files(
+        PNG_LEFT, PNG_RIGHT, then=cli("disparity-map", "{dir}/left.png", "{dir}/right.png",
+                                      "--tile", "5000", "--out", "{dir}/map.tif")),
+         r"^exit 2: napari-moire: error: tile \(5000 px\) is larger than the images \(64x64\)"),
+    Case("napari-moire disparity-map", "2 x 2 images", with_files(
+        write("tiny.png", np.array([[0, 255], [255, 0]], np.uint8)),
+        then=cli("disparity-map", "{dir}/tiny.png", "{dir}/tiny.png", "--out", "{dir}/m.tif")),
+         r"^exit 2: napari-moire: error: the images are 2x2 px: too small for a disparity map"),
+    Case("napari-moire disparity-map", "--chunks 0",
+         cli("disparity-map", "l.png", "r.png", "--out", "m.tif", "--chunks", "0"),
+         r"^exit 2: .*argument --chunks: must be at least 1, got 0$"),
+    Case("napari-moire disparity-map", "an unreachable --scheduler", with_files(
+        PNG_LEFT, PNG_RIGHT, then=cli("disparity-map", "{dir}/left.png", "{dir}/right.png",
+                                      "--tile", "32", "--max-disparity", "8",
+                                      "--out", "{dir}/map.tif",
+                                      "--scheduler", "tcp://127.0.0.1:9")),
+         r"^exit 2: napari-moire: error: cannot reach the dask scheduler at "
+         r"'tcp://127.0.0.1:9' within 5 s"),
+    Case("napari-moire disparity-map", "another program creates --out while it runs",
+         with_files(PNG_LEFT, PNG_RIGHT, then=race),
+         r"^exit 2: .*map.tif appeared while this ran and is left alone.*\[the other file kept; "
+         r"temporary files: \[\]\]$"),
+    Case("napari-moire disparity-map", "--out a dangling symbolic link",
+         with_files(PNG_LEFT, PNG_RIGHT, then=not_written_through),
+         r"^exit 2: .*link.tif is a symbolic link \(to a missing file\); choose another name "
+         r"or pass --force.*\[target not created\]$"),
+    Case("napari-moire disparity-map", "a failing run with --out in new folders",
+         with_files(PNG_LEFT, PNG_RIGHT, then=folders_left(
+             "disparity-map", "{dir}/left.png", "{dir}/right.png", "--tile", "4",
+             "--out", "{dir}/new/sub/map.tif", made="new")),
+         r"^exit 2: napari-moire: error: tile must be >= 8, got 4 \[new/ removed\]$"),
+    Case("napari-moire identify", "a blank probe", with_files(
+        write("blank.png", np.zeros((64, 64), np.uint8)), *GALLERY,
+        then=cli("identify", "{dir}/blank.png", "{dir}/gallery", "--json")),
+         r"^exit 2: .*blank.png: the image is blank \(every pixel is 0\)"),
+    Case("napari-moire identify", "--json, scores that are not numbers (NaN)", with_files(
+        write("probe.png", GRAY), *GALLERY, then=patched(
+            "napari_moire.identify", new=nan_scores,
+            then=cli_json("identify", "{dir}/probe.png", "{dir}/gallery", "--json"))),
+         r"^exit \d: valid JSON, scores \[None, None\]$"),
+    Case("napari-moire identify", "--workers 0",
+         cli("identify", "p.png", "gallery", "--workers", "0"),
+         r"^exit 2: .*argument --workers: must be at least 1, got 0$"),
     Case("napari-moire demo", "the figure exists, no --force", with_files(
         lambda d: (d / "demo").mkdir(), lambda d: (d / "demo" / "moire_demo.png").touch(),
         then=cli("demo", "--seeds", "1", "--out", "{dir}/demo")),
@@ -533,6 +794,7 @@ def test_cli_reports_memory_exhaustion_as_bad_input(tmp_path, monkeypatch, capsy
     for name, image in (("l.png", LEFT), ("r.png", RIGHT)):
         iio.imwrite(tmp_path / name, (image * 255).astype(np.uint8))
 
+    @functools.wraps(napari_moire.measure_disparity)
     def exhausted(*args, **kwargs):
         raise MemoryError("Unable to allocate 80.0 GiB for an array")
 
@@ -550,6 +812,25 @@ def test_cli_output_in_a_read_only_folder_is_bad_input(tmp_path, capsys):
     locked.mkdir(mode=0o500)
     assert main(["demo", "--seeds", "1", "--out", str(locked / "sub")]) == 2
     assert "cannot create the folder" in capsys.readouterr().err
+
+
+def test_no_eval_pickle_or_shell_in_the_package():
+    source = Path(nm.__file__).parent
+    risky = re.compile(r"\beval\(|\bexec\(|import pickle|from pickle|shell=True|os\.system\(|"
+                       r"os\.popen\(|allow_pickle=True")
+    found = [f"{path.name}: {line.strip()}" for path in sorted(source.rglob("*.py"))
+             for line in path.read_text(encoding="utf-8").splitlines() if risky.search(line)]
+    assert found == []
+
+
+def test_the_limits_in_the_docs_are_the_codes():
+    from napari_moire.cli import SCHEDULER_TIMEOUT
+    from napari_moire.io import MAX_PIXELS
+
+    text = " ".join(DOC.read_text().split())
+    assert f"{MAX_PIXELS:,} pixels" in text
+    assert f"fails after {SCHEDULER_TIMEOUT} s" in text and "trust boundary" in text
+    assert "There is no size limit" not in text
 
 
 def write_doc() -> None:

@@ -32,6 +32,7 @@ __all__ = [
     "check_blob_scale",
     "check_center_inside",
     "check_tile",
+    "check_unmasked",
     "check_upsample",
     "image_extent",
     "as_point",
@@ -71,12 +72,7 @@ MAX_WORK_CELLS = 2**26
 def _as_real_array(image, name: str) -> np.ndarray:
     if isinstance(image, (str, bytes)) or image is None:
         raise TypeError(f"{name} must be an image array, got {type(image).__name__}")
-    if isinstance(image, np.ma.MaskedArray) and np.ma.count_masked(image):
-        raise ValueError(
-            f"{name} is a masked array with {np.ma.count_masked(image)} masked pixels, and "
-            "masks are not used: fill them (image.filled(0)) or crop them away; to measure "
-            "parts of an image on their own, pass a label image (labels=)"
-        )
+    check_unmasked(image, name)
     try:
         arr = np.asarray(image)
     except (TypeError, ValueError) as exc:
@@ -101,6 +97,20 @@ def _as_real_array(image, name: str) -> np.ndarray:
             "(e.g. np.nan_to_num)"
         )
     return arr
+
+
+def check_unmasked(image, name: str):
+    """`image` itself, unless it is a masked array with masked pixels: those are refused.
+
+    Every function reads the pixel values only, so a mask would be ignored silently.
+    """
+    if isinstance(image, np.ma.MaskedArray) and np.ma.count_masked(image):
+        raise ValueError(
+            f"{name} is a masked array with {np.ma.count_masked(image)} masked pixels, and "
+            "masks are not used: fill them (image.filled(0)) or crop them away; to measure "
+            "parts of an image on their own, pass a label image (labels=)"
+        )
+    return image
 
 
 def as_gray_image(image, name: str = "image", min_size: int = 1) -> np.ndarray:
@@ -213,15 +223,10 @@ def check_average(average, shape) -> int:
     return average
 
 
-def check_tile(tile, shape=None) -> int:
-    """`tile` (a disparity-map tile side, px) as an int from 8 to MAX_TILE, within `shape`."""
+def check_tile(tile, extent=None) -> int:
+    """`tile` (a disparity-map tile side, px) as an int from 8 to MAX_TILE that fits in
+    images of `extent` (rows, cols) when given."""
     tile = check_int(tile, "tile", minimum=8)
-    if tile > MAX_TILE:
-        raise ValueError(
-            f"tile must be at most {MAX_TILE} px, got {tile}; for one disparity per region "
-            "pass labels= instead"
-        )
-    extent = None if shape is None else _extent(shape)
     if extent is not None and min(extent) < 8:
         raise ValueError(
             f"the images are {extent[0]}x{extent[1]} px: too small for a disparity map, "
@@ -231,6 +236,11 @@ def check_tile(tile, shape=None) -> int:
         raise ValueError(
             f"tile ({tile} px) is larger than the images ({extent[0]}x{extent[1]}): no tile "
             f"would fit; use a tile of at most {min(extent)} px (the default is 48)"
+        )
+    if tile > MAX_TILE:
+        raise ValueError(
+            f"tile must be at most {MAX_TILE} px, got {tile}; for one disparity per region "
+            "pass labels= instead"
         )
     return tile
 

@@ -106,15 +106,14 @@ def _output(args, path) -> OutputFile:
     return output
 
 
-def _read(path, args, blank_ok: bool = False, min_side: int = 1) -> np.ndarray:
+def _read(path, args, min_side: int = 1) -> np.ndarray:
     """An input image for a command, refused in the user's terms if it cannot be used."""
     image = read_image(path, page=getattr(args, "page", None))
     name = shown_path(path)
-    if not blank_ok:
-        values = np.unique(image)
-        if len(values) == 1:
-            raise CLIError(f"{name}: the image is blank (every pixel is {values[0]:g}): "
-                           "there is nothing to measure in it")
+    values = np.unique(image)
+    if len(values) == 1:
+        raise CLIError(f"{name}: the image is blank (every pixel is {values[0]:g}): "
+                       "there is nothing to measure in it")
     if min(image.shape[:2]) < min_side:
         raise CLIError(f"{name}: the image is {image.shape[0]}x{image.shape[1]} px; at least "
                        f"{min_side}x{min_side} px is needed")
@@ -389,7 +388,7 @@ def _client(address: str):
                        "scheduler runs") from None
 
 
-def _read_folder(folder) -> tuple[list, list]:
+def _read_folder(folder, args) -> tuple[list, list]:
     """The images under `folder` (as identify reads a gallery folder) and their names."""
     from .similarity import image_files
 
@@ -397,7 +396,7 @@ def _read_folder(folder) -> tuple[list, list]:
     if not folder.exists():
         raise CLIError(f"{shown_path(folder)}: no such folder")
     files = image_files(folder)
-    return ([read_image(p) for p in files],
+    return ([_read(p, args) for p in files],
             [p.relative_to(folder).as_posix() for p in files])
 
 
@@ -438,11 +437,11 @@ def cmd_identify(args) -> int:
     if (args.workers is not None or args.scheduler) and not probe_path.is_dir():
         raise CLIError("--workers and --scheduler are for a folder of probes; "
                        f"{shown_path(probe_path)} is one file")
-    gallery, names = _read_folder(args.gallery)
+    gallery, names = _read_folder(args.gallery, args)
     top = len(names) if args.top is None else args.top
     out = None if args.out is None else _output(args, args.out)  # refused before the work
     if probe_path.is_dir():
-        probes, probe_names = _read_folder(probe_path)
+        probes, probe_names = _read_folder(probe_path, args)
         options = dict(scheduler="processes", num_workers=args.workers, progress=False,
                        **_match_options(args))
         if args.scheduler:
@@ -454,7 +453,7 @@ def cmd_identify(args) -> int:
         rankings = [(probe_names[i], batch.order[i], batch.scores[i], batch.is_match[i])
                     for i in range(len(probes))]
     else:
-        result = identify(_read(probe_path, args, blank_ok=True), gallery, args.angle,
+        result = identify(_read(probe_path, args), gallery, args.angle,
                           progress=_text_progress("gallery images"), **_match_options(args))
         rankings = [(probe_path.name, result.order, result.scores, result.is_match)]
     rows = [{"probe": probe, "rank": rank + 1, "gallery": names[k],
@@ -480,7 +479,7 @@ def cmd_noise_experiment(args) -> int:
         faces = face_set()
         gallery, names = faces.gallery, faces.names
     else:
-        gallery, names = _read_folder(args.gallery)
+        gallery, names = _read_folder(args.gallery, args)
     try:
         sigmas = [float(v) for v in args.sigmas.split(",") if v.strip()]
     except ValueError:

@@ -18,6 +18,7 @@ from ._validate import (
     check_real,
     check_same_shape,
     check_sparse,
+    check_unmasked,
     image_extent,
     slice_by_slice,
 )
@@ -94,7 +95,7 @@ def as_dots(image, name: str, density: float = 0.05, **to_dots_options) -> np.nd
 
     A stack ``(slices, rows, cols[, channels])`` gives a bool stack.
     """
-    arr = np.asarray(image)
+    arr = np.asarray(check_unmasked(image, name))
     if arr.dtype == bool:
         return as_dot_image(arr, name)
     return to_dots(as_gray_image(arr, name), density=density, **to_dots_options)

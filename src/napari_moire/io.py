@@ -64,9 +64,9 @@ def _check_file(path: Path, name: str) -> None:
 
 
 def _too_large(name: str, rows: int | None = None, cols: int | None = None) -> ImageFileError:
-    size = f"{rows}x{cols} px ({rows * cols:,} pixels)" if rows else "larger"
+    size = f"is {rows}x{cols} px ({rows * cols:,} pixels)," if rows else "holds"
     return ImageFileError(
-        f"{name}: the image is {size}, more than the {MAX_PIXELS:,} pixels this reader "
+        f"{name}: the image {size} more than the {MAX_PIXELS:,} pixels this reader "
         "decodes (a guard against decompression bombs); crop or downscale it first"
     )
 

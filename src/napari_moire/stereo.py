@@ -63,7 +63,9 @@ from ._validate import (
     check_real,
     check_same_shape,
     check_tile,
+    check_unmasked,
     check_upsample,
+    image_extent,
 )
 from .disparity import depth_from_disparity
 from .dots import enhance
@@ -832,11 +834,11 @@ def disparity_map(
     >>> bool(len(d) >= 4 and np.all(np.abs(d - 14.4) < 0.2))
     True
     """
+    check_tile(tile, image_extent(left))
     p = _params(tile, min_disparity, max_disparity, angle, dots, density, sigma, average,
                 min_confidence, max_residual, upsample, max_slant)
     if progress is not None and not callable(progress):
         raise TypeError(f"progress must be a callable progress(done, total), got {progress!r}")
-    check_tile(p.tile, np.shape(left))
     lazy = chunks is not None or _is_dask(left) or _is_dask(right)
     if labels is not None:
         return _region_map(left, right, labels, p, progress)
@@ -872,8 +874,8 @@ def _lazy_map(left, right, p: _Params, chunks) -> DisparityMap:
 
 
 def _region_map(left, right, labels, p: _Params, progress) -> DisparityMap:
-    left = as_gray_image(np.asarray(left), "left")
-    right = as_gray_image(np.asarray(right), "right")
+    left = as_gray_image(np.asarray(check_unmasked(left, "left")), "left")
+    right = as_gray_image(np.asarray(check_unmasked(right, "right")), "right")
     check_same_shape(left, right, ("left", "right"))
     labels = np.asarray(labels)
     if labels.shape != left.shape:
