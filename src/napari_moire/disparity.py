@@ -11,12 +11,15 @@ from ._validate import (
     as_gray_image,
     as_point,
     check_angle,
+    check_center_inside,
     check_fraction,
     check_int,
     check_options,
     check_positive,
     check_real,
     check_sparse,
+    check_unmasked,
+    image_extent,
     slice_by_slice,
 )
 from .dots import dot_positions, to_dots
@@ -112,7 +115,7 @@ def as_dots(image, name: str, density: float = 0.05, **to_dots_options) -> np.nd
 
     A stack ``(slices, rows, cols[, channels])`` gives a bool stack.
     """
-    arr = np.asarray(image)
+    arr = np.asarray(check_unmasked(image, name))
     if arr.dtype == bool:
         return as_dot_image(arr, name)
     return to_dots(as_gray_image(arr, name), density=density, **to_dots_options)
@@ -124,7 +127,7 @@ def _points(image, name: str, density: float, to_dots_options: dict):
     A bool image is a dot image already; any other image gives its "blobs" dots
     with sub-pixel positions (or those of the `to_dots` method asked for).
     """
-    arr = np.asarray(image)
+    arr = np.asarray(check_unmasked(image, name))
     if arr.dtype == bool:
         dots = as_dot_image(arr, name)
         check_sparse(dots, name)
@@ -133,6 +136,10 @@ def _points(image, name: str, density: float, to_dots_options: dict):
     options = {"method": "blobs", **to_dots_options}
     return dot_positions(gray, density=density, **options), gray.shape
 
+
+#: Largest image (pixels) measured at once: about 1 GiB of working memory (the gray
+#: image, its blob response and the dots), which a laptop has to spare.
+MAX_PIXELS = 4096 * 4096
 
 #: Most disparity (px) searched by default, whatever the angle and size: the search
 #: costs time with the square of the range. Pass ``max_disparity`` to reach further.
@@ -328,11 +335,17 @@ def measure_disparity(
     angle = check_angle(angle)
     density = check_fraction(density, "density")
     check_options(to_dots_options, TO_DOTS_OPTIONS, "measure_disparity (passed to to_dots)")
+    extent = image_extent(left)
+    if extent is not None and extent[0] * extent[1] > MAX_PIXELS:  # refuse before any work
+        raise ValueError(
+            f"measure_disparity takes images of up to {MAX_PIXELS / 1e6:.1f} Mpx at once, this "
+            f"one is {extent[0]}x{extent[1]} ({extent[0] * extent[1] / 1e6:.1f} Mpx); crop the "
+            "region of interest or downsample the pair (disparity_map works block by block)")
     left_points, shape = _points(left, "left", density, to_dots_options)
     right_points, right_shape = _points(right, "right", density, to_dots_options)
     if shape != right_shape:
         raise ValueError(f"left {shape} and right {right_shape} must have the same shape")
-    c = image_center(shape) if center is None else as_point(center, "center")
+    c = image_center(shape) if center is None else check_center_inside(center, shape)
     if max_disparity is None:
         max_disparity = default_max_disparity(shape, angle)
     max_disparity = check_int(max_disparity, "max_disparity", minimum=1)
