@@ -12,7 +12,7 @@ from .disparity import DisparityResult, depth_from_disparity, measure_disparity
 from .dots import enhance, random_dots, to_dots
 from .geometry import disparity_from_fixed_point, fixed_point_from_disparity
 from .hough import RingCenters, find_ring_centers
-from .similarity import (
+from .matching import (
     BatchIdentifyResult,
     IdentifyResult,
     MatchResult,

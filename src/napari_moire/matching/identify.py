@@ -1,0 +1,377 @@
+"""Identification: a probe, or many probes in parallel with dask, ranked against a gallery."""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import check_int, check_options
+from ._pairs import features, pair_score, reference
+from ._pairs import probe as prepare_probe
+from ._settings import MATCH_OPTIONS, Settings, settings
+from .gallery import as_collection
+from .score import compare, decide_pairs, image_shape
+
+__all__ = ["IdentifyResult", "BatchIdentifyResult", "identify", "identify_many"]
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class IdentifyResult:
+    """A probe ranked against a gallery.
+
+    Attributes
+    ----------
+    found : bool
+        Whether the best-scoring gallery item is a match (also as ``identified``).
+    reason : str
+        Why the best item is not a match; ``""`` when it is.
+    confidence : float
+        1 − the best item's p-value.
+    order : ndarray of int (G,)
+        Gallery indices, best match first.
+    scores : ndarray (G,)
+        :attr:`MatchResult.score` of the probe against each gallery item, gallery order.
+    is_match : ndarray of bool (G,)
+        The match decision for each gallery item.
+    p_values : ndarray (G,)
+        :attr:`MatchResult.p_value` per item.
+    significance : ndarray (G,)
+        Best excess above the shifted-away null, in its standard deviations.
+    thresholds : ndarray (G,)
+        Score needed for a match with each item.
+    shifts : ndarray (G, 2)
+        ``(row, col)`` shift of the best alignment with each item.
+    rotations : ndarray (G,)
+        Rotation (degrees, counter-clockwise) of the best alignment with each item.
+    names : tuple of str
+        A name per gallery item (file paths relative to the folder, or indices).
+    far : float
+        The false-accept rate of each decision.
+    method : str
+    """
+
+    found: bool
+    reason: str
+    confidence: float
+    order: np.ndarray
+    scores: np.ndarray
+    is_match: np.ndarray
+    p_values: np.ndarray
+    significance: np.ndarray
+    thresholds: np.ndarray
+    shifts: np.ndarray
+    rotations: np.ndarray
+    names: tuple
+    far: float
+    method: str
+
+    @property
+    def best(self) -> int:
+        """Index of the best-scoring gallery item."""
+        return int(self.order[0])
+
+    @property
+    def identified(self) -> bool:
+        """Whether the best-scoring gallery item is a match (the same as `found`)."""
+        return self.found
+
+    def to_records(self, top: int | None = None) -> list[dict]:
+        """One row per gallery item, best first (at most `top`): for tables, CSV and JSON."""
+        return [{"rank": rank + 1, "gallery": self.names[k],
+                 "score": finite_or_none(self.scores[k]), "p_value": float(self.p_values[k]),
+                 "is_match": bool(self.is_match[k])}
+                for rank, k in enumerate(self.order[:top])]
+
+
+def finite_or_none(value) -> float | None:
+    """A float for JSON: None where it is NaN (no score without dots)."""
+    value = float(value)
+    return value if np.isfinite(value) else None
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class BatchIdentifyResult:
+    """Many probes ranked against one gallery (:func:`identify_many`).
+
+    Attributes
+    ----------
+    scores : ndarray (P, G)
+        Score of probe i against gallery item j.
+    is_match : ndarray of bool (P, G)
+    order : ndarray of int (P, G)
+        Row i: gallery indices, best first, for probe i.
+    probe_names, gallery_names : tuple of str
+    far : float
+        The false-accept rate of each decision.
+    method : str
+    """
+
+    scores: np.ndarray
+    is_match: np.ndarray
+    order: np.ndarray
+    probe_names: tuple
+    gallery_names: tuple
+    far: float
+    method: str
+
+    @property
+    def best(self) -> np.ndarray:
+        """Best gallery index for each probe, shape (P,)."""
+        return self.order[:, 0].copy()
+
+
+@dataclass(frozen=True)
+class _Row:
+    """One probe's comparisons with every gallery item, gallery order."""
+
+    scores: np.ndarray
+    is_match: np.ndarray
+    p_values: np.ndarray
+    significance: np.ndarray
+    thresholds: np.ndarray
+    shifts: np.ndarray
+    rotations: np.ndarray
+    reasons: list
+
+
+def references(items, names, s: Settings) -> list:
+    """Prepare every gallery image once (dots, partner maps and their spectra)."""
+    refs = []
+    for item, label in zip(items, names, strict=True):
+        feats = features(item, f"gallery image {label}", s)
+        if feats.channels[0].shape != s.shape:
+            raise ValueError(
+                f"gallery image {label} is {feats.channels[0].shape[0]}x"
+                f"{feats.channels[0].shape[1]} px but the probe is {s.shape[0]}x{s.shape[1]}; "
+                "all images must have the same size (crop or resize them)"
+            )
+        refs.append(reference(feats, s))
+    return refs
+
+
+def _compare_into(out: _Row, k: int, side, ref, s: Settings) -> None:
+    if s.method == "pairs":
+        pairs = pair_score(side, ref, s)
+        out.is_match[k], out.thresholds[k], out.reasons[k] = decide_pairs(pairs, s)
+        out.scores[k], out.p_values[k], out.significance[k] = (
+            pairs.score, pairs.p_value, pairs.significance)
+        out.shifts[k], out.rotations[k] = pairs.shift, pairs.rotation
+        return
+    result = compare(side.features, ref.features, s, prepared=(side, ref))
+    out.is_match[k], out.thresholds[k], out.reasons[k] = (
+        result.found, result.threshold, result.reason)
+    out.scores[k], out.p_values[k], out.significance[k] = (
+        result.score, result.p_value, result.significance)
+    out.shifts[k], out.rotations[k] = result.shift, result.rotation
+
+
+def score_probe(image, refs: list, s: Settings, progress=None, label: str = "probe") -> _Row:
+    """Compare one probe image with prepared gallery references."""
+    feats = features(image, label, s)
+    if feats.channels[0].shape != s.shape:
+        raise ValueError(
+            f"{label} is {feats.channels[0].shape[0]}x{feats.channels[0].shape[1]} px but the "
+            f"gallery images are {s.shape[0]}x{s.shape[1]}; all images must have the same size"
+        )
+    side = prepare_probe(feats, s)
+    n = len(refs)
+    out = _Row(np.zeros(n), np.zeros(n, dtype=bool), np.ones(n), np.full(n, np.nan),
+               np.zeros(n), np.zeros((n, 2)), np.zeros(n), [""] * n)
+    for k, ref in enumerate(refs):
+        _compare_into(out, k, side, ref, s)
+        if progress is not None:
+            progress(k + 1, n)
+    return out
+
+
+def ranking(scores: np.ndarray) -> np.ndarray:
+    """Indices best first; ties keep gallery order; NaN (no score) last."""
+    return np.argsort(-np.nan_to_num(scores, nan=-np.inf), kind="stable", axis=-1)
+
+
+def identify(probe, gallery, angle: float = 3.0, *, progress=None, **options) -> IdentifyResult:
+    """Rank the images of a gallery by their Moiré similarity to a probe.
+
+    Parameters
+    ----------
+    probe : array_like, 2-D (or RGB/RGBA)
+        The image to identify (a dot image if bool).
+    gallery : array_like (G, rows, cols[, channels]), list of images, or folder path
+        Images of the probe's size. A folder is read with
+        :func:`~napari_moire.matching.read_images` (PGM, PNG, TIFF, ...; sub-folders too).
+    angle : float, optional
+        Moiré rotation θ, degrees, counter-clockwise positive (paper: 3).
+    progress : callable, optional
+        ``progress(done, total)`` after each gallery image.
+    **options
+        Any keyword option of :func:`~napari_moire.match` (``method``, ``far``,
+        ``max_shift``, ...).
+
+    Returns
+    -------
+    IdentifyResult
+        ``.order`` (gallery indices, best first), ``.scores`` (gallery order),
+        ``.is_match``, ``.p_values``, ``.names``; ``.best`` and ``.found``.
+
+    References
+    ----------
+    .. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
+       KOMMIT 2002, §3.3 (a probe compared with every image of a face gallery).
+
+    Examples
+    --------
+    >>> from napari_moire.samples import face_set
+    >>> faces = face_set(probe_index=3, noise_sigma=20.0)
+    >>> result = identify(faces.probe, faces.gallery)
+    >>> result.best, faces.names[result.best], result.found
+    (3, 's4', True)
+    >>> int(result.is_match.sum())
+    1
+    """
+    check_options(options, MATCH_OPTIONS, "identify")
+    items, names = as_collection(gallery, "gallery")
+    s = settings(image_shape(probe, "probe"), angle, **options)
+    refs = references(items, names, s)
+    row = score_probe(probe, refs, s, progress)
+    order = ranking(row.scores)
+    best = int(order[0])
+    return IdentifyResult(
+        found=bool(row.is_match[best]), reason=row.reasons[best],
+        confidence=1.0 - float(row.p_values[best]), order=order, scores=row.scores,
+        is_match=row.is_match, p_values=row.p_values, significance=row.significance,
+        thresholds=row.thresholds, shifts=row.shifts, rotations=row.rotations, names=names,
+        far=s.far, method=s.method)
+
+
+def _score_chunk(probes: list, labels: list, refs: list, s: Settings) -> tuple:
+    rows = [score_probe(p, refs, s, label=f"probe {name}")
+            for p, name in zip(probes, labels, strict=True)]
+    return np.stack([r.scores for r in rows]), np.stack([r.is_match for r in rows])
+
+
+def identify_many(
+    probes,
+    gallery,
+    angle: float = 3.0,
+    *,
+    scheduler: str = "threads",
+    num_workers: int | None = None,
+    client=None,
+    chunk_size: int | None = None,
+    progress: bool = True,
+    **options,
+) -> BatchIdentifyResult:
+    """Rank a gallery for many probes at once, in parallel with dask.
+
+    The gallery is prepared once (dots, partner maps and their spectra); the probes are split
+    into chunks, one dask task each.
+
+    Parameters
+    ----------
+    probes : array_like (P, rows, cols[, channels]), list of images, or folder path
+    gallery : array_like (G, rows, cols[, channels]), list of images, or folder path
+        All images of one size (see :func:`identify`).
+    angle : float, optional
+        Moiré rotation θ, degrees, counter-clockwise positive.
+    scheduler : {"threads", "processes", "synchronous"}, optional
+        Local dask scheduler (ignored with `client`).
+    num_workers : int, optional
+        Local workers; default the number of cores.
+    client : dask.distributed.Client or str, optional
+        A client, or the address of a scheduler (``"tcp://host:8786"``) to connect
+        to for this call; the work then runs on that cluster.
+    chunk_size : int, optional
+        Probes per task; default about four tasks per worker.
+    progress : bool, optional
+        Show a progress bar (dask's, on stderr; distributed's draws on stdout,
+        which is redirected to stderr here).
+    **options
+        Any keyword option of :func:`match`.
+
+    Returns
+    -------
+    BatchIdentifyResult
+        ``.scores`` and ``.is_match`` (P, G), ``.order`` (P, G) best first, ``.best``.
+
+    Examples
+    --------
+    >>> from napari_moire.samples import face_set
+    >>> faces = face_set()
+    >>> batch = identify_many(faces.second_photos, faces.gallery, scheduler="synchronous",
+    ...                       progress=False)
+    >>> batch.scores.shape, batch.best.shape
+    ((5, 5), (5,))
+    """
+    import dask
+
+    check_options(options, MATCH_OPTIONS, "identify_many")
+    if scheduler not in ("threads", "processes", "synchronous"):
+        raise ValueError(
+            f"scheduler must be 'threads', 'processes' or 'synchronous', got {scheduler!r}; "
+            "for a cluster pass client="
+        )
+    probe_items, probe_names = as_collection(probes, "probes")
+    items, names = as_collection(gallery, "gallery")
+    s = settings(image_shape(probe_items[0], f"probe {probe_names[0]}"), angle, **options)
+    refs = references(items, names, s)
+    if num_workers is not None:
+        num_workers = check_int(num_workers, "num_workers", minimum=1)
+    workers = num_workers or _cores()
+    if chunk_size is None:
+        chunk_size = max(1, -(-len(probe_items) // (4 * workers)))
+    chunk_size = check_int(chunk_size, "chunk_size", minimum=1)
+    starts = range(0, len(probe_items), chunk_size)
+    chunks = [(probe_items[i:i + chunk_size], list(probe_names[i:i + chunk_size]))
+              for i in starts]
+    if client is not None:
+        parts = _run_distributed(client, chunks, refs, s, progress)
+    else:
+        shared = dask.delayed(refs, traverse=False)
+        tasks = [dask.delayed(_score_chunk, pure=True)(p, n, shared, s) for p, n in chunks]
+        with _local_progress(progress):
+            parts = dask.compute(*tasks, scheduler=scheduler, num_workers=num_workers)
+    scores = np.concatenate([p[0] for p in parts])
+    is_match = np.concatenate([p[1] for p in parts])
+    return BatchIdentifyResult(scores=scores, is_match=is_match, order=ranking(scores),
+                               probe_names=probe_names, gallery_names=names, far=s.far,
+                               method=s.method)
+
+
+def _cores() -> int:
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+def _local_progress(show: bool):
+    if not show:
+        return contextlib.nullcontext()
+    from dask.diagnostics import ProgressBar
+
+    return ProgressBar(out=sys.stderr)
+
+
+def _run_distributed(client, chunks, refs, s: Settings, show: bool) -> list:
+    from distributed import Client, progress
+
+    own = isinstance(client, str)
+    if own:
+        client = Client(client)
+    elif not isinstance(client, Client):
+        raise TypeError(
+            f"client must be a dask.distributed.Client or a scheduler address, got {client!r}"
+        )
+    try:
+        shared = client.scatter(refs, broadcast=True)
+        futures = [client.submit(_score_chunk, p, n, shared, s, pure=False) for p, n in chunks]
+        if show:
+            with contextlib.redirect_stdout(sys.stderr):
+                progress(futures)
+                print()
+        return client.gather(futures)
+    finally:
+        if own:
+            client.close()

@@ -1,0 +1,310 @@
+"""Match two images from the ring pairs of their Moiré pattern (the paper's §3), with a decision
+whose false-accept rate is chosen.
+
+Dots of image `a` and dots of image `b` rotated by θ (3°) about the image centre c are
+superimposed. When the images are the same, every dot q of `a` has its partner — the
+same dot of `b` after the rotation — at c + R_θ(q − c), and the eye sees rings
+centred on c. When they differ, there are no rings.
+
+``method="pairs"`` (default) counts the ring pairs. Each dot of `a` looks for its
+partner where the ring system puts it, among the rotated dots of `b` of its kind
+(bright or dark blobs of the 3×3 Laplacian); a partner d px away weighs
+exp(−d²/2·tolerance²). What a dot would get from `b`'s dots *where they are* but not
+exactly there — the partner map blurred over 1.5 px — is its local chance; the mean of
+weight minus local chance over the dots of `a` is the *excess*: 0 at chance, wherever
+the dots of both images crowd, and the share of exact partners beyond it otherwise.
+The best excess over small shifts and rotations is compared with
+
+- the **null**: the excess at shifted-away alignments (2–4 px beyond the search),
+  where no ring pair survives but the dots stay where they are. Its p-value, corrected
+  for the number of alignments searched, must be at most the chosen false-accept rate
+  `far`: rings beyond chance;
+- a **noisy copy**: the excess that the cleaner image reaches against itself with the
+  noisier one's extra noise (Immerkær's estimate). The *score*, excess / expected, is
+  ≈ 1 for the same image under noise and small for similar but different images
+  (two faces share where their dots are, not the dots themselves); it must be at least
+  `threshold` (0.5): the rings are as strong as a copy's.
+
+``method="paper"`` is the paper's rule: the two-stage Hough transform of the superimposed
+image (16×16 windows, 5°, 20×20 smoothing) and a match when the accumulator's maximum is
+at the centre and counts at least 25 lines per 64 windows that hold dots.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import as_gray_image, check_same_shape
+from ..superimpose import rotate_dots
+from ._pairs import Features, PairScore, features, pair_score, probe, reference
+from ._paper import PaperCount, decide_paper, paper_count
+from ._settings import MIN_DOTS, PAIRS_THRESHOLD, Settings, settings
+
+__all__ = ["MatchResult", "match"]
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class MatchResult:
+    """The Moiré similarity of two images and the decision it supports.
+
+    Attributes
+    ----------
+    found : bool
+        The decision: the images match (also as ``is_match``).
+    reason : str
+        Why they do not match; ``""`` when they do.
+    confidence : float
+        1 − `p_value`: how surely the rings are beyond chance.
+    score : float
+        ``"pairs"``: `excess` / `expected`, ≈ 1 for the same image under noise, 0 at
+        chance (NaN without enough dots). ``"paper"``: the lines counted at the centre.
+    threshold : float
+        The least `score` for a match.
+    p_value : float
+        Chance of an excess this large at the best of the searched alignments if no
+        ring pair were there (the shifted-away null; Bonferroni over the alignments).
+    far : float
+        The false-accept rate chosen: ``"pairs"`` needs ``p_value <= far``.
+    significance : float
+        Best excess above the null's mean, in the null's standard deviations.
+    excess : float
+        Mean over the dots of `a` of their partner weight minus its local chance, at
+        the best alignment.
+    expected : float
+        The excess a copy of the cleaner image with the pair's extra noise reaches.
+    noise : ndarray (2,)
+        Estimated pixel noise (gray levels of the image scaled to 0–255) of `a` and `b`.
+    dots : int
+        Dots of `a` (bright and dark) that fall inside `b` at the best alignment.
+    shift : ndarray (2,)
+        ``(row, col)`` shift δ of the best alignment, ``b(p) ≈ a(p + δ)`` before `rotation`.
+    rotation : float
+        Rotation of `b` relative to `a` at the best alignment, degrees, counter-clockwise.
+    accumulator_count : float
+        The paper's count: local lines crossing at the centre (NaN where the Hough stage
+        does not apply to these images).
+    paper_windows : int
+        Windows that hold dots, which set the paper rule's threshold.
+    paper_needed : float
+        Lines the paper's rule needs.
+    method : str
+    angle : float
+        The Moiré rotation θ, degrees, counter-clockwise positive.
+    center : ndarray (2,)
+        ``(row, col)`` of the image centre, the rotation centre.
+    moire : ndarray of bool
+        The superimposed image ``a | rotate_dots(b, angle, center)`` (computed when read).
+    """
+
+    found: bool
+    reason: str
+    confidence: float
+    score: float
+    threshold: float
+    p_value: float
+    far: float
+    significance: float
+    excess: float
+    expected: float
+    noise: np.ndarray
+    dots: int
+    shift: np.ndarray
+    rotation: float
+    accumulator_count: float
+    paper_windows: int
+    paper_needed: float
+    method: str
+    angle: float
+    center: np.ndarray
+    a_dots: np.ndarray
+    b_dots: np.ndarray
+
+    @property
+    def is_match(self) -> bool:
+        """The decision (the same as `found`)."""
+        return self.found
+
+    @functools.cached_property
+    def moire(self) -> np.ndarray:
+        return self.a_dots | rotate_dots(self.b_dots, self.angle, self.center)
+
+    def __repr__(self) -> str:
+        return (f"MatchResult(found={self.found}, score={self.score:.3f}, "
+                f"threshold={self.threshold:.3f}, p_value={self.p_value:.3g}, far={self.far:g}, "
+                f"method={self.method!r}, reason={self.reason!r})")
+
+
+def decide_pairs(pairs: PairScore, s: Settings) -> tuple[bool, float, str]:
+    """The ``"pairs"`` decision: enough dots, rings beyond chance, as strong as a copy's."""
+    threshold = PAIRS_THRESHOLD if s.threshold is None else s.threshold
+    if pairs.dots < MIN_DOTS:
+        return False, threshold, (
+            f"no match: only {pairs.dots} dots of a fall inside b, at least {MIN_DOTS} are "
+            "needed to tell rings from chance (a larger image or a higher density helps)")
+    if not pairs.p_value <= s.far:
+        return False, threshold, (
+            f"no match: the ring pairs are not beyond chance (p = {pairs.p_value:.2g} at the "
+            f"best of {s.alignments} alignments, {pairs.significance:.1f} sd above the "
+            f"shifted-away null; far = {s.far:g})")
+    if not pairs.score >= threshold:
+        return False, threshold, (
+            f"no match: the rings are beyond chance (p = {pairs.p_value:.2g}) but weak: "
+            f"{pairs.excess:.1%} of the dots find their partner beyond local chance, a noisy "
+            f"copy would give {pairs.expected:.1%}; the score {pairs.score:.2f} is below "
+            f"{threshold:.2f} (similar images, not the same one)")
+    return True, threshold, ""
+
+
+def compare(a: Features, b: Features, s: Settings, prepared=None) -> MatchResult:
+    """One comparison of prepared images; `prepared` = (probe, reference) if known."""
+    a_side, b_side = prepared if prepared is not None else (probe(a, s), reference(b, s))
+    pairs = pair_score(a_side, b_side, s)
+    a_dots, b_dots = a.dots, b.dots
+    paper = (paper_count(a_dots | rotate_dots(b_dots, s.angle, s.center), s, True)
+             if s.method == "paper" else PaperCount(float("nan"), False, 0, float("nan")))
+    if s.method == "pairs":
+        found, threshold, reason = decide_pairs(pairs, s)
+        score = pairs.score
+    else:
+        found, reason = decide_paper(paper, s)
+        threshold, score = paper.needed, paper.lines
+    return MatchResult(
+        found=bool(found), reason=reason, confidence=1.0 - pairs.p_value, score=float(score),
+        threshold=float(threshold), p_value=pairs.p_value, far=s.far,
+        significance=pairs.significance, excess=pairs.excess, expected=pairs.expected,
+        noise=np.array([a.noise, b.noise]), dots=pairs.dots, shift=pairs.shift,
+        rotation=float(pairs.rotation), accumulator_count=paper.lines,
+        paper_windows=paper.windows, paper_needed=paper.needed, method=s.method,
+        angle=s.angle, center=s.center, a_dots=a_dots, b_dots=b_dots)
+
+
+def image_shape(image, name: str) -> tuple:
+    """The (rows, cols) an image will have as dots, checked the way to_dots checks it."""
+    arr = np.asarray(image)
+    if arr.dtype == bool:
+        if arr.ndim != 2:
+            raise ValueError(f"{name} must be a 2-D dot image, got shape {arr.shape}")
+        if arr.size == 0:
+            raise ValueError(f"{name} is empty (shape {arr.shape}); pass a non-empty image")
+        return arr.shape
+    return as_gray_image(arr, name).shape
+
+
+def match(
+    a,
+    b,
+    angle: float = 3.0,
+    *,
+    method: str = "pairs",
+    density: float = 0.05,
+    average: int | None = None,
+    equalize: bool = False,
+    conversion: str = "highpass",
+    bits=None,
+    tolerance: float = 0.75,
+    max_shift: int = 2,
+    max_rotation: float = 1.0,
+    far: float = 1e-3,
+    threshold: float | None = None,
+    min_significance: float | None = None,
+    window: int = 16,
+    angle_step: float = 5.0,
+    smoothing: int = 20,
+) -> MatchResult:
+    """Decide whether two images match from the ring pairs of their Moiré pattern.
+
+    The dots of `b` are rotated by `angle` about the image centre and superimposed on
+    the dots of `a`; ring pairs beyond chance, as many as a noisy copy would show,
+    mean a match (the module docstring of :mod:`napari_moire.matching.score` explains
+    the statistic, its null and the paper's rule).
+
+    Parameters
+    ----------
+    a, b : array_like, 2-D (or RGB/RGBA), same shape
+        Bool arrays are dot images; any other real image is converted with
+        :func:`~napari_moire.to_dots` (3×3 Laplacian: the `density` strongest bright and,
+        for ``"pairs"``, the `density` strongest dark blobs, after a mean filter of
+        `average` px). Neither is modified.
+    angle : float, optional
+        Moiré rotation θ, degrees, counter-clockwise positive on screen (paper: 3).
+    method : {"pairs", "paper"}, optional
+        ``"pairs"``: ring pairs beyond chance, best over small shifts and rotations.
+        ``"paper"``: the paper's accumulator count at the centre; no search.
+    density : float, optional
+        Dot density of each kind of dot for gray images (paper: 0.05).
+    average : int, optional
+        Mean filter side (px) before the Laplacian, the paper's enhancement stage that
+        keeps noise from becoming dots; default 3.
+    equalize, conversion, bits : optional
+        Histogram equalisation, ``"highpass"`` or ``"bitslice"`` conversion (then one
+        kind of dot), and bit planes, as in :func:`~napari_moire.to_dots`.
+    tolerance : float, optional
+        Scale (px) of the Gaussian weight of a partner's distance from where the ring
+        system puts it; partners beyond 3·`tolerance` do not count.
+    max_shift : int, optional
+        Largest shift (px, each axis) searched between `a` and `b` (``"pairs"``).
+    max_rotation : float, optional
+        Largest rotation (degrees, at most 10) searched, in steps that move the image
+        corners by at most 1.5 px.
+    far : float, optional
+        False-accept rate of the ``"pairs"`` decision: the largest p-value of the best
+        alignment under the shifted-away null (default 0.001).
+    threshold : float, optional
+        Least score for a match. ``"pairs"``: the share of a noisy copy's ring pairs,
+        default 0.5. ``"paper"``: lines, default 25 per 64 windows that hold dots.
+    min_significance : float, optional
+        Deprecated: use `far` (``far = norm.sf(min_significance)``).
+    window, angle_step, smoothing : optional
+        The paper's Hough stage (16 px, 5°, 20 px), for ``"paper"``.
+
+    Returns
+    -------
+    MatchResult
+        ``.found`` (also ``.is_match``), ``.reason``, ``.score``, ``.threshold``,
+        ``.p_value`` and ``.far``, and what the decision rested on.
+
+    Raises
+    ------
+    ValueError
+        For images of different shapes, constant gray images, dot images that are not
+        sparse, or impossible options.
+
+    Notes
+    -----
+    The partner of a dot q of `a` among the rotated dots of `b` is at c + R_θ(q − c);
+    its distance to the nearest rotated dot of `b` equals the distance from q to the
+    nearest dot of `b`, so the score does not depend on θ (the superimposed image
+    `moire` shows the rings for the eye). Searching shifts δ moves the ring centre by
+    |δ| / (2 sin(θ/2)); the search is what lets small misalignments match.
+
+    References
+    ----------
+    .. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
+       KOMMIT 2002, §3 (matching from Moiré rings; the paper's rule is
+       ``method="paper"``).
+    .. [2] J. Immerkær, "Fast noise variance estimation", CVIU 64(2), 1996 (the noise
+       of the copy).
+
+    Examples
+    --------
+    >>> from napari_moire.samples import face_set
+    >>> faces = face_set(probe_index=2, noise_sigma=10.0)  # ORL faces; probe: face 2 + noise
+    >>> same = match(faces.probe, faces.gallery[2])
+    >>> same.found, same.center, bool(same.p_value <= same.far)
+    (True, array([55.5, 45.5]), True)
+    >>> other = match(faces.probe, faces.gallery[0])
+    >>> other.found, other.reason.startswith("no match")
+    (False, True)
+    """
+    s = settings(image_shape(a, "a"), angle, method=method, density=density, average=average,
+                 equalize=equalize, conversion=conversion, bits=bits, tolerance=tolerance,
+                 max_shift=max_shift, max_rotation=max_rotation, far=far,
+                 min_significance=min_significance, threshold=threshold, window=window,
+                 angle_step=angle_step, smoothing=smoothing)
+    fa = features(a, "a", s)
+    fb = features(b, "b", s)
+    check_same_shape(fa.channels[0], fb.channels[0], ("a", "b"))
+    return compare(fa, fb, s)
