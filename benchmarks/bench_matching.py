@@ -1,30 +1,33 @@
-"""Moiré matching and face identification vs normalised correlation, SSIM and SAD (issue 5).
+"""Moiré matching: the decision's error rates, identification and speed, against NCC, SAD, SSIM.
 
-On the ORL faces (../shared/datasets/orl_faces: 40 subjects x 10 PGM photos, 92 x 112;
-gallery = photo 1 of each subject), in one run and on the same probes:
+Face sets (gallery = the first photo of each person; a set that is not there is skipped
+with a message, and the script exits with status 2 when none is):
 
-1. the paper's protocol: the gallery photo plus Gaussian noise, several sigmas and seeds:
-   rank-1 identification rate, ROC AUC of true-pair vs other-pair scores, and the
-   true-/false-positive rates of the yes/no decision;
-2. a different photo of the same person as the probe (photos 2-10);
-3. time per comparison and per identification (40- and 400-image galleries) and
-   identify_many throughput with 1, 2 and 4 dask workers;
-4. the noise experiment of the paper's Figs. 10-11 (docs/images/matching_noise.png);
-5. the same checks on images that are not faces (scikit-image photographs and random
-   textures), with shifts, rotations and brightness changes, so nothing rests on ORL.
+- ORL (../shared/datasets/orl_faces: 40 people x 10 photos, 112 x 92);
+- AR (../shared/datasets/ar_faces: 99 people x 14 images, 60 x 43).
 
-Peers have no yes/no rule of their own; they get, in each run, the threshold that lets
-1 % of the other pairs through (an oracle advantage), and Moiré is shown at that rate too.
+Per set, in one run and on the same probes:
 
-Run: ``nice -n 10 python benchmarks/bench_matching.py`` (about 10 minutes on 2 cores;
-``--quick``: one seed, fewer levels and probes). Exits with status 2 when the ORL
-faces are not there. Writes the ``bench_matching`` section of docs/benchmarks.md.
+1. **The decision** (``match(...).is_match`` with its defaults, one rule for every set):
+   genuine pairs = a gallery photo plus Gaussian noise against itself, impostor pairs =
+   that noisy photo against every other person's gallery photo; accept rates of both at
+   each noise level (the false-reject rate is 1 − the genuine accept rate);
+2. **same-photo identification**: rank-1 and ROC AUC of the score (and of NCC
+   ``cv2.matchTemplate`` TM_CCOEFF_NORMED, SAD, SSIM) at each noise level;
+3. **different-photo identification**: every other photo of a person as the probe;
+4. ROC curves of (2) at σ = 20 and of (3) (docs/images/matching_roc.png);
+5. the paper's rule (``method="paper"``) on a subset: genuine and impostor accept rates;
+6. not faces: scikit-image photographs and textures with noise, shift + rotation, contrast;
+7. time per comparison against NCC at the ORL size and at 320 x 243.
+
+Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_matching.py`` (about 15 minutes on 2
+cores; ``--quick``: one seed and fewer levels). Writes the ``bench_matching`` section of
+docs/benchmarks.md and the decision table of docs/matching.md.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -36,21 +39,159 @@ from scipy import ndimage
 from skimage import data, transform
 from skimage.metrics import structural_similarity
 
-from _report import ORL_DIR, ROOT, median_time, table, write_section
-from napari_moire import identify, identify_many, match, noise_experiment, plot_noise_experiment
-from napari_moire.similarity import SIGMA_PER_PAPER_LEVEL, add_noise
+from _report import ROOT, median_time, table, write_section
+from napari_moire import identify_many, match
+from napari_moire.matching import DEFAULT_FAR, add_noise
 
-PLOT = ROOT / "docs" / "images" / "matching_noise.png"
-SUBJECTS, PHOTOS = 40, 10
+DATASETS = ROOT.parent / "shared" / "datasets"
+ROC_PLOT = ROOT / "docs" / "images" / "matching_roc.png"
+MATCHING_DOC = ROOT / "docs" / "matching.md"
+TARGETS = "false accepts ≤ 1 % at σ = 0; genuine accepted ≥ 99 % up to σ = 20, ≥ 90 % at σ = 40"
 
 
-def load_orl(folder: Path) -> np.ndarray:
-    """ORL photos as a (subject, photo, rows, cols) uint8 array."""
-    faces = np.zeros((SUBJECTS, PHOTOS, 112, 92), dtype=np.uint8)
-    for s in range(SUBJECTS):
-        for k in range(PHOTOS):
-            faces[s, k] = iio.imread(folder / f"s{s + 1}" / f"{k + 1}.pgm")
-    return faces
+# ------------------------------------------------------------------------- data
+
+
+def load_orl(folder: Path):
+    if not (folder / "s1" / "1.pgm").is_file():
+        return None
+    return np.array([[iio.imread(folder / f"s{s + 1}" / f"{k + 1}.pgm") for k in range(10)]
+                     for s in range(40)])
+
+
+def load_ar(folder: Path):
+    people = sorted(p for p in folder.glob("s*") if p.is_dir()) if folder.is_dir() else []
+    if not people:
+        return None
+    return np.array([[iio.imread(f) for f in sorted(p.glob("*.png"))] for p in people])
+
+
+SETS = {
+    "ORL": (lambda: load_orl(DATASETS / "orl_faces"), "40 people × 10 photos, 112 × 92"),
+    "AR": (lambda: load_ar(DATASETS / "ar_faces"), "99 people × 14 images, 60 × 43"),
+}
+
+
+# ------------------------------------------------------------------------- measures
+
+
+def ncc(probe, image) -> float:
+    return float(cv2.matchTemplate(np.asarray(probe, np.float32), np.asarray(image, np.float32),
+                                   cv2.TM_CCOEFF_NORMED)[0, 0])
+
+
+def ssim(probe, image) -> float:
+    return float(structural_similarity(np.asarray(probe, np.float64),
+                                       np.asarray(image, np.float64), data_range=255.0))
+
+
+def sad(probe, image) -> float:
+    return -float(np.abs(np.asarray(probe, np.float64) - image).sum())
+
+
+PEERS = {"NCC": ncc, "SAD": sad, "SSIM": ssim}
+MEASURES = ["Moiré score", *PEERS]
+
+
+def matrices(probes, gallery, peers=True) -> dict:
+    """name -> (P, G) scores; 'decision' -> (P, G) bool; 'share' -> the decision statistic."""
+    batch = identify_many(probes, gallery, scheduler="synchronous", progress=False)
+    out = {"Moiré score": batch.scores, "decision": batch.is_match, "share": batch.shares}
+    if peers:
+        gallery_f = [np.asarray(g, np.float64) for g in gallery]
+        for name, fn in PEERS.items():
+            out[name] = np.array([[fn(p, g) for g in gallery_f] for p in probes])
+    return out
+
+
+def split(values, truth):
+    mask = np.zeros(values.shape, dtype=bool)
+    mask[np.arange(len(values)), truth] = True
+    return values[mask], values[~mask]
+
+
+def rank1(scores, truth) -> float:
+    return float(np.mean(np.argmax(np.nan_to_num(scores, nan=-np.inf), axis=1) == truth))
+
+
+def auc(scores, truth) -> float:
+    """Mann-Whitney U / (positives × negatives), ties counted half."""
+    pos, neg = (np.nan_to_num(v, nan=-np.inf) for v in split(scores, truth))
+    _, inverse, counts = np.unique(np.concatenate([pos, neg]), return_inverse=True,
+                                   return_counts=True)
+    starts = np.cumsum(counts) - counts
+    ranks = (starts + (counts + 1) / 2.0)[inverse]
+    u = ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2.0
+    return float(u / (len(pos) * len(neg)))
+
+
+def roc(scores, truth):
+    pos, neg = (np.nan_to_num(v, nan=-np.inf) for v in split(scores, truth))
+    cuts = np.unique(np.concatenate([pos, neg]))[::-1]
+    return (np.array([np.mean(neg >= c) for c in cuts]),
+            np.array([np.mean(pos >= c) for c in cuts]))
+
+
+def pct(x) -> str:
+    return f"{100 * x:.1f} %"
+
+
+# ------------------------------------------------------------------------- protocols
+
+
+def noise_protocol(name, faces, sigmas, seeds) -> dict:
+    """Same photo plus noise against the gallery: decision rates, rank-1, AUC per σ."""
+    gallery = list(faces[:, 0])
+    truth = np.arange(len(gallery))
+    out = {}
+    for sigma in sigmas:
+        runs = []
+        for seed in seeds:
+            probes = [add_noise(g, sigma, 1000 * seed + k) for k, g in enumerate(gallery)]
+            runs.append(matrices(probes, gallery, peers=seed == seeds[0]))
+        genuine = np.concatenate([split(r["decision"], truth)[0] for r in runs])
+        impostor = np.concatenate([split(r["decision"], truth)[1] for r in runs])
+        row = {"genuine": float(genuine.mean()), "impostor": float(impostor.mean()),
+               "n_genuine": genuine.size, "n_impostor": impostor.size,
+               "runs": runs}
+        for m in MEASURES:
+            usable = [r for r in runs if m in r]
+            row[m] = (np.mean([rank1(r[m], truth) for r in usable]),
+                      np.mean([auc(r[m], truth) for r in usable]))
+        out[sigma] = row
+        print(f"  {name} σ={sigma:g}: genuine {row['genuine']:.3f} impostor "
+              f"{row['impostor']:.4f} rank-1 " + ", ".join(
+                  f"{m} {row[m][0]:.2f}" for m in MEASURES), flush=True)
+    return out
+
+
+def other_photo_protocol(name, faces) -> tuple[dict, dict, np.ndarray]:
+    gallery = list(faces[:, 0])
+    people, photos = faces.shape[:2]
+    probes = [faces[s, p] for s in range(people) for p in range(1, photos)]
+    truth = np.repeat(np.arange(people), photos - 1)
+    m = matrices(probes, gallery)
+    genuine, impostor = (v.mean() for v in split(m["decision"], truth))
+    result = {k: (rank1(m[k], truth), auc(m[k], truth)) for k in MEASURES}
+    result["decision"] = (float(genuine), float(impostor), len(probes))
+    print(f"  {name} other photos: " + ", ".join(f"{k} {result[k][0]:.3f}" for k in MEASURES),
+          flush=True)
+    return result, m, truth
+
+
+def paper_protocol(faces, sigmas, n=8) -> list:
+    """The paper's rule on n people: an image (plus noise) against itself and the others."""
+    gallery = list(faces[:n, 0])
+    rows = []
+    for sigma in sigmas:
+        probes = [add_noise(g, sigma, k) for k, g in enumerate(gallery)]
+        batch = identify_many(probes, gallery, scheduler="synchronous", progress=False,
+                              method="paper")
+        truth = np.arange(n)
+        genuine, impostor = split(batch.is_match, truth)
+        rows.append([f"{sigma:g}", pct(genuine.mean()), pct(impostor.mean()),
+                     pct(rank1(batch.scores, truth))])
+    return rows
 
 
 def general_images() -> tuple[list, list]:
@@ -70,307 +211,205 @@ def general_images() -> tuple[list, list]:
     return [255 * (im - im.min()) / np.ptp(im) for im in images], names
 
 
-# ------------------------------------------------------------------------- the measures
-
-
-def ncc(probe, image) -> float:
-    return float(cv2.matchTemplate(probe.astype(np.float32), image.astype(np.float32),
-                                   cv2.TM_CCOEFF_NORMED)[0, 0])
-
-
-def ssim(probe, image) -> float:
-    return float(structural_similarity(np.asarray(probe, np.float64),
-                                       np.asarray(image, np.float64), data_range=255.0))
-
-
-def sad(probe, image) -> float:
-    return -float(np.abs(np.asarray(probe, np.float64) - image).sum())
-
-
-PEERS = {"normalised correlation": ncc, "SSIM": ssim, "SAD": sad}
-MOIRE = {"Moiré pairs": {}, "Moiré (paper's rule)": {"method": "paper"}}
-MEASURES = [*MOIRE, *PEERS]
-
-
-def score_matrices(probes, gallery) -> dict:
-    """name -> (scores (P, G), decisions (P, G) or None), every measure on the same probes."""
-    out = {}
-    for name, options in MOIRE.items():
-        batch = identify_many(probes, gallery, scheduler="synchronous", progress=False,
-                              **options)
-        out[name] = (batch.scores, batch.is_match)
-    gallery_f = [np.asarray(g, np.float64) for g in gallery]
-    for name, fn in PEERS.items():
-        out[name] = (np.array([[fn(p, g) for g in gallery_f] for p in probes]), None)
-    return out
-
-
-def rank1(scores, truth) -> float:
-    return float(np.mean(np.argmax(scores, axis=1) == truth))
-
-
-def split(values, truth):
-    mask = np.zeros(values.shape, dtype=bool)
-    mask[np.arange(len(values)), truth] = True
-    return values[mask], values[~mask]
-
-
-def auc(scores, truth) -> float:
-    pos, neg = split(scores, truth)
-    pos, neg = pos[np.isfinite(pos)], neg[np.isfinite(neg)]
-    greater = (pos[:, None] > neg[None]).mean()
-    ties = (pos[:, None] == neg[None]).mean()
-    return float(greater + 0.5 * ties)
-
-
-def tpr_at_fpr(scores, truth, fpr=0.01) -> float:
-    pos, neg = split(scores, truth)
-    cut = np.quantile(neg, 1.0 - fpr, method="higher")
-    return float(np.mean(pos > cut))
-
-
-def rates(decisions, truth) -> tuple[float, float]:
-    pos, neg = split(decisions, truth)
-    return float(pos.mean()), float(neg.mean())
-
-
-def pct(x) -> str:
-    return f"{100 * x:.1f} %"
-
-
-def summarise(runs: list[tuple[dict, np.ndarray]]) -> dict:
-    """Pool several runs (seeds): rank-1 and AUC averaged, decisions pooled."""
-    out = {}
-    for name in MEASURES:
-        r1 = np.mean([rank1(m[name][0], t) for m, t in runs])
-        areas = np.mean([auc(m[name][0], t) for m, t in runs])
-        at1 = np.mean([tpr_at_fpr(m[name][0], t) for m, t in runs])
-        decided = None
-        if runs[0][0][name][1] is not None:
-            tp = np.mean([rates(m[name][1], t)[0] for m, t in runs])
-            fp = np.mean([rates(m[name][1], t)[1] for m, t in runs])
-            decided = (tp, fp)
-        out[name] = {"rank1": r1, "auc": areas, "tpr@1%": at1, "decision": decided}
-    return out
-
-
-# ------------------------------------------------------------------------- protocols
-
-
-def noise_protocol(gallery, sigmas, seeds) -> tuple[str, dict]:
-    truth = np.arange(len(gallery))
-    results = {}
-    for sigma in sigmas:
-        runs = []
-        for seed in seeds:
-            probes = [add_noise(g, sigma, seed * 1000 + k) for k, g in enumerate(gallery)]
-            runs.append((score_matrices(probes, gallery), truth))
-        results[sigma] = summarise(runs)
-        print(f"  noise sigma={sigma}: "
-              + ", ".join(f"{n} {results[sigma][n]['rank1']:.2f}" for n in MEASURES), flush=True)
-    header = ["σ (gray levels)", *MEASURES]
-    rank_rows = [[f"{s:g}", *(pct(results[s][n]["rank1"]) for n in MEASURES)] for s in sigmas]
-    auc_rows = [[f"{s:g}", *(f"{results[s][n]['auc']:.4f}" for n in MEASURES)] for s in sigmas]
-    decision_rows = []
-    for s in sigmas:
-        row = [f"{s:g}"]
-        for name in MOIRE:
-            tp, fp = results[s][name]["decision"]
-            row.append(f"{pct(tp)} / {pct(fp)}")
-        row += [pct(results[s][n]["tpr@1%"]) for n in MEASURES]
-        decision_rows.append(row)
-    text = "\n\n".join([
-        f"**Rank-1 identification rate** (40 probes per seed, {len(seeds)} seed(s)):",
-        table(header, rank_rows),
-        "**ROC AUC**, true pair vs the 39 other pairs of each probe:",
-        table(header, auc_rows),
-        "**Yes/no decision.** True-positive / false-positive rate of Moiré's own rule, then "
-        "the true-positive rate of every measure at the threshold that lets 1 % of the other "
-        "pairs through (set in the same run: an advantage the peers need, having no rule):",
-        table(["σ", *(f"{n}: TPR / FPR" for n in MOIRE),
-               *(f"{n}: TPR @ 1 % FPR" for n in MEASURES)], decision_rows),
-    ])
-    return text, results
-
-
-def other_photo_protocol(faces, photos) -> tuple[str, dict]:
-    gallery = list(faces[:, 0])
-    probes = [faces[s, p] for s in range(SUBJECTS) for p in photos]
-    truth = np.repeat(np.arange(SUBJECTS), len(photos))
-    result = summarise([(score_matrices(probes, gallery), truth)])
-    rows = []
-    for name in MEASURES:
-        r = result[name]
-        decided = f"{pct(r['decision'][0])} / {pct(r['decision'][1])}" if r["decision"] else "–"
-        rows.append([name, pct(r["rank1"]), f"{r['auc']:.3f}", pct(r["tpr@1%"]), decided])
-    text = (f"Probe = photo {photos[0] + 1}–{photos[-1] + 1} of each subject "
-            f"({len(probes)} probes), gallery = photo 1:\n\n"
-            + table(["measure", "rank-1", "ROC AUC", "TPR @ 1 % FPR", "own rule: TPR / FPR"],
-                    rows))
-    return text, result
-
-
 def general_protocol() -> str:
     images, names = general_images()
     truth = np.arange(len(images))
 
     def shifted_rotated(im, k):
         moved = ndimage.shift(im, (2, -2), mode="nearest")
-        return transform.rotate(moved, 2.0, mode="edge", preserve_range=True)
+        return transform.rotate(moved, 1.0, mode="edge", preserve_range=True)
 
     cases = {
         "σ = 10 noise": lambda im, k: add_noise(im, 10.0, k),
         "σ = 20 noise": lambda im, k: add_noise(im, 20.0, k),
         "σ = 40 noise": lambda im, k: add_noise(im, 40.0, k),
-        "shift (2, −2) px + 2° rotation": shifted_rotated,
+        "shift (2, −2) px + 1° rotation": shifted_rotated,
         "contrast × 0.6 + 40": lambda im, k: 0.6 * im + 40.0,
         "gamma 0.6": lambda im, k: 255.0 * (im / 255.0) ** 0.6,
     }
     rows = []
     for label, perturb in cases.items():
-        probes = [perturb(im, k) for k, im in enumerate(images)]
-        r = summarise([(score_matrices(probes, images), truth)])
-        tp, fp = r["Moiré pairs"]["decision"]
-        rows.append([label, *(pct(r[n]["rank1"]) for n in MEASURES),
-                     f"{pct(tp)} / {pct(fp)}"])
-        print(f"  general {label}: " + ", ".join(f"{n} {r[n]['rank1']:.2f}" for n in MEASURES),
-              flush=True)
-    return (f"{len(images)} images ({', '.join(names)}), 128 × 128, each probe against all of "
-            "them. Rank-1 rate, and the Moiré decision's TPR / FPR:\n\n"
-            + table(["probe", *MEASURES, "Moiré pairs: TPR / FPR"], rows))
+        m = matrices([perturb(im, k) for k, im in enumerate(images)], images)
+        genuine, impostor = split(m["decision"], truth)
+        rows.append([label, *(pct(rank1(m[n], truth)) for n in MEASURES),
+                     f"{pct(genuine.mean())} / {pct(impostor.mean())}"])
+    return (f"{len(images)} images ({', '.join(names)}), 128 × 128, each probe against all "
+            "of them. Rank-1 rate, and the decision's genuine / impostor accept rates:\n\n"
+            + table(["probe", *MEASURES, "decision: genuine / impostor"], rows))
 
 
-def timing(faces, repeats: int) -> str:
-    gallery40 = list(faces[:, 0])
-    gallery400 = list(faces.reshape(-1, *faces.shape[2:]))
-    probe = add_noise(faces[0, 0], 10.0, 0)
-    other = faces[1, 0]
-    rows = [["Moiré pairs: match(a, b) (both images converted)",
-             median_time(lambda: match(probe, other), repeats) * 1e3]]
-    rows.append(["Moiré (paper's rule): match(a, b, method='paper')",
-                 median_time(lambda: match(probe, other, method="paper"), repeats) * 1e3])
-    for name, fn in PEERS.items():
-        rows.append([name, median_time(lambda fn=fn: fn(probe, np.asarray(other, float)),
-                                       repeats) * 1e3])
-    per_comparison = table(["one comparison", "time (ms)"],
-                           [[n, f"{t:.2f}"] for n, t in rows])
-
-    id_rows = []
-    for label, gallery in (("40", gallery40), ("400", gallery400)):
-        t_identify = median_time(lambda g=gallery: identify(probe, g), max(2, repeats // 2))
-        probes = [add_noise(faces[k % SUBJECTS, 0], 10.0, k) for k in range(20)]
-        start = time.perf_counter()
-        identify_many(probes, gallery, scheduler="synchronous", progress=False)
-        t_prepared = (time.perf_counter() - start) / len(probes)
-        gallery_f = [np.asarray(g, np.float64) for g in gallery]
-        peer_times = [median_time(lambda fn=fn, g=gallery_f: [fn(probe, x) for x in g],
-                                  max(2, repeats // 2)) for fn in PEERS.values()]
-        id_rows.append([label, f"{t_identify:.2f}", f"{t_prepared:.3f}",
-                        *(f"{t:.3f}" for t in peer_times)])
-    per_identification = table(
-        ["gallery", "Moiré identify() (s, gallery converted in the call)",
-         "Moiré identify_many (s per probe, gallery prepared once)",
-         *(f"{n} (s)" for n in PEERS)], id_rows)
-
-    probes = [add_noise(faces[k % SUBJECTS, k // SUBJECTS], 10.0, k) for k in range(80)]
-    through = []
-    for scheduler in ("threads", "processes"):
-        for workers in (1, 2, 4):
-            start = time.perf_counter()
-            identify_many(probes, gallery40, scheduler=scheduler, num_workers=workers,
-                          progress=False)
-            elapsed = time.perf_counter() - start
-            through.append([scheduler, workers, f"{len(probes) / elapsed:.1f}",
-                            f"{len(probes) * len(gallery40) / elapsed:.0f}"])
-    try:
-        from distributed import Client, LocalCluster
-
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                          dashboard_address=None) as cluster, Client(cluster) as client:
-            identify_many(probes[:4], gallery40, client=client, progress=False)  # warm up
-            start = time.perf_counter()
-            identify_many(probes, gallery40, client=client, progress=False)
-            elapsed = time.perf_counter() - start
-        through.append(["distributed LocalCluster", 2, f"{len(probes) / elapsed:.1f}",
-                        f"{len(probes) * len(gallery40) / elapsed:.0f}"])
-    except ImportError:
-        pass
-    throughput = table(["dask scheduler", "workers", "probes / s", "comparisons / s"], through)
-    return "\n\n".join([
-        per_comparison,
-        "Per identification (one noisy probe against the gallery):",
-        per_identification,
-        f"identify_many throughput, {len(probes)} probes against the 40-image gallery. "
-        f"The machine has {os.cpu_count()} cores, so more than 2 workers cannot add speed; "
-        "process workers pay for starting and for shipping the prepared gallery:",
-        throughput,
-    ])
+def _photographs(shape, n=10) -> list:
+    names = ["camera", "moon", "coins", "text", "brick", "grass", "gravel", "page", "clock",
+             "horse", "astronaut", "coffee", "chelsea", "rocket"][:n]
+    images = []
+    for name in names:
+        image = np.asarray(getattr(data, name)(), dtype=np.float64)
+        if image.ndim == 3:
+            image = image[..., :3] @ np.array([0.2125, 0.7154, 0.0721])
+        images.append(np.clip(transform.resize(image, shape, anti_aliasing=True,
+                                               preserve_range=True), 0, 255).astype(np.uint8))
+    return images
 
 
-def noise_figure(gallery, seeds) -> str:
-    result = noise_experiment(gallery, probe=0, seeds=seeds)
-    PLOT.parent.mkdir(parents=True, exist_ok=True)
-    plot_noise_experiment(result, PLOT, title="ORL subject 1 + noise vs the 40-face gallery")
-    rows = [[f"{r['sigma']:g}", f"{r['sigma'] / SIGMA_PER_PAPER_LEVEL:.1f}",
-             f"{r['true_score']:.3f}", f"{r['best_other_score']:.3f}", f"{r['threshold']:.3f}",
-             pct(r["rank1"]), pct(r["true_match_rate"]), f"{r['false_matches']:.1f}"]
-            for r in result.table()]
-    return (f"`noise_experiment` (the paper's Figs. 10–11): ORL subject 1 plus noise against "
-            f"the 40-face gallery, {len(seeds)} seed(s) per level; means over the seeds. The "
-            "paper's level is σ / 1.47, an assumption (docs/matching.md).\n\n"
-            + table(["σ", "≈ paper level", "true-pair score", "best other", "threshold",
-                     "rank-1", "true pair a match", "false matches"], rows)
-            + f"\n\n![Moiré score vs noise](images/{PLOT.name})")
+def timing(faces_by_set: dict, repeats: int) -> str:
+    """Time per comparison: NCC, match(a, b), and identify_many over distinct images.
+
+    identify_many's time includes preparing the gallery and the probes (amortised over
+    the probes × gallery comparisons of the call).
+    """
+    sizes = [(f"{n} {f.shape[2]} × {f.shape[3]}", list(f[:20, 0]))
+             for n, f in faces_by_set.items()]
+    sizes.append(("320 × 243 (photographs)", _photographs((243, 320))))
+    rows = []
+    for label, gallery in sizes:
+        probes = [add_noise(g, 10.0, k) for k, g in enumerate(gallery[:5])]
+        a, b = probes[0], gallery[1]
+        t_ncc = median_time(lambda a=a, b=b: ncc(a, b), repeats * 20)
+        t_match = median_time(lambda a=a, b=b: match(a, b), repeats)
+        t_batch = median_time(lambda p=probes, g=gallery: identify_many(
+            p, g, scheduler="synchronous", progress=False), max(2, repeats // 2))
+        t_batch /= len(probes) * len(gallery)
+        rows.append([label, f"{t_ncc * 1e3:.3f}", f"{t_match * 1e3:.2f}",
+                     f"{t_batch * 1e3:.3f}", f"{t_batch / t_ncc:.1f}×"])
+    return table(["image size", "NCC (ms)", "match(a, b) (ms, both images converted)",
+                  "per comparison in identify_many (ms, preparation included)",
+                  "per comparison / NCC"], rows)
+
+
+# ------------------------------------------------------------------------- report
+
+
+def roc_figure(curves: dict, path: Path) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(4.2 * len(curves), 7.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, len(curves), squeeze=False)
+    for col, (set_name, panels) in enumerate(curves.items()):
+        for row, (title, (m, truth, point)) in enumerate(panels.items()):
+            ax = axes[row, col]
+            for name in ["share", *MEASURES]:
+                far, tar = roc(m[name], truth)
+                label = "Moiré share (decision)" if name == "share" else name
+                ax.plot(np.maximum(far, 1e-4), tar, label=label)
+            ax.plot(*point, "k*", ms=10, label=f"Moiré decision (far={DEFAULT_FAR:g})")
+            ax.set_xscale("log")
+            ax.set_xlim(1e-4, 1)
+            ax.set_ylim(0, 1.01)
+            ax.set_xlabel("impostor accept rate")
+            ax.set_ylabel("genuine accept rate")
+            ax.set_title(f"{set_name}: {title}", fontsize=10)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, loc="lower right")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
+def decision_table(noise: dict) -> str:
+    sigmas = list(next(iter(noise.values())))
+    header = ["σ", *(f"{s}: genuine accepted / impostors accepted" for s in noise)]
+    rows = []
+    for sigma in sigmas:
+        rows.append([f"{sigma:g}", *(f"{pct(noise[s][sigma]['genuine'])} / "
+                                     f"{pct(noise[s][sigma]['impostor'])}" for s in noise)])
+    counts = "; ".join(f"{s}: {noise[s][sigmas[0]]['n_genuine']} genuine and "
+                       f"{noise[s][sigmas[0]]['n_impostor']} impostor pairs per level"
+                       for s in noise)
+    return (f"`match(a, b).is_match` with its defaults (far = {DEFAULT_FAR:g}, share ≥ 0.5), "
+            f"the same rule for every set ({counts}). Targets: {TARGETS}.\n\n"
+            + table(header, rows))
+
+
+def write_matching_doc(text: str) -> None:
+    """Replace the generated decision table in docs/matching.md."""
+    doc = MATCHING_DOC.read_text(encoding="utf-8")
+    begin, end = "<!-- begin decision-table -->", "<!-- end decision-table -->"
+    if begin not in doc:
+        print(f"bench_matching: {MATCHING_DOC} has no {begin} marker; table not written",
+              file=sys.stderr)
+        return
+    head, rest = doc.split(begin, 1)
+    tail = rest.split(end, 1)[1]
+    MATCHING_DOC.write_text(f"{head}{begin}\n{text}\n{end}{tail}", encoding="utf-8")
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true",
-                        help="one seed, fewer levels and probes (a smoke run)")
+    parser.add_argument("--quick", action="store_true", help="one seed, fewer noise levels")
     args = parser.parse_args(argv)
-    if not (ORL_DIR / "s1" / "1.pgm").is_file():
-        print(f"bench_matching: the ORL faces are not at {ORL_DIR} (40 folders s1..s40 of "
-              "10 PGM photos each); put them there (or beside the clone as "
-              "../shared/datasets/orl_faces) and run again. Nothing was written.",
-              file=sys.stderr)
+    faces_by_set, absent = {}, []
+    for name, (load, _) in SETS.items():
+        faces = load()
+        if faces is None:
+            absent.append(name)
+            print(f"bench_matching: the {name} faces are not in {DATASETS}; that set is "
+                  "skipped", file=sys.stderr)
+        else:
+            faces_by_set[name] = faces
+    if not faces_by_set:
+        print("bench_matching: no face set found; nothing was written", file=sys.stderr)
         return 2
-    faces = load_orl(ORL_DIR)
-    gallery = list(faces[:, 0])
-    sigmas = (0, 20, 80) if args.quick else (0, 5, 10, 20, 40, 80)
+    sigmas = (0, 20, 40) if args.quick else (0, 5, 10, 20, 40, 80)
     seeds = (0,) if args.quick else (0, 1, 2)
-    photos = (1,) if args.quick else tuple(range(1, PHOTOS))
-    print("noise protocol", flush=True)
-    noise_text, _ = noise_protocol(gallery, sigmas, seeds)
-    print("different photos", flush=True)
-    photo_text, _ = other_photo_protocol(faces, photos)
-    print("noise experiment", flush=True)
-    figure_text = noise_figure(gallery, seeds)
+    start = time.perf_counter()
+    noise, photos, curves, paper = {}, {}, {}, {}
+    for name, faces in faces_by_set.items():
+        print(name, flush=True)
+        noise[name] = noise_protocol(name, faces, sigmas, seeds)
+        photos[name], m_photo, t_photo = other_photo_protocol(name, faces)
+        s20 = 20 if 20 in noise[name] else sigmas[-1]
+        run = noise[name][s20]["runs"][0]
+        truth = np.arange(len(faces))
+        same_point = (max(run["decision"][~np.eye(len(truth), dtype=bool)].mean(), 1e-4),
+                      np.diag(run["decision"]).mean())
+        other_point = (max(photos[name]["decision"][1], 1e-4), photos[name]["decision"][0])
+        curves[name] = {f"same photo, σ = {s20}": (run, truth, same_point),
+                        "different photo": (m_photo, t_photo, other_point)}
+        paper[name] = paper_protocol(faces, sigmas)
+    roc_figure(curves, ROC_PLOT)
     print("general images", flush=True)
     general_text = general_protocol()
     print("timing", flush=True)
-    timing_text = timing(faces, 3 if args.quick else 7)
-    body = "\n\n".join([
-        "ORL faces (40 subjects, gallery = photo 1 of each, 92 × 112); napari-moire's "
-        "`identify` with its defaults (\"pairs\": 3° rotation, 3×3 Laplacian dots at 5 % "
-        "after 3×3 averaging, shifts up to 2 px and rotations up to 2° searched), the paper's "
-        "own rule (`method=\"paper\"`: no averaging, accumulator count at the centre, 25 lines "
-        "per 64 windows), `cv2.matchTemplate` TM_CCOEFF_NORMED on same-size images, "
-        "`skimage.metrics.structural_similarity` and the sum of absolute differences, in one "
-        "run on the same probes. Noise: Gaussian, σ in gray levels, rounded and clipped to "
-        "0–255."
-        + (" **Quick run** (one seed, fewer levels and probes)." if args.quick else ""),
-        "### 1. Same photo plus noise (the paper's protocol)",
-        noise_text,
-        "### 2. A different photo of the same person",
-        photo_text,
-        "### 3. Noise experiment (paper Figs. 10–11)",
-        figure_text,
-        "### 4. Not faces: photographs and textures",
-        general_text,
-        "### 5. Time",
-        timing_text,
-    ])
-    write_section("bench_matching", "Moiré matching and face identification (issue 5)", body)
+    timing_text = timing(faces_by_set, 3 if args.quick else 7)
+
+    decision = decision_table(noise)
+    parts = [
+        "Face sets: " + "; ".join(f"**{n}** ({SETS[n][1]})" for n in faces_by_set)
+        + (f". Not found, skipped: {', '.join(absent)}" if absent else "")
+        + f". Gallery = the first photo of each person. Noise: Gaussian σ in gray levels, "
+        f"rounded and clipped to 0–255, {len(seeds)} seed(s) per level. Peers: NCC "
+        "(`cv2.matchTemplate` TM_CCOEFF_NORMED on same-size images), SAD, SSIM "
+        "(`skimage.metrics.structural_similarity`), in the same run on the same probes."
+        + (" **Quick run.**" if args.quick else ""),
+        "### 1. The decision (same photo + noise vs other people)",
+        decision,
+        "### 2. Same-photo identification: rank-1 / ROC AUC",
+    ]
+    for name in noise:
+        rows = [[f"{s:g}", *(f"{pct(noise[name][s][m][0])} / {noise[name][s][m][1]:.4f}"
+                             for m in MEASURES)] for s in noise[name]]
+        parts += [f"**{name}**:", table(["σ", *MEASURES], rows)]
+    parts.append("### 3. Different-photo identification (every other photo as the probe)")
+    rows = []
+    for name, r in photos.items():
+        genuine, impostor, n = r["decision"]
+        rows.append([name, n, *(f"{pct(r[m][0])} / {r[m][1]:.3f}" for m in MEASURES),
+                     f"{pct(genuine)} / {pct(impostor)}"])
+    parts += ["Rank-1 / ROC AUC; the decision's accept rates of the same person's other "
+              "photos / of other people:",
+              table(["set", "probes", *MEASURES, "decision: same person / others"], rows),
+              f"![ROC curves]({ROC_PLOT.relative_to(ROOT / 'docs').as_posix()})",
+              "### 4. The paper's rule (`method=\"paper\"`, 8 people per set)"]
+    for name, rows in paper.items():
+        parts += [f"**{name}**:", table(["σ", "genuine accepted", "impostors accepted",
+                                         "rank-1"], rows)]
+    parts += ["### 5. Not faces: photographs and textures", general_text,
+              "### 6. Time per comparison", timing_text,
+              f"_Whole run: {time.perf_counter() - start:.0f} s._"]
+    write_section("bench_matching", "Moiré matching: decision, identification, speed",
+                  "\n\n".join(parts))
+    write_matching_doc(decision)
     return 0
 
 

@@ -7,6 +7,7 @@ parameter, output exists without ``--force``); 3 ran, but no rings were found.
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import math
 import sys
@@ -278,7 +279,7 @@ def _text_progress(unit: str):
 
 def _read_folder(folder) -> tuple[list, list]:
     """The images under `folder` (as identify reads a gallery folder) and their names."""
-    from .similarity import image_files
+    from .matching import image_files
 
     folder = Path(folder)
     if not folder.exists():
@@ -289,7 +290,7 @@ def _read_folder(folder) -> tuple[list, list]:
 
 def _match_options(args) -> dict:
     return dict(method=args.method, average=args.average, tolerance=args.tolerance,
-                max_shift=args.max_shift, max_rotation=args.max_rotation,
+                max_shift=args.max_shift, max_rotation=args.max_rotation, far=args.far,
                 threshold=args.threshold, density=args.density)
 
 
@@ -350,7 +351,7 @@ def cmd_identify(args) -> int:
 
 def cmd_noise_experiment(args) -> int:
     from . import noise_experiment, plot_noise_experiment
-    from .similarity import SIGMA_PER_PAPER_LEVEL
+    from .matching import SIGMA_PER_PAPER_LEVEL
 
     if args.gallery is None:
         from .samples import face_set
@@ -386,25 +387,31 @@ def cmd_noise_experiment(args) -> int:
 
 
 def _add_match_options(parser) -> None:
-    parser.add_argument("--angle", type=float, default=3.0,
+    from .matching import DEFAULT_FAR, PAIRS_THRESHOLD, match
+
+    defaults = {name: p.default for name, p in inspect.signature(match).parameters.items()}
+    parser.add_argument("--angle", type=float, default=defaults["angle"],
                         help="Moiré rotation, degrees, counter-clockwise (default: %(default)s)")
-    parser.add_argument("--method", choices=("pairs", "paper"), default="pairs",
-                        help="score: ring pairs beyond chance, or the paper's accumulator "
-                        "count (default: %(default)s)")
-    parser.add_argument("--density", type=float, default=0.05,
+    parser.add_argument("--method", choices=("pairs", "paper"), default=defaults["method"],
+                        help="decision: ring pairs beyond chance as strong as a noisy copy's, "
+                        "or the paper's accumulator count (default: %(default)s)")
+    parser.add_argument("--far", type=float, default=DEFAULT_FAR,
+                        help="false-accept rate of the pairs decision: the largest p-value "
+                        "of the rings under the shifted-away null (default: %(default)s)")
+    parser.add_argument("--density", type=float, default=defaults["density"],
                         help="dot density (default: %(default)s)")
     parser.add_argument("--average", type=int, default=None,
-                        help="mean-filter size before the Laplacian, px (default: 3 for "
-                        "pairs, 0 for paper)")
-    parser.add_argument("--tolerance", type=float, default=1.5,
+                        help="mean-filter size before the Laplacian, px (default: 3)")
+    parser.add_argument("--tolerance", type=float, default=defaults["tolerance"],
                         help="partner distance scale, px (default: %(default)s)")
-    parser.add_argument("--max-shift", type=int, default=2,
+    parser.add_argument("--max-shift", type=int, default=defaults["max_shift"],
                         help="largest shift searched, px (default: %(default)s)")
-    parser.add_argument("--max-rotation", type=float, default=2.0,
+    parser.add_argument("--max-rotation", type=float, default=defaults["max_rotation"],
                         help="largest rotation searched, degrees (default: %(default)s)")
     parser.add_argument("--threshold", type=float, default=None,
-                        help="least score for a match (default: 0.3 for pairs; 25 lines "
-                        "per 64 windows for paper)")
+                        help=f"least share of a noisy copy's ring pairs for a pairs match "
+                        f"(default: {PAIRS_THRESHOLD}), or lines for paper (default: 25 per "
+                        "64 windows that hold dots)")
 
 
 def build_parser() -> argparse.ArgumentParser:

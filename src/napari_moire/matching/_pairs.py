@@ -19,7 +19,7 @@ from scipy import fft, ndimage
 from .._validate import as_gray_image, check_sparse
 from ..disparity import as_dots
 from ..geometry import rotation_matrix
-from ._settings import LOCAL_SCALE, MIN_DOTS, NULL_GAP, Settings
+from ._settings import EXACT_FRACTION, MIN_DOTS, NULL_GAP, Settings
 
 #: The high-pass kernel of Immerkær's noise estimate (difference of two Laplacians).
 _NOISE_KERNEL = np.array([[1.0, -2.0, 1.0], [-2.0, 4.0, -2.0], [1.0, -2.0, 1.0]])
@@ -111,30 +111,44 @@ def _check_dots(dots: np.ndarray, name: str) -> None:
 
 @dataclass(frozen=True)
 class Reference:
-    """The `b` side prepared once: per kind of dot, the partner map minus its local chance.
+    """The `b` side prepared once: per kind of dot, its partner maps and their spectra.
 
-    The partner map gives a dot of `a` at p the weight exp(−d²/2·tolerance²) of the
-    distance d to the nearest dot of `b` (0 beyond 3·tolerance); its local chance is
-    the same map blurred over LOCAL_SCALE px — what the dot would get from `b`'s dots
-    where they are but not exactly there. Their difference, the *excess*, is 0 on
-    average wherever the dots of both images sit, which is what removes the chance
+    For a dot of `a` at p, the similarity map holds the weight exp(−d²/2·tolerance²)
+    of the distance d to the nearest dot of `b` of its kind (0 beyond 3·tolerance);
+    its mean over the image is the chance level of that weight. The excess map holds
+    the weight of an exact partner minus its *local* chance (see :func:`_maps`): 0 on
+    average wherever the dots of both images sit, which removes the chance
     coincidences of images whose dots crowd into the same places (a face on a plain
-    background). ``spectra`` are its Fourier transforms on the padded canvas.
+    background). ``spectra`` (2, kinds, ...): their conjugate Fourier transforms.
     """
 
     features: Features
-    excess_maps: tuple
-    spectra: np.ndarray  # (kinds, ...): conjugate spectra of the excess maps
+    chance: np.ndarray  # (kinds,): mean of each similarity map
+    spectra: np.ndarray
 
 
-def _excess_map(dots: np.ndarray, tolerance: float) -> np.ndarray:
+def _weight(dots: np.ndarray, tolerance: float) -> np.ndarray:
+    """Partner weight exp(−d²/2·tolerance²) of the distance to the nearest dot, 0 beyond 3·tol."""
     if not dots.any():
         return np.zeros(dots.shape)
     distance = ndimage.distance_transform_edt(~dots)
     weight = np.exp(-0.5 * (distance / tolerance) ** 2)
     weight[distance > 3.0 * tolerance] = 0.0
-    norm = ndimage.gaussian_filter(np.ones(dots.shape), LOCAL_SCALE, mode="constant")
-    return weight - ndimage.gaussian_filter(weight, LOCAL_SCALE, mode="constant") / norm
+    return weight
+
+
+def _maps(dots: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """(similarity map, excess map) of one kind of dot.
+
+    The similarity map is the partner weight at `tolerance`. The excess map is the
+    weight of an exact partner (EXACT_FRACTION · tolerance) minus its local chance:
+    that weight blurred over `tolerance`, what a dot gets from `b`'s dots where they
+    are but not exactly there.
+    """
+    exact = _weight(dots, EXACT_FRACTION * tolerance)
+    norm = ndimage.gaussian_filter(np.ones(dots.shape), tolerance, mode="constant")
+    local = ndimage.gaussian_filter(exact, tolerance, mode="constant") / norm
+    return _weight(dots, tolerance), exact - local
 
 
 def canvas(s: Settings) -> tuple:
@@ -152,7 +166,8 @@ def reference(feats: Features, s: Settings) -> Reference:
     """Prepare one image as the `b` of comparisons (a gallery image)."""
     size = canvas(s)
     maps = _own_maps(feats, s)
-    return Reference(feats, maps, np.conj(np.stack([_spectrum(m, size) for m in maps])))
+    spectra = [[_spectrum(m[k], size) for m in maps] for k in (0, 1)]
+    return Reference(feats, np.array([m[0].mean() for m in maps]), np.conj(np.array(spectra)))
 
 
 @dataclass(frozen=True)
@@ -161,7 +176,7 @@ class Probe:
 
     features: Features
     spectra: np.ndarray  # (rotations, kinds, ...): rfft2 of the splatted dots
-    inside: np.ndarray  # (rotations, S, S): dots of `a` that land inside `b`, per shift
+    inside: np.ndarray  # (rotations, kinds, S, S): dots of `a` that land inside `b`, per shift
 
 
 def _splat(points: np.ndarray, size: tuple) -> np.ndarray:
@@ -194,15 +209,16 @@ def probe(feats: Features, s: Settings) -> Probe:
         spectra.append([_spectrum(_splat((p - s.center) @ turn.T + s.center, size), size)
                         for p in points])
     spectra = np.array(spectra)
-    inside = fft.irfft2(spectra.sum(axis=1) * frame_spectrum, size, workers=1)
+    inside = fft.irfft2(spectra * frame_spectrum, size, workers=1)
     rows, cols = _window_index(size, s.reach)
-    return Probe(feats, spectra, inside[:, rows, cols])
+    return Probe(feats, spectra, inside[..., rows, cols])
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PairScore:
     """The ring-pair statistics of one comparison (see :class:`~napari_moire.MatchResult`)."""
 
+    similarity: float
     excess: float
     expected: float
     significance: float
@@ -212,19 +228,28 @@ class PairScore:
     rotation: float
 
     @property
-    def score(self) -> float:
+    def share(self) -> float:
+        """Excess relative to a noisy copy's: ≈ 1 for the same image (NaN without dots)."""
         if self.dots < MIN_DOTS or not self.expected > 0:
             return float("nan")
         return self.excess / self.expected
 
 
-def _search(a: Probe, b: Reference, s: Settings) -> np.ndarray:
-    """Excess at every searched and null alignment, (rotations, S, S)."""
+def _search(a: Probe, b: Reference, s: Settings) -> tuple[np.ndarray, np.ndarray]:
+    """Similarity score and excess at every searched and null alignment, (rotations, S, S).
+
+    The score is (paired − chance) / (1 − chance): the share of a perfect ring system
+    found beyond the image-wide chance (0 at chance, 1 for an image with itself).
+    """
     size = canvas(s)
-    product = np.einsum("rk...,k...->r...", a.spectra, b.spectra)
+    product = (a.spectra[None] * b.spectra[:, None]).sum(axis=2)  # (maps, rotations, ...)
     rows, cols = _window_index(size, s.reach)
-    correlation = fft.irfft2(product, size, workers=1)[:, rows, cols]
-    return correlation / np.maximum(a.inside, 1e-6)
+    weight, excess = fft.irfft2(product, size, workers=1)[..., rows, cols]
+    inside = a.inside.sum(axis=1)
+    count = np.maximum(inside, 1e-6)
+    chance = np.tensordot(b.chance, a.inside, axes=(0, 1)) / count
+    paired = weight / count
+    return (paired - chance) / np.maximum(1.0 - chance, 1e-9), excess / count
 
 
 def _masks(s: Settings) -> tuple[np.ndarray, np.ndarray]:
@@ -235,21 +260,23 @@ def _masks(s: Settings) -> tuple[np.ndarray, np.ndarray]:
 
 
 def pair_score(a: Probe, b: Reference, s: Settings) -> PairScore:
-    """Best alignment of `a` with `b`, its significance against the shifted-away null,
-    and the excess a noisy copy would reach."""
-    excess = _search(a, b, s)
+    """Best alignment of `a` with `b`: its similarity score, its excess and significance
+    against the shifted-away null, and the excess a noisy copy would reach."""
+    similarity, excess = _search(a, b, s)
     searched, null = _masks(s)
-    values = np.where(searched, excess, -np.inf)
-    k_rot, r, c = np.unravel_index(int(np.argmax(values)), values.shape)
+    k_rot, r, c = np.unravel_index(int(np.argmax(np.where(searched, excess, -np.inf))),
+                                   excess.shape)
     best = float(excess[k_rot, r, c])
     ring = excess[:, null]
     spread = float(ring.std())
     z = (best - float(ring.mean())) / spread if spread > 0 else float("nan")
     tail = 0.5 * math.erfc(z / math.sqrt(2.0)) if np.isfinite(z) else 1.0
-    shift = np.array([r, c], dtype=np.float64) - s.reach
-    return PairScore(best, expected_excess(a.features, b.features, s), z,
-                     min(1.0, s.alignments * tail), int(round(float(a.inside[k_rot, r, c]))),
-                     shift, s.rotations[k_rot])
+    inside = int(round(float(a.inside[k_rot, :, r, c].sum())))
+    return PairScore(similarity=float(similarity[:, searched].max()), excess=best,
+                     expected=expected_excess(a.features, b.features, s), significance=z,
+                     p_value=min(1.0, s.alignments * tail), dots=inside,
+                     shift=np.array([r, c], dtype=np.float64) - s.reach,
+                     rotation=s.rotations[k_rot])
 
 
 def expected_excess(a: Features, b: Features, s: Settings) -> float:
@@ -269,7 +296,7 @@ def expected_excess(a: Features, b: Features, s: Settings) -> float:
         else:
             noise = np.random.default_rng(_NOISE_SEED).normal(0.0, level, clean.gray.shape)
             copy = Features(_gray_channels(clean.gray + noise, "copy", s), None, 0.0)
-        clean.cache[key] = _excess_at_identity(copy, _own_maps(clean, s))
+        clean.cache[key] = _excess_at_identity(copy, [m[1] for m in _own_maps(clean, s)])
     return clean.cache[key]
 
 
@@ -282,7 +309,7 @@ def _dot_key(s: Settings) -> tuple:
 def _own_maps(feats: Features, s: Settings) -> tuple:
     key = ("maps", _dot_key(s))
     if key not in feats.cache:
-        feats.cache[key] = tuple(_excess_map(c, s.tolerance) for c in feats.channels)
+        feats.cache[key] = tuple(_maps(c, s.tolerance) for c in feats.channels)
     return feats.cache[key]
 
 

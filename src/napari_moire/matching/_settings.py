@@ -24,15 +24,15 @@ METHODS = ("pairs", "paper")
 #: shifted-away null, of the best alignment that still counts as rings.
 DEFAULT_FAR = 1e-3
 
-#: Default least ``"pairs"`` score (the share of the ring pairs a noisy copy would show).
+#: Default least share of a noisy copy's exact ring pairs for a ``"pairs"`` match.
 PAIRS_THRESHOLD = 0.5
 
 #: Fewer dots of `a` than this cannot support a decision.
 MIN_DOTS = 20
 
-#: Scale (px) of the local chance level: the partner map blurred by a Gaussian of this
-#: sigma is what a dot gets from `b`'s dots where they are, but not exactly there.
-LOCAL_SCALE = 1.5
+#: The decision counts exact partners: within this fraction of `tolerance`, beyond their
+#: local chance (the exact-partner map blurred over `tolerance`).
+EXACT_FRACTION = 0.5
 
 #: The null alignments: shifts from max_shift + NULL_GAP to max_shift + NULL_GAP +
 #: NULL_WIDTH px (Chebyshev), far enough that no partner of the searched ones counts.
@@ -87,7 +87,7 @@ class Settings:
 
 
 def settings(shape, angle=3.0, *, method="pairs", density=0.05, average=None, equalize=False,
-             conversion="highpass", bits=None, tolerance=0.75, max_shift=2, max_rotation=1.0,
+             conversion="highpass", bits=None, tolerance=1.5, max_shift=2, max_rotation=1.0,
              far=DEFAULT_FAR, min_significance=None, threshold=None, window=16,
              angle_step=5.0, smoothing=20) -> Settings:
     """Check every option of :func:`~napari_moire.match` and return them as one record."""
@@ -97,9 +97,9 @@ def settings(shape, angle=3.0, *, method="pairs", density=0.05, average=None, eq
     density = check_fraction(density, "density")
     average = DEFAULT_AVERAGE[method] if average is None else check_int(average, "average", 0)
     tolerance = check_positive(tolerance, "tolerance")
-    if tolerance < 0.25:
+    if tolerance < 0.5:
         raise ValueError(
-            f"tolerance must be at least 0.25 px (dot positions are whole pixels), got {tolerance}"
+            f"tolerance must be at least 0.5 px (dot positions are whole pixels), got {tolerance}"
         )
     max_shift = check_int(max_shift, "max_shift", minimum=0)
     if 2 * (max_shift + NULL_GAP + NULL_WIDTH) + 1 > min(shape):

@@ -36,6 +36,8 @@ class IdentifyResult:
         :attr:`MatchResult.score` of the probe against each gallery item, gallery order.
     is_match : ndarray of bool (G,)
         The match decision for each gallery item.
+    shares : ndarray (G,)
+        :attr:`MatchResult.share` per item (``"pairs"``: the decision's statistic).
     p_values : ndarray (G,)
         :attr:`MatchResult.p_value` per item.
     significance : ndarray (G,)
@@ -59,6 +61,7 @@ class IdentifyResult:
     order: np.ndarray
     scores: np.ndarray
     is_match: np.ndarray
+    shares: np.ndarray
     p_values: np.ndarray
     significance: np.ndarray
     thresholds: np.ndarray
@@ -81,7 +84,8 @@ class IdentifyResult:
     def to_records(self, top: int | None = None) -> list[dict]:
         """One row per gallery item, best first (at most `top`): for tables, CSV and JSON."""
         return [{"rank": rank + 1, "gallery": self.names[k],
-                 "score": finite_or_none(self.scores[k]), "p_value": float(self.p_values[k]),
+                 "score": finite_or_none(self.scores[k]), "share": finite_or_none(self.shares[k]),
+                 "p_value": float(self.p_values[k]),
                  "is_match": bool(self.is_match[k])}
                 for rank, k in enumerate(self.order[:top])]
 
@@ -101,6 +105,8 @@ class BatchIdentifyResult:
     scores : ndarray (P, G)
         Score of probe i against gallery item j.
     is_match : ndarray of bool (P, G)
+    shares : ndarray (P, G)
+        The decision's statistic (:attr:`MatchResult.share`).
     order : ndarray of int (P, G)
         Row i: gallery indices, best first, for probe i.
     probe_names, gallery_names : tuple of str
@@ -111,6 +117,7 @@ class BatchIdentifyResult:
 
     scores: np.ndarray
     is_match: np.ndarray
+    shares: np.ndarray
     order: np.ndarray
     probe_names: tuple
     gallery_names: tuple
@@ -129,6 +136,7 @@ class _Row:
 
     scores: np.ndarray
     is_match: np.ndarray
+    shares: np.ndarray
     p_values: np.ndarray
     significance: np.ndarray
     thresholds: np.ndarray
@@ -156,15 +164,15 @@ def _compare_into(out: _Row, k: int, side, ref, s: Settings) -> None:
     if s.method == "pairs":
         pairs = pair_score(side, ref, s)
         out.is_match[k], out.thresholds[k], out.reasons[k] = decide_pairs(pairs, s)
-        out.scores[k], out.p_values[k], out.significance[k] = (
-            pairs.score, pairs.p_value, pairs.significance)
+        out.scores[k], out.shares[k], out.p_values[k], out.significance[k] = (
+            pairs.similarity, pairs.share, pairs.p_value, pairs.significance)
         out.shifts[k], out.rotations[k] = pairs.shift, pairs.rotation
         return
     result = compare(side.features, ref.features, s, prepared=(side, ref))
     out.is_match[k], out.thresholds[k], out.reasons[k] = (
         result.found, result.threshold, result.reason)
-    out.scores[k], out.p_values[k], out.significance[k] = (
-        result.score, result.p_value, result.significance)
+    out.scores[k], out.shares[k], out.p_values[k], out.significance[k] = (
+        result.score, result.share, result.p_value, result.significance)
     out.shifts[k], out.rotations[k] = result.shift, result.rotation
 
 
@@ -178,8 +186,8 @@ def score_probe(image, refs: list, s: Settings, progress=None, label: str = "pro
         )
     side = prepare_probe(feats, s)
     n = len(refs)
-    out = _Row(np.zeros(n), np.zeros(n, dtype=bool), np.ones(n), np.full(n, np.nan),
-               np.zeros(n), np.zeros((n, 2)), np.zeros(n), [""] * n)
+    out = _Row(np.zeros(n), np.zeros(n, dtype=bool), np.full(n, np.nan), np.ones(n),
+               np.full(n, np.nan), np.zeros(n), np.zeros((n, 2)), np.zeros(n), [""] * n)
     for k, ref in enumerate(refs):
         _compare_into(out, k, side, ref, s)
         if progress is not None:
@@ -241,7 +249,8 @@ def identify(probe, gallery, angle: float = 3.0, *, progress=None, **options) ->
     return IdentifyResult(
         found=bool(row.is_match[best]), reason=row.reasons[best],
         confidence=1.0 - float(row.p_values[best]), order=order, scores=row.scores,
-        is_match=row.is_match, p_values=row.p_values, significance=row.significance,
+        is_match=row.is_match, shares=row.shares, p_values=row.p_values,
+        significance=row.significance,
         thresholds=row.thresholds, shifts=row.shifts, rotations=row.rotations, names=names,
         far=s.far, method=s.method)
 
@@ -249,7 +258,8 @@ def identify(probe, gallery, angle: float = 3.0, *, progress=None, **options) ->
 def _score_chunk(probes: list, labels: list, refs: list, s: Settings) -> tuple:
     rows = [score_probe(p, refs, s, label=f"probe {name}")
             for p, name in zip(probes, labels, strict=True)]
-    return np.stack([r.scores for r in rows]), np.stack([r.is_match for r in rows])
+    return tuple(np.stack([getattr(r, name) for r in rows])
+                 for name in ("scores", "is_match", "shares"))
 
 
 def identify_many(
@@ -333,9 +343,9 @@ def identify_many(
         tasks = [dask.delayed(_score_chunk, pure=True)(p, n, shared, s) for p, n in chunks]
         with _local_progress(progress):
             parts = dask.compute(*tasks, scheduler=scheduler, num_workers=num_workers)
-    scores = np.concatenate([p[0] for p in parts])
-    is_match = np.concatenate([p[1] for p in parts])
-    return BatchIdentifyResult(scores=scores, is_match=is_match, order=ranking(scores),
+    scores, is_match, shares = (np.concatenate([p[k] for p in parts]) for k in range(3))
+    return BatchIdentifyResult(scores=scores, is_match=is_match, shares=shares,
+                               order=ranking(scores),
                                probe_names=probe_names, gallery_names=names, far=s.far,
                                method=s.method)
 

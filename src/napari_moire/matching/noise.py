@@ -223,7 +223,8 @@ def plot_noise_experiment(result: NoiseExperimentResult, path=None, title: str |
         ax.plot(x, values.mean(axis=1), "o-", color=color, label=label)
         if values.shape[1] > 1:
             ax.fill_between(x, values.min(axis=1), values.max(axis=1), color=color, alpha=0.2)
-    ax.plot(x, result.thresholds.mean(axis=1), "--", color="0.4", label="match threshold")
+    if result.method == "paper":  # the pairs decision rests on the share, not on this score
+        ax.plot(x, result.thresholds.mean(axis=1), "--", color="0.4", label="match threshold")
     ax.set_xlabel("Gaussian noise σ (gray levels)")
     unit = ("share of a noisy copy's ring pairs" if result.method == "pairs"
             else "lines at the centre")

@@ -9,10 +9,14 @@ centred on c. When they differ, there are no rings.
 ``method="pairs"`` (default) counts the ring pairs. Each dot of `a` looks for its
 partner where the ring system puts it, among the rotated dots of `b` of its kind
 (bright or dark blobs of the 3×3 Laplacian); a partner d px away weighs
-exp(−d²/2·tolerance²). What a dot would get from `b`'s dots *where they are* but not
-exactly there — the partner map blurred over 1.5 px — is its local chance; the mean of
-weight minus local chance over the dots of `a` is the *excess*: 0 at chance, wherever
-the dots of both images crowd, and the share of exact partners beyond it otherwise.
+exp(−d²/2·tolerance²) (1.5 px). The mean weight beyond its image-wide chance,
+(paired − chance) / (1 − chance), is the *score* that ranks a gallery: 0 at chance, 1 for
+an image with itself.
+
+The decision asks for *exact* partners (tolerance/2) beyond their *local* chance —
+what a dot would get from `b`'s dots where they are but not exactly there, the
+exact-partner map blurred over `tolerance`. The mean of weight minus local chance over
+the dots of `a` is the *excess*: 0 at chance wherever the dots of both images crowd.
 The best excess over small shifts and rotations is compared with
 
 - the **null**: the excess at shifted-away alignments (2–4 px beyond the search),
@@ -20,7 +24,7 @@ The best excess over small shifts and rotations is compared with
   for the number of alignments searched, must be at most the chosen false-accept rate
   `far`: rings beyond chance;
 - a **noisy copy**: the excess that the cleaner image reaches against itself with the
-  noisier one's extra noise (Immerkær's estimate). The *score*, excess / expected, is
+  noisier one's extra noise (Immerkær's estimate). The *share*, excess / expected, is
   ≈ 1 for the same image under noise and small for similar but different images
   (two faces share where their dots are, not the dots themselves); it must be at least
   `threshold` (0.5): the rings are as strong as a copy's.
@@ -59,10 +63,15 @@ class MatchResult:
     confidence : float
         1 − `p_value`: how surely the rings are beyond chance.
     score : float
-        ``"pairs"``: `excess` / `expected`, ≈ 1 for the same image under noise, 0 at
-        chance (NaN without enough dots). ``"paper"``: the lines counted at the centre.
+        The similarity that ranks a gallery. ``"pairs"``: (paired − chance) /
+        (1 − chance) at the best alignment, the share of a perfect ring system found
+        beyond the image-wide chance (partners within `tolerance`): 0 at chance, 1 for
+        an image with itself. ``"paper"``: the lines counted at the centre.
+    share : float
+        ``"pairs"``: `excess` / `expected`, ≈ 1 for the same image under noise, ≈ 0 at
+        chance (NaN without enough dots): the statistic of the decision.
     threshold : float
-        The least `score` for a match.
+        The least `share` (``"pairs"``) or count of lines (``"paper"``) for a match.
     p_value : float
         Chance of an excess this large at the best of the searched alignments if no
         ring pair were there (the shifted-away null; Bonferroni over the alignments).
@@ -103,6 +112,7 @@ class MatchResult:
     reason: str
     confidence: float
     score: float
+    share: float
     threshold: float
     p_value: float
     far: float
@@ -133,7 +143,8 @@ class MatchResult:
 
     def __repr__(self) -> str:
         return (f"MatchResult(found={self.found}, score={self.score:.3f}, "
-                f"threshold={self.threshold:.3f}, p_value={self.p_value:.3g}, far={self.far:g}, "
+                f"share={self.share:.3f}, threshold={self.threshold:.3f}, "
+                f"p_value={self.p_value:.3g}, far={self.far:g}, "
                 f"method={self.method!r}, reason={self.reason!r})")
 
 
@@ -149,11 +160,11 @@ def decide_pairs(pairs: PairScore, s: Settings) -> tuple[bool, float, str]:
             f"no match: the ring pairs are not beyond chance (p = {pairs.p_value:.2g} at the "
             f"best of {s.alignments} alignments, {pairs.significance:.1f} sd above the "
             f"shifted-away null; far = {s.far:g})")
-    if not pairs.score >= threshold:
+    if not pairs.share >= threshold:
         return False, threshold, (
             f"no match: the rings are beyond chance (p = {pairs.p_value:.2g}) but weak: "
             f"{pairs.excess:.1%} of the dots find their partner beyond local chance, a noisy "
-            f"copy would give {pairs.expected:.1%}; the score {pairs.score:.2f} is below "
+            f"copy would give {pairs.expected:.1%}; their share {pairs.share:.2f} is below "
             f"{threshold:.2f} (similar images, not the same one)")
     return True, threshold, ""
 
@@ -167,13 +178,13 @@ def compare(a: Features, b: Features, s: Settings, prepared=None) -> MatchResult
              if s.method == "paper" else PaperCount(float("nan"), False, 0, float("nan")))
     if s.method == "pairs":
         found, threshold, reason = decide_pairs(pairs, s)
-        score = pairs.score
+        score = pairs.similarity
     else:
         found, reason = decide_paper(paper, s)
         threshold, score = paper.needed, paper.lines
     return MatchResult(
         found=bool(found), reason=reason, confidence=1.0 - pairs.p_value, score=float(score),
-        threshold=float(threshold), p_value=pairs.p_value, far=s.far,
+        share=pairs.share, threshold=float(threshold), p_value=pairs.p_value, far=s.far,
         significance=pairs.significance, excess=pairs.excess, expected=pairs.expected,
         noise=np.array([a.noise, b.noise]), dots=pairs.dots, shift=pairs.shift,
         rotation=float(pairs.rotation), accumulator_count=paper.lines,
@@ -204,7 +215,7 @@ def match(
     equalize: bool = False,
     conversion: str = "highpass",
     bits=None,
-    tolerance: float = 0.75,
+    tolerance: float = 1.5,
     max_shift: int = 2,
     max_rotation: float = 1.0,
     far: float = 1e-3,
@@ -243,7 +254,9 @@ def match(
         kind of dot), and bit planes, as in :func:`~napari_moire.to_dots`.
     tolerance : float, optional
         Scale (px) of the Gaussian weight of a partner's distance from where the ring
-        system puts it; partners beyond 3·`tolerance` do not count.
+        system puts it (partners beyond 3·`tolerance` do not count) for the `score`;
+        the decision weighs exact partners at half of it, against their local chance
+        over `tolerance`.
     max_shift : int, optional
         Largest shift (px, each axis) searched between `a` and `b` (``"pairs"``).
     max_rotation : float, optional
@@ -263,7 +276,7 @@ def match(
     Returns
     -------
     MatchResult
-        ``.found`` (also ``.is_match``), ``.reason``, ``.score``, ``.threshold``,
+        ``.found`` (also ``.is_match``), ``.reason``, ``.score``, ``.share``, ``.threshold``,
         ``.p_value`` and ``.far``, and what the decision rested on.
 
     Raises
