@@ -1,9 +1,10 @@
-"""Contract of napari_moire.similarity: match, identify, identify_many, the noise experiment,
-and the conventional measures of the paper's eqs. (2) and (3)."""
+"""Contract of napari_moire.matching: match and its decision, identify, identify_many, the
+noise experiment, and the conventional measures of the paper's eqs. (2) and (3)."""
 
 from __future__ import annotations
 
 import dataclasses
+import re
 from pathlib import Path
 
 import cv2
@@ -29,10 +30,12 @@ from napari_moire import (
     to_dots,
 )
 from napari_moire.geometry import image_center
+from napari_moire.matching import DEFAULT_FAR, PAIRS_THRESHOLD, add_noise, read_images
 from napari_moire.samples import face_set
-from napari_moire.similarity import PAIRS_THRESHOLD, add_noise, read_images
 
-ORL = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "orl_faces"
+ROOT = Path(__file__).resolve().parents[1]
+ORL = ROOT.parent / "shared" / "datasets" / "orl_faces"
+AR = ROOT.parent / "shared" / "datasets" / "ar_faces"
 FACES = face_set()
 GALLERY = FACES.gallery  # five ORL faces, 112 x 92 uint8
 CAMERA = transform.resize(data.camera().astype(float), (128, 128), anti_aliasing=True) * 255
@@ -46,13 +49,18 @@ def test_match_result_is_a_frozen_record_with_the_documented_fields():
     assert isinstance(result, MatchResult)
     with pytest.raises(dataclasses.FrozenInstanceError):
         result.score = 0.0
-    assert isinstance(result.score, float) and isinstance(result.is_match, bool)
+    assert isinstance(result.score, float) and isinstance(result.found, bool)
+    assert result.is_match == result.found and result.confidence == 1.0 - result.p_value
     assert result.center.shape == (2,) and result.shift.shape == (2,)
     np.testing.assert_array_equal(result.center, image_center(GALLERY[0].shape))
     assert result.moire.dtype == bool and result.moire.shape == GALLERY[0].shape
     assert result.method == "pairs" and result.angle == 3.0 and result.reason == ""
-    assert 0 < result.dots <= np.count_nonzero(to_dots(GALLERY[0], average=3))
-    assert np.isfinite(result.accumulator_count)
+    bright = np.count_nonzero(to_dots(GALLERY[0], average=3))
+    assert bright < result.dots <= 2 * bright  # bright and dark dots
+    assert result.far == DEFAULT_FAR and np.isnan(result.accumulator_count)
+    assert np.isfinite(match(GALLERY[0], GALLERY[0], method="paper").accumulator_count)
+    with pytest.raises(TypeError):
+        MatchResult(True, "")  # keyword-built
 
 
 def test_an_image_matches_itself_and_not_another(unchanged):
@@ -60,12 +68,12 @@ def test_an_image_matches_itself_and_not_another(unchanged):
     with unchanged(a, b):
         same = match(a, a)
         other = match(a, b)
-    assert same.is_match and same.score > 0.9 and same.paired > same.chance
-    assert same.significance > 20
+    assert same.found and same.score == pytest.approx(1.0) and same.share == pytest.approx(1.0)
+    assert same.significance > 20 and same.p_value < 1e-30  # measured: 2.7e-107
     np.testing.assert_allclose(same.shift, 0.0, atol=1e-9)
     assert same.rotation == 0.0
-    assert not other.is_match and other.score < PAIRS_THRESHOLD
-    assert other.reason.startswith("no match") and "below" in other.reason
+    assert not other.found and other.score < 0.2 and other.share < PAIRS_THRESHOLD
+    assert other.reason.startswith("no match")
     assert other.threshold == pytest.approx(PAIRS_THRESHOLD)
 
 
@@ -73,7 +81,11 @@ def test_moire_is_the_documented_superposition():
     from napari_moire import rotate_dots
 
     result = match(GALLERY[2], GALLERY[3])
-    expected = to_dots(GALLERY[2], average=3) | rotate_dots(to_dots(GALLERY[3], average=3), 3.0)
+
+    def dots(image):  # bright and dark blobs
+        return to_dots(image, average=3) | to_dots(-image.astype(float), average=3)
+
+    expected = dots(GALLERY[2]) | rotate_dots(dots(GALLERY[3]), 3.0)
     np.testing.assert_array_equal(result.moire, expected)
 
 
@@ -95,7 +107,7 @@ def test_rgb_inputs_are_converted_to_gray():
 def test_bool_inputs_are_dot_images():
     dots = random_dots((96, 96), 0.05, seed=4)
     result = match(dots, dots)
-    assert result.is_match and result.score > 0.8 and result.paired > 0.9
+    assert result.found and result.score == pytest.approx(1.0)
     assert not match(dots, random_dots((96, 96), 0.05, seed=98765)).is_match
 
 
@@ -109,8 +121,8 @@ def test_brightness_and_contrast_do_not_change_the_dots():
 def test_default_enhancement_depends_on_the_method():
     probe = add_noise(GALLERY[1], 20.0, seed=0)
     assert match(probe, GALLERY[1]).score == match(probe, GALLERY[1], average=3).score
-    paper = match(probe, GALLERY[1], method="paper")
-    assert paper.score == match(probe, GALLERY[1], method="paper", average=0).score
+    paper = match(probe, GALLERY[1], method="paper")  # the paper's enhancement: averaging
+    assert paper.score == match(probe, GALLERY[1], method="paper", average=3).score
 
 
 # ------------------------------------------------------------------------- robustness
@@ -137,8 +149,8 @@ def test_a_shift_is_found_and_reported_as_b_of_p_equals_a_of_p_plus_delta():
 
 def test_a_small_rotation_is_found_with_its_sign():
     rotated = transform.rotate(CAMERA, 1.5, preserve_range=True, mode="edge")  # CCW on screen
-    found = match(CAMERA, rotated)
-    assert found.is_match and found.rotation == pytest.approx(1.5, abs=0.4)
+    found = match(CAMERA, rotated, max_rotation=2.0)
+    assert found.found and found.rotation == pytest.approx(1.5, abs=0.4)
     assert match(CAMERA, rotated, max_rotation=0).score < found.score
 
 
@@ -162,27 +174,65 @@ def test_not_only_faces():
 # ------------------------------------------------------------------------- decisions, thresholds
 
 
-def test_the_paper_rule_is_available_with_its_threshold_scaled_by_windows():
+def test_the_paper_rule_counts_lines_against_the_windows_that_hold_dots():
     square = random_dots((128, 128), 0.05, seed=7)
     result = match(square, square, method="paper")
-    assert result.method == "paper" and result.is_match
-    assert result.threshold == 25.0  # 128 x 128: the paper's 64 windows
+    assert result.method == "paper" and result.found
+    assert result.paper_windows == 64 and result.threshold == 25.0  # the paper's set-up
     assert result.score == result.accumulator_count >= 25.0
     face = match(GALLERY[0], GALLERY[0], method="paper")
-    assert face.threshold == pytest.approx(25.0 * 42 / 64)  # 112 x 92: 7 x 6 windows
+    assert face.paper_windows <= 42  # 112 x 92: 7 x 6 windows
+    assert face.threshold == pytest.approx(25.0 * face.paper_windows / 64)
+    plain = np.zeros((128, 128), dtype=bool)
+    plain[32:96, 32:96] = random_dots((64, 64), 0.05, seed=3)  # dots on a plain background
+    on_plain = match(plain, plain, method="paper")
+    assert on_plain.paper_windows == 16 and on_plain.threshold == pytest.approx(6.25)
+    assert on_plain.found, on_plain.reason  # 25 lines of 64 windows would refuse it
     assert match(GALLERY[0], GALLERY[0], method="paper", threshold=40.0).threshold == 40.0
     refused = match(square, square, method="paper", threshold=1000.0)
-    assert not refused.is_match and "1000.0 are needed" in refused.reason
+    assert not refused.found and "1000.0 are needed" in refused.reason
+    assert "64 windows that hold dots" in refused.reason
 
 
-def test_the_pairs_threshold_rises_when_few_dots_make_the_score_uncertain():
-    big = match(random_dots((128, 128), 0.05, seed=1), random_dots((128, 128), 0.05, seed=2))
-    small = match(random_dots((24, 24), 0.05, seed=1), random_dots((24, 24), 0.05, seed=2))
-    assert big.threshold == pytest.approx(PAIRS_THRESHOLD)
-    assert small.threshold > big.threshold
-    lowered = match(GALLERY[0], GALLERY[1], threshold=0.01)  # the standard error binds
-    assert not lowered.is_match and lowered.threshold > 0.01
-    assert match(GALLERY[0], GALLERY[1], threshold=0.01, min_significance=0).is_match
+def test_the_decision_is_at_the_chosen_false_accept_rate():
+    probe = add_noise(GALLERY[1], 40.0, seed=5)
+    result = match(probe, GALLERY[1])
+    assert result.found and result.p_value <= result.far
+    strict = match(probe, GALLERY[1], far=result.p_value / 2)
+    assert not strict.found and "not beyond chance" in strict.reason
+    assert strict.p_value == result.p_value  # the statistic does not depend on far
+    with pytest.warns(DeprecationWarning, match="far"):
+        old = match(probe, GALLERY[1], min_significance=5.0)
+    assert old.far == pytest.approx(2.87e-7, rel=0.01)
+    with pytest.raises(ValueError, match="far"):
+        match(probe, GALLERY[1], far=1.5)
+
+
+def test_similar_but_different_images_are_weak_rings_not_a_match():
+    """Two faces share where their dots are: beyond chance, but far from a copy's."""
+    shares = [match(GALLERY[i], GALLERY[j]) for i in range(5) for j in range(5) if i != j]
+    assert not any(r.found for r in shares)
+    assert max(r.share for r in shares) < PAIRS_THRESHOLD
+
+
+def test_unrelated_pairs_are_not_matches():
+    rng = np.random.default_rng(0)
+    found = 0
+    for trial in range(40):
+        pair = []
+        for _ in range(2):  # a textured patch (1-5 % of the area) on a flat background
+            image = np.full((128, 128), 100.0)
+            side = int(rng.integers(13, 29))
+            r, c = rng.integers(0, 128 - side, size=2)
+            image[r:r + side, c:c + side] += 60 * rng.random((side, side))
+            pair.append(image)
+        found += match(*pair).found
+        sparse = [random_dots((128, 128), 0.005, seed=1000 * trial + k) for k in (1, 2)]
+        found += match(*sparse).found
+        turned = transform.rotate(GALLERY[trial % 5].astype(float), 8.0, preserve_range=True,
+                                  mode="edge")
+        found += match(GALLERY[(trial + 1) % 5], turned).found
+    assert found == 0
 
 
 def test_too_few_dots_is_no_match_with_a_reason():
@@ -195,9 +245,9 @@ def test_too_few_dots_is_no_match_with_a_reason():
 
 
 def test_images_smaller_than_a_window_have_no_accumulator_count():
-    dots = random_dots((12, 40), 0.1, seed=5)
+    dots = random_dots((14, 40), 0.1, seed=5)
     result = match(dots, dots)
-    assert np.isnan(result.accumulator_count) and result.is_match
+    assert np.isnan(result.accumulator_count) and result.found
     with pytest.raises(ValueError, match="window"):
         match(dots, dots, method="paper")
 
@@ -214,6 +264,7 @@ def test_images_smaller_than_a_window_have_no_accumulator_count():
         ({"max_shift": 100}, ValueError, "max_shift"),
         ({"max_shift": 1.5}, TypeError, "max_shift"),
         ({"max_rotation": 50.0}, ValueError, "max_rotation"),
+        ({"far": 0.0}, ValueError, "far"),
         ({"threshold": -1.0}, ValueError, "threshold"),
         ({"density": 1.5}, ValueError, "density"),
         ({"conversion": "edges"}, ValueError, "method"),
@@ -370,6 +421,11 @@ def test_noise_experiment_refuses_bad_input():
         noise_experiment(GALLERY, sigmas=(-1,))
 
 
+def test_noise_experiment_takes_any_seed_numpy_takes():
+    result = noise_experiment(GALLERY[:2], sigmas=(10,), seeds=[2**70])
+    assert result.seeds == (2**70,) and result.rank1[0] == 1.0
+
+
 def test_the_noise_plot_is_a_png(tmp_path):
     result = noise_experiment(GALLERY, sigmas=(0, 40), seeds=(0,))
     path = tmp_path / "noise.png"
@@ -397,6 +453,10 @@ def test_sum_abs_diff():
     assert sum_abs_diff(a, b) == 20.0 == sum_abs_diff(b, a)
     with pytest.raises(ValueError, match="same shape"):
         sum_abs_diff(GALLERY[0], GALLERY[0][:10])
+    big = np.full((3, 3), 1e300)
+    assert sum_abs_diff(big, -big) == pytest.approx(1.8e301)
+    with pytest.raises(ValueError, match="normalise"):
+        sum_abs_diff(np.full((30, 30), 1e306), np.full((30, 30), -1e306))
 
 
 def test_normalized_correlation_is_opencvs_tm_ccoeff_normed():
@@ -405,30 +465,62 @@ def test_normalized_correlation_is_opencvs_tm_ccoeff_normed():
     assert normalized_correlation(a, b) == pytest.approx(float(expected), abs=1e-5)
     assert normalized_correlation(a, 3 * a + 7) == pytest.approx(1.0)
     assert np.isnan(normalized_correlation(np.ones((4, 4)), a[:4, :4]))
+    for scale in (1e-200, 1e200, 1e300):
+        assert normalized_correlation(np.float64(scale) * a, b) == pytest.approx(
+            float(expected), abs=1e-5)
 
 
-# ------------------------------------------------------------------------- ORL faces
+# ------------------------------------------------------------------------- face sets
 
 
-@pytest.fixture(scope="module")
-def orl():
-    if not (ORL / "s1" / "1.pgm").is_file():
-        pytest.skip(f"the ORL faces are not at {ORL} (40 folders s1..s40 of 10 PGM photos)")
-    return np.stack([np.stack([iio.imread(ORL / f"s{s}" / f"{k}.pgm") for k in (1, 2)])
-                     for s in range(1, 41)])
+def _load(name):
+    if name == "ORL":
+        if not (ORL / "s1" / "1.pgm").is_file():
+            pytest.skip(f"the ORL faces are not at {ORL} (40 folders s1..s40 of 10 PGM photos)")
+        return np.stack([np.stack([iio.imread(ORL / f"s{s}" / f"{k}.pgm") for k in (1, 2)])
+                         for s in range(1, 41)])
+    people = sorted(AR.glob("s*"))[:40] if AR.is_dir() else []
+    if not people:
+        pytest.skip(f"the AR faces are not at {AR} (folders sNNN of 14 PNG images)")
+    return np.stack([np.stack([iio.imread(f) for f in sorted(p.glob("*.png"))[:2]])
+                     for p in people])
 
 
-def test_orl_noisy_probes_are_all_identified(orl):
-    gallery = list(orl[:, 0])
-    probes = [add_noise(g, 20.0, seed=k) for k, g in enumerate(gallery)]
-    batch = identify_many(probes, gallery, scheduler="synchronous", progress=False)
-    np.testing.assert_array_equal(batch.best, np.arange(40))
-    pos = batch.scores[np.arange(40), np.arange(40)]
-    neg = batch.scores[~np.eye(40, dtype=bool)]
-    assert (pos[:, None] > neg[None]).mean() >= 0.99  # ROC AUC
+@pytest.fixture(scope="module", params=["ORL", "AR"])
+def faces(request):
+    return request.param, _load(request.param)
 
 
-def test_orl_other_photos_are_mostly_identified(orl):
-    batch = identify_many(list(orl[:, 1]), list(orl[:, 0]), scheduler="synchronous",
+def test_the_decision_meets_its_error_targets_on_every_face_set(faces):
+    """The benchmark's decision targets (docs/matching.md), on 40 people of each set."""
+    name, images = faces
+    gallery = list(images[:, 0])
+    off = ~np.eye(len(gallery), dtype=bool)
+    for sigma, least in ((0, 1.0), (20, 0.99), (40, 0.9)):
+        probes = [add_noise(g, sigma, seed=k) for k, g in enumerate(gallery)]
+        batch = identify_many(probes, gallery, scheduler="synchronous", progress=False)
+        assert np.diag(batch.is_match).mean() >= least, (name, sigma)
+        if sigma == 0:  # measured 0 % (ORL) and 0.14 % (AR, all 99 people)
+            assert batch.is_match[off].mean() <= 0.01, name
+        if sigma <= 20:
+            np.testing.assert_array_equal(batch.best, np.arange(len(gallery)))
+            pos, neg = np.diag(batch.scores), batch.scores[off]
+            assert (pos[:, None] > neg[None]).mean() >= 0.99  # ROC AUC
+
+
+def test_other_photos_are_ranked_as_in_the_benchmark(faces):
+    name, images = faces
+    batch = identify_many(list(images[:, 1]), list(images[:, 0]), scheduler="synchronous",
                           progress=False)
-    assert np.mean(batch.best == np.arange(40)) >= 0.6  # normalised correlation: 75 %
+    rate = np.mean(batch.best == np.arange(len(images)))
+    assert rate >= {"ORL": 0.6, "AR": 0.55}[name]  # benchmark, all photos: 65.8 % / 63.4 %
+
+
+def test_the_decision_table_in_the_docs_is_the_benchmarks():
+    """docs/matching.md's table is written by benchmarks/bench_matching.py, not by hand."""
+    pattern = r"<!-- begin decision-table -->\n(.*?)\n<!-- end decision-table -->"
+    doc = re.search(pattern, (ROOT / "docs" / "matching.md").read_text(encoding="utf-8"), re.S)
+    assert doc, "docs/matching.md lost its decision table markers"
+    report = (ROOT / "docs" / "benchmarks.md").read_text(encoding="utf-8")
+    assert doc.group(1).strip() in report, (
+        "docs/matching.md's decision table is stale: run benchmarks/bench_matching.py")

@@ -57,13 +57,15 @@ class Features:
     """An image as dots: bright and dark dots of a gray image, or a given dot image.
 
     ``channels`` holds one bool image per kind of dot; partners are looked for among
-    dots of the same kind. ``gray`` (None for dot images) and ``noise`` feed the
-    expected score of a noisy copy.
+    dots of the same kind. ``gray`` (None for dot images), ``noise`` (gray levels of
+    the image stretched to 0–255) and ``scale`` (that stretch) feed the expected
+    score of a noisy copy.
     """
 
     channels: tuple
     gray: np.ndarray | None
     noise: float
+    scale: float = 1.0
     cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -87,9 +89,10 @@ def features(image, name: str, s: Settings) -> Features:
     if not np.all(np.isfinite(gray)):
         raise ValueError(f"{name} holds NaN or infinite values; replace them first")
     span = float(np.ptp(gray))
-    if span > 0:
-        gray = (gray - gray.min()) / span * 255.0  # dots are scale-free; noise in 8-bit units
-    return Features(_gray_channels(gray, name, s), gray, noise_sigma(gray))
+    # Noise in gray levels of the image stretched to 0-255: the dots do not depend on
+    # the scale, and a copy's noise is then comparable across images.
+    scale = 255.0 / span if span > 0 else 1.0
+    return Features(_gray_channels(gray, name, s), gray, noise_sigma(gray) * scale, scale)
 
 
 def _gray_channels(gray: np.ndarray, name: str, s: Settings) -> tuple:
@@ -272,7 +275,8 @@ def pair_score(a: Probe, b: Reference, s: Settings) -> PairScore:
     z = (best - float(ring.mean())) / spread if spread > 0 else float("nan")
     tail = 0.5 * math.erfc(z / math.sqrt(2.0)) if np.isfinite(z) else 1.0
     inside = int(round(float(a.inside[k_rot, :, r, c].sum())))
-    return PairScore(similarity=float(similarity[:, searched].max()), excess=best,
+    best_similarity = float(similarity[:, searched].max()) if inside >= MIN_DOTS else np.nan
+    return PairScore(similarity=best_similarity, excess=best,
                      expected=expected_excess(a.features, b.features, s), significance=z,
                      p_value=min(1.0, s.alignments * tail), dots=inside,
                      shift=np.array([r, c], dtype=np.float64) - s.reach,
@@ -294,7 +298,8 @@ def expected_excess(a: Features, b: Features, s: Settings) -> float:
         if clean.gray is None or level == 0:
             copy = clean
         else:
-            noise = np.random.default_rng(_NOISE_SEED).normal(0.0, level, clean.gray.shape)
+            noise = np.random.default_rng(_NOISE_SEED).normal(0.0, level / clean.scale,
+                                                              clean.gray.shape)
             copy = Features(_gray_channels(clean.gray + noise, "copy", s), None, 0.0)
         clean.cache[key] = _excess_at_identity(copy, [m[1] for m in _own_maps(clean, s)])
     return clean.cache[key]

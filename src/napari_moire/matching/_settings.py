@@ -22,7 +22,7 @@ METHODS = ("pairs", "paper")
 
 #: Default false-accept rate of the ``"pairs"`` decision: the largest p-value, under the
 #: shifted-away null, of the best alignment that still counts as rings.
-DEFAULT_FAR = 1e-3
+DEFAULT_FAR = 1e-6
 
 #: Default least share of a noisy copy's exact ring pairs for a ``"pairs"`` match.
 PAIRS_THRESHOLD = 0.5

@@ -218,7 +218,7 @@ def match(
     tolerance: float = 1.5,
     max_shift: int = 2,
     max_rotation: float = 1.0,
-    far: float = 1e-3,
+    far: float = 1e-6,
     threshold: float | None = None,
     min_significance: float | None = None,
     window: int = 16,
@@ -264,7 +264,7 @@ def match(
         corners by at most 1.5 px.
     far : float, optional
         False-accept rate of the ``"pairs"`` decision: the largest p-value of the best
-        alignment under the shifted-away null (default 0.001).
+        alignment under the shifted-away null (default 1e-6).
     threshold : float, optional
         Least score for a match. ``"pairs"``: the share of a noisy copy's ring pairs,
         default 0.5. ``"paper"``: lines, default 25 per 64 windows that hold dots.
