@@ -42,6 +42,8 @@ from skimage.metrics import structural_similarity
 from _report import ROOT, median_time, table, write_section
 from napari_moire import identify_many, match
 from napari_moire.matching import DEFAULT_FAR, add_noise
+from napari_moire.matching._settings import settings
+from napari_moire.matching.identify import references, score_probe
 
 DATASETS = ROOT.parent / "shared" / "datasets"
 ROC_PLOT = ROOT / "docs" / "images" / "matching_roc.png"
@@ -269,11 +271,20 @@ def timing(faces_by_set: dict, repeats: int) -> str:
         t_batch = median_time(lambda p=probes, g=gallery: identify_many(
             p, g, scheduler="synchronous", progress=False), max(2, repeats // 2))
         t_batch /= len(probes) * len(gallery)
+        s = settings(np.shape(gallery[0]))
+        refs = references(gallery, [str(k) for k in range(len(gallery))], s)
+        score_probe(probes[1], refs, s)  # the noisy copies of this noise level simulated
+        t_ready = median_time(lambda r=refs, s=s, p=probes[2]: score_probe(p, r, s),
+                              repeats) / len(gallery)
         rows.append([label, f"{t_ncc * 1e3:.3f}", f"{t_match * 1e3:.2f}",
-                     f"{t_batch * 1e3:.3f}", f"{t_batch / t_ncc:.1f}×"])
-    return table(["image size", "NCC (ms)", "match(a, b) (ms, both images converted)",
-                  "per comparison in identify_many (ms, preparation included)",
-                  "per comparison / NCC"], rows)
+                     f"{t_batch * 1e3:.3f}", f"{t_batch / t_ncc:.1f}×",
+                     f"{t_ready * 1e3:.3f}", f"{t_ready / t_ncc:.1f}×"])
+    return ("identify_many's time includes preparing the gallery and the probes and "
+            "simulating each gallery image's noisy copy at the probes' noise level; the "
+            "last columns are the comparisons alone, once that is done.\n\n"
+            + table(["image size", "NCC (ms)", "match(a, b) (ms, both images converted)",
+                     "per comparison in identify_many (ms)", "/ NCC",
+                     "per comparison, gallery prepared (ms)", "/ NCC"], rows))
 
 
 # ------------------------------------------------------------------------- report

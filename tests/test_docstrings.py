@@ -6,8 +6,10 @@ import importlib.util
 
 import pytest
 
-CORE = ["dots", "geometry", "superimpose", "hough", "disparity", "synthetic"]
-OPTIONAL = ["similarity", "stereo"]  # written by other engineers; tested once they exist
+CORE = ["dots", "geometry", "superimpose", "hough", "disparity", "synthetic",
+        "matching.score", "matching.identify", "matching.noise", "matching.gallery",
+        "matching.peers"]
+OPTIONAL = ["stereo"]  # written by other engineers; tested once they exist
 MODULES = CORE + [m for m in OPTIONAL if importlib.util.find_spec(f"napari_moire.{m}")]
 
 

@@ -131,9 +131,9 @@ def _far(far, min_significance) -> float:
     if min_significance is not None:
         k = check_positive(min_significance, "min_significance", allow_zero=True)
         warnings.warn("min_significance is deprecated: choose the false-accept rate `far` "
-                      f"instead (min_significance={k:g} is far={stats.norm.sf(k):.3g})",
-                      DeprecationWarning, stacklevel=4)
-        far = float(stats.norm.sf(k))
+                      f"instead (min_significance={k:g} is far={stats.norm.sf(k):.3g}; the "
+                      "stricter of the two applies)", DeprecationWarning, stacklevel=4)
+        far = min(far, float(stats.norm.sf(k)))
     return float(far)
 
 

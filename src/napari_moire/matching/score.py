@@ -269,7 +269,8 @@ def match(
         Least score for a match. ``"pairs"``: the share of a noisy copy's ring pairs,
         default 0.5. ``"paper"``: lines, default 25 per 64 windows that hold dots.
     min_significance : float, optional
-        Deprecated: use `far` (``far = norm.sf(min_significance)``).
+        Deprecated: use `far`. If given, ``norm.sf(min_significance)`` applies when it
+        is stricter than `far`.
     window, angle_step, smoothing : optional
         The paper's Hough stage (16 px, 5°, 20 px), for ``"paper"``.
 
