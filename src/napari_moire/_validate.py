@@ -113,8 +113,13 @@ def check_unmasked(image, name: str):
     return image
 
 
-def as_gray_image(image, name: str = "image", min_size: int = 1) -> np.ndarray:
-    """Return a 2-D float64 copy of `image`; RGB(A) (last axis 3 or 4) goes to gray."""
+def as_gray_image(image, name: str = "image", min_size: int = 1,
+                  rescale: bool = True) -> np.ndarray:
+    """Return a 2-D float64 copy of `image`; RGB(A) (last axis 3 or 4) goes to gray.
+
+    With `rescale`, extreme magnitudes are scaled by a power of two (see
+    ``MAX_MAGNITUDE``); comparisons in the images' own units (SAD) pass False.
+    """
     arr = _as_real_array(image, name)
     if arr.ndim == 3 and arr.shape[-1] in (3, 4):
         rgb = arr[..., :3].astype(np.float64)
@@ -136,7 +141,7 @@ def as_gray_image(image, name: str = "image", min_size: int = 1) -> np.ndarray:
         )
     gray = np.array(arr, dtype=np.float64)
     peak = float(np.abs(gray).max())
-    if peak > MAX_MAGNITUDE or 0 < peak < 1 / MAX_MAGNITUDE:
+    if rescale and (peak > MAX_MAGNITUDE or 0 < peak < 1 / MAX_MAGNITUDE):
         gray = np.ldexp(gray, -int(np.frexp(peak)[1]) + 1)  # exact: a power of two
     return gray
 
