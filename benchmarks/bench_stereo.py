@@ -1,404 +1,266 @@
-"""Disparity maps of a real stereo pair: napari-moire vs phase correlation vs OpenCV SGBM.
+"""Per-pixel disparity maps on real scenes: napari-moire vs OpenCV StereoSGBM, with ablation.
 
-On the Middlebury 2014 Motorcycle pair shipped with scikit-image (downsampled 4x,
-ground truth included), tile by tile where the ground truth is known, with the
-variants of napari-moire that show what each part brings; the false-tile rate on
-unrelated images (the validity test's k); depth in mm; timing, growth with image
-size and with dask workers; a synthetic pair with a known disparity field; and
-seven scikit-image photographs warped by known disparity fields (so nothing rests
-on one pair). Writes the ``bench_stereo`` section of docs/benchmarks.md.
+On Middlebury Motorcycle (``skimage.data.stereo_motorcycle()``, its ground truth
+from the same call) and Tsukuba, Teddy and Books (../shared/datasets/middlebury,
+never shipped), against OpenCV StereoSGBM in its standard configuration (block
+5, P1 = 8·3·25, P2 = 32·3·25, uniqueness 10, speckle 100 / 2, disp12MaxDiff 1,
+colour input, numDisparities = GT max + 2 rounded up to 16), both over the same
+search range. Per scene: coverage of the ground-truth-known pixels, bad-2 and
+median |error| on the pixels both cover, time; the ablation (SGBM's parabola,
+Lucas–Kanade, Moiré, the tile map); the confidence calibration; growth with
+image size; dask and dask.distributed against the in-memory run. Writes the
+``bench_stereo`` section of docs/benchmarks.md.
 
-Run: ``nice -n 10 python benchmarks/bench_stereo.py`` (about 6 minutes on 2 cores).
+Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_stereo.py`` (a few minutes on 2 cores);
+``--fit-confidence`` fits ``CONFIDENCE_MODEL`` on Motorcycle and prints it.
 """
 
 from __future__ import annotations
 
+import json
+import sys
 import time
+from pathlib import Path
 
 import cv2
+import imageio.v3 as iio
 import numpy as np
-from scipy import ndimage
 from skimage import data
-from skimage.color import rgb2gray
-from skimage.registration import phase_cross_correlation
 
 from _report import median_time, table, write_section
-from napari_moire import depth_from_disparity, disparity_map, textured_stereo_pair
-from napari_moire.stereo import SLANTED
+from napari_moire import disparity_map
+from napari_moire.stereo import DEFAULT_REFINE, STATUS, confidence_features
+from napari_moire.stereo._matcher import lr_check, sgbm
 
-FOCAL, BASELINE, DOFFS = 994.978, 193.001, 31.086  # calibration of the 4x-downsampled pair
-MAX_DISPARITY = 72
-FRONTO_SPREAD = 1.0  # px: ground-truth p90 - p10 within a tile below this = fronto-parallel
+MIDDLEBURY = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "middlebury"
+SCENES = ("motorcycle", "tsukuba", "teddy", "books")
+#: Gross error of the confidence calibration, px.
+GROSS = 1.0
+REFINE_ROWS = (("none", "SGBM + its own parabola (refine='none')"),
+               ("lk", "SGBM + Lucas-Kanade (refine='lk')"),
+               ("moire", "SGBM + Moiré (refine='moire')"))
 
 
-def sgbm_map(left_rgb, right_rgb, max_disparity=MAX_DISPARITY):
-    """OpenCV StereoSGBM dense map (float px, NaN where it gives none)."""
+def load_scene(name):
+    """Left, right (RGB uint8) and the ground truth (px, NaN where unknown)."""
+    if name == "motorcycle":
+        left, right, truth = data.stereo_motorcycle()
+        return left, right, np.where(np.isfinite(truth), truth, np.nan).astype(np.float64)
+    folder = MIDDLEBURY / name
+    scene = json.loads((folder / "scene.json").read_text())
+    left = iio.imread(folder / scene["left"])[..., :3]
+    right = iio.imread(folder / scene["right"])[..., :3]
+    stored = iio.imread(folder / scene["gt"]).astype(np.float64)
+    if stored.ndim == 3:
+        stored = stored[..., 0]
+    truth = np.where(stored == scene["invalid"], np.nan, stored / scene["gt_scale"])
+    return left, right, truth
+
+
+def search_width(truth) -> int:
+    """numDisparities of the standard configuration: GT max + 2, rounded up to 16."""
+    return int(np.ceil((np.nanmax(truth) + 2) / 16.0) * 16)
+
+
+def sgbm_standard(left, right, width):
+    """The peer: OpenCV StereoSGBM, standard configuration (float px, NaN where none)."""
     block = 5
     matcher = cv2.StereoSGBM_create(
-        minDisparity=0, numDisparities=int(np.ceil(max_disparity / 16) * 16), blockSize=block,
-        P1=8 * 3 * block**2, P2=32 * 3 * block**2, uniquenessRatio=10,
-        speckleWindowSize=100, speckleRange=2, disp12MaxDiff=1, mode=cv2.STEREO_SGBM_MODE_SGBM,
-    )
-    dense = matcher.compute(left_rgb, right_rgb).astype(np.float64) / 16.0
+        minDisparity=0, numDisparities=width, blockSize=block, P1=8 * 3 * block**2,
+        P2=32 * 3 * block**2, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
+        disp12MaxDiff=1, mode=cv2.STEREO_SGBM_MODE_SGBM)
+    dense = matcher.compute(left, right).astype(np.float64) / 16.0
     dense[dense < 0] = np.nan
     return dense
 
 
-def per_tile_median(dense, bounds, min_fraction=0.1):
-    out = np.full(len(bounds), np.nan)
-    for k, (r0, c0, r1, c1) in enumerate(bounds):
-        block = dense[r0:r1, c0:c1]
-        values = block[np.isfinite(block)]
-        if values.size >= min_fraction * block.size:
-            out[k] = np.median(values)
-    return out
+def scores(estimate, truth, peer):
+    """Coverage of GT-known pixels; bad-2, median |error| on the pixels both cover."""
+    known = np.isfinite(truth)
+    coverage = float(np.isfinite(estimate[known]).mean())
+    common = known & np.isfinite(estimate) & np.isfinite(peer)
+    error = np.abs(estimate - truth)[common]
+    return coverage, float(np.mean(error > 2)), float(np.median(error))
 
 
-def phase_correlation_tiles(left, right, bounds, coarse):
-    """Sub-pixel disparity of each tile by phase correlation of the tile with the right
-    window at the same coarse integer shift napari-moire found (NaN where it found none)."""
-    out = np.full(len(bounds), np.nan)
-    for k, (r0, c0, r1, c1) in enumerate(bounds):
-        if not np.isfinite(coarse[k]):
-            continue
-        shift = int(coarse[k])
-        window = right[r0:r1, c0 - shift : c1 - shift]
-        # right(x) = left(x + δ): registering right onto left needs a shift of +δ.
-        found, _, _ = phase_cross_correlation(left[r0:r1, c0:c1], window, upsample_factor=100,
-                                              normalization=None)
-        out[k] = shift + found[1]
-    return out
+def timed(fn, repeats=1):
+    start = time.perf_counter()
+    out = fn()
+    elapsed = time.perf_counter() - start
+    if repeats > 1:
+        elapsed = min(elapsed, median_time(fn, repeats=repeats - 1, warmup=0))
+    return out, elapsed
 
 
-def gray_to_rgb8(image):
-    """A [0, 1] gray image as the 8-bit RGB that SGBM takes."""
-    return np.repeat(np.clip(image * 255, 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+def scene_rows(name):
+    left, right, truth = load_scene(name)
+    width = search_width(truth)
+    top = width - 1  # the same search range as the peer: 0 .. numDisparities - 1
+    peer, t_peer = timed(lambda: sgbm_standard(left, right, width), repeats=3)
+    rows, results = [], {}
+    coverage, bad2, median = scores(peer, truth, peer)
+    base = (coverage, bad2, median, t_peer)
+    rows.append([name, "OpenCV StereoSGBM, standard", f"{coverage:.3f}", "1.00",
+                 f"{bad2:.2%}", f"{median:.3f}", "1.00", f"{t_peer:.3f}", "1.0"])
+    for refine, label in REFINE_ROWS:
+        result, elapsed = timed(lambda refine=refine: disparity_map(
+            left, right, top, refine=refine), repeats=2 if refine != "moire" else 1)
+        results[refine] = result
+        coverage, bad2, median = scores(result.disparity, truth, peer)
+        rows.append([name, label + (" (default)" if refine == DEFAULT_REFINE else ""),
+                     f"{coverage:.3f}", f"{coverage / base[0]:.2f}", f"{bad2:.2%}",
+                     f"{median:.3f}", f"{median / base[2]:.2f}", f"{elapsed:.3f}",
+                     f"{elapsed / t_peer:.1f}"])
+    tiles, elapsed = timed(lambda: disparity_map(left, right, top, method="tiles"))
+    coverage, bad2, median = scores(tiles.disparity, truth, peer)
+    rows.append([name, "tile map (method='tiles', 48 px)", f"{coverage:.3f}",
+                 f"{coverage / base[0]:.2f}", f"{bad2:.2%}", f"{median:.3f}",
+                 f"{median / base[2]:.2f}", f"{elapsed:.3f}", f"{elapsed / t_peer:.1f}"])
+    return rows, results, truth, base, (left, right)
 
 
-def truth_per_tile(gt, bounds, tile):
-    """Ground-truth median and spread (p90 - p10) per full tile with >= 50 % known pixels."""
-    median = np.full(len(bounds), np.nan)
-    spread = np.full(len(bounds), np.nan)
-    for k, (r0, c0, r1, c1) in enumerate(bounds):
-        if r1 - r0 < tile or c1 - c0 < tile:
-            continue
-        block = gt[r0:r1, c0:c1]
-        known = block[np.isfinite(block)]
-        if known.size >= 0.5 * block.size:
-            median[k] = np.median(known)
-            spread[k] = np.percentile(known, 90) - np.percentile(known, 10)
-    return median, spread
+def targets_rows(name, result, truth, base, elapsed_ratio):
+    coverage, bad2, median = scores(result.disparity, truth, sgbm_peer_cache[name])
+    def mark(ok):
+        return "yes" if ok else "**no**"
+    return [name, f"{coverage / base[0]:.2f} {mark(coverage >= 0.9 * base[0])}",
+            f"{bad2:.2%} vs {base[1]:.2%} {mark(bad2 <= base[1])}",
+            f"{median:.3f} vs {base[2]:.3f} = {median / base[2]:.2f} "
+            f"{mark(median <= base[2])} (aim 0.8: {mark(median <= 0.8 * base[2])})",
+            f"{elapsed_ratio:.1f} {mark(elapsed_ratio <= 3)}"]
 
 
-def accuracy_row(name, estimate, truth, subset):
-    known = subset & np.isfinite(truth)
-    n = int(known.sum())
-    got = known & np.isfinite(estimate)
-    err = np.abs(estimate[got] - truth[got])
-    if err.size == 0:
-        return [name, n, "0 %", "–", "–", "–", "–"]
-    return [name, n, f"{got.sum() / n:.0%}", f"{np.median(err):.3f}",
-            f"{np.percentile(err, 90):.2f}", f"{np.mean(err <= 1):.0%}",
-            f"{np.sum(err <= 1) / n:.0%}"]
+sgbm_peer_cache: dict = {}
+
+BINS = (0.0, 0.5, 0.8, 0.9, 0.95, 0.98, 1.0001)
 
 
-ACC_HEADER = ["method", "tiles", "coverage", "median abs err (px)", "p90 abs err (px)",
-              "within 1 px (of measured)", "within 1 px (of all)"]
-
-
-#: napari-moire runs shown next to the default, each changing one thing.
-VARIANTS = {
-    "napari-moire (default: blobs, upsample 2, sheared search, k = 3)": {},
-    "napari-moire, every tile with rings (min_confidence 0)": {"min_confidence": 0.0},
-    "napari-moire, dots on the pixel grid (upsample 1)": {"upsample": 1},
-    "napari-moire, unsheared search only (max_slant 0)": {"max_slant": 0.0},
-    "napari-moire, Harris-corner dots": {"dots": "corners"},
-    "napari-moire, the paper's 3x3 Laplacian dots": {"dots": "highpass"},
-}
-
-
-def motorcycle_section(left_rgb, right_rgb, gt, tile):
-    left, right = rgb2gray(left_rgb), rgb2gray(right_rgb)
-    maps = {name: disparity_map(left_rgb, right_rgb, tile=tile, max_disparity=MAX_DISPARITY,
-                                **options) for name, options in VARIANTS.items()}
-    default, every = list(maps.values())[:2]
-    bounds = default.tile_bounds
-    truth, spread = truth_per_tile(gt, bounds, tile)
-    sgbm = per_tile_median(sgbm_map(left_rgb, right_rgb), bounds)
-    phase = phase_correlation_tiles(left, right, bounds, every.tile_coarse)
-    everything = np.ones(len(bounds), dtype=bool)
-    fronto = spread < FRONTO_SPREAD
-    common = np.isfinite(default.tile_disparity) & np.isfinite(sgbm) & np.isfinite(phase)
-    methods = [(name, result.tile_disparity) for name, result in maps.items()]
-    methods += [("phase_cross_correlation (same coarse shift, upsample 100)", phase),
-                ("OpenCV StereoSGBM, per-tile median", sgbm)]
-    parts = []
-    for title, subset in (("all tiles with ground truth", everything),
-                          (f"fronto-parallel tiles (ground-truth spread < {FRONTO_SPREAD} px)",
-                           fronto),
-                          ("tiles every method measured (napari-moire default valid)", common)):
-        rows = [accuracy_row(name, est, truth, subset) for name, est in methods]
-        parts.append(f"**Tile {tile} px, {title}:**\n\n" + table(ACC_HEADER, rows))
-    slanted = np.any(np.abs(default.tile_gradient) * tile / 2 > SLANTED, axis=1)
-    known = np.isfinite(truth) & default.tile_valid
-    parts.append(
-        f"Tile {tile} px: of the {known.sum()} valid tiles with ground truth, "
-        f"{np.sum(slanted & known)} are slanted by their `tile_gradient` (disparity changing "
-        f"by more than {SLANTED:g} px from centre to edge); their median error is "
-        f"{np.nanmedian(np.abs(default.tile_disparity - truth)[slanted & known]):.3f} px, "
-        "that of the others "
-        f"{np.nanmedian(np.abs(default.tile_disparity - truth)[~slanted & known]):.3f} px.")
-    if tile == 48:
-        trade = []
-        for threshold in (0.0, 1.0, 2.0, 3.0, 4.0, 5.0):
-            est = np.where(every.tile_confidence >= threshold, every.tile_disparity, np.nan)
-            trade.append([f"{threshold:g}"] + accuracy_row("", est, truth, everything)[1:]
-                         + accuracy_row("", est, truth, fronto)[2:4])
-        parts.append(
-            f"**Tile {tile} px, napari-moire confidence threshold k vs coverage** "
-            "(last two columns: fronto-parallel tiles):\n\n"
-            + table(["min_confidence"] + ACC_HEADER[1:] + ["fp coverage", "fp median err"],
-                    trade))
-    return "\n\n".join(parts), default, truth, spread, sgbm
-
-
-def depth_table(moire, truth, spread, sgbm):
-    ok = np.isfinite(moire.tile_disparity) & np.isfinite(truth) & (spread < 2.0)
-    picks = np.flatnonzero(ok)
-    if picks.size == 0:
-        return "No valid tile with a low ground-truth spread: no depth comparison."
-    picks = picks[np.argsort(truth[picks])][np.linspace(0, picks.size - 1, 6).astype(int)]
+def calibration(maps_truths):
+    """Gross-error rate (|error| > GROSS) of the valid pixels per confidence bin, pooled."""
     rows = []
-    for k in np.unique(picks):
-        z_true = depth_from_disparity(truth[k], FOCAL, BASELINE, DOFFS)
-        z_moire = depth_from_disparity(moire.tile_disparity[k], FOCAL, BASELINE, DOFFS)
-        z_sgbm = depth_from_disparity(sgbm[k], FOCAL, BASELINE, DOFFS)
-        row, col = moire.tile_centers[k]
-        rows.append([f"({row:.0f}, {col:.0f})", f"{truth[k]:.2f}", f"{z_true:.0f}",
-                     f"{z_moire:.0f}", f"{z_moire - z_true:+.0f}", f"{z_sgbm:.0f}",
-                     f"{z_sgbm - z_true:+.0f}"])
-    return table(["tile centre (row, col)", "truth d (px)", "truth Z (mm)", "napari-moire Z",
-                  "error (mm)", "SGBM Z", "error (mm)"], rows)
+    conf = np.concatenate([m.confidence[np.isfinite(t) & m.valid] for m, t in maps_truths])
+    err = np.concatenate([np.abs(m.disparity - t)[np.isfinite(t) & m.valid]
+                          for m, t in maps_truths])
+    for low, high in zip(BINS[:-1], BINS[1:], strict=True):
+        inside = (conf >= low) & (conf < high)
+        if inside.any():
+            rows.append([f"{low:.2f} - {min(high, 1):.2f}", f"{inside.mean():.1%}",
+                         f"{np.mean(err[inside] > GROSS):.2%}",
+                         f"{1 - np.mean(conf[inside]):.2%}"])
+    return rows
 
 
-def mosaic(image, factor):
-    """2x pixels: two copies side by side; 4x: 2 x 2 copies (same disparities)."""
-    if factor == 1:
-        return image
-    wide = np.concatenate([image, image], axis=1)
-    return wide if factor == 2 else np.concatenate([wide, wide], axis=0)
-
-
-def timing_section(left_rgb, right_rgb, tile):
+def growth_rows(left, right):
     rows = []
     for factor in (1, 2, 4):
-        lft, rgt = mosaic(left_rgb, factor), mosaic(right_rgb, factor)
-        lg, rg = rgb2gray(lft), rgb2gray(rgt)
-        coarse = disparity_map(lft, rgt, tile=tile, max_disparity=MAX_DISPARITY,
-                               min_confidence=0.0)
-        t_moire = median_time(lambda lft=lft, rgt=rgt: disparity_map(
-            lft, rgt, tile=tile, max_disparity=MAX_DISPARITY), repeats=2, warmup=0)
-        t_sgbm = median_time(lambda lft=lft, rgt=rgt: sgbm_map(lft, rgt), repeats=3)
-        t_phase = median_time(lambda lg=lg, rg=rg, c=coarse: phase_correlation_tiles(
-            lg, rg, c.tile_bounds, c.tile_coarse), repeats=2, warmup=0)
-        rows.append([f"{factor}x ({lft.shape[0]}x{lft.shape[1]})", f"{t_moire:.2f}",
-                     f"{t_phase:.2f}", f"{t_sgbm:.3f}", f"{t_moire / t_sgbm:.0f}x",
-                     f"{t_moire / t_phase:.1f}x"])
-    return table(["pixels", "napari-moire (s)", "phase corr. on tiles (s)", "SGBM (s)",
-                  "napari-moire / SGBM", "napari-moire / phase corr."], rows)
+        lft, rgt = left, right
+        if factor >= 2:
+            lft, rgt = np.concatenate([lft, lft], axis=1), np.concatenate([rgt, rgt], axis=1)
+        if factor == 4:
+            lft, rgt = np.concatenate([lft, lft], axis=0), np.concatenate([rgt, rgt], axis=0)
+        t_peer = median_time(lambda lft=lft, rgt=rgt: sgbm_standard(lft, rgt, 64), repeats=3)
+        t_ours = median_time(lambda lft=lft, rgt=rgt: disparity_map(lft, rgt, 63),
+                             repeats=1, warmup=0)
+        rows.append([f"{factor}x ({lft.shape[0]}x{lft.shape[1]})", f"{t_ours:.2f}",
+                     f"{t_peer:.3f}", f"{t_ours / t_peer:.1f}",
+                     f"{t_ours / lft.shape[0] / lft.shape[1] * 1e6:.2f}"])
+    return rows
 
 
-def dask_section(left_rgb, right_rgb, tile):
+def dask_rows(left, right):
+    import dask.array as da
     from distributed import Client, LocalCluster
 
-    lft, rgt = mosaic(left_rgb, 4), mosaic(right_rgb, 4)
-    lg, rg = rgb2gray(lft), rgb2gray(rgt)
-    start = time.perf_counter()
-    eager = disparity_map(lg, rg, tile=tile, max_disparity=MAX_DISPARITY)
-    rows = [["in memory (no dask)", f"{time.perf_counter() - start:.2f}", "–"]]
-    chunks = (tile * 5, tile * 8)
+    lft, rgt = np.concatenate([left, left], axis=1), np.concatenate([right, right], axis=1)
+    eager, t_eager = timed(lambda: disparity_map(lft, rgt, 63, block=384))
+    rows = [["in memory, block 384", f"{t_eager:.2f}", "-"]]
+
+    def same(result):
+        return "yes" if (np.array_equal(result.disparity, eager.disparity, equal_nan=True)
+                         and np.array_equal(result.status, eager.status)
+                         and np.array_equal(result.confidence, eager.confidence,
+                                            equal_nan=True)) else "NO"
+
+    lazy, t_lazy = timed(lambda: disparity_map(da.from_array(lft, chunks=(256, 256, 3)),
+                                               da.from_array(rgt, chunks=(256, 256, 3)), 63,
+                                               block=384).compute(scheduler="threads"))
+    rows.append(["dask arrays, threads", f"{t_lazy:.2f}", same(lazy)])
     for workers in (1, 2):
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                           dashboard_address=None) as cluster, Client(cluster):
-            lazy = disparity_map(lg, rg, tile=tile, max_disparity=MAX_DISPARITY, chunks=chunks)
-            lazy.compute()  # warm the workers (imports)
-            start = time.perf_counter()
-            result = disparity_map(lg, rg, tile=tile, max_disparity=MAX_DISPARITY,
-                                   chunks=chunks).compute()
-            elapsed = time.perf_counter() - start
-        same = np.array_equal(result.tile_disparity, eager.tile_disparity, equal_nan=True)
-        rows.append([f"dask.distributed, {workers} worker process(es), chunks {chunks}",
-                     f"{elapsed:.2f}", "yes" if same else "NO"])
-    return (f"4x pixels ({lg.shape[0]}x{lg.shape[1]}), tile {tile}:\n\n"
-            + table(["run", "time (s)", "identical to in-memory"], rows))
+            disparity_map(lft[:64, :256], rgt[:64, :256], 63, chunks=64).compute()  # warm up
+            result, elapsed = timed(lambda: disparity_map(lft, rgt, 63, chunks=384).compute())
+        rows.append([f"dask.distributed, {workers} worker process(es)", f"{elapsed:.2f}",
+                     same(result)])
+    return rows
 
 
-def synthetic_section(tile):
-    shape = (256, 384)
-
-    def field(rows, cols):  # two fronto-parallel planes and a slanted one
-        return np.where(cols < 128, 12.3, np.where(cols < 256, 31.7, 20.0 + 0.04 * (rows - 128)))
-
-    left, right = textured_stereo_pair(shape, field, seed=11)
-    truth_map = field(*np.mgrid[: shape[0], : shape[1]].astype(float))
-    moire = disparity_map(left, right, tile=tile, max_disparity=48)
-    moire_all = disparity_map(left, right, tile=tile, max_disparity=48, min_confidence=0.0)
-    bounds = moire.tile_bounds
-    truth = np.array([np.median(truth_map[r0:r1, c0:c1]) for r0, c0, r1, c1 in bounds])
-    spread = np.array([np.ptp(truth_map[r0:r1, c0:c1]) for r0, c0, r1, c1 in bounds])
-    step_free = spread < 1.0  # tiles not straddling a step between planes
-    sgbm = per_tile_median(sgbm_map(gray_to_rgb8(left), gray_to_rgb8(right), max_disparity=48),
-                           bounds)
-    phase = phase_correlation_tiles(left, right, bounds, moire_all.tile_coarse)
-    rows = [accuracy_row(name, est, truth, step_free) for name, est in (
-        ("napari-moire (default)", moire.tile_disparity),
-        ("napari-moire (min_confidence 0)", moire_all.tile_disparity),
-        ("phase_cross_correlation (same coarse shift)", phase),
-        ("OpenCV StereoSGBM, per-tile median", sgbm))]
-    return (f"Rendered blob texture {shape[0]}x{shape[1]}, planes at d = 12.3 and 31.7 px and "
-            f"a plane slanted in rows (d = 20 + 0.04 (row - 128)), tile {tile}, tiles not "
-            "straddling a step:\n\n" + table(ACC_HEADER, rows))
-
-
-PHOTOS = ("camera", "astronaut", "coffee", "chelsea", "brick", "gravel", "grass")
-
-
-def warped_pair(image, disparity, noise, seed):
-    """A stereo pair from a photograph: the scene at twice the resolution is warped by
-    twice `disparity` (given at right-image pixels, ``right(x) = left(x + d)``), then both
-    views are 2x2-binned (same sampling, no interpolation advantage for either) and get
-    Gaussian noise. Returns left, right and the disparity at the left pixels (NaN where
-    it has no partner)."""
-    scene = image.astype(np.float64)
-    scene = (scene - scene.min()) / np.ptp(scene)
-    rows, cols = (n // 2 * 2 for n in scene.shape)
-    scene = scene[:rows, :cols]
-    rr, cc = np.mgrid[:rows, :cols].astype(np.float64)
-    fine = 2.0 * disparity((rr - 0.5) / 2.0, (cc - 0.5) / 2.0)
-    warped = ndimage.map_coordinates(scene, [rr, cc + fine], order=3, mode="reflect")
-
-    def binned(a):
-        return a.reshape(rows // 2, 2, cols // 2, 2).mean(axis=(1, 3))
-
-    rng = np.random.default_rng(seed)
-    left = binned(scene) + rng.normal(0.0, noise, (rows // 2, cols // 2))
-    right = binned(warped) + rng.normal(0.0, noise, (rows // 2, cols // 2))
-    lr, lc = np.mgrid[: rows // 2, : cols // 2].astype(np.float64)
-    x_right = lc - disparity(lr, lc)
-    for _ in range(20):  # the right pixel of each left pixel: x_r = x_l - d(x_r)
-        x_right = lc - disparity(lr, x_right)
-    truth = disparity(lr, x_right)
-    lost = (x_right < 0) | (np.abs(lc - truth - x_right) > 0.01)
-    return left, right, np.where(lost, np.nan, truth)
-
-
-def photo_fields():
-    def steps(rows, cols):  # three fronto-parallel planes and a floor-like slant
-        return np.where(cols < 75, 12.3, np.where(cols < 150, 31.7, np.where(
-            cols < 210, 20.6, 18.0 + 0.04 * (rows - 128))))
-
-    def smooth(rows, cols):
-        return 25.0 + 8.0 * np.sin(2 * np.pi * cols / 210.0) + 0.02 * (rows - 128)
-
-    return {"steps": steps, "smooth": smooth}
-
-
-def photo_pairs(noise=0.01):
-    from skimage.color import rgb2gray as gray
-
-    images = {"camera": data.camera(), "astronaut": gray(data.astronaut()),
-              "coffee": gray(data.coffee()), "chelsea": gray(data.chelsea()),
-              "brick": data.brick(), "gravel": data.gravel(), "grass": data.grass()}
-    pairs = {}
-    for k, (name, image) in enumerate(images.items()):
-        for field_name, field in photo_fields().items():
-            pairs[f"{name}/{field_name}"] = warped_pair(image, field, noise, seed=k)
-    return pairs
-
-
-def photos_section(pairs, tile):
-    pooled = {}
-    for left, right, truth_map in pairs.values():
-        moire = disparity_map(left, right, tile=tile, max_disparity=48)
-        every = disparity_map(left, right, tile=tile, max_disparity=48, min_confidence=0.0)
-        bounds = moire.tile_bounds
-        truth, spread = truth_per_tile(truth_map, bounds, tile)
-        phase = phase_correlation_tiles(left, right, bounds, every.tile_coarse)
-        sgbm = per_tile_median(sgbm_map(gray_to_rgb8(left), gray_to_rgb8(right), 48), bounds)
-        for name, est in (("napari-moire (default)", moire.tile_disparity),
-                          ("napari-moire (min_confidence 0)", every.tile_disparity),
-                          ("phase_cross_correlation (same coarse shift)", phase),
-                          ("OpenCV StereoSGBM, per-tile median", sgbm)):
-            pooled.setdefault(name, []).append((est, truth, spread))
-    parts = []
-    for title, fronto in (("all tiles with ground truth", False),
-                          (f"fronto-parallel tiles (spread < {FRONTO_SPREAD} px)", True)):
-        rows = []
-        for name, chunks in pooled.items():
-            est, truth, spread = (np.concatenate(c) for c in zip(*chunks, strict=True))
-            subset = spread < FRONTO_SPREAD if fronto else np.ones(len(est), dtype=bool)
-            rows.append(accuracy_row(name, est, truth, subset))
-        parts.append(f"**Tile {tile} px, {title}:**\n\n" + table(ACC_HEADER, rows))
-    return "\n\n".join(parts)
-
-
-def null_section(pairs, tile):
-    """False valid tiles when the right image shows another scene (the validity test's k)."""
-    names = list(pairs)
-    confidence, n_tiles = [], 0
-    for k, name in enumerate(names):
-        left = pairs[name][0]
-        other = pairs[names[(k + 3) % len(names)]][1]  # another photograph
-        rows, cols = min(left.shape[0], other.shape[0]), min(left.shape[1], other.shape[1])
-        result = disparity_map(left[:rows, :cols], other[:rows, :cols], tile=tile,
-                               max_disparity=48, min_confidence=0.0)
-        n_tiles += len(result.tile_valid)
-        confidence.append(result.tile_confidence[result.tile_valid])
-    confidence = np.concatenate(confidence)
-    rows = [[f"{k:g}", f"{np.sum(confidence >= k)}", f"{np.sum(confidence >= k) / n_tiles:.2%}"]
-            for k in (0.0, 1.0, 2.0, 3.0, 4.0, 5.0)]
-    return (f"{len(names)} pairs whose right image is another photograph (tile {tile}, search "
-            f"0..48 px, {n_tiles} tiles): tiles that would be valid at each k.\n\n"
-            + table(["min_confidence k", "false valid tiles", "of all tiles"], rows))
+def fit_confidence():
+    """Fit CONFIDENCE_MODEL (logistic regression, Newton steps) on Motorcycle; print it."""
+    left, right, truth = load_scene("motorcycle")
+    top = search_width(truth) - 1
+    final = disparity_map(left, right, top)
+    coarse = disparity_map(left, right, top, refine="none").disparity
+    left_map, right_map = sgbm(np.ascontiguousarray(left), np.ascontiguousarray(right), 0, top)
+    difference, _, _ = lr_check(left_map, right_map, 1.0)
+    gray = cv2.cvtColor(left, cv2.COLOR_RGB2GRAY).astype(np.float32) / 255.0
+    cues = confidence_features(gray, final.disparity, difference, final.disparity - coarse)
+    use = final.valid & np.isfinite(truth)
+    x = np.column_stack([np.ones(int(use.sum()))] + [c[use] for c in cues]).astype(np.float64)
+    y = (np.abs(final.disparity - truth)[use] <= GROSS).astype(np.float64)
+    w = np.zeros(x.shape[1])
+    for _ in range(25):
+        p = 1 / (1 + np.exp(-x @ w))
+        hessian = (x * (p * (1 - p))[:, None]).T @ x + 1e-6 * np.eye(x.shape[1])
+        w += np.linalg.solve(hessian, x.T @ (y - p))
+    print("CONFIDENCE_MODEL = (" + ", ".join(f"{v:.3g}" for v in w) + ")")
 
 
 def main():
-    left_rgb, right_rgb, gt = data.stereo_motorcycle()
-    gt = np.where(np.isfinite(gt), gt, np.nan).astype(np.float64)
-    sections = []
-    accuracy48, moire48, truth48, spread48, sgbm48 = motorcycle_section(left_rgb, right_rgb, gt, 48)
-    accuracy32, *_ = motorcycle_section(left_rgb, right_rgb, gt, 32)
-    sections += [accuracy48, accuracy32]
-    pairs = photo_pairs()
-    sections.append("**Unrelated images: how often a tile passes the validity test "
-                    "support > chance + k·sqrt(chance):**\n\n" + null_section(pairs, 48))
-    sections.append("**Depth of a few tiles (tile 48; Z = f B / (d + doffs), f = 994.978 px, "
-                    "B = 193.001 mm, doffs = 31.086 px):**\n\n"
-                    + depth_table(moire48, truth48, spread48, sgbm48))
-    sections.append("**Time for the whole map (tile 48; sizes are mosaics of the pair):**\n\n"
-                    + timing_section(left_rgb, right_rgb, 48))
-    sections.append("**Dask workers (the machine has 2 cores):**\n\n"
-                    + dask_section(left_rgb, right_rgb, 48))
-    sections.append("**Synthetic pair with a known disparity field:**\n\n" + synthetic_section(32))
-    sections.append(
-        "**Photographs warped by known disparity fields** (" + ", ".join(PHOTOS) + " from "
-        "`skimage.data`; each warped by a field of three fronto-parallel planes and a "
-        "floor-like slant, and by a smooth field 17-33 px, at twice the resolution, then both "
-        "views 2x2-binned, noise sigma 0.01; search 0..48 px):\n\n"
-        + photos_section(pairs, 48) + "\n\n" + photos_section(pairs, 32))
-    intro = (
-        "Middlebury 2014 Motorcycle from `skimage.data.stereo_motorcycle()` (500x741, "
-        "disparities 7-60 px), search range 0..72 px. Each tile's truth is the median of its "
-        "known ground-truth pixels (tiles with >= 50 % known). Phase correlation gets the same "
-        "integer coarse shift napari-moire's search found for the tile (without it, a 48 px "
-        "tile cannot register shifts of tens of pixels), unsheared; it has no validity test, "
-        "so it reports every tile with a coarse shift. SGBM (blockSize 5, P1 = 8·3·25, "
-        "P2 = 32·3·25, uniqueness 10, speckle filter) gives a dense map; a tile's value is the "
-        "median of its valid pixels (>= 10 % needed). 'Within 1 px (of all)' counts "
-        "unmeasured tiles as misses."
-    )
-    write_section("bench_stereo", "Disparity maps on a real stereo pair",
-                  intro + "\n\n" + "\n\n".join(sections))
+    if "--fit-confidence" in sys.argv:
+        fit_confidence()
+        return
+    header = ["scene", "method", "coverage of GT-known", "/ SGBM", "bad-2 (common)",
+              "median abs err (common, px)", "/ SGBM", "time (s)", "/ SGBM"]
+    ablation, target, pooled, motorcycle = [], [], [], None
+    for name in SCENES:
+        rows, results, truth, base, images = scene_rows(name)
+        sgbm_peer_cache[name] = sgbm_standard(*images, search_width(truth))
+        ablation += rows
+        default_row = next(r for r in rows if r[1].endswith("(default)"))
+        target.append(targets_rows(name, results[DEFAULT_REFINE], truth, base,
+                                   float(default_row[-1])))
+        pooled.append((results[DEFAULT_REFINE], truth))
+        if name == "motorcycle":
+            motorcycle = images
+        print(name, "done", flush=True)
+    status_counts = np.bincount(np.concatenate([m.status.ravel() for m, _ in pooled]),
+                                minlength=len(STATUS))
+    status_rows = [[STATUS[k], f"{n / status_counts.sum():.1%}"]
+                   for k, n in enumerate(status_counts) if n]
+    body = "\n\n".join([
+        "Same search range for napari-moire and the peer (0 .. numDisparities - 1, "
+        "numDisparities = GT max + 2 rounded up to 16). Coverage: fraction of the pixels "
+        "with known ground truth that get a disparity; bad-2 and median |error| on the "
+        "pixels both napari-moire's map and SGBM's cover; times are in-process wall times "
+        "(SGBM: best of 3).",
+        "**Ablation, per scene:**\n\n" + table(header, ablation),
+        f"**Targets (default, refine='{DEFAULT_REFINE}') against SGBM:**\n\n" + table(
+            ["scene", "coverage / SGBM >= 0.9", "bad-2 <= SGBM", "median <= SGBM",
+             "time / SGBM <= 3"], target),
+        "**Where the default map is NaN (the four scenes pooled, share of all pixels):**"
+        "\n\n" + table(["status", "share of pixels"], status_rows),
+        f"**Confidence calibration (the four scenes pooled; gross error: |error| > {GROSS:g} "
+        "px; the model is fitted on Motorcycle only):**\n\n"
+        + table(["confidence", "share of valid pixels", "gross errors", "predicted (1 - mean "
+                 "confidence)"], calibration(pooled)),
+        "**Growth with image size (Motorcycle tiled 1x, 2x, 4x; default map):**\n\n"
+        + table(["pixels", "napari-moire (s)", "SGBM (s)", "ratio", "us per pixel"],
+                growth_rows(*motorcycle)),
+        "**dask (Motorcycle tiled 2x wide, block 384):**\n\n"
+        + table(["run", "time (s)", "identical to in-memory"], dask_rows(*motorcycle)),
+    ])
+    write_section("bench_stereo", "Disparity maps per pixel (Middlebury)", body)
 
 
 if __name__ == "__main__":

@@ -189,24 +189,41 @@ def cmd_center(args) -> int:
     return EXIT_OK if result.found else EXIT_NO_RINGS
 
 
+def _map_output(path, force: bool, what: str) -> Path:
+    """An output of disparity-map: a .tif/.tiff name in an existing folder."""
+    path = Path(path)
+    if path.suffix.lower() not in (".tif", ".tiff"):
+        raise CLIError(f"{path}: the {what} is written as a float32 TIFF; give a .tif name "
+                       "(PNG cannot hold NaN or sub-pixel values)")
+    if not path.parent.is_dir():
+        raise CLIError(f"{path}: the folder {path.parent} does not exist; create it first")
+    return new_output(path, force)
+
+
 def cmd_disparity_map(args) -> int:
-    from .stereo import disparity_map
+    from .stereo import depth_map, disparity_map
 
     left = read_image(args.left)
     right = read_image(args.right)
-    out = new_output(args.out, args.force)
-    options = dict(tile=args.tile, max_disparity=args.max_disparity,
-                   min_disparity=args.min_disparity, angle=args.angle, dots=args.dots,
-                   min_confidence=args.min_confidence)
-
+    outs = {"disparity": _map_output(args.out, args.force, "disparity map")}
+    if args.confidence:
+        outs["confidence"] = _map_output(args.confidence, args.force, "confidence map")
+    if args.depth:
+        if not (args.focal_px and args.baseline):
+            raise CLIError("--depth needs the camera: --focal-px and --baseline (and --doffs)")
+        outs["depth"] = _map_output(args.depth, args.force, "depth map")
+    if len({p.resolve() for p in outs.values()}) < len(outs):
+        raise CLIError("--out, --confidence and --depth must be different files")
+    options = dict(max_disparity=args.max_disparity, min_disparity=args.min_disparity,
+                   method=args.method, refine=args.refine, angle=args.angle,
+                   min_confidence=args.min_confidence, tile=args.tile)
     if args.scheduler or args.chunks:
-        chunks = args.chunks or 4 * args.tile
-        lazy = disparity_map(left, right, chunks=chunks, **options)
+        lazy = disparity_map(left, right, chunks=args.chunks or 768, **options)
         if args.scheduler:
             from distributed import Client, progress
 
             with Client(args.scheduler) as client:
-                futures = client.compute([lazy.disparity, lazy.tile_valid])
+                futures = client.compute([lazy.disparity, lazy.status])
                 progress(futures, file=sys.stderr)
                 print(file=sys.stderr)
                 client.gather(futures)
@@ -217,25 +234,32 @@ def cmd_disparity_map(args) -> int:
             with ProgressBar(out=sys.stderr):
                 result = lazy.compute()
     else:
-        result = disparity_map(left, right, progress=_text_progress("tiles"), **options)
+        result = disparity_map(left, right, progress=_text_progress("steps"), **options)
     import tifffile
 
-    tifffile.imwrite(out, np.asarray(result.disparity, dtype=np.float32))
-    valid = np.asarray(result.tile_valid)
+    arrays = {"disparity": result.disparity, "confidence": result.confidence}
+    if args.depth:
+        arrays["depth"] = depth_map(result, args.focal_px, args.baseline, args.doffs).depth
+    for name, path in outs.items():
+        tifffile.imwrite(path, np.asarray(arrays[name], dtype=np.float32))
+    valid = np.asarray(result.valid)
     summary = {
-        "out": str(out),
-        "tiles": int(valid.size),
-        "valid_tiles": int(valid.sum()),
-        "median_disparity": _number(np.median(result.tile_disparity[valid]))
+        "out": {name: str(path) for name, path in outs.items()},
+        "pixels": int(valid.size),
+        "valid_fraction": float(valid.mean()),
+        "median_disparity": _number(np.median(result.disparity[valid]))
         if valid.any() else None,
+        "reasons": result.reasons(),
     }
     if args.json:
         _print_json(summary)
     else:
         median = summary["median_disparity"]
-        print(f"{summary['valid_tiles']}/{summary['tiles']} tiles valid"
+        print(f"{valid.mean():.1%} of the pixels valid"
               + (f", median disparity {median:.2f} px" if median is not None else "")
-              + f"; map written to {out}")
+              + f"; map written to {outs['disparity']}")
+        if not valid.any():
+            print("no valid pixel: mostly " + max(summary["reasons"], key=summary["reasons"].get))
     return EXIT_OK if valid.any() else EXIT_NO_RINGS
 
 
@@ -458,22 +482,34 @@ def build_parser() -> argparse.ArgumentParser:
                           help="disparity map of a rectified stereo pair (float32 TIFF)")
     dmap.add_argument("left", help="left image file")
     dmap.add_argument("right", help="right image file")
-    dmap.add_argument("--out", required=True, help="output TIFF (float32, NaN where invalid)")
-    dmap.add_argument("--tile", type=int, default=48, help="tile side, px (default: %(default)s)")
+    dmap.add_argument("--out", required=True,
+                      help="output .tif: the disparity map (float32, NaN where invalid)")
     dmap.add_argument("--max-disparity", type=int, default=64,
                       help="largest disparity searched, px (default: %(default)s)")
     dmap.add_argument("--min-disparity", type=int, default=0,
                       help="smallest disparity searched, px (default: %(default)s)")
+    from .stereo import DEFAULT_REFINE, METHODS, REFINEMENTS
+
+    dmap.add_argument("--method", choices=METHODS, default=METHODS[0],
+                      help="per pixel (sgbm) or one Moiré value per tile (default: %(default)s)")
+    dmap.add_argument("--refine", choices=REFINEMENTS, default=DEFAULT_REFINE,
+                      help="sub-pixel refinement of the per-pixel map (default: %(default)s)")
     dmap.add_argument("--angle", type=float, default=5.0,
                       help="Moiré rotation, degrees, counter-clockwise (default: %(default)s)")
-    from .stereo import DOT_METHODS
-
-    dmap.add_argument("--dots", choices=DOT_METHODS, default=DOT_METHODS[0],
-                      help="gray-to-dots conversion (default: %(default)s)")
-    dmap.add_argument("--min-confidence", type=float, default=3.0,
-                      help="least Moiré confidence for a valid tile (default: %(default)s)")
+    dmap.add_argument("--min-confidence", type=float, default=0.0,
+                      help="NaN where the confidence (probability of an error under 1 px) is "
+                           "below this (default: %(default)s)")
+    dmap.add_argument("--tile", type=int, default=48,
+                      help="tile side for --method tiles, px (default: %(default)s)")
+    dmap.add_argument("--confidence", default=None, help="also write the confidence (.tif)")
+    dmap.add_argument("--depth", default=None,
+                      help="also write the depth (.tif, unit of --baseline); needs the camera")
+    dmap.add_argument("--focal-px", type=float, default=None, help="focal length, px")
+    dmap.add_argument("--baseline", type=float, default=None, help="baseline (e.g. mm)")
+    dmap.add_argument("--doffs", type=float, default=0.0,
+                      help="disparity offset of the principal points, px (default: %(default)s)")
     dmap.add_argument("--chunks", type=int, default=None,
-                      help="process with dask in chunks of about this many px")
+                      help="compute with dask, in blocks of this many px")
     dmap.add_argument("--scheduler", default=None,
                       help="address of a dask.distributed scheduler to compute on")
     dmap.add_argument("--force", action="store_true", help="overwrite an existing output")

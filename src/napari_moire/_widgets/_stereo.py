@@ -1,220 +1,167 @@
-"""Disparity map of a real stereo pair of layers, with depth and a 3-D view (issue 4).
+"""Per-pixel disparity map of a real stereo pair of layers, with depth and a 3-D view.
 
-The map (:func:`napari_moire.disparity_map`) is shown as an image layer over the
-left image, the tile centres as Points with disparity / depth / confidence as
-features, and, with a camera calibration, the tile centres in world units as a
-3-D Points layer that turns with the canvas (View → 3D, or the viewer's
-``dims.ndisplay = 3``).
+The map (:func:`napari_moire.disparity_map`) is one image layer over the left
+image (turbo, NaN transparent), with its confidence and, given a camera, the
+depth in the baseline's unit as further image layers placed like it. The 3-D
+view opens in a viewer of its own (**Open 3-D view**), so the 2-D view keeps
+its dimensions: no hidden 3-D layer adds a slider to it.
+
+The computation runs block by block (and row of Moiré windows by row) in a
+worker: each step advances the widget's progress bar, made on the GUI thread,
+and Cancel stops at the next step (well under a second).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from magicgui.widgets import FloatSpinBox, PushButton, SpinBox
+from magicgui.widgets import ComboBox, FloatSpinBox, PushButton, SpinBox
 
-from ..stereo import depth_map, disparity_map
+from ..stereo import DEFAULT_REFINE, REFINEMENTS, STATUS, count_steps, depth_map
+from ..stereo import iter_disparity_map as _iter_map
 from ._base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
-from ._layers import MARK, StageOutput, image_array, output_tuple, spatial
+from ._layers import StageOutput, image_array, output_tuple
 from ._measure import MeasureWidget, camera_from, camera_widgets
 from ._table import ResultsTable
 
-__all__ = ["StereoWidget", "disparity_map_steps", "disparity_map_layers", "stereo_layers",
-           "tile_rows"]
+__all__ = ["StereoWidget", "disparity_map_layers", "disparity_map_steps", "open_3d_view",
+           "status_rows", "stereo_layers"]
 
 
 def _limits(values) -> tuple[float, float]:
-    """Contrast limits spanning the finite `values` (a unit range when there are none)."""
+    """Contrast limits: the 1st to 99th percentile of the finite `values` (a unit range if none)."""
     finite = np.asarray(values, dtype=float)
     finite = finite[np.isfinite(finite)]
     if finite.size == 0:
         return 0.0, 1.0
-    low, high = float(finite.min()), float(finite.max())
+    low, high = (float(v) for v in np.percentile(finite, [1, 99]))
     return (low, high) if high > low else (low - 0.5, high + 0.5)
 
 
-def tile_rows(result, depth=None, camera=None) -> list:
-    """One table record per tile: centre, disparity, gradient, confidence, depth, reason."""
-    rows = []
-    for k, (row, col) in enumerate(result.tile_centers):
-        record = {
-            "tile": k + 1, "row": float(row), "col": float(col),
-            "valid": bool(result.tile_valid[k]),
-            "disparity (px)": float(result.tile_disparity[k]),
-            "vertical (px)": float(result.tile_vertical[k]),
-            "gradient per row": float(result.tile_gradient[k, 0]),
-            "gradient per col": float(result.tile_gradient[k, 1]),
-            "confidence": float(result.tile_confidence[k]),
-        }
-        if depth is not None:
-            record[f"depth ({camera.unit})"] = float(depth.tile_depth[k])
-        record["reason"] = result.tile_reasons[k]
-        rows.append(record)
-    return rows
-
-
-def _tile_labels(result) -> list:
-    """The disparity of each valid tile, short enough to fit in it (more in the features)."""
-    labels = []
-    for k, d in enumerate(result.tile_disparity):
-        if not result.tile_valid[k]:
-            labels.append("")
-            continue
-        labels.append(f"{d:.1f}")
-    return labels
+def status_rows(result) -> list:
+    """One table record per status present: reason, pixels, share of the image."""
+    total = int(np.asarray(result.status).size)
+    return [{"status": reason, "pixels": count, "share": count / total}
+            for reason, count in result.reasons().items()]
 
 
 def stereo_layers(left, result, depth=None, camera=None) -> list:
     """LayerDataTuples of a ``DisparityMap`` measured on the `left` layer.
 
-    - ``"<left> disparity"``: the map (px) over the left image, placed like it
-      (its scale and translate), colormap turbo; invalid tiles are NaN, which
-      napari leaves transparent.
-    - ``"<left> tiles"``: Points at the tile centres (pixels of `left`), with
-      features ``disparity``, ``confidence``, ``valid``, ``reason``, the gradient
-      (and ``depth``), labelled with the disparity of valid tiles.
-    - ``"<left> 3-D (<unit>)"``, with a camera: the valid tile centres at
-      (Z, Y, X) in the baseline's unit, coloured by depth, for the 3-D view
-      (see :func:`_world_points` for its placement). It is added hidden: show it
-      and switch to 3-D to turn it.
+    - ``"<left> disparity"``: the map (px), placed like `left` (its scale and
+      translate), turbo; NaN (invalid) pixels are transparent.
+    - ``"<left> confidence"``: the probability of an error under 1 px (hidden).
+    - ``"<left> depth (<unit>)"``, with a camera: the depth (hidden).
     """
+    info = {"method": result.method, "refine": result.refine,
+            "min_disparity": result.min_disparity, "max_disparity": result.max_disparity}
     disparity = np.asarray(result.disparity, dtype=np.float32)
-    layers = [output_tuple(
-        disparity, f"{left.name} disparity", "image", left,
-        info={"tile": result.tile, "angle": result.angle}, colormap="turbo",
-        contrast_limits=_limits(result.tile_disparity), opacity=0.7, blending="translucent")]
-
-    features = {
-        "disparity": np.asarray(result.tile_disparity, dtype=float),
-        "confidence": np.asarray(result.tile_confidence, dtype=float),
-        "gradient_row": np.asarray(result.tile_gradient[:, 0], dtype=float),
-        "gradient_col": np.asarray(result.tile_gradient[:, 1], dtype=float),
-        "valid": np.asarray(result.tile_valid, dtype=bool),
-        "reason": result.tile_reasons,
-        "label": _tile_labels(result),
-    }
+    layers = [output_tuple(disparity, f"{left.name} disparity", "image", left, info=info,
+                           colormap="turbo", contrast_limits=_limits(disparity), opacity=0.8,
+                           blending="translucent")]
+    layers.append(output_tuple(np.asarray(result.confidence, dtype=np.float32),
+                               f"{left.name} confidence", "image", left, info=info,
+                               colormap="viridis", contrast_limits=(0.0, 1.0), visible=False,
+                               blending="translucent"))
     if depth is not None:
-        features["depth"] = np.asarray(depth.tile_depth, dtype=float)
-    size = max(3.0, result.tile / 6.0)
-    colors = np.where(result.tile_valid[:, None], [[0.0, 1.0, 1.0, 1.0]], [[0.6, 0.6, 0.6, 0.6]])
-    layers.append(output_tuple(
-        np.asarray(result.tile_centers, dtype=float), f"{left.name} tiles", "points", left,
-        features=features, size=size, symbol="disc", face_color=colors, border_width=0,
-        text={"string": "{label}", "color": "white", "size": 8, "anchor": "upper_left"}))
-
-    if depth is not None:
-        layers.append(_world_points(left, result, depth, camera))
+        values = np.asarray(depth.depth, dtype=np.float32)
+        layers.append(output_tuple(values, f"{left.name} depth ({camera.unit})", "image", left,
+                                   info={**info, "unit": camera.unit}, colormap="turbo",
+                                   contrast_limits=_limits(values), visible=False,
+                                   blending="translucent"))
     return layers
 
 
-def _world_points(left, result, depth, camera) -> tuple:
-    """The valid tile centres at (Z, Y, X) in the baseline's unit, as a 3-D Points tuple.
-
-    The layer's scale is isotropic (the cloud keeps its metric shape) and chosen
-    so that a point at the median depth lies over its tile: one unit is f / Z_med
-    pixels of the left layer, about the image's own size, where a scale of one
-    unit per world unit would dwarf the image in the 2-D view.
-    """
-    keep = np.asarray(result.tile_valid) & np.isfinite(depth.tile_points).all(axis=1)
-    points = np.asarray(depth.tile_points, dtype=float)[keep]
-    z = points[:, 0]
-    median = float(np.median(z)) if len(z) else camera.focal_px
-    per_unit = camera.focal_px / median
-    placement = spatial(left)
-    (sy, sx), (ty, tx) = placement["scale"], placement["translate"]
-    cy, cx = (np.asarray(result.disparity.shape, dtype=float) - 1.0) / 2.0
-    # A tile's side at its depth, in world units: neighbouring points just touch.
-    size = float(np.median(result.tile * z / camera.focal_px)) / 2 if len(z) else 1.0
-    return (points, {
-        "name": f"{left.name} 3-D ({camera.unit})",
-        "metadata": {MARK: {"output": True, "source": left.name, "unit": camera.unit,
-                            "axes": ["Z", "Y", "X"], "pixels_per_unit": per_unit}},
-        "scale": (per_unit * sx, per_unit * sy, per_unit * sx),
-        "translate": (0.0, ty + cy * sy, tx + cx * sx),
-        "features": {"depth": z, "disparity": result.tile_disparity[keep],
-                     "confidence": result.tile_confidence[keep]},
-        "face_color": "depth", "face_colormap": "turbo", "size": size,
-        "border_width": 0, "visible": False,
-    }, "points")
-
-
-def disparity_map_steps(left, right, tile: int = 48, max_disparity: int = 64,
-                        min_disparity: int = 0, angle: float = 5.0,
-                        min_confidence: float = 3.0, focal_px: float = 0.0,
+def disparity_map_steps(left, right, max_disparity: int = 64, min_disparity: int = 0,
+                        refine: str = DEFAULT_REFINE, angle: float = 5.0,
+                        min_confidence: float = 0.0, focal_px: float = 0.0,
                         baseline: float = 0.0, doffs: float = 0.0, unit: str = "mm"):
     """Steps of :func:`disparity_map_layers` (a generator, for the widget's worker).
 
-    The map itself reports its tiles to a ``napari.utils.progress`` bar (napari's
-    activity dock).
+    Yields one message per step of :func:`napari_moire.stereo.iter_disparity_map`
+    (a block's matcher, a row of Moiré windows) after "images read".
     """
-    from napari.utils import progress
-
     camera = camera_from(focal_px, baseline, doffs, unit)
     left_image, right_image = image_array(left), image_array(right)
     yield "images read"
-    with progress(desc="disparity map: tiles") as bar:
-
-        def advance(done, total):
-            bar.total = total
-            bar.update(done - bar.n)
-
-        result = disparity_map(left_image, right_image, tile=tile, max_disparity=max_disparity,
-                               min_disparity=min_disparity, angle=angle,
-                               min_confidence=min_confidence, progress=advance)
-    valid = int(result.tile_valid.sum())
-    yield f"{valid}/{len(result.tile_valid)} tiles valid"
+    steps = _iter_map(left_image, right_image, max_disparity, min_disparity=min_disparity,
+                      refine=refine, angle=angle, min_confidence=min_confidence)
+    while True:
+        try:
+            done, total = next(steps)
+        except StopIteration as stop:
+            result = stop.value
+            break
+        yield f"disparity map: step {done}/{total}"
     depth = depth_map(result, camera.focal_px, camera.baseline, camera.doffs) if camera else None
     layers = stereo_layers(left, result, depth, camera)
-    message = f"{valid}/{len(result.tile_valid)} tiles valid"
+    valid = np.asarray(result.valid)
     notice = ""
-    if valid:
-        measured = result.tile_valid
-        message += f", median disparity {np.median(result.tile_disparity[measured]):.2f} px"
+    if valid.any():
+        message = (f"{valid.mean():.0%} of the pixels valid, median disparity "
+                   f"{np.median(result.disparity[valid]):.2f} px")
         if depth is not None:
-            message += (f", median depth {np.median(depth.tile_depth[measured]):.0f} "
-                        f"{camera.unit}; for the 3-D points, show their layer and "
-                        "toggle 2D/3D")
+            message += (f", median depth {np.nanmedian(depth.depth[valid]):.0f} {camera.unit}; "
+                        "Open 3-D view for the surface")
     else:
-        reasons = sorted(set(result.tile_reasons), key=result.tile_reasons.count, reverse=True)
-        message = notice = f"no valid tile: mostly {reasons[0]}"
-    return StageOutput(layers, tile_rows(result, depth, camera), result, message, notice)
+        reasons = result.reasons()
+        message = notice = f"no valid pixel: mostly {max(reasons, key=reasons.get)}"
+    return StageOutput(layers, status_rows(result), (result, depth, camera), message, notice)
 
 
-def disparity_map_layers(left, right, tile: int = 48, max_disparity: int = 64,
-                         min_disparity: int = 0, angle: float = 5.0,
-                         min_confidence: float = 3.0, focal_px: float = 0.0,
+def disparity_map_layers(left, right, max_disparity: int = 64, min_disparity: int = 0,
+                         refine: str = DEFAULT_REFINE, angle: float = 5.0,
+                         min_confidence: float = 0.0, focal_px: float = 0.0,
                          baseline: float = 0.0, doffs: float = 0.0,
                          unit: str = "mm") -> StageOutput:
-    """Disparity map (and depth) of a stereo pair of layers, as napari layers.
+    """Per-pixel disparity map (and depth) of a stereo pair of layers, as napari layers.
 
     Parameters
     ----------
     left, right : napari.layers.Image
         A rectified pair (gray or RGB, same shape); never modified.
-    tile, max_disparity, min_disparity, angle, min_confidence
-        As for :func:`napari_moire.disparity_map` (px, px, px, degrees, k).
+    max_disparity, min_disparity, refine, angle, min_confidence
+        As for :func:`napari_moire.disparity_map`.
     focal_px, baseline, doffs, unit
-        Camera for depth Z = f·B / (d + doffs); focal length or baseline 0: no depth
-        and no 3-D layer.
+        Camera for depth Z = f·B / (d + doffs); focal length or baseline 0: no depth.
 
     Returns
     -------
     StageOutput
-        ``.layers``: see :func:`stereo_layers`; ``.result``: the ``DisparityMap``;
-        ``.rows``: one record per tile.
+        ``.layers``: see :func:`stereo_layers`; ``.result``: ``(DisparityMap,
+        DepthMap or None, camera or None)``; ``.rows``: one record per status.
     """
-    return run_steps(disparity_map_steps(left, right, tile, max_disparity, min_disparity, angle,
-                                         min_confidence, focal_px, baseline, doffs, unit))
+    return run_steps(disparity_map_steps(left, right, max_disparity, min_disparity, refine,
+                                         angle, min_confidence, focal_px, baseline, doffs, unit))
+
+
+def open_3d_view(depth, camera, name: str = "depth", step: int = 4, show: bool = True):
+    """A new napari viewer, in 3-D, with the depth map as a surface (Z, Y, X in the unit).
+
+    The surface joins neighbouring pixels of a `step`-px grid, open at depth
+    edges (:meth:`~napari_moire.stereo.DepthMap.surface`), coloured by depth.
+    Returns the viewer.
+    """
+    import napari
+
+    vertices, faces, values = depth.surface(step)
+    viewer = napari.Viewer(title=f"napari-moire: {name} in 3-D ({camera.unit})", ndisplay=3,
+                           show=show)
+    if len(faces):
+        viewer.add_surface((vertices, faces, values), name=f"{name} ({camera.unit})",
+                           colormap="turbo")
+        viewer.dims.axis_labels = (f"Z ({camera.unit})", f"Y ({camera.unit})",
+                                   f"X ({camera.unit})")
+    return viewer
 
 
 class StereoWidget(StageWidget):
-    """Dock widget: left/right, tiles, search range, camera → map, tile points, 3-D points."""
+    """Dock widget: left/right, search range, refinement, camera → map, confidence, depth."""
 
     title = "Disparity map"
-    n_steps = 2
-    steps = staticmethod(disparity_map_steps)
     # The Measure widget's button, on the same field names: fill the camera from the
     # left layer's metadata (the Motorcycle sample has it).
     camera_from_layer = MeasureWidget.camera_from_layer
+    steps = staticmethod(disparity_map_steps)
 
     def __init__(self, napari_viewer):
         viewer = napari_viewer
@@ -222,32 +169,67 @@ class StereoWidget(StageWidget):
                             tooltip="Left image of a rectified pair (gray or RGB)")
         right = layer_picker(viewer, "right", order=prefer_right,
                              tooltip="Right image: right[:, x] = left[:, x + d] for disparity d")
-        tile = SpinBox(name="tile", label="tile (px)", value=48, min=8, max=1024,
-                       tooltip="Side of the square tiles; one disparity per tile")
         max_disparity = SpinBox(name="max_disparity", label="max disparity (px)", value=64,
                                 min=-10000, max=10000,
                                 tooltip="Largest disparity searched; it must exceed the "
                                         "scene's by a pixel or more")
         min_disparity = SpinBox(name="min_disparity", label="min disparity (px)", value=0,
                                 min=-10000, max=10000, tooltip="Smallest disparity searched")
+        refine = ComboBox(name="refine", label="sub-pixel refinement", choices=REFINEMENTS,
+                          value=DEFAULT_REFINE,
+                          tooltip="moire: circular Moiré rings in 24 px windows; lk: "
+                                  "Lucas-Kanade; none: SGBM's own parabola")
         angle = FloatSpinBox(name="angle", label="angle (deg)", value=5.0, min=-45.0, max=45.0,
                              step=0.5, tooltip="Rotation of the Moiré step, degrees, "
                                                "counter-clockwise (paper: 5)")
         min_confidence = FloatSpinBox(
-            name="min_confidence", label="min confidence", value=3.0, min=0.0, max=1000.0,
-            step=0.5, tooltip="A tile is valid when its rings pair more than chance + k·√chance "
-                              "dots; k = 3 keeps false tiles on unrelated images below 1 %")
+            name="min_confidence", label="min confidence", value=0.0, min=0.0, max=0.99,
+            step=0.05, tooltip="Also leave out pixels whose probability of an error under "
+                               "1 px is below this (0 keeps every checked pixel)")
         self.camera_button = PushButton(
             name="camera_from_layer", text="Camera from layer metadata",
             tooltip="Fill the camera fields from the left layer's metadata, when it has a "
                     "calibration (the Motorcycle sample does)")
+        self.view_button = PushButton(
+            name="open_3d_view", text="Open 3-D view", enabled=False,
+            tooltip="The depth map as a surface in a viewer of its own (needs a camera)")
         self.table = ResultsTable("disparity_map")
+        self.view_3d = None
         super().__init__(viewer, [left, right],
-                         [tile, max_disparity, min_disparity, angle, min_confidence,
+                         [max_disparity, min_disparity, refine, angle, min_confidence,
                           *camera_widgets()],
-                         extra=[self.camera_button, self.table])
+                         extra=[self.camera_button, self.view_button, self.table])
         self.camera_button.changed.connect(self.camera_from_layer)
+        self.view_button.changed.connect(self.open_3d_view)
+
+    def step_count(self, arguments: dict) -> int:
+        left, right = arguments.get("left"), arguments.get("right")
+        try:
+            shape = image_array(left).shape
+            if left is None or right is None or shape != image_array(right).shape:
+                return 1
+            return 1 + count_steps(shape, arguments["max_disparity"],
+                                   min_disparity=arguments["min_disparity"],
+                                   refine=arguments["refine"])
+        except (ValueError, TypeError, AttributeError):
+            return 1  # the worker reports the error
 
     def present(self, output: StageOutput, protect=()):
         super().present(output, protect)
         self.table.set_rows(output.rows)
+        self.view_button.enabled = output.result[1] is not None
+
+    def open_3d_view(self, *_, show: bool = True):
+        """Open (or refresh) the 3-D view of the last depth map; returns its viewer."""
+        if self.output is None or self.output.result[1] is None:
+            self._notify_warning("no depth yet: set the camera and run the map first")
+            return None
+        result, depth, camera = self.output.result
+        if self.view_3d is not None:
+            try:
+                self.view_3d.close()
+            except RuntimeError:  # already closed by the user
+                pass
+        name = self.inputs.left.value.name if self.inputs.left.value is not None else "depth"
+        self.view_3d = open_3d_view(depth, camera, name, show=show)
+        return self.view_3d

@@ -1,9 +1,10 @@
-"""Disparity and depth maps of real stereo pairs: tiles, a coarse search, then Moiré.
+"""The tile map: one disparity per tile (or label region), a coarse search, then Moiré.
 
-One global ring centre (:func:`~napari_moire.measure_disparity`) reaches only a few
-pixels of disparity, and a real pair has tens of pixels that vary across the
-image. :func:`disparity_map` therefore measures each tile (or label region) of
-the left image in two steps:
+``disparity_map(method="tiles")`` and :func:`tile_map`. One global ring centre
+(:func:`~napari_moire.measure_disparity`) reaches only a few pixels of
+disparity, and a real pair has tens of pixels that vary across the image.
+:func:`tile_map` therefore measures each tile (or label region) of the left
+image in two steps:
 
 1. **Coarse search.** The integer shift D in ``min_disparity .. max_disparity``
    whose right-image window best matches the tile, by normalised correlation of
@@ -46,41 +47,29 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from functools import partial
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy import ndimage
 
-from ._validate import (
+from .._validate import (
     as_gray_image,
-    as_point,
     check_angle,
     check_fraction,
     check_int,
     check_positive,
     check_same_shape,
 )
-from .disparity import depth_from_disparity
-from .dots import enhance
-from .geometry import disparity_from_fixed_point, fixed_point_from_disparity
-from .hough import fit_ring_center, known_apart
-from .superimpose import rotate_dots
+from ..dots import enhance
+from ..geometry import disparity_from_fixed_point, fixed_point_from_disparity
+from ..hough import fit_ring_center, known_apart
+from ..superimpose import rotate_dots
 
-__all__ = [
-    "DisparityMap",
-    "DepthMap",
-    "DOT_METHODS",
-    "SLANTED",
-    "STATUS",
-    "depth_map",
-    "disparity_map",
-    "stereo_dots",
-    "textured_stereo_pair",
-]
+__all__ = ["DOT_METHODS", "MIN_TILE", "SLANTED", "TILE_STATUS", "TileMap", "stereo_dots",
+           "tile_map"]
 
 #: Why a tile has no disparity, by ``tile_status`` code (0 = valid).
-STATUS = (
+TILE_STATUS = (
     "valid",
     "no room for the search: the right-image window leaves the image",
     "the best match is at the end of the search range: widen min/max_disparity",
@@ -88,12 +77,15 @@ STATUS = (
     "no rings: the Moiré pattern is too weak (confidence below min_confidence)",
     "rings too far from the coarse shift: the residual exceeds max_residual",
 )
-_VALID, _NO_ROOM, _AT_LIMIT, _FEW_DOTS, _WEAK, _FAR = range(len(STATUS))
+_VALID, _NO_ROOM, _AT_LIMIT, _FEW_DOTS, _WEAK, _FAR = range(len(TILE_STATUS))
 
 #: Ways to turn a gray tile into dots (see :func:`stereo_dots`).
 DOT_METHODS = ("blobs", "corners", "highpass")
 #: Least number of dots per tile for the Moiré step.
 MIN_DOTS = 12
+#: Smallest tile side (px): a tile must hold MIN_DOTS dots at the default density 2.5 %
+#: (a 16 px tile holds about 6-11, so it could never be valid).
+MIN_TILE = 24
 #: Blur (px) of the corner maps correlated in the coarse search.
 COARSE_SIGMA = 1.0
 #: Change of disparity (px) from a tile's centre to its edge above which it is slanted.
@@ -106,7 +98,7 @@ _FIELDS = ("disparity", "vertical", "coarse", "correlation", "confidence", "n_do
 
 
 @dataclass(frozen=True)
-class DisparityMap:
+class TileMap:
     """A disparity map: one disparity per tile (or label region) of the left image.
 
     The per-pixel arrays are NumPy arrays for in-memory inputs and lazy
@@ -143,7 +135,7 @@ class DisparityMap:
         Dots in the tile's sparser dot image (left or right window).
     tile_valid : ndarray (N,) of bool
     tile_status : ndarray (N,) of int
-        Index into :data:`STATUS` (0 = valid); see :attr:`tile_reasons`.
+        Index into :data:`TILE_STATUS` (0 = valid); see :attr:`tile_reasons`.
     tile_bounds : ndarray (N, 4) of int
         ``(row0, col0, row1, col1)`` of each tile (bounding box for regions).
     grid_shape : tuple of int or None
@@ -182,9 +174,9 @@ class DisparityMap:
     @property
     def tile_reasons(self) -> list[str]:
         """Why each tile is invalid (``"valid"`` for valid tiles)."""
-        return [STATUS[int(s)] for s in np.asarray(self.tile_status)]
+        return [TILE_STATUS[int(s)] for s in np.asarray(self.tile_status)]
 
-    def compute(self, **compute_kwargs) -> DisparityMap:
+    def compute(self, **compute_kwargs) -> TileMap:
         """Compute a lazy map (one ``dask.compute`` for all fields); eager maps return self.
 
         `compute_kwargs` go to :func:`dask.compute` (e.g. ``scheduler="threads"``);
@@ -199,27 +191,6 @@ class DisparityMap:
                  "tile_valid", "tile_status")
         values = dask.compute(*(getattr(self, n) for n in names), **compute_kwargs)
         return replace(self, **dict(zip(names, values, strict=True)), _lazy=False)
-
-
-@dataclass(frozen=True)
-class DepthMap:
-    """Depth from a :class:`DisparityMap` and the camera calibration.
-
-    Attributes
-    ----------
-    depth : ndarray (rows, cols)
-        Z = f·B / (d + doffs) in the unit of the baseline; NaN where invalid.
-    tile_depth : ndarray (N,)
-        Depth of each tile.
-    tile_points : ndarray (N, 3)
-        ``(Z, Y, X)`` world coordinates of each tile centre in the baseline's unit
-        (X right, Y down, Z away from the camera), for a 3-D points layer:
-        X = (col − cx)·Z/f, Y = (row − cy)·Z/f. NaN rows where invalid.
-    """
-
-    depth: np.ndarray
-    tile_depth: np.ndarray
-    tile_points: np.ndarray
 
 
 def _harris(gray: np.ndarray, sigma: float) -> np.ndarray:
@@ -561,7 +532,12 @@ def _measure_region(left, right, box, mask, col_offset, width_total, p: _Params)
     # tile centre; below that the correction would be smaller than its own noise.
     slanted = np.isfinite(gradient) & (np.abs(gradient) * mask.shape / 2.0 > SLANTED)
     centring = -float(np.sum(np.where(slanted, gradient * offset, 0.0)))
-    record[0] = shift + vector[1] + centring
+    disparity = shift + vector[1] + centring
+    # An answer within a pixel of either end of the range may be a truncated peak.
+    if not p.min_disparity + 1 <= disparity <= p.max_disparity - 1:
+        record[-1] = _AT_LIMIT
+        return record
+    record[0] = disparity
     record[1] = vector[0]
     record[6] = slant + gradient[0]
     record[7] = gradient[1]
@@ -686,7 +662,12 @@ def _lazy_records(left, right, p: _Params, chunks):
 
 def _params(tile, min_disparity, max_disparity, angle, dots, density, sigma, average,
             min_confidence, max_residual, upsample, max_slant) -> _Params:
-    tile = check_int(tile, "tile", minimum=8)
+    tile = check_int(tile, "tile", minimum=1)
+    if tile < MIN_TILE:
+        raise ValueError(
+            f"tile must be at least {MIN_TILE} px, got {tile}: a smaller tile holds fewer than "
+            f"{MIN_DOTS} dots and can never be valid; for finer detail use the per-pixel map "
+            "(disparity_map with method='sgbm')")
     min_disparity = check_int(min_disparity, "min_disparity", minimum=-(2**31))
     max_disparity = check_int(max_disparity, "max_disparity", minimum=-(2**31))
     if max_disparity - min_disparity < 2:
@@ -728,7 +709,7 @@ def _from_records(records, disparity, bounds, centers, grid_shape, labels, p, la
     status = flat[:, -1].astype(np.int64)
     valid = status == _VALID
     column = {name: flat[:, k] for k, name in enumerate(_FIELDS)}
-    return DisparityMap(
+    return TileMap(
         disparity=disparity, valid=~np.isnan(disparity),
         tile_centers=centers, tile_disparity=column["disparity"],
         tile_vertical=column["vertical"], tile_gradient=flat[:, 6:8],
@@ -740,7 +721,7 @@ def _from_records(records, disparity, bounds, centers, grid_shape, labels, p, la
     )
 
 
-def disparity_map(
+def tile_map(
     left,
     right,
     tile: int = 48,
@@ -759,7 +740,7 @@ def disparity_map(
     max_residual: float = 1.5,
     chunks=None,
     progress=None,
-) -> DisparityMap:
+) -> TileMap:
     """Disparity map of a rectified stereo pair: coarse search, then Moiré, per tile.
 
     Each `tile` × `tile` tile of the left image (or each region of `labels`) gets
@@ -778,7 +759,7 @@ def disparity_map(
         A rectified pair (epipolar lines are rows), any real dtype. Dask arrays
         give a lazy result computed chunk by chunk.
     tile : int, optional
-        Tile side, px (>= 8; the last row/column of tiles may be smaller).
+        Tile side, px (>= MIN_TILE, 24; the last row/column of tiles may be smaller).
     max_disparity, min_disparity : int, optional
         The search range of d, px. It must contain the scene's disparities with at
         least a pixel to spare: a best match at either end is not trusted.
@@ -815,7 +796,7 @@ def disparity_map(
 
     Returns
     -------
-    DisparityMap
+    TileMap
         ``.disparity`` (the input's shape, NaN where invalid), ``.valid``, and per
         tile ``.tile_centers`` (row, col), ``.tile_disparity``,
         ``.tile_gradient``, ``.tile_confidence``, ``.tile_valid``, ``.tile_status``...
@@ -850,7 +831,7 @@ def disparity_map(
                          (len(row_spans), len(col_spans)), None, p, False)
 
 
-def _lazy_map(left, right, p: _Params, chunks) -> DisparityMap:
+def _lazy_map(left, right, p: _Params, chunks) -> TileMap:
     import dask.array as da
 
     left = _lazy_gray(da.asarray(left), "left")
@@ -868,7 +849,7 @@ def _lazy_map(left, right, p: _Params, chunks) -> DisparityMap:
                          (len(row_spans), len(col_spans)), None, p, True)
 
 
-def _region_map(left, right, labels, p: _Params, progress) -> DisparityMap:
+def _region_map(left, right, labels, p: _Params, progress) -> TileMap:
     left = as_gray_image(np.asarray(left), "left")
     right = as_gray_image(np.asarray(right), "right")
     check_same_shape(left, right, ("left", "right"))
@@ -896,149 +877,3 @@ def _region_map(left, right, labels, p: _Params, progress) -> DisparityMap:
         if progress is not None:
             progress(k + 1, len(values))
     return _from_records(records, disparity, bounds, centers, None, values, p, False)
-
-
-def depth_map(result: DisparityMap, focal_px: float, baseline: float, doffs: float = 0.0,
-              principal_point=None) -> DepthMap:
-    """Depth Z = f·B / (d + doffs) of a disparity map, per pixel and per tile.
-
-    Parameters
-    ----------
-    result : DisparityMap
-        From :func:`disparity_map` (a lazy map gives a lazy ``.depth``).
-    focal_px, baseline, doffs : float
-        As for :func:`~napari_moire.depth_from_disparity`; the depth comes out in
-        the unit of `baseline`.
-    principal_point : (row, col), optional
-        Principal point of the left camera, for ``tile_points``; default the
-        image centre.
-
-    Returns
-    -------
-    DepthMap
-        ``.depth`` (NaN where invalid), ``.tile_depth`` and ``.tile_points``
-        (Z, Y, X world coordinates of the tile centres).
-
-    Examples
-    --------
-    >>> left, right = textured_stereo_pair((96, 192), 14.4, seed=7)
-    >>> result = disparity_map(left, right, tile=48, max_disparity=30)
-    >>> depth = depth_map(result, focal_px=1000.0, baseline=100.0, doffs=5.6)
-    >>> round(float(np.nanmedian(depth.tile_depth)), -2)  # 1000 * 100 / (14.4 + 5.6)
-    5000.0
-    """
-    if not isinstance(result, DisparityMap):
-        raise TypeError(f"result must be a DisparityMap from disparity_map, got {type(result)}")
-    focal_px = check_positive(focal_px, "focal_px")
-    baseline = check_positive(baseline, "baseline")
-    doffs = float(doffs)
-    if not np.isfinite(doffs):
-        raise ValueError(f"doffs must be finite, got {doffs}")
-    shape = result.disparity.shape
-    if principal_point is None:
-        principal = (np.asarray(shape, dtype=np.float64) - 1.0) / 2.0
-    else:
-        principal = as_point(principal_point, "principal_point")
-    offsets = (result.tile_centers - principal) / focal_px
-    to_depth = partial(depth_from_disparity, focal_px=focal_px, baseline=baseline, doffs=doffs)
-    if result.lazy:
-        import dask.array as da
-
-        depth = da.map_blocks(to_depth, result.disparity, dtype=np.float64)
-        tile_depth = da.map_blocks(to_depth, result.tile_disparity, dtype=np.float64)
-        points = da.concatenate([tile_depth[:, None], offsets * tile_depth[:, None]], axis=1)
-        return DepthMap(depth, tile_depth, points)
-    depth = np.asarray(to_depth(result.disparity), dtype=np.float64)
-    tile_depth = np.asarray(to_depth(result.tile_disparity), dtype=np.float64).reshape(-1)
-    points = np.column_stack([tile_depth, offsets * tile_depth[:, None]])
-    return DepthMap(depth, tile_depth, points)
-
-
-def textured_stereo_pair(shape, disparity, density: float = 0.05, blob_sigma: float = 1.2,
-                         seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """A gray stereo pair with a known (sub-pixel) disparity field, for tests and demos.
-
-    Gaussian blobs (random positions, sizes and brightness) are drawn at
-    real-valued positions p in the left image and at p − (0, d(p)) in the right,
-    so ``right(x) = left(x + d)`` holds to sub-pixel precision.
-
-    Parameters
-    ----------
-    shape : (rows, cols)
-    disparity : float, ndarray of `shape`, or callable
-        The disparity d = x_left − x_right, px: a constant, a map sampled at the
-        nearest pixel of each blob, or ``disparity(rows, cols)`` on arrays of
-        real-valued left positions.
-    density : float, optional
-        Blobs per pixel.
-    blob_sigma : float, optional
-        Mean blob radius (Gaussian sigma), px.
-    seed : int, optional
-
-    Returns
-    -------
-    left, right : ndarray of float64, `shape`, values in [0, 1]
-
-    Examples
-    --------
-    >>> left, right = textured_stereo_pair((64, 96), 12.5, seed=0)
-    >>> left.shape, right.shape
-    ((64, 96), (64, 96))
-    """
-    try:
-        rows, cols = (int(n) for n in shape)
-    except (TypeError, ValueError):
-        raise TypeError(f"shape must be a (rows, cols) pair, got {shape!r}") from None
-    if min(rows, cols) < 1:
-        raise ValueError(f"shape must be positive, got {shape!r}")
-    density = check_fraction(density, "density")
-    blob_sigma = check_positive(blob_sigma, "blob_sigma")
-    rng = np.random.default_rng(seed)
-    pad = 4 * blob_sigma
-    if callable(disparity):
-        field_of = disparity
-    elif np.ndim(disparity) == 0:
-        try:
-            constant = float(disparity)
-        except (TypeError, ValueError):
-            raise TypeError(f"disparity must be a number, a map or a callable, "
-                            f"got {disparity!r}") from None
-        if not np.isfinite(constant):
-            raise ValueError(f"disparity must be finite, got {constant}")
-        field_of = lambda r, c: np.full(np.shape(r), constant)  # noqa: E731
-    else:
-        table = np.asarray(disparity, dtype=np.float64)
-        if table.shape != (rows, cols):
-            raise ValueError(f"a disparity map must have shape {(rows, cols)}, got {table.shape}")
-        def field_of(r, c):
-            return table[np.clip(np.rint(r).astype(int), 0, rows - 1),
-                         np.clip(np.rint(c).astype(int), 0, cols - 1)]
-    n = rng.poisson(density * (rows + 2 * pad) * (cols + 2 * pad))
-    pos = rng.uniform([-pad, -pad], [rows + pad, cols + pad], size=(n, 2))
-    d = np.asarray(field_of(pos[:, 0], pos[:, 1]), dtype=np.float64).reshape(n)
-    if not np.isfinite(d).all():
-        raise ValueError("the disparity field must be finite")
-    sig = blob_sigma * rng.uniform(0.7, 1.3, n)
-    amp = rng.uniform(0.3, 1.0, n)
-    half = int(np.ceil(3 * sig.max()))
-    grid = np.arange(-half, half + 1)
-
-    def render(centers):
-        image = np.zeros((rows + 2 * half, cols + 2 * half))
-        base = np.floor(centers).astype(np.int64)
-        dr = base[:, 0, None] + grid[None, :] - centers[:, 0, None]  # (n, k)
-        dc = base[:, 1, None] + grid[None, :] - centers[:, 1, None]
-        wr = np.exp(-0.5 * (dr / sig[:, None]) ** 2)
-        wc = np.exp(-0.5 * (dc / sig[:, None]) ** 2)
-        values = amp[:, None, None] * wr[:, :, None] * wc[:, None, :]
-        rr = (base[:, 0, None] + grid[None, :] + half)[:, :, None]
-        cc = (base[:, 1, None] + grid[None, :] + half)[:, None, :]
-        rr, cc = np.broadcast_to(rr, values.shape), np.broadcast_to(cc, values.shape)
-        inside = (rr >= 0) & (rr < image.shape[0]) & (cc >= 0) & (cc < image.shape[1])
-        np.add.at(image, (rr[inside], cc[inside]), values[inside])
-        return image[half : half + rows, half : half + cols]
-
-    left = render(pos)
-    right = render(pos - np.column_stack([np.zeros(n), d]))
-    scale = max(1.0, float(np.percentile(left, 99.5)))
-    return np.clip(left / scale, 0.0, 1.0), np.clip(right / scale, 0.0, 1.0)

@@ -1,0 +1,694 @@
+"""The per-pixel disparity map: SGBM, left–right check, sub-pixel refinement, confidence.
+
+:func:`disparity_map` gives every pixel of the left image its own disparity
+d = x_left − x_right, or NaN with the reason in a per-pixel status image:
+
+1. **Coarse match** (:mod:`._matcher`): OpenCV StereoSGBM (standard
+   configuration) on the left view and on the right view, both over
+   ``min_disparity .. max_disparity``.
+2. **Checks**: the left–right check (occluded or inconsistent pixels), the
+   border where the search range leaves the image, and answers at either end of
+   the search range (a truncated minimum is not an answer) become NaN.
+3. **Sub-pixel refinement** (:mod:`._refine`): ``refine="moire"`` measures the
+   residual with circular Moiré rings in 24 px windows of the pre-warped pair
+   (Hadi 2002), ``"lk"`` by Lucas–Kanade, ``"none"`` keeps SGBM's own parabola.
+4. **Confidence**: the probability that the pixel is within 1 px of the truth,
+   from a logistic model of four cues (texture, local spread of the map,
+   left–right difference, refinement step), calibrated in docs/benchmarks.md.
+
+The image is processed in blocks of `block` pixels, each with a margin of
+``HALO`` pixels (plus the search range) that its matcher reads: the map is a
+function of the blocks, so an in-memory run, a dask run and a
+``dask.distributed`` run give the same numbers, bit for bit, and progress and
+cancellation come per block (and per row of Moiré windows).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+
+from .._validate import (
+    _as_real_array,
+    as_point,
+    check_angle,
+    check_fraction,
+    check_int,
+    check_positive,
+)
+from ..disparity import depth_from_disparity
+from ._matcher import lr_check, search_width, sgbm
+from ._refine import MAX_STEP, lk_residual, moire_residual, moire_windows
+from ._tiles import TileMap, tile_map
+
+__all__ = ["BLOCK", "CONFIDENCE_MODEL", "DEFAULT_REFINE", "HALO", "METHODS", "REFINEMENTS",
+           "STATUS", "WINDOW_DENSITY", "DepthMap", "DisparityMap", "confidence_features",
+           "count_steps", "depth_map", "disparity_map", "iter_disparity_map"]
+
+#: Why a pixel has no disparity, by ``status`` code (0 = valid).
+STATUS = (
+    "valid",
+    "no room: the search range leaves the right image here (image border)",
+    "no match: the matcher found no unique match (textureless, or its uniqueness or "
+    "speckle test failed)",
+    "occluded: the right view sees a nearer surface there (left-right check)",
+    "inconsistent: the right view's match disagrees by more than lr_tolerance "
+    "(left-right check)",
+    "at the end of the search range: widen min_disparity / max_disparity",
+    "the sub-pixel refinement moved it by more than a pixel: the coarse match is doubtful",
+    "confidence below min_confidence",
+    "in an invalid tile (method='tiles': see .tiles.tile_reasons)",
+)
+(VALID, NO_ROOM, NO_MATCH, OCCLUDED, INCONSISTENT, AT_LIMIT, REJECTED, UNCONFIDENT,
+ BAD_TILE) = range(len(STATUS))
+
+#: Ways to make the map: per pixel (SGBM + refinement) or the Moiré tile map.
+METHODS = ("sgbm", "tiles")
+#: Sub-pixel refinements of the per-pixel map (docs/stereo.md compares them).
+REFINEMENTS = ("moire", "lk", "none")
+#: The default refinement: the most accurate on the development scenes (docs/stereo.md).
+DEFAULT_REFINE = "moire"
+#: Dots per Moiré window, as a fraction of its pixels (the tile map's default is 0.025).
+WINDOW_DENSITY = 0.04
+#: Side (px) of the blocks the map is computed in.
+BLOCK = 768
+#: Margin (px) read around a block (beyond the search range): the SGM paths and
+#: the Moiré windows of its border pixels.
+HALO = 32
+#: Logistic model of the confidence: intercept, then the weights of log10(texture),
+#: local spread (px), left-right difference (px) and |refinement step| (px). Fitted
+#: once on Motorcycle by ``python benchmarks/bench_stereo.py --fit-confidence``.
+CONFIDENCE_MODEL = (1.47, -0.366, -0.146, -4.94, 2.72)
+
+
+@dataclass(frozen=True)
+class DisparityMap:
+    """A per-pixel disparity map of a rectified stereo pair.
+
+    The arrays are NumPy arrays for in-memory inputs and lazy
+    :class:`dask.array.Array` for dask inputs (call :meth:`compute`).
+
+    Attributes
+    ----------
+    disparity : ndarray (rows, cols) of float32
+        d = x_left − x_right in pixels; NaN where there is no trustworthy answer.
+    status : ndarray (rows, cols) of uint8
+        Index into :data:`STATUS`: 0 where valid, else why not.
+    confidence : ndarray (rows, cols) of float32
+        Probability that the pixel's disparity is within 1 px of the truth (the
+        calibration is measured in docs/benchmarks.md); NaN where invalid, and for
+        ``method="tiles"`` (see ``tiles.tile_confidence``).
+    min_disparity, max_disparity : int
+        The search range.
+    method, refine : str
+        How the map was made.
+    tiles : TileMap or None
+        The tile map, for ``method="tiles"``.
+    """
+
+    disparity: np.ndarray
+    status: np.ndarray
+    confidence: np.ndarray
+    min_disparity: int
+    max_disparity: int
+    method: str
+    refine: str
+    tiles: TileMap | None = None
+    _lazy: bool = field(default=False, repr=False)
+
+    @property
+    def lazy(self) -> bool:
+        """True while the arrays are dask arrays not yet computed."""
+        return self._lazy
+
+    @property
+    def valid(self):
+        """Where `disparity` is defined."""
+        return self.status == VALID
+
+    def reasons(self) -> dict:
+        """How many pixels have each status: ``{reason: count}`` (computes a lazy map)."""
+        counts = np.bincount(np.asarray(self.status).ravel(), minlength=len(STATUS))
+        return {STATUS[k]: int(n) for k, n in enumerate(counts) if n}
+
+    def compute(self, **compute_kwargs) -> DisparityMap:
+        """Compute a lazy map (one ``dask.compute``); an eager map returns itself.
+
+        `compute_kwargs` go to :func:`dask.compute` (e.g. ``scheduler="threads"``);
+        with a ``dask.distributed.Client`` active, the cluster computes it.
+        """
+        if not self._lazy:
+            return self
+        import dask
+
+        disparity, status, confidence = dask.compute(self.disparity, self.status,
+                                                     self.confidence, **compute_kwargs)
+        return replace(self, disparity=disparity, status=status, confidence=confidence,
+                       _lazy=False)
+
+
+@dataclass(frozen=True)
+class DepthMap:
+    """Depth from a :class:`DisparityMap` and the camera calibration.
+
+    Attributes
+    ----------
+    depth : ndarray (rows, cols)
+        Z = f·B / (d + doffs) in the unit of the baseline; NaN where invalid.
+    focal_px : float
+    principal_point : ndarray (2,)
+        ``(row, col)`` of the left camera's principal point.
+    """
+
+    depth: np.ndarray
+    focal_px: float
+    principal_point: np.ndarray
+
+    def points(self, step: int = 1):
+        """World points of the valid pixels on a grid of `step` px.
+
+        Returns ``(points, pixels)``: ``(N, 3)`` (Z, Y, X) in the baseline's unit (X
+        right, Y down, Z away from the camera: X = (col − cx)·Z/f, Y = (row − cy)·Z/f)
+        and the ``(N, 2)`` (row, col) pixels they come from.
+        """
+        step = check_int(step, "step", minimum=1)
+        depth = np.asarray(self.depth)[::step, ::step]
+        rows, cols = np.nonzero(np.isfinite(depth))
+        pixels = np.column_stack([rows * step, cols * step]).astype(np.float64)
+        z = depth[rows, cols].astype(np.float64)
+        offsets = (pixels - self.principal_point) / self.focal_px
+        return np.column_stack([z, offsets * z[:, None]]), pixels
+
+    def surface(self, step: int = 4, max_jump: float = 0.05):
+        """A triangle mesh of the depth map for a 3-D view: ``(vertices, faces, values)``.
+
+        Vertices are the world points (Z, Y, X) of the pixels on a grid of `step`
+        px; a triangle joins three grid neighbours that are all valid and whose
+        depths differ by at most `max_jump` (a fraction of their depth), so that
+        depth edges stay open instead of being bridged. `values` is the depth.
+        """
+        step = check_int(step, "step", minimum=1)
+        max_jump = check_positive(max_jump, "max_jump")
+        depth = np.asarray(self.depth)[::step, ::step].astype(np.float64)
+        rows, cols = depth.shape
+        index = np.full(depth.shape, -1, dtype=np.int64)
+        known = np.isfinite(depth)
+        index[known] = np.arange(int(known.sum()))
+        points, _ = self.points(step)
+        corners = (index[:-1, :-1], index[:-1, 1:], index[1:, :-1], index[1:, 1:])
+        z = (depth[:-1, :-1], depth[:-1, 1:], depth[1:, :-1], depth[1:, 1:])
+        faces = []
+        for a, b, c in ((0, 1, 2), (1, 3, 2)):
+            ok = (corners[a] >= 0) & (corners[b] >= 0) & (corners[c] >= 0)
+            with np.errstate(invalid="ignore"):
+                spread = np.fmax(np.fmax(z[a], z[b]), z[c]) - np.fmin(np.fmin(z[a], z[b]), z[c])
+                ok &= spread <= max_jump * np.fmin(np.fmin(z[a], z[b]), z[c])
+            faces.append(np.column_stack([corners[a][ok], corners[b][ok], corners[c][ok]]))
+        return points, np.concatenate(faces).astype(np.int64), points[:, 0].copy()
+
+
+@dataclass(frozen=True)
+class _Params:
+    min_disparity: int
+    max_disparity: int
+    refine: str
+    block: tuple
+    window: int
+    angle: float
+    density: float
+    lr_tolerance: float
+    min_confidence: float
+
+    @property
+    def left_margin(self) -> int:
+        """Columns read left of a block: the right image at x − max_disparity, and the halo."""
+        return HALO + max(self.max_disparity, 0)
+
+    @property
+    def right_margin(self) -> int:
+        """Columns read right of a block: the right view's map of the block's partners
+        needs the left image up to a search width beyond them."""
+        return HALO + search_width(self.min_disparity, self.max_disparity) + max(
+            -self.min_disparity, 0)
+
+
+def _params(min_disparity, max_disparity, refine, block, window, angle, density,
+            lr_tolerance, min_confidence) -> _Params:
+    min_disparity = check_int(min_disparity, "min_disparity", minimum=-(2**20))
+    max_disparity = check_int(max_disparity, "max_disparity", minimum=-(2**20))
+    if max_disparity - min_disparity < 2:
+        raise ValueError(
+            f"max_disparity ({max_disparity}) must exceed min_disparity ({min_disparity}) "
+            "by at least 2 px: the search range must contain the disparities with a margin")
+    if refine not in REFINEMENTS:
+        raise ValueError(f"refine must be one of {', '.join(map(repr, REFINEMENTS))}, "
+                         f"got {refine!r}")
+    if isinstance(block, (int, np.integer)) and not isinstance(block, bool):
+        block = (block, block)
+    try:
+        block = tuple(check_int(b, "block", minimum=1) for b in block)
+    except TypeError:
+        raise TypeError(f"block must be an int or a (rows, cols) pair, got {block!r}") from None
+    if len(block) != 2 or min(block) < 2 * HALO:
+        raise ValueError(f"block must be one or two sides of at least {2 * HALO} px, "
+                         f"got {block!r}")
+    window = check_int(window, "window", minimum=1)
+    if not 16 <= window <= 64 or window % 2:
+        raise ValueError(f"window must be an even number of px from 16 to 64, got {window}")
+    density = check_fraction(density, "density")
+    if density > 0.25:
+        raise ValueError(f"density must be at most 0.25, got {density}: two superimposed dot "
+                         "images must stay sparse for their rings to show (the default is 0.025)")
+    min_confidence = check_positive(min_confidence, "min_confidence", allow_zero=True)
+    if min_confidence >= 1:
+        raise ValueError(f"min_confidence is a probability below 1, got {min_confidence}")
+    return _Params(min_disparity, max_disparity, refine, block, window, check_angle(angle),
+                   density, check_positive(lr_tolerance, "lr_tolerance"), min_confidence)
+
+
+def _as_matcher_input(image, name: str) -> np.ndarray:
+    """A 2-D or RGB real array (alpha dropped), checked like every image input."""
+    arr = _as_real_array(image, name)
+    if arr.ndim == 3 and arr.shape[-1] in (3, 4):
+        arr = arr[..., :3]
+    elif arr.ndim != 2:
+        raise ValueError(f"{name} must be a 2-D image (or RGB/RGBA with 3/4 channels last), "
+                         f"got shape {arr.shape}; pass one pair of a stack at a time")
+    return arr
+
+
+def _check_pair(left, right):
+    if left.shape != right.shape:
+        raise ValueError(f"left {left.shape} and right {right.shape} must have the same shape")
+    if min(left.shape[:2]) < 16:
+        raise ValueError(f"the images are {left.shape[0]}x{left.shape[1]} px; at least 16x16 "
+                         "px is needed for the matcher's blocks")
+
+
+def _range(left, right):
+    """(low, high) of both images: the 8-bit scaling the matcher takes (None for uint8)."""
+    if left.dtype == np.uint8 and right.dtype == np.uint8:
+        return None
+    low = min(float(left.min()), float(right.min()))
+    high = max(float(left.max()), float(right.max()))
+    return low, high
+
+
+def _to_uint8(image: np.ndarray, scale) -> np.ndarray:
+    if scale is None:
+        return np.ascontiguousarray(image)
+    low, high = scale
+    if high <= low:
+        return np.zeros(image.shape, dtype=np.uint8)
+    unit = (np.asarray(image, dtype=np.float64) - low) / (high - low)
+    return np.ascontiguousarray(np.rint(unit * 255.0).astype(np.uint8))
+
+
+def _gray(image8: np.ndarray) -> np.ndarray:
+    if image8.ndim == 3:
+        return (image8.astype(np.float32) @ np.array([0.2125, 0.7154, 0.0721], np.float32)
+                ) / np.float32(255.0)
+    return image8.astype(np.float32) / np.float32(255.0)
+
+
+def _blocks(shape, p: _Params):
+    """(core, crop) boxes ``(row0, col0, row1, col1)`` of the blocks, row-major, global."""
+    rows, cols = shape[:2]
+    out = []
+    for r0 in range(0, rows, p.block[0]):
+        r1 = min(r0 + p.block[0], rows)
+        for c0 in range(0, cols, p.block[1]):
+            c1 = min(c0 + p.block[1], cols)
+            crop = (max(0, r0 - HALO), max(0, c0 - p.left_margin), min(rows, r1 + HALO),
+                    min(cols, c1 + p.right_margin))
+            out.append(((r0, c0, r1, c1), crop))
+    return out
+
+
+def _units(core, shape, p: _Params) -> int:
+    """Progress steps of a block: its matcher, then each row of Moiré windows."""
+    if p.refine != "moire":
+        return 1
+    return 1 + len(moire_windows(max(0, core[0] - 2), min(shape[0], core[2] + 2), shape[0],
+                                 p.window))
+
+
+def confidence_features(gray, disparity, lr_difference, step) -> np.ndarray:
+    """The cues of the confidence model, ``(4, rows, cols)``: log10 of the texture
+    (Gaussian-weighted squared horizontal gradient, sigma 2 px), the local spread of
+    the map (standard deviation over 5 x 5 valid pixels, px), the left-right
+    difference (px) and the refinement step |r| (px)."""
+    gray = np.asarray(gray, dtype=np.float32)
+    slope = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3) / 8.0
+    texture = np.log10(cv2.GaussianBlur(slope * slope, (0, 0), 2.0) + 1e-6)
+    known = np.isfinite(disparity).astype(np.float32)
+    values = np.nan_to_num(disparity).astype(np.float32)
+    n = np.maximum(cv2.blur(known, (5, 5)), 1e-6)
+    mean = cv2.blur(values * known, (5, 5)) / n
+    spread = np.sqrt(np.maximum(cv2.blur(values * values * known, (5, 5)) / n - mean * mean, 0))
+    return np.stack([texture, spread, np.nan_to_num(lr_difference).astype(np.float32),
+                     np.abs(np.nan_to_num(step)).astype(np.float32)])
+
+
+def _confidence(gray, disparity, lr_difference, step) -> np.ndarray:
+    """The logistic confidence model of each pixel (see ``CONFIDENCE_MODEL``)."""
+    cues = confidence_features(gray, disparity, lr_difference, step)
+    weights = np.asarray(CONFIDENCE_MODEL[1:], dtype=np.float32)[:, None, None]
+    z = np.clip(CONFIDENCE_MODEL[0] + (weights * cues).sum(axis=0), -50.0, 50.0)
+    return np.where(np.isfinite(disparity), 1.0 / (1.0 + np.exp(-z)), np.nan).astype(np.float32)
+
+
+def _block_steps(left8, right8, origin, core, shape, p: _Params):
+    """The map of one block (a generator: yields per progress step).
+
+    `left8`, `right8` are the block's 8-bit crops, whose ``[0, 0]`` is global
+    pixel `origin`; `core` the global box to return. Returns ``(disparity,
+    status, confidence)`` of the core.
+    """
+    left_map, right_map = sgbm(left8, right8, p.min_disparity, p.max_disparity)
+    yield
+    height, width = left_map.shape
+    columns = origin[1] + np.arange(width)[None, :]
+    status = np.where(np.isnan(left_map), NO_MATCH, VALID).astype(np.uint8)
+    no_room = (columns - p.max_disparity < 0) | (columns - p.min_disparity > shape[1] - 1)
+    status[np.isnan(left_map) & np.broadcast_to(no_room, status.shape)] = NO_ROOM
+    # Right pixels whose own search leaves the image have no right-view answer to check.
+    blind = columns[0] + p.min_disparity + search_width(p.min_disparity, p.max_disparity) > (
+        shape[1])
+    difference, occluded, inconsistent = lr_check(left_map, right_map, p.lr_tolerance, blind)
+    status[occluded] = OCCLUDED
+    status[inconsistent] = INCONSISTENT
+    with np.errstate(invalid="ignore"):
+        nearest = np.rint(left_map)
+        status[(status == VALID) & ((nearest <= p.min_disparity)
+                                    | (nearest >= p.max_disparity))] = AT_LIMIT
+    coarse = np.where(status == VALID, left_map, np.nan).astype(np.float32)
+    # The refined part: the core and two pixels around it (the confidence's 5x5 cue).
+    box = (max(0, core[0] - origin[0] - 2), max(0, core[1] - origin[1] - 2),
+           min(height, core[2] - origin[0] + 2), min(width, core[3] - origin[1] + 2))
+    inner = (slice(box[0], box[2]), slice(box[1], box[3]))
+    left_gray = _gray(left8)
+    if p.refine == "moire":
+        residual, _ = yield from moire_residual(
+            left_gray, _gray(right8), coarse, origin, box, shape, p.window, p.angle,
+            p.density, 3.0)
+    elif p.refine == "lk":
+        residual = lk_residual(left_gray, _gray(right8), coarse)[inner]
+    else:
+        residual = np.where(np.isfinite(coarse[inner]), 0.0, np.nan).astype(np.float32)
+    status = status[inner]
+    with np.errstate(invalid="ignore"):
+        status[(status == VALID) & (np.abs(residual) > MAX_STEP)] = REJECTED
+    disparity = np.where(status == VALID, coarse[inner] + residual, np.nan).astype(np.float32)
+    confidence = _confidence(left_gray[inner], disparity, difference[inner], residual)
+    if p.min_confidence > 0:
+        status[(status == VALID) & (confidence < p.min_confidence)] = UNCONFIDENT
+        disparity[status != VALID] = np.nan
+        confidence[status != VALID] = np.nan
+    cut = (slice(core[0] - origin[0] - box[0], core[2] - origin[0] - box[0]),
+           slice(core[1] - origin[1] - box[1], core[3] - origin[1] - box[1]))
+    return disparity[cut], status[cut], confidence[cut]
+
+
+def iter_disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 0,
+                       refine: str = DEFAULT_REFINE, block=BLOCK, window: int = 24,
+                       angle: float = 5.0, density: float = WINDOW_DENSITY,
+                       lr_tolerance: float = 1.0, min_confidence: float = 0.0):
+    """:func:`disparity_map` (``method="sgbm"``, in memory) as a generator.
+
+    Yields ``(done, total)`` after each step (a block's matcher, a row of Moiré
+    windows), so that a caller can show progress and stop between steps; returns
+    the :class:`DisparityMap` (as ``StopIteration.value``; ``yield from`` gives it).
+    """
+    p = _params(min_disparity, max_disparity, refine, block, window, angle, density,
+                lr_tolerance, min_confidence)
+    left = _as_matcher_input(left, "left")
+    right = _as_matcher_input(right, "right")
+    _check_pair(left, right)
+    scale = _range(left, right)
+    left8, right8 = _to_uint8(left, scale), _to_uint8(right, scale)
+    shape = left.shape[:2]
+    blocks = _blocks(shape, p)
+    total = sum(_units(core, shape, p) for core, _ in blocks)
+    disparity = np.empty(shape, dtype=np.float32)
+    status = np.empty(shape, dtype=np.uint8)
+    confidence = np.empty(shape, dtype=np.float32)
+    done = 0
+    for core, (r0, c0, r1, c1) in blocks:
+        steps = _block_steps(left8[r0:r1, c0:c1], right8[r0:r1, c0:c1], (r0, c0), core,
+                             shape, p)
+        while True:
+            try:
+                next(steps)
+            except StopIteration as stop:
+                parts = stop.value
+                break
+            done += 1
+            yield done, total
+        where = (slice(core[0], core[2]), slice(core[1], core[3]))
+        disparity[where], status[where], confidence[where] = parts
+    return DisparityMap(disparity, status, confidence, p.min_disparity, p.max_disparity,
+                        "sgbm", p.refine)
+
+
+def count_steps(shape, max_disparity: int = 64, *, min_disparity: int = 0,
+                refine: str = DEFAULT_REFINE, block=BLOCK, window: int = 24) -> int:
+    """How many ``(done, total)`` steps :func:`iter_disparity_map` yields for `shape`.
+
+    Examples
+    --------
+    >>> count_steps((500, 741), 63, refine="lk")  # one block, one matcher step
+    1
+    """
+    p = _params(min_disparity, max_disparity, refine, block, window, 5.0, 0.025, 1.0, 0.0)
+    shape = tuple(int(n) for n in shape[:2])
+    return sum(_units(core, shape, p) for core, _ in _blocks(shape, p))
+
+
+def _drain(steps, progress=None):
+    while True:
+        try:
+            done_total = next(steps)
+        except StopIteration as stop:
+            return stop.value
+        if progress is not None:
+            progress(*done_total)
+
+
+def _block_task(left, right, scale, origin, core, shape, p: _Params) -> np.ndarray:
+    """One dask task: the block's (disparity, status, confidence) stacked as float32."""
+    left8 = _to_uint8(_as_matcher_input(left, "left"), scale)
+    right8 = _to_uint8(_as_matcher_input(right, "right"), scale)
+    disparity, status, confidence = _drain(_block_steps(left8, right8, origin, core, shape, p))
+    return np.stack([disparity, status.astype(np.float32), confidence])
+
+
+def _lazy_map(left, right, p: _Params) -> DisparityMap:
+    import dask
+    import dask.array as da
+
+    left, right = da.asarray(left), da.asarray(right)
+    for name, array in (("left", left), ("right", right)):
+        if array.dtype == object or not (np.issubdtype(array.dtype, np.number)
+                                         or array.dtype == bool):
+            raise TypeError(f"{name} must hold real numbers, got dtype {array.dtype}")
+        if np.issubdtype(array.dtype, np.complexfloating):
+            raise TypeError(f"{name} is complex ({array.dtype}); pass its magnitude or "
+                            "real part")
+        if not (array.ndim == 2 or (array.ndim == 3 and array.shape[-1] in (3, 4))):
+            raise ValueError(f"{name} must be a 2-D image (or RGB/RGBA with 3/4 channels "
+                             f"last), got shape {array.shape}")
+    _check_pair(left, right)
+    if left.dtype == np.uint8 and right.dtype == np.uint8:
+        scale = None
+    else:
+        low_l, low_r, high_l, high_r = dask.compute(left.min(), right.min(), left.max(),
+                                                    right.max())
+        scale = (min(float(low_l), float(low_r)), max(float(high_l), float(high_r)))
+    shape = left.shape[:2]
+    task = dask.delayed(_block_task, pure=True)
+    grid, current, row_start = [], [], None
+    for core, (r0, c0, r1, c1) in _blocks(shape, p):
+        if row_start is not None and core[0] != row_start:
+            grid.append(current)
+            current = []
+        row_start = core[0]
+        stacked = task(left[r0:r1, c0:c1], right[r0:r1, c0:c1], scale, (r0, c0), core,
+                       shape, p)
+        current.append(da.from_delayed(stacked, (3, core[2] - core[0], core[3] - core[1]),
+                                       dtype=np.float32))
+    grid.append(current)
+    stacked = da.block([[block for block in row] for row in grid])
+    return DisparityMap(stacked[0], stacked[1].astype(np.uint8), stacked[2], p.min_disparity,
+                        p.max_disparity, "sgbm", p.refine, None, True)
+
+
+def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 0,
+                  method: str = "sgbm", refine: str = DEFAULT_REFINE, window: int = 24,
+                  angle: float = 5.0, density: float | None = None,
+                  lr_tolerance: float = 1.0, min_confidence: float = 0.0, block=BLOCK,
+                  chunks=None, tile: int = 48,
+                  tile_options=None, progress=None) -> DisparityMap:
+    """Per-pixel disparity map of a rectified stereo pair, NaN where untrustworthy.
+
+    Every pixel of the left image gets d = x_left − x_right: SGBM's match
+    (checked left against right), refined to sub-pixel by circular Moiré rings
+    in small windows of the pair pre-warped by the coarse map (module
+    docstring). Pixels without a trustworthy answer are NaN, with the reason in
+    ``status`` (:data:`STATUS`).
+
+    Parameters
+    ----------
+    left, right : array_like or dask.array.Array, 2-D or RGB/RGBA, same shape
+        A rectified pair (epipolar lines are rows), any real dtype (scaled
+        together to 8 bits for the matcher; colour is used). Dask arrays give a
+        lazy result.
+    max_disparity, min_disparity : int, optional
+        The search range of d, px. It must contain the scene's disparities with a
+        pixel to spare: an answer at either end is rejected.
+    method : {"sgbm", "tiles"}, optional
+        ``"sgbm"``: per pixel. ``"tiles"``: one Moiré disparity per `tile`-px tile
+        (:func:`~napari_moire.stereo.tile_map`, with `tile_options`), for
+        textured fronto-parallel scenes; its limits are in docs/stereo.md.
+    refine : {"moire", "lk", "none"}, optional
+        Sub-pixel refinement: Moiré rings, Lucas–Kanade, or SGBM's own parabola.
+    window : int, optional
+        Side of the Moiré windows, px (even, 16 to 64; stride window / 2).
+    angle : float, optional
+        Rotation of the Moiré step, degrees, counter-clockwise positive.
+    density : float, optional
+        Dots per Moiré window (or tile), as a fraction of its pixels; default
+        ``WINDOW_DENSITY`` (0.04), 0.025 for tiles.
+    lr_tolerance : float, optional
+        Largest left–right disagreement kept, px.
+    min_confidence : float, optional
+        Pixels whose confidence (probability of an error under 1 px) is below
+        this are NaN too; 0 keeps every checked pixel.
+    block : int or (int, int), optional
+        Side of the blocks the map is computed in, px (at least 64); the map
+        depends on it only through the SGM paths, cut ``HALO`` px beyond each block.
+    chunks : int or (int, int), optional
+        Compute lazily with dask, one task per block of this size (``block``).
+    tile, tile_options : optional
+        The tile side and further options of ``method="tiles"``.
+    progress : callable, optional
+        ``progress(done, total)`` after each step (in-memory runs).
+
+    Returns
+    -------
+    DisparityMap
+        ``.disparity`` (float32, NaN where invalid), ``.status``, ``.confidence``.
+
+    Notes
+    -----
+    The Moiré step measures the residual r of each window from the fixed point
+    of the rotated pair, δ = (I − A⁻¹)(q* − c) (Hadi 2002, §3); docs/stereo.md
+    measures it against Lucas–Kanade and SGBM's parabola on Middlebury scenes.
+
+    Examples
+    --------
+    >>> from napari_moire.stereo import textured_stereo_pair
+    >>> left, right = textured_stereo_pair((96, 160), 14.4, seed=7)
+    >>> result = disparity_map(left, right, max_disparity=31)
+    >>> result.disparity.shape, result.disparity.dtype
+    ((96, 160), dtype('float32'))
+    >>> d = result.disparity[result.valid]
+    >>> bool(result.valid.mean() > 0.6 and abs(np.median(d) - 14.4) < 0.05)
+    True
+    """
+    if progress is not None and not callable(progress):
+        raise TypeError(f"progress must be a callable progress(done, total), got {progress!r}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(map(repr, METHODS))}, "
+                         f"got {method!r}")
+    if method == "tiles":
+        return _tiles_map(left, right, max_disparity, min_disparity, tile, angle,
+                          0.025 if density is None else density, chunks, tile_options, progress)
+    density = WINDOW_DENSITY if density is None else density
+    options = dict(min_disparity=min_disparity, refine=refine, block=block, window=window,
+                   angle=angle, density=density, lr_tolerance=lr_tolerance,
+                   min_confidence=min_confidence)
+    if chunks is not None or _is_dask(left) or _is_dask(right):
+        if chunks is not None:
+            options["block"] = chunks
+        p = _params(min_disparity, max_disparity, refine, options["block"], window, angle,
+                    density, lr_tolerance, min_confidence)
+        return _lazy_map(left, right, p)
+    return _drain(iter_disparity_map(left, right, max_disparity, **options), progress)
+
+
+def _is_dask(array) -> bool:
+    try:
+        import dask.array as da
+    except ImportError:  # dask is a dependency, but the core must not need it to import
+        return False
+    return isinstance(array, da.Array)
+
+
+def _tiles_map(left, right, max_disparity, min_disparity, tile, angle, density, chunks,
+               tile_options, progress) -> DisparityMap:
+    options = dict(tile_options or {})
+    tiles = tile_map(left, right, tile, max_disparity, angle, min_disparity=min_disparity,
+                     density=density, chunks=chunks, progress=progress, **options)
+    status = (np.where(np.isnan(tiles.disparity), BAD_TILE, VALID)).astype(np.uint8)
+    disparity = tiles.disparity.astype(np.float32)
+    confidence = np.full(disparity.shape, np.nan, dtype=np.float32)
+    return DisparityMap(disparity, status, confidence, tiles.min_disparity,
+                        tiles.max_disparity, "tiles", "moire", tiles, tiles.lazy)
+
+
+def depth_map(result: DisparityMap, focal_px: float, baseline: float, doffs: float = 0.0,
+              principal_point=None) -> DepthMap:
+    """Depth Z = f·B / (d + doffs) of each pixel of a disparity map.
+
+    Parameters
+    ----------
+    result : DisparityMap
+        From :func:`disparity_map` (a lazy map gives a lazy ``.depth``).
+    focal_px, baseline, doffs : float
+        As for :func:`~napari_moire.depth_from_disparity`; the depth comes out in
+        the unit of `baseline`.
+    principal_point : (row, col), optional
+        Principal point of the left camera, for :meth:`DepthMap.points`;
+        default the image centre.
+
+    Returns
+    -------
+    DepthMap
+        ``.depth`` (NaN where invalid), ``.points(step)``, ``.surface(step)``.
+
+    Examples
+    --------
+    >>> from napari_moire.stereo import textured_stereo_pair
+    >>> left, right = textured_stereo_pair((96, 160), 14.4, seed=7)
+    >>> result = disparity_map(left, right, max_disparity=31)
+    >>> depth = depth_map(result, focal_px=1000.0, baseline=100.0, doffs=5.6)
+    >>> round(float(np.nanmedian(depth.depth)), -1)  # 1000 * 100 / (14.4 + 5.6)
+    5000.0
+    """
+    if not isinstance(result, DisparityMap):
+        raise TypeError(f"result must be a DisparityMap from disparity_map, got {type(result)}")
+    focal_px = check_positive(focal_px, "focal_px")
+    baseline = check_positive(baseline, "baseline")
+    doffs = float(doffs)
+    if not np.isfinite(doffs):
+        raise ValueError(f"doffs must be finite, got {doffs}")
+    shape = result.disparity.shape
+    if principal_point is None:
+        principal = (np.asarray(shape, dtype=np.float64) - 1.0) / 2.0
+    else:
+        principal = as_point(principal_point, "principal_point")
+
+    def to_depth(d):
+        return np.asarray(depth_from_disparity(d, focal_px=focal_px, baseline=baseline,
+                                               doffs=doffs), dtype=np.float32)
+
+    if result.lazy:
+        import dask.array as da
+
+        depth = da.map_blocks(to_depth, result.disparity, dtype=np.float32)
+    else:
+        depth = to_depth(result.disparity)
+    return DepthMap(depth, focal_px, principal)
