@@ -30,6 +30,7 @@ from skimage import data
 from _report import median_time, table, write_section
 from napari_moire import disparity_map
 from napari_moire.stereo import DEFAULT_REFINE, STATUS, confidence_features
+from napari_moire.stereo._dense import _gray
 from napari_moire.stereo._matcher import lr_check, sgbm
 
 MIDDLEBURY = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "middlebury"
@@ -203,8 +204,8 @@ def fit_confidence():
     coarse = disparity_map(left, right, top, refine="none").disparity
     left_map, right_map = sgbm(np.ascontiguousarray(left), np.ascontiguousarray(right), 0, top)
     difference, _, _ = lr_check(left_map, right_map, 1.0)
-    gray = cv2.cvtColor(left, cv2.COLOR_RGB2GRAY).astype(np.float32) / 255.0
-    cues = confidence_features(gray, final.disparity, difference, final.disparity - coarse)
+    cues = confidence_features(_gray(left), _gray(right), final.disparity, difference,
+                               final.disparity - coarse)
     use = final.valid & np.isfinite(truth)
     x = np.column_stack([np.ones(int(use.sum()))] + [c[use] for c in cues]).astype(np.float64)
     y = (np.abs(final.disparity - truth)[use] <= GROSS).astype(np.float64)

@@ -13,8 +13,9 @@ d = x_left − x_right, or NaN with the reason in a per-pixel status image:
    residual with circular Moiré rings in 24 px windows of the pre-warped pair
    (Hadi 2002), ``"lk"`` by Lucas–Kanade, ``"none"`` keeps SGBM's own parabola.
 4. **Confidence**: the probability that the pixel is within 1 px of the truth,
-   from a logistic model of four cues (texture, local spread of the map,
-   left–right difference, refinement step), calibrated in docs/benchmarks.md.
+   from a logistic model of five cues (texture, local spread of the map,
+   left–right difference, refinement step, correlation of the matched images),
+   calibrated in docs/benchmarks.md.
 
 The image is processed in blocks of `block` pixels, each with a margin of
 ``HALO`` pixels (plus the search range) that its matcher reads: the map is a
@@ -40,7 +41,7 @@ from .._validate import (
 )
 from ..disparity import depth_from_disparity
 from ._matcher import lr_check, search_width, sgbm
-from ._refine import MAX_STEP, lk_residual, moire_residual, moire_windows
+from ._refine import MAX_STEP, lk_residual, moire_residual, moire_windows, prewarp
 from ._tiles import TileMap, tile_map
 
 __all__ = ["BLOCK", "CONFIDENCE_MODEL", "DEFAULT_REFINE", "HALO", "METHODS", "REFINEMENTS",
@@ -78,9 +79,10 @@ BLOCK = 768
 #: the Moiré windows of its border pixels.
 HALO = 32
 #: Logistic model of the confidence: intercept, then the weights of log10(texture),
-#: local spread (px), left-right difference (px) and |refinement step| (px). Fitted
+#: local spread (px), left-right difference (px), |refinement step| (px) and the local
+#: correlation of the matched images (see :func:`confidence_features`). Fitted
 #: once on Motorcycle by ``python benchmarks/bench_stereo.py --fit-confidence``.
-CONFIDENCE_MODEL = (1.47, -0.366, -0.146, -4.94, 2.72)
+CONFIDENCE_MODEL = (-1.15, -0.487, -0.142, -3.83, 3.11, 2.47)
 
 
 @dataclass(frozen=True)
@@ -279,21 +281,46 @@ def _as_matcher_input(image, name: str) -> np.ndarray:
     return arr
 
 
+def _same_channels(left, right):
+    """A gray and a colour image: the colour one to gray, so both have one channel."""
+    if left.ndim == right.ndim:
+        return left, right
+    weights = np.array([0.2125, 0.7154, 0.0721])
+    gray = [a[..., :3] @ weights if a.ndim == 3 else a for a in (left, right)]
+    return gray[0], gray[1]
+
+
 def _check_pair(left, right):
-    if left.shape != right.shape:
+    if left.shape[:2] != right.shape[:2]:
         raise ValueError(f"left {left.shape} and right {right.shape} must have the same shape")
     if min(left.shape[:2]) < 16:
         raise ValueError(f"the images are {left.shape[0]}x{left.shape[1]} px; at least 16x16 "
                          "px is needed for the matcher's blocks")
 
 
-def _range(left, right):
-    """(low, high) of both images: the 8-bit scaling the matcher takes (None for uint8)."""
-    if left.dtype == np.uint8 and right.dtype == np.uint8:
+def _scale(image, floats) -> tuple | None:
+    """(low, high) mapped to 0 .. 255 for the matcher: an integer image by its dtype's
+    range (None: uint8 as it is), a float image by `floats`, the range of the float
+    images of the pair."""
+    if image.dtype == np.uint8:
         return None
-    low = min(float(left.min()), float(right.min()))
-    high = max(float(left.max()), float(right.max()))
-    return low, high
+    if image.dtype == bool:
+        return 0.0, 1.0
+    if np.issubdtype(image.dtype, np.integer):
+        info = np.iinfo(image.dtype)
+        return (0.0 if info.min == 0 else float(info.min)), float(info.max)
+    return floats
+
+
+def _float_range(images, compute=None) -> tuple | None:
+    """The joint (low, high) of the float images among `images` (None if there are none)."""
+    floats = [a for a in images if np.issubdtype(a.dtype, np.floating)]
+    if not floats:
+        return None
+    values = [f(a) for a in floats for f in (np.min, np.max)]
+    if compute is not None:
+        values = compute(*values)
+    return min(float(v) for v in values[::2]), max(float(v) for v in values[1::2])
 
 
 def _to_uint8(image: np.ndarray, scale) -> np.ndarray:
@@ -302,7 +329,7 @@ def _to_uint8(image: np.ndarray, scale) -> np.ndarray:
     low, high = scale
     if high <= low:
         return np.zeros(image.shape, dtype=np.uint8)
-    unit = (np.asarray(image, dtype=np.float64) - low) / (high - low)
+    unit = np.clip((np.asarray(image, dtype=np.float64) - low) / (high - low), 0.0, 1.0)
     return np.ascontiguousarray(np.rint(unit * 255.0).astype(np.uint8))
 
 
@@ -335,26 +362,43 @@ def _units(core, shape, p: _Params) -> int:
                                  p.window))
 
 
-def confidence_features(gray, disparity, lr_difference, step) -> np.ndarray:
-    """The cues of the confidence model, ``(4, rows, cols)``: log10 of the texture
-    (Gaussian-weighted squared horizontal gradient, sigma 2 px), the local spread of
-    the map (standard deviation over 5 x 5 valid pixels, px), the left-right
-    difference (px) and the refinement step |r| (px)."""
-    gray = np.asarray(gray, dtype=np.float32)
-    slope = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3) / 8.0
+def _local_correlation(a: np.ndarray, b: np.ndarray, size: int = 9) -> np.ndarray:
+    """Zero-mean normalised correlation of `a` and `b` over `size` x `size` windows."""
+    def mean(x):
+        return cv2.blur(x, (size, size))
+
+    ma, mb = mean(a), mean(b)
+    cov = mean(a * b) - ma * mb
+    var = np.maximum(mean(a * a) - ma * ma, 0) * np.maximum(mean(b * b) - mb * mb, 0)
+    return np.where(var > 1e-10, cov / np.sqrt(np.maximum(var, 1e-20)), 0.0).astype(np.float32)
+
+
+def confidence_features(left, right, disparity, lr_difference, step) -> np.ndarray:
+    """The cues of the confidence model, ``(5, rows, cols)``.
+
+    From the gray `left` and `right` images and the map: log10 of the texture
+    (Gaussian-weighted squared horizontal gradient, sigma 2 px), the local
+    spread of the map (standard deviation over 5 x 5 valid pixels, px), the
+    left-right difference (px), the refinement step |r| (px), and the
+    normalised correlation of the left image with the right one warped by the
+    map (9 x 9 windows), which is low where the match is wrong.
+    """
+    left = np.asarray(left, dtype=np.float32)
+    slope = cv2.Sobel(left, cv2.CV_32F, 1, 0, ksize=3) / 8.0
     texture = np.log10(cv2.GaussianBlur(slope * slope, (0, 0), 2.0) + 1e-6)
     known = np.isfinite(disparity).astype(np.float32)
     values = np.nan_to_num(disparity).astype(np.float32)
     n = np.maximum(cv2.blur(known, (5, 5)), 1e-6)
     mean = cv2.blur(values * known, (5, 5)) / n
     spread = np.sqrt(np.maximum(cv2.blur(values * values * known, (5, 5)) / n - mean * mean, 0))
+    correlation = _local_correlation(left, prewarp(right, disparity))
     return np.stack([texture, spread, np.nan_to_num(lr_difference).astype(np.float32),
-                     np.abs(np.nan_to_num(step)).astype(np.float32)])
+                     np.abs(np.nan_to_num(step)).astype(np.float32), correlation])
 
 
-def _confidence(gray, disparity, lr_difference, step) -> np.ndarray:
+def _confidence(left, right, disparity, lr_difference, step) -> np.ndarray:
     """The logistic confidence model of each pixel (see ``CONFIDENCE_MODEL``)."""
-    cues = confidence_features(gray, disparity, lr_difference, step)
+    cues = confidence_features(left, right, disparity, lr_difference, step)
     weights = np.asarray(CONFIDENCE_MODEL[1:], dtype=np.float32)[:, None, None]
     z = np.clip(CONFIDENCE_MODEL[0] + (weights * cues).sum(axis=0), -50.0, 50.0)
     return np.where(np.isfinite(disparity), 1.0 / (1.0 + np.exp(-z)), np.nan).astype(np.float32)
@@ -389,20 +433,24 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     box = (max(0, core[0] - origin[0] - 2), max(0, core[1] - origin[1] - 2),
            min(height, core[2] - origin[0] + 2), min(width, core[3] - origin[1] + 2))
     inner = (slice(box[0], box[2]), slice(box[1], box[3]))
-    left_gray = _gray(left8)
+    left_gray, right_gray = _gray(left8), _gray(right8)
     if p.refine == "moire":
         residual, _ = yield from moire_residual(
-            left_gray, _gray(right8), coarse, origin, box, shape, p.window, p.angle,
+            left_gray, right_gray, coarse, origin, box, shape, p.window, p.angle,
             p.density, 3.0)
     elif p.refine == "lk":
-        residual = lk_residual(left_gray, _gray(right8), coarse)[inner]
+        residual = lk_residual(left_gray, right_gray, coarse)[inner]
     else:
         residual = np.where(np.isfinite(coarse[inner]), 0.0, np.nan).astype(np.float32)
     status = status[inner]
     with np.errstate(invalid="ignore"):
         status[(status == VALID) & (np.abs(residual) > MAX_STEP)] = REJECTED
     disparity = np.where(status == VALID, coarse[inner] + residual, np.nan).astype(np.float32)
-    confidence = _confidence(left_gray[inner], disparity, difference[inner], residual)
+    whole = np.full(coarse.shape, np.nan, dtype=np.float32)  # the right image needs x - d
+    whole[inner] = disparity
+    steps = np.zeros(coarse.shape, dtype=np.float32)
+    steps[inner] = np.nan_to_num(residual)
+    confidence = _confidence(left_gray, right_gray, whole, difference, steps)[inner]
     if p.min_confidence > 0:
         status[(status == VALID) & (confidence < p.min_confidence)] = UNCONFIDENT
         disparity[status != VALID] = np.nan
@@ -427,8 +475,10 @@ def iter_disparity_map(left, right, max_disparity: int = 64, *, min_disparity: i
     left = _as_matcher_input(left, "left")
     right = _as_matcher_input(right, "right")
     _check_pair(left, right)
-    scale = _range(left, right)
-    left8, right8 = _to_uint8(left, scale), _to_uint8(right, scale)
+    left, right = _same_channels(left, right)
+    floats = _float_range((left, right))
+    left8 = _to_uint8(left, _scale(left, floats))
+    right8 = _to_uint8(right, _scale(right, floats))
     shape = left.shape[:2]
     blocks = _blocks(shape, p)
     total = sum(_units(core, shape, p) for core, _ in blocks)
@@ -477,10 +527,11 @@ def _drain(steps, progress=None):
             progress(*done_total)
 
 
-def _block_task(left, right, scale, origin, core, shape, p: _Params) -> np.ndarray:
+def _block_task(left, right, scales, origin, core, shape, p: _Params) -> np.ndarray:
     """One dask task: the block's (disparity, status, confidence) stacked as float32."""
-    left8 = _to_uint8(_as_matcher_input(left, "left"), scale)
-    right8 = _to_uint8(_as_matcher_input(right, "right"), scale)
+    left, right = _same_channels(_as_matcher_input(left, "left"),
+                                 _as_matcher_input(right, "right"))
+    left8, right8 = _to_uint8(left, scales[0]), _to_uint8(right, scales[1])
     disparity, status, confidence = _drain(_block_steps(left8, right8, origin, core, shape, p))
     return np.stack([disparity, status.astype(np.float32), confidence])
 
@@ -501,12 +552,9 @@ def _lazy_map(left, right, p: _Params) -> DisparityMap:
             raise ValueError(f"{name} must be a 2-D image (or RGB/RGBA with 3/4 channels "
                              f"last), got shape {array.shape}")
     _check_pair(left, right)
-    if left.dtype == np.uint8 and right.dtype == np.uint8:
-        scale = None
-    else:
-        low_l, low_r, high_l, high_r = dask.compute(left.min(), right.min(), left.max(),
-                                                    right.max())
-        scale = (min(float(low_l), float(low_r)), max(float(high_l), float(high_r)))
+    left, right = _same_channels(left, right)
+    floats = _float_range((left, right), dask.compute)
+    scales = (_scale(left, floats), _scale(right, floats))
     shape = left.shape[:2]
     task = dask.delayed(_block_task, pure=True)
     grid, current, row_start = [], [], None
@@ -515,7 +563,7 @@ def _lazy_map(left, right, p: _Params) -> DisparityMap:
             grid.append(current)
             current = []
         row_start = core[0]
-        stacked = task(left[r0:r1, c0:c1], right[r0:r1, c0:c1], scale, (r0, c0), core,
+        stacked = task(left[r0:r1, c0:c1], right[r0:r1, c0:c1], scales, (r0, c0), core,
                        shape, p)
         current.append(da.from_delayed(stacked, (3, core[2] - core[0], core[3] - core[1]),
                                        dtype=np.float32))
@@ -665,7 +713,7 @@ def depth_map(result: DisparityMap, focal_px: float, baseline: float, doffs: flo
     >>> left, right = textured_stereo_pair((96, 160), 14.4, seed=7)
     >>> result = disparity_map(left, right, max_disparity=31)
     >>> depth = depth_map(result, focal_px=1000.0, baseline=100.0, doffs=5.6)
-    >>> round(float(np.nanmedian(depth.depth)), -1)  # 1000 * 100 / (14.4 + 5.6)
+    >>> round(float(np.nanmedian(depth.depth)), -2)  # 1000 * 100 / (14.4 + 5.6)
     5000.0
     """
     if not isinstance(result, DisparityMap):

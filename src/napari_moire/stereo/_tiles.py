@@ -425,8 +425,10 @@ def _coarse_candidates(l_coarse, r_coarse, r0, r1, c0, c1, mask, d_lo, d_hi, p: 
             fraction = 0.5 * (below - above) / curvature if curvature < 0 else 0.0
             found.append((float(peak), slant, d_lo + best, float(np.clip(fraction, -0.5, 0.5))))
         elif slant == 0:
+            # The plain window's best match at the end of the range: the tile's disparity
+            # may lie beyond it, and a sheared window's interior peak would be a guess.
             shift = d_lo + best
-            status = _AT_LIMIT if shift in (p.min_disparity, p.max_disparity) else _NO_ROOM
+            return [], _AT_LIMIT if shift in (p.min_disparity, p.max_disparity) else _NO_ROOM
     return found, status
 
 
@@ -803,8 +805,9 @@ def tile_map(
 
     Examples
     --------
+    >>> from napari_moire.stereo import textured_stereo_pair
     >>> left, right = textured_stereo_pair((96, 192), 14.4, seed=7)  # d = 14.4 px
-    >>> result = disparity_map(left, right, tile=48, max_disparity=30)
+    >>> result = tile_map(left, right, tile=48, max_disparity=30)
     >>> result.disparity.shape, result.grid_shape
     ((96, 192), (2, 4))
     >>> d = result.tile_disparity[result.tile_valid]
