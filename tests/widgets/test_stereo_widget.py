@@ -1,4 +1,4 @@
-"""The Disparity map widget: map over the left image, tile points, depth, 3-D points, errors."""
+"""The Disparity map widget: per-pixel map over the left image, confidence, depth, 3-D view."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 
 from napari_moire import depth_from_disparity, disparity_map
 from napari_moire._widgets._stereo import StereoWidget, disparity_map_layers
-from napari_moire.stereo import textured_stereo_pair
+from napari_moire.stereo import STATUS, count_steps, textured_stereo_pair
 
 DISPARITY = 14.4
 CAMERA = dict(focal_px=1000.0, baseline=100.0, doffs=5.6)
@@ -28,67 +28,96 @@ def set_parameters(widget, **values):
         widget.parameters[name].value = value
 
 
-def test_map_tiles_depth_and_3d_points(pair_viewer, run_widget, freeze):
+def test_map_confidence_depth_and_a_separate_3d_view(pair_viewer, run_widget, freeze):
     viewer = pair_viewer
     intact = freeze(viewer)
     widget = StereoWidget(viewer)
     assert widget.inputs.left.value is viewer.layers["left"]
     assert widget.inputs.right.value is viewer.layers["right"]
-    set_parameters(widget, tile=48, max_disparity=30, **CAMERA)
+    assert not widget.view_button.enabled
+    set_parameters(widget, max_disparity=31, **CAMERA)
     output = run_widget(widget)
 
-    expected = disparity_map(viewer.layers["left"].data, viewer.layers["right"].data, tile=48,
-                             max_disparity=30)
-    valid = expected.tile_valid
-    assert valid.sum() >= 4
-    assert np.all(np.abs(expected.tile_disparity[valid] - DISPARITY) < 0.2)
-
+    expected = disparity_map(viewer.layers["left"].data, viewer.layers["right"].data, 31)
     image = viewer.layers["left disparity"]
-    np.testing.assert_allclose(image.data, expected.disparity.astype(np.float32))
+    np.testing.assert_array_equal(image.data, expected.disparity)
     assert np.isnan(image.data[~expected.valid]).all()
     np.testing.assert_allclose(image.scale, (2.0, 1.5))
     np.testing.assert_allclose(image.translate, (10.0, -4.0))
     assert image.colormap.name == "turbo"
+    np.testing.assert_array_equal(viewer.layers["left confidence"].data, expected.confidence)
+    depth = viewer.layers["left depth (mm)"]
+    np.testing.assert_allclose(depth.data, depth_from_disparity(expected.disparity, **CAMERA),
+                               rtol=1e-6)
+    np.testing.assert_allclose(depth.translate, (10.0, -4.0))
+    # The 2-D view keeps its two dimensions: no 3-D layer is added to it.
+    assert viewer.dims.ndim == 2
+    assert all(layer.ndim == 2 for layer in viewer.layers)
 
-    tiles = viewer.layers["left tiles"]
-    np.testing.assert_allclose(tiles.data, expected.tile_centers)
-    np.testing.assert_allclose(tiles.translate, (10.0, -4.0))
-    features = tiles.features
-    np.testing.assert_allclose(features["disparity"], expected.tile_disparity)
-    np.testing.assert_allclose(features["confidence"], expected.tile_confidence)
-    depth = depth_from_disparity(expected.tile_disparity, **CAMERA)
-    np.testing.assert_allclose(features["depth"], depth)
-    assert list(features["valid"]) == list(valid)
-    assert tiles.text.values[np.flatnonzero(valid)[0]] == f"{expected.tile_disparity[valid][0]:.1f}"
+    reasons = {row["status"]: row["pixels"] for row in widget.table.rows}
+    assert reasons == expected.reasons()
+    assert output.message.startswith(f"{expected.valid.mean():.0%} of the pixels valid")
 
-    world = viewer.layers["left 3-D (mm)"]
-    assert world.ndim == 3 and len(world.data) == valid.sum()
-    np.testing.assert_allclose(world.data[:, 0], depth[valid])  # Z in mm
-    row, col = expected.tile_centers[valid][0]
-    centre = (np.array([96, 192]) - 1) / 2
-    z = depth[valid][0]
-    np.testing.assert_allclose(world.data[0, 1:], (np.array([row, col]) - centre) * z / 1000.0)
-    # Isotropic scale: the cloud keeps its metric shape.
-    assert world.scale[0] == pytest.approx(world.scale[2])
-
-    assert len(widget.table.rows) == len(expected.tile_disparity)
-    assert "depth (mm)" in widget.table.rows[0]
-    assert output.message.startswith(f"{valid.sum()}/8 tiles valid")
+    assert widget.view_button.enabled
+    view = widget.open_3d_view(show=False)
+    try:
+        surface = view.layers[0]
+        assert view.dims.ndisplay == 3 and surface.ndim == 3
+        vertices = surface.data[0]
+        assert 4000 < np.median(vertices[:, 0]) < 6000  # Z in mm: 1000·100 / (14.4 + 5.6)
+    finally:
+        view.close()
+    assert viewer.dims.ndim == 2
     intact()
 
 
-def test_without_camera_no_depth_and_no_3d_layer(pair_viewer, run_widget):
+def test_progress_is_one_step_per_block_and_window_row(pair_viewer, qtbot):
     widget = StereoWidget(pair_viewer)
-    set_parameters(widget, tile=48, max_disparity=30)
+    set_parameters(widget, max_disparity=31)
+    arguments = widget.arguments()
+    assert widget.step_count(arguments) == 1 + count_steps((96, 192), 31)
+    messages = []
+    worker = widget.run()
+    worker.yielded.connect(messages.append)
+    qtbot.waitUntil(lambda: widget.worker is None, timeout=30000)
+    total = count_steps((96, 192), 31)
+    assert messages[-1] == f"disparity map: step {total}/{total}"
+    assert widget.progress.value == widget.progress.max == 1 + total
+
+
+def test_cancel_stops_between_steps(make_napari_viewer, qtbot):
+    import time
+
+    viewer = make_napari_viewer()
+    left, right = textured_stereo_pair((1500, 1500), DISPARITY, seed=1)
+    viewer.add_image(left, name="left")
+    viewer.add_image(right, name="right")
+    widget = StereoWidget(viewer)
+    set_parameters(widget, max_disparity=31)
+    steps = []
+    worker = widget.run()
+    worker.yielded.connect(steps.append)
+    qtbot.waitUntil(lambda: len(steps) >= 3, timeout=30000)
+    start = time.perf_counter()
+    widget.cancel_button.native.click()
+    qtbot.waitUntil(lambda: widget.worker is None, timeout=10000)
+    assert time.perf_counter() - start < 1.5
+    assert "left disparity" not in viewer.layers
+    assert widget.status.value.startswith("cancelled")
+
+
+def test_without_camera_no_depth_layer_and_a_second_run_updates(pair_viewer, run_widget):
+    widget = StereoWidget(pair_viewer)
+    set_parameters(widget, max_disparity=31)
     run_widget(widget)
     names = [layer.name for layer in pair_viewer.layers]
-    assert "left disparity" in names and "left tiles" in names
-    assert not any("3-D" in name for name in names)
-    assert "depth" not in pair_viewer.layers["left tiles"].features
-    # A second run updates the plugin's layers instead of adding new ones.
-    widget.parameters.min_confidence.value = 10.0
+    assert "left disparity" in names and "left confidence" in names
+    assert not any("depth" in name for name in names)
+    assert not widget.view_button.enabled
+    widget.parameters.refine.value = "lk"
     run_widget(widget)
     assert len(pair_viewer.layers) == len(names)
+    assert pair_viewer.layers["left disparity"].metadata["napari_moire"]["refine"] == "lk"
 
 
 def test_mismatched_images_give_an_error_not_layers(pair_viewer, run_widget, notifications):
@@ -102,17 +131,17 @@ def test_mismatched_images_give_an_error_not_layers(pair_viewer, run_widget, not
     assert widget.status.value.startswith("error:")
 
 
-def test_no_valid_tile_is_a_notice(make_napari_viewer, run_widget, notifications):
+def test_no_valid_pixel_is_a_notice(make_napari_viewer, run_widget, notifications):
     viewer = make_napari_viewer()
-    rng = np.random.default_rng(0)
-    viewer.add_image(rng.random((64, 128)), name="left")
-    viewer.add_image(rng.random((64, 128)), name="right")
+    image = textured_stereo_pair((64, 128), 0.0, seed=0)[0]
+    viewer.add_image(image, name="left")
+    viewer.add_image(image.copy(), name="right")
     widget = StereoWidget(viewer)
-    set_parameters(widget, tile=32, max_disparity=20)
+    set_parameters(widget, max_disparity=20)  # the truth, 0, is at the end of the range
     output = run_widget(widget)
-    assert not output.result.tile_valid.any()
-    assert output.notice.startswith("no valid tile")
-    assert any("no valid tile" in message for message in notifications["info"])
+    assert not output.result[0].valid.any()
+    assert output.notice == f"no valid pixel: mostly {STATUS[5]}"
+    assert any("no valid pixel" in message for message in notifications["info"])
 
 
 def test_motorcycle_sample_with_its_camera(viewer_with, freeze):
@@ -120,31 +149,25 @@ def test_motorcycle_sample_with_its_camera(viewer_with, freeze):
     intact = freeze(viewer)
     widget = StereoWidget(viewer)
     assert widget.inputs.left.value is viewer.layers["motorcycle left"]
-    assert widget.inputs.right.value is viewer.layers["motorcycle right"]
     widget.camera_button.native.click()
     assert widget.parameters.focal_px.value == pytest.approx(994.978)
     assert widget.parameters.doffs.value == pytest.approx(31.086)
-    set_parameters(widget, tile=96, max_disparity=72)
+    set_parameters(widget, max_disparity=63, refine="lk")
     output = widget.run_blocking()
-    result = output.result
-    assert result.tile_valid.mean() >= 0.6
+    result, depth, _ = output.result
     truth = viewer.layers["ground-truth disparity"].data
-    errors = []
-    for k in np.flatnonzero(result.tile_valid):
-        r0, c0, r1, c1 = result.tile_bounds[k]
-        known = truth[r0:r1, c0:c1][np.isfinite(truth[r0:r1, c0:c1])]
-        if known.size > 0.5 * (r1 - r0) * (c1 - c0):
-            errors.append(abs(result.tile_disparity[k] - np.median(known)))
-    assert len(errors) >= 10 and np.median(errors) < 1.0
-    depth = viewer.layers["motorcycle left 3-D (mm)"].features["depth"]
-    assert 1500 < np.median(depth) < 6000  # the scene is 2-5 m away
+    both = result.valid & np.isfinite(truth)
+    assert both.sum() > 0.8 * np.isfinite(truth).sum()
+    assert np.median(np.abs(result.disparity - truth)[both]) < 0.25  # SGBM alone: 0.22
+    assert 1500 < np.nanmedian(viewer.layers["motorcycle left depth (mm)"].data) < 6000
+    assert viewer.dims.ndim == 2
     intact()
 
 
 def test_plain_function_returns_layer_data_tuples(pair_viewer):
     output = disparity_map_layers(pair_viewer.layers["left"], pair_viewer.layers["right"],
-                                  tile=48, max_disparity=30, **CAMERA)
+                                  max_disparity=31, **CAMERA)
     kinds = [(meta["name"], kind) for _, meta, kind in output.layers]
-    assert kinds == [("left disparity", "image"), ("left tiles", "points"),
-                     ("left 3-D (mm)", "points")]
+    assert kinds == [("left disparity", "image"), ("left confidence", "image"),
+                     ("left depth (mm)", "image")]
     assert all(meta["metadata"]["napari_moire"]["output"] for _, meta, _ in output.layers)
