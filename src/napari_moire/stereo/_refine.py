@@ -107,24 +107,26 @@ def _fine(image: np.ndarray) -> np.ndarray:
 
 
 def _blob_response(fine: np.ndarray):
+    """(response, candidates, sub-pixel offsets (2, rows, cols)) of a fine gray image.
+
+    The offsets place each local maximum by a parabola through the response along
+    each axis, so that dots are not rounded to the fine grid.
+    """
     response = -ndimage.gaussian_laplace(fine, _DOT_SIGMA * _UPSAMPLE, mode="nearest")
-    return response, _local_maxima(response)
-
-
-def _peaks(response: np.ndarray, dots: np.ndarray) -> np.ndarray:
-    """Sub-pixel ``(row, col)`` of the dots: a parabola through the response along each axis."""
-    rows, cols = np.nonzero(dots)
-    out = np.column_stack([rows, cols]).astype(np.float64)
-    for axis, (dr, dc) in enumerate(((1, 0), (0, 1))):
-        before = response[np.clip(rows - dr, 0, response.shape[0] - 1),
-                          np.clip(cols - dc, 0, response.shape[1] - 1)]
-        after = response[np.clip(rows + dr, 0, response.shape[0] - 1),
-                         np.clip(cols + dc, 0, response.shape[1] - 1)]
-        curvature = before - 2 * response[rows, cols] + after
+    padded = np.pad(response, 1, mode="edge")
+    offsets = np.zeros((2,) + response.shape)
+    for axis, (before, after) in enumerate(((padded[:-2, 1:-1], padded[2:, 1:-1]),
+                                            (padded[1:-1, :-2], padded[1:-1, 2:]))):
+        curvature = before - 2 * response + after
         with np.errstate(invalid="ignore", divide="ignore"):
             offset = np.where(curvature < 0, 0.5 * (before - after) / curvature, 0.0)
-        out[:, axis] += np.clip(offset, -0.5, 0.5)
-    return out
+        offsets[axis] = np.clip(offset, -0.5, 0.5)
+    return response, _local_maxima(response), offsets
+
+
+def _positions(dots: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    rows, cols = np.nonzero(dots)
+    return np.column_stack([rows + offsets[0][rows, cols], cols + offsets[1][rows, cols]])
 
 
 def _window_residual(left, right, r0, c0, window, count, angle, min_confidence):
@@ -136,8 +138,9 @@ def _window_residual(left, right, r0, c0, window, count, angle, min_confidence):
     if min(int(left_dots.sum()), int(right_dots.sum())) < MIN_DOTS:
         return None
     center = np.full(2, (window * f - 1) / 2.0)
-    bases = _peaks(left[0][box], left_dots)
-    partners = (_peaks(right[0][box], right_dots) - center) @ rotation_matrix(angle).T + center
+    bases = _positions(left_dots, left[2][(slice(None), *box)])
+    partners = ((_positions(right_dots, right[2][(slice(None), *box)]) - center)
+                @ rotation_matrix(angle).T + center)
     q, support, chance = fit_ring_center(known_apart(bases, partners), center, angle)
     if support == 0 or (support - chance) / math.sqrt(max(chance, 1.0)) < min_confidence:
         return None
