@@ -10,7 +10,7 @@ r = d − d₀ small (SGBM's answer is within a pixel where it is right). Then:
   :func:`~napari_moire.stereo.stereo_dots`' ``"blobs"``), the pre-warped
   window's dots are rotated by `angle` about the window centre, and the ring
   centre q* of the superimposed pair is fitted from the window centre (where
-  r = 0 puts it) by :func:`~napari_moire.hough.fit_ring_center`; the residual
+  r = 0 puts it) by :func:`~napari_moire.rings.fit_ring_center`; the residual
   is δ = (I − A⁻¹)(q* − c) (METHOD.md §3; Hadi 2002, eq. 5), kept when the
   rings stand out from chance. Each pixel gets the tent-weighted mean of the
   kept windows around it.
@@ -27,14 +27,12 @@ application to stereo vision", IJCAI 1981.
 
 from __future__ import annotations
 
-import math
-
 import cv2
 import numpy as np
 from scipy import ndimage
 
 from ..geometry import disparity_from_fixed_point, rotation_matrix
-from ..hough import fit_ring_center, known_apart
+from ..rings import fit_ring_center, known_apart
 from ._tiles import MIN_DOTS, _local_maxima, _strongest
 
 __all__ = ["LK_ITERATIONS", "LK_SIGMA", "MAX_STEP", "lk_residual", "moire_residual",
@@ -129,7 +127,7 @@ def _positions(dots: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     return np.column_stack([rows + offsets[0][rows, cols], cols + offsets[1][rows, cols]])
 
 
-def _window_residual(left, right, r0, c0, window, count, angle, min_confidence):
+def _window_residual(left, right, r0, c0, window, count, angle):
     """Residual (row, col) of one window from its rings, or None when they are not real."""
     f = _UPSAMPLE
     box = (slice(r0 * f, (r0 + window) * f), slice(c0 * f, (c0 + window) * f))
@@ -141,15 +139,14 @@ def _window_residual(left, right, r0, c0, window, count, angle, min_confidence):
     bases = _positions(left_dots, left[2][(slice(None), *box)])
     partners = ((_positions(right_dots, right[2][(slice(None), *box)]) - center)
                 @ rotation_matrix(angle).T + center)
-    q, support, chance = fit_ring_center(known_apart(bases, partners), center, angle)
-    if support == 0 or (support - chance) / math.sqrt(max(chance, 1.0)) < min_confidence:
+    fit = fit_ring_center(known_apart(bases, partners), center, angle)
+    if fit.evidence.reason():  # the shared acceptance rule: are these rings real?
         return None
-    vector = disparity_from_fixed_point(q, angle, center) / f
+    vector = disparity_from_fixed_point(fit.center, angle, center) / f
     return vector if float(np.hypot(*vector)) <= MAX_STEP else None
 
 
-def moire_residual(left, right, coarse, origin, box, shape, window, angle, density,
-                   min_confidence):
+def moire_residual(left, right, coarse, origin, box, shape, window, angle, density):
     """Residual r (px) of each pixel of `box` by Moiré windows (a generator).
 
     `left`, `right` are float gray blocks whose ``[0, 0]`` is global pixel
@@ -171,8 +168,7 @@ def moire_residual(left, right, coarse, origin, box, shape, window, angle, densi
             known = np.isfinite(coarse[wr : wr + window, wc : wc + window]).mean()
             if known < 0.5:
                 continue
-            vector = _window_residual(dots[0], dots[1], wr, wc, window, count, angle,
-                                      min_confidence)
+            vector = _window_residual(dots[0], dots[1], wr, wc, window, count, angle)
             if vector is not None:
                 grid[i, j] = vector[1]
         yield

@@ -17,7 +17,7 @@ image in two steps:
    gradient) become dots on a grid `upsample` times finer than the pixels; the
    right dots are rotated by `angle` about the tile centre, and the ring centre
    q* is fitted directly from where the coarse guess puts it
-   (:func:`~napari_moire.hough.fit_ring_center`, pairing left dots with rotated
+   (:func:`~napari_moire.rings.fit_ring_center`, pairing left dots with rotated
    right dots only). The residual disparity vector is δ = (I − A⁻¹)(q* − c)
    (METHOD.md §3) and d = D + δ_col. When the best-correlating window is
    sheared, the unsheared one is measured too, and the stronger rings win.
@@ -62,7 +62,7 @@ from .._validate import (
 )
 from ..dots import enhance
 from ..geometry import disparity_from_fixed_point, fixed_point_from_disparity
-from ..hough import fit_ring_center, known_apart
+from ..rings import fit_ring_center, known_apart
 from ..superimpose import rotate_dots
 
 __all__ = ["DOT_METHODS", "MIN_TILE", "SLANTED", "TILE_STATUS", "TileMap", "stereo_dots",
@@ -446,10 +446,13 @@ def _rings(left_dots, right_dots, fraction, p: _Params):
     bases = np.argwhere(left_dots).astype(np.float64)
     partners = np.argwhere(rotate_dots(right_dots, p.angle, center))
     start = fixed_point_from_disparity((0.0, fraction * f), p.angle, center)
-    q, support, chance = fit_ring_center(known_apart(bases, partners), start, p.angle)
+    fit = fit_ring_center(known_apart(bases, partners), start, p.angle)
+    q, support, chance = fit.center, fit.evidence.support, fit.evidence.chance
     if support == 0:
         return None, 0.0, np.full(2, np.nan), np.zeros(2)
-    confidence = (support - chance) / math.sqrt(max(chance, 1.0))
+    # The shared acceptance rule (rings.RingEvidence.reason) decides first.
+    confidence = (support - chance) / math.sqrt(max(chance, 1.0)) if not (
+        fit.evidence.reason()) else 0.0
     vector = disparity_from_fixed_point(q, p.angle, center) / f
     offset = (bases.mean(axis=0) - center) / f
     return vector, confidence, _half_gradient(bases, partners, q, center, p), offset
@@ -471,10 +474,10 @@ def _half_gradient(bases, partners, q, center, p: _Params) -> np.ndarray:
         for half in (bases[:, axis] < center[axis], bases[:, axis] >= center[axis]):
             if half.sum() < MIN_DOTS // 2:
                 break
-            q_half, support, _ = fit_ring_center(known_apart(bases[half], partners), q, p.angle)
-            if support == 0:
+            fit = fit_ring_center(known_apart(bases[half], partners), q, p.angle)
+            if fit.evidence.support == 0:
                 break
-            disparity.append(disparity_from_fixed_point(q_half, p.angle, center)[1])
+            disparity.append(disparity_from_fixed_point(fit.center, p.angle, center)[1])
             position.append(bases[half, axis].mean())
         else:
             gradient[axis] = (disparity[1] - disparity[0]) / (position[1] - position[0])
