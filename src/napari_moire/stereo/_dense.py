@@ -82,7 +82,7 @@ HALO = 32
 #: local spread (px), left-right difference (px), |refinement step| (px) and the local
 #: correlation of the matched images (see :func:`confidence_features`). Fitted
 #: once on Motorcycle by ``python benchmarks/bench_stereo.py --fit-confidence``.
-CONFIDENCE_MODEL = (-1.15, -0.487, -0.142, -3.83, 3.11, 2.47)
+CONFIDENCE_MODEL = (-1.07, -0.512, -0.14, -3.7, 2.17, 2.41)
 
 
 @dataclass(frozen=True)
