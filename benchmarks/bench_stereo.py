@@ -217,6 +217,31 @@ def fit_confidence():
     print("CONFIDENCE_MODEL = (" + ", ".join(f"{v:.3g}" for v in w) + ")")
 
 
+STEREO_DOC = Path(__file__).resolve().parents[1] / "docs" / "stereo.md"
+
+
+def write_summary(ablation) -> None:
+    """The summary table of docs/stereo.md (between its bench_stereo summary markers)."""
+    by_scene: dict = {}
+    for row in ablation:
+        by_scene.setdefault(row[0], []).append(row)
+    header = ["scene", "SGBM median err", "none", "lk", "moire", "tiles",
+              "default bad-2 vs SGBM", "default coverage / SGBM", "default time / SGBM"]
+    rows = []
+    for scene, group in by_scene.items():
+        peer = group[0]
+        default = next(r for r in group if r[1].endswith("(default)"))
+        rows.append([scene, peer[5], *(r[5] for r in group[1:5]),
+                     f"{default[4]} vs {peer[4]}", default[3], default[8]])
+    body = ("Median |error| (px) on the pixels both the map and SGBM cover, per refinement "
+            "(columns as `refine=`, and the tile map):\n\n" + table(header, rows))
+    text = STEREO_DOC.read_text(encoding="utf-8")
+    begin, end = "<!-- begin bench_stereo summary -->", "<!-- end bench_stereo summary -->"
+    head, rest = text.split(begin)
+    _, tail = rest.split(end)
+    STEREO_DOC.write_text(f"{head}{begin}\n{body}\n{end}{tail}", encoding="utf-8")
+
+
 def main():
     if "--fit-confidence" in sys.argv:
         fit_confidence()
@@ -262,6 +287,7 @@ def main():
         + table(["run", "time (s)", "identical to in-memory"], dask_rows(*motorcycle)),
     ])
     write_section("bench_stereo", "Disparity maps per pixel (Middlebury)", body)
+    write_summary(ablation)
 
 
 if __name__ == "__main__":

@@ -16,8 +16,7 @@ from __future__ import annotations
 import numpy as np
 from magicgui.widgets import ComboBox, FloatSpinBox, PushButton, SpinBox
 
-from ..stereo import DEFAULT_REFINE, REFINEMENTS, STATUS, count_steps, depth_map
-from ..stereo import iter_disparity_map as _iter_map
+from ..stereo import DEFAULT_REFINE, REFINEMENTS, count_steps, depth_map, iter_disparity_map
 from ._base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
 from ._layers import StageOutput, image_array, output_tuple
 from ._measure import MeasureWidget, camera_from, camera_widgets
@@ -83,7 +82,7 @@ def disparity_map_steps(left, right, max_disparity: int = 64, min_disparity: int
     camera = camera_from(focal_px, baseline, doffs, unit)
     left_image, right_image = image_array(left), image_array(right)
     yield "images read"
-    steps = _iter_map(left_image, right_image, max_disparity, min_disparity=min_disparity,
+    steps = iter_disparity_map(left_image, right_image, max_disparity, min_disparity=min_disparity,
                       refine=refine, angle=angle, min_confidence=min_confidence)
     while True:
         try:
