@@ -84,6 +84,11 @@ def scores(estimate, truth, peer):
     return coverage, float(np.mean(error > 2)), float(np.median(error))
 
 
+def ratio(value, base) -> str:
+    """value / base, or "inf" when the base is 0 (Tsukuba's whole-pixel ground truth)."""
+    return f"{value / base:.2f}" if base > 0 else ("1.00" if value == 0 else "inf")
+
+
 def timed(fn, repeats=1):
     start = time.perf_counter()
     out = fn()
@@ -110,13 +115,13 @@ def scene_rows(name):
         coverage, bad2, median = scores(result.disparity, truth, peer)
         rows.append([name, label + (" (default)" if refine == DEFAULT_REFINE else ""),
                      f"{coverage:.3f}", f"{coverage / base[0]:.2f}", f"{bad2:.2%}",
-                     f"{median:.3f}", f"{median / base[2]:.2f}", f"{elapsed:.3f}",
+                     f"{median:.3f}", ratio(median, base[2]), f"{elapsed:.3f}",
                      f"{elapsed / t_peer:.1f}"])
     tiles, elapsed = timed(lambda: disparity_map(left, right, top, method="tiles"))
     coverage, bad2, median = scores(tiles.disparity, truth, peer)
     rows.append([name, "tile map (method='tiles', 48 px)", f"{coverage:.3f}",
                  f"{coverage / base[0]:.2f}", f"{bad2:.2%}", f"{median:.3f}",
-                 f"{median / base[2]:.2f}", f"{elapsed:.3f}", f"{elapsed / t_peer:.1f}"])
+                 ratio(median, base[2]), f"{elapsed:.3f}", f"{elapsed / t_peer:.1f}"])
     return rows, results, truth, base, (left, right)
 
 
@@ -126,7 +131,7 @@ def targets_rows(name, result, truth, base, elapsed_ratio):
         return "yes" if ok else "**no**"
     return [name, f"{coverage / base[0]:.2f} {mark(coverage >= 0.9 * base[0])}",
             f"{bad2:.2%} vs {base[1]:.2%} {mark(bad2 <= base[1])}",
-            f"{median:.3f} vs {base[2]:.3f} = {median / base[2]:.2f} "
+            f"{median:.3f} vs {base[2]:.3f} = {ratio(median, base[2])} "
             f"{mark(median <= base[2])} (aim 0.8: {mark(median <= 0.8 * base[2])})",
             f"{elapsed_ratio:.1f} {mark(elapsed_ratio <= 3)}"]
 
@@ -149,6 +154,21 @@ def calibration(maps_truths):
                          f"{np.mean(err[inside] > GROSS):.2%}",
                          f"{1 - np.mean(conf[inside]):.2%}"])
     return rows
+
+
+def beyond_rows(left, right):
+    """Motorcycle (disparities 7-60 px) searched over 80 .. 95 only: every answer is wrong."""
+    block = 5
+    matcher = cv2.StereoSGBM_create(
+        minDisparity=80, numDisparities=16, blockSize=block, P1=8 * 3 * block**2,
+        P2=32 * 3 * block**2, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
+        disp12MaxDiff=1, mode=cv2.STEREO_SGBM_MODE_SGBM)
+    peer = matcher.compute(left, right) >= 80 * 16
+    ours = disparity_map(left, right, 95, min_disparity=80)
+    confidence = ours.confidence[ours.valid]
+    return [["OpenCV StereoSGBM, standard", f"{peer.mean():.1%}", "-", "-"],
+            ["napari-moire (default)", f"{ours.valid.mean():.1%}",
+             f"{np.median(confidence):.2f}", f"{np.mean(ours.confidence >= 0.9):.2%}"]]
 
 
 def growth_rows(left, right):
@@ -280,6 +300,10 @@ def main():
         "px; the model is fitted on Motorcycle only):**\n\n"
         + table(["confidence", "share of valid pixels", "gross errors", "predicted (1 - mean "
                  "confidence)"], calibration(pooled)),
+        "**A search range beyond the scene (Motorcycle, whose disparities are 7-60 px, "
+        "searched over 80 .. 95 only; every answer is wrong):**\n\n"
+        + table(["method", "pixels answered", "their median confidence",
+                 "pixels with confidence >= 0.9"], beyond_rows(*motorcycle)),
         "**Growth with image size (Motorcycle tiled 1x, 2x, 4x; default map):**\n\n"
         + table(["pixels", "napari-moire (s)", "SGBM (s)", "ratio", "us per pixel"],
                 growth_rows(*motorcycle)),
