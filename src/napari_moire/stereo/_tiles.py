@@ -22,9 +22,10 @@ image in two steps:
    (METHOD.md §3) and d = D + δ_col. When the best-correlating window is
    sheared, the unsheared one is measured too, and the stronger rings win.
 
-A tile is valid only when its rings stand out from chance: the fitted rotation
-must pair ``support > chance + k·sqrt(chance)`` dots, k = `min_confidence`, and
-|δ| must stay within `max_residual`. Otherwise the tile is marked invalid, not
+A tile is valid only when its rings are real by the shared acceptance rule
+(:meth:`~napari_moire.rings.RingEvidence.reason`), also pair
+``support > chance + k·sqrt(chance)`` dots, k = `min_confidence`, and |δ|
+stays within `max_residual`. Otherwise the tile is marked invalid, not
 guessed. The rings of each half of the tile, fitted on their own, give the
 tile's disparity gradient (``tile_gradient``), which tells slanted tiles from
 fronto-parallel ones.
@@ -34,7 +35,7 @@ negative Laplacian of Gaussian (scale `sigma`): the paper's high-pass filter on
 the smoothed image, with one dot per bright blob instead of a run of dots along
 every edge, strongest first up to `density`. ``dots="corners"`` takes Harris
 corner maxima; ``dots="highpass"`` the paper's 3×3 Laplacian, whose dots line up
-along edges where partners are ambiguous (docs/stereo.md has the numbers).
+along edges where partners are ambiguous.
 
 Every step is local (filters, per-tile selection), so a tile's result depends
 only on the pixels near it. That is what lets the map run chunk by chunk on a
@@ -275,7 +276,7 @@ def _window_dots(gray, r0, c0, mask, shift, slant, p: _Params) -> np.ndarray:
 
 def stereo_dots(image, density: float = 0.025, dots: str = "blobs", *, sigma: float = 1.0,
                 average: int = 0, upsample: int = 1) -> np.ndarray:
-    """Convert a gray image to dots the way :func:`disparity_map` does for one tile.
+    """Convert a gray image to dots the way :func:`tile_map` does for one tile.
 
     Parameters
     ----------
@@ -295,7 +296,7 @@ def stereo_dots(image, density: float = 0.025, dots: str = "blobs", *, sigma: fl
     upsample : int, optional
         Make the dots on a grid this many times finer than the pixels (cubic
         interpolation of the gray image): dot positions get that much finer, which
-        is what makes the Moiré step of :func:`disparity_map` precise.
+        is what makes the Moiré step of :func:`tile_map` precise.
 
     Returns
     -------
