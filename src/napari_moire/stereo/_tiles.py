@@ -449,7 +449,7 @@ def _rings(left_dots, right_dots, fraction, p: _Params):
     start = fixed_point_from_disparity((0.0, fraction * f), p.angle, center)
     fit = fit_ring_center(known_apart(bases, partners), start, p.angle)
     q, support, chance = fit.center, fit.evidence.support, fit.evidence.chance
-    if support == 0:
+    if fit.inliers == 0:
         return None, 0.0, np.full(2, np.nan), np.zeros(2)
     # The shared acceptance rule (rings.RingEvidence.reason) decides first.
     confidence = (support - chance) / math.sqrt(max(chance, 1.0)) if not (
@@ -476,7 +476,7 @@ def _half_gradient(bases, partners, q, center, p: _Params) -> np.ndarray:
             if half.sum() < MIN_DOTS // 2:
                 break
             fit = fit_ring_center(known_apart(bases[half], partners), q, p.angle)
-            if fit.evidence.support == 0:
+            if fit.inliers == 0:
                 break
             disparity.append(disparity_from_fixed_point(fit.center, p.angle, center)[1])
             position.append(bases[half, axis].mean())
