@@ -205,11 +205,12 @@ def test_an_interrupted_write_leaves_no_partial_file(files, tmp_path, monkeypatc
         raise KeyboardInterrupt
 
     monkeypatch.setattr(tifffile, "imwrite", half_written)
-    out = tmp_path / "new" / "map.tif"
+    out = tmp_path / "maps" / "map.tif"
+    out.parent.mkdir()
     assert main(disparity_map_args(files, out)) == 130
     err = capsys.readouterr().err
     assert err.splitlines()[-1] == "napari-moire: interrupted; nothing was written"
-    assert "Traceback" not in err and not (tmp_path / "new").exists()
+    assert "Traceback" not in err and not any(out.parent.iterdir())
 
 
 def test_ctrl_c_ends_with_one_line_and_exit_130(tmp_path):
@@ -260,7 +261,8 @@ class Terminal(io.StringIO):
 def test_progress_redraws_only_on_a_terminal(files, tmp_path, monkeypatch, terminal):
     err = Terminal() if terminal else io.StringIO()
     monkeypatch.setattr(sys, "stderr", err)
-    assert main(disparity_map_args(files, tmp_path / "m.tif", "--tile", "16")) in (0, 3)
+    assert main(disparity_map_args(files, tmp_path / "m.tif", "--method", "tiles",
+                                   "--tile", "16")) in (0, 3)
     text = err.getvalue()
     if terminal:
         assert text.count("\r") == 64 and text.endswith("64/64 tiles\n")

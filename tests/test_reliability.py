@@ -175,10 +175,12 @@ def symlink(name: str, target: str) -> Callable[[Path], None]:
 
 def scaled_map(scale: float) -> str:
     left, right = textured_stereo_pair((96, 192), 14.4, seed=7)
-    plain = nm.disparity_map(left, right, tile=48, max_disparity=30)
-    scaled = nm.disparity_map(left * scale, right * scale, tile=48, max_disparity=30)
-    same = np.array_equal(plain.tile_valid, scaled.tile_valid)
-    return (f"works: {int(scaled.tile_valid.sum())} of {scaled.tile_valid.size} tiles valid, "
+    plain = nm.disparity_map(left, right, method="tiles", tile=48, max_disparity=30)
+    scaled = nm.disparity_map(left * scale, right * scale, method="tiles", tile=48,
+                              max_disparity=30)
+    same = np.array_equal(plain.tiles.tile_valid, scaled.tiles.tile_valid)
+    return (f"works: {int(scaled.tiles.tile_valid.sum())} of {scaled.tiles.tile_valid.size} "
+            "tiles valid, "
             f"{'the same tiles as' if same else 'other tiles than'} unscaled")
 
 
@@ -223,7 +225,7 @@ def nan_scores(*args, **kwargs):
     """identify, with scores that are not numbers."""
     import dataclasses
 
-    result = nm.similarity.identify(*args, **kwargs)
+    result = nm.matching.identify(*args, **kwargs)
     return dataclasses.replace(result, scores=np.full(len(result.scores), np.nan))
 
 
@@ -474,16 +476,20 @@ CASES = [
     Case("disparity_map", "progress=5 (not a callable)",
          lambda _: nm.disparity_map(LEFT, RIGHT, tile=32, max_disparity=8, progress=5),
          r"^TypeError: progress must be a callable"),
-    Case("disparity_map", "density=0.45", lambda _: nm.disparity_map(LEFT, RIGHT, density=0.45),
+    Case("disparity_map", "density=0.45",
+         lambda _: nm.disparity_map(LEFT, RIGHT, max_disparity=16, density=0.45),
          r"^ValueError: density must be at most 0.25"),
-    Case("disparity_map", "tile=10**10", lambda _: nm.disparity_map(LEFT, RIGHT, tile=10**10),
+    Case("disparity_map", "tile=10**10",
+         lambda _: nm.disparity_map(LEFT, RIGHT, method="tiles", tile=10**10),
          r"^ValueError: tile \(10000000000 px\) is larger than the images \(64x64\)"),
     Case("disparity_map", "tile=2000 on 4000 x 4000 images",
-         lambda _: nm.disparity_map(*[np.broadcast_to(0.0, (4000, 4000))] * 2, tile=2000),
+         lambda _: nm.disparity_map(*[np.broadcast_to(0.0, (4000, 4000))] * 2,
+                                    method="tiles", tile=2000),
          r"^ValueError: tile must be at most 1024 px"),
     Case("disparity_map", "1 x 1 images", lambda _: nm.disparity_map([[0.5]], [[0.5]]),
          r"^ValueError: the images are 1x1 px: too small for a disparity map"),
-    Case("disparity_map", "sigma=1e4", lambda _: nm.disparity_map(LEFT, RIGHT, sigma=1e4),
+    Case("disparity_map", "sigma=1e4", lambda _: nm.disparity_map(LEFT, RIGHT, method="tiles",
+                                                                tile_options={"sigma": 1e4}),
          r"^ValueError: sigma \(10000 px\) must be at most a quarter of the tile \(12 px\)"),
     Case("disparity_map", "gray images scaled by 1e150", lambda _: scaled_map(1e150),
          r"^works: [1-9] of 8 tiles valid, the same tiles as unscaled"),
@@ -603,7 +609,8 @@ CASES = [
          r"^exit 130: napari-moire: interrupted; nothing was written$"),
     Case("napari-moire disparity-map", "--tile 5000", with_files(
         PNG_LEFT, PNG_RIGHT, then=cli("disparity-map", "{dir}/left.png", "{dir}/right.png",
-                                      "--tile", "5000", "--out", "{dir}/map.tif")),
+                                      "--method", "tiles", "--tile", "5000",
+                                      "--out", "{dir}/map.tif")),
          r"^exit 2: napari-moire: error: tile \(5000 px\) is larger than the images \(64x64\)"),
     Case("napari-moire disparity-map", "2 x 2 images", with_files(
         write("tiny.png", np.array([[0, 255], [255, 0]], np.uint8)),
@@ -629,9 +636,11 @@ CASES = [
          r"or pass --force.*\[target not created\]$"),
     Case("napari-moire disparity-map", "a failing run with --out in new folders",
          with_files(PNG_LEFT, PNG_RIGHT, then=folders_left(
-             "disparity-map", "{dir}/left.png", "{dir}/right.png", "--tile", "4",
+             "disparity-map", "{dir}/left.png", "{dir}/right.png", "--method", "tiles",
+             "--tile", "4",
              "--out", "{dir}/new/sub/map.tif", made="new")),
-         r"^exit 2: napari-moire: error: tile must be >= 8, got 4 \[new/ removed\]$"),
+         r"^exit 2: napari-moire: error: DIR/new/sub/map.tif: the folder DIR/new/sub does not "
+         r"exist; create it first \[new/ removed\]$"),
     Case("napari-moire identify", "a blank probe", with_files(
         write("blank.png", np.zeros((64, 64), np.uint8)), *GALLERY,
         then=cli("identify", "{dir}/blank.png", "{dir}/gallery", "--json")),
