@@ -262,14 +262,14 @@ def test_progress_redraws_only_on_a_terminal(files, tmp_path, monkeypatch, termi
     err = Terminal() if terminal else io.StringIO()
     monkeypatch.setattr(sys, "stderr", err)
     assert main(disparity_map_args(files, tmp_path / "m.tif", "--method", "tiles",
-                                   "--tile", "16")) in (0, 3)
+                                   "--tile", "32")) in (0, 3)
     text = err.getvalue()
     if terminal:
-        assert text.count("\r") == 64 and text.endswith("64/64 tiles\n")
+        assert text.count("\r") == 16 and text.endswith("16/16 steps\n")
     else:
         assert "\r" not in text
-        assert text.splitlines() == [f"{k}/64 tiles" for k in (7, 13, 20, 26, 32, 39, 45,
-                                                               52, 58, 64)]
+        assert text.splitlines() == [f"{k}/16 steps" for k in (2, 4, 5, 7, 8, 10, 12, 13, 15,
+                                                               16)]
 
 
 # --- reading images ----------------------------------------------------------------------
