@@ -37,9 +37,10 @@ def test_accumulator_placement_maps_cells_to_image_pixels(rings_at_40_90):
     peak = np.unravel_index(rings.accumulator.argmax(), rings.accumulator.shape)
     at = np.asarray(rings.accumulator_origin) + np.asarray(peak) * rings.accumulator_scale
     assert np.hypot(*(at - (40.0, 90.0))) <= 10  # within half the 20-px smoothing box
-    # The accumulator covers the image plus a margin of half the larger side.
+    # The accumulator covers the image plus a margin of half the larger side; the even
+    # 20-cell smoothing box of cell 0 spans cells -10..9, centred on cell -0.5.
     assert rings.accumulator.shape == (128 + 2 * 64, 128 + 2 * 64)
-    assert rings.accumulator_origin == (-64.0, -64.0)
+    assert rings.accumulator_origin == (-64.5, -64.5)
 
 
 def test_accumulator_placement_with_coarse_cells():

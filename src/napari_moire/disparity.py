@@ -21,7 +21,15 @@ from ._validate import (
 )
 from .dots import to_dots
 from .geometry import disparity_from_fixed_point, fixed_point_from_disparity, image_center
-from .hough import RingCenters, detect_and_refine, detection_params, fit_ring_center, known_apart
+from .hough import (
+    PEAK_ESTIMATORS,
+    RingCenters,
+    check_estimator,
+    detect_and_refine,
+    detection_params,
+    fit_ring_center,
+    known_apart,
+)
 from .superimpose import rotate_dots
 
 __all__ = ["DisparityResult", "measure_disparity", "depth_from_disparity", "as_dots"]
@@ -66,6 +74,8 @@ class DisparityResult:
         With ``labels``: label value → :class:`DisparityResult` of that region.
     rings : RingCenters
         The full detection (accumulator, local lines), for display.
+    estimator : str
+        The centre estimator that ran (see :func:`measure_disparity`).
     """
 
     disparity: float
@@ -80,6 +90,7 @@ class DisparityResult:
     rotation_center: np.ndarray
     regions: dict | None = None
     rings: RingCenters | None = field(default=None, repr=False)
+    estimator: str = "pairs"
 
 
 #: Options of :func:`to_dots` that measure_disparity passes on.
@@ -168,6 +179,28 @@ def _measure_dots(left, right, angle, center, detect, guess=None) -> DisparityRe
                            angle, center.copy(), None, rings)
 
 
+def _measure_moire(left, right, angle, center, detect, estimator) -> DisparityResult:
+    """Disparity from the ring centre of the superimposed image alone (no dot origins)."""
+    moire = left | rotate_dots(right, angle, center)
+    params = detection_params(moire.shape, max_centers=1, angle=angle, estimator=estimator,
+                              **detect)
+    rings = detect_and_refine(moire, params)
+    nan2 = np.full(2, np.nan)
+    if not rings.found:
+        return DisparityResult(np.nan, nan2, nan2.copy(), float(rings.accumulator.max()), 0, 0.0,
+                               False, rings.reason, angle, center.copy(), None, rings, estimator)
+    q, score = rings.centers[0], float(rings.scores[0])
+    support, chance = int(rings.support[0]), float(rings.chance[0])
+    if estimator == "moire" and not _significant(support, chance):
+        reason = (f"no rings: the best centre pairs {support} dots, not significantly more "
+                  f"than the {chance:.0f} expected by chance")
+        return DisparityResult(np.nan, nan2, nan2.copy(), score, support, chance, False, reason,
+                               angle, center.copy(), None, rings, estimator)
+    vector = disparity_from_fixed_point(q, angle, center)
+    return DisparityResult(float(vector[1]), vector, q.copy(), score, support, chance, True, "",
+                           angle, center.copy(), None, rings, estimator)
+
+
 @slice_by_slice("left", "right", combine="tuple", rgb=True, broadcast=("labels",))
 def measure_disparity(
     left,
@@ -177,12 +210,13 @@ def measure_disparity(
     *,
     center=None,
     density: float = 0.05,
-    threshold: float = 5.0,
+    threshold: float | None = None,
     window: int = 16,
     angle_step: float = 5.0,
     smoothing: int = 20,
     max_displacement: float | None = None,
     guess=None,
+    estimator: str = "pairs",
     **to_dots_options,
 ) -> DisparityResult:
     """Measure the disparity of a stereo pair from its circular Moiré rings.
@@ -212,16 +246,25 @@ def measure_disparity(
     density : float, optional
         Dot density for gray inputs.
     threshold : float, optional
-        Least number of local lines crossing at a candidate centre; it only gates
-        candidates (default 5, lower than the paper's 25). The rings are then
-        confirmed by the dots themselves: the fitted rotation must pair
-        ``RING_SIGNIFICANCE`` (5) standard deviations more dots than chance.
+        Least number of local lines crossing at a candidate centre. For
+        ``"pairs"`` and ``"moire"`` it only gates candidates (default 5, lower
+        than the paper's 25): the rings are then confirmed by the dots
+        themselves, the fitted rotation pairing ``RING_SIGNIFICANCE`` (5)
+        standard deviations more dots than chance. For ``"paper"`` and
+        ``"subpixel-peak"`` it is the paper's decision (default 25).
     window, angle_step, smoothing, max_displacement : optional
         Passed to :func:`find_ring_centers`.
     guess : (row, col), optional
         A disparity vector known to within about a pixel (e.g. from a coarse
         search): the ring centre is then fitted from where that disparity puts
-        it, without the Hough search (``.score`` is NaN).
+        it, without the Hough search (``.score`` is NaN); ``"pairs"`` only.
+    estimator : {"pairs", "moire", "subpixel-peak", "paper"}, optional
+        How the ring centre is estimated (``.estimator`` says which ran):
+        ``"pairs"`` (default) fits the rotation field on pairs of a left dot and
+        a rotated right dot, the dot origins being known here; ``"moire"`` fits
+        it on the superimposed image alone, as :func:`find_ring_centers` does;
+        ``"paper"`` is the line-Hough accumulator's peak (the paper's method),
+        ``"subpixel-peak"`` its centroid. See Notes.
     **to_dots_options
         ``method``, ``average``, ``equalize``, ``bits`` for :func:`to_dots`.
 
@@ -231,6 +274,29 @@ def measure_disparity(
         ``.disparity`` (d = x_left − x_right, px; NaN with a ``.reason`` when no
         rings are found), ``.vector`` (row, col), ``.center``, ``.score``, and
         ``.regions`` when `labels` is given.
+
+    Notes
+    -----
+    Every estimator gives a centre q*; the disparity follows from it the same
+    way. They differ in what they know and compute:
+
+    - ``"paper"``: the integer argmax of the box-smoothed count of local-line
+      normals [1]_. Its error is that of the peak (the local lines of a line
+      Hough of two dozen dots are often chance alignments) times 2 tan(θ/2).
+      Use it to reproduce the paper.
+    - ``"subpixel-peak"``: the centroid of the same accumulator's upper half
+      near the peak; it removes the grid quantisation only.
+    - ``"moire"``: the rotation field p ↦ p + M(p − q*) fitted by least squares
+      on the pairs it explains among the superimposed dots (each dot may be the
+      rotated one). The right choice when only the Moiré image exists.
+    - ``"pairs"``: the same fit with each left dot paired only with a rotated
+      right dot. With M known it is q* = mean(p − M⁻¹ o) over the pairs of offset
+      o, i.e. the mean displacement of the matched dots: the most accurate.
+
+    References
+    ----------
+    .. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
+       KOMMIT 2002, §2.1 and §3.2.
 
     Examples
     --------
@@ -242,6 +308,11 @@ def measure_disparity(
     3.0
     """
     angle = check_angle(angle)
+    estimator = check_estimator(estimator)
+    if guess is not None and estimator != "pairs":
+        raise ValueError(f"guess works with estimator='pairs' only, got {estimator!r}")
+    if threshold is None:
+        threshold = 25.0 if estimator in PEAK_ESTIMATORS else 5.0
     density = check_fraction(density, "density")
     check_options(to_dots_options, TO_DOTS_OPTIONS, "measure_disparity (passed to to_dots)")
     left_dots = as_dots(left, "left", density, **to_dots_options)
@@ -254,7 +325,13 @@ def measure_disparity(
                   threshold=threshold, max_displacement=max_displacement)
     if guess is not None:
         guess = as_point(guess, "guess")
-    result = _measure_dots(left_dots, right_dots, angle, c, detect, guess)
+
+    def measure(left_part, right_part):
+        if estimator == "pairs":
+            return _measure_dots(left_part, right_part, angle, c, detect, guess)
+        return _measure_moire(left_part, right_part, angle, c, detect, estimator)
+
+    result = measure(left_dots, right_dots)
     if labels is None:
         return result
     labels = np.asarray(labels)
@@ -269,8 +346,7 @@ def measure_disparity(
         if value == 0:
             continue
         mask = labels == value
-        regions[int(value)] = _measure_dots(left_dots & mask, right_dots & mask, angle, c, detect,
-                                            guess)
+        regions[int(value)] = measure(left_dots & mask, right_dots & mask)
     return DisparityResult(**{**result.__dict__, "regions": regions})
 
 

@@ -1,24 +1,34 @@
 """Stage 3: find the centres of circular Moiré rings with a two-stage Hough transform.
 
-1. **Local line Hough.** Every pair of dots at most `max_displacement` apart
-   defines a short line. The pairs are binned by the window (`window` × `window`)
-   that holds their midpoint and by their offset; the strongest offset of a
-   window is its dominant local line, the dipole of the Glass pattern, tangent to
-   the rings. Its direction is quantised to `angle_step` degrees (the paper's
-   line-Hough resolution).
-2. **Normal voting.** Each local line votes along its normal into an accumulator
-   that covers the image plus a margin (fixed points often lie outside). The
-   accumulator is smoothed with a `smoothing` × `smoothing` box and scaled so that
-   a value counts lines: the normals of concentric rings all cross at their centre.
-   Peaks of at least `threshold` lines are ring centres.
-3. **Refinement** (``refine=True``). The supporting normals are intersected by
-   robust least squares, then the centre is fitted to the dots themselves: a
-   rotation about q* moves a dot at p by M(p − q*) with M = A − I, so every dot
-   whose predicted partner p + M(p − q*) is present (within 1–1.5 px) is a vote,
-   and q* (and M, when the rotation is unknown) follow from a linear
-   least-squares fit over those pairs, iterated from near the peak outwards
-   until the inliers no longer change. This pair-level fit is what makes the
-   centre sub-pixel.
+The paper's algorithm (``estimator="paper"``), in reading order:
+
+1. **Line Hough per window** (:func:`window_hough_lines`). The dots of each
+   `window` × `window` window vote in a standard (ρ, θ) line Hough transform at
+   `angle_step` degrees; the strongest line (:func:`dominant_lines`) is the
+   window's local line, tangent to the rings.
+2. **Normal voting** (:func:`normal_votes`). Each local line votes along its
+   normal into an accumulator, smoothed with a `smoothing` × `smoothing` box and
+   scaled so that a value counts lines: the normals of concentric rings all
+   cross at their centre.
+3. **Peaks** (:func:`accumulator_peaks`): of at least `threshold` lines; the
+   centre is the peak cell, or (``"subpixel-peak"``) the centroid around it
+   (:func:`subpixel_peak`).
+
+The improvement (``estimator="moire"``, the default) changes the local stage
+and adds a fit:
+
+1. **Dot-pair offsets per window** (:func:`local_lines`). Every pair of dots at
+   most `max_displacement` apart is binned by its window and its offset; the
+   strongest offset is the window's dipole, whose direction and length (θ·r)
+   both carry the ring geometry. This is *not* the paper's local stage.
+2. Normal voting and peaks as above.
+3. **Refinement.** The supporting normals are intersected by robust least
+   squares, then the centre is fitted to the dots themselves: a rotation about
+   q* moves a dot at p by M(p − q*) with M = A − I, so every dot whose
+   predicted partner p + M(p − q*) is present (within 1–1.5 px) is a vote, and
+   q* (and M, when the rotation is unknown) follow from a linear least-squares
+   fit over those pairs, iterated from near the peak outwards until the inliers
+   no longer change. This pair-level fit is what makes the centre sub-pixel.
 """
 
 from __future__ import annotations
@@ -41,7 +51,19 @@ from ._validate import (
 )
 from .geometry import rotation_matrix
 
-__all__ = ["RingCenters", "LocalLines", "find_ring_centers", "local_lines", "normal_votes"]
+__all__ = [
+    "RingCenters",
+    "LocalLines",
+    "WindowHough",
+    "find_ring_centers",
+    "window_hough_lines",
+    "dominant_lines",
+    "local_lines",
+    "normal_votes",
+    "accumulator_peaks",
+    "subpixel_peak",
+    "ESTIMATORS",
+]
 
 
 @dataclass(frozen=True)
@@ -105,6 +127,8 @@ class RingCenters:
         The local lines of stage 1.
     reason : str
         Why nothing was found, when `centers` is empty; else ``""``.
+    estimator : str
+        The centre estimator that ran (see :func:`find_ring_centers`).
     """
 
     centers: np.ndarray
@@ -117,6 +141,7 @@ class RingCenters:
     rotations: np.ndarray
     lines: LocalLines = field(repr=False)
     reason: str = ""
+    estimator: str = "moire"
 
     def __len__(self) -> int:
         return len(self.centers)
@@ -148,7 +173,11 @@ def local_lines(
     tree: cKDTree | None = None,
     explained=(),
 ) -> LocalLines:
-    """Stage 1: the dominant line of each window, from the offsets of dot pairs.
+    """The dominant dot-pair offset of each window (the ``"moire"`` local stage).
+
+    Not the paper's line Hough (that is :func:`window_hough_lines`): the
+    strongest offset between two dots of a window gives the local dipole, its
+    direction tangent to the rings and its length θ·r.
 
     Parameters
     ----------
@@ -247,6 +276,143 @@ def local_lines(
     return LocalLines(positions, displacements, directions, np.rint(counts / 2).astype(np.int64))
 
 
+@dataclass(frozen=True)
+class WindowHough:
+    """Straight-line Hough accumulators, one per window (the paper's local stage).
+
+    Attributes
+    ----------
+    accumulators : ndarray (windows, distances, angles) of int
+        Votes of each window's dots; ``accumulators[k, i, j]`` counts the dots of
+        window k on the line ``x cos(angles[j]) + y sin(angles[j]) = distances[i]``
+        (x = col, y = row, relative to the window's top-left pixel).
+    angles : ndarray of float
+        Line-normal angles, radians, in ``[-pi/2, pi/2)``, as :func:`skimage.transform.hough_line`.
+    distances : ndarray of float
+        Signed distances ρ, px (1-px bins, ``-offset .. offset`` with
+        ``offset = ceil(window * sqrt(2))``, as :func:`skimage.transform.hough_line`
+        for a `window` × `window` image).
+    window : int
+        Window side, px.
+    grid : (rows, cols)
+        Windows per column and per row of the image; window k has its top-left
+        pixel at ``(k // cols, k % cols) * window``.
+    """
+
+    accumulators: np.ndarray
+    angles: np.ndarray
+    distances: np.ndarray
+    window: int
+    grid: tuple
+
+
+def window_hough_lines(points, shape, window: int = 16, angle_step: float = 5.0) -> WindowHough:
+    """The standard line Hough transform of the dots of every `window` × `window` window.
+
+    Each dot at window-relative ``(y, x)`` votes once per angle θ, for the line of
+    normal angle θ at distance ``ρ = round(x cos θ + y sin θ)``; this is
+    :func:`skimage.transform.hough_line` of each window's dot image, computed for
+    all windows at once.
+
+    Parameters
+    ----------
+    points : ndarray (N, 2)
+        ``(row, col)`` of the dots (rounded to pixels).
+    shape : (rows, cols)
+        Image shape, which sets the window grid (edge windows may be partial).
+    window : int, optional
+        Window side, px (paper: 16).
+    angle_step : float, optional
+        Angular resolution, degrees (paper: 5).
+
+    Returns
+    -------
+    WindowHough
+
+    Notes
+    -----
+    A circular Moiré (Glass) pattern is locally a field of dot pairs (dipoles)
+    parallel to the ring tangent. Projected along that direction the two dots of
+    a pair fall into the same ρ bin, so the tangent direction is where the
+    window's Hough accumulator tends to peak (paper §3.2).
+
+    References
+    ----------
+    .. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
+       KOMMIT 2002, §3.2.
+    .. [2] P. V. C. Hough, "Method and means for recognizing complex patterns",
+       U.S. Patent 3,069,654, 1962.
+
+    Examples
+    --------
+    >>> hough = window_hough_lines(np.array([[0, 0], [0, 5], [0, 9]]), (16, 16))
+    >>> hough.accumulators.shape, int(hough.accumulators.max())  # three dots on row 0
+    ((1, 47, 36), 3)
+    """
+    g = np.rint(np.asarray(points, dtype=np.float64)).astype(np.int64).reshape(-1, 2)
+    grid = (-(-int(shape[0]) // window), -(-int(shape[1]) // window))
+    angles = np.deg2rad(np.arange(-90.0, 90.0, angle_step))
+    offset = int(np.ceil(window * np.sqrt(2.0)))
+    distances = np.arange(-offset, offset + 1, dtype=np.float64)
+    n_rho, n_theta = len(distances), len(angles)
+    window_of = (g[:, 0] // window) * grid[1] + g[:, 1] // window
+    y, x = g[:, 0] % window, g[:, 1] % window
+    rho = x[:, None] * np.cos(angles) + y[:, None] * np.sin(angles)
+    rho = (np.sign(rho) * np.floor(np.abs(rho) + 0.5)).astype(np.int64)  # C round(), as skimage
+    cell = (window_of[:, None] * n_rho + rho + offset) * n_theta + np.arange(n_theta)
+    acc = np.bincount(cell.ravel(), minlength=grid[0] * grid[1] * n_rho * n_theta)
+    return WindowHough(acc.reshape(-1, n_rho, n_theta), angles, distances, window, grid)
+
+
+def dominant_lines(hough: WindowHough, shape, min_count: int = 2) -> LocalLines:
+    """The strongest line of each window's Hough accumulator (the paper's local line).
+
+    Parameters
+    ----------
+    hough : WindowHough
+        From :func:`window_hough_lines`.
+    shape : (rows, cols)
+        Image shape (for the centres of partial edge windows).
+    min_count : int, optional
+        Dots a line needs to count (2: any two dots make a line).
+
+    Returns
+    -------
+    LocalLines
+        One line per window that has one, at the window's centre: the normal
+        of the line through the window centre is the normal of the line itself
+        (they are parallel and meet on the line), so that is where it votes.
+        ``displacements`` are NaN (a line has no dot-pair offset); ``counts``
+        are the dots on the line.
+
+    Notes
+    -----
+    The strongest line is the first maximum of the accumulator in
+    :func:`skimage.transform.hough_line`'s ``(distance, angle)`` order, i.e.
+    ``np.unravel_index(np.argmax(h), h.shape)``: ties (frequent, since a
+    window of 16 × 16 px at 5 % density holds two dozen dots) go to the smaller
+    distance, then the smaller angle. The paper does not say how it breaks
+    them.
+
+    References
+    ----------
+    .. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
+       KOMMIT 2002, §3.2.
+    """
+    n_win = hough.accumulators.shape[0]
+    flat = hough.accumulators.reshape(n_win, -1)
+    best = flat.argmax(axis=1)
+    counts = flat[np.arange(n_win), best]
+    keep = np.flatnonzero(counts >= min_count)
+    theta = hough.angles[best[keep] % len(hough.angles)]
+    top = np.stack([keep // hough.grid[1], keep % hough.grid[1]], axis=1) * hough.window
+    bottom = np.minimum(top + hough.window, np.asarray(shape[:2]))
+    # The line x cos θ + y sin θ = ρ runs along (row, col) = (cos θ, −sin θ).
+    directions = np.stack([np.cos(theta), -np.sin(theta)], axis=1)
+    return LocalLines((top + bottom - 1) / 2.0, np.full_like(directions, np.nan), directions,
+                      counts[keep].astype(np.int64))
+
+
 def normal_votes(
     lines: LocalLines,
     shape,
@@ -289,6 +455,69 @@ def normal_votes(
     if box > 1:
         acc = ndimage.uniform_filter(acc, size=box, mode="constant") * box
     return acc
+
+
+def accumulator_peaks(accumulator: np.ndarray, threshold: float, min_distance: int,
+                      num_peaks: int) -> np.ndarray:
+    """Cells ``(i, j)`` of the accumulator's peaks of at least `threshold` lines,
+    strongest first (the paper: the maximum, "at least twenty five" lines).
+
+    Parameters
+    ----------
+    accumulator : ndarray, 2-D
+        From :func:`normal_votes`.
+    threshold : float
+        Least value of a peak, lines.
+    min_distance : int
+        Least separation of two peaks, cells.
+    num_peaks : int
+        Most peaks returned.
+
+    Returns
+    -------
+    ndarray (K, 2) of int
+    """
+    from skimage.feature import peak_local_max
+
+    floor = max(float(threshold), 1e-9)
+    if accumulator.max() < floor:
+        return np.zeros((0, 2), dtype=np.int64)
+    return peak_local_max(accumulator, min_distance=max(1, int(min_distance)),
+                          threshold_abs=floor, num_peaks=int(num_peaks), exclude_border=False)
+
+
+def subpixel_peak(accumulator: np.ndarray, cell, radius: float) -> np.ndarray:
+    """Centre of mass of the accumulator's upper half around a peak cell, in cells.
+
+    Parameters
+    ----------
+    accumulator : ndarray, 2-D
+    cell : (i, j)
+        An integer peak, e.g. from :func:`accumulator_peaks`.
+    radius : float
+        Cells within this distance of `cell` take part (half the smoothing box).
+
+    Returns
+    -------
+    ndarray (2,) of float
+
+    Notes
+    -----
+    With v the peak value, the estimate is Σ w·x / Σ w over the cells x within
+    `radius`, with w = max(a(x) − v/2, 0). The box-smoothed accumulator is flat-topped
+    (every cell whose box holds the crossing gets the same count), so its integer
+    maximum can sit anywhere on the plateau; its upper half is symmetric about the
+    crossing point when the crossing lines are, and the centroid is not tied to
+    the grid.
+    """
+    i, j = (int(v) for v in cell)
+    r = int(np.ceil(radius))
+    i0, j0 = max(0, i - r), max(0, j - r)
+    block = accumulator[i0 : i + r + 1, j0 : j + r + 1]
+    ii, jj = np.mgrid[i0 : i0 + block.shape[0], j0 : j0 + block.shape[1]]
+    w = np.clip(block - accumulator[i, j] / 2.0, 0.0, None)
+    w[np.hypot(ii - i, jj - j) > radius] = 0.0
+    return np.array([(w * ii).sum(), (w * jj).sum()]) / w.sum()
 
 
 def _tukey(residual: np.ndarray, scale: float) -> np.ndarray:
@@ -514,12 +743,14 @@ def find_ring_centers(
     bin_size: int | None = None,
     angle: float | None = None,
     refine: bool = True,
+    estimator: str = "moire",
 ) -> RingCenters:
     """Find the centres of circular Moiré rings in a superimposed dot image.
 
-    The paper's two-stage Hough transform (local line Hough in windows, votes
-    along the normals, smoothed accumulator, peaks), followed by a pair-level
-    least-squares refinement of each centre (see the module docstring).
+    A two-stage Hough transform (a local line in each window, votes along the
+    normals, a smoothed accumulator, its peaks), then, by default, a pair-level
+    least-squares refinement of each centre (see the module docstring and
+    `estimator`).
 
     Parameters
     ----------
@@ -545,7 +776,8 @@ def find_ring_centers(
         search (which grows with its square) dominates the run time.
     margin : int, optional
         How far the accumulator extends beyond each image edge, px; default half
-        the larger image side.
+        the larger image side, 0 (the paper's image-sized accumulator) for the
+        ``"paper"`` and ``"subpixel-peak"`` estimators.
     bin_size : int, optional
         Accumulator cell side, px; default 1 (the paper's resolution) up to
         128-px images, then coarser so the accumulator stays about 256 cells
@@ -555,8 +787,30 @@ def find_ring_centers(
         image, when known: the refinement then fits only the centre, which is
         more accurate. Default: fitted from the dots.
     refine : bool, optional
-        Refine each peak to sub-pixel precision (default). ``False`` returns the
-        accumulator peaks, as the paper does.
+        For ``estimator="moire"``: fit each centre on the dots (default);
+        ``False`` returns the peaks of its (dot-pair offset) accumulator.
+    estimator : {"moire", "paper", "subpixel-peak"}, optional
+        How the centre is estimated (``result.estimator`` says which ran):
+
+        ``"paper"``
+            The paper's algorithm: in each window, the strongest line of a
+            standard (ρ, θ) Hough transform of its dots (:func:`window_hough_lines`,
+            :func:`dominant_lines`); its normal votes into an image-sized
+            accumulator smoothed with a `smoothing` box (:func:`normal_votes`);
+            the centres are the accumulator's peaks of at least `threshold`
+            lines, at the centre of the peak cell's box (integer cells).
+        ``"subpixel-peak"``
+            The same accumulator; each peak refined to the centre of mass of
+            the accumulator's upper half around it (:func:`subpixel_peak`).
+        ``"moire"``
+            The improvement built for the Moiré image alone: each window's
+            local line is the strongest dot-pair offset (:func:`local_lines`),
+            and the centre q* (with the rotation M when `angle` is unknown) is
+            then fitted so that dots p have a partner at p + M(p − q*), the
+            dots of the one superimposed image pairing among themselves.
+
+        The fit with known dot origins (``"pairs"``) needs the two dot images
+        apart: :func:`measure_disparity` has it.
 
     Returns
     -------
@@ -564,6 +818,33 @@ def find_ring_centers(
         ``.centers`` (row, col), ``.scores``, ``.accumulator`` with its
         ``.accumulator_origin`` and ``.accumulator_scale``, strongest first;
         empty with a ``.reason`` when no peak reaches `threshold`.
+
+    Notes
+    -----
+    What each estimator computes, and when to use it:
+
+    - ``"paper"``: argmax of A(q) = Σ_k [dist(q, n_k) ≤ s/2] (box-smoothed count
+      of local-line normals n_k), quantised to the accumulator grid; it
+      reproduces the method of [1]_ and nothing more. Its local lines are
+      unreliable: a 16-px window holds about two dozen dots, and chance
+      alignments of three or four of them often outvote the ring tangent (see
+      docs/reproduction.md for the measured rates).
+    - ``"subpixel-peak"``: the same A(q), its centroid near the peak instead of
+      the argmax. Removes the grid quantisation, not the errors of the lines.
+    - ``"moire"``: q* minimising the squared residuals of the dot pairs that
+      the field p ↦ p + M(p − q*) explains, from the best accumulator peak.
+      Right for a Moiré image on its own, e.g. a napari layer that holds only
+      the superposition.
+    - ``"pairs"`` (measure_disparity only): the same fit, each unrotated dot
+      paired with a rotated one only; with M known it is the mean of
+      q − M⁻¹ o over the pairs (offset o), the most accurate rung.
+
+    References
+    ----------
+    .. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
+       KOMMIT 2002, §3.2.
+    .. [2] J. Illingworth and J. Kittler, "The Adaptive Hough Transform",
+       IEEE Trans. PAMI 9(5), 1987.
 
     Examples
     --------
@@ -574,11 +855,32 @@ def find_ring_centers(
     >>> np.round(result.centers)  # whole dots at 3°: within about a pixel
     array([[50., 70.]])
     """
+    if estimator == "pairs":
+        raise ValueError(
+            "estimator 'pairs' needs to know which dot came from which image, which a "
+            "Moiré image does not say: use measure_disparity(left, right, estimator='pairs'), "
+            "or 'moire' here"
+        )
     image = as_dot_image(moire, "moire")
     check_sparse(image, "moire")
     params = detection_params(image.shape, max_centers, window, angle_step, smoothing, threshold,
-                              max_displacement, margin, bin_size, angle, refine)
+                              max_displacement, margin, bin_size, angle, refine, estimator)
     return detect_and_refine(image, params)
+
+
+#: The ladder of centre estimators, from the paper's to the most informed
+#: (see :func:`find_ring_centers` Notes).
+ESTIMATORS = ("paper", "subpixel-peak", "moire", "pairs")
+#: The estimators that read the centre off the line-Hough accumulator.
+PEAK_ESTIMATORS = ("paper", "subpixel-peak")
+
+
+def check_estimator(estimator, allowed=ESTIMATORS) -> str:
+    """`estimator` if it is one of `allowed`, else a ValueError that lists them."""
+    if not isinstance(estimator, str) or estimator not in allowed:
+        raise ValueError(f"estimator must be one of {', '.join(map(repr, allowed))}, "
+                         f"got {estimator!r}")
+    return estimator
 
 
 @dataclass(frozen=True)
@@ -595,12 +897,14 @@ class DetectionParams:
     bin_size: int
     angle: float | None
     refine: bool
+    estimator: str = "moire"
 
 
 def detection_params(shape, max_centers=1, window=16, angle_step=5.0, smoothing=20,
                      threshold=25.0, max_displacement=None, margin=None, bin_size=None,
-                     angle=None, refine=True) -> DetectionParams:
+                     angle=None, refine=True, estimator="moire") -> DetectionParams:
     """Check the parameters of :func:`find_ring_centers` for an image of `shape`."""
+    estimator = check_estimator(estimator, ("paper", "subpixel-peak", "moire"))
     window, angle_step, smoothing, threshold, max_centers = _check_params(
         window, angle_step, smoothing, threshold, max_centers, shape
     )
@@ -613,7 +917,9 @@ def detection_params(shape, max_centers=1, window=16, angle_step=5.0, smoothing=
     check_work_size([-(-shape[0] // window) * -(-shape[1] // window), side, side],
                     f"the dot-pair offset histogram (max_displacement {max_displacement:g} px)",
                     "use a smaller max_displacement (the default is 3/4 of window)")
-    margin = max(shape) // 2 if margin is None else check_int(margin, "margin", minimum=0)
+    if margin is None:
+        margin = 0 if estimator in PEAK_ESTIMATORS else max(shape) // 2
+    margin = check_int(margin, "margin", minimum=0)
     if bin_size is None:
         bin_size = max(1, -(-max(shape) // 128))
     bin_size = check_int(bin_size, "bin_size", minimum=1)
@@ -629,7 +935,7 @@ def detection_params(shape, max_centers=1, window=16, angle_step=5.0, smoothing=
         angle = check_angle(angle)
     return DetectionParams(max_centers, window, angle_step, smoothing, threshold,
                            max_displacement, margin, bin_size, angle,
-                           check_flag(refine, "refine"))
+                           check_flag(refine, "refine"), estimator)
 
 
 @dataclass(frozen=True)
@@ -642,27 +948,52 @@ class _Votes:
 
 def _vote(points, tree, shape, params: DetectionParams, n_peaks: int, explained=()) -> _Votes:
     """Stages 1 and 2: local lines, normal votes, and the accumulator's peaks."""
-    from skimage.feature import peak_local_max
-
     p = params
     lines = local_lines(points, shape, p.window, p.angle_step, p.max_displacement, tree=tree,
                         explained=explained)
     acc = normal_votes(lines, shape, p.margin, p.smoothing, p.bin_size)
-    peaks = np.zeros((0, 2), dtype=np.int64)
-    if acc.max() >= max(p.threshold, 1e-9):
-        peaks = peak_local_max(
-            acc,
-            min_distance=max(1, int(round(p.smoothing / p.bin_size)) // 2),
-            threshold_abs=max(p.threshold, 1e-9),
-            num_peaks=n_peaks,
-            exclude_border=False,
-        )
+    peaks = accumulator_peaks(acc, p.threshold, _box(p) // 2, n_peaks)
     return _Votes(lines, acc, peaks * float(p.bin_size) + _origin(p), acc[tuple(peaks.T)])
 
 
+def _box(params: DetectionParams) -> int:
+    """Side of the accumulator's smoothing box, cells."""
+    return max(1, int(round(params.smoothing / params.bin_size)))
+
+
 def _origin(params: DetectionParams) -> np.ndarray:
-    """Image (row, col) of the centre of accumulator cell [0, 0]."""
-    return np.full(2, -float(params.margin) + (params.bin_size - 1) / 2.0)
+    """Image (row, col) of the centre of accumulator cell [0, 0].
+
+    A smoothed cell holds the box that ends half a box past it: an even box is
+    centred half a cell before the cell.
+    """
+    half = 0.5 * params.bin_size if _box(params) % 2 == 0 else 0.0
+    return np.full(2, -float(params.margin) + (params.bin_size - 1) / 2.0 - half)
+
+
+def peak_centers(image: np.ndarray, params: DetectionParams) -> RingCenters:
+    """The ``"paper"`` and ``"subpixel-peak"`` estimators on a checked dot image.
+
+    The paper's steps in order: line Hough per window, the dominant lines,
+    normal votes, the accumulator's peaks (and, for ``"subpixel-peak"``, their
+    centroids).
+    """
+    p = params
+    hough = window_hough_lines(np.argwhere(image), image.shape, p.window, p.angle_step)
+    lines = dominant_lines(hough, image.shape)
+    acc = normal_votes(lines, image.shape, p.margin, p.smoothing, p.bin_size)
+    cells = accumulator_peaks(acc, p.threshold, _box(p) // 2, p.max_centers)
+    scores = acc[tuple(cells.T)]
+    if p.estimator == "subpixel-peak":
+        cells = np.array([subpixel_peak(acc, cell, _box(p) / 2.0) for cell in cells])
+    centers = np.asarray(cells, dtype=np.float64).reshape(-1, 2) * p.bin_size + _origin(p)
+    reason = "" if len(centers) else (
+        f"no ring centre: the strongest accumulator peak has {acc.max():.1f} lines, "
+        f"below the threshold of {p.threshold:g}")
+    n = len(centers)
+    return RingCenters(centers, scores.astype(np.float64), acc, tuple(_origin(p)),
+                       float(p.bin_size), np.zeros(n, dtype=np.int64), np.zeros(n),
+                       np.full(n, np.nan), lines, reason, p.estimator)
 
 
 def _screen(points, tree, votes: _Votes, params: DetectionParams, bases: np.ndarray):
@@ -699,6 +1030,8 @@ def detect_and_refine(image: np.ndarray, params: DetectionParams,
     themselves in the final fit of the first system.
     """
     p = params
+    if p.estimator in PEAK_ESTIMATORS:
+        return peak_centers(image, p)
     points = np.argwhere(image).astype(np.float64)
     tree = cKDTree(points) if len(points) else None
     first = _vote(points, tree, image.shape, p, p.max_centers if not p.refine else
