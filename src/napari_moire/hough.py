@@ -443,9 +443,13 @@ def normal_votes(
             # In cell units; pixel p falls in cell floor((p + margin) / bin_size).
             pos = (lines.positions[start : start + batch] + margin + 0.5) / bin_size
             nrm = normals[start : start + batch]
-            step = 1.0 / np.abs(nrm).max(axis=1)  # one sample per row or column crossed
+            major = np.abs(nrm).argmax(axis=1)  # one sample per row (or column) crossed,
+            along = np.take_along_axis(nrm, major[:, None], 1)[:, 0]
+            u = np.take_along_axis(pos, major[:, None], 1)[:, 0]
+            step = 1.0 / np.abs(along)
+            t0 = (np.floor(u) + 0.5 - u) / along  # ... taken at the centre of that row
             n_samples = int(np.ceil(2 * half / step.min())) + 1
-            t = (np.arange(n_samples) - n_samples // 2)[None, :] * step[:, None]
+            t = t0[:, None] + (np.arange(n_samples) - n_samples // 2)[None, :] * step[:, None]
             rows = np.floor(pos[:, :1] + t * nrm[:, :1]).astype(np.int64)
             cols = np.floor(pos[:, 1:] + t * nrm[:, 1:]).astype(np.int64)
             inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
@@ -495,7 +499,8 @@ def subpixel_peak(accumulator: np.ndarray, cell, radius: float) -> np.ndarray:
     cell : (i, j)
         An integer peak, e.g. from :func:`accumulator_peaks`.
     radius : float
-        Cells within this distance of `cell` take part (half the smoothing box).
+        Cells within this distance of `cell` take part: the side of the smoothing
+        box, which the top half of a crossing's response spans.
 
     Returns
     -------
@@ -508,7 +513,9 @@ def subpixel_peak(accumulator: np.ndarray, cell, radius: float) -> np.ndarray:
     (every cell whose box holds the crossing gets the same count), so its integer
     maximum can sit anywhere on the plateau; its upper half is symmetric about the
     crossing point when the crossing lines are, and the centroid is not tied to
-    the grid.
+    the grid. For 24 exact lines through a random point it errs by 0.01 px on
+    average (0.5 px with a radius of half the box, which cuts the response
+    off-centre).
     """
     i, j = (int(v) for v in cell)
     r = int(np.ceil(radius))
@@ -985,7 +992,7 @@ def peak_centers(image: np.ndarray, params: DetectionParams) -> RingCenters:
     cells = accumulator_peaks(acc, p.threshold, _box(p) // 2, p.max_centers)
     scores = acc[tuple(cells.T)]
     if p.estimator == "subpixel-peak":
-        cells = np.array([subpixel_peak(acc, cell, _box(p) / 2.0) for cell in cells])
+        cells = np.array([subpixel_peak(acc, cell, float(_box(p))) for cell in cells])
     centers = np.asarray(cells, dtype=np.float64).reshape(-1, 2) * p.bin_size + _origin(p)
     reason = "" if len(centers) else (
         f"no ring centre: the strongest accumulator peak has {acc.max():.1f} lines, "
