@@ -1003,9 +1003,29 @@ def peak_centers(image: np.ndarray, params: DetectionParams) -> RingCenters:
                        np.full(n, np.nan), lines, reason, p.estimator)
 
 
-def _screen(points, tree, votes: _Votes, params: DetectionParams, bases: np.ndarray):
+#: Start points (px from the peak, along the normals' common direction) of the quick
+#: fits for a later ring system, tried for the `SEARCHED_PEAKS` strongest peaks when
+#: the rotation is known. Its normals come from a region off to one side of its
+#: centre, nearly parallel, so their crossing is poorly placed along them: 23 px off
+#: for a 5-px top shift in the paper's Fig. 5 set-up. A fit converges from about ten
+#: pixels away at 5°, hence the 8-px steps.
+ALONG_NORMALS = np.arange(-40.0, 41.0, 8.0)
+SEARCHED_PEAKS = 3
+
+
+def _along_normals(lines: LocalLines, near: np.ndarray) -> np.ndarray:
+    """Unit direction shared by the normals of the `near` lines (sign-free principal axis)."""
+    t = lines.directions[near]
+    normals = np.stack([-t[:, 1], t[:, 0]], axis=1)
+    return np.linalg.eigh(normals.T @ normals)[1][:, -1]
+
+
+def _screen(points, tree, votes: _Votes, params: DetectionParams, bases: np.ndarray,
+            search: bool = False):
     """Quick fits from every peak on a few thousand of the `bases`; the best supported.
 
+    With `search`, the strongest peaks also start fits along their normals
+    (`ALONG_NORMALS`).
     Returns ``(index of the peak, start point, fit or None)``.
     """
     p = params
@@ -1015,9 +1035,16 @@ def _screen(points, tree, votes: _Votes, params: DetectionParams, bases: np.ndar
         q0, near = _intersect_normals(votes.lines, peak, p.smoothing / 2.0)
         if np.hypot(*(q0 - peak)) > p.smoothing:
             q0 = peak
-        fit = _refine_one(screen, votes.lines, q0, near, p.angle, p.max_displacement)
-        if fit is not None and np.hypot(*(fit.center - peak)) > 2 * p.smoothing:
-            fit = None
+        starts = [(q0, peak)]  # (start, the point the fit must stay near)
+        if search and p.angle is not None and k < SEARCHED_PEAKS and near.sum() >= 2:
+            axis = _along_normals(votes.lines, near)
+            starts += [(peak + t * axis,) * 2 for t in ALONG_NORMALS]
+        fit = None
+        for start, anchor in starts:
+            f = _refine_one(screen, votes.lines, start, near, p.angle, p.max_displacement)
+            if (f is not None and np.hypot(*(f.center - anchor)) <= 2 * p.smoothing
+                    and (fit is None or f.support > fit.support)):
+                fit = f
         key = (0 if fit is None else fit.support, votes.scores[k])
         if best is None or key > best[0]:
             best = (key, k, q0, fit)
@@ -1074,7 +1101,7 @@ def detect_and_refine(image: np.ndarray, params: DetectionParams,
             if len(votes.peaks) == 0:
                 break
         bases = np.flatnonzero(unexplained)
-        index, q0, quick = _screen(points, tree, votes, p, bases)
+        index, q0, quick = _screen(points, tree, votes, p, bases, search=k > 0)
         if quick is None:
             if k == 0:  # nothing to refine: report the peak, as the paper would
                 found["centers"].append(q0)
