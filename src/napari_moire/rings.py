@@ -146,11 +146,12 @@ class RingEvidence:
     support : int
         Bases whose partner is where the field puts it.
     chance : float
-        Mean of the same count over the field moved by each of ``NULL_OFFSETS``
+        Median of the same count over the field moved by each of ``NULL_OFFSETS``
         (same dots, same local density: what a field that explains nothing pairs).
     spread : float
         Standard deviation of the chance count: the larger of its spread over the
-        offsets and its Poisson value √chance (at least 1).
+        offsets (1.4826 × their median absolute deviation) and its Poisson value
+        √chance (at least 1).
     bases : int
         Dots tested.
     """
@@ -230,8 +231,12 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
     predicted = bases + (bases - np.asarray(center, dtype=np.float64)) @ np.asarray(matrix).T
     counts = np.array([pairing.find(predicted + shift, tol)[0].sum()
                        for shift in np.vstack([[0.0, 0.0], NULL_OFFSETS])], dtype=np.float64)
-    chance = float(counts[1:].mean())
-    spread = max(float(counts[1:].std(ddof=1)), np.sqrt(max(chance, 1.0)))
+    # Median and MAD, not mean and sd: a second ring system whose field differs from
+    # this one by about an offset (two regions whose shifts differ by δ differ by δ
+    # everywhere) fills a few of the offsets with real pairs, which are not chance.
+    null = counts[1:]
+    chance = float(np.median(null))
+    spread = max(1.4826 * float(np.median(np.abs(null - chance))), np.sqrt(max(chance, 1.0)))
     return RingEvidence(int(counts[0]), chance, spread, len(bases))
 
 
