@@ -218,11 +218,25 @@ def real_trials() -> list:
         row = {"pair": name, "true_d": true_d}
         for e in LADDER:
             r = _measure(left, right, e, average=3)
-            row[e] = {"d": float(r.disparity), "score": float(r.score)}
+            row[e] = {"d": float(r.disparity), "score": float(r.score), "reason": r.reason}
         row["skimage"] = pcc_disparity(left, right)
         row["cv2"] = cv2_disparity(left, right)
         rows.append(row)
     return rows
+
+
+def paper_rule_score(probe, image, angle: float = 3.0) -> float:
+    """The paper's matching score with the faithful local stage: the probe's dots
+    (3×3 Laplacian, 5 %) rotated by `angle` about the centre over the image's, and the
+    ``"paper"`` accumulator's maximum within half the smoothing box of the centre."""
+    a, b = nm.to_dots(probe, density=0.05), nm.to_dots(image, density=0.05)
+    moire = nm.superimpose(b, a, angle)
+    rings = nm.find_ring_centers(moire, estimator="paper", threshold=0.0)
+    acc = rings.accumulator
+    grid = [rings.accumulator_origin[k] + np.arange(n) for k, n in enumerate(acc.shape)]
+    c = image_center(moire.shape)
+    near = np.hypot(grid[0][:, None] - c[0], grid[1][None, :] - c[1]) <= 10.0
+    return float(acc[near].max())
 
 
 def face_trials(seeds: int) -> dict:
@@ -236,6 +250,7 @@ def face_trials(seeds: int) -> dict:
     for method in ("paper", "pairs"):
         out["fig9"][method] = [float(nm.match(gallery[probe], g, method=method).score)
                                for g in gallery]
+    out["fig9"]["paper-rung"] = [paper_rule_score(gallery[probe], g) for g in gallery]
     out["fig9"]["ncc"] = [float(nm.normalized_correlation(gallery[probe], g)) for g in gallery]
     levels = np.arange(0, 21)
     for method in ("paper", "pairs"):
@@ -243,17 +258,18 @@ def face_trials(seeds: int) -> dict:
                                   seeds=tuple(range(seeds)), method=method)
         out["noise"][method] = {"true": res.true_scores.tolist(),
                                 "other": res.best_other_scores.tolist()}
-    ncc_true, ncc_other = [], []
-    for level in levels:
-        t_row, o_row = [], []
-        for seed in range(seeds):
-            noisy = add_noise(gallery[probe], level * SIGMA_PER_PAPER_LEVEL, seed)
-            scores = [nm.normalized_correlation(noisy, g) for g in gallery]
-            t_row.append(float(scores[probe]))
-            o_row.append(float(max(s for k, s in enumerate(scores) if k != probe)))
-        ncc_true.append(t_row)
-        ncc_other.append(o_row)
-    out["noise"]["ncc"] = {"true": ncc_true, "other": ncc_other}
+    for name, score in (("paper-rung", paper_rule_score), ("ncc", nm.normalized_correlation)):
+        true, other = [], []
+        for level in levels:
+            t_row, o_row = [], []
+            for seed in range(seeds):
+                noisy = add_noise(gallery[probe], level * SIGMA_PER_PAPER_LEVEL, seed)
+                scores = [float(score(noisy, g)) for g in gallery]
+                t_row.append(scores[probe])
+                o_row.append(max(v for k, v in enumerate(scores) if k != probe))
+            true.append(t_row)
+            other.append(o_row)
+        out["noise"][name] = {"true": true, "other": other}
     return out
 
 
@@ -320,6 +336,10 @@ def render_evidence(res) -> str:
     ev = res["evidence"]
     mean = {k: np.mean([x[k] for x in ev]) for k in ("tangent_share", "peak", "at_truth",
                                                         "null_peak", "dots_on_line")}
+    sets = [[x["paper"] for x in res["table1"] if x["seed"] == s]
+            for s in sorted({x["seed"] for x in res["table1"]})]
+    lucky = sum(np.mean([x["cx"] for x in t]) <= PAPER["t1"][0]
+                and np.mean([x["cy"] for x in t]) <= PAPER["t1"][1] for t in sets)
     return table(["measured on the Table 1 pairs (paper rung)", "value"], [
         ["windows whose dominant line is within 5° of the ring tangent",
          f"{mean['tangent_share']:.1%} (chance: {10 / 180:.1%})"],
@@ -330,6 +350,8 @@ def render_evidence(res) -> str:
          _f(mean["null_peak"], 1)],
         ["pairs whose peak reaches the paper's 25 lines",
          f"{sum(x['peak'] >= PAPER_THRESHOLD for x in ev)}/{len(ev)}"],
+        ["seeds whose five scenes (one per shift, as in the paper's table) average within "
+         "the paper's 0.27 / 0.85 px", f"{lucky}/{len(sets)}"],
     ])
 
 
@@ -370,10 +392,14 @@ def render_subpixel(res) -> str:
 
 
 def render_real(res) -> str:
-    rows = [[r["pair"], _f(r["true_d"], 2), *(_f(r[e]["d"]) for e in LADDER),
+    rows = [[r["pair"], _f(r["true_d"], 2),
+             *(_f(r[e]["d"]) if np.isfinite(r[e]["d"]) else "not found" for e in LADDER),
              _f(r["skimage"]), _f(r["cv2"])] for r in res["real"]]
-    return table(["pair (Laplacian dots 5 %, mean filter 3)", "true d",
+    body = table(["pair (Laplacian dots 5 %, mean filter 3)", "true d",
                   *(f"`{e}` d" for e in LADDER), "skimage PCC", "cv2.phaseCorrelate"], rows)
+    misses = [f"- {r['pair']}, `{e}`: {r[e]['reason']}" for r in res["real"] for e in LADDER
+              if not np.isfinite(r[e]["d"])]
+    return body + ("\n\nWhy not found:\n\n" + "\n".join(misses) if misses else "")
 
 
 def _holds_up_to(true, other) -> int:
@@ -386,17 +412,22 @@ def _holds_up_to(true, other) -> int:
     return level
 
 
+FACE_RULES = (
+    ("the paper's rule, faithful local stage (`paper` rung accumulator at the centre, lines)",
+     "paper-rung"),
+    ("`match(method='paper')`: the paper's rule on `moire`-rung local lines (lines)", "paper"),
+    ("`match()` (pairs score)", "pairs"),
+    ("normalised correlation (peer)", "ncc"),
+)
+
+
 def render_faces(res) -> str:
     f = res["faces"]
     fig9 = table(["score of image 4 against", "image 1", "image 2", "image 3", "image 4"],
-                 [[name, *(_f(v, 3) for v in f["fig9"][k])]
-                  for name, k in (("`match(method='paper')`: accumulator count (lines)", "paper"),
-                                  ("`match()` (pairs score)", "pairs"),
-                                  ("normalised correlation (peer)", "ncc"))])
+                 [[name, *(_f(v, 3) for v in f["fig9"][k])] for name, k in FACE_RULES])
     seeds = len(f["noise"]["paper"]["true"][0])
     rows = [["the paper (its faces, Paint Shop Pro noise)", str(PAPER["noise_level"]), "–"]]
-    for name, k in (("`match(method='paper')`", "paper"), ("`match()` (pairs)", "pairs"),
-                    ("normalised correlation (peer)", "ncc")):
+    for name, k in FACE_RULES:
         n = f["noise"][k]
         rank1 = np.mean([[a > b for a, b in zip(t, o, strict=True)]
                          for t, o in zip(n["true"], n["other"], strict=True)], axis=1)
@@ -404,7 +435,15 @@ def render_faces(res) -> str:
                      " ".join(f"{v:.0%}" for v in rank1)])
     noise = table(["rule", "matching holds up to level", "rank-1 rate at levels 0, 1, …, 20"],
                   rows)
-    return fig9, noise, seeds
+    faithful = f["fig9"]["paper-rung"]
+    gap = (f"With the faithful local stage the true pair scores {faithful[3]:.1f} lines "
+           f"against {min(faithful[:3]):.1f}–{max(faithful[:3]):.1f} for the others, all below "
+           "the paper's 25: the line Hough's local lines are mostly chance alignments (Table 1, "
+           "above), so chance crossings at the centre are nearly as many as the ring's, and a "
+           "little noise reverses the order. The paper's level 14 needs local lines that find "
+           "the ring tangents. The `pairs` score counts only dot pairs that the rotation "
+           "explains, against the chance level of the same dots.")
+    return fig9, noise + "\n\n" + gap, seeds
 
 
 LADDER_TABLE = table(["rung", "what it computes", "knows"], [
@@ -417,9 +456,11 @@ LADDER_TABLE = table(["rung", "what it computes", "knows"], [
     ["`moire`", "local lines from dot-pair offsets (not the paper's), then the rotation field "
      "p ↦ p + M(p − q*) fitted on the dot pairs it explains, dots pairing among themselves; "
      "accepted when it pairs 5 σ more dots than chance", "the Moiré image (and θ)"],
-    ["`pairs` (`measure_disparity`'s default)", "the same fit, each left dot paired only with "
-     "a rotated right dot: the mean displacement of the matched dots",
-     "which dot came from which image"],
+    ["`pairs` (`measure_disparity`'s default)", "every left–right dot pair votes for the fixed "
+     "point it implies (exact votes, no lines); the rotation field is then fitted on the "
+     "pairs it explains, each left dot paired only with a rotated right dot: the mean "
+     "displacement of the matched dots; refused when another disparity explains nearly as "
+     "many", "which dot came from which image"],
 ])
 
 
@@ -500,9 +541,16 @@ reports its two highest peaks.
 
 Two ring systems are separable when their rotation fields differ by more than the
 pairing tolerance: the fields of the two regions differ by the constant δ (the top
-shift) everywhere, so at 1 px they pair the same dots and one centre between them
-is found. `cv2.warpAffine` maps every output pixel back to one input pixel, so
-some dots are doubled and others lost; that costs partners of both systems.
+shift) everywhere, so at 1 px (within the 1-px tolerance of dots pairing among
+themselves) they pair the same dots and one centre between them is found, about
+5 px from each. From 4 px on, the top region's fixed point lies in the bottom
+region (row 63.5 + 11.4 d), so the top region is seen only 45 px and more from its
+centre, where its dots move by 4 px or more, about the dot spacing: its normals
+come from one side, nearly parallel, and cross 20 px or more from the centre along
+them. The `moire` rung therefore also starts its fits along the normals of a later
+peak, and measures chance with the median and MAD of 16 offset fields (one of which
+falls on the other system, the fields differing by δ). `cv2.warpAffine` maps every
+output pixel back to one input pixel, so some dots are doubled and others lost.
 
 ## Sub-pixel shifts (not in the paper)
 
@@ -511,6 +559,10 @@ generator, not the project's) rounded to the pixel grid in both images. The
 tolerances of tests/test_estimators.py come from this table.
 
 {render_subpixel(res)}
+
+The `moire` rung's error is a pull towards whole pixels: its dots pair among
+themselves within 1 px (a wider radius finds chance partners for half of them),
+which truncates the residuals of a fractional shift. `pairs` pairs within 1.5 px.
 
 ## Real images (paper §2.2, Table 3, Figs. 6–8)
 
@@ -525,7 +577,10 @@ quantisation of the rotated image and the Hough resolution.
 ## Face matching (paper Fig. 9) and noise (Figs. 10–11)
 
 Four ORL faces (the paper's four faces are not available); image 4 compared with
-images 1–4, as in Fig. 9:
+images 1–4, as in Fig. 9. The paper's rule is the accumulator count at the image
+centre of image 4's dots rotated by 3° over the other's; it is shown with the
+faithful local stage (`paper` rung) and as `match(method='paper')` computes it
+today, on the dot-pair local lines of the `moire` rung:
 
 {fig9}
 

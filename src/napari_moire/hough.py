@@ -693,9 +693,10 @@ def find_ring_centers(
       the field p ↦ p + M(p − q*) explains, from the best accumulator peak.
       Right for a Moiré image on its own, e.g. a napari layer that holds only
       the superposition.
-    - ``"pairs"`` (measure_disparity only): the same fit, each unrotated dot
-      paired with a rotated one only; with M known it is the mean of
-      q − M⁻¹ o over the pairs (offset o), the most accurate rung.
+    - ``"pairs"`` (measure_disparity only): every left–right dot pair votes for
+      the fixed point it implies, then the same fit with each left dot paired
+      only with a rotated right dot: with M known, the mean of p − M⁻¹ o over
+      the pairs (offset o), the most accurate rung.
 
     References
     ----------
