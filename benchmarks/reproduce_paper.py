@@ -395,7 +395,7 @@ def render_real(res) -> str:
     rows = [[r["pair"], _f(r["true_d"], 2),
              *(_f(r[e]["d"]) if np.isfinite(r[e]["d"]) else "not found" for e in LADDER),
              _f(r["skimage"]), _f(r["cv2"])] for r in res["real"]]
-    body = table(["pair (Laplacian dots 5 %, mean filter 3)", "true d",
+    body = table(["pair (5 % dots, `measure_disparity`'s conversion, mean filter 3)", "true d",
                   *(f"`{e}` d" for e in LADDER), "skimage PCC", "cv2.phaseCorrelate"], rows)
     misses = [f"- {r['pair']}, `{e}`: {r[e]['reason']}" for r in res["real"] for e in LADDER
               if not np.isfinite(r[e]["d"])]
@@ -548,9 +548,8 @@ region (row 63.5 + 11.4 d), so the top region is seen only 45 px and more from i
 centre, where its dots move by 4 px or more, about the dot spacing: its normals
 come from one side, nearly parallel, and cross 20 px or more from the centre along
 them. The `moire` rung therefore also starts its fits along the normals of a later
-peak, and measures chance with the median and MAD of 16 offset fields (one of which
-falls on the other system, the fields differing by δ). `cv2.warpAffine` maps every
-output pixel back to one input pixel, so some dots are doubled and others lost.
+peak. `cv2.warpAffine` maps every output pixel back to one input pixel, so some
+dots are doubled and others lost.
 
 ## Sub-pixel shifts (not in the paper)
 
