@@ -29,6 +29,7 @@ from .geometry import (
     image_center,
     rotate_points,
 )
+from .hough import PEAK_ESTIMATORS, check_estimator, detect_and_refine, detection_params
 from .rings import (
     AMBIGUITY,
     MIN_EXCESS,
@@ -87,6 +88,8 @@ class DisparityResult:
     second : float
         Excess of the strongest other disparity relative to the best one's (0: no
         rival; at :data:`~napari_moire.rings.AMBIGUITY` and above, not found).
+    estimator : str
+        The centre estimator that ran (see :func:`measure_disparity`).
     """
 
     disparity: float
@@ -103,6 +106,7 @@ class DisparityResult:
     significance: float = 0.0
     confidence: float = 0.0
     second: float = 0.0
+    estimator: str = "pairs"
 
 
 #: Options of :func:`to_dots` that measure_disparity passes on.
@@ -247,6 +251,46 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
         confidence=ev.confidence, second=second)
 
 
+def superimposed(left_points, right_points, angle: float, center, shape) -> np.ndarray:
+    """The Moiré image of two dot sets: the left dots and the right dots rotated by
+    `angle` about `center`, each on its nearest pixel of an image of `shape`."""
+    image = np.zeros(tuple(shape[:2]), dtype=bool)
+    for points in (left_points, rotate_points(right_points, angle, center)):
+        cells = np.rint(np.asarray(points, dtype=np.float64).reshape(-1, 2)).astype(np.int64)
+        inside = (cells >= 0).all(axis=1) & (cells[:, 0] < image.shape[0]) & (
+            cells[:, 1] < image.shape[1])
+        image[cells[inside, 0], cells[inside, 1]] = True
+    return image
+
+
+def measure_moire(moire, angle: float, center, estimator: str, threshold: float) -> DisparityResult:
+    """Disparity from the ring centre of a superimposed dot image alone (no dot origins).
+
+    :func:`~napari_moire.find_ring_centers` with the rotation known and `estimator`
+    (``"moire"``, ``"subpixel-peak"`` or ``"paper"``); the peak estimators accept the
+    rings when the peak has `threshold` lines, the ``"moire"`` fit by the one
+    acceptance rule (:class:`~napari_moire.rings.RingEvidence`).
+    """
+    params = detection_params(moire.shape, max_centers=1, threshold=threshold, angle=angle,
+                              estimator=estimator)
+    rings = detect_and_refine(moire, params)
+    if not rings.found:
+        result = _not_found(rings.reason, angle, center, score=float(rings.accumulator.max()))
+        return replace(result, estimator=estimator)
+    q = rings.centers[0]
+    vector = disparity_from_fixed_point(q, angle, center)
+    evidence = ("" if estimator in PEAK_ESTIMATORS else
+                f", {rings.support[0]} dots paired, {rings.chance[0]:.1f} by chance "
+                f"({rings.significance[0]:.0f} sd)")
+    return DisparityResult(
+        disparity=float(vector[1]), vector=vector, center=q.copy(), score=float(rings.scores[0]),
+        support=int(rings.support[0]), chance=float(rings.chance[0]), found=True,
+        reason=f"rings: {rings.scores[0]:.1f} lines cross at the centre{evidence}",
+        angle=angle, rotation_center=np.asarray(center, dtype=np.float64).copy(),
+        significance=float(rings.significance[0]), confidence=float(rings.confidence[0]),
+        estimator=estimator)
+
+
 @slice_by_slice("left", "right", combine="tuple", rgb=True, broadcast=("labels",))
 def measure_disparity(
     left,
@@ -258,6 +302,8 @@ def measure_disparity(
     density: float = 0.05,
     max_disparity: int | None = None,
     guess=None,
+    estimator: str = "pairs",
+    threshold: float | None = None,
     **to_dots_options,
 ) -> DisparityResult:
     """Measure the disparity of a stereo pair from its circular Moiré rings.
@@ -294,7 +340,17 @@ def measure_disparity(
     guess : (row, col), optional
         A disparity vector known to within about a pixel (e.g. from a coarse
         search): the ring centre is fitted from where that disparity puts it,
-        without the search (``.score`` is NaN, and no ambiguity check is made).
+        without the search (``.score`` is NaN, and no ambiguity check is made);
+        ``"pairs"`` only.
+    estimator : {"pairs", "moire", "subpixel-peak", "paper"}, optional
+        How the ring centre is estimated (``.estimator`` says which ran; see
+        Notes): ``"pairs"`` (default) uses the dots known apart; the others see
+        only the superimposed image, as :func:`find_ring_centers` does.
+    threshold : float, optional
+        For the Hough-based estimators: least number of local lines crossing at
+        the centre (default 25, the paper's, for ``"paper"`` and
+        ``"subpixel-peak"``, where it is the decision; 5 for ``"moire"``, where it
+        only gates candidates). Not used by ``"pairs"``.
     **to_dots_options
         ``method``, ``average``, ``equalize``, ``bits`` for :func:`to_dots`.
 
@@ -307,6 +363,22 @@ def measure_disparity(
 
     Notes
     -----
+    The ladder of estimators, from the paper's to the most informed; each gives a
+    centre q*, and δ = (I − A⁻¹)(q* − c) follows the same way:
+
+    - ``"paper"``: the paper's algorithm [1]_ on the superimposed image: per
+      16×16 window the strongest line of a (ρ, θ) line Hough at 5°, its normal
+      voted into an image-sized accumulator smoothed 20×20, q* the integer
+      argmax, rings declared at 25 lines. Use it to reproduce the paper; its
+      local lines are mostly chance alignments (docs/reproduction.md).
+    - ``"subpixel-peak"``: the same accumulator, q* the centroid of its upper
+      half near the peak; removes the grid quantisation only.
+    - ``"moire"``: q* (θ given) fitted by least squares to the dot pairs that
+      the rotation about it explains, the superimposed dots pairing among
+      themselves. The right choice when only the Moiré image exists (a napari
+      layer holding the superposition).
+    - ``"pairs"``: below; the most accurate, when the two images are at hand.
+
     Because the dots of each image are known apart, every left dot p and right
     dot r at most `max_disparity` apart give one vote for the fixed point
     c + (I − A⁻¹)⁻¹(p − r) — the normal-vote accumulator of the paper with each
@@ -354,6 +426,14 @@ def measure_disparity(
                          f"({shape[0]}x{shape[1]})")
     if guess is not None:
         guess = as_point(guess, "guess")
+    estimator = check_estimator(estimator)
+    if estimator == "pairs" and (threshold is not None):
+        raise ValueError("threshold applies to the Hough-based estimators ('moire', "
+                         "'subpixel-peak', 'paper'), not to 'pairs'")
+    if guess is not None and estimator != "pairs":
+        raise ValueError(f"guess works with estimator='pairs' only, got {estimator!r}")
+    if threshold is None:
+        threshold = 25.0 if estimator in PEAK_ESTIMATORS else 5.0
 
     def measure(mask=None):
         def inside(points):
@@ -362,6 +442,9 @@ def measure_disparity(
 
         lp, rp = (left_points, right_points) if mask is None else (inside(left_points),
                                                                    inside(right_points))
+        if estimator != "pairs":
+            return measure_moire(superimposed(lp, rp, angle, c, shape), angle, c, estimator,
+                                 threshold)
         return measure_points(lp, rp, angle, c, max_disparity, guess)
 
     result = measure()

@@ -574,8 +574,8 @@ def _lazy_map(left, right, p: _Params) -> DisparityMap:
                         p.max_disparity, "sgbm", p.refine, None, True)
 
 
-#: Least image side (px) of a per-pixel map: a few SGBM blocks and Moiré windows.
-MIN_SIDE = 16
+#: Columns beyond max_disparity that OpenCV's SGBM needs (half its block, and more).
+SGBM_MARGIN = 8
 
 
 def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 0,
@@ -660,12 +660,11 @@ def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 
         return _tiles_map(left, right, max_disparity, min_disparity, tile, angle,
                           0.025 if density is None else density, chunks, tile_options, progress)
     extent = image_extent(left)
-    if extent is not None and (min(extent) < MIN_SIDE
-                               or extent[1] <= max_disparity + MIN_SIDE // 2):
+    if extent is not None and extent[1] <= max_disparity + SGBM_MARGIN:
         raise ValueError(
             f"the images are {extent[0]}x{extent[1]} px: too small for a disparity map over "
-            f"{max_disparity} px of disparity (they need at least {MIN_SIDE} px a side and a "
-            "width beyond max_disparity by half of that); use a smaller max_disparity")
+            f"{max_disparity} px of disparity (the matcher needs a width beyond max_disparity "
+            f"by {SGBM_MARGIN} px); use a smaller max_disparity")
     density = WINDOW_DENSITY if density is None else density
     options = dict(min_disparity=min_disparity, refine=refine, block=block, window=window,
                    angle=angle, density=density, lr_tolerance=lr_tolerance,
