@@ -28,7 +28,12 @@ def test_centres_and_accumulator_overlay_an_offset_anisotropic_image(viewer_with
     np.testing.assert_allclose(points.translate, (5.0, 7.0))
     np.testing.assert_allclose(points.features["score"], expected.scores)
     np.testing.assert_array_equal(points.features["support"], expected.support)
-    assert points.text.values[0] == f"{expected.scores[0]:.0f} lines"
+    labels = viewer.layers["moire ring centre labels"]
+    assert list(labels.features["label"]) == [f"{expected.scores[0]:.0f} lines"]
+    box = labels.data[0]  # beside the marker, not over it
+    assert box[:, 1].min() > expected.centers[0, 1]
+    assert box[:, 0].min() < expected.centers[0, 0] < box[:, 0].max()
+    np.testing.assert_allclose(labels.translate, (5.0, 7.0))
 
     acc = viewer.layers["moire accumulator"]
     np.testing.assert_array_equal(acc.data, expected.accumulator)

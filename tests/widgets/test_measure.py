@@ -22,7 +22,7 @@ def test_two_regions_measured_one_by_one(viewer_with, run_widget, freeze):
     left, right = viewer.layers["left"].data, viewer.layers["right"].data
     expected = measure_disparity(left, right, 5.0, viewer.layers["regions"].data)
     rows = {row["region"]: row for row in widget.table.rows}
-    assert set(rows) == {"whole image", "region 1", "region 2"}
+    assert set(rows) == {"region 1", "region 2"}  # no single disparity for the whole
     assert rows["region 1"]["disparity (px)"] == pytest.approx(expected.regions[1].disparity)
     assert rows["region 1"]["disparity (px)"] == pytest.approx(4.0, abs=0.1)
     assert rows["region 2"]["disparity (px)"] == pytest.approx(0.0, abs=0.1)
@@ -32,7 +32,9 @@ def test_two_regions_measured_one_by_one(viewer_with, run_widget, freeze):
     np.testing.assert_allclose(points.data, [expected.regions[1].center,
                                              expected.regions[2].center])
     np.testing.assert_allclose(points.translate, (3.0, 4.0))
-    assert points.text.values[0].startswith("region 1: d = +")
+    labels = viewer.layers["left disparity labels"]
+    assert labels.features["label"][0].startswith("region 1: d = +")
+    assert rows["region 1"]["reason"].startswith("rings confirmed: ")
     intact()
 
 
@@ -50,7 +52,7 @@ def test_depth_needs_both_camera_fields(viewer_with, run_widget):
     assert row["disparity (px)"] == pytest.approx(3.0, abs=0.1)
     assert row["depth (mm)"] == pytest.approx(
         depth_from_disparity(row["disparity (px)"], 1000.0, 100.0, 2.0))
-    assert ", Z = " in viewer.layers["left disparity"].text.values[0]
+    assert ", Z = " in viewer.layers["left disparity labels"].features["label"][0]
 
 
 def test_camera_from_the_motorcycle_metadata(viewer_with):
@@ -81,7 +83,7 @@ def test_export_csv_button(viewer_with, run_widget, tmp_path, monkeypatch):
     widget.table.export_button.native.click()
     with target.open() as handle:
         records = list(csv.DictReader(handle))
-    assert [r["region"] for r in records] == ["whole image", "region 1", "region 2"]
+    assert [r["region"] for r in records] == ["region 1", "region 2"]
     assert float(records[1]["disparity (px)"]) == widget.table.rows[1]["disparity (px)"]
 
 
@@ -120,5 +122,6 @@ def test_rerun_updates_points_and_labels_in_place(viewer_with, run_widget):
     assert viewer.layers["left disparity"] is points
     assert len(points.data) == 1
     assert list(points.features["region"]) == ["whole image"]
-    assert points.text.values.tolist() == [points.features["label"][0]]
-    assert points.text.values[0].startswith("whole image: d = ")
+    labels = viewer.layers["left disparity labels"]
+    assert list(labels.features["label"]) == [points.features["label"][0]]
+    assert labels.features["label"][0].startswith("whole image: d = ")

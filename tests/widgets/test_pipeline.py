@@ -28,10 +28,15 @@ def test_two_regions_from_sample_to_disparities(viewer_with, run_widget, freeze)
     assert rows["region 2"]["disparity (px)"] == pytest.approx(0.0, abs=0.1)
     kinds = {layer.name: type(layer).__name__ for layer in viewer.layers}
     assert kinds["Moiré (left, right)"] == "Image"
-    assert kinds["Moiré (left, right) ring centres"] == "Points"
     assert kinds["Moiré (left, right) accumulator"] == "Image"
     assert kinds["left disparity"] == "Points"
-    assert len(viewer.layers["Moiré (left, right) ring centres"].data) == 2
+    assert kinds["left disparity labels"] == "Shapes"
+    result = widget.output.result  # one detection, the measurement's (not a second one)
+    np.testing.assert_array_equal(viewer.layers["Moiré (left, right) accumulator"].data,
+                                  result.rings.accumulator)
+    np.testing.assert_allclose(viewer.layers["left disparity"].data,
+                               [result.regions[1].center, result.regions[2].center])
+    assert set(rows) == {"region 1", "region 2"}  # a two-region scene has no single d
     assert "left dots" not in viewer.layers  # dot layers are used as they are
     intact()
 
@@ -105,6 +110,7 @@ def test_screenshot_shows_the_detected_centres(viewer_with, run_widget, qtbot):
         near = np.hypot(rows - r, cols - c) < 0.6 * points.size[0] * _camera(viewer).zoom
         assert near.sum() > 20, f"no centre marker drawn at canvas ({r:.0f}, {c:.0f})"
     points.visible = False
+    viewer.layers["left disparity labels"].visible = False
     qtbot.wait(100)
     hidden = viewer.screenshot(canvas_only=True)
     assert ((hidden[..., 0] < 80) & (hidden[..., 1] > 180) & (hidden[..., 2] > 180)).sum() \

@@ -2,35 +2,49 @@
 
 A :class:`StageWidget` is a magicgui ``Container`` with
 
-- input layer pickers (kept in sync with the viewer's layer list),
-- parameters, remembered between runs and sessions (a small JSON file per
-  widget in the user's config folder),
+- input layer pickers (kept in sync with the viewer's layer list; each starts on
+  the layer a user means: the selected layer if it fits, else the newest layer of
+  the right kind, and follows the layer list until the user picks one),
+- parameters whose defaults come from the core functions' signatures
+  (:mod:`._fields`), remembered between runs and sessions (a small JSON file per
+  widget in the user's config folder), with **Reset to defaults** and a ``•``
+  after the label of every value that differs from its default,
 - **Run** / **Cancel** buttons, a progress bar and a status line,
 
 and it runs its *steps* — a generator function of plain arguments that yields a
 message after each step and returns a :class:`~._layers.StageOutput` — in a
 napari ``thread_worker`` (progress also shows in napari's activity dock).
-Cancelling takes effect at the next step boundary and discards the result.
+**Cancel** takes effect at once: the widget is free again, the run's result is
+discarded, and the worker stops at its next step boundary or the next
+:func:`check_cancelled` of a core progress callback.
 Input errors from the core (``ValueError`` / ``TypeError``) become napari
 notifications, never tracebacks.
 
 A new widget subclasses it, passes its widgets to ``__init__`` and sets
-``steps``; override :meth:`arguments` to translate widget values, and
-`present` to show more than the output layers (e.g. a table).
+``steps``; override :meth:`arguments` to translate widget values. A widget with a
+``table`` attribute (a :class:`~._table.ResultsTable`) gets its rows filled.
 """
 
 from __future__ import annotations
 
+import contextvars
+import inspect
 import json
 import os
+import threading
 from pathlib import Path
 
 from magicgui.widgets import ComboBox, Container, Label, ProgressBar, PushButton, Select
 
-from ._layers import StageOutput, add_outputs, layer_kind
+from ._fields import core_value
+from ._layers import StageOutput, add_outputs, is_moire, is_output, layer_kind
 
-__all__ = ["StageWidget", "layer_picker", "layers_picker", "prefer_left", "prefer_right",
-           "run_steps", "settings_dir"]
+__all__ = ["StageWidget", "Cancelled", "check_cancelled", "layer_picker", "layers_picker",
+           "prefer_left", "prefer_right", "prefer_moire", "prefer_named", "run_steps",
+           "settings_dir"]
+
+#: Marker appended to the label of a parameter that differs from its default.
+CHANGED = " •"
 
 
 def settings_dir() -> Path:
@@ -43,6 +57,39 @@ def settings_dir() -> Path:
     return Path(platformdirs.user_config_dir("napari-moire"))
 
 
+# -- cancelling -----------------------------------------------------------------------------
+class Cancelled(Exception):
+    """Raised inside a worker whose run was cancelled (never reaches the user)."""
+
+
+_CANCEL: contextvars.ContextVar = contextvars.ContextVar("napari_moire_cancel", default=None)
+
+
+def check_cancelled(*_):
+    """Raise :class:`Cancelled` when the run of the calling worker was cancelled.
+
+    Its signature fits the core's ``progress(done, total)`` callbacks, so long core
+    calls stop between their own steps. Outside a widget's worker it does nothing
+    (headless code runs the steps without Qt).
+    """
+    event = _CANCEL.get()
+    if event is not None and event.is_set():
+        raise Cancelled
+
+
+def _cancellable(event, steps, arguments):
+    """`steps` run with `event` as the worker thread's cancel flag."""
+    _CANCEL.set(event)
+    generator = steps(**arguments)
+    while True:
+        check_cancelled()
+        try:
+            message = next(generator)
+        except StopIteration as stop:
+            return stop.value
+        yield message
+
+
 def run_steps(steps) -> StageOutput:
     """Run a steps generator to the end in the calling thread; return its output."""
     while True:
@@ -52,22 +99,92 @@ def run_steps(steps) -> StageOutput:
             return stop.value
 
 
-def prefer_left(layers: list) -> list:
-    """Layers named "left…" first (the default of a left-image picker)."""
-    return sorted(layers, key=lambda layer: not layer.name.lower().startswith("left"))
+# -- which layer a picker starts on ---------------------------------------------------------
+def _newest_first(layers, wanted):
+    return [layer for layer in reversed(layers) if wanted(layer)]
 
 
-def prefer_right(layers: list) -> list:
-    """Layers named "right…" first; else the second layer first (the default of a right picker)."""
-    rights = [layer for layer in layers if layer.name.lower().startswith("right")]
-    if rights:
-        return rights + [layer for layer in layers if layer not in rights]
-    return layers[1:2] + layers[:1] + layers[2:]
+def _rank(layers, selected, fits, prefer, *, last_selected=False) -> list:
+    """`layers` ordered: selected that fit, then preferred (newest first), then the rest."""
+    chosen = [layer for layer in layers if layer in selected and fits(layer)]
+    if last_selected:
+        chosen = chosen[::-1]
+    ordered = chosen + _newest_first(layers, lambda layer: fits(layer) and prefer(layer))
+    ordered += [layer for layer in layers if fits(layer)]
+    ordered += layers
+    unique = []
+    for layer in ordered:
+        if layer not in unique:
+            unique.append(layer)
+    return unique
+
+
+def _named(layer, prefix) -> bool:
+    return layer.name.lower().startswith(prefix)
+
+
+def _pair_selection(layers, selected, fits):
+    """The selected layers that fit, when a pair (two or more) is selected; else none.
+
+    napari selects each new layer, so one selected layer says little about a pair."""
+    chosen = [layer for layer in layers if layer in selected and fits(layer)]
+    return chosen if len(chosen) >= 2 else []
+
+
+def prefer_left(layers: list, selected=()) -> list:
+    """Left-image picker: the first of a selected pair, else the newest "left…" layer,
+    else the first input image."""
+    def fits(layer):
+        return not is_moire(layer) and not _named(layer, "right")
+
+    return _rank(layers, _pair_selection(layers, selected, fits), fits,
+                 lambda layer: _named(layer, "left"))
+
+
+def prefer_right(layers: list, selected=()) -> list:
+    """Right-image picker: the last of a selected pair, else the newest "right…" layer,
+    else the second input image."""
+    def fits(layer):
+        return not is_moire(layer) and not _named(layer, "left")
+
+    pair = _pair_selection(layers, selected, fits)
+    ranked = _rank(layers, pair, fits, lambda layer: _named(layer, "right"),
+                   last_selected=True)
+    if not pair and not any(_named(layer, "right") for layer in layers):
+        inputs = [layer for layer in layers if not is_output(layer)] or layers
+        ranked = inputs[1:2] + [layer for layer in ranked if layer not in inputs[1:2]]
+    return ranked
+
+
+def prefer_moire(layers: list, selected=()) -> list:
+    """Moiré picker: a selected Moiré layer, else the newest Moiré layer."""
+    return _rank(layers, selected, lambda layer: True, is_moire)
+
+
+def prefer_named(word: str):
+    """Order: the selected layer, else the newest layer whose name contains `word`."""
+    def order(layers, selected=()):
+        return _rank(layers, selected, lambda layer: True, lambda layer: word in layer.name.lower())
+
+    return order
+
+
+def prefer_inputs(layers: list, selected=()) -> list:
+    """A selected layer, else the newest layer the plugin did not make."""
+    return _rank(layers, selected, lambda layer: True, lambda layer: not is_output(layer))
+
+
+def _ordered(order, layers, selected):
+    if order is None:
+        return layers
+    if len(inspect.signature(order).parameters) > 1:
+        return order(layers, selected)
+    return order(layers)
 
 
 def layer_picker(viewer, name: str, kinds=("image",), *, optional: bool = False,
                  none_first: bool = False, label: str | None = None, tooltip: str = "",
-                 order=None) -> ComboBox:
+                 order=prefer_inputs) -> ComboBox:
     """A drop-down of the viewer's layers of the given types.
 
     Parameters
@@ -78,21 +195,22 @@ def layer_picker(viewer, name: str, kinds=("image",), *, optional: bool = False,
         Offer "none" (value ``None``), as the last choice (so the picker starts on
         the first layer of its type) or, with `none_first`, as the first.
     order : callable, optional
-        ``order(layers) -> layers``: the first one is the picker's default
-        (e.g. :func:`prefer_left`).
+        ``order(layers, selected) -> layers``: the first one is the picker's
+        default (e.g. :func:`prefer_left`); ``order(layers)`` is accepted too.
     """
 
     def choices(_widget=None):
         layers = [layer for layer in viewer.layers if layer_kind(layer) in kinds]
-        if order is not None:
-            layers = order(layers)
-        options = [(layer.name, layer) for layer in layers]
+        selected = [layer for layer in viewer.layers.selection if layer in layers]
+        options = [(layer.name, layer) for layer in _ordered(order, layers, selected)]
         if optional:
             options.insert(0 if none_first else len(options), ("none", None))
         return options
 
-    return ComboBox(name=name, label=label or name.replace("_", " "), choices=choices,
-                    tooltip=tooltip)
+    picker = ComboBox(name=name, label=label or name.replace("_", " "), choices=choices,
+                      tooltip=tooltip)
+    picker._napari_moire_choices = choices
+    return picker
 
 
 def layers_picker(viewer, name: str, kinds=("image",), *, label: str | None = None,
@@ -114,36 +232,48 @@ class StageWidget(Container):
     #: Number of messages the steps yield (the length of the progress bar); override
     #: :meth:`step_count` when it depends on the arguments.
     n_steps = 1
+    #: A ResultsTable filled with the output's rows, when the widget has one.
+    table = None
 
     @staticmethod
     def steps(**arguments):  # pragma: no cover - every subclass sets it
         raise NotImplementedError
 
-    def __init__(self, viewer, inputs, parameters, extra=()):
+    def __init__(self, viewer, inputs, parameters, extra=(), actions=()):
         self.viewer = viewer
         self.worker = None
+        self._cancel_event = None
         self.output: StageOutput | None = None
         self.inputs = Container(widgets=list(inputs), name="inputs")
         self.parameters = Container(widgets=list(parameters), name="parameters")
         self.run_button = PushButton(text="Run", name="run",
                                      tooltip="Compute, off the GUI thread, and show the result")
         self.cancel_button = PushButton(text="Cancel", name="cancel", enabled=False,
-                                        tooltip="Stop after the current step; nothing is added")
-        buttons = Container(widgets=[self.run_button, self.cancel_button], layout="horizontal",
-                            labels=False, name="buttons")
+                                        tooltip="Stop now; nothing is added")
+        self.reset_button = PushButton(text="Reset to defaults", name="reset",
+                                       tooltip="Every parameter back to its default "
+                                               "(a • marks the ones that differ)")
+        buttons = Container(widgets=[self.run_button, self.cancel_button, self.reset_button],
+                            layout="horizontal", labels=False, name="buttons")
         self.progress = ProgressBar(value=0, min=0, max=self.n_steps, name="progress",
                                     visible=False)
         self.status = Label(value="", name="status")
         self.status.native.setWordWrap(True)
         super().__init__(
-            widgets=[self.inputs, self.parameters, buttons, self.progress, self.status,
-                     *extra],
+            widgets=[self.inputs, self.parameters, *actions, buttons, self.progress,
+                     self.status, *extra],
             labels=False,
         )
+        self.native.setMinimumWidth(380)
+        self.defaults = {w.name: w.value for w in self.parameters}
+        self._labels = {w.name: w.label for w in self.parameters}
+        self._auto = {}
         self.run_button.changed.connect(self.run)
         self.cancel_button.changed.connect(self.cancel)
+        self.reset_button.changed.connect(self.reset_defaults)
         self._load_settings()
-        self.parameters.changed.connect(self._save_settings)
+        self._mark_changed()
+        self.parameters.changed.connect(self._on_parameter)
         self._closed = False
         events = viewer.layers.events
         self._layer_events = (events.inserted, events.removed, events.reordered,
@@ -158,13 +288,54 @@ class StageWidget(Container):
         self._closed = True
         for event in self._layer_events:
             event.disconnect(self.reset_choices)
-        if self.worker is not None:
-            self.worker.quit()
+        self.cancel()
+
+    # -- pickers ------------------------------------------------------------------------
+    def reset_choices(self, *_):
+        """Refresh the pickers; those the user has not set follow the layer a user means."""
+        super().reset_choices()
+        for picker in self.inputs:
+            choices = getattr(picker, "_napari_moire_choices", None)
+            if choices is None:
+                continue
+            options = choices()
+            auto = self._auto.get(picker.name)
+            if (picker.name in self._auto and picker.value is not auto
+                    and any(value is auto for _, value in options)):
+                continue  # the user chose this one
+            default = options[0][1] if options else None
+            if default is not None:
+                picker.value = default
+            self._auto[picker.name] = picker.value
 
     # -- parameters remembered between runs -----------------------------------------------
     @property
     def _settings_file(self) -> Path:
         return settings_dir() / f"{type(self).__name__}.json"
+
+    def _on_parameter(self, *_):
+        self._mark_changed()
+        self._save_settings()
+
+    def changed_parameters(self) -> list[str]:
+        """Names of the parameters whose value differs from the default."""
+        return [w.name for w in self.parameters if w.value != self.defaults[w.name]]
+
+    def _mark_changed(self):
+        changed = set(self.changed_parameters())
+        for widget in self.parameters:
+            label = self._labels[widget.name] + (CHANGED if widget.name in changed else "")
+            if widget.label != label:
+                widget.label = label
+        self.reset_button.enabled = bool(changed)
+
+    def reset_defaults(self, *_):
+        """Every parameter back to its default (from the core's signatures)."""
+        with self.parameters.changed.blocked():
+            for widget in self.parameters:
+                widget.value = self.defaults[widget.name]
+        self._on_parameter()
+        self.parameters.changed.emit(self.parameters)
 
     def _save_settings(self, *_):
         values = {w.name: w.value for w in self.parameters
@@ -176,25 +347,48 @@ class StageWidget(Container):
             pass
 
     def _load_settings(self):
+        path = self._settings_file
         try:
-            values = json.loads(self._settings_file.read_text())
-        except (OSError, ValueError):
+            text = path.read_text()
+        except OSError:
             return
+        try:
+            values = json.loads(text)
+        except ValueError:
+            values = None
+        if not isinstance(values, dict):
+            self._notify_warning(f"remembered settings in {path} are not readable "
+                                 f"({text[:40].strip()!r}): ignored, defaults used")
+            return
+        bad = []
         for widget in self.parameters:
-            if widget.name in values:
-                try:
-                    widget.value = values[widget.name]
-                except (ValueError, TypeError):
-                    pass
+            if widget.name not in values:
+                continue
+            value = values[widget.name]
+            if type(value) is not type(self.defaults[widget.name]) and not (
+                    isinstance(value, int) and isinstance(self.defaults[widget.name], float)):
+                bad.append(widget.name)
+                continue
+            try:
+                widget.value = value
+            except (ValueError, TypeError):
+                bad.append(widget.name)
+        if bad:
+            self._notify_warning(f"remembered {', '.join(bad)} in {path} not usable: "
+                                 "ignored, defaults used")
 
     # -- running ------------------------------------------------------------------------
     def arguments(self) -> dict:
         """Keyword arguments of :attr:`steps`, from the widgets (GUI thread)."""
-        return {**self.inputs.asdict(), **self.parameters.asdict()}
+        values = {w.name: core_value(w) for w in self.parameters}
+        return {**self.inputs.asdict(), **values}
 
     def step_count(self, arguments: dict) -> int:
         """How many messages :attr:`steps` will yield for these arguments."""
         return self.n_steps
+
+    def check_work(self, arguments: dict) -> None:
+        """Refuse (``ValueError``) arguments whose work the machine cannot do; no-op here."""
 
     def input_layers(self) -> list:
         """The layers this run reads (never updated in place)."""
@@ -213,23 +407,26 @@ class StageWidget(Container):
             return None
         try:
             arguments = self.arguments()
+            self.check_work(arguments)
         except (ValueError, TypeError) as exc:
             self._on_error(exc)
             return None
         self._save_settings()
         protect = self.input_layers()
         total = self.step_count(arguments)
+        event = threading.Event()
         worker = create_worker(
-            self.steps, **arguments,
+            _cancellable, event, self.steps, arguments,
             _progress={"total": total, "desc": self.title},
-            _connect={"errored": self._on_error},
-            _start_thread=False,
+            _start_thread=False, _ignore_errors=True,
         )
-        worker.yielded.connect(self._on_step)
-        worker.returned.connect(lambda output: self._present(output, protect))
-        worker.aborted.connect(self._on_aborted)
-        worker.finished.connect(self._on_finished)
+        worker.yielded.connect(lambda message: self._on_step(worker, message))
+        worker.returned.connect(lambda output: self._on_returned(worker, output, protect))
+        worker.errored.connect(lambda exc: self._on_worker_error(worker, exc))
+        worker.aborted.connect(lambda: self._on_aborted(worker))
+        worker.finished.connect(lambda: self._on_finished(worker))
         self.worker = worker
+        self._cancel_event = event
         self.output = None
         self.progress.max = total
         self.progress.value = 0
@@ -244,6 +441,7 @@ class StageWidget(Container):
         """Run in the calling thread (scripts, notebooks) and show the result; return it."""
         try:
             arguments = self.arguments()
+            self.check_work(arguments)
             output = run_steps(self.steps(**arguments))
         except (ValueError, TypeError) as exc:
             self._on_error(exc)
@@ -252,15 +450,37 @@ class StageWidget(Container):
         return output
 
     def cancel(self, *_):
-        if self.worker is not None:
-            self.worker.quit()
-            self.status.value = "cancelling: stops after the current step…"
+        """Stop the run now: the widget is free at once and nothing of the run is added."""
+        worker = self.worker
+        if worker is None:
+            return
+        self._cancel_event.set()
+        worker.quit()
+        self._idle()
+        if not self._closed:
+            self.status.value = "cancelled: nothing was added"
 
-    def _on_step(self, message):
+    def _idle(self):
+        self.worker = None
         if self._closed:
+            return
+        self.run_button.enabled = True
+        self.cancel_button.enabled = False
+        self.progress.visible = False
+
+    def _on_step(self, worker, message):
+        if self._closed or worker is not self.worker:
             return
         self.progress.value = min(self.progress.value + 1, self.progress.max)
         self.status.value = str(message)
+
+    def _on_returned(self, worker, output, protect):
+        if worker is self.worker:
+            self._present(output, protect)
+
+    def _on_worker_error(self, worker, exc):
+        if worker is self.worker and not isinstance(exc, Cancelled):
+            self._on_error(exc)
 
     def _present(self, output: StageOutput, protect):
         if self._closed:
@@ -278,20 +498,18 @@ class StageWidget(Container):
             show_info(f"napari-moire: {output.notice}")
 
     def present(self, output: StageOutput, protect=()):
-        """Put the output in the viewer (override to add tables and the like)."""
+        """Put the output in the viewer, and its rows in the widget's table."""
         add_outputs(self.viewer, output.layers, protect=protect)
+        if self.table is not None:
+            self.table.set_rows(output.rows)
 
-    def _on_aborted(self):
-        if not self._closed:
+    def _on_aborted(self, worker):
+        if worker is self.worker and not self._closed:
             self.status.value = "cancelled: nothing was added"
 
-    def _on_finished(self):
-        self.worker = None
-        if self._closed:
-            return
-        self.run_button.enabled = True
-        self.cancel_button.enabled = False
-        self.progress.visible = False
+    def _on_finished(self, worker):
+        if worker is self.worker:
+            self._idle()
 
     def _on_error(self, exc):
         if isinstance(exc, (ValueError, TypeError)):

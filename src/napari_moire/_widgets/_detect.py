@@ -3,16 +3,20 @@
 from __future__ import annotations
 
 import numpy as np
-from magicgui.widgets import FloatSpinBox, SpinBox
 
-from .. import find_ring_centers
+from .. import find_ring_centers, to_dots
 from ..geometry import disparity_from_fixed_point
-from ._base import StageWidget, layer_picker, run_steps
-from ._layers import MARK, StageOutput, dot_array, output_tuple
+from ._base import StageWidget, layer_picker, prefer_moire, run_steps
+from ._fields import core_defaults, core_field, density_field
+from ._layers import StageOutput, dot_array, label_layer, moire_info, output_tuple
 from ._table import ResultsTable
 
 __all__ = ["DetectWidget", "find_centers_steps", "find_centers", "ring_center_layers",
-           "ring_center_rows"]
+           "ring_center_rows", "DETECT"]
+
+#: Defaults of :func:`napari_moire.find_ring_centers`, which the widget starts from.
+DETECT = core_defaults(find_ring_centers)
+DENSITY = core_defaults(to_dots)["density"]
 
 
 def _point_size(source) -> float:
@@ -22,11 +26,12 @@ def _point_size(source) -> float:
 
 def ring_center_layers(source, rings, *, text: bool = True, accumulator: bool = True,
                        show_accumulator: bool = True, name: str | None = None) -> list:
-    """LayerDataTuples of a ``RingCenters``: Points of the centres and the accumulator image.
+    """LayerDataTuples of a ``RingCenters``: Points of the centres, their labels (a Shapes
+    layer of text on dark boxes beside the markers) and the accumulator image.
 
-    Both are placed like `source`: the points are (row, col) pixels of it, and the
-    accumulator's translate is ``accumulator_origin`` times the source scale plus
-    the source translate, so it overlays the image even where it extends beyond it.
+    All are placed like `source` (its whole transform): the points are (row, col)
+    pixels of it, and the accumulator's [0, 0] is ``accumulator_origin``, its cells
+    ``accumulator_scale`` pixels, so it overlays the image even beyond it.
     """
     base = name or source.name
     features = {
@@ -35,19 +40,19 @@ def ring_center_layers(source, rings, *, text: bool = True, accumulator: bool = 
         "chance": np.asarray(rings.chance, dtype=float),
         "rotation": np.asarray(rings.rotations, dtype=float),
     }
-    points_meta = {
-        "features": features, "symbol": "cross", "size": _point_size(source),
-        "face_color": "yellow", "border_color": "yellow", "border_width": 0,
-    }
+    centers = np.asarray(rings.centers, dtype=float).reshape(-1, 2)
+    layers = [output_tuple(centers, f"{base} ring centres", "points", source,
+                           features=features, symbol="cross", size=_point_size(source),
+                           face_color="yellow", border_color="yellow", border_width=0)]
     if text:
-        points_meta["text"] = {"string": "{score:.0f} lines", "color": "yellow", "size": 10,
-                               "anchor": "upper_left"}
-    layers = [output_tuple(np.asarray(rings.centers, dtype=float).reshape(-1, 2),
-                           f"{base} ring centres", "points", source, **points_meta)]
+        texts = [f"{score:.0f} lines" for score in rings.scores]
+        layers.append(label_layer(source, f"{base} ring centre labels", centers, texts,
+                                  "yellow"))
     if accumulator:
         acc = rings.accumulator
         layers.append(output_tuple(
             acc, f"{base} accumulator", "image", source, origin=rings.accumulator_origin,
+            cell=float(rings.accumulator_scale),
             info={"origin": list(rings.accumulator_origin)}, colormap="inferno",
             blending="additive", opacity=0.6, visible=show_accumulator,
             contrast_limits=(0.0, max(float(acc.max()), 1.0))))
@@ -55,49 +60,57 @@ def ring_center_layers(source, rings, *, text: bool = True, accumulator: bool = 
 
 
 def ring_center_rows(rings, superimposed: dict | None = None) -> list:
-    """One record per centre; with the Superimpose metadata, the disparity each implies."""
+    """One record per centre; with the Superimpose record (:func:`~._layers.moire_info`)
+    of an unshifted Moiré image, the disparity each centre implies."""
     rows = []
     angle = center = None
-    if superimposed and not any(superimposed.get("shift", [0.0, 0.0])):
+    if superimposed and not np.any(superimposed.get("shift", (0.0, 0.0))):
         angle, center = superimposed.get("angle"), superimposed.get("center")
     for k, (q, score) in enumerate(zip(rings.centers, rings.scores, strict=True)):
-        row = {"centre": k + 1, "row": float(q[0]), "col": float(q[1]),
-               "score (lines)": float(score), "support (dots)": int(rings.support[k]),
-               "chance (dots)": float(rings.chance[k]),
-               "rotation (deg)": float(rings.rotations[k])}
+        row = {"centre": k + 1}
         if angle is not None and center is not None:
             vector = disparity_from_fixed_point(q, angle, center)
             row["disparity (px)"] = float(vector[1])
             row["vertical (px)"] = float(vector[0])
+        row.update({"row": float(q[0]), "col": float(q[1]),
+                    "score (lines)": float(score), "support (dots)": int(rings.support[k]),
+                    "chance (dots)": float(rings.chance[k]),
+                    "rotation (deg)": float(rings.rotations[k])})
         rows.append(row)
     return rows
 
 
-def find_centers_steps(moire, window: int = 16, angle_step: float = 5.0, smoothing: int = 20,
-                       threshold: float = 25.0, max_centers: int = 1, angle: float = 0.0,
-                       density: float = 0.05):
+def find_centers_steps(moire, window: int = DETECT["window"],
+                       angle_step: float = DETECT["angle_step"],
+                       smoothing: int = DETECT["smoothing"],
+                       threshold: float = DETECT["threshold"],
+                       max_centers: int = DETECT["max_centers"], angle: float | None = None,
+                       density: float = DENSITY):
     """Steps of :func:`find_centers` (a generator, for the widget's worker)."""
     dots = dot_array(moire, density)
+    superimposed, problem = moire_info(moire)
     yield "dots ready"
     rings = find_ring_centers(dots, max_centers, window=window, angle_step=angle_step,
                               smoothing=smoothing, threshold=threshold,
                               angle=None if angle == 0 else angle)
     yield "ring centres found"
-    superimposed = moire.metadata.get(MARK) or None
     rows = ring_center_rows(rings, superimposed)
     if rings.found:
         best = rings.centers[0]
         message = (f"{len(rings)} ring centre(s); strongest at row {best[0]:.2f}, "
-                   f"col {best[1]:.2f} ({rings.scores[0]:.0f} lines)")
-        notice = ""
+                   f"col {best[1]:.2f}: {rings.scores[0]:.0f} lines ≥ threshold "
+                   f"{threshold:g}, {int(rings.support[0])} dots paired vs "
+                   f"{rings.chance[0]:.0f} by chance")
+        notice = problem
     else:
         message = notice = rings.reason
     return StageOutput(ring_center_layers(moire, rings), rows, rings, message, notice)
 
 
-def find_centers(moire, window: int = 16, angle_step: float = 5.0, smoothing: int = 20,
-                 threshold: float = 25.0, max_centers: int = 1, angle: float = 0.0,
-                 density: float = 0.05) -> StageOutput:
+def find_centers(moire, window: int = DETECT["window"], angle_step: float = DETECT["angle_step"],
+                 smoothing: int = DETECT["smoothing"], threshold: float = DETECT["threshold"],
+                 max_centers: int = DETECT["max_centers"], angle: float | None = None,
+                 density: float = DENSITY) -> StageOutput:
     """Find ring centres in a Moiré layer: Points ``"<name> ring centres"`` + accumulator.
 
     Parameters
@@ -107,15 +120,15 @@ def find_centers(moire, window: int = 16, angle_step: float = 5.0, smoothing: in
         are converted at `density` first.
     window, angle_step, smoothing, threshold, max_centers
         The two-stage Hough parameters of :func:`napari_moire.find_ring_centers`
-        (px, degrees, px, lines, count).
-    angle : float
-        The rotation that made the image, degrees; 0 = unknown (fitted from the dots).
+        (px, degrees, px, lines, count), with its defaults.
+    angle : float, optional
+        The rotation that made the image, degrees; None or 0 = unknown (fitted).
 
     Returns
     -------
     StageOutput
-        ``.layers``: Points (features score, support, chance, rotation; text labels)
-        and the accumulator Image; ``.result``: the ``RingCenters``; ``.rows``.
+        ``.layers``: Points (features score, support, chance, rotation), their
+        labels and the accumulator Image; ``.result``: the ``RingCenters``; ``.rows``.
     """
     return run_steps(find_centers_steps(moire, window, angle_step, smoothing, threshold,
                                         max_centers, angle, density))
@@ -130,37 +143,34 @@ class DetectWidget(StageWidget):
 
     def __init__(self, napari_viewer):
         viewer = napari_viewer
-        moire = layer_picker(viewer, "moire", label="Moiré layer", tooltip=(
+        moire = layer_picker(viewer, "moire", label="Moiré layer", order=prefer_moire, tooltip=(
             "A superimposed dot image, e.g. from the Superimpose widget (its angle and "
             "centre are then used to report the disparity each centre implies)"))
-        window = SpinBox(name="window", label="window (px)", value=16, min=4, max=256,
-                         tooltip="Side of the local line-Hough windows, pixels (paper: 16)")
-        angle_step = FloatSpinBox(name="angle_step", label="angle step (deg)", value=5.0,
-                                  min=0.5, max=45.0, step=0.5,
-                                  tooltip="Angular resolution of the local line Hough, "
-                                          "degrees (paper: 5)")
-        smoothing = SpinBox(name="smoothing", label="smoothing (px)", value=20, min=1,
-                            max=128, tooltip="Side of the box that smooths the accumulator, "
-                                             "pixels (paper: 20)")
-        threshold = FloatSpinBox(name="threshold", label="threshold (lines)", value=25.0,
-                                 min=0.0, max=10000.0, step=1.0,
-                                 tooltip="Least number of local lines crossing at a centre "
-                                         "(paper: 25)")
-        max_centers = SpinBox(name="max_centers", label="max centres", value=1, min=1, max=20,
-                              tooltip="Most ring systems to report (several regions with "
-                                      "different disparities give several)")
-        angle = FloatSpinBox(name="angle", label="known angle (deg)", value=0.0, min=-89.0,
-                             max=89.0, step=0.5,
-                             tooltip="The rotation that made the Moiré image, degrees, "
-                                     "counter-clockwise; 0 = unknown (fitted from the dots). "
-                                     "Knowing it makes the centre more accurate.")
-        density = FloatSpinBox(name="density", value=0.05, min=0.001, max=0.5, step=0.005,
-                               tooltip="Dot density used when the layer is a gray image (0–1)")
+        f = find_ring_centers
+        window = core_field(f, "window", label="window (px)", minimum=4, maximum=256,
+                            tooltip="Side of the local line-Hough windows, pixels (paper: 16)")
+        angle_step = core_field(f, "angle_step", label="angle step (deg)", minimum=0.5,
+                                maximum=45.0, step=0.5,
+                                tooltip="Angular resolution of the local line Hough, "
+                                        "degrees (paper: 5)")
+        smoothing = core_field(f, "smoothing", label="smoothing (px)", minimum=1, maximum=128,
+                               tooltip="Side of the box that smooths the accumulator, "
+                                       "pixels (paper: 20)")
+        threshold = core_field(f, "threshold", label="threshold (lines)", minimum=0.0,
+                               maximum=10000.0, step=1.0,
+                               tooltip="Least number of local lines crossing at a centre "
+                                       "(the paper's rule, find_ring_centers' default). The "
+                                       "Measure widget confirms rings by their dot pairs "
+                                       "and so starts lower.")
+        max_centers = core_field(f, "max_centers", label="max centres", minimum=1, maximum=20,
+                                 tooltip="Most ring systems to report (several regions with "
+                                         "different disparities give several)")
+        angle = core_field(f, "angle", label="known angle (deg)", minimum=-89.0, maximum=89.0,
+                           step=0.5, none_value=0.0,
+                           tooltip="The rotation that made the Moiré image, degrees, "
+                                   "counter-clockwise; 0 = unknown (fitted from the dots). "
+                                   "Knowing it makes the centre more accurate.")
         self.table = ResultsTable("ring_centres")
         super().__init__(viewer, [moire],
                          [window, angle_step, smoothing, threshold, max_centers, angle,
-                          density], extra=[self.table])
-
-    def present(self, output: StageOutput, protect=()):
-        super().present(output, protect)
-        self.table.set_rows(output.rows)
+                          density_field(to_dots)], extra=[self.table])

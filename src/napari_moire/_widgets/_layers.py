@@ -1,9 +1,10 @@
 """Layer-data helpers shared by the widgets: arrays out of layers, layers into the viewer.
 
-Every layer the plugin adds inherits the scale and translate of the layer it
-was computed from, so points and accumulators stay registered on anisotropic
-or offset images. Output layers carry ``metadata["napari_moire"]["output"] = True``;
-only such layers are ever updated in place, never a user's own layer.
+Every layer the plugin adds inherits the whole transform (affine, rotate, shear,
+scale, translate) of the layer it was computed from, so points and accumulators
+stay registered on anisotropic, offset, rotated or sheared images. Output layers
+carry ``metadata["napari_moire"]["output"] = True``; only such layers are ever updated in place,
+never a user's own layer.
 """
 
 from __future__ import annotations
@@ -21,7 +22,11 @@ __all__ = [
     "image_array",
     "dot_array",
     "spatial",
+    "placement",
     "shifted_spatial",
+    "moire_info",
+    "label_layer",
+    "is_moire",
     "output_tuple",
     "points_in_pixels",
     "add_outputs",
@@ -104,20 +109,127 @@ def spatial(layer) -> dict:
     }
 
 
+#: The transform keys of a layer, all carried onto the layers computed from it.
+TRANSFORM = ("scale", "translate", "rotate", "shear", "affine")
+
+
+def placement(layer, origin=None, cell: float = 1.0) -> dict:
+    """The transform of `layer` for an output whose [0, 0] lies at pixel `origin` (row, col)
+    of it (default: at its [0, 0]) and whose pixels are `cell` pixels of it.
+
+    A 2-D layer passes on its whole transform (affine, rotate, shear, scale,
+    translate); of a layer with more axes, the last two axes' scale and translate.
+    """
+    from napari.utils.transforms import Affine
+
+    place = spatial(layer)
+    linear = np.diag(place["scale"])
+    if layer.ndim == 2:
+        place.update(rotate=np.asarray(layer.rotate, dtype=float),
+                     shear=np.asarray(layer.shear, dtype=float),
+                     affine=np.asarray(layer.affine.affine_matrix, dtype=float))
+        linear = Affine(scale=place["scale"], rotate=place["rotate"],
+                        shear=place["shear"]).linear_matrix
+    if origin is not None:
+        shift = linear @ np.asarray(origin, dtype=float)
+        place["translate"] = tuple(float(t) for t in np.add(place["translate"], shift))
+    if cell != 1.0:
+        place["scale"] = tuple(float(s) * cell for s in place["scale"])
+    return place
+
+
 def shifted_spatial(layer, origin) -> dict:
     """Placement of an array whose [0, 0] lies at pixel `origin` (row, col) of `layer`."""
-    base = spatial(layer)
-    translate = tuple(
-        t + float(o) * s for t, o, s in zip(base["translate"], origin, base["scale"], strict=True)
-    )
-    return {"scale": base["scale"], "translate": translate}
+    return placement(layer, origin)
 
 
-def output_tuple(data, name: str, layer_type: str, source, origin=None, info=None, **meta):
-    """A LayerDataTuple for an output layer placed like `source` (pixel `origin` at [0, 0])."""
-    placement = spatial(source) if origin is None else shifted_spatial(source, origin)
+def output_tuple(data, name: str, layer_type: str, source, origin=None, info=None,
+                 cell: float = 1.0, **meta):
+    """A LayerDataTuple for an output layer placed like `source` (pixel `origin` at [0, 0],
+    pixels of `cell` source pixels)."""
     metadata = {MARK: {"output": True, "source": source.name, **(info or {})}}
-    return (data, {"name": name, "metadata": metadata, **placement, **meta}, layer_type)
+    return (data, {"name": name, "metadata": metadata, **placement(source, origin, cell),
+                   **meta}, layer_type)
+
+
+def label_layer(source, name: str, anchors, texts, color: str, leaders=()) -> tuple:
+    """A Shapes LayerDataTuple of readable labels: each text on a dark box beside its anchor.
+
+    Parameters
+    ----------
+    anchors : array (N, 2)
+        ``(row, col)`` pixels of `source` the labels belong to; a box starts just
+        right of its anchor (left of it near the right border), so the marker stays
+        visible.
+    texts : list of str
+    leaders : list of (start, end)
+        Lines drawn from a label's anchor to what it refers to (e.g. a ring centre
+        outside the region the label is on).
+    """
+    shape = np.asarray(_shape(source), dtype=float)
+    height = max(4.0, float(shape.min()) / 18.0)  # box height, source pixels
+    scale = float(np.mean(np.abs(source.scale[-2:])))
+    shapes, kinds, labels = [], [], []
+    for (row, col), text in zip(np.asarray(anchors, dtype=float).reshape(-1, 2), texts,
+                                strict=True):
+        width = 0.47 * height * len(text) + 0.6 * height
+        gap = 0.7 * height
+        left = col + gap if col + gap + width <= shape[1] or col - gap - width < 0 else \
+            col - gap - width
+        shapes.append(np.array([[row - height / 2, left], [row + height / 2, left + width]]))
+        kinds.append("rectangle")
+        labels.append(text)
+    for start, end in leaders:
+        shapes.append(np.array([start, end], dtype=float))
+        kinds.append("line")
+        labels.append("")
+    boxes = len(texts)
+    face = [[0.0, 0.0, 0.0, 0.8]] * boxes + [[0.0, 0.0, 0.0, 0.0]] * len(leaders)
+    return output_tuple(
+        shapes, name, "shapes", source, shape_type=kinds, features={"label": labels},
+        face_color=face if shapes else "black", edge_color=color,
+        edge_width=max(0.5, height / 12.0), opacity=1.0,
+        text={"string": "{label}", "color": color, "size": 0.52 * height * scale,
+              "scaling": True, "anchor": "center"})
+
+
+def _shape(layer) -> tuple:
+    data = layer.data[0] if getattr(layer, "multiscale", False) else layer.data
+    return tuple(np.shape(data)[:2])
+
+
+def moire_info(layer) -> tuple[dict | None, str]:
+    """The Superimpose record of a Moiré layer (angle, centre, shift) and a problem, if any.
+
+    Returns ``(info, "")`` for a layer made by Superimpose or the pipeline,
+    ``(None, "")`` for a layer without one, and ``(None, why)`` when the layer's
+    ``napari_moire`` metadata is not usable (then the disparities are not reported).
+    """
+    info = layer.metadata.get(MARK) if layer is not None else None
+    if info is None:
+        return None, ""
+    if not isinstance(info, dict):
+        return None, (f"the {MARK!r} metadata of layer {layer.name!r} is a "
+                      f"{type(info).__name__}, not a mapping: ignored (the disparity each "
+                      "centre implies is not reported)")
+    if "angle" not in info:
+        return None, ""
+    try:
+        angle = float(info["angle"])
+        center = np.asarray(info["center"], dtype=float).reshape(2)
+        shift = np.asarray(info.get("shift", (0.0, 0.0)), dtype=float).reshape(2)
+    except (KeyError, TypeError, ValueError):
+        return None, (f"the angle/centre/shift in the metadata of layer {layer.name!r} are "
+                      "not numbers: ignored (the disparity each centre implies is not "
+                      "reported)")
+    return {"angle": angle, "center": center, "shift": shift}, ""
+
+
+def is_moire(layer) -> bool:
+    """True for a superimposed image made by this plugin (or named "Moiré…")."""
+    info = layer.metadata.get(MARK)
+    return (isinstance(info, dict) and "angle" in info and "center" in info) or \
+        layer.name.startswith("Moiré")
 
 
 def points_in_pixels(points_layer, image_layer) -> np.ndarray:
@@ -151,11 +263,12 @@ def layer_kind(layer) -> str:
 
 def is_output(layer) -> bool:
     """True for layers this plugin made (the only ones it ever updates in place)."""
-    return bool(layer.metadata.get(MARK, {}).get("output", False))
+    info = layer.metadata.get(MARK)
+    return isinstance(info, dict) and bool(info.get("output", False))
 
 
 def _update(layer, data, meta) -> None:
-    for key in ("scale", "translate"):
+    for key in TRANSFORM:
         if key in meta:
             setattr(layer, key, meta[key])
     if layer_kind(layer) == "points":
@@ -193,6 +306,13 @@ def add_outputs(viewer, layer_tuples, protect=()) -> list:
             and layer_kind(existing) == layer_type
             and id(existing) not in protected
         ):
+            if layer_type == "shapes":  # its shapes and their types change together
+                index = viewer.layers.index(existing)
+                viewer.layers.remove(existing)
+                layer = viewer.add_shapes(data, **meta)
+                viewer.layers.move(viewer.layers.index(layer), index)
+                layers.append(layer)
+                continue
             _update(existing, data, meta)
             layers.append(existing)
         else:

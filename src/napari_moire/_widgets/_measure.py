@@ -9,17 +9,24 @@ generic :class:`~._table.ResultsTable`.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from magicgui.widgets import FloatSpinBox, LineEdit, PushButton, SpinBox
+from magicgui.widgets import FloatSpinBox, LineEdit, PushButton
 
 from .. import depth_from_disparity, measure_disparity
 from ..samples import CameraParameters
 from ._base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
-from ._layers import MARK, StageOutput, dot_array, output_tuple
+from ._fields import core_defaults, core_field, density_field
+from ._layers import MARK, StageOutput, dot_array, label_layer, output_tuple
 from ._table import ResultsTable
 
 __all__ = ["MeasureWidget", "measure_steps", "measure_layers", "camera_widgets",
-           "camera_from", "result_row", "summarize", "disparity_points", "labels_array"]
+           "camera_from", "result_row", "summarize", "disparity_points", "labels_array",
+           "decision", "MEASURE"]
+
+#: Defaults of :func:`napari_moire.measure_disparity`, which the widget starts from.
+MEASURE = core_defaults(measure_disparity)
 
 
 def camera_widgets() -> list:
@@ -51,32 +58,43 @@ def camera_from(focal_px: float, baseline: float, doffs: float = 0.0,
     return CameraParameters(float(focal_px), float(baseline), float(doffs), unit or "mm")
 
 
+def decision(result) -> str:
+    """What a ``DisparityResult``'s verdict rests on: its reason when not found, else the
+    dot pairs its rings explain against chance."""
+    if not result.found:
+        return result.reason
+    sigmas = (result.support - result.chance) / math.sqrt(max(result.chance, 1.0))
+    return (f"rings confirmed: {int(result.support)} dots paired vs "
+            f"{result.chance:.0f} by chance ({sigmas:.0f} σ)")
+
+
 def result_row(region, result, camera: CameraParameters | None = None) -> dict:
-    """A table record of one ``DisparityResult``."""
-    row = {
-        "region": region,
+    """A table record of one ``DisparityResult`` (the key columns first)."""
+    row = {"region": region, "disparity (px)": float(result.disparity)}
+    if camera is not None:
+        row[f"depth ({camera.unit})"] = float(
+            depth_from_disparity(result.disparity, camera.focal_px, camera.baseline,
+                                 camera.doffs))
+    row.update({
         "found": bool(result.found),
-        "disparity (px)": float(result.disparity),
         "vertical (px)": float(result.vector[0]),
         "centre row": float(result.center[0]),
         "centre col": float(result.center[1]),
         "score (lines)": float(result.score),
         "support (dots)": int(result.support),
         "chance (dots)": float(result.chance),
-    }
-    if camera is not None:
-        row[f"depth ({camera.unit})"] = float(
-            depth_from_disparity(result.disparity, camera.focal_px, camera.baseline,
-                                 camera.doffs))
-    row["reason"] = result.reason
+        "reason": decision(result),
+    })
     return row
 
 
 def labels_array(labels, shape):
-    """The label image of a Labels layer (None stays None), checked against `shape`."""
+    """The label image of a Labels layer (None stays None; multiscale: the full-size
+    level), checked against `shape`."""
     if labels is None:
         return None
-    array = np.asarray(labels.data)
+    data = labels.data[0] if getattr(labels, "multiscale", False) else labels.data
+    array = np.asarray(data)
     if array.shape != tuple(shape):
         raise ValueError(
             f"the Labels layer {labels.name!r} is {array.shape}, the images {tuple(shape)}: "
@@ -85,53 +103,78 @@ def labels_array(labels, shape):
     return array
 
 
-def disparity_points(left, entries, camera=None) -> tuple:
-    """Points LayerDataTuple at the ring centres of the found results, labelled with d (Z)."""
-    found = [(region, r) for region, r in entries if r.found]
+def _anchor(label_array, value, center) -> np.ndarray:
+    """Where a region's label goes: the ring centre when it lies in the region, else the
+    region's pixel nearest to its centroid."""
+    mask = label_array == value
+    q = np.round(center).astype(int)
+    if (0 <= q[0] < mask.shape[0] and 0 <= q[1] < mask.shape[1]) and mask[q[0], q[1]]:
+        return np.asarray(center, dtype=float)
+    pixels = np.argwhere(mask)
+    centroid = pixels.mean(axis=0)
+    return pixels[np.argmin(((pixels - centroid) ** 2).sum(axis=1))].astype(float)
+
+
+def disparity_points(left, entries, camera=None, label_array=None) -> list:
+    """Layers of the found results measured on `left`: Points at the ring centres and their
+    labels (d, and Z with a camera) on dark boxes.
+
+    With `label_array`, a region's label sits in the region, with a leader line to
+    its ring centre when the centre lies outside it (the fixed point of a region
+    need not be inside the region).
+    """
+    found = [(region, value, r) for region, value, r in entries if r.found]
     texts = []
-    for region, r in found:
+    for region, _value, r in found:
         text = f"{region}: d = {round(r.disparity, 2) + 0.0:+.2f} px"  # + 0.0: no "-0.00"
         if camera is not None:
             depth = depth_from_disparity(r.disparity, camera.focal_px, camera.baseline,
                                          camera.doffs)
             text += f", Z = {depth:.0f} {camera.unit}"
         texts.append(text)
-    centres = np.array([r.center for _, r in found], dtype=float).reshape(-1, 2)
-    features = {"region": [str(region) for region, _ in found],
-                "disparity": np.array([r.disparity for _, r in found], dtype=float),
+    centres = np.array([r.center for *_, r in found], dtype=float).reshape(-1, 2)
+    anchors, leaders = centres.copy(), []
+    if label_array is not None:
+        for k, (_region, value, r) in enumerate(found):
+            anchors[k] = _anchor(label_array, value, r.center)
+            if not np.allclose(anchors[k], r.center):
+                leaders.append((anchors[k], r.center))
+    features = {"region": [str(region) for region, *_ in found],
+                "disparity": np.array([r.disparity for *_, r in found], dtype=float),
                 "label": texts}
     data = left.data[0] if getattr(left, "multiscale", False) else left.data
     size = max(4.0, min(data.shape[:2]) / 12.0)
-    return output_tuple(
-        centres, f"{left.name} disparity", "points", left, features=features,
-        symbol="ring", size=size, face_color="cyan", border_width=0,
-        text={"string": "{label}", "color": "cyan", "size": 12, "anchor": "lower_left",
-              "translation": (-size / 2, 0.8 * size)})
+    points = output_tuple(centres, f"{left.name} disparity", "points", left,
+                          features=features, symbol="ring", size=size, face_color="cyan",
+                          border_width=0)
+    return [points, label_layer(left, f"{left.name} disparity labels", anchors, texts, "cyan",
+                                leaders)]
 
 
-def summarize(left, result, camera: CameraParameters | None = None):
-    """Rows, points, status message and notice of a ``DisparityResult`` measured on `left`.
+def summarize(left, result, camera: CameraParameters | None = None, label_array=None):
+    """Rows, layers, status message and notice of a ``DisparityResult`` measured on `left`.
 
-    The rows hold the whole image and every region; the points (and the
-    message) the regions when there are any, else the whole image.
+    With regions, the rows, points and message are the regions' (a scene of several
+    regions has no single disparity: no "whole image" row); else the whole image's.
     """
-    entries = [("whole image", result)]
-    if result.regions is not None:
-        entries += [(f"region {value}", r) for value, r in result.regions.items()]
-    rows = [result_row(region, r, camera) for region, r in entries]
-    shown = entries[1:] if result.regions else entries
-    found = [(region, r) for region, r in shown if r.found]
+    if result.regions:
+        entries = [(f"region {value}", value, r) for value, r in result.regions.items()]
+    else:
+        entries, label_array = [("whole image", None, result)], None
+    rows = [result_row(region, r, camera) for region, _, r in entries]
+    found = [(region, r) for region, _, r in entries if r.found]
     if found:
         message = "; ".join(f"{region}: d = {round(r.disparity, 3) + 0.0:+.3f} px"
                             for region, r in found)
         notice = ""
     else:
-        message = notice = f"no rings found: {shown[0][1].reason}"
-    return rows, disparity_points(left, shown, camera), message, notice
+        message = notice = f"no rings found: {entries[0][2].reason}"
+    return rows, disparity_points(left, entries, camera, label_array), message, notice
 
 
-def measure_steps(left, right, angle: float = 5.0, regions=None, density: float = 0.05,
-                  threshold: float = 10.0, window: int = 16, smoothing: int = 20,
+def measure_steps(left, right, angle: float = MEASURE["angle"], regions=None,
+                  density: float = MEASURE["density"], threshold: float = MEASURE["threshold"],
+                  window: int = MEASURE["window"], smoothing: int = MEASURE["smoothing"],
                   focal_px: float = 0.0, baseline: float = 0.0, doffs: float = 0.0,
                   unit: str = "mm"):
     """Steps of :func:`measure_layers` (a generator, for the widget's worker)."""
@@ -143,15 +186,16 @@ def measure_steps(left, right, angle: float = 5.0, regions=None, density: float 
     result = measure_disparity(left_dots, right_dots, angle, label_array, threshold=threshold,
                                window=window, smoothing=smoothing)
     yield "measured"
-    rows, points, message, notice = summarize(left, result, camera)
-    return StageOutput([points], rows, result, message, notice)
+    rows, layers, message, notice = summarize(left, result, camera, label_array)
+    return StageOutput(layers, rows, result, message, notice)
 
 
-def measure_layers(left, right, angle: float = 5.0, regions=None, density: float = 0.05,
-                   threshold: float = 10.0, window: int = 16, smoothing: int = 20,
+def measure_layers(left, right, angle: float = MEASURE["angle"], regions=None,
+                   density: float = MEASURE["density"], threshold: float = MEASURE["threshold"],
+                   window: int = MEASURE["window"], smoothing: int = MEASURE["smoothing"],
                    focal_px: float = 0.0, baseline: float = 0.0, doffs: float = 0.0,
                    unit: str = "mm") -> StageOutput:
-    """Disparity (and depth) of a stereo pair of layers, for the whole image and per region.
+    """Disparity (and depth) of a stereo pair of layers, for the whole image or per region.
 
     Parameters
     ----------
@@ -161,17 +205,19 @@ def measure_layers(left, right, angle: float = 5.0, regions=None, density: float
         Rotation of the right image, degrees, counter-clockwise positive.
     regions : napari.layers.Labels, optional
         Regions (0 = background) measured one by one.
-    threshold, window, smoothing
-        Detection parameters of :func:`napari_moire.measure_disparity`.
+    density, threshold, window, smoothing
+        Parameters of :func:`napari_moire.measure_disparity`, with its defaults.
     focal_px, baseline, doffs, unit
         Camera for depth Z = f·B / (d + doffs); focal length or baseline 0: no depth.
 
     Returns
     -------
     StageOutput
-        ``.result``: the ``DisparityResult``; ``.rows``: one record for the whole
-        image and one per region; ``.layers``: Points ``"<left> disparity"`` at
-        the ring centres, labelled with the disparity (and depth).
+        ``.result``: the ``DisparityResult``; ``.rows``: one record per region, or
+        one for the whole image without regions; ``.layers``: Points
+        ``"<left> disparity"`` at the ring centres and their labels
+        ``"<left> disparity labels"`` (with leader lines to centres outside their
+        region).
     """
     return run_steps(measure_steps(left, right, angle, regions, density, threshold, window,
                                    smoothing, focal_px, baseline, doffs, unit))
@@ -193,46 +239,68 @@ class MeasureWidget(StageWidget):
                              tooltip="Right image: right[:, x] = left[:, x + d] for "
                                      "disparity d")
         regions = layer_picker(viewer, "regions", ("labels",), optional=True,
-                              tooltip=(
-                                  "Optional Labels layer: each region (label > 0) is "
-                                  "measured on its own"))
-        angle = FloatSpinBox(name="angle", label="angle (deg)", value=5.0, min=-45.0,
-                             max=45.0, step=0.5,
-                             tooltip="Rotation of the right image, degrees, counter-clockwise"
-                                     " (paper: 5). The ring centre lies |d| / (2 sin(θ/2)) "
-                                     "from the rotation centre: larger angles reach larger "
-                                     "disparities.")
-        density = FloatSpinBox(name="density", value=0.05, min=0.001, max=0.5, step=0.005,
-                               tooltip="Dot density for gray images (0–1)")
-        threshold = FloatSpinBox(name="threshold", label="threshold (lines)", value=10.0,
-                                 min=0.0, max=10000.0, step=1.0,
-                                 tooltip="Least number of local lines crossing at a candidate "
-                                         "centre; the rings are then confirmed by the dots")
-        window = SpinBox(name="window", label="window (px)", value=16, min=4, max=256,
-                         tooltip="Local line-Hough window side, pixels")
-        smoothing = SpinBox(name="smoothing", label="smoothing (px)", value=20, min=1,
-                            max=128, tooltip="Accumulator smoothing box side, pixels")
+                               tooltip="Optional Labels layer: each region (label > 0) is "
+                                       "measured on its own")
+        f = measure_disparity
+        angle = core_field(f, "angle", label="angle (deg)", minimum=-45.0, maximum=45.0,
+                           step=0.5,
+                           tooltip="Rotation of the right image, degrees, counter-clockwise"
+                                   " (paper: 5). The ring centre lies |d| / (2 sin(θ/2)) "
+                                   "from the rotation centre: larger angles reach larger "
+                                   "disparities.")
+        threshold = core_field(f, "threshold", label="threshold (lines)", minimum=0.0,
+                               maximum=10000.0, step=1.0,
+                               tooltip="Least number of local lines crossing at a candidate "
+                                       "centre (measure_disparity's default, below the "
+                                       "paper's 25): the rings are then confirmed by the "
+                                       "dots they pair, against chance")
+        window = core_field(f, "window", label="window (px)", minimum=4, maximum=256,
+                            tooltip="Local line-Hough window side, pixels")
+        smoothing = core_field(f, "smoothing", label="smoothing (px)", minimum=1, maximum=128,
+                               tooltip="Accumulator smoothing box side, pixels")
         self.camera_button = PushButton(
             name="camera_from_layer", text="Camera from layer metadata",
             tooltip="Fill the camera fields from the left layer's metadata, when it has a "
                     "calibration (the Motorcycle sample does)")
         self.table = ResultsTable("disparity")
         super().__init__(viewer, [left, right, regions],
-                         [angle, density, threshold, window, smoothing, *camera_widgets()],
-                         extra=[self.camera_button, self.table])
+                         [angle, density_field(f), threshold, window, smoothing,
+                          *camera_widgets()],
+                         extra=[self.table], actions=[self.camera_button])
         self.camera_button.changed.connect(self.camera_from_layer)
 
     def camera_from_layer(self, *_):
+        """Fill the camera fields from the left layer's metadata (a notification if unusable)."""
         layer = self.inputs.left.value
-        camera = (layer.metadata.get(MARK, {}).get("camera") if layer is not None else None)
+        info = layer.metadata.get(MARK) if layer is not None else None
+        camera = info.get("camera") if isinstance(info, dict) else None
         if not camera:
             self._notify_warning("the left layer has no camera calibration in its metadata")
             return
-        for key in ("focal_px", "baseline", "doffs", "unit"):
-            if key in camera:
-                self.parameters[key].value = camera[key]
+        if not isinstance(camera, dict):
+            self._notify_warning(f"the camera in the metadata of {layer.name!r} is a "
+                                 f"{type(camera).__name__}, not a mapping: fields unchanged")
+            return
+        values, bad = {}, []
+        for key in ("focal_px", "baseline", "doffs"):
+            if key not in camera:
+                continue
+            widget = self.parameters[key]
+            try:
+                value = float(camera[key])
+            except (TypeError, ValueError):
+                bad.append(f"{key} = {camera[key]!r}")
+                continue
+            if not (math.isfinite(value) and widget.min <= value <= widget.max):
+                bad.append(f"{key} = {camera[key]!r}")
+                continue
+            values[key] = value
+        if "unit" in camera:
+            values["unit"] = str(camera["unit"])
+        if bad:
+            self._notify_warning(f"the camera in the metadata of {layer.name!r} has unusable "
+                                 f"values ({', '.join(bad)}): fields unchanged")
+            return
+        for key, value in values.items():
+            self.parameters[key].value = value
         self.status.value = "camera calibration read from the left layer"
-
-    def present(self, output: StageOutput, protect=()):
-        super().present(output, protect)
-        self.table.set_rows(output.rows)

@@ -2,23 +2,16 @@
 
 from __future__ import annotations
 
-import numpy as np
-from magicgui.widgets import FloatSpinBox
-
-from .. import find_ring_centers, measure_disparity, superimpose
+from .. import measure_disparity, superimpose
 from ..geometry import image_center
 from ._base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
-from ._detect import ring_center_layers
+from ._fields import core_field, density_field
 from ._layers import StageOutput, dot_array, image_array, output_tuple
-from ._measure import labels_array, summarize
+from ._measure import MEASURE, labels_array, summarize
 from ._superimpose import moire_name
 from ._table import ResultsTable
 
-__all__ = ["PipelineWidget", "pipeline_steps", "run_pipeline", "PIPELINE_THRESHOLD"]
-
-#: Detection threshold of the pipeline (lines), that of ``measure_disparity``: the
-#: rings are confirmed by the dots, so a lower line count than the paper's 25 is safe.
-PIPELINE_THRESHOLD = 10.0
+__all__ = ["PipelineWidget", "pipeline_steps", "run_pipeline"]
 
 
 def _is_dot_layer(layer) -> bool:
@@ -26,7 +19,18 @@ def _is_dot_layer(layer) -> bool:
     return array.dtype == bool
 
 
-def pipeline_steps(left, right, regions=None, angle: float = 5.0, density: float = 0.05):
+def _accumulator(source, rings, name) -> tuple:
+    """The (hidden) accumulator of the measurement's own detection, placed like `source`."""
+    acc = rings.accumulator
+    return output_tuple(acc, f"{name} accumulator", "image", source,
+                        origin=rings.accumulator_origin, cell=float(rings.accumulator_scale),
+                        info={"origin": list(rings.accumulator_origin)}, colormap="inferno",
+                        blending="additive", opacity=0.6, visible=False,
+                        contrast_limits=(0.0, max(float(acc.max()), 1.0)))
+
+
+def pipeline_steps(left, right, regions=None, angle: float = MEASURE["angle"],
+                   density: float = MEASURE["density"]):
     """Steps of :func:`run_pipeline` (a generator, for the widget's worker)."""
     layers = []
     dots = {}
@@ -47,33 +51,32 @@ def pipeline_steps(left, right, regions=None, angle: float = 5.0, density: float
                                      "shift": [0.0, 0.0], "pair": [left.name, right.name]},
                                colormap="gray", contrast_limits=(0, 1)))
     yield "superimposed"
-    n_regions = 1 if label_array is None else max(1, len(np.setdiff1d(label_array, [0])))
-    rings = find_ring_centers(moire, n_regions, angle=angle, threshold=PIPELINE_THRESHOLD)
-    layers += ring_center_layers(left, rings, text=False, show_accumulator=False, name=name)
-    yield "ring centres found"
-    result = measure_disparity(dots["left"], dots["right"], angle, label_array,
-                               threshold=PIPELINE_THRESHOLD)
-    rows, points, message, notice = summarize(left, result)
-    layers.append(points)
+    # measure_disparity detects the rings of this same superimposition (rotation about
+    # the image centre): its detection is shown, not repeated.
+    result = measure_disparity(dots["left"], dots["right"], angle, label_array)
+    if result.rings is not None:
+        layers.append(_accumulator(left, result.rings, name))
+    rows, points, message, notice = summarize(left, result, None, label_array)
+    layers += points
     yield "measured"
     return StageOutput(layers, rows, result, message, notice)
 
 
-def run_pipeline(left, right, regions=None, angle: float = 5.0,
-                 density: float = 0.05) -> StageOutput:
-    """The whole method on a stereo pair of layers, with the defaults.
+def run_pipeline(left, right, regions=None, angle: float = MEASURE["angle"],
+                 density: float = MEASURE["density"]) -> StageOutput:
+    """The whole method on a stereo pair of layers, with measure_disparity's defaults.
 
     Gray/RGB layers become dots (high-pass, `density`); the right one is rotated
-    by `angle` about the image centre and superimposed; the ring centres are
-    found (one per region); the disparity is measured for the whole image and for
-    each region of `regions`.
+    by `angle` about the image centre and superimposed; the disparity is measured
+    (the ring centres found and confirmed) for the whole image, or for each region
+    of `regions`.
 
     Returns
     -------
     StageOutput
         ``.layers``: dots (hidden, for gray inputs), ``"Moiré (<left>, <right>)"``,
-        its ring centres and accumulator (hidden), and ``"<left> disparity"``
-        points labelled with d; ``.rows`` and ``.result`` as for the Measure widget.
+        its accumulator (hidden), and ``"<left> disparity"`` points at the ring
+        centres with their labels; ``.rows`` and ``.result`` as for the Measure widget.
     """
     return run_steps(pipeline_steps(left, right, regions, angle, density))
 
@@ -92,17 +95,12 @@ class PipelineWidget(StageWidget):
         right = layer_picker(viewer, "right", order=prefer_right,
                              tooltip="Right image: right[:, x] = left[:, x + d], same shape")
         regions = layer_picker(viewer, "regions", ("labels",), optional=True,
-                              tooltip="Optional Labels layer: each region is measured "
-                                      "on its own (the two-region sample has one)")
-        angle = FloatSpinBox(name="angle", label="angle (deg)", value=5.0, min=-45.0,
-                             max=45.0, step=0.5,
-                             tooltip="Rotation of the right image, degrees, counter-clockwise "
-                                     "(paper: 5)")
-        density = FloatSpinBox(name="density", value=0.05, min=0.001, max=0.5, step=0.005,
-                               tooltip="Dot density for gray images (0–1; 0.05 = 5 %)")
+                               tooltip="Optional Labels layer: each region is measured "
+                                       "on its own (the two-region sample has one)")
+        angle = core_field(measure_disparity, "angle", label="angle (deg)", minimum=-45.0,
+                           maximum=45.0, step=0.5,
+                           tooltip="Rotation of the right image, degrees, counter-clockwise "
+                                   "(paper: 5)")
         self.table = ResultsTable("pipeline")
-        super().__init__(viewer, [left, right, regions], [angle, density], extra=[self.table])
-
-    def present(self, output: StageOutput, protect=()):
-        super().present(output, protect)
-        self.table.set_rows(output.rows)
+        super().__init__(viewer, [left, right, regions],
+                         [angle, density_field(measure_disparity)], extra=[self.table])
