@@ -30,7 +30,12 @@ def test_probe_is_identified_among_the_faces(viewer_with, run_widget, freeze):
 
     moire = viewer.layers["Moiré (probe, best candidate)"]
     np.testing.assert_array_equal(moire.data, match(probe, viewer.layers["face s3"].data).moire)
-    np.testing.assert_allclose(moire.translate, viewer.layers["probe"].translate)
+    # beside the probe, not over it
+    probe_layer = viewer.layers["probe"]
+    assert moire.translate[0] == probe_layer.translate[0]
+    assert moire.translate[1] >= probe_layer.translate[1] + probe.shape[1]
+    assert rows[0]["decision"].startswith("score ") and " ≥ " in rows[0]["decision"]
+    assert " < " in rows[1]["decision"]
     assert widget.status.value.startswith("best: face s3, a match")
     intact()
 

@@ -162,9 +162,12 @@ def prefer_moire(layers: list, selected=()) -> list:
 
 
 def prefer_named(word: str):
-    """Order: the selected layer, else the newest layer whose name contains `word`."""
+    """Order: the newest layer whose name contains `word`, else the selected layer, else
+    the newest layer."""
     def order(layers, selected=()):
-        return _rank(layers, selected, lambda layer: True, lambda layer: word in layer.name.lower())
+        named = _newest_first(layers, lambda layer: word in layer.name.lower())
+        rest = _rank(layers, selected, lambda layer: True, lambda layer: True)
+        return named + [layer for layer in rest if layer not in named]
 
     return order
 

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
-from magicgui.widgets import CheckBox, ComboBox, FloatSpinBox, Label, SpinBox
+from magicgui.widgets import ComboBox, Label, SpinBox
 
 from .. import random_dots, to_dots
 from ._base import StageWidget, layer_picker, run_steps
+from ._fields import core_defaults, core_field, density_field
 from ._layers import StageOutput, image_array, output_tuple
 
 __all__ = ["ConvertWidget", "convert_steps", "convert_to_dots", "METHODS"]
+
+#: Defaults of :func:`napari_moire.to_dots`, which the widget starts from.
+DOTS = core_defaults(to_dots)
 
 #: Choices of the method drop-down: (label, value of ``method``).
 METHODS = [
@@ -25,8 +29,9 @@ def _dots(array, method, density, average, equalize, bit_plane, seed):
     return to_dots(array, method, density, average=average, equalize=equalize, bits=bits)
 
 
-def convert_steps(image, method: str = "highpass", density: float = 0.05, average: int = 0,
-                  equalize: bool = False, bit_plane: int = -1, seed: int = 1):
+def convert_steps(image, method: str = DOTS["method"], density: float = DOTS["density"],
+                  average: int = DOTS["average"], equalize: bool = DOTS["equalize"],
+                  bit_plane: int = -1, seed: int = 1):
     """Steps of :func:`convert_to_dots` (a generator, for the widget's worker)."""
     dots = _dots(image_array(image), method, density, average, equalize, bit_plane, seed)
     yield "converted"
@@ -41,8 +46,9 @@ def convert_steps(image, method: str = "highpass", density: float = 0.05, averag
                        f"{name}: {int(dots.sum())} dots, density {100 * actual:.2f} %")
 
 
-def convert_to_dots(image, method: str = "highpass", density: float = 0.05, average: int = 0,
-                    equalize: bool = False, bit_plane: int = -1, seed: int = 1) -> StageOutput:
+def convert_to_dots(image, method: str = DOTS["method"], density: float = DOTS["density"],
+                    average: int = DOTS["average"], equalize: bool = DOTS["equalize"],
+                    bit_plane: int = -1, seed: int = 1) -> StageOutput:
     """Convert an image layer to dots: a new bool layer ``"<name> dots"`` (input untouched).
 
     Parameters
@@ -83,28 +89,29 @@ class ConvertWidget(StageWidget):
         image = layer_picker(viewer, "image", tooltip=(
             "Any 2-D image layer (any dtype; RGB is converted to gray). It is never modified: "
             "the dots go to a new layer '<name> dots'."))
-        method = ComboBox(name="method", choices=METHODS, value="highpass", tooltip=(
+        method = ComboBox(name="method", choices=METHODS, value=DOTS["method"], tooltip=(
             "high-pass: 3×3 Laplacian, the strongest responses become dots (they follow "
             "edges); bit slicing: pixels whose chosen bit planes are set; random: a "
             "synthetic Park–Miller dot image of the same size (the content is ignored)"))
-        density = FloatSpinBox(name="density", value=0.05, min=0.001, max=0.5, step=0.005,
-                               tooltip="Target fraction of pixels that become dots, 0–1 "
-                                       "(0.05 = 5 %, the paper's value)")
-        density.native.setDecimals(3)
-        average = SpinBox(name="average", label="mean filter (px)", value=0, min=0, max=15,
-                          tooltip="Side of a mean filter applied first, in pixels (0: off); "
-                                  "suppresses noise that the Laplacian would turn into dots")
-        equalize = CheckBox(name="equalize", label="equalise histogram", value=False,
-                            tooltip="Histogram equalisation before the conversion")
+        average = core_field(to_dots, "average", label="noise filter (px)", minimum=0,
+                             maximum=15,
+                             tooltip="Side of a mean filter applied first, in pixels (0: off); "
+                                     "suppresses noise that the Laplacian would turn into dots")
+        average.native.setSpecialValueText("off")
+        equalize = core_field(to_dots, "equalize", label="equalise histogram", minimum=0,
+                              maximum=1, tooltip="Histogram equalisation before the conversion")
         bit_plane = SpinBox(name="bit_plane", label="bit plane", value=-1, min=-1, max=7,
                             tooltip="Bit slicing: bit plane 0 (least significant) to 7; "
-                                    "−1 = the lowest planes whose density is closest to target")
+                                    "auto = the lowest planes whose density is closest to "
+                                    "the target")
+        bit_plane.native.setSpecialValueText("auto")
         seed = SpinBox(name="seed", value=1, min=0, max=2**31 - 2,
                        tooltip="Random dots: seed of the Park–Miller generator (same seed, "
                                "same dots)")
         self.density_label = Label(name="live_density", value="dot density: –")
         self.density_label.tooltip = "Dot density the current settings give on the chosen image"
-        super().__init__(viewer, [image], [method, density, average, equalize, bit_plane, seed],
+        super().__init__(viewer, [image], [method, density_field(to_dots), average, equalize,
+                                           bit_plane, seed],
                          extra=[self.density_label])
         self._preview_ticket = 0
         self.parameters.changed.connect(self._refresh)

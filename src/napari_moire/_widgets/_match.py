@@ -7,19 +7,28 @@ is added so the rings (or their absence) can be seen.
 
 from __future__ import annotations
 
-import inspect
-
-from magicgui.widgets import ComboBox, FloatSpinBox, SpinBox
+import math
+import os
+import re
 
 from .. import identify, match
-from ._base import StageWidget, layer_picker, layers_picker, run_steps
+from ..similarity import MAX_BASES, _rotation_steps
+from ._base import (
+    StageWidget,
+    check_cancelled,
+    layer_picker,
+    layers_picker,
+    prefer_named,
+    run_steps,
+)
+from ._fields import core_defaults, core_field, density_field
 from ._layers import StageOutput, image_array, output_tuple
 from ._table import ResultsTable
 
-__all__ = ["MatchWidget", "match_steps", "match_layers", "MATCH_METHODS"]
+__all__ = ["MatchWidget", "match_steps", "match_layers", "match_work", "MATCH_METHODS"]
 
 #: Defaults of :func:`napari_moire.match`, which the widget and the functions start from.
-CORE = {name: p.default for name, p in inspect.signature(match).parameters.items()}
+CORE = core_defaults(match)
 
 #: Choices of the method drop-down: (label, value of ``method``).
 MATCH_METHODS = [
@@ -27,42 +36,103 @@ MATCH_METHODS = [
     ("paper (accumulator count)", "paper"),
 ]
 
+#: Measured cost of the ring-pair search (benchmarks/bench_widgets.py, 128² pairs): bytes
+#: and seconds per (rotation, shift, dot) triple it scores at once.
+BYTES_PER_TRIPLE = 70.0
+SECONDS_PER_TRIPLE = 2.0e-7
+#: Longest search the widget starts, seconds.
+MAX_SECONDS = 120.0
 
-def _prefer_probe(layers: list) -> list:
-    return sorted(layers, key=lambda layer: "probe" not in layer.name.lower())
+
+def _memory_limit() -> float:
+    """Bytes one search may take: a quarter of the memory available now (1 GB if unknown)."""
+    try:
+        import psutil
+
+        return psutil.virtual_memory().available / 4.0
+    except ImportError:
+        try:
+            return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 4.0
+        except (ValueError, OSError, AttributeError):
+            return 1e9
+
+
+def match_work(shape, n_candidates: int, *, method: str = CORE["method"],
+               density: float = CORE["density"], tolerance: float = CORE["tolerance"],
+               max_shift: int = CORE["max_shift"],
+               max_rotation: float = CORE["max_rotation"]) -> tuple[float, float]:
+    """Estimated peak memory (bytes) and time (seconds) of identifying a probe of `shape`.
+
+    The ring-pair search scores every (rotation, shift, dot) triple at once, one
+    candidate at a time; the paper method does no search.
+    """
+    if method != "pairs":
+        return 0.0, 0.0
+    rotations = len(_rotation_steps(tuple(shape[:2]), float(max_rotation), float(tolerance)))
+    shifts = (2 * int(max_shift) + 1) ** 2
+    dots = min(MAX_BASES, max(1, int(density * shape[0] * shape[1])))
+    triples = rotations * shifts * dots
+    return BYTES_PER_TRIPLE * triples, SECONDS_PER_TRIPLE * triples * (n_candidates + 1)
 
 
 def _options(method, density, average, tolerance, max_shift, max_rotation, min_significance,
              threshold) -> dict:
-    """Keyword options of ``identify`` / ``match``; −1 / 0 keep the core's defaults."""
+    """Keyword options of ``identify`` / ``match``; None keeps the core's default."""
     options = {"method": method, "density": density, "tolerance": tolerance,
                "max_shift": max_shift, "max_rotation": max_rotation,
                "min_significance": min_significance}
-    if average >= 0:
+    if average is not None:
         options["average"] = average
-    if method == "paper" and threshold > 0:
+    if method == "paper" and threshold is not None:
         options["threshold"] = threshold
     return options
 
 
+def _with_layer_names(exc, candidates):
+    """`exc` with the core's "gallery image k" replaced by the candidate layer's name."""
+    def name(found):
+        k = int(found.group(1))
+        return f"candidate layer {candidates[k].name!r}" if k < len(candidates) else found[0]
+
+    return type(exc)(re.sub(r"gallery image (\d+)", name, str(exc)))
+
+
+def _decision(score, threshold, significance, is_match) -> str:
+    sign = "≥" if is_match else "<"
+    text = f"score {score:.3f} {sign} {threshold:.3f} needed"
+    if math.isfinite(significance):
+        text += f", {significance:.1f} σ above chance"
+    return text
+
+
 def match_steps(probe, candidates=(), angle: float = CORE["angle"],
                 method: str = CORE["method"], density: float = CORE["density"],
-                average: int = -1, tolerance: float = CORE["tolerance"],
+                average: int | None = CORE["average"], tolerance: float = CORE["tolerance"],
                 max_shift: int = CORE["max_shift"], max_rotation: float = CORE["max_rotation"],
-                min_significance: float = CORE["min_significance"], threshold: float = 0.0):
+                min_significance: float = CORE["min_significance"],
+                threshold: float | None = CORE["threshold"]):
     """Steps of :func:`match_layers` (a generator, for the widget's worker)."""
     probe_array = image_array(probe)
     candidates = list(candidates)
     if not candidates:
         raise ValueError("choose one or more candidate layers to compare the probe with")
     gallery = [image_array(layer) for layer in candidates]
+    for layer, image in zip(candidates, gallery, strict=True):
+        if image.shape[:2] != probe_array.shape[:2]:
+            raise ValueError(
+                f"candidate layer {layer.name!r} is {image.shape[0]}x{image.shape[1]} px but "
+                f"the probe {probe.name!r} is {probe_array.shape[0]}x{probe_array.shape[1]}: "
+                "choose candidates of the probe's size")
     yield "images read"
     options = _options(method, density, average, tolerance, max_shift, max_rotation,
                        min_significance, threshold)
-    ranking = identify(probe_array, gallery, angle, **options)
-    yield "candidates ranked"
-    best = ranking.best
-    moire = match(probe_array, gallery[best], angle, **options).moire
+    try:
+        ranking = identify(probe_array, gallery, angle, progress=check_cancelled, **options)
+        yield "candidates ranked"
+        best = ranking.best
+        moire = match(probe_array, gallery[best], angle, **options).moire
+    except ValueError as exc:
+        raise _with_layer_names(exc, candidates) from None
     yield "Moiré of the best candidate"
 
     rows = []
@@ -70,18 +140,22 @@ def match_steps(probe, candidates=(), angle: float = CORE["angle"],
         rows.append({
             "rank": rank,
             "candidate": candidates[k].name,
-            "score": float(ranking.scores[k]),
             "match": bool(ranking.is_match[k]),
+            "score": float(ranking.scores[k]),
             "threshold": float(ranking.thresholds[k]),
             "significance": float(ranking.significance[k]),
+            "decision": _decision(ranking.scores[k], ranking.thresholds[k],
+                                  ranking.significance[k], ranking.is_match[k]),
             "shift row (px)": float(ranking.shifts[k][0]),
             "shift col (px)": float(ranking.shifts[k][1]),
             "rotation (deg)": float(ranking.rotations[k]),
         })
     name = candidates[best].name
+    # beside the probe, so that both stay visible
+    beside = (0.0, probe_array.shape[1] + max(4.0, probe_array.shape[1] / 8.0))
     layer = output_tuple(moire, f"Moiré ({probe.name}, best candidate)", "image", probe,
-                         info={"angle": float(angle), "best": name}, colormap="gray",
-                         contrast_limits=(0, 1))
+                         origin=beside, info={"angle": float(angle), "best": name},
+                         colormap="gray", contrast_limits=(0, 1))
     matches = int(ranking.is_match.sum())
     if ranking.identified:
         message = (f"best: {name}, a match (score {ranking.scores[best]:.3f}, needs "
@@ -96,10 +170,10 @@ def match_steps(probe, candidates=(), angle: float = CORE["angle"],
 
 def match_layers(probe, candidates, angle: float = CORE["angle"],
                  method: str = CORE["method"], density: float = CORE["density"],
-                 average: int = -1, tolerance: float = CORE["tolerance"],
+                 average: int | None = CORE["average"], tolerance: float = CORE["tolerance"],
                  max_shift: int = CORE["max_shift"], max_rotation: float = CORE["max_rotation"],
                  min_significance: float = CORE["min_significance"],
-                 threshold: float = 0.0) -> StageOutput:
+                 threshold: float | None = CORE["threshold"]) -> StageOutput:
     """Rank candidate layers by their Moiré similarity to a probe layer, with yes/no.
 
     Parameters
@@ -108,24 +182,29 @@ def match_layers(probe, candidates, angle: float = CORE["angle"],
         The image to identify (any 2-D image; RGB converted).
     candidates : list of napari.layers.Image
         Images of the probe's size.
-    angle : float
-        Moiré rotation, degrees, counter-clockwise positive (paper: 3).
-    method, density, tolerance, max_shift, max_rotation, min_significance
-        Options of :func:`napari_moire.match` (same defaults).
-    average : int
-        Mean filter (px) before the Laplacian; −1: the method's default.
-    threshold : float
-        ``"paper"`` method: least accumulator count; 0: the core's default.
+    angle, method, density, average, tolerance, max_shift, max_rotation,
+    min_significance, threshold
+        Options of :func:`napari_moire.match`, with its defaults (None: the
+        method decides).
 
     Returns
     -------
     StageOutput
         ``.result``: the ``IdentifyResult`` (``.order``, ``.scores``, ``.is_match``);
-        ``.rows``: the ranking, best first; ``.layers``: the Moiré image of the
-        probe with the best candidate, ``"Moiré (<probe>, best candidate)"``.
+        ``.rows``: the ranking, best first, with the decision each rests on;
+        ``.layers``: the Moiré image of the probe with the best candidate,
+        ``"Moiré (<probe>, best candidate)"``, placed beside the probe.
     """
     return run_steps(match_steps(probe, candidates, angle, method, density, average, tolerance,
                                  max_shift, max_rotation, min_significance, threshold))
+
+
+def _is_2d(layer) -> bool:
+    try:
+        image_array(layer)
+    except ValueError:
+        return False
+    return True
 
 
 class MatchWidget(StageWidget):
@@ -136,66 +215,85 @@ class MatchWidget(StageWidget):
     steps = staticmethod(match_steps)
 
     def __init__(self, napari_viewer):
+        from magicgui.widgets import ComboBox
+
         viewer = napari_viewer
-        probe = layer_picker(viewer, "probe", order=_prefer_probe,
+        probe = layer_picker(viewer, "probe", order=prefer_named("probe"),
                              tooltip="The image to identify (any 2-D image layer)")
         candidates = layers_picker(viewer, "candidates", tooltip=(
             "Layers to compare the probe with (select one or many; Ctrl/Shift-click); "
             "same size as the probe"))
-        angle = FloatSpinBox(name="angle", label="angle (deg)", value=CORE["angle"], min=-45.0,
-                             max=45.0, step=0.5,
-                             tooltip="Moiré rotation of the candidate, degrees, "
-                                     "counter-clockwise (paper: 3)")
+        f = match
+        angle = core_field(f, "angle", label="angle (deg)", minimum=-45.0, maximum=45.0,
+                           step=0.5, tooltip="Moiré rotation of the candidate, degrees, "
+                                             "counter-clockwise (paper: 3)")
         method = ComboBox(name="method", choices=MATCH_METHODS, value=CORE["method"], tooltip=(
             "ring pairs: fraction of the probe's dots whose ring partner is in the rotated "
             "candidate, best over small shifts/rotations, decided against measured chance; "
             "paper: the Hough accumulator count at the centre (≥ 25 lines per 128² image)"))
-        density = FloatSpinBox(name="density", value=CORE["density"], min=0.001, max=0.5,
-                               step=0.005,
-                               tooltip="Dot density of the 3×3-Laplacian dots (0–1)")
-        average = SpinBox(name="average", label="mean filter (px)", value=-1, min=-1, max=15,
-                          tooltip="Mean filter before the Laplacian, pixels, against noise; "
-                                  "−1 = the method's default (3 for ring pairs, 0 for paper)")
-        tolerance = FloatSpinBox(name="tolerance", label="tolerance (px)",
-                                 value=CORE["tolerance"], min=0.25, max=10.0, step=0.25,
-                                 tooltip="How far (pixels) a ring partner may be from where "
-                                         "the rings put it; larger forgives deformation")
-        max_shift = SpinBox(name="max_shift", label="max shift (px)", value=CORE["max_shift"],
-                            min=0, max=20,
-                            tooltip="Largest shift between probe and candidate searched, "
-                                    "pixels per axis (ring pairs)")
-        max_rotation = FloatSpinBox(name="max_rotation", label="max rotation (deg)",
-                                    value=CORE["max_rotation"],
-                                    min=0.0, max=20.0, step=0.5,
-                                    tooltip="Largest rotation between probe and candidate "
-                                            "searched, degrees (ring pairs)")
-        min_significance = FloatSpinBox(name="min_significance", label="significance",
-                                        value=CORE["min_significance"], min=0.0, max=100.0,
-                                        step=0.5,
-                                        tooltip="Spreads above chance a score needs to be a "
-                                                "match (ring pairs)")
-        threshold = FloatSpinBox(name="threshold", label="threshold (lines)", value=0.0,
-                                 min=0.0, max=10000.0, step=1.0,
-                                 tooltip="Paper method: least accumulator count at the centre,"
-                                         " lines; 0 = 25 per 128² image, scaled with size")
+        average = core_field(f, "average", label="noise filter (px)", minimum=-1, maximum=15,
+                             auto_text="method's default",
+                             tooltip="Side of the mean filter applied before the Laplacian, "
+                                     "pixels, against noise; \"method's default\" = 3 for "
+                                     "ring pairs, none for paper")
+        tolerance = core_field(f, "tolerance", label="tolerance (px)", minimum=0.25,
+                               maximum=10.0, step=0.25,
+                               tooltip="How far (pixels) a ring partner may be from where "
+                                       "the rings put it; larger forgives deformation")
+        max_shift = core_field(f, "max_shift", label="max shift (px)", minimum=0, maximum=20,
+                               tooltip="Largest shift between probe and candidate searched, "
+                                       "pixels per axis (ring pairs). The search's memory and "
+                                       "time grow with its square: Run refuses, with the "
+                                       "estimate, what this machine cannot do.")
+        max_rotation = core_field(f, "max_rotation", label="max rotation (deg)", minimum=0.0,
+                                  maximum=20.0, step=0.5,
+                                  tooltip="Largest rotation between probe and candidate "
+                                          "searched, degrees (ring pairs)")
+        min_significance = core_field(f, "min_significance", label="significance",
+                                      minimum=0.0, maximum=100.0, step=0.5,
+                                      tooltip="Spreads above chance a score needs to be a "
+                                              "match (ring pairs)")
+        threshold = core_field(f, "threshold", label="threshold (lines)", minimum=0.0,
+                               maximum=10000.0, step=1.0, auto_text="auto (25 per 128²)",
+                               tooltip="Paper method: least accumulator count at the centre, "
+                                       "lines; auto = 25 per 128² image, scaled with size")
         self.table = ResultsTable("ranking")
         super().__init__(viewer, [probe, candidates],
-                         [angle, method, density, average, tolerance, max_shift, max_rotation,
-                          min_significance, threshold], extra=[self.table])
+                         [angle, method, density_field(f), average, tolerance, max_shift,
+                          max_rotation, min_significance, threshold], extra=[self.table])
         method.changed.connect(self._enable_fields)
+        probe.changed.connect(self.select_all_candidates)
         self._enable_fields()
         self.select_all_candidates()
 
     def select_all_candidates(self, *_):
-        """Select every image layer of the probe's shape but the probe itself."""
+        """Select every 2-D image layer of the probe's shape but the probe itself."""
         probe = self.inputs.probe.value
-        if probe is None:
+        if probe is None or not _is_2d(probe):
             return
         shape = image_array(probe).shape
         self.inputs.candidates.value = [
             layer for layer in self.inputs.candidates.choices
-            if layer is not probe and image_array(layer).shape == shape
+            if layer is not probe and _is_2d(layer) and image_array(layer).shape == shape
         ]
+
+    def check_work(self, arguments: dict) -> None:
+        """Refuse a search this machine cannot hold in memory, or that would take minutes."""
+        probe = arguments["probe"]
+        if probe is None or not _is_2d(probe):
+            return
+        shape = image_array(probe).shape
+        options = {key: arguments[key] for key in ("method", "density", "tolerance",
+                                                   "max_shift", "max_rotation")}
+        memory, seconds = match_work(shape, len(arguments["candidates"]), **options)
+        limit = _memory_limit()
+        if memory > limit or seconds > MAX_SECONDS:
+            raise ValueError(
+                f"max shift {options['max_shift']} px and max rotation "
+                f"{options['max_rotation']:g}° on {shape[0]}x{shape[1]} images need about "
+                f"{memory / 1e9:.1f} GB and {seconds:.0f} s here (limits "
+                f"{limit / 1e9:.1f} GB, {MAX_SECONDS:.0f} s): lower max shift or max "
+                "rotation (memory and time grow with the square of max shift)")
 
     def _enable_fields(self, *_):
         pairs = self.parameters.method.value == "pairs"
@@ -204,5 +302,8 @@ class MatchWidget(StageWidget):
         self.parameters.threshold.enabled = not pairs
 
     def present(self, output: StageOutput, protect=()):
+        name = output.layers[0][1]["name"]
+        new = name not in self.viewer.layers
         super().present(output, protect)
-        self.table.set_rows(output.rows)
+        if new:  # show the new layer with the probe and the candidates
+            self.viewer.reset_view()

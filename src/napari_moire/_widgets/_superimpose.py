@@ -1,8 +1,9 @@
 """Superimpose: two dot layers, one rotated (and shifted) onto the other (stage 2).
 
 The angle slider re-renders the output layer live: the inputs' dots are cached
-and :func:`napari_moire.superimpose` (forward point mapping) is fast enough to
-run on every slider step (see benchmarks/bench_widgets.py).
+(and recomputed when a layer's data is replaced or edited in place) and
+:func:`napari_moire.superimpose` (forward point mapping) is fast enough to run on
+every slider step (see benchmarks/bench_widgets.py).
 """
 
 from __future__ import annotations
@@ -12,12 +13,16 @@ import time
 import numpy as np
 from magicgui.widgets import CheckBox, FloatSlider, FloatSpinBox
 
-from .. import superimpose
+from .. import superimpose, to_dots
 from ..geometry import image_center
 from ._base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
+from ._fields import core_defaults, density_field
 from ._layers import StageOutput, dot_array, is_output, output_tuple, points_in_pixels
 
 __all__ = ["SuperimposeWidget", "superimpose_steps", "superimpose_layers", "moire_name"]
+
+ANGLE = core_defaults(superimpose)["angle"]
+DENSITY = core_defaults(to_dots)["density"]
 
 
 def moire_name(a, b) -> str:
@@ -57,8 +62,8 @@ def _output(a, b, moire, angle, center, shift) -> StageOutput:
     return StageOutput([layer], [row], moire, message)
 
 
-def superimpose_steps(a, b, angle: float = 5.0, center_points=None, shift_row: float = 0.0,
-                      shift_col: float = 0.0, density: float = 0.05):
+def superimpose_steps(a, b, angle: float = ANGLE, center_points=None, shift_row: float = 0.0,
+                      shift_col: float = 0.0, density: float = DENSITY):
     """Steps of :func:`superimpose_layers` (a generator, for the widget's worker)."""
     dots_a = dot_array(a, density)
     dots_b = dot_array(b, density)
@@ -69,8 +74,8 @@ def superimpose_steps(a, b, angle: float = 5.0, center_points=None, shift_row: f
     return _output(a, b, moire, angle, center, (shift_row, shift_col))
 
 
-def superimpose_layers(a, b, angle: float = 5.0, center_points=None, shift_row: float = 0.0,
-                       shift_col: float = 0.0, density: float = 0.05) -> StageOutput:
+def superimpose_layers(a, b, angle: float = ANGLE, center_points=None, shift_row: float = 0.0,
+                       shift_col: float = 0.0, density: float = DENSITY) -> StageOutput:
     """Overlay layer `a` with layer `b` rotated by `angle` about a centre, then shifted.
 
     Parameters
@@ -116,24 +121,24 @@ class SuperimposeWidget(StageWidget):
                               none_first=True, label="centre from", tooltip=(
                                   "Rotation centre: the first selected (else first) point of "
                                   "this Points layer; 'none' = the image centre"))
-        angle = FloatSlider(name="angle", label="angle (deg)", value=5.0, min=-20.0, max=20.0,
-                            step=0.1, tooltip=(
+        angle = FloatSlider(name="angle", label="angle (deg)", value=ANGLE, min=-20.0,
+                            max=20.0, step=0.1, tooltip=(
                                 "Rotation of the second layer in degrees, counter-clockwise "
                                 "positive; 3–5° in the paper. Dragging re-renders live."))
+        angle.native.setMinimumWidth(260)  # 0.1° steps over −20…20° need room to drag
         shift_row = FloatSpinBox(name="shift_row", label="shift rows (px)", value=0.0,
                                  min=-512.0, max=512.0, step=0.5,
                                  tooltip="Shift of the rotated layer down, in pixels")
         shift_col = FloatSpinBox(name="shift_col", label="shift cols (px)", value=0.0,
                                  min=-512.0, max=512.0, step=0.5,
                                  tooltip="Shift of the rotated layer to the right, in pixels")
-        density = FloatSpinBox(name="density", value=0.05, min=0.001, max=0.5, step=0.005,
-                               tooltip="Dot density used when an input is a gray image (0–1)")
         self.live = CheckBox(name="live", label="live update", value=True,
                              tooltip="Re-render the Moiré layer while the angle or shift "
                                      "changes (after a first Run)")
         super().__init__(viewer, [a, b, points],
-                         [angle, shift_row, shift_col, density, self.live])
+                         [angle, shift_row, shift_col, density_field(to_dots), self.live])
         self._dots_cache: dict = {}
+        self._watched: dict = {}
         self.last_render_ms = float("nan")
         for widget in (angle, shift_row, shift_col):
             widget.changed.connect(self.render_live)
@@ -144,13 +149,33 @@ class SuperimposeWidget(StageWidget):
         return arguments
 
     def _cached_dots(self, layer, density):
+        """The dots of `layer`, computed again only when its data or `density` changed.
+
+        The cache keeps a copy of the data it was made from: comparing it costs far
+        less than converting, and catches edits made in place (``layer.data[...] =``).
+        """
         key = id(layer)
         data = layer.data
         cached = self._dots_cache.get(key)
-        if cached is None or cached[0] is not data or cached[1] != density:
-            cached = (data, density, dot_array(layer, density))
+        if (cached is None or cached[1] != density or cached[0].shape != np.shape(data)
+                or not np.array_equal(cached[0], data)):
+            cached = (np.array(data, copy=True), density, dot_array(layer, density))
             self._dots_cache[key] = cached
+        if key not in self._watched:  # a replaced or painted layer re-renders at once
+            self._watched[key] = layer
+            layer.events.data.connect(self._on_input_data)
         return cached[2]
+
+    def _on_input_data(self, event=None):
+        layer = getattr(event, "source", None)
+        self._dots_cache.pop(id(layer), None)
+        self.render_live()
+
+    def _on_destroyed(self, *_):
+        for layer in self._watched.values():
+            layer.events.data.disconnect(self._on_input_data)
+        self._watched.clear()
+        super()._on_destroyed()
 
     def _live_target(self):
         """The Moiré layer of the last run, if it is still there and made from these inputs."""
