@@ -253,6 +253,12 @@ def cmd_demo(args) -> int:
 
 
 def cmd_gui(args) -> int:
+    from ._widgets._launch import check_display
+
+    try:
+        check_display()  # before Qt: without a display it aborts the process
+    except RuntimeError as exc:
+        raise CLIError(str(exc)) from None
     try:
         import napari  # noqa: F401
 

@@ -39,7 +39,7 @@ contributions:
       python_name: napari_moire.samples:motorcycle_layers
     - id: napari-moire.sample_faces
       title: Faces (ORL) with a probe
-      python_name: napari_moire.samples:faces_layers
+      python_name: napari_moire._widgets._sample_views:faces_sample
   widgets:
     - command: napari-moire.pipeline_widget
       display_name: Moiré pipeline

@@ -296,20 +296,30 @@ def motorcycle_layers() -> list:
 _FACE_GAP = 8
 
 
+#: Columns of the faces sample's grid (five candidates and the probe in two rows).
+_FACE_COLUMNS = 3
+
+
 def faces_layers() -> list:
-    """Layers ``face s1`` … ``face s5`` side by side and ``probe`` to their right."""
+    """Layers ``face s1`` … ``face s5`` and ``probe`` in a 3 × 2 grid, the probe last.
+
+    Through napari's File → Open Sample the view is then reset to show them all
+    (napari itself frames only the first layer it adds).
+    """
     faces = face_set()
     gray = {"colormap": "gray", "contrast_limits": (0, 255)}
-    cols = faces.gallery[0].shape[1]
+    rows, cols = faces.gallery[0].shape[:2]
+
+    def cell(k):
+        return ((k // _FACE_COLUMNS) * (rows + _FACE_GAP), (k % _FACE_COLUMNS) * (cols + _FACE_GAP))
+
     layers = [
-        (image, {"name": f"face {name}", "translate": (0, k * (cols + _FACE_GAP)), **gray},
-         "image")
+        (image, {"name": f"face {name}", "translate": cell(k), **gray}, "image")
         for k, (name, image) in enumerate(zip(faces.names, faces.gallery, strict=True))
     ]
     probe_meta = {"napari_moire": {"probe_of": faces.names[faces.probe_index]}}
-    beside = (0, len(faces.gallery) * (cols + _FACE_GAP) + 3 * _FACE_GAP)
-    layers.append((faces.probe, {"name": "probe", "metadata": probe_meta, "translate": beside,
-                                 **gray}, "image"))
+    layers.append((faces.probe, {"name": "probe", "metadata": probe_meta,
+                                 "translate": cell(len(faces.gallery)), **gray}, "image"))
     return layers
 
 

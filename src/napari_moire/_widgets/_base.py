@@ -158,7 +158,7 @@ def prefer_right(layers: list, selected=()) -> list:
 
 def prefer_moire(layers: list, selected=()) -> list:
     """Moiré picker: a selected Moiré layer, else the newest Moiré layer."""
-    return _rank(layers, selected, lambda layer: True, is_moire)
+    return _rank(layers, selected, is_moire, lambda layer: True)
 
 
 def prefer_named(word: str):
@@ -281,6 +281,7 @@ class StageWidget(Container):
         events = viewer.layers.events
         self._layer_events = (events.inserted, events.removed, events.reordered,
                               events.renamed)
+        self._layer_events += (viewer.layers.selection.events.changed,)
         for event in self._layer_events:
             event.connect(self.reset_choices)
         self.native.destroyed.connect(self._on_destroyed)
@@ -367,9 +368,9 @@ class StageWidget(Container):
         for widget in self.parameters:
             if widget.name not in values:
                 continue
-            value = values[widget.name]
-            if type(value) is not type(self.defaults[widget.name]) and not (
-                    isinstance(value, int) and isinstance(self.defaults[widget.name], float)):
+            value, default = values[widget.name], self.defaults[widget.name]
+            if not isinstance(widget, ComboBox) and type(value) is not type(default) and not (
+                    type(value) is int and isinstance(default, float)):
                 bad.append(widget.name)
                 continue
             try:

@@ -93,18 +93,17 @@ class ConvertWidget(StageWidget):
             "high-pass: 3×3 Laplacian, the strongest responses become dots (they follow "
             "edges); bit slicing: pixels whose chosen bit planes are set; random: a "
             "synthetic Park–Miller dot image of the same size (the content is ignored)"))
-        average = core_field(to_dots, "average", label="noise filter (px)", minimum=0,
-                             maximum=15,
+        average = core_field(to_dots, "average", label="noise filter (px, 0 = off)",
+                             minimum=0, maximum=15,
                              tooltip="Side of a mean filter applied first, in pixels (0: off); "
                                      "suppresses noise that the Laplacian would turn into dots")
-        average.native.setSpecialValueText("off")
         equalize = core_field(to_dots, "equalize", label="equalise histogram", minimum=0,
                               maximum=1, tooltip="Histogram equalisation before the conversion")
-        bit_plane = SpinBox(name="bit_plane", label="bit plane", value=-1, min=-1, max=7,
+        bit_plane = SpinBox(name="bit_plane", label="bit plane (−1 = auto)", value=-1, min=-1,
+                            max=7,
                             tooltip="Bit slicing: bit plane 0 (least significant) to 7; "
                                     "auto = the lowest planes whose density is closest to "
                                     "the target")
-        bit_plane.native.setSpecialValueText("auto")
         seed = SpinBox(name="seed", value=1, min=0, max=2**31 - 2,
                        tooltip="Random dots: seed of the Park–Miller generator (same seed, "
                                "same dots)")

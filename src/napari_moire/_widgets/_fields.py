@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import inspect
 
-from magicgui.widgets import CheckBox, FloatSpinBox, SpinBox
+from magicgui.widgets import CheckBox, ComboBox, FloatSpinBox, SpinBox
 
 __all__ = ["core_defaults", "core_field", "core_value", "density_field"]
 
@@ -36,6 +36,10 @@ def core_field(func, name: str, *, label: str, tooltip: str, minimum, maximum, s
     default = core_defaults(func)[name]
     if isinstance(default, bool):
         return CheckBox(name=name, label=label, value=default, tooltip=tooltip)
+    if default is None and isinstance(minimum, int) and isinstance(maximum, int):
+        choices = [(auto_text or "auto", None)] + [(str(v), v) for v in
+                                                   range(minimum, maximum + 1)]
+        return ComboBox(name=name, label=label, choices=choices, value=None, tooltip=tooltip)
     sentinel = None
     if default is None:
         sentinel = minimum if none_value is None else none_value

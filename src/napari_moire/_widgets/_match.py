@@ -88,13 +88,29 @@ def _options(method, density, average, tolerance, max_shift, max_rotation, min_s
     return options
 
 
-def _with_layer_names(exc, candidates):
-    """`exc` with the core's "gallery image k" replaced by the candidate layer's name."""
+def _with_layer_names(exc, probe, candidates, images, angle, options):
+    """`exc` of the core, saying which layer it is about.
+
+    The core numbers the gallery ("gallery image k") or does not name the image at
+    all (e.g. a blank one): the layer at fault is then found by matching each image
+    on its own, without the search (quick).
+    """
     def name(found):
         k = int(found.group(1))
         return f"candidate layer {candidates[k].name!r}" if k < len(candidates) else found[0]
 
-    return type(exc)(re.sub(r"gallery image (\d+)", name, str(exc)))
+    message = re.sub(r"gallery image (\d+)", name, str(exc))
+    if message != str(exc):
+        return type(exc)(message)
+    quick = {**options, "max_shift": 0, "max_rotation": 0.0}
+    probe_image, *gallery = images
+    for layer, image in [(probe, probe_image), *zip(candidates, gallery, strict=True)]:
+        try:
+            match(image, image, angle, **quick)
+        except ValueError:
+            role = "the probe" if layer is probe else "candidate"
+            return type(exc)(f"{role} layer {layer.name!r}: {message}")
+    return exc
 
 
 def _decision(score, threshold, significance, is_match) -> str:
@@ -132,7 +148,8 @@ def match_steps(probe, candidates=(), angle: float = CORE["angle"],
         best = ranking.best
         moire = match(probe_array, gallery[best], angle, **options).moire
     except ValueError as exc:
-        raise _with_layer_names(exc, candidates) from None
+        raise _with_layer_names(exc, probe, candidates, [probe_array, *gallery], angle,
+                                options) from None
     yield "Moiré of the best candidate"
 
     rows = []
@@ -231,7 +248,7 @@ class MatchWidget(StageWidget):
             "ring pairs: fraction of the probe's dots whose ring partner is in the rotated "
             "candidate, best over small shifts/rotations, decided against measured chance; "
             "paper: the Hough accumulator count at the centre (≥ 25 lines per 128² image)"))
-        average = core_field(f, "average", label="noise filter (px)", minimum=-1, maximum=15,
+        average = core_field(f, "average", label="noise filter (px)", minimum=0, maximum=15,
                              auto_text="method's default",
                              tooltip="Side of the mean filter applied before the Laplacian, "
                                      "pixels, against noise; \"method's default\" = 3 for "
