@@ -114,6 +114,9 @@ def test_each_sample_opens_in_napari(make_napari_viewer, key):
     if key == "motorcycle":
         assert viewer.layers["motorcycle left"].rgb
         assert viewer.layers["ground-truth disparity"].colormap.name == "turbo"
-    if key == "faces":  # laid out side by side, not stacked
-        columns = [layer.translate[1] for layer in viewer.layers]
-        assert len(set(columns)) == len(columns)
+    if key == "faces":  # laid out in a 3 × 2 grid, none stacked, the view showing all
+        origins = [tuple(layer.translate) for layer in viewer.layers]
+        assert len(set(origins)) == len(origins)
+        assert len({r for r, _ in origins}) == 2 and len({c for _, c in origins}) == 3
+        extent = viewer.layers.extent.world[:, -2:]
+        np.testing.assert_allclose(viewer.camera.center[-2:], extent.mean(axis=0), atol=1.0)
