@@ -1,15 +1,20 @@
 """Live Moiré in the Superimpose widget: the re-render time per slider step at 512².
 
-Budget (issue 3): well under 100 ms for a 512 × 512 pair, so the rings move while
-the angle slider is dragged. Measured in one run:
+Budgets: well under 100 ms for a whole slider step on a 512 × 512 pair, so the rings
+move while the angle slider is dragged, and at most 10 ms of it the plugin's own
+work (what is left once the core call and napari's own layer update and redraw are
+taken out). Measured in one run:
 
 - the core call a slider step makes (``napari_moire.superimpose`` on cached dots,
   forward nearest-neighbour point mapping), against the conventional image-rotation
   peers ``skimage.transform.rotate(order=0)`` and ``cv2.warpAffine`` (nearest)
   followed by the same OR;
-- with ``--viewer`` (needs a display, e.g. ``xvfb-run -a``): the whole widget step,
-  setting the slider value, re-rendering, updating the layer in place and letting
-  napari redraw the canvas.
+- with ``--viewer`` (needs a display, e.g. ``xvfb-run -a``): the widget step split
+  into the core call, the plugin's own share, napari's layer update (``layer.data =``)
+  and the redraw;
+- the cost of the Match widget's ring-pair search per (rotation, shift, dot) triple
+  (peak memory by ``tracemalloc``, time), from which the widget estimates a run and
+  refuses one the machine cannot hold.
 
 Writes section 'bench_widgets' of docs/benchmarks.md. ``--quick``: fewer repeats.
 """
@@ -18,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import cv2
@@ -31,6 +37,7 @@ from napari_moire.synthetic import random_dot_stereo_pair  # noqa: E402
 
 SIZE = 512
 BUDGET_MS = 100.0
+PLUGIN_BUDGET_MS = 10.0
 ANGLES = np.linspace(2.0, 8.0, 25)
 
 
@@ -71,7 +78,7 @@ def core_rows(repeats):
 
 
 def viewer_rows(repeats):
-    """The widget's slider step with a shown viewer (rendering included)."""
+    """The widget's slider step with a shown viewer: its parts and the whole (with redraw)."""
     import napari
     from qtpy.QtWidgets import QApplication
 
@@ -86,20 +93,51 @@ def viewer_rows(repeats):
         viewer.window.add_dock_widget(widget)
         widget.run_blocking()
         app = QApplication.instance()
-        render_ms = []
+        parts = []
 
         def drag():
             for angle in ANGLES:
+                start = time.perf_counter()
                 widget.parameters.angle.value = round(float(angle), 1)
-                render_ms.append(widget.last_render_ms)
+                step = 1000 * (time.perf_counter() - start)  # every handler of the change
+                timing = widget.last_timing
+                parts.append((timing["core"], step - timing["core"] - timing["layer update"],
+                              timing["layer update"]))
                 app.processEvents()  # napari redraws the updated layer
 
         per_step = 1000 * median_time(drag, repeats=repeats) / len(ANGLES)
-        widget_only = float(np.median(render_ms))
+        core, plugin, update = (float(np.median(column)) for column in zip(*parts, strict=True))
     finally:
         viewer.close()
-    return [[f"{SIZE}×{SIZE}", f"{widget_only:.2f}", f"{per_step:.2f}",
-             "yes" if per_step < BUDGET_MS else "**no**"]]
+    return [[f"{SIZE}×{SIZE}", f"{core:.2f}", f"{plugin:.2f}",
+             "yes" if plugin <= PLUGIN_BUDGET_MS else "**no**", f"{update:.2f}",
+             f"{per_step:.2f}", "yes" if per_step < BUDGET_MS else "**no**"]]
+
+
+def match_cost_rows():
+    """Peak memory and time of the ring-pair search per (rotation, shift, dot) triple."""
+    import tracemalloc
+
+    from napari_moire import match
+    from napari_moire._widgets._match import BYTES_PER_TRIPLE, SECONDS_PER_TRIPLE, match_work
+
+    a = random_dots((128, 128), 0.05, seed=1)
+    b = random_dots((128, 128), 0.05, seed=2)
+    rows = []
+    for max_shift, max_rotation in ((2, 2.0), (5, 4.0), (8, 5.0)):
+        estimate, _ = match_work(a.shape, 0, density=float(a.mean()), max_shift=max_shift,
+                                 max_rotation=max_rotation)
+        triples = estimate / BYTES_PER_TRIPLE
+        tracemalloc.start()
+        start = time.perf_counter()
+        match(a, b, max_shift=max_shift, max_rotation=max_rotation)
+        seconds = time.perf_counter() - start
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        rows.append([max_shift, f"{max_rotation:g}", f"{triples:.3g}", f"{peak / 1e6:.0f}",
+                     f"{peak / triples:.0f} (widget: {BYTES_PER_TRIPLE:.0f})",
+                     f"{1e9 * seconds / triples:.0f} (widget: {1e9 * SECONDS_PER_TRIPLE:.0f})"])
+    return rows
 
 
 def main(argv=None):
@@ -128,13 +166,30 @@ def main(argv=None):
             "",
             "### The widget with a shown napari viewer (Xvfb, Mesa software OpenGL)",
             "",
-            table(["image", "re-render in the widget (ms)",
+            table(["image", "core superimpose (ms)", "plugin's own share (ms)",
+                   f"plugin ≤ {PLUGIN_BUDGET_MS:.0f} ms", "napari layer update (ms)",
                    "whole step: slider → layer update → redraw (ms)", "within budget"],
                   viewer_rows(repeats)),
+            "",
+            "The plugin's share is everything the slider change runs besides the core call "
+            "and napari's `layer.data =` (the widget's handlers, the dot cache check, the "
+            "output record). The redraw is napari's and the OpenGL driver's: with Mesa "
+            "software rendering (Xvfb, VMs, remote desktops) it dominates and grows with the "
+            "canvas size; a hardware GL driver makes it a few ms.",
         ]
     else:
         body += ["", "_Widget-with-viewer timing not run (pass `--viewer` under a display)._"]
-    write_section("bench_widgets", "Live Moiré re-render in the Superimpose widget (issue 3)",
+    body += [
+        "",
+        "### The Match widget's search cost, per (rotation, shift, dot) triple (128² pair)",
+        "",
+        table(["max shift (px)", "max rotation (deg)", "triples", "peak memory (MB)",
+               "bytes per triple", "ns per triple"], match_cost_rows()),
+        "",
+        "The widget multiplies its constants by the triples a run would score and refuses "
+        "runs above a quarter of the available memory or two minutes, saying the estimate.",
+    ]
+    write_section("bench_widgets", "Live Moiré re-render in the Superimpose widget",
                   "\n".join(body))
 
 

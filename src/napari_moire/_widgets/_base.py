@@ -32,6 +32,7 @@ import inspect
 import json
 import os
 import threading
+import time
 from pathlib import Path
 
 from magicgui.widgets import ComboBox, Container, Label, ProgressBar, PushButton, Select
@@ -271,6 +272,7 @@ class StageWidget(Container):
         self.defaults = {w.name: w.value for w in self.parameters}
         self._labels = {w.name: w.label for w in self.parameters}
         self._auto = {}
+        self._saved_at, self._unsaved = 0.0, False
         self.run_button.changed.connect(self.run)
         self.cancel_button.changed.connect(self.cancel)
         self.reset_button.changed.connect(self.reset_defaults)
@@ -292,6 +294,8 @@ class StageWidget(Container):
         self._closed = True
         for event in self._layer_events:
             event.disconnect(self.reset_choices)
+        if self._unsaved:
+            self._save_settings()
         self.cancel()
 
     # -- pickers ------------------------------------------------------------------------
@@ -317,9 +321,22 @@ class StageWidget(Container):
     def _settings_file(self) -> Path:
         return settings_dir() / f"{type(self).__name__}.json"
 
+    #: Least time between two writes of the settings file while a value is dragged, s.
+    SAVE_INTERVAL = 0.5
+
     def _on_parameter(self, *_):
         self._mark_changed()
-        self._save_settings()
+        if time.monotonic() - self._saved_at >= self.SAVE_INTERVAL:
+            self._save_settings()
+        elif not self._unsaved:  # written once the dragging pauses
+            from qtpy.QtCore import QTimer
+
+            self._unsaved = True
+            QTimer.singleShot(int(1000 * self.SAVE_INTERVAL), self._flush_settings)
+
+    def _flush_settings(self):
+        if self._unsaved and not self._closed:
+            self._save_settings()
 
     def changed_parameters(self) -> list[str]:
         """Names of the parameters whose value differs from the default."""
@@ -338,10 +355,12 @@ class StageWidget(Container):
         with self.parameters.changed.blocked():
             for widget in self.parameters:
                 widget.value = self.defaults[widget.name]
-        self._on_parameter()
+        self._mark_changed()
+        self._save_settings()
         self.parameters.changed.emit(self.parameters)
 
     def _save_settings(self, *_):
+        self._saved_at, self._unsaved = time.monotonic(), False
         values = {w.name: w.value for w in self.parameters
                   if isinstance(w.value, (bool, int, float, str))}
         try:

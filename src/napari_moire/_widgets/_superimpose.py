@@ -140,6 +140,7 @@ class SuperimposeWidget(StageWidget):
         self._dots_cache: dict = {}
         self._watched: dict = {}
         self.last_render_ms = float("nan")
+        self.last_timing: dict = {}
         for widget in (angle, shift_row, shift_col):
             widget.changed.connect(self.render_live)
 
@@ -190,27 +191,39 @@ class SuperimposeWidget(StageWidget):
         return self.viewer.layers[name]
 
     def render_live(self, *_):
-        """Recompute the Moiré image for the current angle/shift and update it in place."""
+        """Recompute the Moiré image for the current angle/shift and update it in place.
+
+        ``last_timing`` holds the milliseconds of the step: ``"core"`` (the
+        superimposition), ``"layer update"`` (napari taking the new data) and
+        ``"plugin"`` (everything else this widget does); ``last_render_ms`` their sum.
+        """
+        start = time.perf_counter()
         layer = self._live_target()
         if layer is None or self.worker is not None:
             return None
         values = self.arguments()
-        start = time.perf_counter()
         try:
             a, b = values["a"], values["b"]
             dots_a = self._cached_dots(a, values["density"])
             dots_b = self._cached_dots(b, values["density"])
             center = rotation_center(a, values["center_points"])
             shift = (values["shift_row"], values["shift_col"])
+            core = time.perf_counter()
             moire = superimpose(dots_a, dots_b, values["angle"], center, shift)
+            core = time.perf_counter() - core
         except (ValueError, TypeError) as exc:
             self.status.value = f"not re-rendered: {exc}"
             return None
         output = _output(a, b, moire, values["angle"], center, shift)
         data, meta, _kind = output.layers[0]
+        update = time.perf_counter()
         layer.data = data
+        update = time.perf_counter() - update
         layer.metadata = meta["metadata"]
         self.output = output
-        self.last_render_ms = 1000 * (time.perf_counter() - start)
+        total = time.perf_counter() - start
+        self.last_timing = {"core": 1000 * core, "layer update": 1000 * update,
+                            "plugin": 1000 * (total - core - update)}
+        self.last_render_ms = 1000 * total
         self.status.value = f"{output.message} · re-rendered in {self.last_render_ms:.0f} ms"
         return layer
