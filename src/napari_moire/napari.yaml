@@ -25,6 +25,9 @@ contributions:
     - id: napari-moire.stereo_widget
       title: Disparity map (real stereo)
       python_name: napari_moire._widgets._stereo:StereoWidget
+    - id: napari-moire.explorer_widget
+      title: Moiré explorer (drag the rotation centre)
+      python_name: napari_moire._widgets._explorer:ExplorerWidget
     - id: napari-moire.sample_random_dots
       title: Random-dot stereo pair
       python_name: napari_moire.samples:random_dots_layers
@@ -55,6 +58,8 @@ contributions:
       display_name: Disparity map
     - command: napari-moire.match_widget
       display_name: Match
+    - command: napari-moire.explorer_widget
+      display_name: Moiré explorer
   sample_data:
     - key: random_dots
       display_name: Random-dot stereo pair (d = 3 px)
@@ -75,6 +80,7 @@ contributions:
     napari/layers/filter:
       - command: napari-moire.convert_widget
       - command: napari-moire.superimpose_widget
+      - command: napari-moire.explorer_widget
     napari/layers/measure:
       - command: napari-moire.pipeline_widget
       - command: napari-moire.detect_widget

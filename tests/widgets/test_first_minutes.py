@@ -40,6 +40,7 @@ MINE = [
     ("_measure", "MeasureWidget"),
     ("_pipeline", "PipelineWidget"),
     ("_match", "MatchWidget"),
+    ("_explorer", "ExplorerWidget"),
 ]
 ALL = [*MINE, ("_stereo", "StereoWidget")]
 
@@ -107,9 +108,9 @@ def test_cancel_frees_the_widget_within_a_second(module, name, make_napari_viewe
     viewer = make_napari_viewer()
     _big_pair(viewer)
     widget = widget_class(module, name)(viewer)
-    names = [layer.name for layer in viewer.layers]
     worker = widget.run()
     assert worker is not None
+    names = [layer.name for layer in viewer.layers]  # (the explorer's centre is an input)
     done = []
     worker.finished.connect(lambda: done.append(1))
     qtbot.wait(50)  # into the work (seconds of it at 2048²)
@@ -269,7 +270,8 @@ def test_dock_titles_are_not_truncated(module, name, make_napari_viewer):
     viewer = make_napari_viewer(show=True)
     display = {"MeasureWidget": "Measure disparity / depth", "PipelineWidget": "Moiré pipeline",
                "DetectWidget": "Find ring centres", "ConvertWidget": "Convert to dots",
-               "SuperimposeWidget": "Superimpose", "MatchWidget": "Match"}[name]
+               "SuperimposeWidget": "Superimpose", "MatchWidget": "Match",
+               "ExplorerWidget": "Moiré explorer"}[name]
     dock, _widget = viewer.window.add_plugin_dock_widget("napari-moire", display)
     assert isinstance(dock, QDockWidget)
     title = dock.windowTitle()
@@ -514,3 +516,29 @@ def test_settings_json_written_is_readable_again(viewer_with, tmp_path, monkeypa
     widget.parameters.max_shift.value = 3
     saved = json.loads((tmp_path / "s" / "MatchWidget.json").read_text())
     assert saved["max_shift"] == 3 and "average" not in saved  # None: the core decides
+
+
+# -- beyond: the Moiré explorer -------------------------------------------------------------
+def test_explorer_rings_follow_the_dragged_centre_and_d_stays(viewer_with, run_widget):
+    from napari_moire._widgets._explorer import ExplorerWidget
+    from napari_moire.geometry import fixed_point_from_disparity
+
+    viewer = viewer_with("random_dots")
+    widget = ExplorerWidget(viewer)
+    run_widget(widget)
+    centre = viewer.layers["rotation centre"]
+    assert widget.inputs.center_points.value is centre and centre.mode == "select"
+    moire = viewer.layers["Moiré (left, right)"]
+    found = viewer.layers["Moiré (left, right) ring centres"]
+    for point in ([40.0, 50.0], [80.0, 90.0], [63.5, 63.5]):
+        centre.data = [point]  # what dragging it does
+        assert moire.metadata["napari_moire"]["center"] == point
+        expected = fixed_point_from_disparity((0.0, 3.0), moire.metadata["napari_moire"]["angle"],
+                                              point)
+        np.testing.assert_allclose(found.data[0], expected, atol=1.0)
+        label = viewer.layers["Moiré (left, right) ring centre labels"].features["label"][0]
+        assert label.startswith("d = ") and label.endswith(" px")
+        assert float(label[4:-3]) == pytest.approx(3.0, abs=0.05), label  # d stays
+    widget.parameters.angle.value = 3.0  # the angle too
+    np.testing.assert_allclose(found.data[0], fixed_point_from_disparity(
+        (0.0, 3.0), 3.0, [63.5, 63.5]), atol=1.0)

@@ -1,14 +1,16 @@
 """napari dock widgets of napari-moire: thin clients of the core library.
 
 One module per stage (``_convert``, ``_superimpose``, ``_detect``, ``_measure``,
-``_match``, ``_pipeline``, ``_stereo``). Each has a plain function on layers that scripts can
-call (it returns a :class:`StageOutput`; :func:`add_outputs` puts its layers in a
+``_match``, ``_pipeline``, ``_stereo``; ``_explorer``, the Superimpose widget with a
+draggable rotation centre and live ring detection). Each has a plain function on layers
+that scripts can call (it returns a :class:`StageOutput`; :func:`add_outputs` puts its layers in a
 viewer) and the dock widget that runs the same steps in a worker thread
 (``widget.run()``; ``widget.run_blocking()`` in scripts).
 """
 
 from ._convert import ConvertWidget, convert_to_dots
 from ._detect import DetectWidget, find_centers
+from ._explorer import ExplorerWidget
 from ._layers import StageOutput, add_outputs
 from ._match import MatchWidget, match_layers
 from ._measure import MeasureWidget, measure_layers
@@ -19,6 +21,7 @@ from ._superimpose import SuperimposeWidget, superimpose_layers
 __all__ = [
     "ConvertWidget",
     "DetectWidget",
+    "ExplorerWidget",
     "MatchWidget",
     "MeasureWidget",
     "PipelineWidget",
