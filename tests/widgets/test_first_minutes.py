@@ -93,6 +93,22 @@ def test_measure_takes_the_pair_and_a_selected_pair(viewer_with):
     assert newest.inputs.right.value is viewer.layers["right"]
 
 
+def test_a_run_keeps_its_inputs_chosen(viewer_with, run_widget):
+    viewer = viewer_with("camera")
+    from napari_moire._widgets._convert import ConvertWidget
+
+    widget = ConvertWidget(viewer)
+    source = widget.inputs.image.value
+    run_widget(widget)  # adds (and napari selects) "… dots"
+    assert widget.inputs.image.value is source
+    detect = DetectWidget(viewer)
+    run_widget(SuperimposeWidget(viewer))
+    moire = detect.inputs.moire.value
+    assert moire is viewer.layers["Moiré (camera, camera shifted)"]
+    run_widget(detect)  # adds "… accumulator", an image named "Moiré …" too
+    assert detect.inputs.moire.value is moire
+
+
 # -- 2. Cancel takes effect within a second ------------------------------------------------
 def _big_pair(viewer, size=2048):
     from scipy import ndimage

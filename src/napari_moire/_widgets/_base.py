@@ -46,6 +46,7 @@ __all__ = ["StageWidget", "Cancelled", "check_cancelled", "layer_picker", "layer
 
 #: Marker appended to the label of a parameter that differs from its default.
 CHANGED = " •"
+_UNSET = object()
 
 
 def settings_dir() -> Path:
@@ -271,7 +272,7 @@ class StageWidget(Container):
         self.native.setMinimumWidth(380)
         self.defaults = {w.name: w.value for w in self.parameters}
         self._labels = {w.name: w.label for w in self.parameters}
-        self._auto = {}
+        self._auto, self._pinned = {}, set()
         self._saved_at, self._unsaved = 0.0, False
         self.run_button.changed.connect(self.run)
         self.cancel_button.changed.connect(self.cancel)
@@ -300,20 +301,23 @@ class StageWidget(Container):
 
     # -- pickers ------------------------------------------------------------------------
     def reset_choices(self, *_):
-        """Refresh the pickers; those the user has not set follow the layer a user means."""
+        """Refresh the pickers. One the user has set, or a run has used, keeps its layer
+        while it exists; the others follow the layer a user means (selection, newest)."""
         super().reset_choices()
         for picker in self.inputs:
             choices = getattr(picker, "_napari_moire_choices", None)
             if choices is None:
                 continue
-            options = choices()
-            auto = self._auto.get(picker.name)
-            if (picker.name in self._auto and picker.value is not auto
-                    and any(value is auto for _, value in options)):
-                continue  # the user chose this one
-            default = options[0][1] if options else None
-            if default is not None:
-                picker.value = default
+            options = [value for _, value in choices()]
+            auto = self._auto.get(picker.name, _UNSET)
+            if auto is not _UNSET and picker.value is not auto and any(
+                    value is auto for value in options):
+                self._pinned.add(picker.name)  # the user chose this one
+            if picker.name in self._pinned and any(value is picker.value for value in options):
+                continue
+            self._pinned.discard(picker.name)
+            if options and options[0] is not None:
+                picker.value = options[0]
             self._auto[picker.name] = picker.value
 
     # -- parameters remembered between runs -----------------------------------------------
@@ -508,6 +512,9 @@ class StageWidget(Container):
     def _present(self, output: StageOutput, protect):
         if self._closed:
             return
+        # the inputs of a run stay chosen: the widget's own new layers do not take over
+        self._pinned.update(picker.name for picker in self.inputs
+                            if hasattr(picker, "_napari_moire_choices"))
         try:
             self.present(output, protect)
         except (ValueError, TypeError) as exc:  # e.g. napari refusing a layer's metadata

@@ -39,9 +39,20 @@ class ExplorerWidget(SuperimposeWidget):
 
     def run(self, *_):
         """Run; without a centre layer, first add a draggable ``rotation centre`` point."""
-        if self.inputs.center_points.value is None and self.inputs.a.value is not None:
-            self.add_centre_layer()
+        self._ensure_centre()
         return super().run()
+
+    def run_blocking(self):
+        """As :meth:`run`, in the calling thread (scripts)."""
+        self._ensure_centre()
+        return super().run_blocking()
+
+    def _ensure_centre(self):
+        if self.inputs.center_points.value is None and self.inputs.a.value is not None:
+            try:
+                self.add_centre_layer()
+            except ValueError:  # not a 2-D image: the run says so
+                pass
 
     def add_centre_layer(self):
         """A Points layer with one point at the fixed layer's centre, chosen as the centre."""
@@ -73,6 +84,9 @@ class ExplorerWidget(SuperimposeWidget):
 
     def present(self, output, protect=()):
         super().present(output, protect)
+        centre = self.inputs.center_points.value
+        if centre is not None and centre in self.viewer.layers:  # above the Moiré: draggable
+            self.viewer.layers.move(self.viewer.layers.index(centre), len(self.viewer.layers))
         if self.detect.value:
             self._detect(self.viewer.layers[output.layers[0][1]["name"]])
 

@@ -226,8 +226,10 @@ def moire_info(layer) -> tuple[dict | None, str]:
 
 
 def is_moire(layer) -> bool:
-    """True for a superimposed image made by this plugin (or named "Moiré…")."""
+    """True for a superimposed image made by this plugin, or a user's layer named "Moiré…"."""
     info = layer.metadata.get(MARK)
+    if isinstance(info, dict) and info.get("output"):
+        return "angle" in info and "center" in info
     return (isinstance(info, dict) and "angle" in info and "center" in info) or \
         layer.name.startswith("Moiré")
 

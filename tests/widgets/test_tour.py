@@ -1,0 +1,56 @@
+"""docs/plugin.md's guided tour: rerun, its section must match, its screenshots must show it."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+import plugin_tour  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def tour(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("tour")
+    return folder, plugin_tour.tour(folder)
+
+
+def _image(folder, step):
+    from skimage.io import imread
+
+    return imread(folder / step.image)[..., :3].astype(int)
+
+
+def test_the_tour_section_is_up_to_date(tour):
+    _folder, steps = tour
+    assert plugin_tour.section() == plugin_tour.markdown(steps), (
+        "docs/plugin.md's tour is stale: run xvfb-run -a python benchmarks/plugin_tour.py")
+    for step in steps:  # the committed screenshots are there
+        assert (plugin_tour.IMAGES / step.image).stat().st_size > 20_000
+
+
+def _count(image, rgb_low, rgb_high):
+    low, high = np.array(rgb_low), np.array(rgb_high)
+    return int(((image >= low) & (image <= high)).all(axis=-1).sum())
+
+
+def test_the_screenshots_show_what_the_steps_say(tour):
+    folder, steps = tour
+    by_title = {step.title: _image(folder, step) for step in steps}
+    yellow = ((200, 200, 0), (255, 255, 90))
+    cyan = ((0, 200, 200), (90, 255, 255))
+    magenta = ((200, 0, 200), (255, 90, 255))
+    assert _count(by_title["Open a sample"], *yellow) < 200  # nothing detected yet
+    assert _count(by_title["Find the ring centres"], *yellow) > 600  # crosses and labels
+    assert _count(by_title["Measure each region"], *cyan) > 1500  # rings, labels, leader
+    assert _count(by_title["Explore"], *magenta) > 50  # the draggable centre, on top
+    assert _count(by_title["Explore"], *yellow) > 1500
+    # the six faces and the Moiré beside the probe: seven bright blocks in the canvas
+    canvas = by_title["Match a face"][40:760, 340:1000].mean(axis=-1)
+    columns = (canvas > 60).mean(axis=0) > 0.15
+    edges = np.flatnonzero(np.diff(columns.astype(int)) == 1)
+    assert len(edges) + int(columns[0]) == 4  # three face columns and the Moiré column
