@@ -49,8 +49,10 @@ def test_the_screenshots_show_what_the_steps_say(tour):
     assert _count(by_title["Measure each region"], *cyan) > 1500  # rings, labels, leader
     assert _count(by_title["Explore"], *magenta) > 50  # the draggable centre, on top
     assert _count(by_title["Explore"], *yellow) > 1500
-    # the six faces and the Moiré beside the probe: seven bright blocks in the canvas
+    # three columns of faces (the grid), then the Moiré's white dots beside the probe
     canvas = by_title["Match a face"][40:760, 340:1000].mean(axis=-1)
-    columns = (canvas > 60).mean(axis=0) > 0.15
-    edges = np.flatnonzero(np.diff(columns.astype(int)) == 1)
-    assert len(edges) + int(columns[0]) == 4  # three face columns and the Moiré column
+    faces = (canvas > 60).mean(axis=0) > 0.15
+    starts = np.flatnonzero(np.diff(faces.astype(int)) == 1)
+    assert len(starts) + int(faces[0]) == 3
+    beyond = canvas[:, np.flatnonzero(faces)[-1] + 5:]
+    assert (beyond > 200).sum() > 500
