@@ -64,7 +64,7 @@ from ._validate import (
 from .disparity import depth_from_disparity
 from .dots import enhance
 from .geometry import disparity_from_fixed_point, fixed_point_from_disparity
-from .hough import fit_ring_center, known_apart
+from .rings import fit_ring_center, known_apart
 from .superimpose import rotate_dots
 
 __all__ = [
@@ -473,8 +473,9 @@ def _rings(left_dots, right_dots, fraction, p: _Params):
     bases = np.argwhere(left_dots).astype(np.float64)
     partners = np.argwhere(rotate_dots(right_dots, p.angle, center))
     start = fixed_point_from_disparity((0.0, fraction * f), p.angle, center)
-    q, support, chance = fit_ring_center(known_apart(bases, partners), start, p.angle)
-    if support == 0:
+    fit = fit_ring_center(known_apart(bases, partners), start, p.angle)
+    q, support, chance = fit.center, fit.evidence.support, fit.evidence.chance
+    if fit.inliers == 0:
         return None, 0.0, np.full(2, np.nan), np.zeros(2)
     confidence = (support - chance) / math.sqrt(max(chance, 1.0))
     vector = disparity_from_fixed_point(q, p.angle, center) / f
@@ -498,10 +499,10 @@ def _half_gradient(bases, partners, q, center, p: _Params) -> np.ndarray:
         for half in (bases[:, axis] < center[axis], bases[:, axis] >= center[axis]):
             if half.sum() < MIN_DOTS // 2:
                 break
-            q_half, support, _ = fit_ring_center(known_apart(bases[half], partners), q, p.angle)
-            if support == 0:
+            fit = fit_ring_center(known_apart(bases[half], partners), q, p.angle)
+            if fit.inliers == 0:
                 break
-            disparity.append(disparity_from_fixed_point(q_half, p.angle, center)[1])
+            disparity.append(disparity_from_fixed_point(fit.center, p.angle, center)[1])
             position.append(bases[half, axis].mean())
         else:
             gradient[axis] = (disparity[1] - disparity[0]) / (position[1] - position[0])

@@ -192,7 +192,7 @@ def test_widget_defaults_are_the_core_defaults(name, make_napari_viewer):
     arguments = widget.arguments()
     shared = [key for key in arguments if key in core and key not in widget.inputs.asdict()
               and (key != "angle" or core["angle"].default is not None)]
-    assert "threshold" in shared or name == "PipelineWidget"
+    assert shared
     for key in shared:
         assert arguments[key] == core[key].default, key
 
@@ -358,7 +358,7 @@ def test_region_label_sits_in_its_region_with_a_leader_to_its_centre(viewer_with
     assert outside  # the fixed point of the top region lies in the bottom one
     assert any(np.allclose(line[1], centre) for line in lines)
     assert all(row["region"] != "whole image" for row in widget.table.rows)
-    assert all(row["reason"].startswith("rings confirmed") for row in widget.table.rows)
+    assert all(row["reason"].startswith("rings: ") for row in widget.table.rows)
 
 
 def test_match_error_names_the_layer(viewer_with, run_widget, notifications):

@@ -34,7 +34,7 @@ def test_two_regions_measured_one_by_one(viewer_with, run_widget, freeze):
     np.testing.assert_allclose(points.translate, (3.0, 4.0))
     labels = viewer.layers["left disparity labels"]
     assert labels.features["label"][0].startswith("region 1: d = +")
-    assert rows["region 1"]["reason"].startswith("rings confirmed: ")
+    assert rows["region 1"]["reason"].startswith("rings: ")
     intact()
 
 

@@ -28,12 +28,10 @@ def test_two_regions_from_sample_to_disparities(viewer_with, run_widget, freeze)
     assert rows["region 2"]["disparity (px)"] == pytest.approx(0.0, abs=0.1)
     kinds = {layer.name: type(layer).__name__ for layer in viewer.layers}
     assert kinds["Moiré (left, right)"] == "Image"
-    assert kinds["Moiré (left, right) accumulator"] == "Image"
     assert kinds["left disparity"] == "Points"
     assert kinds["left disparity labels"] == "Shapes"
-    result = widget.output.result  # one detection, the measurement's (not a second one)
-    np.testing.assert_array_equal(viewer.layers["Moiré (left, right) accumulator"].data,
-                                  result.rings.accumulator)
+    assert not any("ring centres" in name for name in kinds)  # one detection: measure's
+    result = widget.output.result
     np.testing.assert_allclose(viewer.layers["left disparity"].data,
                                [result.regions[1].center, result.regions[2].center])
     assert set(rows) == {"region 1", "region 2"}  # a two-region scene has no single d

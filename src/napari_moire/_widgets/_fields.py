@@ -36,7 +36,8 @@ def core_field(func, name: str, *, label: str, tooltip: str, minimum, maximum, s
     default = core_defaults(func)[name]
     if isinstance(default, bool):
         return CheckBox(name=name, label=label, value=default, tooltip=tooltip)
-    if default is None and isinstance(minimum, int) and isinstance(maximum, int):
+    if default is None and isinstance(minimum, int) and isinstance(maximum, int) and \
+            maximum - minimum <= 40:
         choices = [(auto_text or "auto", None)] + [(str(v), v) for v in
                                                    range(minimum, maximum + 1)]
         return ComboBox(name=name, label=label, choices=choices, value=None, tooltip=tooltip)

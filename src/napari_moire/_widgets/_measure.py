@@ -59,12 +59,12 @@ def camera_from(focal_px: float, baseline: float, doffs: float = 0.0,
 
 
 def decision(result) -> str:
-    """What a ``DisparityResult``'s verdict rests on: its reason when not found, else the
-    dot pairs its rings explain against chance."""
-    if not result.found:
+    """What a ``DisparityResult``'s verdict rests on: the core's reason (why not; on
+    success, the evidence), else the dot pairs its rings explain against chance."""
+    if result.reason or not result.found:
         return result.reason
     sigmas = (result.support - result.chance) / math.sqrt(max(result.chance, 1.0))
-    return (f"rings confirmed: {int(result.support)} dots paired vs "
+    return (f"rings: {int(result.support)} dots paired vs "
             f"{result.chance:.0f} by chance ({sigmas:.0f} σ)")
 
 
@@ -173,28 +173,26 @@ def summarize(left, result, camera: CameraParameters | None = None, label_array=
 
 
 def measure_steps(left, right, angle: float = MEASURE["angle"], regions=None,
-                  density: float = MEASURE["density"], threshold: float = MEASURE["threshold"],
-                  window: int = MEASURE["window"], smoothing: int = MEASURE["smoothing"],
-                  focal_px: float = 0.0, baseline: float = 0.0, doffs: float = 0.0,
-                  unit: str = "mm"):
+                  density: float = MEASURE["density"],
+                  max_disparity: int | None = MEASURE["max_disparity"], focal_px: float = 0.0,
+                  baseline: float = 0.0, doffs: float = 0.0, unit: str = "mm"):
     """Steps of :func:`measure_layers` (a generator, for the widget's worker)."""
     camera = camera_from(focal_px, baseline, doffs, unit)
     left_dots = dot_array(left, density)
     right_dots = dot_array(right, density)
     label_array = labels_array(regions, left_dots.shape)
     yield "dots ready"
-    result = measure_disparity(left_dots, right_dots, angle, label_array, threshold=threshold,
-                               window=window, smoothing=smoothing)
+    result = measure_disparity(left_dots, right_dots, angle, label_array,
+                               max_disparity=max_disparity)
     yield "measured"
     rows, layers, message, notice = summarize(left, result, camera, label_array)
     return StageOutput(layers, rows, result, message, notice)
 
 
 def measure_layers(left, right, angle: float = MEASURE["angle"], regions=None,
-                   density: float = MEASURE["density"], threshold: float = MEASURE["threshold"],
-                   window: int = MEASURE["window"], smoothing: int = MEASURE["smoothing"],
-                   focal_px: float = 0.0, baseline: float = 0.0, doffs: float = 0.0,
-                   unit: str = "mm") -> StageOutput:
+                   density: float = MEASURE["density"],
+                   max_disparity: int | None = MEASURE["max_disparity"], focal_px: float = 0.0,
+                   baseline: float = 0.0, doffs: float = 0.0, unit: str = "mm") -> StageOutput:
     """Disparity (and depth) of a stereo pair of layers, for the whole image or per region.
 
     Parameters
@@ -205,8 +203,9 @@ def measure_layers(left, right, angle: float = MEASURE["angle"], regions=None,
         Rotation of the right image, degrees, counter-clockwise positive.
     regions : napari.layers.Labels, optional
         Regions (0 = background) measured one by one.
-    density, threshold, window, smoothing
-        Parameters of :func:`napari_moire.measure_disparity`, with its defaults.
+    density, max_disparity
+        Parameters of :func:`napari_moire.measure_disparity`, with its defaults
+        (`max_disparity` None: the range the image can show).
     focal_px, baseline, doffs, unit
         Camera for depth Z = f·B / (d + doffs); focal length or baseline 0: no depth.
 
@@ -219,8 +218,8 @@ def measure_layers(left, right, angle: float = MEASURE["angle"], regions=None,
         ``"<left> disparity labels"`` (with leader lines to centres outside their
         region).
     """
-    return run_steps(measure_steps(left, right, angle, regions, density, threshold, window,
-                                   smoothing, focal_px, baseline, doffs, unit))
+    return run_steps(measure_steps(left, right, angle, regions, density, max_disparity,
+                                   focal_px, baseline, doffs, unit))
 
 
 class MeasureWidget(StageWidget):
@@ -248,24 +247,18 @@ class MeasureWidget(StageWidget):
                                    " (paper: 5). The ring centre lies |d| / (2 sin(θ/2)) "
                                    "from the rotation centre: larger angles reach larger "
                                    "disparities.")
-        threshold = core_field(f, "threshold", label="threshold (lines)", minimum=0.0,
-                               maximum=10000.0, step=1.0,
-                               tooltip="Least number of local lines crossing at a candidate "
-                                       "centre (measure_disparity's default, below the "
-                                       "paper's 25): the rings are then confirmed by the "
-                                       "dots they pair, against chance")
-        window = core_field(f, "window", label="window (px)", minimum=4, maximum=256,
-                            tooltip="Local line-Hough window side, pixels")
-        smoothing = core_field(f, "smoothing", label="smoothing (px)", minimum=1, maximum=128,
-                               tooltip="Accumulator smoothing box side, pixels")
+        max_disparity = core_field(f, "max_disparity", label="max disparity (px, 0 = auto)",
+                                   minimum=0, maximum=512,
+                                   tooltip="Largest |d| searched, pixels; 0 = the range whose "
+                                           "ring centre the image can show (at most 64 px). "
+                                           "An answer on the edge of the range is no answer.")
         self.camera_button = PushButton(
             name="camera_from_layer", text="Camera from layer metadata",
             tooltip="Fill the camera fields from the left layer's metadata, when it has a "
                     "calibration (the Motorcycle sample does)")
         self.table = ResultsTable("disparity")
         super().__init__(viewer, [left, right, regions],
-                         [angle, density_field(f), threshold, window, smoothing,
-                          *camera_widgets()],
+                         [angle, density_field(f), max_disparity, *camera_widgets()],
                          extra=[self.table], actions=[self.camera_button])
         self.camera_button.changed.connect(self.camera_from_layer)
 

@@ -19,16 +19,6 @@ def _is_dot_layer(layer) -> bool:
     return array.dtype == bool
 
 
-def _accumulator(source, rings, name) -> tuple:
-    """The (hidden) accumulator of the measurement's own detection, placed like `source`."""
-    acc = rings.accumulator
-    return output_tuple(acc, f"{name} accumulator", "image", source,
-                        origin=rings.accumulator_origin, cell=float(rings.accumulator_scale),
-                        info={"origin": list(rings.accumulator_origin)}, colormap="inferno",
-                        blending="additive", opacity=0.6, visible=False,
-                        contrast_limits=(0.0, max(float(acc.max()), 1.0)))
-
-
 def pipeline_steps(left, right, regions=None, angle: float = MEASURE["angle"],
                    density: float = MEASURE["density"]):
     """Steps of :func:`run_pipeline` (a generator, for the widget's worker)."""
@@ -51,11 +41,9 @@ def pipeline_steps(left, right, regions=None, angle: float = MEASURE["angle"],
                                      "shift": [0.0, 0.0], "pair": [left.name, right.name]},
                                colormap="gray", contrast_limits=(0, 1)))
     yield "superimposed"
-    # measure_disparity detects the rings of this same superimposition (rotation about
-    # the image centre): its detection is shown, not repeated.
+    # measure_disparity finds the fixed point of this same superimposition (rotation
+    # about the image centre) by its own exact votes: nothing is detected twice
     result = measure_disparity(dots["left"], dots["right"], angle, label_array)
-    if result.rings is not None:
-        layers.append(_accumulator(left, result.rings, name))
     rows, points, message, notice = summarize(left, result, None, label_array)
     layers += points
     yield "measured"
@@ -74,9 +62,9 @@ def run_pipeline(left, right, regions=None, angle: float = MEASURE["angle"],
     Returns
     -------
     StageOutput
-        ``.layers``: dots (hidden, for gray inputs), ``"Moiré (<left>, <right>)"``,
-        its accumulator (hidden), and ``"<left> disparity"`` points at the ring
-        centres with their labels; ``.rows`` and ``.result`` as for the Measure widget.
+        ``.layers``: dots (hidden, for gray inputs), ``"Moiré (<left>, <right>)"``
+        and ``"<left> disparity"`` points at the ring centres with their labels;
+        ``.rows`` and ``.result`` as for the Measure widget.
     """
     return run_steps(pipeline_steps(left, right, regions, angle, density))
 
