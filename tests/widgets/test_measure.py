@@ -117,11 +117,16 @@ def test_rerun_updates_points_and_labels_in_place(viewer_with, run_widget):
     run_widget(widget)
     points = viewer.layers["left disparity"]
     assert len(points.data) == 2
-    widget.inputs.regions.value = None
+    widget.inputs.regions.value = None  # the whole of a two-region scene: no single answer
     run_widget(widget)
     assert viewer.layers["left disparity"] is points
-    assert len(points.data) == 1
+    assert len(points.data) == 0 and len(viewer.layers["left disparity labels"].data) == 0
+    (row,) = widget.table.rows
+    assert row["region"] == "whole image" and row["found"] is False and row["reason"]
+    viewer.layers["right"].data = np.roll(viewer.layers["left"].data, -3, axis=1)
+    run_widget(widget)  # one disparity everywhere: one point, one label
+    assert viewer.layers["left disparity"] is points
     assert list(points.features["region"]) == ["whole image"]
     labels = viewer.layers["left disparity labels"]
     assert list(labels.features["label"]) == [points.features["label"][0]]
-    assert labels.features["label"][0].startswith("whole image: d = ")
+    assert labels.features["label"][0].startswith("whole image: d = +3.00")

@@ -32,7 +32,6 @@ import inspect
 import json
 import os
 import threading
-import time
 from pathlib import Path
 
 from magicgui.widgets import ComboBox, Container, Label, ProgressBar, PushButton, Select
@@ -273,7 +272,6 @@ class StageWidget(Container):
         self.defaults = {w.name: w.value for w in self.parameters}
         self._labels = {w.name: w.label for w in self.parameters}
         self._auto, self._pinned = {}, set()
-        self._saved_at, self._unsaved = 0.0, False
         self.run_button.changed.connect(self.run)
         self.cancel_button.changed.connect(self.cancel)
         self.reset_button.changed.connect(self.reset_defaults)
@@ -295,8 +293,6 @@ class StageWidget(Container):
         self._closed = True
         for event in self._layer_events:
             event.disconnect(self.reset_choices)
-        if self._unsaved:
-            self._save_settings()
         self.cancel()
 
     # -- pickers ------------------------------------------------------------------------
@@ -325,22 +321,9 @@ class StageWidget(Container):
     def _settings_file(self) -> Path:
         return settings_dir() / f"{type(self).__name__}.json"
 
-    #: Least time between two writes of the settings file while a value is dragged, s.
-    SAVE_INTERVAL = 0.5
-
     def _on_parameter(self, *_):
         self._mark_changed()
-        if time.monotonic() - self._saved_at >= self.SAVE_INTERVAL:
-            self._save_settings()
-        elif not self._unsaved:  # written once the dragging pauses
-            from qtpy.QtCore import QTimer
-
-            self._unsaved = True
-            QTimer.singleShot(int(1000 * self.SAVE_INTERVAL), self._flush_settings)
-
-    def _flush_settings(self):
-        if self._unsaved and not self._closed:
-            self._save_settings()
+        self._save_settings()
 
     def changed_parameters(self) -> list[str]:
         """Names of the parameters whose value differs from the default."""
@@ -364,7 +347,6 @@ class StageWidget(Container):
         self.parameters.changed.emit(self.parameters)
 
     def _save_settings(self, *_):
-        self._saved_at, self._unsaved = time.monotonic(), False
         values = {w.name: w.value for w in self.parameters
                   if isinstance(w.value, (bool, int, float, str))}
         try:
