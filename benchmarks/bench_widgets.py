@@ -31,13 +31,16 @@ import numpy as np
 from skimage.transform import rotate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _report import median_time, table, write_section  # noqa: E402
+from _report import core_sources, median_time, table, write_section  # noqa: E402
 from napari_moire import random_dots, superimpose  # noqa: E402
 from napari_moire.synthetic import random_dot_stereo_pair  # noqa: E402
 
 SIZE = 512
 BUDGET_MS = 100.0
 PLUGIN_BUDGET_MS = 10.0
+#: The widget modules the figures rest on, besides the core.
+WIDGET_SOURCES = ["_widgets/_base.py", "_widgets/_fields.py", "_widgets/_layers.py",
+                  "_widgets/_match.py", "_widgets/_superimpose.py"]
 ANGLES = np.linspace(2.0, 8.0, 25)
 
 
@@ -190,7 +193,7 @@ def main(argv=None):
         "runs above a quarter of the available memory or two minutes, saying the estimate.",
     ]
     write_section("bench_widgets", "Live Moiré re-render in the Superimpose widget",
-                  "\n".join(body))
+                  "\n".join(body), sources=core_sources() + WIDGET_SOURCES)
 
 
 if __name__ == "__main__":
