@@ -12,7 +12,7 @@ taken out). Measured in one run:
 - with ``--viewer`` (needs a display, e.g. ``xvfb-run -a``): the widget step split
   into the core call, the plugin's own share, napari's layer update (``layer.data =``)
   and the redraw;
-- the cost of the Match widget's ring-pair search per (rotation, shift, dot) triple
+- the cost of the Match widget's ring-pair search per searched rotation × pixel
   (peak memory by ``tracemalloc``, time), from which the widget estimates a run and
   refuses one the machine cannot hold.
 
@@ -118,11 +118,15 @@ def viewer_rows(repeats):
 
 
 def match_cost_rows():
-    """Peak memory and time of the ring-pair search per (rotation, shift, dot) triple."""
+    """Peak memory and time of the ring-pair search per (searched rotation × pixel)."""
     import tracemalloc
 
     from napari_moire import match
-    from napari_moire._widgets._match import BYTES_PER_TRIPLE, SECONDS_PER_TRIPLE, match_work
+    from napari_moire._widgets._match import (
+        BYTES_PER_ROTATION_PIXEL,
+        SECONDS_PER_ROTATION_PIXEL,
+        match_work,
+    )
 
     a = random_dots((128, 128), 0.05, seed=1)
     b = random_dots((128, 128), 0.05, seed=2)
@@ -130,16 +134,17 @@ def match_cost_rows():
     for max_shift, max_rotation in ((2, 2.0), (5, 4.0), (8, 5.0)):
         estimate, _ = match_work(a.shape, 0, density=float(a.mean()), max_shift=max_shift,
                                  max_rotation=max_rotation)
-        triples = estimate / BYTES_PER_TRIPLE
+        work = estimate / BYTES_PER_ROTATION_PIXEL
         tracemalloc.start()
         start = time.perf_counter()
         match(a, b, max_shift=max_shift, max_rotation=max_rotation)
         seconds = time.perf_counter() - start
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-        rows.append([max_shift, f"{max_rotation:g}", f"{triples:.3g}", f"{peak / 1e6:.0f}",
-                     f"{peak / triples:.0f} (widget: {BYTES_PER_TRIPLE:.0f})",
-                     f"{1e9 * seconds / triples:.0f} (widget: {1e9 * SECONDS_PER_TRIPLE:.0f})"])
+        rows.append([max_shift, f"{max_rotation:g}", f"{work:.3g}", f"{peak / 1e6:.0f}",
+                     f"{peak / work:.0f} (widget: {BYTES_PER_ROTATION_PIXEL:.0f})",
+                     f"{1e9 * seconds / work:.0f} (widget: "
+                     f"{1e9 * SECONDS_PER_ROTATION_PIXEL:.0f})"])
     return rows
 
 
@@ -184,12 +189,12 @@ def main(argv=None):
         body += ["", "_Widget-with-viewer timing not run (pass `--viewer` under a display)._"]
     body += [
         "",
-        "### The Match widget's search cost, per (rotation, shift, dot) triple (128² pair)",
+        "### The Match widget's search cost, per searched rotation × pixel (128² pair)",
         "",
-        table(["max shift (px)", "max rotation (deg)", "triples", "peak memory (MB)",
-               "bytes per triple", "ns per triple"], match_cost_rows()),
+        table(["max shift (px)", "max rotation (deg)", "rotations × pixels", "peak memory (MB)",
+               "bytes per rotation·pixel", "ns per rotation·pixel"], match_cost_rows()),
         "",
-        "The widget multiplies its constants by the triples a run would score and refuses "
+        "The widget multiplies its constants by the rotations × pixels a run would correlate and refuses "
         "runs above a quarter of the available memory or two minutes, saying the estimate.",
     ]
     write_section("bench_widgets", "Live Moiré re-render in the Superimpose widget",

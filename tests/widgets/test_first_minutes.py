@@ -495,16 +495,16 @@ def test_match_refuses_what_the_machine_cannot_run_with_the_estimate(viewer_with
                                                                      monkeypatch):
     from napari_moire._widgets import _match
 
-    monkeypatch.setattr(_match, "_memory_limit", lambda: 1e9)  # a 4 GB laptop
+    monkeypatch.setattr(_match, "_memory_limit", lambda: 4e6)  # almost no memory to spare
     viewer = viewer_with("faces")
     widget = MatchWidget(viewer)
     widget.parameters.max_shift.value = 20
-    widget.parameters.max_rotation.value = 20.0
+    widget.parameters.max_rotation.value = 10.0
     assert widget.run() is None  # refused before any work starts
     message = notifications["error"][0]
     assert "GB" in message and "lower max shift" in message
-    memory, _seconds = match_work((112, 92), 5, max_shift=20, max_rotation=20.0)
-    assert f"{memory / 1e9:.1f} GB" in message
+    memory, _seconds = match_work((112, 92), 5, max_shift=20, max_rotation=10.0)
+    assert memory > 4e6 and f"{memory / 1e9:.1f} GB" in message
     widget.parameters.max_shift.value = 2
     widget.parameters.max_rotation.value = 2.0
     run_widget(widget)

@@ -12,7 +12,7 @@ import os
 import re
 
 from .. import identify, match
-from ..similarity import MAX_BASES, _rotation_steps
+from ..matching._settings import rotation_steps
 from ._base import (
     StageWidget,
     check_cancelled,
@@ -36,10 +36,10 @@ MATCH_METHODS = [
     ("paper (accumulator count)", "paper"),
 ]
 
-#: Measured cost of the ring-pair search (benchmarks/bench_widgets.py, 128² pairs): bytes
-#: and seconds per (rotation, shift, dot) triple it scores at once.
-BYTES_PER_TRIPLE = 70.0
-SECONDS_PER_TRIPLE = 2.0e-7
+#: Measured cost of the ring-pair search (tracemalloc peak, 92×112 to 256² pairs): bytes
+#: and seconds per (searched rotation × image pixel), 27–43 B and 1.1–2.7e-7 s measured.
+BYTES_PER_ROTATION_PIXEL = 35.0
+SECONDS_PER_ROTATION_PIXEL = 2.0e-7
 #: Longest search the widget starts, seconds.
 MAX_SECONDS = 120.0
 
@@ -63,16 +63,14 @@ def match_work(shape, n_candidates: int, *, method: str = CORE["method"],
                max_rotation: float = CORE["max_rotation"]) -> tuple[float, float]:
     """Estimated peak memory (bytes) and time (seconds) of identifying a probe of `shape`.
 
-    The ring-pair search scores every (rotation, shift, dot) triple at once, one
-    candidate at a time; the paper method does no search.
+    The ring-pair search correlates the images once per searched rotation (FFTs of
+    the image size, whatever the shift range): both grow with rotations × pixels,
+    one candidate at a time; the paper method does no search.
     """
     if method != "pairs":
         return 0.0, 0.0
-    rotations = len(_rotation_steps(tuple(shape[:2]), float(max_rotation), float(tolerance)))
-    shifts = (2 * int(max_shift) + 1) ** 2
-    dots = min(MAX_BASES, max(1, int(density * shape[0] * shape[1])))
-    triples = rotations * shifts * dots
-    return BYTES_PER_TRIPLE * triples, SECONDS_PER_TRIPLE * triples * (n_candidates + 1)
+    work = len(rotation_steps(tuple(shape[:2]), float(max_rotation))) * shape[0] * shape[1]
+    return BYTES_PER_ROTATION_PIXEL * work, SECONDS_PER_ROTATION_PIXEL * work * (n_candidates + 1)
 
 
 def _options(method, density, average, tolerance, max_shift, max_rotation, min_significance,
