@@ -195,7 +195,8 @@ def main(argv=None):
                "bytes per rotation·pixel", "ns per rotation·pixel"], match_cost_rows()),
         "",
         "The widget multiplies its constants by the rotations × pixels a run would correlate "
-        "and refuses runs above a quarter of the available memory or two minutes, saying the estimate.",
+        "and refuses runs above a quarter of the available memory or two minutes, saying "
+        "the estimate.",
     ]
     write_section("bench_widgets", "Live Moiré re-render in the Superimpose widget",
                   "\n".join(body), sources=core_sources() + WIDGET_SOURCES)
