@@ -15,8 +15,23 @@ import plugin_tour  # noqa: E402
 
 @pytest.fixture(scope="module")
 def tour(tmp_path_factory):
+    # In a process of its own: the tour starts napari, which registers the plugin once per
+    # process, and the other widget tests of this run have registered it already.
+    import dataclasses
+    import json
+    import subprocess
+
     folder = tmp_path_factory.mktemp("tour")
-    return folder, plugin_tour.tour(folder)
+    code = ("import dataclasses, json, sys; from pathlib import Path; "
+            f"sys.path.insert(0, {str(ROOT / 'benchmarks')!r}); import plugin_tour; "
+            f"steps = plugin_tour.tour(Path({str(folder)!r})); "
+            "print(json.dumps([dataclasses.asdict(s) for s in steps]))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=600, check=True)
+    fields = {f.name for f in dataclasses.fields(plugin_tour.Step)}
+    steps = [plugin_tour.Step(**{k: v for k, v in row.items() if k in fields})
+             for row in json.loads(run.stdout.strip().splitlines()[-1])]
+    return folder, steps
 
 
 def _image(folder, step):
