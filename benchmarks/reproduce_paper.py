@@ -240,11 +240,18 @@ def paper_rule_score(probe, image, angle: float = 3.0) -> float:
 
 
 def face_trials(seeds: int) -> dict:
-    """Paper Fig. 9 (image 4 against images 1-4) and Figs. 10-11 (image 4 noisier)."""
-    from napari_moire.samples import face_set
+    """Paper Fig. 9 (image 4 against images 1-4) and Figs. 10-11 (image 4 noisier).
+
+    The faces are photo 1 of ORL subjects s1-s4 from ``../shared/datasets/orl_faces``.
+    """
+    import imageio.v3 as iio
     from napari_moire.similarity import add_noise
 
-    gallery = face_set().gallery[:4]
+    folder = ROOT.parent / "shared" / "datasets" / "orl_faces"
+    if not (folder / "s1" / "1.pgm").is_file():
+        raise SystemExit(f"the ORL faces are not at {folder} (folders s1..s40 of 10 PGM "
+                         "photos); the face experiments need them")
+    gallery = [iio.imread(folder / f"s{subject}" / "1.pgm") for subject in (1, 2, 3, 4)]
     probe = 3
     out = {"fig9": {}, "noise": {}}
     for method in ("paper", "pairs"):

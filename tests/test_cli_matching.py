@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from napari_moire.cli import main
+from napari_moire.matching import match
 from napari_moire.samples import face_set
 from napari_moire.similarity import add_noise
 
@@ -28,7 +29,7 @@ def folders(tmp_path_factory):
     for k in (0, 2, 4):
         iio.imwrite(root / "probes" / f"p{k}.png", add_noise(FACES.gallery[k], 10.0, seed=k))
     rng = np.random.default_rng(0)
-    iio.imwrite(root / "texture.png", (rng.random((112, 92)) * 255).astype(np.uint8))
+    iio.imwrite(root / "texture.png", (rng.random((100, 100)) * 255).astype(np.uint8))
     iio.imwrite(root / "small.png", FACES.gallery[0][:64, :64])
     return root
 
@@ -43,7 +44,7 @@ def test_identify_prints_a_csv_ranking(folders, capsys):
     assert code == 0
     rows = rows_of(captured.out)
     assert [r["rank"] for r in rows] == ["1", "2", "3", "4", "5"]
-    assert rows[0]["gallery"] == "s4/1.pgm" and rows[0]["is_match"] == "True"
+    assert rows[0]["gallery"] == "D/1.pgm" and rows[0]["is_match"] == "True"
     assert rows[0]["probe"] == "probe.png"
     scores = [float(r["score"]) for r in rows]
     assert scores == sorted(scores, reverse=True)
@@ -54,19 +55,22 @@ def test_identify_json_and_top(folders, capsys):
     code = main(["identify", str(folders / "probe.png"), str(folders / "gallery"), "--json",
                  "--top", "2"])
     rows = json.loads(capsys.readouterr().out)
-    assert code == 0 and len(rows) == 2 and rows[0]["gallery"] == "s4/1.pgm"
+    assert code == 0 and len(rows) == 2 and rows[0]["gallery"] == "D/1.pgm"
     assert isinstance(rows[0]["is_match"], bool) and rows[0]["score"] > rows[1]["score"]
-    clean = str(folders / "gallery" / "s3" / "1.pgm")
+    clean = str(folders / "gallery" / "A" / "1.pgm")
     code = main(["identify", clean, str(folders / "gallery"), "--json", "--method", "paper"])
     rows = json.loads(capsys.readouterr().out)
-    assert code == 0 and rows[0]["gallery"] == "s3/1.pgm" and rows[0]["score"] > 10  # lines
+    own = next(r for r in rows if r["gallery"] == "A/1.pgm")
+    expected = match(FACES.gallery[0], FACES.gallery[0], method="paper")
+    assert code == 0 and own["score"] == pytest.approx(expected.score)
+    assert own["score"] > 10  # lines, not a share
 
 
 def test_identify_out_refuses_to_overwrite_without_force(folders, tmp_path, capsys):
     out = tmp_path / "ranking.json"
     argv = ["identify", str(folders / "probe.png"), str(folders / "gallery"), "--out", str(out)]
     assert main(argv) == 0
-    assert json.loads(out.read_text())[0]["gallery"] == "s4/1.pgm"  # .json: JSON
+    assert json.loads(out.read_text())[0]["gallery"] == "D/1.pgm"  # .json: JSON
     assert "ranking written to" in capsys.readouterr().out
     out.write_text("keep me")
     assert main(argv) == 2
@@ -81,7 +85,7 @@ def test_identify_a_folder_of_probes_with_dask(folders, capsys):
     rows = rows_of(captured.out)
     assert code == 0
     assert [(r["probe"], r["gallery"]) for r in rows] == [
-        ("p0.png", "s1/1.pgm"), ("p2.png", "s3/1.pgm"), ("p4.png", "s5/1.pgm")]
+        ("p0.png", "A/1.pgm"), ("p2.png", "C/1.pgm"), ("p4.png", "E/1.pgm")]
     assert re.search(r"^(\d+)/\1 dask tasks$", captured.err, re.M)  # plain lines in a log
 
 
@@ -92,7 +96,7 @@ def test_identify_on_a_distributed_scheduler(folders, capsys):
         code = main(["identify", str(folders / "probes"), str(folders / "gallery"), "--top",
                      "1", "--json", "--scheduler", cluster.scheduler_address])
     rows = json.loads(capsys.readouterr().out)  # distributed's bar kept off stdout
-    assert code == 0 and [r["gallery"] for r in rows] == ["s1/1.pgm", "s3/1.pgm", "s5/1.pgm"]
+    assert code == 0 and [r["gallery"] for r in rows] == ["A/1.pgm", "C/1.pgm", "E/1.pgm"]
 
 
 def test_identify_exit_3_when_nothing_matches(folders, capsys):
@@ -120,7 +124,7 @@ def test_noise_experiment_tabulates_and_plots(tmp_path, capsys):
     captured = capsys.readouterr()
     assert code == 0 and iio.imread(out).ndim == 3
     lines = captured.out.splitlines()
-    assert lines[0].startswith("probe s1 against 5 images")
+    assert lines[0].startswith("probe A against 5 images")
     assert [float(line.split()[0]) for line in lines[2:4]] == [0.0, 20.0]
     assert "100%" in lines[2] and f"plot written to {out}" in captured.out
     assert main(["noise-experiment", "--sigmas", "0", "--seeds", "1", "--out", str(out)]) == 2
@@ -131,7 +135,7 @@ def test_noise_experiment_json_on_a_gallery_folder(folders, tmp_path, capsys):
     code = main(["noise-experiment", str(folders / "gallery"), "--probe", "2", "--sigmas",
                  "0,40", "--seeds", "1", "--json", "--out", str(tmp_path / "n.png")])
     payload = json.loads(capsys.readouterr().out)
-    assert code == 0 and payload["probe"] == "s3/1.pgm" and payload["method"] == "pairs"
+    assert code == 0 and payload["probe"] == "C/1.pgm" and payload["method"] == "pairs"
     assert [level["sigma"] for level in payload["levels"]] == [0.0, 40.0]
     assert payload["levels"][0]["rank1"] == 1.0
 

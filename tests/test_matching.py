@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 ORL = ROOT.parent / "shared" / "datasets" / "orl_faces"
 AR = ROOT.parent / "shared" / "datasets" / "ar_faces"
 FACES = face_set()
-GALLERY = FACES.gallery  # five ORL faces, 112 x 92 uint8
+GALLERY = FACES.gallery  # five sample faces, 100 x 100 uint8
 CAMERA = transform.resize(data.camera().astype(float), (128, 128), anti_aliasing=True) * 255
 
 
@@ -138,7 +138,7 @@ def test_noise_is_survived_with_the_enhancement_stage():
 
 
 def test_a_shift_is_found_and_reported_as_b_of_p_equals_a_of_p_plus_delta():
-    face = GALLERY[0]
+    face = CAMERA  # detail at the pixel scale: the upsampled faces still overlap 2 px away
     shifted = ndimage.shift(face.astype(float), (-2, 1), mode="nearest")  # b(p) = a(p + (2, -1))
     found = match(face, shifted)
     assert found.is_match
@@ -181,7 +181,7 @@ def test_the_paper_rule_counts_lines_against_the_windows_that_hold_dots():
     assert result.paper_windows == 64 and result.threshold == 25.0  # the paper's set-up
     assert result.score == result.accumulator_count >= 25.0
     face = match(GALLERY[0], GALLERY[0], method="paper")
-    assert face.paper_windows <= 42  # 112 x 92: 7 x 6 windows
+    assert face.paper_windows <= 36  # 100 x 100: 6 x 6 windows
     assert face.threshold == pytest.approx(25.0 * face.paper_windows / 64)
     plain = np.zeros((128, 128), dtype=bool)
     plain[32:96, 32:96] = random_dots((64, 64), 0.05, seed=3)  # dots on a plain background
@@ -277,7 +277,7 @@ def test_impossible_options_are_refused(kwargs, error, text):
 
 def test_bad_images_are_refused_with_what_to_do():
     with pytest.raises(ValueError, match="same shape"):
-        match(GALLERY[0], GALLERY[0][:100])
+        match(GALLERY[0], GALLERY[0][:90])
     with pytest.raises(ValueError, match="NaN"):
         match(np.full((64, 64), np.nan), CAMERA[:64, :64])
     with pytest.raises(ValueError, match="constant"):
@@ -341,8 +341,8 @@ def test_identify_refuses_bad_galleries(tmp_path):
         identify(GALLERY[0], GALLERY[0])
     with pytest.raises(ValueError, match="empty"):
         identify(GALLERY[0], [])
-    with pytest.raises(ValueError, match="gallery image 1 is 100x92"):
-        identify(GALLERY[0], [GALLERY[0], GALLERY[1][:100]])
+    with pytest.raises(ValueError, match="gallery image 1 is 90x100"):
+        identify(GALLERY[0], [GALLERY[0], GALLERY[1][:90]])
     with pytest.raises(TypeError, match="gallery"):
         identify(GALLERY[0], 42)
     with pytest.raises(ValueError, match="no image files"):

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import doctest
-import fnmatch
 import tomllib
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import pytest
+from skimage import transform
 
 from napari_moire import samples
 
@@ -54,32 +53,29 @@ def test_motorcycle_pair_has_ground_truth_and_camera():
     assert sample.camera.focal_px == 994.978 and sample.camera.doffs == 31.086
 
 
-def test_face_set_reads_the_bundled_orl_images():
+def test_face_set_is_five_upsampled_lfw_faces_and_a_noisy_probe():
+    from skimage.data import lfw_subset
+
     faces = samples.face_set()
-    assert faces.names == ["s1", "s2", "s3", "s4", "s5"]
-    assert all(img.shape == (112, 92) and img.dtype == np.uint8 for img in faces.gallery)
-    assert all(img.shape == (112, 92) for img in faces.second_photos)
+    assert faces.names == ["A", "B", "C", "D", "E"]
+    assert all(img.shape == (100, 100) and img.dtype == np.uint8 for img in faces.gallery)
+    small = transform.resize(faces.gallery[1].astype(float) / 255, (25, 25), anti_aliasing=True)
+    assert np.abs(small - lfw_subset()[1]).mean() < 0.02  # the LFW face, 4x larger
     truth = faces.gallery[faces.probe_index].astype(float)
-    assert 7 < (faces.probe - truth).std() < 11
+    assert 9 < (faces.probe - truth).std() < 11
     others = [k for k in range(5) if k != faces.probe_index]
     assert all(np.abs(faces.gallery[k].astype(float) - truth).mean() > 10 for k in others)
+    for face, retake in zip(faces.gallery, faces.retakes, strict=True):
+        assert retake.shape == face.shape and 1.05 < retake.mean() / face.mean() < 1.15
+        assert not np.array_equal(retake, face)
 
 
-def test_bundled_files_are_packaged():
-    """Every file in sample_data/ is matched by pyproject's package-data (non-editable
-    installs have it), and is read through importlib.resources, not a path."""
+def test_no_images_are_bundled():
+    """The samples are made at run time; no face database is redistributed."""
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
-    assert "napari_moire.sample_data" in config["packages"]
-    patterns = config["package-data"]["napari_moire.sample_data"]
-    bundled = sorted(p.name for p in (ROOT / "sample_data").iterdir() if p.suffix != ".py"
-                     and p.name != "__pycache__")
-    assert bundled, "sample_data/ is empty"
-    for name in bundled:
-        assert any(fnmatch.fnmatch(name, pattern) for pattern in patterns), name
-    assert "napari.yaml" in config["package-data"]["napari_moire"]
-    package = resources.files("napari_moire.sample_data")
-    assert package.joinpath("orl_s1_1.pgm").read_bytes().startswith(b"P5")
-    assert "Olivetti Research Laboratory" in package.joinpath("README.md").read_text()
+    assert config["packages"] == [p for p in config["packages"] if "sample_data" not in p]
+    assert config["package-data"] == {"napari_moire": ["napari.yaml"]}
+    assert [p.name for p in (ROOT / "sample_data").iterdir()] == ["README.md"]
 
 
 @pytest.mark.parametrize("key", list(samples.SAMPLES))
@@ -100,7 +96,7 @@ EXPECTED_LAYERS = {
     "two_regions": ["left", "right", "regions"],
     "camera": ["camera", "camera shifted", "camera shifted + noise"],
     "motorcycle": ["motorcycle left", "motorcycle right", "ground-truth disparity"],
-    "faces": ["face s1", "face s2", "face s3", "face s4", "face s5", "probe"],
+    "faces": ["face A", "face B", "face C", "face D", "face E", "probe"],
 }
 
 

@@ -675,7 +675,7 @@ def build_parser() -> argparse.ArgumentParser:
     noise = sub.add_parser("noise-experiment",
                            help="the paper's Figs. 10-11: scores as a probe gets noisier")
     noise.add_argument("gallery", nargs="?", default=None,
-                       help="folder of gallery images (default: the five bundled ORL faces)")
+                       help="folder of gallery images (default: the five sample faces)")
     noise.add_argument("--probe", type=int, default=0,
                        help="gallery index of the image made noisy (default: %(default)s)")
     noise.add_argument("--sigmas", default="0,5,10,20,30,40,60,80",

@@ -41,7 +41,7 @@ contributions:
       title: Middlebury Motorcycle stereo pair
       python_name: napari_moire.samples:motorcycle_layers
     - id: napari-moire.sample_faces
-      title: Faces (ORL) with a probe
+      title: Faces with a probe
       python_name: napari_moire._widgets._sample_views:faces_sample
   widgets:
     - command: napari-moire.pipeline_widget
@@ -74,7 +74,7 @@ contributions:
       display_name: Middlebury Motorcycle (with ground truth)
       command: napari-moire.sample_motorcycle
     - key: faces
-      display_name: Five faces (ORL) and a probe
+      display_name: Five faces and a probe
       command: napari-moire.sample_faces
   menus:
     napari/layers/filter:

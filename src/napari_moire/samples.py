@@ -16,15 +16,13 @@ two_regions     ``left``, ``right``, ``regions`` (labels)
 camera          ``camera``, ``camera shifted``, ``camera shifted + noise``
 motorcycle      ``motorcycle left``, ``motorcycle right``,
                 ``ground-truth disparity``
-faces           ``face s1`` … ``face s5``, ``probe``
+faces           ``face A`` … ``face E``, ``probe``
 ==============  ==========================================================
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from importlib import resources
-
 import numpy as np
 
 from .synthetic import random_dot_stereo_pair
@@ -113,23 +111,26 @@ class FaceSample:
 
     Attributes
     ----------
-    gallery : list of ndarray (uint8, 112 × 92)
-        One photo per subject, in the order of `names`.
+    gallery : list of ndarray (uint8, 100 × 100)
+        One photo per person, in the order of `names`.
     names : list of str
-        ``"s1"``, ``"s2"``, … (ORL subject folders).
+        ``"A"`` … ``"E"``.
     probe : ndarray
         The probe image.
     probe_index : int
-        Index in `gallery` of the subject the probe shows.
-    second_photos : list of ndarray
-        Another photo of each subject (same order), for harder trials.
+        Index in `gallery` of the person the probe shows.
+    retakes : list of ndarray
+        Each gallery photo seen again, in the same order: rotated 2° and shifted
+        by (1, −1) px, 10 % brighter, with noise of 4 gray levels. It is the
+        same photo, not another photo of the person (the face set has one per
+        person).
     """
 
     gallery: list
     names: list
     probe: np.ndarray
     probe_index: int
-    second_photos: list
+    retakes: list
 
 
 def random_dot_pair(disparity: float = 3.0, size: int = 128, seed: int = 1) -> StereoSample:
@@ -208,34 +209,55 @@ def motorcycle_pair() -> StereoSample:
                         camera=MIDDLEBURY_MOTORCYCLE)
 
 
-_FACE_SUBJECTS = ("s1", "s2", "s3", "s4", "s5")
+_FACE_NAMES = ("A", "B", "C", "D", "E")
+
+#: Upsampling of the 25 × 25 faces of scikit-image's LFW subset to a size the
+#: matcher's shift search and the dot densities are made for.
+_FACE_UPSAMPLING = 4
 
 
-def _read_face(name: str) -> np.ndarray:
-    import imageio.v3 as iio
+def _lfw_faces() -> list[np.ndarray]:
+    from skimage.data import lfw_subset
+    from skimage.transform import resize
 
-    data = resources.files("napari_moire.sample_data").joinpath(f"orl_{name}.pgm").read_bytes()
-    return np.asarray(iio.imread(data, extension=".pgm"))
+    faces = lfw_subset()[: len(_FACE_NAMES)]  # the first 100 of the subset are faces
+    size = (faces.shape[1] * _FACE_UPSAMPLING, faces.shape[2] * _FACE_UPSAMPLING)
+    return [np.clip(np.rint(resize(face, size, order=3) * 255), 0, 255).astype(np.uint8)
+            for face in faces]
+
+
+def _retake(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    from skimage.transform import EuclideanTransform, warp
+
+    center = (np.asarray(image.shape[::-1], dtype=np.float64) - 1) / 2
+    about_center = (EuclideanTransform(translation=-center)
+                    + EuclideanTransform(rotation=np.deg2rad(2.0))
+                    + EuclideanTransform(translation=center + (-1.0, 1.0)))
+    moved = warp(image.astype(np.float64), about_center.inverse, order=1, mode="edge")
+    retaken = 1.1 * moved + rng.normal(0.0, 4.0, image.shape)
+    return np.clip(np.rint(retaken), 0, 255).astype(np.uint8)
 
 
 def face_set(probe_index: int = 2, noise_sigma: float = 10.0, seed: int = 0) -> FaceSample:
-    """Five ORL faces (Olivetti Research Laboratory, see sample_data/README.md) and a probe.
+    """Five faces of scikit-image's LFW subset, upsampled to 100 × 100, and a probe.
 
-    The probe is gallery photo `probe_index` with Gaussian noise of `noise_sigma`
-    gray levels, the paper's protocol (§3: the same image, noisier and noisier).
+    The faces are the first five of :func:`skimage.data.lfw_subset` (Labeled
+    Faces in the Wild), 25 × 25 there, upsampled 4× (bicubic). The probe is
+    gallery photo `probe_index` with Gaussian noise of `noise_sigma` gray
+    levels, the paper's protocol (§3: the same image, noisier and noisier).
 
     Examples
     --------
     >>> faces = face_set()
     >>> len(faces.gallery), faces.gallery[0].shape, faces.names[faces.probe_index]
-    (5, (112, 92), 's3')
+    (5, (100, 100), 'C')
     """
-    gallery = [_read_face(f"{s}_1") for s in _FACE_SUBJECTS]
-    second = [_read_face(f"{s}_2") for s in _FACE_SUBJECTS]
+    gallery = _lfw_faces()
+    rng = np.random.default_rng(seed)
     base = gallery[probe_index].astype(np.float64)
-    noise = np.random.default_rng(seed).normal(0.0, noise_sigma, base.shape)
-    probe = np.clip(np.rint(base + noise), 0, 255).astype(np.uint8)
-    return FaceSample(gallery, list(_FACE_SUBJECTS), probe, probe_index, second)
+    probe = np.clip(np.rint(base + rng.normal(0.0, noise_sigma, base.shape)), 0, 255)
+    retakes = [_retake(face, rng) for face in gallery]
+    return FaceSample(gallery, list(_FACE_NAMES), probe.astype(np.uint8), probe_index, retakes)
 
 
 def _dots_pair_layers(sample: StereoSample) -> list:
@@ -301,7 +323,7 @@ _FACE_COLUMNS = 3
 
 
 def faces_layers() -> list:
-    """Layers ``face s1`` … ``face s5`` and ``probe`` in a 3 × 2 grid, the probe last.
+    """Layers ``face A`` … ``face E`` and ``probe`` in a 3 × 2 grid, the probe last.
 
     Through napari's File → Open Sample the view is then reset to show them all
     (napari itself frames only the first layer it adds).

@@ -363,9 +363,9 @@ def test_region_label_sits_in_its_region_with_a_leader_to_its_centre(viewer_with
 
 def test_match_error_names_the_layer(viewer_with, run_widget, notifications):
     viewer = viewer_with("faces")
-    viewer.add_image(np.zeros((112, 92)), name="blank face")
+    viewer.add_image(np.zeros((100, 100)), name="blank face")
     widget = MatchWidget(viewer)
-    widget.inputs.candidates.value = [viewer.layers["face s1"], viewer.layers["blank face"]]
+    widget.inputs.candidates.value = [viewer.layers["face A"], viewer.layers["blank face"]]
     run_widget(widget)
     assert notifications["error"]
     assert "gallery image" not in notifications["error"][0]
@@ -404,7 +404,7 @@ def test_gui_without_a_display_says_so(tmp_path):
 # -- issue 16: promises the widgets must keep ---------------------------------------------
 def test_match_opens_with_a_3d_image_in_the_viewer(viewer_with, run_widget, notifications):
     viewer = viewer_with("faces")
-    viewer.add_image(np.zeros((4, 112, 92)), name="stack")
+    viewer.add_image(np.zeros((4, 100, 100)), name="stack")
     widget = MatchWidget(viewer)
     assert viewer.layers["stack"] not in widget.inputs.candidates.value
     widget.inputs.probe.value = viewer.layers["stack"]  # chosen: refused then

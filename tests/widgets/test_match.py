@@ -8,7 +8,7 @@ import pytest
 from napari_moire import identify, match
 from napari_moire._widgets._match import MatchWidget
 
-FACES = ["face s1", "face s2", "face s3", "face s4", "face s5"]
+FACES = ["face A", "face B", "face C", "face D", "face E"]
 
 
 def test_probe_is_identified_among_the_faces(viewer_with, run_widget, freeze):
@@ -24,29 +24,29 @@ def test_probe_is_identified_among_the_faces(viewer_with, run_widget, freeze):
     rows = widget.table.rows
     assert [row["rank"] for row in rows] == [1, 2, 3, 4, 5]
     assert [row["candidate"] for row in rows] == [FACES[k] for k in expected.order]
-    assert rows[0]["candidate"] == "face s3" and rows[0]["match"] is True
+    assert rows[0]["candidate"] == "face C" and rows[0]["match"] is True
     assert [row["match"] for row in rows[1:]] == [False] * 4
     np.testing.assert_allclose([row["score"] for row in rows], expected.scores[expected.order])
 
     moire = viewer.layers["Moiré (probe, best candidate)"]
-    np.testing.assert_array_equal(moire.data, match(probe, viewer.layers["face s3"].data).moire)
+    np.testing.assert_array_equal(moire.data, match(probe, viewer.layers["face C"].data).moire)
     # beside the probe, not over it
     probe_layer = viewer.layers["probe"]
     assert moire.translate[0] == probe_layer.translate[0]
     assert moire.translate[1] >= probe_layer.translate[1] + probe.shape[1]
     assert rows[0]["decision"].startswith("score ") and " ≥ " in rows[0]["decision"]
     assert " < " in rows[1]["decision"]
-    assert widget.status.value.startswith("best: face s3, a match")
+    assert widget.status.value.startswith("best: face C, a match")
     intact()
 
 
 def test_one_candidate_that_does_not_match(viewer_with, run_widget, notifications):
     viewer = viewer_with("faces")
     widget = MatchWidget(viewer)
-    widget.inputs.candidates.value = [viewer.layers["face s1"]]
+    widget.inputs.candidates.value = [viewer.layers["face A"]]
     run_widget(widget)
     (row,) = widget.table.rows
-    assert row["candidate"] == "face s1" and row["match"] is False
+    assert row["candidate"] == "face A" and row["match"] is False
     assert notifications["info"] and "no candidate matches" in notifications["info"][0]
     assert not notifications["error"]
 
@@ -63,7 +63,7 @@ def test_paper_method_uses_its_threshold(viewer_with, run_widget):
     expected = identify(probe, [viewer.layers[name].data for name in FACES], method="paper",
                         threshold=5.0, average=3)
     scores = {row["candidate"]: row["score"] for row in widget.table.rows}
-    assert scores["face s3"] == pytest.approx(expected.scores[2])
+    assert scores["face C"] == pytest.approx(expected.scores[2])
     assert all(row["threshold"] == 5.0 for row in widget.table.rows)
 
 
@@ -79,11 +79,11 @@ def test_no_candidates_is_refused(viewer_with, run_widget, notifications):
 def test_the_probe_as_its_own_candidate_matches_perfectly(viewer_with, run_widget):
     viewer = viewer_with("faces")
     widget = MatchWidget(viewer)
-    widget.inputs.candidates.value = [viewer.layers["face s1"], viewer.layers["probe"]]
+    widget.inputs.candidates.value = [viewer.layers["face A"], viewer.layers["probe"]]
     run_widget(widget)
     best, other = widget.table.rows
     assert best["candidate"] == "probe" and best["match"] is True
-    assert other["candidate"] == "face s1" and best["score"] > other["score"]
+    assert other["candidate"] == "face A" and best["score"] > other["score"]
 
 
 def test_candidates_of_another_size_are_an_error(viewer_with, run_widget, notifications):

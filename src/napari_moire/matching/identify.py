@@ -235,7 +235,7 @@ def identify(probe, gallery, angle: float = 3.0, *, progress=None, **options) ->
     >>> faces = face_set(probe_index=3, noise_sigma=20.0)
     >>> result = identify(faces.probe, faces.gallery)
     >>> result.best, faces.names[result.best], result.found
-    (3, 's4', True)
+    (3, 'D', True)
     >>> int(result.is_match.sum())
     1
     """
@@ -310,7 +310,7 @@ def identify_many(
     --------
     >>> from napari_moire.samples import face_set
     >>> faces = face_set()
-    >>> batch = identify_many(faces.second_photos, faces.gallery, scheduler="synchronous",
+    >>> batch = identify_many(faces.retakes, faces.gallery, scheduler="synchronous",
     ...                       progress=False)
     >>> batch.scores.shape, batch.best.shape
     ((5, 5), (5,))

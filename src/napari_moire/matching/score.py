@@ -305,10 +305,10 @@ def match(
     Examples
     --------
     >>> from napari_moire.samples import face_set
-    >>> faces = face_set(probe_index=2, noise_sigma=10.0)  # ORL faces; probe: face 2 + noise
+    >>> faces = face_set(probe_index=2, noise_sigma=10.0)  # five faces; probe: face 2 + noise
     >>> same = match(faces.probe, faces.gallery[2])
     >>> same.found, same.center, bool(same.p_value <= same.far)
-    (True, array([55.5, 45.5]), True)
+    (True, array([49.5, 49.5]), True)
     >>> other = match(faces.probe, faces.gallery[0])
     >>> other.found, other.reason.startswith("no match")
     (False, True)

@@ -1,1 +1,0 @@
-"""Bundled sample data (a small subset of the ORL faces, see README.md here)."""
