@@ -161,7 +161,7 @@ def tour(folder: Path) -> list[Step]:
         match.run_blocking()
         rows = match.table.rows
         steps.append(Step(
-            "Match a face", "Open **Five faces (ORL) and a probe** (laid out as a grid) and "
+            "Match a face", "Open **Five faces and a probe** (laid out as a grid) and "
             "**Layers → Measure → Match**: the probe and the five candidates are chosen. "
             "**Run**.",
             f"{match.output.message}. The Moiré image of the probe with its best candidate "
