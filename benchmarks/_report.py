@@ -67,9 +67,15 @@ def median_time(fn, repeats: int = 5, warmup: int = 1) -> float:
 
 
 def table(header: list[str], rows: list[list]) -> str:
-    """A Markdown table; floats are printed as given (format them before)."""
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    """A Markdown table; floats are printed as given (format them before).
+
+    A ``|`` inside a cell is escaped, so that it cannot split the cell.
+    """
+    def cells(row):
+        return "| " + " | ".join(str(c).replace("|", "\\|") for c in row) + " |"
+
+    lines = [cells(header), "|" + "---|" * len(header)]
+    lines += [cells(row) for row in rows]
     return "\n".join(lines)
 
 

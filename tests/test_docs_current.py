@@ -37,6 +37,14 @@ def test_section_is_current(name, body):
         f"changed): run python benchmarks/{name}.py")
 
 
+def test_every_table_row_has_its_header_s_cells():
+    """A bare ``|`` in a cell (say ``|error|``) would split it and shift the columns."""
+    for text in (TEXT, _report.README.read_text(encoding="utf-8")):
+        for block in re.findall(r"(?:^\|.*\|\n)+", text, re.M):
+            lines = block.splitlines()
+            widths = {len(re.split(r"(?<!\\)\|", line)) for line in lines}
+            assert len(widths) == 1, f"a table row has more or fewer cells: {lines[0]}"
+
 
 def test_readme_table_is_the_rendering_of_the_sections():
     readme = _report.README.read_text(encoding="utf-8")
