@@ -56,7 +56,8 @@ def test_readme_table_is_the_rendering_of_the_sections():
 def test_architecture_lists_every_module():
     text = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
     for path in _report.PACKAGE.rglob("*.py"):
-        name = path.parent.name if path.name == "__init__.py" else path.stem
+        inner = path.name == "__init__.py" and path.parent != _report.PACKAGE
+        name = path.parent.name if inner else path.stem
         assert f"`{name}" in text or f"{name}`" in text or f"{name}.py" in text, (
             f"docs/architecture.md does not say where {path.relative_to(_report.PACKAGE)} "
             "fits: add it to its table")
