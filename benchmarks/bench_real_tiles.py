@@ -8,9 +8,13 @@ answer" counts as an infinite error. Peers on the same tiles in the same run:
 ``skimage.registration.phase_cross_correlation`` (upsample 100, its default
 normalisation) and ``cv2.phaseCorrelate``.
 
-The ablation splits napari-moire's answer into its stages on the same tiles: the
-fixed-point vote peak alone (integer: the coarse step), and the fit of the ring
-centre from it (the Moiré stage, the number napari-moire reports).
+The ablation splits napari-moire's answer into its stages on the same tiles and the
+same dots (``dot_positions``, the "blobs" that ``measure_disparity`` uses): the
+fixed-point vote peak alone (integer: the coarse step), the fit of the ring centre
+alone (started from zero disparity, no votes), and the fit from the vote peak (the
+number napari-moire reports). A paired bootstrap over the tiles gives how far the
+difference to phase correlation is from noise, and the signed median errors show
+what both methods share (a scene's ground truth offset from its images).
 
 Run: ``python benchmarks/bench_real_tiles.py`` (``--quick`` for every 4th tile).
 Writes the ``bench_real_tiles`` section of docs/benchmarks.md.
@@ -33,7 +37,8 @@ import napari_moire as nm  # noqa: E402
 from _report import table, write_section  # noqa: E402
 from _scenes import scenes  # noqa: E402
 from napari_moire.disparity import default_max_disparity  # noqa: E402
-from napari_moire.rings import offset_votes  # noqa: E402
+from napari_moire.dots import dot_positions  # noqa: E402
+from napari_moire.rings import known_apart, offset_votes  # noqa: E402
 
 TILE, STRIDE, ANGLE = 48, 24, 5.0
 
@@ -74,15 +79,23 @@ def phase_cv2(left, right):
 
 
 def moire_stages(left, right):
-    """(vote peak alone, final answer) of measure_disparity on one tile pair."""
-    result = nm.measure_disparity(left, right, angle=ANGLE)
-    dots_l = nm.to_dots(left, density=0.05)
-    dots_r = nm.to_dots(right, density=0.05)
-    votes = offset_votes(np.argwhere(dots_l), np.argwhere(dots_r),
-                         default_max_disparity(left.shape, ANGLE))
+    """The stages of measure_disparity on one tile pair, on its own dots: the vote
+    peak alone, the fit alone (from zero disparity), and the pair offsets of the
+    reported fit (their median, a diagnostic of tiles that hold two surfaces)."""
+    points_l, points_r = dot_positions(left), dot_positions(right)
+    votes = offset_votes(points_l, points_r, default_max_disparity(left.shape, ANGLE))
     coarse = float(votes.best()[0][1])
-    final = result.disparity if result.found else np.nan
-    return coarse, final, result
+    alone = nm.measure_disparity(left, right, angle=ANGLE, guess=(0.0, 0.0))
+    return coarse, alone.disparity if alone.found else np.nan, points_l, points_r
+
+
+def pair_offsets_median(points_l, points_r, vector):
+    """Median horizontal offset p − r of the pairs the fitted field explains (the
+    reported fit is their mean: with a known rotation, a partner within the tolerance
+    of A(p − δ − c) + c is one within it of p − δ)."""
+    pairing = known_apart(points_l, points_r)
+    ok, partner = pairing.find(pairing.bases - vector, pairing.tolerance)
+    return float(np.median(pairing.bases[ok, 1] - partner[ok, 1])) if ok.any() else np.nan
 
 
 def _check_signs():
@@ -104,6 +117,30 @@ def summarize(errors):
     }
 
 
+def signed_median(errors):
+    """Median of the answered signed errors (a bias both methods share is the scene's)."""
+    e = np.asarray(errors, dtype=np.float64)
+    return float(np.median(e[np.isfinite(e)]))
+
+
+def paired_gap(errors_a, errors_b, rng, draws=2000):
+    """median|a| − median|b| over the tiles and its 90 % interval from a paired
+    bootstrap of the tiles (no answer: infinite error)."""
+    a = np.abs(np.where(np.isfinite(errors_a), errors_a, np.inf))
+    b = np.abs(np.where(np.isfinite(errors_b), errors_b, np.inf))
+    picks = rng.integers(0, len(a), (draws, len(a)))
+    gaps = np.median(a[picks], axis=1) - np.median(b[picks], axis=1)
+    lo, hi = np.percentile(gaps, [5, 95])
+    return float(np.median(a) - np.median(b)), float(lo), float(hi)
+
+
+def limits_row(name, errs, rng):
+    """One row of the limits table: the gap to skimage PC, both biases, the median of pairs."""
+    gap, lo, hi = paired_gap(errs["moire"], errs["skimage"], rng)
+    return [name, f"{gap:+.3f} ({lo:+.3f} … {hi:+.3f})", f"{signed_median(errs['moire']):+.3f}",
+            f"{signed_median(errs['skimage']):+.3f}", f"{summarize(errs['median'])['median']:.3f}"]
+
+
 def run(every=1, seed=0):
     _check_signs()
     rng = np.random.default_rng(seed)
@@ -111,17 +148,22 @@ def run(every=1, seed=0):
     conf_rows = []
     for name, left_rgb, right_rgb, gt in scenes():
         left, right = rgb2gray(left_rgb), rgb2gray(right_rgb)
-        errs = {k: [] for k in ("moire", "coarse", "skimage", "cv2")}
+        errs = {k: [] for k in ("moire", "coarse", "alone", "median", "skimage", "cv2")}
         times = {k: 0.0 for k in ("moire", "skimage", "cv2")}
         for r, c, truth, shift in tiles(gt, rng, every):
             lt = left[r:r + TILE, c:c + TILE]
             rt = right[r:r + TILE, c - shift:c - shift + TILE]
             residual = truth - shift
             t0 = time.perf_counter()
-            coarse, final, result = moire_stages(lt, rt)
+            result = nm.measure_disparity(lt, rt, angle=ANGLE)
             times["moire"] += time.perf_counter() - t0
+            final = result.disparity if result.found else np.nan
+            coarse, alone, points_l, points_r = moire_stages(lt, rt)
             errs["moire"].append(final - residual)
             errs["coarse"].append(coarse - residual)
+            errs["alone"].append(alone - residual)
+            errs["median"].append((pair_offsets_median(points_l, points_r, result.vector)
+                                   if result.found else np.nan) - residual)
             if result.found:
                 conf_rows.append((name, result.confidence, abs(final - residual)))
             for key, fn in (("skimage", phase_skimage), ("cv2", phase_cv2)):
@@ -135,7 +177,8 @@ def run(every=1, seed=0):
     return results, conf_rows
 
 
-def report(results, conf_rows, every):
+def report(results, conf_rows, every, seed=0):
+    rng = np.random.default_rng(seed)
     rows = []
     for name, (s, n, times, _) in results.items():
         rows.append([name, n,
@@ -161,11 +204,35 @@ def report(results, conf_rows, every):
         "rotation about it explains, and is what `measure_disparity` reports (with its "
         "acceptance rule; the coarse column answers on every tile).",
         "",
-        table(["scene", "coarse alone: median |err|", "coarse: gross", "coarse + Moiré fit "
-               "(reported): median |err|", "no answer"],
+        table(["scene", "coarse alone: median |err|", "coarse: gross",
+               "Moiré fit alone (from 0): median |err|", "no answer",
+               "coarse + Moiré fit (reported): median |err|", "no answer"],
               [[name, f"{s['coarse']['median']:.3f}", f"{100 * s['coarse']['gross']:.1f} %",
+                f"{s['alone']['median']:.3f}", f"{100 * s['alone']['no_answer']:.1f} %",
                 f"{s['moire']['median']:.3f}", f"{100 * s['moire']['no_answer']:.1f} %"]
                for name, (s, n, _, _) in results.items()]),
+        "",
+        "The coarse step alone is an integer; the fit alone (from zero disparity, so "
+        "within its reach only) and the fit from the coarse step give the sub-pixel "
+        "number: the reported figure comes from the Moiré fit.",
+        "",
+        "### How far from noise, and what limits it",
+        "",
+        "Gap = napari-moire's median |err| minus skimage phase correlation's (negative: "
+        "napari-moire ahead), with its 90 % interval from a paired bootstrap of the "
+        "tiles (2000 draws). Signed medians: the bias of each method's answers; a bias "
+        "both share is the ground truth's offset from the images, which no method "
+        "removes. Median of pairs: the reported fit is the mean offset of its pairs; "
+        "their median follows the dominant surface where a tile holds two surfaces "
+        "about a pixel apart (Tsukuba's integer ground truth is the median of such a "
+        "tile), at the cost of more noise elsewhere, which is why the mean is kept.",
+        "",
+        table(["scene", "gap to skimage PC (90 % interval)", "napari-moire signed median",
+               "skimage PC signed median", "median of pairs: median |err|"],
+              [limits_row(name, e, rng) for name, e in
+               [*((name, e) for name, (*_, e) in results.items()),
+                ("pooled", {k: np.concatenate([e[k] for *_, e in results.values()])
+                            for k in ("moire", "skimage", "median")})]]),
         "",
         "### Calibration: gross errors among answers, by confidence",
         "",
