@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 from scipy import ndimage
+from scipy.spatial import cKDTree
 from skimage.color import rgb2gray
 from skimage.data import camera
 
 from napari_moire import enhance, random_dots, to_dots
-from napari_moire.dots import park_miller_state, park_miller_uniform
+from napari_moire.dots import dot_positions, park_miller_state, park_miller_uniform
 
 M = 2**31 - 1
 
@@ -284,3 +285,41 @@ def test_to_dots_refuses_bad_parameters(gray, kwargs, error, match):
 def test_to_dots_refuses_bad_images(image, error, match):
     with pytest.raises(error, match=match):
         to_dots(image)
+
+
+# --- dot_positions: sub-pixel blob positions --------------------------------------------
+
+
+def test_blob_positions_find_a_blob_between_pixels():
+    # Measured: at most 0.03 px off on Gaussian blobs (σ 1.2 px); a position rounded
+    # to its pixel is up to 0.5 px off.
+    rng = np.random.default_rng(0)
+    yy, xx = np.mgrid[0:24, 0:24]
+    errors = []
+    for centre in rng.uniform(10, 13, (40, 2)):
+        blob = np.exp(-((yy - centre[0]) ** 2 + (xx - centre[1]) ** 2) / (2 * 1.2**2))
+        (found,) = dot_positions(blob, density=0.001)
+        errors.append(found - centre)
+    assert np.abs(errors).max() < 0.06
+
+
+@pytest.mark.parametrize("quarters", [1, 2, 3])
+def test_blob_positions_follow_a_sub_pixel_shift_of_a_photo(quarters):
+    # The camera photo sampled 4x coarser from columns shifted by quarter pixels: a
+    # blob's partner is the shift away. Measured: per pair, median error 0.12-0.16 px;
+    # over all pairs 0.06 px at most (the parabola vertex pulls positions slightly
+    # towards whole pixels). Rounded positions err by 0.25 or 0.5 px per pair.
+    image = camera().astype(np.float64)
+
+    def sampled(offset):
+        return image[:, offset:offset + 496].reshape(128, 4, 124, 4).mean(axis=(1, 3))
+
+    base, shifted = sampled(0), sampled(quarters)  # shifted[:, x] = base[:, x + quarters/4]
+    left, right = dot_positions(base), dot_positions(shifted)
+    shift = np.array([0.0, quarters / 4])
+    dist, idx = cKDTree(right).query(left - shift, distance_upper_bound=0.75)
+    paired = np.isfinite(dist)
+    offsets = left[paired] - right[idx[paired]]
+    assert paired.sum() > 400
+    assert np.median(np.abs(offsets[:, 1] - shift[1])) < 0.2
+    assert np.abs(offsets.mean(axis=0) - shift).max() < 0.1
