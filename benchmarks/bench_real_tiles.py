@@ -135,20 +135,48 @@ def paired_gap(errors_a, errors_b, rng, draws=2000):
 
 
 def limits_row(name, errs, rng):
-    """One row of the limits table: the gap to skimage PC, both biases, the median of pairs."""
+    """One row of the limits table: the gap to skimage PC, both biases, the median of
+    pairs, and the same-view control."""
     gap, lo, hi = paired_gap(errs["moire"], errs["skimage"], rng)
     return [name, f"{gap:+.3f} ({lo:+.3f} … {hi:+.3f})", f"{signed_median(errs['moire']):+.3f}",
-            f"{signed_median(errs['skimage']):+.3f}", f"{summarize(errs['median'])['median']:.3f}"]
+            f"{signed_median(errs['skimage']):+.3f}", f"{summarize(errs['median'])['median']:.3f}",
+            f"{summarize(errs['control'])['median']:.3f}",
+            f"{summarize(errs['control_skimage'])['median']:.3f}"]
+
+
+#: Columns of padding (reflected) around a view shifted for the control.
+PAD = 8
+
+
+def shifted_view(gray, shift):
+    """`gray` padded by PAD columns each side and moved by a sub-pixel `shift` (Fourier
+    shift theorem): ``out[:, PAD + x] == gray[:, x + shift]``."""
+    padded = np.pad(gray, ((0, 0), (PAD, PAD)), mode="reflect")
+    freq = np.fft.fftfreq(padded.shape[1])[None, :]
+    return np.real(np.fft.ifft2(np.fft.fft2(padded) * np.exp(2j * np.pi * freq * shift)))
+
+
+def control_errors(left, r, c, error, fraction):
+    """Errors of napari-moire and skimage PC when the right tile is the left view itself
+    moved by a known sub-pixel `fraction` and cut `error` px off (no second view)."""
+    lt = left[r:r + TILE, c:c + TILE]
+    rt = shifted_view(left, fraction)[r:r + TILE, PAD + c - error:PAD + c - error + TILE]
+    residual = fraction - error  # rt[:, x] == lt[:, x + residual]
+    result = nm.measure_disparity(lt, rt, angle=ANGLE)
+    return ((result.disparity if result.found else np.nan) - residual,
+            phase_skimage(lt, rt) - residual)
 
 
 def run(every=1, seed=0):
     _check_signs()
     rng = np.random.default_rng(seed)
+    control_rng = np.random.default_rng(seed + 1)  # the protocol's draws stay as they were
     results = {}
     conf_rows = []
     for name, left_rgb, right_rgb, gt in scenes():
         left, right = rgb2gray(left_rgb), rgb2gray(right_rgb)
-        errs = {k: [] for k in ("moire", "coarse", "alone", "median", "skimage", "cv2")}
+        errs = {k: [] for k in ("moire", "coarse", "alone", "median", "skimage", "cv2",
+                                "control", "control_skimage")}
         times = {k: 0.0 for k in ("moire", "skimage", "cv2")}
         for r, c, truth, shift in tiles(gt, rng, every):
             lt = left[r:r + TILE, c:c + TILE]
@@ -170,6 +198,10 @@ def run(every=1, seed=0):
                 t0 = time.perf_counter()
                 errs[key].append(fn(lt, rt) - residual)
                 times[key] += time.perf_counter() - t0
+            control = control_errors(left, r, c, shift - int(round(truth)),
+                                     float(control_rng.uniform(-0.5, 0.5)))
+            errs["control"].append(control[0])
+            errs["control_skimage"].append(control[1])
         results[name] = ({k: summarize(v) for k, v in errs.items()}, len(errs["moire"]), times,
                          errs)
         print(name, len(errs["moire"]), {k: round(v["median"], 3) for k, v in
@@ -225,14 +257,19 @@ def report(results, conf_rows, every, seed=0):
         "removes. Median of pairs: the reported fit is the mean offset of its pairs; "
         "their median follows the dominant surface where a tile holds two surfaces "
         "about a pixel apart (Tsukuba's integer ground truth is the median of such a "
-        "tile), at the cost of more noise elsewhere, which is why the mean is kept.",
+        "tile), at the cost of more noise elsewhere, which is why the mean is kept. "
+        "Control: the same tiles, the right tile replaced by the left view itself moved "
+        "by a random known −0.5 … +0.5 px (Fourier shift) and cut with the same whole-pixel "
+        "error: what the sub-pixel measurement gives without a second view's differences.",
         "",
         table(["scene", "gap to skimage PC (90 % interval)", "napari-moire signed median",
-               "skimage PC signed median", "median of pairs: median |err|"],
+               "skimage PC signed median", "median of pairs: median |err|",
+               "control: napari-moire median |err|", "control: skimage PC median |err|"],
               [limits_row(name, e, rng) for name, e in
                [*((name, e) for name, (*_, e) in results.items()),
                 ("pooled", {k: np.concatenate([e[k] for *_, e in results.values()])
-                            for k in ("moire", "skimage", "median")})]]),
+                            for k in ("moire", "skimage", "median", "control",
+                                      "control_skimage")})]]),
         "",
         "### Calibration: gross errors among answers, by confidence",
         "",
