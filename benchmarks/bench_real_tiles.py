@@ -136,12 +136,14 @@ def paired_gap(errors_a, errors_b, rng, draws=2000):
 
 def limits_row(name, errs, rng):
     """One row of the limits table: the gap to skimage PC, both biases, the median of
-    pairs, and the same-view control."""
+    pairs, the same-view control, and both methods against the ground truth's mean."""
     gap, lo, hi = paired_gap(errs["moire"], errs["skimage"], rng)
     return [name, f"{gap:+.3f} ({lo:+.3f} … {hi:+.3f})", f"{signed_median(errs['moire']):+.3f}",
             f"{signed_median(errs['skimage']):+.3f}", f"{summarize(errs['median'])['median']:.3f}",
             f"{summarize(errs['control'])['median']:.3f}",
-            f"{summarize(errs['control_skimage'])['median']:.3f}"]
+            f"{summarize(errs['control_skimage'])['median']:.3f}",
+            f"{summarize(errs['moire_vs_mean'])['median']:.3f}",
+            f"{summarize(errs['skimage_vs_mean'])['median']:.3f}"]
 
 
 #: Columns of padding (reflected) around a view shifted for the control.
@@ -176,7 +178,8 @@ def run(every=1, seed=0):
     for name, left_rgb, right_rgb, gt in scenes():
         left, right = rgb2gray(left_rgb), rgb2gray(right_rgb)
         errs = {k: [] for k in ("moire", "coarse", "alone", "median", "skimage", "cv2",
-                                "control", "control_skimage")}
+                                "control", "control_skimage", "moire_vs_mean",
+                                "skimage_vs_mean")}
         times = {k: 0.0 for k in ("moire", "skimage", "cv2")}
         for r, c, truth, shift in tiles(gt, rng, every):
             lt = left[r:r + TILE, c:c + TILE]
@@ -198,6 +201,10 @@ def run(every=1, seed=0):
                 t0 = time.perf_counter()
                 errs[key].append(fn(lt, rt) - residual)
                 times[key] += time.perf_counter() - t0
+            known = gt[r:r + TILE, c:c + TILE]
+            mean_residual = float(np.nanmean(known)) - shift
+            errs["moire_vs_mean"].append(final - mean_residual)
+            errs["skimage_vs_mean"].append(errs["skimage"][-1] + residual - mean_residual)
             control = control_errors(left, r, c, shift - int(round(truth)),
                                      float(control_rng.uniform(-0.5, 0.5)))
             errs["control"].append(control[0])
@@ -260,16 +267,22 @@ def report(results, conf_rows, every, seed=0):
         "tile), at the cost of more noise elsewhere, which is why the mean is kept. "
         "Control: the same tiles, the right tile replaced by the left view itself moved "
         "by a random known −0.5 … +0.5 px (Fourier shift) and cut with the same whole-pixel "
-        "error: what the sub-pixel measurement gives without a second view's differences.",
+        "error: what the sub-pixel measurement gives without a second view's differences. "
+        "vs GT mean: median |err| against the mean of the tile's ground truth instead of "
+        "its median (the protocol's truth); they differ where a tile holds two ground-truth "
+        "levels, as half of Tsukuba's tiles do (its integer labels 5 and 6 in steps): the "
+        "mean of the pairs follows the mean, phase correlation's peak the larger level.",
         "",
         table(["scene", "gap to skimage PC (90 % interval)", "napari-moire signed median",
                "skimage PC signed median", "median of pairs: median |err|",
-               "control: napari-moire median |err|", "control: skimage PC median |err|"],
+               "control: napari-moire median |err|", "control: skimage PC median |err|",
+               "vs GT mean: napari-moire", "vs GT mean: skimage PC"],
               [limits_row(name, e, rng) for name, e in
                [*((name, e) for name, (*_, e) in results.items()),
                 ("pooled", {k: np.concatenate([e[k] for *_, e in results.values()])
                             for k in ("moire", "skimage", "median", "control",
-                                      "control_skimage")})]]),
+                                      "control_skimage", "moire_vs_mean",
+                                      "skimage_vs_mean")})]]),
         "",
         "### Calibration: gross errors among answers, by confidence",
         "",
