@@ -14,7 +14,11 @@ fixed-point vote peak alone (integer: the coarse step), the fit of the ring cent
 alone (started from zero disparity, no votes), and the fit from the vote peak (the
 number napari-moire reports). A paired bootstrap over the tiles gives how far the
 difference to phase correlation is from noise, and the signed median errors show
-what both methods share (a scene's ground truth offset from its images).
+what both methods share (a scene's ground truth offset from its images). Two controls
+say what limits the number: the same tiles with the right tile made from the left view
+itself, moved by a known sub-pixel shift (the measurement without a second view's
+differences), and both methods scored against the mean of the tile's ground truth
+instead of its median (they differ where a tile holds two ground-truth levels).
 
 Run: ``python benchmarks/bench_real_tiles.py`` (``--quick`` for every 4th tile).
 Writes the ``bench_real_tiles`` section of docs/benchmarks.md.
