@@ -8,9 +8,17 @@ answer" counts as an infinite error. Peers on the same tiles in the same run:
 ``skimage.registration.phase_cross_correlation`` (upsample 100, its default
 normalisation) and ``cv2.phaseCorrelate``.
 
-The ablation splits napari-moire's answer into its stages on the same tiles: the
-fixed-point vote peak alone (integer: the coarse step), and the fit of the ring
-centre from it (the Moiré stage, the number napari-moire reports).
+The ablation splits napari-moire's answer into its stages on the same tiles and the
+same dots (``dot_positions``, the "blobs" that ``measure_disparity`` uses): the
+fixed-point vote peak alone (integer: the coarse step), the fit of the ring centre
+alone (started from zero disparity, no votes), and the fit from the vote peak (the
+number napari-moire reports). A paired bootstrap over the tiles gives how far the
+difference to phase correlation is from noise, and the signed median errors show
+what both methods share (a scene's ground truth offset from its images). Two controls
+say what limits the number: the same tiles with the right tile made from the left view
+itself, moved by a known sub-pixel shift (the measurement without a second view's
+differences), and both methods scored against the mean of the tile's ground truth
+instead of its median (they differ where a tile holds two ground-truth levels).
 
 Run: ``python benchmarks/bench_real_tiles.py`` (``--quick`` for every 4th tile).
 Writes the ``bench_real_tiles`` section of docs/benchmarks.md.
@@ -33,7 +41,8 @@ import napari_moire as nm  # noqa: E402
 from _report import table, write_section  # noqa: E402
 from _scenes import scenes  # noqa: E402
 from napari_moire.disparity import default_max_disparity  # noqa: E402
-from napari_moire.rings import offset_votes  # noqa: E402
+from napari_moire.dots import dot_positions  # noqa: E402
+from napari_moire.rings import known_apart, offset_votes  # noqa: E402
 
 TILE, STRIDE, ANGLE = 48, 24, 5.0
 
@@ -74,15 +83,23 @@ def phase_cv2(left, right):
 
 
 def moire_stages(left, right):
-    """(vote peak alone, final answer) of measure_disparity on one tile pair."""
-    result = nm.measure_disparity(left, right, angle=ANGLE)
-    dots_l = nm.to_dots(left, density=0.05)
-    dots_r = nm.to_dots(right, density=0.05)
-    votes = offset_votes(np.argwhere(dots_l), np.argwhere(dots_r),
-                         default_max_disparity(left.shape, ANGLE))
+    """The stages of measure_disparity on one tile pair, on its own dots: the vote
+    peak alone, the fit alone (from zero disparity), and the pair offsets of the
+    reported fit (their median, a diagnostic of tiles that hold two surfaces)."""
+    points_l, points_r = dot_positions(left), dot_positions(right)
+    votes = offset_votes(points_l, points_r, default_max_disparity(left.shape, ANGLE))
     coarse = float(votes.best()[0][1])
-    final = result.disparity if result.found else np.nan
-    return coarse, final, result
+    alone = nm.measure_disparity(left, right, angle=ANGLE, guess=(0.0, 0.0))
+    return coarse, alone.disparity if alone.found else np.nan, points_l, points_r
+
+
+def pair_offsets_median(points_l, points_r, vector):
+    """Median horizontal offset p − r of the pairs the fitted field explains (the
+    reported fit is their mean: with a known rotation, a partner within the tolerance
+    of A(p − δ − c) + c is one within it of p − δ)."""
+    pairing = known_apart(points_l, points_r)
+    ok, partner = pairing.find(pairing.bases - vector, pairing.tolerance)
+    return float(np.median(pairing.bases[ok, 1] - partner[ok, 1])) if ok.any() else np.nan
 
 
 def _check_signs():
@@ -104,30 +121,98 @@ def summarize(errors):
     }
 
 
+def signed_median(errors):
+    """Median of the answered signed errors (a bias both methods share is the scene's)."""
+    e = np.asarray(errors, dtype=np.float64)
+    return float(np.median(e[np.isfinite(e)]))
+
+
+def paired_gap(errors_a, errors_b, rng, draws=2000):
+    """median|a| − median|b| over the tiles and its 90 % interval from a paired
+    bootstrap of the tiles (no answer: infinite error)."""
+    a = np.abs(np.where(np.isfinite(errors_a), errors_a, np.inf))
+    b = np.abs(np.where(np.isfinite(errors_b), errors_b, np.inf))
+    picks = rng.integers(0, len(a), (draws, len(a)))
+    gaps = np.median(a[picks], axis=1) - np.median(b[picks], axis=1)
+    lo, hi = np.percentile(gaps, [5, 95])
+    return float(np.median(a) - np.median(b)), float(lo), float(hi)
+
+
+def limits_row(name, errs, rng):
+    """One row of the limits table: the gap to skimage PC, both biases, the median of
+    pairs, the same-view control, and both methods against the ground truth's mean."""
+    gap, lo, hi = paired_gap(errs["moire"], errs["skimage"], rng)
+    return [name, f"{gap:+.3f} ({lo:+.3f} … {hi:+.3f})", f"{signed_median(errs['moire']):+.3f}",
+            f"{signed_median(errs['skimage']):+.3f}", f"{summarize(errs['median'])['median']:.3f}",
+            f"{summarize(errs['control'])['median']:.3f}",
+            f"{summarize(errs['control_skimage'])['median']:.3f}",
+            f"{summarize(errs['moire_vs_mean'])['median']:.3f}",
+            f"{summarize(errs['skimage_vs_mean'])['median']:.3f}"]
+
+
+#: Columns of padding (reflected) around a view shifted for the control.
+PAD = 8
+
+
+def shifted_view(gray, shift):
+    """`gray` padded by PAD columns each side and moved by a sub-pixel `shift` (Fourier
+    shift theorem): ``out[:, PAD + x] == gray[:, x + shift]``."""
+    padded = np.pad(gray, ((0, 0), (PAD, PAD)), mode="reflect")
+    freq = np.fft.fftfreq(padded.shape[1])[None, :]
+    return np.real(np.fft.ifft2(np.fft.fft2(padded) * np.exp(2j * np.pi * freq * shift)))
+
+
+def control_errors(left, r, c, error, fraction):
+    """Errors of napari-moire and skimage PC when the right tile is the left view itself
+    moved by a known sub-pixel `fraction` and cut `error` px off (no second view)."""
+    lt = left[r:r + TILE, c:c + TILE]
+    rt = shifted_view(left, fraction)[r:r + TILE, PAD + c - error:PAD + c - error + TILE]
+    residual = fraction - error  # rt[:, x] == lt[:, x + residual]
+    result = nm.measure_disparity(lt, rt, angle=ANGLE)
+    return ((result.disparity if result.found else np.nan) - residual,
+            phase_skimage(lt, rt) - residual)
+
+
 def run(every=1, seed=0):
     _check_signs()
     rng = np.random.default_rng(seed)
+    control_rng = np.random.default_rng(seed + 1)  # the protocol's draws stay as they were
     results = {}
     conf_rows = []
     for name, left_rgb, right_rgb, gt in scenes():
         left, right = rgb2gray(left_rgb), rgb2gray(right_rgb)
-        errs = {k: [] for k in ("moire", "coarse", "skimage", "cv2")}
+        errs = {k: [] for k in ("moire", "coarse", "alone", "median", "skimage", "cv2",
+                                "control", "control_skimage", "moire_vs_mean",
+                                "skimage_vs_mean")}
         times = {k: 0.0 for k in ("moire", "skimage", "cv2")}
         for r, c, truth, shift in tiles(gt, rng, every):
             lt = left[r:r + TILE, c:c + TILE]
             rt = right[r:r + TILE, c - shift:c - shift + TILE]
             residual = truth - shift
             t0 = time.perf_counter()
-            coarse, final, result = moire_stages(lt, rt)
+            result = nm.measure_disparity(lt, rt, angle=ANGLE)
             times["moire"] += time.perf_counter() - t0
+            final = result.disparity if result.found else np.nan
+            coarse, alone, points_l, points_r = moire_stages(lt, rt)
             errs["moire"].append(final - residual)
             errs["coarse"].append(coarse - residual)
+            errs["alone"].append(alone - residual)
+            errs["median"].append((pair_offsets_median(points_l, points_r, result.vector)
+                                   if result.found else np.nan) - residual)
             if result.found:
                 conf_rows.append((name, result.confidence, abs(final - residual)))
             for key, fn in (("skimage", phase_skimage), ("cv2", phase_cv2)):
                 t0 = time.perf_counter()
                 errs[key].append(fn(lt, rt) - residual)
                 times[key] += time.perf_counter() - t0
+            known = gt[r:r + TILE, c:c + TILE]
+            mean_residual = float(np.nanmean(known)) - shift
+            errs["moire_vs_mean"].append(final - mean_residual)
+            errs["skimage_vs_mean"].append(errs["skimage"][-1] + residual - mean_residual)
+            control = control_errors(left, r, c, shift - int(round(truth)),
+                                     float(control_rng.uniform(-0.5, 0.5)))
+            errs["control"].append(control[0])
+            errs["control_skimage"].append(control[1])
         results[name] = ({k: summarize(v) for k, v in errs.items()}, len(errs["moire"]), times,
                          errs)
         print(name, len(errs["moire"]), {k: round(v["median"], 3) for k, v in
@@ -135,7 +220,8 @@ def run(every=1, seed=0):
     return results, conf_rows
 
 
-def report(results, conf_rows, every):
+def report(results, conf_rows, every, seed=0):
+    rng = np.random.default_rng(seed)
     rows = []
     for name, (s, n, times, _) in results.items():
         rows.append([name, n,
@@ -161,11 +247,46 @@ def report(results, conf_rows, every):
         "rotation about it explains, and is what `measure_disparity` reports (with its "
         "acceptance rule; the coarse column answers on every tile).",
         "",
-        table(["scene", "coarse alone: median |err|", "coarse: gross", "coarse + Moiré fit "
-               "(reported): median |err|", "no answer"],
+        table(["scene", "coarse alone: median |err|", "coarse: gross",
+               "Moiré fit alone (from 0): median |err|", "no answer",
+               "coarse + Moiré fit (reported): median |err|", "no answer"],
               [[name, f"{s['coarse']['median']:.3f}", f"{100 * s['coarse']['gross']:.1f} %",
+                f"{s['alone']['median']:.3f}", f"{100 * s['alone']['no_answer']:.1f} %",
                 f"{s['moire']['median']:.3f}", f"{100 * s['moire']['no_answer']:.1f} %"]
                for name, (s, n, _, _) in results.items()]),
+        "",
+        "The coarse step alone is an integer; the fit alone (from zero disparity, so "
+        "within its reach only) and the fit from the coarse step give the sub-pixel "
+        "number: the reported figure comes from the Moiré fit.",
+        "",
+        "### How far from noise, and what limits it",
+        "",
+        "Gap = napari-moire's median |err| minus skimage phase correlation's (negative: "
+        "napari-moire ahead), with its 90 % interval from a paired bootstrap of the "
+        "tiles (2000 draws). Signed medians: the bias of each method's answers; a bias "
+        "both share is the ground truth's offset from the images, which no method "
+        "removes. Median of pairs: the reported fit is the mean offset of its pairs; "
+        "their median follows the dominant surface where a tile holds two surfaces "
+        "about a pixel apart (Tsukuba's integer ground truth is the median of such a "
+        "tile), at the cost of more noise elsewhere, which is why the mean is kept. "
+        "Control: the same tiles, the right tile replaced by the left view itself moved "
+        "by a random known −0.5 … +0.5 px (Fourier shift) and cut with the same whole-pixel "
+        "error: what the sub-pixel measurement gives without a second view's differences. "
+        "vs GT mean: median |err| against the mean of the tile's ground truth instead of "
+        "its median (the protocol's truth); they differ where a tile holds two ground-truth "
+        "levels, as half of Tsukuba's tiles do (its integer labels 5 and 6 in steps): the "
+        "mean of the pairs follows the mean, phase correlation's peak the larger level.",
+        "",
+        table(["scene", "gap to skimage PC (90 % interval)", "napari-moire signed median",
+               "skimage PC signed median", "median of pairs: median |err|",
+               "control: napari-moire median |err|", "control: skimage PC median |err|",
+               "vs GT mean: napari-moire", "vs GT mean: skimage PC"],
+              [limits_row(name, e, rng) for name, e in
+               [*((name, e) for name, (*_, e) in results.items()),
+                ("pooled", {k: np.concatenate([e[k] for *_, e in results.values()])
+                            for k in ("moire", "skimage", "median", "control",
+                                      "control_skimage", "moire_vs_mean",
+                                      "skimage_vs_mean")})]]),
         "",
         "### Calibration: gross errors among answers, by confidence",
         "",
