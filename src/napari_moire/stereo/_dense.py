@@ -43,7 +43,7 @@ from .._validate import (
 )
 from ..disparity import depth_from_disparity
 from ._matcher import lr_check, search_width, sgbm
-from ._refine import MAX_STEP, lk_residual, moire_residual, moire_windows, prewarp
+from ._refine import MAX_STEP, MOIRE_STEPS, lk_residual, moire_residual, prewarp
 from ._tiles import TileMap, tile_map
 
 __all__ = ["BLOCK", "CONFIDENCE_MODEL", "DEFAULT_REFINE", "HALO", "METHODS", "REFINEMENTS",
@@ -357,11 +357,8 @@ def _blocks(shape, p: _Params):
 
 
 def _units(core, shape, p: _Params) -> int:
-    """Progress steps of a block: its matcher, then each row of Moiré windows."""
-    if p.refine != "moire":
-        return 1
-    return 1 + len(moire_windows(max(0, core[0] - 2), min(shape[0], core[2] + 2), shape[0],
-                                 p.window))
+    """Progress steps of a block: its matcher, then the Moiré dots."""
+    return 1 + (MOIRE_STEPS if p.refine == "moire" else 0)
 
 
 def _local_correlation(a: np.ndarray, b: np.ndarray, size: int = 9) -> np.ndarray:

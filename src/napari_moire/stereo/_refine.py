@@ -29,14 +29,21 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from scipy import ndimage
+from scipy.spatial import cKDTree
 
-from ..geometry import disparity_from_fixed_point, rotation_matrix
-from ..rings import fit_ring_center, known_apart
-from ._tiles import MIN_DOTS, _local_maxima, _strongest
+from ..rings import (
+    DENSITY_WINDOW,
+    MIN_CONFIDENCE,
+    MIN_EXCESS,
+    NULL_OFFSETS,
+    SIGNIFICANCE,
+    TOLERANCE_BETWEEN,
+)
+from ._tiles import MIN_DOTS
 
-__all__ = ["LK_ITERATIONS", "LK_SIGMA", "MAX_STEP", "lk_residual", "moire_residual",
-           "moire_windows", "prewarp"]
+__all__ = ["LK_ITERATIONS", "LK_SIGMA", "MAX_STEP", "MOIRE_STEPS", "fit_windows",
+           "lk_residual", "moire_residual", "moire_windows", "prewarp", "ring_rule",
+           "window_dots"]
 
 #: Largest sub-pixel step (px) a refinement may take; a larger one means the coarse
 #: match is doubtful, and the pixel is rejected.
@@ -45,6 +52,8 @@ MAX_STEP = 1.0
 LK_SIGMA = 4.0
 #: Gauss–Newton iterations of the Lucas–Kanade step.
 LK_ITERATIONS = 3
+#: Progress steps of :func:`moire_residual` (its yields): the dots of both images.
+MOIRE_STEPS = 1
 #: Fine grid of the Moiré dots (times the pixel grid) and their Laplacian-of-Gaussian scale.
 _UPSAMPLE = 2
 _DOT_SIGMA = 1.0
@@ -101,49 +110,240 @@ def moire_windows(start: int, stop: int, length: int, window: int) -> np.ndarray
 def _fine(image: np.ndarray) -> np.ndarray:
     """The image on a grid `_UPSAMPLE` times finer: fine pixel i covers (i − ½)/2 (cubic)."""
     return cv2.resize(image.astype(np.float32), None, fx=_UPSAMPLE, fy=_UPSAMPLE,
-                      interpolation=cv2.INTER_CUBIC).astype(np.float64)
+                      interpolation=cv2.INTER_CUBIC)
 
 
-def _blob_response(fine: np.ndarray):
-    """(response, candidates, sub-pixel offsets (2, rows, cols)) of a fine gray image.
+def _log_kernels(sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """The Gaussian and its second derivative, sampled to 4 sigma (as scipy.ndimage)."""
+    x = np.arange(-int(4 * sigma + 0.5), int(4 * sigma + 0.5) + 1, dtype=np.float64)
+    gauss = np.exp(-0.5 * x * x / sigma**2)
+    gauss /= gauss.sum()
+    return gauss.astype(np.float32), (gauss * (x * x / sigma**4 - 1 / sigma**2)).astype(
+        np.float32)
 
-    The offsets place each local maximum by a parabola through the response along
-    each axis, so that dots are not rounded to the fine grid.
+
+def _blob_dots(fine: np.ndarray):
+    """Candidate dots of a fine gray image: ``(flat index, response, (row, col))``.
+
+    The response is the negative Laplacian of Gaussian (sigma ``_DOT_SIGMA`` px,
+    edges replicated, as ``scipy.ndimage.gaussian_laplace(mode="nearest")``); the
+    candidates are its positive 3 × 3 maxima, placed by a parabola through the
+    response along each axis so that dots are not rounded to the fine grid.
     """
-    response = -ndimage.gaussian_laplace(fine, _DOT_SIGMA * _UPSAMPLE, mode="nearest")
-    padded = np.pad(response, 1, mode="edge")
-    offsets = np.zeros((2,) + response.shape)
-    for axis, (before, after) in enumerate(((padded[:-2, 1:-1], padded[2:, 1:-1]),
-                                            (padded[1:-1, :-2], padded[1:-1, 2:]))):
-        curvature = before - 2 * response + after
+    gauss, second = _log_kernels(_DOT_SIGMA * _UPSAMPLE)
+    border = cv2.BORDER_REPLICATE
+    response = -(cv2.sepFilter2D(fine, cv2.CV_32F, second, gauss, borderType=border)
+                 + cv2.sepFilter2D(fine, cv2.CV_32F, gauss, second, borderType=border))
+    peak = cv2.dilate(response, np.ones((3, 3), np.uint8), borderType=border)
+    flat = np.flatnonzero((response == peak) & (response > 0))
+    rows, cols = np.divmod(flat, response.shape[1])
+    centre = response[rows, cols].astype(np.float64)
+    position = []
+    for axis, index in enumerate((rows, cols)):
+        last = response.shape[axis] - 1
+        lower, upper = np.maximum(index - 1, 0), np.minimum(index + 1, last)
+        steps = ((lower, cols), (upper, cols)) if axis == 0 else ((rows, lower), (rows, upper))
+        before, after = (response[at].astype(np.float64) for at in steps)
+        curvature = before - 2 * centre + after
         with np.errstate(invalid="ignore", divide="ignore"):
             offset = np.where(curvature < 0, 0.5 * (before - after) / curvature, 0.0)
-        offsets[axis] = np.clip(offset, -0.5, 0.5)
-    return response, _local_maxima(response), offsets
+        position.append(index + np.clip(offset, -0.5, 0.5))
+    return flat, centre, np.column_stack(position)
 
 
-def _positions(dots: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    rows, cols = np.nonzero(dots)
-    return np.column_stack([rows + offsets[0][rows, cols], cols + offsets[1][rows, cols]])
+def _cells(points: np.ndarray, origin, stride: int) -> np.ndarray:
+    """Global ``(row, col)`` index of the stride × stride cell holding each fine point."""
+    pixel = np.floor((points + 0.5) / _UPSAMPLE).astype(np.int64) + np.asarray(origin)
+    return pixel // stride
 
 
-def _window_residual(left, right, r0, c0, window, count, angle):
-    """Residual (row, col) of one window from its rings, or None when they are not real."""
-    f = _UPSAMPLE
-    box = (slice(r0 * f, (r0 + window) * f), slice(c0 * f, (c0 + window) * f))
-    left_dots = _strongest(left[0][box], left[1][box], count)
-    right_dots = _strongest(right[0][box], right[1][box], count)
-    if min(int(left_dots.sum()), int(right_dots.sum())) < MIN_DOTS:
-        return None
-    center = np.full(2, (window * f - 1) / 2.0)
-    bases = _positions(left_dots, left[2][(slice(None), *box)])
-    partners = ((_positions(right_dots, right[2][(slice(None), *box)]) - center)
-                @ rotation_matrix(angle).T + center)
-    fit = fit_ring_center(known_apart(bases, partners), center, angle)
-    if fit.evidence.reason():  # the shared acceptance rule: are these rings real?
-        return None
-    vector = disparity_from_fixed_point(fit.center, angle, center) / f
-    return vector if float(np.hypot(*vector)) <= MAX_STEP else None
+def _select(flat, response, cells, count: int) -> np.ndarray:
+    """Indices of the `count` strongest candidates of each cell (ties by position)."""
+    if flat.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    key = (cells[:, 0] - cells[:, 0].min()) * (cells[:, 1].max() + 1 - cells[:, 1].min()) + (
+        cells[:, 1] - cells[:, 1].min())
+    order = np.lexsort((flat, -response, key))
+    key = key[order]
+    first = np.r_[0, np.flatnonzero(np.diff(key)) + 1]
+    rank = np.arange(key.size) - np.repeat(first, np.diff(np.r_[first, key.size]))
+    return np.sort(order[rank < count])
+
+
+def window_dots(image, origin, stride: int, density: float):
+    """The Moiré dots of a gray image: ``(N, 2)`` (row, col) on the fine grid, and cells.
+
+    Dots are the strongest candidates of :func:`_blob_dots`,
+    ``round(density · stride²)`` per stride × stride cell of the global window
+    grid (so every window of side 2 · stride holds ``density`` of its pixels as
+    dots, spread over it), in fine-grid coordinates of `image` whose ``[0, 0]``
+    is global pixel `origin`.
+    """
+    flat, response, points = _blob_dots(_fine(image))
+    cells = _cells(points, origin, stride)
+    keep = _select(flat, response, cells, max(1, round(density * stride * stride)))
+    return points[keep], cells[keep]
+def ring_rule(support, chance, bases) -> np.ndarray:
+    """:meth:`~napari_moire.rings.RingEvidence.reason` for many windows at once: accepted?
+
+    The same rule on arrays of support, chance count and bases: the excess over
+    chance must reach ``SIGNIFICANCE`` standard deviations (√chance, at least 1),
+    ``MIN_EXCESS`` dots and ``MIN_CONFIDENCE`` of the dots chance does not pair.
+    """
+    support, chance, bases = (np.asarray(a, dtype=np.float64) for a in (support, chance, bases))
+    excess = support - chance
+    room = bases - chance
+    with np.errstate(invalid="ignore", divide="ignore"):
+        confidence = np.where(room > 0, np.clip(excess / np.where(room > 0, room, 1.0), 0, 1), 0)
+    return ((bases > 0) & (excess / np.sqrt(np.maximum(chance, 1.0)) >= SIGNIFICANCE)
+            & (excess >= MIN_EXCESS) & (confidence >= MIN_CONFIDENCE))
+
+
+#: Fit iterations of a window (as rings.fit_rotation_field: 3 + 8) and the least of them.
+_ITERATIONS, _LEAST_ITERATIONS = 11, 4
+
+
+def _members(cells, first, shape) -> tuple[np.ndarray, np.ndarray]:
+    """(window, dot) index pairs: the windows (grid `shape`, first cell `first`) of each dot.
+
+    A window of side 2 · stride starting at cell (a, b) covers cells a, a + 1 × b, b + 1.
+    """
+    window, dot = [], []
+    for dr in (0, 1):
+        for dc in (0, 1):
+            i = cells[:, 0] - first[0] - dr
+            j = cells[:, 1] - first[1] - dc
+            inside = np.flatnonzero((i >= 0) & (i < shape[0]) & (j >= 0) & (j < shape[1]))
+            window.append(i[inside] * shape[1] + j[inside])
+            dot.append(inside)
+    return np.concatenate(window), np.concatenate(dot)
+
+
+def _candidates(bases, partners, reach):
+    """(base, partner, base − partner) of the pairs closer than `reach` (fine px)."""
+    if len(bases) == 0 or len(partners) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2))
+    close = cKDTree(bases).sparse_distance_matrix(cKDTree(partners), reach,
+                                                  output_type="ndarray")
+    i, j = close["i"].astype(np.int64), close["j"].astype(np.int64)
+    return i, j, bases[i] - partners[j]
+
+
+def _expand(entry_of_dot, count_of_dot, dot):
+    """For each item with dot `dot`, the entries (window, dot) of that dot: (item, entry)."""
+    repeat = count_of_dot[dot]
+    item = np.repeat(np.arange(dot.size), repeat)
+    within = np.arange(item.size) - np.repeat(np.cumsum(repeat) - repeat, repeat)
+    return item, entry_of_dot[dot[item]] + within
+
+
+def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TOLERANCE_BETWEEN,
+                max_step=MAX_STEP * _UPSAMPLE):
+    """The Moiré fit of every window at once: residual (fine px) and ring evidence.
+
+    `bases` are the left image's dots, `partners` the pre-warped right image's
+    (fine-grid ``(row, col)``); window (i, j) of `grid_shape` holds the bases of
+    cells ``first + (i, j)`` and the next ones; only `eligible` windows are fitted.
+
+    Returns ``(residual (windows, 2), support, chance, bases_per_window, fitted)``.
+
+    Notes
+    -----
+    With the two dot images known apart and the rotation A known, a base p whose
+    partner w (rotated to A(w − c) + c about the window centre c) fits the field
+    p ↦ p + M(p − q*), M = A − I, gives the fixed point q* = p − M⁻¹(A(w − c) + c − p),
+    whose disparity (I − A⁻¹)(q* − c) is exactly p − w; and the predicted partner
+    lies within `tol` of a rotated w when p − r lies within `tol` of w (a
+    rotation keeps distances). So the least-squares fixed point of
+    ``rings.fit_ring_center`` over a window's pairs gives the mean of p − w over
+    the pairs, found by nearest neighbour within `tol` of p − r and iterated,
+    and its chance level (``rings.NULL_OFFSETS``, the partners' density) is the
+    same count at p − r − k: this computes both for all windows with sums per
+    window instead of a fit per window (Hadi 2002, §3; METHOD.md).
+    """
+    n_windows = int(np.prod(grid_shape))
+    window, dot = _members(base_cells, first, grid_shape)
+    keep = eligible.ravel()[window]
+    window, dot = window[keep], dot[keep]
+    order = np.lexsort((window, dot))  # entries grouped by dot
+    window, dot = window[order], dot[order]
+    n_bases = np.bincount(window, minlength=n_windows)
+    count_of_dot = np.bincount(dot, minlength=len(bases))
+    entry_of_dot = np.cumsum(count_of_dot) - count_of_dot
+    offsets = np.vstack([[0.0, 0.0], NULL_OFFSETS])
+    n_offsets = len(offsets)
+    reach = max_step + tol + float(np.hypot(*NULL_OFFSETS.T).max())
+    base, _, vector = _candidates(bases, partners, reach)
+    # The (pair, offset) combinations that can hit while the residual is within max_step.
+    d_row = vector[:, 0, None] - offsets[None, :, 0]
+    d_col = vector[:, 1, None] - offsets[None, :, 1]
+    pair, offset = np.nonzero(d_row * d_row + d_col * d_col <= (max_step + tol) ** 2)
+    item, entry = _expand(entry_of_dot, count_of_dot, base[pair])
+    pair, offset = pair[item], offset[item]
+    on_window = window[entry]
+    # The field's combinations (offset 0) are grouped by entry: the nearest partner of each.
+    field = np.flatnonzero(offset == 0)
+    f_entry, f_window = entry[field], on_window[field]
+    f_row, f_col = vector[pair[field], 0], vector[pair[field], 1]
+    starts = np.flatnonzero(np.r_[True, np.diff(f_entry) != 0]) if field.size else field
+    lengths = np.diff(np.r_[starts, field.size])
+    residual = np.zeros((n_windows, 2))
+    fitted = eligible.ravel().copy()
+    active = fitted.copy()
+    tol2 = tol * tol
+    for iteration in range(_ITERATIONS if field.size else 0):
+        dr, dc = f_row - residual[f_window, 0], f_col - residual[f_window, 1]
+        d2 = dr * dr + dc * dc
+        d2[(d2 > tol2) | ~active[f_window]] = np.inf
+        chosen = np.isfinite(d2) & (d2 == np.repeat(np.minimum.reduceat(d2, starts), lengths))
+        w = f_window[chosen]
+        n = np.bincount(w, minlength=n_windows)
+        failed = active & (n < 6)
+        fitted &= ~failed
+        active &= ~failed
+        mean = np.column_stack([np.bincount(w, weights=v[chosen], minlength=n_windows)
+                                for v in (f_row, f_col)]) / np.maximum(n, 1)[:, None]
+        new = np.where(active[:, None], mean, residual)
+        moved = np.hypot(*(new - residual).T)
+        residual = new
+        if iteration + 1 >= _LEAST_ITERATIONS:
+            active &= moved >= 1e-4
+        if not active.any():
+            break
+    # Support (offset 0) and chance (the null offsets) at the fitted fields.
+    dr = vector[pair, 0] - residual[on_window, 0] - offsets[offset, 0]
+    dc = vector[pair, 1] - residual[on_window, 1] - offsets[offset, 1]
+    hit = np.zeros(len(window) * n_offsets, dtype=bool)
+    hit[(entry * n_offsets + offset)[dr * dr + dc * dc <= tol2]] = True
+    flat = np.flatnonzero(hit)
+    counts = np.bincount(window[flat // n_offsets] * n_offsets + flat % n_offsets,
+                         minlength=n_windows * n_offsets).reshape(n_windows, n_offsets)
+    chance = counts[:, 1:].mean(axis=1)
+    at_field, at_nulls = _partner_density(partners, bases[dot] - residual[window], window,
+                                          n_windows)
+    scale = np.where(at_nulls > 0, at_field / np.where(at_nulls > 0, at_nulls, 1.0), 1.0)
+    return residual, counts[:, 0], np.maximum(chance, chance * scale), n_bases, fitted
+
+
+def _partner_density(partners, predicted, window, n_windows):
+    """Per window: the partners' density (count in DENSITY_WINDOW² boxes, as
+    rings.ring_evidence) summed at the field's `predicted` partners, and its mean at
+    the null fields' (moved by each of NULL_OFFSETS)."""
+    if not len(partners) or not len(predicted):
+        return np.zeros(n_windows), np.zeros(n_windows)
+    pad = DENSITY_WINDOW + int(np.abs(NULL_OFFSETS).max()) + 4
+    cells = np.rint(partners).astype(np.int64) + pad
+    at = np.rint(predicted).astype(np.int64) + pad
+    size = np.maximum(cells.max(axis=0), at.max(axis=0)) + pad + 1
+    raster = np.bincount(cells[:, 0] * size[1] + cells[:, 1], minlength=size[0] * size[1])
+    density = cv2.boxFilter(raster.reshape(size).astype(np.float32), -1,
+                            (DENSITY_WINDOW, DENSITY_WINDOW), normalize=False,
+                            borderType=cv2.BORDER_CONSTANT).ravel()
+    flat = at[:, 0] * size[1] + at[:, 1]
+    shifts = NULL_OFFSETS.astype(np.int64) @ np.array([size[1], 1])
+    moved = np.take(density, flat[:, None] - shifts[None, :]).sum(axis=1)
+    return (np.bincount(window, weights=np.take(density, flat), minlength=n_windows),
+            np.bincount(window, weights=moved, minlength=n_windows) / len(shifts))
 
 
 def moire_residual(left, right, coarse, origin, box, shape, window, angle, density):
@@ -152,27 +352,44 @@ def moire_residual(left, right, coarse, origin, box, shape, window, angle, densi
     `left`, `right` are float gray blocks whose ``[0, 0]`` is global pixel
     `origin`, of an image of `shape`; `coarse` is the block's coarse map and
     `box` (row0, col0, row1, col1) the part of the block to refine, in block
-    coordinates. Yields once per row of windows; returns ``(residual, refined)``
-    for `box`: the residual (0 where no window around a pixel had real rings,
-    NaN where `coarse` is NaN) and where a window did.
+    coordinates. Yields once after the dots are found (``MOIRE_STEPS`` in all);
+    returns ``(residual, refined)`` for `box`: the residual (0 where no window
+    around a pixel had real rings, NaN where `coarse` is NaN) and where a window
+    did. The result does not depend on `angle` (see :func:`fit_windows`).
     """
     r0, c0, r1, c1 = box
+    stride = window // 2
     rows = moire_windows(r0 + origin[0], r1 + origin[0], shape[0], window) - origin[0]
     cols = moire_windows(c0 + origin[1], c1 + origin[1], shape[1], window) - origin[1]
     warped = prewarp(right, coarse)
-    dots = [_blob_response(_fine(image)) for image in (left, warped)]
-    count = max(1, round(density * window * window))  # dots per window, as stereo_dots
+    bases, base_cells = window_dots(left, origin, stride, density)
+    partners, partner_cells = window_dots(warped, origin, stride, density)
+    yield
     grid = np.full((len(rows), len(cols)), np.nan)
-    for i, wr in enumerate(rows):
-        for j, wc in enumerate(cols):
-            known = np.isfinite(coarse[wr : wr + window, wc : wc + window]).mean()
-            if known < 0.5:
-                continue
-            vector = _window_residual(dots[0], dots[1], wr, wc, window, count, angle)
-            if vector is not None:
-                grid[i, j] = vector[1]
-        yield
+    if grid.size:
+        first = ((rows[0] + origin[0]) // stride, (cols[0] + origin[1]) // stride)
+        known = cv2.integral(np.isfinite(coarse).astype(np.uint8))
+        cover = (known[np.ix_(rows + window, cols + window)] - known[np.ix_(rows, cols + window)]
+                 - known[np.ix_(rows + window, cols)] + known[np.ix_(rows, cols)])
+        n_partners = np.bincount(_members(partner_cells, first, grid.shape)[0],
+                                 minlength=grid.size).reshape(grid.shape)
+        n_bases = np.bincount(_members(base_cells, first, grid.shape)[0],
+                              minlength=grid.size).reshape(grid.shape)
+        eligible = ((cover >= 0.5 * window * window) & (n_bases >= MIN_DOTS)
+                    & (n_partners >= MIN_DOTS))
+        residual, support, chance, count, fitted = fit_windows(
+            bases, base_cells, partners, first, grid.shape, eligible)
+        step = np.hypot(*residual.T) / _UPSAMPLE
+        kept = fitted & ring_rule(support, chance, count) & (step <= MAX_STEP)
+        grid.ravel()[kept] = residual[kept, 1] / _UPSAMPLE
     return _spread(grid, rows, cols, box, window, coarse)
+
+
+def _tent(positions: np.ndarray, n: int) -> np.ndarray:
+    """Linear-interpolation weights ``(len(positions), n)`` of grid nodes 0 .. n − 1 at
+    `positions` (clipped to the grid, as ``map_coordinates(order=1)`` at its ends)."""
+    u = np.clip(positions, 0, n - 1)
+    return np.maximum(0.0, 1.0 - np.abs(u[:, None] - np.arange(n)[None, :]))
 
 
 def _spread(grid, rows, cols, box, window, coarse):
@@ -180,16 +397,14 @@ def _spread(grid, rows, cols, box, window, coarse):
     r0, c0, r1, c1 = box
     stride = window // 2
     kept = np.isfinite(grid)
-    u = (np.arange(r0, r1) - rows[0] - (window - 1) / 2.0) / stride if len(rows) else None
-    v = (np.arange(c0, c1) - cols[0] - (window - 1) / 2.0) / stride if len(cols) else None
-    if u is None or v is None or not kept.any():
+    if not kept.any():
         residual = np.zeros((r1 - r0, c1 - c0))
         refined = np.zeros((r1 - r0, c1 - c0), dtype=bool)
     else:
-        uu, vv = np.meshgrid(np.clip(u, 0, len(rows) - 1), np.clip(v, 0, len(cols) - 1),
-                             indexing="ij")
-        total = ndimage.map_coordinates(np.where(kept, grid, 0.0), [uu, vv], order=1)
-        weight = ndimage.map_coordinates(kept.astype(np.float64), [uu, vv], order=1)
+        u = _tent((np.arange(r0, r1) - rows[0] - (window - 1) / 2.0) / stride, len(rows))
+        v = _tent((np.arange(c0, c1) - cols[0] - (window - 1) / 2.0) / stride, len(cols))
+        total = u @ np.where(kept, grid, 0.0) @ v.T
+        weight = u @ kept.astype(np.float64) @ v.T
         refined = weight > 1e-9
         residual = np.where(refined, total / np.where(refined, weight, 1.0), 0.0)
     known = np.isfinite(coarse[r0:r1, c0:c1])
