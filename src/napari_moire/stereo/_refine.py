@@ -54,7 +54,8 @@ LK_SIGMA = 4.0
 LK_ITERATIONS = 3
 #: Progress steps of :func:`moire_residual` (its yields): the dots of both images.
 MOIRE_STEPS = 1
-#: Fine grid of the Moiré dots (times the pixel grid) and their Laplacian-of-Gaussian scale.
+#: Unit of the Moiré dots' coordinates (1 / _UPSAMPLE px) and their Laplacian-of-Gaussian
+#: scale (px).
 _UPSAMPLE = 2
 _DOT_SIGMA = 1.0
 
@@ -107,12 +108,6 @@ def moire_windows(start: int, stop: int, length: int, window: int) -> np.ndarray
     return starts[(centres >= start - stride) & (centres <= stop - 1 + stride)]
 
 
-def _fine(image: np.ndarray) -> np.ndarray:
-    """The image on a grid `_UPSAMPLE` times finer: fine pixel i covers (i − ½)/2 (cubic)."""
-    return cv2.resize(image.astype(np.float32), None, fx=_UPSAMPLE, fy=_UPSAMPLE,
-                      interpolation=cv2.INTER_CUBIC)
-
-
 def _log_kernels(sigma: float) -> tuple[np.ndarray, np.ndarray]:
     """The Gaussian and its second derivative, sampled to 4 sigma (as scipy.ndimage)."""
     x = np.arange(-int(4 * sigma + 0.5), int(4 * sigma + 0.5) + 1, dtype=np.float64)
@@ -122,18 +117,19 @@ def _log_kernels(sigma: float) -> tuple[np.ndarray, np.ndarray]:
         np.float32)
 
 
-def _blob_dots(fine: np.ndarray):
-    """Candidate dots of a fine gray image: ``(flat index, response, (row, col))``.
+def _blob_dots(image: np.ndarray):
+    """Candidate dots of a gray image: ``(flat index, response, (row, col) px)``.
 
     The response is the negative Laplacian of Gaussian (sigma ``_DOT_SIGMA`` px,
     edges replicated, as ``scipy.ndimage.gaussian_laplace(mode="nearest")``); the
     candidates are its positive 3 × 3 maxima, placed by a parabola through the
-    response along each axis so that dots are not rounded to the fine grid.
+    response along each axis so that dots are not rounded to the pixel grid.
     """
-    gauss, second = _log_kernels(_DOT_SIGMA * _UPSAMPLE)
+    gauss, second = _log_kernels(_DOT_SIGMA)
     border = cv2.BORDER_REPLICATE
-    response = -(cv2.sepFilter2D(fine, cv2.CV_32F, second, gauss, borderType=border)
-                 + cv2.sepFilter2D(fine, cv2.CV_32F, gauss, second, borderType=border))
+    image = np.asarray(image, dtype=np.float32)
+    response = -(cv2.sepFilter2D(image, cv2.CV_32F, second, gauss, borderType=border)
+                 + cv2.sepFilter2D(image, cv2.CV_32F, gauss, second, borderType=border))
     peak = cv2.dilate(response, np.ones((3, 3), np.uint8), borderType=border)
     flat = np.flatnonzero((response == peak) & (response > 0))
     rows, cols = np.divmod(flat, response.shape[1])
@@ -152,9 +148,8 @@ def _blob_dots(fine: np.ndarray):
 
 
 def _cells(points: np.ndarray, origin, stride: int) -> np.ndarray:
-    """Global ``(row, col)`` index of the stride × stride cell holding each fine point."""
-    pixel = np.floor((points + 0.5) / _UPSAMPLE).astype(np.int64) + np.asarray(origin)
-    return pixel // stride
+    """Global ``(row, col)`` index of the stride × stride cell holding each point (px)."""
+    return (np.floor(points + 0.5).astype(np.int64) + np.asarray(origin)) // stride
 
 
 def _select(flat, response, cells, count: int) -> np.ndarray:
@@ -171,18 +166,20 @@ def _select(flat, response, cells, count: int) -> np.ndarray:
 
 
 def window_dots(image, origin, stride: int, density: float):
-    """The Moiré dots of a gray image: ``(N, 2)`` (row, col) on the fine grid, and cells.
+    """The Moiré dots of a gray image: ``(N, 2)`` (row, col) in dot units, and their cells.
 
     Dots are the strongest candidates of :func:`_blob_dots`,
     ``round(density · stride²)`` per stride × stride cell of the global window
-    grid (so every window of side 2 · stride holds ``density`` of its pixels as
-    dots, spread over it), in fine-grid coordinates of `image` whose ``[0, 0]``
-    is global pixel `origin`.
+    grid (so every window of side 2 · stride holds `density` of its pixels as
+    dots, spread over it), of `image` whose ``[0, 0]`` is global pixel `origin`.
+    Their coordinates are on the grid ``_UPSAMPLE`` times finer than the pixels
+    (fine pixel i covers (i − ½)/2), the unit of the tile map's dots, in which the
+    tolerances of :mod:`napari_moire.rings` are set.
     """
-    flat, response, points = _blob_dots(_fine(image))
+    flat, response, points = _blob_dots(image)
     cells = _cells(points, origin, stride)
     keep = _select(flat, response, cells, max(1, round(density * stride * stride)))
-    return points[keep], cells[keep]
+    return points[keep] * _UPSAMPLE + (_UPSAMPLE - 1) / 2.0, cells[keep]
 def ring_rule(support, chance, bases) -> np.ndarray:
     """:meth:`~napari_moire.rings.RingEvidence.reason` for many windows at once: accepted?
 
@@ -220,13 +217,13 @@ def _members(cells, first, shape) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _candidates(bases, partners, reach):
-    """(base, partner, base − partner) of the pairs closer than `reach` (fine px)."""
+    """(base, base − partner) of the pairs closer than `reach` (dot units)."""
     if len(bases) == 0 or len(partners) == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2))
+        return np.zeros(0, np.int64), np.zeros((0, 2))
     close = cKDTree(bases).sparse_distance_matrix(cKDTree(partners), reach,
                                                   output_type="ndarray")
-    i, j = close["i"].astype(np.int64), close["j"].astype(np.int64)
-    return i, j, bases[i] - partners[j]
+    base = close["i"].astype(np.int64)
+    return base, bases[base] - partners[close["j"]]
 
 
 def _expand(entry_of_dot, count_of_dot, dot):
@@ -273,7 +270,7 @@ def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TO
     offsets = np.vstack([[0.0, 0.0], NULL_OFFSETS])
     n_offsets = len(offsets)
     reach = max_step + tol + float(np.hypot(*NULL_OFFSETS.T).max())
-    base, _, vector = _candidates(bases, partners, reach)
+    base, vector = _candidates(bases, partners, reach)
     # The (pair, offset) combinations that can hit while the residual is within max_step.
     d_row = vector[:, 0, None] - offsets[None, :, 0]
     d_col = vector[:, 1, None] - offsets[None, :, 1]
@@ -331,17 +328,17 @@ def _partner_density(partners, predicted, window, n_windows):
     the null fields' (moved by each of NULL_OFFSETS)."""
     if not len(partners) or not len(predicted):
         return np.zeros(n_windows), np.zeros(n_windows)
-    pad = DENSITY_WINDOW + int(np.abs(NULL_OFFSETS).max()) + 4
+    shifts = NULL_OFFSETS.astype(np.int64)
+    pad = DENSITY_WINDOW + int(np.abs(shifts).max()) + 4
     cells = np.rint(partners).astype(np.int64) + pad
     at = np.rint(predicted).astype(np.int64) + pad
     size = np.maximum(cells.max(axis=0), at.max(axis=0)) + pad + 1
-    raster = np.bincount(cells[:, 0] * size[1] + cells[:, 1], minlength=size[0] * size[1])
-    density = cv2.boxFilter(raster.reshape(size).astype(np.float32), -1,
-                            (DENSITY_WINDOW, DENSITY_WINDOW), normalize=False,
-                            borderType=cv2.BORDER_CONSTANT).ravel()
+    raster = np.zeros(size[0] * size[1], dtype=np.float32)
+    np.add.at(raster, cells[:, 0] * size[1] + cells[:, 1], 1.0)
+    density = cv2.boxFilter(raster.reshape(size), -1, (DENSITY_WINDOW, DENSITY_WINDOW),
+                            normalize=False, borderType=cv2.BORDER_CONSTANT).ravel()
     flat = at[:, 0] * size[1] + at[:, 1]
-    shifts = NULL_OFFSETS.astype(np.int64) @ np.array([size[1], 1])
-    moved = np.take(density, flat[:, None] - shifts[None, :]).sum(axis=1)
+    moved = np.take(density, flat[:, None] - (shifts @ [size[1], 1])[None, :]).sum(axis=1)
     return (np.bincount(window, weights=np.take(density, flat), minlength=n_windows),
             np.bincount(window, weights=moved, minlength=n_windows) / len(shifts))
 
