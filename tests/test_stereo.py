@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from napari_moire import DepthMap, DisparityMap, depth_map, disparity_map
+from napari_moire.geometry import disparity_from_fixed_point, rotation_matrix
+from napari_moire.rings import RingEvidence, fit_ring_center, known_apart
 from napari_moire.stereo import (
     REFINEMENTS,
     STATUS,
@@ -15,6 +17,14 @@ from napari_moire.stereo import (
     textured_stereo_pair,
 )
 from napari_moire.stereo._matcher import lr_check
+from napari_moire.stereo._refine import (
+    _members,
+    fit_windows,
+    moire_windows,
+    prewarp,
+    ring_rule,
+    window_dots,
+)
 
 SHAPE = (96, 192)
 TOP = 31  # max_disparity of the synthetic tests
@@ -50,7 +60,7 @@ def result(pair):
 
 
 def test_sub_pixel_disparity_per_refinement(errors):
-    # Measured (5 pairs, ~76 000 pixels): Moiré 0.030 px, Lucas-Kanade 0.017 px,
+    # Measured (5 pairs, ~76 000 pixels): Moiré 0.032 px, Lucas-Kanade 0.017 px,
     # SGBM's parabola 0.125 px median |error|; rounding to whole pixels gives 0.25.
     assert errors["moire"].size >= 70_000
     assert np.median(errors["moire"]) < 0.045
@@ -59,6 +69,48 @@ def test_sub_pixel_disparity_per_refinement(errors):
     for refine in ("moire", "lk"):
         assert np.median(errors[refine]) < 0.6 * np.median(errors["none"])
         assert np.mean(errors[refine] > 1) < 1e-3  # no gross errors on a clean pair
+
+
+def test_batched_window_fit_is_the_ring_centre_fit():
+    # All windows at once (sums per window) against rings.fit_ring_center per window,
+    # on the same dots: the pre-warped right dots rotated by 5 degrees about the centre.
+    left, right = textured_stereo_pair(SHAPE, 12.3, seed=3)
+    warped = prewarp(right, np.full(SHAPE, 12.0, dtype=np.float32))
+    window, stride, angle = 24, 12, 5.0
+    bases, base_cells = window_dots(left, (0, 0), stride, 0.04)
+    partners, _ = window_dots(warped, (0, 0), stride, 0.04)
+    rows, cols = (moire_windows(0, n, n, window) for n in SHAPE)
+    grid = (len(rows), len(cols))
+    first = (rows[0] // stride, cols[0] // stride)
+    residual, support, chance, n_bases, fitted = fit_windows(
+        bases, base_cells, partners, first, grid, np.ones(grid, dtype=bool))
+    members, dots = _members(base_cells, first, grid)
+    rotation = rotation_matrix(angle)
+    for w in range(0, grid[0] * grid[1], 7):
+        i, j = divmod(w, grid[1])
+        centre = np.array([2 * rows[i], 2 * cols[j]]) + (2 * window - 1) / 2.0
+        rotated = (partners - centre) @ rotation.T + centre
+        fit = fit_ring_center(known_apart(bases[dots[members == w]], rotated), centre, angle)
+        assert fitted[w] == (fit.inliers > 0)
+        if fitted[w]:
+            np.testing.assert_allclose(
+                residual[w], disparity_from_fixed_point(fit.center, angle, centre), atol=1e-6)
+            assert support[w] == fit.evidence.support and n_bases[w] == fit.evidence.bases
+            # The partners' density is counted on an unrotated grid: a few per cent apart.
+            assert chance[w] == pytest.approx(fit.evidence.chance, rel=0.2, abs=0.1)
+    assert np.median(residual[fitted, 1]) == pytest.approx(0.6, abs=0.05)  # 0.3 px, half px
+
+
+def test_ring_rule_is_the_shared_acceptance_rule():
+    rng = np.random.default_rng(5)
+    bases = rng.integers(0, 40, 4000)
+    support = rng.integers(0, 41, 4000) % (bases + 1)
+    chance = rng.uniform(0, 12, 4000) * (rng.random(4000) > 0.1)
+    expected = [not RingEvidence(int(s), float(c), float(np.sqrt(max(c, 1.0))), int(b)).reason()
+                for s, c, b in zip(support, chance, bases, strict=True)]
+    accepted = ring_rule(support, chance, bases)
+    np.testing.assert_array_equal(accepted, expected)
+    assert 0.05 < accepted.mean() < 0.95  # both answers are exercised
 
 
 def test_a_rounded_answer_fails_the_tolerance():

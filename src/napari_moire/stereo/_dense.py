@@ -369,7 +369,14 @@ def _local_correlation(a: np.ndarray, b: np.ndarray, size: int = 9) -> np.ndarra
     ma, mb = mean(a), mean(b)
     cov = mean(a * b) - ma * mb
     var = np.maximum(mean(a * a) - ma * ma, 0) * np.maximum(mean(b * b) - mb * mb, 0)
-    return np.where(var > 1e-10, cov / np.sqrt(np.maximum(var, 1e-20)), 0.0).astype(np.float32)
+    ok = var > 1e-10
+    return np.divide(cov, np.sqrt(var), out=np.zeros_like(cov), where=ok)
+
+
+def _finite(a) -> np.ndarray:
+    """`a` as float32 with NaN as 0."""
+    a = np.asarray(a, dtype=np.float32)
+    return np.where(np.isnan(a), np.float32(0), a)
 
 
 def confidence_features(left, right, disparity, lr_difference, step) -> np.ndarray:
@@ -383,24 +390,28 @@ def confidence_features(left, right, disparity, lr_difference, step) -> np.ndarr
     map (9 x 9 windows), which is low where the match is wrong.
     """
     left = np.asarray(left, dtype=np.float32)
-    slope = cv2.Sobel(left, cv2.CV_32F, 1, 0, ksize=3) / 8.0
-    texture = np.log10(cv2.GaussianBlur(slope * slope, (0, 0), 2.0) + 1e-6)
+    cues = np.empty((5,) + left.shape, dtype=np.float32)
+    slope = cv2.Sobel(left, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    np.log10(cv2.GaussianBlur(slope * slope, (0, 0), 2.0) + np.float32(1e-6), out=cues[0])
     known = np.isfinite(disparity).astype(np.float32)
-    values = np.nan_to_num(disparity).astype(np.float32)
-    n = np.maximum(cv2.blur(known, (5, 5)), 1e-6)
-    mean = cv2.blur(values * known, (5, 5)) / n
-    spread = np.sqrt(np.maximum(cv2.blur(values * values * known, (5, 5)) / n - mean * mean, 0))
-    correlation = _local_correlation(left, prewarp(right, disparity))
-    return np.stack([texture, spread, np.nan_to_num(lr_difference).astype(np.float32),
-                     np.abs(np.nan_to_num(step)).astype(np.float32), correlation])
+    values = _finite(disparity)
+    n = np.maximum(cv2.blur(known, (5, 5)), np.float32(1e-6))
+    mean = cv2.blur(values, (5, 5)) / n
+    np.sqrt(np.maximum(cv2.blur(values * values, (5, 5)) / n - mean * mean, 0), out=cues[1])
+    cues[2] = _finite(lr_difference)
+    np.abs(_finite(step), out=cues[3])
+    cues[4] = _local_correlation(left, prewarp(right, disparity))
+    return cues
 
 
 def _confidence(left, right, disparity, lr_difference, step) -> np.ndarray:
     """The logistic confidence model of each pixel (see ``CONFIDENCE_MODEL``)."""
     cues = confidence_features(left, right, disparity, lr_difference, step)
-    weights = np.asarray(CONFIDENCE_MODEL[1:], dtype=np.float32)[:, None, None]
-    z = np.clip(CONFIDENCE_MODEL[0] + (weights * cues).sum(axis=0), -50.0, 50.0)
-    return np.where(np.isfinite(disparity), 1.0 / (1.0 + np.exp(-z)), np.nan).astype(np.float32)
+    weights = np.asarray(CONFIDENCE_MODEL[1:], dtype=np.float32)
+    z = np.clip(np.tensordot(weights, cues, axes=1) + np.float32(CONFIDENCE_MODEL[0]),
+                -50.0, 50.0)
+    confidence = np.float32(1.0) / (np.float32(1.0) + np.exp(-z))
+    return np.where(np.isfinite(disparity), confidence, np.float32(np.nan)).astype(np.float32)
 
 
 def _block_steps(left8, right8, origin, core, shape, p: _Params):

@@ -62,9 +62,11 @@ _DOT_SIGMA = 1.0
 
 def prewarp(right: np.ndarray, coarse: np.ndarray) -> np.ndarray:
     """The right image sampled at x − d₀(x) (cubic; d₀ = 0 where the map is NaN)."""
-    rows, cols = np.mgrid[: right.shape[0], : right.shape[1]].astype(np.float32)
-    shift = np.nan_to_num(coarse).astype(np.float32)
-    return cv2.remap(right.astype(np.float32), cols - shift, rows, cv2.INTER_CUBIC,
+    where = np.empty(coarse.shape + (2,), dtype=np.float32)
+    where[..., 0] = np.arange(coarse.shape[1], dtype=np.float32)[None, :] - np.where(
+        np.isfinite(coarse), coarse, 0)
+    where[..., 1] = np.arange(coarse.shape[0], dtype=np.float32)[:, None]
+    return cv2.remap(np.asarray(right, dtype=np.float32), where, None, cv2.INTER_CUBIC,
                      borderMode=cv2.BORDER_REPLICATE)
 
 
