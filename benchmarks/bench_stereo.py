@@ -110,7 +110,7 @@ def scene_rows(name):
                  f"{bad2:.2%}", f"{median:.3f}", "1.00", f"{t_peer:.3f}", "1.0"])
     for refine, label in REFINE_ROWS:
         result, elapsed = timed(lambda refine=refine: disparity_map(
-            left, right, top, refine=refine), repeats=2 if refine != "moire" else 1)
+            left, right, top, refine=refine), repeats=3)
         results[refine] = result
         coverage, bad2, median = scores(result.disparity, truth, peer)
         rows.append([name, label + (" (default)" if refine == DEFAULT_REFINE else ""),
@@ -262,6 +262,24 @@ def write_summary(ablation) -> None:
     STEREO_DOC.write_text(f"{head}{begin}\n{body}\n{end}{tail}", encoding="utf-8")
 
 
+def headlines(ablation):
+    """README rows: the default map's median error, bad-2 and time against SGBM's."""
+    by_scene: dict = {}
+    for row in ablation:
+        by_scene.setdefault(row[0], []).append(row)
+    peers = [group[0] for group in by_scene.values()]
+    ours = [next(r for r in group if r[1].endswith("(default)")) for group in by_scene.values()]
+    scenes = ", ".join(by_scene)
+
+    def join(rows, column):
+        return " / ".join(r[column] for r in rows)
+
+    return [[f"per-pixel disparity map ({scenes}): median abs error on the pixels both cover",
+             f"{join(ours, 5)} px", f"OpenCV StereoSGBM {join(peers, 5)} px"],
+            ["same maps: bad-2 on the pixels both cover; time / SGBM's",
+             f"{join(ours, 4)}; {join(ours, 8)} x", f"OpenCV StereoSGBM {join(peers, 4)}"]]
+
+
 def main():
     if "--fit-confidence" in sys.argv:
         fit_confidence()
@@ -288,8 +306,8 @@ def main():
         "Same search range for napari-moire and the peer (0 .. numDisparities - 1, "
         "numDisparities = GT max + 2 rounded up to 16). Coverage: fraction of the pixels "
         "with known ground truth that get a disparity; bad-2 and median |error| on the "
-        "pixels both napari-moire's map and SGBM's cover; times are in-process wall times "
-        "(SGBM: best of 3).",
+        "pixels both napari-moire's map and SGBM's cover; times are in-process wall times, "
+        "best of 3 (the tile map: one run).",
         "**Ablation, per scene:**\n\n" + table(header, ablation),
         f"**Targets (default, refine='{DEFAULT_REFINE}') against SGBM:**\n\n" + table(
             ["scene", "coverage / SGBM >= 0.9", "bad-2 <= SGBM", "median <= SGBM",
@@ -310,7 +328,8 @@ def main():
         "**dask (Motorcycle tiled 2x wide, block 384):**\n\n"
         + table(["run", "time (s)", "identical to in-memory"], dask_rows(*motorcycle)),
     ])
-    write_section("bench_stereo", "Disparity maps per pixel (Middlebury)", body)
+    write_section("bench_stereo", "Disparity maps per pixel (Middlebury)", body,
+                  headlines=headlines(ablation))
     write_summary(ablation)
 
 

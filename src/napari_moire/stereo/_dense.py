@@ -10,8 +10,9 @@ d = x_left − x_right, or NaN with the reason in a per-pixel status image:
    border where the search range leaves the image, and answers at either end of
    the search range (a truncated minimum is not an answer) become NaN.
 3. **Sub-pixel refinement** (:mod:`._refine`): ``refine="moire"`` measures the
-   residual with circular Moiré rings in 24 px windows of the pre-warped pair
-   (Hadi 2002), ``"lk"`` by Lucas–Kanade, ``"none"`` keeps SGBM's own parabola.
+   residual from circular Moiré rings in 24 px windows of the pre-warped pair,
+   all windows of a block at once (Hadi 2002), ``"lk"`` by Lucas–Kanade,
+   ``"none"`` keeps SGBM's own parabola.
 4. **Confidence**: the probability that the pixel is within 1 px of the truth,
    from a logistic model of five cues (texture, local spread of the map,
    left–right difference, refinement step, correlation of the matched images),
@@ -21,7 +22,8 @@ The image is processed in blocks of `block` pixels, each with a margin of
 ``HALO`` pixels (plus the search range) that its matcher reads: the map is a
 function of the blocks, so an in-memory run, a dask run and a
 ``dask.distributed`` run give the same numbers, bit for bit, and progress and
-cancellation come per block (and per row of Moiré windows).
+cancellation come per block: after its matcher and after its Moiré dots
+(:func:`count_steps`).
 """
 
 from __future__ import annotations
@@ -446,7 +448,7 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     left_gray, right_gray = _gray(left8), _gray(right8)
     if p.refine == "moire":
         residual, _ = yield from moire_residual(
-            left_gray, right_gray, coarse, origin, box, shape, p.window, p.angle, p.density)
+            left_gray, right_gray, coarse, origin, box, shape, p.window, p.density)
     elif p.refine == "lk":
         residual = lk_residual(left_gray, right_gray, coarse)[inner]
     else:
@@ -475,8 +477,8 @@ def iter_disparity_map(left, right, max_disparity: int = 64, *, min_disparity: i
                        lr_tolerance: float = 1.0, min_confidence: float = 0.0):
     """:func:`disparity_map` (``method="sgbm"``, in memory) as a generator.
 
-    Yields ``(done, total)`` after each step (a block's matcher, a row of Moiré
-    windows), so that a caller can show progress and stop between steps; returns
+    Yields ``(done, total)`` after each step (a block's matcher, its Moiré dots),
+    so that a caller can show progress and stop between steps; returns
     the :class:`DisparityMap` (as ``StopIteration.value``; ``yield from`` gives it).
     """
     p = _params(min_disparity, max_disparity, refine, block, window, angle, density,
@@ -618,7 +620,10 @@ def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 
     window : int, optional
         Side of the Moiré windows, px (even, 16 to 64; stride window / 2).
     angle : float, optional
-        Rotation of the Moiré step, degrees, counter-clockwise positive.
+        Rotation of the Moiré step of ``method="tiles"``, degrees,
+        counter-clockwise positive. The per-pixel map does not depend on it: with
+        the two dot images known apart, the ring centre gives the same residual
+        at every angle (docs/stereo.md).
     density : float, optional
         Dots per Moiré window (or tile), as a fraction of its pixels; default
         ``WINDOW_DENSITY`` (0.04), 0.025 for tiles.

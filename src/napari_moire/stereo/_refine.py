@@ -6,14 +6,16 @@ r = d − d₀ small (SGBM's answer is within a pixel where it is right). Then:
 
 - **Moiré** (:func:`moire_residual`): in overlapping `window` × `window`
   windows (stride window / 2) both images become dots (local maxima of the
-  negative Laplacian of Gaussian on a grid twice as fine,
-  :func:`~napari_moire.stereo.stereo_dots`' ``"blobs"``), the pre-warped
-  window's dots are rotated by `angle` about the window centre, and the ring
-  centre q* of the superimposed pair is fitted from the window centre (where
-  r = 0 puts it) by :func:`~napari_moire.rings.fit_ring_center`; the residual
-  is δ = (I − A⁻¹)(q* − c) (METHOD.md §3; Hadi 2002, eq. 5), kept when the
-  rings stand out from chance. Each pixel gets the tent-weighted mean of the
-  kept windows around it.
+  negative Laplacian of Gaussian, placed to sub-pixel, the strongest of each
+  stride × stride cell, :func:`window_dots`); the pre-warped window's dots,
+  rotated about the window centre, make rings with the left window's whose
+  centre q* gives the residual δ = (I − A⁻¹)(q* − c) (METHOD.md §3; Hadi 2002,
+  eq. 5), kept when the rings stand out from chance (:func:`ring_rule`, the
+  rule of :meth:`~napari_moire.rings.RingEvidence.reason`). All windows of a
+  block are fitted at once (:func:`fit_windows`: with the dot images known
+  apart, the fit of :func:`~napari_moire.rings.fit_ring_center` reduces to
+  sums per window). Each pixel gets the tent-weighted mean of the kept windows
+  around it.
 - **Lucas–Kanade** (:func:`lk_residual`): the Gauss–Newton step of the
   Gaussian-weighted sum of squared differences of the high-passed images,
   Σ g·(R' − L) / Σ g², iterated, per pixel.
@@ -345,7 +347,7 @@ def _partner_density(partners, predicted, window, n_windows):
             np.bincount(window, weights=moved, minlength=n_windows) / len(shifts))
 
 
-def moire_residual(left, right, coarse, origin, box, shape, window, angle, density):
+def moire_residual(left, right, coarse, origin, box, shape, window, density):
     """Residual r (px) of each pixel of `box` by Moiré windows (a generator).
 
     `left`, `right` are float gray blocks whose ``[0, 0]`` is global pixel
@@ -354,7 +356,8 @@ def moire_residual(left, right, coarse, origin, box, shape, window, angle, densi
     coordinates. Yields once after the dots are found (``MOIRE_STEPS`` in all);
     returns ``(residual, refined)`` for `box`: the residual (0 where no window
     around a pixel had real rings, NaN where `coarse` is NaN) and where a window
-    did. The result does not depend on `angle` (see :func:`fit_windows`).
+    did. No rotation angle is needed: the fixed point of the rotated pair gives the
+    same residual at every angle (:func:`fit_windows`).
     """
     r0, c0, r1, c1 = box
     stride = window // 2
