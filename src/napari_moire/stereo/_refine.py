@@ -337,12 +337,14 @@ def _partner_density(partners, predicted, window, n_windows):
     cells = np.rint(partners).astype(np.int64) + pad
     at = np.rint(predicted).astype(np.int64) + pad
     size = np.maximum(cells.max(axis=0), at.max(axis=0)) + pad + 1
-    raster = np.zeros(size[0] * size[1], dtype=np.float32)
-    np.add.at(raster, cells[:, 0] * size[1] + cells[:, 1], 1.0)
+    # Counts stay far below 255: dots are local maxima, at most one per pixel or two.
+    raster = np.zeros(size[0] * size[1], dtype=np.uint8)
+    np.add.at(raster, cells[:, 0] * size[1] + cells[:, 1], 1)
     density = cv2.boxFilter(raster.reshape(size), -1, (DENSITY_WINDOW, DENSITY_WINDOW),
                             normalize=False, borderType=cv2.BORDER_CONSTANT).ravel()
     flat = at[:, 0] * size[1] + at[:, 1]
-    moved = np.take(density, flat[:, None] - (shifts @ [size[1], 1])[None, :]).sum(axis=1)
+    moved = np.take(density, flat[:, None] - (shifts @ [size[1], 1])[None, :]).sum(
+        axis=1, dtype=np.float64)
     return (np.bincount(window, weights=np.take(density, flat), minlength=n_windows),
             np.bincount(window, weights=moved, minlength=n_windows) / len(shifts))
 
