@@ -184,6 +184,8 @@ def window_dots(image, origin, stride: int, density: float):
     cells = _cells(points, origin, stride)
     keep = _select(flat, response, cells, max(1, round(density * stride * stride)))
     return points[keep] * _UPSAMPLE + (_UPSAMPLE - 1) / 2.0, cells[keep]
+
+
 def ring_rule(support, chance, bases) -> np.ndarray:
     """:meth:`~napari_moire.rings.RingEvidence.reason` for many windows at once: accepted?
 
@@ -240,11 +242,15 @@ def _expand(entry_of_dot, count_of_dot, dot):
 
 def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TOLERANCE_BETWEEN,
                 max_step=MAX_STEP * _UPSAMPLE):
-    """The Moiré fit of every window at once: residual (fine px) and ring evidence.
+    """The Moiré fit of every window at once: residual (dot units) and ring evidence.
 
     `bases` are the left image's dots, `partners` the pre-warped right image's
-    (fine-grid ``(row, col)``); window (i, j) of `grid_shape` holds the bases of
-    cells ``first + (i, j)`` and the next ones; only `eligible` windows are fitted.
+    (``(row, col)`` in dot units, :func:`window_dots`); window (i, j) of
+    `grid_shape` holds the bases of cells ``first + (i, j)`` and the next ones;
+    only `eligible` windows are fitted.
+    Partners are looked for within `tol` (dot units) of where the field puts them,
+    among the pairs closer than what a residual up to `max_step` can reach (a
+    window whose residual goes beyond it is rejected by the caller anyway).
 
     Returns ``(residual (windows, 2), support, chance, bases_per_window, fitted)``.
 
