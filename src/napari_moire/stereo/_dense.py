@@ -10,8 +10,9 @@ d = x_left − x_right, or NaN with the reason in a per-pixel status image:
    border where the search range leaves the image, and answers at either end of
    the search range (a truncated minimum is not an answer) become NaN.
 3. **Sub-pixel refinement** (:mod:`._refine`): ``refine="moire"`` measures the
-   residual with circular Moiré rings in 24 px windows of the pre-warped pair
-   (Hadi 2002), ``"lk"`` by Lucas–Kanade, ``"none"`` keeps SGBM's own parabola.
+   residual from circular Moiré rings in 24 px windows of the pre-warped pair,
+   all windows of a block at once (Hadi 2002), ``"lk"`` by Lucas–Kanade,
+   ``"none"`` keeps SGBM's own parabola.
 4. **Confidence**: the probability that the pixel is within 1 px of the truth,
    from a logistic model of five cues (texture, local spread of the map,
    left–right difference, refinement step, correlation of the matched images),
@@ -21,7 +22,8 @@ The image is processed in blocks of `block` pixels, each with a margin of
 ``HALO`` pixels (plus the search range) that its matcher reads: the map is a
 function of the blocks, so an in-memory run, a dask run and a
 ``dask.distributed`` run give the same numbers, bit for bit, and progress and
-cancellation come per block (and per row of Moiré windows).
+cancellation come per block: after its matcher and after its Moiré dots
+(:func:`count_steps`).
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ from .._validate import (
 )
 from ..disparity import depth_from_disparity
 from ._matcher import lr_check, search_width, sgbm
-from ._refine import MAX_STEP, lk_residual, moire_residual, moire_windows, prewarp
+from ._refine import MAX_STEP, MOIRE_STEPS, lk_residual, moire_residual, prewarp
 from ._tiles import TileMap, tile_map
 
 __all__ = ["BLOCK", "CONFIDENCE_MODEL", "DEFAULT_REFINE", "HALO", "METHODS", "REFINEMENTS",
@@ -357,11 +359,8 @@ def _blocks(shape, p: _Params):
 
 
 def _units(core, shape, p: _Params) -> int:
-    """Progress steps of a block: its matcher, then each row of Moiré windows."""
-    if p.refine != "moire":
-        return 1
-    return 1 + len(moire_windows(max(0, core[0] - 2), min(shape[0], core[2] + 2), shape[0],
-                                 p.window))
+    """Progress steps of a block: its matcher, then the Moiré dots."""
+    return 1 + (MOIRE_STEPS if p.refine == "moire" else 0)
 
 
 def _local_correlation(a: np.ndarray, b: np.ndarray, size: int = 9) -> np.ndarray:
@@ -372,7 +371,14 @@ def _local_correlation(a: np.ndarray, b: np.ndarray, size: int = 9) -> np.ndarra
     ma, mb = mean(a), mean(b)
     cov = mean(a * b) - ma * mb
     var = np.maximum(mean(a * a) - ma * ma, 0) * np.maximum(mean(b * b) - mb * mb, 0)
-    return np.where(var > 1e-10, cov / np.sqrt(np.maximum(var, 1e-20)), 0.0).astype(np.float32)
+    ok = var > 1e-10
+    return np.divide(cov, np.sqrt(var), out=np.zeros_like(cov), where=ok)
+
+
+def _finite(a) -> np.ndarray:
+    """`a` as float32 with NaN as 0."""
+    a = np.asarray(a, dtype=np.float32)
+    return np.where(np.isnan(a), np.float32(0), a)
 
 
 def confidence_features(left, right, disparity, lr_difference, step) -> np.ndarray:
@@ -386,24 +392,28 @@ def confidence_features(left, right, disparity, lr_difference, step) -> np.ndarr
     map (9 x 9 windows), which is low where the match is wrong.
     """
     left = np.asarray(left, dtype=np.float32)
-    slope = cv2.Sobel(left, cv2.CV_32F, 1, 0, ksize=3) / 8.0
-    texture = np.log10(cv2.GaussianBlur(slope * slope, (0, 0), 2.0) + 1e-6)
+    cues = np.empty((5,) + left.shape, dtype=np.float32)
+    slope = cv2.Sobel(left, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    np.log10(cv2.GaussianBlur(slope * slope, (0, 0), 2.0) + np.float32(1e-6), out=cues[0])
     known = np.isfinite(disparity).astype(np.float32)
-    values = np.nan_to_num(disparity).astype(np.float32)
-    n = np.maximum(cv2.blur(known, (5, 5)), 1e-6)
-    mean = cv2.blur(values * known, (5, 5)) / n
-    spread = np.sqrt(np.maximum(cv2.blur(values * values * known, (5, 5)) / n - mean * mean, 0))
-    correlation = _local_correlation(left, prewarp(right, disparity))
-    return np.stack([texture, spread, np.nan_to_num(lr_difference).astype(np.float32),
-                     np.abs(np.nan_to_num(step)).astype(np.float32), correlation])
+    values = _finite(disparity)
+    n = np.maximum(cv2.blur(known, (5, 5)), np.float32(1e-6))
+    mean = cv2.blur(values, (5, 5)) / n
+    np.sqrt(np.maximum(cv2.blur(values * values, (5, 5)) / n - mean * mean, 0), out=cues[1])
+    cues[2] = _finite(lr_difference)
+    np.abs(_finite(step), out=cues[3])
+    cues[4] = _local_correlation(left, prewarp(right, disparity))
+    return cues
 
 
 def _confidence(left, right, disparity, lr_difference, step) -> np.ndarray:
     """The logistic confidence model of each pixel (see ``CONFIDENCE_MODEL``)."""
     cues = confidence_features(left, right, disparity, lr_difference, step)
-    weights = np.asarray(CONFIDENCE_MODEL[1:], dtype=np.float32)[:, None, None]
-    z = np.clip(CONFIDENCE_MODEL[0] + (weights * cues).sum(axis=0), -50.0, 50.0)
-    return np.where(np.isfinite(disparity), 1.0 / (1.0 + np.exp(-z)), np.nan).astype(np.float32)
+    weights = np.asarray(CONFIDENCE_MODEL[1:], dtype=np.float32)
+    z = np.clip(np.tensordot(weights, cues, axes=1) + np.float32(CONFIDENCE_MODEL[0]),
+                -50.0, 50.0)
+    confidence = np.float32(1.0) / (np.float32(1.0) + np.exp(-z))
+    return np.where(np.isfinite(disparity), confidence, np.float32(np.nan)).astype(np.float32)
 
 
 def _block_steps(left8, right8, origin, core, shape, p: _Params):
@@ -438,7 +448,7 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     left_gray, right_gray = _gray(left8), _gray(right8)
     if p.refine == "moire":
         residual, _ = yield from moire_residual(
-            left_gray, right_gray, coarse, origin, box, shape, p.window, p.angle, p.density)
+            left_gray, right_gray, coarse, origin, box, shape, p.window, p.density)
     elif p.refine == "lk":
         residual = lk_residual(left_gray, right_gray, coarse)[inner]
     else:
@@ -467,8 +477,8 @@ def iter_disparity_map(left, right, max_disparity: int = 64, *, min_disparity: i
                        lr_tolerance: float = 1.0, min_confidence: float = 0.0):
     """:func:`disparity_map` (``method="sgbm"``, in memory) as a generator.
 
-    Yields ``(done, total)`` after each step (a block's matcher, a row of Moiré
-    windows), so that a caller can show progress and stop between steps; returns
+    Yields ``(done, total)`` after each step (a block's matcher, its Moiré dots),
+    so that a caller can show progress and stop between steps; returns
     the :class:`DisparityMap` (as ``StopIteration.value``; ``yield from`` gives it).
     """
     p = _params(min_disparity, max_disparity, refine, block, window, angle, density,
@@ -610,7 +620,10 @@ def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 
     window : int, optional
         Side of the Moiré windows, px (even, 16 to 64; stride window / 2).
     angle : float, optional
-        Rotation of the Moiré step, degrees, counter-clockwise positive.
+        Rotation of the Moiré step of ``method="tiles"``, degrees,
+        counter-clockwise positive. The per-pixel map does not depend on it: with
+        the two dot images known apart, the ring centre gives the same residual
+        at every angle (docs/stereo.md).
     density : float, optional
         Dots per Moiré window (or tile), as a fraction of its pixels; default
         ``WINDOW_DENSITY`` (0.04), 0.025 for tiles.
