@@ -304,7 +304,9 @@ def test_identify_ranks_and_scores_in_gallery_order(unchanged):
     assert np.all(np.diff(result.scores[result.order]) <= 0)
     for k, image in enumerate(GALLERY):  # the same numbers as one match() at a time
         single = match(probe, image)
-        assert result.scores[k] == pytest.approx(single.score)
+        # match correlates by FFT, a gallery by matrix products, both in float32:
+        # measured agreement 4e-8
+        assert result.scores[k] == pytest.approx(single.score, rel=1e-6, abs=1e-6)
         assert result.is_match[k] == single.is_match
         assert result.thresholds[k] == pytest.approx(single.threshold)
         np.testing.assert_allclose(result.shifts[k], single.shift)

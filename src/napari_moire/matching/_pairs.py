@@ -10,11 +10,12 @@ Everything here is therefore computed in `a`'s frame, with exact dot positions.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import fft, ndimage
+from scipy import fft, ndimage, special
 
 from .._validate import as_gray_image, check_sparse
 from ..disparity import as_dots
@@ -112,24 +113,6 @@ def _check_dots(dots: np.ndarray, name: str) -> None:
     check_sparse(dots, name)
 
 
-@dataclass(frozen=True)
-class Reference:
-    """The `b` side prepared once: per kind of dot, its partner maps and their spectra.
-
-    For a dot of `a` at p, the similarity map holds the weight exp(−d²/2·tolerance²)
-    of the distance d to the nearest dot of `b` of its kind (0 beyond 3·tolerance);
-    its mean over the image is the chance level of that weight. The excess map holds
-    the weight of an exact partner minus its *local* chance (see :func:`_maps`): 0 on
-    average wherever the dots of both images sit, which removes the chance
-    coincidences of images whose dots crowd into the same places (a face on a plain
-    background). ``spectra`` (2, kinds, ...): their conjugate Fourier transforms.
-    """
-
-    features: Features
-    chance: np.ndarray  # (kinds,): mean of each similarity map
-    spectra: np.ndarray
-
-
 def _weight(dots: np.ndarray, tolerance: float) -> np.ndarray:
     """Partner weight exp(−d²/2·tolerance²) of the distance to the nearest dot, 0 beyond 3·tol."""
     if not dots.any():
@@ -165,12 +148,84 @@ def _spectrum(image: np.ndarray, size: tuple) -> np.ndarray:
     return fft.rfft2(image.astype(np.float32), size, workers=1)
 
 
-def reference(feats: Features, s: Settings) -> Reference:
-    """Prepare one image as the `b` of comparisons (a gallery image)."""
+@functools.lru_cache(maxsize=8)
+def _window_transform(size: tuple, reach: int) -> tuple[np.ndarray, np.ndarray]:
+    """The inverse real 2-D DFT restricted to shifts −reach..reach: (rows, columns) factors.
+
+    A real image x with half spectrum X (rfft2 on `size`) is, at the window's shifts,
+    ``x[δr, δc] = Re(Σ_fr rows[δr, fr] Σ_fc X[fr, fc] cols[fc, δc])``: the full sum over
+    the row frequencies and twice the non-redundant column frequencies (once for 0 and
+    Nyquist). Two matrix products instead of an inverse FFT of the whole canvas, of
+    which only (2·reach + 1)² values are wanted.
+    """
+    k = np.arange(-reach, reach + 1)
+    half = size[1] // 2 + 1
+    twice = np.full(half, 2.0)
+    twice[0] = 1.0
+    if size[1] % 2 == 0:
+        twice[-1] = 1.0
+    cols = twice[:, None] * np.exp(2j * np.pi * np.outer(np.arange(half), k) / size[1])
+    rows = np.exp(2j * np.pi * np.outer(k, np.arange(size[0])) / size[0])
+    return (rows / size[0]).astype(np.complex64), (cols / size[1]).astype(np.complex64)
+
+
+#: Bytes of the intermediate products of one block of gallery images in :func:`pair_scores`.
+_BLOCK_BYTES = 2 ** 25
+
+
+@dataclass(frozen=True)
+class Bank:
+    """The `b` sides (gallery images) prepared once, stacked for batched comparisons.
+
+    Per kind of dot, an image's similarity map holds the weight exp(−d²/2·tolerance²)
+    of the distance d to the nearest dot of `b` of its kind (0 beyond 3·tolerance);
+    its mean over the image is the chance level of that weight. The excess map holds
+    the weight of an exact partner minus its *local* chance (see :func:`_maps`): 0 on
+    average wherever the dots of both images sit, which removes the chance
+    coincidences of images whose dots crowd into the same places (a face on a plain
+    background). ``blocks``: their conjugate half spectra, laid out for the matrix
+    products of :func:`pair_scores` — per block of images an array
+    (row frequencies, images × 2 maps, kinds × column frequencies).
+    """
+
+    features: tuple
+    chance: np.ndarray  # (images, kinds): mean of each similarity map
+    blocks: tuple
+
+    def __len__(self) -> int:
+        return len(self.features)
+
+
+def block_size(s: Settings) -> int:
+    """Gallery images per block of :func:`pair_scores` (its unit of progress too)."""
     size = canvas(s)
-    maps = _own_maps(feats, s)
-    spectra = [[_spectrum(m[k], size) for m in maps] for k in (0, 1)]
-    return Reference(feats, np.array([m[0].mean() for m in maps]), np.conj(np.array(spectra)))
+    per_image = size[0] * 2 * len(s.rotations) * (2 * s.reach + 1) * 8
+    return int(max(1, min(64, _BLOCK_BYTES // per_image)))
+
+
+def bank(items, s: Settings) -> Bank:
+    """Prepare images (their :class:`Features`) as the `b` of comparisons: a gallery."""
+    size = canvas(s)
+    items = tuple(items)
+    chance, blocks = [], []
+    step = block_size(s)
+    for start in range(0, len(items), step):
+        spectra = []
+        for feats in items[start:start + step]:
+            maps = _own_maps(feats, s)
+            chance.append([m[0].mean() for m in maps])
+            spectra.append([[_spectrum(m[k], size) for m in maps] for k in (0, 1)])
+        # (images, maps, kinds, fr, fc) -> (fr, images * maps, kinds * fc)
+        stack = np.conj(np.array(spectra, dtype=np.complex64))
+        n, _, kinds, rows, cols = stack.shape
+        blocks.append(np.ascontiguousarray(
+            stack.transpose(3, 0, 1, 2, 4).reshape(rows, n * 2, kinds * cols)))
+    return Bank(items, np.array(chance, dtype=np.float64), tuple(blocks))
+
+
+def reference(feats: Features, s: Settings) -> Bank:
+    """Prepare one image as the `b` of comparisons (a gallery of one)."""
+    return bank([feats], s)
 
 
 @dataclass(frozen=True)
@@ -180,6 +235,7 @@ class Probe:
     features: Features
     spectra: np.ndarray  # (rotations, kinds, ...): rfft2 of the splatted dots
     inside: np.ndarray  # (rotations, kinds, S, S): dots of `a` that land inside `b`, per shift
+    cache: dict = field(default_factory=dict, repr=False, compare=False)
 
 
 def _splat(points: np.ndarray, size: tuple) -> np.ndarray:
@@ -211,46 +267,90 @@ def probe(feats: Features, s: Settings) -> Probe:
         turn = rotation_matrix(phi)
         spectra.append([_spectrum(_splat((p - s.center) @ turn.T + s.center, size), size)
                         for p in points])
-    spectra = np.array(spectra)
+    spectra = np.array(spectra)  # (rotations, kinds, fr, fc)
     inside = fft.irfft2(spectra * frame_spectrum, size, workers=1)
     rows, cols = _window_index(size, s.reach)
     return Probe(feats, spectra, inside[..., rows, cols])
 
 
+def _kernel(a: Probe, s: Settings) -> np.ndarray:
+    """`a`'s spectra times the column factor of :func:`_window_transform`, laid out
+    (row frequencies, kinds × column frequencies, rotations × window columns) so that
+    one matrix product per row frequency correlates a block of gallery images."""
+    if "kernel" not in a.cache:
+        _, col_factor = _window_transform(canvas(s), s.reach)
+        n_rot, kinds, fr, fc = a.spectra.shape
+        kernel = np.empty((fr, kinds, fc, n_rot, col_factor.shape[1]), dtype=np.complex64)
+        np.multiply(a.spectra.transpose(2, 1, 3, 0)[..., None], col_factor[:, None, :],
+                    out=kernel)
+        a.cache["kernel"] = kernel.reshape(fr, kinds * fc, -1)
+    return a.cache["kernel"]
+
+
 @dataclass(frozen=True, kw_only=True)
-class PairScore:
-    """The ring-pair statistics of one comparison (see :class:`~napari_moire.MatchResult`)."""
+class PairScores:
+    """The ring-pair statistics of a probe against each image of a :class:`Bank`
+    (see :class:`~napari_moire.MatchResult`); arrays of one value per image."""
 
-    similarity: float
-    excess: float
-    expected: float
-    significance: float
-    p_value: float
-    dots: int
-    shift: np.ndarray
-    rotation: float
+    similarity: np.ndarray
+    excess: np.ndarray
+    expected: np.ndarray
+    significance: np.ndarray
+    p_value: np.ndarray
+    dots: np.ndarray
+    shift: np.ndarray  # (images, 2)
+    rotation: np.ndarray
 
-    @property
-    def share(self) -> float:
+    @functools.cached_property
+    def share(self) -> np.ndarray:
         """Excess relative to a noisy copy's: ≈ 1 for the same image (NaN without dots)."""
-        if self.dots < MIN_DOTS or not self.expected > 0:
-            return float("nan")
-        return self.excess / self.expected
+        usable = (self.dots >= MIN_DOTS) & (self.expected > 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(usable, self.excess / np.where(usable, self.expected, 1.0), np.nan)
 
 
-def _search(a: Probe, b: Reference, s: Settings) -> tuple[np.ndarray, np.ndarray]:
-    """Similarity score and excess at every searched and null alignment, (rotations, S, S).
+def _correlate(a: Probe, block: np.ndarray, s: Settings) -> np.ndarray:
+    """Window of the cross-correlation of `a`'s dots with each map of a block of images:
+    (2 maps, images, rotations, S, S).
+
+    One image (a single :func:`~napari_moire.match`): the product of the spectra and an
+    inverse FFT of the canvas. A block: the matrix products of :func:`_window_transform`,
+    which compute only the window and pay for `a`'s kernel once per probe.
+    """
+    size = canvas(s)
+    width = 2 * s.reach + 1
+    fr, n2, _ = block.shape
+    n = n2 // 2
+    if n == 1:
+        maps = block.reshape(fr, 2, *a.spectra.shape[1:2], -1).transpose(1, 2, 0, 3)
+        product = (a.spectra[None] * maps[:, None]).sum(axis=2)  # (maps, rotations, ...)
+        rows, cols = _window_index(size, s.reach)
+        window = fft.irfft2(product, size, workers=1)[..., rows, cols].astype(np.float64)
+        return window[:, None]
+    row_factor, _ = _window_transform(size, s.reach)
+    partial = np.matmul(block, _kernel(a, s))  # (fr, images * maps, rotations * δc)
+    window = (row_factor @ partial.reshape(fr, -1)).real.astype(np.float64)
+    window = window.reshape(width, n, 2, len(s.rotations), width)
+    return window.transpose(2, 1, 3, 0, 4)
+
+
+def _search(a: Probe, b: Bank, s: Settings, progress=None) -> tuple[np.ndarray, np.ndarray]:
+    """Similarity score and excess at every searched and null alignment, (images, rotations,
+    S, S), block by block; ``progress(done, total)`` after each block.
 
     The score is (paired − chance) / (1 − chance): the share of a perfect ring system
     found beyond the image-wide chance (0 at chance, 1 for an image with itself).
     """
-    size = canvas(s)
-    product = (a.spectra[None] * b.spectra[:, None]).sum(axis=2)  # (maps, rotations, ...)
-    rows, cols = _window_index(size, s.reach)
-    weight, excess = fft.irfft2(product, size, workers=1)[..., rows, cols]
+    parts, done = [], 0
+    for block in b.blocks:
+        parts.append(_correlate(a, block, s))
+        done += parts[-1].shape[1]
+        if progress is not None:
+            progress(done, len(b))
+    weight, excess = np.concatenate(parts, axis=1)
     inside = a.inside.sum(axis=1)
     count = np.maximum(inside, 1e-6)
-    chance = np.tensordot(b.chance, a.inside, axes=(0, 1)) / count
+    chance = np.tensordot(b.chance, a.inside, axes=(1, 1)) / count
     paired = weight / count
     return (paired - chance) / np.maximum(1.0 - chance, 1e-9), excess / count
 
@@ -262,25 +362,29 @@ def _masks(s: Settings) -> tuple[np.ndarray, np.ndarray]:
     return chebyshev <= s.max_shift, chebyshev >= s.max_shift + NULL_GAP
 
 
-def pair_score(a: Probe, b: Reference, s: Settings) -> PairScore:
-    """Best alignment of `a` with `b`: its similarity score, its excess and significance
-    against the shifted-away null, and the excess a noisy copy would reach."""
-    similarity, excess = _search(a, b, s)
+def pair_scores(a: Probe, b: Bank, s: Settings, progress=None) -> PairScores:
+    """Best alignment of `a` with each image of `b`: its similarity score, its excess and
+    significance against the shifted-away null, and the excess a noisy copy would reach
+    (``progress(done, total)`` after each block of images)."""
+    similarity, excess = _search(a, b, s, progress)
+    n = len(b)
     searched, null = _masks(s)
-    k_rot, r, c = np.unravel_index(int(np.argmax(np.where(searched, excess, -np.inf))),
-                                   excess.shape)
-    best = float(excess[k_rot, r, c])
-    ring = excess[:, null]
-    spread = float(ring.std())
-    z = (best - float(ring.mean())) / spread if spread > 0 else float("nan")
-    tail = 0.5 * math.erfc(z / math.sqrt(2.0)) if np.isfinite(z) else 1.0
-    inside = int(round(float(a.inside[k_rot, :, r, c].sum())))
-    best_similarity = float(similarity[:, searched].max()) if inside >= MIN_DOTS else np.nan
-    return PairScore(similarity=best_similarity, excess=best,
-                     expected=expected_excess(a.features, b.features, s), significance=z,
-                     p_value=min(1.0, s.alignments * tail), dots=inside,
-                     shift=np.array([r, c], dtype=np.float64) - s.reach,
-                     rotation=s.rotations[k_rot])
+    flat = np.where(searched, excess, -np.inf).reshape(n, -1)
+    k_rot, r, c = np.unravel_index(np.argmax(flat, axis=1), excess.shape[1:])
+    best = excess[np.arange(n), k_rot, r, c]
+    ring = excess[:, :, null].reshape(n, -1)
+    spread = ring.std(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.where(spread > 0, (best - ring.mean(axis=1)) / spread, np.nan)
+    tail = np.where(np.isfinite(z), 0.5 * special.erfc(z / math.sqrt(2.0)), 1.0)
+    inside = np.rint(a.inside[k_rot, :, r, c].sum(axis=1)).astype(np.int64)
+    top = similarity[:, :, searched].reshape(n, -1).max(axis=1)
+    expected = np.array([expected_excess(a.features, f, s) for f in b.features])
+    return PairScores(similarity=np.where(inside >= MIN_DOTS, top, np.nan), excess=best,
+                      expected=expected, significance=z,
+                      p_value=np.minimum(1.0, s.alignments * tail), dots=inside,
+                      shift=np.stack([r, c], axis=1).astype(np.float64) - s.reach,
+                      rotation=np.asarray(s.rotations)[k_rot])
 
 
 def expected_excess(a: Features, b: Features, s: Settings) -> float:

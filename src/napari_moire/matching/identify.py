@@ -9,11 +9,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validate import check_int, check_options
-from ._pairs import features, pair_score, reference
+from ._pairs import Bank, bank, features, pair_scores
 from ._pairs import probe as prepare_probe
+from ._paper import decide_paper
 from ._settings import MATCH_OPTIONS, Settings, settings
 from .gallery import as_collection
-from .score import compare, decide_pairs, image_shape
+from .score import decide_pairs, image_shape, pairs_reason, paper_of
 
 __all__ = ["IdentifyResult", "BatchIdentifyResult", "identify", "identify_many"]
 
@@ -145,39 +146,23 @@ class _Row:
     reasons: list
 
 
-def references(items, names, s: Settings) -> list:
+def references(items, names, s: Settings) -> Bank:
     """Prepare every gallery image once (dots, partner maps and their spectra)."""
-    refs = []
+    feats = []
     for item, label in zip(items, names, strict=True):
-        feats = features(item, f"gallery image {label}", s)
-        if feats.channels[0].shape != s.shape:
+        f = features(item, f"gallery image {label}", s)
+        if f.channels[0].shape != s.shape:
             raise ValueError(
-                f"gallery image {label} is {feats.channels[0].shape[0]}x"
-                f"{feats.channels[0].shape[1]} px but the probe is {s.shape[0]}x{s.shape[1]}; "
+                f"gallery image {label} is {f.channels[0].shape[0]}x"
+                f"{f.channels[0].shape[1]} px but the probe is {s.shape[0]}x{s.shape[1]}; "
                 "all images must have the same size (crop or resize them)"
             )
-        refs.append(reference(feats, s))
-    return refs
+        feats.append(f)
+    return bank(feats, s)
 
 
-def _compare_into(out: _Row, k: int, side, ref, s: Settings) -> None:
-    if s.method == "pairs":
-        pairs = pair_score(side, ref, s)
-        out.is_match[k], out.thresholds[k], out.reasons[k] = decide_pairs(pairs, s)
-        out.scores[k], out.shares[k], out.p_values[k], out.significance[k] = (
-            pairs.similarity, pairs.share, pairs.p_value, pairs.significance)
-        out.shifts[k], out.rotations[k] = pairs.shift, pairs.rotation
-        return
-    result = compare(side.features, ref.features, s, prepared=(side, ref))
-    out.is_match[k], out.thresholds[k], out.reasons[k] = (
-        result.found, result.threshold, result.reason)
-    out.scores[k], out.shares[k], out.p_values[k], out.significance[k] = (
-        result.score, result.share, result.p_value, result.significance)
-    out.shifts[k], out.rotations[k] = result.shift, result.rotation
-
-
-def score_probe(image, refs: list, s: Settings, progress=None, label: str = "probe") -> _Row:
-    """Compare one probe image with prepared gallery references."""
+def score_probe(image, refs: Bank, s: Settings, progress=None, label: str = "probe") -> _Row:
+    """Compare one probe image with a prepared gallery, all of it at once."""
     feats = features(image, label, s)
     if feats.channels[0].shape != s.shape:
         raise ValueError(
@@ -186,13 +171,22 @@ def score_probe(image, refs: list, s: Settings, progress=None, label: str = "pro
         )
     side = prepare_probe(feats, s)
     n = len(refs)
-    out = _Row(np.zeros(n), np.zeros(n, dtype=bool), np.full(n, np.nan), np.ones(n),
-               np.full(n, np.nan), np.zeros(n), np.zeros((n, 2)), np.zeros(n), [""] * n)
-    for k, ref in enumerate(refs):
-        _compare_into(out, k, side, ref, s)
-        if progress is not None:
-            progress(k + 1, n)
-    return out
+    pairs = pair_scores(side, refs, s, progress if s.method == "pairs" else None)
+    if s.method == "pairs":
+        is_match, threshold = decide_pairs(pairs, s)
+        scores, thresholds = pairs.similarity, np.full(n, threshold)
+        reasons = [pairs_reason(pairs, k, s) for k in range(n)]
+    else:
+        scores, thresholds = np.zeros(n), np.zeros(n)
+        is_match, reasons = np.zeros(n, dtype=bool), [""] * n
+        for k, other in enumerate(refs.features):
+            paper = paper_of(feats, other, s)
+            is_match[k], reasons[k] = decide_paper(paper, s)
+            scores[k], thresholds[k] = paper.lines, paper.needed
+            if progress is not None:
+                progress(k + 1, n)
+    return _Row(scores, is_match, pairs.share, pairs.p_value, pairs.significance, thresholds,
+                pairs.shift, pairs.rotation, reasons)
 
 
 def ranking(scores: np.ndarray) -> np.ndarray:

@@ -43,7 +43,7 @@ import numpy as np
 
 from .._validate import as_gray_image, check_same_shape
 from ..superimpose import rotate_dots
-from ._pairs import Features, PairScore, features, pair_score, probe, reference
+from ._pairs import Features, PairScores, features, pair_scores, probe, reference
 from ._paper import PaperCount, decide_paper, paper_count
 from ._settings import MIN_DOTS, PAIRS_THRESHOLD, Settings, settings
 
@@ -148,48 +148,62 @@ class MatchResult:
                 f"method={self.method!r}, reason={self.reason!r})")
 
 
-def decide_pairs(pairs: PairScore, s: Settings) -> tuple[bool, float, str]:
-    """The ``"pairs"`` decision: enough dots, rings beyond chance, as strong as a copy's."""
+def decide_pairs(pairs: PairScores, s: Settings) -> tuple[np.ndarray, float]:
+    """The ``"pairs"`` decision for each compared image: enough dots, rings beyond chance,
+    as strong as a copy's; and the least share it needs."""
     threshold = PAIRS_THRESHOLD if s.threshold is None else s.threshold
-    if pairs.dots < MIN_DOTS:
-        return False, threshold, (
-            f"no match: only {pairs.dots} dots of a fall inside b, at least {MIN_DOTS} are "
-            "needed to tell rings from chance (a larger image or a higher density helps)")
-    if not pairs.p_value <= s.far:
-        return False, threshold, (
-            f"no match: the ring pairs are not beyond chance (p = {pairs.p_value:.2g} at the "
-            f"best of {s.alignments} alignments, {pairs.significance:.1f} sd above the "
-            f"shifted-away null; far = {s.far:g})")
-    if not pairs.share >= threshold:
-        return False, threshold, (
-            f"no match: the rings are beyond chance (p = {pairs.p_value:.2g}) but weak: "
-            f"{pairs.excess:.1%} of the dots find their partner beyond local chance, a noisy "
-            f"copy would give {pairs.expected:.1%}; their share {pairs.share:.2f} is below "
-            f"{threshold:.2f} (similar images, not the same one)")
-    return True, threshold, ""
+    with np.errstate(invalid="ignore"):
+        found = (pairs.dots >= MIN_DOTS) & (pairs.p_value <= s.far) & (pairs.share >= threshold)
+    return found, threshold
+
+
+def pairs_reason(pairs: PairScores, k: int, s: Settings) -> str:
+    """Why comparison `k` of `pairs` is not a ``"pairs"`` match; ``""`` when it is."""
+    threshold = PAIRS_THRESHOLD if s.threshold is None else s.threshold
+    dots, p_value = int(pairs.dots[k]), float(pairs.p_value[k])
+    if dots < MIN_DOTS:
+        return (f"no match: only {dots} dots of a fall inside b, at least {MIN_DOTS} are "
+                "needed to tell rings from chance (a larger image or a higher density helps)")
+    if not p_value <= s.far:
+        return (f"no match: the ring pairs are not beyond chance (p = {p_value:.2g} at the "
+                f"best of {s.alignments} alignments, {float(pairs.significance[k]):.1f} sd "
+                f"above the shifted-away null; far = {s.far:g})")
+    share = float(pairs.share[k])
+    if not share >= threshold:
+        return (f"no match: the rings are beyond chance (p = {p_value:.2g}) but weak: "
+                f"{float(pairs.excess[k]):.1%} of the dots find their partner beyond local "
+                f"chance, a noisy copy would give {float(pairs.expected[k]):.1%}; their share "
+                f"{share:.2f} is below {threshold:.2f} (similar images, not the same one)")
+    return ""
+
+
+def paper_of(a: Features, b: Features, s: Settings) -> PaperCount:
+    """The paper's count on the superimposed image of two images' dots."""
+    return paper_count(a.dots | rotate_dots(b.dots, s.angle, s.center), s, True)
 
 
 def compare(a: Features, b: Features, s: Settings, prepared=None) -> MatchResult:
-    """One comparison of prepared images; `prepared` = (probe, reference) if known."""
+    """One comparison of prepared images; `prepared` = (probe, bank of b) if known."""
     a_side, b_side = prepared if prepared is not None else (probe(a, s), reference(b, s))
-    pairs = pair_score(a_side, b_side, s)
+    pairs = pair_scores(a_side, b_side, s)
     a_dots, b_dots = a.dots, b.dots
-    paper = (paper_count(a_dots | rotate_dots(b_dots, s.angle, s.center), s, True)
-             if s.method == "paper" else PaperCount(float("nan"), False, 0, float("nan")))
+    p_value = float(pairs.p_value[0])
     if s.method == "pairs":
-        found, threshold, reason = decide_pairs(pairs, s)
-        score = pairs.similarity
+        paper = PaperCount(float("nan"), False, 0, float("nan"))
+        found, threshold = decide_pairs(pairs, s)
+        found, reason, score = bool(found[0]), pairs_reason(pairs, 0, s), pairs.similarity[0]
     else:
+        paper = paper_of(a, b, s)
         found, reason = decide_paper(paper, s)
         threshold, score = paper.needed, paper.lines
     return MatchResult(
-        found=bool(found), reason=reason, confidence=1.0 - pairs.p_value, score=float(score),
-        share=pairs.share, threshold=float(threshold), p_value=pairs.p_value, far=s.far,
-        significance=pairs.significance, excess=pairs.excess, expected=pairs.expected,
-        noise=np.array([a.noise, b.noise]), dots=pairs.dots, shift=pairs.shift,
-        rotation=float(pairs.rotation), accumulator_count=paper.lines,
-        paper_windows=paper.windows, paper_needed=paper.needed, method=s.method,
-        angle=s.angle, center=s.center, a_dots=a_dots, b_dots=b_dots)
+        found=bool(found), reason=reason, confidence=1.0 - p_value, score=float(score),
+        share=float(pairs.share[0]), threshold=float(threshold), p_value=p_value, far=s.far,
+        significance=float(pairs.significance[0]), excess=float(pairs.excess[0]),
+        expected=float(pairs.expected[0]), noise=np.array([a.noise, b.noise]),
+        dots=int(pairs.dots[0]), shift=pairs.shift[0], rotation=float(pairs.rotation[0]),
+        accumulator_count=paper.lines, paper_windows=paper.windows, paper_needed=paper.needed,
+        method=s.method, angle=s.angle, center=s.center, a_dots=a_dots, b_dots=b_dots)
 
 
 def image_shape(image, name: str) -> tuple:
