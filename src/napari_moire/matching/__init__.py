@@ -3,7 +3,8 @@
 - :mod:`~napari_moire.matching.score`: :func:`match` of two images and its decision
   (ring pairs beyond a shifted-away null, as strong as a noisy copy's; or the paper's rule);
 - :mod:`~napari_moire.matching.identify`: :func:`identify` a probe in a gallery,
-  :func:`identify_many` probes in parallel with dask;
+  :func:`identify_many` probes in parallel with dask,
+  against a gallery prepared once (:func:`prepare_gallery`);
 - :mod:`~napari_moire.matching.noise`: the paper's noise experiment and its plot;
 - :mod:`~napari_moire.matching.gallery`: image folders;
 - :mod:`~napari_moire.matching.peers`: the paper's eqs. (2) and (3).
@@ -11,7 +12,14 @@
 
 from ._settings import DEFAULT_FAR, METHODS, MIN_DOTS, PAIRS_THRESHOLD
 from .gallery import IMAGE_SUFFIXES, image_files, read_images
-from .identify import BatchIdentifyResult, IdentifyResult, identify, identify_many
+from .identify import (
+    BatchIdentifyResult,
+    IdentifyResult,
+    PreparedGallery,
+    identify,
+    identify_many,
+    prepare_gallery,
+)
 from .noise import (
     DEFAULT_SIGMAS,
     SIGMA_PER_PAPER_LEVEL,
@@ -27,6 +35,7 @@ __all__ = [
     "MatchResult",
     "IdentifyResult",
     "BatchIdentifyResult",
+    "PreparedGallery",
     "NoiseExperimentResult",
     "METHODS",
     "DEFAULT_FAR",
@@ -38,6 +47,7 @@ __all__ = [
     "match",
     "identify",
     "identify_many",
+    "prepare_gallery",
     "noise_experiment",
     "plot_noise_experiment",
     "image_files",

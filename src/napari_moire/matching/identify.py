@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -16,7 +16,8 @@ from ._settings import MATCH_OPTIONS, Settings, settings
 from .gallery import as_collection
 from .score import decide_pairs, image_shape, pairs_reason, paper_of
 
-__all__ = ["IdentifyResult", "BatchIdentifyResult", "identify", "identify_many"]
+__all__ = ["IdentifyResult", "BatchIdentifyResult", "PreparedGallery", "identify",
+           "identify_many", "prepare_gallery"]
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -154,11 +155,91 @@ def references(items, names, s: Settings) -> Bank:
         if f.channels[0].shape != s.shape:
             raise ValueError(
                 f"gallery image {label} is {f.channels[0].shape[0]}x"
-                f"{f.channels[0].shape[1]} px but the probe is {s.shape[0]}x{s.shape[1]}; "
-                "all images must have the same size (crop or resize them)"
+                f"{f.channels[0].shape[1]} px but the probe (or the first gallery image) is "
+                f"{s.shape[0]}x{s.shape[1]}; all images must have the same size (crop or "
+                "resize them)"
             )
         feats.append(f)
     return bank(feats, s)
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedGallery:
+    """A gallery prepared once (:func:`prepare_gallery`) for many calls of :func:`identify`
+    and :func:`identify_many`: its images' dots, partner maps and their spectra, stacked.
+
+    Attributes
+    ----------
+    names : tuple of str
+        A name per gallery image.
+    settings : Settings
+        The options of :func:`~napari_moire.match` it was prepared with (fixed).
+    """
+
+    names: tuple
+    settings: Settings
+    bank: Bank = field(repr=False)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+def prepare_gallery(gallery, angle: float = 3.0, **options) -> PreparedGallery:
+    """Prepare a gallery once, to identify many probes against it quickly.
+
+    Parameters
+    ----------
+    gallery : array_like (G, rows, cols[, channels]), list of images, or folder path
+        Images of one size (see :func:`identify`).
+    angle : float, optional
+        Moiré rotation θ, degrees, counter-clockwise positive (paper: 3).
+    **options
+        Any keyword option of :func:`~napari_moire.match`; they are fixed for every
+        identification against this gallery.
+
+    Returns
+    -------
+    PreparedGallery
+        Pass it as the gallery of :func:`identify` or :func:`identify_many` (without
+        options: they were chosen here).
+
+    Notes
+    -----
+    The first probe at a noise level also simulates, for each gallery image, the
+    noisy copy that sets the decision's expected excess; later probes at that level
+    reuse it.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> images = [rng.integers(0, 256, (64, 64)).astype(np.uint8) for _ in range(3)]
+    >>> prepared = prepare_gallery(images)
+    >>> len(prepared), identify(images[1], prepared).best
+    (3, 1)
+    """
+    check_options(options, MATCH_OPTIONS, "prepare_gallery")
+    items, names = as_collection(gallery, "gallery")
+    return _prepare(items, names, image_shape(items[0], f"gallery image {names[0]}"), angle,
+                    options)
+
+
+def _prepare(items, names, shape, angle, options: dict) -> PreparedGallery:
+    s = settings(shape, angle, **options)
+    return PreparedGallery(names, s, references(items, names, s))
+
+
+def _prepared(gallery, shape, angle, options: dict, caller: str) -> PreparedGallery:
+    """The gallery as prepared: as given, or prepared now for images of `shape`."""
+    check_options(options, MATCH_OPTIONS, caller)
+    if not isinstance(gallery, PreparedGallery):
+        items, names = as_collection(gallery, "gallery")
+        return _prepare(items, names, shape, angle, options)
+    if options or angle != gallery.settings.angle:
+        given = ", ".join([f"angle={angle}"] * (angle != gallery.settings.angle) + list(options))
+        raise ValueError(
+            f"{caller}: the gallery is prepared and its options are fixed (angle="
+            f"{gallery.settings.angle}); leave out {given}, or prepare the gallery with them")
+    return gallery
 
 
 def score_probe(image, refs: Bank, s: Settings, progress=None, label: str = "probe") -> _Row:
@@ -201,13 +282,16 @@ def identify(probe, gallery, angle: float = 3.0, *, progress=None, **options) ->
     ----------
     probe : array_like, 2-D (or RGB/RGBA)
         The image to identify (a dot image if bool).
-    gallery : array_like (G, rows, cols[, channels]), list of images, or folder path
+    gallery : array_like (G, rows, cols[, channels]), list, folder path, or PreparedGallery
         Images of the probe's size. A folder is read with
         :func:`~napari_moire.matching.read_images` (PGM, PNG, TIFF, ...; sub-folders too).
+        A gallery from :func:`prepare_gallery` is not prepared again (then give no
+        options and its `angle`).
     angle : float, optional
         Moiré rotation θ, degrees, counter-clockwise positive (paper: 3).
     progress : callable, optional
-        ``progress(done, total)`` after each gallery image.
+        ``progress(done, total)`` after each block of gallery images (each image for
+        ``method="paper"``).
     **options
         Any keyword option of :func:`~napari_moire.match` (``method``, ``far``,
         ``max_shift``, ...).
@@ -233,11 +317,9 @@ def identify(probe, gallery, angle: float = 3.0, *, progress=None, **options) ->
     >>> int(result.is_match.sum())
     1
     """
-    check_options(options, MATCH_OPTIONS, "identify")
-    items, names = as_collection(gallery, "gallery")
-    s = settings(image_shape(probe, "probe"), angle, **options)
-    refs = references(items, names, s)
-    row = score_probe(probe, refs, s, progress)
+    prepared = _prepared(gallery, image_shape(probe, "probe"), angle, options, "identify")
+    s, names = prepared.settings, prepared.names
+    row = score_probe(probe, prepared.bank, s, progress)
     order = ranking(row.scores)
     best = int(order[0])
     return IdentifyResult(
@@ -276,7 +358,7 @@ def identify_many(
     Parameters
     ----------
     probes : array_like (P, rows, cols[, channels]), list of images, or folder path
-    gallery : array_like (G, rows, cols[, channels]), list of images, or folder path
+    gallery : array_like (G, rows, cols[, channels]), list, folder path, or PreparedGallery
         All images of one size (see :func:`identify`).
     angle : float, optional
         Moiré rotation θ, degrees, counter-clockwise positive.
@@ -311,16 +393,15 @@ def identify_many(
     """
     import dask
 
-    check_options(options, MATCH_OPTIONS, "identify_many")
     if scheduler not in ("threads", "processes", "synchronous"):
         raise ValueError(
             f"scheduler must be 'threads', 'processes' or 'synchronous', got {scheduler!r}; "
             "for a cluster pass client="
         )
     probe_items, probe_names = as_collection(probes, "probes")
-    items, names = as_collection(gallery, "gallery")
-    s = settings(image_shape(probe_items[0], f"probe {probe_names[0]}"), angle, **options)
-    refs = references(items, names, s)
+    prepared = _prepared(gallery, image_shape(probe_items[0], f"probe {probe_names[0]}"), angle,
+                         options, "identify_many")
+    s, names, refs = prepared.settings, prepared.names, prepared.bank
     if num_workers is not None:
         num_workers = check_int(num_workers, "num_workers", minimum=1)
     workers = num_workers or _cores()
