@@ -402,11 +402,19 @@ def expected_excess(a: Features, b: Features, s: Settings) -> float:
         if clean.gray is None or level == 0:
             copy = clean
         else:
-            noise = np.random.default_rng(_NOISE_SEED).normal(0.0, level / clean.scale,
-                                                              clean.gray.shape)
+            noise = (level / clean.scale) * _unit_noise(clean.gray.shape)
             copy = Features(_gray_channels(clean.gray + noise, "copy", s), None, 0.0)
         clean.cache[key] = _excess_at_identity(copy, [m[1] for m in _own_maps(clean, s)])
     return clean.cache[key]
+
+
+@functools.lru_cache(maxsize=4)
+def _unit_noise(shape: tuple) -> np.ndarray:
+    """Standard normal noise of the fixed seed, drawn once per image shape (a gallery's
+    copies differ by their scale only, as draws of ``normal(0, σ)`` with that seed do)."""
+    noise = np.random.default_rng(_NOISE_SEED).standard_normal(shape)
+    noise.flags.writeable = False
+    return noise
 
 
 def _dot_key(s: Settings) -> tuple:
