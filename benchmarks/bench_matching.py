@@ -18,7 +18,8 @@ Per set, in one run and on the same probes:
 4. ROC curves of (2) at σ = 20 and of (3) (docs/images/matching_roc.png);
 5. the paper's rule (``method="paper"``) on a subset: genuine and impostor accept rates;
 6. not faces: scikit-image photographs and textures with noise, shift + rotation, contrast;
-7. time per comparison against NCC at the ORL size and at 320 x 243.
+7. time per comparison against NCC at the ORL size and at 320 x 243, and identify against
+   1 000 prepared images (ORL photos, mirrored and shifted copies).
 
 Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_matching.py`` (about 15 minutes on 2
 cores; ``--quick``: one seed and fewer levels). Writes the ``bench_matching`` section of
@@ -41,9 +42,7 @@ from skimage.metrics import structural_similarity
 
 from _report import ROOT, median_time, table, write_section
 from napari_moire import identify_many, match
-from napari_moire.matching import DEFAULT_FAR, add_noise
-from napari_moire.matching._settings import settings
-from napari_moire.matching.identify import references, score_probe
+from napari_moire.matching import DEFAULT_FAR, add_noise, identify, prepare_gallery
 
 DATASETS = ROOT.parent / "shared" / "datasets"
 ROC_PLOT = ROOT / "docs" / "images" / "matching_roc.png"
@@ -253,38 +252,82 @@ def _photographs(shape, n=10) -> list:
     return images
 
 
-def timing(faces_by_set: dict, repeats: int) -> str:
-    """Time per comparison: NCC, match(a, b), and identify_many over distinct images.
+def _variants(images: list, n: int) -> list:
+    """`n` distinct images from `images`: as they are, mirrored, flipped, shifted."""
+    out = []
+    for move in (lambda im: im, np.fliplr, np.flipud,
+                 lambda im: np.roll(im, (3, -2), axis=(0, 1)),
+                 lambda im: np.roll(np.fliplr(im), (-2, 3), axis=(0, 1))):
+        out += [move(im) for im in images]
+    return out[:n]
+
+
+def timing(faces_by_set: dict, repeats: int) -> tuple[str, list]:
+    """Time per comparison: NCC, match(a, b), identify_many over distinct images, and
+    identify against a prepared gallery; rows (label, ms, ratio to NCC) for the headlines.
 
     identify_many's time includes preparing the gallery and the probes (amortised over
     the probes × gallery comparisons of the call).
     """
-    sizes = [(f"{n} {f.shape[2]} × {f.shape[3]}", list(f[:20, 0]))
+    sizes = [(f"{n} {f.shape[2]} × {f.shape[3]}", list(f.reshape(-1, *f.shape[2:])[:200]))
              for n, f in faces_by_set.items()]
-    sizes.append(("320 × 243 (photographs)", _photographs((243, 320))))
-    rows = []
+    sizes.append(("320 × 243 (photographs)", _variants(_photographs((243, 320)), 50)))
+    rows, ratios = [], []
     for label, gallery in sizes:
         probes = [add_noise(g, 10.0, k) for k, g in enumerate(gallery[:5])]
         a, b = probes[0], gallery[1]
         t_ncc = median_time(lambda a=a, b=b: ncc(a, b), repeats * 20)
         t_match = median_time(lambda a=a, b=b: match(a, b), repeats)
-        t_batch = median_time(lambda p=probes, g=gallery: identify_many(
+        t_batch = median_time(lambda p=probes, g=gallery[:20]: identify_many(
             p, g, scheduler="synchronous", progress=False), max(2, repeats // 2))
-        t_batch /= len(probes) * len(gallery)
-        s = settings(np.shape(gallery[0]))
-        refs = references(gallery, [str(k) for k in range(len(gallery))], s)
-        score_probe(probes[1], refs, s)  # the noisy copies of this noise level simulated
-        t_ready = median_time(lambda r=refs, s=s, p=probes[2]: score_probe(p, r, s),
-                              repeats) / len(gallery)
+        t_batch /= len(probes) * 20
+        prepared = prepare_gallery(gallery)
+        small = prepare_gallery(gallery[:1])
+        t_ready = median_time(lambda g=prepared, p=probes[2]: identify(p, g), repeats)
+        t_probe = median_time(lambda g=small, p=probes[2]: identify(p, g), repeats)
+        per = t_ready / len(gallery)
+        marginal = (t_ready - t_probe) / (len(gallery) - 1)
         rows.append([label, f"{t_ncc * 1e3:.3f}", f"{t_match * 1e3:.2f}",
-                     f"{t_batch * 1e3:.3f}", f"{t_batch / t_ncc:.1f}×",
-                     f"{t_ready * 1e3:.3f}", f"{t_ready / t_ncc:.1f}×"])
-    return ("identify_many's time includes preparing the gallery and the probes and "
-            "simulating each gallery image's noisy copy at the probes' noise level; the "
-            "last columns are the comparisons alone, once that is done.\n\n"
+                     f"{t_batch * 1e3:.3f}", f"{t_batch / t_ncc:.1f}×", len(gallery),
+                     f"{t_probe * 1e3:.1f}", f"{per * 1e3:.3f}", f"{per / t_ncc:.1f}×",
+                     f"{marginal * 1e3:.3f}", f"{marginal / t_ncc:.1f}×"])
+        ratios.append((label, per, per / t_ncc))
+    return ("identify_many over 5 probes × 20 gallery images includes preparing the gallery "
+            "and the probes. `identify(probe, prepare_gallery(gallery))`: the probe's own "
+            "preparation (its dots at every searched rotation, measured against a gallery of "
+            "one) is paid once per probe; per comparison = the whole call / gallery images, "
+            "and the marginal cost of one more gallery image.\n\n"
             + table(["image size", "NCC (ms)", "match(a, b) (ms, both images converted)",
-                     "per comparison in identify_many (ms)", "/ NCC",
-                     "per comparison, gallery prepared (ms)", "/ NCC"], rows))
+                     "identify_many per comparison (ms)", "/ NCC", "gallery images",
+                     "probe preparation (ms)", "per comparison, gallery prepared (ms)",
+                     "/ NCC", "one more gallery image (ms)", "/ NCC"], rows)), ratios
+
+
+def large_gallery(faces, repeats: int) -> tuple[str, dict]:
+    """identify against 1 000 prepared images: every ORL photo, its mirror image, and 200
+    of them shifted by (3, −2) px; probes are photos plus noise."""
+    photos = list(faces.reshape(-1, *faces.shape[2:]))
+    gallery = (photos + [np.fliplr(p) for p in photos]
+               + [np.roll(p, (3, -2), axis=(0, 1)) for p in photos[:200]])[:1000]
+    start = time.perf_counter()
+    prepared = prepare_gallery(gallery)
+    t_prepare = time.perf_counter() - start
+    times, right = [], 0
+    trials = [(k, sigma) for k in (11, 123, 277) for sigma in (5.0, 20.0)][:2 * repeats]
+    for trial, (k, sigma) in enumerate(trials):
+        start = time.perf_counter()
+        result = identify(add_noise(photos[k], sigma, trial), prepared)
+        times.append(time.perf_counter() - start)
+        right += result.best == k and result.found
+    out = {"images": len(gallery), "prepare": t_prepare, "time": float(np.median(times)),
+           "worst": float(np.max(times)), "right": right, "trials": len(times)}
+    text = (f"{len(gallery)} images {faces.shape[2]} × {faces.shape[3]} (every ORL photo, "
+            "its mirror image, 200 of them shifted by (3, −2) px), prepared once by "
+            f"`prepare_gallery` in {t_prepare:.1f} s. `identify(probe, prepared)` for "
+            f"{len(times)} probes (photos plus noise σ = 5 or 20): median "
+            f"**{out['time']:.2f} s**, slowest {out['worst']:.2f} s; the probe's photo ranked "
+            f"first and matched for {right} of {len(times)}.")
+    return text, out
 
 
 # ------------------------------------------------------------------------- report
@@ -345,6 +388,30 @@ def write_matching_doc(text: str) -> None:
     MATCHING_DOC.write_text(f"{head}{begin}\n{text}\n{end}{tail}", encoding="utf-8")
 
 
+def headlines(noise: dict, photos: dict, ratios: list, large) -> list:
+    """Rows (task, napari-moire, peers) of the README's table."""
+    sets = list(noise)
+    top = max(noise[sets[0]])
+    rows = [[f"face decision, one rule ({', '.join(sets)}): impostors accepted at σ = 0; "
+             f"genuine accepted at σ = 20 and {top:g}",
+             "; ".join(f"{s} {pct(noise[s][0]['impostor'])}, "
+                       f"{pct(noise[s].get(20, noise[s][top])['genuine'])}, "
+                       f"{pct(noise[s][top]['genuine'])}" for s in sets),
+             f"target {TARGETS}"],
+            [f"face identification, a different photo ({', '.join(photos)}): rank-1",
+             ", ".join(f"{s} {pct(photos[s]['Moiré score'][0])}" for s in photos),
+             "; ".join(f"{s}: " + ", ".join(f"{m} {pct(photos[s][m][0])}" for m in PEERS)
+                       for s in photos)],
+            ["identify per comparison against a prepared gallery (probe preparation included)",
+             ", ".join(f"{label} {t * 1e3:.2f} ms ({r:.1f}× NCC)" for label, t, r in ratios),
+             "NCC cv2.matchTemplate on the same images; target ≤ 3×"]]
+    if large is not None:
+        rows.append([f"identify against {large['images']} prepared images (ORL size)",
+                     f"{large['time']:.2f} s per probe (median; slowest {large['worst']:.2f} s)",
+                     "target < 1 s"])
+    return rows
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one seed, fewer noise levels")
@@ -382,7 +449,10 @@ def main(argv=None) -> int:
     print("general images", flush=True)
     general_text = general_protocol()
     print("timing", flush=True)
-    timing_text = timing(faces_by_set, 3 if args.quick else 7)
+    timing_text, ratios = timing(faces_by_set, 3 if args.quick else 7)
+    large_text, large = ("", None)
+    if "ORL" in faces_by_set:
+        large_text, large = large_gallery(faces_by_set["ORL"], 1 if args.quick else 3)
 
     decision = decision_table(noise)
     parts = [
@@ -416,10 +486,12 @@ def main(argv=None) -> int:
         parts += [f"**{name}**:", table(["σ", "genuine accepted", "impostors accepted",
                                          "rank-1"], rows)]
     parts += ["### 5. Not faces: photographs and textures", general_text,
-              "### 6. Time per comparison", timing_text,
-              f"_Whole run: {time.perf_counter() - start:.0f} s._"]
+              "### 6. Time per comparison", timing_text]
+    if large is not None:
+        parts += ["### 7. Identification against 1 000 images", large_text]
+    parts.append(f"_Whole run: {time.perf_counter() - start:.0f} s._")
     write_section("bench_matching", "Moiré matching: decision, identification, speed",
-                  "\n\n".join(parts))
+                  "\n\n".join(parts), headlines=headlines(noise, photos, ratios, large))
     write_matching_doc(decision)
     return 0
 

@@ -398,7 +398,10 @@ def test_a_prepared_gallery_gives_the_same_answers_block_after_block():
     for k in (0, 63, 64, 66, 69):
         single = match(probe, images[k], max_rotation=2.0)
         assert result.scores[k] == pytest.approx(single.score, rel=1e-6, abs=1e-6)
-        assert result.shares[k] == pytest.approx(single.share, rel=1e-5, abs=1e-6)
+        if single.p_value <= single.far:
+            assert result.shares[k] == pytest.approx(single.share, rel=1e-5, abs=1e-6)
+        else:  # no match whatever the share: its noisy copy is not simulated
+            assert np.isnan(result.shares[k]) and not result.is_match[k]
         assert result.p_values[k] == pytest.approx(single.p_value, rel=1e-3, abs=1e-300)
         np.testing.assert_array_equal(result.shifts[k], single.shift)
         assert result.rotations[k] == single.rotation

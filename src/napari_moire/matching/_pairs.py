@@ -362,10 +362,17 @@ def _masks(s: Settings) -> tuple[np.ndarray, np.ndarray]:
     return chebyshev <= s.max_shift, chebyshev >= s.max_shift + NULL_GAP
 
 
-def pair_scores(a: Probe, b: Bank, s: Settings, progress=None) -> PairScores:
+def pair_scores(a: Probe, b: Bank, s: Settings, progress=None,
+                every_share: bool = True) -> PairScores:
     """Best alignment of `a` with each image of `b`: its similarity score, its excess and
     significance against the shifted-away null, and the excess a noisy copy would reach
-    (``progress(done, total)`` after each block of images)."""
+    (``progress(done, total)`` after each block of images).
+
+    With ``every_share=False`` the noisy copy is simulated only where the decision needs
+    it, for rings beyond chance (``p_value <= far``, enough dots); elsewhere `expected`
+    and `share` are NaN. In a gallery that is all but a few images, and the simulation
+    costs more than the comparison.
+    """
     similarity, excess = _search(a, b, s, progress)
     n = len(b)
     searched, null = _masks(s)
@@ -379,10 +386,13 @@ def pair_scores(a: Probe, b: Bank, s: Settings, progress=None) -> PairScores:
     tail = np.where(np.isfinite(z), 0.5 * special.erfc(z / math.sqrt(2.0)), 1.0)
     inside = np.rint(a.inside[k_rot, :, r, c].sum(axis=1)).astype(np.int64)
     top = similarity[:, :, searched].reshape(n, -1).max(axis=1)
-    expected = np.array([expected_excess(a.features, f, s) for f in b.features])
+    p_value = np.minimum(1.0, s.alignments * tail)
+    wanted = np.ones(n, dtype=bool) if every_share else (inside >= MIN_DOTS) & (p_value <= s.far)
+    expected = np.array([expected_excess(a.features, f, s) if w else np.nan
+                         for f, w in zip(b.features, wanted, strict=True)])
     return PairScores(similarity=np.where(inside >= MIN_DOTS, top, np.nan), excess=best,
                       expected=expected, significance=z,
-                      p_value=np.minimum(1.0, s.alignments * tail), dots=inside,
+                      p_value=p_value, dots=inside,
                       shift=np.stack([r, c], axis=1).astype(np.float64) - s.reach,
                       rotation=np.asarray(s.rotations)[k_rot])
 

@@ -39,7 +39,9 @@ class IdentifyResult:
     is_match : ndarray of bool (G,)
         The match decision for each gallery item.
     shares : ndarray (G,)
-        :attr:`MatchResult.share` per item (``"pairs"``: the decision's statistic).
+        :attr:`MatchResult.share` per item (``"pairs"``: the decision's statistic), NaN
+        where the ring pairs are not beyond chance (``p_values > far``: no match whatever
+        the share, so the noisy copy it needs is not simulated).
     p_values : ndarray (G,)
         :attr:`MatchResult.p_value` per item.
     significance : ndarray (G,)
@@ -108,7 +110,8 @@ class BatchIdentifyResult:
         Score of probe i against gallery item j.
     is_match : ndarray of bool (P, G)
     shares : ndarray (P, G)
-        The decision's statistic (:attr:`MatchResult.share`).
+        The decision's statistic (:attr:`MatchResult.share`), NaN where the ring pairs
+        are not beyond chance (see :attr:`IdentifyResult.shares`).
     order : ndarray of int (P, G)
         Row i: gallery indices, best first, for probe i.
     probe_names, gallery_names : tuple of str
@@ -252,7 +255,8 @@ def score_probe(image, refs: Bank, s: Settings, progress=None, label: str = "pro
         )
     side = prepare_probe(feats, s)
     n = len(refs)
-    pairs = pair_scores(side, refs, s, progress if s.method == "pairs" else None)
+    pairs = pair_scores(side, refs, s, progress if s.method == "pairs" else None,
+                        every_share=False)
     if s.method == "pairs":
         is_match, threshold = decide_pairs(pairs, s)
         scores, thresholds = pairs.similarity, np.full(n, threshold)
