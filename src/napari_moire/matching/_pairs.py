@@ -126,15 +126,22 @@ def _weight(dots: np.ndarray, tolerance: float) -> np.ndarray:
 def _maps(dots: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
     """(similarity map, excess map) of one kind of dot.
 
-    The similarity map is the partner weight at `tolerance`. The excess map is the
-    weight of an exact partner (EXACT_FRACTION · tolerance) minus its local chance:
-    that weight blurred over `tolerance`, what a dot gets from `b`'s dots where they
-    are but not exactly there.
+    The similarity map is the robust partner weight 1 / (1 + (d/tolerance)²) of the
+    distance d to the nearest dot: a Cauchy kernel, whose slow tail still credits
+    partners moved by a change of pose or expression (different photos of a face;
+    chosen over the Gaussian weight on half of the ORL and AR identities, see
+    docs/matching.md). The excess map is the Gaussian weight of an exact partner
+    (EXACT_FRACTION · tolerance) minus its local chance: that weight blurred over
+    `tolerance`, what a dot gets from `b`'s dots where they are but not exactly there.
     """
     exact = _weight(dots, EXACT_FRACTION * tolerance)
     norm = ndimage.gaussian_filter(np.ones(dots.shape), tolerance, mode="constant")
     local = ndimage.gaussian_filter(exact, tolerance, mode="constant") / norm
-    return _weight(dots, tolerance), exact - local
+    if dots.any():
+        similarity = 1.0 / (1.0 + (ndimage.distance_transform_edt(~dots) / tolerance) ** 2)
+    else:
+        similarity = np.zeros(dots.shape)
+    return similarity, exact - local
 
 
 def canvas(s: Settings) -> tuple:
@@ -177,9 +184,9 @@ _BLOCK_BYTES = 2 ** 25
 class Bank:
     """The `b` sides (gallery images) prepared once, stacked for batched comparisons.
 
-    Per kind of dot, an image's similarity map holds the weight exp(−d²/2·tolerance²)
-    of the distance d to the nearest dot of `b` of its kind (0 beyond 3·tolerance);
-    its mean over the image is the chance level of that weight. The excess map holds
+    Per kind of dot, an image's similarity map holds the weight 1 / (1 + (d/tolerance)²)
+    of the distance d to the nearest dot of `b` of its kind; its mean over the image is
+    the chance level of that weight. The excess map holds
     the weight of an exact partner minus its *local* chance (see :func:`_maps`): 0 on
     average wherever the dots of both images sit, which removes the chance
     coincidences of images whose dots crowd into the same places (a face on a plain

@@ -9,7 +9,8 @@ centred on c. When they differ, there are no rings.
 ``method="pairs"`` (default) counts the ring pairs. Each dot of `a` looks for its
 partner where the ring system puts it, among the rotated dots of `b` of its kind
 (bright or dark blobs of the 3×3 Laplacian); a partner d px away weighs
-exp(−d²/2·tolerance²) (1.5 px). The mean weight beyond its image-wide chance,
+1 / (1 + (d/tolerance)²) (1.5 px; a robust kernel, see docs/matching.md). The mean
+weight beyond its image-wide chance,
 (paired − chance) / (1 − chance), is the *score* that ranks a gallery: 0 at chance, 1 for
 an image with itself.
 
@@ -65,8 +66,8 @@ class MatchResult:
     score : float
         The similarity that ranks a gallery. ``"pairs"``: (paired − chance) /
         (1 − chance) at the best alignment, the share of a perfect ring system found
-        beyond the image-wide chance (partners within `tolerance`): 0 at chance, 1 for
-        an image with itself. ``"paper"``: the lines counted at the centre.
+        beyond the image-wide chance (a partner d px away weighs
+        1 / (1 + (d/`tolerance`)²)): 0 at chance, 1 for an image with itself. ``"paper"``: the lines counted at the centre.
     share : float
         ``"pairs"``: `excess` / `expected`, ≈ 1 for the same image under noise, ≈ 0 at
         chance (NaN without enough dots): the statistic of the decision.
@@ -267,10 +268,10 @@ def match(
         Histogram equalisation, ``"highpass"`` or ``"bitslice"`` conversion (then one
         kind of dot), and bit planes, as in :func:`~napari_moire.to_dots`.
     tolerance : float, optional
-        Scale (px) of the Gaussian weight of a partner's distance from where the ring
-        system puts it (partners beyond 3·`tolerance` do not count) for the `score`;
-        the decision weighs exact partners at half of it, against their local chance
-        over `tolerance`.
+        Scale (px) of the weight 1 / (1 + (d/`tolerance`)²) of a partner's distance d
+        from where the ring system puts it, for the `score`; the decision weighs exact
+        partners with a Gaussian of half of it (0 beyond 3 of those), against their
+        local chance over `tolerance`.
     max_shift : int, optional
         Largest shift (px, each axis) searched between `a` and `b` (``"pairs"``).
     max_rotation : float, optional
