@@ -21,14 +21,17 @@ Per set, in one run and on the same probes:
 7. time per comparison against NCC at the ORL size and at 320 x 243, and identify against
    1 000 prepared images (ORL photos, mirrored and shifted copies).
 
-Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_matching.py`` (about 15 minutes on 2
+Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_matching.py`` (about 5 minutes on 2
 cores; ``--quick``: one seed and fewer levels). Writes the ``bench_matching`` section of
-docs/benchmarks.md and the decision table of docs/matching.md.
+docs/benchmarks.md and the decision table of docs/matching.md. ``--variants`` (about 5
+minutes) writes only the study of score variants in docs/matching.md: different-photo
+rank-1 chosen on half of the identities and reported on the other half.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from pathlib import Path
@@ -42,7 +45,8 @@ from skimage.metrics import structural_similarity
 
 from _report import ROOT, median_time, table, write_section
 from napari_moire import identify_many, match
-from napari_moire.matching import DEFAULT_FAR, add_noise, identify, prepare_gallery
+from napari_moire.disparity import as_dots
+from napari_moire.matching import DEFAULT_FAR, _pairs, add_noise, identify, prepare_gallery
 
 DATASETS = ROOT.parent / "shared" / "datasets"
 ROC_PLOT = ROOT / "docs" / "images" / "matching_roc.png"
@@ -257,7 +261,9 @@ def _variants(images: list, n: int) -> list:
     out = []
     for move in (lambda im: im, np.fliplr, np.flipud,
                  lambda im: np.roll(im, (3, -2), axis=(0, 1)),
-                 lambda im: np.roll(np.fliplr(im), (-2, 3), axis=(0, 1))):
+                 lambda im: np.roll(np.fliplr(im), (-2, 3), axis=(0, 1)),
+                 lambda im: np.roll(np.flipud(im), (5, 4), axis=(0, 1)),
+                 lambda im: np.roll(im, (-6, 7), axis=(0, 1))):
         out += [move(im) for im in images]
     return out[:n]
 
@@ -271,7 +277,7 @@ def timing(faces_by_set: dict, repeats: int) -> tuple[str, list]:
     """
     sizes = [(f"{n} {f.shape[2]} × {f.shape[3]}", list(f.reshape(-1, *f.shape[2:])[:200]))
              for n, f in faces_by_set.items()]
-    sizes.append(("320 × 243 (photographs)", _variants(_photographs((243, 320)), 50)))
+    sizes.append(("320 × 243 (photographs)", _variants(_photographs((243, 320), 14), 98)))
     rows, ratios = [], []
     for label, gallery in sizes:
         probes = [add_noise(g, 10.0, k) for k, g in enumerate(gallery[:5])]
@@ -330,6 +336,121 @@ def large_gallery(faces, repeats: int) -> tuple[str, dict]:
     return text, out
 
 
+# ------------------------------------------------------------------------- variants
+
+
+def _gaussian_maps(dots, tolerance):
+    """The score's weight before: exp(−d²/2·tolerance²), 0 beyond 3·tolerance."""
+    return _pairs._weight(dots, tolerance), _PRODUCT["_maps"](dots, tolerance)[1]
+
+
+def _cauchy_scaled(factor):
+    def maps(dots, tolerance):
+        return _PRODUCT["_maps"](dots, factor * tolerance)[0], \
+            _PRODUCT["_maps"](dots, tolerance)[1]
+    return maps
+
+
+def _orientation_channels(gray, name, s):
+    """Each kind of dot split by the local gradient: nearer horizontal or vertical."""
+    smooth = ndimage.uniform_filter(np.asarray(gray, np.float64), 3)
+    vertical = np.abs(ndimage.sobel(smooth, 1)) > np.abs(ndimage.sobel(smooth, 0))
+    return tuple(c & side for c in _PRODUCT["_gray_channels"](gray, name, s)
+                 for side in (vertical, ~vertical))
+
+
+def _multiscale_channels(gray, name, s):
+    """Bright and dark dots after a 3×3 and after a 7×7 mean filter."""
+    coarse = dict(s.to_dots, average=7)
+    return _PRODUCT["_gray_channels"](gray, name, s) + (
+        as_dots(gray, name, s.density, **coarse), as_dots(-gray, name, s.density, **coarse))
+
+
+#: Half-A rank-1 rates closer than this are a tie (the simpler variant, listed first, wins).
+TIE = 0.005
+
+_PRODUCT = {"_maps": _pairs._maps, "_gray_channels": _pairs._gray_channels}
+
+#: name -> (replaced functions of the product, match options, same cost as the default)
+VARIANTS = {
+    "Gaussian weight exp(−d²/2t²), 0 beyond 3t (before)": ({"_maps": _gaussian_maps}, {}, True),
+    "Cauchy weight 1/(1 + (d/t)²) (default)": ({}, {}, True),
+    "Cauchy, scale 0.67 t": ({"_maps": _cauchy_scaled(0.67)}, {}, True),
+    "Cauchy, scale 1.5 t": ({"_maps": _cauchy_scaled(1.5)}, {}, True),
+    "Cauchy + dots split by gradient orientation (4 kinds)":
+        ({"_gray_channels": _orientation_channels}, {}, False),
+    "Cauchy + multi-scale dots (3 and 7 px mean filter, 4 kinds)":
+        ({"_gray_channels": _multiscale_channels}, {}, False),
+    "Cauchy + wider shift search (max_shift = 4)": ({}, {"max_shift": 4}, False),
+    "Cauchy + wider search (max_shift = 6, max_rotation = 3°)":
+        ({}, {"max_shift": 6, "max_rotation": 3.0}, False),
+}
+
+
+@contextlib.contextmanager
+def _variant(replaced: dict):
+    try:
+        for name, fn in replaced.items():
+            setattr(_pairs, name, fn)
+        yield
+    finally:
+        for name, fn in _PRODUCT.items():
+            setattr(_pairs, name, fn)
+
+
+def _other_photo_rank1(faces, options) -> float:
+    people, photos = faces.shape[:2]
+    probes = [faces[s, p] for s in range(people) for p in range(1, photos)]
+    truth = np.repeat(np.arange(people), photos - 1)
+    batch = identify_many(probes, list(faces[:, 0]), scheduler="synchronous", progress=False,
+                          **options)
+    return rank1(batch.scores, truth)
+
+
+def variants_study(faces_by_set: dict) -> str:
+    """Different-photo rank-1 of score variants: chosen on the even-numbered people of each
+    set (half A), reported on the odd-numbered ones (half B), each half its own gallery."""
+    halves = {h: {n: f[h::2] for n, f in faces_by_set.items()} for h in (0, 1)}
+    rows, candidates = [], []
+    for label, (replaced, options, same_cost) in VARIANTS.items():
+        rates = {}
+        with _variant(replaced):
+            for h, sets in halves.items():
+                rates[h] = {n: _other_photo_rank1(f, options) for n, f in sets.items()}
+        means = {h: float(np.mean(list(r.values()))) for h, r in rates.items()}
+        if same_cost:
+            candidates.append((label, means[0]))
+        rows.append([label, *(pct(rates[h][n]) for h in (0, 1) for n in faces_by_set),
+                     pct(means[0]), pct(means[1]), "yes" if same_cost else "no"])
+        print(f"  {label}: A {means[0]:.3f} B {means[1]:.3f}", flush=True)
+    for name, fn in PEERS.items():
+        rates = {h: {n: _peer_rank1(f, fn) for n, f in sets.items()} for h, sets in halves.items()}
+        means = {h: float(np.mean(list(r.values()))) for h, r in rates.items()}
+        rows.append([f"peer: {name}", *(pct(rates[h][n]) for h in (0, 1) for n in faces_by_set),
+                     pct(means[0]), pct(means[1]), "—"])
+    top = max(rate for _, rate in candidates)
+    chosen = next(label for label, rate in candidates if rate >= top - TIE)
+    header = ["score variant", *(f"A: {n}" for n in faces_by_set),
+              *(f"B: {n}" for n in faces_by_set), "A: mean of sets", "B: mean of sets",
+              "cost of the default"]
+    counts = ", ".join(f"{n}: {len(h[n])} people" for n in faces_by_set for h in (halves[0],))
+    return (f"Different-photo rank-1 (gallery = each person's first photo, probes = the "
+            f"others), half A = the even-numbered people of each set ({counts}), half B = "
+            "the odd-numbered ones, each half its own gallery. The choice: the best mean "
+            "of the sets on half A among variants at the default's cost (the same kinds "
+            "of dot and alignments; the others cost up to 4× in time), a tie (within "
+            f"{100 * TIE:g} points) going to the first listed — "
+            f"**{chosen}**; half B reports it.\n\n" + table(header, rows))
+
+
+def _peer_rank1(faces, fn) -> float:
+    gallery = [np.asarray(g, np.float64) for g in faces[:, 0]]
+    people, photos = faces.shape[:2]
+    probes = [faces[s, p] for s in range(people) for p in range(1, photos)]
+    truth = np.repeat(np.arange(people), photos - 1)
+    return rank1(np.array([[fn(p, g) for g in gallery] for p in probes]), truth)
+
+
 # ------------------------------------------------------------------------- report
 
 
@@ -375,10 +496,10 @@ def decision_table(noise: dict) -> str:
             + table(header, rows))
 
 
-def write_matching_doc(text: str) -> None:
-    """Replace the generated decision table in docs/matching.md."""
+def write_matching_doc(text: str, marker: str = "decision-table") -> None:
+    """Replace a generated table (between its markers) in docs/matching.md."""
     doc = MATCHING_DOC.read_text(encoding="utf-8")
-    begin, end = "<!-- begin decision-table -->", "<!-- end decision-table -->"
+    begin, end = f"<!-- begin {marker} -->", f"<!-- end {marker} -->"
     if begin not in doc:
         print(f"bench_matching: {MATCHING_DOC} has no {begin} marker; table not written",
               file=sys.stderr)
@@ -415,6 +536,8 @@ def headlines(noise: dict, photos: dict, ratios: list, large) -> list:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one seed, fewer noise levels")
+    parser.add_argument("--variants", action="store_true",
+                        help="only the study of score variants (the table in docs/matching.md)")
     args = parser.parse_args(argv)
     faces_by_set, absent = {}, []
     for name, (load, _) in SETS.items():
@@ -428,6 +551,9 @@ def main(argv=None) -> int:
     if not faces_by_set:
         print("bench_matching: no face set found; nothing was written", file=sys.stderr)
         return 2
+    if args.variants:
+        write_matching_doc(variants_study(faces_by_set), "variant-table")
+        return 0
     sigmas = (0, 20, 40) if args.quick else (0, 5, 10, 20, 40, 80)
     seeds = (0,) if args.quick else (0, 1, 2)
     start = time.perf_counter()

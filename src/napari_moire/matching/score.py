@@ -67,7 +67,8 @@ class MatchResult:
         The similarity that ranks a gallery. ``"pairs"``: (paired − chance) /
         (1 − chance) at the best alignment, the share of a perfect ring system found
         beyond the image-wide chance (a partner d px away weighs
-        1 / (1 + (d/`tolerance`)²)): 0 at chance, 1 for an image with itself. ``"paper"``: the lines counted at the centre.
+        1 / (1 + (d/`tolerance`)²)): 0 at chance, 1 for an image with itself.
+        ``"paper"``: the lines counted at the centre.
     share : float
         ``"pairs"``: `excess` / `expected`, ≈ 1 for the same image under noise, ≈ 0 at
         chance (NaN without enough dots): the statistic of the decision.
@@ -183,10 +184,9 @@ def paper_of(a: Features, b: Features, s: Settings) -> PaperCount:
     return paper_count(a.dots | rotate_dots(b.dots, s.angle, s.center), s, True)
 
 
-def compare(a: Features, b: Features, s: Settings, prepared=None) -> MatchResult:
-    """One comparison of prepared images; `prepared` = (probe, bank of b) if known."""
-    a_side, b_side = prepared if prepared is not None else (probe(a, s), reference(b, s))
-    pairs = pair_scores(a_side, b_side, s)
+def compare(a: Features, b: Features, s: Settings) -> MatchResult:
+    """One comparison of two images' features."""
+    pairs = pair_scores(probe(a, s), reference(b, s), s)
     a_dots, b_dots = a.dots, b.dots
     p_value = float(pairs.p_value[0])
     if s.method == "pairs":
