@@ -411,28 +411,35 @@ def variants_study(faces_by_set: dict) -> str:
     """Different-photo rank-1 of score variants: chosen on the even-numbered people of each
     set (half A), reported on the odd-numbered ones (half B), each half its own gallery."""
     halves = {h: {n: f[h::2] for n, f in faces_by_set.items()} for h in (0, 1)}
+    first = next(iter(faces_by_set.values()))
+    timed = list(first.reshape(-1, *first.shape[2:]))[:400]
     rows, candidates = [], []
     for label, (replaced, options, same_cost) in VARIANTS.items():
         rates = {}
         with _variant(replaced):
             for h, sets in halves.items():
                 rates[h] = {n: _other_photo_rank1(f, options) for n, f in sets.items()}
+            prepared = prepare_gallery(timed, **options)
+            probe = add_noise(timed[7], 10.0, 0)
+            seconds = median_time(lambda g=prepared, p=probe: identify(p, g), 3)
         means = {h: float(np.mean(list(r.values()))) for h, r in rates.items()}
         if same_cost:
             candidates.append((label, means[0]))
         rows.append([label, *(pct(rates[h][n]) for h in (0, 1) for n in faces_by_set),
-                     pct(means[0]), pct(means[1]), "yes" if same_cost else "no"])
+                     pct(means[0]), pct(means[1]), "yes" if same_cost else "no",
+                     f"{1e3 * seconds / len(timed):.3f}"])
         print(f"  {label}: A {means[0]:.3f} B {means[1]:.3f}", flush=True)
     for name, fn in PEERS.items():
         rates = {h: {n: _peer_rank1(f, fn) for n, f in sets.items()} for h, sets in halves.items()}
         means = {h: float(np.mean(list(r.values()))) for h, r in rates.items()}
         rows.append([f"peer: {name}", *(pct(rates[h][n]) for h in (0, 1) for n in faces_by_set),
-                     pct(means[0]), pct(means[1]), "—"])
+                     pct(means[0]), pct(means[1]), "—", "—"])
     top = max(rate for _, rate in candidates)
     chosen = next(label for label, rate in candidates if rate >= top - TIE)
     header = ["score variant", *(f"A: {n}" for n in faces_by_set),
               *(f"B: {n}" for n in faces_by_set), "A: mean of sets", "B: mean of sets",
-              "cost of the default"]
+              "cost of the default",
+              f"ms per comparison ({len(timed)} {next(iter(faces_by_set))} images prepared)"]
     counts = ", ".join(f"{n}: {len(h[n])} people" for n in faces_by_set for h in (halves[0],))
     return (f"Different-photo rank-1 (gallery = each person's first photo, probes = the "
             f"others), half A = the even-numbered people of each set ({counts}), half B = "
@@ -512,7 +519,7 @@ def write_matching_doc(text: str, marker: str = "decision-table") -> None:
 def headlines(noise: dict, photos: dict, ratios: list, large) -> list:
     """Rows (task, napari-moire, peers) of the README's table."""
     sets = list(noise)
-    top = max(noise[sets[0]])
+    top = 40 if 40 in noise[sets[0]] else max(noise[sets[0]])
     rows = [[f"face decision, one rule ({', '.join(sets)}): impostors accepted at σ = 0; "
              f"genuine accepted at σ = 20 and {top:g}",
              "; ".join(f"{s} {pct(noise[s][0]['impostor'])}, "
