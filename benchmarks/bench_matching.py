@@ -341,7 +341,8 @@ def large_gallery(faces, repeats: int) -> tuple[str, dict]:
 
 def _gaussian_maps(dots, tolerance):
     """The score's weight before: exp(−d²/2·tolerance²), 0 beyond 3·tolerance."""
-    return _pairs._weight(dots, tolerance), _PRODUCT["_maps"](dots, tolerance)[1]
+    return (_pairs._weight(_pairs._distance(dots), tolerance),
+            _PRODUCT["_maps"](dots, tolerance)[1])
 
 
 def _cauchy_scaled(factor):

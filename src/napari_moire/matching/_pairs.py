@@ -14,6 +14,7 @@ import functools
 import math
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 from scipy import fft, ndimage, special
 
@@ -113,11 +114,31 @@ def _check_dots(dots: np.ndarray, name: str) -> None:
     check_sparse(dots, name)
 
 
-def _weight(dots: np.ndarray, tolerance: float) -> np.ndarray:
-    """Partner weight exp(−d²/2·tolerance²) of the distance to the nearest dot, 0 beyond 3·tol."""
+def _distance(dots: np.ndarray) -> np.ndarray:
+    """Distance (px) from every pixel to the nearest dot (infinite without dots): the exact
+    Euclidean distance transform.
+
+    OpenCV's, in float32 (its last bit depends on the buffers' alignment); the squared
+    distance between pixels is a whole number, so it is rounded and the root taken in
+    float64: the same numbers as scipy's ``distance_transform_edt``, in half the time.
+    """
     if not dots.any():
-        return np.zeros(dots.shape)
-    distance = ndimage.distance_transform_edt(~dots)
+        return np.full(dots.shape, np.inf)
+    far = np.ascontiguousarray(~dots, dtype=np.uint8)
+    approx = cv2.distanceTransform(far, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(np.float64)
+    return np.sqrt(np.rint(approx * approx))
+
+
+@functools.lru_cache(maxsize=8)
+def _border_norm(shape: tuple, tolerance: float) -> np.ndarray:
+    """The Gaussian blur of an image of ones (zero outside): what the blur keeps at the border."""
+    norm = ndimage.gaussian_filter(np.ones(shape), tolerance, mode="constant")
+    norm.flags.writeable = False
+    return norm
+
+
+def _weight(distance: np.ndarray, tolerance: float) -> np.ndarray:
+    """Partner weight exp(−d²/2·tolerance²) of the distance to the nearest dot, 0 beyond 3·tol."""
     weight = np.exp(-0.5 * (distance / tolerance) ** 2)
     weight[distance > 3.0 * tolerance] = 0.0
     return weight
@@ -134,14 +155,11 @@ def _maps(dots: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
     (EXACT_FRACTION · tolerance) minus its local chance: that weight blurred over
     `tolerance`, what a dot gets from `b`'s dots where they are but not exactly there.
     """
-    exact = _weight(dots, EXACT_FRACTION * tolerance)
-    norm = ndimage.gaussian_filter(np.ones(dots.shape), tolerance, mode="constant")
-    local = ndimage.gaussian_filter(exact, tolerance, mode="constant") / norm
-    if dots.any():
-        similarity = 1.0 / (1.0 + (ndimage.distance_transform_edt(~dots) / tolerance) ** 2)
-    else:
-        similarity = np.zeros(dots.shape)
-    return similarity, exact - local
+    distance = _distance(dots)
+    exact = _weight(distance, EXACT_FRACTION * tolerance)
+    local = (ndimage.gaussian_filter(exact, tolerance, mode="constant")
+             / _border_norm(dots.shape, float(tolerance)))
+    return 1.0 / (1.0 + (distance / tolerance) ** 2), exact - local
 
 
 def canvas(s: Settings) -> tuple:
