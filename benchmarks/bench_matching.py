@@ -18,16 +18,20 @@ Per set, in one run and on the same probes:
 4. ROC curves of (2) at σ = 20 and of (3) (docs/images/matching_roc.png);
 5. the paper's rule (``method="paper"``) on a subset: genuine and impostor accept rates;
 6. not faces: scikit-image photographs and textures with noise, shift + rotation, contrast;
-7. time per comparison against NCC at the ORL size and at 320 x 243.
+7. time per comparison against NCC at the ORL size and at 320 x 243, and identify against
+   1 000 prepared images (ORL photos, mirrored and shifted copies).
 
-Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_matching.py`` (about 15 minutes on 2
+Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_matching.py`` (about 5 minutes on 2
 cores; ``--quick``: one seed and fewer levels). Writes the ``bench_matching`` section of
-docs/benchmarks.md and the decision table of docs/matching.md.
+docs/benchmarks.md and the decision table of docs/matching.md. ``--variants`` (about 5
+minutes) writes only the study of score variants in docs/matching.md: different-photo
+rank-1 chosen on half of the identities and reported on the other half.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from pathlib import Path
@@ -41,9 +45,8 @@ from skimage.metrics import structural_similarity
 
 from _report import ROOT, median_time, table, write_section
 from napari_moire import identify_many, match
-from napari_moire.matching import DEFAULT_FAR, add_noise
-from napari_moire.matching._settings import settings
-from napari_moire.matching.identify import references, score_probe
+from napari_moire.disparity import as_dots
+from napari_moire.matching import DEFAULT_FAR, _pairs, add_noise, identify, prepare_gallery
 
 DATASETS = ROOT.parent / "shared" / "datasets"
 ROC_PLOT = ROOT / "docs" / "images" / "matching_roc.png"
@@ -253,38 +256,207 @@ def _photographs(shape, n=10) -> list:
     return images
 
 
-def timing(faces_by_set: dict, repeats: int) -> str:
-    """Time per comparison: NCC, match(a, b), and identify_many over distinct images.
+def _variants(images: list, n: int) -> list:
+    """`n` distinct images from `images`: as they are, mirrored, flipped, shifted."""
+    out = []
+    for move in (lambda im: im, np.fliplr, np.flipud,
+                 lambda im: np.roll(im, (3, -2), axis=(0, 1)),
+                 lambda im: np.roll(np.fliplr(im), (-2, 3), axis=(0, 1)),
+                 lambda im: np.roll(np.flipud(im), (5, 4), axis=(0, 1)),
+                 lambda im: np.roll(im, (-6, 7), axis=(0, 1))):
+        out += [move(im) for im in images]
+    return out[:n]
+
+
+def timing(faces_by_set: dict, repeats: int) -> tuple[str, list]:
+    """Time per comparison: NCC, match(a, b), identify_many over distinct images, and
+    identify against a prepared gallery; rows (label, ms, ratio to NCC) for the headlines.
 
     identify_many's time includes preparing the gallery and the probes (amortised over
     the probes × gallery comparisons of the call).
     """
-    sizes = [(f"{n} {f.shape[2]} × {f.shape[3]}", list(f[:20, 0]))
+    sizes = [(f"{n} {f.shape[2]} × {f.shape[3]}", list(f.reshape(-1, *f.shape[2:])[:200]))
              for n, f in faces_by_set.items()]
-    sizes.append(("320 × 243 (photographs)", _photographs((243, 320))))
-    rows = []
+    sizes.append(("320 × 243 (photographs)", _variants(_photographs((243, 320), 14), 98)))
+    rows, ratios = [], []
     for label, gallery in sizes:
         probes = [add_noise(g, 10.0, k) for k, g in enumerate(gallery[:5])]
         a, b = probes[0], gallery[1]
         t_ncc = median_time(lambda a=a, b=b: ncc(a, b), repeats * 20)
         t_match = median_time(lambda a=a, b=b: match(a, b), repeats)
-        t_batch = median_time(lambda p=probes, g=gallery: identify_many(
+        t_batch = median_time(lambda p=probes, g=gallery[:20]: identify_many(
             p, g, scheduler="synchronous", progress=False), max(2, repeats // 2))
-        t_batch /= len(probes) * len(gallery)
-        s = settings(np.shape(gallery[0]))
-        refs = references(gallery, [str(k) for k in range(len(gallery))], s)
-        score_probe(probes[1], refs, s)  # the noisy copies of this noise level simulated
-        t_ready = median_time(lambda r=refs, s=s, p=probes[2]: score_probe(p, r, s),
-                              repeats) / len(gallery)
+        t_batch /= len(probes) * 20
+        prepared = prepare_gallery(gallery)
+        small = prepare_gallery(gallery[:1])
+        t_ready = median_time(lambda g=prepared, p=probes[2]: identify(p, g), repeats)
+        t_probe = median_time(lambda g=small, p=probes[2]: identify(p, g), repeats)
+        per = t_ready / len(gallery)
+        marginal = (t_ready - t_probe) / (len(gallery) - 1)
         rows.append([label, f"{t_ncc * 1e3:.3f}", f"{t_match * 1e3:.2f}",
-                     f"{t_batch * 1e3:.3f}", f"{t_batch / t_ncc:.1f}×",
-                     f"{t_ready * 1e3:.3f}", f"{t_ready / t_ncc:.1f}×"])
-    return ("identify_many's time includes preparing the gallery and the probes and "
-            "simulating each gallery image's noisy copy at the probes' noise level; the "
-            "last columns are the comparisons alone, once that is done.\n\n"
+                     f"{t_batch * 1e3:.3f}", f"{t_batch / t_ncc:.1f}×", len(gallery),
+                     f"{t_probe * 1e3:.1f}", f"{per * 1e3:.3f}", f"{per / t_ncc:.1f}×",
+                     f"{marginal * 1e3:.3f}", f"{marginal / t_ncc:.1f}×"])
+        ratios.append((label, per, per / t_ncc))
+    return ("identify_many over 5 probes × 20 gallery images includes preparing the gallery "
+            "and the probes. `identify(probe, prepare_gallery(gallery))`: the probe's own "
+            "preparation (its dots at every searched rotation, measured against a gallery of "
+            "one) is paid once per probe; per comparison = the whole call / gallery images, "
+            "and the marginal cost of one more gallery image.\n\n"
             + table(["image size", "NCC (ms)", "match(a, b) (ms, both images converted)",
-                     "per comparison in identify_many (ms)", "/ NCC",
-                     "per comparison, gallery prepared (ms)", "/ NCC"], rows))
+                     "identify_many per comparison (ms)", "/ NCC", "gallery images",
+                     "probe preparation (ms)", "per comparison, gallery prepared (ms)",
+                     "/ NCC", "one more gallery image (ms)", "/ NCC"], rows)), ratios
+
+
+def large_gallery(faces, repeats: int) -> tuple[str, dict]:
+    """identify against 1 000 prepared images: every ORL photo, its mirror image, and 200
+    of them shifted by (3, −2) px; probes are photos plus noise."""
+    photos = list(faces.reshape(-1, *faces.shape[2:]))
+    gallery = (photos + [np.fliplr(p) for p in photos]
+               + [np.roll(p, (3, -2), axis=(0, 1)) for p in photos[:200]])[:1000]
+    start = time.perf_counter()
+    prepared = prepare_gallery(gallery)
+    t_prepare = time.perf_counter() - start
+    times, right = [], 0
+    trials = [(k, sigma) for k in (11, 123, 277) for sigma in (5.0, 20.0)][:2 * repeats]
+    for trial, (k, sigma) in enumerate(trials):
+        start = time.perf_counter()
+        result = identify(add_noise(photos[k], sigma, trial), prepared)
+        times.append(time.perf_counter() - start)
+        right += result.best == k and result.found
+    out = {"images": len(gallery), "prepare": t_prepare, "time": float(np.median(times)),
+           "worst": float(np.max(times)), "right": right, "trials": len(times)}
+    text = (f"{len(gallery)} images {faces.shape[2]} × {faces.shape[3]} (every ORL photo, "
+            "its mirror image, 200 of them shifted by (3, −2) px), prepared once by "
+            f"`prepare_gallery` in {t_prepare:.1f} s. `identify(probe, prepared)` for "
+            f"{len(times)} probes (photos plus noise σ = 5 or 20): median "
+            f"**{out['time']:.2f} s**, slowest {out['worst']:.2f} s; the probe's photo ranked "
+            f"first and matched for {right} of {len(times)}.")
+    return text, out
+
+
+# ------------------------------------------------------------------------- variants
+
+
+def _gaussian_maps(dots, tolerance):
+    """The score's weight before: exp(−d²/2·tolerance²), 0 beyond 3·tolerance."""
+    return (_pairs._weight(_pairs._distance(dots), tolerance),
+            _PRODUCT["_maps"](dots, tolerance)[1])
+
+
+def _cauchy_scaled(factor):
+    def maps(dots, tolerance):
+        return _PRODUCT["_maps"](dots, factor * tolerance)[0], \
+            _PRODUCT["_maps"](dots, tolerance)[1]
+    return maps
+
+
+def _orientation_channels(gray, name, s):
+    """Each kind of dot split by the local gradient: nearer horizontal or vertical."""
+    smooth = ndimage.uniform_filter(np.asarray(gray, np.float64), 3)
+    vertical = np.abs(ndimage.sobel(smooth, 1)) > np.abs(ndimage.sobel(smooth, 0))
+    return tuple(c & side for c in _PRODUCT["_gray_channels"](gray, name, s)
+                 for side in (vertical, ~vertical))
+
+
+def _multiscale_channels(gray, name, s):
+    """Bright and dark dots after a 3×3 and after a 7×7 mean filter."""
+    coarse = dict(s.to_dots, average=7)
+    return _PRODUCT["_gray_channels"](gray, name, s) + (
+        as_dots(gray, name, s.density, **coarse), as_dots(-gray, name, s.density, **coarse))
+
+
+#: Half-A rank-1 rates closer than this are a tie (the simpler variant, listed first, wins).
+TIE = 0.005
+
+_PRODUCT = {"_maps": _pairs._maps, "_gray_channels": _pairs._gray_channels}
+
+#: name -> (replaced functions of the product, match options, same cost as the default)
+VARIANTS = {
+    "Gaussian weight exp(−d²/2t²), 0 beyond 3t (before)": ({"_maps": _gaussian_maps}, {}, True),
+    "Cauchy weight 1/(1 + (d/t)²) (default)": ({}, {}, True),
+    "Cauchy, scale 0.67 t": ({"_maps": _cauchy_scaled(0.67)}, {}, True),
+    "Cauchy, scale 1.5 t": ({"_maps": _cauchy_scaled(1.5)}, {}, True),
+    "Cauchy + dots split by gradient orientation (4 kinds)":
+        ({"_gray_channels": _orientation_channels}, {}, False),
+    "Cauchy + multi-scale dots (3 and 7 px mean filter, 4 kinds)":
+        ({"_gray_channels": _multiscale_channels}, {}, False),
+    "Cauchy + wider shift search (max_shift = 4)": ({}, {"max_shift": 4}, False),
+    "Cauchy + wider search (max_shift = 6, max_rotation = 3°)":
+        ({}, {"max_shift": 6, "max_rotation": 3.0}, False),
+}
+
+
+@contextlib.contextmanager
+def _variant(replaced: dict):
+    try:
+        for name, fn in replaced.items():
+            setattr(_pairs, name, fn)
+        yield
+    finally:
+        for name, fn in _PRODUCT.items():
+            setattr(_pairs, name, fn)
+
+
+def _other_photo_rank1(faces, options) -> float:
+    people, photos = faces.shape[:2]
+    probes = [faces[s, p] for s in range(people) for p in range(1, photos)]
+    truth = np.repeat(np.arange(people), photos - 1)
+    batch = identify_many(probes, list(faces[:, 0]), scheduler="synchronous", progress=False,
+                          **options)
+    return rank1(batch.scores, truth)
+
+
+def variants_study(faces_by_set: dict) -> str:
+    """Different-photo rank-1 of score variants: chosen on the even-numbered people of each
+    set (half A), reported on the odd-numbered ones (half B), each half its own gallery."""
+    halves = {h: {n: f[h::2] for n, f in faces_by_set.items()} for h in (0, 1)}
+    first = next(iter(faces_by_set.values()))
+    timed = list(first.reshape(-1, *first.shape[2:]))[:400]
+    rows, candidates = [], []
+    for label, (replaced, options, same_cost) in VARIANTS.items():
+        rates = {}
+        with _variant(replaced):
+            for h, sets in halves.items():
+                rates[h] = {n: _other_photo_rank1(f, options) for n, f in sets.items()}
+            prepared = prepare_gallery(timed, **options)
+            probe = add_noise(timed[7], 10.0, 0)
+            seconds = median_time(lambda g=prepared, p=probe: identify(p, g), 3)
+        means = {h: float(np.mean(list(r.values()))) for h, r in rates.items()}
+        if same_cost:
+            candidates.append((label, means[0]))
+        rows.append([label, *(pct(rates[h][n]) for h in (0, 1) for n in faces_by_set),
+                     pct(means[0]), pct(means[1]), "yes" if same_cost else "no",
+                     f"{1e3 * seconds / len(timed):.3f}"])
+        print(f"  {label}: A {means[0]:.3f} B {means[1]:.3f}", flush=True)
+    for name, fn in PEERS.items():
+        rates = {h: {n: _peer_rank1(f, fn) for n, f in sets.items()} for h, sets in halves.items()}
+        means = {h: float(np.mean(list(r.values()))) for h, r in rates.items()}
+        rows.append([f"peer: {name}", *(pct(rates[h][n]) for h in (0, 1) for n in faces_by_set),
+                     pct(means[0]), pct(means[1]), "—", "—"])
+    top = max(rate for _, rate in candidates)
+    chosen = next(label for label, rate in candidates if rate >= top - TIE)
+    header = ["score variant", *(f"A: {n}" for n in faces_by_set),
+              *(f"B: {n}" for n in faces_by_set), "A: mean of sets", "B: mean of sets",
+              "cost of the default",
+              f"ms per comparison ({len(timed)} {next(iter(faces_by_set))} images prepared)"]
+    counts = ", ".join(f"{n}: {len(h[n])} people" for n in faces_by_set for h in (halves[0],))
+    return (f"Different-photo rank-1 (gallery = each person's first photo, probes = the "
+            f"others), half A = the even-numbered people of each set ({counts}), half B = "
+            "the odd-numbered ones, each half its own gallery. The choice: the best mean "
+            "of the sets on half A among variants at the default's cost (the same kinds "
+            "of dot and alignments; the others cost up to 4× in time), a tie (within "
+            f"{100 * TIE:g} points) going to the first listed — "
+            f"**{chosen}**; half B reports it.\n\n" + table(header, rows))
+
+
+def _peer_rank1(faces, fn) -> float:
+    gallery = [np.asarray(g, np.float64) for g in faces[:, 0]]
+    people, photos = faces.shape[:2]
+    probes = [faces[s, p] for s in range(people) for p in range(1, photos)]
+    truth = np.repeat(np.arange(people), photos - 1)
+    return rank1(np.array([[fn(p, g) for g in gallery] for p in probes]), truth)
 
 
 # ------------------------------------------------------------------------- report
@@ -332,10 +504,10 @@ def decision_table(noise: dict) -> str:
             + table(header, rows))
 
 
-def write_matching_doc(text: str) -> None:
-    """Replace the generated decision table in docs/matching.md."""
+def write_matching_doc(text: str, marker: str = "decision-table") -> None:
+    """Replace a generated table (between its markers) in docs/matching.md."""
     doc = MATCHING_DOC.read_text(encoding="utf-8")
-    begin, end = "<!-- begin decision-table -->", "<!-- end decision-table -->"
+    begin, end = f"<!-- begin {marker} -->", f"<!-- end {marker} -->"
     if begin not in doc:
         print(f"bench_matching: {MATCHING_DOC} has no {begin} marker; table not written",
               file=sys.stderr)
@@ -345,9 +517,35 @@ def write_matching_doc(text: str) -> None:
     MATCHING_DOC.write_text(f"{head}{begin}\n{text}\n{end}{tail}", encoding="utf-8")
 
 
+def headlines(noise: dict, photos: dict, ratios: list, large) -> list:
+    """Rows (task, napari-moire, peers) of the README's table."""
+    sets = list(noise)
+    top = 40 if 40 in noise[sets[0]] else max(noise[sets[0]])
+    rows = [[f"face decision, one rule ({', '.join(sets)}): impostors accepted at σ = 0; "
+             f"genuine accepted at σ = 20 and {top:g}",
+             "; ".join(f"{s} {pct(noise[s][0]['impostor'])}, "
+                       f"{pct(noise[s].get(20, noise[s][top])['genuine'])}, "
+                       f"{pct(noise[s][top]['genuine'])}" for s in sets),
+             f"target {TARGETS}"],
+            [f"face identification, a different photo ({', '.join(photos)}): rank-1",
+             ", ".join(f"{s} {pct(photos[s]['Moiré score'][0])}" for s in photos),
+             "; ".join(f"{s}: " + ", ".join(f"{m} {pct(photos[s][m][0])}" for m in PEERS)
+                       for s in photos)],
+            ["identify per comparison against a prepared gallery (probe preparation included)",
+             ", ".join(f"{label} {t * 1e3:.2f} ms ({r:.1f}× NCC)" for label, t, r in ratios),
+             "NCC cv2.matchTemplate on the same images; target ≤ 3×"]]
+    if large is not None:
+        rows.append([f"identify against {large['images']} prepared images (ORL size)",
+                     f"{large['time']:.2f} s per probe (median; slowest {large['worst']:.2f} s)",
+                     "target < 1 s"])
+    return rows
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one seed, fewer noise levels")
+    parser.add_argument("--variants", action="store_true",
+                        help="only the study of score variants (the table in docs/matching.md)")
     args = parser.parse_args(argv)
     faces_by_set, absent = {}, []
     for name, (load, _) in SETS.items():
@@ -361,6 +559,9 @@ def main(argv=None) -> int:
     if not faces_by_set:
         print("bench_matching: no face set found; nothing was written", file=sys.stderr)
         return 2
+    if args.variants:
+        write_matching_doc(variants_study(faces_by_set), "variant-table")
+        return 0
     sigmas = (0, 20, 40) if args.quick else (0, 5, 10, 20, 40, 80)
     seeds = (0,) if args.quick else (0, 1, 2)
     start = time.perf_counter()
@@ -382,7 +583,10 @@ def main(argv=None) -> int:
     print("general images", flush=True)
     general_text = general_protocol()
     print("timing", flush=True)
-    timing_text = timing(faces_by_set, 3 if args.quick else 7)
+    timing_text, ratios = timing(faces_by_set, 3 if args.quick else 7)
+    large_text, large = ("", None)
+    if "ORL" in faces_by_set:
+        large_text, large = large_gallery(faces_by_set["ORL"], 1 if args.quick else 3)
 
     decision = decision_table(noise)
     parts = [
@@ -416,10 +620,12 @@ def main(argv=None) -> int:
         parts += [f"**{name}**:", table(["σ", "genuine accepted", "impostors accepted",
                                          "rank-1"], rows)]
     parts += ["### 5. Not faces: photographs and textures", general_text,
-              "### 6. Time per comparison", timing_text,
-              f"_Whole run: {time.perf_counter() - start:.0f} s._"]
+              "### 6. Time per comparison", timing_text]
+    if large is not None:
+        parts += ["### 7. Identification against 1 000 images", large_text]
+    parts.append(f"_Whole run: {time.perf_counter() - start:.0f} s._")
     write_section("bench_matching", "Moiré matching: decision, identification, speed",
-                  "\n\n".join(parts))
+                  "\n\n".join(parts), headlines=headlines(noise, photos, ratios, large))
     write_matching_doc(decision)
     return 0
 

@@ -4,18 +4,20 @@ from __future__ import annotations
 
 import contextlib
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .._validate import check_int, check_options
-from ._pairs import features, pair_score, reference
+from ._pairs import Bank, bank, features, pair_scores
 from ._pairs import probe as prepare_probe
+from ._paper import decide_paper
 from ._settings import MATCH_OPTIONS, Settings, settings
 from .gallery import as_collection
-from .score import compare, decide_pairs, image_shape
+from .score import decide_pairs, image_shape, pairs_reason, paper_of
 
-__all__ = ["IdentifyResult", "BatchIdentifyResult", "identify", "identify_many"]
+__all__ = ["IdentifyResult", "BatchIdentifyResult", "PreparedGallery", "identify",
+           "identify_many", "prepare_gallery"]
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -37,7 +39,9 @@ class IdentifyResult:
     is_match : ndarray of bool (G,)
         The match decision for each gallery item.
     shares : ndarray (G,)
-        :attr:`MatchResult.share` per item (``"pairs"``: the decision's statistic).
+        :attr:`MatchResult.share` per item (``"pairs"``: the decision's statistic), NaN
+        where the ring pairs are not beyond chance (``p_values > far``: no match whatever
+        the share, so the noisy copy it needs is not simulated).
     p_values : ndarray (G,)
         :attr:`MatchResult.p_value` per item.
     significance : ndarray (G,)
@@ -106,7 +110,8 @@ class BatchIdentifyResult:
         Score of probe i against gallery item j.
     is_match : ndarray of bool (P, G)
     shares : ndarray (P, G)
-        The decision's statistic (:attr:`MatchResult.share`).
+        The decision's statistic (:attr:`MatchResult.share`), NaN where the ring pairs
+        are not beyond chance (see :attr:`IdentifyResult.shares`).
     order : ndarray of int (P, G)
         Row i: gallery indices, best first, for probe i.
     probe_names, gallery_names : tuple of str
@@ -145,39 +150,103 @@ class _Row:
     reasons: list
 
 
-def references(items, names, s: Settings) -> list:
+def references(items, names, s: Settings) -> Bank:
     """Prepare every gallery image once (dots, partner maps and their spectra)."""
-    refs = []
+    feats = []
     for item, label in zip(items, names, strict=True):
-        feats = features(item, f"gallery image {label}", s)
-        if feats.channels[0].shape != s.shape:
+        f = features(item, f"gallery image {label}", s)
+        if f.channels[0].shape != s.shape:
             raise ValueError(
-                f"gallery image {label} is {feats.channels[0].shape[0]}x"
-                f"{feats.channels[0].shape[1]} px but the probe is {s.shape[0]}x{s.shape[1]}; "
-                "all images must have the same size (crop or resize them)"
+                f"gallery image {label} is {f.channels[0].shape[0]}x"
+                f"{f.channels[0].shape[1]} px but the probe (or the first gallery image) is "
+                f"{s.shape[0]}x{s.shape[1]}; all images must have the same size (crop or "
+                "resize them)"
             )
-        refs.append(reference(feats, s))
-    return refs
+        feats.append(f)
+    return bank(feats, s)
 
 
-def _compare_into(out: _Row, k: int, side, ref, s: Settings) -> None:
-    if s.method == "pairs":
-        pairs = pair_score(side, ref, s)
-        out.is_match[k], out.thresholds[k], out.reasons[k] = decide_pairs(pairs, s)
-        out.scores[k], out.shares[k], out.p_values[k], out.significance[k] = (
-            pairs.similarity, pairs.share, pairs.p_value, pairs.significance)
-        out.shifts[k], out.rotations[k] = pairs.shift, pairs.rotation
-        return
-    result = compare(side.features, ref.features, s, prepared=(side, ref))
-    out.is_match[k], out.thresholds[k], out.reasons[k] = (
-        result.found, result.threshold, result.reason)
-    out.scores[k], out.shares[k], out.p_values[k], out.significance[k] = (
-        result.score, result.share, result.p_value, result.significance)
-    out.shifts[k], out.rotations[k] = result.shift, result.rotation
+@dataclass(frozen=True, eq=False)
+class PreparedGallery:
+    """A gallery prepared once (:func:`prepare_gallery`) for many calls of :func:`identify`
+    and :func:`identify_many`: its images' dots, partner maps and their spectra, stacked.
+
+    Attributes
+    ----------
+    names : tuple of str
+        A name per gallery image.
+    settings : Settings
+        The options of :func:`~napari_moire.match` it was prepared with (fixed).
+    """
+
+    names: tuple
+    settings: Settings
+    bank: Bank = field(repr=False)
+
+    def __len__(self) -> int:
+        return len(self.names)
 
 
-def score_probe(image, refs: list, s: Settings, progress=None, label: str = "probe") -> _Row:
-    """Compare one probe image with prepared gallery references."""
+def prepare_gallery(gallery, angle: float = 3.0, **options) -> PreparedGallery:
+    """Prepare a gallery once, to identify many probes against it quickly.
+
+    Parameters
+    ----------
+    gallery : array_like (G, rows, cols[, channels]), list of images, or folder path
+        Images of one size (see :func:`identify`).
+    angle : float, optional
+        Moiré rotation θ, degrees, counter-clockwise positive (paper: 3).
+    **options
+        Any keyword option of :func:`~napari_moire.match`; they are fixed for every
+        identification against this gallery.
+
+    Returns
+    -------
+    PreparedGallery
+        Pass it as the gallery of :func:`identify` or :func:`identify_many` (without
+        options: they were chosen here).
+
+    Notes
+    -----
+    The first probe at a noise level also simulates, for each gallery image, the
+    noisy copy that sets the decision's expected excess; later probes at that level
+    reuse it.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> images = [rng.integers(0, 256, (64, 64)).astype(np.uint8) for _ in range(3)]
+    >>> prepared = prepare_gallery(images)
+    >>> len(prepared), identify(images[1], prepared).best
+    (3, 1)
+    """
+    check_options(options, MATCH_OPTIONS, "prepare_gallery")
+    items, names = as_collection(gallery, "gallery")
+    return _prepare(items, names, image_shape(items[0], f"gallery image {names[0]}"), angle,
+                    options)
+
+
+def _prepare(items, names, shape, angle, options: dict) -> PreparedGallery:
+    s = settings(shape, angle, **options)
+    return PreparedGallery(names, s, references(items, names, s))
+
+
+def _prepared(gallery, shape, angle, options: dict, caller: str) -> PreparedGallery:
+    """The gallery as prepared: as given, or prepared now for images of `shape`."""
+    check_options(options, MATCH_OPTIONS, caller)
+    if not isinstance(gallery, PreparedGallery):
+        items, names = as_collection(gallery, "gallery")
+        return _prepare(items, names, shape, angle, options)
+    if options or angle != gallery.settings.angle:
+        given = ", ".join([f"angle={angle}"] * (angle != gallery.settings.angle) + list(options))
+        raise ValueError(
+            f"{caller}: the gallery is prepared and its options are fixed (angle="
+            f"{gallery.settings.angle}); leave out {given}, or prepare the gallery with them")
+    return gallery
+
+
+def score_probe(image, refs: Bank, s: Settings, progress=None, label: str = "probe") -> _Row:
+    """Compare one probe image with a prepared gallery, all of it at once."""
     feats = features(image, label, s)
     if feats.channels[0].shape != s.shape:
         raise ValueError(
@@ -186,13 +255,23 @@ def score_probe(image, refs: list, s: Settings, progress=None, label: str = "pro
         )
     side = prepare_probe(feats, s)
     n = len(refs)
-    out = _Row(np.zeros(n), np.zeros(n, dtype=bool), np.full(n, np.nan), np.ones(n),
-               np.full(n, np.nan), np.zeros(n), np.zeros((n, 2)), np.zeros(n), [""] * n)
-    for k, ref in enumerate(refs):
-        _compare_into(out, k, side, ref, s)
-        if progress is not None:
-            progress(k + 1, n)
-    return out
+    pairs = pair_scores(side, refs, s, progress if s.method == "pairs" else None,
+                        every_share=False)
+    if s.method == "pairs":
+        is_match, threshold = decide_pairs(pairs, s)
+        scores, thresholds = pairs.similarity, np.full(n, threshold)
+        reasons = [pairs_reason(pairs, k, s) for k in range(n)]
+    else:
+        scores, thresholds = np.zeros(n), np.zeros(n)
+        is_match, reasons = np.zeros(n, dtype=bool), [""] * n
+        for k, other in enumerate(refs.features):
+            paper = paper_of(feats, other, s)
+            is_match[k], reasons[k] = decide_paper(paper, s)
+            scores[k], thresholds[k] = paper.lines, paper.needed
+            if progress is not None:
+                progress(k + 1, n)
+    return _Row(scores, is_match, pairs.share, pairs.p_value, pairs.significance, thresholds,
+                pairs.shift, pairs.rotation, reasons)
 
 
 def ranking(scores: np.ndarray) -> np.ndarray:
@@ -207,13 +286,16 @@ def identify(probe, gallery, angle: float = 3.0, *, progress=None, **options) ->
     ----------
     probe : array_like, 2-D (or RGB/RGBA)
         The image to identify (a dot image if bool).
-    gallery : array_like (G, rows, cols[, channels]), list of images, or folder path
+    gallery : array_like (G, rows, cols[, channels]), list, folder path, or PreparedGallery
         Images of the probe's size. A folder is read with
         :func:`~napari_moire.matching.read_images` (PGM, PNG, TIFF, ...; sub-folders too).
+        A gallery from :func:`prepare_gallery` is not prepared again (then give no
+        options and its `angle`).
     angle : float, optional
         Moiré rotation θ, degrees, counter-clockwise positive (paper: 3).
     progress : callable, optional
-        ``progress(done, total)`` after each gallery image.
+        ``progress(done, total)`` after each block of gallery images (each image for
+        ``method="paper"``).
     **options
         Any keyword option of :func:`~napari_moire.match` (``method``, ``far``,
         ``max_shift``, ...).
@@ -239,11 +321,9 @@ def identify(probe, gallery, angle: float = 3.0, *, progress=None, **options) ->
     >>> int(result.is_match.sum())
     1
     """
-    check_options(options, MATCH_OPTIONS, "identify")
-    items, names = as_collection(gallery, "gallery")
-    s = settings(image_shape(probe, "probe"), angle, **options)
-    refs = references(items, names, s)
-    row = score_probe(probe, refs, s, progress)
+    prepared = _prepared(gallery, image_shape(probe, "probe"), angle, options, "identify")
+    s, names = prepared.settings, prepared.names
+    row = score_probe(probe, prepared.bank, s, progress)
     order = ranking(row.scores)
     best = int(order[0])
     return IdentifyResult(
@@ -282,7 +362,7 @@ def identify_many(
     Parameters
     ----------
     probes : array_like (P, rows, cols[, channels]), list of images, or folder path
-    gallery : array_like (G, rows, cols[, channels]), list of images, or folder path
+    gallery : array_like (G, rows, cols[, channels]), list, folder path, or PreparedGallery
         All images of one size (see :func:`identify`).
     angle : float, optional
         Moiré rotation θ, degrees, counter-clockwise positive.
@@ -317,16 +397,15 @@ def identify_many(
     """
     import dask
 
-    check_options(options, MATCH_OPTIONS, "identify_many")
     if scheduler not in ("threads", "processes", "synchronous"):
         raise ValueError(
             f"scheduler must be 'threads', 'processes' or 'synchronous', got {scheduler!r}; "
             "for a cluster pass client="
         )
     probe_items, probe_names = as_collection(probes, "probes")
-    items, names = as_collection(gallery, "gallery")
-    s = settings(image_shape(probe_items[0], f"probe {probe_names[0]}"), angle, **options)
-    refs = references(items, names, s)
+    prepared = _prepared(gallery, image_shape(probe_items[0], f"probe {probe_names[0]}"), angle,
+                         options, "identify_many")
+    s, names, refs = prepared.settings, prepared.names, prepared.bank
     if num_workers is not None:
         num_workers = check_int(num_workers, "num_workers", minimum=1)
     workers = num_workers or _cores()
