@@ -215,7 +215,7 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
         if len(pts) < MIN_EXCESS:
             return _not_found(f"no rings: the {name} image has {len(pts)} dots, at least "
                               f"{MIN_EXCESS:g} are needed", angle, center)
-    pairing = known_apart(left_points, rotate_points(right_points, angle, center))
+    pairing = known_apart(left_points, right_points, angle, center)
     score, second = np.nan, 0.0
     if guess is None:
         votes = offset_votes(left_points, right_points, max_disparity)

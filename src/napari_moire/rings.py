@@ -30,7 +30,9 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
+import cv2
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
@@ -115,6 +117,9 @@ class DotPairing:
     tree: cKDTree
     base_index: np.ndarray | None = None
     tolerance: float = TOLERANCE_BETWEEN
+    #: With bases and partners on whole pixels: the partners before their rotation, the
+    #: rotation A and its centre c (``partners = A (unrotated − c) + c``).
+    unrotated: tuple | None = None
 
     @classmethod
     def within(cls, points: np.ndarray, tree: cKDTree, query: np.ndarray) -> DotPairing:
@@ -122,9 +127,29 @@ class DotPairing:
         return cls(points[query], points, tree, query, TOLERANCE_WITHIN)
 
     @classmethod
-    def between(cls, bases: np.ndarray, partners: np.ndarray) -> DotPairing:
+    def between(cls, bases: np.ndarray, partners: np.ndarray, unrotated=None) -> DotPairing:
         """Pair each of `bases` with one of `partners` (the rotated image's dots)."""
-        return cls(bases, partners, cKDTree(partners))
+        return cls(bases, partners, cKDTree(partners), unrotated=unrotated)
+
+    @cached_property
+    def lattice(self):
+        """The unrotated partners as a bool image with an empty border, its ``(row, col)``
+        origin, and A and c; None unless bases and partners lie on whole pixels."""
+        if self.unrotated is None or self.base_index is not None:
+            return None
+        points, rotation, center = self.unrotated
+        if len(points) == 0 or np.any(points % 1) or np.any(self.bases % 1):
+            return None
+        cells = points.astype(np.int64)
+        origin = cells.min(axis=0) - LATTICE_BORDER
+        image = np.zeros(tuple(cells.max(axis=0) - origin + LATTICE_BORDER + 1), dtype=bool)
+        image[cells[:, 0] - origin[0], cells[:, 1] - origin[1]] = True
+        return image, origin, rotation, center
+
+    @cached_property
+    def window_counts(self):
+        """The partners' local counts (:data:`DENSITY_WINDOW` cells), computed once."""
+        return _window_counts(self.partners)
 
     def find(self, predicted: np.ndarray, tol: float, subset=slice(None)):
         """Mask of bases (in `subset`) with a partner within `tol`, and the partners."""
@@ -145,12 +170,22 @@ def every_nth(n: int, most: int) -> np.ndarray:
     return np.arange(0, n, max(1, -(-n // most)))
 
 
-def known_apart(bases, partners) -> DotPairing:
+def known_apart(bases, partners, angle: float | None = None, center=None) -> DotPairing:
     """The pairing of unrotated `bases` with rotated `partners` (``(row, col)`` dots),
-    at most :data:`FIT_BASES` bases (a regular subsample)."""
+    at most :data:`FIT_BASES` bases (a regular subsample).
+
+    With `angle` and `center`, `partners` are the other image's dots before the
+    rotation, rotated here by `angle` about `center`; the pairing then knows them
+    on their pixel lattice, which makes the chance level fast for bool inputs.
+    """
     bases = np.asarray(bases, dtype=np.float64).reshape(-1, 2)
-    return DotPairing.between(bases[every_nth(len(bases), FIT_BASES)],
-                              np.asarray(partners, dtype=np.float64).reshape(-1, 2))
+    partners = np.asarray(partners, dtype=np.float64).reshape(-1, 2)
+    unrotated = None
+    if angle is not None:
+        center = np.asarray(center, dtype=np.float64)
+        unrotated = (partners, rotation_matrix(angle), center)
+        partners = (partners - center) @ unrotated[1].T + center
+    return DotPairing.between(bases[every_nth(len(bases), FIT_BASES)], partners, unrotated)
 
 
 @dataclass(frozen=True)
@@ -266,17 +301,20 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
     predicted = bases + displacement
     # A field with disparity δ + k predicts A(p − δ − k − c) + c: the predictions move by −A k.
     shifts = -NULL_OFFSETS @ (matrix + np.eye(2)).T
-    counts = np.array([pairing.find(predicted + shift, tol)[0].sum()
-                       for shift in np.vstack([[0.0, 0.0], shifts])], dtype=np.float64)
+    counts = _lattice_counts(pairing, center, matrix, tol)
+    if counts is None:
+        counts = _count_partners(pairing,
+                                 predicted[None] + np.vstack([[0.0, 0.0], shifts])[:, None], tol)
     chance = float(counts[1:].mean())
     if pairing.base_index is not None:
         # Dots chained along a circle about q pair with their neighbours under any
         # rotation about q; the dipoles of a Glass pattern have one length, θ·r.
-        scaled = [pairing.find(bases + s * displacement, tol)[0].sum() for s in NULL_SCALES]
-        chance = max(chance, float(np.mean(scaled)))
+        scales = np.asarray(NULL_SCALES, dtype=np.float64)[:, None, None]
+        chance = max(chance, float(np.mean(_count_partners(pairing, bases + scales * displacement,
+                                                           tol))))
     # The offsets move predictions off a small textured patch onto empty background;
     # scale their count by how much denser the partners are where the field predicts.
-    at_field, at_nulls = _partner_density(pairing.partners, predicted, shifts)
+    at_field, at_nulls = _partner_density(pairing, predicted, shifts)
     if at_nulls > 0:
         chance = max(chance, chance * at_field / at_nulls)
     return RingEvidence(int(counts[0]), chance, float(np.sqrt(max(chance, 1.0))), len(bases))
@@ -286,25 +324,95 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
 DENSITY_WINDOW = 9
 
 
-def _partner_density(partners: np.ndarray, predicted: np.ndarray, shifts: np.ndarray):
+def _count_partners(pairing: DotPairing, probes: np.ndarray, tol: float) -> np.ndarray:
+    """For each field in `probes` ``(fields, bases, 2)``, how many bases have a partner
+    within `tol` of their prediction: one tree query for all fields."""
+    fields, n = probes.shape[:2]
+    ok = pairing.find(probes.reshape(-1, 2), tol, np.tile(np.arange(n), fields))[0]
+    return ok.reshape(fields, n).sum(axis=1).astype(np.float64)
+
+
+def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
+    """The counts of :func:`_count_partners` for the field and its nulls by lookups in
+    the partners' pixel lattice; None when the pairing has none, the field is not
+    its rotation, or a lattice point lies within 1e-9 px of the tolerance.
+
+    Rotated back by A⁻¹, a base p has its partner r where ``|p − k − r − δ| <= tol``,
+    δ = (I − A⁻¹)(q − c) the field's disparity and k the null's offset: with p, k
+    and r on whole pixels, the partner offsets m = p − k − r that qualify are the
+    few lattice points within `tol` of δ, the same for every base and every null.
+    """
+    lattice = pairing.lattice
+    if lattice is None:
+        return None
+    image, origin, rotation, c = lattice
+    if not np.array_equal(np.asarray(matrix, dtype=np.float64) + np.eye(2), rotation):
+        return None
+    q = np.asarray(center, dtype=np.float64) - c
+    delta = q - np.linalg.solve(rotation, q)
+    lo, hi = np.floor(delta - tol).astype(np.int64), np.ceil(delta + tol).astype(np.int64)
+    m = np.stack(np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1),
+                             indexing="ij"), axis=-1).reshape(-1, 2)
+    dist = np.hypot(*(m - delta).T)
+    if np.any(np.abs(dist - tol) < 1e-9):
+        return None
+    m = m[dist <= tol] - lo  # within [0, LATTICE_BORDER) of lo in each coordinate
+    offsets = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
+    # The cell p − k − lo of every (null, base); its stencil cells lie up to 4 before it.
+    x = (pairing.bases.astype(np.int64) - origin - lo)[None] - offsets[:, None]
+    rows, cols = image.shape
+    inside = ((x[..., 0] >= LATTICE_BORDER) & (x[..., 0] < rows) & (x[..., 1] >= LATTICE_BORDER)
+              & (x[..., 1] < cols))
+    flat = np.where(inside, x[..., 0] * cols + x[..., 1], LATTICE_BORDER * (cols + 1))
+    image = image.ravel()
+    paired = np.zeros(flat.shape, dtype=bool)
+    for step in m[:, 0] * cols + m[:, 1]:
+        paired |= image[flat - step]
+    return (paired & inside).sum(axis=1).astype(np.float64)
+
+
+#: Empty cells around the lattice image of :attr:`DotPairing.lattice`: a stencil of
+#: partner offsets within 1.5 px of a disparity spans at most 4 whole pixels.
+LATTICE_BORDER = 5
+
+
+def _partner_density(pairing: DotPairing, predicted: np.ndarray, shifts: np.ndarray):
     """Total local density of the partners at the predictions, and its mean over the
     predictions moved by each of `shifts` (0, 0 when the extent is too large to grid)."""
+    partners = pairing.partners
     moved = predicted[None] + shifts[:, None]
-    everything = np.vstack([partners, predicted, moved.reshape(-1, 2)])
-    lo = np.floor(everything.min(axis=0)).astype(int) - 1
-    hi = np.ceil(everything.max(axis=0)).astype(int) + 2
+    lo = np.floor(np.minimum(np.minimum(partners.min(axis=0), predicted.min(axis=0)),
+                             predicted.min(axis=0) + shifts.min(axis=0))).astype(int) - 1
+    hi = np.ceil(np.maximum(np.maximum(partners.max(axis=0), predicted.max(axis=0)),
+                            predicted.max(axis=0) + shifts.max(axis=0))).astype(int) + 2
     if np.prod((hi - lo).astype(float)) > 2**26:  # far-flung predictions: offsets alone
         return 0.0, 0.0
-    grid = np.zeros(hi - lo)
-    cells = np.rint(partners).astype(int) - lo
-    np.add.at(grid, (cells[:, 0], cells[:, 1]), 1.0)
-    density = ndimage.uniform_filter(grid, DENSITY_WINDOW, mode="constant")
+    window, origin = pairing.window_counts
+    rows, cols = window.shape
 
     def total(points):
-        at = np.rint(points).astype(int) - lo
-        return float(density[at[..., 0], at[..., 1]].sum())
+        at = np.rint(points).astype(np.int64)
+        # Cells beyond the grid are clipped onto its empty border.
+        r = np.clip(at[..., 0] - origin[0], 0, rows - 1)
+        c = np.clip(at[..., 1] - origin[1], 0, cols - 1)
+        return float(window[r, c].sum()) / DENSITY_WINDOW**2
 
     return total(predicted), total(moved) / len(shifts)
+
+
+def _window_counts(partners: np.ndarray):
+    """Partners in the DENSITY_WINDOW × DENSITY_WINDOW cells around each pixel cell, over
+    the partners' extent with an empty border, and the ``(row, col)`` cell of ``[0, 0]``."""
+    half = DENSITY_WINDOW // 2
+    cells = np.rint(partners).astype(np.int64)
+    origin = cells.min(axis=0) - half - 1
+    shape = cells.max(axis=0) - origin + half + 2
+    grid = np.bincount((cells[:, 0] - origin[0]) * shape[1] + cells[:, 1] - origin[1],
+                       minlength=int(np.prod(shape))).reshape(shape).astype(np.float32)
+    window = cv2.boxFilter(grid, -1, (DENSITY_WINDOW, DENSITY_WINDOW), normalize=False,
+                           borderType=cv2.BORDER_CONSTANT)
+    return window, origin
+
 
 @dataclass(frozen=True)
 class RotationFit:
