@@ -407,9 +407,16 @@ def _window_counts(partners: np.ndarray):
     cells = np.rint(partners).astype(np.int64)
     origin = cells.min(axis=0) - half - 1
     shape = cells.max(axis=0) - origin + half + 2
-    grid = np.bincount((cells[:, 0] - origin[0]) * shape[1] + cells[:, 1] - origin[1],
-                       minlength=int(np.prod(shape))).reshape(shape).astype(np.float32)
-    window = cv2.boxFilter(grid, -1, (DENSITY_WINDOW, DENSITY_WINDOW), normalize=False,
+    flat, count = np.unique((cells[:, 0] - origin[0]) * shape[1] + cells[:, 1] - origin[1],
+                            return_counts=True)
+    if count.max() * DENSITY_WINDOW**2 >= 2**16:  # more than uint16 can count
+        grid = np.zeros(tuple(shape), dtype=np.float32)
+        depth = cv2.CV_32F
+    else:
+        grid = np.zeros(tuple(shape), dtype=np.uint8 if count.max() < 256 else np.uint16)
+        depth = cv2.CV_16U
+    grid.ravel()[flat] = count
+    window = cv2.boxFilter(grid, depth, (DENSITY_WINDOW, DENSITY_WINDOW), normalize=False,
                            borderType=cv2.BORDER_CONSTANT)
     return window, origin
 
@@ -569,7 +576,7 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
 
 
 #: Candidate pairs handled at once by :func:`_pair_cells` (bounds its memory).
-PAIR_CHUNK = 2**20
+PAIR_CHUNK = 2**18
 
 
 def _pair_cells(bases: np.ndarray, partners: np.ndarray, reach: int):
@@ -591,9 +598,13 @@ def _pair_cells(bases: np.ndarray, partners: np.ndarray, reach: int):
     flat = (cell[:, 0] - lo[0]) * cols + (cell[:, 1] - lo[1])
     order = np.argsort(flat, kind="stable")
     p_row, p_col = partners[order, 0], partners[order, 1]
-    # first[k]: the partners (sorted) in the cells before cell k, row-major.
+    # first[k]: the partners (sorted) in the cells before cell k, row-major (the prefix
+    # sum of the partners per cell, counted in the narrowest integer that holds them).
+    occupied, count = np.unique(flat, return_counts=True)
+    per_cell = np.zeros(rows * cols, dtype=np.min_scalar_type(count.max()))
+    per_cell[occupied] = count
     first = np.zeros(rows * cols + 1, dtype=np.int64 if len(partners) >= 2**31 else np.int32)
-    np.cumsum(np.bincount(flat, minlength=rows * cols), out=first[1:])
+    np.cumsum(per_cell, dtype=first.dtype, out=first[1:])
     base_cell = np.rint(bases).astype(np.int64) - lo
     span = np.arange(-reach - margin, reach + margin + 1)
     step = max(1, int(PAIR_CHUNK / max(1.0, len(partners) / (rows * cols) * len(span) ** 2)))
