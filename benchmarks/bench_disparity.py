@@ -1,8 +1,9 @@
-"""Disparity from Moiré rings: the paper's Tables 1-2, sub-pixel shifts, and speed.
+"""Disparity from Moiré rings: the paper's Tables 1-2 and sub-pixel shifts.
 
 Peers on the same pairs, in the same run: skimage.registration.phase_cross_correlation
 (upsample_factor=100) and cv2.phaseCorrelate. Writes section 'bench_disparity' of
-docs/benchmarks.md. ``--quick`` runs a few seeds only (for checking the script).
+docs/benchmarks.md. ``--quick`` runs a few seeds only (for checking the script). The
+time of ``measure_disparity`` is measured by ``bench_speed.py``.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from skimage.registration import phase_cross_correlation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import napari_moire as nm  # noqa: E402
-from _report import median_time, table, write_section  # noqa: E402
+from _report import table, write_section  # noqa: E402
 from napari_moire.geometry import fixed_point_from_disparity, image_center  # noqa: E402
 from napari_moire.synthetic import random_dot_stereo_pair  # noqa: E402
 
@@ -139,27 +140,6 @@ def subpixel(seeds: int) -> tuple[str, dict]:
     return body, {k: float(np.nanmean(v)) for k, v in totals.items()}
 
 
-def timing(repeats: int) -> tuple[str, dict]:
-    rows, ratios = [], {}
-    for n in (128, 512, 1024):
-        left, right = random_dot_stereo_pair((n, n), 3, seed=1)
-        lf, rf = left.astype(np.float64), right.astype(np.float64)
-        t_moire = median_time(lambda a=left, b=right: nm.measure_disparity(a, b, angle=ANGLE),
-                              repeats)
-        t_pcc = median_time(lambda a=lf, b=rf: phase_cross_correlation(a, b, upsample_factor=100),
-                            repeats)
-        t_cv2 = median_time(lambda a=lf, b=rf: cv2.phaseCorrelate(a, b), repeats)
-        ratios[n] = (t_moire / t_pcc, t_moire / t_cv2)
-        rows.append([f"{n}²", f"{t_moire * 1e3:.1f}", f"{t_pcc * 1e3:.1f}", f"{t_cv2 * 1e3:.1f}",
-                     f"{t_moire / t_pcc:.2f}", f"{t_moire / t_cv2:.2f}"])
-    body = table(["size", "measure_disparity (ms)", "phase_cross_correlation (ms)",
-                  "cv2.phaseCorrelate (ms)", "ratio to skimage", "ratio to cv2"], rows)
-    body += (f"\n\nMedian of {repeats} runs after a warm-up, random-dot pairs (bool), "
-             "disparity 3 px. "
-             "Ratios < 1 mean napari-moire is faster. Target: ratio to skimage ≤ 1 at 1024².")
-    return body, ratios
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="a few seeds, for a smoke run")
@@ -175,10 +155,8 @@ def main(argv=None) -> int:
                     + body)
     body, s3 = subpixel(seeds)
     sections.append(f"### Sub-pixel shifts, {seeds} seeds per shift\n\n" + body)
-    body, s4 = timing(3 if args.quick else 7)
-    sections.append("### Time of `measure_disparity`\n\n" + body)
     write_section("bench_disparity", "Disparity from Moiré rings (issue 2)", "\n\n".join(sections))
-    print(s1, s2, s3, s4)
+    print(s1, s2, s3)
     return 0
 
 

@@ -24,6 +24,7 @@ import statistics
 import sys
 import time
 import tracemalloc
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -144,14 +145,20 @@ def dask_table(pairs, workers=(1, 2), repeats: int = 3):
     tasks = [dask.delayed(nm.measure_disparity)(a, b, angle=ANGLE) for a, b in pairs]
     times = {}
     for n in workers:
-        times[n] = median_time(lambda n=n: dask.compute(*tasks, scheduler="threads",
-                                                        num_workers=n), repeats)
-    rows = [[n, f"{times[n] * 1e3:.0f}", f"{times[workers[0]] / times[n]:.2f}"]
-            for n in workers]
-    body = table(["workers", f"time for {len(pairs)} tiles (ms)", "speed-up"], rows)
-    body += (f"\n\ndask's local threaded scheduler (`dask.compute(..., scheduler='threads', "
-             f"num_workers=n)`), median of {repeats}; the machine has the cores listed above, "
-             "shared with other work.")
+        times["threads", n] = median_time(lambda n=n: dask.compute(
+            *tasks, scheduler="threads", num_workers=n), repeats)
+        with ProcessPoolExecutor(max_workers=n) as pool:  # started once, warmed up below
+            times["processes", n] = median_time(lambda pool=pool: dask.compute(
+                *tasks, scheduler="processes", pool=pool), repeats)
+    rows = [[kind, n, f"{times[kind, n] * 1e3:.0f}",
+             f"{times[kind, workers[0]] / times[kind, n]:.2f}"]
+            for kind in ("threads", "processes") for n in workers]
+    body = table(["dask local scheduler", "workers", f"time for {len(pairs)} tiles (ms)",
+                  "speed-up"], rows)
+    body += (f"\n\n`dask.compute(..., scheduler=..., num_workers=n)` (processes: a pool of n "
+             f"started before the timing), median of {repeats} after a warm-up; the machine "
+             "has the cores listed above, shared with other work. Threads hold the GIL for "
+             "the Python between numpy calls, which is most of a tile's time.")
     return body, times
 
 
