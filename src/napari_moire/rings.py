@@ -335,7 +335,7 @@ def _count_partners(pairing: DotPairing, probes: np.ndarray, tol: float) -> np.n
 def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
     """The counts of :func:`_count_partners` for the field and its nulls by lookups in
     the partners' pixel lattice; None when the pairing has none, the field is not
-    its rotation, or a lattice point lies within 1e-9 px of the tolerance.
+    its rotation (to 1e-12), or a lattice point lies within 1e-9 px of the tolerance.
 
     Rotated back by A⁻¹, a base p has its partner r where ``|p − k − r − δ| <= tol``,
     δ = (I − A⁻¹)(q − c) the field's disparity and k the null's offset: with p, k
@@ -346,7 +346,8 @@ def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
     if lattice is None:
         return None
     image, origin, rotation, c = lattice
-    if not np.array_equal(np.asarray(matrix, dtype=np.float64) + np.eye(2), rotation):
+    if not np.allclose(np.asarray(matrix, dtype=np.float64) + np.eye(2), rotation, rtol=0,
+                       atol=1e-12):
         return None
     q = np.asarray(center, dtype=np.float64) - c
     delta = q - np.linalg.solve(rotation, q)
