@@ -147,6 +147,11 @@ class DotPairing:
         return image, origin, rotation, center
 
     @cached_property
+    def extent(self):
+        """The least and the greatest ``(row, col)`` of the partners."""
+        return self.partners.min(axis=0), self.partners.max(axis=0)
+
+    @cached_property
     def window_counts(self):
         """The partners' local counts (:data:`DENSITY_WINDOW` cells), computed once."""
         return _window_counts(self.partners)
@@ -380,11 +385,11 @@ LATTICE_BORDER = 5
 def _partner_density(pairing: DotPairing, predicted: np.ndarray, shifts: np.ndarray):
     """Total local density of the partners at the predictions, and its mean over the
     predictions moved by each of `shifts` (0, 0 when the extent is too large to grid)."""
-    partners = pairing.partners
+    low, high = pairing.extent
     moved = predicted[None] + shifts[:, None]
-    lo = np.floor(np.minimum(np.minimum(partners.min(axis=0), predicted.min(axis=0)),
+    lo = np.floor(np.minimum(np.minimum(low, predicted.min(axis=0)),
                              predicted.min(axis=0) + shifts.min(axis=0))).astype(int) - 1
-    hi = np.ceil(np.maximum(np.maximum(partners.max(axis=0), predicted.max(axis=0)),
+    hi = np.ceil(np.maximum(np.maximum(high, predicted.max(axis=0)),
                             predicted.max(axis=0) + shifts.max(axis=0))).astype(int) + 2
     if np.prod((hi - lo).astype(float)) > 2**26:  # far-flung predictions: offsets alone
         return 0.0, 0.0
@@ -605,7 +610,7 @@ def _pair_cells(bases: np.ndarray, partners: np.ndarray, reach: int):
     per_cell = np.zeros(rows * cols, dtype=np.min_scalar_type(count.max()))
     per_cell[occupied] = count
     first = np.zeros(rows * cols + 1, dtype=np.int64 if len(partners) >= 2**31 else np.int32)
-    np.cumsum(per_cell, dtype=first.dtype, out=first[1:])
+    np.add.accumulate(per_cell, dtype=first.dtype, out=first[1:])
     base_cell = np.rint(bases).astype(np.int64) - lo
     span = np.arange(-reach - margin, reach + margin + 1)
     step = max(1, int(PAIR_CHUNK / max(1.0, len(partners) / (rows * cols) * len(span) ** 2)))
