@@ -34,6 +34,7 @@ from functools import cached_property
 
 import cv2
 import numpy as np
+from scipy import fft as sfft
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
@@ -573,12 +574,47 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
     side = 2 * reach + 1
     counts = np.zeros((side, side))
     if len(bases) and len(partners):
-        cells = np.zeros(side * side, dtype=np.int64)
-        for pairs in _pair_cells(bases, partners, reach):
-            cells += np.bincount(pairs, minlength=side * side)
+        cells = _offsets_by_fft(bases, partners, reach)
+        if cells is None:
+            cells = np.zeros(side * side, dtype=np.int64)
+            for pairs in _pair_cells(bases, partners, reach):
+                cells += np.bincount(pairs, minlength=side * side)
         counts = ndimage.uniform_filter(cells.reshape(side, side).astype(np.float64), 3,
                                         mode="constant") * 9.0
     return OffsetVotes(counts, reach)
+
+
+#: Largest grid (cells) whose offset histogram :func:`_offsets_by_fft` computes: its
+#: float32 transforms then count exactly (rounding error < 0.05 with at most 3000
+#: bases) in about 35 bytes per cell.
+FFT_CELLS = 2**19
+
+
+def _offsets_by_fft(bases: np.ndarray, partners: np.ndarray, reach: int):
+    """The histogram of the offsets ``base − partner`` within ``[−reach, reach]``, by
+    the cross-correlation of the two dot images, when the dots lie on whole pixels,
+    the grid has at most :data:`FFT_CELLS` cells and it is cheaper than enumerating
+    the pairs; else None."""
+    if np.any(bases % 1) or np.any(partners % 1):
+        return None
+    lo = np.minimum(bases.min(axis=0), partners.min(axis=0)).astype(np.int64)
+    extent = np.maximum(bases.max(axis=0), partners.max(axis=0)).astype(np.int64) - lo + 1
+    # Lags up to ± reach do not wrap around a grid of extent + reach.
+    grid = tuple(sfft.next_fast_len(int(n) + reach, real=True) for n in extent)
+    pairs = len(bases) * len(partners) * (2 * reach + 1) ** 2 / float(np.prod(extent))
+    if np.prod(grid) > FFT_CELLS or np.prod(grid) > 8 * pairs:
+        return None
+
+    def image(points):
+        cells = points.astype(np.int64) - lo
+        flat = np.bincount(cells[:, 0] * grid[1] + cells[:, 1], minlength=grid[0] * grid[1])
+        return flat.reshape(grid).astype(np.float32)
+
+    spectrum = sfft.rfft2(image(bases))
+    spectrum *= np.conj(sfft.rfft2(image(partners)))
+    correlation = sfft.irfft2(spectrum, grid)  # [o] = pairs with base − partner = o
+    lags = np.arange(-reach, reach + 1)
+    return np.rint(correlation[np.ix_(lags % grid[0], lags % grid[1])]).astype(np.int64).ravel()
 
 
 #: Candidate pairs handled at once by :func:`_pair_cells` (bounds its memory).

@@ -1,0 +1,123 @@
+"""The fast paths of rings.py give what their plain definitions give."""
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from napari_moire.geometry import rotate_points, rotation_matrix
+from napari_moire.rings import (
+    DENSITY_WINDOW,
+    NULL_OFFSETS,
+    _count_partners,
+    _lattice_counts,
+    _offsets_by_fft,
+    _pair_cells,
+    _partner_density,
+    known_apart,
+    offset_votes,
+)
+
+
+def brute_votes(bases, partners, reach):
+    """offset_votes by its definition: every pair, rounded offset, 3 × 3 sum."""
+    off = np.rint(bases[:, None] - partners[None]).reshape(-1, 2).astype(int)
+    off = off[(np.abs(off) <= reach).all(axis=1)] + reach
+    counts = np.zeros((2 * reach + 1,) * 2)
+    np.add.at(counts, (off[:, 0], off[:, 1]), 1.0)
+    return ndimage.uniform_filter(counts, 3, mode="constant") * 9.0
+
+
+def dots(rng, n, shape=(60, 70), whole=True):
+    points = rng.uniform(0, 1, (n, 2)) * np.array(shape)
+    return np.floor(points) if whole else points
+
+
+@pytest.mark.parametrize("whole", [True, False])
+@pytest.mark.parametrize("reach", [1, 4, 13])
+def test_offset_votes_count_every_pair(whole, reach):
+    rng = np.random.default_rng(reach + 10 * whole)
+    bases, partners = dots(rng, 150, whole=whole), dots(rng, 200, whole=whole) - 3.0
+    np.testing.assert_allclose(offset_votes(bases, partners, reach).counts,
+                               brute_votes(bases, partners, reach), atol=1e-9)
+
+
+@pytest.mark.parametrize("reach", [2, 9])
+def test_both_ways_of_counting_the_offsets_agree(reach):
+    rng = np.random.default_rng(reach)
+    bases, partners = dots(rng, 300), dots(rng, 900) + 5.0
+    side = 2 * reach + 1
+    by_fft = _offsets_by_fft(bases, partners, reach)
+    assert by_fft is not None  # dense dots on whole pixels: the transform is cheaper
+    by_pairs = np.zeros(side * side, dtype=np.int64)
+    for cells in _pair_cells(bases, partners, reach):
+        by_pairs += np.bincount(cells, minlength=side * side)
+    np.testing.assert_array_equal(by_fft, by_pairs)
+    assert _offsets_by_fft(bases + 0.25, partners, reach) is None
+
+
+def test_offset_votes_half_pixel_offsets_round_as_numpy():
+    bases = np.array([[10.0, 10.0], [10.5, 12.0], [20.25, 5.75]])
+    partners = np.array([[10.0, 15.5], [6.5, 10.0], [20.0, 10.0], [15.75, 1.25]])
+    np.testing.assert_allclose(offset_votes(bases, partners, 5).counts,
+                               brute_votes(bases, partners, 5), atol=1e-9)
+
+
+def fields(pairing, center, matrix):
+    predicted = pairing.bases + (pairing.bases - center) @ matrix.T
+    shifts = -NULL_OFFSETS @ (matrix + np.eye(2)).T
+    return predicted[None] + np.vstack([[0.0, 0.0], shifts])[:, None]
+
+
+@pytest.mark.parametrize("angle", [5.0, -30.0, 90.0])
+def test_lattice_counts_equal_the_tree_counts(angle):
+    rng = np.random.default_rng(int(angle) + 100)
+    left, right = dots(rng, 400), dots(rng, 400)
+    center = np.array([31.5, 40.0])
+    pairing = known_apart(left, right, angle, center)
+    matrix = rotation_matrix(angle) - np.eye(2)
+    for q in rng.uniform(-40, 100, (20, 2)):
+        lattice = _lattice_counts(pairing, q, matrix, 1.5)
+        assert lattice is not None
+        np.testing.assert_array_equal(lattice, _count_partners(pairing, fields(pairing, q, matrix),
+                                                               1.5))
+
+
+def test_lattice_counts_only_for_whole_pixels_and_the_pairing_rotation():
+    rng = np.random.default_rng(7)
+    center, matrix = np.array([30.0, 30.0]), rotation_matrix(5.0) - np.eye(2)
+    q = np.array([10.0, 20.0])
+    sub = known_apart(dots(rng, 200, whole=False), dots(rng, 200), 5.0, center)
+    assert _lattice_counts(sub, q, matrix, 1.5) is None
+    rotated = known_apart(dots(rng, 200), rotate_points(dots(rng, 200), 5.0, center))
+    assert _lattice_counts(rotated, q, matrix, 1.5) is None
+    whole = known_apart(dots(rng, 200), dots(rng, 200), 5.0, center)
+    assert _lattice_counts(whole, q, rotation_matrix(6.0) - np.eye(2), 1.5) is None
+    # A disparity that puts a lattice point exactly at the tolerance: the tree decides.
+    c = whole.unrotated[2]
+    a = rotation_matrix(5.0)
+    edge = c + np.linalg.solve(np.eye(2) - np.linalg.inv(a), np.array([1.5, 0.0]))
+    assert _lattice_counts(whole, edge, matrix, 1.5) is None
+
+
+def test_partner_density_is_the_mean_of_the_window_counts():
+    rng = np.random.default_rng(3)
+    pairing = known_apart(dots(rng, 300, whole=False), dots(rng, 300, whole=False))
+    predicted = dots(rng, 100, (80, 90), whole=False) - 10.0
+    shifts = -NULL_OFFSETS @ rotation_matrix(5.0).T
+    everything = np.vstack([pairing.partners, predicted,
+                            (predicted[None] + shifts[:, None]).reshape(-1, 2)])
+    lo = np.floor(everything.min(axis=0)).astype(int) - 1
+    hi = np.ceil(everything.max(axis=0)).astype(int) + 2
+    grid = np.zeros(hi - lo)
+    cells = np.rint(pairing.partners).astype(int) - lo
+    np.add.at(grid, (cells[:, 0], cells[:, 1]), 1.0)
+    density = ndimage.uniform_filter(grid, DENSITY_WINDOW, mode="constant")
+
+    def total(points):
+        at = np.rint(points).astype(int) - lo
+        return density[at[..., 0], at[..., 1]].sum()
+
+    at_field, at_nulls = _partner_density(pairing, predicted, shifts)
+    assert at_field == pytest.approx(total(predicted), rel=1e-9)
+    assert at_nulls == pytest.approx(total(predicted[None] + shifts[:, None]) / len(shifts),
+                                     rel=1e-9)
