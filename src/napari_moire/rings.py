@@ -30,8 +30,11 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
+import cv2
 import numpy as np
+from scipy import fft as sfft
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
@@ -115,6 +118,9 @@ class DotPairing:
     tree: cKDTree
     base_index: np.ndarray | None = None
     tolerance: float = TOLERANCE_BETWEEN
+    #: With bases and partners on whole pixels: the partners before their rotation, the
+    #: rotation A and its centre c (``partners = A (unrotated − c) + c``).
+    unrotated: tuple | None = None
 
     @classmethod
     def within(cls, points: np.ndarray, tree: cKDTree, query: np.ndarray) -> DotPairing:
@@ -122,9 +128,34 @@ class DotPairing:
         return cls(points[query], points, tree, query, TOLERANCE_WITHIN)
 
     @classmethod
-    def between(cls, bases: np.ndarray, partners: np.ndarray) -> DotPairing:
+    def between(cls, bases: np.ndarray, partners: np.ndarray, unrotated=None) -> DotPairing:
         """Pair each of `bases` with one of `partners` (the rotated image's dots)."""
-        return cls(bases, partners, cKDTree(partners))
+        return cls(bases, partners, cKDTree(partners), unrotated=unrotated)
+
+    @cached_property
+    def lattice(self):
+        """The unrotated partners as a bool image with an empty border, its ``(row, col)``
+        origin, and A and c; None unless bases and partners lie on whole pixels."""
+        if self.unrotated is None or self.base_index is not None:
+            return None
+        points, rotation, center = self.unrotated
+        if len(points) == 0 or np.any(points % 1) or np.any(self.bases % 1):
+            return None
+        cells = points.astype(np.int64)
+        origin = cells.min(axis=0) - LATTICE_BORDER
+        image = np.zeros(tuple(cells.max(axis=0) - origin + LATTICE_BORDER + 1), dtype=bool)
+        image[cells[:, 0] - origin[0], cells[:, 1] - origin[1]] = True
+        return image, origin, rotation, center
+
+    @cached_property
+    def extent(self):
+        """The least and the greatest ``(row, col)`` of the partners."""
+        return self.partners.min(axis=0), self.partners.max(axis=0)
+
+    @cached_property
+    def window_counts(self):
+        """The partners' local counts (:data:`DENSITY_WINDOW` cells), computed once."""
+        return _window_counts(self.partners)
 
     def find(self, predicted: np.ndarray, tol: float, subset=slice(None)):
         """Mask of bases (in `subset`) with a partner within `tol`, and the partners."""
@@ -145,12 +176,22 @@ def every_nth(n: int, most: int) -> np.ndarray:
     return np.arange(0, n, max(1, -(-n // most)))
 
 
-def known_apart(bases, partners) -> DotPairing:
+def known_apart(bases, partners, angle: float | None = None, center=None) -> DotPairing:
     """The pairing of unrotated `bases` with rotated `partners` (``(row, col)`` dots),
-    at most :data:`FIT_BASES` bases (a regular subsample)."""
+    at most :data:`FIT_BASES` bases (a regular subsample).
+
+    With `angle` and `center`, `partners` are the other image's dots before the
+    rotation, rotated here by `angle` about `center`; the pairing then knows them
+    on their pixel lattice, which makes the chance level fast for bool inputs.
+    """
     bases = np.asarray(bases, dtype=np.float64).reshape(-1, 2)
-    return DotPairing.between(bases[every_nth(len(bases), FIT_BASES)],
-                              np.asarray(partners, dtype=np.float64).reshape(-1, 2))
+    partners = np.asarray(partners, dtype=np.float64).reshape(-1, 2)
+    unrotated = None
+    if angle is not None:
+        center = np.asarray(center, dtype=np.float64)
+        unrotated = (partners, rotation_matrix(angle), center)
+        partners = (partners - center) @ unrotated[1].T + center
+    return DotPairing.between(bases[every_nth(len(bases), FIT_BASES)], partners, unrotated)
 
 
 @dataclass(frozen=True)
@@ -266,17 +307,20 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
     predicted = bases + displacement
     # A field with disparity δ + k predicts A(p − δ − k − c) + c: the predictions move by −A k.
     shifts = -NULL_OFFSETS @ (matrix + np.eye(2)).T
-    counts = np.array([pairing.find(predicted + shift, tol)[0].sum()
-                       for shift in np.vstack([[0.0, 0.0], shifts])], dtype=np.float64)
+    counts = _lattice_counts(pairing, center, matrix, tol)
+    if counts is None:
+        counts = _count_partners(pairing,
+                                 predicted[None] + np.vstack([[0.0, 0.0], shifts])[:, None], tol)
     chance = float(counts[1:].mean())
     if pairing.base_index is not None:
         # Dots chained along a circle about q pair with their neighbours under any
         # rotation about q; the dipoles of a Glass pattern have one length, θ·r.
-        scaled = [pairing.find(bases + s * displacement, tol)[0].sum() for s in NULL_SCALES]
-        chance = max(chance, float(np.mean(scaled)))
+        scales = np.asarray(NULL_SCALES, dtype=np.float64)[:, None, None]
+        chance = max(chance, float(np.mean(_count_partners(pairing, bases + scales * displacement,
+                                                           tol))))
     # The offsets move predictions off a small textured patch onto empty background;
     # scale their count by how much denser the partners are where the field predicts.
-    at_field, at_nulls = _partner_density(pairing.partners, predicted, shifts)
+    at_field, at_nulls = _partner_density(pairing, predicted, shifts)
     if at_nulls > 0:
         chance = max(chance, chance * at_field / at_nulls)
     return RingEvidence(int(counts[0]), chance, float(np.sqrt(max(chance, 1.0))), len(bases))
@@ -286,25 +330,103 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
 DENSITY_WINDOW = 9
 
 
-def _partner_density(partners: np.ndarray, predicted: np.ndarray, shifts: np.ndarray):
+def _count_partners(pairing: DotPairing, probes: np.ndarray, tol: float) -> np.ndarray:
+    """For each field in `probes` ``(fields, bases, 2)``, how many bases have a partner
+    within `tol` of their prediction: one tree query for all fields."""
+    fields, n = probes.shape[:2]
+    ok = pairing.find(probes.reshape(-1, 2), tol, np.tile(np.arange(n), fields))[0]
+    return ok.reshape(fields, n).sum(axis=1).astype(np.float64)
+
+
+def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
+    """The counts of :func:`_count_partners` for the field and its nulls by lookups in
+    the partners' pixel lattice; None when the pairing has none, the field is not
+    its rotation (to 1e-12), or a lattice point lies within 1e-9 px of the tolerance.
+
+    Rotated back by A⁻¹, a base p has its partner r where ``|p − k − r − δ| <= tol``,
+    δ = (I − A⁻¹)(q − c) the field's disparity and k the null's offset: with p, k
+    and r on whole pixels, the partner offsets m = p − k − r that qualify are the
+    few lattice points within `tol` of δ, the same for every base and every null.
+    """
+    lattice = pairing.lattice
+    if lattice is None:
+        return None
+    image, origin, rotation, c = lattice
+    if not np.allclose(np.asarray(matrix, dtype=np.float64) + np.eye(2), rotation, rtol=0,
+                       atol=1e-12):
+        return None
+    q = np.asarray(center, dtype=np.float64) - c
+    delta = q - np.linalg.solve(rotation, q)
+    lo, hi = np.floor(delta - tol).astype(np.int64), np.ceil(delta + tol).astype(np.int64)
+    m = np.stack(np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1),
+                             indexing="ij"), axis=-1).reshape(-1, 2)
+    dist = np.hypot(*(m - delta).T)
+    if np.any(np.abs(dist - tol) < 1e-9):
+        return None
+    m = m[dist <= tol] - lo  # within [0, LATTICE_BORDER) of lo in each coordinate
+    offsets = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
+    # The cell p − k − lo of every (null, base); its stencil cells lie up to 4 before it.
+    x = (pairing.bases.astype(np.int64) - origin - lo)[None] - offsets[:, None]
+    rows, cols = image.shape
+    inside = ((x[..., 0] >= LATTICE_BORDER) & (x[..., 0] < rows) & (x[..., 1] >= LATTICE_BORDER)
+              & (x[..., 1] < cols))
+    flat = np.where(inside, x[..., 0] * cols + x[..., 1], LATTICE_BORDER * (cols + 1))
+    image = image.ravel()
+    paired = np.zeros(flat.shape, dtype=bool)
+    for step in m[:, 0] * cols + m[:, 1]:
+        paired |= image[flat - step]
+    return (paired & inside).sum(axis=1).astype(np.float64)
+
+
+#: Empty cells around the lattice image of :attr:`DotPairing.lattice`: a stencil of
+#: partner offsets within 1.5 px of a disparity spans at most 4 whole pixels.
+LATTICE_BORDER = 5
+
+
+def _partner_density(pairing: DotPairing, predicted: np.ndarray, shifts: np.ndarray):
     """Total local density of the partners at the predictions, and its mean over the
     predictions moved by each of `shifts` (0, 0 when the extent is too large to grid)."""
+    low, high = pairing.extent
     moved = predicted[None] + shifts[:, None]
-    everything = np.vstack([partners, predicted, moved.reshape(-1, 2)])
-    lo = np.floor(everything.min(axis=0)).astype(int) - 1
-    hi = np.ceil(everything.max(axis=0)).astype(int) + 2
+    lo = np.floor(np.minimum(np.minimum(low, predicted.min(axis=0)),
+                             predicted.min(axis=0) + shifts.min(axis=0))).astype(int) - 1
+    hi = np.ceil(np.maximum(np.maximum(high, predicted.max(axis=0)),
+                            predicted.max(axis=0) + shifts.max(axis=0))).astype(int) + 2
     if np.prod((hi - lo).astype(float)) > 2**26:  # far-flung predictions: offsets alone
         return 0.0, 0.0
-    grid = np.zeros(hi - lo)
-    cells = np.rint(partners).astype(int) - lo
-    np.add.at(grid, (cells[:, 0], cells[:, 1]), 1.0)
-    density = ndimage.uniform_filter(grid, DENSITY_WINDOW, mode="constant")
+    window, origin = pairing.window_counts
+    rows, cols = window.shape
 
     def total(points):
-        at = np.rint(points).astype(int) - lo
-        return float(density[at[..., 0], at[..., 1]].sum())
+        at = np.rint(points).astype(np.int64)
+        # Cells beyond the grid are clipped onto its empty border.
+        r = np.clip(at[..., 0] - origin[0], 0, rows - 1)
+        c = np.clip(at[..., 1] - origin[1], 0, cols - 1)
+        return float(window[r, c].sum()) / DENSITY_WINDOW**2
 
     return total(predicted), total(moved) / len(shifts)
+
+
+def _window_counts(partners: np.ndarray):
+    """Partners in the DENSITY_WINDOW × DENSITY_WINDOW cells around each pixel cell, over
+    the partners' extent with an empty border, and the ``(row, col)`` cell of ``[0, 0]``."""
+    half = DENSITY_WINDOW // 2
+    cells = np.rint(partners).astype(np.int64)
+    origin = cells.min(axis=0) - half - 1
+    shape = cells.max(axis=0) - origin + half + 2
+    flat, count = np.unique((cells[:, 0] - origin[0]) * shape[1] + cells[:, 1] - origin[1],
+                            return_counts=True)
+    if count.max() * DENSITY_WINDOW**2 >= 2**16:  # more than uint16 can count
+        grid = np.zeros(tuple(shape), dtype=np.float32)
+        depth = cv2.CV_32F
+    else:
+        grid = np.zeros(tuple(shape), dtype=np.uint8 if count.max() < 256 else np.uint16)
+        depth = cv2.CV_16U
+    grid.ravel()[flat] = count
+    window = cv2.boxFilter(grid, depth, (DENSITY_WINDOW, DENSITY_WINDOW), normalize=False,
+                           borderType=cv2.BORDER_CONSTANT)
+    return window, origin
+
 
 @dataclass(frozen=True)
 class RotationFit:
@@ -452,13 +574,105 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
     side = 2 * reach + 1
     counts = np.zeros((side, side))
     if len(bases) and len(partners):
-        pairs = cKDTree(bases).sparse_distance_matrix(cKDTree(partners), reach + 0.5, p=np.inf,
-                                                      output_type="ndarray")
-        off = np.rint(bases[pairs["i"]] - partners[pairs["j"]]).astype(np.int64) + reach
-        inside = ((off >= 0) & (off < side)).all(axis=1)
-        np.add.at(counts, (off[inside, 0], off[inside, 1]), 1.0)
-        counts = ndimage.uniform_filter(counts, 3, mode="constant") * 9.0
+        cells = _offsets_by_fft(bases, partners, reach)
+        if cells is None:
+            cells = np.zeros(side * side, dtype=np.int64)
+            for pairs in _pair_cells(bases, partners, reach):
+                cells += np.bincount(pairs, minlength=side * side)
+        counts = ndimage.uniform_filter(cells.reshape(side, side).astype(np.float64), 3,
+                                        mode="constant") * 9.0
     return OffsetVotes(counts, reach)
+
+
+#: Largest grid (cells) whose offset histogram :func:`_offsets_by_fft` computes: its
+#: float32 transforms then count exactly (rounding error < 0.05 with at most 3000
+#: bases) in about 35 bytes per cell.
+FFT_CELLS = 2**19
+
+
+def _offsets_by_fft(bases: np.ndarray, partners: np.ndarray, reach: int):
+    """The histogram of the offsets ``base − partner`` within ``[−reach, reach]``, by
+    the cross-correlation of the two dot images, when the dots lie on whole pixels,
+    the grid has at most :data:`FFT_CELLS` cells and it is cheaper than enumerating
+    the pairs; else None."""
+    if np.any(bases % 1) or np.any(partners % 1):
+        return None
+    lo = np.minimum(bases.min(axis=0), partners.min(axis=0)).astype(np.int64)
+    extent = np.maximum(bases.max(axis=0), partners.max(axis=0)).astype(np.int64) - lo + 1
+    # Lags up to ± reach do not wrap around a grid of extent + reach.
+    grid = tuple(sfft.next_fast_len(int(n) + reach, real=True) for n in extent)
+    pairs = len(bases) * len(partners) * (2 * reach + 1) ** 2 / float(np.prod(extent))
+    if np.prod(grid) > FFT_CELLS or np.prod(grid) > 8 * pairs:
+        return None
+
+    def image(points):
+        cells = points.astype(np.int64) - lo
+        flat = np.bincount(cells[:, 0] * grid[1] + cells[:, 1], minlength=grid[0] * grid[1])
+        return flat.reshape(grid).astype(np.float32)
+
+    spectrum = sfft.rfft2(image(bases))
+    spectrum *= np.conj(sfft.rfft2(image(partners)))
+    correlation = sfft.irfft2(spectrum, grid)  # [o] = pairs with base − partner = o
+    lags = np.arange(-reach, reach + 1)
+    return np.rint(correlation[np.ix_(lags % grid[0], lags % grid[1])]).astype(np.int64).ravel()
+
+
+#: Candidate pairs handled at once by :func:`_pair_cells` (bounds its memory).
+PAIR_CHUNK = 2**18
+
+
+def _pair_cells(bases: np.ndarray, partners: np.ndarray, reach: int):
+    """The histogram cells ``(r + reach) * side + c + reach`` of the rounded offsets
+    ``(r, c) = rint(base − partner)`` of all pairs with ``|r|, |c| <= reach``, in chunks.
+
+    The partners are sorted by their pixel cell (row-major) with a prefix count of
+    the cells, so that each base's candidates in one row are one slice: the pairs
+    are enumerated with array indexing, no tree and no per-pair Python. Dots on
+    whole pixels (bool inputs) have exactly the candidates; sub-pixel ones one
+    cell more on each side, filtered on their rounded offsets.
+    """
+    side = 2 * reach + 1
+    whole = not (np.any(bases % 1) or np.any(partners % 1))
+    margin = 0 if whole else 1
+    cell = np.rint(partners).astype(np.int64)
+    lo = cell.min(axis=0)
+    rows, cols = cell.max(axis=0) - lo + 1
+    flat = (cell[:, 0] - lo[0]) * cols + (cell[:, 1] - lo[1])
+    order = np.argsort(flat, kind="stable")
+    p_row, p_col = partners[order, 0], partners[order, 1]
+    # first[k]: the partners (sorted) in the cells before cell k, row-major (the prefix
+    # sum of the partners per cell, counted in the narrowest integer that holds them).
+    occupied, count = np.unique(flat, return_counts=True)
+    per_cell = np.zeros(rows * cols, dtype=np.min_scalar_type(count.max()))
+    per_cell[occupied] = count
+    first = np.zeros(rows * cols + 1, dtype=np.int64 if len(partners) >= 2**31 else np.int32)
+    np.add.accumulate(per_cell, dtype=first.dtype, out=first[1:])
+    base_cell = np.rint(bases).astype(np.int64) - lo
+    span = np.arange(-reach - margin, reach + margin + 1)
+    step = max(1, int(PAIR_CHUNK / max(1.0, len(partners) / (rows * cols) * len(span) ** 2)))
+    c0 = np.clip(base_cell[:, 1] - reach - margin, 0, cols - 1)
+    c1 = np.clip(base_cell[:, 1] + reach + margin, -1, cols - 1) + 1
+    for s in range(0, len(bases), step):
+        row = base_cell[s:s + step, 0, None] + span
+        valid = (row >= 0) & (row < rows) & (c1[s:s + step, None] > c0[s:s + step, None])
+        row = np.where(valid, row, 0) * cols
+        start = first[row + c0[s:s + step, None]]
+        length = np.where(valid, first[row + c1[s:s + step, None]] - start, 0).ravel()
+        total = int(length.sum())
+        if total == 0:
+            continue
+        ends = np.cumsum(length)
+        index = np.repeat(start.ravel() - (ends - length), length) + np.arange(total)
+        if whole:  # the offsets are whole: one cell per (base, row), less the partner's column
+            at = (reach - span) * side + reach
+            query = (at[None, :] + bases[s:s + step, 1, None]).ravel()
+            yield (np.repeat(query, length) - p_col[index]).astype(np.int64)
+            continue
+        which = np.repeat(np.arange(s, s + len(row)), len(span))
+        dr = np.rint(np.repeat(bases[which, 0], length) - p_row[index])
+        dc = np.rint(np.repeat(bases[which, 1], length) - p_col[index])
+        keep = (np.abs(dr) <= reach) & (np.abs(dc) <= reach)
+        yield ((dr[keep] + reach) * side + dc[keep] + reach).astype(np.int64)
 
 
 def rival_peaks(votes: OffsetVotes, best, most: int = 3) -> np.ndarray:
