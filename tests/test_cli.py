@@ -61,7 +61,7 @@ def test_disparity_prints_a_readable_answer(files, capsys):
     out = capsys.readouterr().out
     match = re.match(r"disparity\s+([+-]\d+\.\d{3}) px", out)
     assert match and float(match.group(1)) == pytest.approx(3.0, abs=0.1)
-    assert "centre     row" in out and "dot pairs" in out
+    assert "centre     row" in out and "dots paired" in out
 
 
 def test_center_of_a_moire_file(files, capsys):
@@ -299,3 +299,54 @@ def test_json_is_valid_when_a_number_is_not_finite(files, capsys, monkeypatch):
     code = main(["disparity", str(files / "left.png"), str(files / "right.png"), "--json"])
     text = capsys.readouterr().out
     assert code == 0 and "Infinity" not in text and json.loads(text)["score"] is None
+
+
+# -- the estimator ladder, with the core's defaults ------------------------------------------
+def test_defaults_and_choices_are_the_cores(files):
+    import inspect
+
+    from napari_moire import find_ring_centers, measure_disparity, to_dots
+    from napari_moire.cli import build_parser
+    from napari_moire.hough import ESTIMATORS, IMAGE_ESTIMATORS
+
+    parser = build_parser()
+    pair = [str(files / "left.png"), str(files / "right.png")]
+    for argv, core, choices in ((["disparity", *pair], measure_disparity, ESTIMATORS),
+                                (["center", pair[0]], find_ring_centers, IMAGE_ESTIMATORS)):
+        args = parser.parse_args(argv)
+        defaults = inspect.signature(core).parameters
+        for name in ("angle", "estimator", "threshold"):
+            assert getattr(args, name) == defaults[name].default, (argv[0], name)
+        sub = parser._subparsers._group_actions[0].choices[argv[0]]
+        action = next(a for a in sub._actions if a.dest == "estimator")
+        assert tuple(action.choices) == choices
+    assert parser.parse_args(["center", pair[0]]).density == \
+        inspect.signature(to_dots).parameters["density"].default
+
+
+@pytest.mark.parametrize("estimator, threshold", [("pairs", None), ("moire", None),
+                                                  ("subpixel-peak", "0"), ("paper", "0")])
+def test_disparity_runs_the_estimator_asked_for(files, estimator, threshold, capsys):
+    from napari_moire import measure_disparity
+
+    argv = ["disparity", str(files / "left.png"), str(files / "right.png"),
+            "--estimator", estimator]
+    code, out = run_json(argv + (["--threshold", threshold] if threshold else []), capsys)
+    expected = measure_disparity(read_image(files / "left.png"), read_image(files / "right.png"),
+                                 estimator=estimator, average=0,
+                                 threshold=None if threshold is None else float(threshold))
+    assert code == 0 and out["estimator"] == estimator
+    assert out["disparity"] == pytest.approx(expected.disparity, abs=1e-9)
+
+
+def test_center_estimators_and_refusals(files, capsys):
+    moire = str(files / "moire.png")
+    code, out = run_json(["center", moire, "--estimator", "paper", "--threshold", "0"], capsys)
+    assert code == 0 and out["estimator"] == "paper"
+    with pytest.raises(SystemExit) as exit_:  # argparse: not a choice for a Moiré image
+        main(["center", moire, "--estimator", "pairs"])
+    assert exit_.value.code == 2
+    assert "invalid choice: 'pairs'" in capsys.readouterr().err
+    code = main(["disparity", str(files / "left.png"), str(files / "right.png"),
+                 "--threshold", "10"])  # pairs takes no threshold
+    assert code == 2 and "threshold applies to the Hough-based" in capsys.readouterr().err

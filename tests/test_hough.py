@@ -79,11 +79,14 @@ def test_two_ring_systems_give_two_centres(seed):
 def test_unrelated_images_give_no_centre_and_a_reason():
     # Seeds in a small ratio share dots (Park–Miller is linear in the seed): not 1, 2.
     a, b = random_dots((128, 128), seed=11), random_dots((128, 128), seed=12345)
-    rings = find_ring_centers(superimpose(a, b, angle=5.0))
+    moire = superimpose(a, b, angle=5.0)
+    rings = find_ring_centers(moire)  # "moire": the dots refuse every candidate
     assert not rings.found and len(rings) == 0
     assert rings.centers.shape == (0, 2) and rings.scores.shape == (0,)
-    assert "below the threshold of 25" in rings.reason
-    assert rings.accumulator.max() < 25
+    assert "not significantly more than" in rings.reason and "by chance" in rings.reason
+    strict = find_ring_centers(moire, threshold=25)  # the paper's: no candidate at all
+    assert not strict.found and "below the threshold of 25" in strict.reason
+    assert strict.accumulator.max() < 25
 
 
 @pytest.mark.parametrize("image", [np.zeros((64, 64), bool),

@@ -64,6 +64,29 @@ def test_python_examples_run(block, tmp_path, monkeypatch):
     exec(compile(code, f"README block {block}", "exec"), {"__name__": "__readme__"})
 
 
+def printed_examples() -> list[tuple[str, str]]:
+    """The python blocks followed by "prints" and a text block: (code, what it prints)."""
+    examples = []
+    for block in re.finditer(r"^```python\n(.*?)^```\n", README, re.M | re.S):
+        printed = re.compile(r"\s*prints\s*\n\s*```text\n(.*?)^```", re.M | re.S).match(
+            README, block.end())
+        if printed:
+            examples.append((block.group(1), printed.group(1)))
+    return examples
+
+
+def test_readme_has_printed_examples():
+    assert printed_examples()
+
+
+@pytest.mark.parametrize("block", range(len(printed_examples())))
+def test_printed_values_are_what_the_code_prints(block, tmp_path, monkeypatch, capsys):
+    code, expected = printed_examples()[block]
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, f"README printed example {block}", "exec"), {"__name__": "__readme__"})
+    assert capsys.readouterr().out == expected
+
+
 def test_cli_help_lists_the_readme_commands():
     proc = subprocess.run([sys.executable, "-m", "napari_moire.cli", "--help"],
                           capture_output=True, text=True, timeout=120)

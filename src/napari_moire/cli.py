@@ -161,6 +161,7 @@ def _disparity_payload(result) -> dict:
         "found": result.found,
         "reason": result.reason,
         "angle": result.angle,
+        "estimator": result.estimator,
     }
     return payload
 
@@ -171,6 +172,7 @@ def cmd_disparity(args) -> int:
     left = _read(args.left, args)
     right = _read(args.right, args)
     result = measure_disparity(left, right, angle=args.angle, density=args.density,
+                               estimator=args.estimator, threshold=args.threshold,
                                average=args.average, equalize=args.equalize)
     if args.json:
         _print_json(_disparity_payload(result))
@@ -178,8 +180,8 @@ def cmd_disparity(args) -> int:
         dr, dc = result.vector
         print(f"disparity  {result.disparity:+.3f} px  (vector row {dr:+.3f}, col {dc:+.3f})")
         print(f"centre     row {result.center[0]:.2f}, col {result.center[1]:.2f}")
-        print(f"support    {result.support} dot pairs, {result.chance:.0f} by chance "
-              f"({result.significance:.0f} sd); confidence {result.confidence:.2f}")
+        print(f"evidence   {result.reason} ({result.estimator}); "
+              f"confidence {result.confidence:.2f}")
     else:
         print(f"no rings found: {result.reason}")
     return EXIT_OK if result.found else EXIT_NO_RINGS
@@ -199,7 +201,7 @@ def cmd_center(args) -> int:
     else:
         dots = to_dots(image, density=density)
     result = find_ring_centers(dots, max_centers=args.max_centers, threshold=args.threshold,
-                               angle=args.angle)
+                               angle=args.angle, estimator=args.estimator)
     if args.json:
         _print_json({
             "centers_row_col": result.centers.tolist(),
@@ -207,6 +209,7 @@ def cmd_center(args) -> int:
             "support": result.support.tolist(),
             "chance": result.chance.tolist(),
             "rotations": [_number(v) for v in result.rotations],
+            "estimator": result.estimator,
             "reason": result.reason,
         })
     elif result.found:
@@ -538,6 +541,19 @@ def _add_page(parser) -> None:
                         help="page of a multi-page TIFF, from 0 (required for one)")
 
 
+def _add_estimator(parser, function, choices) -> None:
+    """``--estimator`` and ``--threshold`` of `function`, with its defaults."""
+    from .hough import THRESHOLDS
+
+    parser.add_argument("--estimator", choices=choices, default=_default(function, "estimator"),
+                        help="how the ring centre is estimated, from the paper's accumulator "
+                             "peak to the fit on dots known apart (default: %(default)s)")
+    defaults = ", ".join(f"{name} {value:g}" for name, value in THRESHOLDS.items())
+    parser.add_argument("--threshold", type=float, default=_default(function, "threshold"),
+                        help="least number of local lines crossing at a centre, for the "
+                             f"Hough-based estimators (default: the estimator's: {defaults})")
+
+
 def _add_match_options(parser) -> None:
     from .matching import DEFAULT_FAR, PAIRS_THRESHOLD, match
 
@@ -585,16 +601,21 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--force", action="store_true", help="overwrite an existing figure")
     demo.set_defaults(run=cmd_demo)
 
+    from . import find_ring_centers, measure_disparity, to_dots
+    from .hough import ESTIMATORS, IMAGE_ESTIMATORS
+
     disp = sub.add_parser("disparity", help="disparity of a stereo pair of image files")
     disp.add_argument("left", help="left image file")
     disp.add_argument("right", help="right image file")
-    disp.add_argument("--angle", type=float, default=5.0,
+    disp.add_argument("--angle", type=float, default=_default(measure_disparity, "angle"),
                       help="rotation in degrees, counter-clockwise (default: %(default)s)")
-    disp.add_argument("--density", type=float, default=0.05,
+    disp.add_argument("--density", type=float, default=_default(measure_disparity, "density"),
                       help="dot density for gray images (default: %(default)s)")
-    disp.add_argument("--average", type=int, default=0,
-                      help="mean-filter size before the Laplacian, px (default: off)")
+    disp.add_argument("--average", type=int, default=_default(to_dots, "average"),
+                      help="mean-filter size before the Laplacian, px (default: %(default)s, "
+                           "off)")
     disp.add_argument("--equalize", action="store_true", help="equalise histograms first")
+    _add_estimator(disp, measure_disparity, ESTIMATORS)
     _add_page(disp)
     disp.add_argument("--json", action="store_true", help="print JSON")
     disp.set_defaults(run=cmd_disparity)
@@ -602,14 +623,13 @@ def build_parser() -> argparse.ArgumentParser:
     center = sub.add_parser("center", help="ring centres of a Moiré (superimposed) image file")
     center.add_argument("image", help="a dot image (two values, the rarer one marks the dots, "
                         "e.g. 0/255) or a gray image")
-    center.add_argument("--angle", type=float, default=None,
+    center.add_argument("--angle", type=float, default=_default(find_ring_centers, "angle"),
                         help="the rotation that made the image, degrees, if known")
-    center.add_argument("--max-centers", type=int, default=1, help="ring systems to report")
-    center.add_argument("--threshold", type=float, default=5.0,
-                        help="least number of crossing lines for a candidate centre; the dots "
-                             "then confirm it (default: %(default)s; the paper's 25 misses "
-                             "centres near the border)")
-    center.add_argument("--density", type=float, default=0.05,
+    center.add_argument("--max-centers", type=int,
+                        default=_default(find_ring_centers, "max_centers"),
+                        help="ring systems to report (default: %(default)s)")
+    _add_estimator(center, find_ring_centers, IMAGE_ESTIMATORS)
+    center.add_argument("--density", type=float, default=_default(to_dots, "density"),
                         help="dot density for gray images (default: %(default)s)")
     _add_page(center)
     center.add_argument("--json", action="store_true", help="print JSON")

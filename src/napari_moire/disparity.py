@@ -29,7 +29,13 @@ from .geometry import (
     image_center,
     rotate_points,
 )
-from .hough import PEAK_ESTIMATORS, check_estimator, detect_and_refine, detection_params
+from .hough import (
+    PEAK_ESTIMATORS,
+    check_estimator,
+    default_threshold,
+    detect_and_refine,
+    detection_params,
+)
 from .rings import (
     AMBIGUITY,
     MIN_EXCESS,
@@ -348,9 +354,10 @@ def measure_disparity(
         only the superimposed image, as :func:`find_ring_centers` does.
     threshold : float, optional
         For the Hough-based estimators: least number of local lines crossing at
-        the centre (default 25, the paper's, for ``"paper"`` and
-        ``"subpixel-peak"``, where it is the decision; 5 for ``"moire"``, where it
-        only gates candidates). Not used by ``"pairs"``.
+        the centre; default the estimator's, as for :func:`find_ring_centers`
+        (:data:`~napari_moire.hough.THRESHOLDS`: the paper's 25 for ``"paper"``
+        and ``"subpixel-peak"``, where it is the decision; 5 for ``"moire"``,
+        where it only gates candidates). Not used by ``"pairs"``.
     **to_dots_options
         ``method``, ``average``, ``equalize``, ``bits`` for :func:`to_dots`.
 
@@ -432,8 +439,8 @@ def measure_disparity(
                          "'subpixel-peak', 'paper'), not to 'pairs'")
     if guess is not None and estimator != "pairs":
         raise ValueError(f"guess works with estimator='pairs' only, got {estimator!r}")
-    if threshold is None:
-        threshold = 25.0 if estimator in PEAK_ESTIMATORS else 5.0
+    if threshold is None and estimator != "pairs":
+        threshold = default_threshold(estimator)
 
     def measure(mask=None):
         def inside(points):

@@ -74,7 +74,9 @@ __all__ = [
     "normal_votes",
     "accumulator_peaks",
     "subpixel_peak",
+    "default_threshold",
     "ESTIMATORS",
+    "THRESHOLDS",
 ]
 
 
@@ -597,7 +599,7 @@ def find_ring_centers(
     window: int = 16,
     angle_step: float = 5.0,
     smoothing: int = 20,
-    threshold: float = 25.0,
+    threshold: float | None = None,
     max_displacement: float | None = None,
     margin: int | None = None,
     bin_size: int | None = None,
@@ -627,7 +629,10 @@ def find_ring_centers(
     smoothing : int, optional
         Side of the box that smooths the accumulator, px (paper: 20).
     threshold : float, optional
-        Least number of crossing lines for a centre (paper: 25).
+        Least number of crossing lines for a centre; default the estimator's
+        (:data:`THRESHOLDS`: the paper's 25 for ``"paper"`` and
+        ``"subpixel-peak"``, where the peak is the decision; 5 for ``"moire"``,
+        where it only gates candidates that the dots then confirm).
     max_displacement : float, optional
         Longest dot pair that counts as a local line, px. Rings are seen where
         the rotation moves dots by less than this, within max_displacement /
@@ -724,6 +729,8 @@ def find_ring_centers(
         )
     image = as_dot_image(moire, "moire")
     check_sparse(image, "moire")
+    if threshold is None:
+        threshold = default_threshold(estimator)
     params = detection_params(image.shape, max_centers, window, angle_step, smoothing, threshold,
                               max_displacement, margin, bin_size, angle, refine, estimator)
     return detect_and_refine(image, params)
@@ -734,6 +741,24 @@ def find_ring_centers(
 ESTIMATORS = ("paper", "subpixel-peak", "moire", "pairs")
 #: The estimators that read the centre off the line-Hough accumulator.
 PEAK_ESTIMATORS = ("paper", "subpixel-peak")
+#: The estimators that see only the superimposed image (all but ``"pairs"``).
+IMAGE_ESTIMATORS = ("paper", "subpixel-peak", "moire")
+#: The default Hough threshold (lines crossing at a centre) of each image estimator,
+#: for :func:`find_ring_centers` and :func:`~napari_moire.measure_disparity` alike:
+#: the paper's 25 where the peak is the decision; 5 for ``"moire"``, where it only
+#: gates candidates that the dots then confirm (25 misses centres near the border).
+THRESHOLDS = {"paper": 25.0, "subpixel-peak": 25.0, "moire": 5.0}
+
+
+def default_threshold(estimator: str) -> float:
+    """The default Hough threshold of `estimator` (:data:`THRESHOLDS`).
+
+    Examples
+    --------
+    >>> default_threshold("paper"), default_threshold("moire")
+    (25.0, 5.0)
+    """
+    return THRESHOLDS[check_estimator(estimator, IMAGE_ESTIMATORS)]
 
 
 def check_estimator(estimator, allowed=ESTIMATORS) -> str:
@@ -765,7 +790,7 @@ def detection_params(shape, max_centers=1, window=16, angle_step=5.0, smoothing=
                      threshold=25.0, max_displacement=None, margin=None, bin_size=None,
                      angle=None, refine=True, estimator="moire") -> DetectionParams:
     """Check the parameters of :func:`find_ring_centers` for an image of `shape`."""
-    estimator = check_estimator(estimator, ("paper", "subpixel-peak", "moire"))
+    estimator = check_estimator(estimator, IMAGE_ESTIMATORS)
     window, angle_step, smoothing, threshold, max_centers = _check_params(
         window, angle_step, smoothing, threshold, max_centers, shape
     )

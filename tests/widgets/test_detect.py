@@ -71,7 +71,7 @@ def test_no_rings_is_a_normal_outcome(viewer_with, run_widget, notifications):
     run_widget(widget)
     points = viewer.layers["noise ring centres"]
     assert len(points.data) == 0
-    assert "no ring centre" in widget.status.value
+    assert widget.status.value.startswith("no ring"), widget.status.value
     assert notifications["info"] and not notifications["error"]
     assert widget.table.rows == []
 

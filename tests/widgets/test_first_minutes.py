@@ -207,6 +207,49 @@ def test_pipeline_is_measure_disparity_with_its_defaults(viewer_with):
     assert result.disparity == expected.disparity and result.score == expected.score
 
 
+@pytest.mark.parametrize("name", ["DetectWidget", "MeasureWidget"])
+def test_one_threshold_story_per_estimator(name, make_napari_viewer):
+    from napari_moire.hough import ESTIMATORS, IMAGE_ESTIMATORS, THRESHOLDS
+
+    module = {"DetectWidget": "_detect", "MeasureWidget": "_measure"}[name]
+    widget = widget_class(module, name)(make_napari_viewer())
+    estimator, threshold = widget.parameters.estimator, widget.parameters.threshold
+    core = inspect.signature(CORE_OF[name]).parameters
+    assert estimator.value == core["estimator"].default
+    assert list(estimator.choices) == list(IMAGE_ESTIMATORS if name == "DetectWidget"
+                                           else ESTIMATORS)
+    for choice in estimator.choices:
+        estimator.value = choice
+        arguments = widget.arguments()
+        assert arguments["estimator"] == choice and arguments["threshold"] is None
+        if choice in THRESHOLDS:  # the core's own default, shown, never restated
+            assert threshold.enabled
+            assert threshold.native.text() == f"auto ({THRESHOLDS[choice]:g} lines)"
+        else:
+            assert not threshold.enabled and threshold.native.text() == "not used"
+    estimator.value = "paper"
+    assert widget.changed_parameters() == ["estimator"]
+    threshold.value = 12.0  # a threshold the user set is passed, while it applies
+    estimator.value = "paper"
+    assert widget.arguments()["threshold"] == 12.0
+
+
+def test_the_estimator_of_the_measure_widget_runs(viewer_with, run_widget):
+    from napari_moire._widgets._measure import MeasureWidget
+
+    viewer = viewer_with("random_dots")
+    left, right = viewer.layers["left"].data, viewer.layers["right"].data
+    widget = MeasureWidget(viewer)
+    for estimator, threshold in (("moire", None), ("paper", 0.0)):
+        widget.parameters.estimator.value = estimator
+        widget.parameters.threshold.value = -1.0 if threshold is None else threshold
+        output = run_widget(widget)
+        expected = measure_disparity(left, right, estimator=estimator, threshold=threshold)
+        assert output.result.estimator == estimator and output.result.found
+        assert output.result.disparity == expected.disparity
+        assert output.result.score == expected.score
+
+
 def test_a_changed_core_default_reaches_the_field():
     from napari_moire._widgets._fields import core_field, core_value
 

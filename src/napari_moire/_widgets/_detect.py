@@ -6,8 +6,9 @@ import numpy as np
 
 from .. import find_ring_centers, to_dots
 from ..geometry import disparity_from_fixed_point
+from ..hough import IMAGE_ESTIMATORS, PEAK_ESTIMATORS, default_threshold
 from ._base import StageWidget, layer_picker, prefer_moire, run_steps
-from ._fields import core_defaults, core_field, density_field
+from ._fields import core_defaults, core_field, density_field, estimator_fields
 from ._layers import StageOutput, dot_array, label_layer, moire_info, output_tuple
 from ._table import ResultsTable
 
@@ -83,24 +84,27 @@ def ring_center_rows(rings, superimposed: dict | None = None) -> list:
 def find_centers_steps(moire, window: int = DETECT["window"],
                        angle_step: float = DETECT["angle_step"],
                        smoothing: int = DETECT["smoothing"],
-                       threshold: float = DETECT["threshold"],
+                       threshold: float | None = DETECT["threshold"],
                        max_centers: int = DETECT["max_centers"], angle: float | None = None,
-                       density: float = DENSITY):
+                       density: float = DENSITY, estimator: str = DETECT["estimator"]):
     """Steps of :func:`find_centers` (a generator, for the widget's worker)."""
     dots = dot_array(moire, density)
     superimposed, problem = moire_info(moire)
     yield "dots ready"
     rings = find_ring_centers(dots, max_centers, window=window, angle_step=angle_step,
                               smoothing=smoothing, threshold=threshold,
-                              angle=None if angle == 0 else angle)
+                              angle=None if angle == 0 else angle, estimator=estimator)
     yield "ring centres found"
     rows = ring_center_rows(rings, superimposed)
     if rings.found:
         best = rings.centers[0]
-        message = (f"{len(rings)} ring centre(s); strongest at row {best[0]:.2f}, "
-                   f"col {best[1]:.2f}: {rings.scores[0]:.0f} lines ≥ threshold "
-                   f"{threshold:g}, {int(rings.support[0])} dots paired vs "
-                   f"{rings.chance[0]:.0f} by chance")
+        used = default_threshold(estimator) if threshold is None else threshold
+        message = (f"{len(rings)} ring centre(s) ({estimator}); strongest at row "
+                   f"{best[0]:.2f}, col {best[1]:.2f}: {rings.scores[0]:.0f} lines ≥ "
+                   f"threshold {used:g}")
+        if estimator not in PEAK_ESTIMATORS:
+            message += (f", {int(rings.support[0])} dots paired vs {rings.chance[0]:.0f} "
+                        "by chance")
         notice = problem
     else:
         message = notice = rings.reason
@@ -108,9 +112,10 @@ def find_centers_steps(moire, window: int = DETECT["window"],
 
 
 def find_centers(moire, window: int = DETECT["window"], angle_step: float = DETECT["angle_step"],
-                 smoothing: int = DETECT["smoothing"], threshold: float = DETECT["threshold"],
+                 smoothing: int = DETECT["smoothing"],
+                 threshold: float | None = DETECT["threshold"],
                  max_centers: int = DETECT["max_centers"], angle: float | None = None,
-                 density: float = DENSITY) -> StageOutput:
+                 density: float = DENSITY, estimator: str = DETECT["estimator"]) -> StageOutput:
     """Find ring centres in a Moiré layer: Points ``"<name> ring centres"`` + accumulator.
 
     Parameters
@@ -120,9 +125,14 @@ def find_centers(moire, window: int = DETECT["window"], angle_step: float = DETE
         are converted at `density` first.
     window, angle_step, smoothing, threshold, max_centers
         The two-stage Hough parameters of :func:`napari_moire.find_ring_centers`
-        (px, degrees, px, lines, count), with its defaults.
+        (px, degrees, px, lines, count), with its defaults (`threshold` None: the
+        estimator's).
     angle : float, optional
         The rotation that made the image, degrees; None or 0 = unknown (fitted).
+    density : float, optional
+        Dot density for a gray layer.
+    estimator : str, optional
+        The centre estimator of :func:`napari_moire.find_ring_centers`.
 
     Returns
     -------
@@ -131,7 +141,7 @@ def find_centers(moire, window: int = DETECT["window"], angle_step: float = DETE
         labels and the accumulator Image; ``.result``: the ``RingCenters``; ``.rows``.
     """
     return run_steps(find_centers_steps(moire, window, angle_step, smoothing, threshold,
-                                        max_centers, angle, density))
+                                        max_centers, angle, density, estimator))
 
 
 class DetectWidget(StageWidget):
@@ -156,12 +166,7 @@ class DetectWidget(StageWidget):
         smoothing = core_field(f, "smoothing", label="smoothing (px)", minimum=1, maximum=128,
                                tooltip="Side of the box that smooths the accumulator, "
                                        "pixels (paper: 20)")
-        threshold = core_field(f, "threshold", label="threshold (lines)", minimum=0.0,
-                               maximum=10000.0, step=1.0,
-                               tooltip="Least number of local lines crossing at a centre "
-                                       "(the paper's rule, find_ring_centers' default). The "
-                                       "Measure widget confirms rings by their dot pairs "
-                                       "and so starts lower.")
+        estimator, threshold = estimator_fields(f, IMAGE_ESTIMATORS)
         max_centers = core_field(f, "max_centers", label="max centres", minimum=1, maximum=20,
                                  tooltip="Most ring systems to report (several regions with "
                                          "different disparities give several)")
@@ -172,5 +177,5 @@ class DetectWidget(StageWidget):
                                    "Knowing it makes the centre more accurate.")
         self.table = ResultsTable("ring_centres")
         super().__init__(viewer, [moire],
-                         [window, angle_step, smoothing, threshold, max_centers, angle,
-                          density_field(to_dots)], extra=[self.table])
+                         [estimator, window, angle_step, smoothing, threshold, max_centers,
+                          angle, density_field(to_dots)], extra=[self.table])

@@ -12,7 +12,8 @@ import inspect
 
 from magicgui.widgets import CheckBox, ComboBox, FloatSpinBox, SpinBox
 
-__all__ = ["core_defaults", "core_field", "core_value", "density_field"]
+__all__ = ["core_choice", "core_defaults", "core_field", "core_value", "density_field",
+           "estimator_fields"]
 
 
 def core_defaults(func) -> dict:
@@ -60,7 +61,10 @@ def core_field(func, name: str, *, label: str, tooltip: str, minimum, maximum, s
 
 
 def core_value(widget):
-    """The value `widget` passes to the core (``None`` for an "auto" field at its sentinel)."""
+    """The value `widget` passes to the core (``None`` for an "auto" field at its sentinel,
+    and for a disabled field: one the chosen options do not use)."""
+    if not widget.enabled:
+        return None
     value = widget.value
     sentinel = getattr(widget, "_napari_moire_none", None)
     if sentinel is not None and value == sentinel:
@@ -75,3 +79,40 @@ def density_field(func) -> FloatSpinBox:
                       tooltip="Fraction of pixels that become dots when a layer is a gray "
                               "image, 0–1 (0.05 = 5 %, the paper's value); dot layers are "
                               "used as they are")
+
+
+def core_choice(func, name: str, choices, *, label: str, tooltip: str) -> ComboBox:
+    """A drop-down of `choices` for parameter `name` of `func`, at its default."""
+    return ComboBox(name=name, label=label, choices=list(choices),
+                    value=core_defaults(func)[name], tooltip=tooltip)
+
+
+def estimator_fields(func, choices) -> tuple[ComboBox, FloatSpinBox]:
+    """The estimator drop-down of `func` and its Hough-threshold field.
+
+    The threshold starts on "auto", which passes ``None``: the core then uses the
+    estimator's own default (:data:`napari_moire.hough.THRESHOLDS`), shown in the
+    field as "auto (25 lines)"; the field is off for an estimator that takes none.
+    """
+    from ..hough import THRESHOLDS
+
+    estimator = core_choice(
+        func, "estimator", choices, label="estimator",
+        tooltip="How the ring centre is estimated: paper = the paper's accumulator peak; "
+                "subpixel-peak = its centroid; moire = fitted to the dots of the Moiré image; "
+                "pairs = fitted to the dot pairs of the two images (the most accurate)")
+    threshold = core_field(
+        func, "threshold", label="threshold (lines)", minimum=-1.0, maximum=10000.0, step=1.0,
+        none_value=-1.0, auto_text="auto",
+        tooltip="Least number of local lines crossing at a centre; auto = the estimator's "
+                "default (" + ", ".join(f"{k} {v:g}" for k, v in THRESHOLDS.items()) + ")")
+
+    def follow(value=None):
+        value = estimator.value if value is None else value
+        threshold.enabled = value in THRESHOLDS
+        text = f"auto ({THRESHOLDS[value]:g} lines)" if value in THRESHOLDS else "not used"
+        threshold.native.setSpecialValueText(text)
+
+    estimator.changed.connect(follow)
+    follow()
+    return estimator, threshold

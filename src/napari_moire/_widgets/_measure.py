@@ -15,9 +15,10 @@ import numpy as np
 from magicgui.widgets import FloatSpinBox, LineEdit, PushButton
 
 from .. import depth_from_disparity, measure_disparity
+from ..hough import ESTIMATORS
 from ..samples import CameraParameters
 from ._base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
-from ._fields import core_defaults, core_field, density_field
+from ._fields import core_defaults, core_field, density_field, estimator_fields
 from ._layers import MARK, StageOutput, dot_array, label_layer, output_tuple
 from ._table import ResultsTable
 
@@ -175,7 +176,9 @@ def summarize(left, result, camera: CameraParameters | None = None, label_array=
 def measure_steps(left, right, angle: float = MEASURE["angle"], regions=None,
                   density: float = MEASURE["density"],
                   max_disparity: int | None = MEASURE["max_disparity"], focal_px: float = 0.0,
-                  baseline: float = 0.0, doffs: float = 0.0, unit: str = "mm"):
+                  baseline: float = 0.0, doffs: float = 0.0, unit: str = "mm",
+                  estimator: str = MEASURE["estimator"],
+                  threshold: float | None = MEASURE["threshold"]):
     """Steps of :func:`measure_layers` (a generator, for the widget's worker)."""
     camera = camera_from(focal_px, baseline, doffs, unit)
     left_dots = dot_array(left, density)
@@ -183,7 +186,8 @@ def measure_steps(left, right, angle: float = MEASURE["angle"], regions=None,
     label_array = labels_array(regions, left_dots.shape)
     yield "dots ready"
     result = measure_disparity(left_dots, right_dots, angle, label_array,
-                               max_disparity=max_disparity)
+                               max_disparity=max_disparity, estimator=estimator,
+                               threshold=threshold)
     yield "measured"
     rows, layers, message, notice = summarize(left, result, camera, label_array)
     return StageOutput(layers, rows, result, message, notice)
@@ -192,7 +196,9 @@ def measure_steps(left, right, angle: float = MEASURE["angle"], regions=None,
 def measure_layers(left, right, angle: float = MEASURE["angle"], regions=None,
                    density: float = MEASURE["density"],
                    max_disparity: int | None = MEASURE["max_disparity"], focal_px: float = 0.0,
-                   baseline: float = 0.0, doffs: float = 0.0, unit: str = "mm") -> StageOutput:
+                   baseline: float = 0.0, doffs: float = 0.0, unit: str = "mm",
+                   estimator: str = MEASURE["estimator"],
+                   threshold: float | None = MEASURE["threshold"]) -> StageOutput:
     """Disparity (and depth) of a stereo pair of layers, for the whole image or per region.
 
     Parameters
@@ -208,6 +214,9 @@ def measure_layers(left, right, angle: float = MEASURE["angle"], regions=None,
         (`max_disparity` None: the range the image can show).
     focal_px, baseline, doffs, unit
         Camera for depth Z = f·B / (d + doffs); focal length or baseline 0: no depth.
+    estimator, threshold
+        The centre estimator of :func:`napari_moire.measure_disparity` and, for the
+        Hough-based ones, the threshold (None: the estimator's default).
 
     Returns
     -------
@@ -219,7 +228,7 @@ def measure_layers(left, right, angle: float = MEASURE["angle"], regions=None,
         region).
     """
     return run_steps(measure_steps(left, right, angle, regions, density, max_disparity,
-                                   focal_px, baseline, doffs, unit))
+                                   focal_px, baseline, doffs, unit, estimator, threshold))
 
 
 class MeasureWidget(StageWidget):
@@ -252,13 +261,15 @@ class MeasureWidget(StageWidget):
                                    tooltip="Largest |d| searched, pixels; 0 = the range whose "
                                            "ring centre the image can show (at most 64 px). "
                                            "An answer on the edge of the range is no answer.")
+        estimator, threshold = estimator_fields(f, ESTIMATORS)
         self.camera_button = PushButton(
             name="camera_from_layer", text="Camera from layer metadata",
             tooltip="Fill the camera fields from the left layer's metadata, when it has a "
                     "calibration (the Motorcycle sample does)")
         self.table = ResultsTable("disparity")
         super().__init__(viewer, [left, right, regions],
-                         [angle, density_field(f), max_disparity, *camera_widgets()],
+                         [angle, estimator, threshold, density_field(f), max_disparity,
+                          *camera_widgets()],
                          extra=[self.table], actions=[self.camera_button])
         self.camera_button.changed.connect(self.camera_from_layer)
 
