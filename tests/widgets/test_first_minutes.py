@@ -230,8 +230,10 @@ def test_one_threshold_story_per_estimator(name, make_napari_viewer):
     estimator.value = "paper"
     assert widget.changed_parameters() == ["estimator"]
     threshold.value = 12.0  # a threshold the user set is passed, while it applies
-    estimator.value = "paper"
     assert widget.arguments()["threshold"] == 12.0
+    if "pairs" in estimator.choices:
+        estimator.value = "pairs"
+        assert widget.arguments()["threshold"] is None
 
 
 def test_the_estimator_of_the_measure_widget_runs(viewer_with, run_widget):

@@ -61,10 +61,7 @@ def core_field(func, name: str, *, label: str, tooltip: str, minimum, maximum, s
 
 
 def core_value(widget):
-    """The value `widget` passes to the core (``None`` for an "auto" field at its sentinel,
-    and for a disabled field: one the chosen options do not use)."""
-    if not widget.enabled:
-        return None
+    """The value `widget` passes to the core (``None`` for an "auto" field at its sentinel)."""
     value = widget.value
     sentinel = getattr(widget, "_napari_moire_none", None)
     if sentinel is not None and value == sentinel:
@@ -92,7 +89,8 @@ def estimator_fields(func, choices) -> tuple[ComboBox, FloatSpinBox]:
 
     The threshold starts on "auto", which passes ``None``: the core then uses the
     estimator's own default (:data:`napari_moire.hough.THRESHOLDS`), shown in the
-    field as "auto (25 lines)"; the field is off for an estimator that takes none.
+    field as "auto (25 lines)"; for an estimator that takes none the field is off,
+    back on "auto".
     """
     from ..hough import THRESHOLDS
 
@@ -110,6 +108,8 @@ def estimator_fields(func, choices) -> tuple[ComboBox, FloatSpinBox]:
     def follow(value=None):
         value = estimator.value if value is None else value
         threshold.enabled = value in THRESHOLDS
+        if not threshold.enabled:
+            threshold.value = threshold.min  # "auto": None
         text = f"auto ({THRESHOLDS[value]:g} lines)" if value in THRESHOLDS else "not used"
         threshold.native.setSpecialValueText(text)
 
