@@ -65,6 +65,10 @@ def test_paper_method_uses_its_threshold(viewer_with, run_widget):
     scores = {row["candidate"]: row["score"] for row in widget.table.rows}
     assert scores["face s3"] == pytest.approx(expected.scores[2])
     assert all(row["threshold"] == 5.0 for row in widget.table.rows)
+    best = viewer.layers[widget.table.rows[0]["candidate"]].data
+    np.testing.assert_array_equal(  # the Moiré is match()'s, made without a second search
+        viewer.layers["Moiré (probe, best candidate)"].data,
+        match(probe, best, method="paper", threshold=5.0, average=3).moire)
 
 
 def test_no_candidates_is_refused(viewer_with, run_widget, notifications):

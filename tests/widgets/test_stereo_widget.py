@@ -85,23 +85,29 @@ def test_progress_is_one_step_per_block_and_window_row(pair_viewer, qtbot):
     assert widget.progress.value == widget.progress.max == 1 + total
 
 
-def test_cancel_stops_between_steps(make_napari_viewer, qtbot):
+def test_cancel_stops_the_worker_within_a_second(make_napari_viewer, qtbot):
+    """A 1500² map takes tens of seconds; after Cancel the worker thread itself ends
+    within a second (the core stops between its steps), not only the widget."""
     import time
 
     viewer = make_napari_viewer()
     left, right = textured_stereo_pair((1500, 1500), DISPARITY, seed=1)
     viewer.add_image(left, name="left")
     viewer.add_image(right, name="right")
-    widget = StereoWidget(viewer)
-    set_parameters(widget, max_disparity=31)
-    steps = []
+    widget = StereoWidget(viewer)  # the default search range
+    steps, finished = [], []
     worker = widget.run()
     worker.yielded.connect(steps.append)
-    qtbot.waitUntil(lambda: len(steps) >= 3, timeout=30000)
+    worker.finished.connect(lambda: finished.append(time.perf_counter()))
+    total = widget.progress.max
+    qtbot.waitUntil(lambda: len(steps) >= 3, timeout=60000)
+    assert len(steps) < total - 3  # still seconds of work ahead
     start = time.perf_counter()
     widget.cancel_button.native.click()
-    qtbot.waitUntil(lambda: widget.worker is None, timeout=10000)
-    assert time.perf_counter() - start < 1.5
+    qtbot.waitUntil(lambda: bool(finished), timeout=30000)
+    assert finished[0] - start < 1.0, f"the worker ran on {finished[0] - start:.2f} s"
+    assert len(steps) < total
+    qtbot.wait(100)
     assert "left disparity" not in viewer.layers
     assert widget.status.value.startswith("cancelled")
 

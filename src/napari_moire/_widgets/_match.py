@@ -12,7 +12,10 @@ import os
 import re
 
 from .. import identify, match
-from ..matching._settings import rotation_steps
+from ..matching._pairs import features
+from ..matching._settings import rotation_steps, settings
+from ..matching.score import image_shape
+from ..superimpose import rotate_dots
 from ._base import (
     StageWidget,
     check_cancelled,
@@ -86,6 +89,15 @@ def _options(method, density, average, tolerance, max_shift, max_rotation, min_s
     return options
 
 
+def best_moire(probe, candidate, angle: float, options: dict):
+    """``match(probe, candidate, angle, **options).moire`` without the search: the
+    probe's dots and the candidate's rotated by `angle` about the image centre (the
+    ranking has compared them already; a second search would hold Cancel up)."""
+    s = settings(image_shape(probe, "probe"), angle, **options)
+    a, b = features(probe, "probe", s).dots, features(candidate, "candidate", s).dots
+    return a | rotate_dots(b, angle, s.center)
+
+
 def _with_layer_names(exc, probe, candidates, images, angle, options):
     """`exc` of the core, saying which layer it is about.
 
@@ -144,7 +156,7 @@ def match_steps(probe, candidates=(), angle: float = CORE["angle"],
         ranking = identify(probe_array, gallery, angle, progress=check_cancelled, **options)
         yield "candidates ranked"
         best = ranking.best
-        moire = match(probe_array, gallery[best], angle, **options).moire
+        moire = best_moire(probe_array, gallery[best], angle, options)
     except ValueError as exc:
         raise _with_layer_names(exc, probe, candidates, [probe_array, *gallery], angle,
                                 options) from None

@@ -182,9 +182,10 @@ def measure_steps(left, right, angle: float = MEASURE["angle"], regions=None,
     """Steps of :func:`measure_layers` (a generator, for the widget's worker)."""
     camera = camera_from(focal_px, baseline, doffs, unit)
     left_dots = dot_array(left, density)
+    yield "left image as dots"
     right_dots = dot_array(right, density)
     label_array = labels_array(regions, left_dots.shape)
-    yield "dots ready"
+    yield "right image as dots"
     result = measure_disparity(left_dots, right_dots, angle, label_array,
                                max_disparity=max_disparity, estimator=estimator,
                                threshold=threshold)
@@ -235,7 +236,7 @@ class MeasureWidget(StageWidget):
     """Dock widget: left/right, angle, optional regions and camera → table, points, CSV."""
 
     title = "Measure disparity / depth"
-    n_steps = 2
+    n_steps = 3
     steps = staticmethod(measure_steps)
 
     def __init__(self, napari_viewer):
