@@ -117,7 +117,7 @@ def tour(folder: Path) -> list[Step]:
             "on the Moiré layer. Set *max centres* 2 and the *known angle* 5, **Run**.",
             f"Yellow crosses at the centres, labelled with their line count; the table "
             f"gives the disparity each implies:\n\n"
-            f"{_table(rows, ['centre', 'disparity (px)', 'row', 'col', 'score (lines)'])}",
+            f"{_table(rows, ['rank', 'disparity', 'center_row', 'center_col', 'score'])}",
             _shot(viewer, folder, "tour_3_centres.png")))
 
         for name in [layer.name for layer in viewer.layers if "ring centre" in layer.name]:
@@ -131,7 +131,7 @@ def tour(folder: Path) -> list[Step]:
             "takes `left`, `right` and `regions` by itself. **Run**.",
             "Each region's label sits in the region, with a leader line to its ring "
             "centre when that lies outside (the top region's does):\n\n"
-            f"{_table(rows, ['region', 'disparity (px)', 'found', 'reason'])}",
+            f"{_table(rows, ['region', 'disparity', 'found', 'reason'])}",
             _shot(viewer, folder, "tour_4_measure.png")))
     finally:
         viewer.close()
@@ -166,7 +166,7 @@ def tour(folder: Path) -> list[Step]:
             "**Run**.",
             f"{match.output.message}. The Moiré image of the probe with its best candidate "
             "lands beside the probe:\n\n"
-            f"{_table(rows, ['rank', 'candidate', 'match', 'decision'])}",
+            f"{_table(rows, ['rank', 'gallery', 'is_match', 'reason'])}",
             _shot(viewer, folder, "tour_6_match.png")))
     finally:
         viewer.close()

@@ -50,10 +50,10 @@ def test_disparity_of_a_pair_of_files(files, ext, capsys):
                          capsys)
     assert code == 0 and out["found"] is True and out["reason"].startswith("rings:")
     assert out["disparity"] == pytest.approx(3.0, abs=0.1)
-    assert out["vector_row_col"][1] == pytest.approx(3.0, abs=0.1)
+    assert abs(out["vertical"]) < 0.1 and out["estimator"] == "pairs"
     c = image_center((128, 128))
-    np.testing.assert_allclose(out["center_row_col"], fixed_point_from_disparity((0, 3), 5, c),
-                               atol=1.5)
+    np.testing.assert_allclose([out["center_row"], out["center_col"]],
+                               fixed_point_from_disparity((0, 3), 5, c), atol=1.5)
 
 
 def test_disparity_prints_a_readable_answer(files, capsys):
@@ -67,15 +67,17 @@ def test_disparity_prints_a_readable_answer(files, capsys):
 def test_center_of_a_moire_file(files, capsys):
     code, out = run_json(["center", str(files / "moire.png"), "--angle", "5"], capsys)
     assert code == 0 and out["reason"] == ""
-    np.testing.assert_allclose(out["centers_row_col"][0], [50.0, 80.0], atol=0.5)
-    assert out["support"][0] > out["chance"][0]
+    (centre,) = out["centers"]
+    np.testing.assert_allclose([centre["center_row"], centre["center_col"]], [50.0, 80.0],
+                               atol=0.5)
+    assert centre["support"] > centre["chance"] and out["found"] is True
 
 
 def test_no_rings_exit_3_with_json(files, capsys):
     code, out = run_json(["disparity", str(files / "left.png"), str(files / "other.png")], capsys)
     assert code == 3 and out["found"] is False and out["disparity"] is None and out["reason"]
     code, out = run_json(["center", str(files / "left.png")], capsys)
-    assert code == 3 and out["centers_row_col"] == [] and out["reason"]
+    assert code == 3 and out["centers"] == [] and out["reason"] and out["found"] is False
 
 
 def test_center_of_large_random_dots_is_no_rings(tmp_path, capsys):

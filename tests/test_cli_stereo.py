@@ -43,7 +43,7 @@ def test_confidence_and_depth_outputs(pair_files, tmp_path, capsys):
     assert run(pair_files, out, "--confidence", str(conf), "--depth", str(depth),
                "--focal-px", "1000", "--baseline", "100", "--doffs", "5.6", "--json") == 0
     summary = capsys.readouterr().out
-    assert '"valid_fraction"' in summary and '"reasons"' in summary
+    assert '"valid_fraction"' in summary and '"status"' in summary
     d, c, z = (tifffile.imread(p) for p in (out, conf, depth))
     np.testing.assert_array_equal(np.isnan(d), np.isnan(c))
     np.testing.assert_allclose(z, 1000 * 100 / (d.astype(np.float64) + 5.6), rtol=1e-5)

@@ -148,24 +148,6 @@ def _print_json(payload) -> None:
     print(_json(payload))
 
 
-def _disparity_payload(result) -> dict:
-    payload = {
-        "disparity": _number(result.disparity),
-        "vector_row_col": [_number(v) for v in result.vector],
-        "center_row_col": [_number(v) for v in result.center],
-        "score": _number(result.score),
-        "support": result.support,
-        "chance": _number(result.chance),
-        "significance": _number(result.significance),
-        "confidence": _number(result.confidence),
-        "found": result.found,
-        "reason": result.reason,
-        "angle": result.angle,
-        "estimator": result.estimator,
-    }
-    return payload
-
-
 def cmd_disparity(args) -> int:
     from . import measure_disparity
 
@@ -175,7 +157,7 @@ def cmd_disparity(args) -> int:
                                estimator=args.estimator, threshold=args.threshold,
                                average=args.average, equalize=args.equalize)
     if args.json:
-        _print_json(_disparity_payload(result))
+        _print_json(result.to_records()[0])
     elif result.found:
         dr, dc = result.vector
         print(f"disparity  {result.disparity:+.3f} px  (vector row {dr:+.3f}, col {dc:+.3f})")
@@ -203,15 +185,8 @@ def cmd_center(args) -> int:
     result = find_ring_centers(dots, max_centers=args.max_centers, threshold=args.threshold,
                                angle=args.angle, estimator=args.estimator)
     if args.json:
-        _print_json({
-            "centers_row_col": result.centers.tolist(),
-            "scores": result.scores.tolist(),
-            "support": result.support.tolist(),
-            "chance": result.chance.tolist(),
-            "rotations": [_number(v) for v in result.rotations],
-            "estimator": result.estimator,
-            "reason": result.reason,
-        })
+        _print_json({"found": result.found, "estimator": result.estimator,
+                     "reason": result.reason, "centers": result.to_records()})
     elif result.found:
         for (r, c), s, n in zip(result.centers, result.scores, result.support, strict=True):
             print(f"centre  row {r:8.2f}  col {c:8.2f}  score {s:6.1f} lines  {n} dot pairs")
@@ -281,7 +256,7 @@ def cmd_disparity_map(args) -> int:
         "valid_fraction": float(valid.mean()),
         "median_disparity": _number(np.median(result.disparity[valid]))
         if valid.any() else None,
-        "reasons": result.reasons(),
+        "status": result.to_records(),
     }
     if args.json:
         _print_json(summary)
@@ -291,7 +266,8 @@ def cmd_disparity_map(args) -> int:
               + (f", median disparity {median:.2f} px" if median is not None else "")
               + f"; map written to {outs['disparity'].name}")
         if not valid.any():
-            print("no valid pixel: mostly " + max(summary["reasons"], key=summary["reasons"].get))
+            worst = max(summary["status"], key=lambda row: row["pixels"])
+            print(f"no valid pixel: mostly {worst['status']}")
     return EXIT_OK if valid.any() else EXIT_NO_RINGS
 
 
@@ -459,23 +435,19 @@ def cmd_identify(args) -> int:
         else:
             with _DaskProgress("dask tasks"):
                 batch = identify_many(probes, gallery, args.angle, **options)
-        rankings = [(probe_names[i], batch.order[i], batch.scores[i], batch.is_match[i])
-                    for i in range(len(probes))]
+        rows = batch.to_records(top, probe_names, names)
+        best = batch.is_match[np.arange(len(probes)), batch.best]
+        matched = batch.is_match
     else:
         result = identify(_read(probe_path, args), gallery, args.angle,
                           progress=_text_progress("gallery images"), **_match_options(args))
-        rankings = [(probe_path.name, result.order, result.scores, result.is_match)]
-    rows = [{"probe": probe, "rank": rank + 1, "gallery": names[k],
-             "score": round(float(scores[k]), 6), "is_match": bool(matched[k])}
-            for probe, order, scores, matched in rankings
-            for rank, k in enumerate(order[:top])]
+        rows = result.to_records(top, probe=probe_path.name, names=names)
+        best, matched = result.is_match[result.order[:1]], result.is_match
     _write_ranking(rows, args, out)
     if out is not None:
-        identified = sum(bool(matched[order[0]]) for _, order, _, matched in rankings)
-        print(f"{identified}/{len(rankings)} probe(s) matched a gallery image; "
+        print(f"{int(best.sum())}/{len(best)} probe(s) matched a gallery image; "
               f"ranking written to {out.name}")
-    any_match = any(bool(np.any(matched)) for *_, matched in rankings)
-    return EXIT_OK if any_match else EXIT_NO_RINGS
+    return EXIT_OK if np.any(matched) else EXIT_NO_RINGS
 
 
 def cmd_noise_experiment(args) -> int:

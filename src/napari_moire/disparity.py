@@ -114,6 +114,48 @@ class DisparityResult:
     second: float = 0.0
     estimator: str = "pairs"
 
+    def to_records(self, camera=None) -> list[dict]:
+        """Table rows: one per region with ``labels``, else one for the whole image.
+
+        The one serializer of a measurement, shared by the CLI (JSON), the widgets'
+        tables and their CSV export. Keys: ``region`` (label value, or ``"whole
+        image"``), ``disparity`` (px), ``depth`` and ``unit`` (with a `camera`: any
+        object with ``focal_px``, ``baseline``, ``doffs`` and ``unit``, e.g.
+        :class:`~napari_moire.samples.CameraParameters`), ``found``, ``vertical``
+        (px), ``center_row``, ``center_col`` (the ring centre), ``confidence``,
+        ``significance``, ``support``, ``chance``, ``score``, ``estimator``,
+        ``angle`` and ``reason``. Numbers are Python floats, NaN where not found.
+
+        A scene of several regions has no single disparity: with regions, only
+        theirs are given.
+
+        Examples
+        --------
+        >>> from napari_moire import random_dots
+        >>> scene = random_dots((128, 160), seed=2)
+        >>> (row,) = measure_disparity(scene[:, 10:138], scene[:, 13:141]).to_records()
+        >>> row["region"], round(row["disparity"], 1), row["found"], row["estimator"]
+        ('whole image', 3.0, True, 'pairs')
+        """
+        entries = self.regions.items() if self.regions else [("whole image", self)]
+        return [result._record(region, camera) for region, result in entries]
+
+    def _record(self, region, camera) -> dict:
+        row = {"region": region, "disparity": float(self.disparity)}
+        if camera is not None:
+            row["depth"] = float(depth_from_disparity(self.disparity, camera.focal_px,
+                                                      camera.baseline, camera.doffs))
+            row["unit"] = str(camera.unit)
+        row.update({
+            "found": bool(self.found), "vertical": float(self.vector[0]),
+            "center_row": float(self.center[0]), "center_col": float(self.center[1]),
+            "confidence": float(self.confidence), "significance": float(self.significance),
+            "support": int(self.support), "chance": float(self.chance),
+            "score": float(self.score), "estimator": self.estimator,
+            "angle": float(self.angle), "reason": self.reason,
+        })
+        return row
+
 
 #: Options of :func:`to_dots` that measure_disparity passes on.
 TO_DOTS_OPTIONS = ("method", "average", "equalize", "bits")

@@ -51,7 +51,7 @@ from ._validate import (
     check_work_size,
     slice_by_slice,
 )
-from .geometry import rotation_matrix
+from .geometry import disparity_from_fixed_point, rotation_matrix
 from .rings import (
     FIT_BASES,
     TOLERANCE_BETWEEN,
@@ -172,6 +172,37 @@ class RingCenters:
     def found(self) -> bool:
         """True when at least one ring centre was found."""
         return len(self.centers) > 0
+
+    def to_records(self, angle=None, rotation_center=None) -> list[dict]:
+        """Table rows, one per centre, strongest first (none when nothing was found).
+
+        The one serializer of a detection, shared by the CLI (JSON), the widgets'
+        tables and their CSV export. Keys: ``rank``, ``center_row``, ``center_col``,
+        with `angle` and `rotation_center` (the superimposition that made the image,
+        unshifted) the ``disparity`` and ``vertical`` disparity (px) each centre
+        implies, then ``score`` (lines), ``support``, ``chance`` (dot pairs),
+        ``significance``, ``confidence``, ``rotation`` (degrees) and ``estimator``.
+        """
+        rows = []
+        for k, q in enumerate(np.asarray(self.centers, dtype=np.float64).reshape(-1, 2)):
+            row = {"rank": k + 1, "center_row": float(q[0]), "center_col": float(q[1])}
+            if angle is not None and rotation_center is not None:
+                vector = disparity_from_fixed_point(q, angle, rotation_center)
+                row.update(disparity=float(vector[1]), vertical=float(vector[0]))
+            row.update({
+                "score": float(self.scores[k]), "support": int(self.support[k]),
+                "chance": float(self.chance[k]),
+                "significance": _item(self.significance, k),
+                "confidence": _item(self.confidence, k),
+                "rotation": float(self.rotations[k]), "estimator": self.estimator,
+            })
+            rows.append(row)
+        return rows
+
+
+def _item(values, k: int) -> float:
+    """``values[k]`` as a float, NaN when the array is shorter (not computed)."""
+    return float(values[k]) if k < len(values) else float("nan")
 
 
 def _empty_lines() -> LocalLines:

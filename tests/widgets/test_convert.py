@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from napari_moire import random_dots, to_dots
 from napari_moire._widgets._convert import ConvertWidget
@@ -50,12 +51,19 @@ def test_rerun_updates_its_own_layer_and_never_the_input(viewer_with, run_widget
     intact()
 
 
-def test_bit_slicing_and_random_methods(viewer_with, run_widget):
+@pytest.fixture
+def bit_plane_7(viewer_with):
+    """The Convert widget on the camera sample, set to bit plane 7."""
     viewer = viewer_with("camera")
     widget = ConvertWidget(viewer)
     widget.inputs.image.value = viewer.layers["camera"]
     widget.parameters.method.value = "bitslice"
     widget.parameters.bit_plane.value = 7
+    return viewer, widget
+
+
+def test_bit_slicing_and_random_methods(bit_plane_7, run_widget):
+    viewer, widget = bit_plane_7
     run_widget(widget)
     np.testing.assert_array_equal(viewer.layers["camera dots"].data,
                                   to_dots(viewer.layers["camera"].data, "bitslice", bits=7))
@@ -67,12 +75,8 @@ def test_bit_slicing_and_random_methods(viewer_with, run_widget):
                                   random_dots((128, 126), 0.05, seed=42))
 
 
-def test_live_density_follows_the_settings(viewer_with, qtbot):
-    viewer = viewer_with("camera")
-    widget = ConvertWidget(viewer)
-    widget.inputs.image.value = viewer.layers["camera"]
-    widget.parameters.method.value = "bitslice"
-    widget.parameters.bit_plane.value = 7
+def test_live_density_follows_the_settings(bit_plane_7, qtbot):
+    viewer, widget = bit_plane_7
     expected = 100 * to_dots(viewer.layers["camera"].data, "bitslice", bits=7).mean()
     qtbot.waitUntil(lambda: f"{expected:.2f} %" in widget.density_label.value, timeout=10000)
 

@@ -45,7 +45,7 @@ def test_centres_and_accumulator_overlay_an_offset_anisotropic_image(viewer_with
     peak = np.unravel_index(np.argmax(acc.data), acc.data.shape)
     np.testing.assert_allclose(acc.data_to_world(peak), points.data_to_world(coarse))
 
-    assert widget.table.rows[0]["row"] == expected.centers[0, 0]
+    assert widget.table.rows[0]["center_row"] == expected.centers[0, 0]
     intact()
 
 
@@ -60,7 +60,7 @@ def test_two_regions_give_two_centres_and_their_disparities(viewer_with, run_wid
     run_widget(widget)
     points = viewer.layers["Moiré (left, right) ring centres"]
     assert len(points.data) == 2
-    disparities = sorted(row["disparity (px)"] for row in widget.table.rows)
+    disparities = sorted(row["disparity"] for row in widget.table.rows)
     np.testing.assert_allclose(disparities, [0.0, 4.0], atol=0.15)
 
 

@@ -60,7 +60,7 @@ def test_detector_starts_on_the_moire_layer_not_on_left(viewer_with, run_widget,
     assert widget.inputs.moire.value is moire
     run_widget(widget)
     assert widget.output.result.found, widget.status.value
-    assert widget.table.rows[0]["disparity (px)"] == pytest.approx(3.0, abs=0.15)
+    assert widget.table.rows[0]["disparity"] == pytest.approx(3.0, abs=0.15)
 
 
 def test_detector_follows_the_newest_moire_until_the_user_picks(viewer_with, run_widget):
@@ -319,7 +319,7 @@ def test_key_columns_are_visible_without_scrolling(viewer_with, run_widget):
     run_widget(widget)
     table = widget.table.table.native
     columns = [table.horizontalHeaderItem(k).text() for k in range(table.columnCount())]
-    assert columns[:3] == ["region", "disparity (px)", "depth (mm)"]
+    assert columns[:3] == ["region", "disparity", "depth"]
     right_edge = sum(table.columnWidth(k) for k in range(3))
     assert right_edge <= table.viewport().width()
 
@@ -422,8 +422,8 @@ def test_match_decision_says_what_it_rested_on(viewer_with, run_widget):
     widget = MatchWidget(viewer)
     run_widget(widget)
     best = widget.table.rows[0]
-    assert f"{best['score']:.3f} ≥ {best['threshold']:.3f}" in best["decision"]
-    assert "σ above chance" in best["decision"]
+    assert f"{best['score']:.3f} ≥ {best['threshold']:.3f}" in best["reason"]
+    assert "σ above chance" in best["reason"]
 
 
 # -- 9. no display --------------------------------------------------------------------------
@@ -517,7 +517,7 @@ def test_multiscale_labels_are_read_at_full_size(viewer_with, run_widget, notifi
     run_widget(widget)
     assert not notifications["error"], notifications["error"]
     rows = {row["region"]: row for row in widget.table.rows}
-    assert rows["region 1"]["disparity (px)"] == pytest.approx(4.0, abs=0.1)
+    assert rows[1]["disparity"] == pytest.approx(4.0, abs=0.1)
 
 
 def test_superimpose_slider_notices_in_place_edits(viewer_with, run_widget):
@@ -603,3 +603,34 @@ def test_explorer_rings_follow_the_dragged_centre_and_d_stays(viewer_with, run_w
     widget.parameters.angle.value = 3.0  # the angle too
     np.testing.assert_allclose(found.data[0], fixed_point_from_disparity(
         (0.0, 3.0), 3.0, [63.5, 63.5]), atol=1.0)
+
+
+# -- one serializer per result type: the widgets' tables are the results' records ----------
+def test_the_tables_are_the_results_records(viewer_with, run_widget):
+    from napari_moire._widgets._stereo import StereoWidget
+    from napari_moire.samples import CameraParameters
+
+    viewer = viewer_with("two_regions")
+    measure = MeasureWidget(viewer)
+    for name, value in (("focal_px", 1000.0), ("baseline", 100.0), ("doffs", 2.0)):
+        measure.parameters[name].value = value
+    result = run_widget(measure).result
+    camera = CameraParameters(1000.0, 100.0, 2.0, "mm")
+    assert measure.table.rows == result.to_records(camera)
+    run_widget(SuperimposeWidget(viewer))
+    detect = DetectWidget(viewer)
+    detect.parameters.max_centers.value = 2
+    rings = run_widget(detect).result
+    info = viewer.layers["Moiré (left, right)"].metadata["napari_moire"]
+    assert detect.table.rows == rings.to_records(info["angle"], info["center"])
+    assert {round(row["disparity"]) for row in detect.table.rows} == {0, 4}
+    stereo = StereoWidget(viewer)
+    stereo.parameters.max_disparity.value = 16
+    dense = run_widget(stereo).result[0]
+    assert stereo.table.rows == dense.to_records()
+
+    faces = viewer_with("faces")
+    match = MatchWidget(faces)
+    ranking = run_widget(match).result
+    names = [layer.name for layer in match.inputs.candidates.value]
+    assert match.table.rows == ranking.to_records(names=names)

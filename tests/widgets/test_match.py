@@ -23,9 +23,9 @@ def test_probe_is_identified_among_the_faces(viewer_with, run_widget, freeze):
     expected = identify(probe, [viewer.layers[name].data for name in FACES])
     rows = widget.table.rows
     assert [row["rank"] for row in rows] == [1, 2, 3, 4, 5]
-    assert [row["candidate"] for row in rows] == [FACES[k] for k in expected.order]
-    assert rows[0]["candidate"] == "face s3" and rows[0]["match"] is True
-    assert [row["match"] for row in rows[1:]] == [False] * 4
+    assert [row["gallery"] for row in rows] == [FACES[k] for k in expected.order]
+    assert rows[0]["gallery"] == "face s3" and rows[0]["is_match"] is True
+    assert [row["is_match"] for row in rows[1:]] == [False] * 4
     np.testing.assert_allclose([row["score"] for row in rows], expected.scores[expected.order])
 
     moire = viewer.layers["Moiré (probe, best candidate)"]
@@ -34,8 +34,8 @@ def test_probe_is_identified_among_the_faces(viewer_with, run_widget, freeze):
     probe_layer = viewer.layers["probe"]
     assert moire.translate[0] == probe_layer.translate[0]
     assert moire.translate[1] >= probe_layer.translate[1] + probe.shape[1]
-    assert rows[0]["decision"].startswith("score ") and " ≥ " in rows[0]["decision"]
-    assert " < " in rows[1]["decision"]
+    assert rows[0]["reason"].startswith("score ") and " ≥ " in rows[0]["reason"]
+    assert " < " in rows[1]["reason"]
     assert widget.status.value.startswith("best: face s3, a match")
     intact()
 
@@ -46,7 +46,7 @@ def test_one_candidate_that_does_not_match(viewer_with, run_widget, notification
     widget.inputs.candidates.value = [viewer.layers["face s1"]]
     run_widget(widget)
     (row,) = widget.table.rows
-    assert row["candidate"] == "face s1" and row["match"] is False
+    assert row["gallery"] == "face s1" and row["is_match"] is False
     assert notifications["info"] and "no candidate matches" in notifications["info"][0]
     assert not notifications["error"]
 
@@ -62,10 +62,10 @@ def test_paper_method_uses_its_threshold(viewer_with, run_widget):
     probe = viewer.layers["probe"].data
     expected = identify(probe, [viewer.layers[name].data for name in FACES], method="paper",
                         threshold=5.0, average=3)
-    scores = {row["candidate"]: row["score"] for row in widget.table.rows}
+    scores = {row["gallery"]: row["score"] for row in widget.table.rows}
     assert scores["face s3"] == pytest.approx(expected.scores[2])
     assert all(row["threshold"] == 5.0 for row in widget.table.rows)
-    best = viewer.layers[widget.table.rows[0]["candidate"]].data
+    best = viewer.layers[widget.table.rows[0]["gallery"]].data
     np.testing.assert_array_equal(  # the Moiré is match()'s, made without a second search
         viewer.layers["Moiré (probe, best candidate)"].data,
         match(probe, best, method="paper", threshold=5.0, average=3).moire)
@@ -86,8 +86,8 @@ def test_the_probe_as_its_own_candidate_matches_perfectly(viewer_with, run_widge
     widget.inputs.candidates.value = [viewer.layers["face s1"], viewer.layers["probe"]]
     run_widget(widget)
     best, other = widget.table.rows
-    assert best["candidate"] == "probe" and best["match"] is True
-    assert other["candidate"] == "face s1" and best["score"] > other["score"]
+    assert best["gallery"] == "probe" and best["is_match"] is True
+    assert other["gallery"] == "face s1" and best["score"] > other["score"]
 
 
 def test_candidates_of_another_size_are_an_error(viewer_with, run_widget, notifications):

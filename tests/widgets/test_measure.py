@@ -22,11 +22,11 @@ def test_two_regions_measured_one_by_one(viewer_with, run_widget, freeze):
     left, right = viewer.layers["left"].data, viewer.layers["right"].data
     expected = measure_disparity(left, right, 5.0, viewer.layers["regions"].data)
     rows = {row["region"]: row for row in widget.table.rows}
-    assert set(rows) == {"region 1", "region 2"}  # no single disparity for the whole
-    assert rows["region 1"]["disparity (px)"] == pytest.approx(expected.regions[1].disparity)
-    assert rows["region 1"]["disparity (px)"] == pytest.approx(4.0, abs=0.1)
-    assert rows["region 2"]["disparity (px)"] == pytest.approx(0.0, abs=0.1)
-    assert not any(key.startswith("depth") for key in rows["region 1"])
+    assert set(rows) == {1, 2}  # no single disparity for the whole
+    assert rows[1]["disparity"] == pytest.approx(expected.regions[1].disparity)
+    assert rows[1]["disparity"] == pytest.approx(4.0, abs=0.1)
+    assert rows[2]["disparity"] == pytest.approx(0.0, abs=0.1)
+    assert not any(key.startswith("depth") for key in rows[1])
 
     points = viewer.layers["left disparity"]
     np.testing.assert_allclose(points.data, [expected.regions[1].center,
@@ -34,7 +34,7 @@ def test_two_regions_measured_one_by_one(viewer_with, run_widget, freeze):
     np.testing.assert_allclose(points.translate, (3.0, 4.0))
     labels = viewer.layers["left disparity labels"]
     assert labels.features["label"][0].startswith("region 1: d = +")
-    assert rows["region 1"]["reason"].startswith("rings: ")
+    assert rows[1]["reason"].startswith("rings: ")
     intact()
 
 
@@ -49,9 +49,9 @@ def test_depth_needs_both_camera_fields(viewer_with, run_widget):
     widget.parameters.doffs.value = 2.0
     run_widget(widget)
     row = widget.table.rows[0]
-    assert row["disparity (px)"] == pytest.approx(3.0, abs=0.1)
-    assert row["depth (mm)"] == pytest.approx(
-        depth_from_disparity(row["disparity (px)"], 1000.0, 100.0, 2.0))
+    assert row["disparity"] == pytest.approx(3.0, abs=0.1)
+    assert row["depth"] == pytest.approx(
+        depth_from_disparity(row["disparity"], 1000.0, 100.0, 2.0))
     assert ", Z = " in viewer.layers["left disparity labels"].features["label"][0]
 
 
@@ -83,8 +83,8 @@ def test_export_csv_button(viewer_with, run_widget, tmp_path, monkeypatch):
     widget.table.export_button.native.click()
     with target.open() as handle:
         records = list(csv.DictReader(handle))
-    assert [r["region"] for r in records] == ["region 1", "region 2"]
-    assert float(records[1]["disparity (px)"]) == widget.table.rows[1]["disparity (px)"]
+    assert [r["region"] for r in records] == ["1", "2"]
+    assert float(records[1]["disparity"]) == widget.table.rows[1]["disparity"]
 
 
 def test_unrelated_images_find_no_rings(viewer_with, run_widget, notifications):
@@ -95,7 +95,7 @@ def test_unrelated_images_find_no_rings(viewer_with, run_widget, notifications):
     widget = MeasureWidget(viewer)
     run_widget(widget)
     row = widget.table.rows[0]
-    assert row["found"] is False and np.isnan(row["disparity (px)"]) and row["reason"]
+    assert row["found"] is False and np.isnan(row["disparity"]) and row["reason"]
     assert len(viewer.layers["left disparity"].data) == 0
     assert widget.status.value.startswith("no rings found")
     assert not notifications["error"]

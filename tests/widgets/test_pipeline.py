@@ -24,8 +24,8 @@ def test_two_regions_from_sample_to_disparities(viewer_with, run_widget, freeze)
     run_widget(widget)
 
     rows = {row["region"]: row for row in widget.table.rows}
-    assert rows["region 1"]["disparity (px)"] == pytest.approx(4.0, abs=0.1)
-    assert rows["region 2"]["disparity (px)"] == pytest.approx(0.0, abs=0.1)
+    assert rows[1]["disparity"] == pytest.approx(4.0, abs=0.1)
+    assert rows[2]["disparity"] == pytest.approx(0.0, abs=0.1)
     kinds = {layer.name: type(layer).__name__ for layer in viewer.layers}
     assert kinds["Moiré (left, right)"] == "Image"
     assert kinds["left disparity"] == "Points"
@@ -34,7 +34,7 @@ def test_two_regions_from_sample_to_disparities(viewer_with, run_widget, freeze)
     result = widget.output.result
     np.testing.assert_allclose(viewer.layers["left disparity"].data,
                                [result.regions[1].center, result.regions[2].center])
-    assert set(rows) == {"region 1", "region 2"}  # a two-region scene has no single d
+    assert set(rows) == {1, 2}  # a two-region scene has no single d
     assert "left dots" not in viewer.layers  # dot layers are used as they are
     intact()
 
@@ -46,7 +46,7 @@ def test_gray_pair_gets_dot_layers(viewer_with, run_widget):
     run_widget(widget)
     assert viewer.layers["camera dots"].data.dtype == bool
     assert viewer.layers["camera dots"].visible is False
-    assert widget.table.rows[0]["disparity (px)"] == pytest.approx(2.0, abs=0.15)
+    assert widget.table.rows[0]["disparity"] == pytest.approx(2.0, abs=0.15)
 
 
 def test_cancel_adds_nothing(viewer_with, qtbot):
@@ -136,7 +136,7 @@ def test_napari_moire_gui_docks_the_pipeline(gui_viewers, qtbot):
         warnings.simplefilter("error")
         widget.run_blocking()
     rows = {row["region"]: row for row in widget.table.rows}
-    assert rows["region 1"]["disparity (px)"] == pytest.approx(4.0, abs=0.1)
+    assert rows[1]["disparity"] == pytest.approx(4.0, abs=0.1)
 
 
 def test_unknown_gui_sample_is_refused():

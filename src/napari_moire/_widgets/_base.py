@@ -40,6 +40,7 @@ from ._fields import core_value
 from ._layers import StageOutput, add_outputs, is_moire, is_output, layer_kind
 
 __all__ = ["StageWidget", "Cancelled", "check_cancelled", "layer_picker", "layers_picker",
+           "pair_pickers",
            "prefer_left", "prefer_right", "prefer_moire", "prefer_named", "run_steps",
            "settings_dir"]
 
@@ -215,6 +216,16 @@ def layer_picker(viewer, name: str, kinds=("image",), *, optional: bool = False,
                       tooltip=tooltip)
     picker._napari_moire_choices = choices
     return picker
+
+
+def pair_pickers(viewer, left_tooltip: str) -> tuple[ComboBox, ComboBox]:
+    """The *left* and *right* pickers of a stereo pair (:func:`prefer_left`,
+    :func:`prefer_right`); the right one's tooltip states the disparity convention."""
+    left = layer_picker(viewer, "left", order=prefer_left, tooltip=left_tooltip)
+    right = layer_picker(viewer, "right", order=prefer_right,
+                         tooltip="Right image, of the left one's shape: right[:, x] = "
+                                 "left[:, x + d] for disparity d")
+    return left, right
 
 
 def layers_picker(viewer, name: str, kinds=("image",), *, label: str | None = None,

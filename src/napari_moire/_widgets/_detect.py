@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 
 from .. import find_ring_centers, to_dots
-from ..geometry import disparity_from_fixed_point
 from ..hough import IMAGE_ESTIMATORS, PEAK_ESTIMATORS, default_threshold
 from ._base import StageWidget, layer_picker, prefer_moire, run_steps
 from ._fields import core_defaults, core_field, density_field, estimator_fields
@@ -13,7 +12,7 @@ from ._layers import StageOutput, dot_array, label_layer, moire_info, output_tup
 from ._table import ResultsTable
 
 __all__ = ["DetectWidget", "find_centers_steps", "find_centers", "ring_center_layers",
-           "ring_center_rows", "DETECT"]
+           "ring_center_records", "DETECT"]
 
 #: Defaults of :func:`napari_moire.find_ring_centers`, which the widget starts from.
 DETECT = core_defaults(find_ring_centers)
@@ -60,25 +59,13 @@ def ring_center_layers(source, rings, *, text: bool = True, accumulator: bool = 
     return layers
 
 
-def ring_center_rows(rings, superimposed: dict | None = None) -> list:
-    """One record per centre; with the Superimpose record (:func:`~._layers.moire_info`)
-    of an unshifted Moiré image, the disparity each centre implies."""
-    rows = []
-    angle = center = None
+def ring_center_records(rings, superimposed: dict | None = None) -> list:
+    """The rows of a ``RingCenters`` (its ``to_records``); with the Superimpose record
+    (:func:`~._layers.moire_info`) of an unshifted Moiré image, with the disparity each
+    centre implies."""
     if superimposed and not np.any(superimposed.get("shift", (0.0, 0.0))):
-        angle, center = superimposed.get("angle"), superimposed.get("center")
-    for k, (q, score) in enumerate(zip(rings.centers, rings.scores, strict=True)):
-        row = {"centre": k + 1}
-        if angle is not None and center is not None:
-            vector = disparity_from_fixed_point(q, angle, center)
-            row["disparity (px)"] = float(vector[1])
-            row["vertical (px)"] = float(vector[0])
-        row.update({"row": float(q[0]), "col": float(q[1]),
-                    "score (lines)": float(score), "support (dots)": int(rings.support[k]),
-                    "chance (dots)": float(rings.chance[k]),
-                    "rotation (deg)": float(rings.rotations[k])})
-        rows.append(row)
-    return rows
+        return rings.to_records(superimposed.get("angle"), superimposed.get("center"))
+    return rings.to_records()
 
 
 def find_centers_steps(moire, window: int = DETECT["window"],
@@ -95,7 +82,7 @@ def find_centers_steps(moire, window: int = DETECT["window"],
                               smoothing=smoothing, threshold=threshold,
                               angle=None if angle == 0 else angle, estimator=estimator)
     yield "ring centres found"
-    rows = ring_center_rows(rings, superimposed)
+    rows = ring_center_records(rings, superimposed)
     if rings.found:
         best = rings.centers[0]
         used = default_threshold(estimator) if threshold is None else threshold

@@ -13,7 +13,7 @@ from __future__ import annotations
 from magicgui.widgets import CheckBox
 
 from .. import find_ring_centers
-from ._detect import ring_center_layers, ring_center_rows
+from ._detect import ring_center_layers, ring_center_records
 from ._layers import add_outputs, image_array, label_layer, moire_info
 from ._superimpose import SuperimposeWidget, dot_shape, rotation_center
 
@@ -107,9 +107,9 @@ class ExplorerWidget(SuperimposeWidget):
             self.status.value = f"rings not searched: {exc}"
             return
         layers = ring_center_layers(moire, rings, text=False, accumulator=False)
-        rows = ring_center_rows(rings, info)
-        texts = [f"d = {row['disparity (px)']:+.2f} px" if "disparity (px)" in row
-                 else f"{row['score (lines)']:.0f} lines" for row in rows]
+        rows = ring_center_records(rings, info)
+        texts = [f"d = {row['disparity']:+.2f} px" if "disparity" in row
+                 else f"{row['score']:.0f} lines" for row in rows]
         layers.append(label_layer(moire, f"{moire.name} ring centre labels", rings.centers,
                                   texts, "yellow"))
         add_outputs(self.viewer, layers, protect=self.input_layers())

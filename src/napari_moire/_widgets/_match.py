@@ -7,7 +7,6 @@ is added so the rings (or their absence) can be seen.
 
 from __future__ import annotations
 
-import math
 import os
 import re
 
@@ -123,14 +122,6 @@ def _with_layer_names(exc, probe, candidates, images, angle, options):
     return exc
 
 
-def _decision(score, threshold, significance, is_match) -> str:
-    sign = "≥" if is_match else "<"
-    text = f"score {score:.3f} {sign} {threshold:.3f} needed"
-    if math.isfinite(significance):
-        text += f", {significance:.1f} σ above chance"
-    return text
-
-
 def match_steps(probe, candidates=(), angle: float = CORE["angle"],
                 method: str = CORE["method"], density: float = CORE["density"],
                 average: int | None = CORE["average"], tolerance: float = CORE["tolerance"],
@@ -162,21 +153,7 @@ def match_steps(probe, candidates=(), angle: float = CORE["angle"],
                                 options) from None
     yield "Moiré of the best candidate"
 
-    rows = []
-    for rank, k in enumerate(ranking.order, start=1):
-        rows.append({
-            "rank": rank,
-            "candidate": candidates[k].name,
-            "match": bool(ranking.is_match[k]),
-            "score": float(ranking.scores[k]),
-            "threshold": float(ranking.thresholds[k]),
-            "significance": float(ranking.significance[k]),
-            "decision": _decision(ranking.scores[k], ranking.thresholds[k],
-                                  ranking.significance[k], ranking.is_match[k]),
-            "shift row (px)": float(ranking.shifts[k][0]),
-            "shift col (px)": float(ranking.shifts[k][1]),
-            "rotation (deg)": float(ranking.rotations[k]),
-        })
+    rows = ranking.to_records(names=[layer.name for layer in candidates])
     name = candidates[best].name
     # beside the probe, so that both stay visible
     beside = (0.0, probe_array.shape[1] + max(4.0, probe_array.shape[1] / 8.0))

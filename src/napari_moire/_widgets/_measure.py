@@ -2,9 +2,9 @@
 
 Built to be extended (e.g. by a disparity-map widget): :func:`camera_widgets`
 gives the optional calibration fields, :func:`camera_from` reads them (``None``
-when depth is off), :func:`result_row` turns any ``DisparityResult`` into a
-table record (with depth when a camera is given), and the widget's table is a
-generic :class:`~._table.ResultsTable`.
+when depth is off), the table rows are the result's own
+(``DisparityResult.to_records``, with depth when a camera is given, as the CLI
+prints them), and the widget's table is a generic :class:`~._table.ResultsTable`.
 """
 
 from __future__ import annotations
@@ -17,14 +17,13 @@ from magicgui.widgets import FloatSpinBox, LineEdit, PushButton
 from .. import depth_from_disparity, measure_disparity
 from ..hough import ESTIMATORS
 from ..samples import CameraParameters
-from ._base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
+from ._base import StageWidget, layer_picker, pair_pickers, run_steps
 from ._fields import core_defaults, core_field, density_field, estimator_fields
 from ._layers import MARK, StageOutput, dot_array, label_layer, output_tuple
 from ._table import ResultsTable
 
 __all__ = ["MeasureWidget", "measure_steps", "measure_layers", "camera_widgets",
-           "camera_from", "result_row", "summarize", "disparity_points", "labels_array",
-           "decision", "MEASURE"]
+           "camera_from", "summarize", "disparity_points", "labels_array", "MEASURE"]
 
 #: Defaults of :func:`napari_moire.measure_disparity`, which the widget starts from.
 MEASURE = core_defaults(measure_disparity)
@@ -57,36 +56,6 @@ def camera_from(focal_px: float, baseline: float, doffs: float = 0.0,
     if focal_px <= 0 or baseline <= 0:
         return None
     return CameraParameters(float(focal_px), float(baseline), float(doffs), unit or "mm")
-
-
-def decision(result) -> str:
-    """What a ``DisparityResult``'s verdict rests on: the core's reason (why not; on
-    success, the evidence), else the dot pairs its rings explain against chance."""
-    if result.reason or not result.found:
-        return result.reason
-    sigmas = (result.support - result.chance) / math.sqrt(max(result.chance, 1.0))
-    return (f"rings: {int(result.support)} dots paired vs "
-            f"{result.chance:.0f} by chance ({sigmas:.0f} σ)")
-
-
-def result_row(region, result, camera: CameraParameters | None = None) -> dict:
-    """A table record of one ``DisparityResult`` (the key columns first)."""
-    row = {"region": region, "disparity (px)": float(result.disparity)}
-    if camera is not None:
-        row[f"depth ({camera.unit})"] = float(
-            depth_from_disparity(result.disparity, camera.focal_px, camera.baseline,
-                                 camera.doffs))
-    row.update({
-        "found": bool(result.found),
-        "vertical (px)": float(result.vector[0]),
-        "centre row": float(result.center[0]),
-        "centre col": float(result.center[1]),
-        "score (lines)": float(result.score),
-        "support (dots)": int(result.support),
-        "chance (dots)": float(result.chance),
-        "reason": decision(result),
-    })
-    return row
 
 
 def labels_array(labels, shape):
@@ -162,7 +131,7 @@ def summarize(left, result, camera: CameraParameters | None = None, label_array=
         entries = [(f"region {value}", value, r) for value, r in result.regions.items()]
     else:
         entries, label_array = [("whole image", None, result)], None
-    rows = [result_row(region, r, camera) for region, _, r in entries]
+    rows = result.to_records(camera)
     found = [(region, r) for region, _, r in entries if r.found]
     if found:
         message = "; ".join(f"{region}: d = {round(r.disparity, 3) + 0.0:+.3f} px"
@@ -241,12 +210,8 @@ class MeasureWidget(StageWidget):
 
     def __init__(self, napari_viewer):
         viewer = napari_viewer
-        left = layer_picker(viewer, "left", order=prefer_left,
-                            tooltip="Left image of the pair (any 2-D image; dot layers are "
-                                    "used as they are)")
-        right = layer_picker(viewer, "right", order=prefer_right,
-                             tooltip="Right image: right[:, x] = left[:, x + d] for "
-                                     "disparity d")
+        left, right = pair_pickers(viewer, "Left image of the pair (any 2-D image; dot "
+                                           "layers are used as they are)")
         regions = layer_picker(viewer, "regions", ("labels",), optional=True,
                                tooltip="Optional Labels layer: each region (label > 0) is "
                                        "measured on its own")

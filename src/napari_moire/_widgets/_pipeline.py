@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from .. import measure_disparity, superimpose
 from ..geometry import image_center
-from ._base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
+from ._base import StageWidget, layer_picker, pair_pickers, run_steps
 from ._fields import core_field, density_field
 from ._layers import StageOutput, dot_array, image_array, output_tuple
 from ._measure import MEASURE, labels_array, summarize
@@ -78,10 +78,7 @@ class PipelineWidget(StageWidget):
 
     def __init__(self, napari_viewer):
         viewer = napari_viewer
-        left = layer_picker(viewer, "left", order=prefer_left,
-                            tooltip="Left image (any 2-D image layer)")
-        right = layer_picker(viewer, "right", order=prefer_right,
-                             tooltip="Right image: right[:, x] = left[:, x + d], same shape")
+        left, right = pair_pickers(viewer, "Left image (any 2-D image layer)")
         regions = layer_picker(viewer, "regions", ("labels",), optional=True,
                                tooltip="Optional Labels layer: each region is measured "
                                        "on its own (the two-region sample has one)")

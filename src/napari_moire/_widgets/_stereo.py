@@ -17,13 +17,13 @@ import numpy as np
 from magicgui.widgets import ComboBox, FloatSpinBox, PushButton, SpinBox
 
 from ..stereo import DEFAULT_REFINE, REFINEMENTS, count_steps, depth_map, iter_disparity_map
-from ._base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
+from ._base import StageWidget, pair_pickers, run_steps
 from ._layers import StageOutput, image_array, output_tuple
 from ._measure import MeasureWidget, camera_from, camera_widgets
 from ._table import ResultsTable
 
 __all__ = ["StereoWidget", "disparity_map_layers", "disparity_map_steps", "open_3d_view",
-           "status_rows", "stereo_layers"]
+           "stereo_layers"]
 
 
 def _limits(values) -> tuple[float, float]:
@@ -34,13 +34,6 @@ def _limits(values) -> tuple[float, float]:
         return 0.0, 1.0
     low, high = (float(v) for v in np.percentile(finite, [1, 99]))
     return (low, high) if high > low else (low - 0.5, high + 0.5)
-
-
-def status_rows(result) -> list:
-    """One table record per status present: reason, pixels, share of the image."""
-    total = int(np.asarray(result.status).size)
-    return [{"status": reason, "pixels": count, "share": count / total}
-            for reason, count in result.reasons().items()]
 
 
 def stereo_layers(left, result, depth=None, camera=None) -> list:
@@ -104,7 +97,7 @@ def disparity_map_steps(left, right, max_disparity: int = 64, min_disparity: int
     else:
         reasons = result.reasons()
         message = notice = f"no valid pixel: mostly {max(reasons, key=reasons.get)}"
-    return StageOutput(layers, status_rows(result), (result, depth, camera), message, notice)
+    return StageOutput(layers, result.to_records(), (result, depth, camera), message, notice)
 
 
 def disparity_map_layers(left, right, max_disparity: int = 64, min_disparity: int = 0,
@@ -164,10 +157,7 @@ class StereoWidget(StageWidget):
 
     def __init__(self, napari_viewer):
         viewer = napari_viewer
-        left = layer_picker(viewer, "left", order=prefer_left,
-                            tooltip="Left image of a rectified pair (gray or RGB)")
-        right = layer_picker(viewer, "right", order=prefer_right,
-                             tooltip="Right image: right[:, x] = left[:, x + d] for disparity d")
+        left, right = pair_pickers(viewer, "Left image of a rectified pair (gray or RGB)")
         max_disparity = SpinBox(name="max_disparity", label="max disparity (px)", value=64,
                                 min=-10000, max=10000,
                                 tooltip="Largest disparity searched; it must exceed the "
@@ -215,7 +205,6 @@ class StereoWidget(StageWidget):
 
     def present(self, output: StageOutput, protect=()):
         super().present(output, protect)
-        self.table.set_rows(output.rows)
         self.view_button.enabled = output.result[1] is not None
 
     def open_3d_view(self, *_, show: bool = True):

@@ -13,7 +13,7 @@ from ._pairs import features, pair_score, reference
 from ._pairs import probe as prepare_probe
 from ._settings import MATCH_OPTIONS, Settings, settings
 from .gallery import as_collection
-from .score import compare, decide_pairs, image_shape
+from .score import compare, decide_pairs, image_shape, match_record
 
 __all__ = ["IdentifyResult", "BatchIdentifyResult", "identify", "identify_many"]
 
@@ -81,19 +81,25 @@ class IdentifyResult:
         """Whether the best-scoring gallery item is a match (the same as `found`)."""
         return self.found
 
-    def to_records(self, top: int | None = None) -> list[dict]:
-        """One row per gallery item, best first (at most `top`): for tables, CSV and JSON."""
-        return [{"rank": rank + 1, "gallery": self.names[k],
-                 "score": finite_or_none(self.scores[k]), "share": finite_or_none(self.shares[k]),
-                 "p_value": float(self.p_values[k]),
-                 "is_match": bool(self.is_match[k])}
-                for rank, k in enumerate(self.order[:top])]
+    def to_records(self, top: int | None = None, probe: str | None = None,
+                   names=None) -> list[dict]:
+        """One row per gallery item, best first (at most `top`): the one serializer of a
+        ranking, for the CLI (CSV, JSON), the widgets' tables and their CSV export.
 
-
-def finite_or_none(value) -> float | None:
-    """A float for JSON: None where it is NaN (no score without dots)."""
-    value = float(value)
-    return value if np.isfinite(value) else None
+        Keys: ``probe`` (when given), ``rank``, ``gallery`` (:attr:`names`, or
+        `names`, e.g. layer names), then those of
+        :func:`~napari_moire.matching.score.match_record`.
+        """
+        names = self.names if names is None else tuple(names)
+        rows = []
+        for rank, k in enumerate(self.order[:top], start=1):
+            row = {} if probe is None else {"probe": probe}
+            row.update(rank=rank, gallery=names[k])
+            row.update(match_record(self.is_match[k], self.scores[k], self.thresholds[k],
+                                    self.shares[k], self.significance[k], self.p_values[k],
+                                    self.shifts[k], self.rotations[k]))
+            rows.append(row)
+        return rows
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -128,6 +134,20 @@ class BatchIdentifyResult:
     def best(self) -> np.ndarray:
         """Best gallery index for each probe, shape (P,)."""
         return self.order[:, 0].copy()
+
+    def to_records(self, top: int | None = None, probe_names=None,
+                   gallery_names=None) -> list[dict]:
+        """One row per probe and gallery item, each probe's best first (at most `top`
+        per probe): ``probe``, ``rank``, ``gallery``, ``is_match``, ``score``, ``share``
+        (the keys of :meth:`IdentifyResult.to_records` that a batch holds), named by
+        :attr:`probe_names` and :attr:`gallery_names` or the names given."""
+        probes = self.probe_names if probe_names is None else tuple(probe_names)
+        names = self.gallery_names if gallery_names is None else tuple(gallery_names)
+        return [{"probe": probes[i], "rank": rank, "gallery": names[k],
+                 "is_match": bool(self.is_match[i, k]), "score": float(self.scores[i, k]),
+                 "share": float(self.shares[i, k])}
+                for i in range(len(probes))
+                for rank, k in enumerate(self.order[i, :top], start=1)]
 
 
 @dataclass(frozen=True)

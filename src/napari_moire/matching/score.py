@@ -141,11 +141,38 @@ class MatchResult:
     def moire(self) -> np.ndarray:
         return self.a_dots | rotate_dots(self.b_dots, self.angle, self.center)
 
+    def to_records(self) -> list[dict]:
+        """The comparison as one table row (the keys of :func:`match_record`)."""
+        row = match_record(self.found, self.score, self.threshold, self.share,
+                           self.significance, self.p_value, self.shift, self.rotation)
+        if self.reason:
+            row["reason"] = self.reason
+        return [row]
+
     def __repr__(self) -> str:
         return (f"MatchResult(found={self.found}, score={self.score:.3f}, "
                 f"share={self.share:.3f}, threshold={self.threshold:.3f}, "
                 f"p_value={self.p_value:.3g}, far={self.far:g}, "
                 f"method={self.method!r}, reason={self.reason!r})")
+
+
+def match_record(is_match, score, threshold, share, significance, p_value, shift,
+                 rotation) -> dict:
+    """One comparison as a table row, for every front end (CLI, widgets, CSV).
+
+    Keys: ``is_match``, ``score``, ``threshold``, ``share``, ``significance``,
+    ``p_value``, ``shift_row``, ``shift_col`` (px), ``rotation`` (degrees) and
+    ``reason``: what the decision rested on, e.g. ``"score 0.912 ≥ 0.500 needed,
+    41.2 σ above chance"``. Numbers are Python floats (NaN where not defined).
+    """
+    score, threshold, significance = float(score), float(threshold), float(significance)
+    reason = f"score {score:.3f} {'≥' if is_match else '<'} {threshold:.3f} needed"
+    if np.isfinite(significance):
+        reason += f", {significance:.1f} σ above chance"
+    return {"is_match": bool(is_match), "score": score, "threshold": threshold,
+            "share": float(share), "significance": significance, "p_value": float(p_value),
+            "shift_row": float(shift[0]), "shift_col": float(shift[1]),
+            "rotation": float(rotation), "reason": reason}
 
 
 def decide_pairs(pairs: PairScore, s: Settings) -> tuple[bool, float, str]:

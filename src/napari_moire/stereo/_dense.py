@@ -137,6 +137,15 @@ class DisparityMap:
         counts = np.bincount(np.asarray(self.status).ravel(), minlength=len(STATUS))
         return {STATUS[k]: int(n) for k, n in enumerate(counts) if n}
 
+    def to_records(self) -> list[dict]:
+        """Table rows, one per status present: ``code`` (of :data:`STATUS`), ``status``
+        (the reason), ``pixels`` and ``share`` of the image; the one serializer of a
+        map's summary, for the CLI (JSON) and the widget's table and CSV export."""
+        counts = np.bincount(np.asarray(self.status).ravel(), minlength=len(STATUS))
+        total = counts.sum()
+        return [{"code": k, "status": STATUS[k], "pixels": int(n), "share": float(n / total)}
+                for k, n in enumerate(counts) if n]
+
     def compute(self, **compute_kwargs) -> DisparityMap:
         """Compute a lazy map (one ``dask.compute``); an eager map returns itself.
 
