@@ -334,8 +334,10 @@ def test_disparity_runs_the_estimator_asked_for(files, estimator, threshold, cap
     argv = ["disparity", str(files / "left.png"), str(files / "right.png"),
             "--estimator", estimator]
     code, out = run_json(argv + (["--threshold", threshold] if threshold else []), capsys)
-    expected = measure_disparity(read_image(files / "left.png"), read_image(files / "right.png"),
-                                 estimator=estimator, average=0,
+    from napari_moire.dots import two_valued_dots
+
+    left, right = (two_valued_dots(read_image(files / f"{side}.png")) for side in ("left", "right"))
+    expected = measure_disparity(left, right, estimator=estimator,  # the files are dot images
                                  threshold=None if threshold is None else float(threshold))
     assert code == 0 and out["estimator"] == estimator
     assert out["disparity"] == pytest.approx(expected.disparity, abs=1e-9)

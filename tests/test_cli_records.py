@@ -86,11 +86,7 @@ def test_the_cli_prints_the_records(tmp_path, capsys):
     assert main(["disparity", str(tmp_path / "left.png"), str(tmp_path / "right.png"),
                  "--json"]) == 0
     printed = json.loads(capsys.readouterr().out)
-    from napari_moire.io import read_image
-
-    (expected,) = nm.measure_disparity(read_image(tmp_path / "left.png"),
-                                       read_image(tmp_path / "right.png"),
-                                       average=0).to_records()
+    (expected,) = nm.measure_disparity(sample.left, sample.right).to_records()  # dot files
     assert list(printed) == list(expected)
     assert printed["disparity"] == pytest.approx(expected["disparity"], abs=1e-12)
     assert printed["reason"] == expected["reason"]

@@ -148,11 +148,19 @@ def _print_json(payload) -> None:
     print(_json(payload))
 
 
+def _dots_or_image(image: np.ndarray) -> np.ndarray:
+    """A dot image file (two values: the rarer marks the dots, as in the widgets) as bool
+    dots; any other image as it is."""
+    from .dots import two_valued_dots
+
+    dots = two_valued_dots(image)
+    return image if dots is None else dots
+
+
 def cmd_disparity(args) -> int:
     from . import measure_disparity
 
-    left = _read(args.left, args)
-    right = _read(args.right, args)
+    left, right = (_dots_or_image(_read(path, args)) for path in (args.left, args.right))
     result = measure_disparity(left, right, angle=args.angle, density=args.density,
                                estimator=args.estimator, threshold=args.threshold,
                                average=args.average, equalize=args.equalize)
@@ -177,10 +185,8 @@ def cmd_center(args) -> int:
     image = as_gray_image(_read(args.image, args, min_side=_default(find_ring_centers,
                                                                       "window")),
                           shown_path(args.image))
-    values, counts = np.unique(image, return_counts=True)
-    if len(values) == 2:  # a dot image: the rarer value marks the dots (white or black dots)
-        dots = image == values[np.argmin(counts)]
-    else:
+    dots = _dots_or_image(image)
+    if dots.dtype != bool:
         dots = to_dots(image, density=density)
     result = find_ring_centers(dots, max_centers=args.max_centers, threshold=args.threshold,
                                angle=args.angle, estimator=args.estimator)
@@ -577,8 +583,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .hough import ESTIMATORS, IMAGE_ESTIMATORS
 
     disp = sub.add_parser("disparity", help="disparity of a stereo pair of image files")
-    disp.add_argument("left", help="left image file")
-    disp.add_argument("right", help="right image file")
+    disp.add_argument("left", help="left image file: a dot image (two values, the rarer one "
+                      "marks the dots) or any gray or RGB image")
+    disp.add_argument("right", help="right image file, of the left one's size")
     disp.add_argument("--angle", type=float, default=_default(measure_disparity, "angle"),
                       help="rotation in degrees, counter-clockwise (default: %(default)s)")
     disp.add_argument("--density", type=float, default=_default(measure_disparity, "density"),

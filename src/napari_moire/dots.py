@@ -17,7 +17,7 @@ from ._validate import (
 )
 
 __all__ = ["random_dots", "to_dots", "dot_positions", "enhance", "park_miller_uniform",
-           "park_miller_state"]
+           "park_miller_state", "two_valued_dots"]
 
 _PM_MODULUS = 2**31 - 1
 _PM_MULTIPLIER = 16807
@@ -357,3 +357,27 @@ def to_dots(
             raise ValueError(f"bit planes are 0 (least significant) to 7, got {b}")
         dots &= planes[b] == 1
     return dots
+
+
+def two_valued_dots(image) -> np.ndarray | None:
+    """The dots of a dot image stored with two values (0/1, 0/255 files), else None.
+
+    The rarer value marks the dots (a dot image is mostly background), so white dots
+    on black and black dots on white read alike; with as many of each, the higher
+    value. The one rule of the CLI and the widgets for such files and layers.
+
+    Examples
+    --------
+    >>> two_valued_dots(np.array([[255, 0, 255], [255, 255, 255]])).astype(int)
+    array([[0, 1, 0],
+           [0, 0, 0]])
+    >>> two_valued_dots(np.arange(4.0)) is None
+    True
+    """
+    arr = np.asarray(image)
+    if arr.dtype == bool or arr.ndim != 2:
+        return None
+    values, counts = np.unique(arr, return_counts=True)
+    if len(values) != 2:
+        return None
+    return arr == values[0 if counts[0] < counts[1] else 1]

@@ -426,6 +426,46 @@ def test_match_decision_says_what_it_rested_on(viewer_with, run_widget):
     assert "σ above chance" in best["reason"]
 
 
+# -- 8. messages in the user's terms -------------------------------------------------------
+@pytest.mark.parametrize("shape", [(1, 1), (3, 3)])
+@pytest.mark.parametrize("module, name", ALL)
+def test_a_tiny_or_blank_layer_gets_a_message_in_the_users_terms(module, name, shape,
+                                                                  make_napari_viewer,
+                                                                  run_widget, notifications):
+    viewer = make_napari_viewer()
+    image = np.full(shape, 0.5) if shape == (1, 1) else np.random.default_rng(0).random(shape)
+    viewer.add_image(image, name="left")
+    viewer.add_image(image.copy(), name="right")
+    widget = widget_class(module, name)(viewer)
+    run_widget(widget)
+    said = widget.status.value + " ".join(notifications["error"])
+    for leak in ("random_dots", "The parameter", "dimensional", "unexpected", "Traceback"):
+        assert leak not in said, said
+    if shape == (1, 1) and name not in ("MatchWidget", "StereoWidget"):
+        assert "layer 'left' is blank" in said or "layer 'right' is blank" in said, said
+
+
+def test_one_rule_for_two_valued_dot_files_cli_and_widgets(make_napari_viewer, run_widget,
+                                                           tmp_path, capsys):
+    import imageio.v3 as iio
+
+    from napari_moire.cli import main
+
+    dots = random_dots((128, 128), seed=2)
+    moire = np.where(superimpose(dots, dots, 5.0, (50.0, 80.0)), 0, 255).astype(np.uint8)
+    iio.imwrite(tmp_path / "moire.png", moire)  # black dots on white
+    assert main(["center", str(tmp_path / "moire.png"), "--angle", "5", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)["centers"][0]
+    viewer = make_napari_viewer()
+    viewer.add_image(moire, name="Moiré (file)")
+    widget = DetectWidget(viewer)
+    widget.parameters.angle.value = 5.0
+    (row,) = run_widget(widget).result.to_records()
+    assert (row["center_row"], row["center_col"]) == (printed["center_row"],
+                                                      printed["center_col"])
+    assert np.hypot(row["center_row"] - 50.0, row["center_col"] - 80.0) < 0.5
+
+
 # -- 9. no display --------------------------------------------------------------------------
 def test_check_display():
     with pytest.raises(RuntimeError, match="no display"):

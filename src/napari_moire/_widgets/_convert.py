@@ -7,7 +7,7 @@ from magicgui.widgets import ComboBox, Label, SpinBox
 from .. import random_dots, to_dots
 from ._base import StageWidget, layer_picker, run_steps
 from ._fields import core_defaults, core_field, density_field
-from ._layers import StageOutput, image_array, output_tuple
+from ._layers import StageOutput, check_not_blank, image_array, output_tuple
 
 __all__ = ["ConvertWidget", "convert_steps", "convert_to_dots", "METHODS"]
 
@@ -33,7 +33,10 @@ def convert_steps(image, method: str = DOTS["method"], density: float = DOTS["de
                   average: int = DOTS["average"], equalize: bool = DOTS["equalize"],
                   bit_plane: int = -1, seed: int = 1):
     """Steps of :func:`convert_to_dots` (a generator, for the widget's worker)."""
-    dots = _dots(image_array(image), method, density, average, equalize, bit_plane, seed)
+    array = image_array(image)
+    if method != "random":
+        check_not_blank(array, image)
+    dots = _dots(array, method, density, average, equalize, bit_plane, seed)
     yield "converted"
     actual = float(dots.mean())
     name = f"{image.name} dots"

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..disparity import as_dots
+from ..dots import two_valued_dots
 
 __all__ = [
     "StageOutput",
@@ -90,15 +91,26 @@ def dot_array(layer, density: float = 0.05) -> np.ndarray:
     """A dot image from any 2-D image layer.
 
     Bool layers are dot images already, and so are layers with exactly two values
-    (0/1, 0/255 files): their higher value marks the dots. Any other image is
-    converted with :func:`napari_moire.to_dots` (high-pass) at `density`.
+    (0/1, 0/255 files): their rarer value marks the dots
+    (:func:`~napari_moire.dots.two_valued_dots`, the CLI's rule too). Any other image
+    is converted with :func:`napari_moire.to_dots` (high-pass) at `density`; a blank
+    one is refused in the user's terms.
     """
     array = image_array(layer)
-    if array.dtype != bool and array.ndim == 2:
-        values = np.unique(array)
-        if len(values) == 2:
-            return array == values[1]
+    dots = two_valued_dots(array)
+    if dots is not None:
+        return dots
+    check_not_blank(array, layer)
     return as_dots(array, layer.name, density)
+
+
+def check_not_blank(array: np.ndarray, layer) -> None:
+    """Refuse a blank (constant) gray layer in the user's terms, naming the layer."""
+    if array.dtype != bool and array.size and np.all(array == array.flat[0]):
+        raise ValueError(
+            f"layer {layer.name!r} is blank (every pixel is {array.flat[0]:g}): there is "
+            "nothing to turn into dots; choose an image with structure (Convert to dots "
+            "with the method 'random' makes a synthetic dot pattern)")
 
 
 def spatial(layer) -> dict:
