@@ -324,6 +324,13 @@ def test_defaults_and_choices_are_the_cores(files):
         assert tuple(action.choices) == choices
     assert parser.parse_args(["center", pair[0]]).density == \
         inspect.signature(to_dots).parameters["density"].default
+    from napari_moire import disparity_map
+
+    args = parser.parse_args(["disparity-map", *pair, "--out", "m.tif"])
+    defaults = inspect.signature(disparity_map).parameters
+    for name in ("max_disparity", "min_disparity", "method", "refine", "angle",
+                 "min_confidence", "tile"):
+        assert getattr(args, name) == defaults[name].default, name
 
 
 @pytest.mark.parametrize("estimator, threshold", [("pairs", None), ("moire", None),

@@ -620,22 +620,25 @@ def build_parser() -> argparse.ArgumentParser:
     dmap.add_argument("right", help="right image file")
     dmap.add_argument("--out", required=True,
                       help="output .tif: the disparity map (float32, NaN where invalid)")
-    dmap.add_argument("--max-disparity", type=int, default=64,
-                      help="largest disparity searched, px (default: %(default)s)")
-    dmap.add_argument("--min-disparity", type=int, default=0,
-                      help="smallest disparity searched, px (default: %(default)s)")
-    from .stereo import DEFAULT_REFINE, METHODS, REFINEMENTS
+    from .stereo import METHODS, REFINEMENTS, disparity_map
 
-    dmap.add_argument("--method", choices=METHODS, default=METHODS[0],
+    dmap.add_argument("--max-disparity", type=int,
+                      default=_default(disparity_map, "max_disparity"),
+                      help="largest disparity searched, px (default: %(default)s)")
+    dmap.add_argument("--min-disparity", type=int,
+                      default=_default(disparity_map, "min_disparity"),
+                      help="smallest disparity searched, px (default: %(default)s)")
+    dmap.add_argument("--method", choices=METHODS, default=_default(disparity_map, "method"),
                       help="per pixel (sgbm) or one Moiré value per tile (default: %(default)s)")
-    dmap.add_argument("--refine", choices=REFINEMENTS, default=DEFAULT_REFINE,
+    dmap.add_argument("--refine", choices=REFINEMENTS, default=_default(disparity_map, "refine"),
                       help="sub-pixel refinement of the per-pixel map (default: %(default)s)")
-    dmap.add_argument("--angle", type=float, default=5.0,
+    dmap.add_argument("--angle", type=float, default=_default(disparity_map, "angle"),
                       help="Moiré rotation, degrees, counter-clockwise (default: %(default)s)")
-    dmap.add_argument("--min-confidence", type=float, default=0.0,
+    dmap.add_argument("--min-confidence", type=float,
+                      default=_default(disparity_map, "min_confidence"),
                       help="NaN where the confidence (probability of an error under 1 px) is "
                            "below this (default: %(default)s)")
-    dmap.add_argument("--tile", type=_count(1), default=48,
+    dmap.add_argument("--tile", type=_count(1), default=_default(disparity_map, "tile"),
                       help="tile side for --method tiles, px (default: %(default)s)")
     dmap.add_argument("--confidence", default=None, help="also write the confidence (.tif)")
     dmap.add_argument("--depth", default=None,

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from napari_moire import (
+    disparity_map,
     find_ring_centers,
     match,
     measure_disparity,
@@ -180,13 +181,15 @@ def test_bad_remembered_settings_are_ignored_with_a_warning(module, name, text, 
 
 # -- 4. one set of defaults: the core's signatures ----------------------------------------
 CORE_OF = {"DetectWidget": find_ring_centers, "MeasureWidget": measure_disparity,
-           "PipelineWidget": measure_disparity, "MatchWidget": match}
+           "PipelineWidget": measure_disparity, "MatchWidget": match,
+           "StereoWidget": disparity_map}
 
 
 @pytest.mark.parametrize("name", list(CORE_OF))
 def test_widget_defaults_are_the_core_defaults(name, make_napari_viewer):
     module = {"DetectWidget": "_detect", "MeasureWidget": "_measure",
-              "PipelineWidget": "_pipeline", "MatchWidget": "_match"}[name]
+              "PipelineWidget": "_pipeline", "MatchWidget": "_match",
+              "StereoWidget": "_stereo"}[name]
     widget = widget_class(module, name)(make_napari_viewer())
     core = inspect.signature(CORE_OF[name]).parameters
     arguments = widget.arguments()

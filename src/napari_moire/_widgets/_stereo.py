@@ -14,16 +14,21 @@ and Cancel stops at the next step (well under a second).
 from __future__ import annotations
 
 import numpy as np
-from magicgui.widgets import ComboBox, FloatSpinBox, PushButton, SpinBox
+from magicgui.widgets import PushButton
 
-from ..stereo import DEFAULT_REFINE, REFINEMENTS, count_steps, depth_map, iter_disparity_map
+from ..stereo import REFINEMENTS, count_steps, depth_map, disparity_map, iter_disparity_map
 from ._base import StageWidget, pair_pickers, run_steps
+from ._fields import core_choice, core_defaults, core_field
 from ._layers import StageOutput, image_array, output_tuple
 from ._measure import MeasureWidget, camera_from, camera_widgets
 from ._table import ResultsTable
 
 __all__ = ["StereoWidget", "disparity_map_layers", "disparity_map_steps", "open_3d_view",
            "stereo_layers"]
+
+
+#: Defaults of :func:`napari_moire.disparity_map`, which the widget starts from.
+DMAP = core_defaults(disparity_map)
 
 
 def _limits(values) -> tuple[float, float]:
@@ -63,9 +68,10 @@ def stereo_layers(left, result, depth=None, camera=None) -> list:
     return layers
 
 
-def disparity_map_steps(left, right, max_disparity: int = 64, min_disparity: int = 0,
-                        refine: str = DEFAULT_REFINE, angle: float = 5.0,
-                        min_confidence: float = 0.0, focal_px: float = 0.0,
+def disparity_map_steps(left, right, max_disparity: int = DMAP["max_disparity"],
+                        min_disparity: int = DMAP["min_disparity"],
+                        refine: str = DMAP["refine"], angle: float = DMAP["angle"],
+                        min_confidence: float = DMAP["min_confidence"], focal_px: float = 0.0,
                         baseline: float = 0.0, doffs: float = 0.0, unit: str = "mm"):
     """Steps of :func:`disparity_map_layers` (a generator, for the widget's worker).
 
@@ -100,9 +106,10 @@ def disparity_map_steps(left, right, max_disparity: int = 64, min_disparity: int
     return StageOutput(layers, result.to_records(), (result, depth, camera), message, notice)
 
 
-def disparity_map_layers(left, right, max_disparity: int = 64, min_disparity: int = 0,
-                         refine: str = DEFAULT_REFINE, angle: float = 5.0,
-                         min_confidence: float = 0.0, focal_px: float = 0.0,
+def disparity_map_layers(left, right, max_disparity: int = DMAP["max_disparity"],
+                         min_disparity: int = DMAP["min_disparity"],
+                         refine: str = DMAP["refine"], angle: float = DMAP["angle"],
+                         min_confidence: float = DMAP["min_confidence"], focal_px: float = 0.0,
                          baseline: float = 0.0, doffs: float = 0.0,
                          unit: str = "mm") -> StageOutput:
     """Per-pixel disparity map (and depth) of a stereo pair of layers, as napari layers.
@@ -158,23 +165,24 @@ class StereoWidget(StageWidget):
     def __init__(self, napari_viewer):
         viewer = napari_viewer
         left, right = pair_pickers(viewer, "Left image of a rectified pair (gray or RGB)")
-        max_disparity = SpinBox(name="max_disparity", label="max disparity (px)", value=64,
-                                min=-10000, max=10000,
-                                tooltip="Largest disparity searched; it must exceed the "
-                                        "scene's by a pixel or more")
-        min_disparity = SpinBox(name="min_disparity", label="min disparity (px)", value=0,
-                                min=-10000, max=10000, tooltip="Smallest disparity searched")
-        refine = ComboBox(name="refine", label="sub-pixel refinement", choices=REFINEMENTS,
-                          value=DEFAULT_REFINE,
-                          tooltip="moire: circular Moiré rings in 24 px windows; lk: "
-                                  "Lucas-Kanade; none: SGBM's own parabola")
-        angle = FloatSpinBox(name="angle", label="angle (deg)", value=5.0, min=-45.0, max=45.0,
-                             step=0.5, tooltip="Rotation of the Moiré step, degrees, "
-                                               "counter-clockwise (paper: 5)")
-        min_confidence = FloatSpinBox(
-            name="min_confidence", label="min confidence", value=0.0, min=0.0, max=0.99,
-            step=0.05, tooltip="Also leave out pixels whose probability of an error under "
-                               "1 px is below this (0 keeps every checked pixel)")
+        f = disparity_map
+        max_disparity = core_field(f, "max_disparity", label="max disparity (px)",
+                                   minimum=-10000, maximum=10000,
+                                   tooltip="Largest disparity searched; it must exceed the "
+                                           "scene's by a pixel or more")
+        min_disparity = core_field(f, "min_disparity", label="min disparity (px)",
+                                   minimum=-10000, maximum=10000,
+                                   tooltip="Smallest disparity searched")
+        refine = core_choice(f, "refine", REFINEMENTS, label="sub-pixel refinement",
+                             tooltip="moire: circular Moiré rings in 24 px windows; lk: "
+                                     "Lucas-Kanade; none: SGBM's own parabola")
+        angle = core_field(f, "angle", label="angle (deg)", minimum=-45.0, maximum=45.0,
+                           step=0.5, tooltip="Rotation of the Moiré step, degrees, "
+                                             "counter-clockwise (paper: 5)")
+        min_confidence = core_field(
+            f, "min_confidence", label="min confidence", minimum=0.0, maximum=0.99, step=0.05,
+            tooltip="Also leave out pixels whose probability of an error under 1 px is below "
+                    "this (0 keeps every checked pixel)")
         self.camera_button = PushButton(
             name="camera_from_layer", text="Camera from layer metadata",
             tooltip="Fill the camera fields from the left layer's metadata, when it has a "
