@@ -188,6 +188,7 @@ def mid_run_claim(folder: Path):
     """disparity_map that lets another program create the output while it computes."""
     real = nm.disparity_map
 
+    @functools.wraps(real)  # the CLI reads its defaults from the signature
     def claim(*args, **kwargs):
         (folder / "map.tif").write_bytes(b"another run's map")
         return real(*args, **kwargs)
@@ -395,7 +396,7 @@ CASES = [
         nm.find_ring_centers(np.zeros((64, 64), bool))), r"^not found: no ring centre: no local"),
     Case("find_ring_centers", "two unrelated dot images superimposed", lambda _: no_rings(
         nm.find_ring_centers(nm.superimpose(DOTS, OTHER, 5.0))),
-         r"^not found: no ring centre: the strongest accumulator peak has .* below the thresh"),
+         r"^not found: no rings: the best ring centre pairs .* not significantly more than"),
     Case("find_ring_centers", "all pixels dots", lambda _: nm.find_ring_centers(
         np.ones((64, 64), bool)), r"^ValueError: moire is 100% dots"),
     Case("find_ring_centers", "dark dots on white (inverted)",
