@@ -602,8 +602,8 @@ CASES = [
     Case("napari-moire disparity", "2 x 2 images", with_files(
         write("tiny.png", np.array([[0, 255], [255, 0]], np.uint8)),
         then=cli("disparity", "{dir}/tiny.png", "{dir}/tiny.png")),
-         r"^exit 3: no rings found: no rings: the left image has 0 dots, at least 10 are "
-         r"needed"),
+         r"^exit 3: no rings found: no rings: the left image has 2 dots, at least 10 are "
+         r"needed"),  # a two-valued file is a dot image: its rarer value (here a tie: 255)
     Case("napari-moire disparity", "Ctrl-C", with_files(PNG_LEFT, PNG_RIGHT, then=patched(
         "napari_moire.measure_disparity", autospec=True, side_effect=KeyboardInterrupt,
         then=cli("disparity", "{dir}/left.png", "{dir}/right.png"))),
