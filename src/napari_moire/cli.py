@@ -148,38 +148,30 @@ def _print_json(payload) -> None:
     print(_json(payload))
 
 
-def _disparity_payload(result) -> dict:
-    payload = {
-        "disparity": _number(result.disparity),
-        "vector_row_col": [_number(v) for v in result.vector],
-        "center_row_col": [_number(v) for v in result.center],
-        "score": _number(result.score),
-        "support": result.support,
-        "chance": _number(result.chance),
-        "significance": _number(result.significance),
-        "confidence": _number(result.confidence),
-        "found": result.found,
-        "reason": result.reason,
-        "angle": result.angle,
-    }
-    return payload
+def _dots_or_image(image: np.ndarray) -> np.ndarray:
+    """A dot image file (two values: the rarer marks the dots, as in the widgets) as bool
+    dots; any other image as it is."""
+    from .dots import two_valued_dots
+
+    dots = two_valued_dots(image)
+    return image if dots is None else dots
 
 
 def cmd_disparity(args) -> int:
     from . import measure_disparity
 
-    left = _read(args.left, args)
-    right = _read(args.right, args)
+    left, right = (_dots_or_image(_read(path, args)) for path in (args.left, args.right))
     result = measure_disparity(left, right, angle=args.angle, density=args.density,
+                               estimator=args.estimator, threshold=args.threshold,
                                average=args.average, equalize=args.equalize)
     if args.json:
-        _print_json(_disparity_payload(result))
+        _print_json(result.to_records()[0])
     elif result.found:
         dr, dc = result.vector
         print(f"disparity  {result.disparity:+.3f} px  (vector row {dr:+.3f}, col {dc:+.3f})")
         print(f"centre     row {result.center[0]:.2f}, col {result.center[1]:.2f}")
-        print(f"support    {result.support} dot pairs, {result.chance:.0f} by chance "
-              f"({result.significance:.0f} sd); confidence {result.confidence:.2f}")
+        print(f"evidence   {result.reason} ({result.estimator}); "
+              f"confidence {result.confidence:.2f}")
     else:
         print(f"no rings found: {result.reason}")
     return EXIT_OK if result.found else EXIT_NO_RINGS
@@ -193,22 +185,14 @@ def cmd_center(args) -> int:
     image = as_gray_image(_read(args.image, args, min_side=_default(find_ring_centers,
                                                                       "window")),
                           shown_path(args.image))
-    values, counts = np.unique(image, return_counts=True)
-    if len(values) == 2:  # a dot image: the rarer value marks the dots (white or black dots)
-        dots = image == values[np.argmin(counts)]
-    else:
+    dots = _dots_or_image(image)
+    if dots.dtype != bool:
         dots = to_dots(image, density=density)
     result = find_ring_centers(dots, max_centers=args.max_centers, threshold=args.threshold,
-                               angle=args.angle)
+                               angle=args.angle, estimator=args.estimator)
     if args.json:
-        _print_json({
-            "centers_row_col": result.centers.tolist(),
-            "scores": result.scores.tolist(),
-            "support": result.support.tolist(),
-            "chance": result.chance.tolist(),
-            "rotations": [_number(v) for v in result.rotations],
-            "reason": result.reason,
-        })
+        _print_json({"found": result.found, "estimator": result.estimator,
+                     "reason": result.reason, "centers": result.to_records()})
     elif result.found:
         for (r, c), s, n in zip(result.centers, result.scores, result.support, strict=True):
             print(f"centre  row {r:8.2f}  col {c:8.2f}  score {s:6.1f} lines  {n} dot pairs")
@@ -278,7 +262,7 @@ def cmd_disparity_map(args) -> int:
         "valid_fraction": float(valid.mean()),
         "median_disparity": _number(np.median(result.disparity[valid]))
         if valid.any() else None,
-        "reasons": result.reasons(),
+        "status": result.to_records(),
     }
     if args.json:
         _print_json(summary)
@@ -288,7 +272,8 @@ def cmd_disparity_map(args) -> int:
               + (f", median disparity {median:.2f} px" if median is not None else "")
               + f"; map written to {outs['disparity'].name}")
         if not valid.any():
-            print("no valid pixel: mostly " + max(summary["reasons"], key=summary["reasons"].get))
+            worst = max(summary["status"], key=lambda row: row["pixels"])
+            print(f"no valid pixel: mostly {worst['status']}")
     return EXIT_OK if valid.any() else EXIT_NO_RINGS
 
 
@@ -456,23 +441,19 @@ def cmd_identify(args) -> int:
         else:
             with _DaskProgress("dask tasks"):
                 batch = identify_many(probes, gallery, args.angle, **options)
-        rankings = [(probe_names[i], batch.order[i], batch.scores[i], batch.is_match[i])
-                    for i in range(len(probes))]
+        rows = batch.to_records(top, probe_names, names)
+        best = batch.is_match[np.arange(len(probes)), batch.best]
+        matched = batch.is_match
     else:
         result = identify(_read(probe_path, args), gallery, args.angle,
                           progress=_text_progress("gallery images"), **_match_options(args))
-        rankings = [(probe_path.name, result.order, result.scores, result.is_match)]
-    rows = [{"probe": probe, "rank": rank + 1, "gallery": names[k],
-             "score": round(float(scores[k]), 6), "is_match": bool(matched[k])}
-            for probe, order, scores, matched in rankings
-            for rank, k in enumerate(order[:top])]
+        rows = result.to_records(top, probe=probe_path.name, names=names)
+        best, matched = result.is_match[result.order[:1]], result.is_match
     _write_ranking(rows, args, out)
     if out is not None:
-        identified = sum(bool(matched[order[0]]) for _, order, _, matched in rankings)
-        print(f"{identified}/{len(rankings)} probe(s) matched a gallery image; "
+        print(f"{int(best.sum())}/{len(best)} probe(s) matched a gallery image; "
               f"ranking written to {out.name}")
-    any_match = any(bool(np.any(matched)) for *_, matched in rankings)
-    return EXIT_OK if any_match else EXIT_NO_RINGS
+    return EXIT_OK if np.any(matched) else EXIT_NO_RINGS
 
 
 def cmd_noise_experiment(args) -> int:
@@ -538,6 +519,19 @@ def _add_page(parser) -> None:
                         help="page of a multi-page TIFF, from 0 (required for one)")
 
 
+def _add_estimator(parser, function, choices) -> None:
+    """``--estimator`` and ``--threshold`` of `function`, with its defaults."""
+    from .hough import THRESHOLDS
+
+    parser.add_argument("--estimator", choices=choices, default=_default(function, "estimator"),
+                        help="how the ring centre is estimated, from the paper's accumulator "
+                             "peak to the fit on dots known apart (default: %(default)s)")
+    defaults = ", ".join(f"{name} {value:g}" for name, value in THRESHOLDS.items())
+    parser.add_argument("--threshold", type=float, default=_default(function, "threshold"),
+                        help="least number of local lines crossing at a centre, for the "
+                             f"Hough-based estimators (default: the estimator's: {defaults})")
+
+
 def _add_match_options(parser) -> None:
     from .matching import DEFAULT_FAR, PAIRS_THRESHOLD, match
 
@@ -585,16 +579,22 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--force", action="store_true", help="overwrite an existing figure")
     demo.set_defaults(run=cmd_demo)
 
+    from . import find_ring_centers, measure_disparity, to_dots
+    from .hough import ESTIMATORS, IMAGE_ESTIMATORS
+
     disp = sub.add_parser("disparity", help="disparity of a stereo pair of image files")
-    disp.add_argument("left", help="left image file")
-    disp.add_argument("right", help="right image file")
-    disp.add_argument("--angle", type=float, default=5.0,
+    disp.add_argument("left", help="left image file: a dot image (two values, the rarer one "
+                      "marks the dots) or any gray or RGB image")
+    disp.add_argument("right", help="right image file, of the left one's size")
+    disp.add_argument("--angle", type=float, default=_default(measure_disparity, "angle"),
                       help="rotation in degrees, counter-clockwise (default: %(default)s)")
-    disp.add_argument("--density", type=float, default=0.05,
+    disp.add_argument("--density", type=float, default=_default(measure_disparity, "density"),
                       help="dot density for gray images (default: %(default)s)")
-    disp.add_argument("--average", type=int, default=0,
-                      help="mean-filter size before the Laplacian, px (default: off)")
+    disp.add_argument("--average", type=int, default=_default(to_dots, "average"),
+                      help="mean-filter size before the Laplacian, px (default: %(default)s, "
+                           "off)")
     disp.add_argument("--equalize", action="store_true", help="equalise histograms first")
+    _add_estimator(disp, measure_disparity, ESTIMATORS)
     _add_page(disp)
     disp.add_argument("--json", action="store_true", help="print JSON")
     disp.set_defaults(run=cmd_disparity)
@@ -602,14 +602,13 @@ def build_parser() -> argparse.ArgumentParser:
     center = sub.add_parser("center", help="ring centres of a Moiré (superimposed) image file")
     center.add_argument("image", help="a dot image (two values, the rarer one marks the dots, "
                         "e.g. 0/255) or a gray image")
-    center.add_argument("--angle", type=float, default=None,
+    center.add_argument("--angle", type=float, default=_default(find_ring_centers, "angle"),
                         help="the rotation that made the image, degrees, if known")
-    center.add_argument("--max-centers", type=int, default=1, help="ring systems to report")
-    center.add_argument("--threshold", type=float, default=5.0,
-                        help="least number of crossing lines for a candidate centre; the dots "
-                             "then confirm it (default: %(default)s; the paper's 25 misses "
-                             "centres near the border)")
-    center.add_argument("--density", type=float, default=0.05,
+    center.add_argument("--max-centers", type=int,
+                        default=_default(find_ring_centers, "max_centers"),
+                        help="ring systems to report (default: %(default)s)")
+    _add_estimator(center, find_ring_centers, IMAGE_ESTIMATORS)
+    center.add_argument("--density", type=float, default=_default(to_dots, "density"),
                         help="dot density for gray images (default: %(default)s)")
     _add_page(center)
     center.add_argument("--json", action="store_true", help="print JSON")
@@ -621,22 +620,25 @@ def build_parser() -> argparse.ArgumentParser:
     dmap.add_argument("right", help="right image file")
     dmap.add_argument("--out", required=True,
                       help="output .tif: the disparity map (float32, NaN where invalid)")
-    dmap.add_argument("--max-disparity", type=int, default=64,
-                      help="largest disparity searched, px (default: %(default)s)")
-    dmap.add_argument("--min-disparity", type=int, default=0,
-                      help="smallest disparity searched, px (default: %(default)s)")
-    from .stereo import DEFAULT_REFINE, METHODS, REFINEMENTS
+    from .stereo import METHODS, REFINEMENTS, disparity_map
 
-    dmap.add_argument("--method", choices=METHODS, default=METHODS[0],
+    dmap.add_argument("--max-disparity", type=int,
+                      default=_default(disparity_map, "max_disparity"),
+                      help="largest disparity searched, px (default: %(default)s)")
+    dmap.add_argument("--min-disparity", type=int,
+                      default=_default(disparity_map, "min_disparity"),
+                      help="smallest disparity searched, px (default: %(default)s)")
+    dmap.add_argument("--method", choices=METHODS, default=_default(disparity_map, "method"),
                       help="per pixel (sgbm) or one Moiré value per tile (default: %(default)s)")
-    dmap.add_argument("--refine", choices=REFINEMENTS, default=DEFAULT_REFINE,
+    dmap.add_argument("--refine", choices=REFINEMENTS, default=_default(disparity_map, "refine"),
                       help="sub-pixel refinement of the per-pixel map (default: %(default)s)")
-    dmap.add_argument("--angle", type=float, default=5.0,
+    dmap.add_argument("--angle", type=float, default=_default(disparity_map, "angle"),
                       help="Moiré rotation, degrees, counter-clockwise (default: %(default)s)")
-    dmap.add_argument("--min-confidence", type=float, default=0.0,
+    dmap.add_argument("--min-confidence", type=float,
+                      default=_default(disparity_map, "min_confidence"),
                       help="NaN where the confidence (probability of an error under 1 px) is "
                            "below this (default: %(default)s)")
-    dmap.add_argument("--tile", type=_count(1), default=48,
+    dmap.add_argument("--tile", type=_count(1), default=_default(disparity_map, "tile"),
                       help="tile side for --method tiles, px (default: %(default)s)")
     dmap.add_argument("--confidence", default=None, help="also write the confidence (.tif)")
     dmap.add_argument("--depth", default=None,

@@ -51,7 +51,7 @@ from ._validate import (
     check_work_size,
     slice_by_slice,
 )
-from .geometry import rotation_matrix
+from .geometry import disparity_from_fixed_point, rotation_matrix
 from .rings import (
     FIT_BASES,
     TOLERANCE_BETWEEN,
@@ -74,7 +74,9 @@ __all__ = [
     "normal_votes",
     "accumulator_peaks",
     "subpixel_peak",
+    "default_threshold",
     "ESTIMATORS",
+    "THRESHOLDS",
 ]
 
 
@@ -170,6 +172,37 @@ class RingCenters:
     def found(self) -> bool:
         """True when at least one ring centre was found."""
         return len(self.centers) > 0
+
+    def to_records(self, angle=None, rotation_center=None) -> list[dict]:
+        """Table rows, one per centre, strongest first (none when nothing was found).
+
+        The one serializer of a detection, shared by the CLI (JSON), the widgets'
+        tables and their CSV export. Keys: ``rank``, ``center_row``, ``center_col``,
+        with `angle` and `rotation_center` (the superimposition that made the image,
+        unshifted) the ``disparity`` and ``vertical`` disparity (px) each centre
+        implies, then ``score`` (lines), ``support``, ``chance`` (dot pairs),
+        ``significance``, ``confidence``, ``rotation`` (degrees) and ``estimator``.
+        """
+        rows = []
+        for k, q in enumerate(np.asarray(self.centers, dtype=np.float64).reshape(-1, 2)):
+            row = {"rank": k + 1, "center_row": float(q[0]), "center_col": float(q[1])}
+            if angle is not None and rotation_center is not None:
+                vector = disparity_from_fixed_point(q, angle, rotation_center)
+                row.update(disparity=float(vector[1]), vertical=float(vector[0]))
+            row.update({
+                "score": float(self.scores[k]), "support": int(self.support[k]),
+                "chance": float(self.chance[k]),
+                "significance": _item(self.significance, k),
+                "confidence": _item(self.confidence, k),
+                "rotation": float(self.rotations[k]), "estimator": self.estimator,
+            })
+            rows.append(row)
+        return rows
+
+
+def _item(values, k: int) -> float:
+    """``values[k]`` as a float, NaN when the array is shorter (not computed)."""
+    return float(values[k]) if k < len(values) else float("nan")
 
 
 def _empty_lines() -> LocalLines:
@@ -597,7 +630,7 @@ def find_ring_centers(
     window: int = 16,
     angle_step: float = 5.0,
     smoothing: int = 20,
-    threshold: float = 25.0,
+    threshold: float | None = None,
     max_displacement: float | None = None,
     margin: int | None = None,
     bin_size: int | None = None,
@@ -627,7 +660,10 @@ def find_ring_centers(
     smoothing : int, optional
         Side of the box that smooths the accumulator, px (paper: 20).
     threshold : float, optional
-        Least number of crossing lines for a centre (paper: 25).
+        Least number of crossing lines for a centre; default the estimator's
+        (:data:`THRESHOLDS`: the paper's 25 for ``"paper"`` and
+        ``"subpixel-peak"``, where the peak is the decision; 5 for ``"moire"``,
+        where it only gates candidates that the dots then confirm).
     max_displacement : float, optional
         Longest dot pair that counts as a local line, px. Rings are seen where
         the rotation moves dots by less than this, within max_displacement /
@@ -724,6 +760,8 @@ def find_ring_centers(
         )
     image = as_dot_image(moire, "moire")
     check_sparse(image, "moire")
+    if threshold is None:
+        threshold = default_threshold(estimator)
     params = detection_params(image.shape, max_centers, window, angle_step, smoothing, threshold,
                               max_displacement, margin, bin_size, angle, refine, estimator)
     return detect_and_refine(image, params)
@@ -734,6 +772,24 @@ def find_ring_centers(
 ESTIMATORS = ("paper", "subpixel-peak", "moire", "pairs")
 #: The estimators that read the centre off the line-Hough accumulator.
 PEAK_ESTIMATORS = ("paper", "subpixel-peak")
+#: The estimators that see only the superimposed image (all but ``"pairs"``).
+IMAGE_ESTIMATORS = ("paper", "subpixel-peak", "moire")
+#: The default Hough threshold (lines crossing at a centre) of each image estimator,
+#: for :func:`find_ring_centers` and :func:`~napari_moire.measure_disparity` alike:
+#: the paper's 25 where the peak is the decision; 5 for ``"moire"``, where it only
+#: gates candidates that the dots then confirm (25 misses centres near the border).
+THRESHOLDS = {"paper": 25.0, "subpixel-peak": 25.0, "moire": 5.0}
+
+
+def default_threshold(estimator: str) -> float:
+    """The default Hough threshold of `estimator` (:data:`THRESHOLDS`).
+
+    Examples
+    --------
+    >>> default_threshold("paper"), default_threshold("moire")
+    (25.0, 5.0)
+    """
+    return THRESHOLDS[check_estimator(estimator, IMAGE_ESTIMATORS)]
 
 
 def check_estimator(estimator, allowed=ESTIMATORS) -> str:
@@ -765,7 +821,7 @@ def detection_params(shape, max_centers=1, window=16, angle_step=5.0, smoothing=
                      threshold=25.0, max_displacement=None, margin=None, bin_size=None,
                      angle=None, refine=True, estimator="moire") -> DetectionParams:
     """Check the parameters of :func:`find_ring_centers` for an image of `shape`."""
-    estimator = check_estimator(estimator, ("paper", "subpixel-peak", "moire"))
+    estimator = check_estimator(estimator, IMAGE_ESTIMATORS)
     window, angle_step, smoothing, threshold, max_centers = _check_params(
         window, angle_step, smoothing, threshold, max_centers, shape
     )

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from napari_moire import (
+    disparity_map,
     find_ring_centers,
     match,
     measure_disparity,
@@ -60,7 +61,7 @@ def test_detector_starts_on_the_moire_layer_not_on_left(viewer_with, run_widget,
     assert widget.inputs.moire.value is moire
     run_widget(widget)
     assert widget.output.result.found, widget.status.value
-    assert widget.table.rows[0]["disparity (px)"] == pytest.approx(3.0, abs=0.15)
+    assert widget.table.rows[0]["disparity"] == pytest.approx(3.0, abs=0.15)
 
 
 def test_detector_follows_the_newest_moire_until_the_user_picks(viewer_with, run_widget):
@@ -180,13 +181,15 @@ def test_bad_remembered_settings_are_ignored_with_a_warning(module, name, text, 
 
 # -- 4. one set of defaults: the core's signatures ----------------------------------------
 CORE_OF = {"DetectWidget": find_ring_centers, "MeasureWidget": measure_disparity,
-           "PipelineWidget": measure_disparity, "MatchWidget": match}
+           "PipelineWidget": measure_disparity, "MatchWidget": match,
+           "StereoWidget": disparity_map}
 
 
 @pytest.mark.parametrize("name", list(CORE_OF))
 def test_widget_defaults_are_the_core_defaults(name, make_napari_viewer):
     module = {"DetectWidget": "_detect", "MeasureWidget": "_measure",
-              "PipelineWidget": "_pipeline", "MatchWidget": "_match"}[name]
+              "PipelineWidget": "_pipeline", "MatchWidget": "_match",
+              "StereoWidget": "_stereo"}[name]
     widget = widget_class(module, name)(make_napari_viewer())
     core = inspect.signature(CORE_OF[name]).parameters
     arguments = widget.arguments()
@@ -205,6 +208,51 @@ def test_pipeline_is_measure_disparity_with_its_defaults(viewer_with):
     result = run_pipeline(left, right).result
     expected = measure_disparity(left.data, right.data)
     assert result.disparity == expected.disparity and result.score == expected.score
+
+
+@pytest.mark.parametrize("name", ["DetectWidget", "MeasureWidget"])
+def test_one_threshold_story_per_estimator(name, make_napari_viewer):
+    from napari_moire.hough import ESTIMATORS, IMAGE_ESTIMATORS, THRESHOLDS
+
+    module = {"DetectWidget": "_detect", "MeasureWidget": "_measure"}[name]
+    widget = widget_class(module, name)(make_napari_viewer())
+    estimator, threshold = widget.parameters.estimator, widget.parameters.threshold
+    core = inspect.signature(CORE_OF[name]).parameters
+    assert estimator.value == core["estimator"].default
+    assert list(estimator.choices) == list(IMAGE_ESTIMATORS if name == "DetectWidget"
+                                           else ESTIMATORS)
+    for choice in estimator.choices:
+        estimator.value = choice
+        arguments = widget.arguments()
+        assert arguments["estimator"] == choice and arguments["threshold"] is None
+        if choice in THRESHOLDS:  # the core's own default, shown, never restated
+            assert threshold.enabled
+            assert threshold.native.text() == f"auto ({THRESHOLDS[choice]:g} lines)"
+        else:
+            assert not threshold.enabled and threshold.native.text() == "not used"
+    estimator.value = "paper"
+    assert widget.changed_parameters() == ["estimator"]
+    threshold.value = 12.0  # a threshold the user set is passed, while it applies
+    assert widget.arguments()["threshold"] == 12.0
+    if "pairs" in estimator.choices:
+        estimator.value = "pairs"
+        assert widget.arguments()["threshold"] is None
+
+
+def test_the_estimator_of_the_measure_widget_runs(viewer_with, run_widget):
+    from napari_moire._widgets._measure import MeasureWidget
+
+    viewer = viewer_with("random_dots")
+    left, right = viewer.layers["left"].data, viewer.layers["right"].data
+    widget = MeasureWidget(viewer)
+    for estimator, threshold in (("moire", None), ("paper", 0.0)):
+        widget.parameters.estimator.value = estimator
+        widget.parameters.threshold.value = -1.0 if threshold is None else threshold
+        output = run_widget(widget)
+        expected = measure_disparity(left, right, estimator=estimator, threshold=threshold)
+        assert output.result.estimator == estimator and output.result.found
+        assert output.result.disparity == expected.disparity
+        assert output.result.score == expected.score
 
 
 def test_a_changed_core_default_reaches_the_field():
@@ -274,7 +322,7 @@ def test_key_columns_are_visible_without_scrolling(viewer_with, run_widget):
     run_widget(widget)
     table = widget.table.table.native
     columns = [table.horizontalHeaderItem(k).text() for k in range(table.columnCount())]
-    assert columns[:3] == ["region", "disparity (px)", "depth (mm)"]
+    assert columns[:3] == ["region", "disparity", "depth"]
     right_edge = sum(table.columnWidth(k) for k in range(3))
     assert right_edge <= table.viewport().width()
 
@@ -377,8 +425,48 @@ def test_match_decision_says_what_it_rested_on(viewer_with, run_widget):
     widget = MatchWidget(viewer)
     run_widget(widget)
     best = widget.table.rows[0]
-    assert f"{best['score']:.3f} ≥ {best['threshold']:.3f}" in best["decision"]
-    assert "σ above chance" in best["decision"]
+    assert f"{best['score']:.3f} ≥ {best['threshold']:.3f}" in best["reason"]
+    assert "σ above chance" in best["reason"]
+
+
+# -- 8. messages in the user's terms -------------------------------------------------------
+@pytest.mark.parametrize("shape", [(1, 1), (3, 3)])
+@pytest.mark.parametrize("module, name", ALL)
+def test_a_tiny_or_blank_layer_gets_a_message_in_the_users_terms(module, name, shape,
+                                                                  make_napari_viewer,
+                                                                  run_widget, notifications):
+    viewer = make_napari_viewer()
+    image = np.full(shape, 0.5) if shape == (1, 1) else np.random.default_rng(0).random(shape)
+    viewer.add_image(image, name="left")
+    viewer.add_image(image.copy(), name="right")
+    widget = widget_class(module, name)(viewer)
+    run_widget(widget)
+    said = widget.status.value + " ".join(notifications["error"])
+    for leak in ("random_dots", "The parameter", "dimensional", "unexpected", "Traceback"):
+        assert leak not in said, said
+    if shape == (1, 1) and name not in ("MatchWidget", "StereoWidget"):
+        assert "layer 'left' is blank" in said or "layer 'right' is blank" in said, said
+
+
+def test_one_rule_for_two_valued_dot_files_cli_and_widgets(make_napari_viewer, run_widget,
+                                                           tmp_path, capsys):
+    import imageio.v3 as iio
+
+    from napari_moire.cli import main
+
+    dots = random_dots((128, 128), seed=2)
+    moire = np.where(superimpose(dots, dots, 5.0, (50.0, 80.0)), 0, 255).astype(np.uint8)
+    iio.imwrite(tmp_path / "moire.png", moire)  # black dots on white
+    assert main(["center", str(tmp_path / "moire.png"), "--angle", "5", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)["centers"][0]
+    viewer = make_napari_viewer()
+    viewer.add_image(moire, name="Moiré (file)")
+    widget = DetectWidget(viewer)
+    widget.parameters.angle.value = 5.0
+    (row,) = run_widget(widget).result.to_records()
+    assert (row["center_row"], row["center_col"]) == (printed["center_row"],
+                                                      printed["center_col"])
+    assert np.hypot(row["center_row"] - 50.0, row["center_col"] - 80.0) < 0.5
 
 
 # -- 9. no display --------------------------------------------------------------------------
@@ -472,7 +560,7 @@ def test_multiscale_labels_are_read_at_full_size(viewer_with, run_widget, notifi
     run_widget(widget)
     assert not notifications["error"], notifications["error"]
     rows = {row["region"]: row for row in widget.table.rows}
-    assert rows["region 1"]["disparity (px)"] == pytest.approx(4.0, abs=0.1)
+    assert rows[1]["disparity"] == pytest.approx(4.0, abs=0.1)
 
 
 def test_superimpose_slider_notices_in_place_edits(viewer_with, run_widget):
@@ -558,3 +646,34 @@ def test_explorer_rings_follow_the_dragged_centre_and_d_stays(viewer_with, run_w
     widget.parameters.angle.value = 3.0  # the angle too
     np.testing.assert_allclose(found.data[0], fixed_point_from_disparity(
         (0.0, 3.0), 3.0, [63.5, 63.5]), atol=1.0)
+
+
+# -- one serializer per result type: the widgets' tables are the results' records ----------
+def test_the_tables_are_the_results_records(viewer_with, run_widget):
+    from napari_moire._widgets._stereo import StereoWidget
+    from napari_moire.samples import CameraParameters
+
+    viewer = viewer_with("two_regions")
+    measure = MeasureWidget(viewer)
+    for name, value in (("focal_px", 1000.0), ("baseline", 100.0), ("doffs", 2.0)):
+        measure.parameters[name].value = value
+    result = run_widget(measure).result
+    camera = CameraParameters(1000.0, 100.0, 2.0, "mm")
+    assert measure.table.rows == result.to_records(camera)
+    run_widget(SuperimposeWidget(viewer))
+    detect = DetectWidget(viewer)
+    detect.parameters.max_centers.value = 2
+    rings = run_widget(detect).result
+    info = viewer.layers["Moiré (left, right)"].metadata["napari_moire"]
+    assert detect.table.rows == rings.to_records(info["angle"], info["center"])
+    assert {round(row["disparity"]) for row in detect.table.rows} == {0, 4}
+    stereo = StereoWidget(viewer)
+    stereo.parameters.max_disparity.value = 16
+    dense = run_widget(stereo).result[0]
+    assert stereo.table.rows == dense.to_records()
+
+    faces = viewer_with("faces")
+    match = MatchWidget(faces)
+    ranking = run_widget(match).result
+    names = [layer.name for layer in match.inputs.candidates.value]
+    assert match.table.rows == ranking.to_records(names=names)

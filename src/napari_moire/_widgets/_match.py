@@ -7,12 +7,14 @@ is added so the rings (or their absence) can be seen.
 
 from __future__ import annotations
 
-import math
 import os
 import re
 
 from .. import identify, match
-from ..matching._settings import rotation_steps
+from ..matching._pairs import features
+from ..matching._settings import rotation_steps, settings
+from ..matching.score import image_shape
+from ..superimpose import rotate_dots
 from ._base import (
     StageWidget,
     check_cancelled,
@@ -86,6 +88,15 @@ def _options(method, density, average, tolerance, max_shift, max_rotation, min_s
     return options
 
 
+def best_moire(probe, candidate, angle: float, options: dict):
+    """``match(probe, candidate, angle, **options).moire`` without the search: the
+    probe's dots and the candidate's rotated by `angle` about the image centre (the
+    ranking has compared them already; a second search would hold Cancel up)."""
+    s = settings(image_shape(probe, "probe"), angle, **options)
+    a, b = features(probe, "probe", s).dots, features(candidate, "candidate", s).dots
+    return a | rotate_dots(b, angle, s.center)
+
+
 def _with_layer_names(exc, probe, candidates, images, angle, options):
     """`exc` of the core, saying which layer it is about.
 
@@ -109,14 +120,6 @@ def _with_layer_names(exc, probe, candidates, images, angle, options):
             role = "the probe" if layer is probe else "candidate"
             return type(exc)(f"{role} layer {layer.name!r}: {message}")
     return exc
-
-
-def _decision(score, threshold, significance, is_match) -> str:
-    sign = "≥" if is_match else "<"
-    text = f"score {score:.3f} {sign} {threshold:.3f} needed"
-    if math.isfinite(significance):
-        text += f", {significance:.1f} σ above chance"
-    return text
 
 
 def match_steps(probe, candidates=(), angle: float = CORE["angle"],
@@ -144,27 +147,13 @@ def match_steps(probe, candidates=(), angle: float = CORE["angle"],
         ranking = identify(probe_array, gallery, angle, progress=check_cancelled, **options)
         yield "candidates ranked"
         best = ranking.best
-        moire = match(probe_array, gallery[best], angle, **options).moire
+        moire = best_moire(probe_array, gallery[best], angle, options)
     except ValueError as exc:
         raise _with_layer_names(exc, probe, candidates, [probe_array, *gallery], angle,
                                 options) from None
     yield "Moiré of the best candidate"
 
-    rows = []
-    for rank, k in enumerate(ranking.order, start=1):
-        rows.append({
-            "rank": rank,
-            "candidate": candidates[k].name,
-            "match": bool(ranking.is_match[k]),
-            "score": float(ranking.scores[k]),
-            "threshold": float(ranking.thresholds[k]),
-            "significance": float(ranking.significance[k]),
-            "decision": _decision(ranking.scores[k], ranking.thresholds[k],
-                                  ranking.significance[k], ranking.is_match[k]),
-            "shift row (px)": float(ranking.shifts[k][0]),
-            "shift col (px)": float(ranking.shifts[k][1]),
-            "rotation (deg)": float(ranking.rotations[k]),
-        })
+    rows = ranking.to_records(names=[layer.name for layer in candidates])
     name = candidates[best].name
     # beside the probe, so that both stay visible
     beside = (0.0, probe_array.shape[1] + max(4.0, probe_array.shape[1] / 8.0))

@@ -2,9 +2,9 @@
 
 Built to be extended (e.g. by a disparity-map widget): :func:`camera_widgets`
 gives the optional calibration fields, :func:`camera_from` reads them (``None``
-when depth is off), :func:`result_row` turns any ``DisparityResult`` into a
-table record (with depth when a camera is given), and the widget's table is a
-generic :class:`~._table.ResultsTable`.
+when depth is off), the table rows are the result's own
+(``DisparityResult.to_records``, with depth when a camera is given, as the CLI
+prints them), and the widget's table is a generic :class:`~._table.ResultsTable`.
 """
 
 from __future__ import annotations
@@ -15,15 +15,15 @@ import numpy as np
 from magicgui.widgets import FloatSpinBox, LineEdit, PushButton
 
 from .. import depth_from_disparity, measure_disparity
+from ..hough import ESTIMATORS
 from ..samples import CameraParameters
-from ._base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
-from ._fields import core_defaults, core_field, density_field
+from ._base import StageWidget, layer_picker, pair_pickers, run_steps
+from ._fields import core_defaults, core_field, density_field, estimator_fields
 from ._layers import MARK, StageOutput, dot_array, label_layer, output_tuple
 from ._table import ResultsTable
 
 __all__ = ["MeasureWidget", "measure_steps", "measure_layers", "camera_widgets",
-           "camera_from", "result_row", "summarize", "disparity_points", "labels_array",
-           "decision", "MEASURE"]
+           "camera_from", "summarize", "disparity_points", "labels_array", "MEASURE"]
 
 #: Defaults of :func:`napari_moire.measure_disparity`, which the widget starts from.
 MEASURE = core_defaults(measure_disparity)
@@ -56,36 +56,6 @@ def camera_from(focal_px: float, baseline: float, doffs: float = 0.0,
     if focal_px <= 0 or baseline <= 0:
         return None
     return CameraParameters(float(focal_px), float(baseline), float(doffs), unit or "mm")
-
-
-def decision(result) -> str:
-    """What a ``DisparityResult``'s verdict rests on: the core's reason (why not; on
-    success, the evidence), else the dot pairs its rings explain against chance."""
-    if result.reason or not result.found:
-        return result.reason
-    sigmas = (result.support - result.chance) / math.sqrt(max(result.chance, 1.0))
-    return (f"rings: {int(result.support)} dots paired vs "
-            f"{result.chance:.0f} by chance ({sigmas:.0f} σ)")
-
-
-def result_row(region, result, camera: CameraParameters | None = None) -> dict:
-    """A table record of one ``DisparityResult`` (the key columns first)."""
-    row = {"region": region, "disparity (px)": float(result.disparity)}
-    if camera is not None:
-        row[f"depth ({camera.unit})"] = float(
-            depth_from_disparity(result.disparity, camera.focal_px, camera.baseline,
-                                 camera.doffs))
-    row.update({
-        "found": bool(result.found),
-        "vertical (px)": float(result.vector[0]),
-        "centre row": float(result.center[0]),
-        "centre col": float(result.center[1]),
-        "score (lines)": float(result.score),
-        "support (dots)": int(result.support),
-        "chance (dots)": float(result.chance),
-        "reason": decision(result),
-    })
-    return row
 
 
 def labels_array(labels, shape):
@@ -161,7 +131,7 @@ def summarize(left, result, camera: CameraParameters | None = None, label_array=
         entries = [(f"region {value}", value, r) for value, r in result.regions.items()]
     else:
         entries, label_array = [("whole image", None, result)], None
-    rows = [result_row(region, r, camera) for region, _, r in entries]
+    rows = result.to_records(camera)
     found = [(region, r) for region, _, r in entries if r.found]
     if found:
         message = "; ".join(f"{region}: d = {round(r.disparity, 3) + 0.0:+.3f} px"
@@ -175,15 +145,19 @@ def summarize(left, result, camera: CameraParameters | None = None, label_array=
 def measure_steps(left, right, angle: float = MEASURE["angle"], regions=None,
                   density: float = MEASURE["density"],
                   max_disparity: int | None = MEASURE["max_disparity"], focal_px: float = 0.0,
-                  baseline: float = 0.0, doffs: float = 0.0, unit: str = "mm"):
+                  baseline: float = 0.0, doffs: float = 0.0, unit: str = "mm",
+                  estimator: str = MEASURE["estimator"],
+                  threshold: float | None = MEASURE["threshold"]):
     """Steps of :func:`measure_layers` (a generator, for the widget's worker)."""
     camera = camera_from(focal_px, baseline, doffs, unit)
     left_dots = dot_array(left, density)
+    yield "left image as dots"
     right_dots = dot_array(right, density)
     label_array = labels_array(regions, left_dots.shape)
-    yield "dots ready"
+    yield "right image as dots"
     result = measure_disparity(left_dots, right_dots, angle, label_array,
-                               max_disparity=max_disparity)
+                               max_disparity=max_disparity, estimator=estimator,
+                               threshold=threshold)
     yield "measured"
     rows, layers, message, notice = summarize(left, result, camera, label_array)
     return StageOutput(layers, rows, result, message, notice)
@@ -192,7 +166,9 @@ def measure_steps(left, right, angle: float = MEASURE["angle"], regions=None,
 def measure_layers(left, right, angle: float = MEASURE["angle"], regions=None,
                    density: float = MEASURE["density"],
                    max_disparity: int | None = MEASURE["max_disparity"], focal_px: float = 0.0,
-                   baseline: float = 0.0, doffs: float = 0.0, unit: str = "mm") -> StageOutput:
+                   baseline: float = 0.0, doffs: float = 0.0, unit: str = "mm",
+                   estimator: str = MEASURE["estimator"],
+                   threshold: float | None = MEASURE["threshold"]) -> StageOutput:
     """Disparity (and depth) of a stereo pair of layers, for the whole image or per region.
 
     Parameters
@@ -208,6 +184,9 @@ def measure_layers(left, right, angle: float = MEASURE["angle"], regions=None,
         (`max_disparity` None: the range the image can show).
     focal_px, baseline, doffs, unit
         Camera for depth Z = f·B / (d + doffs); focal length or baseline 0: no depth.
+    estimator, threshold
+        The centre estimator of :func:`napari_moire.measure_disparity` and, for the
+        Hough-based ones, the threshold (None: the estimator's default).
 
     Returns
     -------
@@ -219,24 +198,20 @@ def measure_layers(left, right, angle: float = MEASURE["angle"], regions=None,
         region).
     """
     return run_steps(measure_steps(left, right, angle, regions, density, max_disparity,
-                                   focal_px, baseline, doffs, unit))
+                                   focal_px, baseline, doffs, unit, estimator, threshold))
 
 
 class MeasureWidget(StageWidget):
     """Dock widget: left/right, angle, optional regions and camera → table, points, CSV."""
 
     title = "Measure disparity / depth"
-    n_steps = 2
+    n_steps = 3
     steps = staticmethod(measure_steps)
 
     def __init__(self, napari_viewer):
         viewer = napari_viewer
-        left = layer_picker(viewer, "left", order=prefer_left,
-                            tooltip="Left image of the pair (any 2-D image; dot layers are "
-                                    "used as they are)")
-        right = layer_picker(viewer, "right", order=prefer_right,
-                             tooltip="Right image: right[:, x] = left[:, x + d] for "
-                                     "disparity d")
+        left, right = pair_pickers(viewer, "Left image of the pair (any 2-D image; dot "
+                                           "layers are used as they are)")
         regions = layer_picker(viewer, "regions", ("labels",), optional=True,
                                tooltip="Optional Labels layer: each region (label > 0) is "
                                        "measured on its own")
@@ -252,13 +227,15 @@ class MeasureWidget(StageWidget):
                                    tooltip="Largest |d| searched, pixels; 0 = the range whose "
                                            "ring centre the image can show (at most 64 px). "
                                            "An answer on the edge of the range is no answer.")
+        estimator, threshold = estimator_fields(f, ESTIMATORS)
         self.camera_button = PushButton(
             name="camera_from_layer", text="Camera from layer metadata",
             tooltip="Fill the camera fields from the left layer's metadata, when it has a "
                     "calibration (the Motorcycle sample does)")
         self.table = ResultsTable("disparity")
         super().__init__(viewer, [left, right, regions],
-                         [angle, density_field(f), max_disparity, *camera_widgets()],
+                         [angle, estimator, threshold, density_field(f), max_disparity,
+                          *camera_widgets()],
                          extra=[self.table], actions=[self.camera_button])
         self.camera_button.changed.connect(self.camera_from_layer)
 

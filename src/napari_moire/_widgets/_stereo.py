@@ -14,16 +14,21 @@ and Cancel stops at the next step (well under a second).
 from __future__ import annotations
 
 import numpy as np
-from magicgui.widgets import ComboBox, FloatSpinBox, PushButton, SpinBox
+from magicgui.widgets import PushButton
 
-from ..stereo import DEFAULT_REFINE, REFINEMENTS, count_steps, depth_map, iter_disparity_map
-from ._base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
+from ..stereo import REFINEMENTS, count_steps, depth_map, disparity_map, iter_disparity_map
+from ._base import StageWidget, pair_pickers, run_steps
+from ._fields import core_choice, core_defaults, core_field
 from ._layers import StageOutput, image_array, output_tuple
 from ._measure import MeasureWidget, camera_from, camera_widgets
 from ._table import ResultsTable
 
 __all__ = ["StereoWidget", "disparity_map_layers", "disparity_map_steps", "open_3d_view",
-           "status_rows", "stereo_layers"]
+           "stereo_layers"]
+
+
+#: Defaults of :func:`napari_moire.disparity_map`, which the widget starts from.
+DMAP = core_defaults(disparity_map)
 
 
 def _limits(values) -> tuple[float, float]:
@@ -34,13 +39,6 @@ def _limits(values) -> tuple[float, float]:
         return 0.0, 1.0
     low, high = (float(v) for v in np.percentile(finite, [1, 99]))
     return (low, high) if high > low else (low - 0.5, high + 0.5)
-
-
-def status_rows(result) -> list:
-    """One table record per status present: reason, pixels, share of the image."""
-    total = int(np.asarray(result.status).size)
-    return [{"status": reason, "pixels": count, "share": count / total}
-            for reason, count in result.reasons().items()]
 
 
 def stereo_layers(left, result, depth=None, camera=None) -> list:
@@ -70,9 +68,10 @@ def stereo_layers(left, result, depth=None, camera=None) -> list:
     return layers
 
 
-def disparity_map_steps(left, right, max_disparity: int = 64, min_disparity: int = 0,
-                        refine: str = DEFAULT_REFINE, angle: float = 5.0,
-                        min_confidence: float = 0.0, focal_px: float = 0.0,
+def disparity_map_steps(left, right, max_disparity: int = DMAP["max_disparity"],
+                        min_disparity: int = DMAP["min_disparity"],
+                        refine: str = DMAP["refine"], angle: float = DMAP["angle"],
+                        min_confidence: float = DMAP["min_confidence"], focal_px: float = 0.0,
                         baseline: float = 0.0, doffs: float = 0.0, unit: str = "mm"):
     """Steps of :func:`disparity_map_layers` (a generator, for the widget's worker).
 
@@ -104,12 +103,13 @@ def disparity_map_steps(left, right, max_disparity: int = 64, min_disparity: int
     else:
         reasons = result.reasons()
         message = notice = f"no valid pixel: mostly {max(reasons, key=reasons.get)}"
-    return StageOutput(layers, status_rows(result), (result, depth, camera), message, notice)
+    return StageOutput(layers, result.to_records(), (result, depth, camera), message, notice)
 
 
-def disparity_map_layers(left, right, max_disparity: int = 64, min_disparity: int = 0,
-                         refine: str = DEFAULT_REFINE, angle: float = 5.0,
-                         min_confidence: float = 0.0, focal_px: float = 0.0,
+def disparity_map_layers(left, right, max_disparity: int = DMAP["max_disparity"],
+                         min_disparity: int = DMAP["min_disparity"],
+                         refine: str = DMAP["refine"], angle: float = DMAP["angle"],
+                         min_confidence: float = DMAP["min_confidence"], focal_px: float = 0.0,
                          baseline: float = 0.0, doffs: float = 0.0,
                          unit: str = "mm") -> StageOutput:
     """Per-pixel disparity map (and depth) of a stereo pair of layers, as napari layers.
@@ -164,27 +164,25 @@ class StereoWidget(StageWidget):
 
     def __init__(self, napari_viewer):
         viewer = napari_viewer
-        left = layer_picker(viewer, "left", order=prefer_left,
-                            tooltip="Left image of a rectified pair (gray or RGB)")
-        right = layer_picker(viewer, "right", order=prefer_right,
-                             tooltip="Right image: right[:, x] = left[:, x + d] for disparity d")
-        max_disparity = SpinBox(name="max_disparity", label="max disparity (px)", value=64,
-                                min=-10000, max=10000,
-                                tooltip="Largest disparity searched; it must exceed the "
-                                        "scene's by a pixel or more")
-        min_disparity = SpinBox(name="min_disparity", label="min disparity (px)", value=0,
-                                min=-10000, max=10000, tooltip="Smallest disparity searched")
-        refine = ComboBox(name="refine", label="sub-pixel refinement", choices=REFINEMENTS,
-                          value=DEFAULT_REFINE,
-                          tooltip="moire: circular Moiré rings in 24 px windows; lk: "
-                                  "Lucas-Kanade; none: SGBM's own parabola")
-        angle = FloatSpinBox(name="angle", label="angle (deg)", value=5.0, min=-45.0, max=45.0,
-                             step=0.5, tooltip="Rotation of the Moiré step, degrees, "
-                                               "counter-clockwise (paper: 5)")
-        min_confidence = FloatSpinBox(
-            name="min_confidence", label="min confidence", value=0.0, min=0.0, max=0.99,
-            step=0.05, tooltip="Also leave out pixels whose probability of an error under "
-                               "1 px is below this (0 keeps every checked pixel)")
+        left, right = pair_pickers(viewer, "Left image of a rectified pair (gray or RGB)")
+        f = disparity_map
+        max_disparity = core_field(f, "max_disparity", label="max disparity (px)",
+                                   minimum=-10000, maximum=10000,
+                                   tooltip="Largest disparity searched; it must exceed the "
+                                           "scene's by a pixel or more")
+        min_disparity = core_field(f, "min_disparity", label="min disparity (px)",
+                                   minimum=-10000, maximum=10000,
+                                   tooltip="Smallest disparity searched")
+        refine = core_choice(f, "refine", REFINEMENTS, label="sub-pixel refinement",
+                             tooltip="moire: circular Moiré rings in 24 px windows; lk: "
+                                     "Lucas-Kanade; none: SGBM's own parabola")
+        angle = core_field(f, "angle", label="angle (deg)", minimum=-45.0, maximum=45.0,
+                           step=0.5, tooltip="Rotation of the Moiré step, degrees, "
+                                             "counter-clockwise (paper: 5)")
+        min_confidence = core_field(
+            f, "min_confidence", label="min confidence", minimum=0.0, maximum=0.99, step=0.05,
+            tooltip="Also leave out pixels whose probability of an error under 1 px is below "
+                    "this (0 keeps every checked pixel)")
         self.camera_button = PushButton(
             name="camera_from_layer", text="Camera from layer metadata",
             tooltip="Fill the camera fields from the left layer's metadata, when it has a "
@@ -215,7 +213,6 @@ class StereoWidget(StageWidget):
 
     def present(self, output: StageOutput, protect=()):
         super().present(output, protect)
-        self.table.set_rows(output.rows)
         self.view_button.enabled = output.result[1] is not None
 
     def open_3d_view(self, *_, show: bool = True):
