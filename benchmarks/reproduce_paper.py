@@ -245,6 +245,7 @@ def face_trials(seeds: int) -> dict:
     The faces are photo 1 of ORL subjects s1-s4 from ``../shared/datasets/orl_faces``.
     """
     import imageio.v3 as iio
+
     from napari_moire.similarity import add_noise
 
     folder = ROOT.parent / "shared" / "datasets" / "orl_faces"

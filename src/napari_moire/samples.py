@@ -23,6 +23,7 @@ faces           ``face A`` … ``face E``, ``probe``
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
 import numpy as np
 
 from .synthetic import random_dot_stereo_pair
