@@ -358,7 +358,7 @@ def test_identify_takes_a_stack_a_list_or_a_folder(tmp_path):
 def test_identify_reports_progress_and_takes_match_options():
     calls = []
     result = identify(GALLERY[0], GALLERY, method="paper", progress=lambda *a: calls.append(a))
-    assert calls == [(k, 5) for k in range(1, 6)] and result.method == "paper"
+    assert calls == [(0, 5)] * 5 + [(k, 5) for k in range(1, 6)] and result.method == "paper"
     with pytest.raises(TypeError, match="unknown option"):
         identify(GALLERY[0], GALLERY, tolerence=2.0)
 
@@ -585,3 +585,21 @@ def test_the_decision_table_in_the_docs_is_the_benchmarks():
     report = (ROOT / "docs" / "benchmarks.md").read_text(encoding="utf-8")
     assert doc.group(1).strip() in report, (
         "docs/matching.md's decision table is stale: run benchmarks/bench_matching.py")
+
+
+def test_large_images_are_compared_one_at_a_time_with_progress_after_each():
+    """Past the kernel's bytes a block is one image: progress (and a widget's Cancel)
+    comes after each comparison, not after the whole gallery; the numbers do not change."""
+    from napari_moire.matching._pairs import block_size
+    from napari_moire.matching._settings import settings
+
+    assert block_size(settings((112, 92), 3.0)) == 64
+    assert block_size(settings((512, 512), 3.0)) == 1
+    images = [ndimage.gaussian_filter(np.random.default_rng(k).random((512, 512)), 1.5) * 255
+              for k in range(3)]
+    calls = []
+    probe = add_noise(images[1], 10.0, seed=0)
+    result = identify(probe, images, progress=lambda *a: calls.append(a))
+    assert calls == [(0, 3)] * 3 + [(1, 3), (2, 3), (3, 3)]
+    assert result.best == 1 and result.found
+    assert result.scores[1] == pytest.approx(match(probe, images[1]).score, rel=1e-6)

@@ -197,6 +197,9 @@ def _window_transform(size: tuple, reach: int) -> tuple[np.ndarray, np.ndarray]:
 #: Bytes of the intermediate products of one block of gallery images in :func:`pair_scores`.
 _BLOCK_BYTES = 2 ** 25
 
+#: Largest probe kernel of the batched products (bytes); beyond it, one FFT per image.
+_KERNEL_BYTES = 2 ** 27
+
 
 @dataclass(frozen=True)
 class Bank:
@@ -222,9 +225,19 @@ class Bank:
 
 
 def block_size(s: Settings) -> int:
-    """Gallery images per block of :func:`pair_scores` (its unit of progress too)."""
+    """Gallery images per block of :func:`pair_scores` (its unit of progress too).
+
+    One image per block (the FFT of each comparison) where the probe's kernel of the
+    batched products (two kinds of dots at most) would exceed ``_KERNEL_BYTES``: on
+    large images it costs more to make, and to hold, than the comparisons it saves,
+    and a block of them would report no progress for seconds.
+    """
     size = canvas(s)
-    per_image = size[0] * 2 * len(s.rotations) * (2 * s.reach + 1) * 8
+    width = 2 * s.reach + 1
+    kernel = size[0] * 2 * (size[1] // 2 + 1) * len(s.rotations) * width * 8
+    if kernel > _KERNEL_BYTES:
+        return 1
+    per_image = size[0] * 2 * len(s.rotations) * width * 8
     return int(max(1, min(64, _BLOCK_BYTES // per_image)))
 
 

@@ -170,8 +170,9 @@ class _Row:
     reasons: list
 
 
-def references(items, names, s: Settings) -> Bank:
-    """Prepare every gallery image once (dots, partner maps and their spectra)."""
+def references(items, names, s: Settings, progress=None) -> Bank:
+    """Prepare every gallery image once (dots, partner maps and their spectra);
+    ``progress(0, len(items))`` after each image (none is compared yet)."""
     feats = []
     for item, label in zip(items, names, strict=True):
         f = features(item, f"gallery image {label}", s)
@@ -183,6 +184,8 @@ def references(items, names, s: Settings) -> Bank:
                 "resize them)"
             )
         feats.append(f)
+        if progress is not None:
+            progress(0, len(items))
     return bank(feats, s)
 
 
@@ -246,17 +249,18 @@ def prepare_gallery(gallery, angle: float = 3.0, **options) -> PreparedGallery:
                     options)
 
 
-def _prepare(items, names, shape, angle, options: dict) -> PreparedGallery:
+def _prepare(items, names, shape, angle, options: dict, progress=None) -> PreparedGallery:
     s = settings(shape, angle, **options)
-    return PreparedGallery(names, s, references(items, names, s))
+    return PreparedGallery(names, s, references(items, names, s, progress))
 
 
-def _prepared(gallery, shape, angle, options: dict, caller: str) -> PreparedGallery:
+def _prepared(gallery, shape, angle, options: dict, caller: str,
+              progress=None) -> PreparedGallery:
     """The gallery as prepared: as given, or prepared now for images of `shape`."""
     check_options(options, MATCH_OPTIONS, caller)
     if not isinstance(gallery, PreparedGallery):
         items, names = as_collection(gallery, "gallery")
-        return _prepare(items, names, shape, angle, options)
+        return _prepare(items, names, shape, angle, options, progress)
     if options or angle != gallery.settings.angle:
         given = ", ".join([f"angle={angle}"] * (angle != gallery.settings.angle) + list(options))
         raise ValueError(
@@ -314,8 +318,10 @@ def identify(probe, gallery, angle: float = 3.0, *, progress=None, **options) ->
     angle : float, optional
         Moiré rotation θ, degrees, counter-clockwise positive (paper: 3).
     progress : callable, optional
-        ``progress(done, total)`` after each block of gallery images (each image for
-        ``method="paper"``).
+        ``progress(done, total)``: ``(0, total)`` after each gallery image prepared
+        (not for a prepared gallery), then ``(done, total)`` after each block of gallery
+        images compared (each image for ``method="paper"``, and for images so large that
+        one comparison is already a block). A callback that raises stops the call there.
     **options
         Any keyword option of :func:`~napari_moire.match` (``method``, ``far``,
         ``max_shift``, ...).
@@ -341,7 +347,8 @@ def identify(probe, gallery, angle: float = 3.0, *, progress=None, **options) ->
     >>> int(result.is_match.sum())
     1
     """
-    prepared = _prepared(gallery, image_shape(probe, "probe"), angle, options, "identify")
+    prepared = _prepared(gallery, image_shape(probe, "probe"), angle, options, "identify",
+                         progress)
     s, names = prepared.settings, prepared.names
     row = score_probe(probe, prepared.bank, s, progress)
     order = ranking(row.scores)
