@@ -309,6 +309,10 @@ def report(results, conf_rows, every, seed=0):
          f"{pooled['moire']['median']:.3f} px / {100 * pooled['moire']['no_answer']:.1f} %",
          f"skimage phase_cross_correlation {pooled['skimage']['median']:.3f} px, "
          f"cv2.phaseCorrelate {pooled['cv2']['median']:.3f} px"),
+        (f"same tiles, scene by scene ({' / '.join(results)}): median |error|",
+         " / ".join(f"{r[0]['moire']['median']:.3f}" for r in results.values()) + " px",
+         "skimage phase_cross_correlation "
+         + " / ".join(f"{r[0]['skimage']['median']:.3f}" for r in results.values()) + " px"),
         ("same tiles: gross errors (> 1 px) among napari-moire's answers",
          f"{100 * pooled['moire']['gross']:.1f} %",
          f"phase correlation (answers every tile): {100 * pooled['skimage']['gross']:.1f} % / "

@@ -63,8 +63,13 @@ def test_ranking_records_name_the_gallery_and_say_what_the_decision_rested_on():
     rows = ranking.to_records(top=2, probe="p", names=faces.names)
     assert [row["rank"] for row in rows] == [1, 2] and rows[0]["probe"] == "p"
     assert rows[0]["gallery"] == faces.names[faces.probe_index] and rows[0]["is_match"]
-    assert rows[0]["reason"].startswith(f"score {rows[0]['score']:.3f} ≥ ")
-    assert " < " in rows[1]["reason"] and not rows[1]["is_match"]
+    best = rows[0]
+    assert best["reason"].startswith(f"share {best['share']:.2f} ≥ {best['threshold']:.2f} "
+                                     "needed")  # the decision's statistic, not the score
+    assert best["share"] >= best["threshold"] and not rows[1]["is_match"]
+    assert (" < " in rows[1]["reason"]) or ("not beyond chance" in rows[1]["reason"])
+    for row in ranking.to_records():  # the reason never contradicts the decision
+        assert row["is_match"] == (" ≥ " in row["reason"]), row
     (single,) = nm.match(faces.probe, faces.gallery[faces.probe_index]).to_records()
     assert single["is_match"] and single["score"] == pytest.approx(rows[0]["score"])
     assert set(single) == set(rows[0]) - {"probe", "rank", "gallery"}

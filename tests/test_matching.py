@@ -358,7 +358,8 @@ def test_identify_takes_a_stack_a_list_or_a_folder(tmp_path):
 def test_identify_reports_progress_and_takes_match_options():
     calls = []
     result = identify(GALLERY[0], GALLERY, method="paper", progress=lambda *a: calls.append(a))
-    assert calls == [(0, 5)] * 5 + [(k, 5) for k in range(1, 6)] and result.method == "paper"
+    assert [c for c in calls if c[0]] == [(k, 5) for k in range(1, 6)]  # compared
+    assert calls[:5] == [(0, 5)] * 5 and result.method == "paper"  # gallery prepared, probe
     with pytest.raises(TypeError, match="unknown option"):
         identify(GALLERY[0], GALLERY, tolerence=2.0)
 
@@ -392,7 +393,8 @@ def test_a_prepared_gallery_gives_the_same_answers_block_after_block():
     calls = []
     probe = add_noise(images[66], 20.0, seed=1)
     result = identify(probe, prepared, progress=lambda *a: calls.append(a))
-    assert calls == [(64, 70), (70, 70)]
+    assert [c for c in calls if c[0]] == [(64, 70), (70, 70)]
+    assert calls[0] == (0, 70)  # the probe's rotations are prepared first
     assert result.best == 66 and result.found and result.is_match.sum() == 1
     np.testing.assert_array_equal(result.scores, identify(probe, images, max_rotation=2.0).scores)
     for k in (0, 63, 64, 66, 69):
@@ -600,6 +602,10 @@ def test_large_images_are_compared_one_at_a_time_with_progress_after_each():
     calls = []
     probe = add_noise(images[1], 10.0, seed=0)
     result = identify(probe, images, progress=lambda *a: calls.append(a))
-    assert calls == [(0, 3)] * 3 + [(1, 3), (2, 3), (3, 3)]
+    done = [d for d, total in calls]
+    assert {total for _, total in calls} == {3} and done == sorted(done) and done[-1] == 3
+    assert sorted(set(done)) == [0, 1, 2, 3]
+    rotations = len(settings((512, 512), 3.0).rotations)
+    assert len(calls) >= 3 * 2 + rotations + 3 * rotations  # no long step without a call
     assert result.best == 1 and result.found
     assert result.scores[1] == pytest.approx(match(probe, images[1]).score, rel=1e-6)

@@ -34,8 +34,8 @@ def test_probe_is_identified_among_the_faces(viewer_with, run_widget, freeze):
     probe_layer = viewer.layers["probe"]
     assert moire.translate[0] == probe_layer.translate[0]
     assert moire.translate[1] >= probe_layer.translate[1] + probe.shape[1]
-    assert rows[0]["reason"].startswith("score ") and " ≥ " in rows[0]["reason"]
-    assert " < " in rows[1]["reason"]
+    assert rows[0]["reason"].startswith("share ") and " ≥ " in rows[0]["reason"]
+    assert all(" ≥ " not in row["reason"] for row in rows[1:])
     assert widget.status.value.startswith("best: face C, a match")
     intact()
 

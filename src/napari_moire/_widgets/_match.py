@@ -161,14 +161,12 @@ def match_steps(probe, candidates=(), angle: float = CORE["angle"],
                          origin=beside, info={"angle": float(angle), "best": name},
                          colormap="gray", contrast_limits=(0, 1))
     matches = int(ranking.is_match.sum())
+    basis = rows[0]["reason"]  # the best candidate's: what its decision rested on
     if ranking.identified:
-        message = (f"best: {name}, a match (score {ranking.scores[best]:.3f}, needs "
-                   f"{ranking.thresholds[best]:.3f}); {matches} of {len(candidates)} match")
+        message = f"best: {name}, a match ({basis}); {matches} of {len(candidates)} match"
         notice = ""
     else:
-        message = notice = (f"no candidate matches {probe.name!r}; the closest is {name} "
-                            f"(score {ranking.scores[best]:.3f}, needs "
-                            f"{ranking.thresholds[best]:.3f})")
+        message = notice = f"no candidate matches {probe.name!r}; the closest is {name} ({basis})"
     return StageOutput([layer], rows, ranking, message, notice)
 
 

@@ -241,8 +241,9 @@ def block_size(s: Settings) -> int:
     return int(max(1, min(64, _BLOCK_BYTES // per_image)))
 
 
-def bank(items, s: Settings) -> Bank:
-    """Prepare images (their :class:`Features`) as the `b` of comparisons: a gallery."""
+def bank(items, s: Settings, on_image=None) -> Bank:
+    """Prepare images (their :class:`Features`) as the `b` of comparisons: a gallery;
+    ``on_image()``, if given, after each image."""
     size = canvas(s)
     items = tuple(items)
     chance, blocks = [], []
@@ -253,6 +254,8 @@ def bank(items, s: Settings) -> Bank:
             maps = _own_maps(feats, s)
             chance.append([m[0].mean() for m in maps])
             spectra.append([[_spectrum(m[k], size) for m in maps] for k in (0, 1)])
+            if on_image is not None:
+                on_image()
         # (images, maps, kinds, fr, fc) -> (fr, images * maps, kinds * fc)
         stack = np.conj(np.array(spectra, dtype=np.complex64))
         n, _, kinds, rows, cols = stack.shape
@@ -293,22 +296,25 @@ def _window_index(size: tuple, reach: int) -> tuple:
     return np.ix_(k % size[0], k % size[1])
 
 
-def probe(feats: Features, s: Settings) -> Probe:
-    """Prepare one image as the `a` of comparisons (a probe)."""
+def probe(feats: Features, s: Settings, step=None) -> Probe:
+    """Prepare one image as the `a` of comparisons (a probe); ``step()``, if given, after
+    each searched rotation (a large probe takes seconds)."""
     size = canvas(s)
     frame = np.zeros(size, dtype=np.float32)
     frame[: s.shape[0], : s.shape[1]] = 1.0
     frame_spectrum = np.conj(_spectrum(frame, size))
     points = [np.argwhere(c).astype(np.float64) for c in feats.channels]
-    spectra = []
+    rows, cols = _window_index(size, s.reach)
+    spectra, inside = [], []
     for phi in s.rotations:
         turn = rotation_matrix(phi)
-        spectra.append([_spectrum(_splat((p - s.center) @ turn.T + s.center, size), size)
-                        for p in points])
-    spectra = np.array(spectra)  # (rotations, kinds, fr, fc)
-    inside = fft.irfft2(spectra * frame_spectrum, size, workers=1)
-    rows, cols = _window_index(size, s.reach)
-    return Probe(feats, spectra, inside[..., rows, cols])
+        turned = np.array([_spectrum(_splat((p - s.center) @ turn.T + s.center, size), size)
+                           for p in points])  # (kinds, fr, fc)
+        spectra.append(turned)
+        inside.append(fft.irfft2(turned * frame_spectrum, size, workers=1)[..., rows, cols])
+        if step is not None:
+            step()
+    return Probe(feats, np.array(spectra), np.array(inside))
 
 
 def _kernel(a: Probe, s: Settings) -> np.ndarray:
@@ -347,9 +353,10 @@ class PairScores:
             return np.where(usable, self.excess / np.where(usable, self.expected, 1.0), np.nan)
 
 
-def _correlate(a: Probe, block: np.ndarray, s: Settings) -> np.ndarray:
+def _correlate(a: Probe, block: np.ndarray, s: Settings, step=None) -> np.ndarray:
     """Window of the cross-correlation of `a`'s dots with each map of a block of images:
-    (2 maps, images, rotations, S, S).
+    (2 maps, images, rotations, S, S); ``step()``, if given, after each rotation of a
+    single image (a large one takes seconds).
 
     One image (a single :func:`~napari_moire.match`): the product of the spectra and an
     inverse FFT of the canvas. A block: the matrix products of :func:`_window_transform`,
@@ -361,10 +368,14 @@ def _correlate(a: Probe, block: np.ndarray, s: Settings) -> np.ndarray:
     n = n2 // 2
     if n == 1:
         maps = block.reshape(fr, 2, *a.spectra.shape[1:2], -1).transpose(1, 2, 0, 3)
-        product = (a.spectra[None] * maps[:, None]).sum(axis=2)  # (maps, rotations, ...)
         rows, cols = _window_index(size, s.reach)
-        window = fft.irfft2(product, size, workers=1)[..., rows, cols].astype(np.float64)
-        return window[:, None]
+        window = []
+        for turned in a.spectra:  # one rotation at a time: `step` between them
+            product = (turned[None] * maps).sum(axis=1)  # (maps, fr, fc)
+            window.append(fft.irfft2(product, size, workers=1)[..., rows, cols])
+            if step is not None:
+                step()
+        return np.stack(window, axis=1).astype(np.float64)[:, None]
     row_factor, _ = _window_transform(size, s.reach)
     partial = np.matmul(block, _kernel(a, s))  # (fr, images * maps, rotations * δc)
     window = (row_factor @ partial.reshape(fr, -1)).real.astype(np.float64)
@@ -374,14 +385,16 @@ def _correlate(a: Probe, block: np.ndarray, s: Settings) -> np.ndarray:
 
 def _search(a: Probe, b: Bank, s: Settings, progress=None) -> tuple[np.ndarray, np.ndarray]:
     """Similarity score and excess at every searched and null alignment, (images, rotations,
-    S, S), block by block; ``progress(done, total)`` after each block.
+    S, S), block by block; ``progress(done, total)`` after each block (and, repeating
+    the count done, after each rotation of a block of one image).
 
     The score is (paired − chance) / (1 − chance): the share of a perfect ring system
     found beyond the image-wide chance (0 at chance, 1 for an image with itself).
     """
     parts, done = [], 0
     for block in b.blocks:
-        parts.append(_correlate(a, block, s))
+        step = None if progress is None else functools.partial(progress, done, len(b))
+        parts.append(_correlate(a, block, s, step))
         done += parts[-1].shape[1]
         if progress is not None:
             progress(done, len(b))

@@ -47,7 +47,8 @@ class IdentifyResult:
     significance : ndarray (G,)
         Best excess above the shifted-away null, in its standard deviations.
     thresholds : ndarray (G,)
-        Score needed for a match with each item.
+        What a match with each item needs: the least share (``"pairs"``), or the
+        lines at the centre (``"paper"``).
     shifts : ndarray (G, 2)
         ``(row, col)`` shift of the best alignment with each item.
     rotations : ndarray (G,)
@@ -101,7 +102,8 @@ class IdentifyResult:
             row.update(rank=rank, gallery=names[k])
             row.update(match_record(self.is_match[k], self.scores[k], self.thresholds[k],
                                     self.shares[k], self.significance[k], self.p_values[k],
-                                    self.shifts[k], self.rotations[k]))
+                                    self.shifts[k], self.rotations[k], self.method,
+                                    self.far))
             rows.append(row)
         return rows
 
@@ -172,7 +174,8 @@ class _Row:
 
 def references(items, names, s: Settings, progress=None) -> Bank:
     """Prepare every gallery image once (dots, partner maps and their spectra);
-    ``progress(0, len(items))`` after each image (none is compared yet)."""
+    ``progress(0, len(items))`` after each image's dots and after its spectra (none is
+    compared yet)."""
     feats = []
     for item, label in zip(items, names, strict=True):
         f = features(item, f"gallery image {label}", s)
@@ -186,7 +189,7 @@ def references(items, names, s: Settings, progress=None) -> Bank:
         feats.append(f)
         if progress is not None:
             progress(0, len(items))
-    return bank(feats, s)
+    return bank(feats, s, None if progress is None else lambda: progress(0, len(items)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -277,8 +280,8 @@ def score_probe(image, refs: Bank, s: Settings, progress=None, label: str = "pro
             f"{label} is {feats.channels[0].shape[0]}x{feats.channels[0].shape[1]} px but the "
             f"gallery images are {s.shape[0]}x{s.shape[1]}; all images must have the same size"
         )
-    side = prepare_probe(feats, s)
     n = len(refs)
+    side = prepare_probe(feats, s, None if progress is None else lambda: progress(0, n))
     pairs = pair_scores(side, refs, s, progress if s.method == "pairs" else None,
                         every_share=False)
     if s.method == "pairs":

@@ -146,7 +146,8 @@ class MatchResult:
     def to_records(self) -> list[dict]:
         """The comparison as one table row (the keys of :func:`match_record`)."""
         row = match_record(self.found, self.score, self.threshold, self.share,
-                           self.significance, self.p_value, self.shift, self.rotation)
+                           self.significance, self.p_value, self.shift, self.rotation,
+                           self.method, self.far)
         if self.reason:
             row["reason"] = self.reason
         return [row]
@@ -159,20 +160,34 @@ class MatchResult:
 
 
 def match_record(is_match, score, threshold, share, significance, p_value, shift,
-                 rotation) -> dict:
+                 rotation, method: str, far: float) -> dict:
     """One comparison as a table row, for every front end (CLI, widgets, CSV).
 
     Keys: ``is_match``, ``score``, ``threshold``, ``share``, ``significance``,
     ``p_value``, ``shift_row``, ``shift_col`` (px), ``rotation`` (degrees) and
-    ``reason``: what the decision rested on, e.g. ``"score 0.912 ≥ 0.500 needed,
-    41.2 σ above chance"``. Numbers are Python floats (NaN where not defined).
+    ``reason``: what the decision rested on. For ``"pairs"`` that is the share against
+    its threshold once the rings are beyond chance (``p_value <= far``), e.g.
+    ``"share 0.91 ≥ 0.50 needed, p = 1e-12, 16.0 σ above chance"``; for ``"paper"``
+    the lines at the centre against those needed. Numbers are Python floats (NaN
+    where not defined).
     """
-    score, threshold, significance = float(score), float(threshold), float(significance)
-    reason = f"score {score:.3f} {'≥' if is_match else '<'} {threshold:.3f} needed"
-    if np.isfinite(significance):
-        reason += f", {significance:.1f} σ above chance"
+    score, threshold, share = float(score), float(threshold), float(share)
+    significance, p_value = float(significance), float(p_value)
+    sign = "≥" if is_match else "<"
+    if method == "paper":
+        reason = f"{score:.1f} lines at the centre, {threshold:.1f} needed"
+        if not is_match and score >= threshold:
+            reason += "; the accumulator's strongest peak is elsewhere"
+    elif not p_value <= far:
+        reason = f"ring pairs not beyond chance: p = {p_value:.2g} > far = {far:g}"
+    elif not np.isfinite(share):
+        reason = "too few dots to compare with a noisy copy"
+    else:
+        reason = f"share {share:.2f} {sign} {threshold:.2f} needed, p = {p_value:.2g}"
+        if np.isfinite(significance):
+            reason += f", {significance:.1f} σ above chance"
     return {"is_match": bool(is_match), "score": score, "threshold": threshold,
-            "share": float(share), "significance": significance, "p_value": float(p_value),
+            "share": share, "significance": significance, "p_value": p_value,
             "shift_row": float(shift[0]), "shift_col": float(shift[1]),
             "rotation": float(rotation), "reason": reason}
 
