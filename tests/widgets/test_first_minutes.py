@@ -425,7 +425,7 @@ def test_match_decision_says_what_it_rested_on(viewer_with, run_widget):
     widget = MatchWidget(viewer)
     run_widget(widget)
     best = widget.table.rows[0]
-    assert f"{best['score']:.3f} ≥ {best['threshold']:.3f}" in best["reason"]
+    assert f"share {best['share']:.2f} ≥ {best['threshold']:.2f} needed" in best["reason"]
     assert "σ above chance" in best["reason"]
 
 
@@ -583,7 +583,7 @@ def test_match_refuses_what_the_machine_cannot_run_with_the_estimate(viewer_with
                                                                      monkeypatch):
     from napari_moire._widgets import _match
 
-    monkeypatch.setattr(_match, "_memory_limit", lambda: 4e6)  # almost no memory to spare
+    monkeypatch.setattr(_match, "_memory_limit", lambda: 1e6)  # almost no memory to spare
     viewer = viewer_with("faces")
     widget = MatchWidget(viewer)
     widget.parameters.max_shift.value = 20
@@ -591,8 +591,8 @@ def test_match_refuses_what_the_machine_cannot_run_with_the_estimate(viewer_with
     assert widget.run() is None  # refused before any work starts
     message = notifications["error"][0]
     assert "GB" in message and "lower max shift" in message
-    memory, _seconds = match_work((112, 92), 5, max_shift=20, max_rotation=10.0)
-    assert memory > 4e6 and f"{memory / 1e9:.1f} GB" in message
+    memory, _seconds = match_work((100, 100), 5, max_shift=20, max_rotation=10.0)
+    assert memory > 1e6 and f"{memory / 1e9:.1f} GB" in message
     widget.parameters.max_shift.value = 2
     widget.parameters.max_rotation.value = 2.0
     run_widget(widget)
@@ -676,4 +676,13 @@ def test_the_tables_are_the_results_records(viewer_with, run_widget):
     match = MatchWidget(faces)
     ranking = run_widget(match).result
     names = [layer.name for layer in match.inputs.candidates.value]
-    assert match.table.rows == ranking.to_records(names=names)
+    assert _same_records(match.table.rows, ranking.to_records(names=names))
+
+
+def _same_records(a: list, b: list) -> bool:
+    """Equal rows, a NaN equal to a NaN (a share that was not computed)."""
+    def key(value):
+        return "nan" if isinstance(value, float) and np.isnan(value) else value
+
+    return [{k: key(v) for k, v in row.items()} for row in a] == \
+        [{k: key(v) for k, v in row.items()} for row in b]

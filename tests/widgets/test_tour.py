@@ -66,7 +66,10 @@ def test_the_screenshots_show_what_the_steps_say(tour):
     assert _count(by_title["Explore"], *yellow) > 1500
     # three columns of faces (the grid), then the Moiré's white dots beside the probe
     canvas = by_title["Match a face"][40:760, 340:1000].mean(axis=-1)
-    faces = (canvas > 60).mean(axis=0) > 0.15
+    rows = (canvas > 40).mean(axis=1) > 0.15  # rows of the grid that hold faces
+    top = np.flatnonzero(rows)[0]
+    top_row = slice(top, top + np.flatnonzero(~rows[top:])[0])  # the first row of faces
+    faces = canvas[top_row].max(axis=0) > 40  # black only between the faces
     starts = np.flatnonzero(np.diff(faces.astype(int)) == 1)
     assert len(starts) + int(faces[0]) == 3
     beyond = canvas[:, np.flatnonzero(faces)[-1] + 5:]

@@ -38,9 +38,10 @@ MATCH_METHODS = [
     ("paper (accumulator count)", "paper"),
 ]
 
-#: Measured cost of the ring-pair search (tracemalloc peak, 92×112 to 256² pairs): bytes
-#: and seconds per (searched rotation × image pixel), 27–43 B and 1.1–2.7e-7 s measured.
-BYTES_PER_ROTATION_PIXEL = 35.0
+#: Cost of the ring-pair search per (searched rotation × image pixel): peak bytes and
+#: seconds, the upper end of what benchmarks/bench_widgets.py measures (its table of the
+#: Match widget's search cost; tests/widgets check the bytes against tracemalloc).
+BYTES_PER_ROTATION_PIXEL = 17.0
 SECONDS_PER_ROTATION_PIXEL = 2.0e-7
 #: Longest search the widget starts, seconds.
 MAX_SECONDS = 120.0
