@@ -20,6 +20,15 @@ itself, moved by a known sub-pixel shift (the measurement without a second view'
 differences), and both methods scored against the mean of the tile's ground truth
 instead of its median (they differ where a tile holds two ground-truth levels).
 
+Whether a gap is the methods' or the ground truth's (Tsukuba's is integer, so every
+residual of the protocol is a whole number): each method's sub-pixel response (the slope
+of its answer against a known sub-pixel shift of the right view; below 1 is pixel
+locking, which integer residuals would reward), the cut spread (how much the protocol's
+whole-pixel cut, rather than the tile, changes an answer), each method's spread once its
+own bias is taken out, what napari-moire's error follows (dots, texture), and the tiles
+split into one ground-truth level and the rest, with a reference of another kind (direct
+ZNCC of the tile against the whole right view, sub-pixel by cubic-spline sampling).
+
 Run: ``python benchmarks/bench_real_tiles.py`` (``--quick`` for every 4th tile).
 Writes the ``bench_real_tiles`` section of docs/benchmarks.md.
 """
@@ -33,6 +42,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from scipy import ndimage
+from scipy.stats import spearmanr
 from skimage.color import rgb2gray
 from skimage.registration import phase_cross_correlation
 
@@ -173,17 +184,88 @@ def control_errors(left, r, c, error, fraction):
             phase_skimage(lt, rt) - residual)
 
 
+#: Known sub-pixel shifts (px) added to the right view to probe each method's sub-pixel
+#: response (1 = the answer follows the shift: no pull toward whole pixels).
+FRACTIONS = (-0.4, -0.2, 0.0, 0.2, 0.4)
+#: Whole-pixel cut errors (px) of the cut-consistency probe: the protocol's whole range.
+CUTS = (-2, -1, 0, 1, 2)
+#: A tile is "one surface" when this share of its known ground truth lies within
+#: SURFACE_TOL px of the median (the protocol's truth); else it holds two levels.
+SURFACE_SHARE, SURFACE_TOL = 0.9, 0.25
+
+
+def methods(left_tile, right_tile):
+    """napari-moire (NaN: no answer), skimage PC and cv2 PC on one tile pair."""
+    result = nm.measure_disparity(left_tile, right_tile, angle=ANGLE)
+    return (result.disparity if result.found else np.nan, phase_skimage(left_tile, right_tile),
+            phase_cv2(left_tile, right_tile))
+
+
+def subpixel_slopes(left, views, r, c, shift):
+    """Per method, the slope of the answer against a known shift f of the right view
+    (`views`: the right view moved by each of FRACTIONS, :func:`shifted_view`, so that the
+    disparity becomes d + f); NaN where napari-moire leaves a fraction unanswered."""
+    answers = np.array([methods(left[r:r + TILE, c:c + TILE],
+                                view[r:r + TILE, PAD + c - shift:PAD + c - shift + TILE])
+                        for view in views])
+    return [np.polyfit(FRACTIONS, a, 1)[0] if np.isfinite(a).all() else np.nan
+            for a in answers.T]
+
+
+def cut_spread(left, right, r, c, truth):
+    """Per method, the standard deviation over the CUTS of the tile's disparity (the answer
+    plus the cut): what the protocol's cut changes in an answer, with no ground truth."""
+    cols = right.shape[1]
+    out = []
+    for err in CUTS:
+        shift = int(round(truth)) + err
+        if c - shift < 0 or c - shift + TILE > cols:
+            return [np.nan] * 3
+        out.append(np.array(methods(left[r:r + TILE, c:c + TILE],
+                                    right[r:r + TILE, c - shift:c - shift + TILE])) + shift)
+    return list(np.std(out, axis=0))
+
+
+def direct_zncc(left, right, r, c, shift):
+    """Reference sub-pixel disparity of a tile (residual to `shift`): the d that maximises the
+    zero-mean NCC of the left tile with the whole right view sampled at x − d (cubic
+    spline, so no tile edge), searched over the protocol's ±2.5 px, then to 0.005 px."""
+    tile = left[r:r + TILE, c:c + TILE]
+    rows, cols = np.mgrid[r:r + TILE, c:c + TILE].astype(np.float64)
+    a = tile - tile.mean()
+    coeffs = ndimage.spline_filter(right, order=3)
+
+    def cost(d):
+        b = ndimage.map_coordinates(coeffs, [rows, cols - d], order=3, prefilter=False,
+                                    mode="reflect")
+        b = b - b.mean()
+        return -float((a * b).sum() / np.sqrt((a * a).sum() * (b * b).sum()))
+
+    coarse = np.arange(shift - 2.5, shift + 2.5 + 1e-9, 0.05)
+    best = coarse[np.argmin([cost(d) for d in coarse])]
+    fine = np.arange(best - 0.05, best + 0.05 + 1e-9, 0.005)
+    return float(fine[np.argmin([cost(d) for d in fine])]) - shift
+
+
+def one_surface(patch, truth):
+    """Whether a tile's known ground truth is one level (see SURFACE_SHARE)."""
+    known = patch[np.isfinite(patch)]
+    return bool(np.mean(np.abs(known - truth) <= SURFACE_TOL) >= SURFACE_SHARE)
+
+
 def run(every=1, seed=0):
     _check_signs()
     rng = np.random.default_rng(seed)
     control_rng = np.random.default_rng(seed + 1)  # the protocol's draws stay as they were
-    results = {}
+    results, probes = {}, {}
     conf_rows = []
     for name, left_rgb, right_rgb, gt in scenes():
         left, right = rgb2gray(left_rgb), rgb2gray(right_rgb)
         errs = {k: [] for k in ("moire", "coarse", "alone", "median", "skimage", "cv2",
                                 "control", "control_skimage", "moire_vs_mean",
-                                "skimage_vs_mean")}
+                                "skimage_vs_mean", "zncc")}
+        probe = {"slopes": [], "cut_spread": [], "one_surface": [], "dots": [], "texture": []}
+        views = [shifted_view(right, f) for f in FRACTIONS]
         times = {k: 0.0 for k in ("moire", "skimage", "cv2")}
         for r, c, truth, shift in tiles(gt, rng, every):
             lt = left[r:r + TILE, c:c + TILE]
@@ -213,14 +295,51 @@ def run(every=1, seed=0):
                                      float(control_rng.uniform(-0.5, 0.5)))
             errs["control"].append(control[0])
             errs["control_skimage"].append(control[1])
+            errs["zncc"].append(direct_zncc(left, right, r, c, shift) - residual)
+            probe["slopes"].append(subpixel_slopes(left, views, r, c, shift))
+            probe["cut_spread"].append(cut_spread(left, right, r, c, truth))
+            probe["one_surface"].append(one_surface(known, truth))
+            probe["dots"].append(len(points_l))
+            probe["texture"].append(float(np.std(lt)))
         results[name] = ({k: summarize(v) for k, v in errs.items()}, len(errs["moire"]), times,
                          errs)
+        probes[name] = {k: np.array(v) for k, v in probe.items()}
         print(name, len(errs["moire"]), {k: round(v["median"], 3) for k, v in
                                          results[name][0].items()})
-    return results, conf_rows
+    return results, conf_rows, probes
 
 
-def report(results, conf_rows, every, seed=0):
+def spread_row(name, errs, probe):
+    """Bias-free spread of both methods and what napari-moire's error follows."""
+    moire = np.asarray(errs["moire"])
+    ok = np.isfinite(moire)
+
+    def spread(e):
+        e = np.asarray(e)[np.isfinite(e)]
+        return f"{np.median(np.abs(e - np.median(e))):.3f}"
+
+    return [name, spread(moire), spread(errs["skimage"]), f"{np.median(probe['dots']):.0f}",
+            *(f"{spearmanr(np.abs(moire[ok]), probe[k][ok])[0]:+.2f}" for k in ("dots", "texture"))]
+
+
+def surface_rows(results, probes, rng):
+    """Rows of the one-surface / two-level table, scene by scene."""
+    rows = []
+    for name, (*_, errs) in results.items():
+        for label, want in (("one level", True), ("mixed or sloped", False)):
+            sel = probes[name]["one_surface"] == want
+            if not sel.any():
+                continue
+            e = {k: np.asarray(errs[k])[sel] for k in ("moire", "skimage", "zncc")}
+            gap, lo, hi = paired_gap(e["moire"], e["skimage"], rng)
+            rows.append([name, int(sel.sum()), label,
+                         *(f"{summarize(e[k])['median']:.3f}" for k in e),
+                         *(f"{signed_median(e[k]):+.3f}" for k in e),
+                         f"{gap:+.3f} ({lo:+.3f} … {hi:+.3f})"])
+    return rows
+
+
+def report(results, conf_rows, probes, every, seed=0):
     rng = np.random.default_rng(seed)
     rows = []
     for name, (s, n, times, _) in results.items():
@@ -288,6 +407,54 @@ def report(results, conf_rows, every, seed=0):
                                       "control_skimage", "moire_vs_mean",
                                       "skimage_vs_mean")})]]),
         "",
+        "### Is the gap the methods' or the ground truth's?",
+        "",
+        "Sub-pixel response: the right view moved by known shifts f of "
+        f"{', '.join(f'{f:+.1f}' for f in FRACTIONS)} px (Fourier shift, so the tile's "
+        "disparity becomes d + f), the slope of each method's answer against f, median over "
+        "the tiles: 1 means the answer follows a sub-pixel shift; below 1, it is pulled "
+        "toward whole pixels (pixel locking), which would favour a method on Tsukuba, whose "
+        "ground truth and hence every residual of the protocol is a whole number. Cut "
+        "spread: the same tile cut at each whole-pixel error of the protocol "
+        f"({', '.join(f'{e:+d}' for e in CUTS)} px), the standard deviation of the tile's "
+        "disparity (answer plus cut) over the cuts, median over the tiles: what the "
+        "protocol's cut, rather than the tile, puts into an answer (no ground truth needed).",
+        "",
+        table(["scene", "sub-pixel slope: napari-moire", "skimage PC", "cv2 PC",
+               "cut spread (px): napari-moire", "skimage PC", "cv2 PC"],
+              [[name, *(f"{np.nanmedian(probes[name]['slopes'][:, m]):.2f}" for m in range(3)),
+                *(f"{np.nanmedian(probes[name]['cut_spread'][:, m]):.3f}" for m in range(3))]
+               for name in results]),
+        "",
+        "One level: at least "
+        f"{100 * SURFACE_SHARE:.0f} % of the tile's known ground truth within "
+        f"{SURFACE_TOL} px of its median (the protocol's truth); mixed or sloped: the "
+        "others (on Tsukuba, tiles across a step between two integer labels). Direct ZNCC: a "
+        "reference of another kind, the sub-pixel disparity that maximises the zero-mean "
+        "normalised cross-correlation of the left tile with the whole right view "
+        "(cubic-spline sampling, so no tile edge), found by a search over the protocol's "
+        "±2.5 px. Signed medians: where each method puts the tiles relative to the ground "
+        "truth; methods of different kinds that agree with each other and not with the "
+        "ground truth point at the ground truth. Gap as above (napari-moire minus skimage "
+        "PC, 90 % interval).",
+        "",
+        "Bias or spread: spread is the median |err − signed median| of the answered tiles "
+        "(the error left once each method's own bias in the scene is taken out; the bias is "
+        "the signed median of the table above). What napari-moire's error follows: the "
+        "Spearman rank correlation over the scene's answered tiles of its |err| with the "
+        "number of dots of the left tile (`dot_positions`) and with the tile's texture (the "
+        "standard deviation of its gray levels); negative: the error falls as the dots or "
+        "the texture grow.",
+        "",
+        table(["scene", "spread: napari-moire", "skimage PC", "dots per tile (median)",
+               "rank corr. of napari-moire |err| with dots", "with texture"],
+              [spread_row(name, errs, probes[name]) for name, (*_, errs) in results.items()]),
+        "",
+        table(["scene", "tiles", "tiles of", "napari-moire median |err|", "skimage PC",
+               "direct ZNCC", "signed: napari-moire", "skimage PC", "direct ZNCC",
+               "gap to skimage PC (90 % interval)"],
+              surface_rows(results, probes, np.random.default_rng(seed + 2))),
+        "",
         "### Calibration: gross errors among answers, by confidence",
         "",
     ]
@@ -327,5 +494,5 @@ if __name__ == "__main__":
     parser.add_argument("--quick", action="store_true", help="every 4th tile")
     args = parser.parse_args()
     every = 4 if args.quick else 1
-    res, conf = run(every)
-    report(res, conf, every)
+    res, conf, probes = run(every)
+    report(res, conf, probes, every)
