@@ -426,21 +426,9 @@ def report(results, conf_rows, probes, every, seed=0):
                 *(f"{np.nanmedian(probes[name]['cut_spread'][:, m]):.3f}" for m in range(3))]
                for name in results]),
         "",
-        "One level: at least "
-        f"{100 * SURFACE_SHARE:.0f} % of the tile's known ground truth within "
-        f"{SURFACE_TOL} px of its median (the protocol's truth); mixed or sloped: the "
-        "others (on Tsukuba, tiles across a step between two integer labels). Direct ZNCC: a "
-        "reference of another kind, the sub-pixel disparity that maximises the zero-mean "
-        "normalised cross-correlation of the left tile with the whole right view "
-        "(cubic-spline sampling, so no tile edge), found by a search over the protocol's "
-        "±2.5 px. Signed medians: where each method puts the tiles relative to the ground "
-        "truth; methods of different kinds that agree with each other and not with the "
-        "ground truth point at the ground truth. Gap as above (napari-moire minus skimage "
-        "PC, 90 % interval).",
-        "",
         "Bias or spread: spread is the median |err − signed median| of the answered tiles "
         "(the error left once each method's own bias in the scene is taken out; the bias is "
-        "the signed median of the table above). What napari-moire's error follows: the "
+        "the signed median of the limits table above). What napari-moire's error follows: the "
         "Spearman rank correlation over the scene's answered tiles of its |err| with the "
         "number of dots of the left tile (`dot_positions`) and with the tile's texture (the "
         "standard deviation of its gray levels); negative: the error falls as the dots or "
@@ -449,6 +437,18 @@ def report(results, conf_rows, probes, every, seed=0):
         table(["scene", "spread: napari-moire", "skimage PC", "dots per tile (median)",
                "rank corr. of napari-moire |err| with dots", "with texture"],
               [spread_row(name, errs, probes[name]) for name, (*_, errs) in results.items()]),
+        "",
+        "One level: at least "
+        f"{100 * SURFACE_SHARE:.0f} % of the tile's known ground truth within "
+        f"{SURFACE_TOL} px of its median (the protocol's truth); mixed or sloped: the "
+        "others (on Tsukuba, tiles across a step between two integer labels). Direct ZNCC: a "
+        "reference of another kind, the sub-pixel disparity that maximises the zero-mean "
+        "normalised cross-correlation of the left tile with the whole right view "
+        "(cubic-spline sampling, so no tile edge), found by a search over the protocol's "
+        "±2.5 px. Signed medians: where each method puts the tiles relative to the ground "
+        "truth. Direct ZNCC and phase correlation both compare gray levels, so they can "
+        "share an error that napari-moire does not have, or the reverse: their agreement "
+        "is no ground truth. Gap as above (napari-moire minus skimage PC, 90 % interval).",
         "",
         table(["scene", "tiles", "tiles of", "napari-moire median |err|", "skimage PC",
                "direct ZNCC", "signed: napari-moire", "skimage PC", "direct ZNCC",
