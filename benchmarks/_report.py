@@ -82,7 +82,7 @@ def table(header: list[str], rows: list[list]) -> str:
 PACKAGE = ROOT / "src" / "napari_moire"
 #: What the numbers of a section depend on, by default: the package without its front
 #: ends (widgets, CLI, samples), which cannot move a measured figure.
-FRONT_ENDS = ("_widgets", "_qt", "_napari", "cli.py", "samples.py", "widgets.py", "_demo.py")
+FRONT_ENDS = ("_qt", "_napari", "cli.py", "samples.py", "widgets.py", "_demo.py")
 
 
 def core_sources() -> list[str]:

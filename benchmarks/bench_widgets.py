@@ -39,8 +39,8 @@ SIZE = 512
 BUDGET_MS = 100.0
 PLUGIN_BUDGET_MS = 10.0
 #: The widget modules the figures rest on, besides the core.
-WIDGET_SOURCES = ["_widgets/_base.py", "_widgets/_fields.py", "_widgets/_layers.py",
-                  "_widgets/_match.py", "_widgets/_superimpose.py"]
+WIDGET_SOURCES = ["_qt/base.py", "_qt/fields.py", "_napari/layers.py", "_qt/match.py",
+                  "_qt/superimpose.py"]
 ANGLES = np.linspace(2.0, 8.0, 25)
 
 
@@ -85,7 +85,7 @@ def viewer_rows(repeats):
     import napari
     from qtpy.QtWidgets import QApplication
 
-    from napari_moire._widgets._superimpose import SuperimposeWidget
+    from napari_moire._qt.superimpose import SuperimposeWidget
 
     left, right = random_dot_stereo_pair((SIZE, SIZE), 3.0, seed=1)
     viewer = napari.Viewer(show=True)
@@ -122,7 +122,7 @@ def match_cost_rows():
     import tracemalloc
 
     from napari_moire import match
-    from napari_moire._widgets._match import (
+    from napari_moire._qt.match import (
         BYTES_PER_ROTATION_PIXEL,
         SECONDS_PER_ROTATION_PIXEL,
         match_work,

@@ -4,7 +4,7 @@ Each step does what the tour tells a user to do (open a sample, dock a widget,
 press Run, drag), takes a screenshot of the whole window into ``docs/images/``
 and records what the widget said; the section between ``<!-- begin tour -->`` and
 ``<!-- end tour -->`` of docs/plugin.md is rewritten from them, so its numbers are
-the widgets' own. tests/widgets/test_tour.py reruns the tour and fails when the
+the widgets' own. tests/_qt/test_tour.py reruns the tour and fails when the
 section is stale.
 
     xvfb-run -a python benchmarks/plugin_tour.py          # needs a display
@@ -67,7 +67,7 @@ def _dock(viewer, widget, name):
 
 
 def _table(rows, columns) -> str:
-    from napari_moire._widgets._table import format_cell
+    from napari_moire._qt.table import format_cell
 
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     lines += ["| " + " | ".join(format_cell(row[c], 2) for c in columns) + " |" for row in rows]
@@ -76,7 +76,7 @@ def _table(rows, columns) -> str:
 
 def tour(folder: Path) -> list[Step]:
     """Run the tour; write its screenshots into `folder`; return its steps."""
-    from napari_moire._widgets import (
+    from napari_moire._qt import (
         DetectWidget,
         ExplorerWidget,
         MatchWidget,

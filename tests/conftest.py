@@ -1,4 +1,4 @@
-"""Fixtures shared by the core-library tests (widget fixtures live in tests/widgets/)."""
+"""Fixtures shared by the core-library tests (widget fixtures live in tests/_qt/)."""
 
 from __future__ import annotations
 

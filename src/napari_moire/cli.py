@@ -293,7 +293,7 @@ def cmd_demo(args) -> int:
 
 
 def cmd_gui(args) -> int:
-    from ._widgets._launch import check_display
+    from ._napari.launch import check_display
 
     try:
         check_display()  # before Qt: without a display it aborts the process
@@ -302,7 +302,7 @@ def cmd_gui(args) -> int:
     try:
         import napari  # noqa: F401
 
-        from ._widgets._launch import launch_gui
+        from ._napari.launch import launch_gui
     except ImportError as exc:
         raise CLIError(f"the GUI needs napari ({exc}); pip install 'napari-moire[all]'") from None
     launch_gui(args.sample)

@@ -6,28 +6,28 @@ contributions:
   commands:
     - id: napari-moire.convert_widget
       title: Convert to dots
-      python_name: napari_moire._widgets._convert:ConvertWidget
+      python_name: napari_moire._qt.convert:ConvertWidget
     - id: napari-moire.superimpose_widget
       title: Superimpose (live Moiré)
-      python_name: napari_moire._widgets._superimpose:SuperimposeWidget
+      python_name: napari_moire._qt.superimpose:SuperimposeWidget
     - id: napari-moire.detect_widget
       title: Find ring centres
-      python_name: napari_moire._widgets._detect:DetectWidget
+      python_name: napari_moire._qt.detect:DetectWidget
     - id: napari-moire.measure_widget
       title: Measure disparity / depth
-      python_name: napari_moire._widgets._measure:MeasureWidget
+      python_name: napari_moire._qt.measure:MeasureWidget
     - id: napari-moire.match_widget
       title: Match images
-      python_name: napari_moire._widgets._match:MatchWidget
+      python_name: napari_moire._qt.match:MatchWidget
     - id: napari-moire.pipeline_widget
       title: Moiré pipeline
-      python_name: napari_moire._widgets._pipeline:PipelineWidget
+      python_name: napari_moire._qt.pipeline:PipelineWidget
     - id: napari-moire.stereo_widget
       title: Disparity map (real stereo)
-      python_name: napari_moire._widgets._stereo:StereoWidget
+      python_name: napari_moire._qt.stereo:StereoWidget
     - id: napari-moire.explorer_widget
       title: Moiré explorer (drag the rotation centre)
-      python_name: napari_moire._widgets._explorer:ExplorerWidget
+      python_name: napari_moire._qt.explorer:ExplorerWidget
     - id: napari-moire.sample_random_dots
       title: Random-dot stereo pair
       python_name: napari_moire.samples:random_dots_layers
@@ -42,7 +42,7 @@ contributions:
       python_name: napari_moire.samples:motorcycle_layers
     - id: napari-moire.sample_faces
       title: Faces with a probe
-      python_name: napari_moire._widgets._sample_views:faces_sample
+      python_name: napari_moire._napari.samples:faces_sample
   widgets:
     - command: napari-moire.pipeline_widget
       display_name: Moiré pipeline

@@ -6,5 +6,5 @@ in ``.layers``, table rows in ``.rows``, the core result in ``.result``;
 same steps in a worker thread (``widget.run_blocking()`` in scripts).
 """
 
-from ._widgets import *  # noqa: F403
-from ._widgets import __all__  # noqa: F401
+from ._qt import *  # noqa: F403
+from ._qt import __all__  # noqa: F401

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from .. import find_ring_centers, to_dots
+from .._napari.layers import StageOutput, dot_array, label_layer, moire_info, output_tuple
 from ..hough import IMAGE_ESTIMATORS, PEAK_ESTIMATORS, default_threshold
-from ._base import StageWidget, layer_picker, prefer_moire, run_steps
-from ._fields import core_defaults, core_field, density_field, estimator_fields
-from ._layers import StageOutput, dot_array, label_layer, moire_info, output_tuple
-from ._table import ResultsTable
+from .base import StageWidget, layer_picker, prefer_moire, run_steps
+from .fields import core_defaults, core_field, density_field, estimator_fields
+from .table import ResultsTable
 
 __all__ = ["DetectWidget", "find_centers_steps", "find_centers", "ring_center_layers",
            "ring_center_records", "DETECT"]

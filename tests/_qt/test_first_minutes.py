@@ -26,13 +26,13 @@ from napari_moire import (
     random_dots,
     superimpose,
 )
-from napari_moire._widgets._base import check_cancelled
-from napari_moire._widgets._detect import DetectWidget
-from napari_moire._widgets._launch import NO_DISPLAY, check_display
-from napari_moire._widgets._match import MatchWidget, match_work
-from napari_moire._widgets._measure import MeasureWidget
-from napari_moire._widgets._pipeline import PipelineWidget
-from napari_moire._widgets._superimpose import SuperimposeWidget
+from napari_moire._napari.launch import NO_DISPLAY, check_display
+from napari_moire._qt.base import check_cancelled
+from napari_moire._qt.detect import DetectWidget
+from napari_moire._qt.match import MatchWidget, match_work
+from napari_moire._qt.measure import MeasureWidget
+from napari_moire._qt.pipeline import PipelineWidget
+from napari_moire._qt.superimpose import SuperimposeWidget
 
 MINE = [
     ("_convert", "ConvertWidget"),
@@ -47,7 +47,7 @@ ALL = [*MINE, ("_stereo", "StereoWidget")]
 
 
 def widget_class(module, name):
-    return getattr(importlib.import_module(f"napari_moire._widgets.{module}"), name)
+    return getattr(importlib.import_module(f"napari_moire._qt.{module}"), name)
 
 
 # -- 1. pickers start on the layer a user means ----------------------------------------------
@@ -96,7 +96,7 @@ def test_measure_takes_the_pair_and_a_selected_pair(viewer_with):
 
 def test_a_run_keeps_its_inputs_chosen(viewer_with, run_widget):
     viewer = viewer_with("camera")
-    from napari_moire._widgets._convert import ConvertWidget
+    from napari_moire._qt.convert import ConvertWidget
 
     widget = ConvertWidget(viewer)
     source = widget.inputs.image.value
@@ -201,7 +201,7 @@ def test_widget_defaults_are_the_core_defaults(name, make_napari_viewer):
 
 
 def test_pipeline_is_measure_disparity_with_its_defaults(viewer_with):
-    from napari_moire._widgets._pipeline import run_pipeline
+    from napari_moire._qt.pipeline import run_pipeline
 
     viewer = viewer_with("random_dots")
     left, right = viewer.layers["left"], viewer.layers["right"]
@@ -240,7 +240,7 @@ def test_one_threshold_story_per_estimator(name, make_napari_viewer):
 
 
 def test_the_estimator_of_the_measure_widget_runs(viewer_with, run_widget):
-    from napari_moire._widgets._measure import MeasureWidget
+    from napari_moire._qt.measure import MeasureWidget
 
     viewer = viewer_with("random_dots")
     left, right = viewer.layers["left"].data, viewer.layers["right"].data
@@ -256,7 +256,7 @@ def test_the_estimator_of_the_measure_widget_runs(viewer_with, run_widget):
 
 
 def test_a_changed_core_default_reaches_the_field():
-    from napari_moire._widgets._fields import core_field, core_value
+    from napari_moire._qt.fields import core_field, core_value
 
     def estimator(image, *, threshold: float = 7.5, average=None):
         return image
@@ -581,7 +581,7 @@ def test_superimpose_slider_notices_in_place_edits(viewer_with, run_widget):
 def test_match_refuses_what_the_machine_cannot_run_with_the_estimate(viewer_with, run_widget,
                                                                      notifications,
                                                                      monkeypatch):
-    from napari_moire._widgets import _match
+    from napari_moire._qt import _match
 
     monkeypatch.setattr(_match, "_memory_limit", lambda: 1e6)  # almost no memory to spare
     viewer = viewer_with("faces")
@@ -624,7 +624,7 @@ def test_settings_json_written_is_readable_again(viewer_with, tmp_path, monkeypa
 
 # -- beyond: the Moiré explorer -------------------------------------------------------------
 def test_explorer_rings_follow_the_dragged_centre_and_d_stays(viewer_with, run_widget):
-    from napari_moire._widgets._explorer import ExplorerWidget
+    from napari_moire._qt.explorer import ExplorerWidget
     from napari_moire.geometry import fixed_point_from_disparity
 
     viewer = viewer_with("random_dots")
@@ -650,7 +650,7 @@ def test_explorer_rings_follow_the_dragged_centre_and_d_stays(viewer_with, run_w
 
 # -- one serializer per result type: the widgets' tables are the results' records ----------
 def test_the_tables_are_the_results_records(viewer_with, run_widget):
-    from napari_moire._widgets._stereo import StereoWidget
+    from napari_moire._qt.stereo import StereoWidget
     from napari_moire.samples import CameraParameters
 
     viewer = viewer_with("two_regions")

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from napari_moire._widgets._launch import launch_gui
-from napari_moire._widgets._pipeline import PipelineWidget
+from napari_moire._napari.launch import launch_gui
+from napari_moire._qt.pipeline import PipelineWidget
 
 SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "images" / "pipeline_two_regions.png"
 

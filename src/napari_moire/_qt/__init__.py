@@ -8,15 +8,15 @@ viewer) and the dock widget that runs the same steps in a worker thread
 (``widget.run()``; ``widget.run_blocking()`` in scripts).
 """
 
-from ._convert import ConvertWidget, convert_to_dots
-from ._detect import DetectWidget, find_centers
-from ._explorer import ExplorerWidget
-from ._layers import StageOutput, add_outputs
-from ._match import MatchWidget, match_layers
-from ._measure import MeasureWidget, measure_layers
-from ._pipeline import PipelineWidget, run_pipeline
-from ._stereo import StereoWidget, disparity_map_layers
-from ._superimpose import SuperimposeWidget, superimpose_layers
+from .._napari.layers import StageOutput, add_outputs
+from .convert import ConvertWidget, convert_to_dots
+from .detect import DetectWidget, find_centers
+from .explorer import ExplorerWidget
+from .match import MatchWidget, match_layers
+from .measure import MeasureWidget, measure_layers
+from .pipeline import PipelineWidget, run_pipeline
+from .stereo import StereoWidget, disparity_map_layers
+from .superimpose import SuperimposeWidget, superimpose_layers
 
 __all__ = [
     "ConvertWidget",

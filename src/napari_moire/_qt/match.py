@@ -11,11 +11,12 @@ import os
 import re
 
 from .. import identify, match
+from .._napari.layers import StageOutput, image_array, output_tuple
 from ..matching._pairs import features
 from ..matching._settings import rotation_steps, settings
 from ..matching.score import image_shape
 from ..superimpose import rotate_dots
-from ._base import (
+from .base import (
     StageWidget,
     check_cancelled,
     layer_picker,
@@ -23,9 +24,8 @@ from ._base import (
     prefer_named,
     run_steps,
 )
-from ._fields import core_defaults, core_field, density_field
-from ._layers import StageOutput, image_array, output_tuple
-from ._table import ResultsTable
+from .fields import core_defaults, core_field, density_field
+from .table import ResultsTable
 
 __all__ = ["MatchWidget", "match_steps", "match_layers", "match_work", "MATCH_METHODS"]
 
@@ -40,7 +40,7 @@ MATCH_METHODS = [
 
 #: Cost of the ring-pair search per (searched rotation × image pixel): peak bytes and
 #: seconds, the upper end of what benchmarks/bench_widgets.py measures (its table of the
-#: Match widget's search cost; tests/widgets check the bytes against tracemalloc).
+#: Match widget's search cost; tests/_qt check the bytes against tracemalloc).
 BYTES_PER_ROTATION_PIXEL = 17.0
 SECONDS_PER_ROTATION_PIXEL = 2.0e-7
 #: Longest search the widget starts, seconds.

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from napari_moire import identify, match
-from napari_moire._widgets._match import MatchWidget
+from napari_moire._qt.match import MatchWidget
 
 FACES = ["face A", "face B", "face C", "face D", "face E"]
 

@@ -14,10 +14,10 @@ import numpy as np
 from magicgui.widgets import CheckBox, FloatSlider, FloatSpinBox
 
 from .. import superimpose, to_dots
+from .._napari.layers import StageOutput, dot_array, is_output, output_tuple, points_in_pixels
 from ..geometry import image_center
-from ._base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
-from ._fields import core_defaults, density_field
-from ._layers import StageOutput, dot_array, is_output, output_tuple, points_in_pixels
+from .base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
+from .fields import core_defaults, density_field
 
 __all__ = ["SuperimposeWidget", "superimpose_steps", "superimpose_layers", "moire_name"]
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from napari_moire import random_dots, to_dots
-from napari_moire._widgets._convert import ConvertWidget
+from napari_moire._qt.convert import ConvertWidget
 
 
 def test_highpass_makes_a_new_dot_layer_placed_like_its_source(viewer_with, run_widget, freeze):

@@ -36,8 +36,8 @@ from pathlib import Path
 
 from magicgui.widgets import ComboBox, Container, Label, ProgressBar, PushButton, Select
 
-from ._fields import core_value
-from ._layers import StageOutput, add_outputs, is_moire, is_output, layer_kind
+from .._napari.layers import StageOutput, add_outputs, is_moire, is_output, layer_kind
+from .fields import core_value
 
 __all__ = ["StageWidget", "Cancelled", "check_cancelled", "layer_picker", "layers_picker",
            "pair_pickers",

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from napari_moire import depth_from_disparity, measure_disparity
-from napari_moire._widgets._measure import MeasureWidget
+from napari_moire._qt.measure import MeasureWidget
 
 
 def test_two_regions_measured_one_by_one(viewer_with, run_widget, freeze):

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from napari_moire import find_ring_centers, random_dots, superimpose
-from napari_moire._widgets._detect import DetectWidget
-from napari_moire._widgets._superimpose import SuperimposeWidget
+from napari_moire._qt.detect import DetectWidget
+from napari_moire._qt.superimpose import SuperimposeWidget
 
 
 def test_centres_and_accumulator_overlay_an_offset_anisotropic_image(viewer_with, run_widget,

@@ -26,9 +26,9 @@ WIDGETS = [
 
 def widget_class(module: str, name: str):
     try:
-        return getattr(importlib.import_module(f"napari_moire._widgets.{module}"), name)
+        return getattr(importlib.import_module(f"napari_moire._qt.{module}"), name)
     except ModuleNotFoundError:
-        pytest.skip(f"napari_moire._widgets.{module} is not written yet")
+        pytest.skip(f"napari_moire._qt.{module} is not written yet")
 
 
 def textured(shape, seed):
@@ -122,7 +122,7 @@ def test_a_second_run_while_running_is_refused(module, name, make_napari_viewer,
 
 
 def test_a_user_layer_named_like_an_output_is_never_overwritten(make_napari_viewer, qtbot):
-    from napari_moire._widgets._convert import ConvertWidget
+    from napari_moire._qt.convert import ConvertWidget
 
     viewer = make_napari_viewer()
     image = viewer.add_image(textured((96, 96), 3), name="scan")
@@ -137,7 +137,7 @@ def test_a_user_layer_named_like_an_output_is_never_overwritten(make_napari_view
 
 
 def test_closing_the_viewer_while_running(make_napari_viewer, qtbot):
-    from napari_moire._widgets._pipeline import PipelineWidget
+    from napari_moire._qt.pipeline import PipelineWidget
 
     viewer = make_napari_viewer()
     add_pair(viewer)

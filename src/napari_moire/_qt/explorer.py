@@ -13,9 +13,9 @@ from __future__ import annotations
 from magicgui.widgets import CheckBox
 
 from .. import find_ring_centers
-from ._detect import ring_center_layers, ring_center_records
-from ._layers import add_outputs, image_array, label_layer, moire_info
-from ._superimpose import SuperimposeWidget, dot_shape, rotation_center
+from .._napari.layers import add_outputs, image_array, label_layer, moire_info
+from .detect import ring_center_layers, ring_center_records
+from .superimpose import SuperimposeWidget, dot_shape, rotation_center
 
 __all__ = ["ExplorerWidget"]
 

@@ -15,12 +15,12 @@ import numpy as np
 from magicgui.widgets import FloatSpinBox, LineEdit, PushButton
 
 from .. import depth_from_disparity, measure_disparity
+from .._napari.layers import MARK, StageOutput, dot_array, label_layer, output_tuple
 from ..hough import ESTIMATORS
 from ..samples import CameraParameters
-from ._base import StageWidget, layer_picker, pair_pickers, run_steps
-from ._fields import core_defaults, core_field, density_field, estimator_fields
-from ._layers import MARK, StageOutput, dot_array, label_layer, output_tuple
-from ._table import ResultsTable
+from .base import StageWidget, layer_picker, pair_pickers, run_steps
+from .fields import core_defaults, core_field, density_field, estimator_fields
+from .table import ResultsTable
 
 __all__ = ["MeasureWidget", "measure_steps", "measure_layers", "camera_widgets",
            "camera_from", "summarize", "disparity_points", "labels_array", "MEASURE"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from napari_moire import superimpose
-from napari_moire._widgets._superimpose import SuperimposeWidget
+from napari_moire._qt.superimpose import SuperimposeWidget
 
 NAME = "Moiré (left, right)"
 

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from .. import measure_disparity, superimpose
+from .._napari.layers import StageOutput, dot_array, image_array, output_tuple
 from ..geometry import image_center
-from ._base import StageWidget, layer_picker, pair_pickers, run_steps
-from ._fields import core_field, density_field
-from ._layers import StageOutput, dot_array, image_array, output_tuple
-from ._measure import MEASURE, labels_array, summarize
-from ._superimpose import moire_name
-from ._table import ResultsTable
+from .base import StageWidget, layer_picker, pair_pickers, run_steps
+from .fields import core_field, density_field
+from .measure import MEASURE, labels_array, summarize
+from .superimpose import moire_name
+from .table import ResultsTable
 
 __all__ = ["PipelineWidget", "pipeline_steps", "run_pipeline"]
 

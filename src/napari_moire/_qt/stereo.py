@@ -16,12 +16,12 @@ from __future__ import annotations
 import numpy as np
 from magicgui.widgets import PushButton
 
+from .._napari.layers import StageOutput, image_array, output_tuple
 from ..stereo import REFINEMENTS, count_steps, depth_map, disparity_map, iter_disparity_map
-from ._base import StageWidget, pair_pickers, run_steps
-from ._fields import core_choice, core_defaults, core_field
-from ._layers import StageOutput, image_array, output_tuple
-from ._measure import MeasureWidget, camera_from, camera_widgets
-from ._table import ResultsTable
+from .base import StageWidget, pair_pickers, run_steps
+from .fields import core_choice, core_defaults, core_field
+from .measure import MeasureWidget, camera_from, camera_widgets
+from .table import ResultsTable
 
 __all__ = ["StereoWidget", "disparity_map_layers", "disparity_map_steps", "open_3d_view",
            "stereo_layers"]

@@ -5,9 +5,9 @@ from __future__ import annotations
 from magicgui.widgets import ComboBox, Label, SpinBox
 
 from .. import random_dots, to_dots
-from ._base import StageWidget, layer_picker, run_steps
-from ._fields import core_defaults, core_field, density_field
-from ._layers import StageOutput, check_not_blank, image_array, output_tuple
+from .._napari.layers import StageOutput, check_not_blank, image_array, output_tuple
+from .base import StageWidget, layer_picker, run_steps
+from .fields import core_defaults, core_field, density_field
 
 __all__ = ["ConvertWidget", "convert_steps", "convert_to_dots", "METHODS"]
 
