@@ -67,3 +67,30 @@ def test_widgets_in_plugins_and_layers_menus(make_napari_viewer):
         assert any(name in title for title in layers), (name, layers)
     _dock, widget = window.add_plugin_dock_widget("napari-moire", "Find ring centres")
     assert type(widget).__name__ == "DetectWidget"
+
+
+def _pyproject() -> dict:
+    import tomllib
+    from pathlib import Path
+
+    return tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text("utf-8"))
+
+
+def test_license_is_an_spdx_string_so_pip_install_warns_nothing():
+    """setuptools ≥ 77 warns, at every install, about a ``license`` table or a
+    ``License ::`` classifier; the SPDX string form is quiet."""
+    project = _pyproject()["project"]
+    assert isinstance(project["license"], str) and " " not in project["license"]
+    assert not any(c.startswith("License ::") for c in project["classifiers"])
+    requires = _pyproject()["build-system"]["requires"]
+    assert any(r.replace(" ", "").startswith("setuptools>=") and
+               int(r.split(">=")[1].split(".")[0]) >= 77 for r in requires)
+
+
+def test_data_files_the_package_reads_are_package_data():
+    """The manifest and the widget forms ship in the wheel (include-package-data is off)."""
+    data = _pyproject()["tool"]["setuptools"]["package-data"]
+    assert "napari.yaml" in data["napari_moire"]
+    assert "forms.toml" in data["napari_moire._qt"]
+    packages = _pyproject()["tool"]["setuptools"]["packages"]
+    assert {"napari_moire._qt", "napari_moire._napari"} <= set(packages)

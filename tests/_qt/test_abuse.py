@@ -14,21 +14,18 @@ import pytest
 from scipy import ndimage
 
 WIDGETS = [
-    ("_convert", "ConvertWidget"),
-    ("_superimpose", "SuperimposeWidget"),
-    ("_detect", "DetectWidget"),
-    ("_measure", "MeasureWidget"),
-    ("_pipeline", "PipelineWidget"),
-    ("_stereo", "StereoWidget"),
-    ("_match", "MatchWidget"),
+    ("convert", "ConvertWidget"),
+    ("superimpose", "SuperimposeWidget"),
+    ("detect", "DetectWidget"),
+    ("measure", "MeasureWidget"),
+    ("pipeline", "PipelineWidget"),
+    ("stereo", "StereoWidget"),
+    ("match", "MatchWidget"),
 ]
 
 
 def widget_class(module: str, name: str):
-    try:
-        return getattr(importlib.import_module(f"napari_moire._qt.{module}"), name)
-    except ModuleNotFoundError:
-        pytest.skip(f"napari_moire._qt.{module} is not written yet")
+    return getattr(importlib.import_module(f"napari_moire._qt.{module}"), name)
 
 
 def textured(shape, seed):

@@ -35,15 +35,15 @@ from napari_moire._qt.pipeline import PipelineWidget
 from napari_moire._qt.superimpose import SuperimposeWidget
 
 MINE = [
-    ("_convert", "ConvertWidget"),
-    ("_superimpose", "SuperimposeWidget"),
-    ("_detect", "DetectWidget"),
-    ("_measure", "MeasureWidget"),
-    ("_pipeline", "PipelineWidget"),
-    ("_match", "MatchWidget"),
-    ("_explorer", "ExplorerWidget"),
+    ("convert", "ConvertWidget"),
+    ("superimpose", "SuperimposeWidget"),
+    ("detect", "DetectWidget"),
+    ("measure", "MeasureWidget"),
+    ("pipeline", "PipelineWidget"),
+    ("match", "MatchWidget"),
+    ("explorer", "ExplorerWidget"),
 ]
-ALL = [*MINE, ("_stereo", "StereoWidget")]
+ALL = [*MINE, ("stereo", "StereoWidget")]
 
 
 def widget_class(module, name):
@@ -187,9 +187,9 @@ CORE_OF = {"DetectWidget": find_ring_centers, "MeasureWidget": measure_disparity
 
 @pytest.mark.parametrize("name", list(CORE_OF))
 def test_widget_defaults_are_the_core_defaults(name, make_napari_viewer):
-    module = {"DetectWidget": "_detect", "MeasureWidget": "_measure",
-              "PipelineWidget": "_pipeline", "MatchWidget": "_match",
-              "StereoWidget": "_stereo"}[name]
+    module = {"DetectWidget": "detect", "MeasureWidget": "measure",
+              "PipelineWidget": "pipeline", "MatchWidget": "match",
+              "StereoWidget": "stereo"}[name]
     widget = widget_class(module, name)(make_napari_viewer())
     core = inspect.signature(CORE_OF[name]).parameters
     arguments = widget.arguments()
@@ -214,7 +214,7 @@ def test_pipeline_is_measure_disparity_with_its_defaults(viewer_with):
 def test_one_threshold_story_per_estimator(name, make_napari_viewer):
     from napari_moire.hough import ESTIMATORS, IMAGE_ESTIMATORS, THRESHOLDS
 
-    module = {"DetectWidget": "_detect", "MeasureWidget": "_measure"}[name]
+    module = {"DetectWidget": "detect", "MeasureWidget": "measure"}[name]
     widget = widget_class(module, name)(make_napari_viewer())
     estimator, threshold = widget.parameters.estimator, widget.parameters.threshold
     core = inspect.signature(CORE_OF[name]).parameters
@@ -327,7 +327,7 @@ def test_key_columns_are_visible_without_scrolling(viewer_with, run_widget):
     assert right_edge <= table.viewport().width()
 
 
-@pytest.mark.parametrize("module, name", MINE)
+@pytest.mark.parametrize("module, name", ALL)
 def test_dock_titles_are_not_truncated(module, name, make_napari_viewer):
     from qtpy.QtWidgets import QDockWidget
 
@@ -335,7 +335,7 @@ def test_dock_titles_are_not_truncated(module, name, make_napari_viewer):
     display = {"MeasureWidget": "Measure disparity / depth", "PipelineWidget": "Moiré pipeline",
                "DetectWidget": "Find ring centres", "ConvertWidget": "Convert to dots",
                "SuperimposeWidget": "Superimpose", "MatchWidget": "Match",
-               "ExplorerWidget": "Moiré explorer"}[name]
+               "ExplorerWidget": "Moiré explorer", "StereoWidget": "Disparity map"}[name]
     dock, _widget = viewer.window.add_plugin_dock_widget("napari-moire", display)
     assert isinstance(dock, QDockWidget)
     title = dock.windowTitle()
@@ -344,11 +344,13 @@ def test_dock_titles_are_not_truncated(module, name, make_napari_viewer):
 
 
 def test_angle_slider_is_wide_and_camera_button_above_run(make_napari_viewer):
+    from napari_moire._qt.stereo import StereoWidget
+
     viewer = make_napari_viewer()
     assert SuperimposeWidget(viewer).parameters.angle.native.minimumWidth() >= 250
-    measure = MeasureWidget(viewer)
-    order = [w.name for w in measure]
-    assert order.index("camera_from_layer") < order.index("buttons")
+    for widget in (MeasureWidget(viewer), StereoWidget(viewer)):
+        order = [w.name for w in widget]
+        assert order.index("camera_from_layer") < order.index("buttons"), type(widget)
 
 
 def test_match_noise_filter_says_what_its_default_means(make_napari_viewer):
@@ -581,9 +583,9 @@ def test_superimpose_slider_notices_in_place_edits(viewer_with, run_widget):
 def test_match_refuses_what_the_machine_cannot_run_with_the_estimate(viewer_with, run_widget,
                                                                      notifications,
                                                                      monkeypatch):
-    from napari_moire._qt import _match
+    from napari_moire._qt import match as match_module
 
-    monkeypatch.setattr(_match, "_memory_limit", lambda: 1e6)  # almost no memory to spare
+    monkeypatch.setattr(match_module, "_memory_limit", lambda: 1e6)  # almost no memory to spare
     viewer = viewer_with("faces")
     widget = MatchWidget(viewer)
     widget.parameters.max_shift.value = 20

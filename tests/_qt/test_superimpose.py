@@ -99,3 +99,27 @@ def test_gray_inputs_are_converted(viewer_with, run_widget):
     run_widget(widget)
     moire = viewer.layers["Moiré (camera, camera shifted)"]
     assert moire.data.dtype == bool and moire.data.shape == (128, 126)
+
+
+def test_the_plugins_share_of_a_slider_step_is_under_10_ms_at_512(make_napari_viewer):
+    """Of a slider step, what the plugin itself runs besides the core call and napari's
+    ``layer.data =`` (its handlers, the dot-cache check, the output record) stays under
+    10 ms on a 512² pair (benchmarks/bench_widgets.py measures ≈ 3 ms here)."""
+    import time
+
+    from napari_moire.synthetic import random_dot_stereo_pair
+
+    viewer = make_napari_viewer()
+    left, right = random_dot_stereo_pair((512, 512), 3.0, seed=1)
+    viewer.add_image(left, name="left")
+    viewer.add_image(right, name="right")
+    widget = _widget(viewer)
+    widget.run_blocking()
+    shares = []
+    for angle in np.linspace(2.0, 8.0, 25):
+        start = time.perf_counter()
+        widget.parameters.angle.value = round(float(angle), 1)
+        step = 1000 * (time.perf_counter() - start)
+        timing = widget.last_timing
+        shares.append(step - timing["core"] - timing["layer update"])
+    assert np.median(shares) < 10.0, shares

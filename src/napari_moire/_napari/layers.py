@@ -20,8 +20,11 @@ from ..dots import two_valued_dots
 __all__ = [
     "StageOutput",
     "MARK",
+    "full_data",
+    "layer_shape",
     "image_array",
     "dot_array",
+    "labels_array",
     "spatial",
     "placement",
     "shifted_spatial",
@@ -65,6 +68,16 @@ class StageOutput:
     notice: str = ""
 
 
+def full_data(layer):
+    """The data of `layer`; of a multiscale layer, its full-size level."""
+    return layer.data[0] if getattr(layer, "multiscale", False) else layer.data
+
+
+def layer_shape(layer) -> tuple:
+    """``(rows, cols)`` of `layer`'s data (full size)."""
+    return tuple(np.shape(full_data(layer))[:2])
+
+
 def image_array(layer) -> np.ndarray:
     """The pixel data of an Image layer as a numpy array (RGB kept, multiscale: full size).
 
@@ -75,8 +88,7 @@ def image_array(layer) -> np.ndarray:
     """
     if layer is None:
         raise ValueError("choose an image layer first (add one with File → Open Sample)")
-    data = layer.data[0] if getattr(layer, "multiscale", False) else layer.data
-    array = np.asarray(data)
+    array = np.asarray(full_data(layer))
     planes = array.ndim - (1 if getattr(layer, "rgb", False) else 0)
     if planes != 2:
         raise ValueError(
@@ -102,6 +114,20 @@ def dot_array(layer, density: float = 0.05) -> np.ndarray:
         return dots
     check_not_blank(array, layer)
     return as_dots(array, layer.name, density)
+
+
+def labels_array(labels, shape):
+    """The label image of a Labels layer (None stays None; multiscale: the full-size
+    level), checked against `shape`."""
+    if labels is None:
+        return None
+    array = np.asarray(full_data(labels))
+    if array.shape != tuple(shape):
+        raise ValueError(
+            f"the Labels layer {labels.name!r} is {array.shape}, the images {tuple(shape)}: "
+            "paint regions on a Labels layer of the images' shape (Layers → New Labels)"
+        )
+    return array
 
 
 def check_not_blank(array: np.ndarray, layer) -> None:
@@ -178,7 +204,7 @@ def label_layer(source, name: str, anchors, texts, color: str, leaders=()) -> tu
         Lines drawn from a label's anchor to what it refers to (e.g. a ring centre
         outside the region the label is on).
     """
-    shape = np.asarray(_shape(source), dtype=float)
+    shape = np.asarray(layer_shape(source), dtype=float)
     height = max(4.0, float(shape.min()) / 18.0)  # box height, source pixels
     scale = float(np.mean(np.abs(source.scale[-2:])))
     shapes, kinds, labels = [], [], []
@@ -203,11 +229,6 @@ def label_layer(source, name: str, anchors, texts, color: str, leaders=()) -> tu
         edge_width=max(0.5, height / 12.0), opacity=1.0,
         text={"string": "{label}", "color": color, "size": 0.52 * height * scale,
               "scaling": True, "anchor": "center"})
-
-
-def _shape(layer) -> tuple:
-    data = layer.data[0] if getattr(layer, "multiscale", False) else layer.data
-    return tuple(np.shape(data)[:2])
 
 
 def moire_info(layer) -> tuple[dict | None, str]:

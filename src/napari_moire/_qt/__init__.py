@@ -1,11 +1,14 @@
-"""napari dock widgets of napari-moire: thin clients of the core library.
+"""napari dock widgets of napari-moire (Qt, magicgui): thin clients of the core library.
 
-One module per stage (``_convert``, ``_superimpose``, ``_detect``, ``_measure``,
-``_match``, ``_pipeline``, ``_stereo``; ``_explorer``, the Superimpose widget with a
-draggable rotation centre and live ring detection). Each has a plain function on layers
-that scripts can call (it returns a :class:`StageOutput`; :func:`add_outputs` puts its layers in a
-viewer) and the dock widget that runs the same steps in a worker thread
-(``widget.run()``; ``widget.run_blocking()`` in scripts).
+``base`` is the frame every widget shares, ``fields`` its parameter fields,
+``table`` its results table; then one module per stage (``convert``,
+``superimpose``, ``detect``, ``measure``, ``match``, ``pipeline``, ``stereo``;
+``explorer``, the Superimpose widget with a draggable rotation centre and live
+ring detection). Each has a plain function on layers that scripts can call (it
+returns a :class:`StageOutput`; :func:`add_outputs` puts its layers in a viewer)
+and the dock widget that runs the same steps in a worker thread (``widget.run()``;
+``widget.run_blocking()`` in scripts). What needs napari but no Qt (layers ⇄
+arrays, the layer builders of the results) is in :mod:`napari_moire._napari`.
 """
 
 from .._napari.layers import StageOutput, add_outputs

@@ -37,12 +37,12 @@ from pathlib import Path
 from magicgui.widgets import ComboBox, Container, Label, ProgressBar, PushButton, Select
 
 from .._napari.layers import StageOutput, add_outputs, is_moire, is_output, layer_kind
-from .fields import core_value
+from .fields import core_value, form, form_fields
+from .table import ResultsTable
 
-__all__ = ["StageWidget", "Cancelled", "check_cancelled", "layer_picker", "layers_picker",
-           "pair_pickers",
-           "prefer_left", "prefer_right", "prefer_moire", "prefer_named", "run_steps",
-           "settings_dir"]
+__all__ = ["StageWidget", "Cancelled", "check_cancelled", "form_inputs", "layer_picker",
+           "layers_picker", "prefer_left", "prefer_right", "prefer_moire", "prefer_named",
+           "run_steps", "settings_dir"]
 
 #: Marker appended to the label of a parameter that differs from its default.
 CHANGED = " •"
@@ -218,16 +218,6 @@ def layer_picker(viewer, name: str, kinds=("image",), *, optional: bool = False,
     return picker
 
 
-def pair_pickers(viewer, left_tooltip: str) -> tuple[ComboBox, ComboBox]:
-    """The *left* and *right* pickers of a stereo pair (:func:`prefer_left`,
-    :func:`prefer_right`); the right one's tooltip states the disparity convention."""
-    left = layer_picker(viewer, "left", order=prefer_left, tooltip=left_tooltip)
-    right = layer_picker(viewer, "right", order=prefer_right,
-                         tooltip="Right image, of the left one's shape: right[:, x] = "
-                                 "left[:, x + d] for disparity d")
-    return left, right
-
-
 def layers_picker(viewer, name: str, kinds=("image",), *, label: str | None = None,
                   tooltip: str = "") -> Select:
     """A multiple-choice list of the viewer's layers of the given types."""
@@ -239,6 +229,29 @@ def layers_picker(viewer, name: str, kinds=("image",), *, label: str | None = No
                   tooltip=tooltip)
 
 
+def _order(name: str):
+    """The picker order a form names: inputs, left, right, moire or named:WORD."""
+    if name.startswith("named:"):
+        return prefer_named(name.split(":", 1)[1])
+    return {"inputs": prefer_inputs, "left": prefer_left, "right": prefer_right,
+            "moire": prefer_moire}[name]
+
+
+def form_inputs(viewer, name: str) -> list:
+    """The layer pickers of form `name` of ``forms.toml``, in its order."""
+    pickers = []
+    for key, spec in form(name)[0].items():
+        kinds = tuple(spec.get("kinds", ("image",)))
+        common = {"label": spec.get("label"), "tooltip": spec.get("tooltip", "")}
+        if spec.get("many"):
+            pickers.append(layers_picker(viewer, key, kinds, **common))
+            continue
+        pickers.append(layer_picker(viewer, key, kinds, optional=spec.get("optional", False),
+                                    none_first=spec.get("none_first", False),
+                                    order=_order(spec.get("order", "inputs")), **common))
+    return pickers
+
+
 class StageWidget(Container):
     """Base of the dock widgets (see the module docstring)."""
 
@@ -247,20 +260,33 @@ class StageWidget(Container):
     #: Number of messages the steps yield (the length of the progress bar); override
     #: :meth:`step_count` when it depends on the arguments.
     n_steps = 1
-    #: A ResultsTable filled with the output's rows, when the widget has one.
+    #: Its table in forms.toml (the pickers and the fields).
+    form = ""
+    #: The core function whose defaults the fields take.
+    core = None
+    #: Choices of the form's ``estimator`` builder, and of its ``choices = "name"`` fields.
+    estimators = ()
+    choices: dict = {}
+    #: Name of the widget's ResultsTable (and its default CSV file name); none: no table.
+    table_name = ""
     table = None
 
     @staticmethod
     def steps(**arguments):  # pragma: no cover - every subclass sets it
         raise NotImplementedError
 
-    def __init__(self, viewer, inputs, parameters, extra=(), actions=()):
-        self.viewer = viewer
+    def __init__(self, napari_viewer, extra=(), actions=()):
+        viewer = self.viewer = napari_viewer
         self.worker = None
         self._cancel_event = None
         self.output: StageOutput | None = None
-        self.inputs = Container(widgets=list(inputs), name="inputs")
-        self.parameters = Container(widgets=list(parameters), name="parameters")
+        if self.table_name:
+            self.table = ResultsTable(self.table_name)
+            extra = [*extra, self.table]
+        self.inputs = Container(widgets=form_inputs(viewer, self.form), name="inputs")
+        self.parameters = Container(
+            widgets=form_fields(self.form, self.core, self.steps, estimators=self.estimators,
+                                choices=self.choices), name="parameters")
         self.run_button = PushButton(text="Run", name="run",
                                      tooltip="Compute, off the GUI thread, and show the result")
         self.cancel_button = PushButton(text="Cancel", name="cancel", enabled=False,

@@ -2,25 +2,18 @@
 
 from __future__ import annotations
 
-from magicgui.widgets import ComboBox, Label, SpinBox
+from magicgui.widgets import Label
 
 from .. import random_dots, to_dots
-from .._napari.layers import StageOutput, check_not_blank, image_array, output_tuple
-from .base import StageWidget, layer_picker, run_steps
-from .fields import core_defaults, core_field, density_field
+from .._napari.layers import StageOutput, check_not_blank, image_array
+from .._napari.results import dots_layer
+from .base import StageWidget, run_steps
+from .fields import core_defaults
 
-__all__ = ["ConvertWidget", "convert_steps", "convert_to_dots", "METHODS"]
+__all__ = ["ConvertWidget", "convert_steps", "convert_to_dots"]
 
 #: Defaults of :func:`napari_moire.to_dots`, which the widget starts from.
 DOTS = core_defaults(to_dots)
-
-#: Choices of the method drop-down: (label, value of ``method``).
-METHODS = [
-    ("high-pass (3×3 Laplacian)", "highpass"),
-    ("bit slicing", "bitslice"),
-    ("random dots (Park–Miller)", "random"),
-]
-
 
 def _dots(array, method, density, average, equalize, bit_plane, seed):
     if method == "random":
@@ -40,9 +33,7 @@ def convert_steps(image, method: str = DOTS["method"], density: float = DOTS["de
     yield "converted"
     actual = float(dots.mean())
     name = f"{image.name} dots"
-    layer = output_tuple(dots, name, "image", image,
-                         info={"method": method, "density": actual},
-                         colormap="gray", contrast_limits=(0, 1))
+    layer = dots_layer(image, dots, {"method": method, "density": actual})
     row = {"layer": name, "method": method, "target density": density, "density": actual,
            "dots": int(dots.sum())}
     return StageOutput([layer], [row], dots,
@@ -86,35 +77,13 @@ class ConvertWidget(StageWidget):
     title = "Convert to dots"
     n_steps = 1
     steps = staticmethod(convert_steps)
+    form = "convert"
+    core = to_dots
 
     def __init__(self, napari_viewer):
-        viewer = napari_viewer
-        image = layer_picker(viewer, "image", tooltip=(
-            "Any 2-D image layer (any dtype; RGB is converted to gray). It is never modified: "
-            "the dots go to a new layer '<name> dots'."))
-        method = ComboBox(name="method", choices=METHODS, value=DOTS["method"], tooltip=(
-            "high-pass: 3×3 Laplacian, the strongest responses become dots (they follow "
-            "edges); bit slicing: pixels whose chosen bit planes are set; random: a "
-            "synthetic Park–Miller dot image of the same size (the content is ignored)"))
-        average = core_field(to_dots, "average", label="noise filter (px, 0 = off)",
-                             minimum=0, maximum=15,
-                             tooltip="Side of a mean filter applied first, in pixels (0: off); "
-                                     "suppresses noise that the Laplacian would turn into dots")
-        equalize = core_field(to_dots, "equalize", label="equalise histogram", minimum=0,
-                              maximum=1, tooltip="Histogram equalisation before the conversion")
-        bit_plane = SpinBox(name="bit_plane", label="bit plane (−1 = auto)", value=-1, min=-1,
-                            max=7,
-                            tooltip="Bit slicing: bit plane 0 (least significant) to 7; "
-                                    "auto = the lowest planes whose density is closest to "
-                                    "the target")
-        seed = SpinBox(name="seed", value=1, min=0, max=2**31 - 2,
-                       tooltip="Random dots: seed of the Park–Miller generator (same seed, "
-                               "same dots)")
         self.density_label = Label(name="live_density", value="dot density: –")
         self.density_label.tooltip = "Dot density the current settings give on the chosen image"
-        super().__init__(viewer, [image], [method, density_field(to_dots), average, equalize,
-                                           bit_plane, seed],
-                         extra=[self.density_label])
+        super().__init__(napari_viewer, extra=[self.density_label])
         self._preview_ticket = 0
         self.parameters.changed.connect(self._refresh)
         self.inputs.changed.connect(self._refresh)

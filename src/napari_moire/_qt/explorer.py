@@ -13,9 +13,9 @@ from __future__ import annotations
 from magicgui.widgets import CheckBox
 
 from .. import find_ring_centers
-from .._napari.layers import add_outputs, image_array, label_layer, moire_info
-from .detect import ring_center_layers, ring_center_records
-from .superimpose import SuperimposeWidget, dot_shape, rotation_center
+from .._napari.layers import add_outputs, image_array, label_layer, layer_shape, moire_info
+from .._napari.results import ring_center_layers, ring_center_records
+from .superimpose import SuperimposeWidget, rotation_center
 
 __all__ = ["ExplorerWidget"]
 
@@ -59,7 +59,7 @@ class ExplorerWidget(SuperimposeWidget):
         a = self.inputs.a.value
         image_array(a)  # a 2-D image, or a clear error
         world = a.data_to_world(rotation_center(a))
-        size = max(4.0, min(dot_shape(a)) / 25.0) * float(min(abs(a.scale[-2:])))
+        size = max(4.0, min(layer_shape(a)) / 25.0) * float(min(abs(a.scale[-2:])))
         points = self.viewer.add_points([world[-2:]], name=CENTRE_LAYER, size=size,
                                         face_color="magenta", border_color="white",
                                         symbol="disc")

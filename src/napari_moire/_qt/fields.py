@@ -4,16 +4,23 @@ The library, the widgets and the CLI then agree on every default, and a default
 changed in the core (or a new estimator's) reaches the widgets by itself. A core
 default of ``None`` ("the function decides") is shown as a sentinel value, labelled
 with `auto_text`, that :func:`core_value` turns back into ``None``.
+
+Each widget's form — its pickers and fields, their labels, ranges and tooltips —
+is one table in ``forms.toml`` (:func:`form`); :func:`form_fields` builds the
+fields of a form, at the defaults of the core function and the widget's steps.
 """
 
 from __future__ import annotations
 
 import inspect
+import tomllib
+from functools import cache
+from importlib.resources import files
 
-from magicgui.widgets import CheckBox, ComboBox, FloatSpinBox, SpinBox
+from magicgui.widgets import CheckBox, ComboBox, FloatSlider, FloatSpinBox, LineEdit, SpinBox
 
-__all__ = ["core_choice", "core_defaults", "core_field", "core_value", "density_field",
-           "estimator_fields"]
+__all__ = ["core_choice", "core_defaults", "core_field", "core_value",
+           "estimator_fields", "form", "form_fields"]
 
 
 def core_defaults(func) -> dict:
@@ -34,7 +41,17 @@ def core_field(func, name: str, *, label: str, tooltip: str, minimum, maximum, s
         For a default of ``None``: the field value that stands for it (default
         `minimum`); shown as `auto_text` when it is the minimum.
     """
-    default = core_defaults(func)[name]
+    return field_at(name, core_defaults(func)[name], label=label, tooltip=tooltip,
+                    minimum=minimum, maximum=maximum, step=step, decimals=decimals,
+                    none_value=none_value, auto_text=auto_text)
+
+
+def field_at(name: str, default, *, label: str, tooltip: str, minimum=None, maximum=None,
+             step=None, decimals: int | None = None, none_value=None, auto_text: str = ""):
+    """The field of :func:`core_field` for parameter `name` at `default` (a text box for a
+    string, a check box for a boolean, else a spin box or a drop-down)."""
+    if isinstance(default, str):
+        return LineEdit(name=name, label=label, value=default, tooltip=tooltip)
     if isinstance(default, bool):
         return CheckBox(name=name, label=label, value=default, tooltip=tooltip)
     if default is None and isinstance(minimum, int) and isinstance(maximum, int) and \
@@ -67,15 +84,6 @@ def core_value(widget):
     if sentinel is not None and value == sentinel:
         return None
     return value
-
-
-def density_field(func) -> FloatSpinBox:
-    """The dot-density field every widget shares, at `func`'s default."""
-    return core_field(func, "density", label="density", minimum=0.001, maximum=0.5,
-                      step=0.005, decimals=3,
-                      tooltip="Fraction of pixels that become dots when a layer is a gray "
-                              "image, 0–1 (0.05 = 5 %, the paper's value); dot layers are "
-                              "used as they are")
 
 
 def core_choice(func, name: str, choices, *, label: str, tooltip: str) -> ComboBox:
@@ -116,3 +124,56 @@ def estimator_fields(func, choices) -> tuple[ComboBox, FloatSpinBox]:
     estimator.changed.connect(follow)
     follow()
     return estimator, threshold
+
+
+@cache
+def _forms() -> dict:
+    return tomllib.loads(files(__package__).joinpath("forms.toml").read_text("utf-8"))
+
+
+def form(name: str) -> tuple[dict, dict]:
+    """The inputs and parameters of form `name` of ``forms.toml``, in order, each entry
+    on top of the ``shared`` entry of its name."""
+    forms = _forms()
+    shared, own = forms["shared"], forms[name]
+    return tuple({key: {**shared.get(part, {}).get(key, {}), **spec}
+                  for key, spec in own.get(part, {}).items()}
+                 for part in ("inputs", "parameters"))
+
+
+def form_fields(name: str, core, steps, *, estimators=(), choices=None) -> list:
+    """The parameter fields of form `name`, in its order.
+
+    A field's default is `core`'s for a parameter of the core function, else the
+    `steps` signature's (a field only the widget has), else the form's ``value``.
+    `estimators` are the choices of an ``estimator`` builder (it makes the estimator
+    drop-down and the ``threshold`` field, placed where the form lists it);
+    `choices` maps the name a form gives as ``choices = "name"`` to its values.
+    """
+    defaults = {**core_defaults(steps), **core_defaults(core)}
+    fields, made = [], {}
+    for key, spec in form(name)[1].items():
+        spec = dict(spec)
+        if spec.pop("builder", None) == "estimator":
+            made["estimator"], made["threshold"] = estimator_fields(core, estimators)
+        if key in made:
+            fields.append(made[key])
+            continue
+        default = defaults.get(key, spec.pop("value", None))
+        label = spec.pop("label", key.replace("_", " "))
+        options = spec.pop("choices", None)
+        if options is not None:
+            options = (choices or {})[options] if isinstance(options, str) else \
+                [tuple(option) for option in options]
+            fields.append(ComboBox(name=key, label=label, choices=list(options), value=default,
+                                   tooltip=spec.get("tooltip", "")))
+        elif spec.pop("slider", False):
+            slider = FloatSlider(name=key, label=label, value=default, min=spec["minimum"],
+                                 max=spec["maximum"], step=spec.get("step"),
+                                 tooltip=spec.get("tooltip", ""))
+            slider.native.setMinimumWidth(spec.get("width", 0))
+            fields.append(slider)
+        else:
+            fields.append(field_at(key, default, label=label, tooltip=spec.pop("tooltip", ""),
+                                   **spec))
+    return fields

@@ -11,7 +11,8 @@ import os
 import re
 
 from .. import identify, match
-from .._napari.layers import StageOutput, image_array, output_tuple
+from .._napari.layers import StageOutput, image_array
+from .._napari.results import best_candidate_layer
 from ..matching._pairs import features
 from ..matching._settings import rotation_steps, settings
 from ..matching.score import image_shape
@@ -19,24 +20,14 @@ from ..superimpose import rotate_dots
 from .base import (
     StageWidget,
     check_cancelled,
-    layer_picker,
-    layers_picker,
-    prefer_named,
     run_steps,
 )
-from .fields import core_defaults, core_field, density_field
-from .table import ResultsTable
+from .fields import core_defaults
 
-__all__ = ["MatchWidget", "match_steps", "match_layers", "match_work", "MATCH_METHODS"]
+__all__ = ["MatchWidget", "match_steps", "match_layers", "match_work"]
 
 #: Defaults of :func:`napari_moire.match`, which the widget and the functions start from.
 CORE = core_defaults(match)
-
-#: Choices of the method drop-down: (label, value of ``method``).
-MATCH_METHODS = [
-    ("ring pairs vs chance", "pairs"),
-    ("paper (accumulator count)", "paper"),
-]
 
 #: Cost of the ring-pair search per (searched rotation × image pixel): peak bytes and
 #: seconds, the upper end of what benchmarks/bench_widgets.py measures (its table of the
@@ -156,11 +147,7 @@ def match_steps(probe, candidates=(), angle: float = CORE["angle"],
 
     rows = ranking.to_records(names=[layer.name for layer in candidates])
     name = candidates[best].name
-    # beside the probe, so that both stay visible
-    beside = (0.0, probe_array.shape[1] + max(4.0, probe_array.shape[1] / 8.0))
-    layer = output_tuple(moire, f"Moiré ({probe.name}, best candidate)", "image", probe,
-                         origin=beside, info={"angle": float(angle), "best": name},
-                         colormap="gray", contrast_limits=(0, 1))
+    layer = best_candidate_layer(probe, moire, angle, name)
     matches = int(ranking.is_match.sum())
     basis = rows[0]["reason"]  # the best candidate's: what its decision rested on
     if ranking.identified:
@@ -216,56 +203,14 @@ class MatchWidget(StageWidget):
     title = "Match"
     n_steps = 3
     steps = staticmethod(match_steps)
+    form = "match"
+    core = match
+    table_name = "ranking"
 
     def __init__(self, napari_viewer):
-        from magicgui.widgets import ComboBox
-
-        viewer = napari_viewer
-        probe = layer_picker(viewer, "probe", order=prefer_named("probe"),
-                             tooltip="The image to identify (any 2-D image layer)")
-        candidates = layers_picker(viewer, "candidates", tooltip=(
-            "Layers to compare the probe with (select one or many; Ctrl/Shift-click); "
-            "same size as the probe"))
-        f = match
-        angle = core_field(f, "angle", label="angle (deg)", minimum=-45.0, maximum=45.0,
-                           step=0.5, tooltip="Moiré rotation of the candidate, degrees, "
-                                             "counter-clockwise (paper: 3)")
-        method = ComboBox(name="method", choices=MATCH_METHODS, value=CORE["method"], tooltip=(
-            "ring pairs: fraction of the probe's dots whose ring partner is in the rotated "
-            "candidate, best over small shifts/rotations, decided against measured chance; "
-            "paper: the Hough accumulator count at the centre (≥ 25 lines per 128² image)"))
-        average = core_field(f, "average", label="noise filter (px)", minimum=0, maximum=15,
-                             auto_text="method's default",
-                             tooltip="Side of the mean filter applied before the Laplacian, "
-                                     "pixels, against noise; \"method's default\" = 3 for "
-                                     "ring pairs, none for paper")
-        tolerance = core_field(f, "tolerance", label="tolerance (px)", minimum=0.25,
-                               maximum=10.0, step=0.25,
-                               tooltip="How far (pixels) a ring partner may be from where "
-                                       "the rings put it; larger forgives deformation")
-        max_shift = core_field(f, "max_shift", label="max shift (px)", minimum=0, maximum=20,
-                               tooltip="Largest shift between probe and candidate searched, "
-                                       "pixels per axis (ring pairs). The search's memory and "
-                                       "time grow with its square: Run refuses, with the "
-                                       "estimate, what this machine cannot do.")
-        max_rotation = core_field(f, "max_rotation", label="max rotation (deg)", minimum=0.0,
-                                  maximum=20.0, step=0.5,
-                                  tooltip="Largest rotation between probe and candidate "
-                                          "searched, degrees (ring pairs)")
-        min_significance = core_field(f, "min_significance", label="significance",
-                                      minimum=0.0, maximum=100.0, step=0.5,
-                                      tooltip="Spreads above chance a score needs to be a "
-                                              "match (ring pairs)")
-        threshold = core_field(f, "threshold", label="threshold (lines)", minimum=0.0,
-                               maximum=10000.0, step=1.0, auto_text="auto (25 per 128²)",
-                               tooltip="Paper method: least accumulator count at the centre, "
-                                       "lines; auto = 25 per 128² image, scaled with size")
-        self.table = ResultsTable("ranking")
-        super().__init__(viewer, [probe, candidates],
-                         [angle, method, density_field(f), average, tolerance, max_shift,
-                          max_rotation, min_significance, threshold], extra=[self.table])
-        method.changed.connect(self._enable_fields)
-        probe.changed.connect(self.select_all_candidates)
+        super().__init__(napari_viewer)
+        self.parameters.method.changed.connect(self._enable_fields)
+        self.inputs.probe.changed.connect(self.select_all_candidates)
         self._enable_fields()
         self.select_all_candidates()
 

@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 from .. import measure_disparity, superimpose
-from .._napari.layers import StageOutput, dot_array, image_array, output_tuple
+from .._napari.layers import StageOutput, dot_array, image_array, labels_array
+from .._napari.results import dots_layer, moire_layer, summarize
 from ..geometry import image_center
-from .base import StageWidget, layer_picker, pair_pickers, run_steps
-from .fields import core_field, density_field
-from .measure import MEASURE, labels_array, summarize
-from .superimpose import moire_name
-from .table import ResultsTable
+from .base import StageWidget, run_steps
+from .measure import MEASURE
 
 __all__ = ["PipelineWidget", "pipeline_steps", "run_pipeline"]
 
@@ -27,19 +25,13 @@ def pipeline_steps(left, right, regions=None, angle: float = MEASURE["angle"],
     for side, layer in (("left", left), ("right", right)):
         dots[side] = dot_array(layer, density)
         if not _is_dot_layer(layer):
-            layers.append(output_tuple(dots[side], f"{layer.name} dots", "image", layer,
-                                       info={"density": float(dots[side].mean())},
-                                       colormap="gray", contrast_limits=(0, 1),
-                                       visible=False))
+            layers.append(dots_layer(layer, dots[side], {"density": float(dots[side].mean())},
+                                     visible=False))
         yield f"{side} image as dots"
     label_array = labels_array(regions, dots["left"].shape)
     center = image_center(dots["left"].shape)
     moire = superimpose(dots["left"], dots["right"], angle, center)
-    name = moire_name(left, right)
-    layers.append(output_tuple(moire, name, "image", left,
-                               info={"angle": float(angle), "center": center.tolist(),
-                                     "shift": [0.0, 0.0], "pair": [left.name, right.name]},
-                               colormap="gray", contrast_limits=(0, 1)))
+    layers.append(moire_layer(left, right, moire, angle, center))
     yield "superimposed"
     # measure_disparity finds the fixed point of this same superimposition (rotation
     # about the image centre) by its own exact votes: nothing is detected twice
@@ -75,17 +67,6 @@ class PipelineWidget(StageWidget):
     title = "Moiré pipeline"
     n_steps = 5
     steps = staticmethod(pipeline_steps)
-
-    def __init__(self, napari_viewer):
-        viewer = napari_viewer
-        left, right = pair_pickers(viewer, "Left image (any 2-D image layer)")
-        regions = layer_picker(viewer, "regions", ("labels",), optional=True,
-                               tooltip="Optional Labels layer: each region is measured "
-                                       "on its own (the two-region sample has one)")
-        angle = core_field(measure_disparity, "angle", label="angle (deg)", minimum=-45.0,
-                           maximum=45.0, step=0.5,
-                           tooltip="Rotation of the right image, degrees, counter-clockwise "
-                                   "(paper: 5)")
-        self.table = ResultsTable("pipeline")
-        super().__init__(viewer, [left, right, regions],
-                         [angle, density_field(measure_disparity)], extra=[self.table])
+    form = "pipeline"
+    core = measure_disparity
+    table_name = "pipeline"

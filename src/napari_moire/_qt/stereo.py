@@ -16,56 +16,18 @@ from __future__ import annotations
 import numpy as np
 from magicgui.widgets import PushButton
 
-from .._napari.layers import StageOutput, image_array, output_tuple
+from .._napari.layers import StageOutput, image_array
+from .._napari.results import open_3d_view, stereo_layers
 from ..stereo import REFINEMENTS, count_steps, depth_map, disparity_map, iter_disparity_map
-from .base import StageWidget, pair_pickers, run_steps
-from .fields import core_choice, core_defaults, core_field
-from .measure import MeasureWidget, camera_from, camera_widgets
-from .table import ResultsTable
+from .base import run_steps
+from .fields import core_defaults
+from .measure import CameraStageWidget, camera_from
 
-__all__ = ["StereoWidget", "disparity_map_layers", "disparity_map_steps", "open_3d_view",
-           "stereo_layers"]
+__all__ = ["StereoWidget", "disparity_map_layers", "disparity_map_steps"]
 
 
 #: Defaults of :func:`napari_moire.disparity_map`, which the widget starts from.
 DMAP = core_defaults(disparity_map)
-
-
-def _limits(values) -> tuple[float, float]:
-    """Contrast limits: the 1st to 99th percentile of the finite `values` (a unit range if none)."""
-    finite = np.asarray(values, dtype=float)
-    finite = finite[np.isfinite(finite)]
-    if finite.size == 0:
-        return 0.0, 1.0
-    low, high = (float(v) for v in np.percentile(finite, [1, 99]))
-    return (low, high) if high > low else (low - 0.5, high + 0.5)
-
-
-def stereo_layers(left, result, depth=None, camera=None) -> list:
-    """LayerDataTuples of a ``DisparityMap`` measured on the `left` layer.
-
-    - ``"<left> disparity"``: the map (px), placed like `left` (its scale and
-      translate), turbo; NaN (invalid) pixels are transparent.
-    - ``"<left> confidence"``: the probability of an error under 1 px (hidden).
-    - ``"<left> depth (<unit>)"``, with a camera: the depth (hidden).
-    """
-    info = {"method": result.method, "refine": result.refine,
-            "min_disparity": result.min_disparity, "max_disparity": result.max_disparity}
-    disparity = np.asarray(result.disparity, dtype=np.float32)
-    layers = [output_tuple(disparity, f"{left.name} disparity", "image", left, info=info,
-                           colormap="turbo", contrast_limits=_limits(disparity), opacity=0.8,
-                           blending="translucent")]
-    layers.append(output_tuple(np.asarray(result.confidence, dtype=np.float32),
-                               f"{left.name} confidence", "image", left, info=info,
-                               colormap="viridis", contrast_limits=(0.0, 1.0), visible=False,
-                               blending="translucent"))
-    if depth is not None:
-        values = np.asarray(depth.depth, dtype=np.float32)
-        layers.append(output_tuple(values, f"{left.name} depth ({camera.unit})", "image", left,
-                                   info={**info, "unit": camera.unit}, colormap="turbo",
-                                   contrast_limits=_limits(values), visible=False,
-                                   blending="translucent"))
-    return layers
 
 
 def disparity_map_steps(left, right, max_disparity: int = DMAP["max_disparity"],
@@ -126,77 +88,30 @@ def disparity_map_layers(left, right, max_disparity: int = DMAP["max_disparity"]
     Returns
     -------
     StageOutput
-        ``.layers``: see :func:`stereo_layers`; ``.result``: ``(DisparityMap,
-        DepthMap or None, camera or None)``; ``.rows``: one record per status.
+        ``.layers``: see :func:`~napari_moire._napari.results.stereo_layers`;
+        ``.result``: ``(DisparityMap, DepthMap or None, camera or None)``;
+        ``.rows``: one record per status.
     """
     return run_steps(disparity_map_steps(left, right, max_disparity, min_disparity, refine,
                                          angle, min_confidence, focal_px, baseline, doffs, unit))
 
 
-def open_3d_view(depth, camera, name: str = "depth", step: int = 4, show: bool = True):
-    """A new napari viewer, in 3-D, with the depth map as a surface (Z, Y, X in the unit).
-
-    The surface joins neighbouring pixels of a `step`-px grid, open at depth
-    edges (:meth:`~napari_moire.stereo.DepthMap.surface`), coloured by depth.
-    Returns the viewer.
-    """
-    import napari
-
-    vertices, faces, values = depth.surface(step)
-    viewer = napari.Viewer(title=f"napari-moire: {name} in 3-D ({camera.unit})", ndisplay=3,
-                           show=show)
-    if len(faces):
-        viewer.add_surface((vertices, faces, values), name=f"{name} ({camera.unit})",
-                           colormap="turbo")
-        viewer.dims.axis_labels = (f"Z ({camera.unit})", f"Y ({camera.unit})",
-                                   f"X ({camera.unit})")
-    return viewer
-
-
-class StereoWidget(StageWidget):
+class StereoWidget(CameraStageWidget):
     """Dock widget: left/right, search range, refinement, camera → map, confidence, depth."""
 
     title = "Disparity map"
-    # The Measure widget's button, on the same field names: fill the camera from the
-    # left layer's metadata (the Motorcycle sample has it).
-    camera_from_layer = MeasureWidget.camera_from_layer
     steps = staticmethod(disparity_map_steps)
+    form = "stereo"
+    core = disparity_map
+    choices = {"refinements": REFINEMENTS}
+    table_name = "disparity_map"
 
     def __init__(self, napari_viewer):
-        viewer = napari_viewer
-        left, right = pair_pickers(viewer, "Left image of a rectified pair (gray or RGB)")
-        f = disparity_map
-        max_disparity = core_field(f, "max_disparity", label="max disparity (px)",
-                                   minimum=-10000, maximum=10000,
-                                   tooltip="Largest disparity searched; it must exceed the "
-                                           "scene's by a pixel or more")
-        min_disparity = core_field(f, "min_disparity", label="min disparity (px)",
-                                   minimum=-10000, maximum=10000,
-                                   tooltip="Smallest disparity searched")
-        refine = core_choice(f, "refine", REFINEMENTS, label="sub-pixel refinement",
-                             tooltip="moire: circular Moiré rings in 24 px windows; lk: "
-                                     "Lucas-Kanade; none: SGBM's own parabola")
-        angle = core_field(f, "angle", label="angle (deg)", minimum=-45.0, maximum=45.0,
-                           step=0.5, tooltip="Rotation of the Moiré step, degrees, "
-                                             "counter-clockwise (paper: 5)")
-        min_confidence = core_field(
-            f, "min_confidence", label="min confidence", minimum=0.0, maximum=0.99, step=0.05,
-            tooltip="Also leave out pixels whose probability of an error under 1 px is below "
-                    "this (0 keeps every checked pixel)")
-        self.camera_button = PushButton(
-            name="camera_from_layer", text="Camera from layer metadata",
-            tooltip="Fill the camera fields from the left layer's metadata, when it has a "
-                    "calibration (the Motorcycle sample does)")
         self.view_button = PushButton(
             name="open_3d_view", text="Open 3-D view", enabled=False,
             tooltip="The depth map as a surface in a viewer of its own (needs a camera)")
-        self.table = ResultsTable("disparity_map")
         self.view_3d = None
-        super().__init__(viewer, [left, right],
-                         [max_disparity, min_disparity, refine, angle, min_confidence,
-                          *camera_widgets()],
-                         extra=[self.camera_button, self.view_button, self.table])
-        self.camera_button.changed.connect(self.camera_from_layer)
+        super().__init__(napari_viewer, extra=[self.view_button])
         self.view_button.changed.connect(self.open_3d_view)
 
     def step_count(self, arguments: dict) -> int:

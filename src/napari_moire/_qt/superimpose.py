@@ -11,29 +11,24 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from magicgui.widgets import CheckBox, FloatSlider, FloatSpinBox
 
 from .. import superimpose, to_dots
-from .._napari.layers import StageOutput, dot_array, is_output, output_tuple, points_in_pixels
+from .._napari.layers import StageOutput, dot_array, is_output, layer_shape, points_in_pixels
+from .._napari.results import moire_layer, moire_name
 from ..geometry import image_center
-from .base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
-from .fields import core_defaults, density_field
+from .base import StageWidget, run_steps
+from .fields import core_defaults
 
-__all__ = ["SuperimposeWidget", "superimpose_steps", "superimpose_layers", "moire_name"]
+__all__ = ["SuperimposeWidget", "superimpose_steps", "superimpose_layers"]
 
 ANGLE = core_defaults(superimpose)["angle"]
 DENSITY = core_defaults(to_dots)["density"]
 
 
-def moire_name(a, b) -> str:
-    """Name of the Moiré layer made from layers `a` and `b`."""
-    return f"Moiré ({a.name}, {b.name})"
-
-
 def rotation_center(a, center_points=None) -> np.ndarray:
     """The rotation centre in pixels of `a`: the first (selected) point, else the image centre."""
     if center_points is None:
-        return image_center(dot_shape(a))
+        return image_center(layer_shape(a))
     pixels = points_in_pixels(center_points, a)
     if len(pixels) == 0:
         raise ValueError(
@@ -43,17 +38,9 @@ def rotation_center(a, center_points=None) -> np.ndarray:
     return pixels[0]
 
 
-def dot_shape(layer) -> tuple:
-    data = layer.data[0] if getattr(layer, "multiscale", False) else layer.data
-    return tuple(data.shape[:2])
-
-
 def _output(a, b, moire, angle, center, shift) -> StageOutput:
-    name = moire_name(a, b)
-    info = {"angle": float(angle), "center": [float(c) for c in center],
-            "shift": [float(s) for s in shift], "pair": [a.name, b.name]}
-    layer = output_tuple(moire, name, "image", a, info=info, colormap="gray",
-                         contrast_limits=(0, 1))
+    layer = moire_layer(a, b, moire, angle, center, shift)
+    name = layer[1]["name"]
     row = {"layer": name, "angle (deg)": float(angle), "centre row": float(center[0]),
            "centre col": float(center[1]), "shift row": float(shift[0]),
            "shift col": float(shift[1]), "dots": int(moire.sum())}
@@ -109,40 +96,18 @@ class SuperimposeWidget(StageWidget):
     title = "Superimpose"
     n_steps = 2
     steps = staticmethod(superimpose_steps)
+    form = "superimpose"
+    core = superimpose
 
     def __init__(self, napari_viewer):
-        viewer = napari_viewer
-        a = layer_picker(viewer, "a", label="fixed layer", order=prefer_left, tooltip=(
-            "Dot layer shown unrotated (e.g. the left image). Gray images are converted "
-            "with the high-pass method at the density below."))
-        b = layer_picker(viewer, "b", label="rotated layer", order=prefer_right, tooltip=(
-            "Dot layer that is rotated and shifted (e.g. the right image); same shape."))
-        points = layer_picker(viewer, "center_points", ("points",), optional=True,
-                              none_first=True, label="centre from", tooltip=(
-                                  "Rotation centre: the first selected (else first) point of "
-                                  "this Points layer; 'none' = the image centre"))
-        angle = FloatSlider(name="angle", label="angle (deg)", value=ANGLE, min=-20.0,
-                            max=20.0, step=0.1, tooltip=(
-                                "Rotation of the second layer in degrees, counter-clockwise "
-                                "positive; 3–5° in the paper. Dragging re-renders live."))
-        angle.native.setMinimumWidth(260)  # 0.1° steps over −20…20° need room to drag
-        shift_row = FloatSpinBox(name="shift_row", label="shift rows (px)", value=0.0,
-                                 min=-512.0, max=512.0, step=0.5,
-                                 tooltip="Shift of the rotated layer down, in pixels")
-        shift_col = FloatSpinBox(name="shift_col", label="shift cols (px)", value=0.0,
-                                 min=-512.0, max=512.0, step=0.5,
-                                 tooltip="Shift of the rotated layer to the right, in pixels")
-        self.live = CheckBox(name="live", label="live update", value=True,
-                             tooltip="Re-render the Moiré layer while the angle or shift "
-                                     "changes (after a first Run)")
-        super().__init__(viewer, [a, b, points],
-                         [angle, shift_row, shift_col, density_field(to_dots), self.live])
+        super().__init__(napari_viewer)
+        self.live = self.parameters.live
         self._dots_cache: dict = {}
         self._watched: dict = {}
         self.last_render_ms = float("nan")
         self.last_timing: dict = {}
-        for widget in (angle, shift_row, shift_col):
-            widget.changed.connect(self.render_live)
+        for name in ("angle", "shift_row", "shift_col"):
+            self.parameters[name].changed.connect(self.render_live)
 
     def arguments(self) -> dict:
         arguments = super().arguments()
