@@ -142,6 +142,29 @@ def test_cancel_frees_the_widget_within_a_second(module, name, make_napari_viewe
     assert not notifications["error"]
 
 
+def test_match_checks_for_cancel_at_least_every_second_at_2048(make_napari_viewer,
+                                                               monkeypatch):
+    """Cancel stops Match's worker at its next check (a step boundary, or a core progress
+    ping): at 2048², a one-image comparison, no stretch between two checks lasts much
+    over half a second (it was 3.4 s: the probe's rotations stacked at the end, and 2 s
+    for the best candidate's Moiré)."""
+    from napari_moire._qt import match as match_module
+
+    viewer = make_napari_viewer()
+    _big_pair(viewer)
+    widget = MatchWidget(viewer)
+    assert len(widget.inputs.candidates.value) == 1
+    stamps = [time.perf_counter()]
+    monkeypatch.setattr(match_module, "check_cancelled",
+                        lambda *_: stamps.append(time.perf_counter()))
+    for _message in widget.steps(**widget.arguments()):  # the worker checks at each yield
+        stamps.append(time.perf_counter())
+    stamps.append(time.perf_counter())
+    gaps = np.diff(stamps)
+    assert len(gaps) > 50  # pings from every stage: dots, maps, rotations, the search
+    assert gaps.max() < 1.0, np.round(np.sort(gaps)[-5:], 2)
+
+
 def test_check_cancelled_is_a_no_op_outside_a_worker():
     check_cancelled()
     check_cancelled(3, 10)  # the core's progress(done, total) signature

@@ -85,7 +85,9 @@ def best_moire(probe, candidate, angle: float, options: dict):
     probe's dots and the candidate's rotated by `angle` about the image centre (the
     ranking has compared them already; a second search would hold Cancel up)."""
     s = settings(image_shape(probe, "probe"), angle, **options)
-    a, b = features(probe, "probe", s).dots, features(candidate, "candidate", s).dots
+    a = features(probe, "probe", s, check_cancelled).dots
+    check_cancelled()
+    b = features(candidate, "candidate", s, check_cancelled).dots
     return a | rotate_dots(b, angle, s.center)
 
 

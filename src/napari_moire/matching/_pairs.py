@@ -80,8 +80,10 @@ class Features:
         return int(sum(np.count_nonzero(c) for c in self.channels))
 
 
-def features(image, name: str, s: Settings) -> Features:
-    """Dots of one image: for a gray image the `density` strongest bright and dark blobs."""
+def features(image, name: str, s: Settings, step=None) -> Features:
+    """Dots of one image: for a gray image the `density` strongest bright and dark blobs;
+    ``step()``, if given, after the bright ones (each kind takes about half a second at
+    2048²)."""
     arr = np.asarray(image)
     if arr.dtype == bool:
         dots = as_dots(arr, name)
@@ -94,14 +96,17 @@ def features(image, name: str, s: Settings) -> Features:
     # Noise in gray levels of the image stretched to 0-255: the dots do not depend on
     # the scale, and a copy's noise is then comparable across images.
     scale = 255.0 / span if span > 0 else 1.0
-    return Features(_gray_channels(gray, name, s), gray, noise_sigma(gray) * scale, scale)
+    return Features(_gray_channels(gray, name, s, step), gray, noise_sigma(gray) * scale,
+                    scale)
 
 
-def _gray_channels(gray: np.ndarray, name: str, s: Settings) -> tuple:
+def _gray_channels(gray: np.ndarray, name: str, s: Settings, step=None) -> tuple:
     bright = as_dots(gray, name, s.density, **s.to_dots)
     _check_dots(bright, name)
     if s.method == "paper" or s.to_dots.get("method", "highpass") != "highpass":
         return (bright,)
+    if step is not None:
+        step()
     return bright, as_dots(-gray, name, s.density, **s.to_dots)
 
 
@@ -243,7 +248,8 @@ def block_size(s: Settings) -> int:
 
 def bank(items, s: Settings, on_image=None) -> Bank:
     """Prepare images (their :class:`Features`) as the `b` of comparisons: a gallery;
-    ``on_image()``, if given, after each image."""
+    ``on_image()``, if given, after each kind of an image's partner maps and after its
+    spectra."""
     size = canvas(s)
     items = tuple(items)
     chance, blocks = [], []
@@ -251,7 +257,7 @@ def bank(items, s: Settings, on_image=None) -> Bank:
     for start in range(0, len(items), step):
         spectra = []
         for feats in items[start:start + step]:
-            maps = _own_maps(feats, s)
+            maps = _own_maps(feats, s, on_image)
             chance.append([m[0].mean() for m in maps])
             spectra.append([[_spectrum(m[k], size) for m in maps] for k in (0, 1)])
             if on_image is not None:
@@ -305,16 +311,20 @@ def probe(feats: Features, s: Settings, step=None) -> Probe:
     frame_spectrum = np.conj(_spectrum(frame, size))
     points = [np.argwhere(c).astype(np.float64) for c in feats.channels]
     rows, cols = _window_index(size, s.reach)
-    spectra, inside = [], []
-    for phi in s.rotations:
+    # filled in place: stacking the rotations at the end would copy them all at once
+    # (a GB, seconds without a step, at 2048²)
+    spectra = np.empty((len(s.rotations), len(points), size[0], size[1] // 2 + 1),
+                       dtype=frame_spectrum.dtype)
+    inside = np.empty((len(s.rotations), len(points), *rows.shape[:1], cols.shape[1]),
+                      dtype=frame.dtype)
+    for k, phi in enumerate(s.rotations):
         turn = rotation_matrix(phi)
-        turned = np.array([_spectrum(_splat((p - s.center) @ turn.T + s.center, size), size)
-                           for p in points])  # (kinds, fr, fc)
-        spectra.append(turned)
-        inside.append(fft.irfft2(turned * frame_spectrum, size, workers=1)[..., rows, cols])
+        for kind, p in enumerate(points):
+            spectra[k, kind] = _spectrum(_splat((p - s.center) @ turn.T + s.center, size), size)
+        inside[k] = fft.irfft2(spectra[k] * frame_spectrum, size, workers=1)[..., rows, cols]
         if step is not None:
             step()
-    return Probe(feats, np.array(spectra), np.array(inside))
+    return Probe(feats, spectra, inside)
 
 
 def _kernel(a: Probe, s: Settings) -> np.ndarray:
@@ -484,10 +494,17 @@ def _dot_key(s: Settings) -> tuple:
     return s.method, s.density, s.tolerance, options
 
 
-def _own_maps(feats: Features, s: Settings) -> tuple:
+def _own_maps(feats: Features, s: Settings, step=None) -> tuple:
+    """The partner maps of each kind of dots of `feats` (cached); ``step()``, if given,
+    after each kind's (a distance transform: most of a second at 2048²)."""
     key = ("maps", _dot_key(s))
     if key not in feats.cache:
-        feats.cache[key] = tuple(_maps(c, s.tolerance) for c in feats.channels)
+        maps = []
+        for channel in feats.channels:
+            maps.append(_maps(channel, s.tolerance))
+            if step is not None:
+                step()
+        feats.cache[key] = tuple(maps)
     return feats.cache[key]
 
 

@@ -174,11 +174,12 @@ class _Row:
 
 def references(items, names, s: Settings, progress=None) -> Bank:
     """Prepare every gallery image once (dots, partner maps and their spectra);
-    ``progress(0, len(items))`` after each image's dots and after its spectra (none is
-    compared yet)."""
+    ``progress(0, len(items))`` after each step of it: each kind of an image's dots,
+    of its partner maps, and its spectra (none is compared yet)."""
+    ping = None if progress is None else lambda: progress(0, len(items))
     feats = []
     for item, label in zip(items, names, strict=True):
-        f = features(item, f"gallery image {label}", s)
+        f = features(item, f"gallery image {label}", s, ping)
         if f.channels[0].shape != s.shape:
             raise ValueError(
                 f"gallery image {label} is {f.channels[0].shape[0]}x"
@@ -187,9 +188,9 @@ def references(items, names, s: Settings, progress=None) -> Bank:
                 "resize them)"
             )
         feats.append(f)
-        if progress is not None:
-            progress(0, len(items))
-    return bank(feats, s, None if progress is None else lambda: progress(0, len(items)))
+        if ping is not None:
+            ping()
+    return bank(feats, s, ping)
 
 
 @dataclass(frozen=True, eq=False)
@@ -274,14 +275,17 @@ def _prepared(gallery, shape, angle, options: dict, caller: str,
 
 def score_probe(image, refs: Bank, s: Settings, progress=None, label: str = "probe") -> _Row:
     """Compare one probe image with a prepared gallery, all of it at once."""
-    feats = features(image, label, s)
+    n = len(refs)
+    ping = None if progress is None else lambda: progress(0, n)
+    feats = features(image, label, s, ping)
     if feats.channels[0].shape != s.shape:
         raise ValueError(
             f"{label} is {feats.channels[0].shape[0]}x{feats.channels[0].shape[1]} px but the "
             f"gallery images are {s.shape[0]}x{s.shape[1]}; all images must have the same size"
         )
-    n = len(refs)
-    side = prepare_probe(feats, s, None if progress is None else lambda: progress(0, n))
+    if ping is not None:
+        ping()
+    side = prepare_probe(feats, s, ping)
     pairs = pair_scores(side, refs, s, progress if s.method == "pairs" else None,
                         every_share=False)
     if s.method == "pairs":
@@ -321,8 +325,9 @@ def identify(probe, gallery, angle: float = 3.0, *, progress=None, **options) ->
     angle : float, optional
         Moiré rotation θ, degrees, counter-clockwise positive (paper: 3).
     progress : callable, optional
-        ``progress(done, total)``: ``(0, total)`` after each gallery image prepared
-        (not for a prepared gallery), then ``(done, total)`` after each block of gallery
+        ``progress(done, total)``: ``(0, total)`` after each step of preparing the
+        gallery images (not for a prepared gallery) and the probe (its dots, each
+        searched rotation), then ``(done, total)`` after each block of gallery
         images compared (each image for ``method="paper"``, and for images so large that
         one comparison is already a block). A callback that raises stops the call there.
     **options
