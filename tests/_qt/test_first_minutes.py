@@ -350,6 +350,24 @@ def test_key_columns_are_visible_without_scrolling(viewer_with, run_widget):
     assert right_edge <= table.viewport().width()
 
 
+@pytest.mark.parametrize("sample, name, key", [
+    ("two_regions", "PipelineWidget", ["region", "disparity"]),
+    ("faces", "MatchWidget", ["rank", "gallery", "is_match"]),
+    ("random_dots", "DetectWidget", ["rank", "center_row", "center_col", "disparity"]),
+])
+def test_every_tables_key_columns_are_visible(sample, name, key, viewer_with, run_widget):
+    viewer = viewer_with(sample, show=True)
+    if name == "DetectWidget":
+        run_widget(SuperimposeWidget(viewer))
+    widget = widget_class(name.removesuffix("Widget").lower(), name)(viewer)
+    viewer.window.add_dock_widget(widget, name=widget.title)
+    run_widget(widget)
+    table = widget.table.table.native
+    columns = [table.horizontalHeaderItem(k).text() for k in range(table.columnCount())]
+    assert columns[:len(key)] == key
+    assert sum(table.columnWidth(k) for k in range(len(key))) <= table.viewport().width()
+
+
 @pytest.mark.parametrize("module, name", ALL)
 def test_dock_titles_are_not_truncated(module, name, make_napari_viewer):
     from qtpy.QtWidgets import QDockWidget
