@@ -11,8 +11,6 @@ from __future__ import annotations
 import importlib
 import inspect
 import json
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -26,7 +24,6 @@ from napari_moire import (
     random_dots,
     superimpose,
 )
-from napari_moire._napari.launch import NO_DISPLAY, check_display
 from napari_moire._qt.base import check_cancelled
 from napari_moire._qt.detect import DetectWidget
 from napari_moire._qt.match import MatchWidget, match_work
@@ -512,24 +509,7 @@ def test_one_rule_for_two_valued_dot_files_cli_and_widgets(make_napari_viewer, r
     assert np.hypot(row["center_row"] - 50.0, row["center_col"] - 80.0) < 0.5
 
 
-# -- 9. no display --------------------------------------------------------------------------
-def test_check_display():
-    with pytest.raises(RuntimeError, match="no display"):
-        check_display({}, "linux")
-    check_display({"DISPLAY": ":0"}, "linux")
-    check_display({"WAYLAND_DISPLAY": "wayland-0"}, "linux")
-    check_display({"QT_QPA_PLATFORM": "offscreen"}, "linux")
-    check_display({}, "darwin")
-    check_display({}, "win32")
-
-
-def test_gui_without_a_display_says_so(tmp_path):
-    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "PYTHONPATH": ":".join(sys.path)}
-    done = subprocess.run([sys.executable, "-m", "napari_moire.cli", "gui"], env=env,
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2, done.stderr
-    assert NO_DISPLAY in done.stderr and "xcb" not in done.stderr
-    assert "Traceback" not in done.stderr
+# -- 9. no display: tests/_napari/test_launch.py (no Qt needed) -------------------------
 
 
 # -- issue 16: promises the widgets must keep ---------------------------------------------
