@@ -11,8 +11,6 @@ from __future__ import annotations
 import importlib
 import inspect
 import json
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -26,28 +24,27 @@ from napari_moire import (
     random_dots,
     superimpose,
 )
-from napari_moire._widgets._base import check_cancelled
-from napari_moire._widgets._detect import DetectWidget
-from napari_moire._widgets._launch import NO_DISPLAY, check_display
-from napari_moire._widgets._match import MatchWidget, match_work
-from napari_moire._widgets._measure import MeasureWidget
-from napari_moire._widgets._pipeline import PipelineWidget
-from napari_moire._widgets._superimpose import SuperimposeWidget
+from napari_moire._qt.base import check_cancelled
+from napari_moire._qt.detect import DetectWidget
+from napari_moire._qt.match import MatchWidget, match_work
+from napari_moire._qt.measure import MeasureWidget
+from napari_moire._qt.pipeline import PipelineWidget
+from napari_moire._qt.superimpose import SuperimposeWidget
 
 MINE = [
-    ("_convert", "ConvertWidget"),
-    ("_superimpose", "SuperimposeWidget"),
-    ("_detect", "DetectWidget"),
-    ("_measure", "MeasureWidget"),
-    ("_pipeline", "PipelineWidget"),
-    ("_match", "MatchWidget"),
-    ("_explorer", "ExplorerWidget"),
+    ("convert", "ConvertWidget"),
+    ("superimpose", "SuperimposeWidget"),
+    ("detect", "DetectWidget"),
+    ("measure", "MeasureWidget"),
+    ("pipeline", "PipelineWidget"),
+    ("match", "MatchWidget"),
+    ("explorer", "ExplorerWidget"),
 ]
-ALL = [*MINE, ("_stereo", "StereoWidget")]
+ALL = [*MINE, ("stereo", "StereoWidget")]
 
 
 def widget_class(module, name):
-    return getattr(importlib.import_module(f"napari_moire._widgets.{module}"), name)
+    return getattr(importlib.import_module(f"napari_moire._qt.{module}"), name)
 
 
 # -- 1. pickers start on the layer a user means ----------------------------------------------
@@ -96,7 +93,7 @@ def test_measure_takes_the_pair_and_a_selected_pair(viewer_with):
 
 def test_a_run_keeps_its_inputs_chosen(viewer_with, run_widget):
     viewer = viewer_with("camera")
-    from napari_moire._widgets._convert import ConvertWidget
+    from napari_moire._qt.convert import ConvertWidget
 
     widget = ConvertWidget(viewer)
     source = widget.inputs.image.value
@@ -140,6 +137,29 @@ def test_cancel_frees_the_widget_within_a_second(module, name, make_napari_viewe
     qtbot.wait(100)
     assert [layer.name for layer in viewer.layers] == names
     assert not notifications["error"]
+
+
+def test_match_checks_for_cancel_at_least_every_second_at_2048(make_napari_viewer,
+                                                               monkeypatch):
+    """Cancel stops Match's worker at its next check (a step boundary, or a core progress
+    ping): at 2048², a one-image comparison, no stretch between two checks lasts much
+    over half a second (it was 3.4 s: the probe's rotations stacked at the end, and 2 s
+    for the best candidate's Moiré)."""
+    from napari_moire._qt import match as match_module
+
+    viewer = make_napari_viewer()
+    _big_pair(viewer)
+    widget = MatchWidget(viewer)
+    assert len(widget.inputs.candidates.value) == 1
+    stamps = [time.perf_counter()]
+    monkeypatch.setattr(match_module, "check_cancelled",
+                        lambda *_: stamps.append(time.perf_counter()))
+    for _message in widget.steps(**widget.arguments()):  # the worker checks at each yield
+        stamps.append(time.perf_counter())
+    stamps.append(time.perf_counter())
+    gaps = np.diff(stamps)
+    assert len(gaps) > 50  # pings from every stage: dots, maps, rotations, the search
+    assert gaps.max() < 1.0, np.round(np.sort(gaps)[-5:], 2)
 
 
 def test_check_cancelled_is_a_no_op_outside_a_worker():
@@ -187,9 +207,9 @@ CORE_OF = {"DetectWidget": find_ring_centers, "MeasureWidget": measure_disparity
 
 @pytest.mark.parametrize("name", list(CORE_OF))
 def test_widget_defaults_are_the_core_defaults(name, make_napari_viewer):
-    module = {"DetectWidget": "_detect", "MeasureWidget": "_measure",
-              "PipelineWidget": "_pipeline", "MatchWidget": "_match",
-              "StereoWidget": "_stereo"}[name]
+    module = {"DetectWidget": "detect", "MeasureWidget": "measure",
+              "PipelineWidget": "pipeline", "MatchWidget": "match",
+              "StereoWidget": "stereo"}[name]
     widget = widget_class(module, name)(make_napari_viewer())
     core = inspect.signature(CORE_OF[name]).parameters
     arguments = widget.arguments()
@@ -201,7 +221,7 @@ def test_widget_defaults_are_the_core_defaults(name, make_napari_viewer):
 
 
 def test_pipeline_is_measure_disparity_with_its_defaults(viewer_with):
-    from napari_moire._widgets._pipeline import run_pipeline
+    from napari_moire._qt.pipeline import run_pipeline
 
     viewer = viewer_with("random_dots")
     left, right = viewer.layers["left"], viewer.layers["right"]
@@ -214,7 +234,7 @@ def test_pipeline_is_measure_disparity_with_its_defaults(viewer_with):
 def test_one_threshold_story_per_estimator(name, make_napari_viewer):
     from napari_moire.hough import ESTIMATORS, IMAGE_ESTIMATORS, THRESHOLDS
 
-    module = {"DetectWidget": "_detect", "MeasureWidget": "_measure"}[name]
+    module = {"DetectWidget": "detect", "MeasureWidget": "measure"}[name]
     widget = widget_class(module, name)(make_napari_viewer())
     estimator, threshold = widget.parameters.estimator, widget.parameters.threshold
     core = inspect.signature(CORE_OF[name]).parameters
@@ -240,7 +260,7 @@ def test_one_threshold_story_per_estimator(name, make_napari_viewer):
 
 
 def test_the_estimator_of_the_measure_widget_runs(viewer_with, run_widget):
-    from napari_moire._widgets._measure import MeasureWidget
+    from napari_moire._qt.measure import MeasureWidget
 
     viewer = viewer_with("random_dots")
     left, right = viewer.layers["left"].data, viewer.layers["right"].data
@@ -256,7 +276,7 @@ def test_the_estimator_of_the_measure_widget_runs(viewer_with, run_widget):
 
 
 def test_a_changed_core_default_reaches_the_field():
-    from napari_moire._widgets._fields import core_field, core_value
+    from napari_moire._qt.fields import core_field, core_value
 
     def estimator(image, *, threshold: float = 7.5, average=None):
         return image
@@ -327,7 +347,25 @@ def test_key_columns_are_visible_without_scrolling(viewer_with, run_widget):
     assert right_edge <= table.viewport().width()
 
 
-@pytest.mark.parametrize("module, name", MINE)
+@pytest.mark.parametrize("sample, name, key", [
+    ("two_regions", "PipelineWidget", ["region", "disparity"]),
+    ("faces", "MatchWidget", ["rank", "gallery", "is_match"]),
+    ("random_dots", "DetectWidget", ["rank", "center_row", "center_col", "disparity"]),
+])
+def test_every_tables_key_columns_are_visible(sample, name, key, viewer_with, run_widget):
+    viewer = viewer_with(sample, show=True)
+    if name == "DetectWidget":
+        run_widget(SuperimposeWidget(viewer))
+    widget = widget_class(name.removesuffix("Widget").lower(), name)(viewer)
+    viewer.window.add_dock_widget(widget, name=widget.title)
+    run_widget(widget)
+    table = widget.table.table.native
+    columns = [table.horizontalHeaderItem(k).text() for k in range(table.columnCount())]
+    assert columns[:len(key)] == key
+    assert sum(table.columnWidth(k) for k in range(len(key))) <= table.viewport().width()
+
+
+@pytest.mark.parametrize("module, name", ALL)
 def test_dock_titles_are_not_truncated(module, name, make_napari_viewer):
     from qtpy.QtWidgets import QDockWidget
 
@@ -335,7 +373,7 @@ def test_dock_titles_are_not_truncated(module, name, make_napari_viewer):
     display = {"MeasureWidget": "Measure disparity / depth", "PipelineWidget": "Moiré pipeline",
                "DetectWidget": "Find ring centres", "ConvertWidget": "Convert to dots",
                "SuperimposeWidget": "Superimpose", "MatchWidget": "Match",
-               "ExplorerWidget": "Moiré explorer"}[name]
+               "ExplorerWidget": "Moiré explorer", "StereoWidget": "Disparity map"}[name]
     dock, _widget = viewer.window.add_plugin_dock_widget("napari-moire", display)
     assert isinstance(dock, QDockWidget)
     title = dock.windowTitle()
@@ -344,11 +382,13 @@ def test_dock_titles_are_not_truncated(module, name, make_napari_viewer):
 
 
 def test_angle_slider_is_wide_and_camera_button_above_run(make_napari_viewer):
+    from napari_moire._qt.stereo import StereoWidget
+
     viewer = make_napari_viewer()
     assert SuperimposeWidget(viewer).parameters.angle.native.minimumWidth() >= 250
-    measure = MeasureWidget(viewer)
-    order = [w.name for w in measure]
-    assert order.index("camera_from_layer") < order.index("buttons")
+    for widget in (MeasureWidget(viewer), StereoWidget(viewer)):
+        order = [w.name for w in widget]
+        assert order.index("camera_from_layer") < order.index("buttons"), type(widget)
 
 
 def test_match_noise_filter_says_what_its_default_means(make_napari_viewer):
@@ -469,24 +509,7 @@ def test_one_rule_for_two_valued_dot_files_cli_and_widgets(make_napari_viewer, r
     assert np.hypot(row["center_row"] - 50.0, row["center_col"] - 80.0) < 0.5
 
 
-# -- 9. no display --------------------------------------------------------------------------
-def test_check_display():
-    with pytest.raises(RuntimeError, match="no display"):
-        check_display({}, "linux")
-    check_display({"DISPLAY": ":0"}, "linux")
-    check_display({"WAYLAND_DISPLAY": "wayland-0"}, "linux")
-    check_display({"QT_QPA_PLATFORM": "offscreen"}, "linux")
-    check_display({}, "darwin")
-    check_display({}, "win32")
-
-
-def test_gui_without_a_display_says_so(tmp_path):
-    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "PYTHONPATH": ":".join(sys.path)}
-    done = subprocess.run([sys.executable, "-m", "napari_moire.cli", "gui"], env=env,
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2, done.stderr
-    assert NO_DISPLAY in done.stderr and "xcb" not in done.stderr
-    assert "Traceback" not in done.stderr
+# -- 9. no display: tests/_napari/test_launch.py (no Qt needed) -------------------------
 
 
 # -- issue 16: promises the widgets must keep ---------------------------------------------
@@ -581,9 +604,9 @@ def test_superimpose_slider_notices_in_place_edits(viewer_with, run_widget):
 def test_match_refuses_what_the_machine_cannot_run_with_the_estimate(viewer_with, run_widget,
                                                                      notifications,
                                                                      monkeypatch):
-    from napari_moire._widgets import _match
+    from napari_moire._qt import match as match_module
 
-    monkeypatch.setattr(_match, "_memory_limit", lambda: 1e6)  # almost no memory to spare
+    monkeypatch.setattr(match_module, "_memory_limit", lambda: 1e6)  # almost no memory to spare
     viewer = viewer_with("faces")
     widget = MatchWidget(viewer)
     widget.parameters.max_shift.value = 20
@@ -624,7 +647,7 @@ def test_settings_json_written_is_readable_again(viewer_with, tmp_path, monkeypa
 
 # -- beyond: the Moiré explorer -------------------------------------------------------------
 def test_explorer_rings_follow_the_dragged_centre_and_d_stays(viewer_with, run_widget):
-    from napari_moire._widgets._explorer import ExplorerWidget
+    from napari_moire._qt.explorer import ExplorerWidget
     from napari_moire.geometry import fixed_point_from_disparity
 
     viewer = viewer_with("random_dots")
@@ -650,7 +673,7 @@ def test_explorer_rings_follow_the_dragged_centre_and_d_stays(viewer_with, run_w
 
 # -- one serializer per result type: the widgets' tables are the results' records ----------
 def test_the_tables_are_the_results_records(viewer_with, run_widget):
-    from napari_moire._widgets._stereo import StereoWidget
+    from napari_moire._qt.stereo import StereoWidget
     from napari_moire.samples import CameraParameters
 
     viewer = viewer_with("two_regions")
