@@ -5,7 +5,7 @@ import pytest
 from scipy import ndimage
 from skimage.transform import rotate
 
-from napari_moire import find_ring_centers, random_dots, rotate_dots, superimpose
+from napari_moire import Moire, find_ring_centers, random_dots, rotate_dots, superimpose
 from napari_moire.geometry import rotation_matrix
 
 
@@ -155,3 +155,59 @@ def test_rings_give_the_rotation_when_it_is_not_given(angle):
     rings = find_ring_centers(superimpose(dots, dots, angle=angle, center=(60.0, 70.0)))
     assert np.hypot(*(rings.centers[0] - (60.0, 70.0))) < 1.0
     assert abs(rings.rotations[0] - abs(angle)) < 0.1
+
+
+# --- the typed hand-over: Moire ------------------------------------------------------------
+
+
+def test_moire_knows_its_dots_and_the_rotation_that_made_it(unchanged):
+    a = random_dots((64, 80), seed=1)
+    b = random_dots((64, 80), seed=2)
+    with unchanged(a, b):
+        moire = Moire.from_dots(a, b, angle=4.0, center=(10.0, 20.0), shift=(1.0, -2.0))
+    np.testing.assert_array_equal(moire.fixed, a)
+    np.testing.assert_array_equal(moire.rotated,
+                                  rotate_dots(b, 4.0, center=(10.0, 20.0), shift=(1.0, -2.0)))
+    np.testing.assert_array_equal(moire.image, superimpose(a, b, 4.0, (10.0, 20.0), (1.0, -2.0)))
+    assert moire.angle == 4.0 and moire.shape == (64, 80)
+    np.testing.assert_array_equal(moire.center, (10.0, 20.0))
+    np.testing.assert_array_equal(moire.shift, (1.0, -2.0))
+    with pytest.raises(AttributeError):
+        moire.angle = 5.0
+
+
+def test_moire_from_points_rounds_each_dot_to_its_nearest_pixel():
+    fixed = np.array([[2.4, 3.6], [70.0, 1.0]])  # the second lies outside: dropped
+    moved = np.array([[10.2, 10.0]])
+    moire = Moire.from_points(fixed, moved, (32, 32), angle=90.0 - 1e-9, center=(10.0, 12.0))
+    assert np.argwhere(moire.fixed).tolist() == [[2, 4]]
+    assert np.argwhere(moire.rotated).tolist() == [[12, 12]]  # left of c turns down
+    assert moire.image.sum() == 2
+
+
+def test_moire_refuses_what_superimpose_refuses():
+    a = random_dots((32, 32), seed=1)
+    with pytest.raises(ValueError, match="non-zero rotation"):
+        Moire.from_dots(a, a, angle=0.0)
+    with pytest.raises(ValueError, match="same shape"):
+        Moire.from_dots(a, a[:31])
+
+
+def test_a_moire_gives_find_ring_centers_its_rotation_and_centre():
+    dots = random_dots((128, 128), 0.05, seed=2)
+    center = (50.0, 70.0)
+    moire = Moire.from_dots(dots, dots, angle=3.0, center=center)
+    rings = find_ring_centers(moire)
+    assert rings.found, rings.reason
+    assert rings.rotations[0] == pytest.approx(3.0, abs=1e-9)  # known: not fitted
+    assert rings.angle == 3.0
+    np.testing.assert_array_equal(rings.rotation_center, center)
+    # identical images: the ring centre is the rotation centre, a disparity of zero
+    (row, *_) = rings.to_records()
+    assert abs(row["disparity"]) < 0.1 and abs(row["vertical"]) < 0.1
+    # the array alone knows nothing of the rotation: it is fitted, no disparity
+    plain = find_ring_centers(moire.image)
+    assert plain.angle is None and "disparity" not in plain.to_records()[0]
+    np.testing.assert_allclose(find_ring_centers(moire, angle=3.0).centers, rings.centers)
+    shifted = find_ring_centers(Moire.from_dots(dots, dots, 3.0, center, shift=(0.0, 1.0)))
+    assert shifted.angle is None and shifted.rotations[0] == pytest.approx(3.0, abs=1e-9)

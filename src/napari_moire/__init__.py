@@ -26,7 +26,7 @@ from .matching import (
     sum_abs_diff,
 )
 from .stereo import DepthMap, DisparityMap, depth_map, disparity_map, textured_stereo_pair
-from .superimpose import rotate_dots, superimpose
+from .superimpose import Moire, rotate_dots, superimpose
 
 try:
     __version__ = version("napari-moire")
@@ -35,6 +35,7 @@ except PackageNotFoundError:  # running from a source tree
 
 __all__ = [
     "DisparityResult",
+    "Moire",
     "RingCenters",
     "depth_from_disparity",
     "disparity_from_fixed_point",

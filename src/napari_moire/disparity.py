@@ -27,7 +27,6 @@ from .geometry import (
     disparity_from_fixed_point,
     fixed_point_from_disparity,
     image_center,
-    rotate_points,
 )
 from .hough import (
     PEAK_ESTIMATORS,
@@ -50,6 +49,7 @@ from .rings import (
     ring_evidence,
     rival_peaks,
 )
+from .superimpose import Moire
 
 __all__ = ["DisparityResult", "measure_disparity", "depth_from_disparity", "as_dots"]
 
@@ -299,29 +299,18 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
         confidence=ev.confidence, second=second)
 
 
-def superimposed(left_points, right_points, angle: float, center, shape) -> np.ndarray:
-    """The Moiré image of two dot sets: the left dots and the right dots rotated by
-    `angle` about `center`, each on its nearest pixel of an image of `shape`."""
-    image = np.zeros(tuple(shape[:2]), dtype=bool)
-    for points in (left_points, rotate_points(right_points, angle, center)):
-        cells = np.rint(np.asarray(points, dtype=np.float64).reshape(-1, 2)).astype(np.int64)
-        inside = (cells >= 0).all(axis=1) & (cells[:, 0] < image.shape[0]) & (
-            cells[:, 1] < image.shape[1])
-        image[cells[inside, 0], cells[inside, 1]] = True
-    return image
-
-
-def measure_moire(moire, angle: float, center, estimator: str, threshold: float) -> DisparityResult:
+def measure_moire(moire: Moire, estimator: str, threshold: float) -> DisparityResult:
     """Disparity from the ring centre of a superimposed dot image alone (no dot origins).
 
-    :func:`~napari_moire.find_ring_centers` with the rotation known and `estimator`
-    (``"moire"``, ``"subpixel-peak"`` or ``"paper"``); the peak estimators accept the
-    rings when the peak has `threshold` lines, the ``"moire"`` fit by the one
-    acceptance rule (:class:`~napari_moire.rings.RingEvidence`).
+    :func:`~napari_moire.find_ring_centers` on the `moire` image with its rotation
+    known and `estimator` (``"moire"``, ``"subpixel-peak"`` or ``"paper"``); the
+    peak estimators accept the rings when the peak has `threshold` lines, the
+    ``"moire"`` fit by the one acceptance rule (:class:`~napari_moire.rings.RingEvidence`).
     """
+    angle, center = moire.angle, moire.center
     params = detection_params(moire.shape, max_centers=1, threshold=threshold, angle=angle,
                               estimator=estimator)
-    rings = detect_and_refine(moire, params)
+    rings = detect_and_refine(moire.image, params)
     if not rings.found:
         result = _not_found(rings.reason, angle, center, score=float(rings.accumulator.max()))
         return replace(result, estimator=estimator)
@@ -492,7 +481,7 @@ def measure_disparity(
         lp, rp = (left_points, right_points) if mask is None else (inside(left_points),
                                                                    inside(right_points))
         if estimator != "pairs":
-            return measure_moire(superimposed(lp, rp, angle, c, shape), angle, c, estimator,
+            return measure_moire(Moire.from_points(lp, rp, shape, angle, c), estimator,
                                  threshold)
         return measure_points(lp, rp, angle, c, max_disparity, guess)
 

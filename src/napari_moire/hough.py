@@ -33,7 +33,7 @@ and adds a fit:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import ndimage
@@ -62,6 +62,7 @@ from .rings import (
     every_nth,
     fit_rotation_field,
 )
+from .superimpose import Moire
 
 __all__ = [
     "RingCenters",
@@ -149,6 +150,11 @@ class RingCenters:
         explains (:attr:`~napari_moire.rings.RingEvidence.confidence`).
     estimator : str
         The centre estimator that ran (see :func:`find_ring_centers`).
+    angle : float or None
+        The rotation that made the image, when the search was given a
+        :class:`~napari_moire.superimpose.Moire` without a shift; else None.
+    rotation_center : ndarray (2,) or None
+        Its rotation centre ``(row, col)``, likewise.
     """
 
     centers: np.ndarray
@@ -164,6 +170,8 @@ class RingCenters:
     significance: np.ndarray = field(default_factory=lambda: np.zeros(0))
     confidence: np.ndarray = field(default_factory=lambda: np.zeros(0))
     estimator: str = "moire"
+    angle: float | None = None
+    rotation_center: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.centers)
@@ -179,10 +187,13 @@ class RingCenters:
         The one serializer of a detection, shared by the CLI (JSON), the widgets'
         tables and their CSV export. Keys: ``rank``, ``center_row``, ``center_col``,
         with `angle` and `rotation_center` (the superimposition that made the image,
-        unshifted) the ``disparity`` and ``vertical`` disparity (px) each centre
-        implies, then ``score`` (lines), ``support``, ``chance`` (dot pairs),
-        ``significance``, ``confidence``, ``rotation`` (degrees) and ``estimator``.
+        unshifted; default the recorded ones) the ``disparity`` and ``vertical``
+        disparity (px) each centre implies, then ``score`` (lines), ``support``,
+        ``chance`` (dot pairs), ``significance``, ``confidence``, ``rotation``
+        (degrees) and ``estimator``.
         """
+        angle = self.angle if angle is None else angle
+        rotation_center = self.rotation_center if rotation_center is None else rotation_center
         rows = []
         for k, q in enumerate(np.asarray(self.centers, dtype=np.float64).reshape(-1, 2)):
             row = {"rank": k + 1, "center_row": float(q[0]), "center_col": float(q[1])}
@@ -647,9 +658,12 @@ def find_ring_centers(
 
     Parameters
     ----------
-    moire : array_like of bool (or 0/1), 2-D
+    moire : Moire, or array_like of bool (or 0/1), 2-D
         A superimposed dot image, e.g. from :func:`superimpose`; dots must cover at
-        most half of it. A stack ``(slices, rows, cols)`` is searched slice by
+        most half of it. A :class:`~napari_moire.superimpose.Moire` also gives the
+        rotation (`angle`, unless it is passed) and, when unshifted, the rotation
+        centre, so that :meth:`RingCenters.to_records` gives the disparity each
+        centre implies. A stack ``(slices, rows, cols)`` is searched slice by
         slice, and a tuple of results, one per slice, is returned.
     max_centers : int, optional
         Most ring systems to report (several regions give several peaks).
@@ -681,7 +695,8 @@ def find_ring_centers(
     angle : float, optional
         The rotation (degrees, counter-clockwise positive) that made the Moiré
         image, when known: the refinement then fits only the centre, which is
-        more accurate. Default: fitted from the dots.
+        more accurate. Default: that of a `moire` given as a ``Moire``, else
+        fitted from the dots.
     refine : bool, optional
         For ``estimator="moire"``: fit each centre on the dots (default);
         ``False`` returns the peaks of its (dot-pair offset) accumulator.
@@ -758,13 +773,19 @@ def find_ring_centers(
             "Moiré image does not say: use measure_disparity(left, right, estimator='pairs'), "
             "or 'moire' here"
         )
-    image = as_dot_image(moire, "moire")
+    made = moire if isinstance(moire, Moire) else None
+    image = as_dot_image(moire.image if made else moire, "moire")
     check_sparse(image, "moire")
+    if made is not None and angle is None:
+        angle = made.angle
     if threshold is None:
         threshold = default_threshold(estimator)
     params = detection_params(image.shape, max_centers, window, angle_step, smoothing, threshold,
                               max_displacement, margin, bin_size, angle, refine, estimator)
-    return detect_and_refine(image, params)
+    rings = detect_and_refine(image, params)
+    if made is not None and not np.any(made.shift):
+        rings = replace(rings, angle=made.angle, rotation_center=made.center.copy())
+    return rings
 
 
 #: The ladder of centre estimators, from the paper's to the most informed

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-from .. import measure_disparity, superimpose
-from ..geometry import image_center
+from .. import Moire, measure_disparity
 from ._base import StageWidget, layer_picker, pair_pickers, run_steps
 from ._fields import core_field, density_field
 from ._layers import StageOutput, dot_array, image_array, output_tuple
 from ._measure import MEASURE, labels_array, summarize
-from ._superimpose import moire_name
+from ._superimpose import moire_layer
 from ._table import ResultsTable
 
 __all__ = ["PipelineWidget", "pipeline_steps", "run_pipeline"]
@@ -33,13 +32,7 @@ def pipeline_steps(left, right, regions=None, angle: float = MEASURE["angle"],
                                        visible=False))
         yield f"{side} image as dots"
     label_array = labels_array(regions, dots["left"].shape)
-    center = image_center(dots["left"].shape)
-    moire = superimpose(dots["left"], dots["right"], angle, center)
-    name = moire_name(left, right)
-    layers.append(output_tuple(moire, name, "image", left,
-                               info={"angle": float(angle), "center": center.tolist(),
-                                     "shift": [0.0, 0.0], "pair": [left.name, right.name]},
-                               colormap="gray", contrast_limits=(0, 1)))
+    layers.append(moire_layer(left, right, Moire.from_dots(dots["left"], dots["right"], angle)))
     yield "superimposed"
     # measure_disparity finds the fixed point of this same superimposition (rotation
     # about the image centre) by its own exact votes: nothing is detected twice

@@ -13,13 +13,14 @@ import time
 import numpy as np
 from magicgui.widgets import CheckBox, FloatSlider, FloatSpinBox
 
-from .. import superimpose, to_dots
+from .. import Moire, superimpose, to_dots
 from ..geometry import image_center
 from ._base import StageWidget, layer_picker, prefer_left, prefer_right, run_steps
 from ._fields import core_defaults, density_field
 from ._layers import StageOutput, dot_array, is_output, output_tuple, points_in_pixels
 
-__all__ = ["SuperimposeWidget", "superimpose_steps", "superimpose_layers", "moire_name"]
+__all__ = ["SuperimposeWidget", "superimpose_steps", "superimpose_layers", "moire_name",
+           "moire_layer"]
 
 ANGLE = core_defaults(superimpose)["angle"]
 DENSITY = core_defaults(to_dots)["density"]
@@ -48,18 +49,24 @@ def dot_shape(layer) -> tuple:
     return tuple(data.shape[:2])
 
 
-def _output(a, b, moire, angle, center, shift) -> StageOutput:
+def moire_layer(a, b, moire: Moire) -> tuple:
+    """The Image LayerDataTuple of `moire` (made from layers `a` and `b`), its metadata
+    recording the rotation (the Find ring centres widget reads it)."""
+    info = {"angle": float(moire.angle), "center": [float(c) for c in moire.center],
+            "shift": [float(s) for s in moire.shift], "pair": [a.name, b.name]}
+    return output_tuple(moire.image, moire_name(a, b), "image", a, info=info, colormap="gray",
+                        contrast_limits=(0, 1))
+
+
+def _output(a, b, moire: Moire) -> StageOutput:
     name = moire_name(a, b)
-    info = {"angle": float(angle), "center": [float(c) for c in center],
-            "shift": [float(s) for s in shift], "pair": [a.name, b.name]}
-    layer = output_tuple(moire, name, "image", a, info=info, colormap="gray",
-                         contrast_limits=(0, 1))
+    angle, center, shift = moire.angle, moire.center, moire.shift
     row = {"layer": name, "angle (deg)": float(angle), "centre row": float(center[0]),
            "centre col": float(center[1]), "shift row": float(shift[0]),
-           "shift col": float(shift[1]), "dots": int(moire.sum())}
+           "shift col": float(shift[1]), "dots": int(moire.image.sum())}
     message = (f"{name}: {b.name} rotated {angle:+.2f}° about (row {center[0]:.1f}, "
                f"col {center[1]:.1f})")
-    return StageOutput([layer], [row], moire, message)
+    return StageOutput([moire_layer(a, b, moire)], [row], moire.image, message)
 
 
 def superimpose_steps(a, b, angle: float = ANGLE, center_points=None, shift_row: float = 0.0,
@@ -69,9 +76,9 @@ def superimpose_steps(a, b, angle: float = ANGLE, center_points=None, shift_row:
     dots_b = dot_array(b, density)
     yield "dots ready"
     center = rotation_center(a, center_points)
-    moire = superimpose(dots_a, dots_b, angle, center, (shift_row, shift_col))
+    moire = Moire.from_dots(dots_a, dots_b, angle, center, (shift_row, shift_col))
     yield "superimposed"
-    return _output(a, b, moire, angle, center, (shift_row, shift_col))
+    return _output(a, b, moire)
 
 
 def superimpose_layers(a, b, angle: float = ANGLE, center_points=None, shift_row: float = 0.0,
@@ -209,12 +216,12 @@ class SuperimposeWidget(StageWidget):
             center = rotation_center(a, values["center_points"])
             shift = (values["shift_row"], values["shift_col"])
             core = time.perf_counter()
-            moire = superimpose(dots_a, dots_b, values["angle"], center, shift)
+            moire = Moire.from_dots(dots_a, dots_b, values["angle"], center, shift)
             core = time.perf_counter() - core
         except (ValueError, TypeError) as exc:
             self.status.value = f"not re-rendered: {exc}"
             return None
-        output = _output(a, b, moire, values["angle"], center, shift)
+        output = _output(a, b, moire)
         data, meta, _kind = output.layers[0]
         update = time.perf_counter()
         layer.data = data
