@@ -1,18 +1,18 @@
-"""Stage 3: find the centres of circular Moiré rings with a two-stage Hough transform.
+"""Stage 3a: find the centres of circular Moiré rings with a two-stage Hough transform.
 
 The paper's algorithm (``estimator="paper"``), in reading order:
 
-1. **Line Hough per window** (:func:`window_hough_lines`). The dots of each
-   `window` × `window` window vote in a standard (ρ, θ) line Hough transform at
-   `angle_step` degrees; the strongest line (:func:`dominant_lines`) is the
-   window's local line, tangent to the rings.
-2. **Normal voting** (:func:`normal_votes`). Each local line votes along its
-   normal into an accumulator, smoothed with a `smoothing` × `smoothing` box and
-   scaled so that a value counts lines: the normals of concentric rings all
-   cross at their centre.
-3. **Peaks** (:func:`accumulator_peaks`): of at least `threshold` lines; the
-   centre is the peak cell, or (``"subpixel-peak"``) the centroid around it
-   (:func:`subpixel_peak`).
+1. **Line Hough per window** (:func:`window_hough_lines`, the transform, then
+   :func:`dominant_lines`, its peaks). The dots of each `window` × `window`
+   window vote in a standard (ρ, θ) line Hough transform at `angle_step`
+   degrees; the strongest line is the window's local line, tangent to the rings.
+2. **Normal voting** (:func:`normal_votes`, the transform). Each local line
+   votes along its normal into an accumulator, smoothed with a `smoothing` ×
+   `smoothing` box and scaled so that a value counts lines: the normals of
+   concentric rings all cross at their centre.
+3. **Peaks** (:func:`accumulator_peaks`, its peaks): of at least `threshold`
+   lines; the centre is the peak cell, or (``"subpixel-peak"``) the centroid
+   around it (:func:`subpixel_peak`).
 
 The improvement (``estimator="moire"``, the default) changes the local stage
 and adds a fit:
@@ -22,13 +22,23 @@ and adds a fit:
    strongest offset is the window's dipole, whose direction and length (θ·r)
    both carry the ring geometry. This is *not* the paper's local stage.
 2. Normal voting and peaks as above.
-3. **Refinement.** The supporting normals are intersected by robust least
-   squares, then the centre is fitted to the dots themselves: a rotation about
-   q* moves a dot at p by M(p − q*) with M = A − I, so every dot whose
-   predicted partner p + M(p − q*) is present (within 1–1.5 px) is a vote, and
-   q* (and M, when the rotation is unknown) follow from a linear least-squares
-   fit over those pairs, iterated from near the peak outwards until the inliers
-   no longer change. This pair-level fit is what makes the centre sub-pixel.
+3. **Refinement** (stage 3b, :mod:`napari_moire.rings`). The supporting normals
+   are intersected by robust least squares, then the centre is fitted to the
+   dots themselves: a rotation about q* moves a dot at p by M(p − q*) with
+   M = A − I, so every dot whose predicted partner p + M(p − q*) is present
+   (within 1–1.5 px) is a vote, and q* (and M, when the rotation is unknown)
+   follow from a linear least-squares fit over those pairs
+   (:func:`~napari_moire.rings.fit_rotation_field`), iterated from near the peak
+   outwards until the inliers no longer change. This pair-level fit is what
+   makes the centre sub-pixel; :class:`~napari_moire.rings.RingEvidence` decides
+   whether the rings are real.
+
+:func:`find_ring_centers` runs the whole of it; each step is public on its own.
+
+References
+----------
+.. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
+   KOMMIT 2002, §3.2.
 """
 
 from __future__ import annotations
@@ -55,12 +65,12 @@ from .geometry import disparity_from_fixed_point, rotation_matrix
 from .rings import (
     FIT_BASES,
     TOLERANCE_BETWEEN,
-    TOLERANCE_WITHIN,
     DotPairing,
     RingEvidence,
-    RotationFit,
     every_nth,
     fit_rotation_field,
+    has_partner,
+    quick_fit,
 )
 from .superimpose import Moire
 
@@ -79,6 +89,40 @@ __all__ = [
     "ESTIMATORS",
     "THRESHOLDS",
 ]
+
+# --- constants ------------------------------------------------------------------------------
+
+#: The ladder of centre estimators, from the paper's to the most informed
+#: (see :func:`find_ring_centers` Notes).
+ESTIMATORS = ("paper", "subpixel-peak", "moire", "pairs")
+#: The estimators that read the centre off the line-Hough accumulator.
+PEAK_ESTIMATORS = ("paper", "subpixel-peak")
+#: The estimators that see only the superimposed image (all but ``"pairs"``).
+IMAGE_ESTIMATORS = ("paper", "subpixel-peak", "moire")
+#: The default Hough threshold (lines crossing at a centre) of each image estimator,
+#: for :func:`find_ring_centers` and :func:`~napari_moire.measure_disparity` alike:
+#: the paper's 25 where the peak is the decision; 5 for ``"moire"``, where it only
+#: gates candidates that the dots then confirm (25 misses centres near the border).
+THRESHOLDS = {"paper": 25.0, "subpixel-peak": 25.0, "moire": 5.0}
+
+#: Gaussian blur (px) of each window's offset histogram before its peak is taken:
+#: true pairs spread over neighbouring offsets (rounding, the field's variation).
+PEAK_SIGMA = 0.7
+
+#: Dots used (a regular subsample) to screen accumulator peaks.
+SCREEN_BASES = 3000
+
+#: Start points (px from the peak, along the normals' common direction) of the quick
+#: fits for a later ring system, tried for the `SEARCHED_PEAKS` strongest peaks when
+#: the rotation is known. Its normals come from a region off to one side of its
+#: centre, nearly parallel, so their crossing is poorly placed along them: 23 px off
+#: for a 5-px top shift in the paper's Fig. 5 set-up. A fit converges from about ten
+#: pixels away at 5°, hence the 8-px steps.
+ALONG_NORMALS = np.arange(-40.0, 41.0, 8.0)
+SEARCHED_PEAKS = 3
+
+
+# --- results --------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -105,6 +149,46 @@ class LocalLines:
 
     def __len__(self) -> int:
         return len(self.counts)
+
+
+def _empty_lines() -> LocalLines:
+    z = np.zeros((0, 2))
+    return LocalLines(z, z.copy(), z.copy(), np.zeros(0, dtype=np.int64))
+
+
+@dataclass(frozen=True)
+class WindowHough:
+    """Straight-line Hough accumulators, one per window (the paper's local stage).
+
+    Attributes
+    ----------
+    accumulators : ndarray (windows, distances, angles) of int
+        Votes of each window's dots; ``accumulators[k, i, j]`` counts the dots of
+        window k on the line ``x cos(angles[j]) + y sin(angles[j]) = distances[i]``
+        (x = col, y = row, relative to the window's top-left pixel).
+    angles : ndarray of float
+        Line-normal angles, radians, in ``[-pi/2, pi/2)``, as :func:`skimage.transform.hough_line`.
+    distances : ndarray of float
+        Signed distances ρ, px (1-px bins, ``-offset .. offset`` with
+        ``offset = ceil(window * sqrt(2))``, as :func:`skimage.transform.hough_line`
+        for a `window` × `window` image).
+    window : int
+        Window side, px.
+    grid : (rows, cols)
+        Windows per column and per row of the image; window k has its top-left
+        pixel at ``(k // cols, k % cols) * window``.
+    """
+
+    accumulators: np.ndarray
+    angles: np.ndarray
+    distances: np.ndarray
+    window: int
+    grid: tuple
+
+
+def _item(values, k: int) -> float:
+    """``values[k]`` as a float, NaN when the array is shorter (not computed)."""
+    return float(values[k]) if k < len(values) else float("nan")
 
 
 @dataclass(frozen=True)
@@ -211,163 +295,7 @@ class RingCenters:
         return rows
 
 
-def _item(values, k: int) -> float:
-    """``values[k]`` as a float, NaN when the array is shorter (not computed)."""
-    return float(values[k]) if k < len(values) else float("nan")
-
-
-def _empty_lines() -> LocalLines:
-    z = np.zeros((0, 2))
-    return LocalLines(z, z.copy(), z.copy(), np.zeros(0, dtype=np.int64))
-
-
-#: Gaussian blur (px) of each window's offset histogram before its peak is taken:
-#: true pairs spread over neighbouring offsets (rounding, the field's variation).
-PEAK_SIGMA = 0.7
-
-
-def local_lines(
-    points: np.ndarray,
-    shape,
-    window: int = 16,
-    angle_step: float = 5.0,
-    max_displacement: int = 12,
-    min_displacement: float = 2.0,
-    min_count: int = 2,
-    tree: cKDTree | None = None,
-    explained=(),
-) -> LocalLines:
-    """The dominant dot-pair offset of each window (the ``"moire"`` local stage).
-
-    Not the paper's line Hough (that is :func:`window_hough_lines`): the
-    strongest offset between two dots of a window gives the local dipole, its
-    direction tangent to the rings and its length θ·r.
-
-    Parameters
-    ----------
-    points : ndarray (N, 2)
-        ``(row, col)`` of the dots.
-    shape : (rows, cols)
-        Image shape, which sets the window grid.
-    window : int
-        Window side in pixels.
-    angle_step : float
-        Angular resolution of the line directions, degrees.
-    max_displacement, min_displacement : float
-        Dot pairs farther apart than `max_displacement` are not lines; offsets
-        shorter than `min_displacement` cannot give a direction and are ignored.
-    min_count : int
-        Dot pairs within one pixel (3x3 cells) of a window's strongest offset
-        needed for a line.
-    tree : scipy.spatial.cKDTree, optional
-        A tree of `points`, if the caller has one.
-    explained : sequence of (center, matrix), optional
-        Ring systems found already: dot pairs that one of them explains (offset
-        within 1.5 px of M(p − q*) for either dot as p) are left out.
-
-    Returns
-    -------
-    LocalLines
-    """
-    points = np.asarray(points, dtype=np.float64)
-    if len(points) < 2:
-        return _empty_lines()
-    d = int(np.ceil(max_displacement))
-    tree = cKDTree(points) if tree is None else tree
-    pairs = tree.query_pairs(float(max_displacement), output_type="ndarray")
-    for center, matrix in explained:
-        a, b = points[pairs[:, 0]], points[pairs[:, 1]]
-        forward = np.hypot(*(b - a - (a - center) @ matrix.T).T)
-        backward = np.hypot(*(a - b - (b - center) @ matrix.T).T)
-        pairs = pairs[np.minimum(forward, backward) > TOLERANCE_BETWEEN]
-    if len(pairs) == 0:
-        return _empty_lines()
-    side = 2 * d + 1
-    n_wr = -(-int(shape[0]) // window)
-    n_wc = -(-int(shape[1]) // window)
-    n_win = n_wr * n_wc
-    # Linear pixel index in a grid wide enough that offsets decode unambiguously;
-    # int32 arithmetic where it fits (it halves the memory traffic of ~10^6 pairs).
-    stride = int(shape[1]) + side
-    itype = np.int32 if (int(shape[0]) + side) * stride < 2**31 else np.int64
-    grid = np.rint(points).astype(itype)
-    linear = grid[:, 0] * itype(stride) + grid[:, 1]
-    first = np.ascontiguousarray(pairs[:, 0])
-    diff = linear[pairs[:, 1]] - linear[first]
-    off_r = (diff + itype(d)) // itype(stride)
-    cell = off_r * itype(side) + (diff - off_r * itype(stride)) + itype(d * (side + 1))
-    window_of = (grid[:, 0] // window).astype(np.int64) * n_wc + grid[:, 1] // window
-    raw = np.bincount(window_of[first] * (side * side) + cell, minlength=n_win * side * side)
-    raw = raw.reshape(n_win, side, side).astype(np.float64)
-    raw += raw[:, ::-1, ::-1]  # a pair has no first dot: count o and -o alike
-    smooth = ndimage.gaussian_filter(raw, (0, PEAK_SIGMA, PEAK_SIGMA), mode="constant",
-                                     truncate=2.0)
-    rr, cc = np.mgrid[-d : d + 1, -d : d + 1]
-    length = np.hypot(rr, cc)
-    smooth[:, (length < min_displacement) | (length > max_displacement)] = 0.0
-    best = smooth.reshape(n_win, -1).argmax(axis=1)
-    peak_r, peak_c = best // side, best % side
-
-    # Sub-pixel offset: centroid of the raw counts in the 3x3 cells around the peak.
-    dr, dc = (a.ravel() for a in np.mgrid[-1:2, -1:2])
-    nr, nc = peak_r[:, None] + dr, peak_c[:, None] + dc
-    inside = (nr >= 0) & (nr < side) & (nc >= 0) & (nc < side)
-    flat = raw.reshape(n_win, -1)
-    block = np.where(
-        inside,
-        np.take_along_axis(flat, np.clip(nr, 0, side - 1) * side + np.clip(nc, 0, side - 1), 1),
-        0.0,
-    )
-    counts = block.sum(axis=1)
-    keep = counts >= min_count
-    if not keep.any():
-        return _empty_lines()
-    block, counts = block[keep], counts[keep]
-    displacements = np.stack(
-        [
-            peak_r[keep] - d + (block * dr).sum(axis=1) / counts,
-            peak_c[keep] - d + (block * dc).sum(axis=1) / counts,
-        ],
-        axis=1,
-    )
-    index = np.flatnonzero(keep)
-    top = np.stack([index // n_wc, index % n_wc], axis=1) * window
-    bottom = np.minimum(top + window, np.asarray(shape[:2]))
-    positions = (top + bottom - 1) / 2.0
-    step = np.deg2rad(angle_step)
-    theta = np.round(np.arctan2(displacements[:, 0], displacements[:, 1]) / step) * step
-    directions = np.stack([np.sin(theta), np.cos(theta)], axis=1)
-    return LocalLines(positions, displacements, directions, np.rint(counts / 2).astype(np.int64))
-
-
-@dataclass(frozen=True)
-class WindowHough:
-    """Straight-line Hough accumulators, one per window (the paper's local stage).
-
-    Attributes
-    ----------
-    accumulators : ndarray (windows, distances, angles) of int
-        Votes of each window's dots; ``accumulators[k, i, j]`` counts the dots of
-        window k on the line ``x cos(angles[j]) + y sin(angles[j]) = distances[i]``
-        (x = col, y = row, relative to the window's top-left pixel).
-    angles : ndarray of float
-        Line-normal angles, radians, in ``[-pi/2, pi/2)``, as :func:`skimage.transform.hough_line`.
-    distances : ndarray of float
-        Signed distances ρ, px (1-px bins, ``-offset .. offset`` with
-        ``offset = ceil(window * sqrt(2))``, as :func:`skimage.transform.hough_line`
-        for a `window` × `window` image).
-    window : int
-        Window side, px.
-    grid : (rows, cols)
-        Windows per column and per row of the image; window k has its top-left
-        pixel at ``(k // cols, k % cols) * window``.
-    """
-
-    accumulators: np.ndarray
-    angles: np.ndarray
-    distances: np.ndarray
-    window: int
-    grid: tuple
+# --- stage 1, the paper's: a line Hough transform per window, and its strongest lines --------
 
 
 def window_hough_lines(points, shape, window: int = 16, angle_step: float = 5.0) -> WindowHough:
@@ -462,6 +390,13 @@ def dominant_lines(hough: WindowHough, shape, min_count: int = 2) -> LocalLines:
     ----------
     .. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
        KOMMIT 2002, §3.2.
+
+    Examples
+    --------
+    >>> hough = window_hough_lines(np.array([[0, 0], [0, 5], [0, 9]]), (16, 16))
+    >>> lines = dominant_lines(hough, (16, 16))  # the three dots on row 0: along the row
+    >>> lines.positions, np.abs(lines.directions).round(6), lines.counts
+    (array([[7.5, 7.5]]), array([[0., 1.]]), array([3]))
     """
     n_win = hough.accumulators.shape[0]
     flat = hough.accumulators.reshape(n_win, -1)
@@ -475,6 +410,149 @@ def dominant_lines(hough: WindowHough, shape, min_count: int = 2) -> LocalLines:
     directions = np.stack([np.cos(theta), -np.sin(theta)], axis=1)
     return LocalLines((top + bottom - 1) / 2.0, np.full_like(directions, np.nan), directions,
                       counts[keep].astype(np.int64))
+
+
+# --- stage 1, the improvement: the strongest dot-pair offset per window ----------------------
+
+
+def local_lines(
+    points: np.ndarray,
+    shape,
+    window: int = 16,
+    angle_step: float = 5.0,
+    max_displacement: int = 12,
+    min_displacement: float = 2.0,
+    min_count: int = 2,
+    tree: cKDTree | None = None,
+    explained=(),
+) -> LocalLines:
+    """The dominant dot-pair offset of each window (the ``"moire"`` local stage).
+
+    Not the paper's line Hough (that is :func:`window_hough_lines`): the
+    strongest offset between two dots of a window gives the local dipole, its
+    direction tangent to the rings and its length θ·r.
+
+    Parameters
+    ----------
+    points : ndarray (N, 2)
+        ``(row, col)`` of the dots.
+    shape : (rows, cols)
+        Image shape, which sets the window grid.
+    window : int
+        Window side in pixels.
+    angle_step : float
+        Angular resolution of the line directions, degrees.
+    max_displacement, min_displacement : float
+        Dot pairs farther apart than `max_displacement` are not lines; offsets
+        shorter than `min_displacement` cannot give a direction and are ignored.
+    min_count : int
+        Dot pairs within one pixel (3x3 cells) of a window's strongest offset
+        needed for a line.
+    tree : scipy.spatial.cKDTree, optional
+        A tree of `points`, if the caller has one.
+    explained : sequence of (center, matrix), optional
+        Ring systems found already: dot pairs that one of them explains (offset
+        within 1.5 px of M(p − q*) for either dot as p) are left out.
+
+    Returns
+    -------
+    LocalLines
+        One line per window whose strongest offset has `min_count` pairs, at the
+        window's centre, with the sub-pixel offset (the centroid of the counts
+        around the peak) as its displacement.
+
+    Notes
+    -----
+    Within a window of a Glass pattern the dipoles all have nearly the same
+    offset, M(p − q*), while chance pairs spread over all offsets up to
+    `max_displacement`: the offset histogram (blurred by :data:`PEAK_SIGMA`)
+    peaks at the dipole. Pairs have no first dot, so o and −o count alike.
+
+    References
+    ----------
+    .. [1] L. Glass, "Moiré effect from random dots", Nature 223, 578–580 (1969).
+    .. [2] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
+       KOMMIT 2002, §3.2 (the local stage this one replaces).
+
+    Examples
+    --------
+    >>> dots = np.array([[2.0, 2.0], [2.0, 5.0], [13.0, 10.0], [13.0, 13.0]])
+    >>> lines = local_lines(dots, (16, 16))  # two dipoles of offset (0, 3) in one window
+    >>> lines.positions, np.abs(lines.displacements)
+    (array([[7.5, 7.5]]), array([[0., 3.]]))
+    """
+    points = np.asarray(points, dtype=np.float64)
+    if len(points) < 2:
+        return _empty_lines()
+    d = int(np.ceil(max_displacement))
+    tree = cKDTree(points) if tree is None else tree
+    pairs = tree.query_pairs(float(max_displacement), output_type="ndarray")
+    for center, matrix in explained:
+        a, b = points[pairs[:, 0]], points[pairs[:, 1]]
+        forward = np.hypot(*(b - a - (a - center) @ matrix.T).T)
+        backward = np.hypot(*(a - b - (b - center) @ matrix.T).T)
+        pairs = pairs[np.minimum(forward, backward) > TOLERANCE_BETWEEN]
+    if len(pairs) == 0:
+        return _empty_lines()
+    side = 2 * d + 1
+    n_wr = -(-int(shape[0]) // window)
+    n_wc = -(-int(shape[1]) // window)
+    n_win = n_wr * n_wc
+    # Linear pixel index in a grid wide enough that offsets decode unambiguously;
+    # int32 arithmetic where it fits (it halves the memory traffic of ~10^6 pairs).
+    stride = int(shape[1]) + side
+    itype = np.int32 if (int(shape[0]) + side) * stride < 2**31 else np.int64
+    grid = np.rint(points).astype(itype)
+    linear = grid[:, 0] * itype(stride) + grid[:, 1]
+    first = np.ascontiguousarray(pairs[:, 0])
+    diff = linear[pairs[:, 1]] - linear[first]
+    off_r = (diff + itype(d)) // itype(stride)
+    cell = off_r * itype(side) + (diff - off_r * itype(stride)) + itype(d * (side + 1))
+    window_of = (grid[:, 0] // window).astype(np.int64) * n_wc + grid[:, 1] // window
+    raw = np.bincount(window_of[first] * (side * side) + cell, minlength=n_win * side * side)
+    raw = raw.reshape(n_win, side, side).astype(np.float64)
+    raw += raw[:, ::-1, ::-1]  # a pair has no first dot: count o and -o alike
+    smooth = ndimage.gaussian_filter(raw, (0, PEAK_SIGMA, PEAK_SIGMA), mode="constant",
+                                     truncate=2.0)
+    rr, cc = np.mgrid[-d : d + 1, -d : d + 1]
+    length = np.hypot(rr, cc)
+    smooth[:, (length < min_displacement) | (length > max_displacement)] = 0.0
+    best = smooth.reshape(n_win, -1).argmax(axis=1)
+    peak_r, peak_c = best // side, best % side
+
+    # Sub-pixel offset: centroid of the raw counts in the 3x3 cells around the peak.
+    dr, dc = (a.ravel() for a in np.mgrid[-1:2, -1:2])
+    nr, nc = peak_r[:, None] + dr, peak_c[:, None] + dc
+    inside = (nr >= 0) & (nr < side) & (nc >= 0) & (nc < side)
+    flat = raw.reshape(n_win, -1)
+    block = np.where(
+        inside,
+        np.take_along_axis(flat, np.clip(nr, 0, side - 1) * side + np.clip(nc, 0, side - 1), 1),
+        0.0,
+    )
+    counts = block.sum(axis=1)
+    keep = counts >= min_count
+    if not keep.any():
+        return _empty_lines()
+    block, counts = block[keep], counts[keep]
+    displacements = np.stack(
+        [
+            peak_r[keep] - d + (block * dr).sum(axis=1) / counts,
+            peak_c[keep] - d + (block * dc).sum(axis=1) / counts,
+        ],
+        axis=1,
+    )
+    index = np.flatnonzero(keep)
+    top = np.stack([index // n_wc, index % n_wc], axis=1) * window
+    bottom = np.minimum(top + window, np.asarray(shape[:2]))
+    positions = (top + bottom - 1) / 2.0
+    step = np.deg2rad(angle_step)
+    theta = np.round(np.arctan2(displacements[:, 0], displacements[:, 1]) / step) * step
+    directions = np.stack([np.sin(theta), np.cos(theta)], axis=1)
+    return LocalLines(positions, displacements, directions, np.rint(counts / 2).astype(np.int64))
+
+
+# --- stage 2: normal votes, and the accumulator's peaks --------------------------------------
 
 
 def normal_votes(
@@ -492,10 +570,49 @@ def normal_votes(
     adds 1 to every cell its normal crosses; the sum over a box of `smoothing`
     pixels divided by its side in cells then counts the lines passing near a cell.
 
+    Parameters
+    ----------
+    lines : LocalLines
+        From :func:`dominant_lines` or :func:`local_lines`.
+    shape : (rows, cols)
+        Image shape.
+    margin : int
+        How far the accumulator reaches beyond each image edge, px (0: the paper's
+        image-sized accumulator).
+    smoothing : int, optional
+        Side of the smoothing box, px (paper: 20).
+    bin_size : int, optional
+        Cell side, px.
+    batch : int, optional
+        Lines drawn at once (bounds the memory).
+
     Returns
     -------
     ndarray of float64
-        Shape ``ceil((rows + 2 margin) / bin_size)`` × ``ceil((cols + 2 margin) / bin_size)``.
+        Shape ``ceil((rows + 2 margin) / bin_size)`` × ``ceil((cols + 2 margin) / bin_size)``;
+        cell ``[i, j]`` holds the pixels ``(i, j) * bin_size − margin`` onwards.
+
+    Notes
+    -----
+    The tangents of concentric circles are all perpendicular to the radius, so
+    their normals cross at the common centre: the accumulator's peak (paper
+    §3.2). Each normal is sampled once per row (or column) it crosses, so a line
+    adds 1 to a cell whatever its direction.
+
+    References
+    ----------
+    .. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
+       KOMMIT 2002, §3.2.
+
+    Examples
+    --------
+    >>> lines = LocalLines(positions=np.array([[10.0, 30.0], [30.0, 10.0]]),
+    ...                    displacements=np.full((2, 2), np.nan),
+    ...                    directions=np.array([[1.0, 0.0], [0.0, 1.0]]),
+    ...                    counts=np.array([2, 2]))
+    >>> acc = normal_votes(lines, (40, 40), margin=0, smoothing=1)
+    >>> np.argwhere(acc == acc.max()), float(acc.max())  # the normals cross at (10, 10)
+    (array([[10, 10]]), 2.0)
     """
     h = -(-(int(shape[0]) + 2 * margin) // bin_size)
     w = -(-(int(shape[1]) + 2 * margin) // bin_size)
@@ -544,6 +661,25 @@ def accumulator_peaks(accumulator: np.ndarray, threshold: float, min_distance: i
     Returns
     -------
     ndarray (K, 2) of int
+        Empty (0, 2) when no cell exceeds `threshold`.
+
+    Notes
+    -----
+    :func:`skimage.feature.peak_local_max` with ``threshold_abs=threshold``:
+    a peak must exceed the threshold, and peaks closer than `min_distance` are
+    merged into the stronger one.
+
+    References
+    ----------
+    .. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
+       KOMMIT 2002, §3.2.
+
+    Examples
+    --------
+    >>> acc = np.zeros((20, 20)); acc[5, 6] = 30.0; acc[15, 12] = 26.0; acc[2, 2] = 10.0
+    >>> accumulator_peaks(acc, threshold=25.0, min_distance=3, num_peaks=5)
+    array([[ 5,  6],
+           [15, 12]])
     """
     from skimage.feature import peak_local_max
 
@@ -580,6 +716,12 @@ def subpixel_peak(accumulator: np.ndarray, cell, radius: float) -> np.ndarray:
     the grid. For 24 exact lines through a random point it errs by 0.01 px on
     average (0.5 px with a radius of half the box, which cuts the response
     off-centre).
+
+    Examples
+    --------
+    >>> acc = np.zeros((9, 9)); acc[3:6, 4:7] = 1.0  # a flat top centred on (4, 5)
+    >>> subpixel_peak(acc, (3, 4), radius=3.0)  # from a corner of the plateau
+    array([4., 5.])
     """
     i, j = (int(v) for v in cell)
     r = int(np.ceil(radius))
@@ -589,6 +731,174 @@ def subpixel_peak(accumulator: np.ndarray, cell, radius: float) -> np.ndarray:
     w = np.clip(block - accumulator[i, j] / 2.0, 0.0, None)
     w[np.hypot(ii - i, jj - j) > radius] = 0.0
     return np.array([(w * ii).sum(), (w * jj).sum()]) / w.sum()
+
+
+# --- parameters -----------------------------------------------------------------------------
+
+
+def check_estimator(estimator, allowed=ESTIMATORS) -> str:
+    """`estimator` if it is one of `allowed`, else a ValueError that lists them.
+
+    Examples
+    --------
+    >>> check_estimator("paper")
+    'paper'
+    >>> check_estimator("pairs", IMAGE_ESTIMATORS)
+    Traceback (most recent call last):
+    ...
+    ValueError: estimator must be one of 'paper', 'subpixel-peak', 'moire', got 'pairs'
+    """
+    if not isinstance(estimator, str) or estimator not in allowed:
+        raise ValueError(f"estimator must be one of {', '.join(map(repr, allowed))}, "
+                         f"got {estimator!r}")
+    return estimator
+
+
+def default_threshold(estimator: str) -> float:
+    """The default Hough threshold of `estimator` (:data:`THRESHOLDS`).
+
+    Examples
+    --------
+    >>> default_threshold("paper"), default_threshold("moire")
+    (25.0, 5.0)
+    """
+    return THRESHOLDS[check_estimator(estimator, IMAGE_ESTIMATORS)]
+
+
+@dataclass(frozen=True)
+class DetectionParams:
+    """Validated parameters of :func:`find_ring_centers`, defaults resolved."""
+
+    max_centers: int
+    window: int
+    angle_step: float
+    smoothing: int
+    threshold: float
+    max_displacement: float
+    margin: int
+    bin_size: int
+    angle: float | None
+    refine: bool
+    estimator: str = "moire"
+
+
+def _check_params(window, angle_step, smoothing, threshold, max_centers, shape):
+    window = check_int(window, "window", minimum=4)
+    if window > min(shape):
+        raise ValueError(
+            f"window ({window} px) is larger than the image ({shape[0]}x{shape[1]}); "
+            "use a smaller window or a larger image"
+        )
+    angle_step = check_positive(angle_step, "angle_step")
+    if angle_step > 45:
+        raise ValueError(f"angle_step must be at most 45 degrees, got {angle_step}")
+    smoothing = check_int(smoothing, "smoothing", minimum=1)
+    threshold = check_positive(threshold, "threshold", allow_zero=True)
+    max_centers = check_int(max_centers, "max_centers", minimum=1)
+    return window, angle_step, smoothing, threshold, max_centers
+
+
+def detection_params(shape, max_centers=1, window=16, angle_step=5.0, smoothing=20,
+                     threshold=25.0, max_displacement=None, margin=None, bin_size=None,
+                     angle=None, refine=True, estimator="moire") -> DetectionParams:
+    """Check the parameters of :func:`find_ring_centers` for an image of `shape`.
+
+    Parameters
+    ----------
+    shape : (rows, cols)
+        The image shape (it sets the defaults and bounds the work).
+    max_centers, window, angle_step, smoothing, threshold, max_displacement, margin, \
+bin_size, angle, refine, estimator
+        As for :func:`find_ring_centers` (None for its defaults); `threshold` is
+        required here.
+
+    Returns
+    -------
+    DetectionParams
+        The checked parameters with every default resolved for `shape`.
+
+    Examples
+    --------
+    >>> p = detection_params((128, 128))
+    >>> p.max_displacement, p.margin, p.bin_size
+    (12.0, 64, 1)
+    """
+    estimator = check_estimator(estimator, IMAGE_ESTIMATORS)
+    window, angle_step, smoothing, threshold, max_centers = _check_params(
+        window, angle_step, smoothing, threshold, max_centers, shape
+    )
+    if max_displacement is None:
+        max_displacement = (0.75 if max(shape) <= 256 else 0.5) * window
+    max_displacement = check_positive(max_displacement, "max_displacement")
+    if max_displacement < 3:
+        raise ValueError(f"max_displacement must be at least 3 px, got {max_displacement}")
+    side = 2 * int(np.ceil(min(max_displacement, 2.0**62))) + 1
+    largest = int(np.sqrt(MAX_WORK_CELLS / side**2))  # windows a side of a square image
+    check_work_size([-(-shape[0] // window) * -(-shape[1] // window), side, side],
+                    f"the dot-pair offset histogram (max_displacement {max_displacement:g} px)",
+                    f"crop or downscale the image (to at most about {window * largest} x "
+                    f"{window * largest} px), or use a smaller max_displacement")
+    if margin is None:
+        margin = 0 if estimator in PEAK_ESTIMATORS else max(shape) // 2
+    margin = check_int(margin, "margin", minimum=0)
+    if bin_size is None:
+        bin_size = max(1, min(-(-max(shape) // 128), 2 * smoothing))
+    bin_size = check_bin_size(bin_size, smoothing)
+    check_work_size([-(-(n + 2 * margin) // bin_size) for n in shape[:2]],
+                    f"the accumulator (margin {margin} px, bin_size {bin_size})",
+                    "use a smaller margin or a larger bin_size")
+    if smoothing > max(shape[:2]) + 2 * margin:
+        raise ValueError(
+            f"smoothing ({smoothing} px) is larger than the accumulator "
+            f"({max(shape[:2]) + 2 * margin} px); use a smaller smoothing (the paper uses 20)"
+        )
+    if angle is not None:
+        angle = check_angle(angle)
+    return DetectionParams(max_centers, window, angle_step, smoothing, threshold,
+                           max_displacement, margin, bin_size, angle,
+                           check_flag(refine, "refine"), estimator)
+
+
+# --- the detection: votes, candidates, ring systems -----------------------------------------
+
+
+def _box(params: DetectionParams) -> int:
+    """Side of the accumulator's smoothing box, cells."""
+    return max(1, int(round(params.smoothing / params.bin_size)))
+
+
+def _origin(params: DetectionParams) -> np.ndarray:
+    """Image (row, col) of the centre of accumulator cell [0, 0].
+
+    A smoothed cell holds the box that ends half a box past it: an even box is
+    centred half a cell before the cell.
+    """
+    half = 0.5 * params.bin_size if _box(params) % 2 == 0 else 0.0
+    return np.full(2, -float(params.margin) + (params.bin_size - 1) / 2.0 - half)
+
+
+@dataclass(frozen=True)
+class _Votes:
+    lines: LocalLines
+    accumulator: np.ndarray
+    peaks: np.ndarray  # (K, 2) image (row, col) of accumulator peaks, strongest first
+    scores: np.ndarray
+
+
+def _vote(points, tree, shape, params: DetectionParams, n_peaks: int, explained=()) -> _Votes:
+    """Stages 1 and 2: local lines, normal votes, and the accumulator's peaks."""
+    p = params
+    lines = local_lines(points, shape, p.window, p.angle_step, p.max_displacement, tree=tree,
+                        explained=explained)
+    acc = normal_votes(lines, shape, p.margin, p.smoothing, p.bin_size)
+    peaks = accumulator_peaks(acc, p.threshold, _box(p) // 2, n_peaks)
+    return _Votes(lines, acc, peaks * float(p.bin_size) + _origin(p), acc[tuple(peaks.T)])
+
+
+def _below_threshold(accumulator: np.ndarray, threshold: float) -> str:
+    """Why no centre was found when no accumulator peak reaches `threshold`."""
+    return (f"no ring centre: the strongest accumulator peak has {accumulator.max():.1f} "
+            f"lines, below the threshold of {threshold:g}")
 
 
 def _tukey(residual: np.ndarray, scale: float) -> np.ndarray:
@@ -617,20 +927,231 @@ def _intersect_normals(lines: LocalLines, q: np.ndarray, radius: float):
     return q, near
 
 
-def _check_params(window, angle_step, smoothing, threshold, max_centers, shape):
-    window = check_int(window, "window", minimum=4)
-    if window > min(shape):
-        raise ValueError(
-            f"window ({window} px) is larger than the image ({shape[0]}x{shape[1]}); "
-            "use a smaller window or a larger image"
-        )
-    angle_step = check_positive(angle_step, "angle_step")
-    if angle_step > 45:
-        raise ValueError(f"angle_step must be at most 45 degrees, got {angle_step}")
-    smoothing = check_int(smoothing, "smoothing", minimum=1)
-    threshold = check_positive(threshold, "threshold", allow_zero=True)
-    max_centers = check_int(max_centers, "max_centers", minimum=1)
-    return window, angle_step, smoothing, threshold, max_centers
+def _along_normals(lines: LocalLines, near: np.ndarray) -> np.ndarray:
+    """Unit direction shared by the normals of the `near` lines (sign-free principal axis)."""
+    t = lines.directions[near]
+    normals = np.stack([-t[:, 1], t[:, 0]], axis=1)
+    return np.linalg.eigh(normals.T @ normals)[1][:, -1]
+
+
+def _start_rotations(lines: LocalLines, q0: np.ndarray, near: np.ndarray, angle):
+    """Start matrices M0 = A − I of the quick fits from `q0`, and whether M is fitted.
+
+    The known rotation, else both senses of the rotation θ that the dipoles of the
+    `near` lines imply: a dipole of length ℓ at distance r from the centre has
+    ℓ = 2 r sin(θ/2). None when those lines cannot say (too few, or none far enough
+    from `q0` for the ratio to mean anything).
+    """
+    if angle is not None:
+        return [rotation_matrix(angle) - np.eye(2)], False
+    if near.sum() < 2:
+        return [], True
+    lever = np.linalg.norm(lines.positions[near] - q0, axis=1)
+    length = np.linalg.norm(lines.displacements[near], axis=1)
+    far = lever > 2.0 * length.min()
+    if not far.any():
+        far = lever > 0
+    if not far.any():
+        return [], True
+    ratio = np.median(length[far] / lever[far])
+    theta = 2.0 * np.arcsin(np.clip(ratio / 2.0, 0.0, 1.0))
+    return [rotation_matrix(np.rad2deg(sense * theta)) - np.eye(2) for sense in (1.0, -1.0)], True
+
+
+def _screen(points, tree, votes: _Votes, params: DetectionParams, bases: np.ndarray,
+            search: bool = False):
+    """Quick fits from every peak on a few thousand of the `bases`; the best supported.
+
+    With `search`, the strongest peaks also start fits along their normals
+    (`ALONG_NORMALS`).
+    Returns ``(index of the peak, fit or None)``.
+    """
+    p = params
+    screen = DotPairing.within(points, tree, bases[every_nth(len(bases), SCREEN_BASES)])
+    best = None
+    for k, peak in enumerate(votes.peaks):
+        q0, near = _intersect_normals(votes.lines, peak, p.smoothing / 2.0)
+        if np.hypot(*(q0 - peak)) > p.smoothing:
+            q0 = peak
+        starts = [(q0, peak)]  # (start, the point the fit must stay near)
+        if search and p.angle is not None and k < SEARCHED_PEAKS and near.sum() >= 2:
+            axis = _along_normals(votes.lines, near)
+            starts += [(peak + t * axis,) * 2 for t in ALONG_NORMALS]
+        fit = None
+        for start, anchor in starts:
+            matrices, fit_matrix = _start_rotations(votes.lines, start, near, p.angle)
+            f = quick_fit(screen, start, matrices, fit_matrix, p.max_displacement)
+            if (f is not None and np.hypot(*(f.center - anchor)) <= 2 * p.smoothing
+                    and (fit is None or f.inliers > fit.inliers)):
+                fit = f
+        key = (0 if fit is None else fit.inliers, votes.scores[k])
+        if best is None or key > best[0]:
+            best = (key, k, fit)
+    return best[1:]
+
+
+@dataclass(frozen=True)
+class _System:
+    """One ring system found: its centre, accumulator score, evidence and rotation (deg)."""
+
+    center: np.ndarray
+    score: float
+    evidence: RingEvidence
+    rotation: float
+
+
+def _ring_centers(votes: _Votes, params: DetectionParams, systems, reason: str = ""):
+    """The :class:`RingCenters` of `systems`, with the accumulator and lines of `votes`."""
+    def column(values, dtype=np.float64):
+        return np.array(list(values), dtype=dtype)
+
+    evidence = [s.evidence for s in systems]
+    return RingCenters(
+        centers=column(s.center for s in systems).reshape(-1, 2),
+        scores=column(s.score for s in systems),
+        accumulator=votes.accumulator, accumulator_origin=tuple(_origin(params)),
+        accumulator_scale=float(params.bin_size),
+        support=column((e.support for e in evidence), np.int64),
+        chance=column(e.chance for e in evidence),
+        rotations=column(s.rotation for s in systems),
+        lines=votes.lines, reason=reason,
+        significance=column(e.significance for e in evidence),
+        confidence=column(e.confidence for e in evidence),
+        estimator=params.estimator)
+
+
+def _rotation_of(matrix: np.ndarray) -> float:
+    """The magnitude (degrees) of the rotation A of a fitted M = A − I."""
+    return float(abs(np.rad2deg(np.arctan2(matrix[1, 0], 1.0 + matrix[0, 0]))))
+
+
+def _ring_systems(points, tree, shape, first: _Votes, params: DetectionParams):
+    """The ring systems of the dots, one at a time, and why the search stopped.
+
+    The best-supported peak is refined on the dots; it must pass the one acceptance
+    rule (:meth:`~napari_moire.rings.RingEvidence.reason`) on the dots that the
+    earlier systems leave unpaired. Then the dot pairs it explains are left out
+    and the others vote again for the next system; the first one that fails (or
+    falls on an earlier one) ends the search.
+    """
+    p = params
+    systems, fields = [], []
+    votes = first
+    unexplained = np.ones(len(points), dtype=bool)
+    reason = ""
+    for k in range(p.max_centers):
+        if k > 0:
+            votes = _vote(points, tree, shape, p, 8, explained=fields)
+            if len(votes.peaks) == 0:
+                break
+        bases = np.flatnonzero(unexplained)
+        index, quick = _screen(points, tree, votes, p, bases, search=k > 0)
+        if quick is None:
+            reason = ("no ring centre: no accumulator peak has dots paired by a rotation about "
+                      "it (the crossing lines are chance alignments)")
+            break
+        pairing = DotPairing.within(points, tree, bases[every_nth(len(bases), FIT_BASES)])
+        fit = fit_rotation_field(pairing, quick.center, quick.matrix, p.angle is None,
+                                 p.max_displacement)
+        if fit.inliers == 0:  # the full fit lost its pairs: judge the quick fit's field
+            fit = fit_rotation_field(pairing, quick.center, quick.matrix, False, np.inf, 0)
+        reason = fit.evidence.reason()
+        if reason:
+            break
+        if k > 0 and min(np.hypot(*(fit.center - s.center)) for s in systems) < p.smoothing / 2:
+            break
+        systems.append(_System(fit.center, votes.scores[index], fit.evidence,
+                               _rotation_of(fit.matrix)))
+        fields.append((fit.center, fit.matrix))
+        if k + 1 < p.max_centers:
+            unexplained &= ~has_partner(points, tree, fit)
+    return systems, reason
+
+
+def peak_centers(image: np.ndarray, params: DetectionParams) -> RingCenters:
+    """The ``"paper"`` and ``"subpixel-peak"`` estimators on a checked dot image.
+
+    The paper's steps in order: line Hough per window, the dominant lines,
+    normal votes, the accumulator's peaks (and, for ``"subpixel-peak"``, their
+    centroids).
+
+    Parameters
+    ----------
+    image : ndarray of bool, 2-D
+        A superimposed dot image, checked (:func:`~napari_moire._validate.as_dot_image`).
+    params : DetectionParams
+        From :func:`detection_params`, with a peak estimator.
+
+    Returns
+    -------
+    RingCenters
+        The peaks (no support, chance or rotation: nothing is fitted).
+
+    References
+    ----------
+    .. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
+       KOMMIT 2002, §3.2.
+    """
+    p = params
+    hough = window_hough_lines(np.argwhere(image), image.shape, p.window, p.angle_step)
+    lines = dominant_lines(hough, image.shape)
+    acc = normal_votes(lines, image.shape, p.margin, p.smoothing, p.bin_size)
+    cells = accumulator_peaks(acc, p.threshold, _box(p) // 2, p.max_centers)
+    scores = acc[tuple(cells.T)]
+    if p.estimator == "subpixel-peak":
+        cells = np.array([subpixel_peak(acc, cell, float(_box(p))) for cell in cells])
+    centers = np.asarray(cells, dtype=np.float64).reshape(-1, 2) * p.bin_size + _origin(p)
+    systems = [_System(q, s, RingEvidence.none(), np.nan)
+               for q, s in zip(centers, scores, strict=True)]
+    reason = "" if len(centers) else _below_threshold(acc, p.threshold)
+    return _ring_centers(_Votes(lines, acc, centers, scores), p, systems, reason)
+
+
+def detect_and_refine(image: np.ndarray, params: DetectionParams) -> RingCenters:
+    """:func:`find_ring_centers` on a checked dot image.
+
+    Without refinement, the accumulator's peaks are the centres. With it, ring
+    systems are taken one at a time: the best-supported peak is refined on the
+    dots, then the dot pairs it explains are left out and the others vote again
+    for the next system. Each refined system must pass the one acceptance rule
+    (:meth:`~napari_moire.rings.RingEvidence.reason`) on the dots the earlier
+    ones leave unpaired; the first one that fails ends the search.
+
+    Parameters
+    ----------
+    image : ndarray of bool, 2-D
+        A superimposed dot image, checked (:func:`~napari_moire._validate.as_dot_image`).
+    params : DetectionParams
+        From :func:`detection_params`.
+
+    Returns
+    -------
+    RingCenters
+
+    References
+    ----------
+    .. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
+       KOMMIT 2002, §3.2.
+    """
+    p = params
+    if p.estimator in PEAK_ESTIMATORS:
+        return peak_centers(image, p)
+    points = np.argwhere(image).astype(np.float64)
+    tree = cKDTree(points) if len(points) else None
+    first = _vote(points, tree, image.shape, p,
+                  max(8, 3 * p.max_centers) if p.refine else p.max_centers)
+    if len(first.peaks) == 0:
+        reason = (_below_threshold(first.accumulator, p.threshold) if len(first.lines)
+                  else "no ring centre: no local lines (too few dots, or no dot pairs)")
+        return _ring_centers(first, p, [], reason)
+    if not p.refine:
+        return _ring_centers(first, p, [_System(q, s, RingEvidence.none(), np.nan)
+                                        for q, s in zip(first.peaks, first.scores, strict=True)])
+    systems, reason = _ring_systems(points, tree, image.shape, first, p)
+    return _ring_centers(first, p, systems, "" if systems else reason)
+
+
+# --- the whole of it ------------------------------------------------------------------------
 
 
 @slice_by_slice("moire", combine="tuple")
@@ -786,314 +1307,3 @@ def find_ring_centers(
     if made is not None and not np.any(made.shift):
         rings = replace(rings, angle=made.angle, rotation_center=made.center.copy())
     return rings
-
-
-#: The ladder of centre estimators, from the paper's to the most informed
-#: (see :func:`find_ring_centers` Notes).
-ESTIMATORS = ("paper", "subpixel-peak", "moire", "pairs")
-#: The estimators that read the centre off the line-Hough accumulator.
-PEAK_ESTIMATORS = ("paper", "subpixel-peak")
-#: The estimators that see only the superimposed image (all but ``"pairs"``).
-IMAGE_ESTIMATORS = ("paper", "subpixel-peak", "moire")
-#: The default Hough threshold (lines crossing at a centre) of each image estimator,
-#: for :func:`find_ring_centers` and :func:`~napari_moire.measure_disparity` alike:
-#: the paper's 25 where the peak is the decision; 5 for ``"moire"``, where it only
-#: gates candidates that the dots then confirm (25 misses centres near the border).
-THRESHOLDS = {"paper": 25.0, "subpixel-peak": 25.0, "moire": 5.0}
-
-
-def default_threshold(estimator: str) -> float:
-    """The default Hough threshold of `estimator` (:data:`THRESHOLDS`).
-
-    Examples
-    --------
-    >>> default_threshold("paper"), default_threshold("moire")
-    (25.0, 5.0)
-    """
-    return THRESHOLDS[check_estimator(estimator, IMAGE_ESTIMATORS)]
-
-
-def check_estimator(estimator, allowed=ESTIMATORS) -> str:
-    """`estimator` if it is one of `allowed`, else a ValueError that lists them."""
-    if not isinstance(estimator, str) or estimator not in allowed:
-        raise ValueError(f"estimator must be one of {', '.join(map(repr, allowed))}, "
-                         f"got {estimator!r}")
-    return estimator
-
-
-@dataclass(frozen=True)
-class DetectionParams:
-    """Validated parameters of :func:`find_ring_centers`, defaults resolved."""
-
-    max_centers: int
-    window: int
-    angle_step: float
-    smoothing: int
-    threshold: float
-    max_displacement: float
-    margin: int
-    bin_size: int
-    angle: float | None
-    refine: bool
-    estimator: str = "moire"
-
-
-def detection_params(shape, max_centers=1, window=16, angle_step=5.0, smoothing=20,
-                     threshold=25.0, max_displacement=None, margin=None, bin_size=None,
-                     angle=None, refine=True, estimator="moire") -> DetectionParams:
-    """Check the parameters of :func:`find_ring_centers` for an image of `shape`."""
-    estimator = check_estimator(estimator, IMAGE_ESTIMATORS)
-    window, angle_step, smoothing, threshold, max_centers = _check_params(
-        window, angle_step, smoothing, threshold, max_centers, shape
-    )
-    if max_displacement is None:
-        max_displacement = (0.75 if max(shape) <= 256 else 0.5) * window
-    max_displacement = check_positive(max_displacement, "max_displacement")
-    if max_displacement < 3:
-        raise ValueError(f"max_displacement must be at least 3 px, got {max_displacement}")
-    side = 2 * int(np.ceil(min(max_displacement, 2.0**62))) + 1
-    largest = int(np.sqrt(MAX_WORK_CELLS / side**2))  # windows a side of a square image
-    check_work_size([-(-shape[0] // window) * -(-shape[1] // window), side, side],
-                    f"the dot-pair offset histogram (max_displacement {max_displacement:g} px)",
-                    f"crop or downscale the image (to at most about {window * largest} x "
-                    f"{window * largest} px), or use a smaller max_displacement")
-    if margin is None:
-        margin = 0 if estimator in PEAK_ESTIMATORS else max(shape) // 2
-    margin = check_int(margin, "margin", minimum=0)
-    if bin_size is None:
-        bin_size = max(1, min(-(-max(shape) // 128), 2 * smoothing))
-    bin_size = check_bin_size(bin_size, smoothing)
-    check_work_size([-(-(n + 2 * margin) // bin_size) for n in shape[:2]],
-                    f"the accumulator (margin {margin} px, bin_size {bin_size})",
-                    "use a smaller margin or a larger bin_size")
-    if smoothing > max(shape[:2]) + 2 * margin:
-        raise ValueError(
-            f"smoothing ({smoothing} px) is larger than the accumulator "
-            f"({max(shape[:2]) + 2 * margin} px); use a smaller smoothing (the paper uses 20)"
-        )
-    if angle is not None:
-        angle = check_angle(angle)
-    return DetectionParams(max_centers, window, angle_step, smoothing, threshold,
-                           max_displacement, margin, bin_size, angle,
-                           check_flag(refine, "refine"), estimator)
-
-
-@dataclass(frozen=True)
-class _Votes:
-    lines: LocalLines
-    accumulator: np.ndarray
-    peaks: np.ndarray  # (K, 2) image (row, col) of accumulator peaks, strongest first
-    scores: np.ndarray
-
-
-def _vote(points, tree, shape, params: DetectionParams, n_peaks: int, explained=()) -> _Votes:
-    """Stages 1 and 2: local lines, normal votes, and the accumulator's peaks."""
-    p = params
-    lines = local_lines(points, shape, p.window, p.angle_step, p.max_displacement, tree=tree,
-                        explained=explained)
-    acc = normal_votes(lines, shape, p.margin, p.smoothing, p.bin_size)
-    peaks = accumulator_peaks(acc, p.threshold, _box(p) // 2, n_peaks)
-    return _Votes(lines, acc, peaks * float(p.bin_size) + _origin(p), acc[tuple(peaks.T)])
-
-
-def _box(params: DetectionParams) -> int:
-    """Side of the accumulator's smoothing box, cells."""
-    return max(1, int(round(params.smoothing / params.bin_size)))
-
-
-def _origin(params: DetectionParams) -> np.ndarray:
-    """Image (row, col) of the centre of accumulator cell [0, 0].
-
-    A smoothed cell holds the box that ends half a box past it: an even box is
-    centred half a cell before the cell.
-    """
-    half = 0.5 * params.bin_size if _box(params) % 2 == 0 else 0.0
-    return np.full(2, -float(params.margin) + (params.bin_size - 1) / 2.0 - half)
-
-
-def peak_centers(image: np.ndarray, params: DetectionParams) -> RingCenters:
-    """The ``"paper"`` and ``"subpixel-peak"`` estimators on a checked dot image.
-
-    The paper's steps in order: line Hough per window, the dominant lines,
-    normal votes, the accumulator's peaks (and, for ``"subpixel-peak"``, their
-    centroids).
-    """
-    p = params
-    hough = window_hough_lines(np.argwhere(image), image.shape, p.window, p.angle_step)
-    lines = dominant_lines(hough, image.shape)
-    acc = normal_votes(lines, image.shape, p.margin, p.smoothing, p.bin_size)
-    cells = accumulator_peaks(acc, p.threshold, _box(p) // 2, p.max_centers)
-    scores = acc[tuple(cells.T)]
-    if p.estimator == "subpixel-peak":
-        cells = np.array([subpixel_peak(acc, cell, float(_box(p))) for cell in cells])
-    centers = np.asarray(cells, dtype=np.float64).reshape(-1, 2) * p.bin_size + _origin(p)
-    reason = "" if len(centers) else (
-        f"no ring centre: the strongest accumulator peak has {acc.max():.1f} lines, "
-        f"below the threshold of {p.threshold:g}")
-    n = len(centers)
-    return RingCenters(centers, scores.astype(np.float64), acc, tuple(_origin(p)),
-                       float(p.bin_size), np.zeros(n, dtype=np.int64), np.zeros(n),
-                       np.full(n, np.nan), lines, reason, np.zeros(n), np.zeros(n),
-                       estimator=p.estimator)
-
-
-#: Start points (px from the peak, along the normals' common direction) of the quick
-#: fits for a later ring system, tried for the `SEARCHED_PEAKS` strongest peaks when
-#: the rotation is known. Its normals come from a region off to one side of its
-#: centre, nearly parallel, so their crossing is poorly placed along them: 23 px off
-#: for a 5-px top shift in the paper's Fig. 5 set-up. A fit converges from about ten
-#: pixels away at 5°, hence the 8-px steps.
-ALONG_NORMALS = np.arange(-40.0, 41.0, 8.0)
-SEARCHED_PEAKS = 3
-
-
-def _along_normals(lines: LocalLines, near: np.ndarray) -> np.ndarray:
-    """Unit direction shared by the normals of the `near` lines (sign-free principal axis)."""
-    t = lines.directions[near]
-    normals = np.stack([-t[:, 1], t[:, 0]], axis=1)
-    return np.linalg.eigh(normals.T @ normals)[1][:, -1]
-
-
-def _screen(points, tree, votes: _Votes, params: DetectionParams, bases: np.ndarray,
-            search: bool = False):
-    """Quick fits from every peak on a few thousand of the `bases`; the best supported.
-
-    With `search`, the strongest peaks also start fits along their normals
-    (`ALONG_NORMALS`).
-    Returns ``(index of the peak, start point, fit or None)``.
-    """
-    p = params
-    screen = DotPairing.within(points, tree, bases[every_nth(len(bases), SCREEN_BASES)])
-    best = None
-    for k, peak in enumerate(votes.peaks):
-        q0, near = _intersect_normals(votes.lines, peak, p.smoothing / 2.0)
-        if np.hypot(*(q0 - peak)) > p.smoothing:
-            q0 = peak
-        starts = [(q0, peak)]  # (start, the point the fit must stay near)
-        if search and p.angle is not None and k < SEARCHED_PEAKS and near.sum() >= 2:
-            axis = _along_normals(votes.lines, near)
-            starts += [(peak + t * axis,) * 2 for t in ALONG_NORMALS]
-        fit = None
-        for start, anchor in starts:
-            f = _refine_one(screen, votes.lines, start, near, p.angle, p.max_displacement)
-            if (f is not None and np.hypot(*(f.center - anchor)) <= 2 * p.smoothing
-                    and (fit is None or f.inliers > fit.inliers)):
-                fit = f
-        key = (0 if fit is None else fit.inliers, votes.scores[k])
-        if best is None or key > best[0]:
-            best = (key, k, q0, fit)
-    return best[1:]
-
-
-def detect_and_refine(image: np.ndarray, params: DetectionParams) -> RingCenters:
-    """:func:`find_ring_centers` on a checked dot image.
-
-    Without refinement, the accumulator's peaks are the centres. With it, ring
-    systems are taken one at a time: the best-supported peak is refined on the
-    dots, then the dot pairs it explains are left out and the others vote again
-    for the next system. Each refined system must pass the one acceptance rule
-    (:meth:`~napari_moire.rings.RingEvidence.reason`) on the dots the earlier
-    ones leave unpaired; the first one that fails ends the search.
-    """
-    p = params
-    if p.estimator in PEAK_ESTIMATORS:
-        return peak_centers(image, p)
-    points = np.argwhere(image).astype(np.float64)
-    tree = cKDTree(points) if len(points) else None
-    first = _vote(points, tree, image.shape, p, p.max_centers if not p.refine else
-                  max(8, 3 * p.max_centers))
-    origin = tuple(_origin(p))
-
-    def result(centers, scores, evidence, rotations, reason=""):
-        return RingCenters(np.asarray(centers, dtype=np.float64).reshape(-1, 2),
-                           np.asarray(scores, dtype=np.float64), first.accumulator, origin,
-                           float(p.bin_size), np.array([e.support for e in evidence], np.int64),
-                           np.array([e.chance for e in evidence], np.float64),
-                           np.asarray(rotations, dtype=np.float64), first.lines, reason,
-                           np.array([e.significance for e in evidence], np.float64),
-                           np.array([e.confidence for e in evidence], np.float64))
-
-    if len(first.peaks) == 0:
-        reason = (
-            f"no ring centre: the strongest accumulator peak has {first.accumulator.max():.1f} "
-            f"lines, below the threshold of {p.threshold:g}"
-            if len(first.lines)
-            else "no ring centre: no local lines (too few dots, or no dot pairs)"
-        )
-        return result([], [], [], [], reason)
-    if not p.refine:
-        n = len(first.peaks)
-        return result(first.peaks, first.scores, [RingEvidence.none()] * n, np.full(n, np.nan))
-
-    found = {"centers": [], "scores": [], "evidence": [], "rotations": []}
-    models = []
-    votes = first
-    unexplained = np.ones(len(points), dtype=bool)
-    reason = ""
-    for k in range(p.max_centers):
-        if k > 0:
-            votes = _vote(points, tree, image.shape, p, 8, explained=models)
-            if len(votes.peaks) == 0:
-                break
-        bases = np.flatnonzero(unexplained)
-        index, q0, quick = _screen(points, tree, votes, p, bases, search=k > 0)
-        pairing = DotPairing.within(points, tree, bases[every_nth(len(bases), FIT_BASES)])
-        if quick is None:
-            reason = ("no ring centre: no accumulator peak has dots paired by a rotation about "
-                      "it (the crossing lines are chance alignments)")
-            break
-        fit = fit_rotation_field(pairing, quick.center, quick.matrix, p.angle is None,
-                                 p.max_displacement)
-        if fit.inliers == 0:
-            fit = fit_rotation_field(pairing, quick.center, quick.matrix, False, np.inf, 0)
-        reason = fit.evidence.reason()
-        if reason:
-            break
-        if k > 0 and min(np.hypot(*(fit.center - c)) for c in found["centers"]) < p.smoothing / 2:
-            break
-        a, b = fit.matrix[0, 0], fit.matrix[1, 0]
-        found["centers"].append(fit.center)
-        found["scores"].append(votes.scores[index])
-        found["evidence"].append(fit.evidence)
-        found["rotations"].append(abs(np.rad2deg(np.arctan2(b, 1.0 + a))))
-        models.append((fit.center, fit.matrix))
-        if k + 1 < p.max_centers:
-            unexplained &= ~_has_partner(points, tree, fit)
-    return result(**found, reason="" if found["centers"] else reason)
-
-
-def _has_partner(points, tree, fit: RotationFit) -> np.ndarray:
-    """Mask of the dots whose partner under `fit`'s rotation field is present."""
-    predicted = points + (points - fit.center) @ fit.matrix.T
-    dist, idx = tree.query(predicted, distance_upper_bound=TOLERANCE_WITHIN)
-    return np.isfinite(dist) & (idx != np.arange(len(points)))
-
-
-#: Dots used (a regular subsample) to screen accumulator peaks.
-SCREEN_BASES = 3000
-
-
-def _refine_one(pairing, lines, q0, near, angle, reach):
-    """A quick pair-level fit from a start point, both rotation senses if unknown."""
-    if angle is not None:
-        m0 = rotation_matrix(angle) - np.eye(2)
-        fit = fit_rotation_field(pairing, q0, m0, False, reach, 1, False)
-        return fit if fit.inliers else None
-    if near.sum() < 2:
-        return None
-    lever = np.linalg.norm(lines.positions[near] - q0, axis=1)
-    length = np.linalg.norm(lines.displacements[near], axis=1)
-    far = lever > 2.0 * length.min()
-    if not far.any():
-        far = lever > 0
-    if not far.any():
-        return None
-    ratio = np.median(length[far] / lever[far])
-    theta = 2.0 * np.arcsin(np.clip(ratio / 2.0, 0.0, 1.0))
-    best = None
-    for sense in (1.0, -1.0):
-        m0 = rotation_matrix(np.rad2deg(sense * theta)) - np.eye(2)
-        fit = fit_rotation_field(pairing, q0, m0, True, reach, 1, False)
-        if fit.inliers and (best is None or fit.inliers > best.inliers):
-            best = fit
-    return best

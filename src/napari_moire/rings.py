@@ -51,8 +51,10 @@ __all__ = [
     "RotationFit",
     "fit_ring_center",
     "fit_rotation_field",
+    "has_partner",
     "known_apart",
     "offset_votes",
+    "quick_fit",
     "ring_evidence",
     "rival_peaks",
 ]
@@ -518,6 +520,35 @@ def fit_ring_center(pairing: DotPairing, start, angle: float, reach: float = 12.
     """
     m = rotation_matrix(check_angle(angle)) - np.eye(2)
     return fit_rotation_field(pairing, np.asarray(start, dtype=np.float64), m, False, reach)
+
+
+def quick_fit(pairing: DotPairing, start, matrices, fit_matrix: bool,
+              reach: float) -> RotationFit | None:
+    """The best supported of one-iteration fits from `start`, one per start matrix.
+
+    The cheap screen of a candidate centre before its full fit: each M0 of
+    `matrices` (M = A − I) starts :func:`fit_rotation_field` for one iteration
+    without the evidence; the fit with the most inliers wins (the first on a tie).
+
+    Returns
+    -------
+    RotationFit or None
+        None when no start pairs a dot.
+    """
+    best = None
+    for m0 in matrices:
+        fit = fit_rotation_field(pairing, start, m0, fit_matrix, reach, 1, False)
+        if fit.inliers and (best is None or fit.inliers > best.inliers):
+            best = fit
+    return best
+
+
+def has_partner(points: np.ndarray, tree: cKDTree, fit: RotationFit) -> np.ndarray:
+    """Mask of the dots of one superimposed image whose partner under `fit`'s field is
+    among them (within :data:`TOLERANCE_WITHIN`); `tree` is a tree of `points`."""
+    predicted = points + (points - fit.center) @ fit.matrix.T
+    dist, idx = tree.query(predicted, distance_upper_bound=TOLERANCE_WITHIN)
+    return np.isfinite(dist) & (idx != np.arange(len(points)))
 
 
 @dataclass(frozen=True)
