@@ -205,3 +205,44 @@ def test_large_images_measure_small_and_large_disparities(d):
     result = measure_disparity(left, right, angle=5.0)
     assert result.found
     assert abs(result.disparity - d) < 0.05
+
+
+# --- progress, and stopping between the steps ------------------------------------------
+
+
+def test_progress_reports_every_step_and_changes_nothing():
+    left, right = random_dot_stereo_pair((128, 160), 3.0, seed=4)[:2]
+    labels = np.ones(left.shape, np.int32)
+    labels[64:] = 2
+    calls = []
+    result = measure_disparity(left, right, 5.0, labels, progress=lambda *a: calls.append(a))
+    assert repr(result.to_records()) == repr(measure_disparity(left, right, 5.0,
+                                                               labels).to_records())
+    total = 3 + 2  # both images' dots, the whole image, two regions
+    assert {t for _, t in calls} == {total}
+    done = [d for d, _ in calls]
+    assert done == sorted(done) and set(done) == set(range(1, total + 1))
+    assert len(calls) > total  # pinged within each measurement too (votes, fit)
+    moire = []
+    measure_disparity(left, right, 5.0, estimator="moire", progress=lambda *a: moire.append(a))
+    assert moire == [(1, 3), (2, 3), (3, 3)]
+
+
+def test_a_progress_callback_that_raises_stops_the_measurement():
+    left, right = random_dot_stereo_pair((128, 160), 3.0, seed=4)[:2]
+
+    class Stop(Exception):
+        pass
+
+    seen = []
+
+    def stop_after_the_dots(done, total):
+        seen.append(done)
+        if done >= 2:
+            raise Stop
+
+    with pytest.raises(Stop):
+        measure_disparity(left, right, 5.0, progress=stop_after_the_dots)
+    assert seen == [1, 2]
+    with pytest.raises(TypeError, match="progress must be a callable"):
+        measure_disparity(left, right, 5.0, progress=3)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -245,8 +246,30 @@ def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, c
     return ratio
 
 
+def _nothing() -> None:
+    """The ping of a measurement nobody follows."""
+
+
+@dataclass
+class _Steps:
+    """``progress(done, total)`` of :func:`measure_disparity`: `finished` after each of
+    its `total` steps, `ping` (the same `done`) between the parts of a step."""
+
+    progress: Callable[[int, int], object] | None
+    total: int
+    done: int = 0
+
+    def ping(self) -> None:
+        if self.progress is not None:
+            self.progress(self.done, self.total)
+
+    def finished(self) -> None:
+        self.done += 1
+        self.ping()
+
+
 def measure_points(left_points, right_points, angle: float, center, max_disparity: int,
-                   guess=None) -> DisparityResult:
+                   guess=None, ping=None) -> DisparityResult:
     """Measure the disparity of two dot sets (``(row, col)``, sub-pixel allowed).
 
     The right dots are rotated by `angle` about `center`; every left–right pair of
@@ -255,8 +278,10 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
     pairs from the strongest vote (:func:`~napari_moire.rings.fit_ring_center`) and
     accepted by :meth:`~napari_moire.rings.RingEvidence.reason`, unless another
     disparity explains nearly as many dots (:data:`~napari_moire.rings.AMBIGUITY`)
-    or the answer lies on the edge of the search range.
+    or the answer lies on the edge of the search range. ``ping()``, when given, is
+    called between these steps (the votes, the fit, the rival check).
     """
+    ping = _nothing if ping is None else ping
     left_points = np.asarray(left_points, dtype=np.float64).reshape(-1, 2)
     right_points = np.asarray(right_points, dtype=np.float64).reshape(-1, 2)
     for name, pts in (("left", left_points), ("right", right_points)):
@@ -267,6 +292,7 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
     score, second = np.nan, 0.0
     if guess is None:
         votes = offset_votes(left_points, right_points, max_disparity)
+        ping()
         start, score = votes.best()
         if np.abs(start).max() >= max_disparity:
             fit = fit_ring_center(pairing, fixed_point_from_disparity(start, angle, center), angle)
@@ -278,6 +304,7 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
         start = guess
     fit = fit_ring_center(pairing, fixed_point_from_disparity(start, angle, center), angle,
                           reach=np.inf)
+    ping()
     ev = fit.evidence
     reason = ev.reason()
     if reason:
@@ -341,6 +368,7 @@ def measure_disparity(
     guess=None,
     estimator: str = "pairs",
     threshold: float | None = None,
+    progress=None,
     **to_dots_options,
 ) -> DisparityResult:
     """Measure the disparity of a stereo pair from its circular Moiré rings.
@@ -389,6 +417,13 @@ def measure_disparity(
         (:data:`~napari_moire.hough.THRESHOLDS`: the paper's 25 for ``"paper"``
         and ``"subpixel-peak"``, where it is the decision; 5 for ``"moire"``,
         where it only gates candidates). Not used by ``"pairs"``.
+    progress : callable, optional
+        ``progress(done, total)`` after each step: the dots of the left image, of
+        the right one, and the measurement of the whole image and of each region
+        (``total`` = 3 + regions); within a ``"pairs"`` measurement also between its
+        parts (the votes, the fit, the check for a rival), with the same ``done``.
+        A callback that raises stops the call there (the exception propagates),
+        e.g. to cancel it from a GUI. Stacks report per slice.
     **to_dots_options
         ``method``, ``average``, ``equalize``, ``bits`` for :func:`to_dots`.
 
@@ -445,14 +480,21 @@ def measure_disparity(
     angle = check_angle(angle)
     density = check_fraction(density, "density")
     check_options(to_dots_options, TO_DOTS_OPTIONS, "measure_disparity (passed to to_dots)")
+    if progress is not None and not callable(progress):
+        raise TypeError(f"progress must be a callable progress(done, total), got {progress!r}")
     extent = image_extent(left)
     if extent is not None and extent[0] * extent[1] > MAX_PIXELS:  # refuse before any work
         raise ValueError(
             f"measure_disparity takes images of up to {MAX_PIXELS / 1e6:.1f} Mpx at once, this "
             f"one is {extent[0]}x{extent[1]} ({extent[0] * extent[1] / 1e6:.1f} Mpx); crop the "
             "region of interest or downsample the pair (disparity_map works block by block)")
+    labels = None if labels is None else np.asarray(labels)
+    values = _label_values(labels, extent)  # also refused before any work
+    steps = _Steps(progress, 3 + len(values))
     left_points, shape = _points(left, "left", density, to_dots_options)
+    steps.finished()
     right_points, right_shape = _points(right, "right", density, to_dots_options)
+    steps.finished()
     if shape != right_shape:
         raise ValueError(f"left {shape} and right {right_shape} must have the same shape")
     c = image_center(shape) if center is None else check_center_inside(center, shape)
@@ -481,20 +523,30 @@ def measure_disparity(
         lp, rp = (left_points, right_points) if mask is None else (inside(left_points),
                                                                    inside(right_points))
         if estimator != "pairs":
-            return measure_moire(Moire.from_points(lp, rp, shape, angle, c), estimator,
-                                 threshold)
-        return measure_points(lp, rp, angle, c, max_disparity, guess)
+            result = measure_moire(Moire.from_points(lp, rp, shape, angle, c), estimator,
+                                   threshold)
+        else:
+            result = measure_points(lp, rp, angle, c, max_disparity, guess, steps.ping)
+        steps.finished()
+        return result
 
     result = measure()
     if labels is None:
         return result
-    labels = np.asarray(labels)
+    regions = {v: measure(labels == v) for v in values}
+    return replace(result, regions=regions)
+
+
+def _label_values(labels: np.ndarray | None, shape) -> list[int]:
+    """The region values (non-zero labels) of a label image of the images' `shape`
+    (none without `labels`); `shape` None when the images' own checks will refuse them."""
+    if labels is None or shape is None:
+        return []
     if labels.shape != shape:
         raise ValueError(f"labels {labels.shape} must have the shape of the images {shape}")
     if not (np.issubdtype(labels.dtype, np.integer) or labels.dtype == bool):
         raise TypeError(f"labels must be an integer label image, got dtype {labels.dtype}")
-    regions = {int(v): measure(labels == v) for v in np.unique(labels) if v != 0}
-    return replace(result, regions=regions)
+    return [int(v) for v in np.unique(labels) if v != 0]
 
 
 def depth_from_disparity(disparity, focal_px: float, baseline: float, doffs: float = 0.0):

@@ -17,7 +17,7 @@ from magicgui.widgets import FloatSpinBox, LineEdit, PushButton
 from .. import depth_from_disparity, measure_disparity
 from ..hough import ESTIMATORS
 from ..samples import CameraParameters
-from ._base import StageWidget, layer_picker, pair_pickers, run_steps
+from ._base import StageWidget, check_cancelled, layer_picker, pair_pickers, run_steps
 from ._fields import core_defaults, core_field, density_field, estimator_fields
 from ._layers import MARK, StageOutput, dot_array, label_layer, output_tuple
 from ._table import ResultsTable
@@ -157,7 +157,7 @@ def measure_steps(left, right, angle: float = MEASURE["angle"], regions=None,
     yield "right image as dots"
     result = measure_disparity(left_dots, right_dots, angle, label_array,
                                max_disparity=max_disparity, estimator=estimator,
-                               threshold=threshold)
+                               threshold=threshold, progress=check_cancelled)
     yield "measured"
     rows, layers, message, notice = summarize(left, result, camera, label_array)
     return StageOutput(layers, rows, result, message, notice)

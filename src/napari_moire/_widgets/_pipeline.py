@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from .. import Moire, measure_disparity
-from ._base import StageWidget, layer_picker, pair_pickers, run_steps
+from ._base import StageWidget, check_cancelled, layer_picker, pair_pickers, run_steps
 from ._fields import core_field, density_field
 from ._layers import StageOutput, dot_array, image_array, output_tuple
 from ._measure import MEASURE, labels_array, summarize
@@ -36,7 +36,8 @@ def pipeline_steps(left, right, regions=None, angle: float = MEASURE["angle"],
     yield "superimposed"
     # measure_disparity finds the fixed point of this same superimposition (rotation
     # about the image centre) by its own exact votes: nothing is detected twice
-    result = measure_disparity(dots["left"], dots["right"], angle, label_array)
+    result = measure_disparity(dots["left"], dots["right"], angle, label_array,
+                               progress=check_cancelled)
     rows, points, message, notice = summarize(left, result, None, label_array)
     layers += points
     yield "measured"
