@@ -136,16 +136,10 @@ class Moire:
 
         Parameters
         ----------
-        a, b : array_like of bool (or 0/1), 2-D, same shape
-            Dot images, e.g. from :func:`~napari_moire.to_dots` or
-            :func:`~napari_moire.random_dots`; `b` is the one rotated.
-        angle : float, optional
-            Rotation of `b` in degrees, counter-clockwise positive on screen;
-            the paper uses 5° for disparity and 3° for matching.
-        center : (row, col), optional
-            Rotation centre; default the image centre.
-        shift : (row, col), optional
-            Translation of `b` after the rotation, in pixels.
+        a, b, angle, center, shift
+            As for :func:`superimpose` (2-D images only): `b` is rotated by `angle`
+            (degrees, counter-clockwise) about `center` (default the image centre),
+            then shifted by `shift` ``(row, col)``.
 
         Returns
         -------
@@ -170,7 +164,7 @@ class Moire:
         shape : (rows, cols)
             The image shape.
         angle, center, shift
-            As for :meth:`from_dots`.
+            As for :func:`superimpose`.
 
         Returns
         -------

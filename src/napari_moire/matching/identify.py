@@ -157,21 +157,6 @@ class BatchIdentifyResult:
                 for rank, k in enumerate(self.order[i, :top], start=1)]
 
 
-@dataclass(frozen=True)
-class _Row:
-    """One probe's comparisons with every gallery item, gallery order."""
-
-    scores: np.ndarray
-    is_match: np.ndarray
-    shares: np.ndarray
-    p_values: np.ndarray
-    significance: np.ndarray
-    thresholds: np.ndarray
-    shifts: np.ndarray
-    rotations: np.ndarray
-    reasons: list
-
-
 def references(items, names, s: Settings, progress=None) -> Bank:
     """Prepare every gallery image once (dots, partner maps and their spectra);
     ``progress(0, len(items))`` after each image's dots and after its spectra (none is
@@ -272,8 +257,10 @@ def _prepared(gallery, shape, angle, options: dict, caller: str,
     return gallery
 
 
-def score_probe(image, refs: Bank, s: Settings, progress=None, label: str = "probe") -> _Row:
-    """Compare one probe image with a prepared gallery, all of it at once."""
+def score_probe(image, refs: Bank, s: Settings, progress=None, label: str = "probe",
+                names=None) -> IdentifyResult:
+    """Compare one probe image with a prepared gallery, all of it at once; `names` of the
+    gallery items (default their indices)."""
     feats = features(image, label, s)
     if feats.channels[0].shape != s.shape:
         raise ValueError(
@@ -297,8 +284,16 @@ def score_probe(image, refs: Bank, s: Settings, progress=None, label: str = "pro
             scores[k], thresholds[k] = paper.lines, paper.needed
             if progress is not None:
                 progress(k + 1, n)
-    return _Row(scores, is_match, pairs.share, pairs.p_value, pairs.significance, thresholds,
-                pairs.shift, pairs.rotation, reasons)
+    order = ranking(scores)
+    best = int(order[0])
+    return IdentifyResult(
+        found=bool(is_match[best]), reason=reasons[best],
+        confidence=1.0 - float(pairs.p_value[best]), order=order, scores=scores,
+        is_match=is_match, shares=pairs.share, p_values=pairs.p_value,
+        significance=pairs.significance, thresholds=thresholds, shifts=pairs.shift,
+        rotations=pairs.rotation,
+        names=tuple(str(k) for k in range(n)) if names is None else tuple(names),
+        far=s.far, method=s.method)
 
 
 def ranking(scores: np.ndarray) -> np.ndarray:
@@ -353,16 +348,7 @@ def identify(probe, gallery, angle: float = 3.0, *, progress=None, **options) ->
     prepared = _prepared(gallery, image_shape(probe, "probe"), angle, options, "identify",
                          progress)
     s, names = prepared.settings, prepared.names
-    row = score_probe(probe, prepared.bank, s, progress)
-    order = ranking(row.scores)
-    best = int(order[0])
-    return IdentifyResult(
-        found=bool(row.is_match[best]), reason=row.reasons[best],
-        confidence=1.0 - float(row.p_values[best]), order=order, scores=row.scores,
-        is_match=row.is_match, shares=row.shares, p_values=row.p_values,
-        significance=row.significance,
-        thresholds=row.thresholds, shifts=row.shifts, rotations=row.rotations, names=names,
-        far=s.far, method=s.method)
+    return score_probe(probe, prepared.bank, s, progress, names=names)
 
 
 def _score_chunk(probes: list, labels: list, refs: list, s: Settings) -> tuple:
