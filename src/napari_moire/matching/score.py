@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validate import as_gray_image, check_same_shape
-from ..superimpose import rotate_dots
+from ..superimpose import superimpose
 from ._pairs import Features, PairScores, features, pair_scores, probe, reference
 from ._paper import PaperCount, decide_paper, paper_count
 from ._settings import MIN_DOTS, PAIRS_THRESHOLD, Settings, settings
@@ -107,7 +107,8 @@ class MatchResult:
     center : ndarray (2,)
         ``(row, col)`` of the image centre, the rotation centre.
     moire : ndarray of bool
-        The superimposed image ``a | rotate_dots(b, angle, center)`` (computed when read).
+        The superimposed image ``superimpose(a_dots, b_dots, angle, center)`` (computed
+        when read).
     """
 
     found: bool
@@ -141,7 +142,7 @@ class MatchResult:
 
     @functools.cached_property
     def moire(self) -> np.ndarray:
-        return self.a_dots | rotate_dots(self.b_dots, self.angle, self.center)
+        return superimpose(self.a_dots, self.b_dots, self.angle, self.center)
 
     def to_records(self) -> list[dict]:
         """The comparison as one table row (the keys of :func:`match_record`)."""
@@ -223,7 +224,7 @@ def pairs_reason(pairs: PairScores, k: int, s: Settings) -> str:
 
 def paper_of(a: Features, b: Features, s: Settings) -> PaperCount:
     """The paper's count on the superimposed image of two images' dots."""
-    return paper_count(a.dots | rotate_dots(b.dots, s.angle, s.center), s, True)
+    return paper_count(superimpose(a.dots, b.dots, s.angle, s.center), s, True)
 
 
 def compare(a: Features, b: Features, s: Settings) -> MatchResult:
