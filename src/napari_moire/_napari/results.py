@@ -39,16 +39,16 @@ def moire_name(a, b) -> str:
     return f"Moiré ({a.name}, {b.name})"
 
 
-def moire_layer(a, b, moire, angle: float, center, shift=(0.0, 0.0)) -> tuple:
-    """The Moiré image of layers `a` and `b` (`b` rotated by `angle` about `center`, then
-    shifted by `shift`), named by :func:`moire_name`, placed like `a`.
+def moire_layer(a, b, moire) -> tuple:
+    """The image of `moire` (a :class:`~napari_moire.Moire` of layers `a` and `b`), named
+    by :func:`moire_name`, placed like `a`.
 
     Its metadata records the angle, centre, shift and pair, which the Find ring
     centres widget reads (:func:`~.layers.moire_info`).
     """
-    info = {"angle": float(angle), "center": [float(c) for c in center],
-            "shift": [float(s) for s in shift], "pair": [a.name, b.name]}
-    return output_tuple(moire, moire_name(a, b), "image", a, info=info, colormap="gray",
+    info = {"angle": float(moire.angle), "center": [float(c) for c in moire.center],
+            "shift": [float(s) for s in moire.shift], "pair": [a.name, b.name]}
+    return output_tuple(moire.image, moire_name(a, b), "image", a, info=info, colormap="gray",
                         contrast_limits=(0, 1))
 
 

@@ -20,7 +20,7 @@ from .._napari.layers import MARK, StageOutput, dot_array, labels_array
 from .._napari.results import summarize
 from ..hough import ESTIMATORS
 from ..samples import CameraParameters
-from .base import StageWidget, run_steps
+from .base import StageWidget, check_cancelled, run_steps
 from .fields import core_defaults
 
 __all__ = ["CameraStageWidget", "MeasureWidget", "measure_steps", "measure_layers",
@@ -53,7 +53,7 @@ def measure_steps(left, right, angle: float = MEASURE["angle"], regions=None,
     yield "right image as dots"
     result = measure_disparity(left_dots, right_dots, angle, label_array,
                                max_disparity=max_disparity, estimator=estimator,
-                               threshold=threshold)
+                               threshold=threshold, progress=check_cancelled)
     yield "measured"
     rows, layers, message, notice = summarize(left, result, camera, label_array)
     return StageOutput(layers, rows, result, message, notice)

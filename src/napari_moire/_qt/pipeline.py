@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from .. import measure_disparity, superimpose
+from .. import Moire, measure_disparity
 from .._napari.layers import StageOutput, dot_array, image_array, labels_array
 from .._napari.results import dots_layer, moire_layer, summarize
-from ..geometry import image_center
-from .base import StageWidget, run_steps
+from .base import StageWidget, check_cancelled, run_steps
 from .measure import MEASURE
 
 __all__ = ["PipelineWidget", "pipeline_steps", "run_pipeline"]
@@ -29,13 +28,12 @@ def pipeline_steps(left, right, regions=None, angle: float = MEASURE["angle"],
                                      visible=False))
         yield f"{side} image as dots"
     label_array = labels_array(regions, dots["left"].shape)
-    center = image_center(dots["left"].shape)
-    moire = superimpose(dots["left"], dots["right"], angle, center)
-    layers.append(moire_layer(left, right, moire, angle, center))
+    layers.append(moire_layer(left, right, Moire.from_dots(dots["left"], dots["right"], angle)))
     yield "superimposed"
     # measure_disparity finds the fixed point of this same superimposition (rotation
     # about the image centre) by its own exact votes: nothing is detected twice
-    result = measure_disparity(dots["left"], dots["right"], angle, label_array)
+    result = measure_disparity(dots["left"], dots["right"], angle, label_array,
+                               progress=check_cancelled)
     rows, points, message, notice = summarize(left, result, None, label_array)
     layers += points
     yield "measured"

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from .. import superimpose, to_dots
+from .. import Moire, superimpose, to_dots
 from .._napari.layers import StageOutput, dot_array, is_output, layer_shape, points_in_pixels
 from .._napari.results import moire_layer, moire_name
 from ..geometry import image_center
@@ -38,15 +38,15 @@ def rotation_center(a, center_points=None) -> np.ndarray:
     return pixels[0]
 
 
-def _output(a, b, moire, angle, center, shift) -> StageOutput:
-    layer = moire_layer(a, b, moire, angle, center, shift)
-    name = layer[1]["name"]
+def _output(a, b, moire) -> StageOutput:
+    name = moire_name(a, b)
+    angle, center, shift = moire.angle, moire.center, moire.shift
     row = {"layer": name, "angle (deg)": float(angle), "centre row": float(center[0]),
            "centre col": float(center[1]), "shift row": float(shift[0]),
-           "shift col": float(shift[1]), "dots": int(moire.sum())}
+           "shift col": float(shift[1]), "dots": int(moire.image.sum())}
     message = (f"{name}: {b.name} rotated {angle:+.2f}° about (row {center[0]:.1f}, "
                f"col {center[1]:.1f})")
-    return StageOutput([layer], [row], moire, message)
+    return StageOutput([moire_layer(a, b, moire)], [row], moire.image, message)
 
 
 def superimpose_steps(a, b, angle: float = ANGLE, center_points=None, shift_row: float = 0.0,
@@ -56,9 +56,9 @@ def superimpose_steps(a, b, angle: float = ANGLE, center_points=None, shift_row:
     dots_b = dot_array(b, density)
     yield "dots ready"
     center = rotation_center(a, center_points)
-    moire = superimpose(dots_a, dots_b, angle, center, (shift_row, shift_col))
+    moire = Moire.from_dots(dots_a, dots_b, angle, center, (shift_row, shift_col))
     yield "superimposed"
-    return _output(a, b, moire, angle, center, (shift_row, shift_col))
+    return _output(a, b, moire)
 
 
 def superimpose_layers(a, b, angle: float = ANGLE, center_points=None, shift_row: float = 0.0,
@@ -174,12 +174,12 @@ class SuperimposeWidget(StageWidget):
             center = rotation_center(a, values["center_points"])
             shift = (values["shift_row"], values["shift_col"])
             core = time.perf_counter()
-            moire = superimpose(dots_a, dots_b, values["angle"], center, shift)
+            moire = Moire.from_dots(dots_a, dots_b, values["angle"], center, shift)
             core = time.perf_counter() - core
         except (ValueError, TypeError) as exc:
             self.status.value = f"not re-rendered: {exc}"
             return None
-        output = _output(a, b, moire, values["angle"], center, shift)
+        output = _output(a, b, moire)
         data, meta, _kind = output.layers[0]
         update = time.perf_counter()
         layer.data = data
