@@ -3,7 +3,7 @@
 import numpy as np
 from napari.layers import Image
 
-from napari_moire import measure_disparity
+from napari_moire import Moire, measure_disparity
 from napari_moire._napari.layers import moire_info
 from napari_moire._napari.results import (
     best_candidate_layer,
@@ -20,8 +20,11 @@ def _source(name="left", shape=(64, 80)):
 
 def test_moire_layer_records_what_the_detector_reads_back():
     a, b = _source("left"), _source("right")
-    dots = np.zeros((64, 80), bool)
-    data, meta, kind = moire_layer(a, b, dots, 4.5, (31.5, 39.5), (1.0, -2.0))
+    rng = np.random.default_rng(0)
+    moire = Moire.from_dots(rng.random((64, 80)) < 0.05, rng.random((64, 80)) < 0.05, 4.5,
+                            (31.5, 39.5), (1.0, -2.0))
+    data, meta, kind = moire_layer(a, b, moire)
+    np.testing.assert_array_equal(data, moire.image)
     assert kind == "image" and meta["name"] == "Moiré (left, right)"
     info, problem = moire_info(Image(data, metadata=meta["metadata"]))
     assert problem == "" and info["angle"] == 4.5
