@@ -13,8 +13,12 @@
 3. A batch of those tiles through dask's local (threaded) scheduler with 1 and 2
    workers: the speed-up.
 
-Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_speed.py`` (``--quick``: fewer
-repeats, sizes up to 1024²). Writes the ``bench_speed`` section of docs/benchmarks.md.
+Before timing, the results on the recorded cases of ``_speed_cases.py`` must be what
+they were (to 1e-9, same reasons): speed work may not change an answer. Run:
+``OMP_NUM_THREADS=1 python benchmarks/bench_speed.py`` (``--quick``: fewer repeats,
+sizes up to 1024²; ``--check``: the recorded cases only; ``--record``: record them
+anew, when a change of results is intended). Writes the ``bench_speed`` section of
+docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from skimage.color import rgb2gray
 from skimage.registration import phase_cross_correlation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _speed_cases  # noqa: E402
 import napari_moire as nm  # noqa: E402
 from _report import median_time, table, write_section  # noqa: E402
 from _scenes import motorcycle  # noqa: E402
@@ -165,7 +170,20 @@ def dask_table(pairs, workers=(1, 2), repeats: int = 3):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="fewer repeats, sizes to 1024²")
+    parser.add_argument("--check", action="store_true", help="the recorded cases only")
+    parser.add_argument("--record", action="store_true", help="record the cases anew")
     args = parser.parse_args(argv)
+    if args.record:
+        print(f"recorded {_speed_cases.record()} cases in {_speed_cases.REFERENCE.name}")
+        return 0
+    checked, differences = _speed_cases.check()
+    if differences:
+        print(f"{len(differences)} differences from the recorded results:", *differences,
+              sep="\n")
+        return 1
+    print(f"{checked} recorded cases unchanged")
+    if args.check:
+        return 0
     repeats = 3 if args.quick else 7
     sizes = SIZES[:4] if args.quick else SIZES
     body1, fig = sizes_table(sizes, repeats)
