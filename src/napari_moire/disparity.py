@@ -44,7 +44,7 @@ from .rings import (
     RingEvidence,
     RotationFit,
     fit_ring_center,
-    fit_rotation_field,
+    fit_rotation_fields,
     known_apart,
     offset_votes,
     ring_evidence,
@@ -235,9 +235,10 @@ def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, c
                        max(votes.reach, min(2 * votes.reach, int(extent // 2))), most=1000)
     starts = [*rival_peaks(votes, found), *(found + rival_peaks(own, (0.0, 0.0)))]
     ratio = 0.0
-    for start in starts:
-        fit = fit_rotation_field(pairing, fixed_point_from_disparity(start, angle, center),
-                                 best.matrix, False, np.inf, with_evidence=False)
+    fits = fit_rotation_fields(
+        pairing, [fixed_point_from_disparity(start, angle, center) for start in starts],
+        best.matrix)
+    for fit in fits:
         apart = np.hypot(*(disparity_from_fixed_point(fit.center, angle, center) - found))
         if fit.inliers and apart >= SECOND_APART:
             excess = ring_evidence(pairing, fit.center, fit.matrix).excess

@@ -496,6 +496,52 @@ def fit_rotation_field(pairing: DotPairing, center, matrix, fit_matrix: bool, re
     return RotationFit(q, m, inliers, ring_evidence(pairing, q, m) if with_evidence else None)
 
 
+def fit_rotation_fields(pairing: DotPairing, centers, matrix, iterations: int = 8) -> list:
+    """``fit_rotation_field(pairing, center, matrix, False, np.inf, iterations,
+    with_evidence=False)`` for each of `centers`, the same fits to the last bit, with
+    the partner searches of all of them in one query per iteration.
+
+    For a pairing of two dot sets known apart (``pairing.base_index`` None): many
+    starts of one known rotation (the rival solutions of
+    :func:`~napari_moire.measure_disparity`) cost one fit's Python overhead.
+    """
+    if pairing.base_index is not None:
+        raise ValueError("fit_rotation_fields pairs two dot sets known apart")
+    m = np.asarray(matrix, dtype=np.float64).copy()
+    m_t, inverse_t = m.T, np.linalg.inv(m).T
+    pts = pairing.bases
+    n = len(pts)
+    qs = [np.asarray(c, dtype=np.float64).copy() for c in centers]
+    inliers = [0] * len(qs)
+    failed = [False] * len(qs)
+    active = list(range(len(qs)))
+    tolerances = [1.5] * 3 + [pairing.tolerance] * iterations
+    for tol in tolerances:
+        if not active:
+            break
+        predicted = np.concatenate([pts + (pts - qs[j]) @ m_t for j in active])
+        dist, idx = pairing.tree.query(predicted, distance_upper_bound=tol)
+        found = np.isfinite(dist).reshape(len(active), n)
+        partner = pairing.partners[np.minimum(idx, len(pairing.partners) - 1)]
+        still = []
+        for k, j in enumerate(active):
+            ok = found[k]
+            count = int(ok.sum())
+            if count < 6:
+                failed[j] = True
+                continue
+            base = pts[ok]
+            offset = partner[k * n:(k + 1) * n][ok] - base
+            q = (base - offset @ inverse_t).mean(axis=0)
+            moved = float(np.hypot(*(q - qs[j])))
+            qs[j], inliers[j] = q, count
+            if moved >= 1e-3:
+                still.append(j)
+        active = still
+    return [RotationFit(q, m.copy(), 0 if bad else count)
+            for q, count, bad in zip(qs, inliers, failed, strict=True)]
+
+
 def fit_ring_center(pairing: DotPairing, start, angle: float, reach: float = 12.0) -> RotationFit:
     """Refine a ring centre from a start point, for a known rotation.
 
