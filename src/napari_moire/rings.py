@@ -366,16 +366,19 @@ def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
     m = m[dist <= tol] - lo  # within [0, LATTICE_BORDER) of lo in each coordinate
     offsets = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
     # The cell p − k − lo of every (null, base); its stencil cells lie up to 4 before it.
-    x = (pairing.bases.astype(np.int64) - origin - lo)[None] - offsets[:, None]
+    # Cell x has a partner when any of x − m holds one: the image dilated by the stencil,
+    # which is empty within LATTICE_BORDER of its edges, where cells beyond it are clipped.
+    stencil = np.zeros((LATTICE_BORDER, LATTICE_BORDER), dtype=np.uint8)
+    stencil[LATTICE_BORDER - 1 - m[:, 0], LATTICE_BORDER - 1 - m[:, 1]] = 1
+    anchor = (LATTICE_BORDER - 1, LATTICE_BORDER - 1)
+    paired = cv2.dilate(image.view(np.uint8), stencil, anchor=anchor)
     rows, cols = image.shape
-    inside = ((x[..., 0] >= LATTICE_BORDER) & (x[..., 0] < rows) & (x[..., 1] >= LATTICE_BORDER)
-              & (x[..., 1] < cols))
-    flat = np.where(inside, x[..., 0] * cols + x[..., 1], LATTICE_BORDER * (cols + 1))
-    image = image.ravel()
-    paired = np.zeros(flat.shape, dtype=bool)
-    for step in m[:, 0] * cols + m[:, 1]:
-        paired |= image[flat - step]
-    return (paired & inside).sum(axis=1).astype(np.float64)
+    cell = pairing.bases.astype(np.int64) - origin - lo
+    x0 = np.clip(cell[:, 0] - offsets[:, :1], 0, rows - 1)
+    x1 = np.clip(cell[:, 1] - offsets[:, 1:], 0, cols - 1)
+    x0 *= cols
+    x0 += x1
+    return np.count_nonzero(paired.ravel()[x0], axis=1).astype(np.float64)
 
 
 #: Empty cells around the lattice image of :attr:`DotPairing.lattice`: a stencil of
@@ -398,11 +401,14 @@ def _partner_density(pairing: DotPairing, predicted: np.ndarray, shifts: np.ndar
     rows, cols = window.shape
 
     def total(points):
-        at = np.rint(points).astype(np.int64)
+        at = np.rint(points)
+        at -= origin
         # Cells beyond the grid are clipped onto its empty border.
-        r = np.clip(at[..., 0] - origin[0], 0, rows - 1)
-        c = np.clip(at[..., 1] - origin[1], 0, cols - 1)
-        return float(window[r, c].sum()) / DENSITY_WINDOW**2
+        np.clip(at[..., 0], 0, rows - 1, out=at[..., 0])
+        np.clip(at[..., 1], 0, cols - 1, out=at[..., 1])
+        at[..., 0] *= cols
+        flat = (at[..., 0] + at[..., 1]).astype(np.intp)
+        return float(window.ravel()[flat].sum()) / DENSITY_WINDOW**2
 
     return total(predicted), total(moved) / len(shifts)
 
