@@ -148,6 +148,21 @@ class DotPairing:
         return image, origin, rotation, center
 
     @cached_property
+    def lattice_index(self):
+        """Which partner each cell of the :attr:`lattice` image holds (−1: none), flat;
+        None without a lattice or when a cell holds more than one."""
+        if self.lattice is None:
+            return None
+        image, origin = self.lattice[:2]
+        cells = self.unrotated[0].astype(np.int64) - origin
+        flat = cells[:, 0] * image.shape[1] + cells[:, 1]
+        if np.count_nonzero(image) != len(flat):
+            return None
+        index = np.full(image.size, -1, dtype=np.int32 if len(flat) < 2**31 else np.int64)
+        index[flat] = np.arange(len(flat))
+        return index
+
+    @cached_property
     def extent(self):
         """The least and the greatest ``(row, col)`` of the partners."""
         return self.partners.min(axis=0), self.partners.max(axis=0)
@@ -348,22 +363,13 @@ def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
     and r on whole pixels, the partner offsets m = p − k − r that qualify are the
     few lattice points within `tol` of δ, the same for every base and every null.
     """
-    lattice = pairing.lattice
-    if lattice is None:
+    stencil = _lattice_stencil(pairing, center, matrix, tol)
+    if stencil is None:
         return None
-    image, origin, rotation, c = lattice
-    if not np.allclose(np.asarray(matrix, dtype=np.float64) + np.eye(2), rotation, rtol=0,
-                       atol=1e-12):
-        return None
-    q = np.asarray(center, dtype=np.float64) - c
-    delta = q - np.linalg.solve(rotation, q)
-    lo, hi = np.floor(delta - tol).astype(np.int64), np.ceil(delta + tol).astype(np.int64)
-    m = np.stack(np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1),
-                             indexing="ij"), axis=-1).reshape(-1, 2)
-    dist = np.hypot(*(m - delta).T)
-    if np.any(np.abs(dist - tol) < 1e-9):
-        return None
-    m = m[dist <= tol] - lo  # within [0, LATTICE_BORDER) of lo in each coordinate
+    image, origin = pairing.lattice[:2]
+    m, _ = stencil
+    lo = m.min(axis=0)
+    m = m - lo  # within [0, LATTICE_BORDER) of lo in each coordinate
     offsets = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
     # The cell p − k − lo of every (null, base); its stencil cells lie up to 4 before it.
     # Cell x has a partner when any of x − m holds one: the image dilated by the stencil,
@@ -379,6 +385,60 @@ def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
     x0 *= cols
     x0 += x1
     return np.count_nonzero(paired.ravel()[x0], axis=1).astype(np.float64)
+
+
+def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
+    """The partner offsets m = p − r (whole pixels) within `tol` of the field's
+    disparity δ on the pairing's lattice, nearest first, and their distances to δ;
+    None when the pairing has no lattice, the field is not its rotation (to 1e-12),
+    or a lattice point lies within 1e-9 px of `tol`."""
+    lattice = pairing.lattice
+    if lattice is None:
+        return None
+    rotation, c = lattice[2:]
+    if not np.allclose(np.asarray(matrix, dtype=np.float64) + np.eye(2), rotation, rtol=0,
+                       atol=1e-12):
+        return None
+    q = np.asarray(center, dtype=np.float64) - c
+    delta = q - np.linalg.solve(rotation, q)
+    lo, hi = np.floor(delta - tol).astype(np.int64), np.ceil(delta + tol).astype(np.int64)
+    m = np.stack(np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1),
+                             indexing="ij"), axis=-1).reshape(-1, 2)
+    dist = np.hypot(*(m - delta).T)
+    if np.any(np.abs(dist - tol) < 1e-9):
+        return None
+    order = np.argsort(dist[dist <= tol], kind="stable")
+    return m[dist <= tol][order], dist[dist <= tol][order]
+
+
+def _lattice_partners(pairing: DotPairing, center, matrix, tol: float, subset=slice(None)):
+    """``pairing.find`` of the predictions of the field about `center` for the bases in
+    `subset`, by lookups on the partners' lattice: the same mask and the same partners
+    where it holds; None where the tree's rounding could decide (no lattice, a partner
+    cell on a whole pixel twice, or two lattice points within 1e-9 px of one distance
+    from the disparity) or where `tol` could (:func:`_lattice_stencil`).
+
+    Rotated back by A⁻¹, the prediction of a base p is p − δ, so its candidates are the
+    cells p − m of the stencil m, the same for every base, and the nearest that holds
+    a partner is the first of them in the stencil's order.
+    """
+    index = pairing.lattice_index
+    stencil = None if index is None else _lattice_stencil(pairing, center, matrix, tol)
+    if stencil is None:
+        return None
+    m, dist = stencil
+    if np.any(np.diff(dist) < 1e-9):
+        return None
+    image, origin = pairing.lattice[:2]
+    rows, cols = image.shape
+    cell = pairing.bases[subset].astype(np.int64) - origin
+    r0 = cell[:, :1] - m[:, 0]
+    r1 = cell[:, 1:] - m[:, 1]
+    valid = (r0 >= 0) & (r0 < rows) & (r1 >= 0) & (r1 < cols)
+    which = np.where(valid, index[np.where(valid, r0 * cols + r1, 0)], -1)
+    first = np.argmax(which >= 0, axis=1)
+    chosen = which[np.arange(len(which)), first]
+    return chosen >= 0, pairing.partners[chosen]
 
 
 #: Empty cells around the lattice image of :attr:`DotPairing.lattice`: a stencil of
@@ -490,7 +550,8 @@ def fit_rotation_field(pairing: DotPairing, center, matrix, fit_matrix: bool, re
     for radius, tol in schedule + [(np.inf, pairing.tolerance)] * iterations:
         disp = (pts - q) @ m.T
         near = np.flatnonzero(np.hypot(disp[:, 0], disp[:, 1]) <= radius)
-        ok, partner = pairing.find(pts[near] + disp[near], tol, near)
+        found = None if fit_matrix else _lattice_partners(pairing, q, m, tol, near)
+        ok, partner = pairing.find(pts[near] + disp[near], tol, near) if found is None else found
         solved = _solve_field(pts[near][ok], partner[ok] - pts[near][ok], m, fit_matrix) \
             if ok.sum() >= 6 else None
         if solved is None:
@@ -525,19 +586,24 @@ def fit_rotation_fields(pairing: DotPairing, centers, matrix, iterations: int = 
     for tol in tolerances:
         if not active:
             break
-        predicted = np.concatenate([pts + (pts - qs[j]) @ m_t for j in active])
-        dist, idx = pairing.tree.query(predicted, distance_upper_bound=tol)
-        found = np.isfinite(dist).reshape(len(active), n)
-        partner = pairing.partners[np.minimum(idx, len(pairing.partners) - 1)]
+        pairs = {j: _lattice_partners(pairing, qs[j], m, tol) for j in active}
+        searched = [j for j in active if pairs[j] is None]
+        if searched:
+            predicted = np.concatenate([pts + (pts - qs[j]) @ m_t for j in searched])
+            dist, idx = pairing.tree.query(predicted, distance_upper_bound=tol)
+            found = np.isfinite(dist).reshape(len(searched), n)
+            partner = pairing.partners[np.minimum(idx, len(pairing.partners) - 1)]
+            for k, j in enumerate(searched):
+                pairs[j] = found[k], partner[k * n:(k + 1) * n]
         still = []
-        for k, j in enumerate(active):
-            ok = found[k]
+        for j in active:
+            ok, partner = pairs[j]
             count = int(ok.sum())
             if count < 6:
                 failed[j] = True
                 continue
             base = pts[ok]
-            offset = partner[k * n:(k + 1) * n][ok] - base
+            offset = partner[ok] - base
             q = (base - offset @ inverse_t).mean(axis=0)
             moved = float(np.hypot(*(q - qs[j])))
             qs[j], inliers[j] = q, count
