@@ -759,12 +759,11 @@ def _pair_cells(bases: np.ndarray, partners: np.ndarray, reach: int):
     order = np.argsort(flat, kind="stable")
     p_row, p_col = partners[order, 0], partners[order, 1]
     # first[k]: the partners (sorted) in the cells before cell k, row-major (the prefix
-    # sum of the partners per cell, counted in the narrowest integer that holds them).
+    # sum of the partners per cell, summed in place).
     occupied, count = np.unique(flat, return_counts=True)
-    per_cell = np.zeros(rows * cols, dtype=np.min_scalar_type(count.max()))
-    per_cell[occupied] = count
     first = np.zeros(rows * cols + 1, dtype=np.int64 if len(partners) >= 2**31 else np.int32)
-    np.add.accumulate(per_cell, dtype=first.dtype, out=first[1:])
+    first[occupied + 1] = count
+    np.cumsum(first, out=first)
     base_cell = np.rint(bases).astype(np.int64) - lo
     span = np.arange(-reach - margin, reach + margin + 1)
     step = max(1, int(PAIR_CHUNK / max(1.0, len(partners) / (rows * cols) * len(span) ** 2)))
