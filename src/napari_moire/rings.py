@@ -396,19 +396,22 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     if lattice is None:
         return None
     rotation, c = lattice[2:]
-    if not np.allclose(np.asarray(matrix, dtype=np.float64) + np.eye(2), rotation, rtol=0,
-                       atol=1e-12):
+    if not np.abs(np.asarray(matrix, dtype=np.float64) + _EYE - rotation).max() <= 1e-12:
         return None
     q = np.asarray(center, dtype=np.float64) - c
     delta = q - np.linalg.solve(rotation, q)
     lo, hi = np.floor(delta - tol).astype(np.int64), np.ceil(delta + tol).astype(np.int64)
-    m = np.stack(np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1),
-                             indexing="ij"), axis=-1).reshape(-1, 2)
-    dist = np.hypot(*(m - delta).T)
-    if np.any(np.abs(dist - tol) < 1e-9):
+    rows, cols = np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1)
+    m = np.column_stack([np.repeat(rows, len(cols)), np.tile(cols, len(rows))])
+    dist = np.hypot(m[:, 0] - delta[0], m[:, 1] - delta[1])
+    if (np.abs(dist - tol) < 1e-9).any():
         return None
-    order = np.argsort(dist[dist <= tol], kind="stable")
-    return m[dist <= tol][order], dist[dist <= tol][order]
+    within = dist <= tol
+    order = np.argsort(dist[within], kind="stable")
+    return m[within][order], dist[within][order]
+
+
+_EYE = np.eye(2)
 
 
 def _lattice_partners(pairing: DotPairing, center, matrix, tol: float, subset=slice(None)):
