@@ -414,12 +414,14 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
 _EYE = np.eye(2)
 
 
-def _lattice_partners(pairing: DotPairing, center, matrix, tol: float, subset=slice(None)):
-    """``pairing.find`` of the predictions of the field about `center` for the bases in
-    `subset`, by lookups on the partners' lattice: the same mask and the same partners
-    where it holds; None where the tree's rounding could decide (no lattice, a partner
-    cell on a whole pixel twice, or two lattice points within 1e-9 px of one distance
-    from the disparity) or where `tol` could (:func:`_lattice_stencil`).
+def _lattice_partners(pairing: DotPairing, center, matrix, tol: float, predicted,
+                      subset=slice(None)):
+    """``pairing.find(predicted, tol, subset)`` for the `predicted` partners of the field
+    about `center` of the bases in `subset`, by lookups on the partners' lattice: the
+    same mask and the same partners; None without a lattice, with a partner cell on a
+    whole pixel twice, or where `tol` could decide (:func:`_lattice_stencil`). Bases
+    whose nearest partners lie within 1e-9 px of one distance, where the tree's
+    rounding decides, are left to the tree.
 
     Rotated back by A⁻¹, the prediction of a base p is p − δ, so its candidates are the
     cells p − m of the stencil m, the same for every base, and the nearest that holds
@@ -430,8 +432,6 @@ def _lattice_partners(pairing: DotPairing, center, matrix, tol: float, subset=sl
     if stencil is None:
         return None
     m, dist = stencil
-    if np.any(np.diff(dist) < 1e-9):
-        return None
     image, origin = pairing.lattice[:2]
     rows, cols = image.shape
     cell = pairing.bases[subset].astype(np.int64) - origin
@@ -439,8 +439,16 @@ def _lattice_partners(pairing: DotPairing, center, matrix, tol: float, subset=sl
     r1 = cell[:, 1:] - m[:, 1]
     valid = (r0 >= 0) & (r0 < rows) & (r1 >= 0) & (r1 < cols)
     which = np.where(valid, index[np.where(valid, r0 * cols + r1, 0)], -1)
-    first = np.argmax(which >= 0, axis=1)
+    held = which >= 0
+    first = np.argmax(held, axis=1)
     chosen = which[np.arange(len(which)), first]
+    ties = np.diff(dist) < 1e-9
+    if ties.any():
+        group = np.concatenate([[0], np.cumsum(~ties)])
+        tied = np.count_nonzero(held & (group == group[first][:, None]), axis=1) > 1
+        if tied.any():
+            near, idx = pairing.tree.query(predicted[tied], distance_upper_bound=tol)
+            chosen[tied] = np.where(np.isfinite(near), idx, -1)
     return chosen >= 0, pairing.partners[chosen]
 
 
@@ -553,8 +561,9 @@ def fit_rotation_field(pairing: DotPairing, center, matrix, fit_matrix: bool, re
     for radius, tol in schedule + [(np.inf, pairing.tolerance)] * iterations:
         disp = (pts - q) @ m.T
         near = np.flatnonzero(np.hypot(disp[:, 0], disp[:, 1]) <= radius)
-        found = None if fit_matrix else _lattice_partners(pairing, q, m, tol, near)
-        ok, partner = pairing.find(pts[near] + disp[near], tol, near) if found is None else found
+        predicted = pts[near] + disp[near]
+        found = None if fit_matrix else _lattice_partners(pairing, q, m, tol, predicted, near)
+        ok, partner = pairing.find(predicted, tol, near) if found is None else found
         solved = _solve_field(pts[near][ok], partner[ok] - pts[near][ok], m, fit_matrix) \
             if ok.sum() >= 6 else None
         if solved is None:
@@ -589,10 +598,11 @@ def fit_rotation_fields(pairing: DotPairing, centers, matrix, iterations: int = 
     for tol in tolerances:
         if not active:
             break
-        pairs = {j: _lattice_partners(pairing, qs[j], m, tol) for j in active}
+        predicted = {j: pts + (pts - qs[j]) @ m_t for j in active}
+        pairs = {j: _lattice_partners(pairing, qs[j], m, tol, predicted[j]) for j in active}
         searched = [j for j in active if pairs[j] is None]
         if searched:
-            predicted = np.concatenate([pts + (pts - qs[j]) @ m_t for j in searched])
+            predicted = np.concatenate([predicted[j] for j in searched])
             dist, idx = pairing.tree.query(predicted, distance_upper_bound=tol)
             found = np.isfinite(dist).reshape(len(searched), n)
             partner = pairing.partners[np.minimum(idx, len(pairing.partners) - 1)]
