@@ -576,13 +576,29 @@ def fit_rotation_field(pairing: DotPairing, center, matrix, fit_matrix: bool, re
 
 
 def fit_rotation_fields(pairing: DotPairing, centers, matrix, iterations: int = 8) -> list:
-    """``fit_rotation_field(pairing, center, matrix, False, np.inf, iterations,
-    with_evidence=False)`` for each of `centers`, the same fits to the last bit, with
-    the partner searches of all of them in one query per iteration.
+    """Fit the fixed point from each of many starts, for one known rotation.
 
-    For a pairing of two dot sets known apart (``pairing.base_index`` None): many
-    starts of one known rotation (the rival solutions of
-    :func:`~napari_moire.measure_disparity`) cost one fit's Python overhead.
+    The same fits, to the last bit, as ``fit_rotation_field(pairing, center, matrix,
+    False, np.inf, iterations, with_evidence=False)`` for each of `centers` (the
+    rival solutions of :func:`~napari_moire.measure_disparity`), with the partner
+    searches of all of them in one tree query per iteration, or on the partners'
+    pixel lattice where that gives the tree's answer (bool inputs).
+
+    Parameters
+    ----------
+    pairing : DotPairing
+        Two dot sets known apart (:func:`known_apart`).
+    centers : sequence of (row, col)
+        Start points.
+    matrix : ndarray (2, 2)
+        M = A − I of the rotation.
+    iterations : int
+        Iterations over all bases after the three first ones.
+
+    Returns
+    -------
+    list of RotationFit
+        One per start, without evidence; ``inliers`` 0 where the fit failed.
     """
     if pairing.base_index is not None:
         raise ValueError("fit_rotation_fields pairs two dot sets known apart")
@@ -602,8 +618,8 @@ def fit_rotation_fields(pairing: DotPairing, centers, matrix, iterations: int = 
         pairs = {j: _lattice_partners(pairing, qs[j], m, tol, predicted[j]) for j in active}
         searched = [j for j in active if pairs[j] is None]
         if searched:
-            predicted = np.concatenate([predicted[j] for j in searched])
-            dist, idx = pairing.tree.query(predicted, distance_upper_bound=tol)
+            dist, idx = pairing.tree.query(np.concatenate([predicted[j] for j in searched]),
+                                           distance_upper_bound=tol)
             found = np.isfinite(dist).reshape(len(searched), n)
             partner = pairing.partners[np.minimum(idx, len(pairing.partners) - 1)]
             for k, j in enumerate(searched):
