@@ -149,8 +149,8 @@ class DotPairing:
 
     @cached_property
     def lattice_index(self):
-        """Which partner each cell of the :attr:`lattice` image holds (−1: none), flat;
-        None without a lattice or when a cell holds more than one."""
+        """The flat cells of the :attr:`lattice` image that hold partners, sorted, and
+        which partner each holds; None without a lattice or when a cell holds two."""
         if self.lattice is None:
             return None
         image, origin = self.lattice[:2]
@@ -158,9 +158,8 @@ class DotPairing:
         flat = cells[:, 0] * image.shape[1] + cells[:, 1]
         if np.count_nonzero(image) != len(flat):
             return None
-        index = np.full(image.size, -1, dtype=np.int32 if len(flat) < 2**31 else np.int64)
-        index[flat] = np.arange(len(flat))
-        return index
+        order = np.argsort(flat)
+        return flat[order], order
 
     @cached_property
     def extent(self):
@@ -438,10 +437,13 @@ def _lattice_partners(pairing: DotPairing, center, matrix, tol: float, predicted
     r0 = cell[:, :1] - m[:, 0]
     r1 = cell[:, 1:] - m[:, 1]
     valid = (r0 >= 0) & (r0 < rows) & (r1 >= 0) & (r1 < cols)
-    which = np.where(valid, index[np.where(valid, r0 * cols + r1, 0)], -1)
-    held = which >= 0
+    flat = np.where(valid, r0 * cols + r1, 0)
+    held = valid & image.ravel()[flat]
     first = np.argmax(held, axis=1)
-    chosen = which[np.arange(len(which)), first]
+    at = np.arange(len(flat))
+    cells, order = index
+    rank = np.minimum(np.searchsorted(cells, flat[at, first]), len(cells) - 1)
+    chosen = np.where(held[at, first], order[rank], -1)
     ties = np.diff(dist) < 1e-9
     if ties.any():
         group = np.concatenate([[0], np.cumsum(~ties)])
