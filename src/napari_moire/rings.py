@@ -150,6 +150,20 @@ class DotPairing:
         return image, origin, rotation, center
 
     @cached_property
+    def lattice_index(self):
+        """The flat cells of the :attr:`lattice` image that hold partners, sorted, and
+        which partner each holds; None without a lattice or when a cell holds two."""
+        if self.lattice is None:
+            return None
+        image, origin = self.lattice[:2]
+        cells = self.unrotated[0].astype(np.int64) - origin
+        flat = cells[:, 0] * image.shape[1] + cells[:, 1]
+        if np.count_nonzero(image) != len(flat):
+            return None
+        order = np.argsort(flat)
+        return flat[order], order
+
+    @cached_property
     def extent(self):
         """The least and the greatest ``(row, col)`` of the partners."""
         return self.partners.min(axis=0), self.partners.max(axis=0)
@@ -350,34 +364,96 @@ def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
     and r on whole pixels, the partner offsets m = p − k − r that qualify are the
     few lattice points within `tol` of δ, the same for every base and every null.
     """
+    stencil = _lattice_stencil(pairing, center, matrix, tol)
+    if stencil is None:
+        return None
+    image, origin = pairing.lattice[:2]
+    m, _ = stencil
+    lo = m.min(axis=0)
+    m = m - lo  # within [0, LATTICE_BORDER) of lo in each coordinate
+    offsets = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
+    # The cell p − k − lo of every (null, base); its stencil cells lie up to 4 before it.
+    # Cell x has a partner when any of x − m holds one: the image dilated by the stencil,
+    # which is empty within LATTICE_BORDER of its edges, where cells beyond it are clipped.
+    stencil = np.zeros((LATTICE_BORDER, LATTICE_BORDER), dtype=np.uint8)
+    stencil[LATTICE_BORDER - 1 - m[:, 0], LATTICE_BORDER - 1 - m[:, 1]] = 1
+    anchor = (LATTICE_BORDER - 1, LATTICE_BORDER - 1)
+    paired = cv2.dilate(image.view(np.uint8), stencil, anchor=anchor)
+    rows, cols = image.shape
+    cell = pairing.bases.astype(np.int64) - origin - lo
+    x0 = np.clip(cell[:, 0] - offsets[:, :1], 0, rows - 1)
+    x1 = np.clip(cell[:, 1] - offsets[:, 1:], 0, cols - 1)
+    x0 *= cols
+    x0 += x1
+    return np.count_nonzero(paired.ravel()[x0], axis=1).astype(np.float64)
+
+
+def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
+    """The partner offsets m = p − r (whole pixels) within `tol` of the field's
+    disparity δ on the pairing's lattice, nearest first, and their distances to δ;
+    None when the pairing has no lattice, the field is not its rotation (to 1e-12),
+    or a lattice point lies within 1e-9 px of `tol`."""
     lattice = pairing.lattice
     if lattice is None:
         return None
-    image, origin, rotation, c = lattice
-    if not np.allclose(np.asarray(matrix, dtype=np.float64) + np.eye(2), rotation, rtol=0,
-                       atol=1e-12):
+    rotation, c = lattice[2:]
+    if not np.abs(np.asarray(matrix, dtype=np.float64) + _EYE - rotation).max() <= 1e-12:
         return None
     q = np.asarray(center, dtype=np.float64) - c
     delta = q - np.linalg.solve(rotation, q)
     lo, hi = np.floor(delta - tol).astype(np.int64), np.ceil(delta + tol).astype(np.int64)
-    m = np.stack(np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1),
-                             indexing="ij"), axis=-1).reshape(-1, 2)
-    dist = np.hypot(*(m - delta).T)
-    if np.any(np.abs(dist - tol) < 1e-9):
+    rows, cols = np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1)
+    m = np.column_stack([np.repeat(rows, len(cols)), np.tile(cols, len(rows))])
+    dist = np.hypot(m[:, 0] - delta[0], m[:, 1] - delta[1])
+    if (np.abs(dist - tol) < 1e-9).any():
         return None
-    m = m[dist <= tol] - lo  # within [0, LATTICE_BORDER) of lo in each coordinate
-    offsets = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
-    # The cell p − k − lo of every (null, base); its stencil cells lie up to 4 before it.
-    x = (pairing.bases.astype(np.int64) - origin - lo)[None] - offsets[:, None]
+    within = dist <= tol
+    order = np.argsort(dist[within], kind="stable")
+    return m[within][order], dist[within][order]
+
+
+_EYE = np.eye(2)
+
+
+def _lattice_partners(pairing: DotPairing, center, matrix, tol: float, predicted,
+                      subset=slice(None)):
+    """``pairing.find(predicted, tol, subset)`` for the `predicted` partners of the field
+    about `center` of the bases in `subset`, by lookups on the partners' lattice: the
+    same mask and the same partners; None without a lattice, with a partner cell on a
+    whole pixel twice, or where `tol` could decide (:func:`_lattice_stencil`). Bases
+    whose nearest partners lie within 1e-9 px of one distance, where the tree's
+    rounding decides, are left to the tree.
+
+    Rotated back by A⁻¹, the prediction of a base p is p − δ, so its candidates are the
+    cells p − m of the stencil m, the same for every base, and the nearest that holds
+    a partner is the first of them in the stencil's order.
+    """
+    index = pairing.lattice_index
+    stencil = None if index is None else _lattice_stencil(pairing, center, matrix, tol)
+    if stencil is None:
+        return None
+    m, dist = stencil
+    image, origin = pairing.lattice[:2]
     rows, cols = image.shape
-    inside = ((x[..., 0] >= LATTICE_BORDER) & (x[..., 0] < rows) & (x[..., 1] >= LATTICE_BORDER)
-              & (x[..., 1] < cols))
-    flat = np.where(inside, x[..., 0] * cols + x[..., 1], LATTICE_BORDER * (cols + 1))
-    image = image.ravel()
-    paired = np.zeros(flat.shape, dtype=bool)
-    for step in m[:, 0] * cols + m[:, 1]:
-        paired |= image[flat - step]
-    return (paired & inside).sum(axis=1).astype(np.float64)
+    cell = pairing.bases[subset].astype(np.int64) - origin
+    r0 = cell[:, :1] - m[:, 0]
+    r1 = cell[:, 1:] - m[:, 1]
+    valid = (r0 >= 0) & (r0 < rows) & (r1 >= 0) & (r1 < cols)
+    flat = np.where(valid, r0 * cols + r1, 0)
+    held = valid & image.ravel()[flat]
+    first = np.argmax(held, axis=1)
+    at = np.arange(len(flat))
+    cells, order = index
+    rank = np.minimum(np.searchsorted(cells, flat[at, first]), len(cells) - 1)
+    chosen = np.where(held[at, first], order[rank], -1)
+    ties = np.diff(dist) < 1e-9
+    if ties.any():
+        group = np.concatenate([[0], np.cumsum(~ties)])
+        tied = np.count_nonzero(held & (group == group[first][:, None]), axis=1) > 1
+        if tied.any():
+            near, idx = pairing.tree.query(predicted[tied], distance_upper_bound=tol)
+            chosen[tied] = np.where(np.isfinite(near), idx, -1)
+    return chosen >= 0, pairing.partners[chosen]
 
 
 #: Empty cells around the lattice image of :attr:`DotPairing.lattice`: a stencil of
@@ -400,11 +476,14 @@ def _partner_density(pairing: DotPairing, predicted: np.ndarray, shifts: np.ndar
     rows, cols = window.shape
 
     def total(points):
-        at = np.rint(points).astype(np.int64)
+        at = np.rint(points)
+        at -= origin
         # Cells beyond the grid are clipped onto its empty border.
-        r = np.clip(at[..., 0] - origin[0], 0, rows - 1)
-        c = np.clip(at[..., 1] - origin[1], 0, cols - 1)
-        return float(window[r, c].sum()) / DENSITY_WINDOW**2
+        np.clip(at[..., 0], 0, rows - 1, out=at[..., 0])
+        np.clip(at[..., 1], 0, cols - 1, out=at[..., 1])
+        at[..., 0] *= cols
+        flat = (at[..., 0] + at[..., 1]).astype(np.intp)
+        return float(window.ravel()[flat].sum()) / DENSITY_WINDOW**2
 
     return total(predicted), total(moved) / len(shifts)
 
@@ -486,7 +565,9 @@ def fit_rotation_field(pairing: DotPairing, center, matrix, fit_matrix: bool, re
     for radius, tol in schedule + [(np.inf, pairing.tolerance)] * iterations:
         disp = (pts - q) @ m.T
         near = np.flatnonzero(np.hypot(disp[:, 0], disp[:, 1]) <= radius)
-        ok, partner = pairing.find(pts[near] + disp[near], tol, near)
+        predicted = pts[near] + disp[near]
+        found = None if fit_matrix else _lattice_partners(pairing, q, m, tol, predicted, near)
+        ok, partner = pairing.find(predicted, tol, near) if found is None else found
         solved = _solve_field(pts[near][ok], partner[ok] - pts[near][ok], m, fit_matrix) \
             if ok.sum() >= 6 else None
         if solved is None:
@@ -496,6 +577,74 @@ def fit_rotation_field(pairing: DotPairing, center, matrix, fit_matrix: bool, re
         if radius == np.inf and moved < 1e-3:
             break
     return RotationFit(q, m, inliers, ring_evidence(pairing, q, m) if with_evidence else None)
+
+
+def fit_rotation_fields(pairing: DotPairing, centers, matrix, iterations: int = 8) -> list:
+    """Fit the fixed point from each of many starts, for one known rotation.
+
+    The same fits, to the last bit, as ``fit_rotation_field(pairing, center, matrix,
+    False, np.inf, iterations, with_evidence=False)`` for each of `centers` (the
+    rival solutions of :func:`~napari_moire.measure_disparity`), with the partner
+    searches of all of them in one tree query per iteration, or on the partners'
+    pixel lattice where that gives the tree's answer (bool inputs).
+
+    Parameters
+    ----------
+    pairing : DotPairing
+        Two dot sets known apart (:func:`known_apart`).
+    centers : sequence of (row, col)
+        Start points.
+    matrix : ndarray (2, 2)
+        M = A − I of the rotation.
+    iterations : int
+        Iterations over all bases after the three first ones.
+
+    Returns
+    -------
+    list of RotationFit
+        One per start, without evidence; ``inliers`` 0 where the fit failed.
+    """
+    if pairing.base_index is not None:
+        raise ValueError("fit_rotation_fields pairs two dot sets known apart")
+    m = np.asarray(matrix, dtype=np.float64).copy()
+    m_t, inverse_t = m.T, np.linalg.inv(m).T
+    pts = pairing.bases
+    n = len(pts)
+    qs = [np.asarray(c, dtype=np.float64).copy() for c in centers]
+    inliers = [0] * len(qs)
+    failed = [False] * len(qs)
+    active = list(range(len(qs)))
+    tolerances = [1.5] * 3 + [pairing.tolerance] * iterations
+    for tol in tolerances:
+        if not active:
+            break
+        predicted = {j: pts + (pts - qs[j]) @ m_t for j in active}
+        pairs = {j: _lattice_partners(pairing, qs[j], m, tol, predicted[j]) for j in active}
+        searched = [j for j in active if pairs[j] is None]
+        if searched:
+            dist, idx = pairing.tree.query(np.concatenate([predicted[j] for j in searched]),
+                                           distance_upper_bound=tol)
+            found = np.isfinite(dist).reshape(len(searched), n)
+            partner = pairing.partners[np.minimum(idx, len(pairing.partners) - 1)]
+            for k, j in enumerate(searched):
+                pairs[j] = found[k], partner[k * n:(k + 1) * n]
+        still = []
+        for j in active:
+            ok, partner = pairs[j]
+            count = int(ok.sum())
+            if count < 6:
+                failed[j] = True
+                continue
+            base = pts[ok]
+            offset = partner[ok] - base
+            q = (base - offset @ inverse_t).mean(axis=0)
+            moved = float(np.hypot(*(q - qs[j])))
+            qs[j], inliers[j] = q, count
+            if moved >= 1e-3:
+                still.append(j)
+        active = still
+    return [RotationFit(q, m.copy(), 0 if bad else count)
+            for q, count, bad in zip(qs, inliers, failed, strict=True)]
 
 
 def fit_ring_center(pairing: DotPairing, start, angle: float, reach: float = 12.0) -> RotationFit:
@@ -672,12 +821,11 @@ def _pair_cells(bases: np.ndarray, partners: np.ndarray, reach: int):
     order = np.argsort(flat, kind="stable")
     p_row, p_col = partners[order, 0], partners[order, 1]
     # first[k]: the partners (sorted) in the cells before cell k, row-major (the prefix
-    # sum of the partners per cell, counted in the narrowest integer that holds them).
+    # sum of the partners per cell, summed in place).
     occupied, count = np.unique(flat, return_counts=True)
-    per_cell = np.zeros(rows * cols, dtype=np.min_scalar_type(count.max()))
-    per_cell[occupied] = count
     first = np.zeros(rows * cols + 1, dtype=np.int64 if len(partners) >= 2**31 else np.int32)
-    np.add.accumulate(per_cell, dtype=first.dtype, out=first[1:])
+    first[occupied + 1] = count
+    np.cumsum(first, out=first)
     base_cell = np.rint(bases).astype(np.int64) - lo
     span = np.arange(-reach - margin, reach + margin + 1)
     step = max(1, int(PAIR_CHUNK / max(1.0, len(partners) / (rows * cols) * len(span) ** 2)))
