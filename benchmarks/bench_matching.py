@@ -46,11 +46,19 @@ from skimage.metrics import structural_similarity
 from _report import ROOT, median_time, table, write_section
 from napari_moire import identify_many, match
 from napari_moire.disparity import as_dots
-from napari_moire.matching import DEFAULT_FAR, _pairs, add_noise, identify, prepare_gallery
+from napari_moire.matching import (
+    DEFAULT_FAR,
+    _pairs,
+    _settings,
+    add_noise,
+    identify,
+    prepare_gallery,
+)
 
 DATASETS = ROOT.parent / "shared" / "datasets"
 ROC_PLOT = ROOT / "docs" / "images" / "matching_roc.png"
 MATCHING_DOC = ROOT / "docs" / "matching.md"
+SPEED_TARGET = 3.0
 TARGETS = "false accepts ≤ 1 % at σ = 0; genuine accepted ≥ 99 % up to σ = 20, ≥ 90 % at σ = 40"
 
 
@@ -367,36 +375,62 @@ def _multiscale_channels(gray, name, s):
         as_dots(gray, name, s.density, **coarse), as_dots(-gray, name, s.density, **coarse))
 
 
-#: Half-A rank-1 rates closer than this are a tie (the simpler variant, listed first, wins).
+#: A variant replaces the default only if its half-A rank-1 (mean of the sets) is more
+#: than this above the default's; then the best on half A wins.
 TIE = 0.005
 
 _PRODUCT = {"_maps": _pairs._maps, "_gray_channels": _pairs._gray_channels}
+_CONSTANTS = {"COARSE_WEIGHT": _settings.COARSE_WEIGHT, "COARSE_RANGE": _settings.COARSE_RANGE}
 
-#: name -> (replaced functions of the product, match options, same cost as the default)
+#: The score at one size only: no coarse comparison at half size.
+ONE_SIZE = {"COARSE_WEIGHT": 0.0}
+
+#: name -> (replaced functions of the product, replaced constants of its settings, match
+#: options). The default is the entry with nothing replaced.
 VARIANTS = {
-    "Gaussian weight exp(−d²/2t²), 0 beyond 3t (before)": ({"_maps": _gaussian_maps}, {}, True),
-    "Cauchy weight 1/(1 + (d/t)²) (default)": ({}, {}, True),
-    "Cauchy, scale 0.67 t": ({"_maps": _cauchy_scaled(0.67)}, {}, True),
-    "Cauchy, scale 1.5 t": ({"_maps": _cauchy_scaled(1.5)}, {}, True),
-    "Cauchy + dots split by gradient orientation (4 kinds)":
-        ({"_gray_channels": _orientation_channels}, {}, False),
-    "Cauchy + multi-scale dots (3 and 7 px mean filter, 4 kinds)":
-        ({"_gray_channels": _multiscale_channels}, {}, False),
-    "Cauchy + wider shift search (max_shift = 4)": ({}, {"max_shift": 4}, False),
-    "Cauchy + wider search (max_shift = 6, max_rotation = 3°)":
-        ({}, {"max_shift": 6, "max_rotation": 3.0}, False),
+    "one size, Gaussian weight exp(−d²/2t²), 0 beyond 3t": ({"_maps": _gaussian_maps},
+                                                           ONE_SIZE, {}),
+    "one size, Cauchy weight 1/(1 + (d/t)²) (before)": ({}, ONE_SIZE, {}),
+    "one size, Cauchy, scale 0.67 t": ({"_maps": _cauchy_scaled(0.67)}, ONE_SIZE, {}),
+    "one size, Cauchy, scale 1.5 t": ({"_maps": _cauchy_scaled(1.5)}, ONE_SIZE, {}),
+    "one size + dots split by gradient orientation (4 kinds)":
+        ({"_gray_channels": _orientation_channels}, ONE_SIZE, {}),
+    "one size + multi-scale dots (3 and 7 px mean filter, 4 kinds)":
+        ({"_gray_channels": _multiscale_channels}, ONE_SIZE, {}),
+    "one size + wider shift search (max_shift = 4)": ({}, ONE_SIZE, {"max_shift": 4}),
+    "one size + wider search (max_shift = 6, max_rotation = 3°)":
+        ({}, ONE_SIZE, {"max_shift": 6, "max_rotation": 3.0}),
+    "+ half size, weight 1, 2× the search there":
+        ({}, {"COARSE_WEIGHT": 1.0, "COARSE_RANGE": 2}, {}),
+    "+ half size, weight 1, 3× the search there":
+        ({}, {"COARSE_WEIGHT": 1.0, "COARSE_RANGE": 3}, {}),
+    "+ half size, weight 0.5, 3× the search there":
+        ({}, {"COARSE_WEIGHT": 0.5, "COARSE_RANGE": 3}, {}),
+    "+ half size, weight 0.25, 3× the search there":
+        ({}, {"COARSE_WEIGHT": 0.25, "COARSE_RANGE": 3}, {}),
 }
 
 
 @contextlib.contextmanager
-def _variant(replaced: dict):
+def _variant(replaced: dict, constants: dict):
     try:
         for name, fn in replaced.items():
             setattr(_pairs, name, fn)
+        for name, value in constants.items():
+            setattr(_settings, name, value)
         yield
     finally:
         for name, fn in _PRODUCT.items():
             setattr(_pairs, name, fn)
+        for name, value in _CONSTANTS.items():
+            setattr(_settings, name, value)
+
+
+def _label(replaced: dict, constants: dict, options: dict) -> str:
+    """The variant's name with "(default)" when it is the product as it is."""
+    same = not replaced and not options and all(
+        _CONSTANTS[k] == v for k, v in constants.items())
+    return " (default)" if same else ""
 
 
 def _other_photo_rank1(faces, options) -> float:
@@ -410,45 +444,51 @@ def _other_photo_rank1(faces, options) -> float:
 
 def variants_study(faces_by_set: dict) -> str:
     """Different-photo rank-1 of score variants: chosen on the even-numbered people of each
-    set (half A), reported on the odd-numbered ones (half B), each half its own gallery."""
+    set (half A), reported on the odd-numbered ones (half B), each half its own gallery;
+    the candidates are the variants within the speed target at the largest size timed."""
     halves = {h: {n: f[h::2] for n, f in faces_by_set.items()} for h in (0, 1)}
-    first = next(iter(faces_by_set.values()))
-    timed = list(first.reshape(-1, *first.shape[2:]))[:400]
-    rows, candidates = [], []
-    for label, (replaced, options, same_cost) in VARIANTS.items():
+    timed = _variants(_photographs((243, 320), 14), 98)
+    probe = add_noise(timed[7], 10.0, 0)
+    rows, candidates, default = [], [], None
+    for label, (replaced, constants, options) in VARIANTS.items():
+        label += _label(replaced, constants, options)
         rates = {}
-        with _variant(replaced):
+        with _variant(replaced, constants):
             for h, sets in halves.items():
                 rates[h] = {n: _other_photo_rank1(f, options) for n, f in sets.items()}
             prepared = prepare_gallery(timed, **options)
-            probe = add_noise(timed[7], 10.0, 0)
-            seconds = median_time(lambda g=prepared, p=probe: identify(p, g), 3)
+            t_ncc = median_time(lambda: ncc(probe, timed[1]), 200)  # beside it: the load drifts
+            ratio = median_time(lambda g=prepared: identify(probe, g), 7) / len(timed) / t_ncc
         means = {h: float(np.mean(list(r.values()))) for h, r in rates.items()}
-        if same_cost:
+        if label.endswith("(default)"):
+            default = means[0]
+        if ratio <= SPEED_TARGET:
             candidates.append((label, means[0]))
         rows.append([label, *(pct(rates[h][n]) for h in (0, 1) for n in faces_by_set),
-                     pct(means[0]), pct(means[1]), "yes" if same_cost else "no",
-                     f"{1e3 * seconds / len(timed):.3f}"])
-        print(f"  {label}: A {means[0]:.3f} B {means[1]:.3f}", flush=True)
+                     pct(means[0]), pct(means[1]), f"{ratio:.1f}×",
+                     "yes" if ratio <= SPEED_TARGET else "no"])
+        print(f"  {label}: A {means[0]:.3f} B {means[1]:.3f} {ratio:.2f}× NCC", flush=True)
     for name, fn in PEERS.items():
         rates = {h: {n: _peer_rank1(f, fn) for n, f in sets.items()} for h, sets in halves.items()}
         means = {h: float(np.mean(list(r.values()))) for h, r in rates.items()}
         rows.append([f"peer: {name}", *(pct(rates[h][n]) for h in (0, 1) for n in faces_by_set),
                      pct(means[0]), pct(means[1]), "—", "—"])
-    top = max(rate for _, rate in candidates)
-    chosen = next(label for label, rate in candidates if rate >= top - TIE)
+    better = [(rate, label) for label, rate in candidates if rate > default + TIE]
+    chosen = max(better)[1] if better else next(
+        label for label, _ in candidates if label.endswith("(default)"))
     header = ["score variant", *(f"A: {n}" for n in faces_by_set),
               *(f"B: {n}" for n in faces_by_set), "A: mean of sets", "B: mean of sets",
-              "cost of the default",
-              f"ms per comparison ({len(timed)} {next(iter(faces_by_set))} images prepared)"]
+              f"per comparison / NCC ({len(timed)} images 320 × 243 prepared)",
+              f"within ≤ {SPEED_TARGET:g}× NCC"]
     counts = ", ".join(f"{n}: {len(h[n])} people" for n in faces_by_set for h in (halves[0],))
     return (f"Different-photo rank-1 (gallery = each person's first photo, probes = the "
             f"others), half A = the even-numbered people of each set ({counts}), half B = "
-            "the odd-numbered ones, each half its own gallery. The choice: the best mean "
-            "of the sets on half A among variants at the default's cost (the same kinds "
-            "of dot and alignments; the others cost up to 4× in time), a tie (within "
-            f"{100 * TIE:g} points) going to the first listed — "
-            f"**{chosen}**; half B reports it.\n\n" + table(header, rows))
+            "the odd-numbered ones, each half its own gallery. Time: `identify` against a "
+            "prepared gallery of the largest images the speed target covers, per comparison "
+            "and relative to NCC on the same images. The choice, among the variants within "
+            "the speed target: the best mean of the sets on half A if it beats the default's "
+            f"by more than {100 * TIE:g} points, else the default — **{chosen}**; half B "
+            "reports it.\n\n" + table(header, rows))
 
 
 def _peer_rank1(faces, fn) -> float:
@@ -533,7 +573,7 @@ def headlines(noise: dict, photos: dict, ratios: list, large) -> list:
                        for s in photos)],
             ["identify per comparison against a prepared gallery (probe preparation included)",
              ", ".join(f"{label} {t * 1e3:.2f} ms ({r:.1f}× NCC)" for label, t, r in ratios),
-             "NCC cv2.matchTemplate on the same images; target ≤ 3×"]]
+             f"NCC cv2.matchTemplate on the same images; target ≤ {SPEED_TARGET:g}×"]]
     if large is not None:
         rows.append([f"identify against {large['images']} prepared images (ORL size)",
                      f"{large['time']:.2f} s per probe (median; slowest {large['worst']:.2f} s)",

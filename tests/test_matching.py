@@ -269,6 +269,45 @@ def test_too_few_dots_is_no_match_with_a_reason():
     assert not empty.is_match and empty.dots == 0 and np.isnan(empty.score)
 
 
+def test_a_record_without_a_share_says_why():
+    """A NaN share after rings beyond chance: too few dots (then the score is NaN too),
+    or a noisy copy that keeps no ring pairs (expected excess ≤ 0)."""
+    from napari_moire.matching.score import match_record
+
+    common = dict(threshold=0.5, share=np.nan, significance=9.0, p_value=1e-9,
+                  shift=(0.0, 0.0), rotation=0.0, method="pairs", far=1e-6)
+    few = match_record(False, np.nan, **common)["reason"]
+    assert few.startswith("fewer than 20 dots of a fall inside b")
+    weak = match_record(False, 0.4, **common)["reason"]
+    assert weak.startswith("a noisy copy keeps no ring pairs beyond chance")
+    assert "dots" not in weak and "copy" in few
+    chance = match_record(False, 0.4, **dict(common, p_value=0.1))["reason"]
+    assert chance.startswith("ring pairs not beyond chance")
+
+
+def test_the_score_adds_a_coarse_comparison_at_half_size_with_a_wider_search(monkeypatch):
+    from napari_moire.matching import _settings
+    from napari_moire.matching._settings import COARSE_RANGE, settings
+
+    s = settings((112, 92))
+    assert s.coarse.shape == (56, 46) and s.coarse.coarse is None and not s.coarse.null
+    assert s.coarse.max_shift * 2 >= COARSE_RANGE * s.max_shift
+    assert s.coarse.rotations == tuple(COARSE_RANGE * v for v in s.rotations)
+    assert settings((112, 92), method="paper").coarse is None
+    assert settings((14, 40)).coarse is None  # 7 × 20 px: 7 dots of a kind
+    assert settings((13, 400)).coarse is None  # 6 rows cannot hold the ±3 px search
+    assert settings((14, 400)).coarse.max_shift == 3
+    # a face moved by 5 px, beyond the full-size search: the coarse comparison finds it
+    moved = np.roll(GALLERY[0], (5, -5), axis=(0, 1))
+    ranking = identify(moved, GALLERY)
+    assert ranking.best == 0 and not ranking.found
+    assert ranking.scores[0] > np.max(ranking.scores[1:]) + 0.1  # measured 0.49, 0.35
+    monkeypatch.setattr(_settings, "COARSE_WEIGHT", 0.0)  # full size alone: lost
+    assert settings((112, 92)).coarse is None
+    one_size = identify(moved, GALLERY).scores
+    assert one_size[0] < np.max(one_size[1:]) + 0.05  # measured 0.32, 0.33
+
+
 def test_images_smaller_than_a_window_have_no_accumulator_count():
     dots = random_dots((14, 40), 0.1, seed=5)
     result = match(dots, dots)

@@ -61,13 +61,15 @@ class Features:
     ``channels`` holds one bool image per kind of dot; partners are looked for among
     dots of the same kind. ``gray`` (None for dot images), ``noise`` (gray levels of
     the image stretched to 0–255) and ``scale`` (that stretch) feed the expected
-    score of a noisy copy.
+    score of a noisy copy. ``coarse``: the dots of the image at half size, for the
+    coarse score (None for dot images, or without a coarse score).
     """
 
     channels: tuple
     gray: np.ndarray | None
     noise: float
     scale: float = 1.0
+    coarse: Features | None = None
     cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -94,7 +96,16 @@ def features(image, name: str, s: Settings) -> Features:
     # Noise in gray levels of the image stretched to 0-255: the dots do not depend on
     # the scale, and a copy's noise is then comparable across images.
     scale = 255.0 / span if span > 0 else 1.0
-    return Features(_gray_channels(gray, name, s), gray, noise_sigma(gray) * scale, scale)
+    coarse = None if s.coarse is None else Features(
+        _gray_channels(half_size(gray), f"{name} at half size", s.coarse), None, 0.0)
+    return Features(_gray_channels(gray, name, s), gray, noise_sigma(gray) * scale, scale,
+                    coarse)
+
+
+def half_size(gray: np.ndarray) -> np.ndarray:
+    """The image at half size: means of 2×2 pixels (an odd last row or column is dropped)."""
+    rows, cols = gray.shape[0] // 2, gray.shape[1] // 2
+    return gray[: 2 * rows, : 2 * cols].reshape(rows, 2, cols, 2).mean(axis=(1, 3))
 
 
 def _gray_channels(gray: np.ndarray, name: str, s: Settings) -> tuple:
@@ -164,9 +175,13 @@ def _maps(dots: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
 
 def canvas(s: Settings) -> tuple:
     """FFT shape: circular correlation is exact for the shifts computed (up to `reach`) when
-    the canvas exceeds the image by the reach and by the stray of rotated dots."""
+    the canvas exceeds the image by the reach and by the stray of rotated dots.
+
+    The batched products cost in proportion to the canvas, the FFTs (once per image
+    and probe rotation) little: the next 11-smooth size, closer than a 5-smooth one.
+    """
     stray = int(np.ceil(np.deg2rad(max(map(abs, s.rotations))) * np.hypot(*s.shape) / 2))
-    return tuple(fft.next_fast_len(n + s.reach + stray + 2, real=True) for n in s.shape)
+    return tuple(fft.next_fast_len(n + s.reach + stray + 2, real=False) for n in s.shape)
 
 
 def _spectrum(image: np.ndarray, size: tuple) -> np.ndarray:
@@ -213,12 +228,15 @@ class Bank:
     coincidences of images whose dots crowd into the same places (a face on a plain
     background). ``blocks``: their conjugate half spectra, laid out for the matrix
     products of :func:`pair_scores` — per block of images an array
-    (row frequencies, images × 2 maps, kinds × column frequencies).
+    (row frequencies, images × maps, kinds × column frequencies); the coarse bank
+    (the images at half size, ``coarse``) holds the similarity maps only.
     """
 
     features: tuple
     chance: np.ndarray  # (images, kinds): mean of each similarity map
     blocks: tuple
+    maps: int = 2  # per image in the blocks: similarity and excess, or similarity alone
+    coarse: Bank | None = None
 
     def __len__(self) -> int:
         return len(self.features)
@@ -243,25 +261,30 @@ def block_size(s: Settings) -> int:
 
 def bank(items, s: Settings, on_image=None) -> Bank:
     """Prepare images (their :class:`Features`) as the `b` of comparisons: a gallery;
-    ``on_image()``, if given, after each image."""
+    ``on_image()``, if given, after each image. With ``s.coarse``, the images at half
+    size too (``Bank.coarse``), when every image has them."""
     size = canvas(s)
     items = tuple(items)
     chance, blocks = [], []
     step = block_size(s)
+    kept = (0, 1) if s.null else (0,)
     for start in range(0, len(items), step):
         spectra = []
         for feats in items[start:start + step]:
             maps = _own_maps(feats, s)
             chance.append([m[0].mean() for m in maps])
-            spectra.append([[_spectrum(m[k], size) for m in maps] for k in (0, 1)])
+            spectra.append([[_spectrum(m[k], size) for m in maps] for k in kept])
             if on_image is not None:
                 on_image()
         # (images, maps, kinds, fr, fc) -> (fr, images * maps, kinds * fc)
         stack = np.conj(np.array(spectra, dtype=np.complex64))
         n, _, kinds, rows, cols = stack.shape
         blocks.append(np.ascontiguousarray(
-            stack.transpose(3, 0, 1, 2, 4).reshape(rows, n * 2, kinds * cols)))
-    return Bank(items, np.array(chance, dtype=np.float64), tuple(blocks))
+            stack.transpose(3, 0, 1, 2, 4).reshape(rows, n * len(kept), kinds * cols)))
+    coarse = None
+    if s.coarse is not None and all(f.coarse is not None for f in items):
+        coarse = bank([f.coarse for f in items], s.coarse)
+    return Bank(items, np.array(chance, dtype=np.float64), tuple(blocks), len(kept), coarse)
 
 
 def reference(feats: Features, s: Settings) -> Bank:
@@ -276,6 +299,7 @@ class Probe:
     features: Features
     spectra: np.ndarray  # (rotations, kinds, ...): rfft2 of the splatted dots
     inside: np.ndarray  # (rotations, kinds, S, S): dots of `a` that land inside `b`, per shift
+    coarse: Probe | None = None  # the image at half size
     cache: dict = field(default_factory=dict, repr=False, compare=False)
 
 
@@ -314,7 +338,10 @@ def probe(feats: Features, s: Settings, step=None) -> Probe:
         inside.append(fft.irfft2(turned * frame_spectrum, size, workers=1)[..., rows, cols])
         if step is not None:
             step()
-    return Probe(feats, np.array(spectra), np.array(inside))
+    coarse = None
+    if s.coarse is not None and feats.coarse is not None:
+        coarse = probe(feats.coarse, s.coarse)
+    return Probe(feats, np.array(spectra), np.array(inside), coarse)
 
 
 def _kernel(a: Probe, s: Settings) -> np.ndarray:
@@ -353,9 +380,9 @@ class PairScores:
             return np.where(usable, self.excess / np.where(usable, self.expected, 1.0), np.nan)
 
 
-def _correlate(a: Probe, block: np.ndarray, s: Settings, step=None) -> np.ndarray:
+def _correlate(a: Probe, block: np.ndarray, maps: int, s: Settings, step=None) -> np.ndarray:
     """Window of the cross-correlation of `a`'s dots with each map of a block of images:
-    (2 maps, images, rotations, S, S); ``step()``, if given, after each rotation of a
+    (maps, images, rotations, S, S); ``step()``, if given, after each rotation of a
     single image (a large one takes seconds).
 
     One image (a single :func:`~napari_moire.match`): the product of the spectra and an
@@ -364,14 +391,14 @@ def _correlate(a: Probe, block: np.ndarray, s: Settings, step=None) -> np.ndarra
     """
     size = canvas(s)
     width = 2 * s.reach + 1
-    fr, n2, _ = block.shape
-    n = n2 // 2
+    fr, n_maps, _ = block.shape
+    n = n_maps // maps
     if n == 1:
-        maps = block.reshape(fr, 2, *a.spectra.shape[1:2], -1).transpose(1, 2, 0, 3)
+        spectra = block.reshape(fr, maps, *a.spectra.shape[1:2], -1).transpose(1, 2, 0, 3)
         rows, cols = _window_index(size, s.reach)
         window = []
         for turned in a.spectra:  # one rotation at a time: `step` between them
-            product = (turned[None] * maps).sum(axis=1)  # (maps, fr, fc)
+            product = (turned[None] * spectra).sum(axis=1)  # (maps, fr, fc)
             window.append(fft.irfft2(product, size, workers=1)[..., rows, cols])
             if step is not None:
                 step()
@@ -379,14 +406,15 @@ def _correlate(a: Probe, block: np.ndarray, s: Settings, step=None) -> np.ndarra
     row_factor, _ = _window_transform(size, s.reach)
     partial = np.matmul(block, _kernel(a, s))  # (fr, images * maps, rotations * δc)
     window = (row_factor @ partial.reshape(fr, -1)).real.astype(np.float64)
-    window = window.reshape(width, n, 2, len(s.rotations), width)
+    window = window.reshape(width, n, maps, len(s.rotations), width)
     return window.transpose(2, 1, 3, 0, 4)
 
 
-def _search(a: Probe, b: Bank, s: Settings, progress=None) -> tuple[np.ndarray, np.ndarray]:
-    """Similarity score and excess at every searched and null alignment, (images, rotations,
-    S, S), block by block; ``progress(done, total)`` after each block (and, repeating
-    the count done, after each rotation of a block of one image).
+def _search(a: Probe, b: Bank, s: Settings, progress=None) -> tuple:
+    """Similarity score and excess (None for a bank of similarity maps alone) at every
+    searched and null alignment, (images, rotations, S, S), block by block;
+    ``progress(done, total)`` after each block (and, repeating the count done, after
+    each rotation of a block of one image).
 
     The score is (paired − chance) / (1 − chance): the share of a perfect ring system
     found beyond the image-wide chance (0 at chance, 1 for an image with itself).
@@ -394,16 +422,35 @@ def _search(a: Probe, b: Bank, s: Settings, progress=None) -> tuple[np.ndarray, 
     parts, done = [], 0
     for block in b.blocks:
         step = None if progress is None else functools.partial(progress, done, len(b))
-        parts.append(_correlate(a, block, s, step))
+        parts.append(_correlate(a, block, b.maps, s, step))
         done += parts[-1].shape[1]
         if progress is not None:
             progress(done, len(b))
-    weight, excess = np.concatenate(parts, axis=1)
+    weight, *excess = np.concatenate(parts, axis=1)
     inside = a.inside.sum(axis=1)
     count = np.maximum(inside, 1e-6)
     chance = np.tensordot(b.chance, a.inside, axes=(1, 1)) / count
     paired = weight / count
-    return (paired - chance) / np.maximum(1.0 - chance, 1e-9), excess / count
+    similarity = (paired - chance) / np.maximum(1.0 - chance, 1e-9)
+    return similarity, (excess[0] / count if excess else None)
+
+
+def _best_similarity(a: Probe, b: Bank, s: Settings, similarity: np.ndarray) -> np.ndarray:
+    """The score of each image of `b`: the best similarity over the searched alignments,
+    and with the coarse comparison (the images at half size, a wider search) when both
+    sides have it, the mean of the two weighed by the coarse one's ``weight``.
+
+    A change of expression or pose moves a face's fine dots by more than the
+    tolerance; at half size a dot stands for coarser structure, which moves less
+    (relative to the dots) and is searched over a wider range.
+    """
+    searched, _ = _masks(s)
+    top = similarity[:, :, searched].reshape(len(b), -1).max(axis=1)
+    if a.coarse is None or b.coarse is None:
+        return top
+    coarse = _best_similarity(a.coarse, b.coarse, s.coarse,
+                              _search(a.coarse, b.coarse, s.coarse)[0])
+    return (top + s.coarse.weight * coarse) / (1.0 + s.coarse.weight)
 
 
 def _masks(s: Settings) -> tuple[np.ndarray, np.ndarray]:
@@ -436,7 +483,7 @@ def pair_scores(a: Probe, b: Bank, s: Settings, progress=None,
         z = np.where(spread > 0, (best - ring.mean(axis=1)) / spread, np.nan)
     tail = np.where(np.isfinite(z), 0.5 * special.erfc(z / math.sqrt(2.0)), 1.0)
     inside = np.rint(a.inside[k_rot, :, r, c].sum(axis=1)).astype(np.int64)
-    top = similarity[:, :, searched].reshape(n, -1).max(axis=1)
+    top = _best_similarity(a, b, s, similarity)
     p_value = np.minimum(1.0, s.alignments * tail)
     wanted = np.ones(n, dtype=bool) if every_share else (inside >= MIN_DOTS) & (p_value <= s.far)
     expected = np.array([expected_excess(a.features, f, s) if w else np.nan

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import stats
@@ -42,6 +42,16 @@ NULL_WIDTH = 2
 #: Rotation steps move the image corners by at most this many pixels.
 ROTATION_STEP_PX = 1.5
 
+#: The score also compares the images at half size (2×2 means), where a dot stands for
+#: coarser structure: weight of that coarse score against the full-size one's (chosen
+#: on half of the ORL and AR identities, docs/matching.md).
+COARSE_WEIGHT = 0.5
+
+#: The coarse comparison searches this many times the shifts and rotations (in
+#: full-size pixels and degrees): a change of pose moves a face by more than the
+#: search that the decision needs.
+COARSE_RANGE = 3
+
 #: Side of the mean filter before the Laplacian, per method: the paper's enhancement
 #: stage ("averaging pixel distribution"), which keeps noise from becoming dots.
 DEFAULT_AVERAGE = {"pairs": 3, "paper": 3}
@@ -55,7 +65,12 @@ MATCH_OPTIONS = ("method", "density", "average", "equalize", "conversion", "bits
 
 @dataclass(frozen=True)
 class Settings:
-    """Validated options of :func:`~napari_moire.match` for images of one shape."""
+    """Validated options of :func:`~napari_moire.match` for images of one shape.
+
+    ``coarse``: the settings of the same comparison at half size, whose score counts
+    with its ``weight`` in the score (None without one); ``null``: whether the
+    shifted-away null is computed (not for the coarse score).
+    """
 
     shape: tuple
     angle: float
@@ -70,6 +85,9 @@ class Settings:
     window: int
     angle_step: float
     smoothing: int
+    null: bool = True
+    weight: float = 1.0
+    coarse: Settings | None = None
 
     @property
     def center(self) -> np.ndarray:
@@ -77,8 +95,9 @@ class Settings:
 
     @property
     def reach(self) -> int:
-        """Largest shift (px, each axis) whose score is computed: the search and the null."""
-        return self.max_shift + NULL_GAP + NULL_WIDTH
+        """Largest shift (px, each axis) whose score is computed: the search and, unless
+        for the coarse score alone, the null."""
+        return self.max_shift + (NULL_GAP + NULL_WIDTH if self.null else 0)
 
     @property
     def alignments(self) -> int:
@@ -119,9 +138,29 @@ def settings(shape, angle=3.0, *, method="pairs", density=0.05, average=None, eq
     to_dots = {"method": conversion, "average": average, "equalize": equalize}
     if bits is not None:
         to_dots["bits"] = bits
-    return Settings(tuple(shape[:2]), angle, method, density, to_dots, tolerance, max_shift,
+    fine = Settings(tuple(shape[:2]), angle, method, density, to_dots, tolerance, max_shift,
                     rotation_steps(shape, max_rotation), far, threshold, window, angle_step,
                     smoothing)
+    return replace(fine, coarse=coarse_settings(fine))
+
+
+def coarse_settings(s: Settings) -> Settings | None:
+    """Settings of the coarse score (images at half size), or None where there is none.
+
+    Only ``"pairs"`` scores gray images at two sizes; the half-size comparison
+    searches COARSE_RANGE times the shifts and rotations (as many rotations as the
+    full-size search: the half-size image moves half as many pixels per degree), and
+    computes no null (the decision rests on the full-size comparison). None when the
+    half-size image cannot hold that search, or MIN_DOTS dots of a kind at the density.
+    """
+    shape = (s.shape[0] // 2, s.shape[1] // 2)
+    max_shift = int(math.ceil(COARSE_RANGE * s.max_shift / 2))
+    if (s.method != "pairs" or COARSE_WEIGHT == 0 or 2 * max_shift + 1 > min(shape)
+            or s.density * shape[0] * shape[1] < MIN_DOTS):
+        return None
+    rotations = tuple(sorted({float(np.clip(COARSE_RANGE * v, -10.0, 10.0)) for v in s.rotations}))
+    return replace(s, shape=shape, max_shift=max_shift, rotations=rotations, null=False,
+                   weight=COARSE_WEIGHT)
 
 
 def _far(far, min_significance) -> float:

@@ -12,7 +12,11 @@ partner where the ring system puts it, among the rotated dots of `b` of its kind
 1 / (1 + (d/tolerance)²) (1.5 px; a robust kernel, see docs/matching.md). The mean
 weight beyond its image-wide chance,
 (paired − chance) / (1 − chance), is the *score* that ranks a gallery: 0 at chance, 1 for
-an image with itself.
+an image with itself. For gray images the score is the mean of that at full size and,
+with half its weight, at half size (2×2 means, their own dots, best over three times
+the shifts and rotations): another photo of the same face moves its fine dots by more
+than the tolerance and than the search, its coarse structure less (chosen on half of
+the ORL and AR identities, see docs/matching.md).
 
 The decision asks for *exact* partners (tolerance/2) beyond their *local* chance —
 what a dot would get from `b`'s dots where they are but not exactly there, the
@@ -67,7 +71,9 @@ class MatchResult:
         The similarity that ranks a gallery. ``"pairs"``: (paired − chance) /
         (1 − chance) at the best alignment, the share of a perfect ring system found
         beyond the image-wide chance (a partner d px away weighs
-        1 / (1 + (d/`tolerance`)²)): 0 at chance, 1 for an image with itself.
+        1 / (1 + (d/`tolerance`)²)): 0 at chance, 1 for an image with itself. For gray
+        images it is the weighed mean of that at full and at half size (there over
+        three times the search), see the module docstring. NaN with fewer than 20 dots.
         ``"paper"``: the lines counted at the centre.
     share : float
         ``"pairs"``: `excess` / `expected`, ≈ 1 for the same image under noise, ≈ 0 at
@@ -167,9 +173,10 @@ def match_record(is_match, score, threshold, share, significance, p_value, shift
     ``p_value``, ``shift_row``, ``shift_col`` (px), ``rotation`` (degrees) and
     ``reason``: what the decision rested on. For ``"pairs"`` that is the share against
     its threshold once the rings are beyond chance (``p_value <= far``), e.g.
-    ``"share 0.91 ≥ 0.50 needed, p = 1e-12, 16.0 σ above chance"``; for ``"paper"``
-    the lines at the centre against those needed. Numbers are Python floats (NaN
-    where not defined).
+    ``"share 0.91 ≥ 0.50 needed, p = 1e-12, 16.0 σ above chance"``, or why there is no
+    share (fewer than ``MIN_DOTS`` dots, NaN `score`; or a noisy copy that keeps no
+    ring pairs); for ``"paper"`` the lines at the centre against those needed. Numbers
+    are Python floats (NaN where not defined).
     """
     score, threshold, share = float(score), float(threshold), float(share)
     significance, p_value = float(significance), float(p_value)
@@ -180,8 +187,12 @@ def match_record(is_match, score, threshold, share, significance, p_value, shift
             reason += "; the accumulator's strongest peak is elsewhere"
     elif not p_value <= far:
         reason = f"ring pairs not beyond chance: p = {p_value:.2g} > far = {far:g}"
+    elif not np.isfinite(score):
+        reason = (f"fewer than {MIN_DOTS} dots of a fall inside b at the best alignment: "
+                  "too few to compare with a noisy copy")
     elif not np.isfinite(share):
-        reason = "too few dots to compare with a noisy copy"
+        reason = ("a noisy copy keeps no ring pairs beyond chance (its expected excess is "
+                  "not positive): no share to decide on")
     else:
         reason = f"share {share:.2f} {sign} {threshold:.2f} needed, p = {p_value:.2g}"
         if np.isfinite(significance):
