@@ -386,28 +386,31 @@ _CONSTANTS = {"COARSE_WEIGHT": _settings.COARSE_WEIGHT, "COARSE_RANGE": _setting
 ONE_SIZE = {"COARSE_WEIGHT": 0.0}
 
 #: name -> (replaced functions of the product, replaced constants of its settings, match
-#: options). The default is the entry with nothing replaced.
+#: options, a candidate). The default is the entry with nothing replaced. Candidates keep
+#: the full-size comparison's kinds of dot and alignments (the cost of every comparison);
+#: the half-size one adds a quarter of the pixels. The others multiply the full-size
+#: cost; the table shows the times measured.
 VARIANTS = {
     "one size, Gaussian weight exp(−d²/2t²), 0 beyond 3t": ({"_maps": _gaussian_maps},
-                                                           ONE_SIZE, {}),
-    "one size, Cauchy weight 1/(1 + (d/t)²) (before)": ({}, ONE_SIZE, {}),
-    "one size, Cauchy, scale 0.67 t": ({"_maps": _cauchy_scaled(0.67)}, ONE_SIZE, {}),
-    "one size, Cauchy, scale 1.5 t": ({"_maps": _cauchy_scaled(1.5)}, ONE_SIZE, {}),
+                                                           ONE_SIZE, {}, True),
+    "one size, Cauchy weight 1/(1 + (d/t)²) (before)": ({}, ONE_SIZE, {}, True),
+    "one size, Cauchy, scale 0.67 t": ({"_maps": _cauchy_scaled(0.67)}, ONE_SIZE, {}, True),
+    "one size, Cauchy, scale 1.5 t": ({"_maps": _cauchy_scaled(1.5)}, ONE_SIZE, {}, True),
     "one size + dots split by gradient orientation (4 kinds)":
-        ({"_gray_channels": _orientation_channels}, ONE_SIZE, {}),
+        ({"_gray_channels": _orientation_channels}, ONE_SIZE, {}, False),
     "one size + multi-scale dots (3 and 7 px mean filter, 4 kinds)":
-        ({"_gray_channels": _multiscale_channels}, ONE_SIZE, {}),
-    "one size + wider shift search (max_shift = 4)": ({}, ONE_SIZE, {"max_shift": 4}),
+        ({"_gray_channels": _multiscale_channels}, ONE_SIZE, {}, False),
+    "one size + wider shift search (max_shift = 4)": ({}, ONE_SIZE, {"max_shift": 4}, False),
     "one size + wider search (max_shift = 6, max_rotation = 3°)":
-        ({}, ONE_SIZE, {"max_shift": 6, "max_rotation": 3.0}),
+        ({}, ONE_SIZE, {"max_shift": 6, "max_rotation": 3.0}, False),
     "+ half size, weight 1, 2× the search there":
-        ({}, {"COARSE_WEIGHT": 1.0, "COARSE_RANGE": 2}, {}),
+        ({}, {"COARSE_WEIGHT": 1.0, "COARSE_RANGE": 2}, {}, True),
     "+ half size, weight 1, 3× the search there":
-        ({}, {"COARSE_WEIGHT": 1.0, "COARSE_RANGE": 3}, {}),
+        ({}, {"COARSE_WEIGHT": 1.0, "COARSE_RANGE": 3}, {}, True),
     "+ half size, weight 0.5, 3× the search there":
-        ({}, {"COARSE_WEIGHT": 0.5, "COARSE_RANGE": 3}, {}),
+        ({}, {"COARSE_WEIGHT": 0.5, "COARSE_RANGE": 3}, {}, True),
     "+ half size, weight 0.25, 3× the search there":
-        ({}, {"COARSE_WEIGHT": 0.25, "COARSE_RANGE": 3}, {}),
+        ({}, {"COARSE_WEIGHT": 0.25, "COARSE_RANGE": 3}, {}, True),
 }
 
 
@@ -445,12 +448,12 @@ def _other_photo_rank1(faces, options) -> float:
 def variants_study(faces_by_set: dict) -> str:
     """Different-photo rank-1 of score variants: chosen on the even-numbered people of each
     set (half A), reported on the odd-numbered ones (half B), each half its own gallery;
-    the candidates are the variants within the speed target at the largest size timed."""
+    the candidates keep the cost of the full-size comparison (``VARIANTS``)."""
     halves = {h: {n: f[h::2] for n, f in faces_by_set.items()} for h in (0, 1)}
     timed = _variants(_photographs((243, 320), 14), 98)
     probe = add_noise(timed[7], 10.0, 0)
     rows, candidates, default = [], [], None
-    for label, (replaced, constants, options) in VARIANTS.items():
+    for label, (replaced, constants, options, candidate) in VARIANTS.items():
         label += _label(replaced, constants, options)
         rates = {}
         with _variant(replaced, constants):
@@ -462,11 +465,11 @@ def variants_study(faces_by_set: dict) -> str:
         means = {h: float(np.mean(list(r.values()))) for h, r in rates.items()}
         if label.endswith("(default)"):
             default = means[0]
-        if ratio <= SPEED_TARGET:
+        if candidate:
             candidates.append((label, means[0]))
         rows.append([label, *(pct(rates[h][n]) for h in (0, 1) for n in faces_by_set),
-                     pct(means[0]), pct(means[1]), f"{ratio:.1f}×",
-                     "yes" if ratio <= SPEED_TARGET else "no"])
+                     pct(means[0]), pct(means[1]), "yes" if candidate else "no",
+                     f"{ratio:.1f}×"])
         print(f"  {label}: A {means[0]:.3f} B {means[1]:.3f} {ratio:.2f}× NCC", flush=True)
     for name, fn in PEERS.items():
         rates = {h: {n: _peer_rank1(f, fn) for n, f in sets.items()} for h, sets in halves.items()}
@@ -478,17 +481,20 @@ def variants_study(faces_by_set: dict) -> str:
         label for label, _ in candidates if label.endswith("(default)"))
     header = ["score variant", *(f"A: {n}" for n in faces_by_set),
               *(f"B: {n}" for n in faces_by_set), "A: mean of sets", "B: mean of sets",
-              f"per comparison / NCC ({len(timed)} images 320 × 243 prepared)",
-              f"within ≤ {SPEED_TARGET:g}× NCC"]
+              "candidate (full-size cost kept)",
+              f"per comparison / NCC ({len(timed)} images 320 × 243 prepared)"]
     counts = ", ".join(f"{n}: {len(h[n])} people" for n in faces_by_set for h in (halves[0],))
     return (f"Different-photo rank-1 (gallery = each person's first photo, probes = the "
             f"others), half A = the even-numbered people of each set ({counts}), half B = "
-            "the odd-numbered ones, each half its own gallery. Time: `identify` against a "
-            "prepared gallery of the largest images the speed target covers, per comparison "
-            "and relative to NCC on the same images. The choice, among the variants within "
-            "the speed target: the best mean of the sets on half A if it beats the default's "
-            f"by more than {100 * TIE:g} points, else the default — **{chosen}**; half B "
-            "reports it.\n\n" + table(header, rows))
+            "the odd-numbered ones, each half its own gallery. Candidates keep the "
+            "full-size comparison's kinds of dot and alignments (the half-size comparison "
+            "adds a quarter of the pixels); the others multiply its cost. Time: `identify` "
+            "against a prepared gallery of the largest images the speed target "
+            f"(≤ {SPEED_TARGET:g}× NCC) covers, per comparison and relative to NCC on the "
+            "same images, timed beside it (one run: the machine's load moves it). The "
+            "choice, among the candidates: the best mean of the sets on half A if it beats "
+            f"the default's by more than {100 * TIE:g} points, else the default — "
+            f"**{chosen}**; half B reports it.\n\n" + table(header, rows))
 
 
 def _peer_rank1(faces, fn) -> float:

@@ -615,7 +615,8 @@ def test_other_photos_are_ranked_as_in_the_benchmark(faces):
     batch = identify_many(list(images[:, 1]), list(images[:, 0]), scheduler="synchronous",
                           progress=False)
     rate = np.mean(batch.best == np.arange(len(images)))
-    assert rate >= {"ORL": 0.6, "AR": 0.55}[name]  # benchmark, all photos: 65.8 % / 63.4 %
+    # measured 85 % / 92.5 % of these 40 probes; the benchmark, all photos: 71.1 % / 66.7 %
+    assert rate >= {"ORL": 0.75, "AR": 0.85}[name]
 
 
 def test_the_decision_table_in_the_docs_is_the_benchmarks():
