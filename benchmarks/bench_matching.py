@@ -407,8 +407,12 @@ VARIANTS = {
         ({}, {"COARSE_WEIGHT": 1.0, "COARSE_RANGE": 2}, {}, True),
     "+ half size, weight 1, 3× the search there":
         ({}, {"COARSE_WEIGHT": 1.0, "COARSE_RANGE": 3}, {}, True),
+    "+ half size, weight 0.5, 2× the search there":
+        ({}, {"COARSE_WEIGHT": 0.5, "COARSE_RANGE": 2}, {}, True),
     "+ half size, weight 0.5, 3× the search there":
         ({}, {"COARSE_WEIGHT": 0.5, "COARSE_RANGE": 3}, {}, True),
+    "+ half size, weight 0.5, 4× the search there":
+        ({}, {"COARSE_WEIGHT": 0.5, "COARSE_RANGE": 4}, {}, True),
     "+ half size, weight 0.25, 3× the search there":
         ({}, {"COARSE_WEIGHT": 0.25, "COARSE_RANGE": 3}, {}, True),
 }

@@ -295,8 +295,8 @@ def test_the_score_adds_a_coarse_comparison_at_half_size_with_a_wider_search(mon
     assert s.coarse.rotations == tuple(COARSE_RANGE * v for v in s.rotations)
     assert settings((112, 92), method="paper").coarse is None
     assert settings((14, 40)).coarse is None  # 7 × 20 px: 7 dots of a kind
-    assert settings((13, 400)).coarse is None  # 6 rows cannot hold the ±3 px search
-    assert settings((14, 400)).coarse.max_shift == 3
+    assert settings((17, 400)).coarse is None  # 8 rows cannot hold the ±4 px search
+    assert settings((18, 400)).coarse.max_shift == 4
     # a face moved by 5 px, beyond the full-size search: the coarse comparison finds it
     moved = np.roll(GALLERY[0], (5, -5), axis=(0, 1))
     ranking = identify(moved, GALLERY)

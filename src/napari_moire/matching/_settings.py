@@ -50,7 +50,7 @@ COARSE_WEIGHT = 0.5
 #: The coarse comparison searches this many times the shifts and rotations (in
 #: full-size pixels and degrees): a change of pose moves a face by more than the
 #: search that the decision needs.
-COARSE_RANGE = 3
+COARSE_RANGE = 4
 
 #: Side of the mean filter before the Laplacian, per method: the paper's enhancement
 #: stage ("averaging pixel distribution"), which keeps noise from becoming dots.

@@ -13,7 +13,7 @@ partner where the ring system puts it, among the rotated dots of `b` of its kind
 weight beyond its image-wide chance,
 (paired − chance) / (1 − chance), is the *score* that ranks a gallery: 0 at chance, 1 for
 an image with itself. For gray images the score is the mean of that at full size and,
-with half its weight, at half size (2×2 means, their own dots, best over three times
+with half its weight, at half size (2×2 means, their own dots, best over four times
 the shifts and rotations): another photo of the same face moves its fine dots by more
 than the tolerance and than the search, its coarse structure less (chosen on half of
 the ORL and AR identities, see docs/matching.md).
@@ -73,7 +73,7 @@ class MatchResult:
         beyond the image-wide chance (a partner d px away weighs
         1 / (1 + (d/`tolerance`)²)): 0 at chance, 1 for an image with itself. For gray
         images it is the weighed mean of that at full and at half size (there over
-        three times the search), see the module docstring. NaN with fewer than 20 dots.
+        four times the search), see the module docstring. NaN with fewer than 20 dots.
         ``"paper"``: the lines counted at the centre.
     share : float
         ``"pairs"``: `excess` / `expected`, ≈ 1 for the same image under noise, ≈ 0 at
