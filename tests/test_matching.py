@@ -615,7 +615,7 @@ def test_other_photos_are_ranked_as_in_the_benchmark(faces):
     batch = identify_many(list(images[:, 1]), list(images[:, 0]), scheduler="synchronous",
                           progress=False)
     rate = np.mean(batch.best == np.arange(len(images)))
-    # measured 85 % / 92.5 % of these 40 probes; the benchmark, all photos: 71.1 % / 66.7 %
+    # measured 85 % / 92.5 % of these 40 probes; the benchmark, all photos: 71.7 % / 66.6 %
     assert rate >= {"ORL": 0.75, "AR": 0.85}[name]
 
 
