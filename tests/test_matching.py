@@ -432,7 +432,9 @@ def test_a_prepared_gallery_gives_the_same_answers_block_after_block():
     calls = []
     probe = add_noise(images[66], 20.0, seed=1)
     result = identify(probe, prepared, progress=lambda *a: calls.append(a))
-    assert [c for c in calls if c[0]] == [(64, 70), (70, 70)]
+    # after each block, then after each block of the half-size comparison (done = total)
+    assert len(prepared.bank.coarse.blocks) == 2
+    assert [c for c in calls if c[0]] == [(64, 70), (70, 70), (70, 70), (70, 70)]
     assert calls[0] == (0, 70)  # the probe's rotations are prepared first
     assert result.best == 66 and result.found and result.is_match.sum() == 1
     np.testing.assert_array_equal(result.scores, identify(probe, images, max_rotation=2.0).scores)

@@ -435,10 +435,13 @@ def _search(a: Probe, b: Bank, s: Settings, progress=None) -> tuple:
     return similarity, (excess[0] / count if excess else None)
 
 
-def _best_similarity(a: Probe, b: Bank, s: Settings, similarity: np.ndarray) -> np.ndarray:
+def _best_similarity(a: Probe, b: Bank, s: Settings, similarity: np.ndarray,
+                     progress=None) -> np.ndarray:
     """The score of each image of `b`: the best similarity over the searched alignments,
     and with the coarse comparison (the images at half size, a wider search) when both
-    sides have it, the mean of the two weighed by the coarse one's ``weight``.
+    sides have it, the mean of the two weighed by the coarse one's ``weight``;
+    ``progress(len(b), len(b))`` after each block of the coarse comparison (it comes
+    after the full-size one: a callback that raises stops it there too).
 
     A change of expression or pose moves a face's fine dots by more than the
     tolerance; at half size a dot stands for coarser structure, which moves less
@@ -448,8 +451,9 @@ def _best_similarity(a: Probe, b: Bank, s: Settings, similarity: np.ndarray) -> 
     top = similarity[:, :, searched].reshape(len(b), -1).max(axis=1)
     if a.coarse is None or b.coarse is None:
         return top
+    done = None if progress is None else (lambda *_: progress(len(b), len(b)))
     coarse = _best_similarity(a.coarse, b.coarse, s.coarse,
-                              _search(a.coarse, b.coarse, s.coarse)[0])
+                              _search(a.coarse, b.coarse, s.coarse, done)[0])
     return (top + s.coarse.weight * coarse) / (1.0 + s.coarse.weight)
 
 
@@ -483,7 +487,7 @@ def pair_scores(a: Probe, b: Bank, s: Settings, progress=None,
         z = np.where(spread > 0, (best - ring.mean(axis=1)) / spread, np.nan)
     tail = np.where(np.isfinite(z), 0.5 * special.erfc(z / math.sqrt(2.0)), 1.0)
     inside = np.rint(a.inside[k_rot, :, r, c].sum(axis=1)).astype(np.int64)
-    top = _best_similarity(a, b, s, similarity)
+    top = _best_similarity(a, b, s, similarity, progress)
     p_value = np.minimum(1.0, s.alignments * tail)
     wanted = np.ones(n, dtype=bool) if every_share else (inside >= MIN_DOTS) & (p_value <= s.far)
     expected = np.array([expected_excess(a.features, f, s) if w else np.nan

@@ -324,7 +324,8 @@ def identify(probe, gallery, angle: float = 3.0, *, progress=None, **options) ->
         ``progress(done, total)``: ``(0, total)`` after each gallery image prepared
         (not for a prepared gallery), then ``(done, total)`` after each block of gallery
         images compared (each image for ``method="paper"``, and for images so large that
-        one comparison is already a block). A callback that raises stops the call there.
+        one comparison is already a block), and ``(total, total)`` after each block of
+        the score's half-size comparison. A callback that raises stops the call there.
     **options
         Any keyword option of :func:`~napari_moire.match` (``method``, ``far``,
         ``max_shift``, ...).
