@@ -235,6 +235,7 @@ class _Params:
     density: float
     lr_tolerance: float
     min_confidence: float
+    threads: int
 
     @property
     def left_margin(self) -> int:
@@ -250,7 +251,7 @@ class _Params:
 
 
 def _params(min_disparity, max_disparity, refine, block, window, angle, density,
-            lr_tolerance, min_confidence) -> _Params:
+            lr_tolerance, min_confidence, threads=2) -> _Params:
     min_disparity = check_int(min_disparity, "min_disparity", minimum=-(2**20))
     max_disparity = check_int(max_disparity, "max_disparity", minimum=-(2**20))
     if max_disparity - min_disparity < 2:
@@ -279,8 +280,12 @@ def _params(min_disparity, max_disparity, refine, block, window, angle, density,
     min_confidence = check_positive(min_confidence, "min_confidence", allow_zero=True)
     if min_confidence >= 1:
         raise ValueError(f"min_confidence is a probability below 1, got {min_confidence}")
+    threads = check_int(threads, "threads", minimum=1)
+    if threads > 2:
+        raise ValueError(f"threads must be 1 or 2 (the two views' matchers), got {threads}")
     return _Params(min_disparity, max_disparity, refine, block, window, check_angle(angle),
-                   density, check_positive(lr_tolerance, "lr_tolerance"), min_confidence)
+                   density, check_positive(lr_tolerance, "lr_tolerance"), min_confidence,
+                   threads)
 
 
 def _as_matcher_input(image, name: str) -> np.ndarray:
@@ -432,7 +437,7 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     pixel `origin`; `core` the global box to return. Returns ``(disparity,
     status, confidence)`` of the core.
     """
-    left_map, right_map = sgbm(left8, right8, p.min_disparity, p.max_disparity)
+    left_map, right_map = sgbm(left8, right8, p.min_disparity, p.max_disparity, p.threads)
     yield
     height, width = left_map.shape
     columns = origin[1] + np.arange(width)[None, :]
@@ -483,7 +488,8 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
 def iter_disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 0,
                        refine: str = DEFAULT_REFINE, block=BLOCK, window: int = 24,
                        angle: float = 5.0, density: float = WINDOW_DENSITY,
-                       lr_tolerance: float = 1.0, min_confidence: float = 0.0):
+                       lr_tolerance: float = 1.0, min_confidence: float = 0.0,
+                       threads: int = 2):
     """:func:`disparity_map` (``method="sgbm"``, in memory) as a generator.
 
     Yields ``(done, total)`` after each step (a block's matcher, its Moiré dots),
@@ -491,7 +497,7 @@ def iter_disparity_map(left, right, max_disparity: int = 64, *, min_disparity: i
     the :class:`DisparityMap` (as ``StopIteration.value``; ``yield from`` gives it).
     """
     p = _params(min_disparity, max_disparity, refine, block, window, angle, density,
-                lr_tolerance, min_confidence)
+                lr_tolerance, min_confidence, threads)
     left = _as_matcher_input(left, "left")
     right = _as_matcher_input(right, "right")
     _check_pair(left, right)
@@ -601,7 +607,7 @@ def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 
                   method: str = "sgbm", refine: str = DEFAULT_REFINE, window: int = 24,
                   angle: float = 5.0, density: float | None = None,
                   lr_tolerance: float = 1.0, min_confidence: float = 0.0, block=BLOCK,
-                  chunks=None, tile: int = 48,
+                  chunks=None, threads: int = 2, tile: int = 48,
                   tile_options=None, progress=None) -> DisparityMap:
     """Per-pixel disparity map of a rectified stereo pair, NaN where untrustworthy.
 
@@ -646,6 +652,10 @@ def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 
         depends on it only through the SGM paths, cut ``HALO`` px beyond each block.
     chunks : int or (int, int), optional
         Compute lazily with dask, one task per block of this size (``block``).
+    threads : {2, 1}, optional
+        2: a block's left-view and right-view matchers run at the same time, in two
+        threads (OpenCV releases the GIL; each matcher uses one core); 1: one after
+        the other. The map is the same either way.
     tile, tile_options : optional
         The tile side and further options of ``method="tiles"``.
     progress : callable, optional
@@ -690,12 +700,12 @@ def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 
     density = WINDOW_DENSITY if density is None else density
     options = dict(min_disparity=min_disparity, refine=refine, block=block, window=window,
                    angle=angle, density=density, lr_tolerance=lr_tolerance,
-                   min_confidence=min_confidence)
+                   min_confidence=min_confidence, threads=threads)
     if chunks is not None or _is_dask(left) or _is_dask(right):
         if chunks is not None:
             options["block"] = chunks
         p = _params(min_disparity, max_disparity, refine, options["block"], window, angle,
-                    density, lr_tolerance, min_confidence)
+                    density, lr_tolerance, min_confidence, threads)
         return _lazy_map(left, right, p)
     return _drain(iter_disparity_map(left, right, max_disparity, **options), progress)
 

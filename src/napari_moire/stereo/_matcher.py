@@ -16,6 +16,8 @@ information", IEEE TPAMI 30(2), 2008.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import cv2
 import numpy as np
 
@@ -40,23 +42,40 @@ def _matcher(min_disparity: int, max_disparity: int, channels: int):
         mode=cv2.STEREO_SGBM_MODE_SGBM)
 
 
+def _view_map(matcher, left: np.ndarray, right: np.ndarray, min_disparity: int,
+              ) -> np.ndarray:
+    """``matcher.compute(left, right)`` in px (float32, NaN where it has no answer)."""
+    fixed = matcher.compute(left, right)
+    out = fixed.astype(np.float32)
+    out *= np.float32(1 / 16)  # OpenCV's 4 fractional bits; exact (a power of two)
+    out[fixed <= (min_disparity - 1) * 16] = np.nan
+    return out
+
+
 def sgbm(left: np.ndarray, right: np.ndarray, min_disparity: int, max_disparity: int,
-         ) -> tuple[np.ndarray, np.ndarray]:
+         threads: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """Disparities of the left view and of the right view (float32, NaN where none).
 
     `left`, `right` are uint8, 2-D or (rows, cols, 3). The right view's map is
     indexed by right-image pixels: ``right_map[r, x_r]`` is the disparity of the
-    right pixel x_r, whose left partner is at x_r + d.
+    right pixel x_r, whose left partner is at x_r + d. With ``threads=2`` the two
+    views are matched at once, in this thread and one more (OpenCV releases the
+    GIL, and StereoSGBM's ``MODE_SGBM`` runs on one core); the maps are the same.
     """
     channels = 1 if left.ndim == 2 else left.shape[2]
-    matcher = _matcher(min_disparity, max_disparity, channels)
-    left_map = matcher.compute(left, right)
+    # One matcher per view: a matcher's working buffers are not shared across threads.
+    matchers = [_matcher(min_disparity, max_disparity, channels) for _ in range(2)]
     # The right view's map: the mirrored pair, mirrored back (disparities stay positive).
-    right_map = matcher.compute(np.ascontiguousarray(right[:, ::-1]),
-                                np.ascontiguousarray(left[:, ::-1]))[:, ::-1]
-    invalid = (min_disparity - 1) * 16
-    return tuple(np.where(m <= invalid, np.nan, m / np.float32(16.0)).astype(np.float32)
-                 for m in (left_map, right_map))
+    mirrored = (np.ascontiguousarray(right[:, ::-1]), np.ascontiguousarray(left[:, ::-1]))
+    if threads > 1:
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            right_job = pool.submit(_view_map, matchers[1], *mirrored, min_disparity)
+            left_map = _view_map(matchers[0], left, right, min_disparity)
+            right_map = right_job.result()
+    else:
+        left_map = _view_map(matchers[0], left, right, min_disparity)
+        right_map = _view_map(matchers[1], *mirrored, min_disparity)
+    return left_map, right_map[:, ::-1]
 
 
 def lr_check(left_map: np.ndarray, right_map: np.ndarray, tolerance: float,
@@ -71,16 +90,16 @@ def lr_check(left_map: np.ndarray, right_map: np.ndarray, tolerance: float,
     right-image columns whose own search leaves the image: a left pixel whose
     partner has no answer there is not checked, rather than failed.
     """
-    rows, cols = left_map.shape
+    cols = left_map.shape[1]
     known = np.isfinite(left_map)
-    partner = np.rint(np.arange(cols)[None, :] - np.nan_to_num(left_map)).astype(np.int64)
-    inside = known & (partner >= 0) & (partner < cols)
-    seen = np.full(left_map.shape, np.nan, dtype=np.float32)
-    row_index = np.broadcast_to(np.arange(rows)[:, None], left_map.shape)
-    seen[inside] = right_map[row_index[inside], partner[inside]]
+    partner = np.rint(np.arange(cols)[None, :] - np.where(known, left_map, 0)).astype(np.intp)
+    clipped = np.clip(partner, 0, cols - 1)
+    inside = known & (partner == clipped)
+    seen = np.take_along_axis(right_map, clipped, axis=1).astype(np.float32, copy=False)
+    seen[~inside] = np.nan
     difference = np.abs(left_map - seen)
     fails = known & ~(difference <= tolerance)
     if blind is not None:
-        fails &= ~(np.isnan(seen) & inside & blind[np.clip(partner, 0, cols - 1)])
+        fails &= ~(np.isnan(seen) & inside & blind[clipped])
     occluded = fails & (seen > left_map + tolerance)
     return difference, occluded, fails & ~occluded
