@@ -18,6 +18,7 @@ Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_stereo.py`` (a few minutes on 2
 from __future__ import annotations
 
 import json
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -27,7 +28,7 @@ import imageio.v3 as iio
 import numpy as np
 from skimage import data
 
-from _report import median_time, table, write_section
+from _report import table, write_section
 from napari_moire import disparity_map
 from napari_moire.stereo import DEFAULT_REFINE, STATUS, confidence_features
 from napari_moire.stereo._dense import _gray
@@ -89,43 +90,60 @@ def ratio(value, base) -> str:
     return f"{value / base:.2f}" if base > 0 else ("1.00" if value == 0 else "inf")
 
 
-def timed(fn, repeats=1):
-    start = time.perf_counter()
-    out = fn()
-    elapsed = time.perf_counter() - start
-    if repeats > 1:
-        elapsed = min(elapsed, median_time(fn, repeats=repeats - 1, warmup=0))
-    return out, elapsed
+#: Timed runs of each method (interleaved with the peer's); the tables give medians.
+REPEATS = 5
+
+
+def clocked(runs: dict, repeats: int = REPEATS) -> dict:
+    """Run each of `runs` (name: callable) `repeats` times, interleaved, so that all see
+    the same machine load: ``{name: (output, median wall s, median CPU s)}``. CPU time is
+    this process's, all threads (``time.process_time``)."""
+    out, walls, cpus = {}, {k: [] for k in runs}, {k: [] for k in runs}
+    for _ in range(repeats):
+        for name, fn in runs.items():
+            wall, cpu = time.perf_counter(), time.process_time()
+            out[name] = fn()
+            walls[name].append(time.perf_counter() - wall)
+            cpus[name].append(time.process_time() - cpu)
+    return {k: (out[k], statistics.median(walls[k]), statistics.median(cpus[k])) for k in runs}
 
 
 def scene_rows(name):
     left, right, truth = load_scene(name)
     width = search_width(truth)
     top = width - 1  # the same search range as the peer: 0 .. numDisparities - 1
-    peer, t_peer = timed(lambda: sgbm_standard(left, right, width), repeats=3)
+    runs = {"peer": lambda: sgbm_standard(left, right, width)}
+    for refine, _ in REFINE_ROWS:
+        runs[refine] = lambda refine=refine: disparity_map(left, right, top, refine=refine)
+    runs["one thread"] = lambda: disparity_map(left, right, top, threads=1)
+    timed = clocked(runs)
+    peer, t_peer, c_peer = timed["peer"]
     rows, results = [], {}
     coverage, bad2, median = scores(peer, truth, peer)
-    base = (coverage, bad2, median, t_peer)
-    rows.append([name, "OpenCV StereoSGBM, standard", f"{coverage:.3f}", "1.00",
-                 f"{bad2:.2%}", f"{median:.3f}", "1.00", f"{t_peer:.3f}", "1.0"])
+    base = (coverage, bad2, median, t_peer, c_peer)
+
+    def row(label, result, wall, cpu):
+        coverage, bad2, median = scores(result, truth, peer)
+        return [name, label, f"{coverage:.3f}", f"{coverage / base[0]:.2f}", f"{bad2:.2%}",
+                f"{median:.3f}", ratio(median, base[2]), f"{wall:.3f}",
+                f"{wall / t_peer:.2f}", f"{cpu:.3f}", f"{cpu / c_peer:.2f}"]
+
+    rows.append(row("OpenCV StereoSGBM, standard (one core)", peer, t_peer, c_peer))
     for refine, label in REFINE_ROWS:
-        result, elapsed = timed(lambda refine=refine: disparity_map(
-            left, right, top, refine=refine), repeats=3)
+        result, wall, cpu = timed[refine]
         results[refine] = result
-        coverage, bad2, median = scores(result.disparity, truth, peer)
-        rows.append([name, label + (" (default)" if refine == DEFAULT_REFINE else ""),
-                     f"{coverage:.3f}", f"{coverage / base[0]:.2f}", f"{bad2:.2%}",
-                     f"{median:.3f}", ratio(median, base[2]), f"{elapsed:.3f}",
-                     f"{elapsed / t_peer:.1f}"])
-    tiles, elapsed = timed(lambda: disparity_map(left, right, top, method="tiles"))
-    coverage, bad2, median = scores(tiles.disparity, truth, peer)
-    rows.append([name, "tile map (method='tiles', 48 px)", f"{coverage:.3f}",
-                 f"{coverage / base[0]:.2f}", f"{bad2:.2%}", f"{median:.3f}",
-                 ratio(median, base[2]), f"{elapsed:.3f}", f"{elapsed / t_peer:.1f}"])
+        rows.append(row(label + (" (default)" if refine == DEFAULT_REFINE else ""),
+                        result.disparity, wall, cpu))
+    result, wall, cpu = timed["one thread"]
+    rows.append(row(f"the default with threads=1 (one core; refine='{DEFAULT_REFINE}')",
+                    result.disparity, wall, cpu))
+    (tiles, wall, cpu), = clocked(
+        {"tiles": lambda: disparity_map(left, right, top, method="tiles")}, 1).values()
+    rows.append(row("tile map (method='tiles', 48 px; one run)", tiles.disparity, wall, cpu))
     return rows, results, truth, base, (left, right)
 
 
-def targets_rows(name, result, truth, base, elapsed_ratio):
+def targets_rows(name, result, truth, base, wall_ratio, cpu_ratio):
     coverage, bad2, median = scores(result.disparity, truth, sgbm_peer_cache[name])
     def mark(ok):
         return "yes" if ok else "**no**"
@@ -133,7 +151,7 @@ def targets_rows(name, result, truth, base, elapsed_ratio):
             f"{bad2:.2%} vs {base[1]:.2%} {mark(bad2 <= base[1])}",
             f"{median:.3f} vs {base[2]:.3f} = {ratio(median, base[2])} "
             f"{mark(median <= base[2])} (aim 0.8: {mark(median <= 0.8 * base[2])})",
-            f"{elapsed_ratio:.1f} {mark(elapsed_ratio <= 3)}"]
+            f"{wall_ratio:.2f} {mark(wall_ratio <= 3)}", f"{cpu_ratio:.2f} {mark(cpu_ratio <= 3)}"]
 
 
 sgbm_peer_cache: dict = {}
@@ -179,12 +197,13 @@ def growth_rows(left, right):
             lft, rgt = np.concatenate([lft, lft], axis=1), np.concatenate([rgt, rgt], axis=1)
         if factor == 4:
             lft, rgt = np.concatenate([lft, lft], axis=0), np.concatenate([rgt, rgt], axis=0)
-        t_peer = median_time(lambda lft=lft, rgt=rgt: sgbm_standard(lft, rgt, 64), repeats=3)
-        t_ours = median_time(lambda lft=lft, rgt=rgt: disparity_map(lft, rgt, 63),
-                             repeats=1, warmup=0)
+        timed = clocked({"peer": lambda lft=lft, rgt=rgt: sgbm_standard(lft, rgt, 64),
+                         "ours": lambda lft=lft, rgt=rgt: disparity_map(lft, rgt, 63)}, 3)
+        (_, t_peer, c_peer), (_, t_ours, c_ours) = timed["peer"], timed["ours"]
         rows.append([f"{factor}x ({lft.shape[0]}x{lft.shape[1]})", f"{t_ours:.2f}",
-                     f"{t_peer:.3f}", f"{t_ours / t_peer:.1f}",
-                     f"{t_ours / lft.shape[0] / lft.shape[1] * 1e6:.2f}"])
+                     f"{c_ours:.2f}", f"{t_peer:.3f}", f"{t_ours / t_peer:.2f}",
+                     f"{c_ours / c_peer:.2f}",
+                     f"{c_ours / lft.shape[0] / lft.shape[1] * 1e6:.2f}"])
     return rows
 
 
@@ -193,7 +212,8 @@ def dask_rows(left, right):
     from distributed import Client, LocalCluster
 
     lft, rgt = np.concatenate([left, left], axis=1), np.concatenate([right, right], axis=1)
-    eager, t_eager = timed(lambda: disparity_map(lft, rgt, 63, block=384))
+    (eager, t_eager, _), = clocked({"eager": lambda: disparity_map(lft, rgt, 63, block=384)},
+                                   1).values()
     rows = [["in memory, block 384", f"{t_eager:.2f}", "-"]]
 
     def same(result):
@@ -202,15 +222,17 @@ def dask_rows(left, right):
                          and np.array_equal(result.confidence, eager.confidence,
                                             equal_nan=True)) else "NO"
 
-    lazy, t_lazy = timed(lambda: disparity_map(da.from_array(lft, chunks=(256, 256, 3)),
-                                               da.from_array(rgt, chunks=(256, 256, 3)), 63,
-                                               block=384).compute(scheduler="threads"))
+    (lazy, t_lazy, _), = clocked({"lazy": lambda: disparity_map(
+        da.from_array(lft, chunks=(256, 256, 3)), da.from_array(rgt, chunks=(256, 256, 3)),
+        63, block=384).compute(scheduler="threads")}, 1).values()
     rows.append(["dask arrays, threads", f"{t_lazy:.2f}", same(lazy)])
     for workers in (1, 2):
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                           dashboard_address=None) as cluster, Client(cluster):
             disparity_map(lft[:64, :256], rgt[:64, :256], 63, chunks=64).compute()  # warm up
-            result, elapsed = timed(lambda: disparity_map(lft, rgt, 63, chunks=384).compute())
+            (result, elapsed, _), = clocked(
+                {"cluster": lambda: disparity_map(lft, rgt, 63, chunks=384).compute()},
+                1).values()
         rows.append([f"dask.distributed, {workers} worker process(es)", f"{elapsed:.2f}",
                      same(result)])
     return rows
@@ -246,13 +268,14 @@ def write_summary(ablation) -> None:
     for row in ablation:
         by_scene.setdefault(row[0], []).append(row)
     header = ["scene", "SGBM median err", "none", "lk", "moire", "tiles",
-              "default bad-2 vs SGBM", "default coverage / SGBM", "default time / SGBM"]
+              "default bad-2 vs SGBM", "default coverage / SGBM",
+              "default wall time / SGBM", "default CPU time / SGBM"]
     rows = []
     for scene, group in by_scene.items():
         peer = group[0]
         default = next(r for r in group if r[1].endswith("(default)"))
-        rows.append([scene, peer[5], *(r[5] for r in group[1:5]),
-                     f"{default[4]} vs {peer[4]}", default[3], default[8]])
+        rows.append([scene, peer[5], *(r[5] for r in group[1:4]), group[-1][5],
+                     f"{default[4]} vs {peer[4]}", default[3], default[8], default[10]])
     body = ("Median |error| (px) on the pixels both the map and SGBM cover, per refinement "
             "(columns as `refine=`, and the tile map):\n\n" + table(header, rows))
     text = STEREO_DOC.read_text(encoding="utf-8")
@@ -276,8 +299,10 @@ def headlines(ablation):
 
     return [[f"per-pixel disparity map ({scenes}): median abs error on the pixels both cover",
              f"{join(ours, 5)} px", f"OpenCV StereoSGBM {join(peers, 5)} px"],
-            ["same maps: bad-2 on the pixels both cover; time / SGBM's",
-             f"{join(ours, 4)}; {join(ours, 8)} x", f"OpenCV StereoSGBM {join(peers, 4)}"]]
+            ["same maps: bad-2 on the pixels both cover; wall time / SGBM's (two threads); "
+             "CPU time / SGBM's",
+             f"{join(ours, 4)}; {join(ours, 8)} x; {join(ours, 10)} x",
+             f"OpenCV StereoSGBM {join(peers, 4)} (one core)"]]
 
 
 def main():
@@ -285,7 +310,8 @@ def main():
         fit_confidence()
         return
     header = ["scene", "method", "coverage of GT-known", "/ SGBM", "bad-2 (common)",
-              "median abs err (common, px)", "/ SGBM", "time (s)", "/ SGBM"]
+              "median abs err (common, px)", "/ SGBM", "wall time (s)", "/ SGBM",
+              "CPU time (s)", "/ SGBM"]
     ablation, target, pooled, motorcycle = [], [], [], None
     for name in SCENES:
         rows, results, truth, base, images = scene_rows(name)
@@ -293,7 +319,7 @@ def main():
         ablation += rows
         default_row = next(r for r in rows if r[1].endswith("(default)"))
         target.append(targets_rows(name, results[DEFAULT_REFINE], truth, base,
-                                   float(default_row[-1])))
+                                   float(default_row[8]), float(default_row[10])))
         pooled.append((results[DEFAULT_REFINE], truth))
         if name == "motorcycle":
             motorcycle = images
@@ -306,12 +332,18 @@ def main():
         "Same search range for napari-moire and the peer (0 .. numDisparities - 1, "
         "numDisparities = GT max + 2 rounded up to 16). Coverage: fraction of the pixels "
         "with known ground truth that get a disparity; bad-2 and median |error| on the "
-        "pixels both napari-moire's map and SGBM's cover; times are in-process wall times, "
-        "best of 3 (the tile map: one run).",
+        "pixels both napari-moire's map and SGBM's cover. Times are in-process medians of "
+        f"{REPEATS} runs, interleaved with the peer's: wall time, and CPU time (all threads "
+        "of the process). SGBM runs on one core; napari-moire's default runs its two "
+        "matchers (left and right view, for the left-right check) and its two bands of "
+        "Moiré windows in two threads (`threads=2`), so its wall time is the time a user "
+        "waits when a second core is free, and its CPU time is the work done (the "
+        "`threads=1` row runs on one core). Both ratios are measured in the same run as "
+        "the peer.",
         "**Ablation, per scene:**\n\n" + table(header, ablation),
         f"**Targets (default, refine='{DEFAULT_REFINE}') against SGBM:**\n\n" + table(
             ["scene", "coverage / SGBM >= 0.9", "bad-2 <= SGBM", "median <= SGBM",
-             "time / SGBM <= 3"], target),
+             "wall time / SGBM <= 3 (two threads)", "CPU time / SGBM <= 3"], target),
         "**Where the default map is NaN (the four scenes pooled, share of all pixels):**"
         "\n\n" + table(["status", "share of pixels"], status_rows),
         f"**Confidence calibration (the four scenes pooled; gross error: |error| > {GROSS:g} "
@@ -323,8 +355,8 @@ def main():
         + table(["method", "pixels answered", "their median confidence",
                  "pixels with confidence >= 0.9"], beyond_rows(*motorcycle)),
         "**Growth with image size (Motorcycle tiled 1x, 2x, 4x; default map):**\n\n"
-        + table(["pixels", "napari-moire (s)", "SGBM (s)", "ratio", "us per pixel"],
-                growth_rows(*motorcycle)),
+        + table(["pixels", "napari-moire wall (s)", "napari-moire CPU (s)", "SGBM (s)",
+                 "wall / SGBM", "CPU / SGBM", "CPU us per pixel"], growth_rows(*motorcycle)),
         "**dask (Motorcycle tiled 2x wide, block 384):**\n\n"
         + table(["run", "time (s)", "identical to in-memory"], dask_rows(*motorcycle)),
     ])

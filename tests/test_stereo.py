@@ -19,6 +19,7 @@ from napari_moire.stereo import (
 from napari_moire.stereo._matcher import lr_check
 from napari_moire.stereo._refine import (
     _members,
+    fit_bands,
     fit_windows,
     moire_windows,
     prewarp,
@@ -74,19 +75,23 @@ def test_sub_pixel_disparity_per_refinement(errors):
 def test_batched_window_fit_is_the_ring_centre_fit():
     # All windows at once (sums per window) against rings.fit_ring_center per window,
     # on the same dots: the pre-warped right dots rotated by 5 degrees about the centre.
-    left, right = textured_stereo_pair(SHAPE, 12.3, seed=3)
-    warped = prewarp(right, np.full(SHAPE, 12.0, dtype=np.float32))
+    # On this pair, some left dots of several windows have more than one right dot
+    # within reach: each window must pair each with its nearest one.
+    shape = (160, 240)
+    left, right = textured_stereo_pair(shape, 20.6, seed=8)
+    warped = prewarp(right, np.full(shape, 20.0, dtype=np.float32))
     window, stride, angle = 24, 12, 5.0
     bases, base_cells = window_dots(left, (0, 0), stride, 0.04)
     partners, _ = window_dots(warped, (0, 0), stride, 0.04)
-    rows, cols = (moire_windows(0, n, n, window) for n in SHAPE)
+    rows, cols = (moire_windows(0, n, n, window) for n in shape)
     grid = (len(rows), len(cols))
     first = (rows[0] // stride, cols[0] // stride)
     residual, support, chance, n_bases, fitted = fit_windows(
         bases, base_cells, partners, first, grid, np.ones(grid, dtype=bool))
     members, dots = _members(base_cells, first, grid)
     rotation = rotation_matrix(angle)
-    for w in range(0, grid[0] * grid[1], 7):
+    chances = []
+    for w in range(grid[0] * grid[1]):
         i, j = divmod(w, grid[1])
         centre = np.array([2 * rows[i], 2 * cols[j]]) + (2 * window - 1) / 2.0
         rotated = (partners - centre) @ rotation.T + centre
@@ -96,9 +101,38 @@ def test_batched_window_fit_is_the_ring_centre_fit():
             np.testing.assert_allclose(
                 residual[w], disparity_from_fixed_point(fit.center, angle, centre), atol=1e-6)
             assert support[w] == fit.evidence.support and n_bases[w] == fit.evidence.bases
-            # The partners' density is counted on an unrotated grid: a few per cent apart.
-            assert chance[w] == pytest.approx(fit.evidence.chance, rel=0.2, abs=0.1)
-    assert np.median(residual[fitted, 1]) == pytest.approx(0.6, abs=0.05)  # 0.3 px, half px
+            chances.append((chance[w], fit.evidence.chance))
+    assert np.median(residual[fitted, 1]) == pytest.approx(1.2, abs=0.05)  # 0.6 px, half px
+    # The partners' density is counted on an unrotated grid: a few per cent apart.
+    ours, theirs = np.array(chances).T
+    assert np.mean(np.abs(ours - theirs) <= np.maximum(0.2 * theirs, 0.1)) >= 0.95  # 0.99
+
+
+def test_window_fit_in_bands_is_the_fit_of_all_windows():
+    # A window's sums do not depend on which other windows are fitted with it: bands
+    # of window rows (one thread each) give the same numbers, bit for bit.
+    left, right = textured_stereo_pair((160, 240), 7.7, seed=5)
+    warped = prewarp(right, np.full((160, 240), 7.0, dtype=np.float32))
+    bases, base_cells = window_dots(left, (0, 0), 12, 0.04)
+    partners, _ = window_dots(warped, (0, 0), 12, 0.04)
+    rows, cols = (moire_windows(0, n, n, 24) for n in (160, 240))
+    grid, first = (len(rows), len(cols)), (rows[0] // 12, cols[0] // 12)
+    eligible = np.random.default_rng(1).random(grid) < 0.9
+    whole = fit_windows(bases, base_cells, partners, first, grid, eligible)
+    assert whole[4].sum() > 0.8 * eligible.sum()  # most windows fitted: a real comparison
+    for bands in (2, 3, grid[0]):
+        for a, b in zip(fit_bands(bases, base_cells, partners, first, grid, eligible, bands),
+                        whole, strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_threads_give_the_same_map(pair, result):
+    # Two threads (the default: the left and right matchers at once, two bands of Moiré
+    # windows) against one, with several blocks and with one.
+    for block, two in ((64, result), (768, disparity_map(*pair, TOP))):
+        one = disparity_map(*pair, TOP, block=block, threads=1)
+        for name in ("disparity", "status", "confidence"):
+            np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
 
 
 def test_ring_rule_is_the_shared_acceptance_rule():
@@ -278,6 +312,8 @@ def test_inputs_are_not_modified_and_any_dtype_works(pair, result):
         (dict(lr_tolerance=0.0), ValueError),
         (dict(progress=5), TypeError),
         (dict(max_disparity=2.5), TypeError),
+        (dict(threads=0), ValueError),
+        (dict(threads=3), ValueError),
     ],
 )
 def test_bad_parameters_are_rejected(pair, kwargs, error):

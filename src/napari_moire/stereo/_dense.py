@@ -462,7 +462,7 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     left_gray, right_gray = _gray(left8), _gray(right8)
     if p.refine == "moire":
         residual, _ = yield from moire_residual(
-            left_gray, right_gray, coarse, origin, box, shape, p.window, p.density)
+            left_gray, right_gray, coarse, origin, box, shape, p.window, p.density, p.threads)
     elif p.refine == "lk":
         residual = lk_residual(left_gray, right_gray, coarse)[inner]
     else:

@@ -29,6 +29,8 @@ application to stereo vision", IJCAI 1981.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import cv2
 import numpy as np
 from scipy.spatial import cKDTree
@@ -43,7 +45,7 @@ from ..rings import (
 )
 from ._tiles import MIN_DOTS
 
-__all__ = ["LK_ITERATIONS", "LK_SIGMA", "MAX_STEP", "MOIRE_STEPS", "fit_windows",
+__all__ = ["LK_ITERATIONS", "LK_SIGMA", "MAX_STEP", "MOIRE_STEPS", "fit_bands", "fit_windows",
            "lk_residual", "moire_residual", "moire_windows", "prewarp", "ring_rule",
            "window_dots"]
 
@@ -223,13 +225,13 @@ def _members(cells, first, shape) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _candidates(bases, partners, reach):
-    """(base, base − partner) of the pairs closer than `reach` (dot units)."""
+    """(base, partner, base − partner) of the pairs closer than `reach` (dot units)."""
     if len(bases) == 0 or len(partners) == 0:
-        return np.zeros(0, np.int64), np.zeros((0, 2))
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2))
     close = cKDTree(bases).sparse_distance_matrix(cKDTree(partners), reach,
                                                   output_type="ndarray")
-    base = close["i"].astype(np.int64)
-    return base, bases[base] - partners[close["j"]]
+    base, partner = close["i"].astype(np.int64), close["j"].astype(np.int64)
+    return base, partner, bases[base] - partners[partner]
 
 
 def _expand(entry_of_dot, count_of_dot, dot):
@@ -280,7 +282,7 @@ def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TO
     offsets = np.vstack([[0.0, 0.0], NULL_OFFSETS])
     n_offsets = len(offsets)
     reach = max_step + tol + float(np.hypot(*NULL_OFFSETS.T).max())
-    base, vector = _candidates(bases, partners, reach)
+    base, partner, vector = _candidates(bases, partners, reach)
     # The (pair, offset) combinations that can hit while the residual is within max_step.
     d_row = vector[:, 0, None] - offsets[None, :, 0]
     d_col = vector[:, 1, None] - offsets[None, :, 1]
@@ -288,8 +290,10 @@ def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TO
     item, entry = _expand(entry_of_dot, count_of_dot, base[pair])
     pair, offset = pair[item], offset[item]
     on_window = window[entry]
-    # The field's combinations (offset 0) are grouped by entry: the nearest partner of each.
+    # The field's combinations (offset 0), grouped by entry (in partner order within
+    # one): the nearest partner of each.
     field = np.flatnonzero(offset == 0)
+    field = field[np.lexsort((partner[pair[field]], entry[field]))]
     f_entry, f_window = entry[field], on_window[field]
     f_row, f_col = vector[pair[field], 0], vector[pair[field], 1]
     starts = np.flatnonzero(np.r_[True, np.diff(f_entry) != 0]) if field.size else field
@@ -355,7 +359,37 @@ def _partner_density(partners, predicted, window, n_windows):
             np.bincount(window, weights=moved, minlength=n_windows) / len(shifts))
 
 
-def moire_residual(left, right, coarse, origin, box, shape, window, density):
+def fit_bands(bases, base_cells, partners, first, grid_shape, eligible, bands: int = 2):
+    """:func:`fit_windows` on `bands` bands of window rows at once, one thread each.
+
+    A window's fit reads only its own bases and the partners around them, and
+    sums them in the same order (by base, then partner) whatever other windows
+    are fitted with it, so the bands give the same numbers as one call (NumPy
+    and SciPy's k-d tree release the GIL for most of the work).
+    """
+    bounds = np.linspace(0, grid_shape[0], min(bands, grid_shape[0]) + 1).astype(int)
+    if len(bounds) <= 2:
+        return fit_windows(bases, base_cells, partners, first, grid_shape, eligible)
+    margin = 2 * (MAX_STEP * _UPSAMPLE + TOLERANCE_BETWEEN + DENSITY_WINDOW
+                  + float(np.abs(NULL_OFFSETS).max()))
+    jobs = []
+    for top, bottom in zip(bounds[:-1], bounds[1:], strict=True):
+        # Window row i holds the bases of cell rows first + i and first + i + 1.
+        band_row = base_cells[:, 0] - first[0]
+        mine = (band_row >= top) & (band_row <= bottom)
+        near = np.zeros(len(partners), dtype=bool)
+        if mine.any():
+            low, high = bases[mine, 0].min() - margin, bases[mine, 0].max() + margin
+            near = (partners[:, 0] >= low) & (partners[:, 0] <= high)
+        jobs.append((bases[mine], base_cells[mine], partners[near], (first[0] + top, first[1]),
+                     (bottom - top, grid_shape[1]), eligible[top:bottom]))
+    with ThreadPoolExecutor(max_workers=len(jobs) - 1) as pool:
+        others = [pool.submit(fit_windows, *job) for job in jobs[1:]]
+        parts = [fit_windows(*jobs[0])] + [job.result() for job in others]
+    return tuple(np.concatenate(values) for values in zip(*parts, strict=True))
+
+
+def moire_residual(left, right, coarse, origin, box, shape, window, density, threads=2):
     """Residual r (px) of each pixel of `box` by Moiré windows (a generator).
 
     `left`, `right` are float gray blocks whose ``[0, 0]`` is global pixel
@@ -364,7 +398,8 @@ def moire_residual(left, right, coarse, origin, box, shape, window, density):
     coordinates. Yields once after the dots are found (``MOIRE_STEPS`` in all);
     returns ``(residual, refined)`` for `box`: the residual (0 where no window
     around a pixel had real rings, NaN where `coarse` is NaN) and where a window
-    did. No rotation angle is needed: the fixed point of the rotated pair gives the
+    did. The windows are fitted in `threads` bands at once (:func:`fit_bands`).
+    No rotation angle is needed: the fixed point of the rotated pair gives the
     same residual at every angle (:func:`fit_windows`).
     """
     r0, c0, r1, c1 = box
@@ -387,8 +422,8 @@ def moire_residual(left, right, coarse, origin, box, shape, window, density):
                               minlength=grid.size).reshape(grid.shape)
         eligible = ((cover >= 0.5 * window * window) & (n_bases >= MIN_DOTS)
                     & (n_partners >= MIN_DOTS))
-        residual, support, chance, count, fitted = fit_windows(
-            bases, base_cells, partners, first, grid.shape, eligible)
+        residual, support, chance, count, fitted = fit_bands(
+            bases, base_cells, partners, first, grid.shape, eligible, threads)
         step = np.hypot(*residual.T) / _UPSAMPLE
         kept = fitted & ring_rule(support, chance, count) & (step <= MAX_STEP)
         grid.ravel()[kept] = residual[kept, 1] / _UPSAMPLE
