@@ -16,10 +16,10 @@ information", IEEE TPAMI 30(2), 2008.
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
-
 import cv2
 import numpy as np
+
+from ._threads import run_all
 
 __all__ = ["SGBM_BLOCK", "lr_check", "search_width", "sgbm"]
 
@@ -67,14 +67,9 @@ def sgbm(left: np.ndarray, right: np.ndarray, min_disparity: int, max_disparity:
     matchers = [_matcher(min_disparity, max_disparity, channels) for _ in range(2)]
     # The right view's map: the mirrored pair, mirrored back (disparities stay positive).
     mirrored = (np.ascontiguousarray(right[:, ::-1]), np.ascontiguousarray(left[:, ::-1]))
-    if threads > 1:
-        with ThreadPoolExecutor(max_workers=1) as pool:
-            right_job = pool.submit(_view_map, matchers[1], *mirrored, min_disparity)
-            left_map = _view_map(matchers[0], left, right, min_disparity)
-            right_map = right_job.result()
-    else:
-        left_map = _view_map(matchers[0], left, right, min_disparity)
-        right_map = _view_map(matchers[1], *mirrored, min_disparity)
+    left_map, right_map = run_all(
+        [lambda: _view_map(matchers[0], left, right, min_disparity),
+         lambda: _view_map(matchers[1], *mirrored, min_disparity)], threads)
     return left_map, right_map[:, ::-1]
 
 

@@ -29,8 +29,6 @@ application to stereo vision", IJCAI 1981.
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
-
 import cv2
 import numpy as np
 from scipy.spatial import cKDTree
@@ -43,6 +41,7 @@ from ..rings import (
     SIGNIFICANCE,
     TOLERANCE_BETWEEN,
 )
+from ._threads import run_all
 from ._tiles import MIN_DOTS
 
 __all__ = ["LK_ITERATIONS", "LK_SIGMA", "MAX_STEP", "MOIRE_STEPS", "fit_bands", "fit_windows",
@@ -381,11 +380,10 @@ def fit_bands(bases, base_cells, partners, first, grid_shape, eligible, bands: i
         if mine.any():
             low, high = bases[mine, 0].min() - margin, bases[mine, 0].max() + margin
             near = (partners[:, 0] >= low) & (partners[:, 0] <= high)
-        jobs.append((bases[mine], base_cells[mine], partners[near], (first[0] + top, first[1]),
-                     (bottom - top, grid_shape[1]), eligible[top:bottom]))
-    with ThreadPoolExecutor(max_workers=len(jobs) - 1) as pool:
-        others = [pool.submit(fit_windows, *job) for job in jobs[1:]]
-        parts = [fit_windows(*jobs[0])] + [job.result() for job in others]
+        band = (bases[mine], base_cells[mine], partners[near], (first[0] + top, first[1]),
+                (bottom - top, grid_shape[1]), eligible[top:bottom])
+        jobs.append(lambda band=band: fit_windows(*band))
+    parts = run_all(jobs, len(jobs))
     return tuple(np.concatenate(values) for values in zip(*parts, strict=True))
 
 
