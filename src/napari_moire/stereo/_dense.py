@@ -5,7 +5,7 @@ d = x_left − x_right, or NaN with the reason in a per-pixel status image:
 
 1. **Coarse match** (:mod:`._matcher`): OpenCV StereoSGBM (standard
    configuration) on the left view and on the right view, both over
-   ``min_disparity .. max_disparity``.
+   ``min_disparity .. max_disparity``, at once in two threads (``threads=2``).
 2. **Checks**: the left–right check (occluded or inconsistent pixels), the
    border where the search range leaves the image, and answers at either end of
    the search range (a truncated minimum is not an answer) become NaN.
