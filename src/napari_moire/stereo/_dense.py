@@ -654,8 +654,9 @@ def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 
         Compute lazily with dask, one task per block of this size (``block``).
     threads : {2, 1}, optional
         2: a block's left-view and right-view matchers run at the same time, in two
-        threads (OpenCV releases the GIL; each matcher uses one core); 1: one after
-        the other. The map is the same either way.
+        threads (OpenCV releases the GIL; each matcher uses one core), and so do two
+        bands of its Moiré windows; 1: one after the other. The map is the same
+        either way; the CPU time is not less (docs/stereo.md).
     tile, tile_options : optional
         The tile side and further options of ``method="tiles"``.
     progress : callable, optional
