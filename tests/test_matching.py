@@ -412,6 +412,8 @@ def test_identify_refuses_bad_galleries(tmp_path):
         identify(GALLERY[0], [GALLERY[0], GALLERY[1][:100]])
     with pytest.raises(TypeError, match="gallery"):
         identify(GALLERY[0], 42)
+    with pytest.raises(TypeError, match="progress must be a callable"):
+        identify(GALLERY[0], GALLERY, progress=5)
     with pytest.raises(ValueError, match="no image files"):
         identify(GALLERY[0], tmp_path)
     with pytest.raises(ValueError, match="not a folder"):

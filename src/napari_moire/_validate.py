@@ -361,6 +361,13 @@ def check_fraction(value, name: str) -> float:
     return value
 
 
+def check_progress(progress):
+    """`progress` unchanged if it is None or a callable ``progress(done, total)``."""
+    if progress is not None and not callable(progress):
+        raise TypeError(f"progress must be a callable progress(done, total), got {progress!r}")
+    return progress
+
+
 def check_angle(value, name: str = "angle") -> float:
     value = _check_real_scalar(value, name)
     if value == 0 or abs(value) >= 90:

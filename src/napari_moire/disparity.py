@@ -17,6 +17,7 @@ from ._validate import (
     check_int,
     check_options,
     check_positive,
+    check_progress,
     check_real,
     check_sparse,
     check_unmasked,
@@ -481,8 +482,7 @@ def measure_disparity(
     angle = check_angle(angle)
     density = check_fraction(density, "density")
     check_options(to_dots_options, TO_DOTS_OPTIONS, "measure_disparity (passed to to_dots)")
-    if progress is not None and not callable(progress):
-        raise TypeError(f"progress must be a callable progress(done, total), got {progress!r}")
+    check_progress(progress)
     extent = image_extent(left)
     if extent is not None and extent[0] * extent[1] > MAX_PIXELS:  # refuse before any work
         raise ValueError(

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import check_int, check_options
+from .._validate import check_int, check_options, check_progress
 from ._pairs import Bank, bank, features, pair_scores
 from ._pairs import probe as prepare_probe
 from ._paper import decide_paper
@@ -351,6 +351,7 @@ def identify(probe, gallery, angle: float = 3.0, *, progress=None, **options) ->
     >>> int(result.is_match.sum())
     1
     """
+    check_progress(progress)
     prepared = _prepared(gallery, image_shape(probe, "probe"), angle, options, "identify",
                          progress)
     s, names = prepared.settings, prepared.names

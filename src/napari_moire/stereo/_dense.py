@@ -40,6 +40,7 @@ from .._validate import (
     check_fraction,
     check_int,
     check_positive,
+    check_progress,
     check_real,
     image_extent,
 )
@@ -684,8 +685,7 @@ def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 
     >>> bool(result.valid.mean() > 0.6 and abs(np.median(d) - 14.4) < 0.05)
     True
     """
-    if progress is not None and not callable(progress):
-        raise TypeError(f"progress must be a callable progress(done, total), got {progress!r}")
+    check_progress(progress)
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(map(repr, METHODS))}, "
                          f"got {method!r}")

@@ -60,6 +60,7 @@ from .._validate import (
     check_fraction,
     check_int,
     check_positive,
+    check_progress,
     check_same_shape,
     check_tile,
     check_unmasked,
@@ -824,8 +825,7 @@ def tile_map(
     check_tile(tile, image_extent(left))
     p = _params(tile, min_disparity, max_disparity, angle, dots, density, sigma, average,
                 min_confidence, max_residual, upsample, max_slant)
-    if progress is not None and not callable(progress):
-        raise TypeError(f"progress must be a callable progress(done, total), got {progress!r}")
+    check_progress(progress)
     lazy = chunks is not None or _is_dask(left) or _is_dask(right)
     if labels is not None:
         return _region_map(left, right, labels, p, progress)
