@@ -560,17 +560,8 @@ def _add_match_options(parser) -> None:
                         "64 windows that hold dots)")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="napari-moire",
-        description="Disparity, depth and matching from circular Moiré patterns.",
-        epilog="Exit codes: 0 done, 2 bad input, 3 no rings found, 130 interrupted.",
-    )
-    from . import __version__
-
-    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
+def _add_demo(sub) -> None:
+    """`napari-moire demo`."""
     demo = sub.add_parser("demo", help="run the whole pipeline on bundled samples")
     demo.add_argument("--out", default="napari-moire-demo",
                       help="folder for the figure (default: %(default)s)")
@@ -579,8 +570,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--force", action="store_true", help="overwrite an existing figure")
     demo.set_defaults(run=cmd_demo)
 
-    from . import find_ring_centers, measure_disparity, to_dots
-    from .hough import ESTIMATORS, IMAGE_ESTIMATORS
+
+def _add_disparity(sub) -> None:
+    """`napari-moire disparity LEFT RIGHT`."""
+    from . import measure_disparity, to_dots
+    from .hough import ESTIMATORS
 
     disp = sub.add_parser("disparity", help="disparity of a stereo pair of image files")
     disp.add_argument("left", help="left image file: a dot image (two values, the rarer one "
@@ -599,6 +593,12 @@ def build_parser() -> argparse.ArgumentParser:
     disp.add_argument("--json", action="store_true", help="print JSON")
     disp.set_defaults(run=cmd_disparity)
 
+
+def _add_center(sub) -> None:
+    """`napari-moire center IMAGE`."""
+    from . import find_ring_centers, to_dots
+    from .hough import IMAGE_ESTIMATORS
+
     center = sub.add_parser("center", help="ring centres of a Moiré (superimposed) image file")
     center.add_argument("image", help="a dot image (two values, the rarer one marks the dots, "
                         "e.g. 0/255) or a gray image")
@@ -614,14 +614,17 @@ def build_parser() -> argparse.ArgumentParser:
     center.add_argument("--json", action="store_true", help="print JSON")
     center.set_defaults(run=cmd_center)
 
+
+def _add_disparity_map(sub) -> None:
+    """`napari-moire disparity-map LEFT RIGHT --out MAP.tif`."""
+    from .stereo import METHODS, REFINEMENTS, disparity_map
+
     dmap = sub.add_parser("disparity-map",
                           help="disparity map of a rectified stereo pair (float32 TIFF)")
     dmap.add_argument("left", help="left image file")
     dmap.add_argument("right", help="right image file")
     dmap.add_argument("--out", required=True,
                       help="output .tif: the disparity map (float32, NaN where invalid)")
-    from .stereo import METHODS, REFINEMENTS, disparity_map
-
     dmap.add_argument("--max-disparity", type=int,
                       default=_default(disparity_map, "max_disparity"),
                       help="largest disparity searched, px (default: %(default)s)")
@@ -655,6 +658,9 @@ def build_parser() -> argparse.ArgumentParser:
     dmap.add_argument("--json", action="store_true", help="print a JSON summary")
     dmap.set_defaults(run=cmd_disparity_map)
 
+
+def _add_identify(sub) -> None:
+    """`napari-moire identify PROBE GALLERY`."""
     ident = sub.add_parser("identify", help="rank a gallery folder by Moiré similarity to a "
                            "probe (CSV or JSON ranking)")
     ident.add_argument("probe", help="probe image file, or a folder of probes (ranked in "
@@ -674,6 +680,9 @@ def build_parser() -> argparse.ArgumentParser:
     ident.add_argument("--json", action="store_true", help="JSON instead of CSV")
     ident.set_defaults(run=cmd_identify)
 
+
+def _add_noise_experiment(sub) -> None:
+    """`napari-moire noise-experiment [GALLERY]`."""
     noise = sub.add_parser("noise-experiment",
                            help="the paper's Figs. 10-11: scores as a probe gets noisier")
     noise.add_argument("gallery", nargs="?", default=None,
@@ -691,12 +700,34 @@ def build_parser() -> argparse.ArgumentParser:
     noise.add_argument("--json", action="store_true", help="print the table as JSON")
     noise.set_defaults(run=cmd_noise_experiment)
 
+
+def _add_gui(sub) -> None:
+    """`napari-moire gui`."""
     from .samples import SAMPLES
 
     gui = sub.add_parser("gui", help="open napari with a sample and the pipeline widget docked")
     gui.add_argument("--sample", default="two_regions", choices=[*SAMPLES, "none"],
                      help="sample to load (default: %(default)s)")
     gui.set_defaults(run=cmd_gui)
+
+
+#: The subcommands, in the order of ``napari-moire --help``: each adds its parser.
+COMMANDS = (_add_demo, _add_disparity, _add_center, _add_disparity_map, _add_identify,
+            _add_noise_experiment, _add_gui)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="napari-moire",
+        description="Disparity, depth and matching from circular Moiré patterns.",
+        epilog="Exit codes: 0 done, 2 bad input, 3 no rings found, 130 interrupted.",
+    )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add_command in COMMANDS:
+        add_command(sub)
     return parser
 
 
