@@ -178,7 +178,8 @@ def check_same_shape(a: np.ndarray, b: np.ndarray, names=("a", "b")) -> None:
         )
 
 
-def _check_real_scalar(value, name: str) -> float:
+def check_real(value, name: str) -> float:
+    """`value` as a finite float (Python or numpy real scalar, or a 0-d array)."""
     if isinstance(value, np.ndarray) and value.ndim == 0:
         value = value[()]
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
@@ -187,11 +188,6 @@ def _check_real_scalar(value, name: str) -> float:
     if not np.isfinite(value):
         raise ValueError(f"{name} must be finite, got {value}")
     return value
-
-
-def check_real(value, name: str) -> float:
-    """`value` as a finite float (Python or numpy real scalar, or a 0-d array)."""
-    return _check_real_scalar(value, name)
 
 
 def image_extent(image) -> tuple[int, int] | None:
@@ -347,7 +343,7 @@ def check_options(options: dict, allowed, what: str) -> None:
 
 
 def check_positive(value, name: str, allow_zero: bool = False) -> float:
-    value = _check_real_scalar(value, name)
+    value = check_real(value, name)
     if value < 0 or (value == 0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"{name} must be {bound}, got {value}")
@@ -355,7 +351,7 @@ def check_positive(value, name: str, allow_zero: bool = False) -> float:
 
 
 def check_fraction(value, name: str) -> float:
-    value = _check_real_scalar(value, name)
+    value = check_real(value, name)
     if not 0 < value < 1:
         raise ValueError(f"{name} must lie strictly between 0 and 1, got {value}")
     return value
@@ -369,7 +365,7 @@ def check_progress(progress):
 
 
 def check_angle(value, name: str = "angle") -> float:
-    value = _check_real_scalar(value, name)
+    value = check_real(value, name)
     if value == 0 or abs(value) >= 90:
         raise ValueError(
             f"{name} must be a small non-zero rotation in degrees "
