@@ -39,8 +39,8 @@ SIZE = 512
 BUDGET_MS = 100.0
 PLUGIN_BUDGET_MS = 10.0
 #: The widget modules the figures rest on, besides the core.
-WIDGET_SOURCES = ["_qt/base.py", "_qt/fields.py", "_napari/layers.py", "_qt/match.py",
-                  "_qt/superimpose.py"]
+WIDGET_SOURCES = ["_qt/base.py", "_qt/fields.py", "_napari/layers.py", "_napari/match.py",
+                  "_napari/superimpose.py", "_qt/superimpose.py"]
 ANGLES = np.linspace(2.0, 8.0, 25)
 
 
@@ -122,7 +122,7 @@ def match_cost_rows():
     import tracemalloc
 
     from napari_moire import match
-    from napari_moire._qt.match import (
+    from napari_moire._napari.match import (
         BYTES_PER_ROTATION_PIXEL,
         SECONDS_PER_ROTATION_PIXEL,
         match_work,

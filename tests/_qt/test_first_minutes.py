@@ -24,9 +24,10 @@ from napari_moire import (
     random_dots,
     superimpose,
 )
-from napari_moire._qt.base import check_cancelled
+from napari_moire._napari.match import match_work
+from napari_moire._napari.steps import check_cancelled
 from napari_moire._qt.detect import DetectWidget
-from napari_moire._qt.match import MatchWidget, match_work
+from napari_moire._qt.match import MatchWidget
 from napari_moire._qt.measure import MeasureWidget
 from napari_moire._qt.pipeline import PipelineWidget
 from napari_moire._qt.superimpose import SuperimposeWidget
@@ -145,7 +146,7 @@ def test_match_checks_for_cancel_at_least_every_second_at_2048(make_napari_viewe
     ping): at 2048², a one-image comparison, no stretch between two checks lasts much
     over half a second (it was 3.4 s: the probe's rotations stacked at the end, and 2 s
     for the best candidate's Moiré)."""
-    from napari_moire._qt import match as match_module
+    from napari_moire._napari import match as match_module
 
     viewer = make_napari_viewer()
     _big_pair(viewer)
@@ -221,7 +222,7 @@ def test_widget_defaults_are_the_core_defaults(name, make_napari_viewer):
 
 
 def test_pipeline_is_measure_disparity_with_its_defaults(viewer_with):
-    from napari_moire._qt.pipeline import run_pipeline
+    from napari_moire._napari.pipeline import run_pipeline
 
     viewer = viewer_with("random_dots")
     left, right = viewer.layers["left"], viewer.layers["right"]

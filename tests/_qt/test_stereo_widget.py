@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from napari_moire import depth_from_disparity, disparity_map
-from napari_moire._qt.stereo import StereoWidget, disparity_map_layers
+from napari_moire._napari.stereo import disparity_map_layers
+from napari_moire._qt.stereo import StereoWidget
 from napari_moire.stereo import STATUS, count_steps, textured_stereo_pair
 
 DISPARITY = 14.4

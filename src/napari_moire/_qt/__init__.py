@@ -1,25 +1,33 @@
-"""napari dock widgets of napari-moire (Qt, magicgui): thin clients of the core library.
+"""napari dock widgets of napari-moire (Qt, magicgui): thin clients of :mod:`.._napari`.
 
 ``base`` is the frame every widget shares, ``fields`` its parameter fields,
 ``table`` its results table; then one module per stage (``convert``,
 ``superimpose``, ``detect``, ``measure``, ``match``, ``pipeline``, ``stereo``;
 ``explorer``, the Superimpose widget with a draggable rotation centre and live
-ring detection). Each has a plain function on layers that scripts can call (it
-returns a :class:`StageOutput`; :func:`add_outputs` puts its layers in a viewer)
-and the dock widget that runs the same steps in a worker thread (``widget.run()``;
-``widget.run_blocking()`` in scripts). What needs napari but no Qt (layers ⇄
-arrays, the layer builders of the results) is in :mod:`napari_moire._napari`.
+ring detection), each holding only its dock widget. A widget runs the steps of
+its stage in :mod:`napari_moire._napari` (the same module name there, with the
+plain function on layers that scripts call; it returns a :class:`StageOutput`,
+:func:`add_outputs` puts its layers in a viewer) in a worker thread
+(``widget.run()``; ``widget.run_blocking()`` in scripts). The stage functions are
+re-exported here for old code.
 """
 
+from .._napari.convert import convert_to_dots
+from .._napari.detect import find_centers
 from .._napari.layers import StageOutput, add_outputs
-from .convert import ConvertWidget, convert_to_dots
-from .detect import DetectWidget, find_centers
+from .._napari.match import match_layers
+from .._napari.measure import measure_layers
+from .._napari.pipeline import run_pipeline
+from .._napari.stereo import disparity_map_layers
+from .._napari.superimpose import superimpose_layers
+from .convert import ConvertWidget
+from .detect import DetectWidget
 from .explorer import ExplorerWidget
-from .match import MatchWidget, match_layers
-from .measure import MeasureWidget, measure_layers
-from .pipeline import PipelineWidget, run_pipeline
-from .stereo import StereoWidget, disparity_map_layers
-from .superimpose import SuperimposeWidget, superimpose_layers
+from .match import MatchWidget
+from .measure import MeasureWidget
+from .pipeline import PipelineWidget
+from .stereo import StereoWidget
+from .superimpose import SuperimposeWidget
 
 __all__ = [
     "ConvertWidget",

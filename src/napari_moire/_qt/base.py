@@ -12,11 +12,12 @@ A :class:`StageWidget` is a magicgui ``Container`` with
 - **Run** / **Cancel** buttons, a progress bar and a status line,
 
 and it runs its *steps* — a generator function of plain arguments that yields a
-message after each step and returns a :class:`~._layers.StageOutput` — in a
-napari ``thread_worker`` (progress also shows in napari's activity dock).
+message after each step and returns a :class:`~.._napari.layers.StageOutput`
+(:mod:`.._napari.steps`) — in a napari ``thread_worker`` (progress also shows in
+napari's activity dock).
 **Cancel** takes effect at once: the widget is free again, the run's result is
 discarded, and the worker stops at its next step boundary or the next
-:func:`check_cancelled` of a core progress callback.
+:func:`~.._napari.steps.check_cancelled` of a core progress callback.
 Input errors from the core (``ValueError`` / ``TypeError``) become napari
 notifications, never tracebacks.
 
@@ -27,7 +28,6 @@ A new widget subclasses it, passes its widgets to ``__init__`` and sets
 
 from __future__ import annotations
 
-import contextvars
 import inspect
 import json
 import os
@@ -37,12 +37,12 @@ from pathlib import Path
 from magicgui.widgets import ComboBox, Container, Label, ProgressBar, PushButton, Select
 
 from .._napari.layers import StageOutput, add_outputs, is_moire, is_output, layer_kind
+from .._napari.steps import Cancelled, cancellable, run_steps
 from .fields import core_value, form, form_fields
 from .table import ResultsTable
 
-__all__ = ["StageWidget", "Cancelled", "check_cancelled", "form_inputs", "layer_picker",
-           "layers_picker", "prefer_left", "prefer_right", "prefer_moire", "prefer_named",
-           "run_steps", "settings_dir"]
+__all__ = ["StageWidget", "form_inputs", "layer_picker", "layers_picker", "prefer_left",
+           "prefer_right", "prefer_moire", "prefer_named", "settings_dir"]
 
 #: Marker appended to the label of a parameter that differs from its default.
 CHANGED = " •"
@@ -57,48 +57,6 @@ def settings_dir() -> Path:
     import platformdirs
 
     return Path(platformdirs.user_config_dir("napari-moire"))
-
-
-# -- cancelling -----------------------------------------------------------------------------
-class Cancelled(Exception):
-    """Raised inside a worker whose run was cancelled (never reaches the user)."""
-
-
-_CANCEL: contextvars.ContextVar = contextvars.ContextVar("napari_moire_cancel", default=None)
-
-
-def check_cancelled(*_):
-    """Raise :class:`Cancelled` when the run of the calling worker was cancelled.
-
-    Its signature fits the core's ``progress(done, total)`` callbacks, so long core
-    calls stop between their own steps. Outside a widget's worker it does nothing
-    (headless code runs the steps without Qt).
-    """
-    event = _CANCEL.get()
-    if event is not None and event.is_set():
-        raise Cancelled
-
-
-def _cancellable(event, steps, arguments):
-    """`steps` run with `event` as the worker thread's cancel flag."""
-    _CANCEL.set(event)
-    generator = steps(**arguments)
-    while True:
-        check_cancelled()
-        try:
-            message = next(generator)
-        except StopIteration as stop:
-            return stop.value
-        yield message
-
-
-def run_steps(steps) -> StageOutput:
-    """Run a steps generator to the end in the calling thread; return its output."""
-    while True:
-        try:
-            next(steps)
-        except StopIteration as stop:
-            return stop.value
 
 
 # -- which layer a picker starts on ---------------------------------------------------------
@@ -462,7 +420,7 @@ class StageWidget(Container):
         total = self.step_count(arguments)
         event = threading.Event()
         worker = create_worker(
-            _cancellable, event, self.steps, arguments,
+            cancellable, event, self.steps, arguments,
             _progress={"total": total, "desc": self.title},
             _start_thread=False, _ignore_errors=True,
         )

@@ -15,7 +15,8 @@ from magicgui.widgets import CheckBox
 from .. import find_ring_centers
 from .._napari.layers import add_outputs, image_array, label_layer, layer_shape, moire_info
 from .._napari.results import ring_center_layers, ring_center_records
-from .superimpose import SuperimposeWidget, rotation_center
+from .._napari.superimpose import rotation_center
+from .superimpose import SuperimposeWidget
 
 __all__ = ["ExplorerWidget"]
 

@@ -12,21 +12,16 @@ fields of a form, at the defaults of the core function and the widget's steps.
 
 from __future__ import annotations
 
-import inspect
 import tomllib
 from functools import cache
 from importlib.resources import files
 
 from magicgui.widgets import CheckBox, ComboBox, FloatSlider, FloatSpinBox, LineEdit, SpinBox
 
-__all__ = ["core_choice", "core_defaults", "core_field", "core_value",
+from .._napari.steps import core_defaults
+
+__all__ = ["core_choice", "core_field", "core_value",
            "estimator_fields", "form", "form_fields"]
-
-
-def core_defaults(func) -> dict:
-    """Keyword defaults of `func`, by parameter name."""
-    return {name: p.default for name, p in inspect.signature(func).parameters.items()
-            if p.default is not inspect.Parameter.empty}
 
 
 def core_field(func, name: str, *, label: str, tooltip: str, minimum, maximum, step=None,

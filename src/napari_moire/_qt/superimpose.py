@@ -1,4 +1,4 @@
-"""Superimpose: two dot layers, one rotated (and shifted) onto the other (stage 2).
+"""Superimpose: the dock widget of :mod:`.._napari.superimpose` (stage 2), live.
 
 The angle slider re-renders the output layer live: the inputs' dots are cached
 (and recomputed when a layer's data is replaced or edited in place) and
@@ -12,82 +12,13 @@ import time
 
 import numpy as np
 
-from .. import Moire, superimpose, to_dots
-from .._napari.layers import StageOutput, dot_array, is_output, layer_shape, points_in_pixels
-from .._napari.results import moire_layer, moire_name
-from ..geometry import image_center
-from .base import StageWidget, run_steps
-from .fields import core_defaults
+from .. import Moire, superimpose
+from .._napari.layers import dot_array, is_output
+from .._napari.results import moire_name
+from .._napari.superimpose import rotation_center, superimpose_output, superimpose_steps
+from .base import StageWidget
 
-__all__ = ["SuperimposeWidget", "superimpose_steps", "superimpose_layers"]
-
-ANGLE = core_defaults(superimpose)["angle"]
-DENSITY = core_defaults(to_dots)["density"]
-
-
-def rotation_center(a, center_points=None) -> np.ndarray:
-    """The rotation centre in pixels of `a`: the first (selected) point, else the image centre."""
-    if center_points is None:
-        return image_center(layer_shape(a))
-    pixels = points_in_pixels(center_points, a)
-    if len(pixels) == 0:
-        raise ValueError(
-            f"the Points layer {center_points.name!r} has no points: add one where the "
-            "rotation centre should be, or set the centre to 'none' (image centre)"
-        )
-    return pixels[0]
-
-
-def _output(a, b, moire) -> StageOutput:
-    name = moire_name(a, b)
-    angle, center, shift = moire.angle, moire.center, moire.shift
-    row = {"layer": name, "angle (deg)": float(angle), "centre row": float(center[0]),
-           "centre col": float(center[1]), "shift row": float(shift[0]),
-           "shift col": float(shift[1]), "dots": int(moire.image.sum())}
-    message = (f"{name}: {b.name} rotated {angle:+.2f}° about (row {center[0]:.1f}, "
-               f"col {center[1]:.1f})")
-    return StageOutput([moire_layer(a, b, moire)], [row], moire.image, message)
-
-
-def superimpose_steps(a, b, angle: float = ANGLE, center_points=None, shift_row: float = 0.0,
-                      shift_col: float = 0.0, density: float = DENSITY):
-    """Steps of :func:`superimpose_layers` (a generator, for the widget's worker)."""
-    dots_a = dot_array(a, density)
-    dots_b = dot_array(b, density)
-    yield "dots ready"
-    center = rotation_center(a, center_points)
-    moire = Moire.from_dots(dots_a, dots_b, angle, center, (shift_row, shift_col))
-    yield "superimposed"
-    return _output(a, b, moire)
-
-
-def superimpose_layers(a, b, angle: float = ANGLE, center_points=None, shift_row: float = 0.0,
-                       shift_col: float = 0.0, density: float = DENSITY) -> StageOutput:
-    """Overlay layer `a` with layer `b` rotated by `angle` about a centre, then shifted.
-
-    Parameters
-    ----------
-    a, b : napari.layers.Image
-        Dot layers (bool, or two-valued); any other image is converted with the
-        high-pass method at `density`. Same shape.
-    angle : float
-        Rotation of `b`, degrees, counter-clockwise positive on screen.
-    center_points : napari.layers.Points, optional
-        The rotation centre is its first selected point (else its first point),
-        mapped into `a`'s pixels through world coordinates; default the image centre.
-    shift_row, shift_col : float
-        Translation of `b` after the rotation, px.
-    density : float
-        Dot density for gray inputs.
-
-    Returns
-    -------
-    StageOutput
-        One Image LayerDataTuple ``"Moiré (<a>, <b>)"`` whose metadata records the
-        angle and centre (the Find ring centres widget reads them).
-    """
-    return run_steps(superimpose_steps(a, b, angle, center_points, shift_row, shift_col,
-                                       density))
+__all__ = ["SuperimposeWidget"]
 
 
 class SuperimposeWidget(StageWidget):
@@ -179,7 +110,7 @@ class SuperimposeWidget(StageWidget):
         except (ValueError, TypeError) as exc:
             self.status.value = f"not re-rendered: {exc}"
             return None
-        output = _output(a, b, moire)
+        output = superimpose_output(a, b, moire)
         data, meta, _kind = output.layers[0]
         update = time.perf_counter()
         layer.data = data

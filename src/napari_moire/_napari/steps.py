@@ -1,0 +1,72 @@
+"""Running a stage's steps, with or without a widget: the Qt-free part of the frame.
+
+A stage is a generator function of plain arguments (its *steps*) that yields a
+message after each step and returns a :class:`~.layers.StageOutput`.
+:func:`run_steps` runs one to the end in the calling thread (the stage functions
+on layers, scripts, notebooks); a dock widget runs it in a worker through
+:func:`cancellable`, and the steps (or a core ``progress`` callback) call
+:func:`check_cancelled` to stop at once when the user presses Cancel.
+:func:`core_defaults` gives the core functions' keyword defaults, which the steps
+and the widgets' fields start from.
+"""
+
+from __future__ import annotations
+
+import contextvars
+import inspect
+
+from .layers import StageOutput
+
+__all__ = ["Cancelled", "cancellable", "check_cancelled", "core_defaults", "run_steps"]
+
+
+def core_defaults(func) -> dict:
+    """Keyword defaults of `func`, by parameter name."""
+    return {name: p.default for name, p in inspect.signature(func).parameters.items()
+            if p.default is not inspect.Parameter.empty}
+
+
+class Cancelled(Exception):
+    """Raised inside a worker whose run was cancelled (never reaches the user)."""
+
+
+_CANCEL: contextvars.ContextVar = contextvars.ContextVar("napari_moire_cancel", default=None)
+
+
+def check_cancelled(*_):
+    """Raise :class:`Cancelled` when the run of the calling worker was cancelled.
+
+    Its signature fits the core's ``progress(done, total)`` callbacks, so long core
+    calls stop between their own steps. Outside a widget's worker it does nothing
+    (headless code runs the steps without Qt).
+    """
+    event = _CANCEL.get()
+    if event is not None and event.is_set():
+        raise Cancelled
+
+
+def cancellable(event, steps, arguments):
+    """`steps` run with `event` (a ``threading.Event``) as the worker thread's cancel flag.
+
+    A generator: it yields the messages of ``steps(**arguments)`` and returns its
+    output; once `event` is set, the next step boundary or :func:`check_cancelled`
+    raises :class:`Cancelled`.
+    """
+    _CANCEL.set(event)
+    generator = steps(**arguments)
+    while True:
+        check_cancelled()
+        try:
+            message = next(generator)
+        except StopIteration as stop:
+            return stop.value
+        yield message
+
+
+def run_steps(steps) -> StageOutput:
+    """Run a steps generator to the end in the calling thread; return its output."""
+    while True:
+        try:
+            next(steps)
+        except StopIteration as stop:
+            return stop.value
