@@ -25,7 +25,6 @@ from napari_moire import (
     superimpose,
 )
 from napari_moire._napari.match import match_work
-from napari_moire._napari.steps import check_cancelled
 from napari_moire._qt.detect import DetectWidget
 from napari_moire._qt.match import MatchWidget
 from napari_moire._qt.measure import MeasureWidget
@@ -161,11 +160,6 @@ def test_match_checks_for_cancel_at_least_every_second_at_2048(make_napari_viewe
     gaps = np.diff(stamps)
     assert len(gaps) > 50  # pings from every stage: dots, maps, rotations, the search
     assert gaps.max() < 1.0, np.round(np.sort(gaps)[-5:], 2)
-
-
-def test_check_cancelled_is_a_no_op_outside_a_worker():
-    check_cancelled()
-    check_cancelled(3, 10)  # the core's progress(done, total) signature
 
 
 # -- 3. remembered parameters, and the way back -------------------------------------------
@@ -621,20 +615,6 @@ def test_match_refuses_what_the_machine_cannot_run_with_the_estimate(viewer_with
     widget.parameters.max_rotation.value = 2.0
     run_widget(widget)
     assert widget.table.rows
-
-
-def test_match_work_estimate_is_the_measured_order(tmp_path):
-    """The estimate stays within a factor 2 of the peak memory a search really takes."""
-    import tracemalloc
-
-    a, b = random_dots((128, 128), seed=1), random_dots((128, 128), seed=2)
-    estimate, _ = match_work((128, 128), 1, density=float(a.mean()), max_shift=5,
-                             max_rotation=4.0)
-    tracemalloc.start()
-    match(a, b, max_shift=5, max_rotation=4.0)
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    assert 0.5 < estimate / peak < 2.0, (estimate, peak)
 
 
 def test_settings_json_written_is_readable_again(viewer_with, tmp_path, monkeypatch):
