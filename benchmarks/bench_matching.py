@@ -360,18 +360,18 @@ def _cauchy_scaled(factor):
     return maps
 
 
-def _orientation_channels(gray, name, s):
+def _orientation_channels(gray, name, s, step=None):
     """Each kind of dot split by the local gradient: nearer horizontal or vertical."""
     smooth = ndimage.uniform_filter(np.asarray(gray, np.float64), 3)
     vertical = np.abs(ndimage.sobel(smooth, 1)) > np.abs(ndimage.sobel(smooth, 0))
-    return tuple(c & side for c in _PRODUCT["_gray_channels"](gray, name, s)
+    return tuple(c & side for c in _PRODUCT["_gray_channels"](gray, name, s, step)
                  for side in (vertical, ~vertical))
 
 
-def _multiscale_channels(gray, name, s):
+def _multiscale_channels(gray, name, s, step=None):
     """Bright and dark dots after a 3×3 and after a 7×7 mean filter."""
     coarse = dict(s.to_dots, average=7)
-    return _PRODUCT["_gray_channels"](gray, name, s) + (
+    return _PRODUCT["_gray_channels"](gray, name, s, step) + (
         as_dots(gray, name, s.density, **coarse), as_dots(-gray, name, s.density, **coarse))
 
 
