@@ -574,7 +574,7 @@ CASES = [
         write("nan.tif", np.where(GRAY > 100, GRAY, np.nan).astype(np.float32)),
         then=cli("center", "{dir}/nan.tif")), r"^exit 2: .*contains NaN or infinite values"),
     Case("napari-moire center", "random dots, no rings", with_files(
-        PNG_LEFT, then=cli("center", "{dir}/left.png")), r"^exit 3: no rings found: "),
+        PNG_LEFT, then=cli("center", "{dir}/left.png")), r"^exit 3: no rings: "),
     Case("napari-moire center", "a dot image with dark dots on white", with_files(
         write("inverted.png", ((~MOIRE) * 255).astype(np.uint8)),
         then=cli("center", "{dir}/inverted.png")), r"^exit 0: centre  row"),
@@ -589,7 +589,7 @@ CASES = [
          r"^exit 2: .*left \(64, 64\) and right \(32, 32\) must have the same shape"),
     Case("napari-moire disparity", "two unrelated images", with_files(
         PNG_LEFT, PNG_OTHER, then=cli("disparity", "{dir}/left.png", "{dir}/other.png")),
-         r"^exit 3: no rings found: "),
+         r"^exit 3: no rings: "),
     Case("napari-moire disparity", "--density 2", with_files(
         PNG_LEFT, PNG_RIGHT,
         then=cli("disparity", "{dir}/left.png", "{dir}/right.png", "--density", "2")),
@@ -602,7 +602,7 @@ CASES = [
     Case("napari-moire disparity", "2 x 2 images", with_files(
         write("tiny.png", np.array([[0, 255], [255, 0]], np.uint8)),
         then=cli("disparity", "{dir}/tiny.png", "{dir}/tiny.png")),
-         r"^exit 3: no rings found: no rings: the left image has 2 dots, at least 10 are "
+         r"^exit 3: no rings: the left image has 2 dots, at least 10 are "
          r"needed"),  # a two-valued file is a dot image: its rarer value (here a tie: 255)
     Case("napari-moire disparity", "Ctrl-C", with_files(PNG_LEFT, PNG_RIGHT, then=patched(
         "napari_moire.measure_disparity", autospec=True, side_effect=KeyboardInterrupt,

@@ -173,7 +173,7 @@ def cmd_disparity(args) -> int:
         print(f"evidence   {result.reason} ({result.estimator}); "
               f"confidence {result.confidence:.2f}")
     else:
-        print(f"no rings found: {result.reason}")
+        print(result.reason)  # "no rings: …", "ambiguous: …": what was not found, and why
     return EXIT_OK if result.found else EXIT_NO_RINGS
 
 
@@ -197,7 +197,7 @@ def cmd_center(args) -> int:
         for (r, c), s, n in zip(result.centers, result.scores, result.support, strict=True):
             print(f"centre  row {r:8.2f}  col {c:8.2f}  score {s:6.1f} lines  {n} dot pairs")
     else:
-        print(f"no rings found: {result.reason}")
+        print(result.reason)  # "no rings: …", "ambiguous: …": what was not found, and why
     return EXIT_OK if result.found else EXIT_NO_RINGS
 
 

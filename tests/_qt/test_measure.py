@@ -97,7 +97,7 @@ def test_unrelated_images_find_no_rings(viewer_with, run_widget, notifications):
     row = widget.table.rows[0]
     assert row["found"] is False and np.isnan(row["disparity"]) and row["reason"]
     assert len(viewer.layers["left disparity"].data) == 0
-    assert widget.status.value.startswith("no rings found")
+    assert widget.status.value == row["reason"] and widget.status.value.startswith("no rings")
     assert not notifications["error"]
 
 

@@ -166,7 +166,7 @@ def summarize(left, result, camera: CameraParameters | None = None, label_array=
                             for region, r in found)
         notice = ""
     else:
-        message = notice = f"no rings found: {entries[0][2].reason}"
+        message = notice = entries[0][2].reason  # it says what was not found, and why
     return rows, disparity_points(left, entries, camera, label_array), message, notice
 
 
