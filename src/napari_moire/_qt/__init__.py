@@ -12,14 +12,6 @@ plain function on layers that scripts call; it returns a :class:`StageOutput`,
 re-exported here for old code.
 """
 
-from .._napari.convert import convert_to_dots
-from .._napari.detect import find_centers
-from .._napari.layers import StageOutput, add_outputs
-from .._napari.match import match_layers
-from .._napari.measure import measure_layers
-from .._napari.pipeline import run_pipeline
-from .._napari.stereo import disparity_map_layers
-from .._napari.superimpose import superimpose_layers
 from .convert import ConvertWidget
 from .detect import DetectWidget
 from .explorer import ExplorerWidget
@@ -36,15 +28,6 @@ __all__ = [
     "MatchWidget",
     "MeasureWidget",
     "PipelineWidget",
-    "StageOutput",
     "StereoWidget",
     "SuperimposeWidget",
-    "add_outputs",
-    "convert_to_dots",
-    "disparity_map_layers",
-    "find_centers",
-    "match_layers",
-    "measure_layers",
-    "run_pipeline",
-    "superimpose_layers",
 ]
