@@ -211,3 +211,26 @@ def test_a_moire_gives_find_ring_centers_its_rotation_and_centre():
     np.testing.assert_allclose(find_ring_centers(moire, angle=3.0).centers, rings.centers)
     shifted = find_ring_centers(Moire.from_dots(dots, dots, 3.0, center, shift=(0.0, 1.0)))
     assert shifted.angle is None and shifted.rotations[0] == pytest.approx(3.0, abs=1e-9)
+
+
+def test_moire_from_points_refuses_what_is_not_points_or_a_shape():
+    good = [[1.0, 2.0]]
+    with pytest.raises(ValueError, match=r"\(N, 2\)"):
+        Moire.from_points(np.ones((3, 3)), good, (10, 10))
+    with pytest.raises(ValueError, match="finite"):
+        Moire.from_points([[np.nan, 2.0]], good, (10, 10))
+    with pytest.raises(TypeError, match="shape"):
+        Moire.from_points(good, good, 10)
+    with pytest.raises(ValueError, match="shape"):
+        Moire.from_points(good, good, (10, 10, 3))
+    assert Moire.from_points([], [[1.2, 2.7]], (10, 10)).image.sum() == 1
+
+
+def test_moire_is_read_only_and_leaves_its_inputs_writable():
+    dots, center = random_dots((32, 32), seed=1), np.array([10.0, 12.0])
+    moire = Moire.from_dots(dots, dots, 5.0, center)
+    assert dots.flags.writeable and center.flags.writeable
+    with pytest.raises(ValueError, match="read-only"):
+        moire.fixed[0, 0] = True
+    with pytest.raises(ValueError, match="read-only"):
+        moire.center[0] = 0.0

@@ -36,6 +36,7 @@ __all__ = [
     "check_upsample",
     "image_extent",
     "as_point",
+    "as_points",
     "slice_by_slice",
     "MAX_DOT_FRACTION",
     "MAX_MAGNITUDE",
@@ -399,6 +400,24 @@ def as_point(value, name: str) -> np.ndarray:
     if not np.isfinite(point).all():
         raise ValueError(f"{name} must be finite, got {value!r}")
     return point
+
+
+def as_points(value, name: str) -> np.ndarray:
+    """Return ``(row, col)`` points as a finite float array of shape (N, 2) (N may be 0)."""
+    if isinstance(value, (str, bytes)):
+        raise TypeError(f"{name} must be (N, 2) (row, col) points, got {value!r}")
+    try:
+        points = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be (N, 2) (row, col) points of numbers") from None
+    if points.size == 0:
+        return np.empty((0, 2))
+    if points.ndim != 2 or points.shape[1] != 2:
+        raise ValueError(f"{name} must be (N, 2) (row, col) points, got shape {points.shape}; "
+                         "np.argwhere(dots) gives them for a dot image")
+    if not np.isfinite(points).all():
+        raise ValueError(f"{name} must be finite: drop its NaN or infinite points first")
+    return points
 
 
 def _stack_length(value, name: str, rgb: bool) -> int | None:

@@ -15,9 +15,11 @@ import numpy as np
 from ._validate import (
     as_dot_image,
     as_point,
+    as_points,
     check_angle,
     check_real,
     check_same_shape,
+    check_shape,
     slice_by_slice,
 )
 from .geometry import image_center, rotate_points
@@ -170,7 +172,9 @@ class Moire:
         -------
         Moire
         """
-        return cls._build(_place(fixed, shape), moved, angle, center, shift)
+        shape = check_shape(shape)
+        return cls._build(_place(as_points(fixed, "fixed"), shape), as_points(moved, "moved"),
+                          angle, center, shift)
 
     @classmethod
     def _build(cls, fixed: np.ndarray, moved, angle, center, shift) -> Moire:
@@ -179,6 +183,10 @@ class Moire:
         c = image_center(fixed.shape) if center is None else as_point(center, "center")
         s = as_point(shift, "shift")
         rotated = _place(rotate_points(moved, angle, c) + s, fixed.shape)
+        # read-only copies (never the caller's arrays): `image` is computed from them once
+        fixed, c, s = fixed.copy(), c.copy(), s.copy()
+        for array in (fixed, rotated, c, s):
+            array.flags.writeable = False
         return cls(fixed=fixed, rotated=rotated, angle=angle, center=c, shift=s)
 
     @cached_property

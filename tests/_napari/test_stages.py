@@ -52,6 +52,18 @@ def test_cancellable_stops_at_the_next_boundary_or_check():
     assert stopped == [0, 1, 2]
 
 
+def test_a_cancelled_run_leaves_no_flag_on_its_thread():
+    """A pool thread runs other work after a cancelled run: its check must not fire."""
+    event = threading.Event()
+    run = cancellable(event, _steps, {"n": 5})
+    next(run)
+    event.set()
+    with pytest.raises(Cancelled):
+        next(run)
+    check_cancelled()  # the same thread, outside the run: nothing to cancel
+    assert run_steps(cancellable(threading.Event(), _steps, {"n": 2})) == "done"
+
+
 def test_match_work_estimate_is_the_measured_order():
     """The estimate stays within a factor 2 of the peak memory a search really takes."""
     a, b = random_dots((128, 128), seed=1), random_dots((128, 128), seed=2)

@@ -9,12 +9,13 @@ estimates what a search costs before it starts.
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 
 from .. import identify, match
 from ..matching._pairs import features
 from ..matching._settings import rotation_steps, settings
 from ..matching.score import image_shape
-from ..superimpose import rotate_dots
+from ..superimpose import superimpose
 from .layers import StageOutput, image_array
 from .results import best_candidate_layer
 from .steps import check_cancelled, core_defaults, run_steps
@@ -65,11 +66,12 @@ def best_moire(probe, candidate, angle: float, options: dict):
     """``match(probe, candidate, angle, **options).moire`` without the search: the
     probe's dots and the candidate's rotated by `angle` about the image centre (the
     ranking has compared them already; a second search would hold Cancel up)."""
-    s = settings(image_shape(probe, "probe"), angle, **options)
+    # the dots only: not the half-size ones the score also uses
+    s = replace(settings(image_shape(probe, "probe"), angle, **options), coarse=None)
     a = features(probe, "probe", s, check_cancelled).dots
     check_cancelled()
     b = features(candidate, "candidate", s, check_cancelled).dots
-    return a | rotate_dots(b, angle, s.center)
+    return superimpose(a, b, angle, s.center)
 
 
 def _with_layer_names(exc, probe, candidates, images, angle, options):

@@ -52,14 +52,18 @@ def cancellable(event, steps, arguments):
     output; once `event` is set, the next step boundary or :func:`check_cancelled`
     raises :class:`Cancelled`.
     """
-    _CANCEL.set(event)
     generator = steps(**arguments)
     while True:
-        check_cancelled()
+        # the flag is the thread's only while a step runs: a generator has no context
+        # of its own, and a pool thread runs other work between the steps and after
+        token = _CANCEL.set(event)
         try:
+            check_cancelled()
             message = next(generator)
         except StopIteration as stop:
             return stop.value
+        finally:
+            _CANCEL.reset(token)
         yield message
 
 

@@ -3,7 +3,7 @@
 The map (:func:`napari_moire.disparity_map`) is one image layer over the left
 image (turbo, NaN transparent), with its confidence and, given a camera, the
 depth in the baseline's unit as further image layers placed like it. The steps
-yield once per block (and row of Moiré windows), so a widget's worker can show
+yield per block (its matcher, its Moiré dots), so a widget's worker can show
 progress and stop at the next step.
 """
 
@@ -31,7 +31,7 @@ def disparity_map_steps(left, right, max_disparity: int = DMAP["max_disparity"],
     """Steps of :func:`disparity_map_layers` (a generator, for the widget's worker).
 
     Yields one message per step of :func:`napari_moire.stereo.iter_disparity_map`
-    (a block's matcher, a row of Moiré windows) after "images read".
+    (a block's matcher, its Moiré dots) after "images read".
     """
     camera = camera_from(focal_px, baseline, doffs, unit)
     left_image, right_image = image_array(left), image_array(right)

@@ -39,7 +39,7 @@ def superimpose_output(a, b, moire) -> StageOutput:
            "shift col": float(shift[1]), "dots": int(moire.image.sum())}
     message = (f"{name}: {b.name} rotated {angle:+.2f}° about (row {center[0]:.1f}, "
                f"col {center[1]:.1f})")
-    return StageOutput([moire_layer(a, b, moire)], [row], moire.image, message)
+    return StageOutput([moire_layer(a, b, moire)], [row], moire, message)
 
 
 def superimpose_steps(a, b, angle: float = ANGLE, center_points=None, shift_row: float = 0.0,
@@ -77,7 +77,8 @@ def superimpose_layers(a, b, angle: float = ANGLE, center_points=None, shift_row
     -------
     StageOutput
         One Image LayerDataTuple ``"Moiré (<a>, <b>)"`` whose metadata records the
-        angle and centre (the Find ring centres widget reads them).
+        angle and centre (the Find ring centres widget reads them); its ``result`` is
+        the :class:`~napari_moire.Moire`.
     """
     return run_steps(superimpose_steps(a, b, angle, center_points, shift_row, shift_col,
                                        density))

@@ -6,7 +6,7 @@ A :class:`StageWidget` is a magicgui ``Container`` with
   the layer a user means: the selected layer if it fits, else the newest layer of
   the right kind, and follows the layer list until the user picks one),
 - parameters whose defaults come from the core functions' signatures
-  (:mod:`._fields`), remembered between runs and sessions (a small JSON file per
+  (:mod:`.fields`), remembered between runs and sessions (a small JSON file per
   widget in the user's config folder), with **Reset to defaults** and a ``•``
   after the label of every value that differs from its default,
 - **Run** / **Cancel** buttons, a progress bar and a status line,
@@ -23,7 +23,7 @@ notifications, never tracebacks.
 
 A new widget subclasses it, passes its widgets to ``__init__`` and sets
 ``steps``; override :meth:`arguments` to translate widget values. A widget with a
-``table`` attribute (a :class:`~._table.ResultsTable`) gets its rows filled.
+``table`` attribute (a :class:`~.table.ResultsTable`) gets its rows filled.
 """
 
 from __future__ import annotations

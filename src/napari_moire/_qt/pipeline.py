@@ -14,7 +14,7 @@ class PipelineWidget(StageWidget):
     """Dock widget for first-time users: pick the pair, press Run, read the table."""
 
     title = "Moiré pipeline"
-    n_steps = 5
+    n_steps = 4
     steps = staticmethod(pipeline_steps)
     form = "pipeline"
     core = measure_disparity

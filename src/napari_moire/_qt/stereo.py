@@ -2,7 +2,7 @@
 
 The 3-D view opens in a viewer of its own (**Open 3-D view**), so the 2-D view
 keeps its dimensions: no hidden 3-D layer adds a slider to it. The computation
-runs block by block (and row of Moiré windows by row) in a worker: each step
+runs block by block (a block's matcher, its Moiré dots) in a worker: each step
 advances the widget's progress bar, made on the GUI thread, and Cancel stops at
 the next step (well under a second).
 """

@@ -288,7 +288,7 @@ def bank(items, s: Settings, on_image=None) -> Bank:
             stack.transpose(3, 0, 1, 2, 4).reshape(rows, n * len(kept), kinds * cols)))
     coarse = None
     if s.coarse is not None and all(f.coarse is not None for f in items):
-        coarse = bank([f.coarse for f in items], s.coarse)
+        coarse = bank([f.coarse for f in items], s.coarse, on_image)
     return Bank(items, np.array(chance, dtype=np.float64), tuple(blocks), len(kept), coarse)
 
 
