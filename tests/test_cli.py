@@ -221,7 +221,10 @@ def test_ctrl_c_ends_with_one_line_and_exit_130(tmp_path):
 
     command = [sys.executable, "-m", "napari_moire.cli", "demo", "--seeds", "50",
                "--out", str(tmp_path / "demo")]
-    run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # a shell without job control starts background jobs with SIGINT ignored, which
+    # Python would keep: give the command the default a terminal gives it
+    run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert run.stdout.readline().startswith("napari-moire demo:")  # it is working
     time.sleep(0.5)
     run.send_signal(signal.SIGINT)

@@ -74,7 +74,8 @@ def test_no_images_are_bundled():
     """The samples are made at run time; no face database is redistributed."""
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     assert config["packages"] == [p for p in config["packages"] if "sample_data" not in p]
-    assert config["package-data"] == {"napari_moire": ["napari.yaml"]}
+    assert config["package-data"] == {"napari_moire": ["napari.yaml"],
+                                      "napari_moire._qt": ["forms.toml"]}
     assert [p.name for p in (ROOT / "sample_data").iterdir()] == ["README.md"]
 
 
