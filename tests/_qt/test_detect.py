@@ -84,3 +84,20 @@ def test_impossible_window_is_reported(viewer_with, run_widget, notifications):
     run_widget(widget)
     assert "window" in notifications["error"][0]
     assert len(viewer.layers) == 1
+
+
+def test_a_superimposed_layer_gives_its_angle(viewer_with, run_widget):
+    viewer = viewer_with("two_regions")
+    run_widget(SuperimposeWidget(viewer))
+    layer = viewer.layers["Moiré (left, right)"]
+    angle = layer.metadata["napari_moire"]["angle"]
+    widget = DetectWidget(viewer)
+    widget.inputs.moire.value = layer
+    widget.parameters.max_centers.value = 2
+    assert widget.parameters.angle.value == 0.0  # "known angle" left at unknown
+    run_widget(widget)
+    expected = find_ring_centers(layer.data.astype(bool), 2, angle=angle)
+    fitted = find_ring_centers(layer.data.astype(bool), 2)
+    assert not np.allclose(expected.centers, fitted.centers)  # the angle changes the answer
+    np.testing.assert_array_equal(viewer.layers["Moiré (left, right) ring centres"].data,
+                                  expected.centers)

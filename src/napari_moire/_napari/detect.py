@@ -25,10 +25,13 @@ def find_centers_steps(moire, window: int = DETECT["window"],
     """Steps of :func:`find_centers` (a generator, for the widget's worker)."""
     dots = dot_array(moire, density)
     superimposed, problem = moire_info(moire)
+    angle = None if angle == 0 else angle
+    if angle is None and superimposed is not None:
+        angle = superimposed["angle"]
     yield "dots ready"
     rings = find_ring_centers(dots, max_centers, window=window, angle_step=angle_step,
-                              smoothing=smoothing, threshold=threshold,
-                              angle=None if angle == 0 else angle, estimator=estimator)
+                              smoothing=smoothing, threshold=threshold, angle=angle,
+                              estimator=estimator)
     yield "ring centres found"
     rows = ring_center_records(rings, superimposed)
     if rings.found:
@@ -63,7 +66,8 @@ def find_centers(moire, window: int = DETECT["window"], angle_step: float = DETE
         (px, degrees, px, lines, count), with its defaults (`threshold` None: the
         estimator's).
     angle : float, optional
-        The rotation that made the image, degrees; None or 0 = unknown (fitted).
+        The rotation that made the image, degrees; None or 0 = the angle the layer's
+        Superimpose record gives, else unknown (fitted).
     density : float, optional
         Dot density for a gray layer.
     estimator : str, optional
