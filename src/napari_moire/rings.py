@@ -29,6 +29,8 @@ References
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -117,7 +119,9 @@ class DotPairing:
 
     bases: np.ndarray
     partners: np.ndarray
-    tree: cKDTree
+    #: A k-d tree of the partners; None to build it when a search first needs it (bool
+    #: inputs are searched on their lattice, and need it for ties only).
+    tree: cKDTree | None
     base_index: np.ndarray | None = None
     tolerance: float = TOLERANCE_BETWEEN
     #: With bases and partners on whole pixels: the partners before their rotation, the
@@ -132,7 +136,12 @@ class DotPairing:
     @classmethod
     def between(cls, bases: np.ndarray, partners: np.ndarray, unrotated=None) -> DotPairing:
         """Pair each of `bases` with one of `partners` (the rotated image's dots)."""
-        return cls(bases, partners, cKDTree(partners), unrotated=unrotated)
+        return cls(bases, partners, None, unrotated=unrotated)
+
+    @cached_property
+    def search_tree(self) -> cKDTree:
+        """The k-d tree of the partners (:attr:`tree`, or built on first use)."""
+        return cKDTree(self.partners) if self.tree is None else self.tree
 
     @cached_property
     def lattice(self):
@@ -141,7 +150,8 @@ class DotPairing:
         if self.unrotated is None or self.base_index is not None:
             return None
         points, rotation, center = self.unrotated
-        if len(points) == 0 or np.any(points % 1) or np.any(self.bases % 1):
+        if len(points) == 0 or len(self.bases) == 0 or np.any(points % 1) \
+                or np.any(self.bases % 1):
             return None
         cells = points.astype(np.int64)
         origin = cells.min(axis=0) - LATTICE_BORDER
@@ -164,6 +174,19 @@ class DotPairing:
         return flat[order], order
 
     @cached_property
+    def base_cells(self) -> np.ndarray:
+        """The bases' cells on the :attr:`lattice` image (``(row, col)``, int64)."""
+        return self.bases.astype(np.int64) - self.lattice[1]
+
+    @cached_property
+    def base_flat(self):
+        """The bases' flat cells on the :attr:`lattice` image, and the least and the
+        greatest of their ``(row, col)`` cells."""
+        cells = self.base_cells
+        flat = cells[:, 0] * self.lattice[0].shape[1] + cells[:, 1]
+        return flat, cells.min(axis=0), cells.max(axis=0)
+
+    @cached_property
     def extent(self):
         """The least and the greatest ``(row, col)`` of the partners."""
         return self.partners.min(axis=0), self.partners.max(axis=0)
@@ -175,7 +198,7 @@ class DotPairing:
 
     def find(self, predicted: np.ndarray, tol: float, subset=slice(None)):
         """Mask of bases (in `subset`) with a partner within `tol`, and the partners."""
-        dist, idx = self.tree.query(predicted, distance_upper_bound=tol)
+        dist, idx = self.search_tree.query(predicted, distance_upper_bound=tol)
         ok = np.isfinite(dist)
         if self.base_index is not None:
             ok &= idx != self.base_index[subset]
@@ -315,7 +338,7 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
         # Within one image a dot moved by less than MIN_DISPLACEMENT lands on its own
         # clump (edge dots are neighbours): no evidence of a rotation either way.
         moved = np.hypot(displacement[:, 0], displacement[:, 1]) >= MIN_DISPLACEMENT
-        pairing = DotPairing(bases[moved], pairing.partners, pairing.tree,
+        pairing = DotPairing(bases[moved], pairing.partners, pairing.search_tree,
                              pairing.base_index[moved], pairing.tolerance)
         bases, displacement = pairing.bases, displacement[moved]
         if len(bases) == 0:
@@ -368,7 +391,7 @@ def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
     if stencil is None:
         return None
     image, origin = pairing.lattice[:2]
-    m, _ = stencil
+    m = stencil[0]
     lo = m.min(axis=0)
     m = m - lo  # within [0, LATTICE_BORDER) of lo in each coordinate
     offsets = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
@@ -390,9 +413,10 @@ def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
 
 def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     """The partner offsets m = p − r (whole pixels) within `tol` of the field's
-    disparity δ on the pairing's lattice, nearest first, and their distances to δ;
-    None when the pairing has no lattice, the field is not its rotation (to 1e-12),
-    or a lattice point lies within 1e-9 px of `tol`."""
+    disparity δ on the pairing's lattice, nearest first, their distances to δ, and
+    the groups of equal distances (within 1e-9) they fall in; None when the pairing
+    has no lattice, the field is not its rotation (to 1e-12), or a lattice point lies
+    within 1e-9 px of `tol`."""
     lattice = pairing.lattice
     if lattice is None:
         return None
@@ -401,15 +425,25 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
         return None
     q = np.asarray(center, dtype=np.float64) - c
     delta = q - np.linalg.solve(rotation, q)
-    lo, hi = np.floor(delta - tol).astype(np.int64), np.ceil(delta + tol).astype(np.int64)
-    rows, cols = np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1)
-    m = np.column_stack([np.repeat(rows, len(cols)), np.tile(cols, len(rows))])
-    dist = np.hypot(m[:, 0] - delta[0], m[:, 1] - delta[1])
+    d0, d1 = float(delta[0]), float(delta[1])
+    lo0, lo1 = math.floor(d0 - tol), math.floor(d1 - tol)
+    m = _box(math.ceil(d0 + tol) - lo0 + 1, math.ceil(d1 + tol) - lo1 + 1) + (lo0, lo1)
+    dist = np.hypot(m[:, 0] - d0, m[:, 1] - d1)
     if (np.abs(dist - tol) < 1e-9).any():
         return None
-    within = dist <= tol
-    order = np.argsort(dist[within], kind="stable")
-    return m[within][order], dist[within][order]
+    within = np.flatnonzero(dist <= tol)
+    order = within[np.argsort(dist[within], kind="stable")]
+    dist = dist[order]
+    group = np.concatenate([[0], np.cumsum(np.diff(dist) >= 1e-9)])
+    return m[order], dist, group
+
+
+@functools.cache
+def _box(rows: int, cols: int) -> np.ndarray:
+    """The ``(row, col)`` cells of a rows × cols box from (0, 0), row-major (read-only)."""
+    box = np.column_stack([np.repeat(np.arange(rows), cols), np.tile(np.arange(cols), rows)])
+    box.flags.writeable = False
+    return box
 
 
 _EYE = np.eye(2)
@@ -432,26 +466,28 @@ def _lattice_partners(pairing: DotPairing, center, matrix, tol: float, predicted
     stencil = None if index is None else _lattice_stencil(pairing, center, matrix, tol)
     if stencil is None:
         return None
-    m, dist = stencil
-    image, origin = pairing.lattice[:2]
+    m, _, group = stencil
+    image = pairing.lattice[0]
     rows, cols = image.shape
-    cell = pairing.bases[subset].astype(np.int64) - origin
-    r0 = cell[:, :1] - m[:, 0]
-    r1 = cell[:, 1:] - m[:, 1]
-    valid = (r0 >= 0) & (r0 < rows) & (r1 >= 0) & (r1 < cols)
-    flat = np.where(valid, r0 * cols + r1, 0)
-    held = valid & image.ravel()[flat]
+    flat, low, high = pairing.base_flat
+    if (low - m.max(axis=0) >= 0).all() and (high - m.min(axis=0) < (rows, cols)).all():
+        r0 = flat[subset][:, None] - (m[:, 0] * cols + m[:, 1])
+    else:  # cells beyond the image are clipped onto its empty border
+        cell = pairing.base_cells[subset]
+        r0 = np.clip(cell[:, :1] - m[:, 0], 0, rows - 1)
+        r0 *= cols
+        r0 += np.clip(cell[:, 1:] - m[:, 1], 0, cols - 1)
+    held = image.ravel()[r0]
     first = np.argmax(held, axis=1)
-    at = np.arange(len(flat))
+    at = np.arange(len(r0))
     cells, order = index
-    rank = np.minimum(np.searchsorted(cells, flat[at, first]), len(cells) - 1)
+    rank = np.minimum(np.searchsorted(cells, r0[at, first]), len(cells) - 1)
     chosen = np.where(held[at, first], order[rank], -1)
-    ties = np.diff(dist) < 1e-9
-    if ties.any():
-        group = np.concatenate([[0], np.cumsum(~ties)])
+    if group[-1] < len(group) - 1:  # some distances tie
         tied = np.count_nonzero(held & (group == group[first][:, None]), axis=1) > 1
-        if tied.any():
-            near, idx = pairing.tree.query(predicted[tied], distance_upper_bound=tol)
+        tied = np.flatnonzero(tied)
+        if len(tied):
+            near, idx = pairing.search_tree.query(predicted[tied], distance_upper_bound=tol)
             chosen[tied] = np.where(np.isfinite(near), idx, -1)
     return chosen >= 0, pairing.partners[chosen]
 
@@ -622,7 +658,7 @@ def fit_rotation_fields(pairing: DotPairing, centers, matrix, iterations: int = 
         pairs = {j: _lattice_partners(pairing, qs[j], m, tol, predicted[j]) for j in active}
         searched = [j for j in active if pairs[j] is None]
         if searched:
-            dist, idx = pairing.tree.query(np.concatenate([predicted[j] for j in searched]),
+            dist, idx = pairing.search_tree.query(np.concatenate([predicted[j] for j in searched]),
                                            distance_upper_bound=tol)
             found = np.isfinite(dist).reshape(len(searched), n)
             partner = pairing.partners[np.minimum(idx, len(pairing.partners) - 1)]
@@ -754,7 +790,7 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
     side = 2 * reach + 1
     counts = np.zeros((side, side))
     if len(bases) and len(partners):
-        cells = _offsets_by_fft(bases, partners, reach)
+        cells = _whole_pixel_offsets(bases, partners, reach)
         if cells is None:
             cells = np.zeros(side * side, dtype=np.int64)
             for pairs in _pair_cells(bases, partners, reach):
@@ -764,37 +800,82 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
     return OffsetVotes(counts, reach)
 
 
+#: Rough costs (ns) of the three ways to the offset histogram of whole-pixel dots, per
+#: gathered window cell, per enumerated pair, and per FFT cell and doubling (2-core Xeon):
+#: :func:`offset_votes` takes the cheapest; all three count exactly.
+WINDOW_COST, PAIR_COST, FFT_COST = 0.15, 50.0, 1.5
 #: Largest grid (cells) whose offset histogram :func:`_offsets_by_fft` computes: its
 #: float32 transforms then count exactly (rounding error < 0.05 with at most 3000
-#: bases) in about 35 bytes per cell.
+#: bases) in about 16 bytes per cell.
 FFT_CELLS = 2**19
+#: Bytes of partner windows gathered at once by :func:`_offsets_by_windows`.
+WINDOW_CHUNK = 2**18
 
 
-def _offsets_by_fft(bases: np.ndarray, partners: np.ndarray, reach: int):
-    """The histogram of the offsets ``base − partner`` within ``[−reach, reach]``, by
-    the cross-correlation of the two dot images, when the dots lie on whole pixels,
-    the grid has at most :data:`FFT_CELLS` cells and it is cheaper than enumerating
-    the pairs; else None."""
+def _whole_pixel_offsets(bases: np.ndarray, partners: np.ndarray, reach: int):
+    """The histogram of the offsets ``base − partner`` within ``[−reach, reach]`` (flat,
+    row-major) when the dots lie on whole pixels, by the cheapest of windows, the FFT
+    and the pairs; None for sub-pixel dots (the pairs then)."""
     if np.any(bases % 1) or np.any(partners % 1):
         return None
     lo = np.minimum(bases.min(axis=0), partners.min(axis=0)).astype(np.int64)
     extent = np.maximum(bases.max(axis=0), partners.max(axis=0)).astype(np.int64) - lo + 1
+    side = 2 * reach + 1
+    windows = float(len(bases)) * side * side
     # Lags up to ± reach do not wrap around a grid of extent + reach.
     grid = tuple(sfft.next_fast_len(int(n) + reach, real=True) for n in extent)
-    pairs = len(bases) * len(partners) * (2 * reach + 1) ** 2 / float(np.prod(extent))
-    if np.prod(grid) > FFT_CELLS or np.prod(grid) > 8 * pairs:
-        return None
+    cells = float(np.prod(grid))
+    costs = {"windows": WINDOW_COST * windows,
+             "pairs": PAIR_COST * windows * len(partners) / float(np.prod(extent)),
+             "fft": FFT_COST * cells * np.log2(cells) if cells <= FFT_CELLS else np.inf}
+    way = min(costs, key=costs.get)
+    if way == "fft":
+        return _offsets_by_fft(bases - lo, partners - lo, reach, grid)
+    if way == "windows":
+        return _offsets_by_windows(bases - lo, partners - lo, reach, extent)
+    counts = np.zeros(side * side, dtype=np.int64)
+    for pairs in _pair_cells(bases, partners, reach):
+        counts += np.bincount(pairs, minlength=side * side)
+    return counts
 
-    def image(points):
-        cells = points.astype(np.int64) - lo
-        flat = np.bincount(cells[:, 0] * grid[1] + cells[:, 1], minlength=grid[0] * grid[1])
-        return flat.reshape(grid).astype(np.float32)
 
-    spectrum = sfft.rfft2(image(bases))
-    spectrum *= np.conj(sfft.rfft2(image(partners)))
-    correlation = sfft.irfft2(spectrum, grid)  # [o] = pairs with base − partner = o
+def _count_image(points: np.ndarray, shape, dtype) -> np.ndarray:
+    """Points (whole pixels, within `shape`) counted per pixel."""
+    cells = points.astype(np.int64)
+    image = np.zeros(shape, dtype=dtype)
+    image[cells[:, 0], cells[:, 1]] = 1
+    if np.count_nonzero(image) < len(cells):  # a pixel holds several points
+        image = np.zeros(shape, dtype=np.result_type(dtype, np.int32))
+        np.add.at(image, (cells[:, 0], cells[:, 1]), 1)
+    return image
+
+
+def _offsets_by_fft(bases: np.ndarray, partners: np.ndarray, reach: int, grid):
+    """The offset histogram of whole-pixel dots (from (0, 0)) by the cross-correlation
+    of the two dot images on a `grid` of at least their extent + `reach`."""
+    spectrum = sfft.rfft2(_count_image(bases, grid, np.float32))
+    spectrum *= np.conj(sfft.rfft2(_count_image(partners, grid, np.float32)))
+    correlation = sfft.irfft2(spectrum, grid, overwrite_x=True)  # [o]: base − partner = o
     lags = np.arange(-reach, reach + 1)
     return np.rint(correlation[np.ix_(lags % grid[0], lags % grid[1])]).astype(np.int64).ravel()
+
+
+def _offsets_by_windows(bases: np.ndarray, partners: np.ndarray, reach: int, extent):
+    """The offset histogram of whole-pixel dots (from (0, 0), within `extent`): the
+    partners in the window of ``2 reach + 1`` px about each base, summed over the bases."""
+    side = 2 * reach + 1
+    image = _count_image(partners + reach, tuple(np.asarray(extent) + 2 * reach), np.uint8)
+    # windows[b] holds the partners at b − reach … b + reach: offset reach − k at [k].
+    windows = np.lib.stride_tricks.sliding_window_view(image, (side, side))
+    at = bases.astype(np.int64)
+    # Sums of up to 255 windows of single partners fit the bytes (the fastest sum).
+    step = int(np.clip(WINDOW_CHUNK // (side * side * image.itemsize), 1, 255))
+    total = np.uint8 if image.dtype == np.uint8 else np.int64
+    counts = np.zeros((side, side), dtype=np.int64)
+    for s in range(0, len(at), step):
+        counts += np.add.reduce(windows[at[s:s + step, 0], at[s:s + step, 1]], axis=0,
+                                dtype=total)
+    return counts[::-1, ::-1].ravel()
 
 
 #: Candidate pairs handled at once by :func:`_pair_cells` (bounds its memory).
