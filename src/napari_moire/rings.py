@@ -146,7 +146,7 @@ class DotPairing:
     @cached_property
     def lattice(self):
         """The unrotated partners as a bool image with an empty border, its ``(row, col)``
-        origin, and A and c; None unless bases and partners lie on whole pixels."""
+        origin, A, c and A⁻¹; None unless bases and partners lie on whole pixels."""
         if self.unrotated is None or self.base_index is not None:
             return None
         points, rotation, center = self.unrotated
@@ -157,7 +157,7 @@ class DotPairing:
         origin = cells.min(axis=0) - LATTICE_BORDER
         image = np.zeros(tuple(cells.max(axis=0) - origin + LATTICE_BORDER + 1), dtype=bool)
         image[cells[:, 0] - origin[0], cells[:, 1] - origin[1]] = True
-        return image, origin, rotation, center
+        return image, origin, rotation, tuple(center.tolist()), np.linalg.inv(rotation).tolist()
 
     @cached_property
     def lattice_index(self):
@@ -394,7 +394,7 @@ def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
     m = stencil[0]
     lo = m.min(axis=0)
     m = m - lo  # within [0, LATTICE_BORDER) of lo in each coordinate
-    offsets = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
+    offsets = _FIELD_AND_NULLS
     # The cell p − k − lo of every (null, base); its stencil cells lie up to 4 before it.
     # Cell x has a partner when any of x − m holds one: the image dilated by the stencil,
     # which is empty within LATTICE_BORDER of its edges, where cells beyond it are clipped.
@@ -403,11 +403,15 @@ def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
     anchor = (LATTICE_BORDER - 1, LATTICE_BORDER - 1)
     paired = cv2.dilate(image.view(np.uint8), stencil, anchor=anchor)
     rows, cols = image.shape
-    cell = pairing.bases.astype(np.int64) - origin - lo
-    x0 = np.clip(cell[:, 0] - offsets[:, :1], 0, rows - 1)
-    x1 = np.clip(cell[:, 1] - offsets[:, 1:], 0, cols - 1)
-    x0 *= cols
-    x0 += x1
+    flat, low, high = pairing.base_flat
+    if (low - lo - offsets.max(axis=0) >= 0).all() and \
+            (high - lo - offsets.min(axis=0) < (rows, cols)).all():
+        x0 = flat - (offsets[:, :1] * cols + offsets[:, 1:] + (lo[0] * cols + lo[1]))
+    else:
+        cell = pairing.base_cells - lo
+        x0 = np.clip(cell[:, 0] - offsets[:, :1], 0, rows - 1)
+        x0 *= cols
+        x0 += np.clip(cell[:, 1] - offsets[:, 1:], 0, cols - 1)
     return np.count_nonzero(paired.ravel()[x0], axis=1).astype(np.float64)
 
 
@@ -420,12 +424,12 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     lattice = pairing.lattice
     if lattice is None:
         return None
-    rotation, c = lattice[2:]
+    rotation, c, inverse = lattice[2:]
     if not np.abs(np.asarray(matrix, dtype=np.float64) + _EYE - rotation).max() <= 1e-12:
         return None
-    q = np.asarray(center, dtype=np.float64) - c
-    delta = q - np.linalg.solve(rotation, q)
-    d0, d1 = float(delta[0]), float(delta[1])
+    q0, q1 = float(center[0]) - c[0], float(center[1]) - c[1]
+    d0 = q0 - (inverse[0][0] * q0 + inverse[0][1] * q1)
+    d1 = q1 - (inverse[1][0] * q0 + inverse[1][1] * q1)
     lo0, lo1 = math.floor(d0 - tol), math.floor(d1 - tol)
     m = _box(math.ceil(d0 + tol) - lo0 + 1, math.ceil(d1 + tol) - lo1 + 1) + (lo0, lo1)
     dist = np.hypot(m[:, 0] - d0, m[:, 1] - d1)
@@ -434,7 +438,8 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     within = np.flatnonzero(dist <= tol)
     order = within[np.argsort(dist[within], kind="stable")]
     dist = dist[order]
-    group = np.concatenate([[0], np.cumsum(np.diff(dist) >= 1e-9)])
+    group = np.zeros(len(dist), dtype=np.int64)
+    np.cumsum(np.diff(dist) >= 1e-9, out=group[1:])
     return m[order], dist, group
 
 
@@ -447,6 +452,8 @@ def _box(rows: int, cols: int) -> np.ndarray:
 
 
 _EYE = np.eye(2)
+#: The field's own offset (0, 0) and the nulls', as whole pixels.
+_FIELD_AND_NULLS = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
 
 
 def _lattice_partners(pairing: DotPairing, center, matrix, tol: float, predicted,
@@ -501,27 +508,27 @@ def _partner_density(pairing: DotPairing, predicted: np.ndarray, shifts: np.ndar
     """Total local density of the partners at the predictions, and its mean over the
     predictions moved by each of `shifts` (0, 0 when the extent is too large to grid)."""
     low, high = pairing.extent
-    moved = predicted[None] + shifts[:, None]
-    lo = np.floor(np.minimum(np.minimum(low, predicted.min(axis=0)),
-                             predicted.min(axis=0) + shifts.min(axis=0))).astype(int) - 1
-    hi = np.ceil(np.maximum(np.maximum(high, predicted.max(axis=0)),
-                            predicted.max(axis=0) + shifts.max(axis=0))).astype(int) + 2
+    least, most = predicted.min(axis=0), predicted.max(axis=0)
+    lo = np.floor(np.minimum(np.minimum(low, least), least + shifts.min(axis=0))).astype(int) - 1
+    hi = np.ceil(np.maximum(np.maximum(high, most), most + shifts.max(axis=0))).astype(int) + 2
     if np.prod((hi - lo).astype(float)) > 2**26:  # far-flung predictions: offsets alone
         return 0.0, 0.0
     window, origin = pairing.window_counts
     rows, cols = window.shape
 
-    def total(points):
-        at = np.rint(points)
-        at -= origin
-        # Cells beyond the grid are clipped onto its empty border.
-        np.clip(at[..., 0], 0, rows - 1, out=at[..., 0])
-        np.clip(at[..., 1], 0, cols - 1, out=at[..., 1])
-        at[..., 0] *= cols
-        flat = (at[..., 0] + at[..., 1]).astype(np.intp)
-        return float(window.ravel()[flat].sum()) / DENSITY_WINDOW**2
+    def total(row, col):
+        """Sum of the window counts at the cells of (row, col) arrays (overwritten)."""
+        for x, n, o in ((row, rows, origin[0]), (col, cols, origin[1])):
+            np.rint(x, out=x)
+            x -= o
+            np.clip(x, 0, n - 1, out=x)  # cells beyond the grid: its empty border
+        row *= cols
+        row += col
+        return float(window.ravel()[row.astype(np.intp)].sum()) / DENSITY_WINDOW**2
 
-    return total(predicted), total(moved) / len(shifts)
+    at_field = total(predicted[:, 0].copy(), predicted[:, 1].copy())
+    at_nulls = total(shifts[:, :1] + predicted[:, 0], shifts[:, 1:] + predicted[:, 1])
+    return at_field, at_nulls / len(shifts)
 
 
 def _window_counts(partners: np.ndarray):
