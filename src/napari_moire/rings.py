@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import cv2
@@ -456,47 +456,63 @@ _EYE = np.eye(2)
 _FIELD_AND_NULLS = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
 
 
-def _lattice_partners(pairing: DotPairing, center, matrix, tol: float, predicted,
-                      subset=slice(None)):
-    """``pairing.find(predicted, tol, subset)`` for the `predicted` partners of the field
-    about `center` of the bases in `subset`, by lookups on the partners' lattice: the
-    same mask and the same partners; None without a lattice, with a partner cell on a
-    whole pixel twice, or where `tol` could decide (:func:`_lattice_stencil`). Bases
-    whose nearest partners lie within 1e-9 px of one distance, where the tree's
-    rounding decides, are left to the tree.
+def _lattice_partners(pairing: DotPairing, centers, matrices, tol: float, predicted,
+                      subset=slice(None)) -> list:
+    """``pairing.find(predicted[k], tol, subset)`` for the predicted partners of the
+    field about each of `centers` (with M = ``matrices[k]``) of the bases in `subset`,
+    by lookups on the partners' lattice: the same masks and the same partners; None
+    for a field without a lattice, with a partner cell on a whole pixel twice, or where
+    `tol` could decide (:func:`_lattice_stencil`). Bases whose nearest partners lie
+    within 1e-9 px of one distance, where the tree's rounding decides, are left to
+    the tree.
 
     Rotated back by A⁻¹, the prediction of a base p is p − δ, so its candidates are the
     cells p − m of the stencil m, the same for every base, and the nearest that holds
-    a partner is the first of them in the stencil's order.
+    a partner is the first of them in the stencil's order. The fields are looked up
+    together, their stencils padded with their last cell (in no group of equals).
     """
     index = pairing.lattice_index
-    stencil = None if index is None else _lattice_stencil(pairing, center, matrix, tol)
-    if stencil is None:
-        return None
-    m, _, group = stencil
+    stencils = [None if index is None else _lattice_stencil(pairing, c, mat, tol)
+                for c, mat in zip(centers, matrices, strict=True)]
+    out = [None] * len(stencils)
+    live = [k for k, stencil in enumerate(stencils) if stencil is not None]
+    if not live:
+        return out
+    width = max(len(stencils[k][0]) for k in live)
+    m = np.empty((len(live), width, 2), dtype=np.int64)
+    group = np.full((len(live), width), -1, dtype=np.int64)
+    for row, k in enumerate(live):
+        cells, _, groups = stencils[k]
+        m[row, :len(cells)], m[row, len(cells):] = cells, cells[-1]
+        group[row, :len(cells)] = groups
     image = pairing.lattice[0]
     rows, cols = image.shape
     flat, low, high = pairing.base_flat
-    if (low - m.max(axis=0) >= 0).all() and (high - m.min(axis=0) < (rows, cols)).all():
-        r0 = flat[subset][:, None] - (m[:, 0] * cols + m[:, 1])
+    if (low - m.max(axis=(0, 1)) >= 0).all() and (high - m.min(axis=(0, 1)) < (rows, cols)).all():
+        r0 = flat[subset][None, :, None] - (m[..., 0] * cols + m[..., 1])[:, None, :]
     else:  # cells beyond the image are clipped onto its empty border
         cell = pairing.base_cells[subset]
-        r0 = np.clip(cell[:, :1] - m[:, 0], 0, rows - 1)
+        r0 = np.clip(cell[None, :, :1] - m[:, None, :, 0], 0, rows - 1)
         r0 *= cols
-        r0 += np.clip(cell[:, 1:] - m[:, 1], 0, cols - 1)
+        r0 += np.clip(cell[None, :, 1:] - m[:, None, :, 1], 0, cols - 1)
     held = image.ravel()[r0]
-    first = np.argmax(held, axis=1)
-    at = np.arange(len(r0))
+    first = np.argmax(held, axis=2)[..., None]
     cells, order = index
-    rank = np.minimum(np.searchsorted(cells, r0[at, first]), len(cells) - 1)
-    chosen = np.where(held[at, first], order[rank], -1)
-    if group[-1] < len(group) - 1:  # some distances tie
-        tied = np.count_nonzero(held & (group == group[first][:, None]), axis=1) > 1
-        tied = np.flatnonzero(tied)
-        if len(tied):
-            near, idx = pairing.search_tree.query(predicted[tied], distance_upper_bound=tol)
-            chosen[tied] = np.where(np.isfinite(near), idx, -1)
-    return chosen >= 0, pairing.partners[chosen]
+    rank = np.minimum(np.searchsorted(cells, np.take_along_axis(r0, first, axis=2)[..., 0]),
+                      len(cells) - 1)
+    chosen = np.where(np.take_along_axis(held, first, axis=2)[..., 0], order[rank], -1)
+    tied = np.zeros(chosen.shape, dtype=bool)
+    if (group[:, 1:] == group[:, :-1]).any():  # some distances tie
+        same = group[:, None, :] == np.take_along_axis(group, first[..., 0], axis=1)[..., None]
+        tied = np.count_nonzero(held & same, axis=2) > 1
+    for row, k in enumerate(live):
+        pick = chosen[row]
+        if tied[row].any():
+            near, idx = pairing.search_tree.query(predicted[k][tied[row]],
+                                                  distance_upper_bound=tol)
+            pick[tied[row]] = np.where(np.isfinite(near), idx, -1)
+        out[k] = pick >= 0, pairing.partners[pick]
+    return out
 
 
 #: Empty cells around the lattice image of :attr:`DotPairing.lattice`: a stencil of
@@ -600,41 +616,25 @@ def fit_rotation_field(pairing: DotPairing, center, matrix, fit_matrix: bool, re
         ``inliers`` 0 when the fit failed (fewer than 6 pairs); with
         `with_evidence`, the :class:`RingEvidence` at the fitted field.
     """
-    q = np.asarray(center, dtype=np.float64).copy()
-    m = np.asarray(matrix, dtype=np.float64).copy()
-    pts = pairing.bases
-    inliers = 0
-    schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)]
-    for radius, tol in schedule + [(np.inf, pairing.tolerance)] * iterations:
-        disp = (pts - q) @ m.T
-        near = np.flatnonzero(np.hypot(disp[:, 0], disp[:, 1]) <= radius)
-        predicted = pts[near] + disp[near]
-        found = None if fit_matrix else _lattice_partners(pairing, q, m, tol, predicted, near)
-        ok, partner = pairing.find(predicted, tol, near) if found is None else found
-        solved = _solve_field(pts[near][ok], partner[ok] - pts[near][ok], m, fit_matrix) \
-            if ok.sum() >= 6 else None
-        if solved is None:
-            return RotationFit(q, m, 0, RingEvidence.none(len(pts)) if with_evidence else None)
-        moved = float(np.hypot(*(solved[0] - q)))
-        (q, m), inliers = solved, int(ok.sum())
-        if radius == np.inf and moved < 1e-3:
-            break
-    return RotationFit(q, m, inliers, ring_evidence(pairing, q, m) if with_evidence else None)
+    (fit,) = _fit_fields(pairing, [center], [matrix], fit_matrix, reach, iterations)
+    if not with_evidence:
+        return fit
+    evidence = ring_evidence(pairing, fit.center, fit.matrix) if fit.inliers else \
+        RingEvidence.none(len(pairing.bases))
+    return replace(fit, evidence=evidence)
 
 
 def fit_rotation_fields(pairing: DotPairing, centers, matrix, iterations: int = 8) -> list:
     """Fit the fixed point from each of many starts, for one known rotation.
 
-    The same fits, to the last bit, as ``fit_rotation_field(pairing, center, matrix,
-    False, np.inf, iterations, with_evidence=False)`` for each of `centers` (the
-    rival solutions of :func:`~napari_moire.measure_disparity`), with the partner
-    searches of all of them in one tree query per iteration, or on the partners'
-    pixel lattice where that gives the tree's answer (bool inputs).
+    The fits of ``fit_rotation_field(pairing, center, matrix, False, np.inf,
+    iterations, with_evidence=False)`` for each of `centers` (the rival solutions of
+    :func:`~napari_moire.measure_disparity`), with the partner searches of all of them
+    together in each iteration.
 
     Parameters
     ----------
     pairing : DotPairing
-        Two dot sets known apart (:func:`known_apart`).
     centers : sequence of (row, col)
         Start points.
     matrix : ndarray (2, 2)
@@ -647,47 +647,68 @@ def fit_rotation_fields(pairing: DotPairing, centers, matrix, iterations: int = 
     list of RotationFit
         One per start, without evidence; ``inliers`` 0 where the fit failed.
     """
-    if pairing.base_index is not None:
-        raise ValueError("fit_rotation_fields pairs two dot sets known apart")
-    m = np.asarray(matrix, dtype=np.float64).copy()
-    m_t, inverse_t = m.T, np.linalg.inv(m).T
+    return _fit_fields(pairing, centers, [matrix] * len(centers), False, np.inf, iterations)
+
+
+def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach: float,
+                iterations: int) -> list:
+    """The fits of :func:`fit_rotation_field` (without evidence) from each of `centers`
+    and `matrices`, their partner searches together in each iteration: in one lookup on
+    the partners' lattice where that gives the tree's answer (bool inputs), else in one
+    tree query."""
     pts = pairing.bases
-    n = len(pts)
     qs = [np.asarray(c, dtype=np.float64).copy() for c in centers]
+    ms = [np.asarray(mat, dtype=np.float64).copy() for mat in matrices]
     inliers = [0] * len(qs)
     failed = [False] * len(qs)
     active = list(range(len(qs)))
-    tolerances = [1.5] * 3 + [pairing.tolerance] * iterations
-    for tol in tolerances:
+    schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)]
+    for radius, tol in schedule + [(np.inf, pairing.tolerance)] * iterations:
         if not active:
             break
-        predicted = {j: pts + (pts - qs[j]) @ m_t for j in active}
-        pairs = {j: _lattice_partners(pairing, qs[j], m, tol, predicted[j]) for j in active}
+        near, predicted = {}, {}
+        for j in active:
+            disp = (pts - qs[j]) @ ms[j].T
+            if radius == np.inf:
+                near[j], predicted[j] = slice(None), pts + disp
+            else:
+                near[j] = np.flatnonzero(np.hypot(disp[:, 0], disp[:, 1]) <= radius)
+                predicted[j] = pts[near[j]] + disp[near[j]]
+        # Fields over all the bases are looked up together, the others one by one.
+        batches = [[j for j in active if radius == np.inf]] if radius == np.inf else \
+            [[j] for j in active]
+        pairs = {}
+        for batch in batches:
+            found = [None] * len(batch) if fit_matrix else _lattice_partners(
+                pairing, [qs[j] for j in batch], [ms[j] for j in batch], tol,
+                [predicted[j] for j in batch], near[batch[0]])
+            pairs.update(zip(batch, found, strict=True))
         searched = [j for j in active if pairs[j] is None]
         if searched:
-            dist, idx = pairing.search_tree.query(np.concatenate([predicted[j] for j in searched]),
-                                           distance_upper_bound=tol)
-            found = np.isfinite(dist).reshape(len(searched), n)
-            partner = pairing.partners[np.minimum(idx, len(pairing.partners) - 1)]
-            for k, j in enumerate(searched):
-                pairs[j] = found[k], partner[k * n:(k + 1) * n]
+            sizes = [len(predicted[j]) for j in searched]
+            subset = np.concatenate([np.arange(len(pts))[near[j]] for j in searched])
+            ok, partner = pairing.find(np.concatenate([predicted[j] for j in searched]), tol,
+                                       subset)
+            for j, part in zip(searched, np.split(np.arange(len(subset)),
+                                                  np.cumsum(sizes)[:-1]), strict=True):
+                pairs[j] = ok[part], partner[part]
         still = []
         for j in active:
             ok, partner = pairs[j]
             count = int(ok.sum())
-            if count < 6:
+            base = pts[near[j]][ok]
+            solved = _solve_field(base, partner[ok] - base, ms[j], fit_matrix) \
+                if count >= 6 else None
+            if solved is None:
                 failed[j] = True
                 continue
-            base = pts[ok]
-            offset = partner[ok] - base
-            q = (base - offset @ inverse_t).mean(axis=0)
-            moved = float(np.hypot(*(q - qs[j])))
-            qs[j], inliers[j] = q, count
-            if moved >= 1e-3:
+            moved = float(np.hypot(*(solved[0] - qs[j])))
+            (qs[j], ms[j]), inliers[j] = solved, count
+            if not (radius == np.inf and moved < 1e-3):
                 still.append(j)
         active = still
-    return [RotationFit(q, m.copy(), 0 if bad else count)
-            for q, count, bad in zip(qs, inliers, failed, strict=True)]
+    return [RotationFit(q, m, 0 if bad else count)
+            for q, m, count, bad in zip(qs, ms, inliers, failed, strict=True)]
 
 
 def fit_ring_center(pairing: DotPairing, start, angle: float, reach: float = 12.0) -> RotationFit:
