@@ -40,6 +40,7 @@ from scipy import fft as sfft
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from ._kernels import count_paired, first_partners, window_sums
 from ._validate import check_angle
 from .geometry import rotation_matrix
 
@@ -390,29 +391,8 @@ def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
     stencil = _lattice_stencil(pairing, center, matrix, tol)
     if stencil is None:
         return None
-    image, origin = pairing.lattice[:2]
-    m = stencil[0]
-    lo = m.min(axis=0)
-    m = m - lo  # within [0, LATTICE_BORDER) of lo in each coordinate
-    offsets = _FIELD_AND_NULLS
-    # The cell p − k − lo of every (null, base); its stencil cells lie up to 4 before it.
-    # Cell x has a partner when any of x − m holds one: the image dilated by the stencil,
-    # which is empty within LATTICE_BORDER of its edges, where cells beyond it are clipped.
-    stencil = np.zeros((LATTICE_BORDER, LATTICE_BORDER), dtype=np.uint8)
-    stencil[LATTICE_BORDER - 1 - m[:, 0], LATTICE_BORDER - 1 - m[:, 1]] = 1
-    anchor = (LATTICE_BORDER - 1, LATTICE_BORDER - 1)
-    paired = cv2.dilate(image.view(np.uint8), stencil, anchor=anchor)
-    rows, cols = image.shape
-    flat, low, high = pairing.base_flat
-    if (low - lo - offsets.max(axis=0) >= 0).all() and \
-            (high - lo - offsets.min(axis=0) < (rows, cols)).all():
-        x0 = flat - (offsets[:, :1] * cols + offsets[:, 1:] + (lo[0] * cols + lo[1]))
-    else:
-        cell = pairing.base_cells - lo
-        x0 = np.clip(cell[:, 0] - offsets[:, :1], 0, rows - 1)
-        x0 *= cols
-        x0 += np.clip(cell[:, 1] - offsets[:, 1:], 0, cols - 1)
-    return np.count_nonzero(paired.ravel()[x0], axis=1).astype(np.float64)
+    counts = count_paired(pairing.lattice[0], pairing.base_cells, _FIELD_AND_NULLS, stencil[0])
+    return counts.astype(np.float64)
 
 
 def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
@@ -468,8 +448,7 @@ def _lattice_partners(pairing: DotPairing, centers, matrices, tol: float, predic
 
     Rotated back by A⁻¹, the prediction of a base p is p − δ, so its candidates are the
     cells p − m of the stencil m, the same for every base, and the nearest that holds
-    a partner is the first of them in the stencil's order. The fields are looked up
-    together, their stencils padded with their last cell (in no group of equals).
+    a partner is the first of them in the stencil's order.
     """
     index = pairing.lattice_index
     stencils = [None if index is None else _lattice_stencil(pairing, c, mat, tol)
@@ -479,32 +458,14 @@ def _lattice_partners(pairing: DotPairing, centers, matrices, tol: float, predic
     if not live:
         return out
     width = max(len(stencils[k][0]) for k in live)
-    m = np.empty((len(live), width, 2), dtype=np.int64)
-    group = np.full((len(live), width), -1, dtype=np.int64)
+    m = np.zeros((len(live), width, 2), dtype=np.int64)
+    group = np.zeros((len(live), width), dtype=np.int64)
     for row, k in enumerate(live):
         cells, _, groups = stencils[k]
-        m[row, :len(cells)], m[row, len(cells):] = cells, cells[-1]
-        group[row, :len(cells)] = groups
-    image = pairing.lattice[0]
-    rows, cols = image.shape
-    flat, low, high = pairing.base_flat
-    if (low - m.max(axis=(0, 1)) >= 0).all() and (high - m.min(axis=(0, 1)) < (rows, cols)).all():
-        r0 = flat[subset][None, :, None] - (m[..., 0] * cols + m[..., 1])[:, None, :]
-    else:  # cells beyond the image are clipped onto its empty border
-        cell = pairing.base_cells[subset]
-        r0 = np.clip(cell[None, :, :1] - m[:, None, :, 0], 0, rows - 1)
-        r0 *= cols
-        r0 += np.clip(cell[None, :, 1:] - m[:, None, :, 1], 0, cols - 1)
-    held = image.ravel()[r0]
-    first = np.argmax(held, axis=2)[..., None]
-    cells, order = index
-    rank = np.minimum(np.searchsorted(cells, np.take_along_axis(r0, first, axis=2)[..., 0]),
-                      len(cells) - 1)
-    chosen = np.where(np.take_along_axis(held, first, axis=2)[..., 0], order[rank], -1)
-    tied = np.zeros(chosen.shape, dtype=bool)
-    if (group[:, 1:] == group[:, :-1]).any():  # some distances tie
-        same = group[:, None, :] == np.take_along_axis(group, first[..., 0], axis=1)[..., None]
-        tied = np.count_nonzero(held & same, axis=2) > 1
+        m[row, :len(cells)], group[row, :len(cells)] = cells, groups
+    lengths = np.array([len(stencils[k][0]) for k in live], dtype=np.int64)
+    chosen, tied = first_partners(pairing.lattice[0], pairing.base_cells[subset], m, lengths,
+                                  group, *index)
     for row, k in enumerate(live):
         pick = chosen[row]
         if tied[row].any():
@@ -530,21 +491,10 @@ def _partner_density(pairing: DotPairing, predicted: np.ndarray, shifts: np.ndar
     if np.prod((hi - lo).astype(float)) > 2**26:  # far-flung predictions: offsets alone
         return 0.0, 0.0
     window, origin = pairing.window_counts
-    rows, cols = window.shape
-
-    def total(row, col):
-        """Sum of the window counts at the cells of (row, col) arrays (overwritten)."""
-        for x, n, o in ((row, rows, origin[0]), (col, cols, origin[1])):
-            np.rint(x, out=x)
-            x -= o
-            np.clip(x, 0, n - 1, out=x)  # cells beyond the grid: its empty border
-        row *= cols
-        row += col
-        return float(window.ravel()[row.astype(np.intp)].sum()) / DENSITY_WINDOW**2
-
-    at_field = total(predicted[:, 0].copy(), predicted[:, 1].copy())
-    at_nulls = total(shifts[:, :1] + predicted[:, 0], shifts[:, 1:] + predicted[:, 1])
-    return at_field, at_nulls / len(shifts)
+    sums = window_sums(window, origin.astype(np.float64), predicted,
+                       np.vstack([np.zeros((1, 2)), shifts]))
+    cells = DENSITY_WINDOW**2
+    return float(sums[0]) / cells, float(sums[1:].sum()) / cells / len(shifts)
 
 
 def _window_counts(partners: np.ndarray):

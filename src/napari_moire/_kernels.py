@@ -1,0 +1,79 @@
+"""Compiled loops over dots on a pixel lattice (numba), where numpy would evaluate
+every candidate of every dot: the first candidate that holds a partner ends a dot's
+search. Integer work only, so the answers are those of the array versions."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def first_partners(image, cells, stencils, lengths, groups, sorted_cells, order):
+    """For each stencil k and base cell i, the partner in the first cell
+    ``cells[i] − stencils[k, s]`` (s in stencil order) of the bool `image` that holds
+    one (−1: none), and whether another held cell ties with it (the same group).
+
+    Cells beyond the image hold nothing; `sorted_cells` are the image's held flat
+    cells sorted, `order` which partner each holds.
+    """
+    rows, cols = image.shape
+    fields, n = stencils.shape[0], cells.shape[0]
+    chosen = np.full((fields, n), -1, dtype=np.int64)
+    tied = np.zeros((fields, n), dtype=np.bool_)
+    flat_image = image.ravel()
+    for k in range(fields):
+        length = lengths[k]
+        for i in range(n):
+            r0, c0 = cells[i, 0], cells[i, 1]
+            first = -1
+            for s in range(length):
+                r = r0 - stencils[k, s, 0]
+                c = c0 - stencils[k, s, 1]
+                if 0 <= r < rows and 0 <= c < cols and flat_image[r * cols + c]:
+                    if first < 0:
+                        first = s
+                        chosen[k, i] = order[np.searchsorted(sorted_cells, r * cols + c)]
+                    elif groups[k, s] == groups[k, first]:
+                        tied[k, i] = True
+                        break
+                    else:
+                        break
+                elif first >= 0 and groups[k, s] != groups[k, first]:
+                    break
+    return chosen, tied
+
+
+@njit(cache=True, nogil=True)
+def count_paired(image, cells, offsets, stencil):
+    """For each offset k, the base cells i with a held cell among
+    ``cells[i] − offsets[k] − stencil[s]`` in the bool `image` (none beyond it)."""
+    rows, cols = image.shape
+    flat_image = image.ravel()
+    counts = np.zeros(offsets.shape[0], dtype=np.int64)
+    for k in range(offsets.shape[0]):
+        for i in range(cells.shape[0]):
+            r0, c0 = cells[i, 0] - offsets[k, 0], cells[i, 1] - offsets[k, 1]
+            for s in range(stencil.shape[0]):
+                r, c = r0 - stencil[s, 0], c0 - stencil[s, 1]
+                if 0 <= r < rows and 0 <= c < cols and flat_image[r * cols + c]:
+                    counts[k] += 1
+                    break
+    return counts
+
+
+@njit(cache=True, nogil=True)
+def window_sums(window, origin, predicted, shifts):
+    """For each shift k, the sum of `window` at the pixels rint(predicted + shifts[k])
+    (``(row, col)`` from `origin`), clipped onto the window's edges."""
+    rows, cols = window.shape
+    flat_window = window.ravel()
+    sums = np.zeros(shifts.shape[0], dtype=np.int64)
+    for k in range(shifts.shape[0]):
+        total = 0
+        for i in range(predicted.shape[0]):
+            r = min(max(np.rint(predicted[i, 0] + shifts[k, 0]) - origin[0], 0.0), rows - 1.0)
+            c = min(max(np.rint(predicted[i, 1] + shifts[k, 1]) - origin[1], 0.0), cols - 1.0)
+            total += flat_window[int(r) * cols + int(c)]
+        sums[k] = total
+    return sums
