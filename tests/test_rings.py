@@ -10,9 +10,8 @@ from napari_moire.rings import (
     NULL_OFFSETS,
     _count_partners,
     _lattice_counts,
-    _offsets_by_fft,
-    _pair_cells,
     _partner_density,
+    _whole_pixel_offsets,
     known_apart,
     offset_votes,
 )
@@ -42,17 +41,16 @@ def test_offset_votes_count_every_pair(whole, reach):
 
 
 @pytest.mark.parametrize("reach", [2, 9])
-def test_both_ways_of_counting_the_offsets_agree(reach):
+def test_the_three_ways_of_counting_the_offsets_agree(reach):
     rng = np.random.default_rng(reach)
     bases, partners = dots(rng, 300), dots(rng, 900) + 5.0
-    side = 2 * reach + 1
-    by_fft = _offsets_by_fft(bases, partners, reach)
-    assert by_fft is not None  # dense dots on whole pixels: the transform is cheaper
-    by_pairs = np.zeros(side * side, dtype=np.int64)
-    for cells in _pair_cells(bases, partners, reach):
-        by_pairs += np.bincount(cells, minlength=side * side)
-    np.testing.assert_array_equal(by_fft, by_pairs)
-    assert _offsets_by_fft(bases + 0.25, partners, reach) is None
+    bases[:3] = bases[3]  # a pixel holding several dots counts each
+    want = brute_votes(bases, partners, reach)
+    for way in ("windows", "fft", "pairs"):
+        counts = _whole_pixel_offsets(bases, partners, reach, way).reshape(want.shape)
+        np.testing.assert_allclose(ndimage.uniform_filter(counts.astype(float), 3,
+                                                          mode="constant") * 9.0, want, atol=1e-9)
+    assert _whole_pixel_offsets(bases + 0.25, partners, reach) is None
 
 
 def test_offset_votes_half_pixel_offsets_round_as_numpy():

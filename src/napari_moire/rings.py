@@ -790,10 +790,11 @@ FFT_CELLS = 2**19
 WINDOW_CHUNK = 2**18
 
 
-def _whole_pixel_offsets(bases: np.ndarray, partners: np.ndarray, reach: int):
+def _whole_pixel_offsets(bases: np.ndarray, partners: np.ndarray, reach: int,
+                         way: str | None = None):
     """The histogram of the offsets ``base − partner`` within ``[−reach, reach]`` (flat,
-    row-major) when the dots lie on whole pixels, by the cheapest of windows, the FFT
-    and the pairs; None for sub-pixel dots (the pairs then)."""
+    row-major) when the dots lie on whole pixels, by the cheapest of ``"windows"``,
+    ``"fft"`` and ``"pairs"`` (or by `way`); None for sub-pixel dots (the pairs then)."""
     if np.any(bases % 1) or np.any(partners % 1):
         return None
     lo = np.minimum(bases.min(axis=0), partners.min(axis=0)).astype(np.int64)
@@ -806,7 +807,7 @@ def _whole_pixel_offsets(bases: np.ndarray, partners: np.ndarray, reach: int):
     costs = {"windows": WINDOW_COST * windows,
              "pairs": PAIR_COST * windows * len(partners) / float(np.prod(extent)),
              "fft": FFT_COST * cells * np.log2(cells) if cells <= FFT_CELLS else np.inf}
-    way = min(costs, key=costs.get)
+    way = min(costs, key=costs.get) if way is None else way
     if way == "fft":
         return _offsets_by_fft(bases - lo, partners - lo, reach, grid)
     if way == "windows":
