@@ -50,13 +50,28 @@ def count_paired(image, cells, offsets, stencil):
     ``cells[i] − offsets[k] − stencil[s]`` in the bool `image` (none beyond it)."""
     rows, cols = image.shape
     flat_image = image.ravel()
-    counts = np.zeros(offsets.shape[0], dtype=np.int64)
-    for k in range(offsets.shape[0]):
-        for i in range(cells.shape[0]):
-            r0, c0 = cells[i, 0] - offsets[k, 0], cells[i, 1] - offsets[k, 1]
-            for s in range(stencil.shape[0]):
-                r, c = r0 - stencil[s, 0], c0 - stencil[s, 1]
-                if 0 <= r < rows and 0 <= c < cols and flat_image[r * cols + c]:
+    fields, size = offsets.shape[0], stencil.shape[0]
+    shift = np.empty((fields, size, 2), dtype=np.int64)
+    for k in range(fields):
+        for s in range(size):
+            shift[k, s, 0] = offsets[k, 0] + stencil[s, 0]
+            shift[k, s, 1] = offsets[k, 1] + stencil[s, 1]
+    flat_shift = shift[:, :, 0] * cols + shift[:, :, 1]
+    low0, high0 = shift[:, :, 0].min(), shift[:, :, 0].max()
+    low1, high1 = shift[:, :, 1].min(), shift[:, :, 1].max()
+    counts = np.zeros(fields, dtype=np.int64)
+    for i in range(cells.shape[0]):
+        r0, c0 = cells[i, 0], cells[i, 1]
+        inside = r0 - high0 >= 0 and r0 - low0 < rows and c0 - high1 >= 0 and c0 - low1 < cols
+        at = r0 * cols + c0
+        for k in range(fields):
+            for s in range(size):
+                if inside:
+                    held = flat_image[at - flat_shift[k, s]]
+                else:
+                    r, c = r0 - shift[k, s, 0], c0 - shift[k, s, 1]
+                    held = 0 <= r < rows and 0 <= c < cols and flat_image[r * cols + c]
+                if held:
                     counts[k] += 1
                     break
     return counts
@@ -77,3 +92,33 @@ def window_sums(window, origin, predicted, shifts):
             total += flat_window[int(r) * cols + int(c)]
         sums[k] = total
     return sums
+
+
+@njit(cache=True, nogil=True)
+def stencil_cells(d0, d1, tol):
+    """The whole-pixel offsets within `tol` of (d0, d1), nearest first (ties in
+    row-major order), their distances, and their groups of distances equal to 1e-9;
+    empty when an offset lies within 1e-9 of `tol` (the rounding would decide)."""
+    lo0, lo1 = np.floor(d0 - tol), np.floor(d1 - tol)
+    rows = int(np.ceil(d0 + tol) - lo0) + 1
+    cols = int(np.ceil(d1 + tol) - lo1) + 1
+    cells = np.empty((rows * cols, 2), dtype=np.int64)
+    dist = np.empty(rows * cols)
+    n = 0
+    for i in range(rows):
+        for j in range(cols):
+            r, c = int(lo0) + i, int(lo1) + j
+            d = np.hypot(r - d0, c - d1)
+            if abs(d - tol) < 1e-9:
+                return cells[:0], dist[:0], np.zeros(0, dtype=np.int64)
+            if d <= tol:
+                k = n  # insertion after every nearer or equal one: a stable sort
+                while k > 0 and dist[k - 1] > d:
+                    dist[k], cells[k] = dist[k - 1], cells[k - 1]
+                    k -= 1
+                dist[k], cells[k, 0], cells[k, 1] = d, r, c
+                n += 1
+    group = np.zeros(n, dtype=np.int64)
+    for k in range(1, n):
+        group[k] = group[k - 1] + (dist[k] - dist[k - 1] >= 1e-9)
+    return cells[:n], dist[:n], group

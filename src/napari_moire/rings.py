@@ -29,8 +29,6 @@ References
 
 from __future__ import annotations
 
-import functools
-import math
 from dataclasses import dataclass, replace
 from functools import cached_property
 
@@ -40,7 +38,7 @@ from scipy import fft as sfft
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from ._kernels import count_paired, first_partners, window_sums
+from ._kernels import count_paired, first_partners, stencil_cells, window_sums
 from ._validate import check_angle
 from .geometry import rotation_matrix
 
@@ -410,25 +408,8 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     q0, q1 = float(center[0]) - c[0], float(center[1]) - c[1]
     d0 = q0 - (inverse[0][0] * q0 + inverse[0][1] * q1)
     d1 = q1 - (inverse[1][0] * q0 + inverse[1][1] * q1)
-    lo0, lo1 = math.floor(d0 - tol), math.floor(d1 - tol)
-    m = _box(math.ceil(d0 + tol) - lo0 + 1, math.ceil(d1 + tol) - lo1 + 1) + (lo0, lo1)
-    dist = np.hypot(m[:, 0] - d0, m[:, 1] - d1)
-    if (np.abs(dist - tol) < 1e-9).any():
-        return None
-    within = np.flatnonzero(dist <= tol)
-    order = within[np.argsort(dist[within], kind="stable")]
-    dist = dist[order]
-    group = np.zeros(len(dist), dtype=np.int64)
-    np.cumsum(np.diff(dist) >= 1e-9, out=group[1:])
-    return m[order], dist, group
-
-
-@functools.cache
-def _box(rows: int, cols: int) -> np.ndarray:
-    """The ``(row, col)`` cells of a rows × cols box from (0, 0), row-major (read-only)."""
-    box = np.column_stack([np.repeat(np.arange(rows), cols), np.tile(np.arange(cols), rows)])
-    box.flags.writeable = False
-    return box
+    m, dist, group = stencil_cells(d0, d1, float(tol))
+    return (m, dist, group) if len(m) else None
 
 
 _EYE = np.eye(2)
