@@ -767,7 +767,8 @@ WINDOW_COST, PAIR_COST, FFT_COST = 0.15, 50.0, 1.5
 #: float32 transforms then count exactly (rounding error < 0.05 with at most 3000
 #: bases) in about 16 bytes per cell.
 FFT_CELLS = 2**19
-#: Bytes of partner windows gathered at once by :func:`_offsets_by_windows`.
+#: Most bytes of partner windows gathered at once by :func:`_offsets_by_windows` (at
+#: most the partners' image, and at least a quarter of this).
 WINDOW_CHUNK = 2**18
 
 
@@ -829,7 +830,8 @@ def _offsets_by_windows(bases: np.ndarray, partners: np.ndarray, reach: int, ext
     windows = np.lib.stride_tricks.sliding_window_view(image, (side, side))
     at = bases.astype(np.int64)
     # Sums of up to 255 windows of single partners fit the bytes (the fastest sum).
-    step = int(np.clip(WINDOW_CHUNK // (side * side * image.itemsize), 1, 255))
+    chunk = min(WINDOW_CHUNK, max(WINDOW_CHUNK // 4, image.nbytes))  # small images: less
+    step = int(np.clip(chunk // (side * side * image.itemsize), 1, 255))
     total = np.uint8 if image.dtype == np.uint8 else np.int64
     counts = np.zeros((side, side), dtype=np.int64)
     for s in range(0, len(at), step):
