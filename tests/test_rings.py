@@ -119,3 +119,21 @@ def test_partner_density_is_the_mean_of_the_window_counts():
     assert at_field == pytest.approx(total(predicted), rel=1e-9)
     assert at_nulls == pytest.approx(total(predicted[None] + shifts[:, None]) / len(shifts),
                                      rel=1e-9)
+
+
+@pytest.mark.parametrize("step", [0.0, 0.5])
+def test_grid_search_finds_what_the_tree_finds(step):
+    """The partners' grid gives the tree's nearest partner below the tolerance, also on
+    half pixels, where distances tie and sit on the tolerance (step 0: sub-pixel)."""
+    rng = np.random.default_rng(int(step * 10) + 7)
+    snap = (lambda x: np.round(x / step) * step) if step else (lambda x: x)
+    for _ in range(20):
+        left = snap(rng.uniform(0, 60, (rng.integers(5, 300), 2)))
+        right = snap(rng.uniform(0, 60, (rng.integers(5, 300), 2)))
+        pairing = known_apart(left, right)
+        probes = snap(rng.uniform(-5, 65, (400, 2)))
+        for tol in (0.5, 1.0, 1.5):
+            ok, partner = pairing.find(probes, tol)
+            dist, idx = pairing.search_tree.query(probes, distance_upper_bound=tol)
+            np.testing.assert_array_equal(ok, np.isfinite(dist))
+            np.testing.assert_array_equal(partner[ok], pairing.partners[idx[ok]])

@@ -122,3 +122,42 @@ def stencil_cells(d0, d1, tol):
     for k in range(1, n):
         group[k] = group[k - 1] + (dist[k] - dist[k - 1] >= 1e-9)
     return cells[:n], dist[:n], group
+
+
+@njit(cache=True, nogil=True)
+def nearest_in_grid(points, starts, order, low, shape, size, probes, tol):
+    """For each probe, the index of the nearest of `points` at a distance below `tol`
+    (−1: none) by the squared distances a k-d tree compares, and whether another
+    point lies at exactly that distance (the tree's order would decide).
+
+    `points` are binned in square cells of `size` px from `low`: ``order[starts[k]:
+    starts[k + 1]]`` are the points of flat cell k of a `shape` grid.
+    """
+    rows, cols = shape[0], shape[1]
+    bound = tol**2
+    nearest = np.full(probes.shape[0], -1, dtype=np.int64)
+    even = np.zeros(probes.shape[0], dtype=np.bool_)
+    for i in range(probes.shape[0]):
+        p0, p1 = probes[i, 0], probes[i, 1]
+        if not (np.isfinite(p0) and np.isfinite(p1)):
+            continue
+        # Cells clipped in floats first: a far probe's cells may not fit an integer.
+        r_lo = int(max(np.floor((p0 - tol - low[0]) / size), 0.0))
+        r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
+        c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
+        c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+        best = np.inf
+        for r in range(r_lo, r_hi + 1):
+            for c in range(c_lo, c_hi + 1):
+                cell = r * cols + c
+                for j in range(starts[cell], starts[cell + 1]):
+                    k = order[j]
+                    d0 = p0 - points[k, 0]
+                    d1 = p1 - points[k, 1]
+                    squared = d0 * d0 + d1 * d1
+                    if squared < bound:
+                        if squared < best:
+                            best, nearest[i], even[i] = squared, k, False
+                        elif squared == best:
+                            even[i] = True
+    return nearest, even

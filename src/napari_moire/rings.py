@@ -38,7 +38,13 @@ from scipy import fft as sfft
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from ._kernels import count_paired, first_partners, stencil_cells, window_sums
+from ._kernels import (
+    count_paired,
+    first_partners,
+    nearest_in_grid,
+    stencil_cells,
+    window_sums,
+)
 from ._validate import check_angle
 from .geometry import rotation_matrix
 
@@ -195,14 +201,45 @@ class DotPairing:
         """The partners' local counts (:data:`DENSITY_WINDOW` cells), computed once."""
         return _window_counts(self.partners)
 
+    @cached_property
+    def grid(self):
+        """The partners binned in cells of :data:`GRID_CELL` px: their least ``(row,
+        col)``, the grid's shape, and the partners of flat cell k,
+        ``order[starts[k]:starts[k + 1]]``."""
+        low = self.partners.min(axis=0)
+        cells = np.floor((self.partners - low) / GRID_CELL).astype(np.int64)
+        shape = cells.max(axis=0) + 1
+        flat = cells[:, 0] * shape[1] + cells[:, 1]
+        order = np.argsort(flat, kind="stable")
+        starts = np.searchsorted(flat[order], np.arange(shape[0] * shape[1] + 1))
+        return low, shape, starts, order
+
     def find(self, predicted: np.ndarray, tol: float, subset=slice(None)):
-        """Mask of bases (in `subset`) with a partner within `tol`, and the partners."""
+        """Mask of bases (in `subset`) with a partner within `tol`, and the partners.
+
+        The nearest partner below `tol`, as the k-d tree finds it: on the partners'
+        grid of cells (:attr:`grid`) when the dots are known apart, the tree deciding
+        only between partners at exactly the same distance.
+        """
+        if self.base_index is None and len(self.partners) and \
+                np.prod(self.extent[1] - self.extent[0]) <= GRID_MOST * GRID_CELL**2:
+            low, shape, starts, order = self.grid
+            idx, even = nearest_in_grid(self.partners, starts, order, low, shape, GRID_CELL,
+                                        np.ascontiguousarray(predicted, dtype=np.float64), tol)
+            if even.any():
+                near, nearest = self.search_tree.query(predicted[even], distance_upper_bound=tol)
+                idx[even] = np.where(np.isfinite(near), nearest, -1)
+            ok = idx >= 0
+            return ok, self.partners[np.where(ok, idx, len(self.partners) - 1)]
         dist, idx = self.search_tree.query(predicted, distance_upper_bound=tol)
         ok = np.isfinite(dist)
         if self.base_index is not None:
             ok &= idx != self.base_index[subset]
         return ok, self.partners[np.minimum(idx, len(self.partners) - 1)]
 
+
+#: Side (px) of the cells of :attr:`DotPairing.grid`, and their most: beyond, the tree.
+GRID_CELL, GRID_MOST = 2.0, 2**22
 
 #: Bases used (a regular subsample) to fit a centre: the fit has two to four
 #: unknowns, and 6000 pairs pin the centre to ~0.1 px.
