@@ -485,12 +485,10 @@ def _lattice_partners(pairing: DotPairing, centers, matrices, tol: float, predic
     chosen, tied = first_partners(pairing.lattice[0], pairing.base_cells[subset], m, lengths,
                                   group, *index)
     for row, k in enumerate(live):
-        pick = chosen[row]
+        ok, partner = chosen[row] >= 0, pairing.partners[chosen[row]]
         if tied[row].any():
-            near, idx = pairing.search_tree.query(predicted[k][tied[row]],
-                                                  distance_upper_bound=tol)
-            pick[tied[row]] = np.where(np.isfinite(near), idx, -1)
-        out[k] = pick >= 0, pairing.partners[pick]
+            ok[tied[row]], partner[tied[row]] = pairing.find(predicted[k][tied[row]], tol)
+        out[k] = ok, partner
     return out
 
 
