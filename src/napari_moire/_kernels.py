@@ -24,13 +24,17 @@ def first_partners(image, cells, stencils, lengths, groups, sorted_cells, order)
     flat_image = image.ravel()
     for k in range(fields):
         length = lengths[k]
+        low0, high0 = stencils[k, :length, 0].min(), stencils[k, :length, 0].max()
+        low1, high1 = stencils[k, :length, 1].min(), stencils[k, :length, 1].max()
         for i in range(n):
             r0, c0 = cells[i, 0], cells[i, 1]
+            inside = r0 - high0 >= 0 and r0 - low0 < rows and c0 - high1 >= 0 and \
+                c0 - low1 < cols
             first = -1
             for s in range(length):
                 r = r0 - stencils[k, s, 0]
                 c = c0 - stencils[k, s, 1]
-                if 0 <= r < rows and 0 <= c < cols and flat_image[r * cols + c]:
+                if (inside or (0 <= r < rows and 0 <= c < cols)) and flat_image[r * cols + c]:
                     if first < 0:
                         first = s
                         chosen[k, i] = order[np.searchsorted(sorted_cells, r * cols + c)]

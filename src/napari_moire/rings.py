@@ -548,10 +548,13 @@ def _similarity(a: float, b: float) -> np.ndarray:
     return np.array([[a, -b], [b, a]])
 
 
-def _solve_field(base: np.ndarray, offset: np.ndarray, matrix: np.ndarray, fit_matrix: bool):
-    """Least-squares (q, M) from pairs ``offset = M (base − q)``; None when degenerate."""
+def _solve_field(base: np.ndarray, offset: np.ndarray, matrix: np.ndarray, fit_matrix: bool,
+                 inverse=None):
+    """Least-squares (q, M) from pairs ``offset = M (base − q)``; None when degenerate.
+    `inverse`: M⁻¹ when known (M is not fitted)."""
     if not fit_matrix:
-        return (base - offset @ np.linalg.inv(matrix).T).mean(axis=0), matrix
+        inverse = np.linalg.inv(matrix) if inverse is None else inverse
+        return (base - offset @ inverse.T).mean(axis=0), matrix
     # o = M p - t with M = [[a, -b], [b, a]]: linear in (a, b, t_r, t_c).
     design = np.zeros((2 * len(base), 4))
     design[0::2, 0] = base[:, 0]
@@ -625,6 +628,7 @@ def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach:
     pts = pairing.bases
     qs = [np.asarray(c, dtype=np.float64).copy() for c in centers]
     ms = [np.asarray(mat, dtype=np.float64).copy() for mat in matrices]
+    inverses = {}  # M⁻¹ by the id of M, when M is not fitted (ms keeps every M alive)
     inliers = [0] * len(qs)
     failed = [False] * len(qs)
     active = list(range(len(qs)))
@@ -663,7 +667,10 @@ def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach:
             ok, partner = pairs[j]
             count = int(ok.sum())
             base = pts[near[j]][ok]
-            solved = _solve_field(base, partner[ok] - base, ms[j], fit_matrix) \
+            if not fit_matrix and id(ms[j]) not in inverses:
+                inverses[id(ms[j])] = np.linalg.inv(ms[j])
+            solved = _solve_field(base, partner[ok] - base, ms[j], fit_matrix,
+                                  None if fit_matrix else inverses[id(ms[j])]) \
                 if count >= 6 else None
             if solved is None:
                 failed[j] = True
