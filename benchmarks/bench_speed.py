@@ -48,7 +48,8 @@ from napari_moire.synthetic import random_dot_stereo_pair  # noqa: E402
 ANGLE, SHIFT = 5.0, 2.5
 SIZES = (128, 256, 512, 1024, 2048, 4096)
 #: The package modules whose code these figures rest on.
-SOURCES = ("rings.py", "disparity.py", "dots.py", "geometry.py", "_validate.py", "synthetic.py")
+SOURCES = ("rings.py", "_kernels.py", "disparity.py", "dots.py", "geometry.py", "_validate.py",
+           "synthetic.py")
 
 
 def peak_bytes(fn) -> int:
