@@ -184,14 +184,6 @@ class DotPairing:
         return self.bases.astype(np.int64) - self.lattice[1]
 
     @cached_property
-    def base_flat(self):
-        """The bases' flat cells on the :attr:`lattice` image, and the least and the
-        greatest of their ``(row, col)`` cells."""
-        cells = self.base_cells
-        flat = cells[:, 0] * self.lattice[0].shape[1] + cells[:, 1]
-        return flat, cells.min(axis=0), cells.max(axis=0)
-
-    @cached_property
     def extent(self):
         """The least and the greatest ``(row, col)`` of the partners."""
         return self.partners.min(axis=0), self.partners.max(axis=0)
@@ -492,8 +484,9 @@ def _lattice_partners(pairing: DotPairing, centers, matrices, tol: float, predic
     return out
 
 
-#: Empty cells around the lattice image of :attr:`DotPairing.lattice`: a stencil of
-#: partner offsets within 1.5 px of a disparity spans at most 4 whole pixels.
+#: Empty cells around the lattice image of :attr:`DotPairing.lattice` (a stencil of
+#: partner offsets within 1.5 px of a disparity spans at most 4 whole pixels; the
+#: lookups of ``_kernels`` find nothing beyond the image either).
 LATTICE_BORDER = 5
 
 
