@@ -10,9 +10,8 @@ from napari_moire.rings import (
     NULL_OFFSETS,
     _count_partners,
     _lattice_counts,
-    _offsets_by_fft,
-    _pair_cells,
     _partner_density,
+    _whole_pixel_offsets,
     known_apart,
     offset_votes,
 )
@@ -42,17 +41,16 @@ def test_offset_votes_count_every_pair(whole, reach):
 
 
 @pytest.mark.parametrize("reach", [2, 9])
-def test_both_ways_of_counting_the_offsets_agree(reach):
+def test_the_three_ways_of_counting_the_offsets_agree(reach):
     rng = np.random.default_rng(reach)
     bases, partners = dots(rng, 300), dots(rng, 900) + 5.0
-    side = 2 * reach + 1
-    by_fft = _offsets_by_fft(bases, partners, reach)
-    assert by_fft is not None  # dense dots on whole pixels: the transform is cheaper
-    by_pairs = np.zeros(side * side, dtype=np.int64)
-    for cells in _pair_cells(bases, partners, reach):
-        by_pairs += np.bincount(cells, minlength=side * side)
-    np.testing.assert_array_equal(by_fft, by_pairs)
-    assert _offsets_by_fft(bases + 0.25, partners, reach) is None
+    bases[:3] = bases[3]  # a pixel holding several dots counts each
+    want = brute_votes(bases, partners, reach)
+    for way in ("windows", "fft", "pairs"):
+        counts = _whole_pixel_offsets(bases, partners, reach, way).reshape(want.shape)
+        np.testing.assert_allclose(ndimage.uniform_filter(counts.astype(float), 3,
+                                                          mode="constant") * 9.0, want, atol=1e-9)
+    assert _whole_pixel_offsets(bases + 0.25, partners, reach) is None
 
 
 def test_offset_votes_half_pixel_offsets_round_as_numpy():
@@ -121,3 +119,21 @@ def test_partner_density_is_the_mean_of_the_window_counts():
     assert at_field == pytest.approx(total(predicted), rel=1e-9)
     assert at_nulls == pytest.approx(total(predicted[None] + shifts[:, None]) / len(shifts),
                                      rel=1e-9)
+
+
+@pytest.mark.parametrize("step", [0.0, 0.5])
+def test_grid_search_finds_what_the_tree_finds(step):
+    """The partners' grid gives the tree's nearest partner below the tolerance, also on
+    half pixels, where distances tie and sit on the tolerance (step 0: sub-pixel)."""
+    rng = np.random.default_rng(int(step * 10) + 7)
+    snap = (lambda x: np.round(x / step) * step) if step else (lambda x: x)
+    for _ in range(20):
+        left = snap(rng.uniform(0, 60, (rng.integers(5, 300), 2)))
+        right = snap(rng.uniform(0, 60, (rng.integers(5, 300), 2)))
+        pairing = known_apart(left, right)
+        probes = snap(rng.uniform(-5, 65, (400, 2)))
+        for tol in (0.5, 1.0, 1.5):
+            ok, partner = pairing.find(probes, tol)
+            dist, idx = pairing.search_tree.query(probes, distance_upper_bound=tol)
+            np.testing.assert_array_equal(ok, np.isfinite(dist))
+            np.testing.assert_array_equal(partner[ok], pairing.partners[idx[ok]])

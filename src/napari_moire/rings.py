@@ -29,7 +29,7 @@ References
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import cv2
@@ -38,6 +38,13 @@ from scipy import fft as sfft
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from ._kernels import (
+    count_paired,
+    first_partners,
+    nearest_in_grid,
+    stencil_cells,
+    window_sums,
+)
 from ._validate import check_angle
 from .geometry import rotation_matrix
 
@@ -117,7 +124,9 @@ class DotPairing:
 
     bases: np.ndarray
     partners: np.ndarray
-    tree: cKDTree
+    #: A k-d tree of the partners; None to build it when a search first needs it (bool
+    #: inputs are searched on their lattice, and need it for ties only).
+    tree: cKDTree | None
     base_index: np.ndarray | None = None
     tolerance: float = TOLERANCE_BETWEEN
     #: With bases and partners on whole pixels: the partners before their rotation, the
@@ -132,22 +141,28 @@ class DotPairing:
     @classmethod
     def between(cls, bases: np.ndarray, partners: np.ndarray, unrotated=None) -> DotPairing:
         """Pair each of `bases` with one of `partners` (the rotated image's dots)."""
-        return cls(bases, partners, cKDTree(partners), unrotated=unrotated)
+        return cls(bases, partners, None, unrotated=unrotated)
+
+    @cached_property
+    def search_tree(self) -> cKDTree:
+        """The k-d tree of the partners (:attr:`tree`, or built on first use)."""
+        return cKDTree(self.partners) if self.tree is None else self.tree
 
     @cached_property
     def lattice(self):
         """The unrotated partners as a bool image with an empty border, its ``(row, col)``
-        origin, and A and c; None unless bases and partners lie on whole pixels."""
+        origin, A, c and A⁻¹; None unless bases and partners lie on whole pixels."""
         if self.unrotated is None or self.base_index is not None:
             return None
         points, rotation, center = self.unrotated
-        if len(points) == 0 or np.any(points % 1) or np.any(self.bases % 1):
+        if len(points) == 0 or len(self.bases) == 0 or np.any(points % 1) \
+                or np.any(self.bases % 1):
             return None
         cells = points.astype(np.int64)
         origin = cells.min(axis=0) - LATTICE_BORDER
         image = np.zeros(tuple(cells.max(axis=0) - origin + LATTICE_BORDER + 1), dtype=bool)
         image[cells[:, 0] - origin[0], cells[:, 1] - origin[1]] = True
-        return image, origin, rotation, center
+        return image, origin, rotation, tuple(center.tolist()), np.linalg.inv(rotation).tolist()
 
     @cached_property
     def lattice_index(self):
@@ -164,6 +179,11 @@ class DotPairing:
         return flat[order], order
 
     @cached_property
+    def base_cells(self) -> np.ndarray:
+        """The bases' cells on the :attr:`lattice` image (``(row, col)``, int64)."""
+        return self.bases.astype(np.int64) - self.lattice[1]
+
+    @cached_property
     def extent(self):
         """The least and the greatest ``(row, col)`` of the partners."""
         return self.partners.min(axis=0), self.partners.max(axis=0)
@@ -173,14 +193,45 @@ class DotPairing:
         """The partners' local counts (:data:`DENSITY_WINDOW` cells), computed once."""
         return _window_counts(self.partners)
 
+    @cached_property
+    def grid(self):
+        """The partners binned in cells of :data:`GRID_CELL` px: their least ``(row,
+        col)``, the grid's shape, and the partners of flat cell k,
+        ``order[starts[k]:starts[k + 1]]``."""
+        low = self.partners.min(axis=0)
+        cells = np.floor((self.partners - low) / GRID_CELL).astype(np.int64)
+        shape = cells.max(axis=0) + 1
+        flat = cells[:, 0] * shape[1] + cells[:, 1]
+        order = np.argsort(flat, kind="stable")
+        starts = np.searchsorted(flat[order], np.arange(shape[0] * shape[1] + 1))
+        return low, shape, starts, order
+
     def find(self, predicted: np.ndarray, tol: float, subset=slice(None)):
-        """Mask of bases (in `subset`) with a partner within `tol`, and the partners."""
-        dist, idx = self.tree.query(predicted, distance_upper_bound=tol)
+        """Mask of bases (in `subset`) with a partner within `tol`, and the partners.
+
+        The nearest partner below `tol`, as the k-d tree finds it: on the partners'
+        grid of cells (:attr:`grid`) when the dots are known apart, the tree deciding
+        only between partners at exactly the same distance.
+        """
+        if self.base_index is None and len(self.partners) and \
+                np.prod(self.extent[1] - self.extent[0]) <= GRID_MOST * GRID_CELL**2:
+            low, shape, starts, order = self.grid
+            idx, even = nearest_in_grid(self.partners, starts, order, low, shape, GRID_CELL,
+                                        np.ascontiguousarray(predicted, dtype=np.float64), tol)
+            if even.any():
+                near, nearest = self.search_tree.query(predicted[even], distance_upper_bound=tol)
+                idx[even] = np.where(np.isfinite(near), nearest, -1)
+            ok = idx >= 0
+            return ok, self.partners[np.where(ok, idx, len(self.partners) - 1)]
+        dist, idx = self.search_tree.query(predicted, distance_upper_bound=tol)
         ok = np.isfinite(dist)
         if self.base_index is not None:
             ok &= idx != self.base_index[subset]
         return ok, self.partners[np.minimum(idx, len(self.partners) - 1)]
 
+
+#: Side (px) of the cells of :attr:`DotPairing.grid`, and their most: beyond, the tree.
+GRID_CELL, GRID_MOST = 2.0, 2**22
 
 #: Bases used (a regular subsample) to fit a centre: the fit has two to four
 #: unknowns, and 6000 pairs pin the centre to ~0.1 px.
@@ -315,7 +366,7 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
         # Within one image a dot moved by less than MIN_DISPLACEMENT lands on its own
         # clump (edge dots are neighbours): no evidence of a rotation either way.
         moved = np.hypot(displacement[:, 0], displacement[:, 1]) >= MIN_DISPLACEMENT
-        pairing = DotPairing(bases[moved], pairing.partners, pairing.tree,
+        pairing = DotPairing(bases[moved], pairing.partners, pairing.search_tree,
                              pairing.base_index[moved], pairing.tolerance)
         bases, displacement = pairing.bases, displacement[moved]
         if len(bases) == 0:
@@ -367,97 +418,75 @@ def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
     stencil = _lattice_stencil(pairing, center, matrix, tol)
     if stencil is None:
         return None
-    image, origin = pairing.lattice[:2]
-    m, _ = stencil
-    lo = m.min(axis=0)
-    m = m - lo  # within [0, LATTICE_BORDER) of lo in each coordinate
-    offsets = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
-    # The cell p − k − lo of every (null, base); its stencil cells lie up to 4 before it.
-    # Cell x has a partner when any of x − m holds one: the image dilated by the stencil,
-    # which is empty within LATTICE_BORDER of its edges, where cells beyond it are clipped.
-    stencil = np.zeros((LATTICE_BORDER, LATTICE_BORDER), dtype=np.uint8)
-    stencil[LATTICE_BORDER - 1 - m[:, 0], LATTICE_BORDER - 1 - m[:, 1]] = 1
-    anchor = (LATTICE_BORDER - 1, LATTICE_BORDER - 1)
-    paired = cv2.dilate(image.view(np.uint8), stencil, anchor=anchor)
-    rows, cols = image.shape
-    cell = pairing.bases.astype(np.int64) - origin - lo
-    x0 = np.clip(cell[:, 0] - offsets[:, :1], 0, rows - 1)
-    x1 = np.clip(cell[:, 1] - offsets[:, 1:], 0, cols - 1)
-    x0 *= cols
-    x0 += x1
-    return np.count_nonzero(paired.ravel()[x0], axis=1).astype(np.float64)
+    counts = count_paired(pairing.lattice[0], pairing.base_cells, _FIELD_AND_NULLS, stencil[0])
+    return counts.astype(np.float64)
 
 
 def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     """The partner offsets m = p − r (whole pixels) within `tol` of the field's
-    disparity δ on the pairing's lattice, nearest first, and their distances to δ;
-    None when the pairing has no lattice, the field is not its rotation (to 1e-12),
-    or a lattice point lies within 1e-9 px of `tol`."""
+    disparity δ on the pairing's lattice, nearest first, their distances to δ, and
+    the groups of equal distances (within 1e-9) they fall in; None when the pairing
+    has no lattice, the field is not its rotation (to 1e-12), or a lattice point lies
+    within 1e-9 px of `tol`."""
     lattice = pairing.lattice
     if lattice is None:
         return None
-    rotation, c = lattice[2:]
+    rotation, c, inverse = lattice[2:]
     if not np.abs(np.asarray(matrix, dtype=np.float64) + _EYE - rotation).max() <= 1e-12:
         return None
-    q = np.asarray(center, dtype=np.float64) - c
-    delta = q - np.linalg.solve(rotation, q)
-    lo, hi = np.floor(delta - tol).astype(np.int64), np.ceil(delta + tol).astype(np.int64)
-    rows, cols = np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1)
-    m = np.column_stack([np.repeat(rows, len(cols)), np.tile(cols, len(rows))])
-    dist = np.hypot(m[:, 0] - delta[0], m[:, 1] - delta[1])
-    if (np.abs(dist - tol) < 1e-9).any():
-        return None
-    within = dist <= tol
-    order = np.argsort(dist[within], kind="stable")
-    return m[within][order], dist[within][order]
+    q0, q1 = float(center[0]) - c[0], float(center[1]) - c[1]
+    d0 = q0 - (inverse[0][0] * q0 + inverse[0][1] * q1)
+    d1 = q1 - (inverse[1][0] * q0 + inverse[1][1] * q1)
+    m, dist, group = stencil_cells(d0, d1, float(tol))
+    return (m, dist, group) if len(m) else None
 
 
 _EYE = np.eye(2)
+#: The field's own offset (0, 0) and the nulls', as whole pixels.
+_FIELD_AND_NULLS = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
 
 
-def _lattice_partners(pairing: DotPairing, center, matrix, tol: float, predicted,
-                      subset=slice(None)):
-    """``pairing.find(predicted, tol, subset)`` for the `predicted` partners of the field
-    about `center` of the bases in `subset`, by lookups on the partners' lattice: the
-    same mask and the same partners; None without a lattice, with a partner cell on a
-    whole pixel twice, or where `tol` could decide (:func:`_lattice_stencil`). Bases
-    whose nearest partners lie within 1e-9 px of one distance, where the tree's
-    rounding decides, are left to the tree.
+def _lattice_partners(pairing: DotPairing, centers, matrices, tol: float, predicted,
+                      subset=slice(None)) -> list:
+    """``pairing.find(predicted[k], tol, subset)`` for the predicted partners of the
+    field about each of `centers` (with M = ``matrices[k]``) of the bases in `subset`,
+    by lookups on the partners' lattice: the same masks and the same partners; None
+    for a field without a lattice, with a partner cell on a whole pixel twice, or where
+    `tol` could decide (:func:`_lattice_stencil`). Bases whose nearest partners lie
+    within 1e-9 px of one distance, where the tree's rounding decides, are left to
+    the tree.
 
     Rotated back by A⁻¹, the prediction of a base p is p − δ, so its candidates are the
     cells p − m of the stencil m, the same for every base, and the nearest that holds
     a partner is the first of them in the stencil's order.
     """
     index = pairing.lattice_index
-    stencil = None if index is None else _lattice_stencil(pairing, center, matrix, tol)
-    if stencil is None:
-        return None
-    m, dist = stencil
-    image, origin = pairing.lattice[:2]
-    rows, cols = image.shape
-    cell = pairing.bases[subset].astype(np.int64) - origin
-    r0 = cell[:, :1] - m[:, 0]
-    r1 = cell[:, 1:] - m[:, 1]
-    valid = (r0 >= 0) & (r0 < rows) & (r1 >= 0) & (r1 < cols)
-    flat = np.where(valid, r0 * cols + r1, 0)
-    held = valid & image.ravel()[flat]
-    first = np.argmax(held, axis=1)
-    at = np.arange(len(flat))
-    cells, order = index
-    rank = np.minimum(np.searchsorted(cells, flat[at, first]), len(cells) - 1)
-    chosen = np.where(held[at, first], order[rank], -1)
-    ties = np.diff(dist) < 1e-9
-    if ties.any():
-        group = np.concatenate([[0], np.cumsum(~ties)])
-        tied = np.count_nonzero(held & (group == group[first][:, None]), axis=1) > 1
-        if tied.any():
-            near, idx = pairing.tree.query(predicted[tied], distance_upper_bound=tol)
-            chosen[tied] = np.where(np.isfinite(near), idx, -1)
-    return chosen >= 0, pairing.partners[chosen]
+    stencils = [None if index is None else _lattice_stencil(pairing, c, mat, tol)
+                for c, mat in zip(centers, matrices, strict=True)]
+    out = [None] * len(stencils)
+    live = [k for k, stencil in enumerate(stencils) if stencil is not None]
+    if not live:
+        return out
+    width = max(len(stencils[k][0]) for k in live)
+    m = np.zeros((len(live), width, 2), dtype=np.int64)
+    group = np.zeros((len(live), width), dtype=np.int64)
+    for row, k in enumerate(live):
+        cells, _, groups = stencils[k]
+        m[row, :len(cells)], group[row, :len(cells)] = cells, groups
+    lengths = np.array([len(stencils[k][0]) for k in live], dtype=np.int64)
+    chosen, tied = first_partners(pairing.lattice[0], pairing.base_cells[subset], m, lengths,
+                                  group, *index)
+    for row, k in enumerate(live):
+        ok, partner = chosen[row] >= 0, pairing.partners[chosen[row]]
+        if tied[row].any():
+            ok[tied[row]], partner[tied[row]] = pairing.find(predicted[k][tied[row]], tol)
+        out[k] = ok, partner
+    return out
 
 
-#: Empty cells around the lattice image of :attr:`DotPairing.lattice`: a stencil of
-#: partner offsets within 1.5 px of a disparity spans at most 4 whole pixels.
+#: Empty cells around the lattice image of :attr:`DotPairing.lattice` (a stencil of
+#: partner offsets within 1.5 px of a disparity spans at most 4 whole pixels; the
+#: lookups of ``_kernels`` find nothing beyond the image either).
 LATTICE_BORDER = 5
 
 
@@ -465,27 +494,16 @@ def _partner_density(pairing: DotPairing, predicted: np.ndarray, shifts: np.ndar
     """Total local density of the partners at the predictions, and its mean over the
     predictions moved by each of `shifts` (0, 0 when the extent is too large to grid)."""
     low, high = pairing.extent
-    moved = predicted[None] + shifts[:, None]
-    lo = np.floor(np.minimum(np.minimum(low, predicted.min(axis=0)),
-                             predicted.min(axis=0) + shifts.min(axis=0))).astype(int) - 1
-    hi = np.ceil(np.maximum(np.maximum(high, predicted.max(axis=0)),
-                            predicted.max(axis=0) + shifts.max(axis=0))).astype(int) + 2
+    least, most = predicted.min(axis=0), predicted.max(axis=0)
+    lo = np.floor(np.minimum(np.minimum(low, least), least + shifts.min(axis=0))).astype(int) - 1
+    hi = np.ceil(np.maximum(np.maximum(high, most), most + shifts.max(axis=0))).astype(int) + 2
     if np.prod((hi - lo).astype(float)) > 2**26:  # far-flung predictions: offsets alone
         return 0.0, 0.0
     window, origin = pairing.window_counts
-    rows, cols = window.shape
-
-    def total(points):
-        at = np.rint(points)
-        at -= origin
-        # Cells beyond the grid are clipped onto its empty border.
-        np.clip(at[..., 0], 0, rows - 1, out=at[..., 0])
-        np.clip(at[..., 1], 0, cols - 1, out=at[..., 1])
-        at[..., 0] *= cols
-        flat = (at[..., 0] + at[..., 1]).astype(np.intp)
-        return float(window.ravel()[flat].sum()) / DENSITY_WINDOW**2
-
-    return total(predicted), total(moved) / len(shifts)
+    sums = window_sums(window, origin.astype(np.float64), predicted,
+                       np.vstack([np.zeros((1, 2)), shifts]))
+    cells = DENSITY_WINDOW**2
+    return float(sums[0]) / cells, float(sums[1:].sum()) / cells / len(shifts)
 
 
 def _window_counts(partners: np.ndarray):
@@ -523,10 +541,13 @@ def _similarity(a: float, b: float) -> np.ndarray:
     return np.array([[a, -b], [b, a]])
 
 
-def _solve_field(base: np.ndarray, offset: np.ndarray, matrix: np.ndarray, fit_matrix: bool):
-    """Least-squares (q, M) from pairs ``offset = M (base − q)``; None when degenerate."""
+def _solve_field(base: np.ndarray, offset: np.ndarray, matrix: np.ndarray, fit_matrix: bool,
+                 inverse=None):
+    """Least-squares (q, M) from pairs ``offset = M (base − q)``; None when degenerate.
+    `inverse`: M⁻¹ when known (M is not fitted)."""
     if not fit_matrix:
-        return (base - offset @ np.linalg.inv(matrix).T).mean(axis=0), matrix
+        inverse = np.linalg.inv(matrix) if inverse is None else inverse
+        return (base - offset @ inverse.T).mean(axis=0), matrix
     # o = M p - t with M = [[a, -b], [b, a]]: linear in (a, b, t_r, t_c).
     design = np.zeros((2 * len(base), 4))
     design[0::2, 0] = base[:, 0]
@@ -557,41 +578,25 @@ def fit_rotation_field(pairing: DotPairing, center, matrix, fit_matrix: bool, re
         ``inliers`` 0 when the fit failed (fewer than 6 pairs); with
         `with_evidence`, the :class:`RingEvidence` at the fitted field.
     """
-    q = np.asarray(center, dtype=np.float64).copy()
-    m = np.asarray(matrix, dtype=np.float64).copy()
-    pts = pairing.bases
-    inliers = 0
-    schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)]
-    for radius, tol in schedule + [(np.inf, pairing.tolerance)] * iterations:
-        disp = (pts - q) @ m.T
-        near = np.flatnonzero(np.hypot(disp[:, 0], disp[:, 1]) <= radius)
-        predicted = pts[near] + disp[near]
-        found = None if fit_matrix else _lattice_partners(pairing, q, m, tol, predicted, near)
-        ok, partner = pairing.find(predicted, tol, near) if found is None else found
-        solved = _solve_field(pts[near][ok], partner[ok] - pts[near][ok], m, fit_matrix) \
-            if ok.sum() >= 6 else None
-        if solved is None:
-            return RotationFit(q, m, 0, RingEvidence.none(len(pts)) if with_evidence else None)
-        moved = float(np.hypot(*(solved[0] - q)))
-        (q, m), inliers = solved, int(ok.sum())
-        if radius == np.inf and moved < 1e-3:
-            break
-    return RotationFit(q, m, inliers, ring_evidence(pairing, q, m) if with_evidence else None)
+    (fit,) = _fit_fields(pairing, [center], [matrix], fit_matrix, reach, iterations)
+    if not with_evidence:
+        return fit
+    evidence = ring_evidence(pairing, fit.center, fit.matrix) if fit.inliers else \
+        RingEvidence.none(len(pairing.bases))
+    return replace(fit, evidence=evidence)
 
 
 def fit_rotation_fields(pairing: DotPairing, centers, matrix, iterations: int = 8) -> list:
     """Fit the fixed point from each of many starts, for one known rotation.
 
-    The same fits, to the last bit, as ``fit_rotation_field(pairing, center, matrix,
-    False, np.inf, iterations, with_evidence=False)`` for each of `centers` (the
-    rival solutions of :func:`~napari_moire.measure_disparity`), with the partner
-    searches of all of them in one tree query per iteration, or on the partners'
-    pixel lattice where that gives the tree's answer (bool inputs).
+    The fits of ``fit_rotation_field(pairing, center, matrix, False, np.inf,
+    iterations, with_evidence=False)`` for each of `centers` (the rival solutions of
+    :func:`~napari_moire.measure_disparity`), with the partner searches of all of them
+    together in each iteration.
 
     Parameters
     ----------
     pairing : DotPairing
-        Two dot sets known apart (:func:`known_apart`).
     centers : sequence of (row, col)
         Start points.
     matrix : ndarray (2, 2)
@@ -604,47 +609,72 @@ def fit_rotation_fields(pairing: DotPairing, centers, matrix, iterations: int = 
     list of RotationFit
         One per start, without evidence; ``inliers`` 0 where the fit failed.
     """
-    if pairing.base_index is not None:
-        raise ValueError("fit_rotation_fields pairs two dot sets known apart")
-    m = np.asarray(matrix, dtype=np.float64).copy()
-    m_t, inverse_t = m.T, np.linalg.inv(m).T
+    return _fit_fields(pairing, centers, [matrix] * len(centers), False, np.inf, iterations)
+
+
+def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach: float,
+                iterations: int) -> list:
+    """The fits of :func:`fit_rotation_field` (without evidence) from each of `centers`
+    and `matrices`, their partner searches together in each iteration: in one lookup on
+    the partners' lattice where that gives the tree's answer (bool inputs), else in one
+    tree query."""
     pts = pairing.bases
-    n = len(pts)
     qs = [np.asarray(c, dtype=np.float64).copy() for c in centers]
+    ms = [np.asarray(mat, dtype=np.float64).copy() for mat in matrices]
+    inverses = {}  # M⁻¹ by the id of M, when M is not fitted (ms keeps every M alive)
     inliers = [0] * len(qs)
     failed = [False] * len(qs)
     active = list(range(len(qs)))
-    tolerances = [1.5] * 3 + [pairing.tolerance] * iterations
-    for tol in tolerances:
+    schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)]
+    for radius, tol in schedule + [(np.inf, pairing.tolerance)] * iterations:
         if not active:
             break
-        predicted = {j: pts + (pts - qs[j]) @ m_t for j in active}
-        pairs = {j: _lattice_partners(pairing, qs[j], m, tol, predicted[j]) for j in active}
+        near, predicted = {}, {}
+        for j in active:
+            disp = (pts - qs[j]) @ ms[j].T
+            if radius == np.inf:
+                near[j], predicted[j] = slice(None), pts + disp
+            else:
+                near[j] = np.flatnonzero(np.hypot(disp[:, 0], disp[:, 1]) <= radius)
+                predicted[j] = pts[near[j]] + disp[near[j]]
+        # Fields over all the bases are looked up together, the others one by one.
+        batches = [[j for j in active if radius == np.inf]] if radius == np.inf else \
+            [[j] for j in active]
+        pairs = {}
+        for batch in batches:
+            found = [None] * len(batch) if fit_matrix else _lattice_partners(
+                pairing, [qs[j] for j in batch], [ms[j] for j in batch], tol,
+                [predicted[j] for j in batch], near[batch[0]])
+            pairs.update(zip(batch, found, strict=True))
         searched = [j for j in active if pairs[j] is None]
         if searched:
-            dist, idx = pairing.tree.query(np.concatenate([predicted[j] for j in searched]),
-                                           distance_upper_bound=tol)
-            found = np.isfinite(dist).reshape(len(searched), n)
-            partner = pairing.partners[np.minimum(idx, len(pairing.partners) - 1)]
-            for k, j in enumerate(searched):
-                pairs[j] = found[k], partner[k * n:(k + 1) * n]
+            sizes = [len(predicted[j]) for j in searched]
+            subset = np.concatenate([np.arange(len(pts))[near[j]] for j in searched])
+            ok, partner = pairing.find(np.concatenate([predicted[j] for j in searched]), tol,
+                                       subset)
+            for j, part in zip(searched, np.split(np.arange(len(subset)),
+                                                  np.cumsum(sizes)[:-1]), strict=True):
+                pairs[j] = ok[part], partner[part]
         still = []
         for j in active:
             ok, partner = pairs[j]
             count = int(ok.sum())
-            if count < 6:
+            base = pts[near[j]][ok]
+            if not fit_matrix and id(ms[j]) not in inverses:
+                inverses[id(ms[j])] = np.linalg.inv(ms[j])
+            solved = _solve_field(base, partner[ok] - base, ms[j], fit_matrix,
+                                  None if fit_matrix else inverses[id(ms[j])]) \
+                if count >= 6 else None
+            if solved is None:
                 failed[j] = True
                 continue
-            base = pts[ok]
-            offset = partner[ok] - base
-            q = (base - offset @ inverse_t).mean(axis=0)
-            moved = float(np.hypot(*(q - qs[j])))
-            qs[j], inliers[j] = q, count
-            if moved >= 1e-3:
+            moved = float(np.hypot(*(solved[0] - qs[j])))
+            (qs[j], ms[j]), inliers[j] = solved, count
+            if not (radius == np.inf and moved < 1e-3):
                 still.append(j)
         active = still
-    return [RotationFit(q, m.copy(), 0 if bad else count)
-            for q, count, bad in zip(qs, inliers, failed, strict=True)]
+    return [RotationFit(q, m, 0 if bad else count)
+            for q, m, count, bad in zip(qs, ms, inliers, failed, strict=True)]
 
 
 def fit_ring_center(pairing: DotPairing, start, angle: float, reach: float = 12.0) -> RotationFit:
@@ -754,7 +784,7 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
     side = 2 * reach + 1
     counts = np.zeros((side, side))
     if len(bases) and len(partners):
-        cells = _offsets_by_fft(bases, partners, reach)
+        cells = _whole_pixel_offsets(bases, partners, reach)
         if cells is None:
             cells = np.zeros(side * side, dtype=np.int64)
             for pairs in _pair_cells(bases, partners, reach):
@@ -764,37 +794,85 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
     return OffsetVotes(counts, reach)
 
 
+#: Rough costs (ns) of the three ways to the offset histogram of whole-pixel dots, per
+#: gathered window cell, per enumerated pair, and per FFT cell and doubling (2-core Xeon):
+#: :func:`offset_votes` takes the cheapest; all three count exactly.
+WINDOW_COST, PAIR_COST, FFT_COST = 0.15, 50.0, 1.5
 #: Largest grid (cells) whose offset histogram :func:`_offsets_by_fft` computes: its
 #: float32 transforms then count exactly (rounding error < 0.05 with at most 3000
-#: bases) in about 35 bytes per cell.
+#: bases) in about 16 bytes per cell.
 FFT_CELLS = 2**19
+#: Most bytes of partner windows gathered at once by :func:`_offsets_by_windows` (at
+#: most the partners' image, and at least a quarter of this).
+WINDOW_CHUNK = 2**18
 
 
-def _offsets_by_fft(bases: np.ndarray, partners: np.ndarray, reach: int):
-    """The histogram of the offsets ``base − partner`` within ``[−reach, reach]``, by
-    the cross-correlation of the two dot images, when the dots lie on whole pixels,
-    the grid has at most :data:`FFT_CELLS` cells and it is cheaper than enumerating
-    the pairs; else None."""
+def _whole_pixel_offsets(bases: np.ndarray, partners: np.ndarray, reach: int,
+                         way: str | None = None):
+    """The histogram of the offsets ``base − partner`` within ``[−reach, reach]`` (flat,
+    row-major) when the dots lie on whole pixels, by the cheapest of ``"windows"``,
+    ``"fft"`` and ``"pairs"`` (or by `way`); None for sub-pixel dots (the pairs then)."""
     if np.any(bases % 1) or np.any(partners % 1):
         return None
     lo = np.minimum(bases.min(axis=0), partners.min(axis=0)).astype(np.int64)
     extent = np.maximum(bases.max(axis=0), partners.max(axis=0)).astype(np.int64) - lo + 1
+    side = 2 * reach + 1
+    windows = float(len(bases)) * side * side
     # Lags up to ± reach do not wrap around a grid of extent + reach.
     grid = tuple(sfft.next_fast_len(int(n) + reach, real=True) for n in extent)
-    pairs = len(bases) * len(partners) * (2 * reach + 1) ** 2 / float(np.prod(extent))
-    if np.prod(grid) > FFT_CELLS or np.prod(grid) > 8 * pairs:
-        return None
+    cells = float(np.prod(grid))
+    costs = {"windows": WINDOW_COST * windows,
+             "pairs": PAIR_COST * windows * len(partners) / float(np.prod(extent)),
+             "fft": FFT_COST * cells * np.log2(cells) if cells <= FFT_CELLS else np.inf}
+    way = min(costs, key=costs.get) if way is None else way
+    if way == "fft":
+        return _offsets_by_fft(bases - lo, partners - lo, reach, grid)
+    if way == "windows":
+        return _offsets_by_windows(bases - lo, partners - lo, reach, extent)
+    counts = np.zeros(side * side, dtype=np.int64)
+    for pairs in _pair_cells(bases, partners, reach):
+        counts += np.bincount(pairs, minlength=side * side)
+    return counts
 
-    def image(points):
-        cells = points.astype(np.int64) - lo
-        flat = np.bincount(cells[:, 0] * grid[1] + cells[:, 1], minlength=grid[0] * grid[1])
-        return flat.reshape(grid).astype(np.float32)
 
-    spectrum = sfft.rfft2(image(bases))
-    spectrum *= np.conj(sfft.rfft2(image(partners)))
-    correlation = sfft.irfft2(spectrum, grid)  # [o] = pairs with base − partner = o
+def _count_image(points: np.ndarray, shape, dtype) -> np.ndarray:
+    """Points (whole pixels, within `shape`) counted per pixel."""
+    cells = points.astype(np.int64)
+    image = np.zeros(shape, dtype=dtype)
+    image[cells[:, 0], cells[:, 1]] = 1
+    if np.count_nonzero(image) < len(cells):  # a pixel holds several points
+        image = np.zeros(shape, dtype=np.result_type(dtype, np.int32))
+        np.add.at(image, (cells[:, 0], cells[:, 1]), 1)
+    return image
+
+
+def _offsets_by_fft(bases: np.ndarray, partners: np.ndarray, reach: int, grid):
+    """The offset histogram of whole-pixel dots (from (0, 0)) by the cross-correlation
+    of the two dot images on a `grid` of at least their extent + `reach`."""
+    spectrum = sfft.rfft2(_count_image(bases, grid, np.float32))
+    spectrum *= np.conj(sfft.rfft2(_count_image(partners, grid, np.float32)))
+    correlation = sfft.irfft2(spectrum, grid, overwrite_x=True)  # [o]: base − partner = o
     lags = np.arange(-reach, reach + 1)
     return np.rint(correlation[np.ix_(lags % grid[0], lags % grid[1])]).astype(np.int64).ravel()
+
+
+def _offsets_by_windows(bases: np.ndarray, partners: np.ndarray, reach: int, extent):
+    """The offset histogram of whole-pixel dots (from (0, 0), within `extent`): the
+    partners in the window of ``2 reach + 1`` px about each base, summed over the bases."""
+    side = 2 * reach + 1
+    image = _count_image(partners + reach, tuple(np.asarray(extent) + 2 * reach), np.uint8)
+    # windows[b] holds the partners at b − reach … b + reach: offset reach − k at [k].
+    windows = np.lib.stride_tricks.sliding_window_view(image, (side, side))
+    at = bases.astype(np.int64)
+    # Sums of up to 255 windows of single partners fit the bytes (the fastest sum).
+    chunk = min(WINDOW_CHUNK, max(WINDOW_CHUNK // 4, image.nbytes))  # small images: less
+    step = int(np.clip(chunk // (side * side * image.itemsize), 1, 255))
+    total = np.uint8 if image.dtype == np.uint8 else np.int64
+    counts = np.zeros((side, side), dtype=np.int64)
+    for s in range(0, len(at), step):
+        counts += np.add.reduce(windows[at[s:s + step, 0], at[s:s + step, 1]], axis=0,
+                                dtype=total)
+    return counts[::-1, ::-1].ravel()
 
 
 #: Candidate pairs handled at once by :func:`_pair_cells` (bounds its memory).

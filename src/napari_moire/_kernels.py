@@ -1,0 +1,167 @@
+"""Compiled loops over dots on a pixel lattice (numba), where numpy would evaluate
+every candidate of every dot: the first candidate that holds a partner ends a dot's
+search. Integer work only, so the answers are those of the array versions."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def first_partners(image, cells, stencils, lengths, groups, sorted_cells, order):
+    """For each stencil k and base cell i, the partner in the first cell
+    ``cells[i] − stencils[k, s]`` (s in stencil order) of the bool `image` that holds
+    one (−1: none), and whether another held cell ties with it (the same group).
+
+    Cells beyond the image hold nothing; `sorted_cells` are the image's held flat
+    cells sorted, `order` which partner each holds.
+    """
+    rows, cols = image.shape
+    fields, n = stencils.shape[0], cells.shape[0]
+    chosen = np.full((fields, n), -1, dtype=np.int64)
+    tied = np.zeros((fields, n), dtype=np.bool_)
+    flat_image = image.ravel()
+    for k in range(fields):
+        length = lengths[k]
+        low0, high0 = stencils[k, :length, 0].min(), stencils[k, :length, 0].max()
+        low1, high1 = stencils[k, :length, 1].min(), stencils[k, :length, 1].max()
+        for i in range(n):
+            r0, c0 = cells[i, 0], cells[i, 1]
+            inside = r0 - high0 >= 0 and r0 - low0 < rows and c0 - high1 >= 0 and \
+                c0 - low1 < cols
+            first = -1
+            for s in range(length):
+                r = r0 - stencils[k, s, 0]
+                c = c0 - stencils[k, s, 1]
+                if (inside or (0 <= r < rows and 0 <= c < cols)) and flat_image[r * cols + c]:
+                    if first < 0:
+                        first = s
+                        chosen[k, i] = order[np.searchsorted(sorted_cells, r * cols + c)]
+                    elif groups[k, s] == groups[k, first]:
+                        tied[k, i] = True
+                        break
+                    else:
+                        break
+                elif first >= 0 and groups[k, s] != groups[k, first]:
+                    break
+    return chosen, tied
+
+
+@njit(cache=True, nogil=True)
+def count_paired(image, cells, offsets, stencil):
+    """For each offset k, the base cells i with a held cell among
+    ``cells[i] − offsets[k] − stencil[s]`` in the bool `image` (none beyond it)."""
+    rows, cols = image.shape
+    flat_image = image.ravel()
+    fields, size = offsets.shape[0], stencil.shape[0]
+    shift = np.empty((fields, size, 2), dtype=np.int64)
+    for k in range(fields):
+        for s in range(size):
+            shift[k, s, 0] = offsets[k, 0] + stencil[s, 0]
+            shift[k, s, 1] = offsets[k, 1] + stencil[s, 1]
+    flat_shift = shift[:, :, 0] * cols + shift[:, :, 1]
+    low0, high0 = shift[:, :, 0].min(), shift[:, :, 0].max()
+    low1, high1 = shift[:, :, 1].min(), shift[:, :, 1].max()
+    counts = np.zeros(fields, dtype=np.int64)
+    for i in range(cells.shape[0]):
+        r0, c0 = cells[i, 0], cells[i, 1]
+        inside = r0 - high0 >= 0 and r0 - low0 < rows and c0 - high1 >= 0 and c0 - low1 < cols
+        at = r0 * cols + c0
+        for k in range(fields):
+            for s in range(size):
+                if inside:
+                    held = flat_image[at - flat_shift[k, s]]
+                else:
+                    r, c = r0 - shift[k, s, 0], c0 - shift[k, s, 1]
+                    held = 0 <= r < rows and 0 <= c < cols and flat_image[r * cols + c]
+                if held:
+                    counts[k] += 1
+                    break
+    return counts
+
+
+@njit(cache=True, nogil=True)
+def window_sums(window, origin, predicted, shifts):
+    """For each shift k, the sum of `window` at the pixels rint(predicted + shifts[k])
+    (``(row, col)`` from `origin`), clipped onto the window's edges."""
+    rows, cols = window.shape
+    flat_window = window.ravel()
+    sums = np.zeros(shifts.shape[0], dtype=np.int64)
+    for k in range(shifts.shape[0]):
+        total = 0
+        for i in range(predicted.shape[0]):
+            r = min(max(np.rint(predicted[i, 0] + shifts[k, 0]) - origin[0], 0.0), rows - 1.0)
+            c = min(max(np.rint(predicted[i, 1] + shifts[k, 1]) - origin[1], 0.0), cols - 1.0)
+            total += flat_window[int(r) * cols + int(c)]
+        sums[k] = total
+    return sums
+
+
+@njit(cache=True, nogil=True)
+def stencil_cells(d0, d1, tol):
+    """The whole-pixel offsets within `tol` of (d0, d1), nearest first (ties in
+    row-major order), their distances, and their groups of distances equal to 1e-9;
+    empty when an offset lies within 1e-9 of `tol` (the rounding would decide)."""
+    lo0, lo1 = np.floor(d0 - tol), np.floor(d1 - tol)
+    rows = int(np.ceil(d0 + tol) - lo0) + 1
+    cols = int(np.ceil(d1 + tol) - lo1) + 1
+    cells = np.empty((rows * cols, 2), dtype=np.int64)
+    dist = np.empty(rows * cols)
+    n = 0
+    for i in range(rows):
+        for j in range(cols):
+            r, c = int(lo0) + i, int(lo1) + j
+            d = np.hypot(r - d0, c - d1)
+            if abs(d - tol) < 1e-9:
+                return cells[:0], dist[:0], np.zeros(0, dtype=np.int64)
+            if d <= tol:
+                k = n  # insertion after every nearer or equal one: a stable sort
+                while k > 0 and dist[k - 1] > d:
+                    dist[k], cells[k] = dist[k - 1], cells[k - 1]
+                    k -= 1
+                dist[k], cells[k, 0], cells[k, 1] = d, r, c
+                n += 1
+    group = np.zeros(n, dtype=np.int64)
+    for k in range(1, n):
+        group[k] = group[k - 1] + (dist[k] - dist[k - 1] >= 1e-9)
+    return cells[:n], dist[:n], group
+
+
+@njit(cache=True, nogil=True)
+def nearest_in_grid(points, starts, order, low, shape, size, probes, tol):
+    """For each probe, the index of the nearest of `points` at a distance below `tol`
+    (−1: none) by the squared distances a k-d tree compares, and whether another
+    point lies at exactly that distance (the tree's order would decide).
+
+    `points` are binned in square cells of `size` px from `low`: ``order[starts[k]:
+    starts[k + 1]]`` are the points of flat cell k of a `shape` grid.
+    """
+    rows, cols = shape[0], shape[1]
+    bound = tol**2
+    nearest = np.full(probes.shape[0], -1, dtype=np.int64)
+    even = np.zeros(probes.shape[0], dtype=np.bool_)
+    for i in range(probes.shape[0]):
+        p0, p1 = probes[i, 0], probes[i, 1]
+        if not (np.isfinite(p0) and np.isfinite(p1)):
+            continue
+        # Cells clipped in floats first: a far probe's cells may not fit an integer.
+        r_lo = int(max(np.floor((p0 - tol - low[0]) / size), 0.0))
+        r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
+        c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
+        c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+        best = np.inf
+        for r in range(r_lo, r_hi + 1):
+            for c in range(c_lo, c_hi + 1):
+                cell = r * cols + c
+                for j in range(starts[cell], starts[cell + 1]):
+                    k = order[j]
+                    d0 = p0 - points[k, 0]
+                    d1 = p1 - points[k, 1]
+                    squared = d0 * d0 + d1 * d1
+                    if squared < bound:
+                        if squared < best:
+                            best, nearest[i], even[i] = squared, k, False
+                        elif squared == best:
+                            even[i] = True
+    return nearest, even
