@@ -87,7 +87,7 @@ HALO = 32
 #: local spread (px), left-right difference (px), |refinement step| (px) and the local
 #: correlation of the matched images (see :func:`confidence_features`). Fitted
 #: once on Motorcycle by ``python benchmarks/bench_stereo.py --fit-confidence``.
-CONFIDENCE_MODEL = (-1.07, -0.512, -0.14, -3.7, 2.17, 2.41)
+CONFIDENCE_MODEL = (-1.67, -0.53, -0.241, -0.272, 3.93, 2.68)
 
 
 @dataclass(frozen=True)
@@ -438,17 +438,15 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     pixel `origin`; `core` the global box to return. Returns ``(disparity,
     status, confidence)`` of the core.
     """
-    left_map, right_map = sgbm(left8, right8, p.min_disparity, p.max_disparity, p.threads)
+    left_map, right_view = sgbm(left8, right8, p.min_disparity, p.max_disparity, p.threads,
+                                origin, shape[1])
     yield
     height, width = left_map.shape
     columns = origin[1] + np.arange(width)[None, :]
     status = np.where(np.isnan(left_map), NO_MATCH, VALID).astype(np.uint8)
     no_room = (columns - p.max_disparity < 0) | (columns - p.min_disparity > shape[1] - 1)
     status[np.isnan(left_map) & np.broadcast_to(no_room, status.shape)] = NO_ROOM
-    # Right pixels whose own search leaves the image have no right-view answer to check.
-    blind = columns[0] + p.min_disparity + search_width(p.min_disparity, p.max_disparity) > (
-        shape[1])
-    difference, occluded, inconsistent = lr_check(left_map, right_map, p.lr_tolerance, blind)
+    difference, occluded, inconsistent = lr_check(left_map, right_view, p.lr_tolerance)
     status[occluded] = OCCLUDED
     status[inconsistent] = INCONSISTENT
     with np.errstate(invalid="ignore"):

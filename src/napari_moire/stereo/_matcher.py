@@ -6,7 +6,10 @@ configuration (block 5, P1 = 8·c·25, P2 = 32·c·25 for c channels, uniqueness
 view's map is computed too (the flipped pair) and the check is made here, so
 that a pixel that fails it is told apart as *occluded* (the right view sees a
 nearer surface there) or *inconsistent* (a mismatch), as in Hirschmüller's
-semi-global matching.
+semi-global matching. The right view only checks the left one, so it is
+matched at half the resolution (``RIGHT_SCALE``; 2 x 2 pixel means): a quarter
+of the pixels over half the disparities, about a fifth of the left view's time
+(docs/stereo.md measures what it costs in accuracy).
 
 References
 ----------
@@ -16,15 +19,20 @@ information", IEEE TPAMI 30(2), 2008.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
 from ._threads import run_all
 
-__all__ = ["SGBM_BLOCK", "lr_check", "search_width", "sgbm"]
+__all__ = ["RIGHT_SCALE", "SGBM_BLOCK", "RightView", "lr_check", "search_width", "sgbm"]
 
 #: Matching block side of the SGBM cost (px), as in the standard configuration.
 SGBM_BLOCK = 5
+#: The right view is matched on RIGHT_SCALE x RIGHT_SCALE pixel means (it only checks
+#: the left view).
+RIGHT_SCALE = 2
 
 
 def search_width(min_disparity: int, max_disparity: int) -> int:
@@ -52,49 +60,115 @@ def _view_map(matcher, left: np.ndarray, right: np.ndarray, min_disparity: int,
     return out
 
 
-def sgbm(left: np.ndarray, right: np.ndarray, min_disparity: int, max_disparity: int,
-         threads: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """Disparities of the left view and of the right view (float32, NaN where none).
+@dataclass(frozen=True)
+class RightView:
+    """The right view's map, on a grid `scale` times coarser than the images.
 
-    `left`, `right` are uint8, 2-D or (rows, cols, 3). The right view's map is
-    indexed by right-image pixels: ``right_map[r, x_r]`` is the disparity of the
-    right pixel x_r, whose left partner is at x_r + d. With ``threads=2`` the two
-    views are matched at once, in this thread and one more (OpenCV releases the
-    GIL, and StereoSGBM's ``MODE_SGBM`` runs on one core); the maps are the same.
+    ``disparity[i, j]`` (px of the full images, NaN where none) is the disparity of
+    the right-image pixels ``offset + scale · (i, j)`` to ``+ scale − 1`` (rows,
+    cols); the left partner of right column x_r is at x_r + d. ``blind[j]``: the
+    sample column's own search leaves the image, so it has no answer to check.
+    """
+
+    disparity: np.ndarray
+    blind: np.ndarray
+    scale: int = 1
+    offset: tuple = (0, 0)
+
+
+def _pixel_means(image: np.ndarray, offset, scale: int) -> np.ndarray:
+    """Means of the scale x scale pixel squares of `image` from `offset` on (whole ones)."""
+    rows = (image.shape[0] - offset[0]) // scale
+    cols = (image.shape[1] - offset[1]) // scale
+    part = image[offset[0]:offset[0] + rows * scale, offset[1]:offset[1] + cols * scale]
+    return cv2.resize(part, (cols, rows), interpolation=cv2.INTER_AREA)
+
+
+def right_range(min_disparity: int, max_disparity: int, scale: int = RIGHT_SCALE):
+    """The right view's search range on its coarser grid: the full range, scaled."""
+    return min_disparity // scale, -(-max_disparity // scale)
+
+
+def sgbm(left: np.ndarray, right: np.ndarray, min_disparity: int, max_disparity: int,
+         threads: int = 2, origin=(0, 0), image_cols: int | None = None,
+         ) -> tuple[np.ndarray, RightView]:
+    """Disparities of the left view (float32, NaN where none) and the right view.
+
+    `left`, `right` are uint8, 2-D or (rows, cols, 3), whose ``[0, 0]`` is pixel
+    `origin` of images `image_cols` wide (default: these). The right view
+    (:class:`RightView`) is matched on ``RIGHT_SCALE``² pixel means aligned to the
+    images' grid (even global rows and columns), so that a block and the whole
+    image share them. With ``threads=2`` the two views are matched at once, in this
+    thread and one more (OpenCV releases the GIL, and StereoSGBM's ``MODE_SGBM``
+    runs on one core); the maps are the same.
     """
     channels = 1 if left.ndim == 2 else left.shape[2]
+    scale = RIGHT_SCALE
+    offset = (origin[0] % scale, origin[1] % scale)
+    low, high = right_range(min_disparity, max_disparity, scale)
+
+    def right_view():
+        # The mirrored pair, mirrored back (disparities stay positive).
+        small = [_pixel_means(a, offset, scale)[:, ::-1] for a in (right, left)]
+        matcher = _matcher(low, high, channels)
+        coarse = _view_map(matcher, *map(np.ascontiguousarray, small), low)
+        coarse *= np.float32(scale)
+        return np.ascontiguousarray(coarse[:, ::-1])
+
     # One matcher per view: a matcher's working buffers are not shared across threads.
-    matchers = [_matcher(min_disparity, max_disparity, channels) for _ in range(2)]
-    # The right view's map: the mirrored pair, mirrored back (disparities stay positive).
-    mirrored = (np.ascontiguousarray(right[:, ::-1]), np.ascontiguousarray(left[:, ::-1]))
     left_map, right_map = run_all(
-        [lambda: _view_map(matchers[0], left, right, min_disparity),
-         lambda: _view_map(matchers[1], *mirrored, min_disparity)], threads)
-    return left_map, right_map[:, ::-1]
+        [lambda: _view_map(_matcher(min_disparity, max_disparity, channels), left, right,
+                           min_disparity), right_view], threads)
+    cols = left.shape[1] if image_cols is None else image_cols
+    first = (origin[1] + offset[1]) // scale
+    blind = first + np.arange(right_map.shape[1]) + low + search_width(low, high) > cols // scale
+    return left_map, RightView(right_map, blind, scale, offset)
 
 
-def lr_check(left_map: np.ndarray, right_map: np.ndarray, tolerance: float,
+def lr_check(left_map: np.ndarray, right: RightView | np.ndarray, tolerance: float,
              blind: np.ndarray | None = None):
     """Left–right consistency of a left-view map against the right view's.
 
+    `right` is a :class:`RightView`, or a right-view map on the images' grid with
+    `blind` (one bool per column: the column's own search leaves the image).
     Returns ``(difference, occluded, inconsistent)``: |d_left − d_right| at each
-    left pixel's partner (NaN where either is missing), and the pixels that fail
-    the check because the right view holds a larger disparity there (a nearer
-    surface hides the left pixel: an occlusion) or for any other reason (a
-    mismatch, or no right-view answer). `blind` (one bool per column) marks
-    right-image columns whose own search leaves the image: a left pixel whose
-    partner has no answer there is not checked, rather than failed.
+    left pixel's partner x − d (the right map interpolated linearly along its
+    row; on a coarser grid, the closer of the two sample rows around the pixel;
+    NaN where either is missing), and the pixels that fail the check because the
+    right view holds a larger disparity there (a nearer surface hides the left
+    pixel: an occlusion) or for any other reason (a mismatch, or no right-view
+    answer). A left pixel whose partner has no answer because its column is blind
+    is not checked, rather than failed.
     """
-    cols = left_map.shape[1]
+    if not isinstance(right, RightView):
+        right = RightView(np.asarray(right, dtype=np.float32),
+                          np.zeros(right.shape[1], bool) if blind is None else blind)
+    values, scale, offset = right.disparity, right.scale, right.offset
+    rows, cols = left_map.shape
     known = np.isfinite(left_map)
-    partner = np.rint(np.arange(cols)[None, :] - np.where(known, left_map, 0)).astype(np.intp)
-    clipped = np.clip(partner, 0, cols - 1)
-    inside = known & (partner == clipped)
-    seen = np.take_along_axis(right_map, clipped, axis=1).astype(np.float32, copy=False)
-    seen[~inside] = np.nan
-    difference = np.abs(left_map - seen)
+    partner = np.arange(cols, dtype=np.float32)[None, :] - np.where(known, left_map, 0)
+    inside = known & (partner >= -0.5) & (partner < cols - 0.5)
+    centre = (scale - 1) / 2.0
+    u = (partner - np.float32(offset[1] + centre)) * np.float32(1 / scale)
+    np.clip(u, 0, values.shape[1] - 1, out=u)
+    v = np.clip((np.arange(rows, dtype=np.float32) - (offset[0] + centre)) / scale, 0,
+                values.shape[0] - 1)
+    # The map and where it is known, interpolated together: NaN samples get no weight.
+    finite = np.isfinite(values)
+    planes = np.dstack([np.where(finite, values, 0), finite]).astype(np.float32)
+    difference = nearest = None
+    for row in (np.floor(v), np.ceil(v)):  # the sample rows above and below (or on) it
+        sampled = cv2.remap(planes, u, np.broadcast_to(row[:, None], u.shape).astype(
+            np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        weight = sampled[..., 1]
+        seen = np.divide(sampled[..., 0], weight, out=np.full(u.shape, np.nan, np.float32),
+                         where=weight > 1e-3)
+        gap = np.abs(left_map - seen)
+        difference = gap if difference is None else np.fmin(difference, gap)
+        nearest = seen if nearest is None else np.fmax(nearest, seen)
+    difference[~inside] = np.nan
     fails = known & ~(difference <= tolerance)
-    if blind is not None:
-        fails &= ~(np.isnan(seen) & inside & blind[clipped])
-    occluded = fails & (seen > left_map + tolerance)
+    sample = np.clip(np.rint(u), 0, values.shape[1] - 1).astype(np.intp)
+    fails &= ~(np.isnan(difference) & inside & right.blind[sample])
+    occluded = fails & (nearest > left_map + tolerance)
     return difference, occluded, fails & ~occluded
