@@ -244,7 +244,8 @@ def fit_confidence():
     top = search_width(truth) - 1
     final = disparity_map(left, right, top)
     coarse = disparity_map(left, right, top, refine="none").disparity
-    left_map, right_view = sgbm(np.ascontiguousarray(left), np.ascontiguousarray(right), 0, top)
+    left_map, right_view, _ = sgbm(np.ascontiguousarray(left), np.ascontiguousarray(right), 0,
+                                   top)
     difference, _, _ = lr_check(left_map, right_view, 1.0)
     cues = confidence_features(_gray(left), _gray(right), final.disparity, difference,
                                final.disparity - coarse)

@@ -46,7 +46,7 @@ from .._validate import (
 )
 from ..disparity import depth_from_disparity
 from ._matcher import lr_check, search_width, sgbm
-from ._refine import MAX_STEP, MOIRE_STEPS, lk_residual, moire_residual, prewarp
+from ._refine import MAX_STEP, MOIRE_STEPS, lk_residual, moire_residual, prewarp, window_dots
 from ._tiles import TileMap, tile_map
 
 __all__ = ["BLOCK", "CONFIDENCE_MODEL", "DEFAULT_REFINE", "HALO", "METHODS", "REFINEMENTS",
@@ -407,9 +407,22 @@ def confidence_features(left, right, disparity, lr_difference, step) -> np.ndarr
     map (9 x 9 windows), which is low where the match is wrong.
     """
     left = np.asarray(left, dtype=np.float32)
-    cues = np.empty((5,) + left.shape, dtype=np.float32)
-    slope = cv2.Sobel(left, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
-    np.log10(cv2.GaussianBlur(slope * slope, (0, 0), 2.0) + np.float32(1e-6), out=cues[0])
+    return _cues(left, _texture(left), right, disparity, lr_difference, step)
+
+
+def _texture(left) -> np.ndarray:
+    """The texture cue of :func:`confidence_features`: log10 of the Gaussian-weighted
+    (sigma 2 px) squared horizontal gradient of the gray `left` image."""
+    slope = cv2.Sobel(np.asarray(left, dtype=np.float32), cv2.CV_32F, 1, 0, ksize=3,
+                      scale=0.125)
+    return np.log10(cv2.GaussianBlur(slope * slope, (0, 0), 2.0) + np.float32(1e-6))
+
+
+def _cues(left, texture, right, disparity, lr_difference, step) -> np.ndarray:
+    """:func:`confidence_features` with the texture cue given (found while the matcher
+    runs)."""
+    cues = np.empty((5,) + texture.shape, dtype=np.float32)
+    cues[0] = texture
     known = np.isfinite(disparity).astype(np.float32)
     values = _finite(disparity)
     n = np.maximum(cv2.blur(known, (5, 5)), np.float32(1e-6))
@@ -421,9 +434,9 @@ def confidence_features(left, right, disparity, lr_difference, step) -> np.ndarr
     return cues
 
 
-def _confidence(left, right, disparity, lr_difference, step) -> np.ndarray:
+def _confidence(left, texture, right, disparity, lr_difference, step) -> np.ndarray:
     """The logistic confidence model of each pixel (see ``CONFIDENCE_MODEL``)."""
-    cues = confidence_features(left, right, disparity, lr_difference, step)
+    cues = _cues(left, texture, right, disparity, lr_difference, step)
     weights = np.asarray(CONFIDENCE_MODEL[1:], dtype=np.float32)
     z = np.clip(np.tensordot(weights, cues, axes=1) + np.float32(CONFIDENCE_MODEL[0]),
                 -50.0, 50.0)
@@ -438,8 +451,16 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     pixel `origin`; `core` the global box to return. Returns ``(disparity,
     status, confidence)`` of the core.
     """
-    left_map, right_view = sgbm(left8, right8, p.min_disparity, p.max_disparity, p.threads,
-                                origin, shape[1])
+    left_gray = _gray(left8)
+
+    def left_cues():  # what needs no map: with the right view, while the left one is matched
+        dots = None
+        if p.refine == "moire":
+            dots = window_dots(left_gray, origin, p.window // 2, p.density)
+        return _texture(left_gray), dots
+
+    left_map, right_view, (texture, left_dots) = sgbm(
+        left8, right8, p.min_disparity, p.max_disparity, p.threads, origin, shape[1], left_cues)
     yield
     height, width = left_map.shape
     columns = origin[1] + np.arange(width)[None, :]
@@ -458,10 +479,10 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     box = (max(0, core[0] - origin[0] - 2), max(0, core[1] - origin[1] - 2),
            min(height, core[2] - origin[0] + 2), min(width, core[3] - origin[1] + 2))
     inner = (slice(box[0], box[2]), slice(box[1], box[3]))
-    left_gray, right_gray = _gray(left8), _gray(right8)
+    right_gray = _gray(right8)
     if p.refine == "moire":
         residual, _ = yield from moire_residual(
-            left_gray, right_gray, coarse, origin, box, shape, p.window, p.density, p.threads)
+            left_dots, right_gray, coarse, origin, box, shape, p.window, p.density, p.threads)
     elif p.refine == "lk":
         residual = lk_residual(left_gray, right_gray, coarse)[inner]
     else:
@@ -474,7 +495,8 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     whole[inner] = disparity
     steps = np.zeros(coarse.shape, dtype=np.float32)
     steps[inner] = np.nan_to_num(residual)
-    confidence = _confidence(left_gray, right_gray, whole, difference, steps)[inner]
+    confidence = _confidence(left_gray, texture, right_gray, whole, difference, steps)[
+        inner]
     if p.min_confidence > 0:
         status[(status == VALID) & (confidence < p.min_confidence)] = UNCONFIDENT
         disparity[status != VALID] = np.nan

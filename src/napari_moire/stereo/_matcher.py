@@ -90,17 +90,18 @@ def right_range(min_disparity: int, max_disparity: int, scale: int = RIGHT_SCALE
 
 
 def sgbm(left: np.ndarray, right: np.ndarray, min_disparity: int, max_disparity: int,
-         threads: int = 2, origin=(0, 0), image_cols: int | None = None,
-         ) -> tuple[np.ndarray, RightView]:
+         threads: int = 2, origin=(0, 0), image_cols: int | None = None, also=None):
     """Disparities of the left view (float32, NaN where none) and the right view.
 
     `left`, `right` are uint8, 2-D or (rows, cols, 3), whose ``[0, 0]`` is pixel
     `origin` of images `image_cols` wide (default: these). The right view
     (:class:`RightView`) is matched on ``RIGHT_SCALE``² pixel means aligned to the
     images' grid (even global rows and columns), so that a block and the whole
-    image share them. With ``threads=2`` the two views are matched at once, in this
-    thread and one more (OpenCV releases the GIL, and StereoSGBM's ``MODE_SGBM``
-    runs on one core); the maps are the same.
+    image share them. With ``threads=2`` the left view is matched in this thread
+    while one more matches the right view (OpenCV releases the GIL, and
+    StereoSGBM's ``MODE_SGBM`` runs on one core) and then runs `also` (a callable
+    without arguments: work that needs neither map), whose result comes third.
+    The maps are the same either way.
     """
     channels = 1 if left.ndim == 2 else left.shape[2]
     scale = RIGHT_SCALE
@@ -116,13 +117,16 @@ def sgbm(left: np.ndarray, right: np.ndarray, min_disparity: int, max_disparity:
         return np.ascontiguousarray(coarse[:, ::-1])
 
     # One matcher per view: a matcher's working buffers are not shared across threads.
-    left_map, right_map = run_all(
+    def other():  # the right view is the shorter job: the other work goes with it
+        return right_view(), None if also is None else also()
+
+    left_map, (right_map, extra) = run_all(
         [lambda: _view_map(_matcher(min_disparity, max_disparity, channels), left, right,
-                           min_disparity), right_view], threads)
+                           min_disparity), other], threads)
     cols = left.shape[1] if image_cols is None else image_cols
     first = (origin[1] + offset[1]) // scale
     blind = first + np.arange(right_map.shape[1]) + low + search_width(low, high) > cols // scale
-    return left_map, RightView(right_map, blind, scale, offset)
+    return left_map, RightView(right_map, blind, scale, offset), extra
 
 
 def lr_check(left_map: np.ndarray, right: RightView | np.ndarray, tolerance: float,

@@ -387,11 +387,13 @@ def fit_bands(bases, base_cells, partners, first, grid_shape, eligible, bands: i
     return tuple(np.concatenate(values) for values in zip(*parts, strict=True))
 
 
-def moire_residual(left, right, coarse, origin, box, shape, window, density, threads=2):
+def moire_residual(left_dots, right, coarse, origin, box, shape, window, density, threads=2):
     """Residual r (px) of each pixel of `box` by Moiré windows (a generator).
 
-    `left`, `right` are float gray blocks whose ``[0, 0]`` is global pixel
-    `origin`, of an image of `shape`; `coarse` is the block's coarse map and
+    `left_dots` are the left block's dots (``window_dots(left, origin, window // 2,
+    density)``: they need no coarse map, so the caller finds them while the
+    matcher runs), `right` the float gray right block, whose ``[0, 0]`` is global
+    pixel `origin`, of an image of `shape`; `coarse` is the block's coarse map and
     `box` (row0, col0, row1, col1) the part of the block to refine, in block
     coordinates. Yields once after the dots are found (``MOIRE_STEPS`` in all);
     returns ``(residual, refined)`` for `box`: the residual (0 where no window
@@ -404,9 +406,8 @@ def moire_residual(left, right, coarse, origin, box, shape, window, density, thr
     stride = window // 2
     rows = moire_windows(r0 + origin[0], r1 + origin[0], shape[0], window) - origin[0]
     cols = moire_windows(c0 + origin[1], c1 + origin[1], shape[1], window) - origin[1]
-    warped = prewarp(right, coarse)
-    bases, base_cells = window_dots(left, origin, stride, density)
-    partners, partner_cells = window_dots(warped, origin, stride, density)
+    bases, base_cells = left_dots
+    partners, partner_cells = window_dots(prewarp(right, coarse), origin, stride, density)
     yield
     grid = np.full((len(rows), len(cols)), np.nan)
     if grid.size:
