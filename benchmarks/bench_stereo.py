@@ -33,6 +33,7 @@ from napari_moire import disparity_map
 from napari_moire.stereo import DEFAULT_REFINE, STATUS, confidence_features
 from napari_moire.stereo._dense import _gray
 from napari_moire.stereo._matcher import lr_check, sgbm
+from napari_moire.stereo._refine import prewarp
 
 MIDDLEBURY = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "middlebury"
 SCENES = ("motorcycle", "tsukuba", "teddy", "books")
@@ -247,8 +248,8 @@ def fit_confidence():
     left_map, right_view, _ = sgbm(np.ascontiguousarray(left), np.ascontiguousarray(right), 0,
                                    top)
     difference, _, _ = lr_check(left_map, right_view, 1.0)
-    cues = confidence_features(_gray(left), _gray(right), final.disparity, difference,
-                               final.disparity - coarse)
+    cues = confidence_features(_gray(left), prewarp(_gray(right), coarse), final.disparity,
+                               difference, final.disparity - coarse)
     use = final.valid & np.isfinite(truth)
     x = np.column_stack([np.ones(int(use.sum()))] + [c[use] for c in cues]).astype(np.float64)
     y = (np.abs(final.disparity - truth)[use] <= GROSS).astype(np.float64)

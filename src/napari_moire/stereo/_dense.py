@@ -47,6 +47,7 @@ from .._validate import (
 from ..disparity import depth_from_disparity
 from ._matcher import lr_check, search_width, sgbm
 from ._refine import MAX_STEP, MOIRE_STEPS, lk_residual, moire_residual, prewarp, window_dots
+from ._threads import in_background
 from ._tiles import TileMap, tile_map
 
 __all__ = ["BLOCK", "CONFIDENCE_MODEL", "DEFAULT_REFINE", "HALO", "METHODS", "REFINEMENTS",
@@ -87,7 +88,7 @@ HALO = 32
 #: local spread (px), left-right difference (px), |refinement step| (px) and the local
 #: correlation of the matched images (see :func:`confidence_features`). Fitted
 #: once on Motorcycle by ``python benchmarks/bench_stereo.py --fit-confidence``.
-CONFIDENCE_MODEL = (-1.67, -0.53, -0.241, -0.272, 3.93, 2.68)
+CONFIDENCE_MODEL = (-1.68, -0.531, -0.241, -0.275, 4.03, 2.68)
 
 
 @dataclass(frozen=True)
@@ -396,18 +397,20 @@ def _finite(a) -> np.ndarray:
     return np.where(np.isnan(a), np.float32(0), a)
 
 
-def confidence_features(left, right, disparity, lr_difference, step) -> np.ndarray:
+def confidence_features(left, warped, disparity, lr_difference, step) -> np.ndarray:
     """The cues of the confidence model, ``(5, rows, cols)``.
 
-    From the gray `left` and `right` images and the map: log10 of the texture
-    (Gaussian-weighted squared horizontal gradient, sigma 2 px), the local
-    spread of the map (standard deviation over 5 x 5 valid pixels, px), the
-    left-right difference (px), the refinement step |r| (px), and the
-    normalised correlation of the left image with the right one warped by the
-    map (9 x 9 windows), which is low where the match is wrong.
+    From the gray `left` image, the gray right image `warped` by the coarse map
+    (``prewarp(right, coarse)``, before the refinement) and the map: log10 of the
+    texture (Gaussian-weighted squared horizontal gradient, sigma 2 px), the
+    local spread of the map (standard deviation over 5 x 5 valid pixels, px),
+    the left-right difference (px), the refinement step |r| (px), and the
+    normalised correlation of `left` with `warped` (9 x 9 windows), which is low
+    where the match is wrong.
     """
     left = np.asarray(left, dtype=np.float32)
-    return _cues(left, _texture(left), right, disparity, lr_difference, step)
+    return _cues(_texture(left), _local_correlation(left, np.asarray(warped, np.float32)),
+                 disparity, lr_difference, step)
 
 
 def _texture(left) -> np.ndarray:
@@ -418,9 +421,9 @@ def _texture(left) -> np.ndarray:
     return np.log10(cv2.GaussianBlur(slope * slope, (0, 0), 2.0) + np.float32(1e-6))
 
 
-def _cues(left, texture, right, disparity, lr_difference, step) -> np.ndarray:
-    """:func:`confidence_features` with the texture cue given (found while the matcher
-    runs)."""
+def _cues(texture, correlation, disparity, lr_difference, step) -> np.ndarray:
+    """:func:`confidence_features` from the texture and correlation cues (found while the
+    matcher and the refinement run)."""
     cues = np.empty((5,) + texture.shape, dtype=np.float32)
     cues[0] = texture
     known = np.isfinite(disparity).astype(np.float32)
@@ -430,13 +433,13 @@ def _cues(left, texture, right, disparity, lr_difference, step) -> np.ndarray:
     np.sqrt(np.maximum(cv2.blur(values * values, (5, 5)) / n - mean * mean, 0), out=cues[1])
     cues[2] = _finite(lr_difference)
     np.abs(_finite(step), out=cues[3])
-    cues[4] = _local_correlation(left, prewarp(right, disparity))
+    cues[4] = correlation
     return cues
 
 
-def _confidence(left, texture, right, disparity, lr_difference, step) -> np.ndarray:
+def _confidence(texture, correlation, disparity, lr_difference, step) -> np.ndarray:
     """The logistic confidence model of each pixel (see ``CONFIDENCE_MODEL``)."""
-    cues = _cues(left, texture, right, disparity, lr_difference, step)
+    cues = _cues(texture, correlation, disparity, lr_difference, step)
     weights = np.asarray(CONFIDENCE_MODEL[1:], dtype=np.float32)
     z = np.clip(np.tensordot(weights, cues, axes=1) + np.float32(CONFIDENCE_MODEL[0]),
                 -50.0, 50.0)
@@ -480,9 +483,11 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
            min(height, core[2] - origin[0] + 2), min(width, core[3] - origin[1] + 2))
     inner = (slice(box[0], box[2]), slice(box[1], box[3]))
     right_gray = _gray(right8)
+    warped = prewarp(right_gray, coarse)
+    correlation = in_background(lambda: _local_correlation(left_gray, warped), p.threads)
     if p.refine == "moire":
         residual, _ = yield from moire_residual(
-            left_dots, right_gray, coarse, origin, box, shape, p.window, p.density, p.threads)
+            left_dots, warped, coarse, origin, box, shape, p.window, p.density, p.threads)
     elif p.refine == "lk":
         residual = lk_residual(left_gray, right_gray, coarse)[inner]
     else:
@@ -491,12 +496,8 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     with np.errstate(invalid="ignore"):
         status[(status == VALID) & (np.abs(residual) > MAX_STEP)] = REJECTED
     disparity = np.where(status == VALID, coarse[inner] + residual, np.nan).astype(np.float32)
-    whole = np.full(coarse.shape, np.nan, dtype=np.float32)  # the right image needs x - d
-    whole[inner] = disparity
-    steps = np.zeros(coarse.shape, dtype=np.float32)
-    steps[inner] = np.nan_to_num(residual)
-    confidence = _confidence(left_gray, texture, right_gray, whole, difference, steps)[
-        inner]
+    confidence = _confidence(texture[inner], correlation.result()[inner], disparity,
+                             difference[inner], np.nan_to_num(residual))
     if p.min_confidence > 0:
         status[(status == VALID) & (confidence < p.min_confidence)] = UNCONFIDENT
         disparity[status != VALID] = np.nan

@@ -273,7 +273,7 @@ def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TO
     window, dot = _members(base_cells, first, grid_shape)
     keep = eligible.ravel()[window]
     window, dot = window[keep], dot[keep]
-    order = np.lexsort((window, dot))  # entries grouped by dot
+    order = np.argsort(dot * n_windows + window)  # entries grouped by dot
     window, dot = window[order], dot[order]
     n_bases = np.bincount(window, minlength=n_windows)
     count_of_dot = np.bincount(dot, minlength=len(bases))
@@ -282,17 +282,26 @@ def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TO
     n_offsets = len(offsets)
     reach = max_step + tol + float(np.hypot(*NULL_OFFSETS.T).max())
     base, partner, vector = _candidates(bases, partners, reach)
-    # The (pair, offset) combinations that can hit while the residual is within max_step.
-    d_row = vector[:, 0, None] - offsets[None, :, 0]
-    d_col = vector[:, 1, None] - offsets[None, :, 1]
-    pair, offset = np.nonzero(d_row * d_row + d_col * d_col <= (max_step + tol) ** 2)
+    # The (pair, offset) combinations that can hit while the residual is within max_step:
+    # found in float32 with a margin, then checked exactly.
+    near = vector.astype(np.float32)
+    d_row = near[:, 0, None] - offsets[None, :, 0].astype(np.float32)
+    d_col = near[:, 1, None] - offsets[None, :, 1].astype(np.float32)
+    d_row *= d_row
+    d_col *= d_col
+    d_row += d_col
+    pair, offset = np.divmod(np.flatnonzero(d_row <= np.float32((max_step + tol) ** 2 + 1e-3)),
+                             n_offsets)
+    exact = ((vector[pair, 0] - offsets[offset, 0]) ** 2
+             + (vector[pair, 1] - offsets[offset, 1]) ** 2 <= (max_step + tol) ** 2)
+    pair, offset = pair[exact], offset[exact]
     item, entry = _expand(entry_of_dot, count_of_dot, base[pair])
     pair, offset = pair[item], offset[item]
     on_window = window[entry]
     # The field's combinations (offset 0), grouped by entry (in partner order within
     # one): the nearest partner of each.
     field = np.flatnonzero(offset == 0)
-    field = field[np.lexsort((partner[pair[field]], entry[field]))]
+    field = field[np.argsort(entry[field] * max(len(partners), 1) + partner[pair[field]])]
     f_entry, f_window = entry[field], on_window[field]
     f_row, f_col = vector[pair[field], 0], vector[pair[field], 1]
     starts = np.flatnonzero(np.r_[True, np.diff(f_entry) != 0]) if field.size else field
@@ -347,8 +356,8 @@ def _partner_density(partners, predicted, window, n_windows):
     at = np.rint(predicted).astype(np.int64) + pad
     size = np.maximum(cells.max(axis=0), at.max(axis=0)) + pad + 1
     # Counts stay far below 255: dots are local maxima, at most one per pixel or two.
-    raster = np.zeros(size[0] * size[1], dtype=np.uint8)
-    np.add.at(raster, cells[:, 0] * size[1] + cells[:, 1], 1)
+    raster = np.bincount(cells[:, 0] * size[1] + cells[:, 1], minlength=size[0] * size[1]
+                         ).astype(np.uint8)
     density = cv2.boxFilter(raster.reshape(size), -1, (DENSITY_WINDOW, DENSITY_WINDOW),
                             normalize=False, borderType=cv2.BORDER_CONSTANT).ravel()
     flat = at[:, 0] * size[1] + at[:, 1]
@@ -387,13 +396,14 @@ def fit_bands(bases, base_cells, partners, first, grid_shape, eligible, bands: i
     return tuple(np.concatenate(values) for values in zip(*parts, strict=True))
 
 
-def moire_residual(left_dots, right, coarse, origin, box, shape, window, density, threads=2):
+def moire_residual(left_dots, warped, coarse, origin, box, shape, window, density, threads=2):
     """Residual r (px) of each pixel of `box` by Moiré windows (a generator).
 
     `left_dots` are the left block's dots (``window_dots(left, origin, window // 2,
     density)``: they need no coarse map, so the caller finds them while the
-    matcher runs), `right` the float gray right block, whose ``[0, 0]`` is global
-    pixel `origin`, of an image of `shape`; `coarse` is the block's coarse map and
+    matcher runs), `warped` the float gray right block pre-warped by `coarse`
+    (:func:`prewarp`), whose ``[0, 0]`` is global pixel `origin`, of an image of
+    `shape`; `coarse` is the block's coarse map and
     `box` (row0, col0, row1, col1) the part of the block to refine, in block
     coordinates. Yields once after the dots are found (``MOIRE_STEPS`` in all);
     returns ``(residual, refined)`` for `box`: the residual (0 where no window
@@ -407,7 +417,7 @@ def moire_residual(left_dots, right, coarse, origin, box, shape, window, density
     rows = moire_windows(r0 + origin[0], r1 + origin[0], shape[0], window) - origin[0]
     cols = moire_windows(c0 + origin[1], c1 + origin[1], shape[1], window) - origin[1]
     bases, base_cells = left_dots
-    partners, partner_cells = window_dots(prewarp(right, coarse), origin, stride, density)
+    partners, partner_cells = window_dots(warped, origin, stride, density)
     yield
     grid = np.full((len(rows), len(cols)), np.nan)
     if grid.size:
