@@ -30,7 +30,7 @@ from skimage import data
 
 from _report import table, write_section
 from napari_moire import disparity_map
-from napari_moire.stereo import DEFAULT_REFINE, STATUS, confidence_features
+from napari_moire.stereo import DEFAULT_REFINE, STATUS, _matcher, confidence_features
 from napari_moire.stereo._dense import _gray
 from napari_moire.stereo._matcher import lr_check, sgbm
 from napari_moire.stereo._refine import prewarp
@@ -117,6 +117,7 @@ def scene_rows(name):
     for refine, _ in REFINE_ROWS:
         runs[refine] = lambda refine=refine: disparity_map(left, right, top, refine=refine)
     runs["one thread"] = lambda: disparity_map(left, right, top, threads=1)
+    runs["full right"] = lambda: full_right_view(left, right, top)
     timed = clocked(runs)
     peer, t_peer, c_peer = timed["peer"]
     rows, results = [], {}
@@ -138,10 +139,24 @@ def scene_rows(name):
     result, wall, cpu = timed["one thread"]
     rows.append(row(f"the default with threads=1 (one core; refine='{DEFAULT_REFINE}')",
                     result.disparity, wall, cpu))
+    result, wall, cpu = timed["full right"]
+    rows.append(row("the default with the right view matched at full resolution "
+                    "(RIGHT_SCALE = 1)", result.disparity, wall, cpu))
     (tiles, wall, cpu), = clocked(
         {"tiles": lambda: disparity_map(left, right, top, method="tiles")}, 1).values()
     rows.append(row("tile map (method='tiles', 48 px; one run)", tiles.disparity, wall, cpu))
     return rows, results, truth, base, (left, right)
+
+
+def full_right_view(left, right, top):
+    """The default map with the right view (the left-right check's) matched at full
+    resolution, as before it was matched on 2 x 2 pixel means: the ablation of that."""
+    saved = _matcher.RIGHT_SCALE
+    _matcher.RIGHT_SCALE = 1
+    try:
+        return disparity_map(left, right, top)
+    finally:
+        _matcher.RIGHT_SCALE = saved
 
 
 def targets_rows(name, result, truth, base, wall_ratio, cpu_ratio):

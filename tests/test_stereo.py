@@ -16,7 +16,7 @@ from napari_moire.stereo import (
     iter_disparity_map,
     textured_stereo_pair,
 )
-from napari_moire.stereo._matcher import lr_check
+from napari_moire.stereo._matcher import RightView, lr_check, sgbm
 from napari_moire.stereo._refine import (
     _members,
     fit_bands,
@@ -201,6 +201,41 @@ def test_left_right_check_tells_occlusions_from_mismatches():
     assert lr_check(left, right, 1.0)[2][0, 2]
     blind = np.array([False, True, False, False])
     assert not lr_check(left, right, 1.0, blind)[2][0, 2]
+
+
+def test_left_right_check_against_a_right_view_on_a_coarser_grid():
+    # The same step scene with the right view on 2 x 2 pixel means: sample j holds right
+    # columns 2j, 2j + 1 (centre 2j + 0.5), interpolated along its row.
+    left = np.full((4, 24), 2.0, dtype=np.float32)
+    left[:, 12:] = 6.0
+    coarse = np.full((2, 12), 2.0, dtype=np.float32)
+    coarse[:, 3:] = 6.0  # right columns 6 .. 23 see the nearer surface
+    right = RightView(coarse, np.zeros(12, bool), 2, (0, 0))
+    difference, occluded, inconsistent = lr_check(left, right, 1.0)
+    # Column 7 lands on right column 5 (3 interpolated: within 1 px); 8 .. 11 on 6 .. 9,
+    # where the right view sees d = 5 and 6: occluded. Columns 0, 1 point outside.
+    np.testing.assert_array_equal(np.flatnonzero(occluded[0]), [8, 9, 10, 11])
+    np.testing.assert_array_equal(np.flatnonzero(inconsistent[0]), [0, 1])
+    assert (occluded == occluded[0]).all() and (inconsistent == inconsistent[0]).all()
+    np.testing.assert_allclose(difference[0, [7, 12]], [1.0, 1.0])
+    np.testing.assert_allclose(difference[0, 13:], 0.0)
+
+
+def test_right_view_sits_on_the_image_grid():
+    # A block's right view uses the 2 x 2 squares of the whole image (even global rows
+    # and columns), so that blocks and the whole image check against the same samples.
+    left, right = textured_stereo_pair((64, 96), 6.0, seed=2)
+    left8, right8 = (np.rint(a * 255).astype(np.uint8) for a in (left, right))
+    _, view, extra = sgbm(left8[3:, 5:], right8[3:, 5:], 0, 15, origin=(3, 5), image_cols=96,
+                          also=lambda: "done")
+    assert view.scale == 2 and view.offset == (1, 1) and extra == "done"
+    assert view.disparity.shape == ((61 - 1) // 2, (91 - 1) // 2)
+    # Sample column j covers global columns 6 + 2j, 7 + 2j; its search needs the half
+    # columns up to its own + 16 within the image's 48.
+    np.testing.assert_array_equal(np.flatnonzero(view.blind)[0], 48 - 16 - 3 + 1)
+    valid = np.isfinite(view.disparity[:, 4:-16])
+    assert valid.mean() > 0.8
+    assert np.median(np.abs(view.disparity[:, 4:-16][valid] - 6.0)) < 0.3
 
 
 def test_unrelated_images_give_few_pixels_and_low_confidence(pair, result):
