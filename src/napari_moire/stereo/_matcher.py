@@ -157,22 +157,25 @@ def lr_check(left_map: np.ndarray, right: RightView | np.ndarray, tolerance: flo
     np.clip(u, 0, values.shape[1] - 1, out=u)
     v = np.clip((np.arange(rows, dtype=np.float32) - (offset[0] + centre)) / scale, 0,
                 values.shape[0] - 1)
-    # The map and where it is known, interpolated together: NaN samples get no weight.
+    # The map and where it is known, interpolated together (NaN samples get no weight),
+    # for each pixel's sample row above (or on) it and the one below: one remap.
     finite = np.isfinite(values)
-    planes = np.dstack([np.where(finite, values, 0), finite]).astype(np.float32)
-    difference = nearest = None
-    for row in (np.floor(v), np.ceil(v)):  # the sample rows above and below (or on) it
-        sampled = cv2.remap(planes, u, np.broadcast_to(row[:, None], u.shape).astype(
-            np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        weight = sampled[..., 1]
-        seen = np.divide(sampled[..., 0], weight, out=np.full(u.shape, np.nan, np.float32),
-                         where=weight > 1e-3)
-        gap = np.abs(left_map - seen)
-        difference = gap if difference is None else np.fmin(difference, gap)
-        nearest = seen if nearest is None else np.fmax(nearest, seen)
+    below = np.minimum(np.arange(values.shape[0]) + 1, values.shape[0] - 1)
+    planes = np.dstack([np.where(finite, values, 0), finite, np.where(finite, values, 0)[below],
+                        finite[below]]).astype(np.float32)
+    above = np.floor(v)
+    sampled = cv2.remap(planes, u, np.broadcast_to(above[:, None], u.shape).astype(np.float32),
+                        cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    sampled[~(np.ceil(v) > above), :, 3] = 0  # on a sample row: that row only
+    seen = [np.divide(sampled[..., k], sampled[..., k + 1],
+                      out=np.full(u.shape, np.nan, np.float32), where=sampled[..., k + 1] > 1e-3)
+            for k in (0, 2)]
+    difference = np.fmin(np.abs(left_map - seen[0]), np.abs(left_map - seen[1]))
+    nearest = np.fmax(seen[0], seen[1])
     difference[~inside] = np.nan
     fails = known & ~(difference <= tolerance)
-    sample = np.clip(np.rint(u), 0, values.shape[1] - 1).astype(np.intp)
-    fails &= ~(np.isnan(difference) & inside & right.blind[sample])
+    unseen = np.flatnonzero(np.isnan(difference) & inside)
+    sample = np.clip(np.rint(u.ravel()[unseen]), 0, values.shape[1] - 1).astype(np.intp)
+    fails.ravel()[unseen[right.blind[sample]]] = False
     occluded = fails & (nearest > left_map + tolerance)
     return difference, occluded, fails & ~occluded

@@ -223,13 +223,29 @@ def _members(cells, first, shape) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(window), np.concatenate(dot)
 
 
+#: Partners looked up per base at first (a cell of the window grid holds 6 dots at the
+#: default density; a base with more within reach gets all of them in a second query).
+_NEIGHBOURS = 8
+
+
 def _candidates(bases, partners, reach):
     """(base, partner, base − partner) of the pairs closer than `reach` (dot units)."""
     if len(bases) == 0 or len(partners) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2))
-    close = cKDTree(bases).sparse_distance_matrix(cKDTree(partners), reach,
-                                                  output_type="ndarray")
-    base, partner = close["i"].astype(np.int64), close["j"].astype(np.int64)
+    tree = cKDTree(partners)
+    # The nearest few of each base, and all of those of the rare base that has more.
+    k = min(_NEIGHBOURS, len(partners))
+    distance, index = tree.query(bases, k=k, distance_upper_bound=reach)
+    distance, index = distance.reshape(len(bases), k), index.reshape(len(bases), k)
+    crowded = np.flatnonzero(np.isfinite(distance[:, -1]))
+    distance[crowded] = np.inf
+    base, slot = np.nonzero(np.isfinite(distance))
+    partner = index[base, slot]
+    if crowded.size:
+        more = tree.query_ball_point(bases[crowded], reach)
+        counts = np.fromiter(map(len, more), np.int64, len(more))
+        base = np.concatenate([base, np.repeat(crowded, counts)])
+        partner = np.concatenate([partner, np.concatenate(more).astype(np.int64)])
     return base, partner, bases[base] - partners[partner]
 
 
