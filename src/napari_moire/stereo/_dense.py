@@ -4,8 +4,10 @@
 d = x_left − x_right, or NaN with the reason in a per-pixel status image:
 
 1. **Coarse match** (:mod:`._matcher`): OpenCV StereoSGBM (standard
-   configuration) on the left view and on the right view, both over
-   ``min_disparity .. max_disparity``, at once in two threads (``threads=2``).
+   configuration) on the left view over ``min_disparity .. max_disparity``,
+   and on the right view (for the check only) at half the resolution, at once
+   in two threads (``threads=2``), the right view's thread also finding what
+   needs no map (the left image's Moiré dots, the texture cue).
 2. **Checks**: the left–right check (occluded or inconsistent pixels), the
    border where the search range leaves the image, and answers at either end of
    the search range (a truncated minimum is not an answer) become NaN.
@@ -15,7 +17,8 @@ d = x_left − x_right, or NaN with the reason in a per-pixel status image:
    ``"none"`` keeps SGBM's own parabola.
 4. **Confidence**: the probability that the pixel is within 1 px of the truth,
    from a logistic model of five cues (texture, local spread of the map,
-   left–right difference, refinement step, correlation of the matched images),
+   left–right difference, refinement step, correlation of the left image with
+   the right one pre-warped by the coarse map, found while the windows are fitted),
    calibrated in docs/benchmarks.md.
 
 The image is processed in blocks of `block` pixels, each with a margin of
@@ -675,10 +678,12 @@ def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 
     chunks : int or (int, int), optional
         Compute lazily with dask, one task per block of this size (``block``).
     threads : {2, 1}, optional
-        2: a block's left-view and right-view matchers run at the same time, in two
-        threads (OpenCV releases the GIL; each matcher uses one core), and so do two
-        bands of its Moiré windows; 1: one after the other. The map is the same
-        either way; the CPU time is not less (docs/stereo.md).
+        2: a block's left-view matcher runs while a second thread matches the
+        right view (at half resolution) and finds the left image's dots (OpenCV
+        releases the GIL; each matcher uses one core); two bands of its Moiré
+        windows, and the correlation cue, run at once too; 1: one after the
+        other. The map is the same either way; the CPU time is not less
+        (docs/stereo.md).
     tile, tile_options : optional
         The tile side and further options of ``method="tiles"``.
     progress : callable, optional
