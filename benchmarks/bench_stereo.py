@@ -352,8 +352,9 @@ def main():
         "pixels both napari-moire's map and SGBM's cover. Times are in-process medians of "
         f"{REPEATS} runs, interleaved with the peer's: wall time, and CPU time (all threads "
         "of the process). SGBM runs on one core; napari-moire's default runs its two "
-        "matchers (left and right view, for the left-right check) and its two bands of "
-        "Moiré windows in two threads (`threads=2`), so its wall time is the time a user "
+        "matchers (the left view, and the right view at half resolution for the left-right "
+        "check), then its two bands of Moiré windows, in two threads (`threads=2`), so its "
+        "wall time is the time a user "
         "waits when a second core is free, and its CPU time is the work done (the "
         "`threads=1` row runs on one core). Both ratios are measured in the same run as "
         "the peer.",
