@@ -30,9 +30,10 @@ from skimage import data
 
 from _report import table, write_section
 from napari_moire import disparity_map
-from napari_moire.stereo import DEFAULT_REFINE, STATUS, confidence_features
+from napari_moire.stereo import DEFAULT_REFINE, STATUS, _matcher, confidence_features
 from napari_moire.stereo._dense import _gray
 from napari_moire.stereo._matcher import lr_check, sgbm
+from napari_moire.stereo._refine import prewarp
 
 MIDDLEBURY = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "middlebury"
 SCENES = ("motorcycle", "tsukuba", "teddy", "books")
@@ -116,6 +117,7 @@ def scene_rows(name):
     for refine, _ in REFINE_ROWS:
         runs[refine] = lambda refine=refine: disparity_map(left, right, top, refine=refine)
     runs["one thread"] = lambda: disparity_map(left, right, top, threads=1)
+    runs["full right"] = lambda: full_right_view(left, right, top)
     timed = clocked(runs)
     peer, t_peer, c_peer = timed["peer"]
     rows, results = [], {}
@@ -137,10 +139,24 @@ def scene_rows(name):
     result, wall, cpu = timed["one thread"]
     rows.append(row(f"the default with threads=1 (one core; refine='{DEFAULT_REFINE}')",
                     result.disparity, wall, cpu))
+    result, wall, cpu = timed["full right"]
+    rows.append(row("the default with the right view matched at full resolution "
+                    "(RIGHT_SCALE = 1)", result.disparity, wall, cpu))
     (tiles, wall, cpu), = clocked(
         {"tiles": lambda: disparity_map(left, right, top, method="tiles")}, 1).values()
     rows.append(row("tile map (method='tiles', 48 px; one run)", tiles.disparity, wall, cpu))
     return rows, results, truth, base, (left, right)
+
+
+def full_right_view(left, right, top):
+    """The default map with the right view (the left-right check's) matched at full
+    resolution, as before it was matched on 2 x 2 pixel means: the ablation of that."""
+    saved = _matcher.RIGHT_SCALE
+    _matcher.RIGHT_SCALE = 1
+    try:
+        return disparity_map(left, right, top)
+    finally:
+        _matcher.RIGHT_SCALE = saved
 
 
 def targets_rows(name, result, truth, base, wall_ratio, cpu_ratio):
@@ -244,10 +260,11 @@ def fit_confidence():
     top = search_width(truth) - 1
     final = disparity_map(left, right, top)
     coarse = disparity_map(left, right, top, refine="none").disparity
-    left_map, right_map = sgbm(np.ascontiguousarray(left), np.ascontiguousarray(right), 0, top)
-    difference, _, _ = lr_check(left_map, right_map, 1.0)
-    cues = confidence_features(_gray(left), _gray(right), final.disparity, difference,
-                               final.disparity - coarse)
+    left_map, right_view, _ = sgbm(np.ascontiguousarray(left), np.ascontiguousarray(right), 0,
+                                   top)
+    difference, _, _ = lr_check(left_map, right_view, 1.0)
+    cues = confidence_features(_gray(left), prewarp(_gray(right), coarse), final.disparity,
+                               difference, final.disparity - coarse)
     use = final.valid & np.isfinite(truth)
     x = np.column_stack([np.ones(int(use.sum()))] + [c[use] for c in cues]).astype(np.float64)
     y = (np.abs(final.disparity - truth)[use] <= GROSS).astype(np.float64)
@@ -335,8 +352,9 @@ def main():
         "pixels both napari-moire's map and SGBM's cover. Times are in-process medians of "
         f"{REPEATS} runs, interleaved with the peer's: wall time, and CPU time (all threads "
         "of the process). SGBM runs on one core; napari-moire's default runs its two "
-        "matchers (left and right view, for the left-right check) and its two bands of "
-        "Moiré windows in two threads (`threads=2`), so its wall time is the time a user "
+        "matchers (the left view, and the right view at half resolution for the left-right "
+        "check), then its two bands of Moiré windows, in two threads (`threads=2`), so its "
+        "wall time is the time a user "
         "waits when a second core is free, and its CPU time is the work done (the "
         "`threads=1` row runs on one core). Both ratios are measured in the same run as "
         "the peer.",

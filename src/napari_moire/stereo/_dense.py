@@ -4,8 +4,10 @@
 d = x_left − x_right, or NaN with the reason in a per-pixel status image:
 
 1. **Coarse match** (:mod:`._matcher`): OpenCV StereoSGBM (standard
-   configuration) on the left view and on the right view, both over
-   ``min_disparity .. max_disparity``, at once in two threads (``threads=2``).
+   configuration) on the left view over ``min_disparity .. max_disparity``,
+   and on the right view (for the check only) at half the resolution, at once
+   in two threads (``threads=2``), the right view's thread also finding what
+   needs no map (the left image's Moiré dots, the texture cue).
 2. **Checks**: the left–right check (occluded or inconsistent pixels), the
    border where the search range leaves the image, and answers at either end of
    the search range (a truncated minimum is not an answer) become NaN.
@@ -15,7 +17,8 @@ d = x_left − x_right, or NaN with the reason in a per-pixel status image:
    ``"none"`` keeps SGBM's own parabola.
 4. **Confidence**: the probability that the pixel is within 1 px of the truth,
    from a logistic model of five cues (texture, local spread of the map,
-   left–right difference, refinement step, correlation of the matched images),
+   left–right difference, refinement step, correlation of the left image with
+   the right one pre-warped by the coarse map, found while the windows are fitted),
    calibrated in docs/benchmarks.md.
 
 The image is processed in blocks of `block` pixels, each with a margin of
@@ -46,7 +49,8 @@ from .._validate import (
 )
 from ..disparity import depth_from_disparity
 from ._matcher import lr_check, search_width, sgbm
-from ._refine import MAX_STEP, MOIRE_STEPS, lk_residual, moire_residual, prewarp
+from ._refine import MAX_STEP, MOIRE_STEPS, lk_residual, moire_residual, prewarp, window_dots
+from ._threads import in_background
 from ._tiles import TileMap, tile_map
 
 __all__ = ["BLOCK", "CONFIDENCE_MODEL", "DEFAULT_REFINE", "HALO", "METHODS", "REFINEMENTS",
@@ -87,7 +91,7 @@ HALO = 32
 #: local spread (px), left-right difference (px), |refinement step| (px) and the local
 #: correlation of the matched images (see :func:`confidence_features`). Fitted
 #: once on Motorcycle by ``python benchmarks/bench_stereo.py --fit-confidence``.
-CONFIDENCE_MODEL = (-1.07, -0.512, -0.14, -3.7, 2.17, 2.41)
+CONFIDENCE_MODEL = (-1.68, -0.531, -0.241, -0.275, 4.03, 2.68)
 
 
 @dataclass(frozen=True)
@@ -396,20 +400,35 @@ def _finite(a) -> np.ndarray:
     return np.where(np.isnan(a), np.float32(0), a)
 
 
-def confidence_features(left, right, disparity, lr_difference, step) -> np.ndarray:
+def confidence_features(left, warped, disparity, lr_difference, step) -> np.ndarray:
     """The cues of the confidence model, ``(5, rows, cols)``.
 
-    From the gray `left` and `right` images and the map: log10 of the texture
-    (Gaussian-weighted squared horizontal gradient, sigma 2 px), the local
-    spread of the map (standard deviation over 5 x 5 valid pixels, px), the
-    left-right difference (px), the refinement step |r| (px), and the
-    normalised correlation of the left image with the right one warped by the
-    map (9 x 9 windows), which is low where the match is wrong.
+    From the gray `left` image, the gray right image `warped` by the coarse map
+    (``prewarp(right, coarse)``, before the refinement) and the map: log10 of the
+    texture (Gaussian-weighted squared horizontal gradient, sigma 2 px), the
+    local spread of the map (standard deviation over 5 x 5 valid pixels, px),
+    the left-right difference (px), the refinement step |r| (px), and the
+    normalised correlation of `left` with `warped` (9 x 9 windows), which is low
+    where the match is wrong.
     """
     left = np.asarray(left, dtype=np.float32)
-    cues = np.empty((5,) + left.shape, dtype=np.float32)
-    slope = cv2.Sobel(left, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
-    np.log10(cv2.GaussianBlur(slope * slope, (0, 0), 2.0) + np.float32(1e-6), out=cues[0])
+    return _cues(_texture(left), _local_correlation(left, np.asarray(warped, np.float32)),
+                 disparity, lr_difference, step)
+
+
+def _texture(left) -> np.ndarray:
+    """The texture cue of :func:`confidence_features`: log10 of the Gaussian-weighted
+    (sigma 2 px) squared horizontal gradient of the gray `left` image."""
+    slope = cv2.Sobel(np.asarray(left, dtype=np.float32), cv2.CV_32F, 1, 0, ksize=3,
+                      scale=0.125)
+    return np.log10(cv2.GaussianBlur(slope * slope, (0, 0), 2.0) + np.float32(1e-6))
+
+
+def _cues(texture, correlation, disparity, lr_difference, step) -> np.ndarray:
+    """:func:`confidence_features` from the texture and correlation cues (found while the
+    matcher and the refinement run)."""
+    cues = np.empty((5,) + texture.shape, dtype=np.float32)
+    cues[0] = texture
     known = np.isfinite(disparity).astype(np.float32)
     values = _finite(disparity)
     n = np.maximum(cv2.blur(known, (5, 5)), np.float32(1e-6))
@@ -417,13 +436,13 @@ def confidence_features(left, right, disparity, lr_difference, step) -> np.ndarr
     np.sqrt(np.maximum(cv2.blur(values * values, (5, 5)) / n - mean * mean, 0), out=cues[1])
     cues[2] = _finite(lr_difference)
     np.abs(_finite(step), out=cues[3])
-    cues[4] = _local_correlation(left, prewarp(right, disparity))
+    cues[4] = correlation
     return cues
 
 
-def _confidence(left, right, disparity, lr_difference, step) -> np.ndarray:
+def _confidence(texture, correlation, disparity, lr_difference, step) -> np.ndarray:
     """The logistic confidence model of each pixel (see ``CONFIDENCE_MODEL``)."""
-    cues = confidence_features(left, right, disparity, lr_difference, step)
+    cues = _cues(texture, correlation, disparity, lr_difference, step)
     weights = np.asarray(CONFIDENCE_MODEL[1:], dtype=np.float32)
     z = np.clip(np.tensordot(weights, cues, axes=1) + np.float32(CONFIDENCE_MODEL[0]),
                 -50.0, 50.0)
@@ -438,17 +457,23 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     pixel `origin`; `core` the global box to return. Returns ``(disparity,
     status, confidence)`` of the core.
     """
-    left_map, right_map = sgbm(left8, right8, p.min_disparity, p.max_disparity, p.threads)
+    left_gray = _gray(left8)
+
+    def left_cues():  # what needs no map: with the right view, while the left one is matched
+        dots = None
+        if p.refine == "moire":
+            dots = window_dots(left_gray, origin, p.window // 2, p.density)
+        return _texture(left_gray), dots
+
+    left_map, right_view, (texture, left_dots) = sgbm(
+        left8, right8, p.min_disparity, p.max_disparity, p.threads, origin, shape[1], left_cues)
     yield
     height, width = left_map.shape
     columns = origin[1] + np.arange(width)[None, :]
     status = np.where(np.isnan(left_map), NO_MATCH, VALID).astype(np.uint8)
     no_room = (columns - p.max_disparity < 0) | (columns - p.min_disparity > shape[1] - 1)
     status[np.isnan(left_map) & np.broadcast_to(no_room, status.shape)] = NO_ROOM
-    # Right pixels whose own search leaves the image have no right-view answer to check.
-    blind = columns[0] + p.min_disparity + search_width(p.min_disparity, p.max_disparity) > (
-        shape[1])
-    difference, occluded, inconsistent = lr_check(left_map, right_map, p.lr_tolerance, blind)
+    difference, occluded, inconsistent = lr_check(left_map, right_view, p.lr_tolerance)
     status[occluded] = OCCLUDED
     status[inconsistent] = INCONSISTENT
     with np.errstate(invalid="ignore"):
@@ -460,10 +485,12 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     box = (max(0, core[0] - origin[0] - 2), max(0, core[1] - origin[1] - 2),
            min(height, core[2] - origin[0] + 2), min(width, core[3] - origin[1] + 2))
     inner = (slice(box[0], box[2]), slice(box[1], box[3]))
-    left_gray, right_gray = _gray(left8), _gray(right8)
+    right_gray = _gray(right8)
+    warped = prewarp(right_gray, coarse)
+    correlation = in_background(lambda: _local_correlation(left_gray, warped), p.threads)
     if p.refine == "moire":
         residual, _ = yield from moire_residual(
-            left_gray, right_gray, coarse, origin, box, shape, p.window, p.density, p.threads)
+            left_dots, warped, coarse, origin, box, shape, p.window, p.density, p.threads)
     elif p.refine == "lk":
         residual = lk_residual(left_gray, right_gray, coarse)[inner]
     else:
@@ -472,11 +499,8 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     with np.errstate(invalid="ignore"):
         status[(status == VALID) & (np.abs(residual) > MAX_STEP)] = REJECTED
     disparity = np.where(status == VALID, coarse[inner] + residual, np.nan).astype(np.float32)
-    whole = np.full(coarse.shape, np.nan, dtype=np.float32)  # the right image needs x - d
-    whole[inner] = disparity
-    steps = np.zeros(coarse.shape, dtype=np.float32)
-    steps[inner] = np.nan_to_num(residual)
-    confidence = _confidence(left_gray, right_gray, whole, difference, steps)[inner]
+    confidence = _confidence(texture[inner], correlation.result()[inner], disparity,
+                             difference[inner], np.nan_to_num(residual))
     if p.min_confidence > 0:
         status[(status == VALID) & (confidence < p.min_confidence)] = UNCONFIDENT
         disparity[status != VALID] = np.nan
@@ -654,10 +678,12 @@ def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 
     chunks : int or (int, int), optional
         Compute lazily with dask, one task per block of this size (``block``).
     threads : {2, 1}, optional
-        2: a block's left-view and right-view matchers run at the same time, in two
-        threads (OpenCV releases the GIL; each matcher uses one core), and so do two
-        bands of its Moiré windows; 1: one after the other. The map is the same
-        either way; the CPU time is not less (docs/stereo.md).
+        2: a block's left-view matcher runs while a second thread matches the
+        right view (at half resolution) and finds the left image's dots (OpenCV
+        releases the GIL; each matcher uses one core); two bands of its Moiré
+        windows, and the correlation cue, run at once too; 1: one after the
+        other. The map is the same either way; the CPU time is not less
+        (docs/stereo.md).
     tile, tile_options : optional
         The tile side and further options of ``method="tiles"``.
     progress : callable, optional
