@@ -34,6 +34,7 @@ import argparse
 import contextlib
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -44,8 +45,7 @@ from skimage import data, transform
 from skimage.metrics import structural_similarity
 
 from _report import ROOT, median_time, table, write_section
-from napari_moire import identify_many, match
-from napari_moire.disparity import as_dots
+from napari_moire import dots, identify_many, match
 from napari_moire.matching import (
     DEFAULT_FAR,
     _pairs,
@@ -347,17 +347,59 @@ def large_gallery(faces, repeats: int) -> tuple[str, dict]:
 # ------------------------------------------------------------------------- variants
 
 
-def _gaussian_maps(dots, tolerance):
-    """The score's weight before: exp(−d²/2·tolerance²), 0 beyond 3·tolerance."""
-    return (_pairs._weight(_pairs._distance(dots), tolerance),
-            _PRODUCT["_maps"](dots, tolerance)[1])
+def _plain_response(gray, name, to_dots, window, floor):
+    """The paper's Laplacian of the enhanced image as it is (the dots before)."""
+    return -ndimage.convolve(dots.enhance(gray, to_dots["average"], to_dots["equalize"]),
+                             dots._LAPLACIAN, mode="reflect")
 
 
-def _cauchy_scaled(factor):
-    def maps(dots, tolerance):
-        return _PRODUCT["_maps"](dots, factor * tolerance)[0], \
-            _PRODUCT["_maps"](dots, tolerance)[1]
-    return maps
+def _log_response(gray, name, to_dots, window, floor):
+    """The Laplacian of the logarithm of the enhanced image (light made additive)."""
+    smooth = dots.enhance(gray, to_dots["average"], to_dots["equalize"])
+    logged = np.log(smooth - smooth.min() + floor * np.ptp(smooth))
+    return -ndimage.convolve(logged, dots._LAPLACIAN, mode="reflect")
+
+
+def _normalized_response(gray, name, to_dots, window, floor):
+    """The Laplacian after a local mean-std normalisation of the gray image (window px,
+    the deviation floored at 5 % of the image's)."""
+    g = np.asarray(gray, np.float64)
+    mean = ndimage.uniform_filter(g, window, mode="reflect")
+    spread = np.sqrt(np.maximum(ndimage.uniform_filter(g * g, window, mode="reflect")
+                                - mean * mean, 0.0))
+    return _plain_response((g - mean) / (spread + 0.05 * g.std()), name, to_dots, window,
+                           floor)
+
+
+def _clahe_response(gray, name, to_dots, window, floor):
+    """The Laplacian after CLAHE (skimage equalize_adapthist, 8 px tiles, clip 0.02)."""
+    from skimage.exposure import equalize_adapthist
+
+    g = np.asarray(gray, np.float64)
+    g = equalize_adapthist((g - g.min()) / np.ptp(g), kernel_size=8, clip_limit=0.02)
+    return _plain_response(g, name, to_dots, window, floor)
+
+
+def _local_rms(response):
+    """Local RMS of a response (15 px), plus 10 % of its image-wide RMS."""
+    power = response * response
+    return (np.sqrt(np.maximum(ndimage.uniform_filter(power, 15), 0.0))
+            + 0.1 * np.sqrt(power.mean()))
+
+
+def _rms_response(gray, name, to_dots, window, floor):
+    """The Laplacian over its local RMS."""
+    response = _plain_response(gray, name, to_dots, window, floor)
+    return response / _local_rms(response)
+
+
+def _mixed_response(gray, name, to_dots, window, floor):
+    """The Laplacian over the geometric mean of the local brightness and its local RMS."""
+    smooth = dots.enhance(gray, to_dots["average"], to_dots["equalize"])
+    light = (ndimage.uniform_filter(smooth, window, mode="reflect") - smooth.min()
+             + floor * np.ptp(smooth))
+    response = _plain_response(gray, name, to_dots, window, floor)
+    return response / np.sqrt(light * _local_rms(response))
 
 
 def _orientation_channels(gray, name, s, step=None):
@@ -369,52 +411,59 @@ def _orientation_channels(gray, name, s, step=None):
 
 
 def _multiscale_channels(gray, name, s, step=None):
-    """Bright and dark dots after a 3×3 and after a 7×7 mean filter."""
-    coarse = dict(s.to_dots, average=7)
-    return _PRODUCT["_gray_channels"](gray, name, s, step) + (
-        as_dots(gray, name, s.density, **coarse), as_dots(-gray, name, s.density, **coarse))
+    """Bright and dark dots after a 3×3 and after a 5×5 mean filter."""
+    coarse = replace(s, to_dots=dict(s.to_dots, average=5))
+    return (_PRODUCT["_gray_channels"](gray, name, s, step)
+            + _PRODUCT["_gray_channels"](gray, name, coarse, step))
 
 
 #: A variant replaces the default only if its half-A rank-1 (mean of the sets) is more
 #: than this above the default's; then the best on half A wins.
 TIE = 0.005
 
-_PRODUCT = {"_maps": _pairs._maps, "_gray_channels": _pairs._gray_channels}
-_CONSTANTS = {"COARSE_WEIGHT": _settings.COARSE_WEIGHT, "COARSE_RANGE": _settings.COARSE_RANGE}
+_PRODUCT = {"contrast_response": _pairs.contrast_response,
+            "_gray_channels": _pairs._gray_channels}
+_CONSTANTS = {name: getattr(_settings, name) for name in
+              ("COARSE_WEIGHT", "COARSE_RANGE", "LIGHTING_WINDOW", "LIGHTING_FLOOR")}
 
 #: The score at one size only: no coarse comparison at half size.
 ONE_SIZE = {"COARSE_WEIGHT": 0.0}
 
 #: name -> (replaced functions of the product, replaced constants of its settings, match
 #: options, a candidate). The default is the entry with nothing replaced. Candidates keep
-#: the full-size comparison's kinds of dot and alignments (the cost of every comparison);
-#: the half-size one adds a quarter of the pixels. The others multiply the full-size
-#: cost; the table shows the times measured.
+#: the full-size comparison's kinds of dot and alignments (the cost of every comparison;
+#: the half-size one adds a quarter of the pixels) and the options the decision's rates
+#: were measured at (density, tolerance). The others are measured and shown with their
+#: time.
 VARIANTS = {
-    "one size, Gaussian weight exp(−d²/2t²), 0 beyond 3t": ({"_maps": _gaussian_maps},
-                                                           ONE_SIZE, {}, True),
-    "one size, Cauchy weight 1/(1 + (d/t)²) (before)": ({}, ONE_SIZE, {}, True),
-    "one size, Cauchy, scale 0.67 t": ({"_maps": _cauchy_scaled(0.67)}, ONE_SIZE, {}, True),
-    "one size, Cauchy, scale 1.5 t": ({"_maps": _cauchy_scaled(1.5)}, ONE_SIZE, {}, True),
-    "one size + dots split by gradient orientation (4 kinds)":
-        ({"_gray_channels": _orientation_channels}, ONE_SIZE, {}, False),
-    "one size + multi-scale dots (3 and 7 px mean filter, 4 kinds)":
-        ({"_gray_channels": _multiscale_channels}, ONE_SIZE, {}, False),
-    "one size + wider shift search (max_shift = 4)": ({}, ONE_SIZE, {"max_shift": 4}, False),
-    "one size + wider search (max_shift = 6, max_rotation = 3°)":
-        ({}, ONE_SIZE, {"max_shift": 6, "max_rotation": 3.0}, False),
-    "+ half size, weight 1, 2× the search there":
-        ({}, {"COARSE_WEIGHT": 1.0, "COARSE_RANGE": 2}, {}, True),
-    "+ half size, weight 1, 3× the search there":
-        ({}, {"COARSE_WEIGHT": 1.0, "COARSE_RANGE": 3}, {}, True),
-    "+ half size, weight 0.5, 2× the search there":
-        ({}, {"COARSE_WEIGHT": 0.5, "COARSE_RANGE": 2}, {}, True),
-    "+ half size, weight 0.5, 3× the search there":
-        ({}, {"COARSE_WEIGHT": 0.5, "COARSE_RANGE": 3}, {}, True),
-    "+ half size, weight 0.5, 4× the search there":
-        ({}, {"COARSE_WEIGHT": 0.5, "COARSE_RANGE": 4}, {}, True),
-    "+ half size, weight 0.25, 3× the search there":
-        ({}, {"COARSE_WEIGHT": 0.25, "COARSE_RANGE": 3}, {}, True),
+    "plain Laplacian dots (before), one size": ({"contrast_response": _plain_response},
+                                                ONE_SIZE, {}, True),
+    "plain Laplacian dots (before), + half size, weight 0.5, 4× the search":
+        ({"contrast_response": _plain_response}, {}, {}, True),
+    "Laplacian of the log image": ({"contrast_response": _log_response}, {}, {}, True),
+    "Laplacian after local mean-std normalisation (9 px)":
+        ({"contrast_response": _normalized_response}, {}, {}, True),
+    "Laplacian after CLAHE": ({"contrast_response": _clahe_response}, {}, {}, True),
+    "Laplacian over its local RMS (15 px)": ({"contrast_response": _rms_response}, {}, {},
+                                             True),
+    "Laplacian over √(brightness × local RMS)": ({"contrast_response": _mixed_response},
+                                                 {}, {}, True),
+    "Laplacian over the local brightness, 3 px": ({}, {"LIGHTING_WINDOW": 3}, {}, True),
+    "Laplacian over the local brightness, 9 px": ({}, {}, {}, True),
+    "Laplacian over the local brightness, 25 px": ({}, {"LIGHTING_WINDOW": 25}, {}, True),
+    "… floor 0.003 of the range": ({}, {"LIGHTING_FLOOR": 0.003}, {}, True),
+    "… one size": ({}, ONE_SIZE, {}, True),
+    "… half size, weight 0.5, 6× the search": ({}, {"COARSE_RANGE": 6}, {}, True),
+    "… half size, weight 1, 6× the search":
+        ({}, {"COARSE_RANGE": 6, "COARSE_WEIGHT": 1.0}, {}, True),
+    "… half size, weight 0.25, 4× the search": ({}, {"COARSE_WEIGHT": 0.25}, {}, True),
+    "… tolerance 2 px": ({}, {}, {"tolerance": 2.0}, False),
+    "… density 0.08": ({}, {}, {"density": 0.08}, False),
+    "… dots split by gradient orientation (4 kinds)":
+        ({"_gray_channels": _orientation_channels}, {}, {}, False),
+    "… multi-scale dots (3 and 5 px mean filter, 4 kinds)":
+        ({"_gray_channels": _multiscale_channels}, {}, {}, False),
+    "… wider shift search (max_shift = 4)": ({}, {}, {"max_shift": 4}, False),
 }
 
 

@@ -143,6 +143,29 @@ def test_brightness_and_contrast_do_not_change_the_dots():
     assert dimmer.score == pytest.approx(match(face, face).score, abs=0.01)
 
 
+def test_the_dots_follow_each_places_contrast_not_the_light():
+    """Light multiplies gray levels: the dots are the Laplacian over the local brightness,
+    so an image lit unevenly keeps its dots where the plain Laplacian's crowd into the lit
+    side."""
+    from napari_moire.matching._pairs import _gray_channels
+    from napari_moire.matching._settings import settings
+
+    rng = np.random.default_rng(7)
+    texture = 100.0 * np.exp(0.35 * ndimage.gaussian_filter(rng.normal(size=(96, 96)), 1.5)
+                             / 0.19)
+    light = np.exp(np.linspace(np.log(0.15), 0.0, 96))[None, :]  # 6.7 × brighter on the right
+    lit = texture * light
+    s = settings(lit.shape)
+    for even, uneven in zip(_gray_channels(texture, "even", s), _gray_channels(lit, "lit", s),
+                            strict=True):
+        assert np.count_nonzero(even & uneven) >= 0.75 * np.count_nonzero(even)  # 0.93, 0.83
+        assert np.count_nonzero(uneven[:, :48]) >= 0.35 * np.count_nonzero(uneven)  # 0.56
+    plain, plain_lit = to_dots(texture, average=3), to_dots(lit, average=3)
+    assert np.count_nonzero(plain & plain_lit) < 0.65 * np.count_nonzero(plain)  # 0.57
+    assert np.count_nonzero(plain_lit[:, :48]) < 0.15 * np.count_nonzero(plain_lit)  # 0.08
+    assert match(texture, lit).is_match
+
+
 def test_default_enhancement_depends_on_the_method():
     probe = add_noise(GALLERY[1], 20.0, seed=0)
     assert match(probe, GALLERY[1]).score == match(probe, GALLERY[1], average=3).score

@@ -20,6 +20,7 @@ from scipy import fft, ndimage, special
 
 from .._validate import as_gray_image, check_sparse
 from ..disparity import as_dots
+from ..dots import _LAPLACIAN, _select_top, enhance
 from ..geometry import rotation_matrix
 from ._settings import EXACT_FRACTION, MIN_DOTS, NULL_GAP, Settings
 
@@ -111,13 +112,73 @@ def half_size(gray: np.ndarray) -> np.ndarray:
 
 
 def _gray_channels(gray: np.ndarray, name: str, s: Settings, step=None) -> tuple:
-    bright = as_dots(gray, name, s.density, **s.to_dots)
+    """The kinds of dot of a gray image: with ``s.lighting``, the `density` strongest
+    bright and dark blobs of :func:`contrast_response`; else the dots of ``to_dots``."""
+    if s.lighting is None:
+        dots = as_dots(gray, name, s.density, **s.to_dots)
+        _check_dots(dots, name)
+        return (dots,)
+    response = contrast_response(gray, name, s.to_dots, *s.lighting)
+    bright = _select_top(response, s.density)
     _check_dots(bright, name)
-    if s.method == "paper" or s.to_dots.get("method", "highpass") != "highpass":
-        return (bright,)
     if step is not None:
         step()
-    return bright, as_dots(-gray, name, s.density, **s.to_dots)
+    return bright, _select_top(-response, s.density)
+
+
+def contrast_response(gray: np.ndarray, name: str, to_dots: dict, window: int,
+                      floor: float) -> np.ndarray:
+    """The paper's Laplacian of the enhanced image over its local brightness.
+
+    Parameters
+    ----------
+    gray : ndarray, 2-D
+    name : str
+        The image's name in error messages.
+    to_dots : dict
+        ``average`` and ``equalize`` of the enhancement (:func:`~napari_moire.dots.enhance`).
+    window : int
+        Side (px) of the mean filter that gives the local brightness.
+    floor : float
+        Added to the brightness, as a fraction of the enhanced image's range.
+
+    Returns
+    -------
+    ndarray of float64
+        −(3×3 Laplacian of the enhanced image) / (its local mean − its minimum + `floor` ×
+        its range): positive on bright blobs, negative on dark ones.
+
+    Notes
+    -----
+    Light multiplies gray levels: under an uneven light a blob's Laplacian scales
+    with the light falling on it, so the strongest responses of the plain Laplacian
+    crowd into the lit side of a face and other photos of it, lit otherwise, put
+    their dots elsewhere. Divided by the local brightness (a Weber contrast), each
+    place's structure counts by its own contrast. An image's offset and scale
+    (brightness, contrast) do not change it.
+
+    References
+    ----------
+    .. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
+       KOMMIT 2002, §2 (averaging, then the Laplacian high-pass filter).
+
+    Examples
+    --------
+    >>> image = np.add.outer(np.arange(8.0), np.arange(8.0))
+    >>> image[2, 2] = image[5, 5] = 40.0
+    >>> r = contrast_response(image, "image", {"average": 0}, 3, 0.01)
+    >>> bool(r[2, 2] > r[5, 5] > 0)  # the same bump counts more where it is darker
+    True
+    """
+    smooth = enhance(gray, average=to_dots.get("average", 0),
+                     equalize=to_dots.get("equalize", False))
+    span = float(np.ptp(smooth))
+    if span == 0:
+        raise ValueError(f"{name} is constant (blank or saturated): it has no structure to "
+                         "turn into dots")
+    laplacian = -ndimage.convolve(smooth, _LAPLACIAN, mode="reflect")
+    light = ndimage.uniform_filter(smooth, window, mode="reflect") - smooth.min() + floor * span
+    return laplacian / light
 
 
 def _check_dots(dots: np.ndarray, name: str) -> None:
@@ -541,7 +602,7 @@ def _unit_noise(shape: tuple) -> np.ndarray:
 def _dot_key(s: Settings) -> tuple:
     """What the dots and their maps depend on (the cache key of a Features)."""
     options = tuple(sorted((k, str(v)) for k, v in s.to_dots.items()))
-    return s.method, s.density, s.tolerance, options
+    return s.method, s.density, s.tolerance, options, s.lighting
 
 
 def _own_maps(feats: Features, s: Settings, step=None) -> tuple:

@@ -52,6 +52,16 @@ COARSE_WEIGHT = 0.5
 #: search that the decision needs.
 COARSE_RANGE = 4
 
+#: The ``"pairs"`` dots of a gray image are the strongest responses of the Laplacian
+#: over the local brightness (a Weber contrast): the mean over LIGHTING_WINDOW px of the
+#: enhanced image above its darkest level, plus LIGHTING_FLOOR of its range (which keeps
+#: the darkest places from turning noise into dots). Light falling on a face multiplies
+#: its gray levels, and the plain Laplacian's strongest responses crowd into the lit
+#: side; over the local brightness each place's structure counts by its own contrast
+#: (chosen on half of the ORL and AR identities, docs/matching.md).
+LIGHTING_WINDOW = 9
+LIGHTING_FLOOR = 0.01
+
 #: Side of the mean filter before the Laplacian, per method: the paper's enhancement
 #: stage ("averaging pixel distribution"), which keeps noise from becoming dots.
 DEFAULT_AVERAGE = {"pairs": 3, "paper": 3}
@@ -67,7 +77,10 @@ MATCH_OPTIONS = ("method", "density", "average", "equalize", "conversion", "bits
 class Settings:
     """Validated options of :func:`~napari_moire.match` for images of one shape.
 
-    ``coarse``: the settings of the same comparison at half size, whose score counts
+    ``lighting``: (window, floor) of the contrast over the local brightness that the
+    dots are made from (``"pairs"`` with the ``"highpass"`` conversion; None: the dots
+    of :func:`~napari_moire.to_dots`). ``coarse``: the settings of the same comparison
+    at half size, whose score counts
     with its ``weight`` in the score (None without one); ``null``: whether the
     shifted-away null is computed (not for the coarse score).
     """
@@ -85,6 +98,7 @@ class Settings:
     window: int
     angle_step: float
     smoothing: int
+    lighting: tuple | None = None
     null: bool = True
     weight: float = 1.0
     coarse: Settings | None = None
@@ -138,9 +152,11 @@ def settings(shape, angle=3.0, *, method="pairs", density=0.05, average=None, eq
     to_dots = {"method": conversion, "average": average, "equalize": equalize}
     if bits is not None:
         to_dots["bits"] = bits
+    lighting = ((LIGHTING_WINDOW, LIGHTING_FLOOR)
+                if method == "pairs" and conversion == "highpass" else None)
     fine = Settings(tuple(shape[:2]), angle, method, density, to_dots, tolerance, max_shift,
                     rotation_steps(shape, max_rotation), far, threshold, window, angle_step,
-                    smoothing)
+                    smoothing, lighting)
     return replace(fine, coarse=coarse_settings(fine))
 
 

@@ -8,7 +8,8 @@ centred on c. When they differ, there are no rings.
 
 ``method="pairs"`` (default) counts the ring pairs. Each dot of `a` looks for its
 partner where the ring system puts it, among the rotated dots of `b` of its kind
-(bright or dark blobs of the 3×3 Laplacian); a partner d px away weighs
+(bright or dark blobs of the 3×3 Laplacian over the local brightness, a Weber
+contrast that an uneven light does not move); a partner d px away weighs
 1 / (1 + (d/tolerance)²) (1.5 px; a robust kernel, see docs/matching.md). The mean
 weight beyond its image-wide chance,
 (paired − chance) / (1 − chance), is the *score* that ranks a gallery: 0 at chance, 1 for
@@ -304,10 +305,12 @@ def match(
     Parameters
     ----------
     a, b : array_like, 2-D (or RGB/RGBA), same shape
-        Bool arrays are dot images; any other real image is converted with
-        :func:`~napari_moire.to_dots` (3×3 Laplacian: the `density` strongest bright and,
-        for ``"pairs"``, the `density` strongest dark blobs, after a mean filter of
-        `average` px). Neither is modified.
+        Bool arrays are dot images; any other real image is converted to dots after a
+        mean filter of `average` px: for ``"pairs"`` the `density` strongest bright and
+        the `density` strongest dark blobs of the 3×3 Laplacian over the local
+        brightness (:func:`~napari_moire.matching._pairs.contrast_response`), for
+        ``"paper"`` (or another `conversion`) the dots of :func:`~napari_moire.to_dots`.
+        Neither is modified.
     angle : float, optional
         Moiré rotation θ, degrees, counter-clockwise positive on screen (paper: 3).
     method : {"pairs", "paper"}, optional
