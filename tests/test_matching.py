@@ -38,6 +38,8 @@ from napari_moire.matching import (
     prepare_gallery,
     read_images,
 )
+from napari_moire.matching._pairs import _gray_channels, contrast_response
+from napari_moire.matching._settings import settings
 
 ROOT = Path(__file__).resolve().parents[1]
 ORL = ROOT.parent / "shared" / "datasets" / "orl_faces"
@@ -78,9 +80,11 @@ def test_match_result_is_a_frozen_record_with_the_documented_fields():
     np.testing.assert_array_equal(result.center, image_center(GALLERY[0].shape))
     assert result.moire.dtype == bool and result.moire.shape == GALLERY[0].shape
     assert result.method == "pairs" and result.angle == 3.0 and result.reason == ""
-    bright = np.count_nonzero(to_dots(GALLERY[0], average=3))
-    dark = np.count_nonzero(to_dots(255 - GALLERY[0], average=3))
-    assert result.dots == bright + dark  # every dot of each kind falls inside b
+    kinds = _gray_channels(GALLERY[0].astype(np.float64), "a", settings(GALLERY[0].shape))
+    assert len(kinds) == 2  # bright and dark, 5 % of the pixels each
+    for dots in kinds:
+        assert np.count_nonzero(dots) == pytest.approx(0.05 * dots.size, abs=2)
+    assert result.dots == sum(map(np.count_nonzero, kinds))  # every dot falls inside b
     assert result.far == DEFAULT_FAR and np.isnan(result.accumulator_count)
     assert np.isfinite(match(GALLERY[0], GALLERY[0], method="paper").accumulator_count)
     with pytest.raises(TypeError):
@@ -107,8 +111,12 @@ def test_moire_is_the_documented_superposition():
 
     result = match(GALLERY[2], GALLERY[3])
 
-    def dots(image):  # bright and dark blobs
-        return to_dots(image, average=3) | to_dots(-image.astype(float), average=3)
+    def dots(image):  # bright and dark blobs of the Laplacian over the local brightness
+        s = settings(image.shape)
+        response = contrast_response(image.astype(float), "image", s.to_dots, *s.lighting)
+        k = round(0.05 * image.size)
+        return ((response >= np.sort(response.ravel())[-k])
+                | (-response >= np.sort(-response.ravel())[-k]))
 
     expected = dots(GALLERY[2]) | rotate_dots(dots(GALLERY[3]), 3.0)
     np.testing.assert_array_equal(result.moire, expected)
@@ -147,9 +155,6 @@ def test_the_dots_follow_each_places_contrast_not_the_light():
     """Light multiplies gray levels: the dots are the Laplacian over the local brightness,
     so an image lit unevenly keeps its dots where the plain Laplacian's crowd into the lit
     side."""
-    from napari_moire.matching._pairs import _gray_channels
-    from napari_moire.matching._settings import settings
-
     rng = np.random.default_rng(7)
     texture = 100.0 * np.exp(0.35 * ndimage.gaussian_filter(rng.normal(size=(96, 96)), 1.5)
                              / 0.19)
@@ -180,7 +185,7 @@ def test_noise_is_survived_with_the_enhancement_stage():
     probe = add_noise(GALLERY[2], 20.0, seed=3)
     result = identify(probe, GALLERY)
     assert result.best == 2
-    assert result.scores[2] > 2 * np.delete(result.scores, 2).max()  # measured 0.82 vs 0.33
+    assert result.scores[2] > 2 * np.delete(result.scores, 2).max()  # measured 0.54 vs 0.15
     assert match(probe, GALLERY[2]).score > 2 * match(probe, GALLERY[2], average=0).score
     assert identify(add_noise(GALLERY[2], 10.0, seed=3), GALLERY).identified
 
@@ -324,11 +329,11 @@ def test_the_score_adds_a_coarse_comparison_at_half_size_with_a_wider_search(mon
     moved = np.roll(GALLERY[0], (5, -5), axis=(0, 1))
     ranking = identify(moved, GALLERY)
     assert ranking.best == 0 and not ranking.found
-    assert ranking.scores[0] > np.max(ranking.scores[1:]) + 0.1  # measured 0.49, 0.35
+    assert ranking.scores[0] > np.max(ranking.scores[1:]) + 0.1  # measured 0.47, 0.29
     monkeypatch.setattr(_settings, "COARSE_WEIGHT", 0.0)  # full size alone: lost
     assert settings((112, 92)).coarse is None
     one_size = identify(moved, GALLERY).scores
-    assert one_size[0] < np.max(one_size[1:]) + 0.05  # measured 0.32, 0.33
+    assert one_size[0] < np.max(one_size[1:]) + 0.05  # measured 0.31, 0.27
 
 
 def test_images_smaller_than_a_window_have_no_accumulator_count():
@@ -629,7 +634,7 @@ def test_the_decision_meets_its_error_targets_on_every_face_set(faces):
         probes = [add_noise(g, sigma, seed=k) for k, g in enumerate(gallery)]
         batch = identify_many(probes, gallery, scheduler="synchronous", progress=False)
         assert np.diag(batch.is_match).mean() >= least, (name, sigma)
-        if sigma == 0:  # measured 0 % (ORL) and 0.14 % (AR, all 99 people)
+        if sigma == 0:  # measured 0 % (ORL) and 0.01 % (AR, all 99 people)
             assert batch.is_match[off].mean() <= 0.01, name
         if sigma <= 20:
             np.testing.assert_array_equal(batch.best, np.arange(len(gallery)))
@@ -642,8 +647,8 @@ def test_other_photos_are_ranked_as_in_the_benchmark(faces):
     batch = identify_many(list(images[:, 1]), list(images[:, 0]), scheduler="synchronous",
                           progress=False)
     rate = np.mean(batch.best == np.arange(len(images)))
-    # measured 85 % / 92.5 % of these 40 probes; the benchmark, all photos: 71.7 % / 66.6 %
-    assert rate >= {"ORL": 0.75, "AR": 0.85}[name]
+    # measured 90 % / 97.5 % of these 40 probes; the benchmark, all photos: 78.1 % / 77.9 %
+    assert rate >= {"ORL": 0.85, "AR": 0.925}[name]
 
 
 def test_the_decision_table_in_the_docs_is_the_benchmarks():
