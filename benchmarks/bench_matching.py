@@ -417,6 +417,15 @@ def _multiscale_channels(gray, name, s, step=None):
             + _PRODUCT["_gray_channels"](gray, name, coarse, step))
 
 
+def _coarse_rms_channels(gray, name, s, step=None):
+    """The product's dots at full size; at half size (the comparison without a null),
+    the Laplacian over its local RMS."""
+    if s.null:
+        return _PRODUCT["_gray_channels"](gray, name, s, step)
+    response = _rms_response(gray, name, s.to_dots, *s.lighting)
+    return dots._select_top(response, s.density), dots._select_top(-response, s.density)
+
+
 #: A variant replaces the default only if its half-A rank-1 (mean of the sets) is more
 #: than this above the default's; then the best on half A wins.
 TIE = 0.005
@@ -457,6 +466,8 @@ VARIANTS = {
     "… half size, weight 1, 6× the search":
         ({}, {"COARSE_RANGE": 6, "COARSE_WEIGHT": 1.0}, {}, True),
     "… half size, weight 0.25, 4× the search": ({}, {"COARSE_WEIGHT": 0.25}, {}, True),
+    "… at half size the Laplacian over its local RMS":
+        ({"_gray_channels": _coarse_rms_channels}, {}, {}, True),
     "… tolerance 2 px": ({}, {}, {"tolerance": 2.0}, False),
     "… density 0.08": ({}, {}, {"density": 0.08}, False),
     "… dots split by gradient orientation (4 kinds)":
