@@ -164,11 +164,18 @@ def contrast_response(gray: np.ndarray, name: str, to_dots: dict, window: int,
 
     Examples
     --------
-    >>> image = np.add.outer(np.arange(8.0), np.arange(8.0))
-    >>> image[2, 2] = image[5, 5] = 40.0
+    A spot 50 % brighter than its surroundings, under a light 3 times as strong on the
+    right as on the left, gives nearly the same response on both sides (the plain
+    Laplacian's differ by the light's ratio):
+
+    >>> light = np.linspace(0.0, 8.0, 9)[None, :].repeat(9, axis=0)
+    >>> image = light.copy()
+    >>> image[4, 2] *= 1.5
+    >>> image[4, 6] *= 1.5
     >>> r = contrast_response(image, "image", {"average": 0}, 3, 0.01)
-    >>> bool(r[2, 2] > r[5, 5] > 0)  # the same bump counts more where it is darker
-    True
+    >>> plain = -ndimage.laplace(image)
+    >>> round(float(r[4, 2] / r[4, 6]), 2), round(float(plain[4, 2] / plain[4, 6]), 2)
+    (0.97, 0.33)
     """
     smooth = enhance(gray, average=to_dots.get("average", 0),
                      equalize=to_dots.get("equalize", False))
