@@ -1,19 +1,34 @@
-"""The Examples sections of the core modules' docstrings run and give what they show."""
+"""Every Examples section in the package's docstrings runs and gives what it shows."""
 
 import doctest
 import importlib
-import importlib.util
+from pathlib import Path
 
 import pytest
 
-CORE = ["dots", "geometry", "superimpose", "hough", "disparity", "synthetic",
-        "matching.score", "matching.identify", "matching.noise", "matching.gallery",
-        "matching.peers"]
-OPTIONAL = ["stereo"]  # written by other engineers; tested once they exist
-MODULES = CORE + [m for m in OPTIONAL if importlib.util.find_spec(f"napari_moire.{m}")]
+import napari_moire
+
+PACKAGE = Path(napari_moire.__file__).parent
+#: The modules users script with: each must show how, in a docstring example.
+PUBLIC = ["dots", "geometry", "superimpose", "hough", "disparity", "synthetic", "stereo",
+          "matching.score", "matching.identify", "matching.noise", "matching.gallery",
+          "matching.peers"]
 
 
-@pytest.mark.parametrize("name", MODULES)
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+WITH_EXAMPLES = sorted(_module_name(p) for p in PACKAGE.rglob("*.py")
+                       if ">>>" in p.read_text(encoding="utf-8"))
+
+
+def test_every_public_module_has_examples():
+    assert set(PUBLIC) <= set(WITH_EXAMPLES), set(PUBLIC) - set(WITH_EXAMPLES)
+
+
+@pytest.mark.parametrize("name", WITH_EXAMPLES)
 def test_docstring_examples(name):
     module = importlib.import_module(f"napari_moire.{name}")
     flags = doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS
