@@ -26,6 +26,8 @@ import napari_moire as nm  # noqa: E402
 from _report import table, write_section  # noqa: E402
 
 SIZE = 128
+#: Side (px) of the real-tiles protocol's tiles (bench_real_tiles.py).
+TILE = 48
 
 
 #: The package modules whose code these figures rest on.
@@ -84,6 +86,21 @@ def same_photo_elsewhere(rng):
     return img[a[0]:a[0] + SIZE, b[0]:b[0] + SIZE], img[a[1]:a[1] + SIZE, b[1]:b[1] + SIZE], {}
 
 
+def tiles_different_photos(rng):
+    """Two unrelated 48² tiles (the real-tiles protocol's size, where the coarse dots
+    get their second chance most often), each with its own sensor noise of 0–4 gray levels."""
+    i, j = rng.choice(len(PHOTOS), 2, replace=False)
+    noise = rng.uniform(0, 4 / 255)
+    return (crop(PHOTOS[i], rng, TILE) + rng.normal(0, noise, (TILE, TILE)),
+            crop(PHOTOS[j], rng, TILE) + rng.normal(0, noise, (TILE, TILE)), {})
+
+
+def tiles_noise(rng):
+    """Two unrelated 48² tiles of faint texture drowned in noise (as flat real tiles are)."""
+    return (0.5 + 0.01 * rng.random((TILE, TILE)) + rng.normal(0, 2 / 255, (TILE, TILE)),
+            0.5 + 0.01 * rng.random((TILE, TILE)) + rng.normal(0, 2 / 255, (TILE, TILE)), {})
+
+
 def flat_different_patches(size):
     def make(rng):
         return patch_on_flat(rng, size), patch_on_flat(rng, size), {}
@@ -134,6 +151,8 @@ UNRELATED = [
     ("noise vs noise (128², θ = 5°)", noise_vs_noise),
     ("different photographs (128² crops)", different_photos),
     ("one photograph, crops ≥ 40 px apart", same_photo_elsewhere),
+    ("different photographs, 48² tiles with 0–4 gray levels of noise", tiles_different_photos),
+    ("faint texture in noise, 48² tiles", tiles_noise),
     ("flat background, different patches (128²)", flat_different_patches(128)),
     ("flat background, different patches (256²)", flat_different_patches(256)),
     ("sparse dots, density 0.005", sparse_dots),

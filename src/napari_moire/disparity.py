@@ -24,7 +24,7 @@ from ._validate import (
     image_extent,
     slice_by_slice,
 )
-from .dots import dot_positions, to_dots
+from .dots import BLOB_SIGMA, BLOB_SIGMA_COARSE, dot_positions, to_dots
 from .geometry import (
     disparity_from_fixed_point,
     fixed_point_from_disparity,
@@ -175,11 +175,13 @@ def as_dots(image, name: str, density: float = 0.05, **to_dots_options) -> np.nd
     return to_dots(as_gray_image(arr, name), density=density, **to_dots_options)
 
 
-def _points(image, name: str, density: float, to_dots_options: dict):
+def _points(image, name: str, density: float, to_dots_options: dict,
+            sigma: float = BLOB_SIGMA):
     """The dots of one view as ``(row, col)`` points, and the view's shape.
 
     A bool image is a dot image already; any other image gives its "blobs" dots
-    with sub-pixel positions (or those of the `to_dots` method asked for).
+    at scale `sigma` with sub-pixel positions (or those of the `to_dots` method
+    asked for).
     """
     arr = np.asarray(check_unmasked(image, name))
     if arr.dtype == bool:
@@ -188,6 +190,8 @@ def _points(image, name: str, density: float, to_dots_options: dict):
         return np.argwhere(dots).astype(np.float64), dots.shape
     gray = as_gray_image(arr, name)
     options = {"method": "blobs", **to_dots_options}
+    if options["method"] == "blobs":
+        options["sigma"] = sigma
     return dot_positions(gray, density=density, **options), gray.shape
 
 
@@ -516,18 +520,34 @@ def measure_disparity(
     if threshold is None and estimator != "pairs":
         threshold = default_threshold(estimator)
 
+    # Gray views measured with "blobs" dots get a second chance with coarser ones.
+    coarse = [] if (estimator == "pairs" and to_dots_options.get("method", "blobs") == "blobs"
+                    and np.asarray(left).dtype != bool and np.asarray(right).dtype != bool) \
+        else None
+
     def measure(mask=None):
         def inside(points):
+            if mask is None:
+                return points
             cells = np.rint(points).astype(np.int64)
             return points[mask[cells[:, 0], cells[:, 1]]]
 
-        lp, rp = (left_points, right_points) if mask is None else (inside(left_points),
-                                                                   inside(right_points))
+        lp, rp = inside(left_points), inside(right_points)
         if estimator != "pairs":
             result = measure_moire(Moire.from_points(lp, rp, shape, angle, c), estimator,
                                    threshold)
         else:
             result = measure_points(lp, rp, angle, c, max_disparity, guess, steps.ping)
+        if coarse is not None and result.reason.startswith("no rings"):
+            if not coarse:
+                coarse.extend(_points(view, name, density, to_dots_options, BLOB_SIGMA_COARSE)[0]
+                              for view, name in ((left, "left"), (right, "right")))
+                steps.ping()
+            retry = measure_points(inside(coarse[0]), inside(coarse[1]), angle, c,
+                                   max_disparity, guess, steps.ping)
+            if retry.found:
+                result = replace(retry, reason=f"{retry.reason}, on the coarse dots (σ = "
+                                 f"{BLOB_SIGMA_COARSE:g} px; the fine ones: {result.reason})")
         steps.finished()
         return result
 

@@ -12,6 +12,7 @@ from ._validate import (
     check_flag,
     check_fraction,
     check_int,
+    check_positive,
     check_shape,
     slice_by_slice,
 )
@@ -199,11 +200,16 @@ _LAPLACIAN = np.array([[0.0, 1.0, 0.0], [1.0, -4.0, 1.0], [0.0, 1.0, 0.0]])
 DOT_METHODS = ("highpass", "blobs", "bitslice")
 #: Scale (px) of the Laplacian of Gaussian whose maxima are the "blobs" dots.
 BLOB_SIGMA = 1.0
+#: The coarser scale (px) of the "blobs" dots that :func:`~napari_moire.measure_disparity`
+#: falls back on when the BLOB_SIGMA dots find no rings: its response to pixel noise is
+#: an eighth of BLOB_SIGMA's (the LoG's gain for white noise falls as σ⁻³, a smooth
+#: texture's as σ⁻²), so its dots stay where sensor noise moves the fine ones.
+BLOB_SIGMA_COARSE = 2.0
 
 
-def _blob_positions(gray: np.ndarray, density: float) -> np.ndarray:
-    """Sub-pixel ``(row, col)`` of the strongest maxima of −LoG(σ = BLOB_SIGMA)."""
-    response = -ndimage.gaussian_laplace(gray, BLOB_SIGMA, mode="reflect")
+def _blob_positions(gray: np.ndarray, density: float, sigma: float = BLOB_SIGMA) -> np.ndarray:
+    """Sub-pixel ``(row, col)`` of the strongest maxima of −LoG(`sigma`)."""
+    response = -ndimage.gaussian_laplace(gray, sigma, mode="reflect")
     inner = response[1:-1, 1:-1]
     peaks = inner == ndimage.maximum_filter(response, size=3, mode="nearest")[1:-1, 1:-1]
     floor = 1e-9 * float(np.abs(response).max())
@@ -228,7 +234,7 @@ def _blob_positions(gray: np.ndarray, density: float) -> np.ndarray:
 
 
 def dot_positions(image, method: str = "blobs", density: float = 0.05, *, average: int = 0,
-                  equalize: bool = False, bits=None) -> np.ndarray:
+                  equalize: bool = False, bits=None, sigma: float = BLOB_SIGMA) -> np.ndarray:
     """The dots of a gray image as ``(row, col)`` positions, sub-pixel for ``"blobs"``.
 
     Bool images are dot images already: their dots' pixel positions. Otherwise
@@ -236,6 +242,17 @@ def dot_positions(image, method: str = "blobs", density: float = 0.05, *, averag
     each dot at the vertex of a parabola through the response around its maximum
     (along rows and along columns), so that dots of two views of one surface
     correspond to a fraction of a pixel.
+
+    Parameters
+    ----------
+    image : array_like, 2-D
+        A gray (or RGB) image, or a bool dot image.
+    method, density, average, equalize, bits : optional
+        As for :func:`to_dots`.
+    sigma : float, optional
+        Scale (px) of the Laplacian of Gaussian of ``"blobs"``: :data:`BLOB_SIGMA` by
+        default, :data:`BLOB_SIGMA_COARSE` for dots that hold under pixel noise (fewer,
+        on coarser detail).
 
     Returns
     -------
@@ -247,6 +264,8 @@ def dot_positions(image, method: str = "blobs", density: float = 0.05, *, averag
     >>> points = dot_positions(camera()[::4, ::4], density=0.02)
     >>> points.shape[1], bool((points % 1 != 0).any())
     (2, True)
+    >>> len(points), len(dot_positions(camera()[::4, ::4], density=0.02, sigma=BLOB_SIGMA_COARSE))
+    (328, 235)
     """
     arr = np.asarray(image)
     if arr.dtype == bool:
@@ -255,10 +274,11 @@ def dot_positions(image, method: str = "blobs", density: float = 0.05, *, averag
         return np.argwhere(to_dots(arr, method, density, average=average, equalize=equalize,
                                    bits=bits)).astype(np.float64)
     density = check_fraction(density, "density")
+    sigma = check_positive(sigma, "sigma")
     gray = enhance(arr, average=average, equalize=equalize)
     if np.ptp(gray) == 0 or min(gray.shape) < 3:
         return np.zeros((0, 2))
-    return _blob_positions(gray, density)
+    return _blob_positions(gray, density, sigma)
 
 
 @slice_by_slice("image", combine="stack", rgb=True)
