@@ -29,6 +29,11 @@ own bias is taken out, what napari-moire's error follows (dots, texture), and th
 split into one ground-truth level and the rest, with a reference of another kind (direct
 ZNCC of the tile against the whole right view, sub-pixel by cubic-spline sampling).
 
+Sensor noise: the same tiles and controls with independent Gaussian noise of NOISE_LEVELS
+gray levels (of 255) added to each tile, napari-moire against skimage PC; napari-moire
+with its fine dots only (σ = 1 px blobs, the answers that did not need the coarse σ = 2
+px dots) and as it reports (the coarse dots' second chance included).
+
 Run: ``python benchmarks/bench_real_tiles.py`` (``--quick`` for every 4th tile).
 Writes the ``bench_real_tiles`` section of docs/benchmarks.md.
 """
@@ -173,12 +178,16 @@ def shifted_view(gray, shift):
     return np.real(np.fft.ifft2(np.fft.fft2(padded) * np.exp(2j * np.pi * freq * shift)))
 
 
-def control_errors(left, r, c, error, fraction):
-    """Errors of napari-moire and skimage PC when the right tile is the left view itself
-    moved by a known sub-pixel `fraction` and cut `error` px off (no second view)."""
+def control_tiles(left, r, c, error, fraction):
+    """The control's tile pair: the right tile is the left view itself moved by a known
+    sub-pixel `fraction` and cut `error` px off (no second view), and its residual."""
     lt = left[r:r + TILE, c:c + TILE]
     rt = shifted_view(left, fraction)[r:r + TILE, PAD + c - error:PAD + c - error + TILE]
-    residual = fraction - error  # rt[:, x] == lt[:, x + residual]
+    return lt, rt, fraction - error  # rt[:, x] == lt[:, x + residual]
+
+
+def control_errors(lt, rt, residual):
+    """Errors of napari-moire and skimage PC on the control's tile pair."""
     result = nm.measure_disparity(lt, rt, angle=ANGLE)
     return ((result.disparity if result.found else np.nan) - residual,
             phase_skimage(lt, rt) - residual)
@@ -192,6 +201,26 @@ CUTS = (-2, -1, 0, 1, 2)
 #: A tile is "one surface" when this share of its known ground truth lies within
 #: SURFACE_TOL px of the median (the protocol's truth); else it holds two levels.
 SURFACE_SHARE, SURFACE_TOL = 0.9, 0.25
+
+
+#: Standard deviations (gray levels of 255) of the sensor noise added to both tiles.
+NOISE_LEVELS = (1, 2, 4)
+
+
+def moire_answer(result):
+    """napari-moire's answer (NaN: none) and its answer from the fine dots alone (NaN where
+    only the coarse dots' second chance found rings)."""
+    final = result.disparity if result.found else np.nan
+    return final, final if "coarse dots" not in result.reason else np.nan
+
+
+def noisy_errors(lt, rt, residual, sigma, rng):
+    """Errors of napari-moire (as reported, fine dots only) and skimage PC with independent
+    noise of `sigma` gray levels added to each tile."""
+    a = lt + rng.normal(0.0, sigma / 255, lt.shape)
+    b = rt + rng.normal(0.0, sigma / 255, rt.shape)
+    final, fine = moire_answer(nm.measure_disparity(a, b, angle=ANGLE))
+    return final - residual, fine - residual, phase_skimage(a, b) - residual
 
 
 def methods(left_tile, right_tile):
@@ -257,13 +286,18 @@ def run(every=1, seed=0):
     _check_signs()
     rng = np.random.default_rng(seed)
     control_rng = np.random.default_rng(seed + 1)  # the protocol's draws stay as they were
+    noise_rng = np.random.default_rng(seed + 3)
     results, probes = {}, {}
     conf_rows = []
     for name, left_rgb, right_rgb, gt in scenes():
         left, right = rgb2gray(left_rgb), rgb2gray(right_rgb)
         errs = {k: [] for k in ("moire", "coarse", "alone", "median", "skimage", "cv2",
                                 "control", "control_skimage", "moire_vs_mean",
-                                "skimage_vs_mean", "zncc")}
+                                "skimage_vs_mean", "zncc", "fine_only")}
+        for level in NOISE_LEVELS:
+            for kind in ("noisy", "noisy_fine", "noisy_skimage", "noisy_control",
+                         "noisy_control_fine", "noisy_control_skimage"):
+                errs[f"{kind}_{level}"] = []
         probe = {"slopes": [], "cut_spread": [], "one_surface": [], "dots": [], "texture": []}
         views = [shifted_view(right, f) for f in FRACTIONS]
         times = {k: 0.0 for k in ("moire", "skimage", "cv2")}
@@ -274,7 +308,8 @@ def run(every=1, seed=0):
             t0 = time.perf_counter()
             result = nm.measure_disparity(lt, rt, angle=ANGLE)
             times["moire"] += time.perf_counter() - t0
-            final = result.disparity if result.found else np.nan
+            final, fine = moire_answer(result)
+            errs["fine_only"].append(fine - residual)
             coarse, alone, points_l, points_r = moire_stages(lt, rt)
             errs["moire"].append(final - residual)
             errs["coarse"].append(coarse - residual)
@@ -291,10 +326,17 @@ def run(every=1, seed=0):
             mean_residual = float(np.nanmean(known)) - shift
             errs["moire_vs_mean"].append(final - mean_residual)
             errs["skimage_vs_mean"].append(errs["skimage"][-1] + residual - mean_residual)
-            control = control_errors(left, r, c, shift - int(round(truth)),
-                                     float(control_rng.uniform(-0.5, 0.5)))
+            pair = control_tiles(left, r, c, shift - int(round(truth)),
+                                 float(control_rng.uniform(-0.5, 0.5)))
+            control = control_errors(*pair)
             errs["control"].append(control[0])
             errs["control_skimage"].append(control[1])
+            for level in NOISE_LEVELS:
+                for prefix, (a, b, res) in (("noisy", (lt, rt, residual)),
+                                            ("noisy_control", pair)):
+                    for key, e in zip(("", "_fine", "_skimage"),
+                                      noisy_errors(a, b, res, level, noise_rng), strict=True):
+                        errs[f"{prefix}{key}_{level}"].append(e)
             errs["zncc"].append(direct_zncc(left, right, r, c, shift) - residual)
             probe["slopes"].append(subpixel_slopes(left, views, r, c, shift))
             probe["cut_spread"].append(cut_spread(left, right, r, c, truth))
@@ -339,6 +381,29 @@ def surface_rows(results, probes, rng):
     return rows
 
 
+def noise_rows(results):
+    """Rows of the sensor-noise table, scene by scene and pooled, at each NOISE_LEVELS."""
+    scored = [*((name, s) for name, (s, *_) in results.items()),
+              ("pooled", pooled_summaries(results))]
+    rows = []
+    for name, s in scored:
+        for level in NOISE_LEVELS:
+            row = [name, level]
+            for prefix in ("noisy", "noisy_control"):
+                row += [f"{s[f'{prefix}_{level}']['median']:.3f}",
+                        f"{100 * s[f'{prefix}_{level}']['no_answer']:.1f} %",
+                        f"{100 * s[f'{prefix}_fine_{level}']['no_answer']:.1f} %",
+                        f"{s[f'{prefix}_skimage_{level}']['median']:.3f}"]
+            rows.append(row)
+    return rows
+
+
+def pooled_summaries(results):
+    """:func:`summarize` of every error kind over the tiles of all scenes."""
+    errs = [e for *_, e in results.values()]
+    return {k: summarize(np.concatenate([e[k] for e in errs])) for k in errs[0]}
+
+
 def report(results, conf_rows, probes, every, seed=0):
     rng = np.random.default_rng(seed)
     rows = []
@@ -368,15 +433,34 @@ def report(results, conf_rows, probes, every, seed=0):
         "",
         table(["scene", "coarse alone: median |err|", "coarse: gross",
                "Moiré fit alone (from 0): median |err|", "no answer",
+               "coarse + Moiré fit, fine dots only: median |err|", "no answer",
                "coarse + Moiré fit (reported): median |err|", "no answer"],
               [[name, f"{s['coarse']['median']:.3f}", f"{100 * s['coarse']['gross']:.1f} %",
                 f"{s['alone']['median']:.3f}", f"{100 * s['alone']['no_answer']:.1f} %",
+                f"{s['fine_only']['median']:.3f}", f"{100 * s['fine_only']['no_answer']:.1f} %",
                 f"{s['moire']['median']:.3f}", f"{100 * s['moire']['no_answer']:.1f} %"]
                for name, (s, n, _, _) in results.items()]),
         "",
         "The coarse step alone is an integer; the fit alone (from zero disparity, so "
         "within its reach only) and the fit from the coarse step give the sub-pixel "
-        "number: the reported figure comes from the Moiré fit.",
+        "number: the reported figure comes from the Moiré fit. Fine dots only: the answers "
+        "of the σ = 1 px blob dots; where they find no rings, `measure_disparity` measures "
+        "again on the σ = 2 px ones (`BLOB_SIGMA_COARSE`), which the reported column "
+        "includes.",
+        "",
+        "### Sensor noise",
+        "",
+        "The same tiles with independent Gaussian noise of σ gray levels (of 255) added to "
+        "each tile of the pair: the real tiles, and the same-view control (the left view "
+        "moved by a known sub-pixel shift, so the noise is the pair's only difference). "
+        "napari-moire as reported, and with its fine dots only (no coarse second chance); "
+        "no answer counts as an infinite error in the median.",
+        "",
+        table(["scene", "noise (gray levels)", "real: napari-moire median |err|", "no answer",
+               "fine dots only: no answer", "skimage PC median |err|",
+               "control: napari-moire median |err|", "no answer",
+               "fine dots only: no answer", "skimage PC median |err|"],
+              noise_rows(results)),
         "",
         "### How far from noise, and what limits it",
         "",
@@ -468,8 +552,7 @@ def report(results, conf_rows, probes, every, seed=0):
                      f"{100 * (err[sel] > 1).mean():.1f} %" if sel.any() else "–",
                      f"{np.median(err[sel]):.3f}" if sel.any() else "–"])
     body.append(table(["confidence", "answers", "gross (> 1 px)", "median |err|"], crow))
-    pooled = {k: summarize(np.concatenate([e[k] for *_, e in results.values()]))
-              for k in ("moire", "skimage", "cv2")}
+    pooled = pooled_summaries(results)
     headlines = [
         (f"real stereo tiles ({', '.join(results)}; 48 px, residual ≤ 2.5 px): pooled median "
          "|error| / no answer",
@@ -480,6 +563,10 @@ def report(results, conf_rows, probes, every, seed=0):
          " / ".join(f"{r[0]['moire']['median']:.3f}" for r in results.values()) + " px",
          "skimage phase_cross_correlation "
          + " / ".join(f"{r[0]['skimage']['median']:.3f}" for r in results.values()) + " px"),
+        ("same tiles with 2 gray levels of sensor noise added: pooled median |error| / no "
+         "answer", f"{pooled['noisy_2']['median']:.3f} px / "
+         f"{100 * pooled['noisy_2']['no_answer']:.1f} %",
+         f"skimage phase_cross_correlation {pooled['noisy_skimage_2']['median']:.3f} px"),
         ("same tiles: gross errors (> 1 px) among napari-moire's answers",
          f"{100 * pooled['moire']['gross']:.1f} %",
          f"phase correlation (answers every tile): {100 * pooled['skimage']['gross']:.1f} % / "
