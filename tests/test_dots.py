@@ -8,7 +8,12 @@ from skimage.color import rgb2gray
 from skimage.data import camera
 
 from napari_moire import enhance, random_dots, to_dots
-from napari_moire.dots import dot_positions, park_miller_state, park_miller_uniform
+from napari_moire.dots import (
+    BLOB_SIGMA_COARSE,
+    dot_positions,
+    park_miller_state,
+    park_miller_uniform,
+)
 
 M = 2**31 - 1
 
@@ -323,3 +328,16 @@ def test_blob_positions_follow_a_sub_pixel_shift_of_a_photo(quarters):
     assert paired.sum() > 400
     assert np.median(np.abs(offsets[:, 1] - shift[1])) < 0.2
     assert np.abs(offsets.mean(axis=0) - shift).max() < 0.1
+
+
+def test_coarse_blobs_are_fewer_and_sigma_is_checked():
+    gray = rgb2gray(camera()[::4, ::4]) if camera().ndim == 3 else camera()[::4, ::4] / 255.0
+    fine = dot_positions(gray, density=0.2)
+    coarse = dot_positions(gray, density=0.2, sigma=BLOB_SIGMA_COARSE)
+    assert 0 < len(coarse) < len(fine)  # density 0.2 takes every maximum at either scale
+    response = -ndimage.gaussian_laplace(gray, BLOB_SIGMA_COARSE)
+    cells = np.rint(coarse).astype(int)
+    assert (response[cells[:, 0], cells[:, 1]] > 0).all()
+    for bad in (0, -1.0):
+        with pytest.raises(ValueError, match="sigma"):
+            dot_positions(gray, sigma=bad)

@@ -164,17 +164,46 @@ def test_the_acceptance_rule_has_one_home_and_needs_every_criterion():
     assert "no dots" in RingEvidence.none().reason()
 
 
+MOON = data.moon() / 255.0  # low contrast: sensor noise moves its fine blobs
+
+
+def noisy_views(rng, shift, noise, size=48):
+    """A moon tile and the same view moved by a sub-pixel `shift` (Fourier shift:
+    ``right[:, x] == left[:, x + shift]``), each with its own noise of `noise` gray levels."""
+    r, c = rng.integers(0, MOON.shape[0] - size), rng.integers(0, MOON.shape[1] - size - 16)
+    base = MOON[r:r + size, c:c + size + 16]
+    freq = np.fft.fftfreq(base.shape[1])[None, :]
+    moved = np.real(np.fft.ifft2(np.fft.fft2(base) * np.exp(2j * np.pi * freq * shift)))
+    return tuple(view[:, 8:8 + size] + rng.normal(0, noise / 255, (size, size))
+                 for view in (base, moved))
+
+
+def test_coarse_dots_answer_where_noise_moves_the_fine_ones():
+    rng = np.random.default_rng(0)
+    results = [nm.measure_disparity(*noisy_views(rng, 1.3, 2.0)) for _ in range(16)]
+    found = [r for r in results if r.found]
+    coarse = [r for r in found if "on the coarse dots (σ = 2 px" in r.reason]
+    # measured: 15 of 16 found, 9 of them on the coarse dots, |err| at most 0.64 px
+    assert len(found) >= 12 and len(coarse) >= 6
+    assert all(abs(r.disparity - 1.3) < 1.0 for r in found)
+    assert np.median([abs(r.disparity - 1.3) for r in found]) < 0.3
+
+
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.floats(1.0, 89.0), st.sampled_from([-1, 1]),
-       st.sampled_from(["noise", "dots", "patch"]))
+       st.sampled_from(["noise", "dots", "patch", "noisy tiles"]))
 def test_no_found_result_on_unrelated_inputs(seed, angle, sense, kind):
     rng = np.random.default_rng(seed)
+    noise = rng.uniform(0, 4 / 255)
 
     def make():
         if kind == "noise":
             return rng.random((96, 96))
         if kind == "dots":
             return rng.random((96, 96)) < rng.uniform(0.005, 0.2)
+        if kind == "noisy tiles":  # where the coarse dots get their second chance
+            r, c = rng.integers(0, MOON.shape[0] - 48, 2)
+            return MOON[r:r + 48, c:c + 48] + rng.normal(0, noise, (48, 48))
         return patch_on_flat(rng, 96, int(rng.integers(8, 30)))[:, :96]
 
     result = nm.measure_disparity(make(), make(), angle=sense * angle)

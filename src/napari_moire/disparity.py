@@ -469,6 +469,16 @@ def measure_disparity(
     as ambiguous when another disparity, or a repeat of the left image within
     itself, explains :data:`~napari_moire.rings.AMBIGUITY` as many dots.
 
+    Gray views are measured on their σ = 1 px blob dots (:func:`dot_positions`);
+    where these find no rings (with ``"pairs"`` and the ``"blobs"`` method), the
+    measurement is made once more on the σ = 2 px blobs
+    (:data:`~napari_moire.dots.BLOB_SIGMA_COARSE`), whose Laplacian of Gaussian
+    passes an eighth of the pixel noise: sensor noise moves the fine blobs of a
+    weakly textured view between the two images, not the coarse ones. The same
+    acceptance rule decides, and ``.reason`` says when the coarse dots gave the
+    answer (on real stereo tiles with 2 gray levels of noise, the answers of about
+    one tile in eight; docs/benchmarks.md).
+
     References
     ----------
     .. [1] S. Hadi, "Circular Moiré Patterns in 3D Computer Vision Applications",
