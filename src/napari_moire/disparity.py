@@ -29,6 +29,7 @@ from .geometry import (
     disparity_from_fixed_point,
     fixed_point_from_disparity,
     image_center,
+    rotation_matrix,
 )
 from .hough import (
     PEAK_ESTIMATORS,
@@ -250,6 +251,20 @@ def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, c
             excess = ring_evidence(pairing, fit.center, fit.matrix).excess
             ratio = max(ratio, excess / best.evidence.excess)
     return ratio
+
+
+#: Least significance (sd) with which the fine dots must pair at the coarse dots' answer
+#: for it to stand: noise moves many fine dots, but at the true disparity those it leaves
+#: still pair beyond chance, where an answer the coarse dots found in the outline of a
+#: texture (two patches of one shape) leaves them at chance.
+FINE_AGREEMENT = 2.0
+
+
+def _fine_dots_agree(left_points, right_points, coarse: DisparityResult, angle, center) -> bool:
+    """Whether the fine dots pair beyond chance (FINE_AGREEMENT) under the coarse answer."""
+    evidence = ring_evidence(known_apart(left_points, right_points, angle, center),
+                             coarse.center, rotation_matrix(angle) - np.eye(2))
+    return evidence.significance >= FINE_AGREEMENT
 
 
 def _nothing() -> None:
@@ -555,7 +570,7 @@ def measure_disparity(
                 steps.ping()
             retry = measure_points(inside(coarse[0]), inside(coarse[1]), angle, c,
                                    max_disparity, guess, steps.ping)
-            if retry.found:
+            if retry.found and _fine_dots_agree(lp, rp, retry, angle, c):
                 result = replace(retry, reason=f"{retry.reason}, on the coarse dots (σ = "
                                  f"{BLOB_SIGMA_COARSE:g} px; the fine ones: {result.reason})")
         steps.finished()
