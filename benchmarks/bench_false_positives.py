@@ -30,10 +30,6 @@ SIZE = 128
 TILE = 48
 
 
-#: The package modules whose code these figures rest on.
-SOURCES = ("rings.py", "disparity.py", "dots.py", "geometry.py", "_validate.py",
-                   "hough.py", "superimpose.py")
-
 
 def _photos():
     names = ["camera", "astronaut", "coffee", "chelsea", "rocket", "coins", "moon", "page",
@@ -271,7 +267,7 @@ def report(rows_unrelated, rows_related):
          f"{wrong[3]} ({wrong[0]})", "—"),
     ]
     write_section("bench_false_positives", "False positives: unrelated and adversarial inputs",
-                  body, SOURCES, headlines)
+                  body, headlines=headlines)
 
 
 if __name__ == "__main__":

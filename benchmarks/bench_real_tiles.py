@@ -63,9 +63,6 @@ from napari_moire.rings import known_apart, offset_votes  # noqa: E402
 TILE, STRIDE, ANGLE = 48, 24, 5.0
 
 
-#: The package modules whose code these figures rest on.
-SOURCES = ("rings.py", "disparity.py", "dots.py", "geometry.py", "_validate.py")
-
 
 def tiles(gt, rng, every=1):
     """(row, col, residual-free true disparity, cut shift) of the protocol's tiles."""
@@ -573,7 +570,7 @@ def report(results, conf_rows, probes, every, seed=0):
          f"{100 * pooled['cv2']['gross']:.1f} %"),
     ]
     write_section("bench_real_tiles", "Real stereo tiles: napari-moire vs phase correlation",
-                  "\n".join(body), SOURCES, headlines)
+                  "\n".join(body), headlines=headlines)
 
 
 if __name__ == "__main__":
