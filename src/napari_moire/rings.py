@@ -30,7 +30,8 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from functools import cached_property
+from functools import cache, cached_property
+from importlib import import_module
 
 import cv2
 import numpy as np
@@ -38,13 +39,6 @@ from scipy import fft as sfft
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from ._kernels import (
-    count_paired,
-    first_partners,
-    nearest_in_grid,
-    stencil_cells,
-    window_sums,
-)
 from ._validate import check_angle
 from .geometry import rotation_matrix
 
@@ -65,6 +59,13 @@ __all__ = [
     "ring_evidence",
     "rival_peaks",
 ]
+
+@cache
+def _kernels():
+    """The compiled loops, imported on first use: loading numba costs ~0.15 s that an
+    ``import napari_moire`` (or the CLI's ``--help``) need not pay."""
+    return import_module("._kernels", __package__)
+
 
 #: Partner search radius (px) within one superimposed image: its dots pair among
 #: themselves, and a wider radius finds chance partners for half of them.
@@ -216,8 +217,9 @@ class DotPairing:
         if self.base_index is None and len(self.partners) and \
                 np.prod(self.extent[1] - self.extent[0]) <= GRID_MOST * GRID_CELL**2:
             low, shape, starts, order = self.grid
-            idx, even = nearest_in_grid(self.partners, starts, order, low, shape, GRID_CELL,
-                                        np.ascontiguousarray(predicted, dtype=np.float64), tol)
+            idx, even = _kernels().nearest_in_grid(
+                self.partners, starts, order, low, shape, GRID_CELL,
+                np.ascontiguousarray(predicted, dtype=np.float64), tol)
             if even.any():
                 near, nearest = self.search_tree.query(predicted[even], distance_upper_bound=tol)
                 idx[even] = np.where(np.isfinite(near), nearest, -1)
@@ -418,7 +420,8 @@ def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
     stencil = _lattice_stencil(pairing, center, matrix, tol)
     if stencil is None:
         return None
-    counts = count_paired(pairing.lattice[0], pairing.base_cells, _FIELD_AND_NULLS, stencil[0])
+    counts = _kernels().count_paired(pairing.lattice[0], pairing.base_cells, _FIELD_AND_NULLS,
+                                     stencil[0])
     return counts.astype(np.float64)
 
 
@@ -437,7 +440,7 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     q0, q1 = float(center[0]) - c[0], float(center[1]) - c[1]
     d0 = q0 - (inverse[0][0] * q0 + inverse[0][1] * q1)
     d1 = q1 - (inverse[1][0] * q0 + inverse[1][1] * q1)
-    m, dist, group = stencil_cells(d0, d1, float(tol))
+    m, dist, group = _kernels().stencil_cells(d0, d1, float(tol))
     return (m, dist, group) if len(m) else None
 
 
@@ -474,8 +477,8 @@ def _lattice_partners(pairing: DotPairing, centers, matrices, tol: float, predic
         cells, _, groups = stencils[k]
         m[row, :len(cells)], group[row, :len(cells)] = cells, groups
     lengths = np.array([len(stencils[k][0]) for k in live], dtype=np.int64)
-    chosen, tied = first_partners(pairing.lattice[0], pairing.base_cells[subset], m, lengths,
-                                  group, *index)
+    chosen, tied = _kernels().first_partners(pairing.lattice[0], pairing.base_cells[subset], m,
+                                             lengths, group, *index)
     for row, k in enumerate(live):
         ok, partner = chosen[row] >= 0, pairing.partners[chosen[row]]
         if tied[row].any():
@@ -500,8 +503,8 @@ def _partner_density(pairing: DotPairing, predicted: np.ndarray, shifts: np.ndar
     if np.prod((hi - lo).astype(float)) > 2**26:  # far-flung predictions: offsets alone
         return 0.0, 0.0
     window, origin = pairing.window_counts
-    sums = window_sums(window, origin.astype(np.float64), predicted,
-                       np.vstack([np.zeros((1, 2)), shifts]))
+    sums = _kernels().window_sums(window, origin.astype(np.float64), predicted,
+                                  np.vstack([np.zeros((1, 2)), shifts]))
     cells = DENSITY_WINDOW**2
     return float(sums[0]) / cells, float(sums[1:].sum()) / cells / len(shifts)
 
