@@ -6,6 +6,8 @@ screen (rows pointing down), as :func:`skimage.transform.rotate` does.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from ._validate import as_point, check_angle, check_real, check_shape
@@ -91,8 +93,7 @@ def fixed_point_from_disparity(vector, angle: float, center) -> np.ndarray:
     angle = check_angle(angle)
     delta = as_point(vector, "vector")
     c = as_point(center, "center")
-    inv = np.linalg.inv(rotation_matrix(angle))
-    return c + np.linalg.solve(np.eye(2) - inv, delta)
+    return c + np.linalg.solve(_disparity_matrix(angle), delta)
 
 
 def disparity_from_fixed_point(fixed_point, angle: float, center) -> np.ndarray:
@@ -109,5 +110,13 @@ def disparity_from_fixed_point(fixed_point, angle: float, center) -> np.ndarray:
     angle = check_angle(angle)
     q = as_point(fixed_point, "fixed_point")
     c = as_point(center, "center")
-    inv = np.linalg.inv(rotation_matrix(angle))
-    return (np.eye(2) - inv) @ (q - c)
+    return _disparity_matrix(angle) @ (q - c)
+
+
+@lru_cache(maxsize=64)
+def _disparity_matrix(angle: float) -> np.ndarray:
+    """I − A⁻¹ of the rotation by `angle` (read-only): a measurement converts many
+    starts and fits at one angle."""
+    matrix = np.eye(2) - np.linalg.inv(rotation_matrix(angle))
+    matrix.flags.writeable = False
+    return matrix

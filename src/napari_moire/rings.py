@@ -207,6 +207,13 @@ class DotPairing:
         starts = np.searchsorted(flat[order], np.arange(shape[0] * shape[1] + 1))
         return low, shape, starts, order
 
+    @cached_property
+    def on_grid(self) -> bool:
+        """Whether :meth:`find` searches the :attr:`grid` (dots known apart, over an
+        extent of at most :data:`GRID_MOST` cells)."""
+        return bool(self.base_index is None and len(self.partners) and
+                    np.prod(self.extent[1] - self.extent[0]) <= GRID_MOST * GRID_CELL**2)
+
     def find(self, predicted: np.ndarray, tol: float, subset=slice(None)):
         """Mask of bases (in `subset`) with a partner within `tol`, and the partners.
 
@@ -214,8 +221,7 @@ class DotPairing:
         grid of cells (:attr:`grid`) when the dots are known apart, the tree deciding
         only between partners at exactly the same distance.
         """
-        if self.base_index is None and len(self.partners) and \
-                np.prod(self.extent[1] - self.extent[0]) <= GRID_MOST * GRID_CELL**2:
+        if self.on_grid:
             low, shape, starts, order = self.grid
             idx, even = _kernels().nearest_in_grid(
                 self.partners, starts, order, low, shape, GRID_CELL,
@@ -403,7 +409,8 @@ def _count_partners(pairing: DotPairing, probes: np.ndarray, tol: float) -> np.n
     """For each field in `probes` ``(fields, bases, 2)``, how many bases have a partner
     within `tol` of their prediction: one tree query for all fields."""
     fields, n = probes.shape[:2]
-    ok = pairing.find(probes.reshape(-1, 2), tol, np.tile(np.arange(n), fields))[0]
+    subset = slice(None) if pairing.base_index is None else np.tile(np.arange(n), fields)
+    ok = pairing.find(probes.reshape(-1, 2), tol, subset)[0]
     return ok.reshape(fields, n).sum(axis=1).astype(np.float64)
 
 
@@ -651,13 +658,13 @@ def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach:
             pairs.update(zip(batch, found, strict=True))
         searched = [j for j in active if pairs[j] is None]
         if searched:
-            sizes = [len(predicted[j]) for j in searched]
-            subset = np.concatenate([np.arange(len(pts))[near[j]] for j in searched])
+            ends = np.cumsum([len(predicted[j]) for j in searched]).tolist()
+            subset = slice(None) if pairing.base_index is None else \
+                np.concatenate([np.arange(len(pts))[near[j]] for j in searched])
             ok, partner = pairing.find(np.concatenate([predicted[j] for j in searched]), tol,
                                        subset)
-            for j, part in zip(searched, np.split(np.arange(len(subset)),
-                                                  np.cumsum(sizes)[:-1]), strict=True):
-                pairs[j] = ok[part], partner[part]
+            for j, start, end in zip(searched, [0, *ends[:-1]], ends, strict=True):
+                pairs[j] = ok[start:end], partner[start:end]
         still = []
         for j in active:
             ok, partner = pairs[j]
