@@ -45,6 +45,7 @@ def test_the_three_ways_of_counting_the_offsets_agree(reach):
     rng = np.random.default_rng(reach)
     bases, partners = dots(rng, 300), dots(rng, 900) + 5.0
     bases[:3] = bases[3]  # a pixel holding several dots counts each
+    partners[:2] = partners[2]
     want = brute_votes(bases, partners, reach)
     for way in ("windows", "fft", "pairs"):
         counts = _whole_pixel_offsets(bases, partners, reach, way).reshape(want.shape)

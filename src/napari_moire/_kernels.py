@@ -165,3 +165,25 @@ def nearest_in_grid(points, starts, order, low, shape, size, probes, tol):
                         elif squared == best:
                             even[i] = True
     return nearest, even
+
+
+@njit(cache=True, nogil=True)
+def window_totals(image, at, side):
+    """The sum over the cells `at` of the ``side × side`` windows of the count `image`
+    whose corner they are: ``[k0, k1]`` counts ``image[at[i, 0] + k0, at[i, 1] + k1]``.
+
+    Summed in the image's dtype over 255 windows at a time (bytes, the fastest sum, hold
+    255 single partners), then in int64."""
+    totals = np.zeros((side, side), dtype=np.int64)
+    part = np.zeros((side, side), dtype=image.dtype)
+    for start in range(0, at.shape[0], 255):
+        part[:] = 0
+        for i in range(start, min(start + 255, at.shape[0])):
+            r0, c0 = at[i, 0], at[i, 1]
+            for k0 in range(side):
+                row = image[r0 + k0, c0:c0 + side]
+                into = part[k0]
+                for k1 in range(side):
+                    into[k1] += row[k1]
+        totals += part
+    return totals

@@ -163,7 +163,8 @@ class DotPairing:
         origin = cells.min(axis=0) - LATTICE_BORDER
         image = np.zeros(tuple(cells.max(axis=0) - origin + LATTICE_BORDER + 1), dtype=bool)
         image[cells[:, 0] - origin[0], cells[:, 1] - origin[1]] = True
-        return image, origin, rotation, tuple(center.tolist()), np.linalg.inv(rotation).tolist()
+        return (image, origin, rotation.tolist(), tuple(center.tolist()),
+                np.linalg.inv(rotation).tolist())
 
     @cached_property
     def lattice_index(self):
@@ -442,7 +443,11 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     if lattice is None:
         return None
     rotation, c, inverse = lattice[2:]
-    if not np.abs(np.asarray(matrix, dtype=np.float64) + _EYE - rotation).max() <= 1e-12:
+    # In Python floats: the same sums as the arrays', without numpy's per-call cost.
+    (m00, m01), (m10, m11) = np.asarray(matrix, dtype=np.float64).tolist()
+    (r00, r01), (r10, r11) = rotation
+    if not all(abs(x) <= 1e-12 for x in (m00 + 1.0 - r00, m01 + 0.0 - r01, m10 + 0.0 - r10,
+                                          m11 + 1.0 - r11)):
         return None
     q0, q1 = float(center[0]) - c[0], float(center[1]) - c[1]
     d0 = q0 - (inverse[0][0] * q0 + inverse[0][1] * q1)
@@ -451,7 +456,6 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     return (m, dist, group) if len(m) else None
 
 
-_EYE = np.eye(2)
 #: The field's own offset (0, 0) and the nulls', as whole pixels.
 _FIELD_AND_NULLS = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
 
@@ -812,9 +816,6 @@ WINDOW_COST, PAIR_COST, FFT_COST = 0.15, 50.0, 1.5
 #: float32 transforms then count exactly (rounding error < 0.05 with at most 3000
 #: bases) in about 16 bytes per cell.
 FFT_CELLS = 2**19
-#: Most bytes of partner windows gathered at once by :func:`_offsets_by_windows` (at
-#: most the partners' image, and at least a quarter of this).
-WINDOW_CHUNK = 2**18
 
 
 def _whole_pixel_offsets(bases: np.ndarray, partners: np.ndarray, reach: int,
@@ -871,17 +872,8 @@ def _offsets_by_windows(bases: np.ndarray, partners: np.ndarray, reach: int, ext
     partners in the window of ``2 reach + 1`` px about each base, summed over the bases."""
     side = 2 * reach + 1
     image = _count_image(partners + reach, tuple(np.asarray(extent) + 2 * reach), np.uint8)
-    # windows[b] holds the partners at b − reach … b + reach: offset reach − k at [k].
-    windows = np.lib.stride_tricks.sliding_window_view(image, (side, side))
-    at = bases.astype(np.int64)
-    # Sums of up to 255 windows of single partners fit the bytes (the fastest sum).
-    chunk = min(WINDOW_CHUNK, max(WINDOW_CHUNK // 4, image.nbytes))  # small images: less
-    step = int(np.clip(chunk // (side * side * image.itemsize), 1, 255))
-    total = np.uint8 if image.dtype == np.uint8 else np.int64
-    counts = np.zeros((side, side), dtype=np.int64)
-    for s in range(0, len(at), step):
-        counts += np.add.reduce(windows[at[s:s + step, 0], at[s:s + step, 1]], axis=0,
-                                dtype=total)
+    # The window at b holds the partners at b − reach … b + reach: offset reach − k at [k].
+    counts = _kernels().window_totals(image, bases.astype(np.int64), side)
     return counts[::-1, ::-1].ravel()
 
 
