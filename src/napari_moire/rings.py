@@ -205,7 +205,8 @@ class DotPairing:
         shape = cells.max(axis=0) + 1
         flat = cells[:, 0] * shape[1] + cells[:, 1]
         order = np.argsort(flat, kind="stable")
-        starts = np.searchsorted(flat[order], np.arange(shape[0] * shape[1] + 1))
+        starts = np.zeros(shape[0] * shape[1] + 1, dtype=np.int64)
+        np.cumsum(np.bincount(flat, minlength=shape[0] * shape[1]), out=starts[1:])
         return low, shape, starts, order
 
     @cached_property
