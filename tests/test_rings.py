@@ -1,5 +1,8 @@
 """The fast paths of rings.py give what their plain definitions give."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from scipy import ndimage
@@ -138,3 +141,11 @@ def test_grid_search_finds_what_the_tree_finds(step):
             dist, idx = pairing.search_tree.query(probes, distance_upper_bound=tol)
             np.testing.assert_array_equal(ok, np.isfinite(dist))
             np.testing.assert_array_equal(partner[ok], pairing.partners[idx[ok]])
+
+
+def test_importing_the_package_does_not_load_numba():
+    # The compiled kernels load on first use: an import (and the CLI's --help) stays fast.
+    code = "import sys, napari_moire; print('numba' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "False"
