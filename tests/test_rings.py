@@ -1,5 +1,8 @@
 """The fast paths of rings.py give what their plain definitions give."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from scipy import ndimage
@@ -45,6 +48,7 @@ def test_the_three_ways_of_counting_the_offsets_agree(reach):
     rng = np.random.default_rng(reach)
     bases, partners = dots(rng, 300), dots(rng, 900) + 5.0
     bases[:3] = bases[3]  # a pixel holding several dots counts each
+    partners[:2] = partners[2]
     want = brute_votes(bases, partners, reach)
     for way in ("windows", "fft", "pairs"):
         counts = _whole_pixel_offsets(bases, partners, reach, way).reshape(want.shape)
@@ -137,3 +141,11 @@ def test_grid_search_finds_what_the_tree_finds(step):
             dist, idx = pairing.search_tree.query(probes, distance_upper_bound=tol)
             np.testing.assert_array_equal(ok, np.isfinite(dist))
             np.testing.assert_array_equal(partner[ok], pairing.partners[idx[ok]])
+
+
+def test_importing_the_package_does_not_load_numba():
+    # The compiled kernels load on first use: an import (and the CLI's --help) stays fast.
+    code = "import sys, napari_moire; print('numba' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "False"

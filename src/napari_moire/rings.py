@@ -30,7 +30,8 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from functools import cached_property
+from functools import cache, cached_property
+from importlib import import_module
 
 import cv2
 import numpy as np
@@ -38,13 +39,6 @@ from scipy import fft as sfft
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from ._kernels import (
-    count_paired,
-    first_partners,
-    nearest_in_grid,
-    stencil_cells,
-    window_sums,
-)
 from ._validate import check_angle
 from .geometry import rotation_matrix
 
@@ -65,6 +59,13 @@ __all__ = [
     "ring_evidence",
     "rival_peaks",
 ]
+
+@cache
+def _kernels():
+    """The compiled loops, imported on first use: loading numba costs ~0.15 s that an
+    ``import napari_moire`` (or the CLI's ``--help``) need not pay."""
+    return import_module("._kernels", __package__)
+
 
 #: Partner search radius (px) within one superimposed image: its dots pair among
 #: themselves, and a wider radius finds chance partners for half of them.
@@ -162,7 +163,8 @@ class DotPairing:
         origin = cells.min(axis=0) - LATTICE_BORDER
         image = np.zeros(tuple(cells.max(axis=0) - origin + LATTICE_BORDER + 1), dtype=bool)
         image[cells[:, 0] - origin[0], cells[:, 1] - origin[1]] = True
-        return image, origin, rotation, tuple(center.tolist()), np.linalg.inv(rotation).tolist()
+        return (image, origin, rotation.tolist(), tuple(center.tolist()),
+                np.linalg.inv(rotation).tolist())
 
     @cached_property
     def lattice_index(self):
@@ -203,8 +205,16 @@ class DotPairing:
         shape = cells.max(axis=0) + 1
         flat = cells[:, 0] * shape[1] + cells[:, 1]
         order = np.argsort(flat, kind="stable")
-        starts = np.searchsorted(flat[order], np.arange(shape[0] * shape[1] + 1))
+        starts = np.zeros(shape[0] * shape[1] + 1, dtype=np.int64)
+        np.cumsum(np.bincount(flat, minlength=shape[0] * shape[1]), out=starts[1:])
         return low, shape, starts, order
+
+    @cached_property
+    def on_grid(self) -> bool:
+        """Whether :meth:`find` searches the :attr:`grid` (dots known apart, over an
+        extent of at most :data:`GRID_MOST` cells)."""
+        return bool(self.base_index is None and len(self.partners) and
+                    np.prod(self.extent[1] - self.extent[0]) <= GRID_MOST * GRID_CELL**2)
 
     def find(self, predicted: np.ndarray, tol: float, subset=slice(None)):
         """Mask of bases (in `subset`) with a partner within `tol`, and the partners.
@@ -213,11 +223,11 @@ class DotPairing:
         grid of cells (:attr:`grid`) when the dots are known apart, the tree deciding
         only between partners at exactly the same distance.
         """
-        if self.base_index is None and len(self.partners) and \
-                np.prod(self.extent[1] - self.extent[0]) <= GRID_MOST * GRID_CELL**2:
+        if self.on_grid:
             low, shape, starts, order = self.grid
-            idx, even = nearest_in_grid(self.partners, starts, order, low, shape, GRID_CELL,
-                                        np.ascontiguousarray(predicted, dtype=np.float64), tol)
+            idx, even = _kernels().nearest_in_grid(
+                self.partners, starts, order, low, shape, GRID_CELL,
+                np.ascontiguousarray(predicted, dtype=np.float64), tol)
             if even.any():
                 near, nearest = self.search_tree.query(predicted[even], distance_upper_bound=tol)
                 idx[even] = np.where(np.isfinite(near), nearest, -1)
@@ -401,7 +411,8 @@ def _count_partners(pairing: DotPairing, probes: np.ndarray, tol: float) -> np.n
     """For each field in `probes` ``(fields, bases, 2)``, how many bases have a partner
     within `tol` of their prediction: one tree query for all fields."""
     fields, n = probes.shape[:2]
-    ok = pairing.find(probes.reshape(-1, 2), tol, np.tile(np.arange(n), fields))[0]
+    subset = slice(None) if pairing.base_index is None else np.tile(np.arange(n), fields)
+    ok = pairing.find(probes.reshape(-1, 2), tol, subset)[0]
     return ok.reshape(fields, n).sum(axis=1).astype(np.float64)
 
 
@@ -418,7 +429,8 @@ def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
     stencil = _lattice_stencil(pairing, center, matrix, tol)
     if stencil is None:
         return None
-    counts = count_paired(pairing.lattice[0], pairing.base_cells, _FIELD_AND_NULLS, stencil[0])
+    counts = _kernels().count_paired(pairing.lattice[0], pairing.base_cells, _FIELD_AND_NULLS,
+                                     stencil[0])
     return counts.astype(np.float64)
 
 
@@ -432,16 +444,19 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     if lattice is None:
         return None
     rotation, c, inverse = lattice[2:]
-    if not np.abs(np.asarray(matrix, dtype=np.float64) + _EYE - rotation).max() <= 1e-12:
+    # In Python floats: the same sums as the arrays', without numpy's per-call cost.
+    (m00, m01), (m10, m11) = np.asarray(matrix, dtype=np.float64).tolist()
+    (r00, r01), (r10, r11) = rotation
+    if not all(abs(x) <= 1e-12 for x in (m00 + 1.0 - r00, m01 + 0.0 - r01, m10 + 0.0 - r10,
+                                          m11 + 1.0 - r11)):
         return None
     q0, q1 = float(center[0]) - c[0], float(center[1]) - c[1]
     d0 = q0 - (inverse[0][0] * q0 + inverse[0][1] * q1)
     d1 = q1 - (inverse[1][0] * q0 + inverse[1][1] * q1)
-    m, dist, group = stencil_cells(d0, d1, float(tol))
+    m, dist, group = _kernels().stencil_cells(d0, d1, float(tol))
     return (m, dist, group) if len(m) else None
 
 
-_EYE = np.eye(2)
 #: The field's own offset (0, 0) and the nulls', as whole pixels.
 _FIELD_AND_NULLS = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
 
@@ -474,8 +489,8 @@ def _lattice_partners(pairing: DotPairing, centers, matrices, tol: float, predic
         cells, _, groups = stencils[k]
         m[row, :len(cells)], group[row, :len(cells)] = cells, groups
     lengths = np.array([len(stencils[k][0]) for k in live], dtype=np.int64)
-    chosen, tied = first_partners(pairing.lattice[0], pairing.base_cells[subset], m, lengths,
-                                  group, *index)
+    chosen, tied = _kernels().first_partners(pairing.lattice[0], pairing.base_cells[subset], m,
+                                             lengths, group, *index)
     for row, k in enumerate(live):
         ok, partner = chosen[row] >= 0, pairing.partners[chosen[row]]
         if tied[row].any():
@@ -500,8 +515,8 @@ def _partner_density(pairing: DotPairing, predicted: np.ndarray, shifts: np.ndar
     if np.prod((hi - lo).astype(float)) > 2**26:  # far-flung predictions: offsets alone
         return 0.0, 0.0
     window, origin = pairing.window_counts
-    sums = window_sums(window, origin.astype(np.float64), predicted,
-                       np.vstack([np.zeros((1, 2)), shifts]))
+    sums = _kernels().window_sums(window, origin.astype(np.float64), predicted,
+                                  np.vstack([np.zeros((1, 2)), shifts]))
     cells = DENSITY_WINDOW**2
     return float(sums[0]) / cells, float(sums[1:].sum()) / cells / len(shifts)
 
@@ -648,13 +663,13 @@ def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach:
             pairs.update(zip(batch, found, strict=True))
         searched = [j for j in active if pairs[j] is None]
         if searched:
-            sizes = [len(predicted[j]) for j in searched]
-            subset = np.concatenate([np.arange(len(pts))[near[j]] for j in searched])
+            ends = np.cumsum([len(predicted[j]) for j in searched]).tolist()
+            subset = slice(None) if pairing.base_index is None else \
+                np.concatenate([np.arange(len(pts))[near[j]] for j in searched])
             ok, partner = pairing.find(np.concatenate([predicted[j] for j in searched]), tol,
                                        subset)
-            for j, part in zip(searched, np.split(np.arange(len(subset)),
-                                                  np.cumsum(sizes)[:-1]), strict=True):
-                pairs[j] = ok[part], partner[part]
+            for j, start, end in zip(searched, [0, *ends[:-1]], ends, strict=True):
+                pairs[j] = ok[start:end], partner[start:end]
         still = []
         for j in active:
             ok, partner = pairs[j]
@@ -802,9 +817,6 @@ WINDOW_COST, PAIR_COST, FFT_COST = 0.15, 50.0, 1.5
 #: float32 transforms then count exactly (rounding error < 0.05 with at most 3000
 #: bases) in about 16 bytes per cell.
 FFT_CELLS = 2**19
-#: Most bytes of partner windows gathered at once by :func:`_offsets_by_windows` (at
-#: most the partners' image, and at least a quarter of this).
-WINDOW_CHUNK = 2**18
 
 
 def _whole_pixel_offsets(bases: np.ndarray, partners: np.ndarray, reach: int,
@@ -861,17 +873,8 @@ def _offsets_by_windows(bases: np.ndarray, partners: np.ndarray, reach: int, ext
     partners in the window of ``2 reach + 1`` px about each base, summed over the bases."""
     side = 2 * reach + 1
     image = _count_image(partners + reach, tuple(np.asarray(extent) + 2 * reach), np.uint8)
-    # windows[b] holds the partners at b − reach … b + reach: offset reach − k at [k].
-    windows = np.lib.stride_tricks.sliding_window_view(image, (side, side))
-    at = bases.astype(np.int64)
-    # Sums of up to 255 windows of single partners fit the bytes (the fastest sum).
-    chunk = min(WINDOW_CHUNK, max(WINDOW_CHUNK // 4, image.nbytes))  # small images: less
-    step = int(np.clip(chunk // (side * side * image.itemsize), 1, 255))
-    total = np.uint8 if image.dtype == np.uint8 else np.int64
-    counts = np.zeros((side, side), dtype=np.int64)
-    for s in range(0, len(at), step):
-        counts += np.add.reduce(windows[at[s:s + step, 0], at[s:s + step, 1]], axis=0,
-                                dtype=total)
+    # The window at b holds the partners at b − reach … b + reach: offset reach − k at [k].
+    counts = _kernels().window_totals(image, bases.astype(np.int64), side)
     return counts[::-1, ::-1].ravel()
 
 
