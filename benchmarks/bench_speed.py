@@ -47,9 +47,6 @@ from napari_moire.synthetic import random_dot_stereo_pair  # noqa: E402
 
 ANGLE, SHIFT = 5.0, 2.5
 SIZES = (128, 256, 512, 1024, 2048, 4096)
-#: The package modules whose code these figures rest on.
-SOURCES = ("rings.py", "_kernels.py", "disparity.py", "dots.py", "geometry.py", "_validate.py",
-           "synthetic.py")
 
 
 def peak_bytes(fn) -> int:
@@ -205,7 +202,7 @@ def main(argv=None) -> int:
          f"{tile['cv2'] * 1e3:.2f} ms"),
     ]
     write_section("bench_speed", "Speed and memory of measure_disparity (issue 14)",
-                  "\n\n".join(sections), sources=SOURCES, headlines=headlines)
+                  "\n\n".join(sections), headlines=headlines)
     return 0
 
 
