@@ -41,6 +41,7 @@ from ..rings import (
     SIGNIFICANCE,
     TOLERANCE_BETWEEN,
 )
+from ._kernels import fit_entries
 from ._threads import run_all
 from ._tiles import MIN_DOTS
 
@@ -249,14 +250,6 @@ def _candidates(bases, partners, reach):
     return base, partner, bases[base] - partners[partner]
 
 
-def _expand(entry_of_dot, count_of_dot, dot):
-    """For each item with dot `dot`, the entries (window, dot) of that dot: (item, entry)."""
-    repeat = count_of_dot[dot]
-    item = np.repeat(np.arange(dot.size), repeat)
-    within = np.arange(item.size) - np.repeat(np.cumsum(repeat) - repeat, repeat)
-    return item, entry_of_dot[dot[item]] + within
-
-
 def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TOLERANCE_BETWEEN,
                 max_step=MAX_STEP * _UPSAMPLE):
     """The Moiré fit of every window at once: residual (dot units) and ring evidence.
@@ -292,67 +285,15 @@ def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TO
     order = np.argsort(dot * n_windows + window)  # entries grouped by dot
     window, dot = window[order], dot[order]
     n_bases = np.bincount(window, minlength=n_windows)
-    count_of_dot = np.bincount(dot, minlength=len(bases))
-    entry_of_dot = np.cumsum(count_of_dot) - count_of_dot
     offsets = np.vstack([[0.0, 0.0], NULL_OFFSETS])
-    n_offsets = len(offsets)
     reach = max_step + tol + float(np.hypot(*NULL_OFFSETS.T).max())
     base, partner, vector = _candidates(bases, partners, reach)
-    # The (pair, offset) combinations that can hit while the residual is within max_step:
-    # found in float32 with a margin, then checked exactly.
-    near = vector.astype(np.float32)
-    d_row = near[:, 0, None] - offsets[None, :, 0].astype(np.float32)
-    d_col = near[:, 1, None] - offsets[None, :, 1].astype(np.float32)
-    d_row *= d_row
-    d_col *= d_col
-    d_row += d_col
-    pair, offset = np.divmod(np.flatnonzero(d_row <= np.float32((max_step + tol) ** 2 + 1e-3)),
-                             n_offsets)
-    exact = ((vector[pair, 0] - offsets[offset, 0]) ** 2
-             + (vector[pair, 1] - offsets[offset, 1]) ** 2 <= (max_step + tol) ** 2)
-    pair, offset = pair[exact], offset[exact]
-    item, entry = _expand(entry_of_dot, count_of_dot, base[pair])
-    pair, offset = pair[item], offset[item]
-    on_window = window[entry]
-    # The field's combinations (offset 0), grouped by entry (in partner order within
-    # one): the nearest partner of each.
-    field = np.flatnonzero(offset == 0)
-    field = field[np.argsort(entry[field] * max(len(partners), 1) + partner[pair[field]])]
-    f_entry, f_window = entry[field], on_window[field]
-    f_row, f_col = vector[pair[field], 0], vector[pair[field], 1]
-    starts = np.flatnonzero(np.r_[True, np.diff(f_entry) != 0]) if field.size else field
-    lengths = np.diff(np.r_[starts, field.size])
-    residual = np.zeros((n_windows, 2))
-    fitted = eligible.ravel().copy()
-    active = fitted.copy()
-    tol2 = tol * tol
-    for iteration in range(_ITERATIONS if field.size else 0):
-        dr, dc = f_row - residual[f_window, 0], f_col - residual[f_window, 1]
-        d2 = dr * dr + dc * dc
-        d2[(d2 > tol2) | ~active[f_window]] = np.inf
-        chosen = np.isfinite(d2) & (d2 == np.repeat(np.minimum.reduceat(d2, starts), lengths))
-        w = f_window[chosen]
-        n = np.bincount(w, minlength=n_windows)
-        failed = active & (n < 6)
-        fitted &= ~failed
-        active &= ~failed
-        mean = np.column_stack([np.bincount(w, weights=v[chosen], minlength=n_windows)
-                                for v in (f_row, f_col)]) / np.maximum(n, 1)[:, None]
-        new = np.where(active[:, None], mean, residual)
-        moved = np.hypot(*(new - residual).T)
-        residual = new
-        if iteration + 1 >= _LEAST_ITERATIONS:
-            active &= moved >= 1e-4
-        if not active.any():
-            break
-    # Support (offset 0) and chance (the null offsets) at the fitted fields.
-    dr = vector[pair, 0] - residual[on_window, 0] - offsets[offset, 0]
-    dc = vector[pair, 1] - residual[on_window, 1] - offsets[offset, 1]
-    hit = np.zeros(len(window) * n_offsets, dtype=bool)
-    hit[(entry * n_offsets + offset)[dr * dr + dc * dc <= tol2]] = True
-    flat = np.flatnonzero(hit)
-    counts = np.bincount(window[flat // n_offsets] * n_offsets + flat % n_offsets,
-                         minlength=n_windows * n_offsets).reshape(n_windows, n_offsets)
+    order = np.argsort(base * max(len(partners), 1) + partner)  # by base, then partner
+    pair_start = np.r_[0, np.cumsum(np.bincount(base, minlength=len(bases)))]
+    residual, counts, fitted = fit_entries(
+        window, dot, pair_start, np.ascontiguousarray(vector[order]), offsets,
+        np.ascontiguousarray(eligible.ravel()), float(tol), float(max_step + tol),
+        _ITERATIONS, _LEAST_ITERATIONS)
     chance = counts[:, 1:].mean(axis=1)
     at_field, at_nulls = _partner_density(partners, bases[dot] - residual[window], window,
                                           n_windows)
