@@ -108,3 +108,68 @@ def fit_entries(entry_window, entry_dot, pair_start, vector, offsets, eligible, 
                     counts[w, k] += 1
                     break
     return residual, counts, fitted
+
+
+@njit(cache=True, nogil=True)
+def near_pairs(bases, partners, reach):
+    """The pairs of `bases` and `partners` (``(N, 2)`` points) within `reach` of each
+    other: ``(pair_start, vector)``, the pairs of base b at
+    ``pair_start[b]:pair_start[b + 1]`` in partner order, vector = base − partner.
+
+    Partners are binned in reach × reach cells, so each base reads the 3 × 3 cells
+    around its own.
+    """
+    n_bases, n_partners = bases.shape[0], partners.shape[0]
+    pair_start = np.zeros(n_bases + 1, dtype=np.int64)
+    if n_bases == 0 or n_partners == 0:
+        return pair_start, np.zeros((0, 2))
+    low0, low1 = partners[:, 0].min(), partners[:, 1].min()
+    rows = int((partners[:, 0].max() - low0) // reach) + 1
+    cols = int((partners[:, 1].max() - low1) // reach) + 1
+    key = np.empty(n_partners, dtype=np.int64)
+    for j in range(n_partners):
+        key[j] = int((partners[j, 0] - low0) // reach) * cols + int(
+            (partners[j, 1] - low1) // reach)
+    order = np.argsort(key, kind="mergesort")
+    cell_start = np.zeros(rows * cols + 1, dtype=np.int64)
+    for j in range(n_partners):
+        cell_start[key[j] + 1] += 1
+    for c in range(rows * cols):
+        cell_start[c + 1] += cell_start[c]
+    reach2 = reach * reach
+    found = np.empty(n_partners, dtype=np.int64)
+    partner = np.empty(16 * n_bases, dtype=np.int64)
+    for i in range(n_bases):
+        b0, b1 = bases[i, 0], bases[i, 1]
+        r = int(np.floor((b0 - low0) / reach))
+        c = int(np.floor((b1 - low1) / reach))
+        count = 0
+        for rr in range(max(r - 1, 0), min(r + 2, rows)):
+            for cc in range(max(c - 1, 0), min(c + 2, cols)):
+                cell = rr * cols + cc
+                for s in range(cell_start[cell], cell_start[cell + 1]):
+                    j = order[s]
+                    d0, d1 = b0 - partners[j, 0], b1 - partners[j, 1]
+                    if d0 * d0 + d1 * d1 <= reach2:
+                        found[count] = j
+                        count += 1
+        for s in range(1, count):  # insertion sort: a base has a few pairs
+            j, t = found[s], s
+            while t > 0 and found[t - 1] > j:
+                found[t] = found[t - 1]
+                t -= 1
+            found[t] = j
+        start = pair_start[i]
+        if start + count > partner.shape[0]:
+            grown = np.empty(2 * (start + count), dtype=np.int64)
+            grown[:start] = partner[:start]
+            partner = grown
+        partner[start:start + count] = found[:count]
+        pair_start[i + 1] = start + count
+    partner = partner[:pair_start[n_bases]].copy()
+    vector = np.empty((partner.shape[0], 2))
+    for i in range(n_bases):
+        for s in range(pair_start[i], pair_start[i + 1]):
+            vector[s, 0] = bases[i, 0] - partners[partner[s], 0]
+            vector[s, 1] = bases[i, 1] - partners[partner[s], 1]
+    return pair_start, vector

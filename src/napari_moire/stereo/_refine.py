@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..rings import (
     DENSITY_WINDOW,
@@ -41,7 +40,7 @@ from ..rings import (
     SIGNIFICANCE,
     TOLERANCE_BETWEEN,
 )
-from ._kernels import fit_entries
+from ._kernels import fit_entries, near_pairs
 from ._threads import run_all
 from ._tiles import MIN_DOTS
 
@@ -224,32 +223,6 @@ def _members(cells, first, shape) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(window), np.concatenate(dot)
 
 
-#: Partners looked up per base at first (a cell of the window grid holds 6 dots at the
-#: default density; a base with more within reach gets all of them in a second query).
-_NEIGHBOURS = 8
-
-
-def _candidates(bases, partners, reach):
-    """(base, partner, base − partner) of the pairs closer than `reach` (dot units)."""
-    if len(bases) == 0 or len(partners) == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2))
-    tree = cKDTree(partners)
-    # The nearest few of each base, and all of those of the rare base that has more.
-    k = min(_NEIGHBOURS, len(partners))
-    distance, index = tree.query(bases, k=k, distance_upper_bound=reach)
-    distance, index = distance.reshape(len(bases), k), index.reshape(len(bases), k)
-    crowded = np.flatnonzero(np.isfinite(distance[:, -1]))
-    distance[crowded] = np.inf
-    base, slot = np.nonzero(np.isfinite(distance))
-    partner = index[base, slot]
-    if crowded.size:
-        more = tree.query_ball_point(bases[crowded], reach)
-        counts = np.fromiter(map(len, more), np.int64, len(more))
-        base = np.concatenate([base, np.repeat(crowded, counts)])
-        partner = np.concatenate([partner, np.concatenate(more).astype(np.int64)])
-    return base, partner, bases[base] - partners[partner]
-
-
 def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TOLERANCE_BETWEEN,
                 max_step=MAX_STEP * _UPSAMPLE):
     """The Moiré fit of every window at once: residual (dot units) and ring evidence.
@@ -287,11 +260,10 @@ def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TO
     n_bases = np.bincount(window, minlength=n_windows)
     offsets = np.vstack([[0.0, 0.0], NULL_OFFSETS])
     reach = max_step + tol + float(np.hypot(*NULL_OFFSETS.T).max())
-    base, partner, vector = _candidates(bases, partners, reach)
-    order = np.argsort(base * max(len(partners), 1) + partner)  # by base, then partner
-    pair_start = np.r_[0, np.cumsum(np.bincount(base, minlength=len(bases)))]
+    pair_start, vector = near_pairs(np.ascontiguousarray(bases, dtype=np.float64),
+                                    np.ascontiguousarray(partners, dtype=np.float64), reach)
     residual, counts, fitted = fit_entries(
-        window, dot, pair_start, np.ascontiguousarray(vector[order]), offsets,
+        window, dot, pair_start, vector, offsets,
         np.ascontiguousarray(eligible.ravel()), float(tol), float(max_step + tol),
         _ITERATIONS, _LEAST_ITERATIONS)
     chance = counts[:, 1:].mean(axis=1)
