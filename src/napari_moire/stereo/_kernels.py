@@ -10,38 +10,64 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
+def _combinations(pair_start, vector, offsets, reach):
+    """Per base, the (pair, offset) combinations with the pair within `reach` of the
+    offset: ``(start, pair, offset)``, those of base b at ``start[b]:start[b + 1]``
+    (pairs in order, offsets in order within a pair)."""
+    n_bases = pair_start.shape[0] - 1
+    reach2 = reach * reach
+    start = np.zeros(n_bases + 1, dtype=np.int64)
+    pair = np.empty(vector.shape[0] * offsets.shape[0], dtype=np.int64)
+    offset = np.empty(vector.shape[0] * offsets.shape[0], dtype=np.int64)
+    m = 0
+    for b in range(n_bases):
+        for q in range(pair_start[b], pair_start[b + 1]):
+            for k in range(offsets.shape[0]):
+                dr = vector[q, 0] - offsets[k, 0]
+                dc = vector[q, 1] - offsets[k, 1]
+                if dr ** 2 + dc ** 2 <= reach2:
+                    pair[m] = q
+                    offset[m] = k
+                    m += 1
+        start[b + 1] = m
+    return start, pair[:m], offset[:m]
+
+
+@njit(cache=True, nogil=True)
 def fit_entries(entry_window, entry_dot, pair_start, vector, offsets, eligible, tol, reach,
                 iterations, least):
     """The fit of :func:`~napari_moire.stereo._refine.fit_windows` from its entries.
 
     Entry e is base ``entry_dot[e]`` of window ``entry_window[e]`` (entries grouped by
     dot); the candidate pairs of base b are ``vector[pair_start[b]:pair_start[b + 1]]``
-    (base − partner, dot units, in partner order). A pair takes part at offset k when
-    it lies within `reach` of it. Returns ``(residual (windows, 2), counts (windows,
-    offsets), fitted)``: the residual iterated (at least `least` of `iterations` times)
-    to the mean of each base's nearest pairs within `tol` (all of those equally near),
-    and per window and offset the bases with a pair within `tol` of residual + offset.
+    (base − partner, dot units, in partner order). A pair takes part at offset k
+    (``offsets[0]`` is the field's, zero) when it lies within `reach` of it. Returns
+    ``(residual (windows, 2), counts (windows, offsets), fitted)``: the residual
+    iterated (at least `least` of `iterations` times) to the mean of each base's
+    nearest field pairs within `tol` (all of those equally near), and per window and
+    offset the bases with a pair within `tol` of residual + offset.
     """
     n_windows = eligible.shape[0]
     n_entries = entry_window.shape[0]
-    n_pairs = vector.shape[0]
     n_offsets = offsets.shape[0]
     tol2 = tol * tol
-    reach2 = reach * reach
-    field = np.empty(n_pairs, dtype=np.bool_)
-    any_field = False
-    for q in range(n_pairs):
-        field[q] = vector[q, 0] ** 2 + vector[q, 1] ** 2 <= reach2
-        any_field = any_field or field[q]
+    start, pair, offset = _combinations(pair_start, vector, offsets, reach)
+    # The field's pairs (offset 0) of each base, in pair order.
+    n_bases = pair_start.shape[0] - 1
+    field_start = np.zeros(n_bases + 1, dtype=np.int64)
+    field = np.empty(pair.shape[0], dtype=np.int64)
+    m = 0
+    for b in range(n_bases):
+        for c in range(start[b], start[b + 1]):
+            if offset[c] == 0:
+                field[m] = pair[c]
+                m += 1
+        field_start[b + 1] = m
     # A field pair's base must have an entry: only those enter the arrays' iteration.
     has_field = False
     for e in range(n_entries):
-        b = entry_dot[e]
-        for q in range(pair_start[b], pair_start[b + 1]):
-            if field[q]:
-                has_field = True
-                break
-        if has_field:
+        if field_start[entry_dot[e] + 1] > field_start[entry_dot[e]]:
+            has_field = True
             break
     residual = np.zeros((n_windows, 2))
     fitted = eligible.copy()
@@ -57,23 +83,23 @@ def fit_entries(entry_window, entry_dot, pair_start, vector, offsets, eligible, 
                 continue
             b = entry_dot[e]
             nearest = np.inf
-            for q in range(pair_start[b], pair_start[b + 1]):
-                if field[q]:
-                    dr = vector[q, 0] - residual[w, 0]
-                    dc = vector[q, 1] - residual[w, 1]
-                    d2 = dr * dr + dc * dc
-                    if d2 <= tol2 and d2 < nearest:
-                        nearest = d2
+            for f in range(field_start[b], field_start[b + 1]):
+                q = field[f]
+                dr = vector[q, 0] - residual[w, 0]
+                dc = vector[q, 1] - residual[w, 1]
+                d2 = dr * dr + dc * dc
+                if d2 <= tol2 and d2 < nearest:
+                    nearest = d2
             if nearest == np.inf:
                 continue
-            for q in range(pair_start[b], pair_start[b + 1]):
-                if field[q]:
-                    dr = vector[q, 0] - residual[w, 0]
-                    dc = vector[q, 1] - residual[w, 1]
-                    if dr * dr + dc * dc == nearest:
-                        n[w] += 1
-                        sums[w, 0] += vector[q, 0]
-                        sums[w, 1] += vector[q, 1]
+            for f in range(field_start[b], field_start[b + 1]):
+                q = field[f]
+                dr = vector[q, 0] - residual[w, 0]
+                dc = vector[q, 1] - residual[w, 1]
+                if dr * dr + dc * dc == nearest:
+                    n[w] += 1
+                    sums[w, 0] += vector[q, 0]
+                    sums[w, 1] += vector[q, 1]
         any_active = False
         for w in range(n_windows):
             if not active[w]:
@@ -93,20 +119,20 @@ def fit_entries(entry_window, entry_dot, pair_start, vector, offsets, eligible, 
         if not any_active:
             break
     counts = np.zeros((n_windows, n_offsets), dtype=np.int64)
+    hit = np.zeros(n_offsets, dtype=np.bool_)
     for e in range(n_entries):
         w = entry_window[e]
         b = entry_dot[e]
-        for k in range(n_offsets):
-            for q in range(pair_start[b], pair_start[b + 1]):
-                ar = vector[q, 0] - offsets[k, 0]
-                ac = vector[q, 1] - offsets[k, 1]
-                if ar ** 2 + ac ** 2 > reach2:
-                    continue
-                dr = vector[q, 0] - residual[w, 0] - offsets[k, 0]
-                dc = vector[q, 1] - residual[w, 1] - offsets[k, 1]
-                if dr * dr + dc * dc <= tol2:
-                    counts[w, k] += 1
-                    break
+        hit[:] = False
+        for c in range(start[b], start[b + 1]):
+            q, k = pair[c], offset[c]
+            if hit[k]:
+                continue
+            dr = vector[q, 0] - residual[w, 0] - offsets[k, 0]
+            dc = vector[q, 1] - residual[w, 1] - offsets[k, 1]
+            if dr * dr + dc * dc <= tol2:
+                hit[k] = True
+                counts[w, k] += 1
     return residual, counts, fitted
 
 

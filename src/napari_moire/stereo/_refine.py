@@ -302,7 +302,7 @@ def fit_bands(bases, base_cells, partners, first, grid_shape, eligible, bands: i
     A window's fit reads only its own bases and the partners around them, and
     sums them in the same order (by base, then partner) whatever other windows
     are fitted with it, so the bands give the same numbers as one call (NumPy
-    and SciPy's k-d tree release the GIL for most of the work).
+    and the compiled loops release the GIL for most of the work).
     """
     bounds = np.linspace(0, grid_shape[0], min(bands, grid_shape[0]) + 1).astype(int)
     if len(bounds) <= 2:
