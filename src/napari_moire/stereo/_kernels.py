@@ -199,3 +199,35 @@ def near_pairs(bases, partners, reach):
             vector[s, 0] = bases[i, 0] - partners[partner[s], 0]
             vector[s, 1] = bases[i, 1] - partners[partner[s], 1]
     return pair_start, vector
+
+
+@njit(cache=True, nogil=True)
+def density_sums(cells, at, window, n_windows, shifts, box):
+    """Per window, the count of `cells` in the box × box squares (centred as
+    ``cv2.boxFilter``'s) at the points `at` of its entries (`window`), and that count
+    summed over the points moved by each of `shifts` (``at − shift``): ``(field,
+    nulls)``, int64. `cells` and `at` are non-negative integer points of one raster."""
+    rows = max(cells[:, 0].max(), at[:, 0].max()) + 1
+    cols = max(cells[:, 1].max(), at[:, 1].max()) + 1
+    integral = np.zeros((rows + 1, cols + 1), dtype=np.int32)
+    for j in range(cells.shape[0]):
+        integral[cells[j, 0] + 1, cells[j, 1] + 1] += 1
+    for r in range(1, rows + 1):
+        for c in range(1, cols + 1):
+            integral[r, c] += integral[r - 1, c] + integral[r, c - 1] - integral[r - 1, c - 1]
+    half = box // 2
+    field = np.zeros(n_windows, dtype=np.int64)
+    nulls = np.zeros(n_windows, dtype=np.int64)
+    for i in range(at.shape[0]):
+        for k in range(-1, shifts.shape[0]):
+            r, c = at[i, 0], at[i, 1]
+            if k >= 0:
+                r, c = r - shifts[k, 0], c - shifts[k, 1]
+            r0, r1 = min(max(r - half, 0), rows), min(max(r - half + box, 0), rows)
+            c0, c1 = min(max(c - half, 0), cols), min(max(c - half + box, 0), cols)
+            count = integral[r1, c1] - integral[r0, c1] - integral[r1, c0] + integral[r0, c0]
+            if k < 0:
+                field[window[i]] += count
+            else:
+                nulls[window[i]] += count
+    return field, nulls

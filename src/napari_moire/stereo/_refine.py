@@ -40,7 +40,7 @@ from ..rings import (
     SIGNIFICANCE,
     TOLERANCE_BETWEEN,
 )
-from ._kernels import fit_entries, near_pairs
+from ._kernels import density_sums, fit_entries, near_pairs
 from ._threads import run_all
 from ._tiles import MIN_DOTS
 
@@ -283,17 +283,9 @@ def _partner_density(partners, predicted, window, n_windows):
     pad = DENSITY_WINDOW + int(np.abs(shifts).max()) + 4
     cells = np.rint(partners).astype(np.int64) + pad
     at = np.rint(predicted).astype(np.int64) + pad
-    size = np.maximum(cells.max(axis=0), at.max(axis=0)) + pad + 1
-    # Counts stay far below 255: dots are local maxima, at most one per pixel or two.
-    raster = np.bincount(cells[:, 0] * size[1] + cells[:, 1], minlength=size[0] * size[1]
-                         ).astype(np.uint8)
-    density = cv2.boxFilter(raster.reshape(size), -1, (DENSITY_WINDOW, DENSITY_WINDOW),
-                            normalize=False, borderType=cv2.BORDER_CONSTANT).ravel()
-    flat = at[:, 0] * size[1] + at[:, 1]
-    moved = np.take(density, flat[:, None] - (shifts @ [size[1], 1])[None, :]).sum(
-        axis=1, dtype=np.float64)
-    return (np.bincount(window, weights=np.take(density, flat), minlength=n_windows),
-            np.bincount(window, weights=moved, minlength=n_windows) / len(shifts))
+    field, nulls = density_sums(cells, at, np.ascontiguousarray(window), n_windows, shifts,
+                                DENSITY_WINDOW)
+    return field.astype(np.float64), nulls / len(shifts)
 
 
 def fit_bands(bases, base_cells, partners, first, grid_shape, eligible, bands: int = 2):
