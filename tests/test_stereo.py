@@ -16,6 +16,7 @@ from napari_moire.stereo import (
     iter_disparity_map,
     textured_stereo_pair,
 )
+from napari_moire.stereo._kernels import near_pairs
 from napari_moire.stereo._matcher import RightView, lr_check, sgbm
 from napari_moire.stereo._refine import (
     _members,
@@ -106,6 +107,24 @@ def test_batched_window_fit_is_the_ring_centre_fit():
     # The partners' density is counted on an unrotated grid: a few per cent apart.
     ours, theirs = np.array(chances).T
     assert np.mean(np.abs(ours - theirs) <= np.maximum(0.2 * theirs, 0.1)) >= 0.95  # 0.99
+
+
+def test_near_pairs_are_all_pairs_within_reach_in_partner_order():
+    # The compiled cell search against all pairs: crowded clusters, points beyond the
+    # partners' cells, and empty inputs.
+    rng = np.random.default_rng(3)
+    bases = np.vstack([rng.uniform(-20, 120, (300, 2)), rng.normal(50, 1.0, (40, 2))])
+    partners = np.vstack([rng.uniform(0, 100, (250, 2)), rng.normal(50, 1.0, (60, 2))])
+    reach = 7.3
+    start, vector = near_pairs(bases, partners, reach)
+    distance = np.hypot(*(bases[:, None, :] - partners[None, :, :]).transpose(2, 0, 1))
+    base, partner = np.nonzero(distance <= reach)  # by base, then partner
+    np.testing.assert_array_equal(np.diff(start), np.bincount(base, minlength=len(bases)))
+    np.testing.assert_array_equal(vector, bases[base] - partners[partner])
+    empty = np.zeros((0, 2))
+    assert near_pairs(empty, partners, reach)[1].shape == (0, 2)
+    start, vector = near_pairs(bases, empty, reach)
+    assert vector.shape == (0, 2) and not start.any()
 
 
 def test_window_fit_in_bands_is_the_fit_of_all_windows():
