@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..rings import (
     DENSITY_WINDOW,
@@ -41,6 +40,7 @@ from ..rings import (
     SIGNIFICANCE,
     TOLERANCE_BETWEEN,
 )
+from ._kernels import density_sums, fit_entries, near_pairs
 from ._threads import run_all
 from ._tiles import MIN_DOTS
 
@@ -223,40 +223,6 @@ def _members(cells, first, shape) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(window), np.concatenate(dot)
 
 
-#: Partners looked up per base at first (a cell of the window grid holds 6 dots at the
-#: default density; a base with more within reach gets all of them in a second query).
-_NEIGHBOURS = 8
-
-
-def _candidates(bases, partners, reach):
-    """(base, partner, base − partner) of the pairs closer than `reach` (dot units)."""
-    if len(bases) == 0 or len(partners) == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2))
-    tree = cKDTree(partners)
-    # The nearest few of each base, and all of those of the rare base that has more.
-    k = min(_NEIGHBOURS, len(partners))
-    distance, index = tree.query(bases, k=k, distance_upper_bound=reach)
-    distance, index = distance.reshape(len(bases), k), index.reshape(len(bases), k)
-    crowded = np.flatnonzero(np.isfinite(distance[:, -1]))
-    distance[crowded] = np.inf
-    base, slot = np.nonzero(np.isfinite(distance))
-    partner = index[base, slot]
-    if crowded.size:
-        more = tree.query_ball_point(bases[crowded], reach)
-        counts = np.fromiter(map(len, more), np.int64, len(more))
-        base = np.concatenate([base, np.repeat(crowded, counts)])
-        partner = np.concatenate([partner, np.concatenate(more).astype(np.int64)])
-    return base, partner, bases[base] - partners[partner]
-
-
-def _expand(entry_of_dot, count_of_dot, dot):
-    """For each item with dot `dot`, the entries (window, dot) of that dot: (item, entry)."""
-    repeat = count_of_dot[dot]
-    item = np.repeat(np.arange(dot.size), repeat)
-    within = np.arange(item.size) - np.repeat(np.cumsum(repeat) - repeat, repeat)
-    return item, entry_of_dot[dot[item]] + within
-
-
 def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TOLERANCE_BETWEEN,
                 max_step=MAX_STEP * _UPSAMPLE):
     """The Moiré fit of every window at once: residual (dot units) and ring evidence.
@@ -292,67 +258,14 @@ def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TO
     order = np.argsort(dot * n_windows + window)  # entries grouped by dot
     window, dot = window[order], dot[order]
     n_bases = np.bincount(window, minlength=n_windows)
-    count_of_dot = np.bincount(dot, minlength=len(bases))
-    entry_of_dot = np.cumsum(count_of_dot) - count_of_dot
     offsets = np.vstack([[0.0, 0.0], NULL_OFFSETS])
-    n_offsets = len(offsets)
     reach = max_step + tol + float(np.hypot(*NULL_OFFSETS.T).max())
-    base, partner, vector = _candidates(bases, partners, reach)
-    # The (pair, offset) combinations that can hit while the residual is within max_step:
-    # found in float32 with a margin, then checked exactly.
-    near = vector.astype(np.float32)
-    d_row = near[:, 0, None] - offsets[None, :, 0].astype(np.float32)
-    d_col = near[:, 1, None] - offsets[None, :, 1].astype(np.float32)
-    d_row *= d_row
-    d_col *= d_col
-    d_row += d_col
-    pair, offset = np.divmod(np.flatnonzero(d_row <= np.float32((max_step + tol) ** 2 + 1e-3)),
-                             n_offsets)
-    exact = ((vector[pair, 0] - offsets[offset, 0]) ** 2
-             + (vector[pair, 1] - offsets[offset, 1]) ** 2 <= (max_step + tol) ** 2)
-    pair, offset = pair[exact], offset[exact]
-    item, entry = _expand(entry_of_dot, count_of_dot, base[pair])
-    pair, offset = pair[item], offset[item]
-    on_window = window[entry]
-    # The field's combinations (offset 0), grouped by entry (in partner order within
-    # one): the nearest partner of each.
-    field = np.flatnonzero(offset == 0)
-    field = field[np.argsort(entry[field] * max(len(partners), 1) + partner[pair[field]])]
-    f_entry, f_window = entry[field], on_window[field]
-    f_row, f_col = vector[pair[field], 0], vector[pair[field], 1]
-    starts = np.flatnonzero(np.r_[True, np.diff(f_entry) != 0]) if field.size else field
-    lengths = np.diff(np.r_[starts, field.size])
-    residual = np.zeros((n_windows, 2))
-    fitted = eligible.ravel().copy()
-    active = fitted.copy()
-    tol2 = tol * tol
-    for iteration in range(_ITERATIONS if field.size else 0):
-        dr, dc = f_row - residual[f_window, 0], f_col - residual[f_window, 1]
-        d2 = dr * dr + dc * dc
-        d2[(d2 > tol2) | ~active[f_window]] = np.inf
-        chosen = np.isfinite(d2) & (d2 == np.repeat(np.minimum.reduceat(d2, starts), lengths))
-        w = f_window[chosen]
-        n = np.bincount(w, minlength=n_windows)
-        failed = active & (n < 6)
-        fitted &= ~failed
-        active &= ~failed
-        mean = np.column_stack([np.bincount(w, weights=v[chosen], minlength=n_windows)
-                                for v in (f_row, f_col)]) / np.maximum(n, 1)[:, None]
-        new = np.where(active[:, None], mean, residual)
-        moved = np.hypot(*(new - residual).T)
-        residual = new
-        if iteration + 1 >= _LEAST_ITERATIONS:
-            active &= moved >= 1e-4
-        if not active.any():
-            break
-    # Support (offset 0) and chance (the null offsets) at the fitted fields.
-    dr = vector[pair, 0] - residual[on_window, 0] - offsets[offset, 0]
-    dc = vector[pair, 1] - residual[on_window, 1] - offsets[offset, 1]
-    hit = np.zeros(len(window) * n_offsets, dtype=bool)
-    hit[(entry * n_offsets + offset)[dr * dr + dc * dc <= tol2]] = True
-    flat = np.flatnonzero(hit)
-    counts = np.bincount(window[flat // n_offsets] * n_offsets + flat % n_offsets,
-                         minlength=n_windows * n_offsets).reshape(n_windows, n_offsets)
+    pair_start, vector = near_pairs(np.ascontiguousarray(bases, dtype=np.float64),
+                                    np.ascontiguousarray(partners, dtype=np.float64), reach)
+    residual, counts, fitted = fit_entries(
+        window, dot, pair_start, vector, offsets,
+        np.ascontiguousarray(eligible.ravel()), float(tol), float(max_step + tol),
+        _ITERATIONS, _LEAST_ITERATIONS)
     chance = counts[:, 1:].mean(axis=1)
     at_field, at_nulls = _partner_density(partners, bases[dot] - residual[window], window,
                                           n_windows)
@@ -370,17 +283,9 @@ def _partner_density(partners, predicted, window, n_windows):
     pad = DENSITY_WINDOW + int(np.abs(shifts).max()) + 4
     cells = np.rint(partners).astype(np.int64) + pad
     at = np.rint(predicted).astype(np.int64) + pad
-    size = np.maximum(cells.max(axis=0), at.max(axis=0)) + pad + 1
-    # Counts stay far below 255: dots are local maxima, at most one per pixel or two.
-    raster = np.bincount(cells[:, 0] * size[1] + cells[:, 1], minlength=size[0] * size[1]
-                         ).astype(np.uint8)
-    density = cv2.boxFilter(raster.reshape(size), -1, (DENSITY_WINDOW, DENSITY_WINDOW),
-                            normalize=False, borderType=cv2.BORDER_CONSTANT).ravel()
-    flat = at[:, 0] * size[1] + at[:, 1]
-    moved = np.take(density, flat[:, None] - (shifts @ [size[1], 1])[None, :]).sum(
-        axis=1, dtype=np.float64)
-    return (np.bincount(window, weights=np.take(density, flat), minlength=n_windows),
-            np.bincount(window, weights=moved, minlength=n_windows) / len(shifts))
+    field, nulls = density_sums(cells, at, np.ascontiguousarray(window), n_windows, shifts,
+                                DENSITY_WINDOW)
+    return field.astype(np.float64), nulls / len(shifts)
 
 
 def fit_bands(bases, base_cells, partners, first, grid_shape, eligible, bands: int = 2):
@@ -389,7 +294,7 @@ def fit_bands(bases, base_cells, partners, first, grid_shape, eligible, bands: i
     A window's fit reads only its own bases and the partners around them, and
     sums them in the same order (by base, then partner) whatever other windows
     are fitted with it, so the bands give the same numbers as one call (NumPy
-    and SciPy's k-d tree release the GIL for most of the work).
+    and the compiled loops release the GIL for most of the work).
     """
     bounds = np.linspace(0, grid_shape[0], min(bands, grid_shape[0]) + 1).astype(int)
     if len(bounds) <= 2:

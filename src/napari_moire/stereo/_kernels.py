@@ -1,0 +1,233 @@
+"""Compiled loops of the Moiré window fit (numba): the iterated nearest-partner means and
+the ring counts of every window, one pass over each window's candidate pairs instead of
+arrays over all of them. The sums run in the order of the array version (by base, then
+partner), so the answers are bit-identical to it."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def _combinations(pair_start, vector, offsets, reach):
+    """Per base, the (pair, offset) combinations with the pair within `reach` of the
+    offset: ``(start, pair, offset)``, those of base b at ``start[b]:start[b + 1]``
+    (pairs in order, offsets in order within a pair)."""
+    n_bases = pair_start.shape[0] - 1
+    reach2 = reach * reach
+    start = np.zeros(n_bases + 1, dtype=np.int64)
+    pair = np.empty(vector.shape[0] * offsets.shape[0], dtype=np.int64)
+    offset = np.empty(vector.shape[0] * offsets.shape[0], dtype=np.int64)
+    m = 0
+    for b in range(n_bases):
+        for q in range(pair_start[b], pair_start[b + 1]):
+            for k in range(offsets.shape[0]):
+                dr = vector[q, 0] - offsets[k, 0]
+                dc = vector[q, 1] - offsets[k, 1]
+                if dr ** 2 + dc ** 2 <= reach2:
+                    pair[m] = q
+                    offset[m] = k
+                    m += 1
+        start[b + 1] = m
+    return start, pair[:m], offset[:m]
+
+
+@njit(cache=True, nogil=True)
+def fit_entries(entry_window, entry_dot, pair_start, vector, offsets, eligible, tol, reach,
+                iterations, least):
+    """The fit of :func:`~napari_moire.stereo._refine.fit_windows` from its entries.
+
+    Entry e is base ``entry_dot[e]`` of window ``entry_window[e]`` (entries grouped by
+    dot); the candidate pairs of base b are ``vector[pair_start[b]:pair_start[b + 1]]``
+    (base − partner, dot units, in partner order). A pair takes part at offset k
+    (``offsets[0]`` is the field's, zero) when it lies within `reach` of it. Returns
+    ``(residual (windows, 2), counts (windows, offsets), fitted)``: the residual
+    iterated (at least `least` of `iterations` times) to the mean of each base's
+    nearest field pairs within `tol` (all of those equally near), and per window and
+    offset the bases with a pair within `tol` of residual + offset.
+    """
+    n_windows = eligible.shape[0]
+    n_entries = entry_window.shape[0]
+    n_offsets = offsets.shape[0]
+    tol2 = tol * tol
+    start, pair, offset = _combinations(pair_start, vector, offsets, reach)
+    # The field's pairs (offset 0) of each base, in pair order.
+    n_bases = pair_start.shape[0] - 1
+    field_start = np.zeros(n_bases + 1, dtype=np.int64)
+    field = np.empty(pair.shape[0], dtype=np.int64)
+    m = 0
+    for b in range(n_bases):
+        for c in range(start[b], start[b + 1]):
+            if offset[c] == 0:
+                field[m] = pair[c]
+                m += 1
+        field_start[b + 1] = m
+    # A field pair's base must have an entry: only those enter the arrays' iteration.
+    has_field = False
+    for e in range(n_entries):
+        if field_start[entry_dot[e] + 1] > field_start[entry_dot[e]]:
+            has_field = True
+            break
+    residual = np.zeros((n_windows, 2))
+    fitted = eligible.copy()
+    active = eligible.copy()
+    n = np.zeros(n_windows, dtype=np.int64)
+    sums = np.zeros((n_windows, 2))
+    for iteration in range(iterations if has_field else 0):
+        n[:] = 0
+        sums[:] = 0.0
+        for e in range(n_entries):
+            w = entry_window[e]
+            if not active[w]:
+                continue
+            b = entry_dot[e]
+            nearest = np.inf
+            for f in range(field_start[b], field_start[b + 1]):
+                q = field[f]
+                dr = vector[q, 0] - residual[w, 0]
+                dc = vector[q, 1] - residual[w, 1]
+                d2 = dr * dr + dc * dc
+                if d2 <= tol2 and d2 < nearest:
+                    nearest = d2
+            if nearest == np.inf:
+                continue
+            for f in range(field_start[b], field_start[b + 1]):
+                q = field[f]
+                dr = vector[q, 0] - residual[w, 0]
+                dc = vector[q, 1] - residual[w, 1]
+                if dr * dr + dc * dc == nearest:
+                    n[w] += 1
+                    sums[w, 0] += vector[q, 0]
+                    sums[w, 1] += vector[q, 1]
+        any_active = False
+        for w in range(n_windows):
+            if not active[w]:
+                continue
+            if n[w] < 6:
+                fitted[w] = False
+                active[w] = False
+                continue
+            new0 = sums[w, 0] / n[w]
+            new1 = sums[w, 1] / n[w]
+            moved = np.hypot(new0 - residual[w, 0], new1 - residual[w, 1])
+            residual[w, 0] = new0
+            residual[w, 1] = new1
+            if iteration + 1 >= least and not moved >= 1e-4:
+                active[w] = False
+            any_active = any_active or active[w]
+        if not any_active:
+            break
+    counts = np.zeros((n_windows, n_offsets), dtype=np.int64)
+    hit = np.zeros(n_offsets, dtype=np.bool_)
+    for e in range(n_entries):
+        w = entry_window[e]
+        b = entry_dot[e]
+        hit[:] = False
+        for c in range(start[b], start[b + 1]):
+            q, k = pair[c], offset[c]
+            if hit[k]:
+                continue
+            dr = vector[q, 0] - residual[w, 0] - offsets[k, 0]
+            dc = vector[q, 1] - residual[w, 1] - offsets[k, 1]
+            if dr * dr + dc * dc <= tol2:
+                hit[k] = True
+                counts[w, k] += 1
+    return residual, counts, fitted
+
+
+@njit(cache=True, nogil=True)
+def near_pairs(bases, partners, reach):
+    """The pairs of `bases` and `partners` (``(N, 2)`` points) within `reach` of each
+    other: ``(pair_start, vector)``, the pairs of base b at
+    ``pair_start[b]:pair_start[b + 1]`` in partner order, vector = base − partner.
+
+    Partners are binned in reach × reach cells, so each base reads the 3 × 3 cells
+    around its own.
+    """
+    n_bases, n_partners = bases.shape[0], partners.shape[0]
+    pair_start = np.zeros(n_bases + 1, dtype=np.int64)
+    if n_bases == 0 or n_partners == 0:
+        return pair_start, np.zeros((0, 2))
+    low0, low1 = partners[:, 0].min(), partners[:, 1].min()
+    rows = int((partners[:, 0].max() - low0) // reach) + 1
+    cols = int((partners[:, 1].max() - low1) // reach) + 1
+    key = np.empty(n_partners, dtype=np.int64)
+    for j in range(n_partners):
+        key[j] = int((partners[j, 0] - low0) // reach) * cols + int(
+            (partners[j, 1] - low1) // reach)
+    order = np.argsort(key, kind="mergesort")
+    cell_start = np.zeros(rows * cols + 1, dtype=np.int64)
+    for j in range(n_partners):
+        cell_start[key[j] + 1] += 1
+    for c in range(rows * cols):
+        cell_start[c + 1] += cell_start[c]
+    reach2 = reach * reach
+    found = np.empty(n_partners, dtype=np.int64)
+    partner = np.empty(16 * n_bases, dtype=np.int64)
+    for i in range(n_bases):
+        b0, b1 = bases[i, 0], bases[i, 1]
+        r = int(np.floor((b0 - low0) / reach))
+        c = int(np.floor((b1 - low1) / reach))
+        count = 0
+        for rr in range(max(r - 1, 0), min(r + 2, rows)):
+            for cc in range(max(c - 1, 0), min(c + 2, cols)):
+                cell = rr * cols + cc
+                for s in range(cell_start[cell], cell_start[cell + 1]):
+                    j = order[s]
+                    d0, d1 = b0 - partners[j, 0], b1 - partners[j, 1]
+                    if d0 * d0 + d1 * d1 <= reach2:
+                        found[count] = j
+                        count += 1
+        for s in range(1, count):  # insertion sort: a base has a few pairs
+            j, t = found[s], s
+            while t > 0 and found[t - 1] > j:
+                found[t] = found[t - 1]
+                t -= 1
+            found[t] = j
+        start = pair_start[i]
+        if start + count > partner.shape[0]:
+            grown = np.empty(2 * (start + count), dtype=np.int64)
+            grown[:start] = partner[:start]
+            partner = grown
+        partner[start:start + count] = found[:count]
+        pair_start[i + 1] = start + count
+    partner = partner[:pair_start[n_bases]].copy()
+    vector = np.empty((partner.shape[0], 2))
+    for i in range(n_bases):
+        for s in range(pair_start[i], pair_start[i + 1]):
+            vector[s, 0] = bases[i, 0] - partners[partner[s], 0]
+            vector[s, 1] = bases[i, 1] - partners[partner[s], 1]
+    return pair_start, vector
+
+
+@njit(cache=True, nogil=True)
+def density_sums(cells, at, window, n_windows, shifts, box):
+    """Per window, the count of `cells` in the box × box squares (centred as
+    ``cv2.boxFilter``'s) at the points `at` of its entries (`window`), and that count
+    summed over the points moved by each of `shifts` (``at − shift``): ``(field,
+    nulls)``, int64. `cells` and `at` are non-negative integer points of one raster."""
+    rows = max(cells[:, 0].max(), at[:, 0].max()) + 1
+    cols = max(cells[:, 1].max(), at[:, 1].max()) + 1
+    integral = np.zeros((rows + 1, cols + 1), dtype=np.int32)
+    for j in range(cells.shape[0]):
+        integral[cells[j, 0] + 1, cells[j, 1] + 1] += 1
+    for r in range(1, rows + 1):
+        for c in range(1, cols + 1):
+            integral[r, c] += integral[r - 1, c] + integral[r, c - 1] - integral[r - 1, c - 1]
+    half = box // 2
+    field = np.zeros(n_windows, dtype=np.int64)
+    nulls = np.zeros(n_windows, dtype=np.int64)
+    for i in range(at.shape[0]):
+        for k in range(-1, shifts.shape[0]):
+            r, c = at[i, 0], at[i, 1]
+            if k >= 0:
+                r, c = r - shifts[k, 0], c - shifts[k, 1]
+            r0, r1 = min(max(r - half, 0), rows), min(max(r - half + box, 0), rows)
+            c0, c1 = min(max(c - half, 0), cols), min(max(c - half + box, 0), cols)
+            count = integral[r1, c1] - integral[r0, c1] - integral[r1, c0] + integral[r0, c0]
+            if k < 0:
+                field[window[i]] += count
+            else:
+                nulls[window[i]] += count
+    return field, nulls
