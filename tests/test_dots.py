@@ -339,5 +339,6 @@ def test_coarse_blobs_are_fewer_and_sigma_is_checked():
     cells = np.rint(coarse).astype(int)
     assert (response[cells[:, 0], cells[:, 1]] > 0).all()
     for bad in (0, -1.0):
-        with pytest.raises(ValueError, match="sigma"):
-            dot_positions(gray, sigma=bad)
+        for image, method in [(gray, "blobs"), (gray, "highpass"), (gray > 0.5, "blobs")]:
+            with pytest.raises(ValueError, match="sigma"):
+                dot_positions(image, method=method, sigma=bad)

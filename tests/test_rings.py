@@ -145,7 +145,16 @@ def test_grid_search_finds_what_the_tree_finds(step):
 
 def test_importing_the_package_does_not_load_numba():
     # The compiled kernels load on first use: an import (and the CLI's --help) stays fast.
-    code = "import sys, napari_moire; print('numba' in sys.modules)"
+    code = "import sys, napari_moire, napari_moire.cli; print('numba' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_partners_spread_along_one_line_are_searched_by_the_tree_not_a_huge_grid():
+    bases = np.array([[0.0, 0.0], [0.0, 3.0]])
+    pairing = known_apart(bases, np.array([[0.0, 0.0], [0.0, 4e9]]))
+    assert not pairing.on_grid  # 2e9 cells in one row: no area, but far too many cells
+    ok, partner = pairing.find(bases, 1.5)
+    np.testing.assert_array_equal(ok, [True, False])
+    np.testing.assert_array_equal(partner[0], [0.0, 0.0])

@@ -433,3 +433,35 @@ def test_docstring_examples(name):
     flags = doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS
     outcome = doctest.testmod(module, optionflags=flags)
     assert outcome.attempted > 0 and outcome.failed == 0
+
+
+@pytest.mark.parametrize("shape, max_disparity, block", [
+    ((48, 769), 64, 768),  # the last block is 97 px: too narrow for the search at half size
+    ((48, 90), 64, 768),  # a narrow image, matchable at full resolution only
+    ((16, 40), 31, 768),
+])
+def test_a_right_view_too_narrow_at_half_size_is_matched_at_full_size(shape, max_disparity,
+                                                                      block):
+    left, right = textured_stereo_pair(shape, 6.3, seed=3)
+    result = disparity_map(left, right, max_disparity, block=block, refine="none")
+    assert result.disparity.shape == shape
+    assert 0.1 < result.valid.mean() and abs(np.median(result.disparity[result.valid]) - 6.3) < 0.3
+
+
+def test_images_lower_than_a_moire_window_keep_the_matchers_map():
+    left, right = textured_stereo_pair((16, 120), 6.3, seed=3)
+    refined = disparity_map(left, right, 31)  # 16 rows: no 24-px window fits
+    plain = disparity_map(left, right, 31, refine="none")
+    np.testing.assert_array_equal(refined.disparity, plain.disparity)
+
+
+@pytest.mark.parametrize("width, max_disparity, min_disparity", [(34, 16, 0), (34, 31, 0),
+                                                                   (23, 20, 5)])
+def test_a_width_the_matcher_cannot_search_is_refused_before_matching(width, max_disparity,
+                                                                       min_disparity):
+    left, right = textured_stereo_pair((16, width), 3.0, seed=3)
+    with pytest.raises(ValueError, match="too small for a disparity map"):
+        disparity_map(left, right, max_disparity, min_disparity=min_disparity)
+    wider = textured_stereo_pair((16, width + 1), 3.0, seed=3)  # one column more: matched
+    assert disparity_map(*wider, max_disparity, min_disparity=min_disparity,
+                         refine="none").disparity.shape == (16, width + 1)

@@ -268,13 +268,13 @@ def dot_positions(image, method: str = "blobs", density: float = 0.05, *, averag
     (328, 235)
     """
     arr = np.asarray(image)
+    sigma = check_positive(sigma, "sigma")
     if arr.dtype == bool:
         return np.argwhere(as_dot_image(arr, "image")).astype(np.float64)
     if method != "blobs":
         return np.argwhere(to_dots(arr, method, density, average=average, equalize=equalize,
                                    bits=bits)).astype(np.float64)
     density = check_fraction(density, "density")
-    sigma = check_positive(sigma, "sigma")
     gray = enhance(arr, average=average, equalize=equalize)
     if np.ptp(gray) == 0 or min(gray.shape) < 3:
         return np.zeros((0, 2))

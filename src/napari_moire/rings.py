@@ -30,8 +30,7 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from functools import cache, cached_property
-from importlib import import_module
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -39,6 +38,7 @@ from scipy import fft as sfft
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from ._compiled import kernels
 from ._validate import check_angle
 from .geometry import rotation_matrix
 
@@ -59,13 +59,6 @@ __all__ = [
     "ring_evidence",
     "rival_peaks",
 ]
-
-@cache
-def _kernels():
-    """The compiled loops, imported on first use: loading numba costs ~0.15 s that an
-    ``import napari_moire`` (or the CLI's ``--help``) need not pay."""
-    return import_module("._kernels", __package__)
-
 
 #: Partner search radius (px) within one superimposed image: its dots pair among
 #: themselves, and a wider radius finds chance partners for half of them.
@@ -125,8 +118,8 @@ class DotPairing:
 
     bases: np.ndarray
     partners: np.ndarray
-    #: A k-d tree of the partners; None to build it when a search first needs it (bool
-    #: inputs are searched on their lattice, and need it for ties only).
+    #: A k-d tree of the partners; None to build it when a search first needs it (dots
+    #: known apart are searched on a grid or their lattice, and need it for ties only).
     tree: cKDTree | None
     base_index: np.ndarray | None = None
     tolerance: float = TOLERANCE_BETWEEN
@@ -213,8 +206,10 @@ class DotPairing:
     def on_grid(self) -> bool:
         """Whether :meth:`find` searches the :attr:`grid` (dots known apart, over an
         extent of at most :data:`GRID_MOST` cells)."""
-        return bool(self.base_index is None and len(self.partners) and
-                    np.prod(self.extent[1] - self.extent[0]) <= GRID_MOST * GRID_CELL**2)
+        if self.base_index is not None or not len(self.partners):
+            return False
+        cells = np.floor((self.extent[1] - self.extent[0]) / GRID_CELL) + 1.0
+        return bool(np.prod(cells) <= GRID_MOST)  # cells, not area: a line of dots has none
 
     def find(self, predicted: np.ndarray, tol: float, subset=slice(None)):
         """Mask of bases (in `subset`) with a partner within `tol`, and the partners.
@@ -225,7 +220,7 @@ class DotPairing:
         """
         if self.on_grid:
             low, shape, starts, order = self.grid
-            idx, even = _kernels().nearest_in_grid(
+            idx, even = kernels(__package__).nearest_in_grid(
                 self.partners, starts, order, low, shape, GRID_CELL,
                 np.ascontiguousarray(predicted, dtype=np.float64), tol)
             if even.any():
@@ -409,7 +404,8 @@ DENSITY_WINDOW = 9
 
 def _count_partners(pairing: DotPairing, probes: np.ndarray, tol: float) -> np.ndarray:
     """For each field in `probes` ``(fields, bases, 2)``, how many bases have a partner
-    within `tol` of their prediction: one tree query for all fields."""
+    within `tol` of their prediction: one search (:meth:`DotPairing.find`) for all
+    fields."""
     fields, n = probes.shape[:2]
     subset = slice(None) if pairing.base_index is None else np.tile(np.arange(n), fields)
     ok = pairing.find(probes.reshape(-1, 2), tol, subset)[0]
@@ -429,8 +425,8 @@ def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
     stencil = _lattice_stencil(pairing, center, matrix, tol)
     if stencil is None:
         return None
-    counts = _kernels().count_paired(pairing.lattice[0], pairing.base_cells, _FIELD_AND_NULLS,
-                                     stencil[0])
+    counts = kernels(__package__).count_paired(pairing.lattice[0], pairing.base_cells,
+                                               _FIELD_AND_NULLS, stencil[0])
     return counts.astype(np.float64)
 
 
@@ -453,7 +449,7 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     q0, q1 = float(center[0]) - c[0], float(center[1]) - c[1]
     d0 = q0 - (inverse[0][0] * q0 + inverse[0][1] * q1)
     d1 = q1 - (inverse[1][0] * q0 + inverse[1][1] * q1)
-    m, dist, group = _kernels().stencil_cells(d0, d1, float(tol))
+    m, dist, group = kernels(__package__).stencil_cells(d0, d1, float(tol))
     return (m, dist, group) if len(m) else None
 
 
@@ -489,8 +485,8 @@ def _lattice_partners(pairing: DotPairing, centers, matrices, tol: float, predic
         cells, _, groups = stencils[k]
         m[row, :len(cells)], group[row, :len(cells)] = cells, groups
     lengths = np.array([len(stencils[k][0]) for k in live], dtype=np.int64)
-    chosen, tied = _kernels().first_partners(pairing.lattice[0], pairing.base_cells[subset], m,
-                                             lengths, group, *index)
+    chosen, tied = kernels(__package__).first_partners(
+        pairing.lattice[0], pairing.base_cells[subset], m, lengths, group, *index)
     for row, k in enumerate(live):
         ok, partner = chosen[row] >= 0, pairing.partners[chosen[row]]
         if tied[row].any():
@@ -515,8 +511,8 @@ def _partner_density(pairing: DotPairing, predicted: np.ndarray, shifts: np.ndar
     if np.prod((hi - lo).astype(float)) > 2**26:  # far-flung predictions: offsets alone
         return 0.0, 0.0
     window, origin = pairing.window_counts
-    sums = _kernels().window_sums(window, origin.astype(np.float64), predicted,
-                                  np.vstack([np.zeros((1, 2)), shifts]))
+    sums = kernels(__package__).window_sums(window, origin.astype(np.float64), predicted,
+                                            np.vstack([np.zeros((1, 2)), shifts]))
     cells = DENSITY_WINDOW**2
     return float(sums[0]) / cells, float(sums[1:].sum()) / cells / len(shifts)
 
@@ -612,6 +608,7 @@ def fit_rotation_fields(pairing: DotPairing, centers, matrix, iterations: int = 
     Parameters
     ----------
     pairing : DotPairing
+        The bases and their partners (two images', or one image's within itself).
     centers : sequence of (row, col)
         Start points.
     matrix : ndarray (2, 2)
@@ -632,7 +629,7 @@ def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach:
     """The fits of :func:`fit_rotation_field` (without evidence) from each of `centers`
     and `matrices`, their partner searches together in each iteration: in one lookup on
     the partners' lattice where that gives the tree's answer (bool inputs), else in one
-    tree query."""
+    :meth:`DotPairing.find` (the partners' grid, or the tree within one image)."""
     pts = pairing.bases
     qs = [np.asarray(c, dtype=np.float64).copy() for c in centers]
     ms = [np.asarray(mat, dtype=np.float64).copy() for mat in matrices]
@@ -874,7 +871,7 @@ def _offsets_by_windows(bases: np.ndarray, partners: np.ndarray, reach: int, ext
     side = 2 * reach + 1
     image = _count_image(partners + reach, tuple(np.asarray(extent) + 2 * reach), np.uint8)
     # The window at b holds the partners at b − reach … b + reach: offset reach − k at [k].
-    counts = _kernels().window_totals(image, bases.astype(np.int64), side)
+    counts = kernels(__package__).window_totals(image, bases.astype(np.int64), side)
     return counts[::-1, ::-1].ravel()
 
 

@@ -86,3 +86,17 @@ def test_a_stage_function_takes_layers_made_without_a_viewer():
     assert kind == "image" and meta["name"] == "ramp dots" and data.dtype == bool
     assert tuple(meta["scale"]) == (2.0, 0.5)
     np.testing.assert_array_equal(data, random_dots((64, 80), 0.1, 3))
+
+
+def test_an_unusable_recorded_angle_is_fitted_instead_with_a_notice():
+    from napari_moire import find_ring_centers, superimpose
+    from napari_moire._napari.detect import find_centers
+
+    dots = random_dots((128, 128), seed=1)
+    image = superimpose(dots, dots, angle=3.0)
+    for bad in (0.0, float("nan"), 95.0):
+        layer = Image(image, name="Moiré edited",
+                      metadata={"napari_moire": {"angle": bad, "center": (63.5, 63.5)}})
+        out = find_centers(layer)
+        np.testing.assert_array_equal(out.result.centers, find_ring_centers(image).centers)
+        assert "angle" in out.notice and "fitted" in out.notice, out.notice

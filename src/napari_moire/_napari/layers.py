@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import check_angle
 from ..disparity import as_dots
 from ..dots import two_valued_dots
 
@@ -255,6 +256,11 @@ def moire_info(layer) -> tuple[dict | None, str]:
         return None, (f"the angle/centre/shift in the metadata of layer {layer.name!r} are "
                       "not numbers: ignored (the disparity each centre implies is not "
                       "reported)")
+    try:
+        check_angle(angle)
+    except ValueError as error:
+        return None, (f"the metadata of layer {layer.name!r}: {error}: ignored (the angle is "
+                      "fitted, and the disparity each centre implies is not reported)")
     return {"angle": angle, "center": center, "shift": shift}, ""
 
 

@@ -48,7 +48,7 @@ from .._validate import (
     image_extent,
 )
 from ..disparity import depth_from_disparity
-from ._matcher import lr_check, search_width, sgbm
+from ._matcher import SGBM_BLOCK, lr_check, matchable, search_width, sgbm
 from ._refine import MAX_STEP, MOIRE_STEPS, lk_residual, moire_residual, prewarp, window_dots
 from ._threads import in_background
 from ._tiles import TileMap, tile_map
@@ -624,10 +624,6 @@ def _lazy_map(left, right, p: _Params) -> DisparityMap:
                         p.max_disparity, "sgbm", p.refine, None, True)
 
 
-#: Columns beyond max_disparity that OpenCV's SGBM needs (half its block, and more).
-SGBM_MARGIN = 8
-
-
 def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 0,
                   method: str = "sgbm", refine: str = DEFAULT_REFINE, window: int = 24,
                   angle: float = 5.0, density: float | None = None,
@@ -719,11 +715,13 @@ def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 
         return _tiles_map(left, right, max_disparity, min_disparity, tile, angle,
                           0.025 if density is None else density, chunks, tile_options, progress)
     extent = image_extent(left)
-    if extent is not None and extent[1] <= max_disparity + SGBM_MARGIN:
+    if extent is not None and not matchable(extent[1], min_disparity, max_disparity):
+        need = min_disparity + search_width(min_disparity, max_disparity) + SGBM_BLOCK // 2
         raise ValueError(
             f"the images are {extent[0]}x{extent[1]} px: too small for a disparity map over "
-            f"{max_disparity} px of disparity (the matcher needs a width beyond max_disparity "
-            f"by {SGBM_MARGIN} px); use a smaller max_disparity")
+            f"{min_disparity}..{max_disparity} px (the matcher searches "
+            f"{search_width(min_disparity, max_disparity)} disparities and needs a width "
+            f"above {need} px); use a smaller max_disparity")
     density = WINDOW_DENSITY if density is None else density
     options = dict(min_disparity=min_disparity, refine=refine, block=block, window=window,
                    angle=angle, density=density, lr_tolerance=lr_tolerance,

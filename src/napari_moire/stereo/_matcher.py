@@ -26,7 +26,8 @@ import numpy as np
 
 from ._threads import run_all
 
-__all__ = ["RIGHT_SCALE", "SGBM_BLOCK", "RightView", "lr_check", "search_width", "sgbm"]
+__all__ = ["RIGHT_SCALE", "SGBM_BLOCK", "RightView", "lr_check", "matchable", "search_width",
+           "sgbm"]
 
 #: Matching block side of the SGBM cost (px), as in the standard configuration.
 SGBM_BLOCK = 5
@@ -38,6 +39,12 @@ RIGHT_SCALE = 2
 def search_width(min_disparity: int, max_disparity: int) -> int:
     """SGBM's numDisparities for the range: the range's length rounded up to 16."""
     return int(np.ceil((max_disparity - min_disparity + 1) / 16.0) * 16)
+
+
+def matchable(width: int, min_disparity: int, max_disparity: int) -> bool:
+    """Whether StereoSGBM can match images `width` px wide over the range: it needs
+    the search and half a block beyond it (OpenCV raises an error otherwise)."""
+    return width > min_disparity + search_width(min_disparity, max_disparity) + SGBM_BLOCK // 2
 
 
 def _matcher(min_disparity: int, max_disparity: int, channels: int):
@@ -97,7 +104,8 @@ def sgbm(left: np.ndarray, right: np.ndarray, min_disparity: int, max_disparity:
     `origin` of images `image_cols` wide (default: these). The right view
     (:class:`RightView`) is matched on ``RIGHT_SCALE``² pixel means aligned to the
     images' grid (even global rows and columns), so that a block and the whole
-    image share them. With ``threads=2`` the left view is matched in this thread
+    image share them; at full resolution where the means are too narrow for the
+    search. With ``threads=2`` the left view is matched in this thread
     while one more matches the right view (OpenCV releases the GIL, and
     StereoSGBM's ``MODE_SGBM`` runs on one core) and then runs `also` (a callable
     without arguments: work that needs neither map), whose result comes third.
@@ -107,6 +115,11 @@ def sgbm(left: np.ndarray, right: np.ndarray, min_disparity: int, max_disparity:
     scale = RIGHT_SCALE
     offset = (origin[0] % scale, origin[1] % scale)
     low, high = right_range(min_disparity, max_disparity, scale)
+    if not matchable((left.shape[1] - offset[1]) // scale, low, high):
+        # Too narrow at half size (a narrow image, or the last block of a wide one):
+        # the right view at full resolution, which the caller's size check allows.
+        scale, offset = 1, (0, 0)
+        low, high = min_disparity, max_disparity
 
     def right_view():
         # The mirrored pair, mirrored back (disparities stay positive).
@@ -137,7 +150,8 @@ def lr_check(left_map: np.ndarray, right: RightView | np.ndarray, tolerance: flo
     `blind` (one bool per column: the column's own search leaves the image).
     Returns ``(difference, occluded, inconsistent)``: |d_left − d_right| at each
     left pixel's partner x − d (the right map interpolated linearly along its
-    row; on a coarser grid, the closer of the two sample rows around the pixel;
+    row; on a coarser grid, of the two sample rows around the pixel the one that
+    agrees better (and the larger disparity for occlusion);
     NaN where either is missing), and the pixels that fail the check because the
     right view holds a larger disparity there (a nearer surface hides the left
     pixel: an occlusion) or for any other reason (a mismatch, or no right-view

@@ -32,6 +32,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from .._compiled import kernels
 from ..rings import (
     DENSITY_WINDOW,
     MIN_CONFIDENCE,
@@ -40,7 +41,6 @@ from ..rings import (
     SIGNIFICANCE,
     TOLERANCE_BETWEEN,
 )
-from ._kernels import density_sums, fit_entries, near_pairs
 from ._threads import run_all
 from ._tiles import MIN_DOTS
 
@@ -105,10 +105,11 @@ def moire_windows(start: int, stop: int, length: int, window: int) -> np.ndarray
     """Starts of the Moiré windows along an axis whose centres bracket ``start .. stop``.
 
     Windows sit on a global grid (starts at multiples of window / 2 that fit in
-    `length`), so a block of the image and the whole image use the same ones.
+    `length`; none when the axis is shorter than a window), so a block of the
+    image and the whole image use the same ones.
     """
     stride = window // 2
-    starts = np.arange(0, max(length - window, 0) + 1, stride)
+    starts = np.arange(0, length - window + 1, stride)
     centres = starts + (window - 1) / 2.0
     return starts[(centres >= start - stride) & (centres <= stop - 1 + stride)]
 
@@ -260,9 +261,11 @@ def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TO
     n_bases = np.bincount(window, minlength=n_windows)
     offsets = np.vstack([[0.0, 0.0], NULL_OFFSETS])
     reach = max_step + tol + float(np.hypot(*NULL_OFFSETS.T).max())
-    pair_start, vector = near_pairs(np.ascontiguousarray(bases, dtype=np.float64),
-                                    np.ascontiguousarray(partners, dtype=np.float64), reach)
-    residual, counts, fitted = fit_entries(
+    compiled = kernels(__package__)
+    pair_start, vector = compiled.near_pairs(np.ascontiguousarray(bases, dtype=np.float64),
+                                             np.ascontiguousarray(partners, dtype=np.float64),
+                                             reach)
+    residual, counts, fitted = compiled.fit_entries(
         window, dot, pair_start, vector, offsets,
         np.ascontiguousarray(eligible.ravel()), float(tol), float(max_step + tol),
         _ITERATIONS, _LEAST_ITERATIONS)
@@ -283,8 +286,8 @@ def _partner_density(partners, predicted, window, n_windows):
     pad = DENSITY_WINDOW + int(np.abs(shifts).max()) + 4
     cells = np.rint(partners).astype(np.int64) + pad
     at = np.rint(predicted).astype(np.int64) + pad
-    field, nulls = density_sums(cells, at, np.ascontiguousarray(window), n_windows, shifts,
-                                DENSITY_WINDOW)
+    field, nulls = kernels(__package__).density_sums(
+        cells, at, np.ascontiguousarray(window), n_windows, shifts, DENSITY_WINDOW)
     return field.astype(np.float64), nulls / len(shifts)
 
 
