@@ -1,0 +1,30 @@
+"""The compiled loops' home: a Ctrl-C during a loop's call (its compilation) is not lost."""
+
+import signal
+
+import pytest
+
+from napari_moire._compiled import _holding_interrupts, kernels
+
+
+def _swallowing():
+    # what numba's compiler does to an exception raised in its ctypes callbacks
+    try:
+        signal.raise_signal(signal.SIGINT)
+        sum(range(1000))  # the handler runs at a bytecode boundary in here
+    except KeyboardInterrupt:
+        pass
+    return "done"
+
+
+def test_a_ctrl_c_swallowed_inside_a_loop_is_raised_when_it_returns():
+    assert _swallowing() == "done"  # unheld, the Ctrl-C is lost
+    with pytest.raises(KeyboardInterrupt):
+        _holding_interrupts(_swallowing)()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_the_loops_keep_their_names_and_are_wrapped_once():
+    loop = kernels("napari_moire").count_paired
+    assert loop.__name__ == "count_paired"
+    assert loop is kernels("napari_moire").count_paired
