@@ -106,13 +106,31 @@ def moire_stages(left, right):
     return coarse, alone.disparity if alone.found else np.nan, points_l, points_r
 
 
-def pair_offsets_median(points_l, points_r, vector):
-    """Median horizontal offset p − r of the pairs the fitted field explains (the
-    reported fit is their mean: with a known rotation, a partner within the tolerance
-    of A(p − δ − c) + c is one within it of p − δ)."""
+def fitted_pair_offsets(points_l, points_r, vector):
+    """Horizontal offsets p − r of the pairs the fitted field explains, in the left dots'
+    order (the reported fit is their mean: with a known rotation, a partner within the
+    tolerance of A(p − δ − c) + c is one within it of p − δ)."""
     pairing = known_apart(points_l, points_r)
     ok, partner = pairing.find(pairing.bases - vector, pairing.tolerance)
-    return float(np.median(pairing.bases[ok, 1] - partner[ok, 1])) if ok.any() else np.nan
+    return pairing.bases[ok, 1] - partner[ok, 1]
+
+
+def pair_offsets_median(points_l, points_r, vector):
+    """Median of :func:`fitted_pair_offsets` (NaN without pairs)."""
+    offsets = fitted_pair_offsets(points_l, points_r, vector)
+    return float(np.median(offsets)) if len(offsets) else np.nan
+
+
+def split_half_noise(points_l, points_r, vector):
+    """Half the difference of the mean offsets of two interleaved halves of the fitted
+    pairs (every other pair in raster order): the standard error that the pairs' own
+    scatter (per-dot localisation noise, chance pairs) puts into their mean, without
+    what all of a tile's pairs share (the views' differences, the ground truth)."""
+    offsets = fitted_pair_offsets(points_l, points_r, vector)
+    half = len(offsets) // 2
+    if half < 2:
+        return np.nan
+    return abs(offsets[0:2 * half:2].mean() - offsets[1:2 * half:2].mean()) / 2
 
 
 def _check_signs():
@@ -295,7 +313,8 @@ def run(every=1, seed=0):
             for kind in ("noisy", "noisy_fine", "noisy_skimage", "noisy_control",
                          "noisy_control_fine", "noisy_control_skimage"):
                 errs[f"{kind}_{level}"] = []
-        probe = {"slopes": [], "cut_spread": [], "one_surface": [], "dots": [], "texture": []}
+        probe = {"slopes": [], "cut_spread": [], "one_surface": [], "dots": [], "texture": [],
+                 "split_half": []}
         views = [shifted_view(right, f) for f in FRACTIONS]
         times = {k: 0.0 for k in ("moire", "skimage", "cv2")}
         for r, c, truth, shift in tiles(gt, rng, every):
@@ -339,6 +358,8 @@ def run(every=1, seed=0):
             probe["cut_spread"].append(cut_spread(left, right, r, c, truth))
             probe["one_surface"].append(one_surface(known, truth))
             probe["dots"].append(len(points_l))
+            probe["split_half"].append(split_half_noise(points_l, points_r, result.vector)
+                                       if result.found else np.nan)
             probe["texture"].append(float(np.std(lt)))
         results[name] = ({k: summarize(v) for k, v in errs.items()}, len(errs["moire"]), times,
                          errs)
@@ -357,7 +378,8 @@ def spread_row(name, errs, probe):
         e = np.asarray(e)[np.isfinite(e)]
         return f"{np.median(np.abs(e - np.median(e))):.3f}"
 
-    return [name, spread(moire), spread(errs["skimage"]), f"{np.median(probe['dots']):.0f}",
+    return [name, spread(moire), f"{np.nanmedian(probe['split_half']):.3f}",
+            spread(errs["skimage"]), f"{np.median(probe['dots']):.0f}",
             *(f"{spearmanr(np.abs(moire[ok]), probe[k][ok])[0]:+.2f}" for k in ("dots", "texture"))]
 
 
@@ -513,9 +535,15 @@ def report(results, conf_rows, probes, every, seed=0):
         "Spearman rank correlation over the scene's answered tiles of its |err| with the "
         "number of dots of the left tile (`dot_positions`) and with the tile's texture (the "
         "standard deviation of its gray levels); negative: the error falls as the dots or "
-        "the texture grow.",
+        "the texture grow. Split-half noise: per answered tile, the fitted pairs (the "
+        "σ = 1 px dots) split into two interleaved halves, half the difference of their mean "
+        "offsets, median over the tiles: the part of napari-moire's spread that the pairs' "
+        "own scatter (each dot's localisation noise, chance pairs) puts into their mean. What "
+        "the spread has beyond it is shared by all of a tile's pairs (the two views' "
+        "differences, the ground truth), which more precise dots do not remove.",
         "",
-        table(["scene", "spread: napari-moire", "skimage PC", "dots per tile (median)",
+        table(["scene", "spread: napari-moire", "of it split-half noise", "skimage PC",
+               "dots per tile (median)",
                "rank corr. of napari-moire |err| with dots", "with texture"],
               [spread_row(name, errs, probes[name]) for name, (*_, errs) in results.items()]),
         "",
