@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import cache
 
 import numpy as np
 
@@ -545,10 +546,16 @@ def measure_disparity(
     if threshold is None and estimator != "pairs":
         threshold = default_threshold(estimator)
 
-    # Gray views measured with "blobs" dots get a second chance with coarser ones.
-    coarse = [] if (estimator == "pairs" and to_dots_options.get("method", "blobs") == "blobs"
-                    and np.asarray(left).dtype != bool and np.asarray(right).dtype != bool) \
-        else None
+    # Gray views measured with "blobs" dots get a second chance with coarser ones, made
+    # once when a measurement first needs them.
+    second_chance = (estimator == "pairs" and to_dots_options.get("method", "blobs") == "blobs"
+                     and np.asarray(left).dtype != bool and np.asarray(right).dtype != bool)
+
+    @cache
+    def coarse_points():
+        steps.ping()
+        return tuple(_points(view, name, density, to_dots_options, BLOB_SIGMA_COARSE)[0]
+                     for view, name in ((left, "left"), (right, "right")))
 
     def measure(mask=None):
         def inside(points):
@@ -563,12 +570,9 @@ def measure_disparity(
                                    threshold)
         else:
             result = measure_points(lp, rp, angle, c, max_disparity, guess, steps.ping)
-        if coarse is not None and result.reason.startswith("no rings"):
-            if not coarse:
-                coarse.extend(_points(view, name, density, to_dots_options, BLOB_SIGMA_COARSE)[0]
-                              for view, name in ((left, "left"), (right, "right")))
-                steps.ping()
-            retry = measure_points(inside(coarse[0]), inside(coarse[1]), angle, c,
+        if second_chance and result.reason.startswith("no rings"):
+            coarse_left, coarse_right = coarse_points()
+            retry = measure_points(inside(coarse_left), inside(coarse_right), angle, c,
                                    max_disparity, guess, steps.ping)
             if retry.found and _fine_dots_agree(lp, rp, retry, angle, c):
                 result = replace(retry, reason=f"{retry.reason}, on the coarse dots (σ = "
