@@ -91,61 +91,130 @@ def ratio(value, base) -> str:
     return f"{value / base:.2f}" if base > 0 else ("1.00" if value == 0 else "inf")
 
 
-#: Timed runs of each method (interleaved with the peer's); the tables give medians.
-REPEATS = 5
+#: Timing: each method's run is paired with a run of the peer just before it (so that the
+#: host's load hits both alike), pairs are repeated until each method has run for
+#: MIN_SECONDS in all (at least MIN_PAIRS, at most MAX_PAIRS times), and the ratio is the
+#: median of the per-pair ratios, with their interquartile range.
+MIN_SECONDS, MIN_PAIRS, MAX_PAIRS = 1.5, 7, 400
 
 
-def clocked(runs: dict, repeats: int = REPEATS) -> dict:
-    """Run each of `runs` (name: callable) `repeats` times, interleaved, so that all see
-    the same machine load: ``{name: (output, median wall s, median CPU s)}``. CPU time is
-    this process's, all threads (``time.process_time``)."""
+def _timed(fn):
+    wall, cpu = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - wall, time.process_time() - cpu
+
+
+def clocked(runs: dict, repeats: int = 1) -> dict:
+    """Run each of `runs` (name: callable) `repeats` times, interleaved:
+    ``{name: (output, median wall s, median CPU s)}``. CPU time is this process's, all
+    threads (``time.process_time``)."""
     out, walls, cpus = {}, {k: [] for k in runs}, {k: [] for k in runs}
     for _ in range(repeats):
         for name, fn in runs.items():
-            wall, cpu = time.perf_counter(), time.process_time()
-            out[name] = fn()
-            walls[name].append(time.perf_counter() - wall)
-            cpus[name].append(time.process_time() - cpu)
+            out[name], wall, cpu = _timed(fn)
+            walls[name].append(wall)
+            cpus[name].append(cpu)
     return {k: (out[k], statistics.median(walls[k]), statistics.median(cpus[k])) for k in runs}
+
+
+def _quartiles(values) -> tuple:
+    q1, q2, q3 = np.percentile(values, [25, 50, 75])
+    return float(q2), float(q1), float(q3)
+
+
+def paired(peer, runs: dict, min_seconds: float = MIN_SECONDS, min_pairs: int = MIN_PAIRS,
+           max_pairs: int = MAX_PAIRS) -> tuple:
+    """Time each of `runs` (name: callable) against `peer` (a callable), pair by pair.
+
+    Each round runs, for every method, the peer and then the method, so that a pair
+    sees the same host load; rounds repeat until every method has run for
+    `min_seconds` in all (between `min_pairs` and `max_pairs` rounds). Returns
+    ``(peer_output, peer_times, {name: (output, times)})``; ``times`` holds the
+    median wall and CPU seconds (``"wall"``, ``"cpu"``), the per-pair ratios to the
+    peer as (median, first quartile, third quartile) (``"wall_ratio"``,
+    ``"cpu_ratio"``) and the number of pairs (``"pairs"``).
+    """
+    samples = {k: {"wall": [], "cpu": [], "pw": [], "pc": []} for k in runs}
+    outputs, peer_out = {}, None
+    for _ in range(3):  # warm-up: first calls compile and fill caches
+        peer()
+        for fn in runs.values():
+            fn()
+    rounds = 0
+    while rounds < max_pairs and (rounds < min_pairs or min(
+            sum(s["wall"]) for s in samples.values()) < min_seconds):
+        for name, fn in runs.items():
+            peer_out, peer_wall, peer_cpu = _timed(peer)
+            outputs[name], wall, cpu = _timed(fn)
+            for key, value in (("wall", wall), ("cpu", cpu), ("pw", peer_wall),
+                               ("pc", peer_cpu)):
+                samples[name][key].append(value)
+        rounds += 1
+    every_peer = [s for k in runs for s in zip(samples[k]["pw"], samples[k]["pc"],
+                                              strict=True)]
+    peer_times = {"wall": statistics.median(w for w, _ in every_peer),
+                  "cpu": statistics.median(c for _, c in every_peer), "pairs": rounds}
+    timed = {}
+    for name, s in samples.items():
+        wall, cpu = np.asarray(s["wall"]), np.asarray(s["cpu"])
+        timed[name] = (outputs[name], {
+            "wall": float(np.median(wall)), "cpu": float(np.median(cpu)),
+            "wall_ratio": _quartiles(wall / np.asarray(s["pw"])),
+            "cpu_ratio": _quartiles(cpu / np.maximum(np.asarray(s["pc"]), 1e-9)),
+            "pairs": rounds})
+    return peer_out, peer_times, timed
+
+
+def spread(quartiles) -> str:
+    """A ratio's median and interquartile range, as "2.31 (2.20-2.45)"."""
+    median, q1, q3 = quartiles
+    return f"{median:.2f} ({q1:.2f}-{q3:.2f})"
 
 
 def scene_rows(name):
     left, right, truth = load_scene(name)
     width = search_width(truth)
     top = width - 1  # the same search range as the peer: 0 .. numDisparities - 1
-    runs = {"peer": lambda: sgbm_standard(left, right, width)}
+    runs = {}
     for refine, _ in REFINE_ROWS:
         runs[refine] = lambda refine=refine: disparity_map(left, right, top, refine=refine)
     runs["one thread"] = lambda: disparity_map(left, right, top, threads=1)
     runs["full right"] = lambda: full_right_view(left, right, top)
-    timed = clocked(runs)
-    peer, t_peer, c_peer = timed["peer"]
+    peer, peer_times, timed = paired(lambda: sgbm_standard(left, right, width), runs)
     rows, results = [], {}
     coverage, bad2, median = scores(peer, truth, peer)
-    base = (coverage, bad2, median, t_peer, c_peer)
+    base = (coverage, bad2, median)
 
-    def row(label, result, wall, cpu):
+    def row(label, result, times):
         coverage, bad2, median = scores(result, truth, peer)
+        if times is peer_times:
+            wall_ratio = cpu_ratio = "1.00"
+        else:
+            wall_ratio, cpu_ratio = spread(times["wall_ratio"]), spread(times["cpu_ratio"])
         return [name, label, f"{coverage:.3f}", f"{coverage / base[0]:.2f}", f"{bad2:.2%}",
-                f"{median:.3f}", ratio(median, base[2]), f"{wall:.3f}",
-                f"{wall / t_peer:.2f}", f"{cpu:.3f}", f"{cpu / c_peer:.2f}"]
+                f"{median:.3f}", ratio(median, base[2]), f"{times['wall']:.3f}", wall_ratio,
+                f"{times['cpu']:.3f}", cpu_ratio, str(times["pairs"])]
 
-    rows.append(row("OpenCV StereoSGBM, standard (one core)", peer, t_peer, c_peer))
+    rows.append(row("OpenCV StereoSGBM, standard (one core)", peer, peer_times))
     for refine, label in REFINE_ROWS:
-        result, wall, cpu = timed[refine]
-        results[refine] = result
+        result, times = timed[refine]
+        results[refine] = (result, times)
         rows.append(row(label + (" (default)" if refine == DEFAULT_REFINE else ""),
-                        result.disparity, wall, cpu))
-    result, wall, cpu = timed["one thread"]
+                        result.disparity, times))
+    result, times = timed["one thread"]
     rows.append(row(f"the default with threads=1 (one core; refine='{DEFAULT_REFINE}')",
-                    result.disparity, wall, cpu))
-    result, wall, cpu = timed["full right"]
+                    result.disparity, times))
+    result, times = timed["full right"]
     rows.append(row("the default with the right view matched at full resolution "
-                    "(RIGHT_SCALE = 1)", result.disparity, wall, cpu))
+                    "(RIGHT_SCALE = 1)", result.disparity, times))
     (tiles, wall, cpu), = clocked(
-        {"tiles": lambda: disparity_map(left, right, top, method="tiles")}, 1).values()
-    rows.append(row("tile map (method='tiles', 48 px; one run)", tiles.disparity, wall, cpu))
-    return rows, results, truth, base, (left, right)
+        {"tiles": lambda: disparity_map(left, right, top, method="tiles")}).values()
+    rows.append(row("tile map (method='tiles', 48 px; one run; ratios to the median SGBM "
+                    "run)", tiles.disparity,
+                    {"wall": wall, "cpu": cpu, "pairs": 1,
+                     "wall_ratio": (wall / peer_times["wall"],) * 3,
+                     "cpu_ratio": (cpu / peer_times["cpu"],) * 3}))
+    return rows, results, truth, base, (left, right), peer
 
 
 def full_right_view(left, right, top):
@@ -159,18 +228,21 @@ def full_right_view(left, right, top):
         _matcher.RIGHT_SCALE = saved
 
 
-def targets_rows(name, result, truth, base, wall_ratio, cpu_ratio):
-    coverage, bad2, median = scores(result.disparity, truth, sgbm_peer_cache[name])
+def targets_rows(name, result, times, truth, base, peer):
+    """The target row of a scene; a time target counts as met only when the third
+    quartile of the per-pair ratios meets it (not just the median)."""
+    coverage, bad2, median = scores(result.disparity, truth, peer)
+
     def mark(ok):
         return "yes" if ok else "**no**"
+
+    wall, cpu = times["wall_ratio"], times["cpu_ratio"]
     return [name, f"{coverage / base[0]:.2f} {mark(coverage >= 0.9 * base[0])}",
             f"{bad2:.2%} vs {base[1]:.2%} {mark(bad2 <= base[1])}",
             f"{median:.3f} vs {base[2]:.3f} = {ratio(median, base[2])} "
             f"{mark(median <= base[2])} (aim 0.8: {mark(median <= 0.8 * base[2])})",
-            f"{wall_ratio:.2f} {mark(wall_ratio <= 3)}", f"{cpu_ratio:.2f} {mark(cpu_ratio <= 3)}"]
+            f"{spread(wall)} {mark(wall[2] <= 3)}", f"{spread(cpu)} {mark(cpu[2] <= 3)}"]
 
-
-sgbm_peer_cache: dict = {}
 
 BINS = (0.0, 0.5, 0.8, 0.9, 0.95, 0.98, 1.0001)
 
@@ -213,13 +285,15 @@ def growth_rows(left, right):
             lft, rgt = np.concatenate([lft, lft], axis=1), np.concatenate([rgt, rgt], axis=1)
         if factor == 4:
             lft, rgt = np.concatenate([lft, lft], axis=0), np.concatenate([rgt, rgt], axis=0)
-        timed = clocked({"peer": lambda lft=lft, rgt=rgt: sgbm_standard(lft, rgt, 64),
-                         "ours": lambda lft=lft, rgt=rgt: disparity_map(lft, rgt, 63)}, 3)
-        (_, t_peer, c_peer), (_, t_ours, c_ours) = timed["peer"], timed["ours"]
-        rows.append([f"{factor}x ({lft.shape[0]}x{lft.shape[1]})", f"{t_ours:.2f}",
-                     f"{c_ours:.2f}", f"{t_peer:.3f}", f"{t_ours / t_peer:.2f}",
-                     f"{c_ours / c_peer:.2f}",
-                     f"{c_ours / lft.shape[0] / lft.shape[1] * 1e6:.2f}"])
+        _, peer, timed = paired(lambda lft=lft, rgt=rgt: sgbm_standard(lft, rgt, 64),
+                                {"ours": lambda lft=lft, rgt=rgt: disparity_map(lft, rgt, 63)},
+                                min_seconds=3.0, min_pairs=3)
+        ours = timed["ours"][1]
+        rows.append([f"{factor}x ({lft.shape[0]}x{lft.shape[1]})", f"{ours['wall']:.2f}",
+                     f"{ours['cpu']:.2f}", f"{peer['wall']:.3f}", spread(ours["wall_ratio"]),
+                     spread(ours["cpu_ratio"]),
+                     f"{ours['cpu'] / lft.shape[0] / lft.shape[1] * 1e6:.2f}",
+                     str(ours["pairs"])])
     return rows
 
 
@@ -311,13 +385,13 @@ def headlines(ablation):
     ours = [next(r for r in group if r[1].endswith("(default)")) for group in by_scene.values()]
     scenes = ", ".join(by_scene)
 
-    def join(rows, column):
-        return " / ".join(r[column] for r in rows)
+    def join(rows, column):  # a ratio's median, without its interquartile range
+        return " / ".join(r[column].split(" (")[0] for r in rows)
 
     return [[f"per-pixel disparity map ({scenes}): median abs error on the pixels both cover",
              f"{join(ours, 5)} px", f"OpenCV StereoSGBM {join(peers, 5)} px"],
             ["same maps: bad-2 on the pixels both cover; wall time / SGBM's (two threads); "
-             "CPU time / SGBM's",
+             "CPU time / SGBM's (medians of per-pair ratios)",
              f"{join(ours, 4)}; {join(ours, 8)} x; {join(ours, 10)} x",
              f"OpenCV StereoSGBM {join(peers, 4)} (one core)"]]
 
@@ -328,16 +402,14 @@ def main():
         return
     header = ["scene", "method", "coverage of GT-known", "/ SGBM", "bad-2 (common)",
               "median abs err (common, px)", "/ SGBM", "wall time (s)", "/ SGBM",
-              "CPU time (s)", "/ SGBM"]
+              "CPU time (s)", "/ SGBM", "pairs"]
     ablation, target, pooled, motorcycle = [], [], [], None
     for name in SCENES:
-        rows, results, truth, base, images = scene_rows(name)
-        sgbm_peer_cache[name] = sgbm_standard(*images, search_width(truth))
+        rows, results, truth, base, images, peer = scene_rows(name)
         ablation += rows
-        default_row = next(r for r in rows if r[1].endswith("(default)"))
-        target.append(targets_rows(name, results[DEFAULT_REFINE], truth, base,
-                                   float(default_row[8]), float(default_row[10])))
-        pooled.append((results[DEFAULT_REFINE], truth))
+        default, times = results[DEFAULT_REFINE]
+        target.append(targets_rows(name, default, times, truth, base, peer))
+        pooled.append((default, truth))
         if name == "motorcycle":
             motorcycle = images
         print(name, "done", flush=True)
@@ -349,9 +421,14 @@ def main():
         "Same search range for napari-moire and the peer (0 .. numDisparities - 1, "
         "numDisparities = GT max + 2 rounded up to 16). Coverage: fraction of the pixels "
         "with known ground truth that get a disparity; bad-2 and median |error| on the "
-        "pixels both napari-moire's map and SGBM's cover. Times are in-process medians of "
-        f"{REPEATS} runs, interleaved with the peer's: wall time, and CPU time (all threads "
-        "of the process). SGBM runs on one core; napari-moire's default runs its two "
+        "pixels both napari-moire's map and SGBM's cover. Times are in-process: each run of "
+        "a method is paired with a run of the peer just before it (so that the host's load "
+        "hits both alike), and the pairs are repeated until the method has run for "
+        f"{MIN_SECONDS:g} s in all (at least {MIN_PAIRS} pairs; the `pairs` column); the "
+        "times are medians, the ratios `/ SGBM` the median of the per-pair ratios with "
+        "their interquartile range in brackets: wall time, and CPU time (all threads "
+        "of the process). A time target counts as met when the third quartile meets it. "
+        "SGBM runs on one core; napari-moire's default runs its two "
         "matchers (the left view, and the right view at half resolution for the left-right "
         "check), then its two bands of Moiré windows, in two threads (`threads=2`), so its "
         "wall time is the time a user "
@@ -374,7 +451,8 @@ def main():
                  "pixels with confidence >= 0.9"], beyond_rows(*motorcycle)),
         "**Growth with image size (Motorcycle tiled 1x, 2x, 4x; default map):**\n\n"
         + table(["pixels", "napari-moire wall (s)", "napari-moire CPU (s)", "SGBM (s)",
-                 "wall / SGBM", "CPU / SGBM", "CPU us per pixel"], growth_rows(*motorcycle)),
+                 "wall / SGBM", "CPU / SGBM", "CPU us per pixel", "pairs"],
+                growth_rows(*motorcycle)),
         "**dask (Motorcycle tiled 2x wide, block 384):**\n\n"
         + table(["run", "time (s)", "identical to in-memory"], dask_rows(*motorcycle)),
     ])
