@@ -212,9 +212,11 @@ def density_sums(cells, at, window, n_windows, shifts, box):
     integral = np.zeros((rows + 1, cols + 1), dtype=np.int32)
     for j in range(cells.shape[0]):
         integral[cells[j, 0] + 1, cells[j, 1] + 1] += 1
-    for r in range(1, rows + 1):
+    for r in range(1, rows + 1):  # each row's running sum plus the row above's integral
+        run = 0
         for c in range(1, cols + 1):
-            integral[r, c] += integral[r - 1, c] + integral[r, c - 1] - integral[r - 1, c - 1]
+            run += integral[r, c]
+            integral[r, c] = run + integral[r - 1, c]
     half = box // 2
     field = np.zeros(n_windows, dtype=np.int64)
     nulls = np.zeros(n_windows, dtype=np.int64)
@@ -231,3 +233,79 @@ def density_sums(cells, at, window, n_windows, shifts, box):
             else:
                 nulls[window[i]] += count
     return field, nulls
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _sample(row, j, j1, w0, w1):
+    """`row` interpolated between samples j and j1 with weights w0, w1 (w0 + w1 = 1) over
+    its known samples; NaN where their weight is 1e-3 or less (as the array version)."""
+    s0, s1 = row[j], row[j1]
+    if np.isfinite(s0) and np.isfinite(s1):
+        return s0 * w0 + s1 * w1  # the weight is exactly 1 (a = k / 32)
+    if np.isfinite(s0):
+        return s0 * w0 / w0 if w0 > np.float32(1e-3) else np.float32(np.nan)
+    if np.isfinite(s1):
+        return s1 * w1 / w1 if w1 > np.float32(1e-3) else np.float32(np.nan)
+    return np.float32(np.nan)
+
+
+@njit(cache=True, nogil=True)
+def lr_differences(left_map, values, blind, scale, offset, tolerance):
+    """The left–right check of :func:`~napari_moire.stereo._matcher.lr_check` in one pass.
+
+    `values` is the right view's map (NaN where none) on its grid, `scale` times
+    coarser than `left_map` from pixel `offset` (rows, cols) on, whose sample ``j`` of
+    a row holds columns ``offset[1] + scale · j`` on. Returns ``(difference, occluded,
+    inconsistent)``; the right map is interpolated linearly along its row between
+    known samples (the weights of the fixed-point coordinates of ``cv2.remap``:
+    positions in 1/32 of a sample), in float32 as the array version.
+    """
+    rows, cols = left_map.shape
+    n_rows, n_cols = values.shape
+    centre = (scale - 1) / 2.0
+    row_shift = np.float32(offset[0] + centre)
+    col_shift = np.float32(offset[1] + centre)
+    inverse = np.float32(1.0 / scale)
+    tol = np.float32(tolerance)
+    last_col = np.float32(n_cols - 1)
+    limit = np.float32(cols - 0.5)
+    difference = np.full((rows, cols), np.float32(np.nan))
+    occluded = np.zeros((rows, cols), dtype=np.bool_)
+    inconsistent = np.zeros((rows, cols), dtype=np.bool_)
+    for r in range(rows):
+        v = (np.float32(r) - row_shift) / np.float32(scale)
+        v = min(max(v, np.float32(0.0)), np.float32(n_rows - 1))
+        above = int(np.floor(v))
+        two_rows = np.ceil(v) > np.floor(v)
+        below = min(above + 1, n_rows - 1)
+        for c in range(cols):
+            d = left_map[r, c]
+            if not np.isfinite(d):
+                continue
+            partner = np.float32(c) - d
+            inside = partner >= np.float32(-0.5) and partner < limit
+            u = (partner - col_shift) * inverse
+            u = min(max(u, np.float32(0.0)), last_col)
+            fixed = int(np.rint(u * np.float32(32.0)))
+            j = fixed >> 5
+            a = np.float32(fixed & 31) * np.float32(1.0 / 32.0)
+            w0, w1 = np.float32(1.0) - a, a
+            j1 = min(j + 1, n_cols - 1)
+            seen0 = _sample(values[above], j, j1, w0, w1)
+            seen1 = _sample(values[below], j, j1, w0, w1) if two_rows else np.float32(np.nan)
+            diff = np.float32(np.nan)
+            if inside:
+                e0, e1 = abs(d - seen0), abs(d - seen1)
+                diff = e1 if np.isnan(e0) else (e0 if np.isnan(e1) else min(e0, e1))
+            difference[r, c] = diff
+            if diff <= tol:
+                continue
+            if np.isnan(diff) and inside and blind[min(max(int(np.rint(u)), 0), n_cols - 1)]:
+                continue
+            nearest = seen1 if np.isnan(seen0) else (seen0 if np.isnan(seen1)
+                                                     else max(seen0, seen1))
+            if nearest > d + tol:
+                occluded[r, c] = True
+            else:
+                inconsistent[r, c] = True
+    return difference, occluded, inconsistent

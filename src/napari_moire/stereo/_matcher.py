@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from .._compiled import kernels
 from ._threads import run_all
 
 __all__ = ["RIGHT_SCALE", "SGBM_BLOCK", "RightView", "lr_check", "matchable", "search_width",
@@ -161,35 +162,8 @@ def lr_check(left_map: np.ndarray, right: RightView | np.ndarray, tolerance: flo
     if not isinstance(right, RightView):
         right = RightView(np.asarray(right, dtype=np.float32),
                           np.zeros(right.shape[1], bool) if blind is None else blind)
-    values, scale, offset = right.disparity, right.scale, right.offset
-    rows, cols = left_map.shape
-    known = np.isfinite(left_map)
-    partner = np.arange(cols, dtype=np.float32)[None, :] - np.where(known, left_map, 0)
-    inside = known & (partner >= -0.5) & (partner < cols - 0.5)
-    centre = (scale - 1) / 2.0
-    u = (partner - np.float32(offset[1] + centre)) * np.float32(1 / scale)
-    np.clip(u, 0, values.shape[1] - 1, out=u)
-    v = np.clip((np.arange(rows, dtype=np.float32) - (offset[0] + centre)) / scale, 0,
-                values.shape[0] - 1)
-    # The map and where it is known, interpolated together (NaN samples get no weight),
-    # for each pixel's sample row above (or on) it and the one below: one remap.
-    finite = np.isfinite(values)
-    below = np.minimum(np.arange(values.shape[0]) + 1, values.shape[0] - 1)
-    planes = np.dstack([np.where(finite, values, 0), finite, np.where(finite, values, 0)[below],
-                        finite[below]]).astype(np.float32)
-    above = np.floor(v)
-    sampled = cv2.remap(planes, u, np.broadcast_to(above[:, None], u.shape).astype(np.float32),
-                        cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    sampled[~(np.ceil(v) > above), :, 3] = 0  # on a sample row: that row only
-    seen = [np.divide(sampled[..., k], sampled[..., k + 1],
-                      out=np.full(u.shape, np.nan, np.float32), where=sampled[..., k + 1] > 1e-3)
-            for k in (0, 2)]
-    difference = np.fmin(np.abs(left_map - seen[0]), np.abs(left_map - seen[1]))
-    nearest = np.fmax(seen[0], seen[1])
-    difference[~inside] = np.nan
-    fails = known & ~(difference <= tolerance)
-    unseen = np.flatnonzero(np.isnan(difference) & inside)
-    sample = np.clip(np.rint(u.ravel()[unseen]), 0, values.shape[1] - 1).astype(np.intp)
-    fails.ravel()[unseen[right.blind[sample]]] = False
-    occluded = fails & (nearest > left_map + tolerance)
-    return difference, occluded, fails & ~occluded
+    return kernels(__package__).lr_differences(
+        np.ascontiguousarray(left_map, dtype=np.float32),
+        np.ascontiguousarray(right.disparity, dtype=np.float32),
+        np.ascontiguousarray(right.blind, dtype=bool), int(right.scale),
+        (int(right.offset[0]), int(right.offset[1])), float(tolerance))

@@ -284,8 +284,13 @@ def _partner_density(partners, predicted, window, n_windows):
         return np.zeros(n_windows), np.zeros(n_windows)
     shifts = NULL_OFFSETS.astype(np.int64)
     pad = DENSITY_WINDOW + int(np.abs(shifts).max()) + 4
-    cells = np.rint(partners).astype(np.int64) + pad
-    at = np.rint(predicted).astype(np.int64) + pad
+    cells = np.rint(partners).astype(np.int64)
+    at = np.rint(predicted).astype(np.int64)
+    # Counts do not depend on where the raster starts: it starts `pad` before the
+    # points (a band of windows counts on its own rows only).
+    low = np.minimum(cells.min(axis=0), at.min(axis=0)) - pad
+    cells -= low
+    at -= low
     field, nulls = kernels(__package__).density_sums(
         cells, at, np.ascontiguousarray(window), n_windows, shifts, DENSITY_WINDOW)
     return field.astype(np.float64), nulls / len(shifts)
