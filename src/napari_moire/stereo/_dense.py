@@ -457,15 +457,13 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     pixel `origin`; `core` the global box to return. Returns ``(disparity,
     status, confidence)`` of the core.
     """
-    left_gray = _gray(left8)
-
     def left_cues():  # what needs no map: with the right view, while the left one is matched
-        dots = None
+        left_gray, dots = _gray(left8), None
         if p.refine == "moire":
             dots = window_dots(left_gray, origin, p.window // 2, p.density)
-        return _texture(left_gray), dots
+        return left_gray, _gray(right8), _texture(left_gray), dots
 
-    left_map, right_view, (texture, left_dots) = sgbm(
+    left_map, right_view, (left_gray, right_gray, texture, left_dots) = sgbm(
         left8, right8, p.min_disparity, p.max_disparity, p.threads, origin, shape[1], left_cues)
     yield
     height, width = left_map.shape
@@ -485,7 +483,6 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     box = (max(0, core[0] - origin[0] - 2), max(0, core[1] - origin[1] - 2),
            min(height, core[2] - origin[0] + 2), min(width, core[3] - origin[1] + 2))
     inner = (slice(box[0], box[2]), slice(box[1], box[3]))
-    right_gray = _gray(right8)
     warped = prewarp(right_gray, coarse)
     correlation = in_background(lambda: _local_correlation(left_gray, warped), p.threads)
     if p.refine == "moire":

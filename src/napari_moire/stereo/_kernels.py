@@ -309,3 +309,21 @@ def lr_differences(left_map, values, blind, scale, offset, tolerance):
             else:
                 inconsistent[r, c] = True
     return difference, occluded, inconsistent
+
+
+@njit(cache=True, nogil=True)
+def weighted_means(total, weight, coarse):
+    """``total / weight`` where the weight exceeds 1e-9 (else 0) as float32, NaN where
+    `coarse` is, and where it was a mean: ``(residual, refined)``."""
+    residual = np.empty(total.shape, dtype=np.float32)
+    refined = np.zeros(total.shape, dtype=np.bool_)
+    for r in range(total.shape[0]):
+        for c in range(total.shape[1]):
+            if not np.isfinite(coarse[r, c]):
+                residual[r, c] = np.nan
+            elif weight[r, c] > 1e-9:
+                residual[r, c] = np.float32(total[r, c] / weight[r, c])
+                refined[r, c] = True
+            else:
+                residual[r, c] = 0.0
+    return residual, refined

@@ -381,14 +381,10 @@ def _spread(grid, rows, cols, box, window, coarse):
     stride = window // 2
     kept = np.isfinite(grid)
     if not kept.any():
-        residual = np.zeros((r1 - r0, c1 - c0))
-        refined = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+        total = weight = np.zeros((r1 - r0, c1 - c0))
     else:
         u = _tent((np.arange(r0, r1) - rows[0] - (window - 1) / 2.0) / stride, len(rows))
         v = _tent((np.arange(c0, c1) - cols[0] - (window - 1) / 2.0) / stride, len(cols))
         total = u @ np.where(kept, grid, 0.0) @ v.T
         weight = u @ kept.astype(np.float64) @ v.T
-        refined = weight > 1e-9
-        residual = np.where(refined, total / np.where(refined, weight, 1.0), 0.0)
-    known = np.isfinite(coarse[r0:r1, c0:c1])
-    return np.where(known, residual, np.nan).astype(np.float32), refined & known
+    return kernels(__package__).weighted_means(total, weight, coarse[r0:r1, c0:c1])
