@@ -220,18 +220,25 @@ def density_sums(cells, at, window, n_windows, shifts, box):
     half = box // 2
     field = np.zeros(n_windows, dtype=np.int64)
     nulls = np.zeros(n_windows, dtype=np.int64)
+    last_r, last_c, here, around = -1, -1, 0, 0
     for i in range(at.shape[0]):
-        for k in range(-1, shifts.shape[0]):
-            r, c = at[i, 0], at[i, 1]
-            if k >= 0:
-                r, c = r - shifts[k, 0], c - shifts[k, 1]
-            r0, r1 = min(max(r - half, 0), rows), min(max(r - half + box, 0), rows)
-            c0, c1 = min(max(c - half, 0), cols), min(max(c - half + box, 0), cols)
-            count = integral[r1, c1] - integral[r0, c1] - integral[r1, c0] + integral[r0, c0]
-            if k < 0:
-                field[window[i]] += count
-            else:
-                nulls[window[i]] += count
+        if at[i, 0] != last_r or at[i, 1] != last_c:  # a base's windows often agree
+            last_r, last_c = at[i, 0], at[i, 1]
+            around = 0
+            for k in range(-1, shifts.shape[0]):
+                r, c = last_r, last_c
+                if k >= 0:
+                    r, c = r - shifts[k, 0], c - shifts[k, 1]
+                r0, r1 = min(max(r - half, 0), rows), min(max(r - half + box, 0), rows)
+                c0, c1 = min(max(c - half, 0), cols), min(max(c - half + box, 0), cols)
+                count = (integral[r1, c1] - integral[r0, c1] - integral[r1, c0]
+                         + integral[r0, c0])
+                if k < 0:
+                    here = count
+                else:
+                    around += count
+        field[window[i]] += here
+        nulls[window[i]] += around
     return field, nulls
 
 
