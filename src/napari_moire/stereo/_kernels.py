@@ -334,3 +334,38 @@ def weighted_means(total, weight, coarse):
             else:
                 residual[r, c] = 0.0
     return residual, refined
+
+
+@njit(cache=True, nogil=True)
+def strongest(key, response, n_keys, count):
+    """Indices (ascending) of the `count` largest `response` of each `key` (0 ..
+    n_keys − 1), ties to the lower index: the order of ``np.lexsort((index, −response,
+    key))``, ranked within each key."""
+    n = key.shape[0]
+    start = np.zeros(n_keys + 1, dtype=np.int64)
+    for i in range(n):
+        start[key[i] + 1] += 1
+    for k in range(n_keys):
+        start[k + 1] += start[k]
+    fill = start[:-1].copy()
+    members = np.empty(n, dtype=np.int64)
+    for i in range(n):  # by key, each key's candidates in index order
+        members[fill[key[i]]] = i
+        fill[key[i]] += 1
+    chosen = np.zeros(n, dtype=np.bool_)
+    top = np.empty(count, dtype=np.int64)
+    for k in range(n_keys):
+        filled = 0
+        for s in range(start[k], start[k + 1]):
+            i = members[s]
+            if filled == count and not response[i] > response[top[count - 1]]:
+                continue
+            t = min(filled, count - 1)
+            while t > 0 and response[top[t - 1]] < response[i]:  # after equal ones
+                top[t] = top[t - 1]
+                t -= 1
+            top[t] = i
+            filled = min(filled + 1, count)
+        for t in range(filled):
+            chosen[top[t]] = True
+    return np.flatnonzero(chosen)

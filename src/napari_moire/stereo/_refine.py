@@ -158,17 +158,15 @@ def _cells(points: np.ndarray, origin, stride: int) -> np.ndarray:
     return (np.floor(points + 0.5).astype(np.int64) + np.asarray(origin)) // stride
 
 
-def _select(flat, response, cells, count: int) -> np.ndarray:
-    """Indices of the `count` strongest candidates of each cell (ties by position)."""
-    if flat.size == 0:
+def _select(response, cells, count: int) -> np.ndarray:
+    """Indices of the `count` strongest candidates of each cell (ties to the first: the
+    candidates come in raster order)."""
+    if response.size == 0:
         return np.zeros(0, dtype=np.int64)
     key = (cells[:, 0] - cells[:, 0].min()) * (cells[:, 1].max() + 1 - cells[:, 1].min()) + (
         cells[:, 1] - cells[:, 1].min())
-    order = np.lexsort((flat, -response, key))
-    key = key[order]
-    first = np.r_[0, np.flatnonzero(np.diff(key)) + 1]
-    rank = np.arange(key.size) - np.repeat(first, np.diff(np.r_[first, key.size]))
-    return np.sort(order[rank < count])
+    return kernels(__package__).strongest(key, np.ascontiguousarray(response, np.float64),
+                                          int(key.max()) + 1, int(count))
 
 
 def window_dots(image, origin, stride: int, density: float):
@@ -182,9 +180,9 @@ def window_dots(image, origin, stride: int, density: float):
     (fine pixel i covers (i − ½)/2), the unit of the tile map's dots, in which the
     tolerances of :mod:`napari_moire.rings` are set.
     """
-    flat, response, points = _blob_dots(image)
+    _, response, points = _blob_dots(image)
     cells = _cells(points, origin, stride)
-    keep = _select(flat, response, cells, max(1, round(density * stride * stride)))
+    keep = _select(response, cells, max(1, round(density * stride * stride)))
     return points[keep] * _UPSAMPLE + (_UPSAMPLE - 1) / 2.0, cells[keep]
 
 
