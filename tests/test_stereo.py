@@ -240,6 +240,21 @@ def test_left_right_check_against_a_right_view_on_a_coarser_grid():
     np.testing.assert_allclose(difference[0, 13:], 0.0)
 
 
+def test_left_right_tolerance_widens_by_the_coarser_grid_quantisation():
+    # A disagreement of 1.25 px fails a 1 px check against a full-resolution right view
+    # and passes it against one on 2 x 2 means (1 + (2 - 1) / 2 = 1.5 px); 1.75 fails both.
+    for gap, at_half in ((1.25, False), (1.75, True)):
+        left = np.full((4, 24), 4.0, dtype=np.float32)
+        full = np.full((4, 24), 4.0 + gap, dtype=np.float32)
+        half = RightView(np.full((2, 12), 4.0 + gap, dtype=np.float32), np.zeros(12, bool),
+                         2, (0, 0))
+        _, occluded, inconsistent = lr_check(left, full, 1.0)
+        assert (occluded | inconsistent)[:, 8:].all()
+        difference, occluded, inconsistent = lr_check(left, half, 1.0)
+        assert ((occluded | inconsistent)[:, 8:] == at_half).all()
+        np.testing.assert_allclose(difference[:, 8:], gap)
+
+
 def test_right_view_sits_on_the_image_grid():
     # A block's right view uses the 2 x 2 squares of the whole image (even global rows
     # and columns), so that blocks and the whole image check against the same samples.

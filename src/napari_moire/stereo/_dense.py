@@ -91,7 +91,7 @@ HALO = 32
 #: local spread (px), left-right difference (px), |refinement step| (px) and the local
 #: correlation of the matched images (see :func:`confidence_features`). Fitted
 #: once on Motorcycle by ``python benchmarks/bench_stereo.py --fit-confidence``.
-CONFIDENCE_MODEL = (-1.68, -0.531, -0.241, -0.275, 4.03, 2.68)
+CONFIDENCE_MODEL = (-1.59, -0.512, -0.24, -0.589, 4.09, 2.65)
 
 
 @dataclass(frozen=True)
@@ -661,7 +661,9 @@ def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 
         Dots per Moiré window (or tile), as a fraction of its pixels; default
         ``WINDOW_DENSITY`` (0.04), 0.025 for tiles.
     lr_tolerance : float, optional
-        Largest left–right disagreement kept, px.
+        Largest left–right disagreement kept, px, against a right view at full
+        resolution; the half-resolution right view's quantisation adds 0.5 px
+        (:func:`~napari_moire.stereo._matcher.lr_check`).
     min_confidence : float, optional
         Pixels whose confidence (probability of an error under 1 px) is below
         this are NaN too; 0 keeps every checked pixel.

@@ -158,6 +158,12 @@ def lr_check(left_map: np.ndarray, right: RightView | np.ndarray, tolerance: flo
     pixel: an occlusion) or for any other reason (a mismatch, or no right-view
     answer). A left pixel whose partner has no answer because its column is blind
     is not checked, rather than failed.
+
+    `tolerance` is in pixels of the images; against a right view on a grid `scale`
+    times coarser it is widened by its quantisation, (scale − 1) / 2 px (half a
+    coarse sample beyond half a pixel: 1.5 px for 1 px at half resolution), so that
+    a right view matched at a coarser scale is not held to the full-resolution
+    precision it does not have (docs/stereo.md measures both).
     """
     if not isinstance(right, RightView):
         right = RightView(np.asarray(right, dtype=np.float32),
@@ -166,4 +172,5 @@ def lr_check(left_map: np.ndarray, right: RightView | np.ndarray, tolerance: flo
         np.ascontiguousarray(left_map, dtype=np.float32),
         np.ascontiguousarray(right.disparity, dtype=np.float32),
         np.ascontiguousarray(right.blind, dtype=bool), int(right.scale),
-        (int(right.offset[0]), int(right.offset[1])), float(tolerance))
+        (int(right.offset[0]), int(right.offset[1])),
+        float(tolerance) + (int(right.scale) - 1) / 2.0)
