@@ -156,12 +156,16 @@ def near_pairs(bases, partners, reach):
     for j in range(n_partners):
         key[j] = int((partners[j, 0] - low0) // reach) * cols + int(
             (partners[j, 1] - low1) // reach)
-    order = np.argsort(key, kind="mergesort")
     cell_start = np.zeros(rows * cols + 1, dtype=np.int64)
     for j in range(n_partners):
         cell_start[key[j] + 1] += 1
     for c in range(rows * cols):
         cell_start[c + 1] += cell_start[c]
+    order = np.empty(n_partners, dtype=np.int64)  # by cell, in partner order (stable)
+    fill = cell_start[:-1].copy()
+    for j in range(n_partners):
+        order[fill[key[j]]] = j
+        fill[key[j]] += 1
     reach2 = reach * reach
     found = np.empty(n_partners, dtype=np.int64)
     partner = np.empty(16 * n_bases, dtype=np.int64)
