@@ -36,6 +36,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
+from .._compiled import kernels
 from .._validate import (
     _as_real_array,
     as_point,
@@ -394,12 +395,6 @@ def _local_correlation(a: np.ndarray, b: np.ndarray, size: int = 9) -> np.ndarra
     return np.divide(cov, np.sqrt(var), out=np.zeros_like(cov), where=ok)
 
 
-def _finite(a) -> np.ndarray:
-    """`a` as float32 with NaN as 0."""
-    a = np.asarray(a, dtype=np.float32)
-    return np.where(np.isnan(a), np.float32(0), a)
-
-
 def confidence_features(left, warped, disparity, lr_difference, step) -> np.ndarray:
     """The cues of the confidence model, ``(5, rows, cols)``.
 
@@ -429,13 +424,11 @@ def _cues(texture, correlation, disparity, lr_difference, step) -> np.ndarray:
     matcher and the refinement run)."""
     cues = np.empty((5,) + texture.shape, dtype=np.float32)
     cues[0] = texture
-    known = np.isfinite(disparity).astype(np.float32)
-    values = _finite(disparity)
-    n = np.maximum(cv2.blur(known, (5, 5)), np.float32(1e-6))
-    mean = cv2.blur(values, (5, 5)) / n
-    np.sqrt(np.maximum(cv2.blur(values * values, (5, 5)) / n - mean * mean, 0), out=cues[1])
-    cues[2] = _finite(lr_difference)
-    np.abs(_finite(step), out=cues[3])
+    compiled = kernels(__package__)
+    known, values, squares = compiled.known_values(np.asarray(disparity, dtype=np.float32))
+    compiled.map_cues(cv2.blur(known, (5, 5)), cv2.blur(values, (5, 5)),
+                      cv2.blur(squares, (5, 5)), np.asarray(lr_difference, dtype=np.float32),
+                      np.asarray(step, dtype=np.float32), cues[1:4])
     cues[4] = correlation
     return cues
 

@@ -373,3 +373,41 @@ def strongest(key, response, n_keys, count):
         for t in range(filled):
             chosen[top[t]] = True
     return np.flatnonzero(chosen)
+
+
+@njit(cache=True, nogil=True)
+def known_values(disparity):
+    """Where `disparity` is known (1.0, else 0.0), its values (NaN as 0) and their
+    squares, float32: the planes the local spread of the map is blurred from."""
+    known = np.empty(disparity.shape, dtype=np.float32)
+    values = np.empty(disparity.shape, dtype=np.float32)
+    squares = np.empty(disparity.shape, dtype=np.float32)
+    for r in range(disparity.shape[0]):
+        for c in range(disparity.shape[1]):
+            d = disparity[r, c]
+            if np.isnan(d):
+                known[r, c] = 0.0
+                d = np.float32(0.0)
+            else:
+                known[r, c] = 1.0
+            values[r, c] = d
+            squares[r, c] = d * d
+    return known, values, squares
+
+
+@njit(cache=True, nogil=True)
+def map_cues(known, values, squares, lr_difference, step, out):
+    """The confidence cues of the map (float32, as the array version): ``out[0]`` the
+    local spread sqrt(max(E[d²] − E[d]², 0)) from the blurred planes of
+    :func:`known_values` (count at least 1e-6), ``out[1]`` the left-right difference
+    and ``out[2]`` |step| (NaN as 0)."""
+    floor = np.float32(1e-6)
+    for r in range(known.shape[0]):
+        for c in range(known.shape[1]):
+            n = max(known[r, c], floor)
+            mean = values[r, c] / n
+            out[0, r, c] = np.sqrt(max(squares[r, c] / n - mean * mean, np.float32(0.0)))
+            e = lr_difference[r, c]
+            out[1, r, c] = np.float32(0.0) if np.isnan(e) else e
+            e = step[r, c]
+            out[2, r, c] = np.float32(0.0) if np.isnan(e) else abs(e)
