@@ -460,18 +460,12 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
         left8, right8, p.min_disparity, p.max_disparity, p.threads, origin, shape[1], left_cues)
     yield
     height, width = left_map.shape
-    columns = origin[1] + np.arange(width)[None, :]
-    status = np.where(np.isnan(left_map), NO_MATCH, VALID).astype(np.uint8)
-    no_room = (columns - p.max_disparity < 0) | (columns - p.min_disparity > shape[1] - 1)
-    status[np.isnan(left_map) & np.broadcast_to(no_room, status.shape)] = NO_ROOM
     difference, occluded, inconsistent = lr_check(left_map, right_view, p.lr_tolerance)
-    status[occluded] = OCCLUDED
-    status[inconsistent] = INCONSISTENT
-    with np.errstate(invalid="ignore"):
-        nearest = np.rint(left_map)
-        status[(status == VALID) & ((nearest <= p.min_disparity)
-                                    | (nearest >= p.max_disparity))] = AT_LIMIT
-    coarse = np.where(status == VALID, left_map, np.nan).astype(np.float32)
+    # Per pixel: no answer (no room where the search leaves the image), the check's
+    # failures, an answer at either end of the range; the coarse map where valid.
+    status, coarse = kernels(__package__).coarse_status(
+        left_map, occluded, inconsistent, origin[1], shape[1], p.min_disparity,
+        p.max_disparity, (NO_ROOM, NO_MATCH, OCCLUDED, INCONSISTENT, AT_LIMIT))
     # The refined part: the core and two pixels around it (the confidence's 5x5 cue).
     box = (max(0, core[0] - origin[0] - 2), max(0, core[1] - origin[1] - 2),
            min(height, core[2] - origin[0] + 2), min(width, core[3] - origin[1] + 2))

@@ -411,3 +411,32 @@ def map_cues(known, values, squares, lr_difference, step, out):
             out[1, r, c] = np.float32(0.0) if np.isnan(e) else e
             e = step[r, c]
             out[2, r, c] = np.float32(0.0) if np.isnan(e) else abs(e)
+
+
+@njit(cache=True, nogil=True)
+def coarse_status(left_map, occluded, inconsistent, first_col, image_cols, low, high, codes):
+    """The status of each pixel of a block's left-view map and the coarse map (NaN where
+    not valid): ``codes`` are (no room, no match, occluded, inconsistent, at the end of
+    the range); 0 is valid. A pixel without an answer has no room when its search
+    (global column ``first_col + c`` − high .. − low) leaves the image `image_cols`
+    wide; an answer whose nearest whole pixel is `low` or `high` (or beyond) is at the
+    end of the range."""
+    no_room, no_match, is_occluded, is_inconsistent, at_limit = codes
+    status = np.zeros(left_map.shape, dtype=np.uint8)
+    coarse = np.full(left_map.shape, np.float32(np.nan))
+    for r in range(left_map.shape[0]):
+        for c in range(left_map.shape[1]):
+            d = left_map[r, c]
+            column = first_col + c
+            if np.isnan(d):
+                room = column - high >= 0 and column - low <= image_cols - 1
+                status[r, c] = no_match if room else no_room
+            elif occluded[r, c]:
+                status[r, c] = is_occluded
+            elif inconsistent[r, c]:
+                status[r, c] = is_inconsistent
+            elif np.rint(d) <= low or np.rint(d) >= high:
+                status[r, c] = at_limit
+            else:
+                coarse[r, c] = d
+    return status, coarse
