@@ -430,7 +430,7 @@ def main():
         "of the process). A time target counts as met when the third quartile meets it. "
         "SGBM runs on one core; napari-moire's default runs its two "
         "matchers (the left view, and the right view at half resolution for the left-right "
-        "check), then its two bands of Moiré windows, in two threads (`threads=2`), so its "
+        "check, and the left image's Moiré dots) in two threads (`threads=2`), so its "
         "wall time is the time a user "
         "waits when a second core is free, and its CPU time is the work done (the "
         "`threads=1` row runs on one core). Both ratios are measured in the same run as "

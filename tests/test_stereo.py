@@ -20,7 +20,6 @@ from napari_moire.stereo._kernels import near_pairs
 from napari_moire.stereo._matcher import RightView, lr_check, sgbm
 from napari_moire.stereo._refine import (
     _members,
-    fit_bands,
     fit_windows,
     moire_windows,
     prewarp,
@@ -127,27 +126,9 @@ def test_near_pairs_are_all_pairs_within_reach_in_partner_order():
     assert vector.shape == (0, 2) and not start.any()
 
 
-def test_window_fit_in_bands_is_the_fit_of_all_windows():
-    # A window's sums do not depend on which other windows are fitted with it: bands
-    # of window rows (one thread each) give the same numbers, bit for bit.
-    left, right = textured_stereo_pair((160, 240), 7.7, seed=5)
-    warped = prewarp(right, np.full((160, 240), 7.0, dtype=np.float32))
-    bases, base_cells = window_dots(left, (0, 0), 12, 0.04)
-    partners, _ = window_dots(warped, (0, 0), 12, 0.04)
-    rows, cols = (moire_windows(0, n, n, 24) for n in (160, 240))
-    grid, first = (len(rows), len(cols)), (rows[0] // 12, cols[0] // 12)
-    eligible = np.random.default_rng(1).random(grid) < 0.9
-    whole = fit_windows(bases, base_cells, partners, first, grid, eligible)
-    assert whole[4].sum() > 0.8 * eligible.sum()  # most windows fitted: a real comparison
-    for bands in (2, 3, grid[0]):
-        for a, b in zip(fit_bands(bases, base_cells, partners, first, grid, eligible, bands),
-                        whole, strict=True):
-            np.testing.assert_array_equal(a, b)
-
-
 def test_threads_give_the_same_map(pair, result):
-    # Two threads (the default: the left and right matchers at once, two bands of Moiré
-    # windows) against one, with several blocks and with one.
+    # Two threads (the default: the left and right matchers at once) against one, with
+    # several blocks and with one.
     for block, two in ((64, result), (768, disparity_map(*pair, TOP))):
         one = disparity_map(*pair, TOP, block=block, threads=1)
         for name in ("disparity", "status", "confidence"):

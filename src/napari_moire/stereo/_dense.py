@@ -18,7 +18,7 @@ d = x_left − x_right, or NaN with the reason in a per-pixel status image:
 4. **Confidence**: the probability that the pixel is within 1 px of the truth,
    from a logistic model of five cues (texture, local spread of the map,
    left–right difference, refinement step, correlation of the left image with
-   the right one pre-warped by the coarse map, found while the windows are fitted),
+   the right one pre-warped by the coarse map),
    calibrated in docs/benchmarks.md.
 
 The image is processed in blocks of `block` pixels, each with a margin of
@@ -51,7 +51,6 @@ from .._validate import (
 from ..disparity import depth_from_disparity
 from ._matcher import SGBM_BLOCK, lr_check, matchable, search_width, sgbm
 from ._refine import MAX_STEP, MOIRE_STEPS, lk_residual, moire_residual, prewarp, window_dots
-from ._threads import in_background
 from ._tiles import TileMap, tile_map
 
 __all__ = ["BLOCK", "CONFIDENCE_MODEL", "DEFAULT_REFINE", "HALO", "METHODS", "REFINEMENTS",
@@ -420,8 +419,8 @@ def _texture(left) -> np.ndarray:
 
 
 def _cues(texture, correlation, disparity, lr_difference, step) -> np.ndarray:
-    """:func:`confidence_features` from the texture and correlation cues (found while the
-    matcher and the refinement run)."""
+    """:func:`confidence_features` from the texture cue (found while the matcher runs) and
+    the correlation cue."""
     cues = np.empty((5,) + texture.shape, dtype=np.float32)
     cues[0] = texture
     compiled = kernels(__package__)
@@ -471,10 +470,9 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
            min(height, core[2] - origin[0] + 2), min(width, core[3] - origin[1] + 2))
     inner = (slice(box[0], box[2]), slice(box[1], box[3]))
     warped = prewarp(right_gray, coarse)
-    correlation = in_background(lambda: _local_correlation(left_gray, warped), p.threads)
     if p.refine == "moire":
         residual, _ = yield from moire_residual(
-            left_dots, warped, coarse, origin, box, shape, p.window, p.density, p.threads)
+            left_dots, warped, coarse, origin, box, shape, p.window, p.density)
     elif p.refine == "lk":
         residual = lk_residual(left_gray, right_gray, coarse)[inner]
     else:
@@ -483,7 +481,8 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     with np.errstate(invalid="ignore"):
         status[(status == VALID) & (np.abs(residual) > MAX_STEP)] = REJECTED
     disparity = np.where(status == VALID, coarse[inner] + residual, np.nan).astype(np.float32)
-    confidence = _confidence(texture[inner], correlation.result()[inner], disparity,
+    correlation = _local_correlation(left_gray, warped)
+    confidence = _confidence(texture[inner], correlation[inner], disparity,
                              difference[inner], np.nan_to_num(residual))
     if p.min_confidence > 0:
         status[(status == VALID) & (confidence < p.min_confidence)] = UNCONFIDENT
@@ -662,10 +661,10 @@ def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 
     threads : {2, 1}, optional
         2: a block's left-view matcher runs while a second thread matches the
         right view (at half resolution) and finds the left image's dots (OpenCV
-        releases the GIL; each matcher uses one core); two bands of its Moiré
-        windows, and the correlation cue, run at once too; 1: one after the
-        other. The map is the same either way; the CPU time is not less
-        (docs/stereo.md).
+        releases the GIL; each matcher uses one core); 1: one after the other.
+        The rest of a block runs in one thread (a second one there gained no
+        wall time and cost CPU time: docs/stereo.md). The map is the same either
+        way.
     tile, tile_options : optional
         The tile side and further options of ``method="tiles"``.
     progress : callable, optional

@@ -41,10 +41,9 @@ from ..rings import (
     SIGNIFICANCE,
     TOLERANCE_BETWEEN,
 )
-from ._threads import run_all
 from ._tiles import MIN_DOTS
 
-__all__ = ["LK_ITERATIONS", "LK_SIGMA", "MAX_STEP", "MOIRE_STEPS", "fit_bands", "fit_windows",
+__all__ = ["LK_ITERATIONS", "LK_SIGMA", "MAX_STEP", "MOIRE_STEPS", "fit_windows",
            "lk_residual", "moire_residual", "moire_windows", "prewarp", "ring_rule",
            "window_dots"]
 
@@ -294,36 +293,7 @@ def _partner_density(partners, predicted, window, n_windows):
     return field.astype(np.float64), nulls / len(shifts)
 
 
-def fit_bands(bases, base_cells, partners, first, grid_shape, eligible, bands: int = 2):
-    """:func:`fit_windows` on `bands` bands of window rows at once, one thread each.
-
-    A window's fit reads only its own bases and the partners around them, and
-    sums them in the same order (by base, then partner) whatever other windows
-    are fitted with it, so the bands give the same numbers as one call (NumPy
-    and the compiled loops release the GIL for most of the work).
-    """
-    bounds = np.linspace(0, grid_shape[0], min(bands, grid_shape[0]) + 1).astype(int)
-    if len(bounds) <= 2:
-        return fit_windows(bases, base_cells, partners, first, grid_shape, eligible)
-    margin = 2 * (MAX_STEP * _UPSAMPLE + TOLERANCE_BETWEEN + DENSITY_WINDOW
-                  + float(np.abs(NULL_OFFSETS).max()))
-    jobs = []
-    for top, bottom in zip(bounds[:-1], bounds[1:], strict=True):
-        # Window row i holds the bases of cell rows first + i and first + i + 1.
-        band_row = base_cells[:, 0] - first[0]
-        mine = (band_row >= top) & (band_row <= bottom)
-        near = np.zeros(len(partners), dtype=bool)
-        if mine.any():
-            low, high = bases[mine, 0].min() - margin, bases[mine, 0].max() + margin
-            near = (partners[:, 0] >= low) & (partners[:, 0] <= high)
-        band = (bases[mine], base_cells[mine], partners[near], (first[0] + top, first[1]),
-                (bottom - top, grid_shape[1]), eligible[top:bottom])
-        jobs.append(lambda band=band: fit_windows(*band))
-    parts = run_all(jobs, len(jobs))
-    return tuple(np.concatenate(values) for values in zip(*parts, strict=True))
-
-
-def moire_residual(left_dots, warped, coarse, origin, box, shape, window, density, threads=2):
+def moire_residual(left_dots, warped, coarse, origin, box, shape, window, density):
     """Residual r (px) of each pixel of `box` by Moiré windows (a generator).
 
     `left_dots` are the left block's dots (``window_dots(left, origin, window // 2,
@@ -335,7 +305,7 @@ def moire_residual(left_dots, warped, coarse, origin, box, shape, window, densit
     coordinates. Yields once after the dots are found (``MOIRE_STEPS`` in all);
     returns ``(residual, refined)`` for `box`: the residual (0 where no window
     around a pixel had real rings, NaN where `coarse` is NaN) and where a window
-    did. The windows are fitted in `threads` bands at once (:func:`fit_bands`).
+    did.
     No rotation angle is needed: the fixed point of the rotated pair gives the
     same residual at every angle (:func:`fit_windows`).
     """
@@ -358,8 +328,8 @@ def moire_residual(left_dots, warped, coarse, origin, box, shape, window, densit
                               minlength=grid.size).reshape(grid.shape)
         eligible = ((cover >= 0.5 * window * window) & (n_bases >= MIN_DOTS)
                     & (n_partners >= MIN_DOTS))
-        residual, support, chance, count, fitted = fit_bands(
-            bases, base_cells, partners, first, grid.shape, eligible, threads)
+        residual, support, chance, count, fitted = fit_windows(
+            bases, base_cells, partners, first, grid.shape, eligible)
         step = np.hypot(*residual.T) / _UPSAMPLE
         kept = fitted & ring_rule(support, chance, count) & (step <= MAX_STEP)
         grid.ravel()[kept] = residual[kept, 1] / _UPSAMPLE
