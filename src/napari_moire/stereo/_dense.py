@@ -384,14 +384,9 @@ def _units(core, shape, p: _Params) -> int:
 
 def _local_correlation(a: np.ndarray, b: np.ndarray, size: int = 9) -> np.ndarray:
     """Zero-mean normalised correlation of `a` and `b` over `size` x `size` windows."""
-    def mean(x):
-        return cv2.blur(x, (size, size))
-
-    ma, mb = mean(a), mean(b)
-    cov = mean(a * b) - ma * mb
-    var = np.maximum(mean(a * a) - ma * ma, 0) * np.maximum(mean(b * b) - mb * mb, 0)
-    ok = var > 1e-10
-    return np.divide(cov, np.sqrt(var), out=np.zeros_like(cov), where=ok)
+    compiled = kernels(__package__)
+    means = [cv2.blur(x, (size, size)) for x in (a, b, *compiled.products(a, b))]
+    return compiled.correlation(*means)
 
 
 def confidence_features(left, warped, disparity, lr_difference, step) -> np.ndarray:

@@ -440,3 +440,35 @@ def coarse_status(left_map, occluded, inconsistent, first_col, image_cols, low, 
             else:
                 coarse[r, c] = d
     return status, coarse
+
+
+@njit(cache=True, nogil=True)
+def products(a, b):
+    """a·b, a² and b² (float32): the planes whose local means give a correlation."""
+    ab = np.empty(a.shape, dtype=np.float32)
+    aa = np.empty(a.shape, dtype=np.float32)
+    bb = np.empty(a.shape, dtype=np.float32)
+    for r in range(a.shape[0]):
+        for c in range(a.shape[1]):
+            ab[r, c] = a[r, c] * b[r, c]
+            aa[r, c] = a[r, c] * a[r, c]
+            bb[r, c] = b[r, c] * b[r, c]
+    return ab, aa, bb
+
+
+@njit(cache=True, nogil=True)
+def correlation(ma, mb, mab, maa, mbb):
+    """Zero-mean normalised correlation from the local means of a, b, a·b, a², b²
+    (float32, as the array version): cov / sqrt(var_a · var_b), 0 where that product
+    is 1e-10 or less."""
+    out = np.zeros(ma.shape, dtype=np.float32)
+    floor = np.float32(1e-10)
+    zero = np.float32(0.0)
+    for r in range(ma.shape[0]):
+        for c in range(ma.shape[1]):
+            cov = mab[r, c] - ma[r, c] * mb[r, c]
+            var = (max(maa[r, c] - ma[r, c] * ma[r, c], zero)
+                   * max(mbb[r, c] - mb[r, c] * mb[r, c], zero))
+            if var > floor:
+                out[r, c] = cov / np.sqrt(var)
+    return out
