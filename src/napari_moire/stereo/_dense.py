@@ -18,7 +18,7 @@ d = x_left − x_right, or NaN with the reason in a per-pixel status image:
 4. **Confidence**: the probability that the pixel is within 1 px of the truth,
    from a logistic model of five cues (texture, local spread of the map,
    left–right difference, refinement step, correlation of the left image with
-   the right one pre-warped by the coarse map, found while the windows are fitted),
+   the right one pre-warped by the coarse map),
    calibrated in docs/benchmarks.md.
 
 The image is processed in blocks of `block` pixels, each with a margin of
@@ -36,6 +36,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
+from .._compiled import kernels
 from .._validate import (
     _as_real_array,
     as_point,
@@ -50,7 +51,6 @@ from .._validate import (
 from ..disparity import depth_from_disparity
 from ._matcher import SGBM_BLOCK, lr_check, matchable, search_width, sgbm
 from ._refine import MAX_STEP, MOIRE_STEPS, lk_residual, moire_residual, prewarp, window_dots
-from ._threads import in_background
 from ._tiles import TileMap, tile_map
 
 __all__ = ["BLOCK", "CONFIDENCE_MODEL", "DEFAULT_REFINE", "HALO", "METHODS", "REFINEMENTS",
@@ -91,7 +91,7 @@ HALO = 32
 #: local spread (px), left-right difference (px), |refinement step| (px) and the local
 #: correlation of the matched images (see :func:`confidence_features`). Fitted
 #: once on Motorcycle by ``python benchmarks/bench_stereo.py --fit-confidence``.
-CONFIDENCE_MODEL = (-1.68, -0.531, -0.241, -0.275, 4.03, 2.68)
+CONFIDENCE_MODEL = (-1.59, -0.512, -0.24, -0.589, 4.09, 2.65)
 
 
 @dataclass(frozen=True)
@@ -384,20 +384,9 @@ def _units(core, shape, p: _Params) -> int:
 
 def _local_correlation(a: np.ndarray, b: np.ndarray, size: int = 9) -> np.ndarray:
     """Zero-mean normalised correlation of `a` and `b` over `size` x `size` windows."""
-    def mean(x):
-        return cv2.blur(x, (size, size))
-
-    ma, mb = mean(a), mean(b)
-    cov = mean(a * b) - ma * mb
-    var = np.maximum(mean(a * a) - ma * ma, 0) * np.maximum(mean(b * b) - mb * mb, 0)
-    ok = var > 1e-10
-    return np.divide(cov, np.sqrt(var), out=np.zeros_like(cov), where=ok)
-
-
-def _finite(a) -> np.ndarray:
-    """`a` as float32 with NaN as 0."""
-    a = np.asarray(a, dtype=np.float32)
-    return np.where(np.isnan(a), np.float32(0), a)
+    compiled = kernels(__package__)
+    means = [cv2.blur(x, (size, size)) for x in (a, b, *compiled.products(a, b))]
+    return compiled.correlation(*means)
 
 
 def confidence_features(left, warped, disparity, lr_difference, step) -> np.ndarray:
@@ -425,17 +414,15 @@ def _texture(left) -> np.ndarray:
 
 
 def _cues(texture, correlation, disparity, lr_difference, step) -> np.ndarray:
-    """:func:`confidence_features` from the texture and correlation cues (found while the
-    matcher and the refinement run)."""
+    """:func:`confidence_features` from the texture cue (found while the matcher runs) and
+    the correlation cue."""
     cues = np.empty((5,) + texture.shape, dtype=np.float32)
     cues[0] = texture
-    known = np.isfinite(disparity).astype(np.float32)
-    values = _finite(disparity)
-    n = np.maximum(cv2.blur(known, (5, 5)), np.float32(1e-6))
-    mean = cv2.blur(values, (5, 5)) / n
-    np.sqrt(np.maximum(cv2.blur(values * values, (5, 5)) / n - mean * mean, 0), out=cues[1])
-    cues[2] = _finite(lr_difference)
-    np.abs(_finite(step), out=cues[3])
+    compiled = kernels(__package__)
+    known, values, squares = compiled.known_values(np.asarray(disparity, dtype=np.float32))
+    compiled.map_cues(cv2.blur(known, (5, 5)), cv2.blur(values, (5, 5)),
+                      cv2.blur(squares, (5, 5)), np.asarray(lr_difference, dtype=np.float32),
+                      np.asarray(step, dtype=np.float32), cues[1:4])
     cues[4] = correlation
     return cues
 
@@ -457,40 +444,30 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     pixel `origin`; `core` the global box to return. Returns ``(disparity,
     status, confidence)`` of the core.
     """
-    left_gray = _gray(left8)
-
     def left_cues():  # what needs no map: with the right view, while the left one is matched
-        dots = None
+        left_gray, dots = _gray(left8), None
         if p.refine == "moire":
             dots = window_dots(left_gray, origin, p.window // 2, p.density)
-        return _texture(left_gray), dots
+        return left_gray, _gray(right8), _texture(left_gray), dots
 
-    left_map, right_view, (texture, left_dots) = sgbm(
+    left_map, right_view, (left_gray, right_gray, texture, left_dots) = sgbm(
         left8, right8, p.min_disparity, p.max_disparity, p.threads, origin, shape[1], left_cues)
     yield
     height, width = left_map.shape
-    columns = origin[1] + np.arange(width)[None, :]
-    status = np.where(np.isnan(left_map), NO_MATCH, VALID).astype(np.uint8)
-    no_room = (columns - p.max_disparity < 0) | (columns - p.min_disparity > shape[1] - 1)
-    status[np.isnan(left_map) & np.broadcast_to(no_room, status.shape)] = NO_ROOM
     difference, occluded, inconsistent = lr_check(left_map, right_view, p.lr_tolerance)
-    status[occluded] = OCCLUDED
-    status[inconsistent] = INCONSISTENT
-    with np.errstate(invalid="ignore"):
-        nearest = np.rint(left_map)
-        status[(status == VALID) & ((nearest <= p.min_disparity)
-                                    | (nearest >= p.max_disparity))] = AT_LIMIT
-    coarse = np.where(status == VALID, left_map, np.nan).astype(np.float32)
+    # Per pixel: no answer (no room where the search leaves the image), the check's
+    # failures, an answer at either end of the range; the coarse map where valid.
+    status, coarse = kernels(__package__).coarse_status(
+        left_map, occluded, inconsistent, origin[1], shape[1], p.min_disparity,
+        p.max_disparity, (NO_ROOM, NO_MATCH, OCCLUDED, INCONSISTENT, AT_LIMIT))
     # The refined part: the core and two pixels around it (the confidence's 5x5 cue).
     box = (max(0, core[0] - origin[0] - 2), max(0, core[1] - origin[1] - 2),
            min(height, core[2] - origin[0] + 2), min(width, core[3] - origin[1] + 2))
     inner = (slice(box[0], box[2]), slice(box[1], box[3]))
-    right_gray = _gray(right8)
     warped = prewarp(right_gray, coarse)
-    correlation = in_background(lambda: _local_correlation(left_gray, warped), p.threads)
     if p.refine == "moire":
         residual, _ = yield from moire_residual(
-            left_dots, warped, coarse, origin, box, shape, p.window, p.density, p.threads)
+            left_dots, warped, coarse, origin, box, shape, p.window, p.density)
     elif p.refine == "lk":
         residual = lk_residual(left_gray, right_gray, coarse)[inner]
     else:
@@ -499,7 +476,8 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     with np.errstate(invalid="ignore"):
         status[(status == VALID) & (np.abs(residual) > MAX_STEP)] = REJECTED
     disparity = np.where(status == VALID, coarse[inner] + residual, np.nan).astype(np.float32)
-    confidence = _confidence(texture[inner], correlation.result()[inner], disparity,
+    correlation = _local_correlation(left_gray, warped)
+    confidence = _confidence(texture[inner], correlation[inner], disparity,
                              difference[inner], np.nan_to_num(residual))
     if p.min_confidence > 0:
         status[(status == VALID) & (confidence < p.min_confidence)] = UNCONFIDENT
@@ -664,7 +642,9 @@ def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 
         Dots per Moiré window (or tile), as a fraction of its pixels; default
         ``WINDOW_DENSITY`` (0.04), 0.025 for tiles.
     lr_tolerance : float, optional
-        Largest left–right disagreement kept, px.
+        Largest left–right disagreement kept, px, against a right view at full
+        resolution; the half-resolution right view's quantisation adds 0.5 px
+        (:func:`~napari_moire.stereo._matcher.lr_check`).
     min_confidence : float, optional
         Pixels whose confidence (probability of an error under 1 px) is below
         this are NaN too; 0 keeps every checked pixel.
@@ -676,10 +656,10 @@ def disparity_map(left, right, max_disparity: int = 64, *, min_disparity: int = 
     threads : {2, 1}, optional
         2: a block's left-view matcher runs while a second thread matches the
         right view (at half resolution) and finds the left image's dots (OpenCV
-        releases the GIL; each matcher uses one core); two bands of its Moiré
-        windows, and the correlation cue, run at once too; 1: one after the
-        other. The map is the same either way; the CPU time is not less
-        (docs/stereo.md).
+        releases the GIL; each matcher uses one core); 1: one after the other.
+        The rest of a block runs in one thread (a second one there gained no
+        wall time and cost CPU time: docs/stereo.md). The map is the same either
+        way.
     tile, tile_options : optional
         The tile side and further options of ``method="tiles"``.
     progress : callable, optional

@@ -156,12 +156,16 @@ def near_pairs(bases, partners, reach):
     for j in range(n_partners):
         key[j] = int((partners[j, 0] - low0) // reach) * cols + int(
             (partners[j, 1] - low1) // reach)
-    order = np.argsort(key, kind="mergesort")
     cell_start = np.zeros(rows * cols + 1, dtype=np.int64)
     for j in range(n_partners):
         cell_start[key[j] + 1] += 1
     for c in range(rows * cols):
         cell_start[c + 1] += cell_start[c]
+    order = np.empty(n_partners, dtype=np.int64)  # by cell, in partner order (stable)
+    fill = cell_start[:-1].copy()
+    for j in range(n_partners):
+        order[fill[key[j]]] = j
+        fill[key[j]] += 1
     reach2 = reach * reach
     found = np.empty(n_partners, dtype=np.int64)
     partner = np.empty(16 * n_bases, dtype=np.int64)
@@ -212,22 +216,259 @@ def density_sums(cells, at, window, n_windows, shifts, box):
     integral = np.zeros((rows + 1, cols + 1), dtype=np.int32)
     for j in range(cells.shape[0]):
         integral[cells[j, 0] + 1, cells[j, 1] + 1] += 1
-    for r in range(1, rows + 1):
+    for r in range(1, rows + 1):  # each row's running sum plus the row above's integral
+        run = 0
         for c in range(1, cols + 1):
-            integral[r, c] += integral[r - 1, c] + integral[r, c - 1] - integral[r - 1, c - 1]
+            run += integral[r, c]
+            integral[r, c] = run + integral[r - 1, c]
     half = box // 2
     field = np.zeros(n_windows, dtype=np.int64)
     nulls = np.zeros(n_windows, dtype=np.int64)
+    last_r, last_c, here, around = -1, -1, 0, 0
     for i in range(at.shape[0]):
-        for k in range(-1, shifts.shape[0]):
-            r, c = at[i, 0], at[i, 1]
-            if k >= 0:
-                r, c = r - shifts[k, 0], c - shifts[k, 1]
-            r0, r1 = min(max(r - half, 0), rows), min(max(r - half + box, 0), rows)
-            c0, c1 = min(max(c - half, 0), cols), min(max(c - half + box, 0), cols)
-            count = integral[r1, c1] - integral[r0, c1] - integral[r1, c0] + integral[r0, c0]
-            if k < 0:
-                field[window[i]] += count
-            else:
-                nulls[window[i]] += count
+        if at[i, 0] != last_r or at[i, 1] != last_c:  # a base's windows often agree
+            last_r, last_c = at[i, 0], at[i, 1]
+            around = 0
+            for k in range(-1, shifts.shape[0]):
+                r, c = last_r, last_c
+                if k >= 0:
+                    r, c = r - shifts[k, 0], c - shifts[k, 1]
+                r0, r1 = min(max(r - half, 0), rows), min(max(r - half + box, 0), rows)
+                c0, c1 = min(max(c - half, 0), cols), min(max(c - half + box, 0), cols)
+                count = (integral[r1, c1] - integral[r0, c1] - integral[r1, c0]
+                         + integral[r0, c0])
+                if k < 0:
+                    here = count
+                else:
+                    around += count
+        field[window[i]] += here
+        nulls[window[i]] += around
     return field, nulls
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _sample(row, j, j1, w0, w1):
+    """`row` interpolated between samples j and j1 with weights w0, w1 (w0 + w1 = 1) over
+    its known samples; NaN where their weight is 1e-3 or less (as the array version)."""
+    s0, s1 = row[j], row[j1]
+    if np.isfinite(s0) and np.isfinite(s1):
+        return s0 * w0 + s1 * w1  # the weight is exactly 1 (a = k / 32)
+    if np.isfinite(s0):
+        return s0 * w0 / w0 if w0 > np.float32(1e-3) else np.float32(np.nan)
+    if np.isfinite(s1):
+        return s1 * w1 / w1 if w1 > np.float32(1e-3) else np.float32(np.nan)
+    return np.float32(np.nan)
+
+
+@njit(cache=True, nogil=True)
+def lr_differences(left_map, values, blind, scale, offset, tolerance):
+    """The left–right check of :func:`~napari_moire.stereo._matcher.lr_check` in one pass.
+
+    `values` is the right view's map (NaN where none) on its grid, `scale` times
+    coarser than `left_map` from pixel `offset` (rows, cols) on, whose sample ``j`` of
+    a row holds columns ``offset[1] + scale · j`` on. Returns ``(difference, occluded,
+    inconsistent)``; the right map is interpolated linearly along its row between
+    known samples (the weights of the fixed-point coordinates of ``cv2.remap``:
+    positions in 1/32 of a sample), in float32 as the array version.
+    """
+    rows, cols = left_map.shape
+    n_rows, n_cols = values.shape
+    centre = (scale - 1) / 2.0
+    row_shift = np.float32(offset[0] + centre)
+    col_shift = np.float32(offset[1] + centre)
+    inverse = np.float32(1.0 / scale)
+    tol = np.float32(tolerance)
+    last_col = np.float32(n_cols - 1)
+    limit = np.float32(cols - 0.5)
+    difference = np.full((rows, cols), np.float32(np.nan))
+    occluded = np.zeros((rows, cols), dtype=np.bool_)
+    inconsistent = np.zeros((rows, cols), dtype=np.bool_)
+    for r in range(rows):
+        v = (np.float32(r) - row_shift) / np.float32(scale)
+        v = min(max(v, np.float32(0.0)), np.float32(n_rows - 1))
+        above = int(np.floor(v))
+        two_rows = np.ceil(v) > np.floor(v)
+        below = min(above + 1, n_rows - 1)
+        for c in range(cols):
+            d = left_map[r, c]
+            if not np.isfinite(d):
+                continue
+            partner = np.float32(c) - d
+            inside = partner >= np.float32(-0.5) and partner < limit
+            u = (partner - col_shift) * inverse
+            u = min(max(u, np.float32(0.0)), last_col)
+            fixed = int(np.rint(u * np.float32(32.0)))
+            j = fixed >> 5
+            a = np.float32(fixed & 31) * np.float32(1.0 / 32.0)
+            w0, w1 = np.float32(1.0) - a, a
+            j1 = min(j + 1, n_cols - 1)
+            seen0 = _sample(values[above], j, j1, w0, w1)
+            seen1 = _sample(values[below], j, j1, w0, w1) if two_rows else np.float32(np.nan)
+            diff = np.float32(np.nan)
+            if inside:
+                e0, e1 = abs(d - seen0), abs(d - seen1)
+                diff = e1 if np.isnan(e0) else (e0 if np.isnan(e1) else min(e0, e1))
+            difference[r, c] = diff
+            if diff <= tol:
+                continue
+            if np.isnan(diff) and inside and blind[min(max(int(np.rint(u)), 0), n_cols - 1)]:
+                continue
+            nearest = seen1 if np.isnan(seen0) else (seen0 if np.isnan(seen1)
+                                                     else max(seen0, seen1))
+            if nearest > d + tol:
+                occluded[r, c] = True
+            else:
+                inconsistent[r, c] = True
+    return difference, occluded, inconsistent
+
+
+@njit(cache=True, nogil=True)
+def weighted_means(total, weight, coarse):
+    """``total / weight`` where the weight exceeds 1e-9 (else 0) as float32, NaN where
+    `coarse` is, and where it was a mean: ``(residual, refined)``."""
+    residual = np.empty(total.shape, dtype=np.float32)
+    refined = np.zeros(total.shape, dtype=np.bool_)
+    for r in range(total.shape[0]):
+        for c in range(total.shape[1]):
+            if not np.isfinite(coarse[r, c]):
+                residual[r, c] = np.nan
+            elif weight[r, c] > 1e-9:
+                residual[r, c] = np.float32(total[r, c] / weight[r, c])
+                refined[r, c] = True
+            else:
+                residual[r, c] = 0.0
+    return residual, refined
+
+
+@njit(cache=True, nogil=True)
+def strongest(key, response, n_keys, count):
+    """Indices (ascending) of the `count` largest `response` of each `key` (0 ..
+    n_keys − 1), ties to the lower index: the order of ``np.lexsort((index, −response,
+    key))``, ranked within each key."""
+    n = key.shape[0]
+    start = np.zeros(n_keys + 1, dtype=np.int64)
+    for i in range(n):
+        start[key[i] + 1] += 1
+    for k in range(n_keys):
+        start[k + 1] += start[k]
+    fill = start[:-1].copy()
+    members = np.empty(n, dtype=np.int64)
+    for i in range(n):  # by key, each key's candidates in index order
+        members[fill[key[i]]] = i
+        fill[key[i]] += 1
+    chosen = np.zeros(n, dtype=np.bool_)
+    top = np.empty(count, dtype=np.int64)
+    for k in range(n_keys):
+        filled = 0
+        for s in range(start[k], start[k + 1]):
+            i = members[s]
+            if filled == count and not response[i] > response[top[count - 1]]:
+                continue
+            t = min(filled, count - 1)
+            while t > 0 and response[top[t - 1]] < response[i]:  # after equal ones
+                top[t] = top[t - 1]
+                t -= 1
+            top[t] = i
+            filled = min(filled + 1, count)
+        for t in range(filled):
+            chosen[top[t]] = True
+    return np.flatnonzero(chosen)
+
+
+@njit(cache=True, nogil=True)
+def known_values(disparity):
+    """Where `disparity` is known (1.0, else 0.0), its values (NaN as 0) and their
+    squares, float32: the planes the local spread of the map is blurred from."""
+    known = np.empty(disparity.shape, dtype=np.float32)
+    values = np.empty(disparity.shape, dtype=np.float32)
+    squares = np.empty(disparity.shape, dtype=np.float32)
+    for r in range(disparity.shape[0]):
+        for c in range(disparity.shape[1]):
+            d = disparity[r, c]
+            if np.isnan(d):
+                known[r, c] = 0.0
+                d = np.float32(0.0)
+            else:
+                known[r, c] = 1.0
+            values[r, c] = d
+            squares[r, c] = d * d
+    return known, values, squares
+
+
+@njit(cache=True, nogil=True)
+def map_cues(known, values, squares, lr_difference, step, out):
+    """The confidence cues of the map (float32, as the array version): ``out[0]`` the
+    local spread sqrt(max(E[d²] − E[d]², 0)) from the blurred planes of
+    :func:`known_values` (count at least 1e-6), ``out[1]`` the left-right difference
+    and ``out[2]`` |step| (NaN as 0)."""
+    floor = np.float32(1e-6)
+    for r in range(known.shape[0]):
+        for c in range(known.shape[1]):
+            n = max(known[r, c], floor)
+            mean = values[r, c] / n
+            out[0, r, c] = np.sqrt(max(squares[r, c] / n - mean * mean, np.float32(0.0)))
+            e = lr_difference[r, c]
+            out[1, r, c] = np.float32(0.0) if np.isnan(e) else e
+            e = step[r, c]
+            out[2, r, c] = np.float32(0.0) if np.isnan(e) else abs(e)
+
+
+@njit(cache=True, nogil=True)
+def coarse_status(left_map, occluded, inconsistent, first_col, image_cols, low, high, codes):
+    """The status of each pixel of a block's left-view map and the coarse map (NaN where
+    not valid): ``codes`` are (no room, no match, occluded, inconsistent, at the end of
+    the range); 0 is valid. A pixel without an answer has no room when its search
+    (global column ``first_col + c`` − high .. − low) leaves the image `image_cols`
+    wide; an answer whose nearest whole pixel is `low` or `high` (or beyond) is at the
+    end of the range."""
+    no_room, no_match, is_occluded, is_inconsistent, at_limit = codes
+    status = np.zeros(left_map.shape, dtype=np.uint8)
+    coarse = np.full(left_map.shape, np.float32(np.nan))
+    for r in range(left_map.shape[0]):
+        for c in range(left_map.shape[1]):
+            d = left_map[r, c]
+            column = first_col + c
+            if np.isnan(d):
+                room = column - high >= 0 and column - low <= image_cols - 1
+                status[r, c] = no_match if room else no_room
+            elif occluded[r, c]:
+                status[r, c] = is_occluded
+            elif inconsistent[r, c]:
+                status[r, c] = is_inconsistent
+            elif np.rint(d) <= low or np.rint(d) >= high:
+                status[r, c] = at_limit
+            else:
+                coarse[r, c] = d
+    return status, coarse
+
+
+@njit(cache=True, nogil=True)
+def products(a, b):
+    """a·b, a² and b² (float32): the planes whose local means give a correlation."""
+    ab = np.empty(a.shape, dtype=np.float32)
+    aa = np.empty(a.shape, dtype=np.float32)
+    bb = np.empty(a.shape, dtype=np.float32)
+    for r in range(a.shape[0]):
+        for c in range(a.shape[1]):
+            ab[r, c] = a[r, c] * b[r, c]
+            aa[r, c] = a[r, c] * a[r, c]
+            bb[r, c] = b[r, c] * b[r, c]
+    return ab, aa, bb
+
+
+@njit(cache=True, nogil=True)
+def correlation(ma, mb, mab, maa, mbb):
+    """Zero-mean normalised correlation from the local means of a, b, a·b, a², b²
+    (float32, as the array version): cov / sqrt(var_a · var_b), 0 where that product
+    is 1e-10 or less."""
+    out = np.zeros(ma.shape, dtype=np.float32)
+    floor = np.float32(1e-10)
+    zero = np.float32(0.0)
+    for r in range(ma.shape[0]):
+        for c in range(ma.shape[1]):
+            cov = mab[r, c] - ma[r, c] * mb[r, c]
+            var = (max(maa[r, c] - ma[r, c] * ma[r, c], zero)
+                   * max(mbb[r, c] - mb[r, c] * mb[r, c], zero))
+            if var > floor:
+                out[r, c] = cov / np.sqrt(var)
+    return out

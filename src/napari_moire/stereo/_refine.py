@@ -41,10 +41,9 @@ from ..rings import (
     SIGNIFICANCE,
     TOLERANCE_BETWEEN,
 )
-from ._threads import run_all
 from ._tiles import MIN_DOTS
 
-__all__ = ["LK_ITERATIONS", "LK_SIGMA", "MAX_STEP", "MOIRE_STEPS", "fit_bands", "fit_windows",
+__all__ = ["LK_ITERATIONS", "LK_SIGMA", "MAX_STEP", "MOIRE_STEPS", "fit_windows",
            "lk_residual", "moire_residual", "moire_windows", "prewarp", "ring_rule",
            "window_dots"]
 
@@ -158,17 +157,15 @@ def _cells(points: np.ndarray, origin, stride: int) -> np.ndarray:
     return (np.floor(points + 0.5).astype(np.int64) + np.asarray(origin)) // stride
 
 
-def _select(flat, response, cells, count: int) -> np.ndarray:
-    """Indices of the `count` strongest candidates of each cell (ties by position)."""
-    if flat.size == 0:
+def _select(response, cells, count: int) -> np.ndarray:
+    """Indices of the `count` strongest candidates of each cell (ties to the first: the
+    candidates come in raster order)."""
+    if response.size == 0:
         return np.zeros(0, dtype=np.int64)
     key = (cells[:, 0] - cells[:, 0].min()) * (cells[:, 1].max() + 1 - cells[:, 1].min()) + (
         cells[:, 1] - cells[:, 1].min())
-    order = np.lexsort((flat, -response, key))
-    key = key[order]
-    first = np.r_[0, np.flatnonzero(np.diff(key)) + 1]
-    rank = np.arange(key.size) - np.repeat(first, np.diff(np.r_[first, key.size]))
-    return np.sort(order[rank < count])
+    return kernels(__package__).strongest(key, np.ascontiguousarray(response, np.float64),
+                                          int(key.max()) + 1, int(count))
 
 
 def window_dots(image, origin, stride: int, density: float):
@@ -182,9 +179,9 @@ def window_dots(image, origin, stride: int, density: float):
     (fine pixel i covers (i − ½)/2), the unit of the tile map's dots, in which the
     tolerances of :mod:`napari_moire.rings` are set.
     """
-    flat, response, points = _blob_dots(image)
+    _, response, points = _blob_dots(image)
     cells = _cells(points, origin, stride)
-    keep = _select(flat, response, cells, max(1, round(density * stride * stride)))
+    keep = _select(response, cells, max(1, round(density * stride * stride)))
     return points[keep] * _UPSAMPLE + (_UPSAMPLE - 1) / 2.0, cells[keep]
 
 
@@ -284,43 +281,19 @@ def _partner_density(partners, predicted, window, n_windows):
         return np.zeros(n_windows), np.zeros(n_windows)
     shifts = NULL_OFFSETS.astype(np.int64)
     pad = DENSITY_WINDOW + int(np.abs(shifts).max()) + 4
-    cells = np.rint(partners).astype(np.int64) + pad
-    at = np.rint(predicted).astype(np.int64) + pad
+    cells = np.rint(partners).astype(np.int64)
+    at = np.rint(predicted).astype(np.int64)
+    # Counts do not depend on where the raster starts: it starts `pad` before the
+    # points (a band of windows counts on its own rows only).
+    low = np.minimum(cells.min(axis=0), at.min(axis=0)) - pad
+    cells -= low
+    at -= low
     field, nulls = kernels(__package__).density_sums(
         cells, at, np.ascontiguousarray(window), n_windows, shifts, DENSITY_WINDOW)
     return field.astype(np.float64), nulls / len(shifts)
 
 
-def fit_bands(bases, base_cells, partners, first, grid_shape, eligible, bands: int = 2):
-    """:func:`fit_windows` on `bands` bands of window rows at once, one thread each.
-
-    A window's fit reads only its own bases and the partners around them, and
-    sums them in the same order (by base, then partner) whatever other windows
-    are fitted with it, so the bands give the same numbers as one call (NumPy
-    and the compiled loops release the GIL for most of the work).
-    """
-    bounds = np.linspace(0, grid_shape[0], min(bands, grid_shape[0]) + 1).astype(int)
-    if len(bounds) <= 2:
-        return fit_windows(bases, base_cells, partners, first, grid_shape, eligible)
-    margin = 2 * (MAX_STEP * _UPSAMPLE + TOLERANCE_BETWEEN + DENSITY_WINDOW
-                  + float(np.abs(NULL_OFFSETS).max()))
-    jobs = []
-    for top, bottom in zip(bounds[:-1], bounds[1:], strict=True):
-        # Window row i holds the bases of cell rows first + i and first + i + 1.
-        band_row = base_cells[:, 0] - first[0]
-        mine = (band_row >= top) & (band_row <= bottom)
-        near = np.zeros(len(partners), dtype=bool)
-        if mine.any():
-            low, high = bases[mine, 0].min() - margin, bases[mine, 0].max() + margin
-            near = (partners[:, 0] >= low) & (partners[:, 0] <= high)
-        band = (bases[mine], base_cells[mine], partners[near], (first[0] + top, first[1]),
-                (bottom - top, grid_shape[1]), eligible[top:bottom])
-        jobs.append(lambda band=band: fit_windows(*band))
-    parts = run_all(jobs, len(jobs))
-    return tuple(np.concatenate(values) for values in zip(*parts, strict=True))
-
-
-def moire_residual(left_dots, warped, coarse, origin, box, shape, window, density, threads=2):
+def moire_residual(left_dots, warped, coarse, origin, box, shape, window, density):
     """Residual r (px) of each pixel of `box` by Moiré windows (a generator).
 
     `left_dots` are the left block's dots (``window_dots(left, origin, window // 2,
@@ -332,7 +305,7 @@ def moire_residual(left_dots, warped, coarse, origin, box, shape, window, densit
     coordinates. Yields once after the dots are found (``MOIRE_STEPS`` in all);
     returns ``(residual, refined)`` for `box`: the residual (0 where no window
     around a pixel had real rings, NaN where `coarse` is NaN) and where a window
-    did. The windows are fitted in `threads` bands at once (:func:`fit_bands`).
+    did.
     No rotation angle is needed: the fixed point of the rotated pair gives the
     same residual at every angle (:func:`fit_windows`).
     """
@@ -355,8 +328,8 @@ def moire_residual(left_dots, warped, coarse, origin, box, shape, window, densit
                               minlength=grid.size).reshape(grid.shape)
         eligible = ((cover >= 0.5 * window * window) & (n_bases >= MIN_DOTS)
                     & (n_partners >= MIN_DOTS))
-        residual, support, chance, count, fitted = fit_bands(
-            bases, base_cells, partners, first, grid.shape, eligible, threads)
+        residual, support, chance, count, fitted = fit_windows(
+            bases, base_cells, partners, first, grid.shape, eligible)
         step = np.hypot(*residual.T) / _UPSAMPLE
         kept = fitted & ring_rule(support, chance, count) & (step <= MAX_STEP)
         grid.ravel()[kept] = residual[kept, 1] / _UPSAMPLE
@@ -376,14 +349,10 @@ def _spread(grid, rows, cols, box, window, coarse):
     stride = window // 2
     kept = np.isfinite(grid)
     if not kept.any():
-        residual = np.zeros((r1 - r0, c1 - c0))
-        refined = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+        total = weight = np.zeros((r1 - r0, c1 - c0))
     else:
         u = _tent((np.arange(r0, r1) - rows[0] - (window - 1) / 2.0) / stride, len(rows))
         v = _tent((np.arange(c0, c1) - cols[0] - (window - 1) / 2.0) / stride, len(cols))
         total = u @ np.where(kept, grid, 0.0) @ v.T
         weight = u @ kept.astype(np.float64) @ v.T
-        refined = weight > 1e-9
-        residual = np.where(refined, total / np.where(refined, weight, 1.0), 0.0)
-    known = np.isfinite(coarse[r0:r1, c0:c1])
-    return np.where(known, residual, np.nan).astype(np.float32), refined & known
+    return kernels(__package__).weighted_means(total, weight, coarse[r0:r1, c0:c1])
