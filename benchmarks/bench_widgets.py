@@ -1,4 +1,4 @@
-"""Live Moiré in the Superimpose widget: the re-render time per slider step at 512².
+"""Live Moiré in the Superimpose widget and the explorer: the time per slider step at 512².
 
 Budgets: well under 100 ms for a whole slider step on a 512 × 512 pair, so the rings
 move while the angle slider is dragged, and at most 10 ms of it the plugin's own
@@ -12,6 +12,11 @@ taken out). Measured in one run:
 - with ``--viewer`` (needs a display, e.g. ``xvfb-run -a``): the widget step split
   into the core call, the plugin's own share, napari's layer update (``layer.data =``)
   and the redraw;
+- the Moiré explorer's step (issue 14's target: superimpose + detect ≤ 10 ms at 512²):
+  the core calls it makes — ``Moire.from_dots`` on cached dots, then
+  ``find_ring_centers(moire.data, 1, angle=angle)`` — on a random-dot stereo pair, and
+  with ``--viewer`` the widget: how long the slider is held (the GUI thread's share of
+  a step) and how long until the ring centre of the new angle is shown;
 - the cost of the Match widget's ring-pair search per searched rotation × pixel
   (peak memory by ``tracemalloc``, time), from which the widget estimates a run and
   refuses one the machine cannot hold.
@@ -32,7 +37,7 @@ from skimage.transform import rotate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _report import core_sources, median_time, table, write_section  # noqa: E402
-from napari_moire import random_dots, superimpose  # noqa: E402
+from napari_moire import Moire, find_ring_centers, random_dots, superimpose  # noqa: E402
 from napari_moire.synthetic import random_dot_stereo_pair  # noqa: E402
 
 SIZE = 512
@@ -40,8 +45,13 @@ BUDGET_MS = 100.0
 PLUGIN_BUDGET_MS = 10.0
 #: The widget modules the figures rest on, besides the core.
 WIDGET_SOURCES = ["_qt/base.py", "_qt/fields.py", "_napari/layers.py", "_napari/match.py",
-                  "_napari/superimpose.py", "_qt/superimpose.py"]
+                  "_napari/superimpose.py", "_qt/superimpose.py", "_qt/explorer.py",
+                  "_napari/results.py"]
 ANGLES = np.linspace(2.0, 8.0, 25)
+#: The explorer's sweep (its detection is slower: fewer angles) and the issue's target.
+EXPLORER_ANGLES = np.linspace(2.0, 8.0, 7)
+EXPLORER_TARGET_MS = 10.0
+EXPLORER_DISPARITY = 2.5
 
 
 def skimage_step(a, b, angle):
@@ -80,6 +90,30 @@ def core_rows(repeats):
     return rows
 
 
+def explorer_pair():
+    return random_dot_stereo_pair((SIZE, SIZE), EXPLORER_DISPARITY, seed=1)
+
+
+def explorer_core_rows(repeats):
+    """The explorer step's core calls at every angle: median over the angles of the medians."""
+    left, right = explorer_pair()
+    dots_a, dots_b = left, right  # the widget's cached dot images
+    center = ((SIZE - 1) / 2.0, (SIZE - 1) / 2.0)
+    parts = {"superimpose": [], "find_ring_centers": []}
+    for angle in EXPLORER_ANGLES:
+        angle = float(angle)
+        moire = Moire.from_dots(dots_a, dots_b, angle, center)
+        parts["superimpose"].append(1000 * median_time(
+            lambda a=angle: Moire.from_dots(dots_a, dots_b, a, center), repeats=repeats))
+        parts["find_ring_centers"].append(1000 * median_time(
+            lambda m=moire, a=angle: find_ring_centers(m.image, 1, angle=a), repeats=repeats))
+    core = float(np.median(np.add(parts["superimpose"], parts["find_ring_centers"])))
+    return [[f"{SIZE}×{SIZE}", f"{float(np.median(parts['superimpose'])):.2f}",
+             f"{float(np.median(parts['find_ring_centers'])):.1f}", f"{core:.1f}",
+             f"{core / EXPLORER_TARGET_MS:.1f}×",
+             "yes" if core <= EXPLORER_TARGET_MS else "**no**"]]
+
+
 def viewer_rows(repeats):
     """The widget's slider step with a shown viewer: its parts and the whole (with redraw)."""
     import napari
@@ -115,6 +149,40 @@ def viewer_rows(repeats):
     return [[f"{SIZE}×{SIZE}", f"{core:.2f}", f"{plugin:.2f}",
              "yes" if plugin <= PLUGIN_BUDGET_MS else "**no**", f"{update:.2f}",
              f"{per_step:.2f}", "yes" if per_step < BUDGET_MS else "**no**"]]
+
+
+def explorer_viewer_rows(repeats):
+    """The explorer's slider step with a shown viewer: the slider held, the centre shown."""
+    import napari
+    from qtpy.QtWidgets import QApplication
+
+    from napari_moire._qt.explorer import ExplorerWidget
+
+    left, right = explorer_pair()
+    viewer = napari.Viewer(show=True)
+    app = QApplication.instance()
+    held, shown = [], []
+    try:
+        viewer.add_image(left, name="left")
+        viewer.add_image(right, name="right")
+        widget = ExplorerWidget(viewer)
+        viewer.window.add_dock_widget(widget)
+        widget.run_blocking()
+        for _ in range(repeats):
+            for angle in EXPLORER_ANGLES:
+                start = time.perf_counter()
+                widget.parameters.angle.value = round(float(angle), 1)
+                held.append(1000 * (time.perf_counter() - start))
+                while widget.detecting:  # the detection's worker, then its result shown
+                    app.processEvents()
+                    time.sleep(0.0005)
+                shown.append(1000 * (time.perf_counter() - start))
+                app.processEvents()  # napari redraws
+    finally:
+        viewer.close()
+    hold, done = float(np.median(held)), float(np.median(shown))
+    return [[f"{SIZE}×{SIZE}", f"{hold:.1f}", f"{done:.1f}",
+             "yes" if done <= EXPLORER_TARGET_MS else "**no**"]]
 
 
 def match_cost_rows():
@@ -155,6 +223,10 @@ def main(argv=None):
                         help="also time the widget with a shown napari viewer (needs a display)")
     args = parser.parse_args(argv)
     repeats = 2 if args.quick else 5
+    explorer = explorer_core_rows(repeats)
+    headlines = [(f"Moiré explorer slider step at {SIZE}² (superimpose + ring centre)",
+                  f"{explorer[0][3]} ms (target ≤ {EXPLORER_TARGET_MS:.0f} ms)",
+                  f"superimpose alone {explorer[0][1]} ms")]
 
     body = [
         f"Time per slider step, ms (median of {repeats} sweeps over {len(ANGLES)} angles "
@@ -189,6 +261,31 @@ def main(argv=None):
         body += ["", "_Widget-with-viewer timing not run (pass `--viewer` under a display)._"]
     body += [
         "",
+        "### The Moiré explorer's step: superimpose + find the ring centre",
+        "",
+        f"A random-dot stereo pair ({SIZE}×{SIZE}, d = {EXPLORER_DISPARITY:g} px), rotated "
+        f"about the image centre by {len(EXPLORER_ANGLES)} angles from 2° to 8°; median over "
+        f"the angles of the median of {repeats} runs. The core calls of a step: "
+        "`Moire.from_dots` on the cached dot images, then "
+        "`find_ring_centers(moire, 1, angle=angle)` as the explorer calls it. "
+        f"Target (issue 14): the two together ≤ {EXPLORER_TARGET_MS:.0f} ms.",
+        "",
+        table(["image", "superimpose (ms)", "find_ring_centers (ms)", "step: both (ms)",
+               f"× the {EXPLORER_TARGET_MS:.0f}-ms target", "within target"], explorer),
+    ]
+    if args.viewer:
+        body += [
+            "",
+            "The explorer widget with a shown viewer (same pair and angles): how long the "
+            "slider is held per step (the GUI thread: superimpose, the layer update, and "
+            "handing the detection to a worker thread), and how long until the ring centre "
+            "of the new angle is shown (the detection in its worker, then its layers).",
+            "",
+            table(["image", "slider held (ms)", "ring centre shown after (ms)",
+                   f"shown ≤ {EXPLORER_TARGET_MS:.0f} ms"], explorer_viewer_rows(repeats)),
+        ]
+    body += [
+        "",
         "### The Match widget's search cost, per searched rotation × pixel (128² pair)",
         "",
         table(["max shift (px)", "max rotation (deg)", "rotations × pixels", "peak memory (MB)",
@@ -199,7 +296,8 @@ def main(argv=None):
         "the estimate.",
     ]
     write_section("bench_widgets", "Live Moiré re-render in the Superimpose widget",
-                  "\n".join(body), sources=core_sources() + WIDGET_SOURCES)
+                  "\n".join(body), sources=core_sources() + WIDGET_SOURCES,
+                  headlines=headlines)
 
 
 if __name__ == "__main__":

@@ -627,13 +627,18 @@ def test_settings_json_written_is_readable_again(viewer_with, tmp_path, monkeypa
 
 
 # -- beyond: the Moiré explorer -------------------------------------------------------------
-def test_explorer_rings_follow_the_dragged_centre_and_d_stays(viewer_with, run_widget):
+def test_explorer_rings_follow_the_dragged_centre_and_d_stays(viewer_with, run_widget, qtbot):
     from napari_moire._qt.explorer import ExplorerWidget
     from napari_moire.geometry import fixed_point_from_disparity
 
     viewer = viewer_with("random_dots")
     widget = ExplorerWidget(viewer)
+
+    def shown():  # the detection runs off the GUI thread
+        qtbot.waitUntil(lambda: not widget.detecting, timeout=30000)
+
     run_widget(widget)
+    shown()
     centre = viewer.layers["rotation centre"]
     assert widget.inputs.center_points.value is centre and centre.mode == "select"
     moire = viewer.layers["Moiré (left, right)"]
@@ -641,6 +646,7 @@ def test_explorer_rings_follow_the_dragged_centre_and_d_stays(viewer_with, run_w
     for point in ([40.0, 50.0], [80.0, 90.0], [63.5, 63.5]):
         centre.data = [point]  # what dragging it does
         assert moire.metadata["napari_moire"]["center"] == point
+        shown()
         expected = fixed_point_from_disparity((0.0, 3.0), moire.metadata["napari_moire"]["angle"],
                                               point)
         np.testing.assert_allclose(found.data[0], expected, atol=1.0)
@@ -648,8 +654,55 @@ def test_explorer_rings_follow_the_dragged_centre_and_d_stays(viewer_with, run_w
         assert label.startswith("d = ") and label.endswith(" px")
         assert float(label[4:-3]) == pytest.approx(3.0, abs=0.05), label  # d stays
     widget.parameters.angle.value = 3.0  # the angle too
+    shown()
     np.testing.assert_allclose(found.data[0], fixed_point_from_disparity(
         (0.0, 3.0), 3.0, [63.5, 63.5]), atol=1.0)
+
+
+def test_explorer_slider_does_not_wait_and_a_stale_centre_never_shows(viewer_with, run_widget,
+                                                                      qtbot, monkeypatch):
+    """A detection held back: the slider moves on at once, and when the old detection
+    ends, its centre (of an older Moiré) is not shown; the newest one is."""
+    import threading
+
+    from napari_moire._qt import explorer
+    from napari_moire.geometry import fixed_point_from_disparity
+
+    viewer = viewer_with("random_dots")
+    widget = explorer.ExplorerWidget(viewer)
+    run_widget(widget)
+    qtbot.waitUntil(lambda: not widget.detecting, timeout=30000)
+    found = viewer.layers["Moiré (left, right) ring centres"]
+    shown = []
+    found.events.data.connect(lambda *_: shown.append(np.array(found.data, copy=True)))
+
+    release, calls = threading.Event(), []
+    real = explorer.find_ring_centers
+
+    def held(data, *args, **kwargs):
+        calls.append(kwargs["angle"])
+        if len(calls) == 1:
+            assert release.wait(30)  # the first request waits until the newer ones are made
+        return real(data, *args, **kwargs)
+
+    monkeypatch.setattr(explorer, "find_ring_centers", held)
+    widget.parameters.angle.value = 4.0  # its detection is held
+    qtbot.waitUntil(lambda: len(calls) == 1, timeout=5000)
+    for angle in (5.0, 7.0, 6.0):  # the slider is not held: the Moiré follows at once
+        widget.parameters.angle.value = angle
+        assert viewer.layers["Moiré (left, right)"].metadata["napari_moire"]["angle"] == angle
+    assert widget.detecting
+    release.set()
+    qtbot.waitUntil(lambda: not widget.detecting, timeout=30000)
+    assert calls == [4.0, 6.0]  # the waiting requests were replaced by the newest
+    center = [63.5, 63.5]
+    stale = fixed_point_from_disparity((0.0, 3.0), 4.0, center)
+    newest = fixed_point_from_disparity((0.0, 3.0), 6.0, center)
+    assert shown, "the newest request's centre is shown"
+    assert np.hypot(*(newest - stale)) > 10.0  # the test can tell them apart
+    for data in shown:  # (napari also reports the data it is about to replace)
+        assert np.hypot(*(data[0] - stale)) > 5.0, "a stale centre was shown"
+    np.testing.assert_allclose(shown[-1][0], newest, atol=1.0)
 
 
 # -- one serializer per result type: the widgets' tables are the results' records ----------

@@ -6,10 +6,18 @@ q* = c + (I − A⁻¹)⁻¹ δ (METHOD.md §3). Drag the ``rotation centre`` po
 angle slider: the rings move, the detected ring centre follows them, and the
 disparity it implies stays the same — the disparity is a property of the pair, the
 centre only of where it is looked at from.
+
+The detection runs in a napari ``thread_worker``, so the slider never waits for it:
+one detection at a time, the newest request waiting for it (a newer angle, centre or
+shift replaces a waiting one), and a result is shown only when it belongs to the
+newest request — never one of an older Moiré over a newer one.
 """
 
 from __future__ import annotations
 
+import time
+
+import numpy as np
 from magicgui.widgets import CheckBox
 
 from .. import find_ring_centers
@@ -36,7 +44,14 @@ class ExplorerWidget(SuperimposeWidget):
                                        "rotation is known) and show the disparity it implies")
         self.append(self.detect)
         self._centre_layer = None
+        self._detector = None  # the running detection's worker
+        self._waiting = None  # the newest request, while one runs: (ticket, moire, info)
+        self._ticket = 0  # the newest request's number
+        self._last_warning = ""
+        self._blocking = False  # run_blocking: detect in the calling thread
+        self.last_detect_ms = float("nan")
         self.inputs.center_points.changed.connect(self._watch_centre)
+        self.detect.changed.connect(self._on_detect_toggled)
 
     def run(self, *_):
         """Run; without a centre layer, first add a draggable ``rotation centre`` point."""
@@ -44,9 +59,13 @@ class ExplorerWidget(SuperimposeWidget):
         return super().run()
 
     def run_blocking(self):
-        """As :meth:`run`, in the calling thread (scripts)."""
+        """As :meth:`run`, in the calling thread (scripts), the ring centre included."""
         self._ensure_centre()
-        return super().run_blocking()
+        self._blocking = True
+        try:
+            return super().run_blocking()
+        finally:
+            self._blocking = False
 
     def _ensure_centre(self):
         if self.inputs.center_points.value is None and self.inputs.a.value is not None:
@@ -97,16 +116,93 @@ class ExplorerWidget(SuperimposeWidget):
             self._detect(layer)
         return layer
 
+    @property
+    def detecting(self) -> bool:
+        """True while the newest request's ring centre is not shown yet."""
+        return self._detector is not None
+
     def _detect(self, moire):
-        """Find the ring centre of the live Moiré layer and show it with its disparity."""
+        """Find the ring centre of the live Moiré layer off the GUI thread, then show it.
+
+        A request made while a detection runs waits for it, replacing any request
+        waiting already; a result is shown only if no request came after its own.
+        """
         if moire is None:
             return
+        self._ticket += 1
         info, _problem = moire_info(moire)
-        try:
-            rings = find_ring_centers(moire.data, 1, angle=info["angle"])
-        except ValueError as exc:
-            self.status.value = f"rings not searched: {exc}"
+        request = (self._ticket, moire, info, self.status.value, time.perf_counter())
+        if self._blocking:
+            try:
+                rings = find_ring_centers(moire.data, 1, angle=self._angle(info))
+            except (ValueError, TypeError) as exc:
+                self._on_detect_error(request, exc)
+                return
+            self._on_rings(request, rings)
             return
+        if self._detector is not None:
+            self._waiting = request
+            return
+        self._start(request)
+
+    @staticmethod
+    def _angle(info):
+        """The recorded rotation (known: only the centre is fitted), if the layer has one."""
+        return None if info is None else info["angle"]
+
+    def _on_detect_toggled(self, value):
+        if not value:  # nothing pending is shown any more
+            self._ticket += 1
+            self._waiting = None
+
+    def _start(self, request):
+        from napari.qt.threading import create_worker
+
+        _ticket, moire, info, status, _start = request
+        data = np.array(moire.data, copy=True)  # the thread's own, whatever the layer does
+        worker = create_worker(find_ring_centers, data, 1, angle=self._angle(info),
+                               _start_thread=False, _ignore_errors=True)
+        worker.returned.connect(lambda rings: self._on_rings(request, rings))
+        worker.errored.connect(lambda exc: self._on_detect_error(request, exc))
+        worker.finished.connect(lambda: self._on_detect_finished(worker))
+        self._detector = worker
+        self.status.value = f"{status} · finding the ring centre…"
+        worker.start()
+
+    def _on_detect_finished(self, worker):
+        if worker is not self._detector:
+            return
+        self._detector = None
+        request, self._waiting = self._waiting, None
+        if request is not None and not self._closed:
+            self._start(request)
+
+    def _current(self, request) -> bool:
+        """Whether `request` is the newest one and its Moiré layer is still shown."""
+        ticket, moire = request[:2]
+        return ticket == self._ticket and not self._closed and moire in self.viewer.layers
+
+    def _on_detect_error(self, request, exc):
+        if not self._current(request):
+            return
+        status = request[3]
+        if isinstance(exc, (ValueError, TypeError)):
+            message = f"rings not searched: {exc}"
+        else:
+            message = f"rings not searched: unexpected {type(exc).__name__}: {exc}"
+        self.status.value = f"{status} · {message}"
+        if message != self._last_warning:  # once, not on every slider step
+            self._last_warning = message
+            from napari.utils.notifications import show_warning
+
+            show_warning(f"napari-moire: {message}")
+
+    def _on_rings(self, request, rings):
+        """Show the ring centre of `request` (unless a newer request came)."""
+        if not self._current(request):
+            return
+        _ticket, moire, info, status, start = request
+        self._last_warning = ""
         layers = ring_center_layers(moire, rings, text=False, accumulator=False)
         rows = ring_center_records(rings, info)
         texts = [f"d = {row['disparity']:+.2f} px" if "disparity" in row
@@ -114,8 +210,9 @@ class ExplorerWidget(SuperimposeWidget):
         layers.append(label_layer(moire, f"{moire.name} ring centre labels", rings.centers,
                                   texts, "yellow"))
         add_outputs(self.viewer, layers, protect=self.input_layers())
+        self.last_detect_ms = 1000 * (time.perf_counter() - start)
         if rings.found and texts:
-            self.status.value += f" · ring centre at row {rings.centers[0][0]:.1f}, col " \
-                                 f"{rings.centers[0][1]:.1f}: {texts[0]}"
+            self.status.value = f"{status} · ring centre at row {rings.centers[0][0]:.1f}, " \
+                                f"col {rings.centers[0][1]:.1f}: {texts[0]}"
         else:
-            self.status.value += f" · {rings.reason}"
+            self.status.value = f"{status} · {rings.reason}"
