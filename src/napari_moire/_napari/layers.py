@@ -308,11 +308,32 @@ def is_output(layer) -> bool:
     return isinstance(info, dict) and bool(info.get("output", False))
 
 
+def _same_look(shapes_layer, meta) -> bool:
+    """Whether a Shapes output can take `meta`'s shapes in place: as many, of the same
+    kinds, drawn alike (edge width, colours, text size), so only their places and
+    features change."""
+    kinds = list(meta.get("shape_type", []))
+    if shapes_layer.nshapes != len(kinds) or list(shapes_layer.shape_type) != kinds:
+        return False
+    if not kinds:
+        return True
+    from napari.utils.colormaps.standardize_color import transform_color
+
+    text = meta.get("text", {})
+    face = np.asarray(meta.get("face_color", []), dtype=float).reshape(-1, 4)
+    return (np.allclose(shapes_layer.edge_width, meta.get("edge_width", 1.0))
+            and np.isclose(shapes_layer.text.size, text.get("size", shapes_layer.text.size))
+            and face.shape == shapes_layer.face_color.shape
+            and np.allclose(shapes_layer.face_color, face)
+            and np.allclose(shapes_layer.edge_color,
+                            transform_color(meta.get("edge_color", "black"))))
+
+
 def _update(layer, data, meta) -> None:
     for key in TRANSFORM:
         if key in meta:
             setattr(layer, key, meta[key])
-    if layer_kind(layer) == "points":
+    if layer_kind(layer) in ("points", "shapes"):
         layer.data = data
         if "features" in meta:
             layer.features = meta["features"]
@@ -347,7 +368,9 @@ def add_outputs(viewer, layer_tuples, protect=()) -> list:
             and layer_kind(existing) == layer_type
             and id(existing) not in protected
         ):
-            if layer_type == "shapes":  # its shapes and their types change together
+            if layer_type == "shapes" and not _same_look(existing, meta):
+                # its shapes and their types change together: a new layer (napari's
+                # removal of a layer costs a garbage collection, a few hundred ms)
                 index = viewer.layers.index(existing)
                 viewer.layers.remove(existing)
                 layer = viewer.add_shapes(data, **meta)
