@@ -630,10 +630,16 @@ def normal_votes(
             step = 1.0 / np.abs(along)
             t0 = (np.floor(u) + 0.5 - u) / along  # ... taken at the centre of that row
             n_samples = int(np.ceil(2 * half / step.min())) + 1
-            t = t0[:, None] + (np.arange(n_samples) - n_samples // 2)[None, :] * step[:, None]
+            # Sample j (from the middle one) is on row (column) floor(u) + 0.5 ± j: only
+            # the extent + 2 samples from the first that can be inside are drawn.
+            extent = np.where(major == 0, h, w)
+            first = np.where(along > 0, -np.floor(u) - 1, np.floor(u) - extent)
+            j = first.astype(np.int64)[:, None] + np.arange(max(h, w) + 2)[None, :]
+            t = t0[:, None] + j * step[:, None]
             rows = np.floor(pos[:, :1] + t * nrm[:, :1]).astype(np.int64)
             cols = np.floor(pos[:, 1:] + t * nrm[:, 1:]).astype(np.int64)
             inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+            inside &= (j >= -(n_samples // 2)) & (j < n_samples - n_samples // 2)
             acc += np.bincount((rows * w + cols)[inside], minlength=h * w)
     acc = acc.reshape(h, w)
     box = max(1, int(round(smoothing / bin_size)))
