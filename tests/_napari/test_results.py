@@ -64,3 +64,25 @@ def test_regions_give_their_own_rows_and_no_whole_image_row():
     # a region's label sits in its region: its box's left edge is inside the image
     assert all(0 <= box[:, 1].min() < pair.left.shape[1] for box, k in
                zip(labels[0], labels[1]["shape_type"], strict=True) if k == "rectangle")
+
+
+def test_a_label_layer_of_the_same_shapes_is_updated_in_place_else_made_anew():
+    from napari.components import ViewerModel
+
+    from napari_moire._napari.layers import add_outputs, label_layer
+
+    viewer, source = ViewerModel(), _source("moire", (128, 128))
+    first = add_outputs(viewer, [label_layer(source, "labels", [[20.0, 30.0]], ["d = +2.50 px"],
+                                             "yellow")])[0]
+    moved = add_outputs(viewer, [label_layer(source, "labels", [[90.0, 40.0]], ["d = -1.25 px"],
+                                             "yellow")])[0]
+    assert moved is first and len(viewer.layers) == 1  # the live explorer's case: no re-add
+    assert list(moved.text.values) == ["d = -1.25 px"]
+    assert np.allclose(moved.data[0][:, 0].mean(), 90.0)  # the box moved with its anchor
+    two = add_outputs(viewer, [label_layer(source, "labels", [[10.0, 10.0], [60.0, 60.0]],
+                                           ["a", "b"], "yellow")])[0]
+    assert two is not first and two.nshapes == 2 and list(two.text.values) == ["a", "b"]
+    recoloured = add_outputs(viewer, [label_layer(source, "labels", [[10.0, 10.0],
+                                                                     [60.0, 60.0]],
+                                                  ["a", "b"], "cyan")])[0]
+    assert recoloured is not two and np.allclose(recoloured.edge_color, [0.0, 1.0, 1.0, 1.0])
