@@ -28,3 +28,26 @@ def test_the_loops_keep_their_names_and_are_wrapped_once():
     loop = kernels("napari_moire").count_paired
     assert loop.__name__ == "count_paired"
     assert loop is kernels("napari_moire").count_paired
+
+
+def test_only_a_compilation_holds_ctrl_c(monkeypatch):
+    import numpy as np
+
+    from napari_moire import _compiled
+
+    loop = kernels("napari_moire").count_paired
+    image = np.zeros((10, 10), dtype=bool)
+    image[3, 4] = True
+    args = (image, np.array([[5, 5]]), np.array([[0, 0]]), np.array([[2, 1]]))
+    assert loop(*args).tolist() == [1]  # compiled (or loaded) now
+    calls, original = [], signal.signal
+
+    def spy(*a):
+        calls.append(a)
+        return original(*a)
+
+    monkeypatch.setattr(_compiled.signal, "signal", spy)
+    loop(*args)
+    assert calls == []  # a compiled call goes straight to numba
+    loop._compile_for_args(*args)  # where numba compiles: SIGINT held, then restored
+    assert [a[0] for a in calls] == [signal.SIGINT, signal.SIGINT]
