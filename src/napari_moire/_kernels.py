@@ -5,7 +5,24 @@ search. Integer work only, so the answers are those of the array versions."""
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a·b + c rounded once: numpy's ``x @ M.T`` of (n, 2) by (2, 2) is, through
+    OpenBLAS on a machine with FMA, ``fma(x1, M[r, 1], x0 · M[r, 0])``, bit for bit."""
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return types.float64(types.float64, types.float64, types.float64), codegen
+
+
+@njit(cache=True, nogil=True)
+def _times(x0, x1, matrix, r):
+    """Row r of ``[x0, x1] @ matrix.T`` as numpy computes it (:func:`_fma`)."""
+    return _fma(x1, matrix[r, 1], x0 * matrix[r, 0])
 
 
 @njit(cache=True, nogil=True)
@@ -137,34 +154,155 @@ def nearest_in_grid(points, starts, order, low, shape, size, probes, tol):
     `points` are binned in square cells of `size` px from `low`: ``order[starts[k]:
     starts[k + 1]]`` are the points of flat cell k of a `shape` grid.
     """
-    rows, cols = shape[0], shape[1]
-    bound = tol**2
     nearest = np.full(probes.shape[0], -1, dtype=np.int64)
     even = np.zeros(probes.shape[0], dtype=np.bool_)
     for i in range(probes.shape[0]):
-        p0, p1 = probes[i, 0], probes[i, 1]
-        if not (np.isfinite(p0) and np.isfinite(p1)):
-            continue
-        # Cells clipped in floats first: a far probe's cells may not fit an integer.
-        r_lo = int(max(np.floor((p0 - tol - low[0]) / size), 0.0))
-        r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
-        c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
-        c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
-        best = np.inf
-        for r in range(r_lo, r_hi + 1):
-            for c in range(c_lo, c_hi + 1):
-                cell = r * cols + c
-                for j in range(starts[cell], starts[cell + 1]):
-                    k = order[j]
-                    d0 = p0 - points[k, 0]
-                    d1 = p1 - points[k, 1]
-                    squared = d0 * d0 + d1 * d1
-                    if squared < bound:
-                        if squared < best:
-                            best, nearest[i], even[i] = squared, k, False
-                        elif squared == best:
-                            even[i] = True
+        nearest[i], even[i] = _nearest_one(points, starts, order, low, shape, size,
+                                           probes[i, 0], probes[i, 1], tol)
     return nearest, even
+
+
+@njit(cache=True, nogil=True)
+def _nearest_one(points, starts, order, low, shape, size, p0, p1, tol):
+    """:func:`nearest_in_grid` of the one probe (p0, p1)."""
+    rows, cols = shape[0], shape[1]
+    bound = tol**2
+    nearest, even = -1, False
+    if not (np.isfinite(p0) and np.isfinite(p1)):
+        return nearest, even
+    # Cells clipped in floats first: a far probe's cells may not fit an integer.
+    r_lo = int(max(np.floor((p0 - tol - low[0]) / size), 0.0))
+    r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
+    c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
+    c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+    best = np.inf
+    for r in range(r_lo, r_hi + 1):
+        for c in range(c_lo, c_hi + 1):
+            cell = r * cols + c
+            for j in range(starts[cell], starts[cell + 1]):
+                k = order[j]
+                d0 = p0 - points[k, 0]
+                d1 = p1 - points[k, 1]
+                squared = d0 * d0 + d1 * d1
+                if squared < bound:
+                    if squared < best:
+                        best, nearest, even = squared, k, False
+                    elif squared == best:
+                        even = True
+    return nearest, even
+
+
+@njit(cache=True, nogil=True)
+def _disparity_stencil(q0, q1, center, inverse, tol):
+    """:func:`stencil_cells` about the disparity δ = (I − A⁻¹)(q − c) of the fixed
+    point (q0, q1), A⁻¹ = `inverse` (the sums of ``rings._lattice_stencil``)."""
+    c0, c1 = q0 - center[0], q1 - center[1]
+    d0 = c0 - (inverse[0, 0] * c0 + inverse[0, 1] * c1)
+    d1 = c1 - (inverse[1, 0] * c0 + inverse[1, 1] * c1)
+    return stencil_cells(d0, d1, tol)
+
+
+@njit(cache=True, nogil=True)
+def lattice_fits(image, cells, bases, partners, sorted_cells, order, grid, center, inverse,
+                 starts, inliers, matrix, matrix_inverse, radii, tols, first):
+    """The fixed points fitted from each of `starts` for the known M = `matrix` (the
+    iterations of ``rings._fit_fields``, one per entry of `radii` and `tols`), each
+    base's partner looked up on the partners' lattice (``image``, ``cells`` of the
+    bases, ``sorted_cells`` and ``order`` as for :func:`first_partners`), ties broken
+    as on the partners' `grid` (``(low, shape, starts, order, size)``, :func:`nearest_in_grid`).
+
+    Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before). Returns
+    the fitted points, their inliers, each fit's state — 0 fitted, 1 failed (fewer than
+    6 pairs), 2 undecided at an iteration (a stencil point on the tolerance, or two
+    partners at exactly one distance: the k-d tree decides) — and that iteration, the
+    point and inliers then being those from before it.
+    """
+    low, shape, grid_starts, grid_order, size = grid
+    n = bases.shape[0]
+    fits = starts.copy()
+    inliers = inliers.copy()
+    state = np.zeros(starts.shape[0], dtype=np.int64)
+    undecided = np.zeros(starts.shape[0], dtype=np.int64)
+    near = np.empty(n, dtype=np.int64)
+    predicted = np.empty((n, 2))
+    lengths = np.empty(1, dtype=np.int64)
+    for j in range(starts.shape[0]):
+        q0, q1 = fits[j, 0], fits[j, 1]
+        for it in range(first[j], radii.shape[0]):
+            radius, tol = radii[it], tols[it]
+            m = 0
+            for i in range(n):
+                x0, x1 = bases[i, 0] - q0, bases[i, 1] - q1
+                e0, e1 = _times(x0, x1, matrix, 0), _times(x0, x1, matrix, 1)
+                if radius == np.inf or np.hypot(e0, e1) <= radius:
+                    near[m] = i
+                    predicted[m, 0], predicted[m, 1] = bases[i, 0] + e0, bases[i, 1] + e1
+                    m += 1
+            stencil, _, group = _disparity_stencil(q0, q1, center, inverse, tol)
+            if stencil.shape[0] == 0:
+                state[j], undecided[j] = 2, it
+                break
+            lengths[0] = stencil.shape[0]
+            chosen, tied = first_partners(image, cells[near[:m]], stencil.reshape(1, -1, 2),
+                                          lengths, group.reshape(1, -1), sorted_cells, order)
+            count, s0, s1 = 0, 0.0, 0.0
+            for t in range(m):
+                k = chosen[0, t]
+                if tied[0, t]:
+                    k, even = _nearest_one(partners, grid_starts, grid_order, low, shape,
+                                           size, predicted[t, 0], predicted[t, 1], tol)
+                    if even:
+                        state[j], undecided[j] = 2, it
+                        break
+                if k >= 0:
+                    b0, b1 = bases[near[t], 0], bases[near[t], 1]
+                    o0, o1 = partners[k, 0] - b0, partners[k, 1] - b1
+                    s0 += b0 - _times(o0, o1, matrix_inverse, 0)
+                    s1 += b1 - _times(o0, o1, matrix_inverse, 1)
+                    count += 1
+            if state[j] == 2:
+                break
+            if count < 6:
+                state[j] = 1
+                break
+            s0, s1 = s0 / count, s1 / count
+            moved = np.hypot(s0 - q0, s1 - q1)
+            q0, q1, inliers[j] = s0, s1, count
+            fits[j, 0], fits[j, 1] = q0, q1
+            if radius == np.inf and moved < 1e-3:
+                break
+    return fits, inliers, state, undecided
+
+
+@njit(cache=True, nogil=True)
+def lattice_evidence(image, cells, bases, center, inverse, q, matrix, tol, offsets, shifts,
+                     window, origin, low, high):
+    """The counts of ``rings._lattice_counts`` (the field about `q` and its nulls at
+    the whole-pixel `offsets`, lattice as for :func:`count_paired`) and the density
+    sums of ``rings._partner_density`` (the field's partners at the predictions and
+    those moved by each of `shifts`; all zero when the predictions are too far flung
+    to grid); no counts (empty) when a stencil point lies on the tolerance."""
+    n = bases.shape[0]
+    predicted = np.empty((n, 2))
+    for i in range(n):
+        x0, x1 = bases[i, 0] - q[0], bases[i, 1] - q[1]
+        predicted[i, 0] = bases[i, 0] + _times(x0, x1, matrix, 0)
+        predicted[i, 1] = bases[i, 1] + _times(x0, x1, matrix, 1)
+    stencil, _, _ = _disparity_stencil(q[0], q[1], center, inverse, tol)
+    all_shifts = np.zeros((shifts.shape[0] + 1, 2))
+    all_shifts[1:] = shifts
+    if stencil.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(all_shifts.shape[0], dtype=np.int64)
+    counts = count_paired(image, cells, offsets, stencil)
+    span = 1.0
+    for r in range(2):
+        least, most = predicted[:, r].min(), predicted[:, r].max()
+        lo = int(np.floor(min(min(low[r], least), least + shifts[:, r].min()))) - 1
+        hi = int(np.ceil(max(max(high[r], most), most + shifts[:, r].max()))) + 2
+        span *= float(hi - lo)
+    if span > 2.0**26:
+        return counts, np.zeros(all_shifts.shape[0], dtype=np.int64)
+    return counts, window_sums(window, origin, predicted, all_shifts)
 
 
 @njit(cache=True, nogil=True)

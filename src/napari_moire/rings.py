@@ -436,21 +436,26 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     the groups of equal distances (within 1e-9) they fall in; None when the pairing
     has no lattice, the field is not its rotation (to 1e-12), or a lattice point lies
     within 1e-9 px of `tol`."""
-    lattice = pairing.lattice
-    if lattice is None:
+    if not _is_lattice_rotation(pairing, matrix):
         return None
-    rotation, c, inverse = lattice[2:]
+    c, inverse = pairing.lattice[3:]
     # In Python floats: the same sums as the arrays', without numpy's per-call cost.
-    (m00, m01), (m10, m11) = np.asarray(matrix, dtype=np.float64).tolist()
-    (r00, r01), (r10, r11) = rotation
-    if not all(abs(x) <= 1e-12 for x in (m00 + 1.0 - r00, m01 + 0.0 - r01, m10 + 0.0 - r10,
-                                          m11 + 1.0 - r11)):
-        return None
     q0, q1 = float(center[0]) - c[0], float(center[1]) - c[1]
     d0 = q0 - (inverse[0][0] * q0 + inverse[0][1] * q1)
     d1 = q1 - (inverse[1][0] * q0 + inverse[1][1] * q1)
     m, dist, group = kernels(__package__).stencil_cells(d0, d1, float(tol))
     return (m, dist, group) if len(m) else None
+
+
+def _is_lattice_rotation(pairing: DotPairing, matrix) -> bool:
+    """Whether the pairing has a :attr:`~DotPairing.lattice` and M = `matrix` is its
+    rotation's A − I (to 1e-12)."""
+    if pairing.lattice is None:
+        return False
+    (m00, m01), (m10, m11) = np.asarray(matrix, dtype=np.float64).tolist()
+    (r00, r01), (r10, r11) = pairing.lattice[2]
+    return all(abs(x) <= 1e-12 for x in (m00 + 1.0 - r00, m01 + 0.0 - r01, m10 + 0.0 - r10,
+                                         m11 + 1.0 - r11))
 
 
 #: The field's own offset (0, 0) and the nulls', as whole pixels.
@@ -627,8 +632,68 @@ def fit_rotation_fields(pairing: DotPairing, centers, matrix, iterations: int = 
 def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach: float,
                 iterations: int) -> list:
     """The fits of :func:`fit_rotation_field` (without evidence) from each of `centers`
-    and `matrices`, their partner searches together in each iteration: in one lookup on
-    the partners' lattice where that gives the tree's answer (bool inputs), else in one
+    and `matrices`: all in one compiled pass on the partners' lattice where that gives
+    the tree's answer (bool inputs, one known rotation), else with their partner
+    searches together in each iteration (:func:`_searched_fits`)."""
+    schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)] + \
+        [(np.inf, pairing.tolerance)] * iterations
+    fits = [None] * len(centers)
+    if not fit_matrix:
+        fits = _lattice_fits(pairing, centers, matrices, schedule)
+    left = [k for k, fit in enumerate(fits) if fit is None]
+    if left:
+        searched = _searched_fits(pairing, [centers[k] for k in left],
+                                  [matrices[k] for k in left], fit_matrix, schedule)
+        for k, fit in zip(left, searched, strict=True):
+            fits[k] = fit
+    return fits
+
+
+def _lattice_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
+    """The fits of :func:`_searched_fits` for a known rotation by the compiled loop
+    ``lattice_fits``: the same lookups on the partners' lattice, their ties broken on
+    the partners' grid; an iteration that the k-d tree must decide (two partners at
+    exactly one distance, as from a whole-pixel start) is made by
+    :func:`_searched_fits`, and the loop goes on from there. All None without a
+    lattice, a grid, or one rotation that is the lattice's."""
+    index = pairing.lattice_index
+    matrix = np.asarray(matrices[0], dtype=np.float64) if len(matrices) else None
+    if index is None or not pairing.on_grid or not _is_lattice_rotation(pairing, matrix) or \
+            any(mat is not matrices[0] and not np.array_equal(mat, matrix) for mat in matrices):
+        return [None] * len(centers)
+    lattice = pairing.lattice
+    radii, tols = np.array(schedule, dtype=np.float64).T.copy()
+    fixed = (lattice[0], pairing.base_cells, pairing.bases, pairing.partners, *index,
+             (*pairing.grid, GRID_CELL), np.array(lattice[3]), np.array(lattice[4]))
+    inverse = np.linalg.inv(matrix)
+    points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
+    inliers = np.zeros(len(points), dtype=np.int64)
+    first = np.zeros(len(points), dtype=np.int64)
+    state = np.zeros(len(points), dtype=np.int64)
+    todo = np.arange(len(points))
+    while len(todo):
+        q, count, code, at = kernels(__package__).lattice_fits(
+            *fixed, points[todo], inliers[todo], matrix, inverse, radii, tols, first[todo])
+        points[todo], inliers[todo], state[todo] = q, count, code
+        resume = []
+        for j, it in zip(todo[code == 2].tolist(), at[code == 2].tolist(), strict=True):
+            (step,) = _searched_fits(pairing, [points[j]], [matrix], False, schedule[it:it + 1])
+            moved = float(np.hypot(*(step.center - points[j])))
+            points[j], inliers[j], state[j] = step.center, step.inliers, 0 if step.inliers else 1
+            if step.inliers and it + 1 < len(schedule) and \
+                    not (schedule[it][0] == np.inf and moved < 1e-3):
+                first[j] = it + 1
+                resume.append(j)
+        todo = np.array(resume, dtype=np.int64)
+    return [RotationFit(q.copy(), matrix.copy(), 0 if code else int(count))
+            for q, count, code in zip(points, inliers.tolist(), state.tolist(), strict=True)]
+
+
+def _searched_fits(pairing: DotPairing, centers, matrices, fit_matrix: bool,
+                   schedule) -> list:
+    """The fits of :func:`_fit_fields` over the iterations of `schedule` (``(radius,
+    tol)``), their partner searches together in each iteration: in one lookup on the
+    partners' lattice where that gives the tree's answer (bool inputs), else in one
     :meth:`DotPairing.find` (the partners' grid, or the tree within one image)."""
     pts = pairing.bases
     qs = [np.asarray(c, dtype=np.float64).copy() for c in centers]
@@ -637,8 +702,7 @@ def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach:
     inliers = [0] * len(qs)
     failed = [False] * len(qs)
     active = list(range(len(qs)))
-    schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)]
-    for radius, tol in schedule + [(np.inf, pairing.tolerance)] * iterations:
+    for radius, tol in schedule:
         if not active:
             break
         near, predicted = {}, {}
