@@ -12,7 +12,7 @@ from napari_moire.rings import (
     DENSITY_WINDOW,
     NULL_OFFSETS,
     _count_partners,
-    _lattice_counts,
+    _lattice_evidence,
     _partner_density,
     _whole_pixel_offsets,
     known_apart,
@@ -66,12 +66,20 @@ def test_offset_votes_half_pixel_offsets_round_as_numpy():
 
 def fields(pairing, center, matrix):
     predicted = pairing.bases + (pairing.bases - center) @ matrix.T
-    shifts = -NULL_OFFSETS @ (matrix + np.eye(2)).T
-    return predicted[None] + np.vstack([[0.0, 0.0], shifts])[:, None]
+    return predicted[None] + np.vstack([[0.0, 0.0], null_shifts(matrix)])[:, None]
+
+
+def null_shifts(matrix):
+    return -NULL_OFFSETS @ (matrix + np.eye(2)).T
+
+
+def _lattice_counts(pairing, center, matrix, tol):
+    evidence = _lattice_evidence(pairing, center, matrix, tol, null_shifts(matrix))
+    return None if evidence is None else evidence[0]
 
 
 @pytest.mark.parametrize("angle", [5.0, -30.0, 90.0])
-def test_lattice_counts_equal_the_tree_counts(angle):
+def test_lattice_evidence_equals_the_tree_counts_and_the_density(angle):
     rng = np.random.default_rng(int(angle) + 100)
     left, right = dots(rng, 400), dots(rng, 400)
     center = np.array([31.5, 40.0])
@@ -82,9 +90,12 @@ def test_lattice_counts_equal_the_tree_counts(angle):
         assert lattice is not None
         np.testing.assert_array_equal(lattice, _count_partners(pairing, fields(pairing, q, matrix),
                                                                1.5))
+        density = _lattice_evidence(pairing, q, matrix, 1.5, null_shifts(matrix))[1]
+        assert density == _partner_density(pairing, fields(pairing, q, matrix)[0],
+                                           null_shifts(matrix))
 
 
-def test_lattice_counts_only_for_whole_pixels_and_the_pairing_rotation():
+def test_lattice_evidence_only_for_whole_pixels_and_the_pairing_rotation():
     rng = np.random.default_rng(7)
     center, matrix = np.array([30.0, 30.0]), rotation_matrix(5.0) - np.eye(2)
     q = np.array([10.0, 20.0])

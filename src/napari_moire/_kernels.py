@@ -204,18 +204,22 @@ def _disparity_stencil(q0, q1, center, inverse, tol):
 
 @njit(cache=True, nogil=True)
 def lattice_fits(image, cells, bases, partners, sorted_cells, order, grid, center, inverse,
-                 starts, inliers, matrix, matrix_inverse, radii, tols, first):
+                 starts, inliers, matrix, matrix_inverse, radii, tols, first, answers, given):
     """The fixed points fitted from each of `starts` for the known M = `matrix` (the
     iterations of ``rings._fit_fields``, one per entry of `radii` and `tols`), each
     base's partner looked up on the partners' lattice (``image``, ``cells`` of the
     bases, ``sorted_cells`` and ``order`` as for :func:`first_partners`), ties broken
-    as on the partners' `grid` (``(low, shape, starts, order, size)``, :func:`nearest_in_grid`).
+    as on the partners' `grid` (``(low, shape, starts, order, size)``,
+    :func:`nearest_in_grid`).
 
-    Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before). Returns
-    the fitted points, their inliers, each fit's state — 0 fitted, 1 failed (fewer than
-    6 pairs), 2 undecided at an iteration (a stencil point on the tolerance, or two
-    partners at exactly one distance: the k-d tree decides) — and that iteration, the
-    point and inliers then being those from before it.
+    Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before), where the
+    partners of its bases with two at exactly one distance are ``answers[given[j, 0]:
+    given[j, 1]]`` in the order of the bases (the k-d tree's; none given at later
+    iterations). Returns the fitted points, their inliers, each fit's state — 0
+    fitted, 1 failed (fewer than 6 pairs), 2 waiting for the tree's answers for the
+    bases marked in ``ties[j]``, 3 a stencil point on the tolerance (left to
+    Python) — and the iteration of a state 2 or 3, the point and inliers then being
+    those from before it.
     """
     low, shape, grid_starts, grid_order, size = grid
     n = bases.shape[0]
@@ -223,6 +227,7 @@ def lattice_fits(image, cells, bases, partners, sorted_cells, order, grid, cente
     inliers = inliers.copy()
     state = np.zeros(starts.shape[0], dtype=np.int64)
     undecided = np.zeros(starts.shape[0], dtype=np.int64)
+    ties = np.zeros((starts.shape[0], n), dtype=np.bool_)
     near = np.empty(n, dtype=np.int64)
     predicted = np.empty((n, 2))
     lengths = np.empty(1, dtype=np.int64)
@@ -240,11 +245,12 @@ def lattice_fits(image, cells, bases, partners, sorted_cells, order, grid, cente
                     m += 1
             stencil, _, group = _disparity_stencil(q0, q1, center, inverse, tol)
             if stencil.shape[0] == 0:
-                state[j], undecided[j] = 2, it
+                state[j], undecided[j] = 3, it
                 break
             lengths[0] = stencil.shape[0]
             chosen, tied = first_partners(image, cells[near[:m]], stencil.reshape(1, -1, 2),
                                           lengths, group.reshape(1, -1), sorted_cells, order)
+            answered = given[j, 0] if it == first[j] else given[j, 1]
             count, s0, s1 = 0, 0.0, 0.0
             for t in range(m):
                 k = chosen[0, t]
@@ -252,8 +258,12 @@ def lattice_fits(image, cells, bases, partners, sorted_cells, order, grid, cente
                     k, even = _nearest_one(partners, grid_starts, grid_order, low, shape,
                                            size, predicted[t, 0], predicted[t, 1], tol)
                     if even:
-                        state[j], undecided[j] = 2, it
-                        break
+                        if answered < given[j, 1]:
+                            k = answers[answered]
+                            answered += 1
+                        else:
+                            state[j], undecided[j] = 2, it
+                            ties[j, near[t]] = True
                 if k >= 0:
                     b0, b1 = bases[near[t], 0], bases[near[t], 1]
                     o0, o1 = partners[k, 0] - b0, partners[k, 1] - b1
@@ -271,7 +281,7 @@ def lattice_fits(image, cells, bases, partners, sorted_cells, order, grid, cente
             fits[j, 0], fits[j, 1] = q0, q1
             if radius == np.inf and moved < 1e-3:
                 break
-    return fits, inliers, state, undecided
+    return fits, inliers, state, undecided, ties
 
 
 @njit(cache=True, nogil=True)

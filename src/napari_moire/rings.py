@@ -366,6 +366,13 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
     if len(bases) == 0 or len(pairing.partners) == 0:
         return RingEvidence.none(len(bases))
     matrix = np.asarray(matrix, dtype=np.float64)
+    # A field with disparity δ + k predicts A(p − δ − k − c) + c: the predictions move by −A k.
+    shifts = -NULL_OFFSETS @ (matrix + np.eye(2)).T
+    on_lattice = _lattice_evidence(pairing, center, matrix, tol, shifts)
+    if on_lattice is not None:
+        counts, (at_field, at_nulls) = on_lattice
+        return _evidence(int(counts[0]), float(counts[1:].mean()), at_field, at_nulls,
+                         len(bases))
     displacement = (bases - np.asarray(center, dtype=np.float64)) @ matrix.T
     if pairing.base_index is not None:
         # Within one image a dot moved by less than MIN_DISPLACEMENT lands on its own
@@ -377,12 +384,8 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
         if len(bases) == 0:
             return RingEvidence.none()
     predicted = bases + displacement
-    # A field with disparity δ + k predicts A(p − δ − k − c) + c: the predictions move by −A k.
-    shifts = -NULL_OFFSETS @ (matrix + np.eye(2)).T
-    counts = _lattice_counts(pairing, center, matrix, tol)
-    if counts is None:
-        counts = _count_partners(pairing,
-                                 predicted[None] + np.vstack([[0.0, 0.0], shifts])[:, None], tol)
+    counts = _count_partners(pairing,
+                             predicted[None] + np.vstack([[0.0, 0.0], shifts])[:, None], tol)
     chance = float(counts[1:].mean())
     if pairing.base_index is not None:
         # Dots chained along a circle about q pair with their neighbours under any
@@ -390,12 +393,19 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
         scales = np.asarray(NULL_SCALES, dtype=np.float64)[:, None, None]
         chance = max(chance, float(np.mean(_count_partners(pairing, bases + scales * displacement,
                                                            tol))))
+    return _evidence(int(counts[0]), chance, *_partner_density(pairing, predicted, shifts),
+                     len(bases))
+
+
+def _evidence(support: int, chance: float, at_field: float, at_nulls: float,
+              bases: int) -> RingEvidence:
+    """The evidence of a field with `support` and the nulls' `chance`, given the partners'
+    density at the field's predictions and at the nulls' (:func:`_partner_density`)."""
     # The offsets move predictions off a small textured patch onto empty background;
     # scale their count by how much denser the partners are where the field predicts.
-    at_field, at_nulls = _partner_density(pairing, predicted, shifts)
     if at_nulls > 0:
         chance = max(chance, chance * at_field / at_nulls)
-    return RingEvidence(int(counts[0]), chance, float(np.sqrt(max(chance, 1.0))), len(bases))
+    return RingEvidence(support, chance, float(np.sqrt(max(chance, 1.0))), bases)
 
 
 #: Side (px) of the window over which the partners' local density is measured.
@@ -412,22 +422,31 @@ def _count_partners(pairing: DotPairing, probes: np.ndarray, tol: float) -> np.n
     return ok.reshape(fields, n).sum(axis=1).astype(np.float64)
 
 
-def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
-    """The counts of :func:`_count_partners` for the field and its nulls by lookups in
-    the partners' pixel lattice; None when the pairing has none, the field is not
-    its rotation (to 1e-12), or a lattice point lies within 1e-9 px of the tolerance.
+def _lattice_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
+    """The counts of :func:`_count_partners` for the field and its nulls, and the
+    densities of :func:`_partner_density`, by the compiled loop ``lattice_evidence``
+    (lookups in the partners' pixel lattice); None when the pairing has none, the field
+    is not its rotation (to 1e-12), or a lattice point lies within 1e-9 px of the
+    tolerance.
 
     Rotated back by A⁻¹, a base p has its partner r where ``|p − k − r − δ| <= tol``,
     δ = (I − A⁻¹)(q − c) the field's disparity and k the null's offset: with p, k
     and r on whole pixels, the partner offsets m = p − k − r that qualify are the
     few lattice points within `tol` of δ, the same for every base and every null.
     """
-    stencil = _lattice_stencil(pairing, center, matrix, tol)
-    if stencil is None:
+    if not _is_lattice_rotation(pairing, matrix):
         return None
-    counts = kernels(__package__).count_paired(pairing.lattice[0], pairing.base_cells,
-                                               _FIELD_AND_NULLS, stencil[0])
-    return counts.astype(np.float64)
+    lattice = pairing.lattice
+    window, origin = pairing.window_counts
+    counts, sums = kernels(__package__).lattice_evidence(
+        lattice[0], pairing.base_cells, pairing.bases, np.array(lattice[3]),
+        np.array(lattice[4]), np.asarray(center, dtype=np.float64), matrix, float(tol),
+        _FIELD_AND_NULLS, shifts, window, origin.astype(np.float64), *pairing.extent)
+    if not len(counts):
+        return None
+    cells = DENSITY_WINDOW**2
+    return counts.astype(np.float64), (float(sums[0]) / cells,
+                                       float(sums[1:].sum()) / cells / len(shifts))
 
 
 def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
@@ -652,10 +671,10 @@ def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach:
 def _lattice_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     """The fits of :func:`_searched_fits` for a known rotation by the compiled loop
     ``lattice_fits``: the same lookups on the partners' lattice, their ties broken on
-    the partners' grid; an iteration that the k-d tree must decide (two partners at
-    exactly one distance, as from a whole-pixel start) is made by
-    :func:`_searched_fits`, and the loop goes on from there. All None without a
-    lattice, a grid, or one rotation that is the lattice's."""
+    the partners' grid, or by the k-d tree where two partners lie at exactly one
+    distance (as from a whole-pixel start), an iteration with a stencil point on the
+    tolerance by :func:`_searched_fits`; the loop goes on from there. All None without
+    a lattice, a grid, or one rotation that is the lattice's."""
     index = pairing.lattice_index
     matrix = np.asarray(matrices[0], dtype=np.float64) if len(matrices) else None
     if index is None or not pairing.on_grid or not _is_lattice_rotation(pairing, matrix) or \
@@ -670,21 +689,37 @@ def _lattice_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     inliers = np.zeros(len(points), dtype=np.int64)
     first = np.zeros(len(points), dtype=np.int64)
     state = np.zeros(len(points), dtype=np.int64)
-    todo = np.arange(len(points))
+    todo, answers, given = np.arange(len(points)), np.zeros(0, dtype=np.int64), None
     while len(todo):
-        q, count, code, at = kernels(__package__).lattice_fits(
-            *fixed, points[todo], inliers[todo], matrix, inverse, radii, tols, first[todo])
+        given = np.zeros((len(todo), 2), dtype=np.int64) if given is None else given
+        q, count, code, at, ties = kernels(__package__).lattice_fits(
+            *fixed, points[todo], inliers[todo], matrix, inverse, radii, tols, first[todo],
+            answers, given)
         points[todo], inliers[todo], state[todo] = q, count, code
-        resume = []
-        for j, it in zip(todo[code == 2].tolist(), at[code == 2].tolist(), strict=True):
+        resume, found, ends = [], [], []
+        for row, j, it in zip(np.flatnonzero(code >= 2).tolist(), todo[code >= 2].tolist(),
+                              at[code >= 2].tolist(), strict=True):
+            first[j] = it
+            if code[row] == 2:  # the tree's answers, as DotPairing.find gives them
+                pts = pairing.bases[ties[row]]
+                near, nearest = pairing.search_tree.query(
+                    pts + (pts - points[j]) @ matrix.T, distance_upper_bound=tols[it])
+                found.append(np.where(np.isfinite(near), nearest, -1))
+                ends.append(sum(map(len, found)))
+                resume.append(j)
+                continue
             (step,) = _searched_fits(pairing, [points[j]], [matrix], False, schedule[it:it + 1])
             moved = float(np.hypot(*(step.center - points[j])))
             points[j], inliers[j], state[j] = step.center, step.inliers, 0 if step.inliers else 1
             if step.inliers and it + 1 < len(schedule) and \
                     not (schedule[it][0] == np.inf and moved < 1e-3):
                 first[j] = it + 1
+                found.append(np.zeros(0, dtype=np.int64))
+                ends.append(sum(map(len, found)))
                 resume.append(j)
         todo = np.array(resume, dtype=np.int64)
+        answers = np.concatenate(found) if found else np.zeros(0, dtype=np.int64)
+        given = np.array([[0, *ends[:-1]], ends], dtype=np.int64).T.copy() if ends else None
     return [RotationFit(q.copy(), matrix.copy(), 0 if code else int(count))
             for q, count, code in zip(points, inliers.tolist(), state.tolist(), strict=True)]
 
