@@ -13,7 +13,9 @@ from napari_moire.rings import (
     NULL_OFFSETS,
     _count_partners,
     _lattice_evidence,
+    _lattice_fits,
     _partner_density,
+    _searched_fits,
     _whole_pixel_offsets,
     known_apart,
     offset_votes,
@@ -110,6 +112,30 @@ def test_lattice_evidence_only_for_whole_pixels_and_the_pairing_rotation():
     a = rotation_matrix(5.0)
     edge = c + np.linalg.solve(np.eye(2) - np.linalg.inv(a), np.array([1.5, 0.0]))
     assert _lattice_counts(whole, edge, matrix, 1.5) is None
+
+
+@pytest.mark.parametrize("reach", [np.inf, 12.0])
+def test_compiled_lattice_fits_equal_the_searched_fits_bit_for_bit(reach):
+    # Whole-pixel starts put partners at exactly one distance (the tree decides), half
+    # pixels put stencil points on the tolerance (a Python iteration), others neither.
+    rng = np.random.default_rng(int(reach) if np.isfinite(reach) else 3)
+    from napari_moire.geometry import fixed_point_from_disparity
+    from napari_moire.synthetic import random_dot_stereo_pair
+
+    for n, angle in ((64, 5.0), (128, -20.0)):
+        left, right = random_dot_stereo_pair((n, n), 2.5, seed=n)
+        center = np.array([n / 2 - 0.5, n / 2 - 0.5])
+        pairing = known_apart(np.argwhere(left), np.argwhere(right), angle, center)
+        matrix = rotation_matrix(angle) - np.eye(2)
+        starts = [fixed_point_from_disparity(np.array([r, c]) + extra, angle, center)
+                  for r, c in rng.integers(-4, 5, (8, 2))
+                  for extra in (0.0, np.array([0.0, 0.5]), rng.random())]
+        schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)] + [(np.inf, 1.5)] * 8
+        compiled = _lattice_fits(pairing, starts, [matrix] * len(starts), schedule)
+        searched = _searched_fits(pairing, starts, [matrix] * len(starts), False, schedule)
+        assert [f.inliers for f in compiled] == [f.inliers for f in searched]
+        assert all(np.array_equal(a.center, b.center) for a, b in zip(compiled, searched,
+                                                                      strict=True))
 
 
 def test_partner_density_is_the_mean_of_the_window_counts():
