@@ -195,3 +195,20 @@ def test_partners_spread_along_one_line_are_searched_by_the_tree_not_a_huge_grid
     ok, partner = pairing.find(bases, 1.5)
     np.testing.assert_array_equal(ok, [True, False])
     np.testing.assert_array_equal(partner[0], [0.0, 0.0])
+
+
+@pytest.mark.parametrize("shape", [(40, 50), (400, 500)])
+def test_count_paired_searched_or_dilated_counts_every_base(shape):
+    # The small image is dilated by the stencil first, the large one searched per base.
+    from napari_moire._compiled import kernels
+
+    compiled = kernels("napari_moire")
+    rng = np.random.default_rng(shape[0])
+    image = rng.random(shape) < 0.05
+    cells = rng.integers(-8, 60, (300, 2))
+    offsets = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
+    stencil = compiled.stencil_cells(0.3, -1.2, 1.5)[0]
+    want = [sum(any(0 <= r - o0 - s0 < shape[0] and 0 <= c - o1 - s1 < shape[1]
+                    and image[r - o0 - s0, c - o1 - s1] for s0, s1 in stencil)
+                for r, c in cells) for o0, o1 in offsets]
+    assert compiled.count_paired(image, cells, offsets, stencil).tolist() == want

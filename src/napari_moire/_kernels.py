@@ -68,7 +68,12 @@ def first_partners(image, cells, stencils, lengths, groups, sorted_cells, order)
 @njit(cache=True, nogil=True)
 def count_paired(image, cells, offsets, stencil):
     """For each offset k, the base cells i with a held cell among
-    ``cells[i] − offsets[k] − stencil[s]`` in the bool `image` (none beyond it)."""
+    ``cells[i] − offsets[k] − stencil[s]`` in the bool `image` (none beyond it).
+
+    Where the image is small against the lookups, it is dilated by the stencil first
+    (:func:`_count_dilated`): one lookup per base and offset instead of a search."""
+    if image.size <= DILATE_BELOW * cells.shape[0] * offsets.shape[0]:
+        return _count_dilated(image, cells, offsets, stencil)
     rows, cols = image.shape
     flat_image = image.ravel()
     fields, size = offsets.shape[0], stencil.shape[0]
@@ -95,6 +100,50 @@ def count_paired(image, cells, offsets, stencil):
                 if held:
                     counts[k] += 1
                     break
+    return counts
+
+
+#: Image cells per lookup (base × offset) below which :func:`count_paired` dilates the
+#: image: a dilated cell costs a few byte operations per stencil cell, vectorised, a
+#: search up to a stencil's length of unpredictable branches.
+DILATE_BELOW = 12
+
+
+@njit(cache=True, nogil=True)
+def _count_dilated(image, cells, offsets, stencil):
+    """:func:`count_paired` by a lookup in the image dilated by `stencil`:
+    ``held[r, c]`` says whether any ``image[r − stencil[s]]`` holds, over the cells
+    (r, c) that some stencil cell maps into the image."""
+    rows, cols = image.shape
+    low0, high0 = stencil[:, 0].min(), stencil[:, 0].max()
+    low1, high1 = stencil[:, 1].min(), stencil[:, 1].max()
+    held = np.zeros((rows + high0 - low0, cols + high1 - low1), dtype=np.uint8)
+    source = image.view(np.uint8)  # bytes: the row loop below vectorises
+    for s in range(stencil.shape[0]):
+        # image[i, j] is held[r, c] for r = i + stencil[s, 0], c = j + stencil[s, 1]
+        shift0, shift1 = stencil[s, 0] - low0, stencil[s, 1] - low1
+        for i in range(rows):
+            into, row = held[i + shift0, shift1:shift1 + cols], source[i]
+            for j in range(cols):
+                into[j] |= row[j]
+    # Counted without branches (held is 0 or 1): their outcomes are chance, mispredicted.
+    height, width = held.shape
+    flat_held, fields = held.ravel(), offsets.shape[0]
+    flat_offsets = offsets[:, 0] * width + offsets[:, 1]
+    lo0, hi0 = offsets[:, 0].min(), offsets[:, 0].max()
+    lo1, hi1 = offsets[:, 1].min(), offsets[:, 1].max()
+    counts = np.zeros(fields, dtype=np.int64)
+    for i in range(cells.shape[0]):
+        r0, c0 = cells[i, 0] - low0, cells[i, 1] - low1
+        if r0 - hi0 >= 0 and r0 - lo0 < height and c0 - hi1 >= 0 and c0 - lo1 < width:
+            at = r0 * width + c0
+            for k in range(fields):
+                counts[k] += flat_held[at - flat_offsets[k]]
+        else:
+            for k in range(fields):
+                r, c = r0 - offsets[k, 0], c0 - offsets[k, 1]
+                if 0 <= r < height and 0 <= c < width:
+                    counts[k] += flat_held[r * width + c]
     return counts
 
 
@@ -193,6 +242,27 @@ def _nearest_one(points, starts, order, low, shape, size, p0, p1, tol):
 
 
 @njit(cache=True, nogil=True)
+def _first_held(flat_image, rows, cols, r0, c0, stencil, group):
+    """The flat cell of :func:`first_partners`' choice for the base cell (r0, c0) and one
+    `stencil` (−1: none), and whether another held cell ties with it."""
+    length = stencil.shape[0]
+    first, held = -1, -1
+    for s in range(length):
+        r = r0 - stencil[s, 0]
+        c = c0 - stencil[s, 1]
+        if 0 <= r < rows and 0 <= c < cols and flat_image[r * cols + c]:
+            if first < 0:
+                first, held = s, r * cols + c
+            elif group[s] == group[first]:
+                return held, True
+            else:
+                break
+        elif first >= 0 and group[s] != group[first]:
+            break
+    return held, False
+
+
+@njit(cache=True, nogil=True)
 def _disparity_stencil(q0, q1, center, inverse, tol):
     """:func:`stencil_cells` about the disparity δ = (I − A⁻¹)(q − c) of the fixed
     point (q0, q1), A⁻¹ = `inverse` (the sums of ``rings._lattice_stencil``)."""
@@ -203,14 +273,14 @@ def _disparity_stencil(q0, q1, center, inverse, tol):
 
 
 @njit(cache=True, nogil=True)
-def lattice_fits(image, cells, bases, partners, sorted_cells, order, grid, center, inverse,
+def lattice_fits(image, origin, cells, bases, partners, grid, rotation, center, inverse,
                  starts, inliers, matrix, matrix_inverse, radii, tols, first, answers, given):
     """The fixed points fitted from each of `starts` for the known M = `matrix` (the
     iterations of ``rings._fit_fields``, one per entry of `radii` and `tols`), each
-    base's partner looked up on the partners' lattice (``image``, ``cells`` of the
-    bases, ``sorted_cells`` and ``order`` as for :func:`first_partners`), ties broken
-    as on the partners' `grid` (``(low, shape, starts, order, size)``,
-    :func:`nearest_in_grid`).
+    base's partner looked up on the partners' lattice (``image`` from `origin`, the
+    bases' `cells` on it, as for :func:`first_partners`; the partner at a cell is the
+    unrotated dot there rotated by `rotation` about `center`), ties broken as on the
+    partners' `grid` (``(low, shape, starts, order, size)``, :func:`nearest_in_grid`).
 
     Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before), where the
     partners of its bases with two at exactly one distance are ``answers[given[j, 0]:
@@ -222,6 +292,8 @@ def lattice_fits(image, cells, bases, partners, sorted_cells, order, grid, cente
     those from before it.
     """
     low, shape, grid_starts, grid_order, size = grid
+    rows, cols = image.shape
+    flat_image = image.ravel()
     n = bases.shape[0]
     fits = starts.copy()
     inliers = inliers.copy()
@@ -230,7 +302,6 @@ def lattice_fits(image, cells, bases, partners, sorted_cells, order, grid, cente
     ties = np.zeros((starts.shape[0], n), dtype=np.bool_)
     near = np.empty(n, dtype=np.int64)
     predicted = np.empty((n, 2))
-    lengths = np.empty(1, dtype=np.int64)
     for j in range(starts.shape[0]):
         q0, q1 = fits[j, 0], fits[j, 1]
         for it in range(first[j], radii.shape[0]):
@@ -247,14 +318,12 @@ def lattice_fits(image, cells, bases, partners, sorted_cells, order, grid, cente
             if stencil.shape[0] == 0:
                 state[j], undecided[j] = 3, it
                 break
-            lengths[0] = stencil.shape[0]
-            chosen, tied = first_partners(image, cells[near[:m]], stencil.reshape(1, -1, 2),
-                                          lengths, group.reshape(1, -1), sorted_cells, order)
             answered = given[j, 0] if it == first[j] else given[j, 1]
             count, s0, s1 = 0, 0.0, 0.0
             for t in range(m):
-                k = chosen[0, t]
-                if tied[0, t]:
+                held, tied = _first_held(flat_image, rows, cols, cells[near[t], 0],
+                                         cells[near[t], 1], stencil, group)
+                if tied:
                     k, even = _nearest_one(partners, grid_starts, grid_order, low, shape,
                                            size, predicted[t, 0], predicted[t, 1], tol)
                     if even:
@@ -264,9 +333,19 @@ def lattice_fits(image, cells, bases, partners, sorted_cells, order, grid, cente
                         else:
                             state[j], undecided[j] = 2, it
                             ties[j, near[t]] = True
+                    if k >= 0:
+                        p0, p1 = partners[k, 0], partners[k, 1]
+                elif held >= 0:  # the partner's rotated position, as known_apart computes it
+                    x0 = held // cols + origin[0] - center[0]
+                    x1 = held % cols + origin[1] - center[1]
+                    k = 0
+                    p0 = _times(x0, x1, rotation, 0) + center[0]
+                    p1 = _times(x0, x1, rotation, 1) + center[1]
+                else:
+                    k = -1
                 if k >= 0:
                     b0, b1 = bases[near[t], 0], bases[near[t], 1]
-                    o0, o1 = partners[k, 0] - b0, partners[k, 1] - b1
+                    o0, o1 = p0 - b0, p1 - b1
                     s0 += b0 - _times(o0, o1, matrix_inverse, 0)
                     s1 += b1 - _times(o0, o1, matrix_inverse, 1)
                     count += 1

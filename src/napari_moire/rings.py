@@ -682,8 +682,9 @@ def _lattice_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
         return [None] * len(centers)
     lattice = pairing.lattice
     radii, tols = np.array(schedule, dtype=np.float64).T.copy()
-    fixed = (lattice[0], pairing.base_cells, pairing.bases, pairing.partners, *index,
-             (*pairing.grid, GRID_CELL), np.array(lattice[3]), np.array(lattice[4]))
+    fixed = (lattice[0], lattice[1].astype(np.float64), pairing.base_cells, pairing.bases,
+             pairing.partners, (*pairing.grid, GRID_CELL), np.array(lattice[2]),
+             np.array(lattice[3]), np.array(lattice[4]))
     inverse = np.linalg.inv(matrix)
     points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
     inliers = np.zeros(len(points), dtype=np.int64)
