@@ -19,7 +19,16 @@ def _fma(typingctx, a, b, c):
     return types.float64(types.float64, types.float64, types.float64), codegen
 
 
-@njit(cache=True, nogil=True)
+@intrinsic
+def _trailing_zeros(typingctx, x):
+    """The index of the lowest set bit of the int64 `x` (not 0)."""
+    def codegen(context, builder, signature, args):
+        return builder.cttz(args[0], context.get_constant(types.boolean, True))
+
+    return types.int64(types.int64), codegen
+
+
+@njit(cache=True, nogil=True, inline="always")  # a call would count references to matrix
 def _times(x0, x1, matrix, r):
     """Row r of ``[x0, x1] @ matrix.T`` as numpy computes it (:func:`_fma`)."""
     return _fma(x1, matrix[r, 1], x0 * matrix[r, 0])
@@ -203,17 +212,39 @@ def nearest_in_grid(points, starts, order, low, shape, size, probes, tol):
     `points` are binned in square cells of `size` px from `low`: ``order[starts[k]:
     starts[k + 1]]`` are the points of flat cell k of a `shape` grid.
     """
+    rows, cols = shape[0], shape[1]
+    bound = tol**2
     nearest = np.full(probes.shape[0], -1, dtype=np.int64)
     even = np.zeros(probes.shape[0], dtype=np.bool_)
     for i in range(probes.shape[0]):
-        nearest[i], even[i] = _nearest_one(points, starts, order, low, shape, size,
-                                           probes[i, 0], probes[i, 1], tol)
+        p0, p1 = probes[i, 0], probes[i, 1]
+        if not (np.isfinite(p0) and np.isfinite(p1)):
+            continue
+        # Cells clipped in floats first: a far probe's cells may not fit an integer.
+        r_lo = int(max(np.floor((p0 - tol - low[0]) / size), 0.0))
+        r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
+        c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
+        c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+        best = np.inf
+        for r in range(r_lo, r_hi + 1):
+            for c in range(c_lo, c_hi + 1):
+                cell = r * cols + c
+                for j in range(starts[cell], starts[cell + 1]):
+                    k = order[j]
+                    d0 = p0 - points[k, 0]
+                    d1 = p1 - points[k, 1]
+                    squared = d0 * d0 + d1 * d1
+                    if squared < bound:
+                        if squared < best:
+                            best, nearest[i], even[i] = squared, k, False
+                        elif squared == best:
+                            even[i] = True
     return nearest, even
 
 
 @njit(cache=True, nogil=True)
 def _nearest_one(points, starts, order, low, shape, size, p0, p1, tol):
-    """:func:`nearest_in_grid` of the one probe (p0, p1)."""
+    """:func:`nearest_in_grid` of the one probe (p0, p1) (the same search)."""
     rows, cols = shape[0], shape[1]
     bound = tol**2
     nearest, even = -1, False
@@ -242,24 +273,39 @@ def _nearest_one(points, starts, order, low, shape, size, p0, p1, tol):
 
 
 @njit(cache=True, nogil=True)
+def _stencil_bits(stencil, group, cols):
+    """The stencil's flat offsets on rows of `cols` cells, its bounds, and for each of
+    its first 63 cells the bits of the cells of its group (for :func:`lattice_fits`)."""
+    length = stencil.shape[0]
+    flat = stencil[:, 0] * cols + stencil[:, 1]
+    bounds = np.array([stencil[:, 0].min(), stencil[:, 0].max(), stencil[:, 1].min(),
+                       stencil[:, 1].max()])
+    same = np.zeros(length, dtype=np.int64)
+    for s in range(min(length, 63)):
+        for t in range(min(length, 63)):
+            if group[t] == group[s]:
+                same[s] |= np.int64(1) << t
+    return flat, bounds, same
+
+
+@njit(cache=True, nogil=True)
 def _first_held(flat_image, rows, cols, r0, c0, stencil, group):
     """The flat cell of :func:`first_partners`' choice for the base cell (r0, c0) and one
     `stencil` (−1: none), and whether another held cell ties with it."""
-    length = stencil.shape[0]
-    first, held = -1, -1
-    for s in range(length):
+    first, cell = -1, -1
+    for s in range(stencil.shape[0]):
         r = r0 - stencil[s, 0]
         c = c0 - stencil[s, 1]
         if 0 <= r < rows and 0 <= c < cols and flat_image[r * cols + c]:
             if first < 0:
-                first, held = s, r * cols + c
+                first, cell = s, r * cols + c
             elif group[s] == group[first]:
-                return held, True
+                return cell, True
             else:
                 break
         elif first >= 0 and group[s] != group[first]:
             break
-    return held, False
+    return cell, False
 
 
 @njit(cache=True, nogil=True)
@@ -318,11 +364,28 @@ def lattice_fits(image, origin, cells, bases, partners, grid, rotation, center, 
             if stencil.shape[0] == 0:
                 state[j], undecided[j] = 3, it
                 break
+            flat, bounds, same = _stencil_bits(stencil, group, cols)
+            lo0, hi0, lo1, hi1 = bounds[0], bounds[1], bounds[2], bounds[3]
+            length = stencil.shape[0]
             answered = given[j, 0] if it == first[j] else given[j, 1]
             count, s0, s1 = 0, 0.0, 0.0
             for t in range(m):
-                held, tied = _first_held(flat_image, rows, cols, cells[near[t], 0],
-                                         cells[near[t], 1], stencil, group)
+                r0, c0 = cells[near[t], 0], cells[near[t], 1]
+                if length <= 63 and r0 - hi0 >= 0 and r0 - lo0 < rows and c0 - hi1 >= 0 \
+                        and c0 - lo1 < cols:
+                    # first_partners' choice without a branch on each cell (its outcome is
+                    # chance): the held cells as bits, the first the lowest, a tie another
+                    # bit of its group. (Inline: a call per base costs more than the work.)
+                    at, bits = r0 * cols + c0, np.int64(0)
+                    for s in range(length):
+                        bits |= np.int64(flat_image[at - flat[s]]) << s
+                    held, tied = -1, False
+                    if bits:
+                        low_bit = _trailing_zeros(bits)
+                        held = at - flat[low_bit]
+                        tied = (bits & same[low_bit]) != (np.int64(1) << low_bit)
+                else:
+                    held, tied = _first_held(flat_image, rows, cols, r0, c0, stencil, group)
                 if tied:
                     k, even = _nearest_one(partners, grid_starts, grid_order, low, shape,
                                            size, predicted[t, 0], predicted[t, 1], tol)
