@@ -198,7 +198,9 @@ class DotPairing:
         shape = cells.max(axis=0) + 1
         flat = cells[:, 0] * shape[1] + cells[:, 1]
         order = np.argsort(flat, kind="stable")
-        starts = np.zeros(shape[0] * shape[1] + 1, dtype=np.int64)
+        # int32 while that counts the partners: the grid spans the image (its memory).
+        starts = np.zeros(shape[0] * shape[1] + 1,
+                          dtype=np.int32 if len(flat) < 2**31 else np.int64)
         np.cumsum(np.bincount(flat, minlength=shape[0] * shape[1]), out=starts[1:])
         return low, shape, starts, order
 
@@ -555,7 +557,7 @@ def _window_counts(partners: np.ndarray):
         depth = cv2.CV_32F
     else:
         grid = np.zeros(tuple(shape), dtype=np.uint8 if count.max() < 256 else np.uint16)
-        depth = cv2.CV_16U
+        depth = cv2.CV_8U if count.max() * DENSITY_WINDOW**2 < 256 else cv2.CV_16U
     grid.ravel()[flat] = count
     window = cv2.boxFilter(grid, depth, (DENSITY_WINDOW, DENSITY_WINDOW), normalize=False,
                            borderType=cv2.BORDER_CONSTANT)
