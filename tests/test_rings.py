@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from napari_moire.geometry import rotate_points, rotation_matrix
+from napari_moire.geometry import rotation_matrix
 from napari_moire.rings import (
     DENSITY_WINDOW,
     NULL_OFFSETS,
+    _compiled_evidence,
+    _compiled_fits,
     _count_partners,
-    _lattice_evidence,
-    _lattice_fits,
     _partner_density,
     _searched_fits,
     _whole_pixel_offsets,
@@ -75,47 +75,43 @@ def null_shifts(matrix):
     return -NULL_OFFSETS @ (matrix + np.eye(2)).T
 
 
-def _lattice_counts(pairing, center, matrix, tol):
-    evidence = _lattice_evidence(pairing, center, matrix, tol, null_shifts(matrix))
+def _compiled_counts(pairing, center, matrix, tol):
+    evidence = _compiled_evidence(pairing, center, matrix, tol, null_shifts(matrix))
     return None if evidence is None else evidence[0]
 
 
+@pytest.mark.parametrize("whole", [True, False])
 @pytest.mark.parametrize("angle", [5.0, -30.0, 90.0])
-def test_lattice_evidence_equals_the_tree_counts_and_the_density(angle):
+def test_compiled_evidence_equals_the_tree_counts_and_the_density(angle, whole):
+    # Whole pixels under the pairing's rotation: the lattice; else the partners' grid.
     rng = np.random.default_rng(int(angle) + 100)
-    left, right = dots(rng, 400), dots(rng, 400)
+    left, right = dots(rng, 400, whole=whole), dots(rng, 400, whole=whole)
     center = np.array([31.5, 40.0])
     pairing = known_apart(left, right, angle, center)
-    matrix = rotation_matrix(angle) - np.eye(2)
-    for q in rng.uniform(-40, 100, (20, 2)):
-        lattice = _lattice_counts(pairing, q, matrix, 1.5)
-        assert lattice is not None
-        np.testing.assert_array_equal(lattice, _count_partners(pairing, fields(pairing, q, matrix),
-                                                               1.5))
-        density = _lattice_evidence(pairing, q, matrix, 1.5, null_shifts(matrix))[1]
-        assert density == _partner_density(pairing, fields(pairing, q, matrix)[0],
-                                           null_shifts(matrix))
+    for matrix in (rotation_matrix(angle) - np.eye(2), rotation_matrix(angle + 1) - np.eye(2)):
+        for q in rng.uniform(-40, 100, (20, 2)):
+            counts = _compiled_counts(pairing, q, matrix, 1.5)
+            assert counts is not None
+            np.testing.assert_array_equal(counts, _count_partners(
+                pairing, fields(pairing, q, matrix), 1.5))
+            density = _compiled_evidence(pairing, q, matrix, 1.5, null_shifts(matrix))[1]
+            assert density == _partner_density(pairing, fields(pairing, q, matrix)[0],
+                                               null_shifts(matrix))
 
 
-def test_lattice_evidence_only_for_whole_pixels_and_the_pairing_rotation():
+def test_compiled_evidence_leaves_a_lattice_point_on_the_tolerance_to_the_tree():
     rng = np.random.default_rng(7)
     center, matrix = np.array([30.0, 30.0]), rotation_matrix(5.0) - np.eye(2)
-    q = np.array([10.0, 20.0])
-    sub = known_apart(dots(rng, 200, whole=False), dots(rng, 200), 5.0, center)
-    assert _lattice_counts(sub, q, matrix, 1.5) is None
-    rotated = known_apart(dots(rng, 200), rotate_points(dots(rng, 200), 5.0, center))
-    assert _lattice_counts(rotated, q, matrix, 1.5) is None
     whole = known_apart(dots(rng, 200), dots(rng, 200), 5.0, center)
-    assert _lattice_counts(whole, q, rotation_matrix(6.0) - np.eye(2), 1.5) is None
     # A disparity that puts a lattice point exactly at the tolerance: the tree decides.
     c = whole.unrotated[2]
     a = rotation_matrix(5.0)
     edge = c + np.linalg.solve(np.eye(2) - np.linalg.inv(a), np.array([1.5, 0.0]))
-    assert _lattice_counts(whole, edge, matrix, 1.5) is None
+    assert _compiled_counts(whole, edge, matrix, 1.5) is None
 
 
 @pytest.mark.parametrize("reach", [np.inf, 12.0])
-def test_compiled_lattice_fits_equal_the_searched_fits_bit_for_bit(reach):
+def test_compiled_fits_equal_the_searched_fits_bit_for_bit(reach):
     # Whole-pixel starts put partners at exactly one distance (the tree decides), half
     # pixels put stencil points on the tolerance (a Python iteration), others neither.
     rng = np.random.default_rng(int(reach) if np.isfinite(reach) else 3)
@@ -131,7 +127,7 @@ def test_compiled_lattice_fits_equal_the_searched_fits_bit_for_bit(reach):
                   for r, c in rng.integers(-4, 5, (8, 2))
                   for extra in (0.0, np.array([0.0, 0.5]), rng.random())]
         schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)] + [(np.inf, 1.5)] * 8
-        compiled = _lattice_fits(pairing, starts, [matrix] * len(starts), schedule)
+        compiled = _compiled_fits(pairing, starts, [matrix] * len(starts), schedule)
         searched = _searched_fits(pairing, starts, [matrix] * len(starts), False, schedule)
         assert [f.inliers for f in compiled] == [f.inliers for f in searched]
         assert all(np.array_equal(a.center, b.center) for a, b in zip(compiled, searched,

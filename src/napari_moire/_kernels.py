@@ -275,7 +275,7 @@ def _nearest_one(points, starts, order, low, shape, size, p0, p1, tol):
 @njit(cache=True, nogil=True)
 def _stencil_bits(stencil, group, cols):
     """The stencil's flat offsets on rows of `cols` cells, its bounds, and for each of
-    its first 63 cells the bits of the cells of its group (for :func:`lattice_fits`)."""
+    its first 63 cells the bits of the cells of its group (for :func:`rotation_fits`)."""
     length = stencil.shape[0]
     flat = stencil[:, 0] * cols + stencil[:, 1]
     bounds = np.array([stencil[:, 0].min(), stencil[:, 0].max(), stencil[:, 1].min(),
@@ -309,6 +309,42 @@ def _first_held(flat_image, rows, cols, r0, c0, stencil, group):
 
 
 @njit(cache=True, nogil=True)
+def _count_on_grid(points, grid, predicted, shifts, tol):
+    """For each shift k, the predictions that, moved by ``shifts[k]``, have one of
+    `points` at a squared distance below ``tol**2``, searched as by
+    :func:`nearest_in_grid` on its `grid` (``(low, shape, starts, order, size)``)."""
+    low, shape, starts, order, size = grid
+    rows, cols = shape[0], shape[1]
+    bound = tol**2
+    counts = np.zeros(shifts.shape[0], dtype=np.int64)
+    for k in range(shifts.shape[0]):
+        for i in range(predicted.shape[0]):
+            p0, p1 = predicted[i, 0] + shifts[k, 0], predicted[i, 1] + shifts[k, 1]
+            if not (np.isfinite(p0) and np.isfinite(p1)):
+                continue
+            r_lo = int(max(np.floor((p0 - tol - low[0]) / size), 0.0))
+            r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
+            c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
+            c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+            found = False
+            for r in range(r_lo, r_hi + 1):
+                for c in range(c_lo, c_hi + 1):
+                    cell = r * cols + c
+                    for j in range(starts[cell], starts[cell + 1]):
+                        d0 = p0 - points[order[j], 0]
+                        d1 = p1 - points[order[j], 1]
+                        if d0 * d0 + d1 * d1 < bound:
+                            found = True
+                            break
+                    if found:
+                        break
+                if found:
+                    break
+            counts[k] += found
+    return counts
+
+
+@njit(cache=True, nogil=True)
 def _disparity_stencil(q0, q1, center, inverse, tol):
     """:func:`stencil_cells` about the disparity δ = (I − A⁻¹)(q − c) of the fixed
     point (q0, q1), A⁻¹ = `inverse` (the sums of ``rings._lattice_stencil``)."""
@@ -319,14 +355,16 @@ def _disparity_stencil(q0, q1, center, inverse, tol):
 
 
 @njit(cache=True, nogil=True)
-def lattice_fits(image, origin, cells, bases, partners, grid, rotation, center, inverse,
-                 starts, inliers, matrix, matrix_inverse, radii, tols, first, answers, given):
+def rotation_fits(on_lattice, image, origin, cells, bases, partners, grid, rotation, center,
+                  inverse, starts, inliers, matrix, matrix_inverse, radii, tols, first, answers,
+                  given):
     """The fixed points fitted from each of `starts` for the known M = `matrix` (the
     iterations of ``rings._fit_fields``, one per entry of `radii` and `tols`), each
-    base's partner looked up on the partners' lattice (``image`` from `origin`, the
-    bases' `cells` on it, as for :func:`first_partners`; the partner at a cell is the
-    unrotated dot there rotated by `rotation` about `center`), ties broken as on the
-    partners' `grid` (``(low, shape, starts, order, size)``, :func:`nearest_in_grid`).
+    base's partner the nearest on the partners' `grid` (``(low, shape, starts, order,
+    size)``, :func:`nearest_in_grid`) or, `on_lattice`, looked up on the partners'
+    lattice (``image`` from `origin`, the bases' `cells` on it, as for
+    :func:`first_partners`; the partner at a cell is the unrotated dot there rotated by
+    `rotation` about `center`; A⁻¹ = `inverse`), ties broken on the grid.
 
     Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before), where the
     partners of its bases with two at exactly one distance are ``answers[given[j, 0]:
@@ -360,19 +398,25 @@ def lattice_fits(image, origin, cells, bases, partners, grid, rotation, center, 
                     near[m] = i
                     predicted[m, 0], predicted[m, 1] = bases[i, 0] + e0, bases[i, 1] + e1
                     m += 1
-            stencil, _, group = _disparity_stencil(q0, q1, center, inverse, tol)
-            if stencil.shape[0] == 0:
-                state[j], undecided[j] = 3, it
-                break
+            if on_lattice:
+                stencil, _, group = _disparity_stencil(q0, q1, center, inverse, tol)
+                if stencil.shape[0] == 0:
+                    state[j], undecided[j] = 3, it
+                    break
+            else:
+                stencil, group = np.zeros((1, 2), dtype=np.int64), np.zeros(1, dtype=np.int64)
             flat, bounds, same = _stencil_bits(stencil, group, cols)
             lo0, hi0, lo1, hi1 = bounds[0], bounds[1], bounds[2], bounds[3]
             length = stencil.shape[0]
             answered = given[j, 0] if it == first[j] else given[j, 1]
             count, s0, s1 = 0, 0.0, 0.0
             for t in range(m):
-                r0, c0 = cells[near[t], 0], cells[near[t], 1]
-                if length <= 63 and r0 - hi0 >= 0 and r0 - lo0 < rows and c0 - hi1 >= 0 \
-                        and c0 - lo1 < cols:
+                if not on_lattice:
+                    held, tied = -1, True  # every base's partner sought on the grid
+                elif length <= 63 and cells[near[t], 0] - hi0 >= 0 and \
+                        cells[near[t], 0] - lo0 < rows and cells[near[t], 1] - hi1 >= 0 and \
+                        cells[near[t], 1] - lo1 < cols:
+                    r0, c0 = cells[near[t], 0], cells[near[t], 1]
                     # first_partners' choice without a branch on each cell (its outcome is
                     # chance): the held cells as bits, the first the lowest, a tie another
                     # bit of its group. (Inline: a call per base costs more than the work.)
@@ -385,7 +429,8 @@ def lattice_fits(image, origin, cells, bases, partners, grid, rotation, center, 
                         held = at - flat[low_bit]
                         tied = (bits & same[low_bit]) != (np.int64(1) << low_bit)
                 else:
-                    held, tied = _first_held(flat_image, rows, cols, r0, c0, stencil, group)
+                    held, tied = _first_held(flat_image, rows, cols, cells[near[t], 0],
+                                             cells[near[t], 1], stencil, group)
                 if tied:
                     k, even = _nearest_one(partners, grid_starts, grid_order, low, shape,
                                            size, predicted[t, 0], predicted[t, 1], tol)
@@ -427,25 +472,31 @@ def lattice_fits(image, origin, cells, bases, partners, grid, rotation, center, 
 
 
 @njit(cache=True, nogil=True)
-def lattice_evidence(image, cells, bases, center, inverse, q, matrix, tol, offsets, shifts,
-                     window, origin, low, high):
-    """The counts of ``rings._lattice_counts`` (the field about `q` and its nulls at
-    the whole-pixel `offsets`, lattice as for :func:`count_paired`) and the density
-    sums of ``rings._partner_density`` (the field's partners at the predictions and
-    those moved by each of `shifts`; all zero when the predictions are too far flung
-    to grid); no counts (empty) when a stencil point lies on the tolerance."""
+def field_evidence(on_lattice, image, cells, bases, partners, grid, center, inverse, q, matrix,
+                   tol, offsets, shifts, window, origin, low, high):
+    """The partner counts of ``rings._count_partners`` for the field about `q` and its
+    nulls moved by each of `shifts` (the whole-pixel `offsets`), and the density sums
+    of ``rings._partner_density`` (the field's partners at the predictions and those
+    moved by each of `shifts`; all zero when the predictions are too far flung to
+    grid). The counts by the nearest search on the partners' `grid`
+    (:func:`nearest_in_grid`: a partner below `tol`) or, `on_lattice`, by lookups in
+    the lattice as for :func:`count_paired` (A⁻¹ = `inverse` about `center`); no counts
+    (empty) when a stencil point lies on the tolerance."""
     n = bases.shape[0]
     predicted = np.empty((n, 2))
     for i in range(n):
         x0, x1 = bases[i, 0] - q[0], bases[i, 1] - q[1]
         predicted[i, 0] = bases[i, 0] + _times(x0, x1, matrix, 0)
         predicted[i, 1] = bases[i, 1] + _times(x0, x1, matrix, 1)
-    stencil, _, _ = _disparity_stencil(q[0], q[1], center, inverse, tol)
     all_shifts = np.zeros((shifts.shape[0] + 1, 2))
     all_shifts[1:] = shifts
-    if stencil.shape[0] == 0:
-        return np.zeros(0, dtype=np.int64), np.zeros(all_shifts.shape[0], dtype=np.int64)
-    counts = count_paired(image, cells, offsets, stencil)
+    if on_lattice:
+        stencil, _, _ = _disparity_stencil(q[0], q[1], center, inverse, tol)
+        if stencil.shape[0] == 0:
+            return np.zeros(0, dtype=np.int64), np.zeros(all_shifts.shape[0], dtype=np.int64)
+        counts = count_paired(image, cells, offsets, stencil)
+    else:
+        counts = _count_on_grid(partners, grid, predicted, all_shifts, tol)
     span = 1.0
     for r in range(2):
         least, most = predicted[:, r].min(), predicted[:, r].max()

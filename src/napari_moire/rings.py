@@ -370,9 +370,9 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
     matrix = np.asarray(matrix, dtype=np.float64)
     # A field with disparity δ + k predicts A(p − δ − k − c) + c: the predictions move by −A k.
     shifts = -NULL_OFFSETS @ (matrix + np.eye(2)).T
-    on_lattice = _lattice_evidence(pairing, center, matrix, tol, shifts)
-    if on_lattice is not None:
-        counts, (at_field, at_nulls) = on_lattice
+    compiled = _compiled_evidence(pairing, center, matrix, tol, shifts)
+    if compiled is not None:
+        counts, (at_field, at_nulls) = compiled
         return _evidence(int(counts[0]), float(counts[1:].mean()), at_field, at_nulls,
                          len(bases))
     displacement = (bases - np.asarray(center, dtype=np.float64)) @ matrix.T
@@ -424,26 +424,32 @@ def _count_partners(pairing: DotPairing, probes: np.ndarray, tol: float) -> np.n
     return ok.reshape(fields, n).sum(axis=1).astype(np.float64)
 
 
-def _lattice_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
+def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
     """The counts of :func:`_count_partners` for the field and its nulls, and the
-    densities of :func:`_partner_density`, by the compiled loop ``lattice_evidence``
-    (lookups in the partners' pixel lattice); None when the pairing has none, the field
-    is not its rotation (to 1e-12), or a lattice point lies within 1e-9 px of the
-    tolerance.
+    densities of :func:`_partner_density`, by the compiled loop ``field_evidence``:
+    searches on the partners' grid (dots known apart), or lookups in their pixel
+    lattice when the field is its rotation (to 1e-12); None without a grid, or when a
+    lattice point lies within 1e-9 px of the tolerance.
 
     Rotated back by A⁻¹, a base p has its partner r where ``|p − k − r − δ| <= tol``,
     δ = (I − A⁻¹)(q − c) the field's disparity and k the null's offset: with p, k
     and r on whole pixels, the partner offsets m = p − k − r that qualify are the
     few lattice points within `tol` of δ, the same for every base and every null.
     """
-    if not _is_lattice_rotation(pairing, matrix):
+    if not pairing.on_grid:
         return None
-    lattice = pairing.lattice
     window, origin = pairing.window_counts
-    counts, sums = kernels(__package__).lattice_evidence(
-        lattice[0], pairing.base_cells, pairing.bases, np.array(lattice[3]),
-        np.array(lattice[4]), np.asarray(center, dtype=np.float64), matrix, float(tol),
-        _FIELD_AND_NULLS, shifts, window, origin.astype(np.float64), *pairing.extent)
+    if _is_lattice_rotation(pairing, matrix):
+        lattice = pairing.lattice
+        where = (True, lattice[0], pairing.base_cells)
+        rotation = (np.array(lattice[3]), np.array(lattice[4]))
+    else:
+        where = (False, np.zeros((1, 1), dtype=bool), np.zeros((0, 2), dtype=np.int64))
+        rotation = (np.zeros(2), np.eye(2))
+    counts, sums = kernels(__package__).field_evidence(
+        *where, pairing.bases, pairing.partners, (*pairing.grid, GRID_CELL), *rotation,
+        np.asarray(center, dtype=np.float64), matrix, float(tol), _FIELD_AND_NULLS, shifts,
+        window, origin.astype(np.float64), *pairing.extent)
     if not len(counts):
         return None
     cells = DENSITY_WINDOW**2
@@ -653,14 +659,14 @@ def fit_rotation_fields(pairing: DotPairing, centers, matrix, iterations: int = 
 def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach: float,
                 iterations: int) -> list:
     """The fits of :func:`fit_rotation_field` (without evidence) from each of `centers`
-    and `matrices`: all in one compiled pass on the partners' lattice where that gives
-    the tree's answer (bool inputs, one known rotation), else with their partner
-    searches together in each iteration (:func:`_searched_fits`)."""
+    and `matrices`: in one compiled pass for one known rotation of dots known apart
+    (:func:`_compiled_fits`), else with their partner searches together in each
+    iteration (:func:`_searched_fits`)."""
     schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)] + \
         [(np.inf, pairing.tolerance)] * iterations
     fits = [None] * len(centers)
     if not fit_matrix:
-        fits = _lattice_fits(pairing, centers, matrices, schedule)
+        fits = _compiled_fits(pairing, centers, matrices, schedule)
     left = [k for k, fit in enumerate(fits) if fit is None]
     if left:
         searched = _searched_fits(pairing, [centers[k] for k in left],
@@ -670,23 +676,28 @@ def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach:
     return fits
 
 
-def _lattice_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
+def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     """The fits of :func:`_searched_fits` for a known rotation by the compiled loop
-    ``lattice_fits``: the same lookups on the partners' lattice, their ties broken on
-    the partners' grid, or by the k-d tree where two partners lie at exactly one
-    distance (as from a whole-pixel start), an iteration with a stencil point on the
-    tolerance by :func:`_searched_fits`; the loop goes on from there. All None without
-    a lattice, a grid, or one rotation that is the lattice's."""
-    index = pairing.lattice_index
+    ``rotation_fits``: the same searches on the partners' grid, or lookups on their
+    lattice, where two partners lie at exactly one distance (as from a whole-pixel
+    start) the k-d tree's answer, and an iteration with a stencil point on the
+    tolerance made by :func:`_searched_fits`; the loop goes on from there. All None
+    without a grid, or for several rotations."""
     matrix = np.asarray(matrices[0], dtype=np.float64) if len(matrices) else None
-    if index is None or not pairing.on_grid or not _is_lattice_rotation(pairing, matrix) or \
+    if not pairing.on_grid or \
             any(mat is not matrices[0] and not np.array_equal(mat, matrix) for mat in matrices):
         return [None] * len(centers)
-    lattice = pairing.lattice
     radii, tols = np.array(schedule, dtype=np.float64).T.copy()
-    fixed = (lattice[0], lattice[1].astype(np.float64), pairing.base_cells, pairing.bases,
-             pairing.partners, (*pairing.grid, GRID_CELL), np.array(lattice[2]),
-             np.array(lattice[3]), np.array(lattice[4]))
+    on_lattice = pairing.lattice_index is not None and _is_lattice_rotation(pairing, matrix)
+    if on_lattice:
+        lattice = pairing.lattice
+        where = (lattice[0], lattice[1].astype(np.float64), pairing.base_cells)
+        rotation = tuple(np.array(x) for x in lattice[2:])
+    else:
+        where = (np.zeros((1, 1), dtype=bool), np.zeros(2), np.zeros((0, 2), dtype=np.int64))
+        rotation = (np.eye(2), np.zeros(2), np.eye(2))
+    fixed = (on_lattice, *where, pairing.bases, pairing.partners, (*pairing.grid, GRID_CELL),
+             *rotation)
     inverse = np.linalg.inv(matrix)
     points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
     inliers = np.zeros(len(points), dtype=np.int64)
@@ -695,7 +706,7 @@ def _lattice_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     todo, answers, given = np.arange(len(points)), np.zeros(0, dtype=np.int64), None
     while len(todo):
         given = np.zeros((len(todo), 2), dtype=np.int64) if given is None else given
-        q, count, code, at, ties = kernels(__package__).lattice_fits(
+        q, count, code, at, ties = kernels(__package__).rotation_fits(
             *fixed, points[todo], inliers[todo], matrix, inverse, radii, tols, first[todo],
             answers, given)
         points[todo], inliers[todo], state[todo] = q, count, code
