@@ -1,6 +1,9 @@
-"""Compiled loops over dots on a pixel lattice (numba), where numpy would evaluate
-every candidate of every dot: the first candidate that holds a partner ends a dot's
-search. Integer work only, so the answers are those of the array versions."""
+"""Compiled loops over dots on a pixel lattice or a grid of cells (numba), where numpy
+would evaluate every candidate of every dot (the first candidate that holds a partner
+ends a dot's search), and the rotation fits and their evidence, whose many small steps
+cost numpy more per call than their work. The answers are those of the array
+versions bit for bit: integer work, or float work in numpy's order (:func:`_times`),
+with the k-d tree's answers asked for where it would decide."""
 
 from __future__ import annotations
 
