@@ -80,15 +80,23 @@ def _compiled_counts(pairing, center, matrix, tol):
     return None if evidence is None else evidence[0]
 
 
-@pytest.mark.parametrize("whole", [True, False])
+@pytest.mark.parametrize("whole, grid", [(True, True), (False, True), (True, False)])
 @pytest.mark.parametrize("angle", [5.0, -30.0, 90.0])
-def test_compiled_evidence_equals_the_tree_counts_and_the_density(angle, whole):
-    # Whole pixels under the pairing's rotation: the lattice; else the partners' grid.
+def test_compiled_evidence_equals_the_tree_counts_and_the_density(angle, whole, grid,
+                                                                  monkeypatch):
+    # Whole pixels under the pairing's rotation: the lattice (with or without the
+    # partners' grid); else the grid.
+    from napari_moire import rings
+
+    monkeypatch.setattr(rings, "GRID_MOST", rings.GRID_MOST if grid else 10)
     rng = np.random.default_rng(int(angle) + 100)
     left, right = dots(rng, 400, whole=whole), dots(rng, 400, whole=whole)
     center = np.array([31.5, 40.0])
     pairing = known_apart(left, right, angle, center)
-    for matrix in (rotation_matrix(angle) - np.eye(2), rotation_matrix(angle + 1) - np.eye(2)):
+    matrices = [rotation_matrix(angle) - np.eye(2)]
+    if grid:
+        matrices.append(rotation_matrix(angle + 1) - np.eye(2))
+    for matrix in matrices:
         for q in rng.uniform(-40, 100, (20, 2)):
             counts = _compiled_counts(pairing, q, matrix, 1.5)
             assert counts is not None
@@ -110,10 +118,15 @@ def test_compiled_evidence_leaves_a_lattice_point_on_the_tolerance_to_the_tree()
     assert _compiled_counts(whole, edge, matrix, 1.5) is None
 
 
+@pytest.mark.parametrize("grid", [True, False])
 @pytest.mark.parametrize("reach", [np.inf, 12.0])
-def test_compiled_fits_equal_the_searched_fits_bit_for_bit(reach):
+def test_compiled_fits_equal_the_searched_fits_bit_for_bit(reach, grid, monkeypatch):
     # Whole-pixel starts put partners at exactly one distance (the tree decides), half
-    # pixels put stencil points on the tolerance (a Python iteration), others neither.
+    # pixels put stencil points on the tolerance (a Python iteration), others neither;
+    # without the partners' grid (too large an extent) the tree breaks every tie.
+    from napari_moire import rings
+
+    monkeypatch.setattr(rings, "GRID_MOST", rings.GRID_MOST if grid else 10)
     rng = np.random.default_rng(int(reach) if np.isfinite(reach) else 3)
     from napari_moire.geometry import fixed_point_from_disparity
     from napari_moire.synthetic import random_dot_stereo_pair
@@ -122,6 +135,7 @@ def test_compiled_fits_equal_the_searched_fits_bit_for_bit(reach):
         left, right = random_dot_stereo_pair((n, n), 2.5, seed=n)
         center = np.array([n / 2 - 0.5, n / 2 - 0.5])
         pairing = known_apart(np.argwhere(left), np.argwhere(right), angle, center)
+        assert pairing.on_grid == grid
         matrix = rotation_matrix(angle) - np.eye(2)
         starts = [fixed_point_from_disparity(np.array([r, c]) + extra, angle, center)
                   for r, c in rng.integers(-4, 5, (8, 2))

@@ -367,7 +367,8 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, grid, rotat
     size)``, :func:`nearest_in_grid`) or, `on_lattice`, looked up on the partners'
     lattice (``image`` from `origin`, the bases' `cells` on it, as for
     :func:`first_partners`; the partner at a cell is the unrotated dot there rotated by
-    `rotation` about `center`; A⁻¹ = `inverse`), ties broken on the grid.
+    `rotation` about `center`; A⁻¹ = `inverse`), ties broken on the grid (by the tree
+    without one: ``starts`` empty).
 
     Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before), where the
     partners of its bases with two at exactly one distance are ``answers[given[j, 0]:
@@ -435,8 +436,10 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, grid, rotat
                     held, tied = _first_held(flat_image, rows, cols, cells[near[t], 0],
                                              cells[near[t], 1], stencil, group)
                 if tied:
-                    k, even = _nearest_one(partners, grid_starts, grid_order, low, shape,
-                                           size, predicted[t, 0], predicted[t, 1], tol)
+                    k, even = -1, True  # without a grid, the tree decides
+                    if grid_starts.shape[0]:
+                        k, even = _nearest_one(partners, grid_starts, grid_order, low, shape,
+                                               size, predicted[t, 0], predicted[t, 1], tol)
                     if even:
                         if answered < given[j, 1]:
                             k = answers[answered]

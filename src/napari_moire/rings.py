@@ -428,7 +428,7 @@ def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
     """The counts of :func:`_count_partners` for the field and its nulls, and the
     densities of :func:`_partner_density`, by the compiled loop ``field_evidence``:
     searches on the partners' grid (dots known apart), or lookups in their pixel
-    lattice when the field is its rotation (to 1e-12); None without a grid, or when a
+    lattice when the field is its rotation (to 1e-12); None without either, or when a
     lattice point lies within 1e-9 px of the tolerance.
 
     Rotated back by A⁻¹, a base p has its partner r where ``|p − k − r − δ| <= tol``,
@@ -436,10 +436,11 @@ def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
     and r on whole pixels, the partner offsets m = p − k − r that qualify are the
     few lattice points within `tol` of δ, the same for every base and every null.
     """
-    if not pairing.on_grid:
+    on_lattice = _is_lattice_rotation(pairing, matrix)
+    if not (on_lattice or pairing.on_grid):
         return None
     window, origin = pairing.window_counts
-    if _is_lattice_rotation(pairing, matrix):
+    if on_lattice:
         lattice = pairing.lattice
         where = (True, lattice[0], pairing.base_cells)
         rotation = (np.array(lattice[3]), np.array(lattice[4]))
@@ -447,7 +448,7 @@ def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
         where = (False, np.zeros((1, 1), dtype=bool), np.zeros((0, 2), dtype=np.int64))
         rotation = (np.zeros(2), np.eye(2))
     counts, sums = kernels(__package__).field_evidence(
-        *where, pairing.bases, pairing.partners, (*pairing.grid, GRID_CELL), *rotation,
+        *where, pairing.bases, pairing.partners, _grid_or_none(pairing), *rotation,
         np.asarray(center, dtype=np.float64), matrix, float(tol), _FIELD_AND_NULLS, shifts,
         window, origin.astype(np.float64), *pairing.extent)
     if not len(counts):
@@ -472,6 +473,15 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     d1 = q1 - (inverse[1][0] * q0 + inverse[1][1] * q1)
     m, dist, group = kernels(__package__).stencil_cells(d0, d1, float(tol))
     return (m, dist, group) if len(m) else None
+
+
+def _grid_or_none(pairing: DotPairing) -> tuple:
+    """The partners' :attr:`~DotPairing.grid` and its cell size for the compiled loops,
+    or an empty one (no cells) when :meth:`DotPairing.find` does not search it."""
+    if pairing.on_grid:
+        return (*pairing.grid, GRID_CELL)
+    return (np.zeros(2), np.ones(2, dtype=np.int64), np.zeros(0, dtype=np.int32),
+            np.zeros(0, dtype=np.int64), GRID_CELL)
 
 
 def _is_lattice_rotation(pairing: DotPairing, matrix) -> bool:
@@ -682,13 +692,14 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     lattice, where two partners lie at exactly one distance (as from a whole-pixel
     start) the k-d tree's answer, and an iteration with a stencil point on the
     tolerance made by :func:`_searched_fits`; the loop goes on from there. All None
-    without a grid, or for several rotations."""
+    without a lattice or a grid, or for several rotations."""
     matrix = np.asarray(matrices[0], dtype=np.float64) if len(matrices) else None
-    if not pairing.on_grid or \
+    on_lattice = matrix is not None and pairing.lattice_index is not None and \
+        _is_lattice_rotation(pairing, matrix)
+    if not (on_lattice or pairing.on_grid) or \
             any(mat is not matrices[0] and not np.array_equal(mat, matrix) for mat in matrices):
         return [None] * len(centers)
     radii, tols = np.array(schedule, dtype=np.float64).T.copy()
-    on_lattice = pairing.lattice_index is not None and _is_lattice_rotation(pairing, matrix)
     if on_lattice:
         lattice = pairing.lattice
         where = (lattice[0], lattice[1].astype(np.float64), pairing.base_cells)
@@ -696,7 +707,7 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     else:
         where = (np.zeros((1, 1), dtype=bool), np.zeros(2), np.zeros((0, 2), dtype=np.int64))
         rotation = (np.eye(2), np.zeros(2), np.eye(2))
-    fixed = (on_lattice, *where, pairing.bases, pairing.partners, (*pairing.grid, GRID_CELL),
+    fixed = (on_lattice, *where, pairing.bases, pairing.partners, _grid_or_none(pairing),
              *rotation)
     inverse = np.linalg.inv(matrix)
     points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
