@@ -7,13 +7,15 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from napari_moire.geometry import rotate_points, rotation_matrix
+from napari_moire.geometry import rotation_matrix
 from napari_moire.rings import (
     DENSITY_WINDOW,
     NULL_OFFSETS,
+    _compiled_evidence,
+    _compiled_fits,
     _count_partners,
-    _lattice_counts,
     _partner_density,
+    _searched_fits,
     _whole_pixel_offsets,
     known_apart,
     offset_votes,
@@ -66,39 +68,84 @@ def test_offset_votes_half_pixel_offsets_round_as_numpy():
 
 def fields(pairing, center, matrix):
     predicted = pairing.bases + (pairing.bases - center) @ matrix.T
-    shifts = -NULL_OFFSETS @ (matrix + np.eye(2)).T
-    return predicted[None] + np.vstack([[0.0, 0.0], shifts])[:, None]
+    return predicted[None] + np.vstack([[0.0, 0.0], null_shifts(matrix)])[:, None]
 
 
+def null_shifts(matrix):
+    return -NULL_OFFSETS @ (matrix + np.eye(2)).T
+
+
+def _compiled_counts(pairing, center, matrix, tol):
+    evidence = _compiled_evidence(pairing, center, matrix, tol, null_shifts(matrix))
+    return None if evidence is None else evidence[0]
+
+
+@pytest.mark.parametrize("whole, grid", [(True, True), (False, True), (True, False)])
 @pytest.mark.parametrize("angle", [5.0, -30.0, 90.0])
-def test_lattice_counts_equal_the_tree_counts(angle):
+def test_compiled_evidence_equals_the_tree_counts_and_the_density(angle, whole, grid,
+                                                                  monkeypatch):
+    # Whole pixels under the pairing's rotation: the lattice (with or without the
+    # partners' grid); else the grid.
+    from napari_moire import rings
+
+    monkeypatch.setattr(rings, "GRID_MOST", rings.GRID_MOST if grid else 10)
     rng = np.random.default_rng(int(angle) + 100)
-    left, right = dots(rng, 400), dots(rng, 400)
+    left, right = dots(rng, 400, whole=whole), dots(rng, 400, whole=whole)
     center = np.array([31.5, 40.0])
     pairing = known_apart(left, right, angle, center)
-    matrix = rotation_matrix(angle) - np.eye(2)
-    for q in rng.uniform(-40, 100, (20, 2)):
-        lattice = _lattice_counts(pairing, q, matrix, 1.5)
-        assert lattice is not None
-        np.testing.assert_array_equal(lattice, _count_partners(pairing, fields(pairing, q, matrix),
-                                                               1.5))
+    matrices = [rotation_matrix(angle) - np.eye(2)]
+    if grid:
+        matrices.append(rotation_matrix(angle + 1) - np.eye(2))
+    for matrix in matrices:
+        for q in rng.uniform(-40, 100, (20, 2)):
+            counts = _compiled_counts(pairing, q, matrix, 1.5)
+            assert counts is not None
+            np.testing.assert_array_equal(counts, _count_partners(
+                pairing, fields(pairing, q, matrix), 1.5))
+            density = _compiled_evidence(pairing, q, matrix, 1.5, null_shifts(matrix))[1]
+            assert density == _partner_density(pairing, fields(pairing, q, matrix)[0],
+                                               null_shifts(matrix))
 
 
-def test_lattice_counts_only_for_whole_pixels_and_the_pairing_rotation():
+def test_compiled_evidence_leaves_a_lattice_point_on_the_tolerance_to_the_tree():
     rng = np.random.default_rng(7)
     center, matrix = np.array([30.0, 30.0]), rotation_matrix(5.0) - np.eye(2)
-    q = np.array([10.0, 20.0])
-    sub = known_apart(dots(rng, 200, whole=False), dots(rng, 200), 5.0, center)
-    assert _lattice_counts(sub, q, matrix, 1.5) is None
-    rotated = known_apart(dots(rng, 200), rotate_points(dots(rng, 200), 5.0, center))
-    assert _lattice_counts(rotated, q, matrix, 1.5) is None
     whole = known_apart(dots(rng, 200), dots(rng, 200), 5.0, center)
-    assert _lattice_counts(whole, q, rotation_matrix(6.0) - np.eye(2), 1.5) is None
     # A disparity that puts a lattice point exactly at the tolerance: the tree decides.
     c = whole.unrotated[2]
     a = rotation_matrix(5.0)
     edge = c + np.linalg.solve(np.eye(2) - np.linalg.inv(a), np.array([1.5, 0.0]))
-    assert _lattice_counts(whole, edge, matrix, 1.5) is None
+    assert _compiled_counts(whole, edge, matrix, 1.5) is None
+
+
+@pytest.mark.parametrize("grid", [True, False])
+@pytest.mark.parametrize("reach", [np.inf, 12.0])
+def test_compiled_fits_equal_the_searched_fits_bit_for_bit(reach, grid, monkeypatch):
+    # Whole-pixel starts put partners at exactly one distance (the tree decides), half
+    # pixels put stencil points on the tolerance (a Python iteration), others neither;
+    # without the partners' grid (too large an extent) the tree breaks every tie.
+    from napari_moire import rings
+
+    monkeypatch.setattr(rings, "GRID_MOST", rings.GRID_MOST if grid else 10)
+    rng = np.random.default_rng(int(reach) if np.isfinite(reach) else 3)
+    from napari_moire.geometry import fixed_point_from_disparity
+    from napari_moire.synthetic import random_dot_stereo_pair
+
+    for n, angle in ((64, 5.0), (128, -20.0)):
+        left, right = random_dot_stereo_pair((n, n), 2.5, seed=n)
+        center = np.array([n / 2 - 0.5, n / 2 - 0.5])
+        pairing = known_apart(np.argwhere(left), np.argwhere(right), angle, center)
+        assert pairing.on_grid == grid
+        matrix = rotation_matrix(angle) - np.eye(2)
+        starts = [fixed_point_from_disparity(np.array([r, c]) + extra, angle, center)
+                  for r, c in rng.integers(-4, 5, (8, 2))
+                  for extra in (0.0, np.array([0.0, 0.5]), rng.random())]
+        schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)] + [(np.inf, 1.5)] * 8
+        compiled = _compiled_fits(pairing, starts, [matrix] * len(starts), schedule)
+        searched = _searched_fits(pairing, starts, [matrix] * len(starts), False, schedule)
+        assert [f.inliers for f in compiled] == [f.inliers for f in searched]
+        assert all(np.array_equal(a.center, b.center) for a, b in zip(compiled, searched,
+                                                                      strict=True))
 
 
 def test_partner_density_is_the_mean_of_the_window_counts():
@@ -158,3 +205,20 @@ def test_partners_spread_along_one_line_are_searched_by_the_tree_not_a_huge_grid
     ok, partner = pairing.find(bases, 1.5)
     np.testing.assert_array_equal(ok, [True, False])
     np.testing.assert_array_equal(partner[0], [0.0, 0.0])
+
+
+@pytest.mark.parametrize("shape", [(40, 50), (400, 500)])
+def test_count_paired_searched_or_dilated_counts_every_base(shape):
+    # The small image is dilated by the stencil first, the large one searched per base.
+    from napari_moire._compiled import kernels
+
+    compiled = kernels("napari_moire")
+    rng = np.random.default_rng(shape[0])
+    image = rng.random(shape) < 0.05
+    cells = rng.integers(-8, 60, (300, 2))
+    offsets = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
+    stencil = compiled.stencil_cells(0.3, -1.2, 1.5)[0]
+    want = [sum(any(0 <= r - o0 - s0 < shape[0] and 0 <= c - o1 - s1 < shape[1]
+                    and image[r - o0 - s0, c - o1 - s1] for s0, s1 in stencil)
+                for r, c in cells) for o0, o1 in offsets]
+    assert compiled.count_paired(image, cells, offsets, stencil).tolist() == want

@@ -1,11 +1,40 @@
-"""Compiled loops over dots on a pixel lattice (numba), where numpy would evaluate
-every candidate of every dot: the first candidate that holds a partner ends a dot's
-search. Integer work only, so the answers are those of the array versions."""
+"""Compiled loops over dots on a pixel lattice or a grid of cells (numba), where numpy
+would evaluate every candidate of every dot (the first candidate that holds a partner
+ends a dot's search), and the rotation fits and their evidence, whose many small steps
+cost numpy more per call than their work. The answers are those of the array
+versions bit for bit: integer work, or float work in numpy's order (:func:`_times`),
+with the k-d tree's answers asked for where it would decide."""
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a·b + c rounded once: numpy's ``x @ M.T`` of (n, 2) by (2, 2) is, through
+    OpenBLAS on a machine with FMA, ``fma(x1, M[r, 1], x0 · M[r, 0])``, bit for bit."""
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return types.float64(types.float64, types.float64, types.float64), codegen
+
+
+@intrinsic
+def _trailing_zeros(typingctx, x):
+    """The index of the lowest set bit of the int64 `x` (not 0)."""
+    def codegen(context, builder, signature, args):
+        return builder.cttz(args[0], context.get_constant(types.boolean, True))
+
+    return types.int64(types.int64), codegen
+
+
+@njit(cache=True, nogil=True, inline="always")  # a call would count references to matrix
+def _times(x0, x1, matrix, r):
+    """Row r of ``[x0, x1] @ matrix.T`` as numpy computes it (:func:`_fma`)."""
+    return _fma(x1, matrix[r, 1], x0 * matrix[r, 0])
 
 
 @njit(cache=True, nogil=True)
@@ -51,7 +80,12 @@ def first_partners(image, cells, stencils, lengths, groups, sorted_cells, order)
 @njit(cache=True, nogil=True)
 def count_paired(image, cells, offsets, stencil):
     """For each offset k, the base cells i with a held cell among
-    ``cells[i] − offsets[k] − stencil[s]`` in the bool `image` (none beyond it)."""
+    ``cells[i] − offsets[k] − stencil[s]`` in the bool `image` (none beyond it).
+
+    Where the image is small against the lookups, it is dilated by the stencil first
+    (:func:`_count_dilated`): one lookup per base and offset instead of a search."""
+    if image.size <= DILATE_BELOW * cells.shape[0] * offsets.shape[0]:
+        return _count_dilated(image, cells, offsets, stencil)
     rows, cols = image.shape
     flat_image = image.ravel()
     fields, size = offsets.shape[0], stencil.shape[0]
@@ -78,6 +112,50 @@ def count_paired(image, cells, offsets, stencil):
                 if held:
                     counts[k] += 1
                     break
+    return counts
+
+
+#: Image cells per lookup (base × offset) below which :func:`count_paired` dilates the
+#: image: a dilated cell costs a few byte operations per stencil cell, vectorised, a
+#: search up to a stencil's length of unpredictable branches.
+DILATE_BELOW = 12
+
+
+@njit(cache=True, nogil=True)
+def _count_dilated(image, cells, offsets, stencil):
+    """:func:`count_paired` by a lookup in the image dilated by `stencil`:
+    ``held[r, c]`` says whether any ``image[r − stencil[s]]`` holds, over the cells
+    (r, c) that some stencil cell maps into the image."""
+    rows, cols = image.shape
+    low0, high0 = stencil[:, 0].min(), stencil[:, 0].max()
+    low1, high1 = stencil[:, 1].min(), stencil[:, 1].max()
+    held = np.zeros((rows + high0 - low0, cols + high1 - low1), dtype=np.uint8)
+    source = image.view(np.uint8)  # bytes: the row loop below vectorises
+    for s in range(stencil.shape[0]):
+        # image[i, j] is held[r, c] for r = i + stencil[s, 0], c = j + stencil[s, 1]
+        shift0, shift1 = stencil[s, 0] - low0, stencil[s, 1] - low1
+        for i in range(rows):
+            into, row = held[i + shift0, shift1:shift1 + cols], source[i]
+            for j in range(cols):
+                into[j] |= row[j]
+    # Counted without branches (held is 0 or 1): their outcomes are chance, mispredicted.
+    height, width = held.shape
+    flat_held, fields = held.ravel(), offsets.shape[0]
+    flat_offsets = offsets[:, 0] * width + offsets[:, 1]
+    lo0, hi0 = offsets[:, 0].min(), offsets[:, 0].max()
+    lo1, hi1 = offsets[:, 1].min(), offsets[:, 1].max()
+    counts = np.zeros(fields, dtype=np.int64)
+    for i in range(cells.shape[0]):
+        r0, c0 = cells[i, 0] - low0, cells[i, 1] - low1
+        if r0 - hi0 >= 0 and r0 - lo0 < height and c0 - hi1 >= 0 and c0 - lo1 < width:
+            at = r0 * width + c0
+            for k in range(fields):
+                counts[k] += flat_held[at - flat_offsets[k]]
+        else:
+            for k in range(fields):
+                r, c = r0 - offsets[k, 0], c0 - offsets[k, 1]
+                if 0 <= r < height and 0 <= c < width:
+                    counts[k] += flat_held[r * width + c]
     return counts
 
 
@@ -165,6 +243,275 @@ def nearest_in_grid(points, starts, order, low, shape, size, probes, tol):
                         elif squared == best:
                             even[i] = True
     return nearest, even
+
+
+@njit(cache=True, nogil=True)
+def _nearest_one(points, starts, order, low, shape, size, p0, p1, tol):
+    """:func:`nearest_in_grid` of the one probe (p0, p1) (the same search)."""
+    rows, cols = shape[0], shape[1]
+    bound = tol**2
+    nearest, even = -1, False
+    if not (np.isfinite(p0) and np.isfinite(p1)):
+        return nearest, even
+    # Cells clipped in floats first: a far probe's cells may not fit an integer.
+    r_lo = int(max(np.floor((p0 - tol - low[0]) / size), 0.0))
+    r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
+    c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
+    c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+    best = np.inf
+    for r in range(r_lo, r_hi + 1):
+        for c in range(c_lo, c_hi + 1):
+            cell = r * cols + c
+            for j in range(starts[cell], starts[cell + 1]):
+                k = order[j]
+                d0 = p0 - points[k, 0]
+                d1 = p1 - points[k, 1]
+                squared = d0 * d0 + d1 * d1
+                if squared < bound:
+                    if squared < best:
+                        best, nearest, even = squared, k, False
+                    elif squared == best:
+                        even = True
+    return nearest, even
+
+
+@njit(cache=True, nogil=True)
+def _stencil_bits(stencil, group, cols):
+    """The stencil's flat offsets on rows of `cols` cells, its bounds, and for each of
+    its first 63 cells the bits of the cells of its group (for :func:`rotation_fits`)."""
+    length = stencil.shape[0]
+    flat = stencil[:, 0] * cols + stencil[:, 1]
+    bounds = np.array([stencil[:, 0].min(), stencil[:, 0].max(), stencil[:, 1].min(),
+                       stencil[:, 1].max()])
+    same = np.zeros(length, dtype=np.int64)
+    for s in range(min(length, 63)):
+        for t in range(min(length, 63)):
+            if group[t] == group[s]:
+                same[s] |= np.int64(1) << t
+    return flat, bounds, same
+
+
+@njit(cache=True, nogil=True)
+def _first_held(flat_image, rows, cols, r0, c0, stencil, group):
+    """The flat cell of :func:`first_partners`' choice for the base cell (r0, c0) and one
+    `stencil` (−1: none), and whether another held cell ties with it."""
+    first, cell = -1, -1
+    for s in range(stencil.shape[0]):
+        r = r0 - stencil[s, 0]
+        c = c0 - stencil[s, 1]
+        if 0 <= r < rows and 0 <= c < cols and flat_image[r * cols + c]:
+            if first < 0:
+                first, cell = s, r * cols + c
+            elif group[s] == group[first]:
+                return cell, True
+            else:
+                break
+        elif first >= 0 and group[s] != group[first]:
+            break
+    return cell, False
+
+
+@njit(cache=True, nogil=True)
+def _count_on_grid(points, grid, predicted, shifts, tol):
+    """For each shift k, the predictions that, moved by ``shifts[k]``, have one of
+    `points` at a squared distance below ``tol**2``, searched as by
+    :func:`nearest_in_grid` on its `grid` (``(low, shape, starts, order, size)``)."""
+    low, shape, starts, order, size = grid
+    rows, cols = shape[0], shape[1]
+    bound = tol**2
+    counts = np.zeros(shifts.shape[0], dtype=np.int64)
+    for k in range(shifts.shape[0]):
+        for i in range(predicted.shape[0]):
+            p0, p1 = predicted[i, 0] + shifts[k, 0], predicted[i, 1] + shifts[k, 1]
+            if not (np.isfinite(p0) and np.isfinite(p1)):
+                continue
+            r_lo = int(max(np.floor((p0 - tol - low[0]) / size), 0.0))
+            r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
+            c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
+            c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+            found = False
+            for r in range(r_lo, r_hi + 1):
+                for c in range(c_lo, c_hi + 1):
+                    cell = r * cols + c
+                    for j in range(starts[cell], starts[cell + 1]):
+                        d0 = p0 - points[order[j], 0]
+                        d1 = p1 - points[order[j], 1]
+                        if d0 * d0 + d1 * d1 < bound:
+                            found = True
+                            break
+                    if found:
+                        break
+                if found:
+                    break
+            counts[k] += found
+    return counts
+
+
+@njit(cache=True, nogil=True)
+def _disparity_stencil(q0, q1, center, inverse, tol):
+    """:func:`stencil_cells` about the disparity δ = (I − A⁻¹)(q − c) of the fixed
+    point (q0, q1), A⁻¹ = `inverse` (the sums of ``rings._lattice_stencil``)."""
+    c0, c1 = q0 - center[0], q1 - center[1]
+    d0 = c0 - (inverse[0, 0] * c0 + inverse[0, 1] * c1)
+    d1 = c1 - (inverse[1, 0] * c0 + inverse[1, 1] * c1)
+    return stencil_cells(d0, d1, tol)
+
+
+@njit(cache=True, nogil=True)
+def rotation_fits(on_lattice, image, origin, cells, bases, partners, grid, rotation, center,
+                  inverse, starts, inliers, matrix, matrix_inverse, radii, tols, first, answers,
+                  given):
+    """The fixed points fitted from each of `starts` for the known M = `matrix` (the
+    iterations of ``rings._fit_fields``, one per entry of `radii` and `tols`), each
+    base's partner the nearest on the partners' `grid` (``(low, shape, starts, order,
+    size)``, :func:`nearest_in_grid`) or, `on_lattice`, looked up on the partners'
+    lattice (``image`` from `origin`, the bases' `cells` on it, as for
+    :func:`first_partners`; the partner at a cell is the unrotated dot there rotated by
+    `rotation` about `center`; A⁻¹ = `inverse`), ties broken on the grid (by the tree
+    without one: ``starts`` empty).
+
+    Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before), where the
+    partners of its bases with two at exactly one distance are ``answers[given[j, 0]:
+    given[j, 1]]`` in the order of the bases (the k-d tree's; none given at later
+    iterations). Returns the fitted points, their inliers, each fit's state — 0
+    fitted, 1 failed (fewer than 6 pairs), 2 waiting for the tree's answers for the
+    bases marked in ``ties[j]``, 3 a stencil point on the tolerance (left to
+    Python) — and the iteration of a state 2 or 3, the point and inliers then being
+    those from before it.
+    """
+    low, shape, grid_starts, grid_order, size = grid
+    rows, cols = image.shape
+    flat_image = image.ravel()
+    n = bases.shape[0]
+    fits = starts.copy()
+    inliers = inliers.copy()
+    state = np.zeros(starts.shape[0], dtype=np.int64)
+    undecided = np.zeros(starts.shape[0], dtype=np.int64)
+    ties = np.zeros((starts.shape[0], n), dtype=np.bool_)
+    near = np.empty(n, dtype=np.int64)
+    predicted = np.empty((n, 2))
+    for j in range(starts.shape[0]):
+        q0, q1 = fits[j, 0], fits[j, 1]
+        for it in range(first[j], radii.shape[0]):
+            radius, tol = radii[it], tols[it]
+            m = 0
+            for i in range(n):
+                x0, x1 = bases[i, 0] - q0, bases[i, 1] - q1
+                e0, e1 = _times(x0, x1, matrix, 0), _times(x0, x1, matrix, 1)
+                if radius == np.inf or np.hypot(e0, e1) <= radius:
+                    near[m] = i
+                    predicted[m, 0], predicted[m, 1] = bases[i, 0] + e0, bases[i, 1] + e1
+                    m += 1
+            if on_lattice:
+                stencil, _, group = _disparity_stencil(q0, q1, center, inverse, tol)
+                if stencil.shape[0] == 0:
+                    state[j], undecided[j] = 3, it
+                    break
+            else:
+                stencil, group = np.zeros((1, 2), dtype=np.int64), np.zeros(1, dtype=np.int64)
+            flat, bounds, same = _stencil_bits(stencil, group, cols)
+            lo0, hi0, lo1, hi1 = bounds[0], bounds[1], bounds[2], bounds[3]
+            length = stencil.shape[0]
+            answered = given[j, 0] if it == first[j] else given[j, 1]
+            count, s0, s1 = 0, 0.0, 0.0
+            for t in range(m):
+                if not on_lattice:
+                    held, tied = -1, True  # every base's partner sought on the grid
+                elif length <= 63 and cells[near[t], 0] - hi0 >= 0 and \
+                        cells[near[t], 0] - lo0 < rows and cells[near[t], 1] - hi1 >= 0 and \
+                        cells[near[t], 1] - lo1 < cols:
+                    r0, c0 = cells[near[t], 0], cells[near[t], 1]
+                    # first_partners' choice without a branch on each cell (its outcome is
+                    # chance): the held cells as bits, the first the lowest, a tie another
+                    # bit of its group. (Inline: a call per base costs more than the work.)
+                    at, bits = r0 * cols + c0, np.int64(0)
+                    for s in range(length):
+                        bits |= np.int64(flat_image[at - flat[s]]) << s
+                    held, tied = -1, False
+                    if bits:
+                        low_bit = _trailing_zeros(bits)
+                        held = at - flat[low_bit]
+                        tied = (bits & same[low_bit]) != (np.int64(1) << low_bit)
+                else:
+                    held, tied = _first_held(flat_image, rows, cols, cells[near[t], 0],
+                                             cells[near[t], 1], stencil, group)
+                if tied:
+                    k, even = -1, True  # without a grid, the tree decides
+                    if grid_starts.shape[0]:
+                        k, even = _nearest_one(partners, grid_starts, grid_order, low, shape,
+                                               size, predicted[t, 0], predicted[t, 1], tol)
+                    if even:
+                        if answered < given[j, 1]:
+                            k = answers[answered]
+                            answered += 1
+                        else:
+                            state[j], undecided[j] = 2, it
+                            ties[j, near[t]] = True
+                    if k >= 0:
+                        p0, p1 = partners[k, 0], partners[k, 1]
+                elif held >= 0:  # the partner's rotated position, as known_apart computes it
+                    x0 = held // cols + origin[0] - center[0]
+                    x1 = held % cols + origin[1] - center[1]
+                    k = 0
+                    p0 = _times(x0, x1, rotation, 0) + center[0]
+                    p1 = _times(x0, x1, rotation, 1) + center[1]
+                else:
+                    k = -1
+                if k >= 0:
+                    b0, b1 = bases[near[t], 0], bases[near[t], 1]
+                    o0, o1 = p0 - b0, p1 - b1
+                    s0 += b0 - _times(o0, o1, matrix_inverse, 0)
+                    s1 += b1 - _times(o0, o1, matrix_inverse, 1)
+                    count += 1
+            if state[j] == 2:
+                break
+            if count < 6:
+                state[j] = 1
+                break
+            s0, s1 = s0 / count, s1 / count
+            moved = np.hypot(s0 - q0, s1 - q1)
+            q0, q1, inliers[j] = s0, s1, count
+            fits[j, 0], fits[j, 1] = q0, q1
+            if radius == np.inf and moved < 1e-3:
+                break
+    return fits, inliers, state, undecided, ties
+
+
+@njit(cache=True, nogil=True)
+def field_evidence(on_lattice, image, cells, bases, partners, grid, center, inverse, q, matrix,
+                   tol, offsets, shifts, window, origin, low, high):
+    """The partner counts of ``rings._count_partners`` for the field about `q` and its
+    nulls moved by each of `shifts` (the whole-pixel `offsets`), and the density sums
+    of ``rings._partner_density`` (the field's partners at the predictions and those
+    moved by each of `shifts`; all zero when the predictions are too far flung to
+    grid). The counts by the nearest search on the partners' `grid`
+    (:func:`nearest_in_grid`: a partner below `tol`) or, `on_lattice`, by lookups in
+    the lattice as for :func:`count_paired` (A⁻¹ = `inverse` about `center`); no counts
+    (empty) when a stencil point lies on the tolerance."""
+    n = bases.shape[0]
+    predicted = np.empty((n, 2))
+    for i in range(n):
+        x0, x1 = bases[i, 0] - q[0], bases[i, 1] - q[1]
+        predicted[i, 0] = bases[i, 0] + _times(x0, x1, matrix, 0)
+        predicted[i, 1] = bases[i, 1] + _times(x0, x1, matrix, 1)
+    all_shifts = np.zeros((shifts.shape[0] + 1, 2))
+    all_shifts[1:] = shifts
+    if on_lattice:
+        stencil, _, _ = _disparity_stencil(q[0], q[1], center, inverse, tol)
+        if stencil.shape[0] == 0:
+            return np.zeros(0, dtype=np.int64), np.zeros(all_shifts.shape[0], dtype=np.int64)
+        counts = count_paired(image, cells, offsets, stencil)
+    else:
+        counts = _count_on_grid(partners, grid, predicted, all_shifts, tol)
+    span = 1.0
+    for r in range(2):
+        least, most = predicted[:, r].min(), predicted[:, r].max()
+        lo = int(np.floor(min(min(low[r], least), least + shifts[:, r].min()))) - 1
+        hi = int(np.ceil(max(max(high[r], most), most + shifts[:, r].max()))) + 2
+        span *= float(hi - lo)
+    if span > 2.0**26:
+        return counts, np.zeros(all_shifts.shape[0], dtype=np.int64)
+    return counts, window_sums(window, origin, predicted, all_shifts)
 
 
 @njit(cache=True, nogil=True)

@@ -198,7 +198,9 @@ class DotPairing:
         shape = cells.max(axis=0) + 1
         flat = cells[:, 0] * shape[1] + cells[:, 1]
         order = np.argsort(flat, kind="stable")
-        starts = np.zeros(shape[0] * shape[1] + 1, dtype=np.int64)
+        # int32 while that counts the partners: the grid spans the image (its memory).
+        starts = np.zeros(shape[0] * shape[1] + 1,
+                          dtype=np.int32 if len(flat) < 2**31 else np.int64)
         np.cumsum(np.bincount(flat, minlength=shape[0] * shape[1]), out=starts[1:])
         return low, shape, starts, order
 
@@ -366,6 +368,13 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
     if len(bases) == 0 or len(pairing.partners) == 0:
         return RingEvidence.none(len(bases))
     matrix = np.asarray(matrix, dtype=np.float64)
+    # A field with disparity δ + k predicts A(p − δ − k − c) + c: the predictions move by −A k.
+    shifts = -NULL_OFFSETS @ (matrix + np.eye(2)).T
+    compiled = _compiled_evidence(pairing, center, matrix, tol, shifts)
+    if compiled is not None:
+        counts, (at_field, at_nulls) = compiled
+        return _evidence(int(counts[0]), float(counts[1:].mean()), at_field, at_nulls,
+                         len(bases))
     displacement = (bases - np.asarray(center, dtype=np.float64)) @ matrix.T
     if pairing.base_index is not None:
         # Within one image a dot moved by less than MIN_DISPLACEMENT lands on its own
@@ -377,12 +386,8 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
         if len(bases) == 0:
             return RingEvidence.none()
     predicted = bases + displacement
-    # A field with disparity δ + k predicts A(p − δ − k − c) + c: the predictions move by −A k.
-    shifts = -NULL_OFFSETS @ (matrix + np.eye(2)).T
-    counts = _lattice_counts(pairing, center, matrix, tol)
-    if counts is None:
-        counts = _count_partners(pairing,
-                                 predicted[None] + np.vstack([[0.0, 0.0], shifts])[:, None], tol)
+    counts = _count_partners(pairing,
+                             predicted[None] + np.vstack([[0.0, 0.0], shifts])[:, None], tol)
     chance = float(counts[1:].mean())
     if pairing.base_index is not None:
         # Dots chained along a circle about q pair with their neighbours under any
@@ -390,12 +395,19 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
         scales = np.asarray(NULL_SCALES, dtype=np.float64)[:, None, None]
         chance = max(chance, float(np.mean(_count_partners(pairing, bases + scales * displacement,
                                                            tol))))
+    return _evidence(int(counts[0]), chance, *_partner_density(pairing, predicted, shifts),
+                     len(bases))
+
+
+def _evidence(support: int, chance: float, at_field: float, at_nulls: float,
+              bases: int) -> RingEvidence:
+    """The evidence of a field with `support` and the nulls' `chance`, given the partners'
+    density at the field's predictions and at the nulls' (:func:`_partner_density`)."""
     # The offsets move predictions off a small textured patch onto empty background;
     # scale their count by how much denser the partners are where the field predicts.
-    at_field, at_nulls = _partner_density(pairing, predicted, shifts)
     if at_nulls > 0:
         chance = max(chance, chance * at_field / at_nulls)
-    return RingEvidence(int(counts[0]), chance, float(np.sqrt(max(chance, 1.0))), len(bases))
+    return RingEvidence(support, chance, float(np.sqrt(max(chance, 1.0))), bases)
 
 
 #: Side (px) of the window over which the partners' local density is measured.
@@ -412,22 +424,38 @@ def _count_partners(pairing: DotPairing, probes: np.ndarray, tol: float) -> np.n
     return ok.reshape(fields, n).sum(axis=1).astype(np.float64)
 
 
-def _lattice_counts(pairing: DotPairing, center, matrix, tol: float):
-    """The counts of :func:`_count_partners` for the field and its nulls by lookups in
-    the partners' pixel lattice; None when the pairing has none, the field is not
-    its rotation (to 1e-12), or a lattice point lies within 1e-9 px of the tolerance.
+def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
+    """The counts of :func:`_count_partners` for the field and its nulls, and the
+    densities of :func:`_partner_density`, by the compiled loop ``field_evidence``:
+    searches on the partners' grid (dots known apart), or lookups in their pixel
+    lattice when the field is its rotation (to 1e-12); None without either, or when a
+    lattice point lies within 1e-9 px of the tolerance.
 
     Rotated back by A⁻¹, a base p has its partner r where ``|p − k − r − δ| <= tol``,
     δ = (I − A⁻¹)(q − c) the field's disparity and k the null's offset: with p, k
     and r on whole pixels, the partner offsets m = p − k − r that qualify are the
     few lattice points within `tol` of δ, the same for every base and every null.
     """
-    stencil = _lattice_stencil(pairing, center, matrix, tol)
-    if stencil is None:
+    on_lattice = _is_lattice_rotation(pairing, matrix)
+    if not (on_lattice or pairing.on_grid):
         return None
-    counts = kernels(__package__).count_paired(pairing.lattice[0], pairing.base_cells,
-                                               _FIELD_AND_NULLS, stencil[0])
-    return counts.astype(np.float64)
+    window, origin = pairing.window_counts
+    if on_lattice:
+        lattice = pairing.lattice
+        where = (True, lattice[0], pairing.base_cells)
+        rotation = (np.array(lattice[3]), np.array(lattice[4]))
+    else:
+        where = (False, np.zeros((1, 1), dtype=bool), np.zeros((0, 2), dtype=np.int64))
+        rotation = (np.zeros(2), np.eye(2))
+    counts, sums = kernels(__package__).field_evidence(
+        *where, pairing.bases, pairing.partners, _grid_or_none(pairing), *rotation,
+        np.asarray(center, dtype=np.float64), matrix, float(tol), _FIELD_AND_NULLS, shifts,
+        window, origin.astype(np.float64), *pairing.extent)
+    if not len(counts):
+        return None
+    cells = DENSITY_WINDOW**2
+    return counts.astype(np.float64), (float(sums[0]) / cells,
+                                       float(sums[1:].sum()) / cells / len(shifts))
 
 
 def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
@@ -436,21 +464,35 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     the groups of equal distances (within 1e-9) they fall in; None when the pairing
     has no lattice, the field is not its rotation (to 1e-12), or a lattice point lies
     within 1e-9 px of `tol`."""
-    lattice = pairing.lattice
-    if lattice is None:
+    if not _is_lattice_rotation(pairing, matrix):
         return None
-    rotation, c, inverse = lattice[2:]
+    c, inverse = pairing.lattice[3:]
     # In Python floats: the same sums as the arrays', without numpy's per-call cost.
-    (m00, m01), (m10, m11) = np.asarray(matrix, dtype=np.float64).tolist()
-    (r00, r01), (r10, r11) = rotation
-    if not all(abs(x) <= 1e-12 for x in (m00 + 1.0 - r00, m01 + 0.0 - r01, m10 + 0.0 - r10,
-                                          m11 + 1.0 - r11)):
-        return None
     q0, q1 = float(center[0]) - c[0], float(center[1]) - c[1]
     d0 = q0 - (inverse[0][0] * q0 + inverse[0][1] * q1)
     d1 = q1 - (inverse[1][0] * q0 + inverse[1][1] * q1)
     m, dist, group = kernels(__package__).stencil_cells(d0, d1, float(tol))
     return (m, dist, group) if len(m) else None
+
+
+def _grid_or_none(pairing: DotPairing) -> tuple:
+    """The partners' :attr:`~DotPairing.grid` and its cell size for the compiled loops,
+    or an empty one (no cells) when :meth:`DotPairing.find` does not search it."""
+    if pairing.on_grid:
+        return (*pairing.grid, GRID_CELL)
+    return (np.zeros(2), np.ones(2, dtype=np.int64), np.zeros(0, dtype=np.int32),
+            np.zeros(0, dtype=np.int64), GRID_CELL)
+
+
+def _is_lattice_rotation(pairing: DotPairing, matrix) -> bool:
+    """Whether the pairing has a :attr:`~DotPairing.lattice` and M = `matrix` is its
+    rotation's A − I (to 1e-12)."""
+    if pairing.lattice is None:
+        return False
+    (m00, m01), (m10, m11) = np.asarray(matrix, dtype=np.float64).tolist()
+    (r00, r01), (r10, r11) = pairing.lattice[2]
+    return all(abs(x) <= 1e-12 for x in (m00 + 1.0 - r00, m01 + 0.0 - r01, m10 + 0.0 - r10,
+                                         m11 + 1.0 - r11))
 
 
 #: The field's own offset (0, 0) and the nulls', as whole pixels.
@@ -531,7 +573,7 @@ def _window_counts(partners: np.ndarray):
         depth = cv2.CV_32F
     else:
         grid = np.zeros(tuple(shape), dtype=np.uint8 if count.max() < 256 else np.uint16)
-        depth = cv2.CV_16U
+        depth = cv2.CV_8U if count.max() * DENSITY_WINDOW**2 < 256 else cv2.CV_16U
     grid.ravel()[flat] = count
     window = cv2.boxFilter(grid, depth, (DENSITY_WINDOW, DENSITY_WINDOW), normalize=False,
                            borderType=cv2.BORDER_CONSTANT)
@@ -627,8 +669,91 @@ def fit_rotation_fields(pairing: DotPairing, centers, matrix, iterations: int = 
 def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach: float,
                 iterations: int) -> list:
     """The fits of :func:`fit_rotation_field` (without evidence) from each of `centers`
-    and `matrices`, their partner searches together in each iteration: in one lookup on
-    the partners' lattice where that gives the tree's answer (bool inputs), else in one
+    and `matrices`: in one compiled pass for one known rotation of dots known apart
+    (:func:`_compiled_fits`), else with their partner searches together in each
+    iteration (:func:`_searched_fits`)."""
+    schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)] + \
+        [(np.inf, pairing.tolerance)] * iterations
+    fits = [None] * len(centers)
+    if not fit_matrix:
+        fits = _compiled_fits(pairing, centers, matrices, schedule)
+    left = [k for k, fit in enumerate(fits) if fit is None]
+    if left:
+        searched = _searched_fits(pairing, [centers[k] for k in left],
+                                  [matrices[k] for k in left], fit_matrix, schedule)
+        for k, fit in zip(left, searched, strict=True):
+            fits[k] = fit
+    return fits
+
+
+def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
+    """The fits of :func:`_searched_fits` for a known rotation by the compiled loop
+    ``rotation_fits``: the same searches on the partners' grid, or lookups on their
+    lattice, where two partners lie at exactly one distance (as from a whole-pixel
+    start) the k-d tree's answer, and an iteration with a stencil point on the
+    tolerance made by :func:`_searched_fits`; the loop goes on from there. All None
+    without a lattice or a grid, or for several rotations."""
+    matrix = np.asarray(matrices[0], dtype=np.float64) if len(matrices) else None
+    on_lattice = matrix is not None and pairing.lattice_index is not None and \
+        _is_lattice_rotation(pairing, matrix)
+    if not (on_lattice or pairing.on_grid) or \
+            any(mat is not matrices[0] and not np.array_equal(mat, matrix) for mat in matrices):
+        return [None] * len(centers)
+    radii, tols = np.array(schedule, dtype=np.float64).T.copy()
+    if on_lattice:
+        lattice = pairing.lattice
+        where = (lattice[0], lattice[1].astype(np.float64), pairing.base_cells)
+        rotation = tuple(np.array(x) for x in lattice[2:])
+    else:
+        where = (np.zeros((1, 1), dtype=bool), np.zeros(2), np.zeros((0, 2), dtype=np.int64))
+        rotation = (np.eye(2), np.zeros(2), np.eye(2))
+    fixed = (on_lattice, *where, pairing.bases, pairing.partners, _grid_or_none(pairing),
+             *rotation)
+    inverse = np.linalg.inv(matrix)
+    points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
+    inliers = np.zeros(len(points), dtype=np.int64)
+    first = np.zeros(len(points), dtype=np.int64)
+    state = np.zeros(len(points), dtype=np.int64)
+    todo, answers, given = np.arange(len(points)), np.zeros(0, dtype=np.int64), None
+    while len(todo):
+        given = np.zeros((len(todo), 2), dtype=np.int64) if given is None else given
+        q, count, code, at, ties = kernels(__package__).rotation_fits(
+            *fixed, points[todo], inliers[todo], matrix, inverse, radii, tols, first[todo],
+            answers, given)
+        points[todo], inliers[todo], state[todo] = q, count, code
+        resume, found, ends = [], [], []
+        for row, j, it in zip(np.flatnonzero(code >= 2).tolist(), todo[code >= 2].tolist(),
+                              at[code >= 2].tolist(), strict=True):
+            first[j] = it
+            if code[row] == 2:  # the tree's answers, as DotPairing.find gives them
+                pts = pairing.bases[ties[row]]
+                near, nearest = pairing.search_tree.query(
+                    pts + (pts - points[j]) @ matrix.T, distance_upper_bound=tols[it])
+                found.append(np.where(np.isfinite(near), nearest, -1))
+                ends.append(sum(map(len, found)))
+                resume.append(j)
+                continue
+            (step,) = _searched_fits(pairing, [points[j]], [matrix], False, schedule[it:it + 1])
+            moved = float(np.hypot(*(step.center - points[j])))
+            points[j], inliers[j], state[j] = step.center, step.inliers, 0 if step.inliers else 1
+            if step.inliers and it + 1 < len(schedule) and \
+                    not (schedule[it][0] == np.inf and moved < 1e-3):
+                first[j] = it + 1
+                found.append(np.zeros(0, dtype=np.int64))
+                ends.append(sum(map(len, found)))
+                resume.append(j)
+        todo = np.array(resume, dtype=np.int64)
+        answers = np.concatenate(found) if found else np.zeros(0, dtype=np.int64)
+        given = np.array([[0, *ends[:-1]], ends], dtype=np.int64).T.copy() if ends else None
+    return [RotationFit(q.copy(), matrix.copy(), 0 if code else int(count))
+            for q, count, code in zip(points, inliers.tolist(), state.tolist(), strict=True)]
+
+
+def _searched_fits(pairing: DotPairing, centers, matrices, fit_matrix: bool,
+                   schedule) -> list:
+    """The fits of :func:`_fit_fields` over the iterations of `schedule` (``(radius,
+    tol)``), their partner searches together in each iteration: in one lookup on the
+    partners' lattice where that gives the tree's answer (bool inputs), else in one
     :meth:`DotPairing.find` (the partners' grid, or the tree within one image)."""
     pts = pairing.bases
     qs = [np.asarray(c, dtype=np.float64).copy() for c in centers]
@@ -637,8 +762,7 @@ def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach:
     inliers = [0] * len(qs)
     failed = [False] * len(qs)
     active = list(range(len(qs)))
-    schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)]
-    for radius, tol in schedule + [(np.inf, pairing.tolerance)] * iterations:
+    for radius, tol in schedule:
         if not active:
             break
         near, predicted = {}, {}
