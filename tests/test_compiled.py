@@ -17,7 +17,16 @@ def _swallowing():
     return "done"
 
 
-def test_a_ctrl_c_swallowed_inside_a_loop_is_raised_when_it_returns():
+@pytest.fixture
+def default_ctrl_c():
+    """Python's own SIGINT handler for the test (an earlier test's library may have
+    installed another), the previous one restored afterwards."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_a_ctrl_c_swallowed_inside_a_loop_is_raised_when_it_returns(default_ctrl_c):
     assert _swallowing() == "done"  # unheld, the Ctrl-C is lost
     with pytest.raises(KeyboardInterrupt):
         _holding_interrupts(_swallowing)()
