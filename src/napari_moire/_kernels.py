@@ -515,6 +515,52 @@ def field_evidence(on_lattice, image, cells, bases, partners, grid, center, inve
 
 
 @njit(cache=True, nogil=True)
+def offset_counts(bases, partners, reach):
+    """The histogram (flat, row-major, ``2 reach + 1`` cells a side) of the rounded
+    offsets ``(r, c) = rint(base − partner)`` of all pairs with ``|r|, |c| <= reach``.
+
+    The partners are binned by their rounded pixel (a prefix count of the cells), so
+    each base visits the cells within ``reach + 1`` of its own: every pair whose
+    rounded offset is within `reach` lies there, and the offset itself decides."""
+    side = 2 * reach + 1
+    counts = np.zeros(side * side, dtype=np.int64)
+    n = partners.shape[0]
+    if n == 0 or bases.shape[0] == 0:
+        return counts
+    cells = np.empty((n, 2), dtype=np.int64)
+    for k in range(n):
+        cells[k, 0] = int(np.rint(partners[k, 0]))
+        cells[k, 1] = int(np.rint(partners[k, 1]))
+    lo0, lo1 = cells[:, 0].min(), cells[:, 1].min()
+    rows, cols = cells[:, 0].max() - lo0 + 1, cells[:, 1].max() - lo1 + 1
+    starts = np.zeros(rows * cols + 1, dtype=np.int32)
+    for k in range(n):
+        starts[(cells[k, 0] - lo0) * cols + cells[k, 1] - lo1 + 1] += 1
+    for j in range(rows * cols):
+        starts[j + 1] += starts[j]
+    filled = starts[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        flat = (cells[k, 0] - lo0) * cols + cells[k, 1] - lo1
+        order[filled[flat]] = k
+        filled[flat] += 1
+    for i in range(bases.shape[0]):
+        b0, b1 = bases[i, 0], bases[i, 1]
+        r0, c0 = int(np.rint(b0)) - lo0, int(np.rint(b1)) - lo1
+        c_lo, c_hi = max(c0 - reach - 1, 0), min(c0 + reach + 1, cols - 1)
+        if c_lo > c_hi:
+            continue
+        for r in range(max(r0 - reach - 1, 0), min(r0 + reach + 1, rows - 1) + 1):
+            for j in range(starts[r * cols + c_lo], starts[r * cols + c_hi + 1]):
+                k = order[j]
+                dr = np.rint(b0 - partners[k, 0])
+                dc = np.rint(b1 - partners[k, 1])
+                if abs(dr) <= reach and abs(dc) <= reach:
+                    counts[(int(dr) + reach) * side + int(dc) + reach] += 1
+    return counts
+
+
+@njit(cache=True, nogil=True)
 def window_totals(image, at, side):
     """The sum over the cells `at` of the ``side × side`` windows of the count `image`
     whose corner they are: ``[k0, k1]`` counts ``image[at[i, 0] + k0, at[i, 1] + k1]``.

@@ -922,9 +922,7 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
     if len(bases) and len(partners):
         cells = _whole_pixel_offsets(bases, partners, reach)
         if cells is None:
-            cells = np.zeros(side * side, dtype=np.int64)
-            for pairs in _pair_cells(bases, partners, reach):
-                cells += np.bincount(pairs, minlength=side * side)
+            cells = kernels(__package__).offset_counts(bases, partners, reach)
         counts = ndimage.uniform_filter(cells.reshape(side, side).astype(np.float64), 3,
                                         mode="constant") * 9.0
     return OffsetVotes(counts, reach)
@@ -962,10 +960,7 @@ def _whole_pixel_offsets(bases: np.ndarray, partners: np.ndarray, reach: int,
         return _offsets_by_fft(bases - lo, partners - lo, reach, grid)
     if way == "windows":
         return _offsets_by_windows(bases - lo, partners - lo, reach, extent)
-    counts = np.zeros(side * side, dtype=np.int64)
-    for pairs in _pair_cells(bases, partners, reach):
-        counts += np.bincount(pairs, minlength=side * side)
-    return counts
+    return kernels(__package__).offset_counts(bases, partners, reach)
 
 
 def _count_image(points: np.ndarray, shape, dtype) -> np.ndarray:
@@ -997,63 +992,6 @@ def _offsets_by_windows(bases: np.ndarray, partners: np.ndarray, reach: int, ext
     # The window at b holds the partners at b − reach … b + reach: offset reach − k at [k].
     counts = kernels(__package__).window_totals(image, bases.astype(np.int64), side)
     return counts[::-1, ::-1].ravel()
-
-
-#: Candidate pairs handled at once by :func:`_pair_cells` (bounds its memory).
-PAIR_CHUNK = 2**18
-
-
-def _pair_cells(bases: np.ndarray, partners: np.ndarray, reach: int):
-    """The histogram cells ``(r + reach) * side + c + reach`` of the rounded offsets
-    ``(r, c) = rint(base − partner)`` of all pairs with ``|r|, |c| <= reach``, in chunks.
-
-    The partners are sorted by their pixel cell (row-major) with a prefix count of
-    the cells, so that each base's candidates in one row are one slice: the pairs
-    are enumerated with array indexing, no tree and no per-pair Python. Dots on
-    whole pixels (bool inputs) have exactly the candidates; sub-pixel ones one
-    cell more on each side, filtered on their rounded offsets.
-    """
-    side = 2 * reach + 1
-    whole = not (np.any(bases % 1) or np.any(partners % 1))
-    margin = 0 if whole else 1
-    cell = np.rint(partners).astype(np.int64)
-    lo = cell.min(axis=0)
-    rows, cols = cell.max(axis=0) - lo + 1
-    flat = (cell[:, 0] - lo[0]) * cols + (cell[:, 1] - lo[1])
-    order = np.argsort(flat, kind="stable")
-    p_row, p_col = partners[order, 0], partners[order, 1]
-    # first[k]: the partners (sorted) in the cells before cell k, row-major (the prefix
-    # sum of the partners per cell, summed in place).
-    occupied, count = np.unique(flat, return_counts=True)
-    first = np.zeros(rows * cols + 1, dtype=np.int64 if len(partners) >= 2**31 else np.int32)
-    first[occupied + 1] = count
-    np.cumsum(first, out=first)
-    base_cell = np.rint(bases).astype(np.int64) - lo
-    span = np.arange(-reach - margin, reach + margin + 1)
-    step = max(1, int(PAIR_CHUNK / max(1.0, len(partners) / (rows * cols) * len(span) ** 2)))
-    c0 = np.clip(base_cell[:, 1] - reach - margin, 0, cols - 1)
-    c1 = np.clip(base_cell[:, 1] + reach + margin, -1, cols - 1) + 1
-    for s in range(0, len(bases), step):
-        row = base_cell[s:s + step, 0, None] + span
-        valid = (row >= 0) & (row < rows) & (c1[s:s + step, None] > c0[s:s + step, None])
-        row = np.where(valid, row, 0) * cols
-        start = first[row + c0[s:s + step, None]]
-        length = np.where(valid, first[row + c1[s:s + step, None]] - start, 0).ravel()
-        total = int(length.sum())
-        if total == 0:
-            continue
-        ends = np.cumsum(length)
-        index = np.repeat(start.ravel() - (ends - length), length) + np.arange(total)
-        if whole:  # the offsets are whole: one cell per (base, row), less the partner's column
-            at = (reach - span) * side + reach
-            query = (at[None, :] + bases[s:s + step, 1, None]).ravel()
-            yield (np.repeat(query, length) - p_col[index]).astype(np.int64)
-            continue
-        which = np.repeat(np.arange(s, s + len(row)), len(span))
-        dr = np.rint(np.repeat(bases[which, 0], length) - p_row[index])
-        dc = np.rint(np.repeat(bases[which, 1], length) - p_col[index])
-        keep = (np.abs(dr) <= reach) & (np.abs(dc) <= reach)
-        yield ((dr[keep] + reach) * side + dc[keep] + reach).astype(np.int64)
 
 
 def rival_peaks(votes: OffsetVotes, best, most: int = 3) -> np.ndarray:
