@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from functools import cache
+
+import cv2
 import numpy as np
 from scipy import ndimage
 
@@ -207,11 +210,37 @@ BLOB_SIGMA = 1.0
 BLOB_SIGMA_COARSE = 2.0
 
 
+@cache
+def _gaussian_weights(sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """The 1-D kernels of ``ndimage.gaussian_filter1d`` at `sigma` (its default truncation)
+    of order 0 and 2: its responses to a unit impulse, which are its weights exactly."""
+    radius = int(4.0 * sigma + 0.5)
+    impulse = np.zeros(2 * radius + 1)
+    impulse[radius] = 1.0
+    return tuple(ndimage.gaussian_filter1d(impulse, sigma, order=order, mode="constant")
+                 for order in (0, 2))
+
+
+def _negative_log(gray: np.ndarray, sigma: float) -> np.ndarray:
+    """−``ndimage.gaussian_laplace(gray, sigma, mode="reflect")`` bit for bit, by its own
+    four 1-D correlations with the kernels made once per `sigma`."""
+    smooth, second = _gaussian_weights(sigma)
+    response = ndimage.correlate1d(gray, second, 0, mode="reflect")
+    ndimage.correlate1d(response, smooth, 1, response, mode="reflect")
+    across = ndimage.correlate1d(gray, smooth, 0, mode="reflect")
+    ndimage.correlate1d(across, second, 1, across, mode="reflect")
+    response += across
+    return np.negative(response, out=response)
+
+
+_SQUARE_3 = np.ones((3, 3), dtype=np.uint8)
+
+
 def _blob_positions(gray: np.ndarray, density: float, sigma: float = BLOB_SIGMA) -> np.ndarray:
     """Sub-pixel ``(row, col)`` of the strongest maxima of −LoG(`sigma`)."""
-    response = -ndimage.gaussian_laplace(gray, sigma, mode="reflect")
+    response = _negative_log(gray, float(sigma))
     inner = response[1:-1, 1:-1]
-    peaks = inner == ndimage.maximum_filter(response, size=3, mode="nearest")[1:-1, 1:-1]
+    peaks = inner == cv2.dilate(response, _SQUARE_3)[1:-1, 1:-1]  # the 3 × 3 maximum
     floor = 1e-9 * float(np.abs(response).max())
     rows, cols = np.nonzero(peaks & (inner > floor))
     rows, cols = rows + 1, cols + 1
