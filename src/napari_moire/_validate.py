@@ -463,14 +463,20 @@ def slice_by_slice(*names: str, combine: str, rgb: bool = False, broadcast: tupl
 
     def decorate(func):
         signature = inspect.signature(func)
+        # Where each image argument sits when passed by position (binding the whole call
+        # costs more than a small image's work; it is done for stacks only).
+        params = list(signature.parameters.values())
+        positions = {n: next((i for i, p in enumerate(params) if p.name == n and p.kind in (
+            p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)), len(params)) for n in names}
 
         @functools.wraps(func)
         def wrapper(*args, **kwargs):
-            bound = signature.bind(*args, **kwargs)
-            lengths = {n: _stack_length(bound.arguments.get(n), n, rgb) for n in names}
+            lengths = {n: _stack_length(args[i] if i < len(args) else kwargs.get(n), n, rgb)
+                       for n, i in positions.items()}
             stacked = {n: k for n, k in lengths.items() if k is not None}
             if not stacked:
                 return func(*args, **kwargs)
+            bound = signature.bind(*args, **kwargs)
             if len(stacked) < len(names) or len(set(stacked.values())) > 1:
                 described = ", ".join(
                     f"{n} {np.shape(bound.arguments.get(n))}" for n in names

@@ -242,13 +242,16 @@ def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, c
     own = offset_votes(left_points, left_points,
                        max(votes.reach, min(2 * votes.reach, int(extent // 2))), most=1000)
     starts = [*rival_peaks(votes, found), *(found + rival_peaks(own, (0.0, 0.0)))]
-    ratio = 0.0
+    ratio, seen = 0.0, set()
     fits = fit_rotation_fields(
         pairing, [fixed_point_from_disparity(start, angle, center) for start in starts],
         best.matrix)
     for fit in fits:
+        if not fit.inliers or fit.center.tobytes() in seen:  # starts that met: one answer
+            continue
+        seen.add(fit.center.tobytes())
         apart = np.hypot(*(disparity_from_fixed_point(fit.center, angle, center) - found))
-        if fit.inliers and apart >= SECOND_APART:
+        if apart >= SECOND_APART:
             excess = ring_evidence(pairing, fit.center, fit.matrix).excess
             ratio = max(ratio, excess / best.evidence.excess)
     return ratio
