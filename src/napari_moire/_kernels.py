@@ -315,10 +315,16 @@ def _first_held(flat_image, rows, cols, r0, c0, stencil, group):
 def _count_on_grid(points, grid, predicted, shifts, tol):
     """For each shift k, the predictions that, moved by ``shifts[k]``, have one of
     `points` at a squared distance below ``tol**2``, searched as by
-    :func:`nearest_in_grid` on its `grid` (``(low, shape, starts, order, size)``)."""
+    :func:`nearest_in_grid` on its `grid` (``(low, shape, starts, order, size)``).
+
+    The points are copied in the grid's order first, so that the cells of one grid row
+    that a probe reaches are one run of them."""
     low, shape, starts, order, size = grid
     rows, cols = shape[0], shape[1]
     bound = tol**2
+    sorted_points = np.empty((order.shape[0], 2))
+    for j in range(order.shape[0]):
+        sorted_points[j, 0], sorted_points[j, 1] = points[order[j], 0], points[order[j], 1]
     counts = np.zeros(shifts.shape[0], dtype=np.int64)
     for k in range(shifts.shape[0]):
         for i in range(predicted.shape[0]):
@@ -329,17 +335,15 @@ def _count_on_grid(points, grid, predicted, shifts, tol):
             r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
             c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
             c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+            if c_lo > c_hi:
+                continue
             found = False
             for r in range(r_lo, r_hi + 1):
-                for c in range(c_lo, c_hi + 1):
-                    cell = r * cols + c
-                    for j in range(starts[cell], starts[cell + 1]):
-                        d0 = p0 - points[order[j], 0]
-                        d1 = p1 - points[order[j], 1]
-                        if d0 * d0 + d1 * d1 < bound:
-                            found = True
-                            break
-                    if found:
+                for j in range(starts[r * cols + c_lo], starts[r * cols + c_hi + 1]):
+                    d0 = p0 - sorted_points[j, 0]
+                    d1 = p1 - sorted_points[j, 1]
+                    if d0 * d0 + d1 * d1 < bound:
+                        found = True
                         break
                 if found:
                     break
