@@ -246,8 +246,19 @@ def nearest_in_grid(points, starts, order, low, shape, size, probes, tol):
 
 
 @njit(cache=True, nogil=True)
-def _nearest_one(points, starts, order, low, shape, size, p0, p1, tol):
-    """:func:`nearest_in_grid` of the one probe (p0, p1) (the same search)."""
+def _in_grid_order(points, order):
+    """`points` copied in the order of a grid's ``order``: the cells of one grid row are
+    then one run of them."""
+    out = np.empty((order.shape[0], 2))
+    for j in range(order.shape[0]):
+        out[j, 0], out[j, 1] = points[order[j], 0], points[order[j], 1]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _nearest_one(sorted_points, starts, order, low, shape, size, p0, p1, tol):
+    """:func:`nearest_in_grid` of the one probe (p0, p1) (the same search, in the same
+    order), with the points given in grid order (:func:`_in_grid_order`)."""
     rows, cols = shape[0], shape[1]
     bound = tol**2
     nearest, even = -1, False
@@ -258,20 +269,19 @@ def _nearest_one(points, starts, order, low, shape, size, p0, p1, tol):
     r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
     c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
     c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+    if c_lo > c_hi:
+        return nearest, even
     best = np.inf
     for r in range(r_lo, r_hi + 1):
-        for c in range(c_lo, c_hi + 1):
-            cell = r * cols + c
-            for j in range(starts[cell], starts[cell + 1]):
-                k = order[j]
-                d0 = p0 - points[k, 0]
-                d1 = p1 - points[k, 1]
-                squared = d0 * d0 + d1 * d1
-                if squared < bound:
-                    if squared < best:
-                        best, nearest, even = squared, k, False
-                    elif squared == best:
-                        even = True
+        for j in range(starts[r * cols + c_lo], starts[r * cols + c_hi + 1]):
+            d0 = p0 - sorted_points[j, 0]
+            d1 = p1 - sorted_points[j, 1]
+            squared = d0 * d0 + d1 * d1
+            if squared < bound:
+                if squared < best:
+                    best, nearest, even = squared, order[j], False
+                elif squared == best:
+                    even = True
     return nearest, even
 
 
@@ -317,14 +327,11 @@ def _count_on_grid(points, grid, predicted, shifts, tol):
     `points` at a squared distance below ``tol**2``, searched as by
     :func:`nearest_in_grid` on its `grid` (``(low, shape, starts, order, size)``).
 
-    The points are copied in the grid's order first, so that the cells of one grid row
-    that a probe reaches are one run of them."""
+    The points are read in grid order (:func:`_in_grid_order`)."""
     low, shape, starts, order, size = grid
     rows, cols = shape[0], shape[1]
     bound = tol**2
-    sorted_points = np.empty((order.shape[0], 2))
-    for j in range(order.shape[0]):
-        sorted_points[j, 0], sorted_points[j, 1] = points[order[j], 0], points[order[j], 1]
+    sorted_points = _in_grid_order(points, order)
     counts = np.zeros(shifts.shape[0], dtype=np.int64)
     for k in range(shifts.shape[0]):
         for i in range(predicted.shape[0]):
@@ -394,6 +401,7 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, grid, rotat
     ties = np.zeros((starts.shape[0], n), dtype=np.bool_)
     near = np.empty(n, dtype=np.int64)
     predicted = np.empty((n, 2))
+    sorted_partners = _in_grid_order(partners, grid_order)
     for j in range(starts.shape[0]):
         q0, q1 = fits[j, 0], fits[j, 1]
         for it in range(first[j], radii.shape[0]):
@@ -442,8 +450,8 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, grid, rotat
                 if tied:
                     k, even = -1, True  # without a grid, the tree decides
                     if grid_starts.shape[0]:
-                        k, even = _nearest_one(partners, grid_starts, grid_order, low, shape,
-                                               size, predicted[t, 0], predicted[t, 1], tol)
+                        k, even = _nearest_one(sorted_partners, grid_starts, grid_order, low,
+                                               shape, size, predicted[t, 0], predicted[t, 1], tol)
                     if even:
                         if answered < given[j, 1]:
                             k = answers[answered]
