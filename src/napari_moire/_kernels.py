@@ -573,6 +573,56 @@ def offset_counts(bases, partners, reach):
 
 
 @njit(cache=True, nogil=True)
+def local_maxima(response):
+    """The interior pixels ``(rows, cols)`` of `response`, row-major, that are at least
+    their eight neighbours and above 1e-9 of its largest magnitude, and their values."""
+    height, width = response.shape
+    largest = 0.0
+    for r in range(height):
+        for c in range(width):
+            largest = max(largest, abs(response[r, c]))
+    floor = 1e-9 * largest
+    rows = np.empty(max(height - 2, 0) * max(width - 2, 0), dtype=np.int64)
+    cols = np.empty_like(rows)
+    n = 0
+    for r in range(1, height - 1):
+        for c in range(1, width - 1):
+            v = response[r, c]
+            if v > floor and v >= response[r - 1, c - 1] and v >= response[r - 1, c] and \
+                    v >= response[r - 1, c + 1] and v >= response[r, c - 1] and \
+                    v >= response[r, c + 1] and v >= response[r + 1, c - 1] and \
+                    v >= response[r + 1, c] and v >= response[r + 1, c + 1]:
+                rows[n], cols[n] = r, c
+                n += 1
+    values = np.empty(n)
+    for i in range(n):
+        values[i] = response[rows[i], cols[i]]
+    return rows[:n], cols[:n], values
+
+
+@njit(cache=True, nogil=True)
+def _vertex(before, at, after):
+    """The vertex of the parabola through three samples (0 where it opens upwards or is
+    flat), within half a sample."""
+    curvature = before - 2.0 * at + after
+    offset = 0.5 * (before - after) / curvature if curvature < 0 else 0.0
+    return min(max(offset, -0.5), 0.5)
+
+
+@njit(cache=True, nogil=True)
+def parabola_vertices(response, rows, cols):
+    """``(row, col)`` of each pixel moved to the vertices of the parabolas through the
+    `response` about it along its column and along its row (:func:`_vertex`)."""
+    out = np.empty((rows.shape[0], 2))
+    for i in range(rows.shape[0]):
+        r, c = rows[i], cols[i]
+        at = response[r, c]
+        out[i, 0] = r + _vertex(response[r - 1, c], at, response[r + 1, c])
+        out[i, 1] = c + _vertex(response[r, c - 1], at, response[r, c + 1])
+    return out
+
+
+@njit(cache=True, nogil=True)
 def window_totals(image, at, side):
     """The sum over the cells `at` of the ``side × side`` windows of the count `image`
     whose corner they are: ``[k0, k1]`` counts ``image[at[i, 0] + k0, at[i, 1] + k1]``.

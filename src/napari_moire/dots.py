@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from functools import cache
 
-import cv2
 import numpy as np
 from scipy import ndimage
 
+from ._compiled import kernels
 from ._validate import (
     as_dot_image,
     as_gray_image,
@@ -233,33 +233,20 @@ def _negative_log(gray: np.ndarray, sigma: float) -> np.ndarray:
     return np.negative(response, out=response)
 
 
-_SQUARE_3 = np.ones((3, 3), dtype=np.uint8)
-
 
 def _blob_positions(gray: np.ndarray, density: float, sigma: float = BLOB_SIGMA) -> np.ndarray:
-    """Sub-pixel ``(row, col)`` of the strongest maxima of −LoG(`sigma`)."""
+    """Sub-pixel ``(row, col)`` of the strongest maxima of −LoG(`sigma`): the vertex of the
+    parabola through the response about each along its column and along its row."""
     response = _negative_log(gray, float(sigma))
-    inner = response[1:-1, 1:-1]
-    peaks = inner == cv2.dilate(response, _SQUARE_3)[1:-1, 1:-1]  # the 3 × 3 maximum
-    floor = 1e-9 * float(np.abs(response).max())
-    rows, cols = np.nonzero(peaks & (inner > floor))
-    rows, cols = rows + 1, cols + 1
-    values = response[rows, cols]
+    loops = kernels(__package__)
+    rows, cols, values = loops.local_maxima(response)
     k = min(max(int(round(density * gray.size)), 1), len(values))
     if k < len(values):  # the strongest k; values tied at the threshold all left out
         threshold = np.partition(values, len(values) - k)[len(values) - k]
         keep = values > threshold if np.count_nonzero(values >= threshold) > k else \
             values >= threshold
-        rows, cols, values = rows[keep], cols[keep], values[keep]
-
-    def vertex(before, at, after):  # the vertex of the parabola through three samples
-        curvature = before - 2.0 * at + after
-        return np.where(curvature < 0, 0.5 * (before - after) / np.where(curvature < 0,
-                                                                         curvature, -1.0), 0.0)
-
-    dr = vertex(response[rows - 1, cols], values, response[rows + 1, cols])
-    dc = vertex(response[rows, cols - 1], values, response[rows, cols + 1])
-    return np.column_stack([rows + np.clip(dr, -0.5, 0.5), cols + np.clip(dc, -0.5, 0.5)])
+        rows, cols = rows[keep], cols[keep]
+    return loops.parabola_vertices(response, rows, cols)
 
 
 def dot_positions(image, method: str = "blobs", density: float = 0.05, *, average: int = 0,
