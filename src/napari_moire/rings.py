@@ -931,7 +931,7 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
 #: Rough costs (ns) of the three ways to the offset histogram of whole-pixel dots, per
 #: gathered window cell, per enumerated pair, and per FFT cell and doubling (2-core Xeon):
 #: :func:`offset_votes` takes the cheapest; all three count exactly.
-WINDOW_COST, PAIR_COST, FFT_COST = 0.15, 50.0, 1.5
+WINDOW_COST, PAIR_COST, FFT_COST = 0.15, 6.0, 1.5
 #: Largest grid (cells) whose offset histogram :func:`_offsets_by_fft` computes: its
 #: float32 transforms then count exactly (rounding error < 0.05 with at most 3000
 #: bases) in about 16 bytes per cell.
