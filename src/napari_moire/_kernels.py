@@ -246,8 +246,19 @@ def nearest_in_grid(points, starts, order, low, shape, size, probes, tol):
 
 
 @njit(cache=True, nogil=True)
-def _nearest_one(points, starts, order, low, shape, size, p0, p1, tol):
-    """:func:`nearest_in_grid` of the one probe (p0, p1) (the same search)."""
+def _in_grid_order(points, order):
+    """`points` copied in the order of a grid's ``order``: the cells of one grid row are
+    then one run of them."""
+    out = np.empty((order.shape[0], 2))
+    for j in range(order.shape[0]):
+        out[j, 0], out[j, 1] = points[order[j], 0], points[order[j], 1]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _nearest_one(sorted_points, starts, order, low, shape, size, p0, p1, tol):
+    """:func:`nearest_in_grid` of the one probe (p0, p1) (the same search, in the same
+    order), with the points given in grid order (:func:`_in_grid_order`)."""
     rows, cols = shape[0], shape[1]
     bound = tol**2
     nearest, even = -1, False
@@ -258,20 +269,19 @@ def _nearest_one(points, starts, order, low, shape, size, p0, p1, tol):
     r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
     c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
     c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+    if c_lo > c_hi:
+        return nearest, even
     best = np.inf
     for r in range(r_lo, r_hi + 1):
-        for c in range(c_lo, c_hi + 1):
-            cell = r * cols + c
-            for j in range(starts[cell], starts[cell + 1]):
-                k = order[j]
-                d0 = p0 - points[k, 0]
-                d1 = p1 - points[k, 1]
-                squared = d0 * d0 + d1 * d1
-                if squared < bound:
-                    if squared < best:
-                        best, nearest, even = squared, k, False
-                    elif squared == best:
-                        even = True
+        for j in range(starts[r * cols + c_lo], starts[r * cols + c_hi + 1]):
+            d0 = p0 - sorted_points[j, 0]
+            d1 = p1 - sorted_points[j, 1]
+            squared = d0 * d0 + d1 * d1
+            if squared < bound:
+                if squared < best:
+                    best, nearest, even = squared, order[j], False
+                elif squared == best:
+                    even = True
     return nearest, even
 
 
@@ -315,10 +325,13 @@ def _first_held(flat_image, rows, cols, r0, c0, stencil, group):
 def _count_on_grid(points, grid, predicted, shifts, tol):
     """For each shift k, the predictions that, moved by ``shifts[k]``, have one of
     `points` at a squared distance below ``tol**2``, searched as by
-    :func:`nearest_in_grid` on its `grid` (``(low, shape, starts, order, size)``)."""
+    :func:`nearest_in_grid` on its `grid` (``(low, shape, starts, order, size)``).
+
+    The points are read in grid order (:func:`_in_grid_order`)."""
     low, shape, starts, order, size = grid
     rows, cols = shape[0], shape[1]
     bound = tol**2
+    sorted_points = _in_grid_order(points, order)
     counts = np.zeros(shifts.shape[0], dtype=np.int64)
     for k in range(shifts.shape[0]):
         for i in range(predicted.shape[0]):
@@ -329,17 +342,15 @@ def _count_on_grid(points, grid, predicted, shifts, tol):
             r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
             c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
             c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+            if c_lo > c_hi:
+                continue
             found = False
             for r in range(r_lo, r_hi + 1):
-                for c in range(c_lo, c_hi + 1):
-                    cell = r * cols + c
-                    for j in range(starts[cell], starts[cell + 1]):
-                        d0 = p0 - points[order[j], 0]
-                        d1 = p1 - points[order[j], 1]
-                        if d0 * d0 + d1 * d1 < bound:
-                            found = True
-                            break
-                    if found:
+                for j in range(starts[r * cols + c_lo], starts[r * cols + c_hi + 1]):
+                    d0 = p0 - sorted_points[j, 0]
+                    d1 = p1 - sorted_points[j, 1]
+                    if d0 * d0 + d1 * d1 < bound:
+                        found = True
                         break
                 if found:
                     break
@@ -390,6 +401,7 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, grid, rotat
     ties = np.zeros((starts.shape[0], n), dtype=np.bool_)
     near = np.empty(n, dtype=np.int64)
     predicted = np.empty((n, 2))
+    sorted_partners = _in_grid_order(partners, grid_order)
     for j in range(starts.shape[0]):
         q0, q1 = fits[j, 0], fits[j, 1]
         for it in range(first[j], radii.shape[0]):
@@ -438,8 +450,8 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, grid, rotat
                 if tied:
                     k, even = -1, True  # without a grid, the tree decides
                     if grid_starts.shape[0]:
-                        k, even = _nearest_one(partners, grid_starts, grid_order, low, shape,
-                                               size, predicted[t, 0], predicted[t, 1], tol)
+                        k, even = _nearest_one(sorted_partners, grid_starts, grid_order, low,
+                                               shape, size, predicted[t, 0], predicted[t, 1], tol)
                     if even:
                         if answered < given[j, 1]:
                             k = answers[answered]
@@ -512,6 +524,102 @@ def field_evidence(on_lattice, image, cells, bases, partners, grid, center, inve
     if span > 2.0**26:
         return counts, np.zeros(all_shifts.shape[0], dtype=np.int64)
     return counts, window_sums(window, origin, predicted, all_shifts)
+
+
+@njit(cache=True, nogil=True)
+def offset_counts(bases, partners, reach):
+    """The histogram (flat, row-major, ``2 reach + 1`` cells a side) of the rounded
+    offsets ``(r, c) = rint(base − partner)`` of all pairs with ``|r|, |c| <= reach``.
+
+    The partners are binned by their rounded pixel (a prefix count of the cells), so
+    each base visits the cells within ``reach + 1`` of its own: every pair whose
+    rounded offset is within `reach` lies there, and the offset itself decides."""
+    side = 2 * reach + 1
+    counts = np.zeros(side * side, dtype=np.int64)
+    n = partners.shape[0]
+    if n == 0 or bases.shape[0] == 0:
+        return counts
+    cells = np.empty((n, 2), dtype=np.int64)
+    for k in range(n):
+        cells[k, 0] = int(np.rint(partners[k, 0]))
+        cells[k, 1] = int(np.rint(partners[k, 1]))
+    lo0, lo1 = cells[:, 0].min(), cells[:, 1].min()
+    rows, cols = cells[:, 0].max() - lo0 + 1, cells[:, 1].max() - lo1 + 1
+    starts = np.zeros(rows * cols + 1, dtype=np.int32)
+    for k in range(n):
+        starts[(cells[k, 0] - lo0) * cols + cells[k, 1] - lo1 + 1] += 1
+    for j in range(rows * cols):
+        starts[j + 1] += starts[j]
+    filled = starts[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        flat = (cells[k, 0] - lo0) * cols + cells[k, 1] - lo1
+        order[filled[flat]] = k
+        filled[flat] += 1
+    for i in range(bases.shape[0]):
+        b0, b1 = bases[i, 0], bases[i, 1]
+        r0, c0 = int(np.rint(b0)) - lo0, int(np.rint(b1)) - lo1
+        c_lo, c_hi = max(c0 - reach - 1, 0), min(c0 + reach + 1, cols - 1)
+        if c_lo > c_hi:
+            continue
+        for r in range(max(r0 - reach - 1, 0), min(r0 + reach + 1, rows - 1) + 1):
+            for j in range(starts[r * cols + c_lo], starts[r * cols + c_hi + 1]):
+                k = order[j]
+                dr = np.rint(b0 - partners[k, 0])
+                dc = np.rint(b1 - partners[k, 1])
+                if abs(dr) <= reach and abs(dc) <= reach:
+                    counts[(int(dr) + reach) * side + int(dc) + reach] += 1
+    return counts
+
+
+@njit(cache=True, nogil=True)
+def local_maxima(response):
+    """The interior pixels ``(rows, cols)`` of `response`, row-major, that are at least
+    their eight neighbours and above 1e-9 of its largest magnitude, and their values."""
+    height, width = response.shape
+    largest = 0.0
+    for r in range(height):
+        for c in range(width):
+            largest = max(largest, abs(response[r, c]))
+    floor = 1e-9 * largest
+    rows = np.empty(max(height - 2, 0) * max(width - 2, 0), dtype=np.int64)
+    cols = np.empty_like(rows)
+    n = 0
+    for r in range(1, height - 1):
+        for c in range(1, width - 1):
+            v = response[r, c]
+            if v > floor and v >= response[r - 1, c - 1] and v >= response[r - 1, c] and \
+                    v >= response[r - 1, c + 1] and v >= response[r, c - 1] and \
+                    v >= response[r, c + 1] and v >= response[r + 1, c - 1] and \
+                    v >= response[r + 1, c] and v >= response[r + 1, c + 1]:
+                rows[n], cols[n] = r, c
+                n += 1
+    values = np.empty(n)
+    for i in range(n):
+        values[i] = response[rows[i], cols[i]]
+    return rows[:n], cols[:n], values
+
+
+@njit(cache=True, nogil=True)
+def _vertex(before, at, after):
+    """The vertex of the parabola through three samples (0 where it opens upwards or is
+    flat), within half a sample."""
+    curvature = before - 2.0 * at + after
+    offset = 0.5 * (before - after) / curvature if curvature < 0 else 0.0
+    return min(max(offset, -0.5), 0.5)
+
+
+@njit(cache=True, nogil=True)
+def parabola_vertices(response, rows, cols):
+    """``(row, col)`` of each pixel moved to the vertices of the parabolas through the
+    `response` about it along its column and along its row (:func:`_vertex`)."""
+    out = np.empty((rows.shape[0], 2))
+    for i in range(rows.shape[0]):
+        r, c = rows[i], cols[i]
+        at = response[r, c]
+        out[i, 0] = r + _vertex(response[r - 1, c], at, response[r + 1, c])
+        out[i, 1] = c + _vertex(response[r, c - 1], at, response[r, c + 1])
+    return out
 
 
 @njit(cache=True, nogil=True)

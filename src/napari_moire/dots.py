@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 from scipy import ndimage
 
+from ._compiled import kernels
 from ._validate import (
     as_dot_image,
     as_gray_image,
@@ -207,30 +210,43 @@ BLOB_SIGMA = 1.0
 BLOB_SIGMA_COARSE = 2.0
 
 
+@cache
+def _gaussian_weights(sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """The 1-D kernels of ``ndimage.gaussian_filter1d`` at `sigma` (its default truncation)
+    of order 0 and 2: its responses to a unit impulse, which are its weights exactly."""
+    radius = int(4.0 * sigma + 0.5)
+    impulse = np.zeros(2 * radius + 1)
+    impulse[radius] = 1.0
+    return tuple(ndimage.gaussian_filter1d(impulse, sigma, order=order, mode="constant")
+                 for order in (0, 2))
+
+
+def _negative_log(gray: np.ndarray, sigma: float) -> np.ndarray:
+    """−``ndimage.gaussian_laplace(gray, sigma, mode="reflect")`` bit for bit, by its own
+    four 1-D correlations with the kernels made once per `sigma`."""
+    smooth, second = _gaussian_weights(sigma)
+    response = ndimage.correlate1d(gray, second, 0, mode="reflect")
+    ndimage.correlate1d(response, smooth, 1, response, mode="reflect")
+    across = ndimage.correlate1d(gray, smooth, 0, mode="reflect")
+    ndimage.correlate1d(across, second, 1, across, mode="reflect")
+    response += across
+    return np.negative(response, out=response)
+
+
+
 def _blob_positions(gray: np.ndarray, density: float, sigma: float = BLOB_SIGMA) -> np.ndarray:
-    """Sub-pixel ``(row, col)`` of the strongest maxima of −LoG(`sigma`)."""
-    response = -ndimage.gaussian_laplace(gray, sigma, mode="reflect")
-    inner = response[1:-1, 1:-1]
-    peaks = inner == ndimage.maximum_filter(response, size=3, mode="nearest")[1:-1, 1:-1]
-    floor = 1e-9 * float(np.abs(response).max())
-    rows, cols = np.nonzero(peaks & (inner > floor))
-    rows, cols = rows + 1, cols + 1
-    values = response[rows, cols]
+    """Sub-pixel ``(row, col)`` of the strongest maxima of −LoG(`sigma`): the vertex of the
+    parabola through the response about each along its column and along its row."""
+    response = _negative_log(gray, float(sigma))
+    loops = kernels(__package__)
+    rows, cols, values = loops.local_maxima(response)
     k = min(max(int(round(density * gray.size)), 1), len(values))
     if k < len(values):  # the strongest k; values tied at the threshold all left out
         threshold = np.partition(values, len(values) - k)[len(values) - k]
         keep = values > threshold if np.count_nonzero(values >= threshold) > k else \
             values >= threshold
-        rows, cols, values = rows[keep], cols[keep], values[keep]
-
-    def vertex(before, at, after):  # the vertex of the parabola through three samples
-        curvature = before - 2.0 * at + after
-        return np.where(curvature < 0, 0.5 * (before - after) / np.where(curvature < 0,
-                                                                         curvature, -1.0), 0.0)
-
-    dr = vertex(response[rows - 1, cols], values, response[rows + 1, cols])
-    dc = vertex(response[rows, cols - 1], values, response[rows, cols + 1])
-    return np.column_stack([rows + np.clip(dr, -0.5, 0.5), cols + np.clip(dc, -0.5, 0.5)])
+        rows, cols = rows[keep], cols[keep]
+    return loops.parabola_vertices(response, rows, cols)
 
 
 def dot_positions(image, method: str = "blobs", density: float = 0.05, *, average: int = 0,
