@@ -206,9 +206,9 @@ class DotPairing:
 
     @cached_property
     def on_grid(self) -> bool:
-        """Whether :meth:`find` searches the :attr:`grid` (dots known apart, over an
-        extent of at most :data:`GRID_MOST` cells)."""
-        if self.base_index is not None or not len(self.partners):
+        """Whether :meth:`find` searches the :attr:`grid` (partners over an extent of at
+        most :data:`GRID_MOST` cells)."""
+        if not len(self.partners):
             return False
         cells = np.floor((self.extent[1] - self.extent[0]) / GRID_CELL) + 1.0
         return bool(np.prod(cells) <= GRID_MOST)  # cells, not area: a line of dots has none
@@ -216,9 +216,9 @@ class DotPairing:
     def find(self, predicted: np.ndarray, tol: float, subset=slice(None)):
         """Mask of bases (in `subset`) with a partner within `tol`, and the partners.
 
-        The nearest partner below `tol`, as the k-d tree finds it: on the partners'
-        grid of cells (:attr:`grid`) when the dots are known apart, the tree deciding
-        only between partners at exactly the same distance.
+        The nearest partner below `tol`, as the k-d tree finds it (none when that is
+        the base itself): on the partners' grid of cells (:attr:`grid`), the tree
+        deciding only between partners at exactly the same distance.
         """
         if self.on_grid:
             low, shape, starts, order = self.grid
@@ -229,6 +229,8 @@ class DotPairing:
                 near, nearest = self.search_tree.query(predicted[even], distance_upper_bound=tol)
                 idx[even] = np.where(np.isfinite(near), nearest, -1)
             ok = idx >= 0
+            if self.base_index is not None:
+                ok &= idx != self.base_index[subset]
             return ok, self.partners[np.where(ok, idx, len(self.partners) - 1)]
         dist, idx = self.search_tree.query(predicted, distance_upper_bound=tol)
         ok = np.isfinite(dist)
@@ -437,7 +439,7 @@ def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
     few lattice points within `tol` of δ, the same for every base and every null.
     """
     on_lattice = _is_lattice_rotation(pairing, matrix)
-    if not (on_lattice or pairing.on_grid):
+    if pairing.base_index is not None or not (on_lattice or pairing.on_grid):
         return None
     window, origin = pairing.window_counts
     if on_lattice:
@@ -696,7 +698,7 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     matrix = np.asarray(matrices[0], dtype=np.float64) if len(matrices) else None
     on_lattice = matrix is not None and pairing.lattice_index is not None and \
         _is_lattice_rotation(pairing, matrix)
-    if not (on_lattice or pairing.on_grid) or \
+    if pairing.base_index is not None or not (on_lattice or pairing.on_grid) or \
             any(mat is not matrices[0] and not np.array_equal(mat, matrix) for mat in matrices):
         return [None] * len(centers)
     radii, tols = np.array(schedule, dtype=np.float64).T.copy()
