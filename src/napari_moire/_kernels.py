@@ -358,9 +358,9 @@ def _disparity_stencil(q0, q1, center, inverse, tol):
 
 
 @njit(cache=True, nogil=True)
-def rotation_fits(on_lattice, image, origin, cells, bases, partners, grid, rotation, center,
-                  inverse, starts, inliers, matrix, matrix_inverse, radii, tols, first, answers,
-                  given):
+def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, grid, rotation,
+                  center, inverse, starts, inliers, matrix, matrix_inverse, radii, tols, first,
+                  answers, given):
     """The fixed points fitted from each of `starts` for the known M = `matrix` (the
     iterations of ``rings._fit_fields``, one per entry of `radii` and `tols`), each
     base's partner the nearest on the partners' `grid` (``(low, shape, starts, order,
@@ -368,7 +368,9 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, grid, rotat
     lattice (``image`` from `origin`, the bases' `cells` on it, as for
     :func:`first_partners`; the partner at a cell is the unrotated dot there rotated by
     `rotation` about `center`; A⁻¹ = `inverse`), ties broken on the grid (by the tree
-    without one: ``starts`` empty).
+    without one: ``starts`` empty). Within one image, ``selves[i]`` is base i's own
+    index among the partners: a base whose nearest partner is itself has none
+    (``selves`` empty for dots known apart).
 
     Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before), where the
     partners of its bases with two at exactly one distance are ``answers[given[j, 0]:
@@ -447,6 +449,8 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, grid, rotat
                         else:
                             state[j], undecided[j] = 2, it
                             ties[j, near[t]] = True
+                    if k >= 0 and selves.shape[0] and k == selves[near[t]]:
+                        k = -1
                     if k >= 0:
                         p0, p1 = partners[k, 0], partners[k, 1]
                 elif held >= 0:  # the partner's rotated position, as known_apart computes it

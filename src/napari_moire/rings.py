@@ -690,15 +690,16 @@ def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach:
 
 def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     """The fits of :func:`_searched_fits` for a known rotation by the compiled loop
-    ``rotation_fits``: the same searches on the partners' grid, or lookups on their
-    lattice, where two partners lie at exactly one distance (as from a whole-pixel
-    start) the k-d tree's answer, and an iteration with a stencil point on the
-    tolerance made by :func:`_searched_fits`; the loop goes on from there. All None
+    ``rotation_fits``: the same searches on the partners' grid (within one image, a
+    base's own dot no partner), or lookups on their lattice, where two partners lie
+    at exactly one distance (as from a whole-pixel start) the k-d tree's answer, and
+    an iteration with a stencil point on the tolerance made by :func:`_searched_fits`;
+    the loop goes on from there. All None
     without a lattice or a grid, or for several rotations."""
     matrix = np.asarray(matrices[0], dtype=np.float64) if len(matrices) else None
     on_lattice = matrix is not None and pairing.lattice_index is not None and \
         _is_lattice_rotation(pairing, matrix)
-    if pairing.base_index is not None or not (on_lattice or pairing.on_grid) or \
+    if not (on_lattice or pairing.on_grid) or \
             any(mat is not matrices[0] and not np.array_equal(mat, matrix) for mat in matrices):
         return [None] * len(centers)
     radii, tols = np.array(schedule, dtype=np.float64).T.copy()
@@ -709,8 +710,10 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     else:
         where = (np.zeros((1, 1), dtype=bool), np.zeros(2), np.zeros((0, 2), dtype=np.int64))
         rotation = (np.eye(2), np.zeros(2), np.eye(2))
-    fixed = (on_lattice, *where, pairing.bases, pairing.partners, _grid_or_none(pairing),
-             *rotation)
+    selves = np.zeros(0, dtype=np.int64) if pairing.base_index is None else \
+        pairing.base_index.astype(np.int64)
+    fixed = (on_lattice, *where, pairing.bases, pairing.partners, selves,
+             _grid_or_none(pairing), *rotation)
     inverse = np.linalg.inv(matrix)
     points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
     inliers = np.zeros(len(points), dtype=np.int64)
