@@ -538,3 +538,92 @@ def window_totals(image, at, side):
                     into[k1] += row[k1]
         totals += part
     return totals
+
+
+@njit(cache=True, nogil=True)
+def _paired_within(points, grid, p0, p1, own, tol):
+    """Whether the nearest of `points` below `tol` of (p0, p1), searched as by
+    :func:`nearest_in_grid` on its `grid`, is another than ``points[own]``: 1 yes, 0
+    no, −1 when ``points[own]`` ties with the nearest other (the k-d tree decides)."""
+    low, shape, starts, order, size = grid
+    rows, cols = shape[0], shape[1]
+    bound = tol**2
+    if not (np.isfinite(p0) and np.isfinite(p1)):
+        return 0
+    r_lo = int(max(np.floor((p0 - tol - low[0]) / size), 0.0))
+    r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
+    c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
+    c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+    other = np.inf
+    for r in range(r_lo, r_hi + 1):
+        for c in range(c_lo, c_hi + 1):
+            cell = r * cols + c
+            for j in range(starts[cell], starts[cell + 1]):
+                k = order[j]
+                if k == own:
+                    continue
+                d0 = p0 - points[k, 0]
+                d1 = p1 - points[k, 1]
+                squared = d0 * d0 + d1 * d1
+                if squared < bound and squared < other:
+                    other = squared
+    if other == np.inf:
+        return 0
+    d0 = p0 - points[own, 0]
+    d1 = p1 - points[own, 1]
+    squared = d0 * d0 + d1 * d1
+    if squared < other:
+        return 0
+    return -1 if squared == other else 1
+
+
+@njit(cache=True, nogil=True)
+def within_evidence(bases, selves, points, grid, q, matrix, tol, least, shifts, scales, window,
+                    origin, low, high):
+    """``rings.ring_evidence`` within one image: of the `bases` that the field about `q`
+    (M = `matrix`) moves by at least `least`, how many have their nearest dot below
+    `tol` of their prediction moved by each of `shifts` (the field's own first, at
+    (0, 0)) and of their displacement scaled by each of `scales` another than
+    themselves (``points[selves[i]]``), searched on the dots' `grid`
+    (:func:`_paired_within`); the bases so moved; and the density sums of
+    :func:`field_evidence` at their predictions. No counts (empty) where a base's own
+    dot ties with the nearest other."""
+    n = bases.shape[0]
+    keep = np.empty(n, dtype=np.int64)
+    predicted = np.empty((n, 2))
+    moves = np.empty((n, 2))
+    m = 0
+    for i in range(n):
+        x0, x1 = bases[i, 0] - q[0], bases[i, 1] - q[1]
+        e0, e1 = _times(x0, x1, matrix, 0), _times(x0, x1, matrix, 1)
+        if np.hypot(e0, e1) >= least:
+            keep[m] = i
+            moves[m, 0], moves[m, 1] = e0, e1
+            predicted[m, 0], predicted[m, 1] = bases[i, 0] + e0, bases[i, 1] + e1
+            m += 1
+    predicted, moves, keep = predicted[:m], moves[:m], keep[:m]
+    fields = shifts.shape[0]
+    counts = np.zeros(fields + scales.shape[0], dtype=np.int64)
+    sums = np.zeros(fields, dtype=np.int64)
+    if m == 0:
+        return counts, 0, sums
+    for k in range(fields + scales.shape[0]):
+        for t in range(m):
+            if k < fields:
+                p0, p1 = predicted[t, 0] + shifts[k, 0], predicted[t, 1] + shifts[k, 1]
+            else:
+                i, scale = keep[t], scales[k - fields]
+                p0, p1 = bases[i, 0] + scale * moves[t, 0], bases[i, 1] + scale * moves[t, 1]
+            paired = _paired_within(points, grid, p0, p1, selves[keep[t]], tol)
+            if paired < 0:
+                return np.zeros(0, dtype=np.int64), m, sums
+            counts[k] += paired
+    span = 1.0
+    for r in range(2):
+        least_r, most_r = predicted[:, r].min(), predicted[:, r].max()
+        lo = int(np.floor(min(min(low[r], least_r), least_r + shifts[:, r].min()))) - 1
+        hi = int(np.ceil(max(max(high[r], most_r), most_r + shifts[:, r].max()))) + 2
+        span *= float(hi - lo)
+    if span > 2.0**26:
+        return counts, m, sums
+    return counts, m, window_sums(window, origin, predicted, shifts)

@@ -372,6 +372,10 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
     matrix = np.asarray(matrix, dtype=np.float64)
     # A field with disparity δ + k predicts A(p − δ − k − c) + c: the predictions move by −A k.
     shifts = -NULL_OFFSETS @ (matrix + np.eye(2)).T
+    if pairing.base_index is not None and pairing.on_grid:
+        evidence = _evidence_within(pairing, center, matrix, tol, shifts)
+        if evidence is not None:
+            return evidence
     compiled = _compiled_evidence(pairing, center, matrix, tol, shifts)
     if compiled is not None:
         counts, (at_field, at_nulls) = compiled
@@ -424,6 +428,29 @@ def _count_partners(pairing: DotPairing, probes: np.ndarray, tol: float) -> np.n
     subset = slice(None) if pairing.base_index is None else np.tile(np.arange(n), fields)
     ok = pairing.find(probes.reshape(-1, 2), tol, subset)[0]
     return ok.reshape(fields, n).sum(axis=1).astype(np.float64)
+
+
+def _evidence_within(pairing: DotPairing, center, matrix, tol: float, shifts):
+    """:func:`ring_evidence` within one image by the compiled loop ``within_evidence``
+    on the dots' grid: the same counts and densities; None where a base's own dot
+    ties with its nearest other (the k-d tree decides)."""
+    window, origin = pairing.window_counts
+    counts, moved, sums = kernels(__package__).within_evidence(
+        pairing.bases, pairing.base_index.astype(np.int64), pairing.partners,
+        _grid_or_none(pairing), np.asarray(center, dtype=np.float64), matrix, float(tol),
+        MIN_DISPLACEMENT, np.vstack([np.zeros((1, 2)), shifts]),
+        np.asarray(NULL_SCALES, dtype=np.float64), window, origin.astype(np.float64),
+        *pairing.extent)
+    if moved == 0:
+        return RingEvidence.none()
+    if not len(counts):
+        return None
+    fields = len(shifts) + 1
+    counts = counts.astype(np.float64)
+    chance = max(float(counts[1:fields].mean()), float(counts[fields:].mean()))
+    cells = DENSITY_WINDOW**2
+    return _evidence(int(counts[0]), chance, float(sums[0]) / cells,
+                     float(sums[1:].sum()) / cells / len(shifts), moved)
 
 
 def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
