@@ -11,14 +11,17 @@ from napari_moire.geometry import rotation_matrix
 from napari_moire.rings import (
     DENSITY_WINDOW,
     NULL_OFFSETS,
+    DotPairing,
     _compiled_evidence,
     _compiled_fits,
     _count_partners,
+    _evidence_within,
     _partner_density,
     _searched_fits,
     _whole_pixel_offsets,
     known_apart,
     offset_votes,
+    ring_evidence,
 )
 
 
@@ -188,6 +191,94 @@ def test_grid_search_finds_what_the_tree_finds(step):
             dist, idx = pairing.search_tree.query(probes, distance_upper_bound=tol)
             np.testing.assert_array_equal(ok, np.isfinite(dist))
             np.testing.assert_array_equal(partner[ok], pairing.partners[idx[ok]])
+
+
+def within(points, every, grid, monkeypatch):
+    """The pairing of `points` (one image's dots) among themselves, every `every`-th a
+    base: searched on the dots' grid, or by the tree alone (an extent too large)."""
+    from scipy.spatial import cKDTree
+
+    from napari_moire import rings
+
+    monkeypatch.setattr(rings, "GRID_MOST", 2**22 if grid else 10)
+    pairing = DotPairing.within(points, cKDTree(points), np.arange(0, len(points), every))
+    assert pairing.on_grid == grid
+    return pairing
+
+
+def moire_dots(n, angle, center, seed):
+    from napari_moire import random_dots, superimpose
+
+    dots = random_dots((n, n), 0.08, seed=seed)
+    return np.argwhere(superimpose(dots, dots, angle=angle, center=center)).astype(float)
+
+
+@pytest.mark.parametrize("step", [0.0, 0.5])
+def test_within_one_image_the_grid_finds_what_the_tree_finds(step, monkeypatch):
+    """Also where the nearest dot is the base itself (none then), and on half pixels,
+    where distances tie (step 0: sub-pixel probes)."""
+    rng = np.random.default_rng(int(step * 10) + 11)
+    points = moire_dots(80, 4.0, (40.0, 35.0), 3)
+    fast, tree = (within(points, 2, grid, monkeypatch) for grid in (True, False))
+    for tol in (1.0, 1.5):
+        near_self = fast.bases + rng.uniform(-1.2, 1.2, fast.bases.shape)
+        probes = np.round(near_self / step) * step if step else near_self
+        ok, partner = fast.find(probes, tol)
+        want_ok, want = tree.find(probes, tol)
+        assert 0 < (~ok).sum() < len(ok)
+        np.testing.assert_array_equal(ok, want_ok)
+        np.testing.assert_array_equal(partner[ok], want[ok])
+
+
+@pytest.mark.parametrize("reach", [np.inf, 12.0])
+def test_within_one_image_the_compiled_fits_equal_the_tree_fits_bit_for_bit(reach,
+                                                                            monkeypatch):
+    # Whole and half-pixel starts put the predictions of whole-pixel dots at exactly one
+    # distance from two dots (the tree decides), others at none.
+    rng = np.random.default_rng(5)
+    for n, angle in ((64, 5.0), (128, -8.0)):
+        center = (n / 2 - 0.5, n / 2 + 3.0)
+        points = moire_dots(n, angle, center, n)
+        fast, tree = (within(points, 1, grid, monkeypatch) for grid in (True, False))
+        matrix = rotation_matrix(angle) - np.eye(2)
+        starts = [np.array(center) + extra for extra in
+                  [*rng.integers(-4, 5, (6, 2)), *(rng.integers(-4, 5, (6, 2)) + 0.5),
+                   *rng.uniform(-4, 4, (6, 2))]]
+        for tol in (1.0, 1.5):
+            schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)] + [(np.inf, tol)] * 8
+            compiled = _compiled_fits(fast, starts, [matrix] * len(starts), schedule)
+            searched = _searched_fits(tree, starts, [matrix] * len(starts), False, schedule)
+            assert [f.inliers for f in compiled] == [f.inliers for f in searched]
+            assert sum(f.inliers > 0 for f in compiled) >= len(starts) // 2
+            assert all(np.array_equal(a.center, b.center)
+                       for a, b in zip(compiled, searched, strict=True))
+
+
+@pytest.mark.parametrize("angle", [3.0, -7.0])
+def test_within_one_image_the_compiled_evidence_equals_the_tree_evidence(angle, monkeypatch):
+    rng = np.random.default_rng(int(angle) + 50)
+    center = (50.0, 61.5)
+    points = moire_dots(120, angle, center, 9)
+    fast, tree = (within(points, 3, grid, monkeypatch) for grid in (True, False))
+    for matrix in (rotation_matrix(angle) - np.eye(2), rotation_matrix(angle / 2) - np.eye(2)):
+        for q in [np.array(center), *rng.uniform(-20, 140, (15, 2)),
+                  *np.round(rng.uniform(0, 120, (5, 2)))]:
+            for tol in (1.0, 1.5):
+                assert _evidence_within(fast, q, matrix, tol, null_shifts(matrix)) is not None
+                assert ring_evidence(fast, q, matrix, tol) == ring_evidence(tree, q, matrix, tol)
+    assert ring_evidence(fast, center, rotation_matrix(angle) - np.eye(2)).accepted
+
+
+def test_within_one_image_a_base_tied_with_its_own_dot_is_left_to_the_tree(monkeypatch):
+    # M = rot(90°) − I moves the base (10, 10) by (0, 2) about (9, 11): the null at half
+    # that displacement predicts (10, 11), 1 px from the base and from the dot (10, 12).
+    points = np.array([[10.0, 10.0], [10.0, 12.0], [30.0, 5.0], [3.0, 25.0]])
+    fast, tree = (within(points, 1, grid, monkeypatch) for grid in (True, False))
+    matrix = rotation_matrix(90.0) - np.eye(2)
+    matrix = np.rint(matrix)  # exactly [[-1, -1], [1, -1]]
+    q = np.array([9.0, 11.0])
+    assert _evidence_within(fast, q, matrix, 1.5, null_shifts(matrix)) is None
+    assert ring_evidence(fast, q, matrix, 1.5) == ring_evidence(tree, q, matrix, 1.5)
 
 
 def test_importing_the_package_does_not_load_numba():
