@@ -7,7 +7,7 @@ import pytest
 
 from napari_moire import RingCenters, find_ring_centers, random_dots, superimpose
 from napari_moire.geometry import fixed_point_from_disparity, image_center
-from napari_moire.hough import local_lines, normal_votes
+from napari_moire.hough import _pixel_pair_offsets, _tree_pair_offsets, local_lines, normal_votes
 from napari_moire.synthetic import random_dot_stereo_pair
 
 
@@ -188,3 +188,23 @@ def test_find_ring_centers_refuses_bad_parameters(rings_at_40_90, kwargs, error,
 def test_find_ring_centers_refuses_bad_images(image, error, match):
     with pytest.raises(error, match=match):
         find_ring_centers(image)
+
+
+@pytest.mark.parametrize("shape, reach", [((64, 80), 12.0), ((37, 29), 6.5), ((200, 150), 8.0)])
+def test_the_pair_offsets_looked_up_in_the_image_are_the_tree_pairs(shape, reach):
+    # Every pair within reach of the k-d tree, counted at its first dot's window, also at
+    # the image's edges and for windows cut short by them.
+    rng = np.random.default_rng(int(reach * 10))
+    for density in (0.02, 0.1, 0.4):
+        points = np.argwhere(rng.random(shape) < density).astype(np.float64)
+        window, d = 16, int(np.ceil(reach))
+        n_wc = -(-shape[1] // window)
+        n_win = -(-shape[0] // window) * n_wc
+        looked_up = _pixel_pair_offsets(points, shape, window, n_wc, n_win, reach, d)
+        np.testing.assert_array_equal(
+            looked_up.ravel(), _tree_pair_offsets(points, shape, window, n_wc, n_win, reach, d,
+                                                  None, ()))
+        assert looked_up.sum() > 0
+    # Not the dots of an image in row-major order (the tree's pairs then).
+    assert _pixel_pair_offsets(points[::-1], shape, window, n_wc, n_win, reach, d) is None
+    assert _pixel_pair_offsets(points + 0.5, shape, window, n_wc, n_win, reach, d) is None

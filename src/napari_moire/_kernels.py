@@ -627,3 +627,32 @@ def within_evidence(bases, selves, points, grid, q, matrix, tol, least, shifts, 
     if span > 2.0**26:
         return counts, m, sums
     return counts, m, window_sums(window, origin, predicted, shifts)
+
+
+@njit(cache=True, nogil=True)
+def window_offsets(image, cells, window, n_wc, n_win, offsets, d):
+    """For each window w of `window` px (``n_wc`` a row, `n_win` in all) and each of the
+    `offsets` o (whole pixels, each pair of dots once: o after (0, 0) in row-major order),
+    the dots p of the bool `image` in w (`cells`, row-major) with a dot at p + o, in the
+    cells ``(o_r + d, o_c + d)`` of a ``2d + 1`` square: the offset histogram of the dot
+    pairs of ``hough.local_lines``, each counted at its first dot's window."""
+    rows, cols = image.shape
+    side = 2 * d + 1
+    raw = np.zeros((n_win, side, side), dtype=np.int64)
+    flat_raw = raw.ravel()
+    flat_image = image.ravel()
+    flat_offsets = offsets[:, 0] * cols + offsets[:, 1]
+    into = (offsets[:, 0] + d) * side + offsets[:, 1] + d
+    for i in range(cells.shape[0]):
+        r0, c0 = cells[i, 0], cells[i, 1]
+        base = ((r0 // window) * n_wc + c0 // window) * side * side
+        at = r0 * cols + c0
+        if r0 + d < rows and c0 - d >= 0 and c0 + d < cols:
+            for k in range(offsets.shape[0]):
+                flat_raw[base + into[k]] += flat_image[at + flat_offsets[k]]
+        else:
+            for k in range(offsets.shape[0]):
+                r, c = r0 + offsets[k, 0], c0 + offsets[k, 1]
+                if r < rows and 0 <= c < cols:
+                    flat_raw[base + into[k]] += flat_image[r * cols + c]
+    return raw

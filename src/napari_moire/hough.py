@@ -49,6 +49,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from ._compiled import kernels
 from ._validate import (
     MAX_WORK_CELLS,
     as_dot_image,
@@ -485,31 +486,17 @@ def local_lines(
     if len(points) < 2:
         return _empty_lines()
     d = int(np.ceil(max_displacement))
-    tree = cKDTree(points) if tree is None else tree
-    pairs = tree.query_pairs(float(max_displacement), output_type="ndarray")
-    for center, matrix in explained:
-        a, b = points[pairs[:, 0]], points[pairs[:, 1]]
-        forward = np.hypot(*(b - a - (a - center) @ matrix.T).T)
-        backward = np.hypot(*(a - b - (b - center) @ matrix.T).T)
-        pairs = pairs[np.minimum(forward, backward) > TOLERANCE_BETWEEN]
-    if len(pairs) == 0:
-        return _empty_lines()
     side = 2 * d + 1
     n_wr = -(-int(shape[0]) // window)
     n_wc = -(-int(shape[1]) // window)
     n_win = n_wr * n_wc
-    # Linear pixel index in a grid wide enough that offsets decode unambiguously;
-    # int32 arithmetic where it fits (it halves the memory traffic of ~10^6 pairs).
-    stride = int(shape[1]) + side
-    itype = np.int32 if (int(shape[0]) + side) * stride < 2**31 else np.int64
-    grid = np.rint(points).astype(itype)
-    linear = grid[:, 0] * itype(stride) + grid[:, 1]
-    first = np.ascontiguousarray(pairs[:, 0])
-    diff = linear[pairs[:, 1]] - linear[first]
-    off_r = (diff + itype(d)) // itype(stride)
-    cell = off_r * itype(side) + (diff - off_r * itype(stride)) + itype(d * (side + 1))
-    window_of = (grid[:, 0] // window).astype(np.int64) * n_wc + grid[:, 1] // window
-    raw = np.bincount(window_of[first] * (side * side) + cell, minlength=n_win * side * side)
+    raw = None if explained else _pixel_pair_offsets(points, shape, window, n_wc, n_win,
+                                                     float(max_displacement), d)
+    if raw is None:
+        raw = _tree_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d,
+                                 tree, explained)
+    if not raw.any():  # no pairs
+        return _empty_lines()
     raw = raw.reshape(n_win, side, side).astype(np.float64)
     raw += raw[:, ::-1, ::-1]  # a pair has no first dot: count o and -o alike
     smooth = ndimage.gaussian_filter(raw, (0, PEAK_SIGMA, PEAK_SIGMA), mode="constant",
@@ -550,6 +537,55 @@ def local_lines(
     theta = np.round(np.arctan2(displacements[:, 0], displacements[:, 1]) / step) * step
     directions = np.stack([np.sin(theta), np.cos(theta)], axis=1)
     return LocalLines(positions, displacements, directions, np.rint(counts / 2).astype(np.int64))
+
+
+def _pixel_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d):
+    """The pair-offset histogram of :func:`local_lines` (flat counts per window, each
+    pair at its first dot's window) by lookups in the dots' image, for distinct dots
+    on whole pixels of `shape` in row-major order (``np.argwhere`` of a dot image);
+    None for other dots (the k-d tree's pairs then)."""
+    cells = points.astype(np.int64)
+    flat = cells[:, 0] * int(shape[1]) + cells[:, 1]
+    if np.any(points != cells) or cells.min() < 0 or np.any(cells >= np.asarray(shape[:2])) \
+            or np.any(np.diff(flat) <= 0):
+        return None
+    image = np.zeros(tuple(int(n) for n in shape[:2]), dtype=np.uint8)
+    image.ravel()[flat] = 1
+    # The pairs query_pairs returns: after the first dot in row-major order, and at a
+    # squared distance (exact, whole pixels) within max_displacement².
+    rr, cc = np.mgrid[0 : d + 1, -d : d + 1]
+    rr, cc = rr.ravel(), cc.ravel()
+    after = ((rr > 0) | (cc > 0)) & (rr * rr + cc * cc <= max_displacement**2)
+    offsets = np.stack([rr[after], cc[after]], axis=1)
+    return kernels(__package__).window_offsets(image, cells, window, n_wc, n_win, offsets, d)
+
+
+def _tree_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d, tree,
+                       explained):
+    """The histogram of :func:`_pixel_pair_offsets` from the k-d tree's pairs, less the
+    pairs an `explained` field accounts for."""
+    tree = cKDTree(points) if tree is None else tree
+    pairs = tree.query_pairs(float(max_displacement), output_type="ndarray")
+    for center, matrix in explained:
+        a, b = points[pairs[:, 0]], points[pairs[:, 1]]
+        forward = np.hypot(*(b - a - (a - center) @ matrix.T).T)
+        backward = np.hypot(*(a - b - (b - center) @ matrix.T).T)
+        pairs = pairs[np.minimum(forward, backward) > TOLERANCE_BETWEEN]
+    side = 2 * d + 1
+    if len(pairs) == 0:
+        return np.zeros(n_win * side * side, dtype=np.int64)
+    # Linear pixel index in a grid wide enough that offsets decode unambiguously;
+    # int32 arithmetic where it fits (it halves the memory traffic of ~10^6 pairs).
+    stride = int(shape[1]) + side
+    itype = np.int32 if (int(shape[0]) + side) * stride < 2**31 else np.int64
+    grid = np.rint(points).astype(itype)
+    linear = grid[:, 0] * itype(stride) + grid[:, 1]
+    first = np.ascontiguousarray(pairs[:, 0])
+    diff = linear[pairs[:, 1]] - linear[first]
+    off_r = (diff + itype(d)) // itype(stride)
+    cell = off_r * itype(side) + (diff - off_r * itype(stride)) + itype(d * (side + 1))
+    window_of = (grid[:, 0] // window).astype(np.int64) * n_wc + grid[:, 1] // window
+    return np.bincount(window_of[first] * (side * side) + cell, minlength=n_win * side * side)
 
 
 # --- stage 2: normal votes, and the accumulator's peaks --------------------------------------
