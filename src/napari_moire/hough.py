@@ -1106,6 +1106,7 @@ def _ring_systems(points, tree, shape, first: _Votes, params: DetectionParams):
                                _rotation_of(fit.matrix)))
         fields.append((fit.center, fit.matrix))
         if k + 1 < p.max_centers:
+            tree = cKDTree(points) if tree is None else tree
             unexplained &= ~has_partner(points, tree, fit)
     return systems, reason
 
@@ -1179,7 +1180,7 @@ def detect_and_refine(image: np.ndarray, params: DetectionParams) -> RingCenters
     if p.estimator in PEAK_ESTIMATORS:
         return peak_centers(image, p)
     points = np.argwhere(image).astype(np.float64)
-    tree = cKDTree(points) if len(points) else None
+    tree = None  # built when a search needs it (ties, and the systems after the first)
     first = _vote(points, tree, image.shape, p,
                   max(8, 3 * p.max_centers) if p.refine else p.max_centers)
     if len(first.peaks) == 0:
