@@ -7,7 +7,13 @@ import pytest
 
 from napari_moire import RingCenters, find_ring_centers, random_dots, superimpose
 from napari_moire.geometry import fixed_point_from_disparity, image_center
-from napari_moire.hough import _pixel_pair_offsets, _tree_pair_offsets, local_lines, normal_votes
+from napari_moire.hough import (
+    LocalLines,
+    _pixel_pair_offsets,
+    _tree_pair_offsets,
+    local_lines,
+    normal_votes,
+)
 from napari_moire.synthetic import random_dot_stereo_pair
 
 
@@ -208,3 +214,53 @@ def test_the_pair_offsets_looked_up_in_the_image_are_the_tree_pairs(shape, reach
     # Not the dots of an image in row-major order (the tree's pairs then).
     assert _pixel_pair_offsets(points[::-1], shape, window, n_wc, n_win, reach, d) is None
     assert _pixel_pair_offsets(points + 0.5, shape, window, n_wc, n_win, reach, d) is None
+
+
+def array_votes(lines, shape, margin, bin_size, batch):
+    """The votes of normal_votes (before the smoothing) drawn with arrays, a batch of
+    lines at a time: its former implementation."""
+    h = -(-(int(shape[0]) + 2 * margin) // bin_size)
+    w = -(-(int(shape[1]) + 2 * margin) // bin_size)
+    acc = np.zeros(h * w)
+    normals = np.stack([-lines.directions[:, 1], lines.directions[:, 0]], axis=1)
+    half = float(np.hypot(h, w))
+    for start in range(0, len(lines), batch):
+        pos = (lines.positions[start : start + batch] + margin + 0.5) / bin_size
+        nrm = normals[start : start + batch]
+        major = np.abs(nrm).argmax(axis=1)
+        along = np.take_along_axis(nrm, major[:, None], 1)[:, 0]
+        u = np.take_along_axis(pos, major[:, None], 1)[:, 0]
+        step = 1.0 / np.abs(along)
+        t0 = (np.floor(u) + 0.5 - u) / along
+        n_samples = int(np.ceil(2 * half / step.min())) + 1
+        extent = np.where(major == 0, h, w)
+        first = np.where(along > 0, -np.floor(u) - 1, np.floor(u) - extent)
+        j = first.astype(np.int64)[:, None] + np.arange(max(h, w) + 2)[None, :]
+        t = t0[:, None] + j * step[:, None]
+        rows = np.floor(pos[:, :1] + t * nrm[:, :1]).astype(np.int64)
+        cols = np.floor(pos[:, 1:] + t * nrm[:, 1:]).astype(np.int64)
+        inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+        inside &= (j >= -(n_samples // 2)) & (j < n_samples - n_samples // 2)
+        acc += np.bincount((rows * w + cols)[inside], minlength=h * w)
+    return acc.reshape(h, w)
+
+
+def test_the_compiled_normal_votes_equal_the_array_votes():
+    # Window centres and anywhere (also far outside), directions on the 5° grid (45°:
+    # rows and columns alike) and any; small batches, where the sample count differs.
+    rng = np.random.default_rng(12)
+    for trial in range(60):
+        n = int(rng.integers(1, 700))
+        shape = tuple(int(x) for x in rng.integers(20, 300, 2))
+        theta = rng.uniform(-np.pi, np.pi, n)
+        if trial % 3 == 0:
+            theta = np.round(theta / np.deg2rad(5)) * np.deg2rad(5)
+        pos = rng.uniform(-3, 4, (n, 2)) * shape
+        if trial % 2:
+            pos = np.floor(pos / 16) * 16 + 7.5
+        lines = LocalLines(pos, np.zeros((n, 2)), np.stack([np.sin(theta), np.cos(theta)], 1),
+                           np.ones(n, dtype=np.int64))
+        margin, bin_size = int(rng.integers(0, 150)), int(rng.integers(1, 5))
+        batch = int(rng.choice([7, 256]))
+        votes = normal_votes(lines, shape, margin, 1, bin_size, batch)
+        np.testing.assert_array_equal(votes, array_votes(lines, shape, margin, bin_size, batch))

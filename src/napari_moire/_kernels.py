@@ -656,3 +656,40 @@ def window_offsets(image, cells, window, n_wc, n_win, offsets, d):
                 if r < rows and 0 <= c < cols:
                     flat_raw[base + into[k]] += flat_image[r * cols + c]
     return raw
+
+
+@njit(cache=True, nogil=True)
+def normal_samples(pos, nrm, h, w, half, batch):
+    """The votes of ``hough.normal_votes`` before the smoothing: each line (at `pos`, in
+    cells, with the unit normal `nrm`) adds 1 to the cell of an ``h × w`` grid that each
+    of its samples falls in, one sample per row (or column) its normal crosses, taken
+    at that row's centre, as many samples either side as the lines of its `batch`
+    need to span ``2 half`` cells (the same floats as the arrays)."""
+    acc = np.zeros(h * w)
+    n = pos.shape[0]
+    width = max(h, w) + 2
+    for start in range(0, n, batch):
+        stop = min(start + batch, n)
+        step_min = np.inf
+        for i in range(start, stop):
+            major = 1 if abs(nrm[i, 1]) > abs(nrm[i, 0]) else 0
+            step_min = min(step_min, 1.0 / abs(nrm[i, major]))
+        n_samples = int(np.ceil(2 * half / step_min)) + 1
+        j_lo, j_hi = -(n_samples // 2), n_samples - n_samples // 2
+        for i in range(start, stop):
+            major = 1 if abs(nrm[i, 1]) > abs(nrm[i, 0]) else 0
+            along, u = nrm[i, major], pos[i, major]
+            step = 1.0 / abs(along)
+            t0 = (np.floor(u) + 0.5 - u) / along
+            extent = h if major == 0 else w
+            first = int(-np.floor(u) - 1 if along > 0 else np.floor(u) - extent)
+            for k in range(width):
+                j = first + k
+                if j < j_lo or j >= j_hi:
+                    continue
+                t = t0 + j * step
+                r = np.floor(pos[i, 0] + t * nrm[i, 0])
+                c = np.floor(pos[i, 1] + t * nrm[i, 1])
+                if 0 <= r < h and 0 <= c < w:
+                    acc[int(r) * w + int(c)] += 1.0
+    return acc

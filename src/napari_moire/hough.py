@@ -620,7 +620,8 @@ def normal_votes(
     bin_size : int, optional
         Cell side, px.
     batch : int, optional
-        Lines drawn at once (bounds the memory).
+        Lines drawn alike: each with as many samples either side as the steepest
+        normal of its batch needs to cross the accumulator.
 
     Returns
     -------
@@ -656,27 +657,9 @@ def normal_votes(
     if len(lines):
         normals = np.stack([-lines.directions[:, 1], lines.directions[:, 0]], axis=1)
         half = float(np.hypot(h, w))
-        for start in range(0, len(lines), batch):
-            # In cell units; pixel p falls in cell floor((p + margin) / bin_size).
-            pos = (lines.positions[start : start + batch] + margin + 0.5) / bin_size
-            nrm = normals[start : start + batch]
-            major = np.abs(nrm).argmax(axis=1)  # one sample per row (or column) crossed,
-            along = np.take_along_axis(nrm, major[:, None], 1)[:, 0]
-            u = np.take_along_axis(pos, major[:, None], 1)[:, 0]
-            step = 1.0 / np.abs(along)
-            t0 = (np.floor(u) + 0.5 - u) / along  # ... taken at the centre of that row
-            n_samples = int(np.ceil(2 * half / step.min())) + 1
-            # Sample j (from the middle one) is on row (column) floor(u) + 0.5 ± j: only
-            # the extent + 2 samples from the first that can be inside are drawn.
-            extent = np.where(major == 0, h, w)
-            first = np.where(along > 0, -np.floor(u) - 1, np.floor(u) - extent)
-            j = first.astype(np.int64)[:, None] + np.arange(max(h, w) + 2)[None, :]
-            t = t0[:, None] + j * step[:, None]
-            rows = np.floor(pos[:, :1] + t * nrm[:, :1]).astype(np.int64)
-            cols = np.floor(pos[:, 1:] + t * nrm[:, 1:]).astype(np.int64)
-            inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-            inside &= (j >= -(n_samples // 2)) & (j < n_samples - n_samples // 2)
-            acc += np.bincount((rows * w + cols)[inside], minlength=h * w)
+        # In cell units; pixel p falls in cell floor((p + margin) / bin_size).
+        acc = kernels(__package__).normal_samples(
+            (lines.positions + margin + 0.5) / bin_size, normals, h, w, half, batch)
     acc = acc.reshape(h, w)
     box = max(1, int(round(smoothing / bin_size)))
     if box > 1:
