@@ -1,7 +1,9 @@
 """Compiled loops over dots on a pixel lattice or a grid of cells (numba), where numpy
 would evaluate every candidate of every dot (the first candidate that holds a partner
-ends a dot's search), and the rotation fits and their evidence, whose many small steps
-cost numpy more per call than their work. The answers are those of the array
+ends a dot's search), and the rotation fits and their evidence (two dot images, or
+one image's dots among themselves), whose many small steps cost numpy more per call
+than their work; and two stages of ``hough``: the dot-pair offsets of each window,
+looked up in the dot image, and the normal votes. The answers are those of the array
 versions bit for bit: integer work, or float work in numpy's order (:func:`_times`),
 with the k-d tree's answers asked for where it would decide."""
 
