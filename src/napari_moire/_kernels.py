@@ -1,7 +1,9 @@
 """Compiled loops over dots on a pixel lattice or a grid of cells (numba), where numpy
 would evaluate every candidate of every dot (the first candidate that holds a partner
-ends a dot's search), and the rotation fits and their evidence, whose many small steps
-cost numpy more per call than their work. The answers are those of the array
+ends a dot's search), and the rotation fits and their evidence (two dot images, or
+one image's dots among themselves), whose many small steps cost numpy more per call
+than their work; and two stages of ``hough``: the dot-pair offsets of each window,
+looked up in the dot image, and the normal votes. The answers are those of the array
 versions bit for bit: integer work, or float work in numpy's order (:func:`_times`),
 with the k-d tree's answers asked for where it would decide."""
 
@@ -369,9 +371,9 @@ def _disparity_stencil(q0, q1, center, inverse, tol):
 
 
 @njit(cache=True, nogil=True)
-def rotation_fits(on_lattice, image, origin, cells, bases, partners, grid, rotation, center,
-                  inverse, starts, inliers, matrix, matrix_inverse, radii, tols, first, answers,
-                  given):
+def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, grid, rotation,
+                  center, inverse, starts, inliers, matrix, matrix_inverse, radii, tols, first,
+                  answers, given):
     """The fixed points fitted from each of `starts` for the known M = `matrix` (the
     iterations of ``rings._fit_fields``, one per entry of `radii` and `tols`), each
     base's partner the nearest on the partners' `grid` (``(low, shape, starts, order,
@@ -379,7 +381,9 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, grid, rotat
     lattice (``image`` from `origin`, the bases' `cells` on it, as for
     :func:`first_partners`; the partner at a cell is the unrotated dot there rotated by
     `rotation` about `center`; A⁻¹ = `inverse`), ties broken on the grid (by the tree
-    without one: ``starts`` empty).
+    without one: ``starts`` empty). Within one image, ``selves[i]`` is base i's own
+    index among the partners: a base whose nearest partner is itself has none
+    (``selves`` empty for dots known apart).
 
     Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before), where the
     partners of its bases with two at exactly one distance are ``answers[given[j, 0]:
@@ -459,6 +463,8 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, grid, rotat
                         else:
                             state[j], undecided[j] = 2, it
                             ties[j, near[t]] = True
+                    if k >= 0 and selves.shape[0] and k == selves[near[t]]:
+                        k = -1
                     if k >= 0:
                         p0, p1 = partners[k, 0], partners[k, 1]
                 elif held >= 0:  # the partner's rotated position, as known_apart computes it
@@ -642,3 +648,158 @@ def window_totals(image, at, side):
                     into[k1] += row[k1]
         totals += part
     return totals
+
+
+@njit(cache=True, nogil=True)
+def _paired_within(points, grid, p0, p1, own, tol):
+    """Whether the nearest of `points` below `tol` of (p0, p1), searched as by
+    :func:`nearest_in_grid` on its `grid`, is another than ``points[own]``: 1 yes, 0
+    no, −1 when ``points[own]`` ties with the nearest other (the k-d tree decides)."""
+    low, shape, starts, order, size = grid
+    rows, cols = shape[0], shape[1]
+    bound = tol**2
+    if not (np.isfinite(p0) and np.isfinite(p1)):
+        return 0
+    r_lo = int(max(np.floor((p0 - tol - low[0]) / size), 0.0))
+    r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
+    c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
+    c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+    other = np.inf
+    for r in range(r_lo, r_hi + 1):
+        for c in range(c_lo, c_hi + 1):
+            cell = r * cols + c
+            for j in range(starts[cell], starts[cell + 1]):
+                k = order[j]
+                if k == own:
+                    continue
+                d0 = p0 - points[k, 0]
+                d1 = p1 - points[k, 1]
+                squared = d0 * d0 + d1 * d1
+                if squared < bound and squared < other:
+                    other = squared
+    if other == np.inf:
+        return 0
+    d0 = p0 - points[own, 0]
+    d1 = p1 - points[own, 1]
+    squared = d0 * d0 + d1 * d1
+    if squared < other:
+        return 0
+    return -1 if squared == other else 1
+
+
+@njit(cache=True, nogil=True)
+def within_evidence(bases, selves, points, grid, q, matrix, tol, least, shifts, scales, window,
+                    origin, low, high):
+    """``rings.ring_evidence`` within one image: of the `bases` that the field about `q`
+    (M = `matrix`) moves by at least `least`, how many have their nearest dot below
+    `tol` of their prediction moved by each of `shifts` (the field's own first, at
+    (0, 0)) and of their displacement scaled by each of `scales` another than
+    themselves (``points[selves[i]]``), searched on the dots' `grid`
+    (:func:`_paired_within`); the bases so moved; and the density sums of
+    :func:`field_evidence` at their predictions. No counts (empty) where a base's own
+    dot ties with the nearest other."""
+    n = bases.shape[0]
+    keep = np.empty(n, dtype=np.int64)
+    predicted = np.empty((n, 2))
+    moves = np.empty((n, 2))
+    m = 0
+    for i in range(n):
+        x0, x1 = bases[i, 0] - q[0], bases[i, 1] - q[1]
+        e0, e1 = _times(x0, x1, matrix, 0), _times(x0, x1, matrix, 1)
+        if np.hypot(e0, e1) >= least:
+            keep[m] = i
+            moves[m, 0], moves[m, 1] = e0, e1
+            predicted[m, 0], predicted[m, 1] = bases[i, 0] + e0, bases[i, 1] + e1
+            m += 1
+    predicted, moves, keep = predicted[:m], moves[:m], keep[:m]
+    fields = shifts.shape[0]
+    counts = np.zeros(fields + scales.shape[0], dtype=np.int64)
+    sums = np.zeros(fields, dtype=np.int64)
+    if m == 0:
+        return counts, 0, sums
+    for k in range(fields + scales.shape[0]):
+        for t in range(m):
+            if k < fields:
+                p0, p1 = predicted[t, 0] + shifts[k, 0], predicted[t, 1] + shifts[k, 1]
+            else:
+                i, scale = keep[t], scales[k - fields]
+                p0, p1 = bases[i, 0] + scale * moves[t, 0], bases[i, 1] + scale * moves[t, 1]
+            paired = _paired_within(points, grid, p0, p1, selves[keep[t]], tol)
+            if paired < 0:
+                return np.zeros(0, dtype=np.int64), m, sums
+            counts[k] += paired
+    span = 1.0
+    for r in range(2):
+        least_r, most_r = predicted[:, r].min(), predicted[:, r].max()
+        lo = int(np.floor(min(min(low[r], least_r), least_r + shifts[:, r].min()))) - 1
+        hi = int(np.ceil(max(max(high[r], most_r), most_r + shifts[:, r].max()))) + 2
+        span *= float(hi - lo)
+    if span > 2.0**26:
+        return counts, m, sums
+    return counts, m, window_sums(window, origin, predicted, shifts)
+
+
+@njit(cache=True, nogil=True)
+def window_offsets(image, cells, window, n_wc, n_win, offsets, d):
+    """For each window w of `window` px (``n_wc`` a row, `n_win` in all) and each of the
+    `offsets` o (whole pixels, each pair of dots once: o after (0, 0) in row-major order),
+    the dots p of the bool `image` in w (`cells`, row-major) with a dot at p + o, in the
+    cells ``(o_r + d, o_c + d)`` of a ``2d + 1`` square: the offset histogram of the dot
+    pairs of ``hough.local_lines``, each counted at its first dot's window."""
+    rows, cols = image.shape
+    side = 2 * d + 1
+    raw = np.zeros((n_win, side, side), dtype=np.int64)
+    flat_raw = raw.ravel()
+    flat_image = image.ravel()
+    flat_offsets = offsets[:, 0] * cols + offsets[:, 1]
+    into = (offsets[:, 0] + d) * side + offsets[:, 1] + d
+    for i in range(cells.shape[0]):
+        r0, c0 = cells[i, 0], cells[i, 1]
+        base = ((r0 // window) * n_wc + c0 // window) * side * side
+        at = r0 * cols + c0
+        if r0 + d < rows and c0 - d >= 0 and c0 + d < cols:
+            for k in range(offsets.shape[0]):
+                flat_raw[base + into[k]] += flat_image[at + flat_offsets[k]]
+        else:
+            for k in range(offsets.shape[0]):
+                r, c = r0 + offsets[k, 0], c0 + offsets[k, 1]
+                if r < rows and 0 <= c < cols:
+                    flat_raw[base + into[k]] += flat_image[r * cols + c]
+    return raw
+
+
+@njit(cache=True, nogil=True)
+def normal_samples(pos, nrm, h, w, half, batch):
+    """The votes of ``hough.normal_votes`` before the smoothing: each line (at `pos`, in
+    cells, with the unit normal `nrm`) adds 1 to the cell of an ``h × w`` grid that each
+    of its samples falls in, one sample per row (or column) its normal crosses, taken
+    at that row's centre, as many samples either side as the lines of its `batch`
+    need to span ``2 half`` cells (the same floats as the arrays)."""
+    acc = np.zeros(h * w)
+    n = pos.shape[0]
+    width = max(h, w) + 2
+    for start in range(0, n, batch):
+        stop = min(start + batch, n)
+        step_min = np.inf
+        for i in range(start, stop):
+            major = 1 if abs(nrm[i, 1]) > abs(nrm[i, 0]) else 0
+            step_min = min(step_min, 1.0 / abs(nrm[i, major]))
+        n_samples = int(np.ceil(2 * half / step_min)) + 1
+        j_lo, j_hi = -(n_samples // 2), n_samples - n_samples // 2
+        for i in range(start, stop):
+            major = 1 if abs(nrm[i, 1]) > abs(nrm[i, 0]) else 0
+            along, u = nrm[i, major], pos[i, major]
+            step = 1.0 / abs(along)
+            t0 = (np.floor(u) + 0.5 - u) / along
+            extent = h if major == 0 else w
+            first = int(-np.floor(u) - 1 if along > 0 else np.floor(u) - extent)
+            for k in range(width):
+                j = first + k
+                if j < j_lo or j >= j_hi:
+                    continue
+                t = t0 + j * step
+                r = np.floor(pos[i, 0] + t * nrm[i, 0])
+                c = np.floor(pos[i, 1] + t * nrm[i, 1])
+                if 0 <= r < h and 0 <= c < w:
+                    acc[int(r) * w + int(c)] += 1.0
+    return acc

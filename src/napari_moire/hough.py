@@ -49,6 +49,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from ._compiled import kernels
 from ._validate import (
     MAX_WORK_CELLS,
     as_dot_image,
@@ -485,31 +486,17 @@ def local_lines(
     if len(points) < 2:
         return _empty_lines()
     d = int(np.ceil(max_displacement))
-    tree = cKDTree(points) if tree is None else tree
-    pairs = tree.query_pairs(float(max_displacement), output_type="ndarray")
-    for center, matrix in explained:
-        a, b = points[pairs[:, 0]], points[pairs[:, 1]]
-        forward = np.hypot(*(b - a - (a - center) @ matrix.T).T)
-        backward = np.hypot(*(a - b - (b - center) @ matrix.T).T)
-        pairs = pairs[np.minimum(forward, backward) > TOLERANCE_BETWEEN]
-    if len(pairs) == 0:
-        return _empty_lines()
     side = 2 * d + 1
     n_wr = -(-int(shape[0]) // window)
     n_wc = -(-int(shape[1]) // window)
     n_win = n_wr * n_wc
-    # Linear pixel index in a grid wide enough that offsets decode unambiguously;
-    # int32 arithmetic where it fits (it halves the memory traffic of ~10^6 pairs).
-    stride = int(shape[1]) + side
-    itype = np.int32 if (int(shape[0]) + side) * stride < 2**31 else np.int64
-    grid = np.rint(points).astype(itype)
-    linear = grid[:, 0] * itype(stride) + grid[:, 1]
-    first = np.ascontiguousarray(pairs[:, 0])
-    diff = linear[pairs[:, 1]] - linear[first]
-    off_r = (diff + itype(d)) // itype(stride)
-    cell = off_r * itype(side) + (diff - off_r * itype(stride)) + itype(d * (side + 1))
-    window_of = (grid[:, 0] // window).astype(np.int64) * n_wc + grid[:, 1] // window
-    raw = np.bincount(window_of[first] * (side * side) + cell, minlength=n_win * side * side)
+    raw = None if explained else _pixel_pair_offsets(points, shape, window, n_wc, n_win,
+                                                     float(max_displacement), d)
+    if raw is None:
+        raw = _tree_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d,
+                                 tree, explained)
+    if not raw.any():  # no pairs
+        return _empty_lines()
     raw = raw.reshape(n_win, side, side).astype(np.float64)
     raw += raw[:, ::-1, ::-1]  # a pair has no first dot: count o and -o alike
     smooth = ndimage.gaussian_filter(raw, (0, PEAK_SIGMA, PEAK_SIGMA), mode="constant",
@@ -552,6 +539,55 @@ def local_lines(
     return LocalLines(positions, displacements, directions, np.rint(counts / 2).astype(np.int64))
 
 
+def _pixel_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d):
+    """The pair-offset histogram of :func:`local_lines` (flat counts per window, each
+    pair at its first dot's window) by lookups in the dots' image, for distinct dots
+    on whole pixels of `shape` in row-major order (``np.argwhere`` of a dot image);
+    None for other dots (the k-d tree's pairs then)."""
+    cells = points.astype(np.int64)
+    flat = cells[:, 0] * int(shape[1]) + cells[:, 1]
+    if np.any(points != cells) or cells.min() < 0 or np.any(cells >= np.asarray(shape[:2])) \
+            or np.any(np.diff(flat) <= 0):
+        return None
+    image = np.zeros(tuple(int(n) for n in shape[:2]), dtype=np.uint8)
+    image.ravel()[flat] = 1
+    # The pairs query_pairs returns: after the first dot in row-major order, and at a
+    # squared distance (exact, whole pixels) within max_displacement².
+    rr, cc = np.mgrid[0 : d + 1, -d : d + 1]
+    rr, cc = rr.ravel(), cc.ravel()
+    after = ((rr > 0) | (cc > 0)) & (rr * rr + cc * cc <= max_displacement**2)
+    offsets = np.stack([rr[after], cc[after]], axis=1)
+    return kernels(__package__).window_offsets(image, cells, window, n_wc, n_win, offsets, d)
+
+
+def _tree_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d, tree,
+                       explained):
+    """The histogram of :func:`_pixel_pair_offsets` from the k-d tree's pairs, less the
+    pairs an `explained` field accounts for."""
+    tree = cKDTree(points) if tree is None else tree
+    pairs = tree.query_pairs(float(max_displacement), output_type="ndarray")
+    for center, matrix in explained:
+        a, b = points[pairs[:, 0]], points[pairs[:, 1]]
+        forward = np.hypot(*(b - a - (a - center) @ matrix.T).T)
+        backward = np.hypot(*(a - b - (b - center) @ matrix.T).T)
+        pairs = pairs[np.minimum(forward, backward) > TOLERANCE_BETWEEN]
+    side = 2 * d + 1
+    if len(pairs) == 0:
+        return np.zeros(n_win * side * side, dtype=np.int64)
+    # Linear pixel index in a grid wide enough that offsets decode unambiguously;
+    # int32 arithmetic where it fits (it halves the memory traffic of ~10^6 pairs).
+    stride = int(shape[1]) + side
+    itype = np.int32 if (int(shape[0]) + side) * stride < 2**31 else np.int64
+    grid = np.rint(points).astype(itype)
+    linear = grid[:, 0] * itype(stride) + grid[:, 1]
+    first = np.ascontiguousarray(pairs[:, 0])
+    diff = linear[pairs[:, 1]] - linear[first]
+    off_r = (diff + itype(d)) // itype(stride)
+    cell = off_r * itype(side) + (diff - off_r * itype(stride)) + itype(d * (side + 1))
+    window_of = (grid[:, 0] // window).astype(np.int64) * n_wc + grid[:, 1] // window
+    return np.bincount(window_of[first] * (side * side) + cell, minlength=n_win * side * side)
+
+
 # --- stage 2: normal votes, and the accumulator's peaks --------------------------------------
 
 
@@ -584,7 +620,8 @@ def normal_votes(
     bin_size : int, optional
         Cell side, px.
     batch : int, optional
-        Lines drawn at once (bounds the memory).
+        Lines drawn alike: each with as many samples either side as the steepest
+        normal of its batch needs to cross the accumulator.
 
     Returns
     -------
@@ -620,27 +657,9 @@ def normal_votes(
     if len(lines):
         normals = np.stack([-lines.directions[:, 1], lines.directions[:, 0]], axis=1)
         half = float(np.hypot(h, w))
-        for start in range(0, len(lines), batch):
-            # In cell units; pixel p falls in cell floor((p + margin) / bin_size).
-            pos = (lines.positions[start : start + batch] + margin + 0.5) / bin_size
-            nrm = normals[start : start + batch]
-            major = np.abs(nrm).argmax(axis=1)  # one sample per row (or column) crossed,
-            along = np.take_along_axis(nrm, major[:, None], 1)[:, 0]
-            u = np.take_along_axis(pos, major[:, None], 1)[:, 0]
-            step = 1.0 / np.abs(along)
-            t0 = (np.floor(u) + 0.5 - u) / along  # ... taken at the centre of that row
-            n_samples = int(np.ceil(2 * half / step.min())) + 1
-            # Sample j (from the middle one) is on row (column) floor(u) + 0.5 ± j: only
-            # the extent + 2 samples from the first that can be inside are drawn.
-            extent = np.where(major == 0, h, w)
-            first = np.where(along > 0, -np.floor(u) - 1, np.floor(u) - extent)
-            j = first.astype(np.int64)[:, None] + np.arange(max(h, w) + 2)[None, :]
-            t = t0[:, None] + j * step[:, None]
-            rows = np.floor(pos[:, :1] + t * nrm[:, :1]).astype(np.int64)
-            cols = np.floor(pos[:, 1:] + t * nrm[:, 1:]).astype(np.int64)
-            inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-            inside &= (j >= -(n_samples // 2)) & (j < n_samples - n_samples // 2)
-            acc += np.bincount((rows * w + cols)[inside], minlength=h * w)
+        # In cell units; pixel p falls in cell floor((p + margin) / bin_size).
+        acc = kernels(__package__).normal_samples(
+            (lines.positions + margin + 0.5) / bin_size, normals, h, w, half, batch)
     acc = acc.reshape(h, w)
     box = max(1, int(round(smoothing / bin_size)))
     if box > 1:
@@ -1070,6 +1089,7 @@ def _ring_systems(points, tree, shape, first: _Votes, params: DetectionParams):
                                _rotation_of(fit.matrix)))
         fields.append((fit.center, fit.matrix))
         if k + 1 < p.max_centers:
+            tree = cKDTree(points) if tree is None else tree
             unexplained &= ~has_partner(points, tree, fit)
     return systems, reason
 
@@ -1143,7 +1163,7 @@ def detect_and_refine(image: np.ndarray, params: DetectionParams) -> RingCenters
     if p.estimator in PEAK_ESTIMATORS:
         return peak_centers(image, p)
     points = np.argwhere(image).astype(np.float64)
-    tree = cKDTree(points) if len(points) else None
+    tree = None  # built when a search needs it (ties, and the systems after the first)
     first = _vote(points, tree, image.shape, p,
                   max(8, 3 * p.max_centers) if p.refine else p.max_centers)
     if len(first.peaks) == 0:

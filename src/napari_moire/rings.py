@@ -206,9 +206,9 @@ class DotPairing:
 
     @cached_property
     def on_grid(self) -> bool:
-        """Whether :meth:`find` searches the :attr:`grid` (dots known apart, over an
-        extent of at most :data:`GRID_MOST` cells)."""
-        if self.base_index is not None or not len(self.partners):
+        """Whether :meth:`find` searches the :attr:`grid` (partners over an extent of at
+        most :data:`GRID_MOST` cells)."""
+        if not len(self.partners):
             return False
         cells = np.floor((self.extent[1] - self.extent[0]) / GRID_CELL) + 1.0
         return bool(np.prod(cells) <= GRID_MOST)  # cells, not area: a line of dots has none
@@ -216,9 +216,9 @@ class DotPairing:
     def find(self, predicted: np.ndarray, tol: float, subset=slice(None)):
         """Mask of bases (in `subset`) with a partner within `tol`, and the partners.
 
-        The nearest partner below `tol`, as the k-d tree finds it: on the partners'
-        grid of cells (:attr:`grid`) when the dots are known apart, the tree deciding
-        only between partners at exactly the same distance.
+        The nearest partner below `tol`, as the k-d tree finds it (none when that is
+        the base itself): on the partners' grid of cells (:attr:`grid`), the tree
+        deciding only between partners at exactly the same distance.
         """
         if self.on_grid:
             low, shape, starts, order = self.grid
@@ -229,6 +229,8 @@ class DotPairing:
                 near, nearest = self.search_tree.query(predicted[even], distance_upper_bound=tol)
                 idx[even] = np.where(np.isfinite(near), nearest, -1)
             ok = idx >= 0
+            if self.base_index is not None:
+                ok &= idx != self.base_index[subset]
             return ok, self.partners[np.where(ok, idx, len(self.partners) - 1)]
         dist, idx = self.search_tree.query(predicted, distance_upper_bound=tol)
         ok = np.isfinite(dist)
@@ -370,6 +372,10 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
     matrix = np.asarray(matrix, dtype=np.float64)
     # A field with disparity δ + k predicts A(p − δ − k − c) + c: the predictions move by −A k.
     shifts = -NULL_OFFSETS @ (matrix + np.eye(2)).T
+    if pairing.base_index is not None and pairing.on_grid:
+        evidence = _evidence_within(pairing, center, matrix, tol, shifts)
+        if evidence is not None:
+            return evidence
     compiled = _compiled_evidence(pairing, center, matrix, tol, shifts)
     if compiled is not None:
         counts, (at_field, at_nulls) = compiled
@@ -424,6 +430,29 @@ def _count_partners(pairing: DotPairing, probes: np.ndarray, tol: float) -> np.n
     return ok.reshape(fields, n).sum(axis=1).astype(np.float64)
 
 
+def _evidence_within(pairing: DotPairing, center, matrix, tol: float, shifts):
+    """:func:`ring_evidence` within one image by the compiled loop ``within_evidence``
+    on the dots' grid: the same counts and densities; None where a base's own dot
+    ties with its nearest other (the k-d tree decides)."""
+    window, origin = pairing.window_counts
+    counts, moved, sums = kernels(__package__).within_evidence(
+        pairing.bases, pairing.base_index.astype(np.int64), pairing.partners,
+        _grid_or_none(pairing), np.asarray(center, dtype=np.float64), matrix, float(tol),
+        MIN_DISPLACEMENT, np.vstack([np.zeros((1, 2)), shifts]),
+        np.asarray(NULL_SCALES, dtype=np.float64), window, origin.astype(np.float64),
+        *pairing.extent)
+    if moved == 0:
+        return RingEvidence.none()
+    if not len(counts):
+        return None
+    fields = len(shifts) + 1
+    counts = counts.astype(np.float64)
+    chance = max(float(counts[1:fields].mean()), float(counts[fields:].mean()))
+    cells = DENSITY_WINDOW**2
+    return _evidence(int(counts[0]), chance, float(sums[0]) / cells,
+                     float(sums[1:].sum()) / cells / len(shifts), moved)
+
+
 def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
     """The counts of :func:`_count_partners` for the field and its nulls, and the
     densities of :func:`_partner_density`, by the compiled loop ``field_evidence``:
@@ -437,7 +466,7 @@ def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
     few lattice points within `tol` of δ, the same for every base and every null.
     """
     on_lattice = _is_lattice_rotation(pairing, matrix)
-    if not (on_lattice or pairing.on_grid):
+    if pairing.base_index is not None or not (on_lattice or pairing.on_grid):
         return None
     window, origin = pairing.window_counts
     if on_lattice:
@@ -688,10 +717,11 @@ def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach:
 
 def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     """The fits of :func:`_searched_fits` for a known rotation by the compiled loop
-    ``rotation_fits``: the same searches on the partners' grid, or lookups on their
-    lattice, where two partners lie at exactly one distance (as from a whole-pixel
-    start) the k-d tree's answer, and an iteration with a stencil point on the
-    tolerance made by :func:`_searched_fits`; the loop goes on from there. All None
+    ``rotation_fits``: the same searches on the partners' grid (within one image, a
+    base's own dot no partner), or lookups on their lattice, where two partners lie
+    at exactly one distance (as from a whole-pixel start) the k-d tree's answer, and
+    an iteration with a stencil point on the tolerance made by :func:`_searched_fits`;
+    the loop goes on from there. All None
     without a lattice or a grid, or for several rotations."""
     matrix = np.asarray(matrices[0], dtype=np.float64) if len(matrices) else None
     on_lattice = matrix is not None and pairing.lattice_index is not None and \
@@ -707,8 +737,10 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     else:
         where = (np.zeros((1, 1), dtype=bool), np.zeros(2), np.zeros((0, 2), dtype=np.int64))
         rotation = (np.eye(2), np.zeros(2), np.eye(2))
-    fixed = (on_lattice, *where, pairing.bases, pairing.partners, _grid_or_none(pairing),
-             *rotation)
+    selves = np.zeros(0, dtype=np.int64) if pairing.base_index is None else \
+        pairing.base_index.astype(np.int64)
+    fixed = (on_lattice, *where, pairing.bases, pairing.partners, selves,
+             _grid_or_none(pairing), *rotation)
     inverse = np.linalg.inv(matrix)
     points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
     inliers = np.zeros(len(points), dtype=np.int64)
