@@ -246,3 +246,17 @@ def test_a_progress_callback_that_raises_stops_the_measurement():
     assert seen == [1, 2]
     with pytest.raises(TypeError, match="progress must be a callable"):
         measure_disparity(left, right, 5.0, progress=3)
+
+
+def test_a_pair_without_rival_peaks_is_measured():
+    # sparse dots on a jittered 20-px grid leave the rival check no peak to fit
+    rng = np.random.default_rng(1)
+    grid = np.stack(np.meshgrid(np.arange(10, 290, 20), np.arange(10, 290, 20),
+                                indexing="ij"), -1).reshape(-1, 2)
+    grid = grid + rng.integers(-2, 3, grid.shape)
+    left = np.zeros((300, 300), bool)
+    left[grid[:, 0], grid[:, 1]] = True
+    right = np.roll(left, -3, axis=1)  # right[:, x] == left[:, x + 3]
+    result = measure_disparity(left, right, angle=5.0, max_disparity=6)
+    assert result.found
+    assert abs(result.disparity - 3.0) < 1e-6

@@ -461,3 +461,14 @@ def test_a_width_the_matcher_cannot_search_is_refused_before_matching(width, max
     wider = textured_stereo_pair((16, width + 1), 3.0, seed=3)  # one column more: matched
     assert disparity_map(*wider, max_disparity, min_disparity=min_disparity,
                          refine="none").disparity.shape == (16, width + 1)
+
+
+@pytest.mark.parametrize("plane", ["warped", "disparity", "lr_difference", "step"])
+def test_confidence_features_refuse_planes_of_another_shape(plane):
+    from napari_moire.stereo import confidence_features
+
+    planes = dict.fromkeys(["warped", "disparity", "lr_difference", "step"],
+                           np.zeros((20, 20), np.float32))
+    planes[plane] = np.zeros((40, 40), np.float32)
+    with pytest.raises(ValueError, match=f"left .* and {plane} .* same shape"):
+        confidence_features(np.zeros((20, 20), np.float32), **planes)

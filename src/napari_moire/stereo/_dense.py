@@ -46,6 +46,7 @@ from .._validate import (
     check_positive,
     check_progress,
     check_real,
+    check_same_shape,
     image_extent,
 )
 from ..disparity import depth_from_disparity
@@ -401,6 +402,10 @@ def confidence_features(left, warped, disparity, lr_difference, step) -> np.ndar
     where the match is wrong.
     """
     left = np.asarray(left, dtype=np.float32)
+    planes = {"warped": warped, "disparity": disparity, "lr_difference": lr_difference,
+              "step": step}
+    for name, plane in planes.items():
+        check_same_shape(left, np.asarray(plane), ("left", name))
     return _cues(_texture(left), _local_correlation(left, np.asarray(warped, np.float32)),
                  disparity, lr_difference, step)
 
