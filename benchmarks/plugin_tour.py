@@ -54,6 +54,20 @@ def _shot(viewer, folder: Path, name: str) -> str:
     return name
 
 
+def _until_detected(explorer, timeout: float = 30.0) -> None:
+    """Let the explorer's detection thread show the centre, as a user watching waits."""
+    import time
+
+    from qtpy.QtWidgets import QApplication
+
+    end = time.monotonic() + timeout
+    while explorer.detecting:
+        if time.monotonic() > end:
+            raise RuntimeError(f"the explorer found no ring centre within {timeout:g} s")
+        QApplication.processEvents()
+        time.sleep(0.01)
+
+
 _DOCKS: dict = {}
 
 
@@ -142,6 +156,7 @@ def tour(folder: Path) -> list[Step]:
         explorer.run_blocking()
         centre = viewer.layers["rotation centre"]
         centre.data = [[40.0, 40.0]]  # dragged to the upper left
+        _until_detected(explorer)
         label = viewer.layers["Moiré (left, right) ring centre labels"].features["label"][0]
         found = viewer.layers["Moiré (left, right) ring centres"].data[0]
         steps.append(Step(

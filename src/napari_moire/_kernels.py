@@ -15,16 +15,6 @@ from numba.extending import intrinsic
 
 
 @intrinsic
-def _fma(typingctx, a, b, c):
-    """a·b + c rounded once: numpy's ``x @ M.T`` of (n, 2) by (2, 2) is, through
-    OpenBLAS on a machine with FMA, ``fma(x1, M[r, 1], x0 · M[r, 0])``, bit for bit."""
-    def codegen(context, builder, signature, args):
-        return builder.fma(*args)
-
-    return types.float64(types.float64, types.float64, types.float64), codegen
-
-
-@intrinsic
 def _trailing_zeros(typingctx, x):
     """The index of the lowest set bit of the int64 `x` (not 0)."""
     def codegen(context, builder, signature, args):
@@ -35,8 +25,8 @@ def _trailing_zeros(typingctx, x):
 
 @njit(cache=True, nogil=True, inline="always")  # a call would count references to matrix
 def _times(x0, x1, matrix, r):
-    """Row r of ``[x0, x1] @ matrix.T`` as numpy computes it (:func:`_fma`)."""
-    return _fma(x1, matrix[r, 1], x0 * matrix[r, 0])
+    """Row r of ``[x0, x1] @ matrix.T``, rounded as ``rings._transformed`` does."""
+    return x0 * matrix[r, 0] + x1 * matrix[r, 1]
 
 
 @njit(cache=True, nogil=True)

@@ -233,7 +233,6 @@ def _negative_log(gray: np.ndarray, sigma: float) -> np.ndarray:
     return np.negative(response, out=response)
 
 
-
 def _blob_positions(gray: np.ndarray, density: float, sigma: float = BLOB_SIGMA) -> np.ndarray:
     """Sub-pixel ``(row, col)`` of the strongest maxima of −LoG(`sigma`): the vertex of the
     parabola through the response about each along its column and along its row."""

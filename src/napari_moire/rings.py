@@ -128,7 +128,7 @@ class DotPairing:
     unrotated: tuple | None = None
 
     @classmethod
-    def within(cls, points: np.ndarray, tree: cKDTree, query: np.ndarray) -> DotPairing:
+    def within(cls, points: np.ndarray, tree: cKDTree | None, query: np.ndarray) -> DotPairing:
         """Pair the dots of one superimposed image among themselves."""
         return cls(points[query], points, tree, query, TOLERANCE_WITHIN)
 
@@ -218,7 +218,8 @@ class DotPairing:
 
         The nearest partner below `tol`, as the k-d tree finds it (none when that is
         the base itself): on the partners' grid of cells (:attr:`grid`), the tree
-        deciding only between partners at exactly the same distance.
+        deciding only between partners at exactly the same distance; by the tree alone
+        where the grid would be too large (:attr:`on_grid`).
         """
         if self.on_grid:
             low, shape, starts, order = self.grid
@@ -266,7 +267,7 @@ def known_apart(bases, partners, angle: float | None = None, center=None) -> Dot
     if angle is not None:
         center = np.asarray(center, dtype=np.float64)
         unrotated = (partners, rotation_matrix(angle), center)
-        partners = (partners - center) @ unrotated[1].T + center
+        partners = _transformed(partners - center, unrotated[1]) + center
     return DotPairing.between(bases[every_nth(len(bases), FIT_BASES)], partners, unrotated)
 
 
@@ -381,7 +382,7 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
         counts, (at_field, at_nulls) = compiled
         return _evidence(int(counts[0]), float(counts[1:].mean()), at_field, at_nulls,
                          len(bases))
-    displacement = (bases - np.asarray(center, dtype=np.float64)) @ matrix.T
+    displacement = _transformed(bases - np.asarray(center, dtype=np.float64), matrix)
     if pairing.base_index is not None:
         # Within one image a dot moved by less than MIN_DISPLACEMENT lands on its own
         # clump (edge dots are neighbours): no evidence of a rotation either way.
@@ -566,6 +567,13 @@ def _lattice_partners(pairing: DotPairing, centers, matrices, tol: float, predic
     return out
 
 
+def _transformed(vectors: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """``vectors @ matrix.T`` for ``(n, 2)`` vectors, each entry ``v0·m[r, 0] + v1·m[r, 1]``
+    rounded as written, on every machine and as the compiled loops compute it (a
+    BLAS's matrix product may fuse the multiply and add, or not, by CPU)."""
+    return vectors[:, :1] * matrix[:, 0] + vectors[:, 1:2] * matrix[:, 1]
+
+
 #: Empty cells around the lattice image of :attr:`DotPairing.lattice` (a stencil of
 #: partner offsets within 1.5 px of a disparity spans at most 4 whole pixels; the
 #: lookups of ``_kernels`` find nothing beyond the image either).
@@ -629,7 +637,7 @@ def _solve_field(base: np.ndarray, offset: np.ndarray, matrix: np.ndarray, fit_m
     `inverse`: M⁻¹ when known (M is not fitted)."""
     if not fit_matrix:
         inverse = np.linalg.inv(matrix) if inverse is None else inverse
-        return (base - offset @ inverse.T).mean(axis=0), matrix
+        return (base - _transformed(offset, inverse)).mean(axis=0), matrix
     # o = M p - t with M = [[a, -b], [b, a]]: linear in (a, b, t_r, t_c).
     design = np.zeros((2 * len(base), 4))
     design[0::2, 0] = base[:, 0]
@@ -760,7 +768,7 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
             if code[row] == 2:  # the tree's answers, as DotPairing.find gives them
                 pts = pairing.bases[ties[row]]
                 near, nearest = pairing.search_tree.query(
-                    pts + (pts - points[j]) @ matrix.T, distance_upper_bound=tols[it])
+                    pts + _transformed(pts - points[j], matrix), distance_upper_bound=tols[it])
                 found.append(np.where(np.isfinite(near), nearest, -1))
                 ends.append(sum(map(len, found)))
                 resume.append(j)
@@ -799,7 +807,7 @@ def _searched_fits(pairing: DotPairing, centers, matrices, fit_matrix: bool,
             break
         near, predicted = {}, {}
         for j in active:
-            disp = (pts - qs[j]) @ ms[j].T
+            disp = _transformed(pts - qs[j], ms[j])
             if radius == np.inf:
                 near[j], predicted[j] = slice(None), pts + disp
             else:
@@ -893,7 +901,7 @@ def quick_fit(pairing: DotPairing, start, matrices, fit_matrix: bool,
 def has_partner(points: np.ndarray, tree: cKDTree, fit: RotationFit) -> np.ndarray:
     """Mask of the dots of one superimposed image whose partner under `fit`'s field is
     among them (within :data:`TOLERANCE_WITHIN`); `tree` is a tree of `points`."""
-    predicted = points + (points - fit.center) @ fit.matrix.T
+    predicted = points + _transformed(points - fit.center, fit.matrix)
     dist, idx = tree.query(predicted, distance_upper_bound=TOLERANCE_WITHIN)
     return np.isfinite(dist) & (idx != np.arange(len(points)))
 

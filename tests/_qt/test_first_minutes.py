@@ -659,6 +659,26 @@ def test_explorer_rings_follow_the_dragged_centre_and_d_stays(viewer_with, run_w
         (0.0, 3.0), 3.0, [63.5, 63.5]), atol=1.0)
 
 
+def test_explorer_finds_the_centre_again_when_detection_is_ticked(viewer_with, run_widget,
+                                                                 qtbot):
+    from napari_moire._qt.explorer import ExplorerWidget
+    from napari_moire.geometry import fixed_point_from_disparity
+
+    viewer = viewer_with("random_dots")
+    widget = ExplorerWidget(viewer)
+    run_widget(widget)
+    qtbot.waitUntil(lambda: not widget.detecting, timeout=30000)
+    widget.detect.value = False
+    widget.parameters.angle.value = 3.0  # no detection: the centre stays where it was
+    qtbot.waitUntil(lambda: not widget.detecting, timeout=30000)
+    found = viewer.layers["Moiré (left, right) ring centres"]
+    expected = fixed_point_from_disparity((0.0, 3.0), 3.0, [63.5, 63.5])
+    assert np.hypot(*(found.data[0] - expected)) > 5.0
+    widget.detect.value = True  # the centre of the Moiré on screen, at once
+    qtbot.waitUntil(lambda: not widget.detecting, timeout=30000)
+    np.testing.assert_allclose(found.data[0], expected, atol=1.0)
+
+
 def test_explorer_slider_does_not_wait_and_a_stale_centre_never_shows(viewer_with, run_widget,
                                                                       qtbot, monkeypatch):
     """A detection held back: the slider moves on at once, and when the old detection

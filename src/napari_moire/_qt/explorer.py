@@ -151,7 +151,9 @@ class ExplorerWidget(SuperimposeWidget):
         return None if info is None else info["angle"]
 
     def _on_detect_toggled(self, value):
-        if not value:  # nothing pending is shown any more
+        if value:  # the centre of the Moiré on screen, not of the next change only
+            self.render_live()
+        else:  # nothing pending is shown any more
             self._ticket += 1
             self._waiting = None
 

@@ -65,8 +65,8 @@ STATUS = (
     "no match: the matcher found no unique match (textureless, or its uniqueness or "
     "speckle test failed)",
     "occluded: the right view sees a nearer surface there (left-right check)",
-    "inconsistent: the right view's match disagrees by more than lr_tolerance "
-    "(left-right check)",
+    "inconsistent: the right view's match disagrees by more than lr_tolerance (plus "
+    "0.5 px for the half-resolution right view's quantisation; left-right check)",
     "at the end of the search range: widen min_disparity / max_disparity",
     "the sub-pixel refinement moved it by more than a pixel: the coarse match is doubtful",
     "confidence below min_confidence",

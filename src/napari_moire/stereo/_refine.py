@@ -284,7 +284,7 @@ def _partner_density(partners, predicted, window, n_windows):
     cells = np.rint(partners).astype(np.int64)
     at = np.rint(predicted).astype(np.int64)
     # Counts do not depend on where the raster starts: it starts `pad` before the
-    # points (a band of windows counts on its own rows only).
+    # points, so a block's raster covers its own points only.
     low = np.minimum(cells.min(axis=0), at.min(axis=0)) - pad
     cells -= low
     at -= low
