@@ -7,6 +7,7 @@ so the scripts can run in any order.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import fcntl
 import hashlib
@@ -15,6 +16,7 @@ import os
 import platform
 import re
 import statistics
+import tempfile
 import time
 from pathlib import Path
 
@@ -30,6 +32,23 @@ Written by the scripts in `benchmarks/` (each rewrites its own section; run
 in the same run, on the same inputs. The machines are shared and noisy: times are
 medians of repeats and are best read as ratios to the peers in the same table.
 """
+
+
+@contextlib.contextmanager
+def default_widget_settings():
+    """The widgets start from their defaults: their remembered parameters go to a fresh
+    folder for the run, so a script neither reads a user's (or an earlier script's)
+    nor changes them."""
+    with tempfile.TemporaryDirectory(prefix="napari-moire-settings-") as folder:
+        previous = os.environ.get("NAPARI_MOIRE_SETTINGS")
+        os.environ["NAPARI_MOIRE_SETTINGS"] = folder
+        try:
+            yield
+        finally:
+            if previous is None:
+                del os.environ["NAPARI_MOIRE_SETTINGS"]
+            else:
+                os.environ["NAPARI_MOIRE_SETTINGS"] = previous
 
 
 def machine() -> str:

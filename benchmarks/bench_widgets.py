@@ -36,7 +36,13 @@ import numpy as np
 from skimage.transform import rotate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _report import core_sources, median_time, table, write_section  # noqa: E402
+from _report import (  # noqa: E402
+    core_sources,
+    default_widget_settings,
+    median_time,
+    table,
+    write_section,
+)
 from napari_moire import Moire, find_ring_centers, random_dots, superimpose  # noqa: E402
 from napari_moire.synthetic import random_dot_stereo_pair  # noqa: E402
 
@@ -301,4 +307,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    with default_widget_settings():
+        main()
