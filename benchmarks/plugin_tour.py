@@ -92,7 +92,13 @@ def _table(rows, columns) -> str:
 
 
 def tour(folder: Path) -> list[Step]:
-    """Run the tour; write its screenshots into `folder`; return its steps."""
+    """Run the tour from the widgets' defaults; write its screenshots into `folder`;
+    return its steps."""
+    with default_widget_settings():
+        return _tour(folder)
+
+
+def _tour(folder: Path) -> list[Step]:
     from napari_moire._qt import (
         DetectWidget,
         ExplorerWidget,
@@ -160,6 +166,8 @@ def tour(folder: Path) -> list[Step]:
         centre = viewer.layers["rotation centre"]
         centre.data = [[40.0, 40.0]]  # dragged to the upper left
         _until_detected(explorer)
+        if "rings not searched" in explorer.status.value:
+            raise RuntimeError(f"the explorer's search failed: {explorer.status.value}")
         label = viewer.layers["Moiré (left, right) ring centre labels"].features["label"][0]
         found = viewer.layers["Moiré (left, right) ring centres"].data[0]
         steps.append(Step(
@@ -227,5 +235,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    with default_widget_settings():
-        sys.exit(main())
+    sys.exit(main())

@@ -19,6 +19,7 @@ from napari_moire.rings import (
     _partner_density,
     _searched_fits,
     _whole_pixel_offsets,
+    fit_rotation_fields,
     known_apart,
     offset_votes,
     ring_evidence,
@@ -313,3 +314,18 @@ def test_count_paired_searched_or_dilated_counts_every_base(shape):
                     and image[r - o0 - s0, c - o1 - s1] for s0, s1 in stencil)
                 for r, c in cells) for o0, o1 in offsets]
     assert compiled.count_paired(image, cells, offsets, stencil).tolist() == want
+
+
+def test_rival_fits_take_any_sequence_of_starts_and_none():
+    rng = np.random.default_rng(3)
+    bases = rng.uniform(0, 128, (400, 2))
+    matrix = rotation_matrix(5.0) - np.eye(2)
+    center = np.array([60.0, 70.0])
+    pairing = known_apart(bases, bases + (bases - center) @ matrix.T)
+    starts = [center + 1.0, center - 1.5]
+    by_list = fit_rotation_fields(pairing, starts, matrix)
+    by_array = fit_rotation_fields(pairing, np.array(starts), matrix)
+    assert [f.center.tolist() for f in by_list] == [f.center.tolist() for f in by_array]
+    np.testing.assert_allclose(by_list[0].center, center, atol=1e-6)
+    assert fit_rotation_fields(pairing, [], matrix) == []
+    assert fit_rotation_fields(pairing, np.zeros((0, 2)), matrix) == []

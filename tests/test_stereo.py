@@ -472,3 +472,11 @@ def test_confidence_features_refuse_planes_of_another_shape(plane):
     planes[plane] = np.zeros((40, 40), np.float32)
     with pytest.raises(ValueError, match=f"left .* and {plane} .* same shape"):
         confidence_features(np.zeros((20, 20), np.float32), **planes)
+
+
+def test_confidence_features_refuse_a_colour_left_image():
+    from napari_moire.stereo import confidence_features
+
+    plane = np.zeros((20, 20), np.float32)
+    with pytest.raises(ValueError, match="2-D gray image"):
+        confidence_features(np.zeros((20, 20, 3), np.float32), plane, plane, plane, plane)

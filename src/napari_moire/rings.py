@@ -712,7 +712,7 @@ def _fit_fields(pairing: DotPairing, centers, matrices, fit_matrix: bool, reach:
     schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)] + \
         [(np.inf, pairing.tolerance)] * iterations
     fits = [None] * len(centers)
-    if centers and not fit_matrix:
+    if len(centers) and not fit_matrix:
         fits = _compiled_fits(pairing, centers, matrices, schedule)
     left = [k for k, fit in enumerate(fits) if fit is None]
     if left:

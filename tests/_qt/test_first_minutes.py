@@ -674,6 +674,7 @@ def test_explorer_finds_the_centre_again_when_detection_is_ticked(viewer_with, r
     found = viewer.layers["Moiré (left, right) ring centres"]
     expected = fixed_point_from_disparity((0.0, 3.0), 3.0, [63.5, 63.5])
     assert np.hypot(*(found.data[0] - expected)) > 5.0
+    widget.live.value = False  # the Moiré on screen stays; ticking detect still finds it
     widget.detect.value = True  # the centre of the Moiré on screen, at once
     qtbot.waitUntil(lambda: not widget.detecting, timeout=30000)
     np.testing.assert_allclose(found.data[0], expected, atol=1.0)

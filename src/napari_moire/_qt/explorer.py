@@ -145,6 +145,14 @@ class ExplorerWidget(SuperimposeWidget):
             return
         self._start(request)
 
+    def _shown_moire(self):
+        """The Moiré layer of the last run, if it is still shown (None while a run works:
+        its end detects)."""
+        if self.output is None or self.worker is not None:
+            return None
+        name = self.output.layers[0][1]["name"]
+        return self.viewer.layers[name] if name in self.viewer.layers else None
+
     @staticmethod
     def _angle(info):
         """The recorded rotation (known: only the centre is fitted), if the layer has one."""
@@ -152,7 +160,7 @@ class ExplorerWidget(SuperimposeWidget):
 
     def _on_detect_toggled(self, value):
         if value:  # the centre of the Moiré on screen, not of the next change only
-            self.render_live()
+            self._detect(self._shown_moire())
         else:  # nothing pending is shown any more
             self._ticket += 1
             self._waiting = None

@@ -402,6 +402,8 @@ def confidence_features(left, warped, disparity, lr_difference, step) -> np.ndar
     where the match is wrong.
     """
     left = np.asarray(left, dtype=np.float32)
+    if left.ndim != 2:
+        raise ValueError(f"left must be a 2-D gray image, got shape {left.shape}")
     planes = {"warped": warped, "disparity": disparity, "lr_difference": lr_difference,
               "step": step}
     for name, plane in planes.items():
