@@ -347,20 +347,20 @@ def large_gallery(faces, repeats: int) -> tuple[str, dict]:
 # ------------------------------------------------------------------------- variants
 
 
-def _plain_response(gray, name, to_dots, window, floor):
+def _plain_response(gray, name, to_dots, window, floor, step=None):
     """The paper's Laplacian of the enhanced image as it is (the dots before)."""
     return -ndimage.convolve(dots.enhance(gray, to_dots["average"], to_dots["equalize"]),
                              dots._LAPLACIAN, mode="reflect")
 
 
-def _log_response(gray, name, to_dots, window, floor):
+def _log_response(gray, name, to_dots, window, floor, step=None):
     """The Laplacian of the logarithm of the enhanced image (light made additive)."""
     smooth = dots.enhance(gray, to_dots["average"], to_dots["equalize"])
     logged = np.log(smooth - smooth.min() + floor * np.ptp(smooth))
     return -ndimage.convolve(logged, dots._LAPLACIAN, mode="reflect")
 
 
-def _normalized_response(gray, name, to_dots, window, floor):
+def _normalized_response(gray, name, to_dots, window, floor, step=None):
     """The Laplacian after a local mean-std normalisation of the gray image (window px,
     the deviation floored at 5 % of the image's)."""
     g = np.asarray(gray, np.float64)
@@ -371,7 +371,7 @@ def _normalized_response(gray, name, to_dots, window, floor):
                            floor)
 
 
-def _clahe_response(gray, name, to_dots, window, floor):
+def _clahe_response(gray, name, to_dots, window, floor, step=None):
     """The Laplacian after CLAHE (skimage equalize_adapthist, 8 px tiles, clip 0.02)."""
     from skimage.exposure import equalize_adapthist
 
@@ -387,13 +387,13 @@ def _local_rms(response):
             + 0.1 * np.sqrt(power.mean()))
 
 
-def _rms_response(gray, name, to_dots, window, floor):
+def _rms_response(gray, name, to_dots, window, floor, step=None):
     """The Laplacian over its local RMS."""
     response = _plain_response(gray, name, to_dots, window, floor)
     return response / _local_rms(response)
 
 
-def _mixed_response(gray, name, to_dots, window, floor):
+def _mixed_response(gray, name, to_dots, window, floor, step=None):
     """The Laplacian over the geometric mean of the local brightness and its local RMS."""
     smooth = dots.enhance(gray, to_dots["average"], to_dots["equalize"])
     light = (ndimage.uniform_filter(smooth, window, mode="reflect") - smooth.min()

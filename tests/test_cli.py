@@ -229,8 +229,8 @@ def test_ctrl_c_ends_with_one_line_and_exit_130(tmp_path):
     time.sleep(0.5)
     run.send_signal(signal.SIGINT)
     _, err = run.communicate(timeout=60)
-    assert run.returncode == 130
-    assert err.strip() == "napari-moire: interrupted; nothing was written"
+    assert (run.returncode, err.strip()) == (130, "napari-moire: interrupted; nothing was "
+                                                  "written"), err
     assert not (tmp_path / "demo").exists()
 
 

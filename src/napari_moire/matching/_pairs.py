@@ -85,8 +85,8 @@ class Features:
 
 def features(image, name: str, s: Settings, step=None) -> Features:
     """Dots of one image: for a gray image the `density` strongest bright and dark blobs;
-    ``step()``, if given, after the bright ones (each kind takes about half a second at
-    2048²)."""
+    ``step()``, if given, after each filter and after the bright ones (a fraction of a
+    second each at 2048²)."""
     arr = np.asarray(image)
     if arr.dtype == bool:
         dots = as_dots(arr, name)
@@ -118,7 +118,9 @@ def _gray_channels(gray: np.ndarray, name: str, s: Settings, step=None) -> tuple
         dots = as_dots(gray, name, s.density, **s.to_dots)
         _check_dots(dots, name)
         return (dots,)
-    response = contrast_response(gray, name, s.to_dots, *s.lighting)
+    response = contrast_response(gray, name, s.to_dots, *s.lighting, step=step)
+    if step is not None:
+        step()
     bright = _select_top(response, s.density)
     _check_dots(bright, name)
     if step is not None:
@@ -127,7 +129,7 @@ def _gray_channels(gray: np.ndarray, name: str, s: Settings, step=None) -> tuple
 
 
 def contrast_response(gray: np.ndarray, name: str, to_dots: dict, window: int,
-                      floor: float) -> np.ndarray:
+                      floor: float, step=None) -> np.ndarray:
     """The paper's Laplacian of the enhanced image over its local brightness.
 
     Parameters
@@ -141,6 +143,9 @@ def contrast_response(gray: np.ndarray, name: str, to_dots: dict, window: int,
         Side (px) of the mean filter that gives the local brightness.
     floor : float
         Added to the brightness, as a fraction of the enhanced image's range.
+    step : callable, optional
+        Called after the enhancement and after the Laplacian (progress and Cancel checks:
+        each filter takes a fraction of a second at 2048²).
 
     Returns
     -------
@@ -183,7 +188,11 @@ def contrast_response(gray: np.ndarray, name: str, to_dots: dict, window: int,
     if span == 0:
         raise ValueError(f"{name} is constant (blank or saturated): it has no structure to "
                          "turn into dots")
+    if step is not None:
+        step()
     laplacian = -ndimage.convolve(smooth, _LAPLACIAN, mode="reflect")
+    if step is not None:
+        step()
     light = ndimage.uniform_filter(smooth, window, mode="reflect") - smooth.min() + floor * span
     return laplacian / light
 
@@ -227,8 +236,9 @@ def _weight(distance: np.ndarray, tolerance: float) -> np.ndarray:
     return weight
 
 
-def _maps(dots: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
-    """(similarity map, excess map) of one kind of dot.
+def _maps(dots: np.ndarray, tolerance: float, step=None) -> tuple[np.ndarray, np.ndarray]:
+    """(similarity map, excess map) of one kind of dot; ``step()``, if given, after the
+    distance transform and after the blur.
 
     The similarity map is the robust partner weight 1 / (1 + (d/tolerance)²) of the
     distance d to the nearest dot: a Cauchy kernel, whose slow tail still credits
@@ -240,8 +250,12 @@ def _maps(dots: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
     """
     distance = _distance(dots)
     exact = _weight(distance, EXACT_FRACTION * tolerance)
+    if step is not None:
+        step()
     local = (ndimage.gaussian_filter(exact, tolerance, mode="constant")
              / _border_norm(dots.shape, float(tolerance)))
+    if step is not None:
+        step()
     return 1.0 / (1.0 + (distance / tolerance) ** 2), exact - local
 
 
@@ -333,9 +347,9 @@ def block_size(s: Settings) -> int:
 
 def bank(items, s: Settings, on_image=None) -> Bank:
     """Prepare images (their :class:`Features`) as the `b` of comparisons: a gallery;
-    ``on_image()``, if given, after each kind of an image's partner maps and after its
-    spectra. With ``s.coarse``, the images at half size too (``Bank.coarse``), when every
-    image has them."""
+    ``on_image()``, if given, within and after each kind of an image's partner maps, after
+    its spectra and after each block is stacked. With ``s.coarse``, the images at half
+    size too (``Bank.coarse``), when every image has them."""
     size = canvas(s)
     items = tuple(items)
     chance, blocks = [], []
@@ -354,6 +368,8 @@ def bank(items, s: Settings, on_image=None) -> Bank:
         n, _, kinds, rows, cols = stack.shape
         blocks.append(np.ascontiguousarray(
             stack.transpose(3, 0, 1, 2, 4).reshape(rows, n * len(kept), kinds * cols)))
+        if on_image is not None:
+            on_image()
     coarse = None
     if s.coarse is not None and all(f.coarse is not None for f in items):
         coarse = bank([f.coarse for f in items], s.coarse, on_image)
@@ -395,7 +411,7 @@ def _window_index(size: tuple, reach: int) -> tuple:
 
 def probe(feats: Features, s: Settings, step=None) -> Probe:
     """Prepare one image as the `a` of comparisons (a probe); ``step()``, if given, after
-    each searched rotation (a large probe takes seconds)."""
+    each FFT of each searched rotation (a large probe takes seconds)."""
     size = canvas(s)
     frame = np.zeros(size, dtype=np.float32)
     frame[: s.shape[0], : s.shape[1]] = 1.0
@@ -412,6 +428,8 @@ def probe(feats: Features, s: Settings, step=None) -> Probe:
         turn = rotation_matrix(phi)
         for kind, p in enumerate(points):
             spectra[k, kind] = _spectrum(_splat((p - s.center) @ turn.T + s.center, size), size)
+            if step is not None:
+                step()
         inside[k] = fft.irfft2(spectra[k] * frame_spectrum, size, workers=1)[..., rows, cols]
         if step is not None:
             step()
@@ -614,12 +632,12 @@ def _dot_key(s: Settings) -> tuple:
 
 def _own_maps(feats: Features, s: Settings, step=None) -> tuple:
     """The partner maps of each kind of dots of `feats` (cached); ``step()``, if given,
-    after each kind's (a distance transform: most of a second at 2048²)."""
+    within and after each kind's (most of a second at 2048²)."""
     key = ("maps", _dot_key(s))
     if key not in feats.cache:
         maps = []
         for channel in feats.channels:
-            maps.append(_maps(channel, s.tolerance))
+            maps.append(_maps(channel, s.tolerance, step))
             if step is not None:
                 step()
         feats.cache[key] = tuple(maps)
