@@ -25,7 +25,7 @@ from ._validate import (
     image_extent,
     slice_by_slice,
 )
-from .dots import BLOB_SIGMA, BLOB_SIGMA_COARSE, dot_positions, to_dots
+from .dots import BLOB_SCALES, BLOB_SIGMA, BLOB_SIGMA_COARSE, dot_positions, to_dots
 from .geometry import (
     disparity_from_fixed_point,
     fixed_point_from_disparity,
@@ -271,6 +271,57 @@ def _fine_dots_agree(left_points, right_points, coarse: DisparityResult, angle, 
     return evidence.significance >= FINE_AGREEMENT
 
 
+def across_scales(result: DisparityResult, scale_points, angle: float, center,
+                  max_disparity: int, ping=None) -> DisparityResult:
+    """`result` with its disparity averaged over fits on the dots of other scales.
+
+    The ring centre is fitted again from `result`'s answer on the left and right dots of
+    each other scale (`scale_points`, pairs of ``(row, col)`` arrays, e.g. the blobs of
+    the other scales of :data:`~napari_moire.dots.BLOB_SCALES`), without the search; the
+    fits that the acceptance rule accepts and that stay within SECOND_APART px of the
+    answer (the same solution) are averaged with `result`, each weighted by its dots
+    paired beyond chance: the mean offset of all their pairs, as one fit of the pooled
+    pairs would give it. The decision, its evidence and the confidence stay `result`'s;
+    only the number is refined.
+
+    On real views, what moves a scale's answer is mostly shared by all of its pairs (the
+    two views' photometric and sampling differences act alike on nearby dots), not each
+    dot's localisation; the dots of another scale sit on other detail, so the average
+    over scales removes part of it (docs/benchmarks.md, the real-tiles ablation).
+
+    Parameters
+    ----------
+    result : DisparityResult
+        A found answer, on the dots of one scale (one not found is returned as it is).
+    scale_points : sequence of (left_points, right_points)
+        The dots of the other scales.
+    angle, center, max_disparity
+        As for :func:`measure_points`.
+    ping : callable, optional
+        Called between the fits.
+
+    Returns
+    -------
+    DisparityResult
+        The averaged ``disparity``, ``vector`` and ``center``; ``reason`` says over how
+        many scales.
+    """
+    if not result.found:
+        return result
+    vectors, weights = [result.vector], [result.support - result.chance]
+    for left_points, right_points in scale_points:
+        fit = measure_points(left_points, right_points, angle, center, max_disparity,
+                             guess=result.vector, ping=ping)
+        if fit.found and np.hypot(*(fit.vector - result.vector)) < SECOND_APART:
+            vectors.append(fit.vector)
+            weights.append(fit.support - fit.chance)
+    vector = np.average(vectors, axis=0, weights=weights)
+    return replace(result, disparity=float(vector[1]), vector=vector,
+                   center=fixed_point_from_disparity(vector, angle, center),
+                   reason=f"{result.reason}; averaged over the dots of {len(vectors)} of "
+                          f"{len(scale_points) + 1} scales")
+
+
 def _nothing() -> None:
     """The ping of a measurement nobody follows."""
 
@@ -496,7 +547,13 @@ def measure_disparity(
     weakly textured view between the two images, not the coarse ones. The same
     acceptance rule decides, and ``.reason`` says when the coarse dots gave the
     answer (on real stereo tiles with 2 gray levels of noise, the answers of about
-    one tile in eight; docs/benchmarks.md).
+    one tile in eight; docs/benchmarks.md). Once found, the answer of gray views is
+    fitted again, from where it is, on the blobs of each scale of
+    :data:`~napari_moire.dots.BLOB_SCALES` (σ = 1 to 2 px in quarter octaves), and the
+    accepted fits are averaged, weighted by their dots beyond chance (``across_scales``):
+    what the two views' differences put into all pairs of one scale alike is partly
+    independent from scale to scale. The decision and its evidence stay those of the
+    scale that found the rings.
 
     References
     ----------
@@ -549,15 +606,18 @@ def measure_disparity(
     if threshold is None and estimator != "pairs":
         threshold = default_threshold(estimator)
 
-    # Gray views measured with "blobs" dots get a second chance with coarser ones, made
-    # once when a measurement first needs them.
-    second_chance = (estimator == "pairs" and to_dots_options.get("method", "blobs") == "blobs"
-                     and np.asarray(left).dtype != bool and np.asarray(right).dtype != bool)
+    # Gray views measured with "blobs" dots get a second chance with coarser ones, and
+    # their answer averaged over the blobs of BLOB_SCALES; each scale's dots are made once,
+    # when a measurement first needs them.
+    gray_blobs = (estimator == "pairs" and to_dots_options.get("method", "blobs") == "blobs"
+                  and np.asarray(left).dtype != bool and np.asarray(right).dtype != bool)
 
     @cache
-    def coarse_points():
+    def points_at(sigma):
+        if sigma == BLOB_SIGMA:
+            return left_points, right_points
         steps.ping()
-        return tuple(_points(view, name, density, to_dots_options, BLOB_SIGMA_COARSE)[0]
+        return tuple(_points(view, name, density, to_dots_options, sigma)[0]
                      for view, name in ((left, "left"), (right, "right")))
 
     def measure(mask=None):
@@ -573,13 +633,18 @@ def measure_disparity(
                                    threshold)
         else:
             result = measure_points(lp, rp, angle, c, max_disparity, guess, steps.ping)
-        if second_chance and result.reason.startswith("no rings"):
-            coarse_left, coarse_right = coarse_points()
+        found_at = BLOB_SIGMA
+        if gray_blobs and result.reason.startswith("no rings"):
+            coarse_left, coarse_right = points_at(BLOB_SIGMA_COARSE)
             retry = measure_points(inside(coarse_left), inside(coarse_right), angle, c,
                                    max_disparity, guess, steps.ping)
             if retry.found and _fine_dots_agree(lp, rp, retry, angle, c):
                 result = replace(retry, reason=f"{retry.reason}, on the coarse dots (σ = "
                                  f"{BLOB_SIGMA_COARSE:g} px; the fine ones: {result.reason})")
+                found_at = BLOB_SIGMA_COARSE
+        if gray_blobs and result.found:
+            others = [tuple(map(inside, points_at(s))) for s in BLOB_SCALES if s != found_at]
+            result = across_scales(result, others, angle, c, max_disparity, steps.ping)
         steps.finished()
         return result
 

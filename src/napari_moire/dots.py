@@ -208,6 +208,11 @@ BLOB_SIGMA = 1.0
 #: an eighth of BLOB_SIGMA's (the LoG's gain for white noise falls as σ⁻³, a smooth
 #: texture's as σ⁻²), so its dots stay where sensor noise moves the fine ones.
 BLOB_SIGMA_COARSE = 2.0
+#: The scales (px) of the "blobs" dots over which :func:`~napari_moire.measure_disparity`
+#: averages its answer: BLOB_SIGMA to BLOB_SIGMA_COARSE in quarter octaves. The dots of
+#: each scale sit on other detail, so the errors that the views' differences put into all
+#: of one scale's pairs at once are partly independent from scale to scale.
+BLOB_SCALES = tuple(float(s) for s in np.geomspace(BLOB_SIGMA, BLOB_SIGMA_COARSE, 5))
 
 
 @cache

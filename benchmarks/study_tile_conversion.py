@@ -1,0 +1,291 @@
+"""Study (issue 9, Tsukuba): would another conversion of real tiles to dots close the gap to
+phase correlation? Prints tables; writes no docs.
+
+The tiles, cuts, same-view control and noise are those of ``bench_real_tiles.py`` (its
+``tiles``, ``control_tiles``, seeds ``seed``, ``seed + 1``, ``seed + 3``). Each variant
+turns the gray tile pair into another gray pair before ``measure_disparity(left, right,
+angle=5)`` measures it as the protocol does (so the number still comes from the Moiré
+stage), in three conditions: the real pair, the same-view control and the real pair with
+2 gray levels of independent noise. Cells: median |err| (no answer: infinite) / no answer
+/ gross (> 1 px) among answers; the gap column is the variant's median |err| minus the
+default's with the 90 % interval of a paired bootstrap over the tiles
+(``bench_real_tiles.paired_gap``). skimage phase correlation on the untouched tiles is the
+reference row.
+
+Variants:
+
+1. Spectral whitening: the tile's Fourier transform divided by its magnitude (floored at
+   a fraction of the mean magnitude), transformed back; the Moiré analogue of phase
+   correlation's normalised cross-power spectrum (which is the cross-correlation of the
+   two whitened tiles). Without a window (as skimage's PC), with a Hann window, and on the
+   tile reflect-padded by 8 px (cropped back after).
+2. Photometric normalisation between the views: local mean / contrast normalisation
+   (Gaussian σ = 4 px), and the right tile's histogram matched to the left's.
+3. Scales: σ = 0.7, 1.5 px blob dots alone (what the error does with the band), and
+   dots at σ = 1, 1.4, 2 px measured apart, the found answers averaged with weights
+   their pairs beyond chance (support − chance).
+
+Run: ``python benchmarks/study_tile_conversion.py [--seeds 0] [--only NAME ...]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+from skimage.color import rgb2gray
+from skimage.exposure import match_histograms
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_real_tiles as bench  # noqa: E402
+import napari_moire as nm  # noqa: E402
+from napari_moire.disparity import default_max_disparity, measure_points  # noqa: E402
+from napari_moire.dots import dot_positions  # noqa: E402
+from napari_moire.geometry import image_center  # noqa: E402
+
+SCENES = ("Motorcycle", "Tsukuba", "Teddy", "Books")
+CONDITIONS = ("real", "control", "noise 2")
+
+
+def collect(seed):
+    """Every tile pair of the protocol in each condition: (scene, condition, left, right,
+    residual)."""
+    rng, control_rng = np.random.default_rng(seed), np.random.default_rng(seed + 1)
+    noise_rng = np.random.default_rng(seed + 3)
+    out = []
+    for name, left_rgb, right_rgb, gt in bench.scenes():
+        left, right = rgb2gray(left_rgb), rgb2gray(right_rgb)
+        for r, c, truth, shift in bench.tiles(gt, rng):
+            lt = left[r:r + bench.TILE, c:c + bench.TILE]
+            rt = right[r:r + bench.TILE, c - shift:c - shift + bench.TILE]
+            control = bench.control_tiles(left, r, c, shift - int(round(truth)),
+                                          float(control_rng.uniform(-0.5, 0.5)))
+            noisy = (lt + noise_rng.normal(0, 2 / 255, lt.shape),
+                     rt + noise_rng.normal(0, 2 / 255, rt.shape), truth - shift)
+            out += [(name, "real", lt, rt, truth - shift), (name, "control", *control),
+                    (name, "noise 2", *noisy)]
+    return out
+
+
+# --- 1. whitening ---------------------------------------------------------------------
+
+def whiten(gray, floor=0.01, window="none", pad=8):
+    """`gray` with a flat amplitude spectrum: FFT / max(|FFT|, floor · mean |FFT|)."""
+    g = np.asarray(gray, dtype=np.float64)
+    if window == "pad":
+        g = np.pad(g, pad, mode="reflect")
+    g = g - g.mean()
+    if window == "hann":
+        g = g * np.outer(np.hanning(g.shape[0]), np.hanning(g.shape[1]))
+    spectrum = np.fft.fft2(g)
+    magnitude = np.abs(spectrum)
+    white = np.real(np.fft.ifft2(spectrum / np.maximum(magnitude, floor * magnitude.mean())))
+    return white[pad:-pad, pad:-pad] if window == "pad" else white
+
+
+def each(fn, **kw):
+    return lambda lt, rt: (fn(lt, **kw), fn(rt, **kw))
+
+
+# --- 2. photometric normalisation -------------------------------------------------------
+
+def local_normalise(gray, sigma=4.0):
+    g = np.asarray(gray, dtype=np.float64)
+    centred = g - ndimage.gaussian_filter(g, sigma, mode="reflect")
+    contrast = np.sqrt(ndimage.gaussian_filter(centred ** 2, sigma, mode="reflect"))
+    return centred / (contrast + 1e-3 * max(contrast.max(), 1e-12))
+
+
+def histogram_matched(lt, rt):
+    return lt, match_histograms(rt, lt)
+
+
+# --- 3. scales ----------------------------------------------------------------------------
+
+def measure_at(lt, rt, sigma):
+    """measure_points on the blob dots at `sigma` (the fine step of measure_disparity)."""
+    return measure_points(dot_positions(lt, sigma=sigma), dot_positions(rt, sigma=sigma),
+                          bench.ANGLE, image_center(lt.shape),
+                          default_max_disparity(lt.shape, bench.ANGLE))
+
+
+def refined(lt, rt, sigmas=(1.0, 1.4, 2.0), weights="excess", convert=None):
+    """measure_disparity decides (as it does today); its answer is then re-fitted on the
+    blob dots at each of `sigmas` from it (``guess``: no search), and the re-fits the
+    acceptance rule accepts are averaged, weighted by their pairs beyond chance."""
+    if convert is not None:
+        lt, rt = convert(lt, rt)
+    first = nm.measure_disparity(lt, rt, angle=bench.ANGLE)
+    if not first.found:
+        return np.nan
+    fits = []
+    for s in sigmas:
+        r = measure_points(dot_positions(lt, sigma=s), dot_positions(rt, sigma=s),
+                           bench.ANGLE, image_center(lt.shape),
+                           default_max_disparity(lt.shape, bench.ANGLE), guess=first.vector)
+        if r.found:
+            fits.append(r)
+    if not fits:
+        return first.disparity
+    w = np.array([max(r.support - r.chance, 0.0) if weights == "excess" else 1.0
+                  for r in fits])
+    return float(np.average([r.disparity for r in fits], weights=w + 1e-9))
+
+
+def multiscale(lt, rt, sigmas=(1.0, 1.4, 2.0)):
+    found = [r for r in (measure_at(lt, rt, s) for s in sigmas) if r.found]
+    if not found:
+        return np.nan
+    w = np.array([max(r.support - r.chance, 0.0) for r in found])
+    return float(np.average([r.disparity for r in found], weights=w + 1e-9))
+
+
+# --- 4. which maxima become dots ------------------------------------------------------
+
+def uniform_ranking(scale=8.0):
+    """_blob_positions with the maxima ranked by their response over the local RMS of the
+    response (Gaussian `scale` px), positions unchanged: dots spread over the tile instead
+    of gathering where its contrast is highest."""
+    from napari_moire import dots
+    from napari_moire._compiled import kernels
+
+    def blobs(gray, density, sigma=dots.BLOB_SIGMA):
+        response = dots._negative_log(gray, float(sigma))
+        loops = kernels("napari_moire")
+        rows, cols, values = loops.local_maxima(response)
+        rms = np.sqrt(ndimage.gaussian_filter(response ** 2, scale, mode="reflect"))
+        values = values / np.maximum(rms[rows, cols], 1e-12)
+        k = min(max(int(round(density * gray.size)), 1), len(values))
+        if k < len(values):
+            keep = np.argsort(values)[::-1][:k]
+            rows, cols = rows[np.sort(keep)], cols[np.sort(keep)]
+        return loops.parabola_vertices(response, rows, cols)
+
+    return blobs
+
+
+def patched(blobs, inner=None):
+    from napari_moire import dots
+
+    def run(lt, rt):
+        saved, dots._blob_positions = dots._blob_positions, blobs
+        try:
+            return inner(lt, rt) if inner else nm.measure_disparity(lt, rt, angle=bench.ANGLE)
+        finally:
+            dots._blob_positions = saved
+
+    return run
+
+
+# --- variants -------------------------------------------------------------------------------
+
+def default(lt, rt):
+    return lt, rt
+
+
+PAIR_VARIANTS = {
+    "default": default,
+    "whiten, no window, floor 0.01": each(whiten),
+    "whiten, no window, floor 0.1": each(whiten, floor=0.1),
+    "whiten, no window, floor 0.3": each(whiten, floor=0.3),
+    "whiten, Hann, floor 0.1": each(whiten, floor=0.1, window="hann"),
+    "whiten, reflect pad, floor 0.1": each(whiten, floor=0.1, window="pad"),
+    "local contrast (σ 4)": each(local_normalise),
+    "histogram matched": histogram_matched,
+    "local contrast (σ 2)": each(local_normalise, sigma=2.0),
+    "local contrast (σ 8)": each(local_normalise, sigma=8.0),
+    "local contrast (σ 16)": each(local_normalise, sigma=16.0),
+    "local mean removed (σ 4), no contrast": each(
+        lambda g: g - ndimage.gaussian_filter(g, 4.0, mode="reflect")),
+}
+DIRECT_VARIANTS = {
+    "σ 0.7 dots alone": lambda lt, rt: measure_at(lt, rt, 0.7),
+    "σ 1.5 dots alone": lambda lt, rt: measure_at(lt, rt, 1.5),
+    "σ 1, 1.4, 2 combined": multiscale,
+    "decided as today, refit σ 1, 1.4, 2 (excess weights)": refined,
+    "decided as today, refit σ 1, 1.4, 2 (equal weights)":
+        lambda lt, rt: refined(lt, rt, weights="equal"),
+    "decided as today, refit σ 1, 2": lambda lt, rt: refined(lt, rt, (1.0, 2.0)),
+    "decided as today, refit σ 1, 1.2, 1.4, 1.7, 2":
+        lambda lt, rt: refined(lt, rt, (1.0, 1.19, 1.41, 1.68, 2.0)),
+    "decided as today, refit σ 1, 1.4, 2, 2.8":
+        lambda lt, rt: refined(lt, rt, (1.0, 1.41, 2.0, 2.83)),
+    "decided as today, refit σ 1.4, 2 (not 1)": lambda lt, rt: refined(lt, rt, (1.41, 2.0)),
+    "maxima ranked against local RMS (8 px)": patched(uniform_ranking(8.0)),
+    "maxima ranked against local RMS (4 px)": patched(uniform_ranking(4.0)),
+    "maxima ranked against local RMS (8 px), refit σ 1 … 2 in quarter octaves":
+        patched(uniform_ranking(8.0),
+                lambda lt, rt: refined(lt, rt, (1.0, 1.19, 1.41, 1.68, 2.0))),
+    "local contrast σ 4, refit σ 1, 1.4, 2":
+        lambda lt, rt: refined(lt, rt, convert=each(local_normalise)),
+}
+
+
+def answer(value):
+    if isinstance(value, float):
+        return value
+    return value.disparity if value.found else np.nan
+
+
+def run_variant(name, pairs):
+    errs = {}
+    for scene, cond, lt, rt, residual in pairs:
+        if name in PAIR_VARIANTS:
+            a, b = PAIR_VARIANTS[name](lt, rt)
+            value = nm.measure_disparity(a, b, angle=bench.ANGLE)
+        else:
+            value = DIRECT_VARIANTS[name](lt, rt)
+        errs.setdefault((scene, cond), []).append(answer(value) - residual)
+    return errs
+
+
+def paired_gap(errors_a, errors_b, rng, draws=2000):
+    """bench_real_tiles.paired_gap with no answer as a 100 px error (finite, so that two
+    no-answers tie instead of giving NaN)."""
+    a, b = (np.where(np.isfinite(e), np.abs(e), 100.0) for e in (errors_a, errors_b))
+    picks = rng.integers(0, len(a), (draws, len(a)))
+    gaps = np.median(a[picks], axis=1) - np.median(b[picks], axis=1)
+    lo, hi = np.percentile(gaps, [5, 95])
+    return float(np.median(a) - np.median(b)), float(lo), float(hi)
+
+
+def cell(errors):
+    s = bench.summarize(errors)
+    return f"{s['median']:.3f} / {100 * s['no_answer']:.1f} % / {100 * s['gross']:.1f} %"
+
+
+def main(seeds, only):
+    pairs = [p for seed in seeds for p in collect(seed)]
+    names = only or [*PAIR_VARIANTS, *DIRECT_VARIANTS]
+    results = {"default": run_variant("default", pairs)}
+    pc = {}
+    for scene, cond, lt, rt, residual in pairs:
+        pc.setdefault((scene, cond), []).append(bench.phase_skimage(lt, rt) - residual)
+    for name in names:
+        if name not in results:
+            results[name] = run_variant(name, pairs)
+    rng = np.random.default_rng(0)
+    for cond in CONDITIONS:
+        print(f"\n### {cond}\ncells: median |err| / no answer / gross among answers; gap: "
+              "variant − default median |err| (90 % paired bootstrap)")
+        print("| variant | " + " | ".join(f"{s} | gap" for s in SCENES) + " | pooled |")
+        print("|---" * (2 * len(SCENES) + 2) + "|")
+        for name, errs in (("skimage PC (reference)", pc), *results.items()):
+            row = [name]
+            for s in SCENES:
+                row.append(cell(errs[(s, cond)]))
+                gap, lo, hi = paired_gap(errs[(s, cond)], results["default"][(s, cond)], rng)
+                row.append(f"{gap:+.3f} ({lo:+.3f} … {hi:+.3f})")
+            row.append(cell(sum((errs[(s, cond)] for s in SCENES), [])))
+            print("| " + " | ".join(row) + " |", flush=True)
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--only", nargs="+", default=None)
+    args = parser.parse_args()
+    main(args.seeds, args.only)
