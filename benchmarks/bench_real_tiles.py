@@ -8,16 +8,17 @@ answer" counts as an infinite error. Peers on the same tiles in the same run:
 ``skimage.registration.phase_cross_correlation`` (upsample 100, its default
 normalisation) and ``cv2.phaseCorrelate``.
 
-The ablation splits napari-moire's answer into its stages on the same tiles and the
-same dots (``dot_positions``, the "blobs" that ``measure_disparity`` uses): the
-fixed-point vote peak alone (integer: the coarse step), the fit of the ring centre
-alone (started from zero disparity, no votes), and the fit from the vote peak (the
-number napari-moire reports). A paired bootstrap over the tiles gives how far the
-difference to phase correlation is from noise, and the signed median errors show
-what both methods share (a scene's ground truth offset from its images). Two controls
-say what limits the number: the same tiles with the right tile made from the left view
-itself, moved by a known sub-pixel shift (the measurement without a second view's
-differences), and both methods scored against the mean of the tile's ground truth
+The ablation splits napari-moire's answer into its stages on the same tiles and the same
+dots (``dot_positions``, the "blobs" that ``measure_disparity`` uses): the fixed-point
+vote peak alone (integer: the coarse step), the fit of the ring centre alone (started
+from zero disparity, no votes), the fit from the vote peak on the σ = 1 px dots alone
+(one scale, ``measure_points``), and that fit averaged over the dots of every scale of
+``BLOB_SCALES`` (the number napari-moire reports). A paired bootstrap over the tiles
+gives how far the difference to phase correlation is from noise, and the signed median
+errors show what both methods share (a scene's ground truth offset from its images). Two
+controls say what limits the number: the same tiles with the right tile made from the
+left view itself, moved by a known sub-pixel shift (the measurement without a second
+view's differences), and both methods scored against the mean of the tile's ground truth
 instead of its median (they differ where a tile holds two ground-truth levels).
 
 Whether a gap is the methods' or the ground truth's (Tsukuba's is integer, so every
@@ -56,8 +57,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import napari_moire as nm  # noqa: E402
 from _report import table, write_section  # noqa: E402
 from _scenes import scenes  # noqa: E402
-from napari_moire.disparity import default_max_disparity  # noqa: E402
+from napari_moire.disparity import default_max_disparity, measure_points  # noqa: E402
 from napari_moire.dots import dot_positions  # noqa: E402
+from napari_moire.geometry import image_center  # noqa: E402
 from napari_moire.rings import known_apart, offset_votes  # noqa: E402
 
 TILE, STRIDE, ANGLE = 48, 24, 5.0
@@ -97,13 +99,16 @@ def phase_cv2(left, right):
 
 def moire_stages(left, right):
     """The stages of measure_disparity on one tile pair, on its own dots: the vote
-    peak alone, the fit alone (from zero disparity), and the pair offsets of the
-    reported fit (their median, a diagnostic of tiles that hold two surfaces)."""
+    peak alone, the fit alone (from zero disparity), the fit from the vote peak on the
+    σ = 1 px dots alone (one scale: no average over BLOB_SCALES), and those dots."""
     points_l, points_r = dot_positions(left), dot_positions(right)
-    votes = offset_votes(points_l, points_r, default_max_disparity(left.shape, ANGLE))
+    reach = default_max_disparity(left.shape, ANGLE)
+    votes = offset_votes(points_l, points_r, reach)
     coarse = float(votes.best()[0][1])
     alone = nm.measure_disparity(left, right, angle=ANGLE, guess=(0.0, 0.0))
-    return coarse, alone.disparity if alone.found else np.nan, points_l, points_r
+    one = measure_points(points_l, points_r, ANGLE, image_center(left.shape), reach)
+    return (coarse, alone.disparity if alone.found else np.nan,
+            one.disparity if one.found else np.nan, points_l, points_r)
 
 
 def fitted_pair_offsets(points_l, points_r, vector):
@@ -306,7 +311,8 @@ def run(every=1, seed=0):
     conf_rows = []
     for name, left_rgb, right_rgb, gt in scenes():
         left, right = rgb2gray(left_rgb), rgb2gray(right_rgb)
-        errs = {k: [] for k in ("moire", "coarse", "alone", "median", "skimage", "cv2",
+        errs = {k: [] for k in ("moire", "coarse", "alone", "one_scale", "median", "skimage",
+                                "cv2",
                                 "control", "control_skimage", "moire_vs_mean",
                                 "skimage_vs_mean", "zncc", "fine_only")}
         for level in NOISE_LEVELS:
@@ -326,10 +332,11 @@ def run(every=1, seed=0):
             times["moire"] += time.perf_counter() - t0
             final, fine = moire_answer(result)
             errs["fine_only"].append(fine - residual)
-            coarse, alone, points_l, points_r = moire_stages(lt, rt)
+            coarse, alone, one_scale, points_l, points_r = moire_stages(lt, rt)
             errs["moire"].append(final - residual)
             errs["coarse"].append(coarse - residual)
             errs["alone"].append(alone - residual)
+            errs["one_scale"].append(one_scale - residual)
             errs["median"].append((pair_offsets_median(points_l, points_r, result.vector)
                                    if result.found else np.nan) - residual)
             if result.found:
@@ -447,25 +454,34 @@ def report(results, conf_rows, probes, every, seed=0):
         "",
         "The coarse step is the peak of the exact fixed-point votes of left–right dot pairs "
         "(an integer disparity); the Moiré stage fits the ring centre on every pair the "
-        "rotation about it explains, and is what `measure_disparity` reports (with its "
-        "acceptance rule; the coarse column answers on every tile).",
+        "rotation about it explains, on the σ = 1 px dots (one scale), then from that answer "
+        "on the dots of each scale of `BLOB_SCALES` (σ = 1 to 2 px in quarter octaves), the "
+        "fits averaged with weights their dots beyond chance: that is what "
+        "`measure_disparity` reports (with its acceptance rule; the coarse column answers "
+        "on every tile).",
         "",
         table(["scene", "coarse alone: median |err|", "coarse: gross",
                "Moiré fit alone (from 0): median |err|", "no answer",
-               "coarse + Moiré fit, fine dots only: median |err|", "no answer",
+               "coarse + Moiré fit, one scale (σ = 1 px): median |err|", "no answer",
+               "coarse + Moiré fit over scales, fine dots only: median |err|", "no answer",
                "coarse + Moiré fit (reported): median |err|", "no answer"],
               [[name, f"{s['coarse']['median']:.3f}", f"{100 * s['coarse']['gross']:.1f} %",
                 f"{s['alone']['median']:.3f}", f"{100 * s['alone']['no_answer']:.1f} %",
+                f"{s['one_scale']['median']:.3f}",
+                f"{100 * s['one_scale']['no_answer']:.1f} %",
                 f"{s['fine_only']['median']:.3f}", f"{100 * s['fine_only']['no_answer']:.1f} %",
                 f"{s['moire']['median']:.3f}", f"{100 * s['moire']['no_answer']:.1f} %"]
                for name, (s, n, _, _) in results.items()]),
         "",
         "The coarse step alone is an integer; the fit alone (from zero disparity, so "
         "within its reach only) and the fit from the coarse step give the sub-pixel "
-        "number: the reported figure comes from the Moiré fit. Fine dots only: the answers "
-        "of the σ = 1 px blob dots; where they find no rings, `measure_disparity` measures "
-        "again on the σ = 2 px ones (`BLOB_SIGMA_COARSE`), which the reported column "
-        "includes.",
+        "number: the reported figure comes from the Moiré fit. One scale: the fit on the "
+        "σ = 1 px dots alone, as `measure_disparity` reported before it averaged over "
+        "scales (issue 9: the views' differences move all of one scale's pairs alike, "
+        "benchmarks/study_tile_conversion.py). Fine dots only: the answers "
+        "that the σ = 1 px blob dots found; where they find no rings, `measure_disparity` "
+        "measures again on the σ = 2 px ones (`BLOB_SIGMA_COARSE`), which the reported "
+        "column includes.",
         "",
         "### Sensor noise",
         "",
