@@ -8,6 +8,8 @@ from skimage.data import camera
 from skimage.transform import resize
 
 from napari_moire import DisparityResult, depth_from_disparity, measure_disparity, random_dots
+from napari_moire.disparity import across_scales, default_max_disparity, measure_points
+from napari_moire.dots import BLOB_SCALES, dot_positions
 from napari_moire.geometry import fixed_point_from_disparity, image_center
 from napari_moire.synthetic import random_dot_stereo_pair
 
@@ -260,3 +262,61 @@ def test_a_pair_without_rival_peaks_is_measured():
     result = measure_disparity(left, right, angle=5.0, max_disparity=6)
     assert result.found
     assert abs(result.disparity - 3.0) < 1e-6
+
+
+# --- the answer of gray views, averaged over the scales of their dots (issue 9) ---------
+
+
+def test_a_gray_pair_is_answered_by_the_mean_of_its_scales_weighted_by_their_excess(
+        camera_pair):
+    left, right = camera_pair
+    c, reach = image_center(left.shape), default_max_disparity(left.shape, 5.0)
+    result = measure_disparity(left, right, angle=5.0)
+    one = measure_points(dot_positions(left), dot_positions(right), 5.0, c, reach)
+    assert result.found and one.found
+    fits = [one, *(measure_points(dot_positions(left, sigma=s), dot_positions(right, sigma=s),
+                                  5.0, c, reach, guess=one.vector) for s in BLOB_SCALES[1:])]
+    fits = [f for f in fits if f.found]
+    assert len(fits) >= 3  # an average over several scales, not one
+    expected = np.average([f.vector for f in fits], axis=0,
+                          weights=[f.support - f.chance for f in fits])
+    np.testing.assert_allclose(result.vector, expected, rtol=0, atol=1e-12)
+    assert abs(result.disparity - one.disparity) > 1e-4  # the average moved the number
+    np.testing.assert_allclose(result.center, fixed_point_from_disparity(result.vector, 5.0, c))
+    assert f"averaged over the dots of {len(fits)} of {len(BLOB_SCALES)} scales" in result.reason
+    # the decision and its evidence stay the fine scale's
+    assert (result.support, result.chance, result.confidence) == (one.support, one.chance,
+                                                                  one.confidence)
+    assert result.disparity == pytest.approx(2, abs=0.05)
+
+
+def test_scales_without_rings_are_left_out_and_the_others_count_by_their_excess():
+    left, right = shifted_pair(3)
+    c = image_center(left.shape)
+    result = measure_disparity(left, right, angle=5.0)
+    assert result.found and "averaged" not in result.reason  # dot images: one scale
+    points = [np.argwhere(im).astype(np.float64) for im in (left, right)]
+    unrelated = (np.argwhere(random_dots(left.shape, seed=9)).astype(np.float64), points[1])
+    elsewhere = [np.argwhere(im).astype(np.float64) for im in shifted_pair(-4)]
+    near = [np.argwhere(im).astype(np.float64) for im in shifted_pair(4)]
+    kept = across_scales(result, [unrelated, elsewhere], 5.0, c, 14)
+    assert kept.vector.tolist() == result.vector.tolist() and kept.center.tolist() == \
+        result.center.tolist()
+    assert "averaged over the dots of 1 of 3 scales" in kept.reason
+    # a scale whose fit from the answer is accepted counts, by its excess
+    moved = across_scales(result, [near], 5.0, c, 14)
+    fit = measure_points(*near, 5.0, c, 14, guess=result.vector)
+    weights = np.array([result.support - result.chance, fit.support - fit.chance])
+    assert fit.found and 3 < moved.disparity < 4
+    assert moved.disparity == pytest.approx(
+        (weights * [result.disparity, fit.disparity]).sum() / weights.sum(), abs=1e-12)
+    assert (moved.found, moved.support, moved.confidence) == (True, result.support,
+                                                              result.confidence)
+
+
+def test_a_result_not_found_is_not_averaged():
+    left, right = shifted_pair(3)
+    nothing = measure_disparity(left, random_dots(left.shape, seed=11), angle=5.0)
+    points = [np.argwhere(im).astype(np.float64) for im in (left, right)]
+    assert not nothing.found
+    assert across_scales(nothing, [points], 5.0, image_center(left.shape), 14) is nothing

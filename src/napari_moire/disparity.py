@@ -278,11 +278,11 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
     The ring centre is fitted again from `result`'s answer on the left and right dots of
     each other scale (`scale_points`, pairs of ``(row, col)`` arrays, e.g. the blobs of
     the other scales of :data:`~napari_moire.dots.BLOB_SCALES`), without the search; the
-    fits that the acceptance rule accepts and that stay within SECOND_APART px of the
-    answer (the same solution) are averaged with `result`, each weighted by its dots
-    paired beyond chance: the mean offset of all their pairs, as one fit of the pooled
-    pairs would give it. The decision, its evidence and the confidence stay `result`'s;
-    only the number is refined.
+    fits that the acceptance rule accepts are averaged with `result`, each weighted by its
+    dots paired beyond chance: the mean offset of all their pairs, as one fit of the pooled
+    pairs would give it. A fit started at the answer converges within about a pixel of it
+    or pairs no more than chance, so every accepted fit measures the same solution. The
+    decision, its evidence and the confidence stay `result`'s; only the number is refined.
 
     On real views, what moves a scale's answer is mostly shared by all of its pairs (the
     two views' photometric and sampling differences act alike on nearby dots), not each
@@ -312,7 +312,7 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
     for left_points, right_points in scale_points:
         fit = measure_points(left_points, right_points, angle, center, max_disparity,
                              guess=result.vector, ping=ping)
-        if fit.found and np.hypot(*(fit.vector - result.vector)) < SECOND_APART:
+        if fit.found:
             vectors.append(fit.vector)
             weights.append(fit.support - fit.chance)
     vector = np.average(vectors, axis=0, weights=weights)
