@@ -5,14 +5,14 @@ The tiles, cuts, same-view control and noise are those of ``bench_real_tiles.py`
 ``tiles``, ``control_tiles``, seeds ``seed``, ``seed + 1``, ``seed + 3``). Each variant
 turns the gray tile pair into another gray pair before ``measure_disparity(left, right,
 angle=5)`` measures it as the protocol does (so the number still comes from the Moiré
-stage), in three conditions: the real pair, the same-view control and the real pair with
-2 gray levels of independent noise. Cells: median |err| (no answer: infinite) / no answer
-/ gross (> 1 px) among answers; the gap column is the variant's median |err| minus the
-default's with the 90 % interval of a paired bootstrap over the tiles
-(``bench_real_tiles.paired_gap``). skimage phase correlation on the untouched tiles is the
-reference row.
+stage), or changes which dots it fits, in three conditions: the real pair, the same-view
+control and the real pair with 2 gray levels of independent noise. Cells: median |err|
+(no answer: infinite) / no answer / gross (> 1 px) among answers; the gap column is the
+variant's median |err| minus that of "before" (measure_disparity on one scale, as it was
+before this study) with the 90 % interval of a paired bootstrap over the tiles. skimage
+phase correlation on the untouched tiles is the reference row.
 
-Variants:
+Variants (all but the last on the one-scale measurement):
 
 1. Spectral whitening: the tile's Fourier transform divided by its magnitude (floored at
    a fraction of the mean magnitude), transformed back; the Moiré analogue of phase
@@ -20,10 +20,28 @@ Variants:
    two whitened tiles). Without a window (as skimage's PC), with a Hann window, and on the
    tile reflect-padded by 8 px (cropped back after).
 2. Photometric normalisation between the views: local mean / contrast normalisation
-   (Gaussian σ = 4 px), and the right tile's histogram matched to the left's.
-3. Scales: σ = 0.7, 1.5 px blob dots alone (what the error does with the band), and
-   dots at σ = 1, 1.4, 2 px measured apart, the found answers averaged with weights
-   their pairs beyond chance (support − chance).
+   (Gaussian σ = 2, 4, 8, 16 px), the local mean alone removed, and the right tile's
+   histogram matched to the left's.
+3. Scales: σ = 0.7, 1.5 px blob dots alone (what the error does with the band); dots at
+   σ = 1, 1.4, 2 px each measured with the search, the found answers averaged; and
+   measure_disparity's decision kept, its answer fitted again from where it is on the
+   dots of several scales and the accepted fits averaged (weights: their dots beyond
+   chance, or equal).
+4. Which maxima become dots: ranked by their response over the local RMS of the
+   response (so they spread over the tile), positions unchanged.
+5. Adopted: ``measure_disparity`` as it is now, the answer averaged over the dots of
+   ``BLOB_SCALES`` (σ = 1 to 2 px in quarter octaves, ``disparity.across_scales``).
+
+Result (seeds 0, 10, 20): only the average over scales improves Tsukuba beyond the
+bootstrap noise (0.157 → 0.108 px; phase correlation 0.095) while Motorcycle, Teddy and
+Books stay within theirs, the control improves on every scene and the noise rows too;
+the decision, hence no answer and false positives, is the one-scale measurement's.
+Whitening costs Motorcycle 0.1–0.2 px and the control 2–3×; photometric normalisation
+helps Tsukuba at σ = 4–8 px but not at 2 or 16, and not the other scenes (a constant
+that would be tuned to one scene); ranking changes next to nothing. What is left on
+Tsukuba is a bias (signed median −0.10 px on its one-level tiles, phase correlation
+−0.05, direct ZNCC −0.14: the methods' frequency weightings see the two views' difference
+differently), not spread (0.088 against phase correlation's 0.090, bench_real_tiles).
 
 Run: ``python benchmarks/study_tile_conversion.py [--seeds 0] [--only NAME ...]``.
 """
@@ -42,6 +60,7 @@ from skimage.exposure import match_histograms
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_real_tiles as bench  # noqa: E402
 import napari_moire as nm  # noqa: E402
+from napari_moire import disparity  # noqa: E402
 from napari_moire.disparity import default_max_disparity, measure_points  # noqa: E402
 from napari_moire.dots import dot_positions  # noqa: E402
 from napari_moire.geometry import image_center  # noqa: E402
@@ -182,12 +201,20 @@ def patched(blobs, inner=None):
 
 # --- variants -------------------------------------------------------------------------------
 
+#: The reference of the gaps: measure_disparity as it was before this study (σ = 1 px dots,
+#: the σ = 2 px second chance, one scale).
+BASE = "before: one scale"
+#: The variant that measure_disparity now is (the others run on its one-scale answer).
+PRODUCT = "adopted: measure_disparity, averaged over BLOB_SCALES"
+
+
 def default(lt, rt):
     return lt, rt
 
 
 PAIR_VARIANTS = {
-    "default": default,
+    BASE: default,
+    PRODUCT: default,
     "whiten, no window, floor 0.01": each(whiten),
     "whiten, no window, floor 0.1": each(whiten, floor=0.1),
     "whiten, no window, floor 0.3": each(whiten, floor=0.3),
@@ -231,14 +258,23 @@ def answer(value):
 
 
 def run_variant(name, pairs):
+    """Errors of variant `name` per (scene, condition). Every variant but PRODUCT runs on
+    measure_disparity's answer on one scale, as it was before it averaged over
+    BLOB_SCALES (no other scale to average over)."""
     errs = {}
-    for scene, cond, lt, rt, residual in pairs:
-        if name in PAIR_VARIANTS:
-            a, b = PAIR_VARIANTS[name](lt, rt)
-            value = nm.measure_disparity(a, b, angle=bench.ANGLE)
-        else:
-            value = DIRECT_VARIANTS[name](lt, rt)
-        errs.setdefault((scene, cond), []).append(answer(value) - residual)
+    saved = disparity.BLOB_SCALES
+    if name != PRODUCT:
+        disparity.BLOB_SCALES = ()
+    try:
+        for scene, cond, lt, rt, residual in pairs:
+            if name in PAIR_VARIANTS:
+                a, b = PAIR_VARIANTS[name](lt, rt)
+                value = nm.measure_disparity(a, b, angle=bench.ANGLE)
+            else:
+                value = DIRECT_VARIANTS[name](lt, rt)
+            errs.setdefault((scene, cond), []).append(answer(value) - residual)
+    finally:
+        disparity.BLOB_SCALES = saved
     return errs
 
 
@@ -260,24 +296,24 @@ def cell(errors):
 def main(seeds, only):
     pairs = [p for seed in seeds for p in collect(seed)]
     names = only or [*PAIR_VARIANTS, *DIRECT_VARIANTS]
-    results = {"default": run_variant("default", pairs)}
+    names = [n for n in names if n not in (BASE, PRODUCT)] + [PRODUCT]
+    results = {BASE: run_variant(BASE, pairs)}
     pc = {}
     for scene, cond, lt, rt, residual in pairs:
         pc.setdefault((scene, cond), []).append(bench.phase_skimage(lt, rt) - residual)
     for name in names:
-        if name not in results:
-            results[name] = run_variant(name, pairs)
+        results[name] = run_variant(name, pairs)
     rng = np.random.default_rng(0)
     for cond in CONDITIONS:
         print(f"\n### {cond}\ncells: median |err| / no answer / gross among answers; gap: "
-              "variant − default median |err| (90 % paired bootstrap)")
+              "variant − before median |err| (90 % paired bootstrap)")
         print("| variant | " + " | ".join(f"{s} | gap" for s in SCENES) + " | pooled |")
         print("|---" * (2 * len(SCENES) + 2) + "|")
         for name, errs in (("skimage PC (reference)", pc), *results.items()):
             row = [name]
             for s in SCENES:
                 row.append(cell(errs[(s, cond)]))
-                gap, lo, hi = paired_gap(errs[(s, cond)], results["default"][(s, cond)], rng)
+                gap, lo, hi = paired_gap(errs[(s, cond)], results[BASE][(s, cond)], rng)
                 row.append(f"{gap:+.3f} ({lo:+.3f} … {hi:+.3f})")
             row.append(cell(sum((errs[(s, cond)] for s in SCENES), [])))
             print("| " + " | ".join(row) + " |", flush=True)
