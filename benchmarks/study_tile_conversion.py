@@ -29,19 +29,26 @@ Variants (all but the last on the one-scale measurement):
    chance, or equal).
 4. Which maxima become dots: ranked by their response over the local RMS of the
    response (so they spread over the tile), positions unchanged.
-5. Adopted: ``measure_disparity`` as it is now, the answer averaged over the dots of
+5. Pairs whose gray levels agree: the one-scale answer's pairs (σ = 1 px dots), only the
+   half or quarter whose 5 × 5 (or 3 × 3) gray patches around the two dots correlate best
+   (zero-mean NCC) kept, their mean offset.
+6. Adopted: ``measure_disparity`` as it is now, the answer averaged over the dots of
    ``BLOB_SCALES`` (σ = 1 to 2 px in quarter octaves, ``disparity.across_scales``).
 
-Result (seeds 0, 10, 20): only the average over scales improves Tsukuba beyond the
-bootstrap noise (0.157 → 0.108 px; phase correlation 0.095) while Motorcycle, Teddy and
-Books stay within theirs, the control improves on every scene and the noise rows too;
-the decision, hence no answer and false positives, is the one-scale measurement's.
-Whitening costs Motorcycle 0.1–0.2 px and the control 2–3×; photometric normalisation
-helps Tsukuba at σ = 4–8 px but not at 2 or 16, and not the other scenes (a constant
-that would be tuned to one scene); ranking changes next to nothing. What is left on
-Tsukuba is a bias (signed median −0.10 px on its one-level tiles, phase correlation
-−0.05, direct ZNCC −0.14: the methods' frequency weightings see the two views' difference
-differently), not spread (0.088 against phase correlation's 0.090, bench_real_tiles).
+Result (seeds 0, 10, 20): the average over scales improves Tsukuba most (0.157 → 0.108
+px, interval clear of zero; phase correlation 0.095) while Motorcycle, Teddy and Books
+stay within their bootstrap noise, the control improves on every scene and the noise
+rows too; the decision, hence no answer and false positives, is the one-scale
+measurement's. Local contrast normalisation at σ = 8 px also helps Tsukuba (0.123)
+within the others' noise, but less, by an amount that depends on its σ (none at 2 px,
+half at 16 px: a constant that could only be tuned), and on top of the average over
+scales it did not help (seed 0: Tsukuba 0.132 against 0.105). Whitening costs Motorcycle
+0.1–0.2 px and the control 2–3×; ranking the maxima changes next to nothing; keeping the
+pairs whose gray patches agree costs Motorcycle 0.02–0.03 px and the control on every
+scene. What is left on Tsukuba is a bias (signed median −0.10 px on its one-level tiles,
+phase correlation −0.05, direct ZNCC −0.14: the methods' frequency weightings see the
+two views' difference differently), not spread (0.088 against phase correlation's 0.090,
+bench_real_tiles).
 
 Run: ``python benchmarks/study_tile_conversion.py [--seeds 0] [--only NAME ...]``.
 """
@@ -64,6 +71,7 @@ from napari_moire import disparity  # noqa: E402
 from napari_moire.disparity import default_max_disparity, measure_points  # noqa: E402
 from napari_moire.dots import dot_positions  # noqa: E402
 from napari_moire.geometry import image_center  # noqa: E402
+from napari_moire.rings import known_apart  # noqa: E402
 
 SCENES = ("Motorcycle", "Tsukuba", "Teddy", "Books")
 CONDITIONS = ("real", "control", "noise 2")
@@ -199,6 +207,37 @@ def patched(blobs, inner=None):
     return run
 
 
+# --- 5. pairs whose gray levels agree -------------------------------------------------
+
+def agreeing_pairs(lt, rt, keep=0.5, half=2):
+    """The one-scale answer re-fitted on the pairs whose (2·half + 1)² gray patches
+    around the two dots agree best (zero-mean NCC, bilinear sampling): the `keep`
+    fraction of the pairs with the highest NCC, their mean offset (the fit of those
+    pairs; bench_real_tiles.fitted_pair_offsets pairs as the fit does)."""
+    first = nm.measure_disparity(lt, rt, angle=bench.ANGLE)
+    if not first.found:
+        return np.nan
+    points_l, points_r = dot_positions(lt), dot_positions(rt)
+    pairing = known_apart(points_l, points_r)
+    ok, partner = pairing.find(pairing.bases - first.vector, pairing.tolerance)
+    p, r = pairing.bases[ok], partner[ok]
+    if len(p) < 10:
+        return first.disparity
+    grid = np.mgrid[-half:half + 1, -half:half + 1].reshape(2, -1).T.astype(np.float64)
+
+    def patches(image, points):
+        where = (points[:, None, :] + grid[None]).reshape(-1, 2).T
+        values = ndimage.map_coordinates(image, where, order=1, mode="reflect")
+        values = values.reshape(len(points), -1)
+        return values - values.mean(axis=1, keepdims=True)
+
+    a, b = patches(lt, p), patches(rt, r)
+    ncc = (a * b).sum(1) / np.sqrt((a * a).sum(1) * (b * b).sum(1) + 1e-30)
+    best = np.argsort(ncc)[::-1][:max(10, int(round(keep * len(ncc))))]
+    return float(first.disparity + (p[best, 1] - r[best, 1]).mean()
+                 - (p[:, 1] - r[:, 1]).mean())
+
+
 # --- variants -------------------------------------------------------------------------------
 
 #: The reference of the gaps: measure_disparity as it was before this study (σ = 1 px dots,
@@ -246,6 +285,11 @@ DIRECT_VARIANTS = {
     "maxima ranked against local RMS (8 px), refit σ 1 … 2 in quarter octaves":
         patched(uniform_ranking(8.0),
                 lambda lt, rt: refined(lt, rt, (1.0, 1.19, 1.41, 1.68, 2.0))),
+    "pairs whose 5 × 5 gray patches agree best (top half)": agreeing_pairs,
+    "pairs whose 5 × 5 gray patches agree best (top quarter)":
+        lambda lt, rt: agreeing_pairs(lt, rt, keep=0.25),
+    "pairs whose 3 × 3 gray patches agree best (top half)":
+        lambda lt, rt: agreeing_pairs(lt, rt, half=1),
     "local contrast σ 4, refit σ 1, 1.4, 2":
         lambda lt, rt: refined(lt, rt, convert=each(local_normalise)),
 }
