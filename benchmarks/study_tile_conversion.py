@@ -43,12 +43,13 @@ positives, is the one-scale measurement's. Local contrast normalisation at σ = 
 helps Tsukuba (0.123) within the others' noise, but less, by an amount that depends on
 its σ (none at 2 px, half at 16 px: a constant that could only be tuned), and on top of
 the σ = 1, 1.4, 2 px average it did not help (seed 0: Tsukuba 0.132 against 0.113).
-Whitening costs Motorcycle 0.1–0.2 px and the control 2–3×; ranking the maxima changes
-next to nothing; keeping the pairs whose gray patches agree costs Motorcycle 0.02–0.03
-px and the control on every scene. What is left on Tsukuba is a bias (signed median
-−0.10 px on its one-level tiles, phase correlation −0.05, direct ZNCC −0.14: the
-methods' frequency weightings see the two views' difference differently), not spread
-(0.088 against phase correlation's 0.090, bench_real_tiles).
+Whitening costs Motorcycle 0.1–0.2 px and the control 1.3–3.5×; ranking the maxima
+changes next to nothing; keeping the pairs whose gray patches agree costs Motorcycle
+0.02–0.03 px and the control on every scene. What is left on Tsukuba is a bias (signed
+median −0.10 px on its one-level tiles, phase correlation −0.05, direct ZNCC −0.14:
+ordered as the methods weight high frequencies, so presumably a difference of the two
+views that depends on frequency, which integer ground truth cannot arbitrate), not
+spread (0.088 against phase correlation's 0.090, bench_real_tiles).
 
 Run: ``python benchmarks/study_tile_conversion.py [--seeds 0] [--only NAME ...]``.
 """
