@@ -10,8 +10,8 @@
    working arrays; the inputs are not counted).
 2. 48-px gray tiles of Motorcycle (``skimage.data.stereo_motorcycle``) cut as in
    ``bench_real_tiles.py`` (true whole-pixel shift ± 2 px): median time per tile.
-3. A batch of those tiles through dask's local (threaded) scheduler with 1 and 2
-   workers: the speed-up.
+3. A batch of those tiles through dask's local schedulers (threads, processes) with 1,
+   2 and 4 workers: the speed-up.
 
 Before timing, the results on the recorded cases of ``_speed_cases.py`` must be what
 they were (to 1e-9, same reasons): speed work may not change an answer. Run:
@@ -24,6 +24,7 @@ docs/benchmarks.md.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -144,7 +145,7 @@ def tiles_table(pairs):
     return body, t
 
 
-def dask_table(pairs, workers=(1, 2), repeats: int = 3):
+def dask_table(pairs, workers=(1, 2, 4), repeats: int = 3):
     tasks = [dask.delayed(nm.measure_disparity)(a, b, angle=ANGLE) for a, b in pairs]
     times = {}
     for n in workers:
@@ -160,8 +161,9 @@ def dask_table(pairs, workers=(1, 2), repeats: int = 3):
                   "speed-up"], rows)
     body += (f"\n\n`dask.compute(..., scheduler=..., num_workers=n)` (processes: a pool of n "
              f"started before the timing), median of {repeats} after a warm-up; the machine "
-             "has the cores listed above, shared with other work. Threads hold the GIL for "
-             "the Python between numpy calls, which is most of a tile's time.")
+             f"has {os.cpu_count()} cores, shared with other work (more workers than cores "
+             "only take turns). Threads hold the GIL for the Python between numpy calls, "
+             "which is most of a tile's time.")
     return body, times
 
 
