@@ -53,9 +53,10 @@ GROUPS = {"Motorcycle + Teddy (choice)": ("Motorcycle", "Teddy"),
 DEFAULT_BLOBS = dots._blob_positions
 
 
-def collect(seed):
+def collect(seed, levels=(2, 4)):
     """Every tile pair of the protocol in each condition: (scene, condition, left, right,
-    residual)."""
+    residual); the conditions are the real pair, the same-view control and the real pair
+    with independent noise of each of `levels` gray levels ("noise 2", ...)."""
     rng, control_rng = np.random.default_rng(seed), np.random.default_rng(seed + 1)
     noise_rng = np.random.default_rng(seed + 3)
     out = []
@@ -67,7 +68,7 @@ def collect(seed):
             pairs = {"real": (lt, rt, truth - shift),
                      "control": bench.control_tiles(left, r, c, shift - int(round(truth)),
                                                     float(control_rng.uniform(-0.5, 0.5)))}
-            for level in (2, 4):
+            for level in levels:
                 pairs[f"noise {level}"] = (lt + noise_rng.normal(0, level / 255, lt.shape),
                                            rt + noise_rng.normal(0, level / 255, rt.shape),
                                            truth - shift)

@@ -62,12 +62,12 @@ from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
-from skimage.color import rgb2gray
 from skimage.exposure import match_histograms
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_real_tiles as bench  # noqa: E402
 import napari_moire as nm  # noqa: E402
+import study_dot_precision  # noqa: E402
 from napari_moire import disparity  # noqa: E402
 from napari_moire.disparity import default_max_disparity, measure_points  # noqa: E402
 from napari_moire.dots import dot_positions  # noqa: E402
@@ -79,23 +79,8 @@ CONDITIONS = ("real", "control", "noise 2")
 
 
 def collect(seed):
-    """Every tile pair of the protocol in each condition: (scene, condition, left, right,
-    residual)."""
-    rng, control_rng = np.random.default_rng(seed), np.random.default_rng(seed + 1)
-    noise_rng = np.random.default_rng(seed + 3)
-    out = []
-    for name, left_rgb, right_rgb, gt in bench.scenes():
-        left, right = rgb2gray(left_rgb), rgb2gray(right_rgb)
-        for r, c, truth, shift in bench.tiles(gt, rng):
-            lt = left[r:r + bench.TILE, c:c + bench.TILE]
-            rt = right[r:r + bench.TILE, c - shift:c - shift + bench.TILE]
-            control = bench.control_tiles(left, r, c, shift - int(round(truth)),
-                                          float(control_rng.uniform(-0.5, 0.5)))
-            noisy = (lt + noise_rng.normal(0, 2 / 255, lt.shape),
-                     rt + noise_rng.normal(0, 2 / 255, rt.shape), truth - shift)
-            out += [(name, "real", lt, rt, truth - shift), (name, "control", *control),
-                    (name, "noise 2", *noisy)]
-    return out
+    """The protocol's tile pairs: real, same-view control, and 2 gray levels of noise."""
+    return study_dot_precision.collect(seed, levels=(2,))
 
 
 # --- 1. whitening ---------------------------------------------------------------------
