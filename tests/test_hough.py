@@ -4,11 +4,15 @@ import dataclasses
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from napari_moire import RingCenters, find_ring_centers, random_dots, superimpose
+from napari_moire._compiled import kernels
 from napari_moire.geometry import fixed_point_from_disparity, image_center
 from napari_moire.hough import (
+    PEAK_SIGMA,
     LocalLines,
+    _peak_weights,
     _pixel_pair_offsets,
     _tree_pair_offsets,
     local_lines,
@@ -214,6 +218,34 @@ def test_the_pair_offsets_looked_up_in_the_image_are_the_tree_pairs(shape, reach
     # Not the dots of an image in row-major order (the tree's pairs then).
     assert _pixel_pair_offsets(points[::-1], shape, window, n_wc, n_win, reach, d) is None
     assert _pixel_pair_offsets(points + 0.5, shape, window, n_wc, n_win, reach, d) is None
+
+
+@pytest.mark.parametrize("d", [1, 6, 9])
+def test_the_compiled_window_peaks_are_those_of_scipys_blur_and_numpys_argmax(d):
+    # The blurred histogram's first greatest cell and the counts around it, bit for bit
+    # as gaussian_filter + argmax give them (ties and empty windows included).
+    rng = np.random.default_rng(d)
+    side = 2 * d + 1
+    raw = rng.poisson(0.4, (300, side, side))
+    raw[:20] = 0
+    raw[20:40] = rng.integers(0, 2, (20, side, side))  # many ties
+    length = np.hypot(*np.mgrid[-d : d + 1, -d : d + 1])
+    outside = (length < 2.0) | (length > d - 0.5)
+    counts = raw.astype(np.float64)
+    counts += counts[:, ::-1, ::-1]
+    blurred = ndimage.gaussian_filter(counts, (0, PEAK_SIGMA, PEAK_SIGMA), mode="constant",
+                                      truncate=2.0)
+    blurred[:, outside] = 0.0
+    best = blurred.reshape(len(raw), -1).argmax(axis=1)
+    rows, cols, totals = kernels("napari_moire").window_peaks(raw, _peak_weights(), outside)
+    np.testing.assert_array_equal(rows * side + cols, best)
+    padded = np.pad(counts, ((0, 0), (1, 1), (1, 1)))
+    block = np.stack([padded[k, r : r + 3, c : c + 3] for k, (r, c) in
+                      enumerate(zip(rows, cols, strict=True))])
+    offsets = np.arange(-1, 2)
+    np.testing.assert_array_equal(totals, np.stack(
+        [block.sum(axis=(1, 2)), (block * offsets[:, None]).sum(axis=(1, 2)),
+         (block * offsets).sum(axis=(1, 2))], axis=1))
 
 
 def array_votes(lines, shape, margin, bin_size, batch):

@@ -793,3 +793,49 @@ def normal_samples(pos, nrm, h, w, half, batch):
                 if 0 <= r < h and 0 <= c < w:
                     acc[int(r) * w + int(c)] += 1.0
     return acc
+
+
+@njit(cache=True, nogil=True)
+def window_peaks(raw, weights, outside):
+    """The peak of each window's offset histogram in ``hough.local_lines``: `raw`
+    ``(windows, side, side)`` pair counts, each with its point reflection added (o
+    and −o alike), blurred along both offset axes by the 3-tap `weights` as
+    ``scipy.ndimage.gaussian_filter(..., mode="constant")`` rounds it (the centre
+    tap times the cell, plus the outer tap times the sum of its neighbours), cells
+    `outside` the lengths zeroed; the first greatest cell ``(row, col)`` of each window
+    and, of the counts in the 3 × 3 cells around it, their sum and their sums
+    weighted by the row and column offset (−1, 0, 1)."""
+    n_win, side = raw.shape[0], raw.shape[1]
+    centre, outer = weights[1], weights[0]
+    peak_r = np.zeros(n_win, dtype=np.int64)
+    peak_c = np.zeros(n_win, dtype=np.int64)
+    totals = np.zeros((n_win, 3))
+    counts = np.empty((side, side))
+    across = np.empty((side, side))
+    for w in range(n_win):
+        for i in range(side):
+            for j in range(side):
+                counts[i, j] = float(raw[w, i, j]) + float(raw[w, side - 1 - i, side - 1 - j])
+        for i in range(side):
+            for j in range(side):
+                before = counts[i - 1, j] if i > 0 else 0.0
+                after = counts[i + 1, j] if i + 1 < side else 0.0
+                across[i, j] = counts[i, j] * centre + (before + after) * outer
+        best, at = -np.inf, 0
+        for i in range(side):
+            for j in range(side):
+                before = across[i, j - 1] if j > 0 else 0.0
+                after = across[i, j + 1] if j + 1 < side else 0.0
+                value = 0.0 if outside[i, j] else across[i, j] * centre + (before + after) * outer
+                if value > best:
+                    best, at = value, i * side + j
+        r, c = at // side, at % side
+        peak_r[w], peak_c[w] = r, c
+        for dr in range(-1, 2):
+            for dc in range(-1, 2):
+                if 0 <= r + dr < side and 0 <= c + dc < side:
+                    value = counts[r + dr, c + dc]
+                    totals[w, 0] += value
+                    totals[w, 1] += value * dr
+                    totals[w, 2] += value * dc
+    return peak_r, peak_c, totals

@@ -497,38 +497,19 @@ def local_lines(
                                  tree, explained)
     if not raw.any():  # no pairs
         return _empty_lines()
-    raw = raw.reshape(n_win, side, side).astype(np.float64)
-    raw += raw[:, ::-1, ::-1]  # a pair has no first dot: count o and -o alike
-    smooth = ndimage.gaussian_filter(raw, (0, PEAK_SIGMA, PEAK_SIGMA), mode="constant",
-                                     truncate=2.0)
     rr, cc = np.mgrid[-d : d + 1, -d : d + 1]
     length = np.hypot(rr, cc)
-    smooth[:, (length < min_displacement) | (length > max_displacement)] = 0.0
-    best = smooth.reshape(n_win, -1).argmax(axis=1)
-    peak_r, peak_c = best // side, best % side
-
-    # Sub-pixel offset: centroid of the raw counts in the 3x3 cells around the peak.
-    dr, dc = (a.ravel() for a in np.mgrid[-1:2, -1:2])
-    nr, nc = peak_r[:, None] + dr, peak_c[:, None] + dc
-    inside = (nr >= 0) & (nr < side) & (nc >= 0) & (nc < side)
-    flat = raw.reshape(n_win, -1)
-    block = np.where(
-        inside,
-        np.take_along_axis(flat, np.clip(nr, 0, side - 1) * side + np.clip(nc, 0, side - 1), 1),
-        0.0,
-    )
-    counts = block.sum(axis=1)
+    # One compiled pass per window: o and -o alike, the blur, the peak, its 3x3 counts.
+    peak_r, peak_c, totals = kernels(__package__).window_peaks(
+        raw.reshape(n_win, side, side), _peak_weights(),
+        (length < min_displacement) | (length > max_displacement))
+    counts = totals[:, 0]
     keep = counts >= min_count
     if not keep.any():
         return _empty_lines()
-    block, counts = block[keep], counts[keep]
-    displacements = np.stack(
-        [
-            peak_r[keep] - d + (block * dr).sum(axis=1) / counts,
-            peak_c[keep] - d + (block * dc).sum(axis=1) / counts,
-        ],
-        axis=1,
-    )
+    totals, counts = totals[keep], counts[keep]
+    displacements = np.stack([peak_r[keep] - d + totals[:, 1] / counts,
+                              peak_c[keep] - d + totals[:, 2] / counts], axis=1)
     index = np.flatnonzero(keep)
     top = np.stack([index // n_wc, index % n_wc], axis=1) * window
     bottom = np.minimum(top + window, np.asarray(shape[:2]))
@@ -537,6 +518,14 @@ def local_lines(
     theta = np.round(np.arctan2(displacements[:, 0], displacements[:, 1]) / step) * step
     directions = np.stack([np.sin(theta), np.cos(theta)], axis=1)
     return LocalLines(positions, displacements, directions, np.rint(counts / 2).astype(np.int64))
+
+
+def _peak_weights() -> np.ndarray:
+    """The kernel of ``ndimage.gaussian_filter(sigma=PEAK_SIGMA, truncate=2.0)`` (3 taps:
+    its radius is ``int(2 PEAK_SIGMA + 0.5)``), computed as scipy computes it."""
+    x = np.arange(-1, 2)
+    phi = np.exp(-0.5 / (PEAK_SIGMA * PEAK_SIGMA) * x**2)
+    return phi / phi.sum()
 
 
 def _pixel_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d):
