@@ -71,7 +71,7 @@ from .rings import (
     every_nth,
     fit_rotation_field,
     has_partner,
-    quick_fit,
+    quick_fits,
 )
 from .superimpose import Moire
 
@@ -920,11 +920,17 @@ def _tukey(residual: np.ndarray, scale: float) -> np.ndarray:
     return (1.0 - u**2) ** 2
 
 
-def _intersect_normals(lines: LocalLines, q: np.ndarray, radius: float):
-    """Robust least-squares point nearest to the normals passing within `radius` of q."""
+def _tangents(lines: LocalLines) -> np.ndarray:
+    """The unit tangents of the lines (their displacements normalised)."""
+    return lines.displacements / np.linalg.norm(lines.displacements, axis=1, keepdims=True)
+
+
+def _intersect_normals(lines: LocalLines, q: np.ndarray, radius: float, tangents=None):
+    """Robust least-squares point nearest to the normals passing within `radius` of q;
+    `tangents`: :func:`_tangents` of the lines, when the caller has them."""
     if not len(lines):
         return q, np.zeros(0, dtype=bool)
-    tangents = lines.displacements / np.linalg.norm(lines.displacements, axis=1, keepdims=True)
+    tangents = _tangents(lines) if tangents is None else tangents
     near = np.zeros(len(lines), dtype=bool)
     for _ in range(5):
         dist = np.abs(np.sum(tangents * (q - lines.positions), axis=1))
@@ -982,22 +988,29 @@ def _screen(points, tree, votes: _Votes, params: DetectionParams, bases: np.ndar
     """
     p = params
     screen = DotPairing.within(points, tree, bases[every_nth(len(bases), SCREEN_BASES)])
-    best = None
+    tangents = _tangents(votes.lines)
+    plans, starts, matrices = [], [], []  # (peak, the point its fit must stay near)
     for k, peak in enumerate(votes.peaks):
-        q0, near = _intersect_normals(votes.lines, peak, p.smoothing / 2.0)
+        q0, near = _intersect_normals(votes.lines, peak, p.smoothing / 2.0, tangents)
         if np.hypot(*(q0 - peak)) > p.smoothing:
             q0 = peak
-        starts = [(q0, peak)]  # (start, the point the fit must stay near)
+        tried = [(q0, peak)]  # (start, anchor)
         if search and p.angle is not None and k < SEARCHED_PEAKS and near.sum() >= 2:
             axis = _along_normals(votes.lines, near)
-            starts += [(peak + t * axis,) * 2 for t in ALONG_NORMALS]
-        fit = None
-        for start, anchor in starts:
-            matrices, fit_matrix = _start_rotations(votes.lines, start, near, p.angle)
-            f = quick_fit(screen, start, matrices, fit_matrix, p.max_displacement)
-            if (f is not None and np.hypot(*(f.center - anchor)) <= 2 * p.smoothing
-                    and (fit is None or f.inliers > fit.inliers)):
-                fit = f
+            tried += [(peak + t * axis,) * 2 for t in ALONG_NORMALS]
+        for start, anchor in tried:
+            plans.append((k, anchor))
+            starts.append(start)
+            matrices.append(_start_rotations(votes.lines, start, near, p.angle)[0])
+    # The quick fits of every start in one pass: each is the one it would be alone.
+    fits = quick_fits(screen, starts, matrices, p.angle is None, p.max_displacement)
+    chosen = [None] * len(votes.peaks)
+    for (k, anchor), f in zip(plans, fits, strict=True):
+        if (f is not None and np.hypot(*(f.center - anchor)) <= 2 * p.smoothing
+                and (chosen[k] is None or f.inliers > chosen[k].inliers)):
+            chosen[k] = f
+    best = None
+    for k, fit in enumerate(chosen):
         key = (0 if fit is None else fit.inliers, votes.scores[k])
         if best is None or key > best[0]:
             best = (key, k, fit)

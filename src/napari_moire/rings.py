@@ -56,6 +56,7 @@ __all__ = [
     "known_apart",
     "offset_votes",
     "quick_fit",
+    "quick_fits",
     "ring_evidence",
     "rival_peaks",
 ]
@@ -890,11 +891,20 @@ def quick_fit(pairing: DotPairing, start, matrices, fit_matrix: bool,
     RotationFit or None
         None when no start pairs a dot.
     """
-    best = None
-    for m0 in matrices:
-        fit = fit_rotation_field(pairing, start, m0, fit_matrix, reach, 1, False)
-        if fit.inliers and (best is None or fit.inliers > best.inliers):
-            best = fit
+    return quick_fits(pairing, [start], [matrices], fit_matrix, reach)[0]
+
+
+def quick_fits(pairing: DotPairing, starts, matrices, fit_matrix: bool, reach: float) -> list:
+    """:func:`quick_fit` from each of `starts`, with its own start matrices
+    (``matrices[k]`` for ``starts[k]``): the fits of all of them together
+    (:func:`_fit_fields`), each the one it would be alone."""
+    flat = [(k, m0) for k, mats in enumerate(matrices) for m0 in mats]
+    fits = _fit_fields(pairing, [starts[k] for k, _ in flat], [m0 for _, m0 in flat],
+                       fit_matrix, reach, 1) if flat else []
+    best = [None] * len(starts)
+    for (k, _), fit in zip(flat, fits, strict=True):
+        if fit.inliers and (best[k] is None or fit.inliers > best[k].inliers):
+            best[k] = fit
     return best
 
 
