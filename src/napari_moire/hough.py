@@ -978,16 +978,15 @@ def _start_rotations(lines: LocalLines, q0: np.ndarray, near: np.ndarray, angle)
     return [rotation_matrix(np.rad2deg(sense * theta)) - np.eye(2) for sense in (1.0, -1.0)], True
 
 
-def _screen(points, tree, votes: _Votes, params: DetectionParams, bases: np.ndarray,
-            search: bool = False):
-    """Quick fits from every peak on a few thousand of the `bases`; the best supported.
+def _screen(screen: DotPairing, votes: _Votes, params: DetectionParams, search: bool = False):
+    """Quick fits from every peak on the `screen` pairing (a few thousand of the dots as
+    bases); the best supported.
 
     With `search`, the strongest peaks also start fits along their normals
     (`ALONG_NORMALS`).
     Returns ``(index of the peak, fit or None)``.
     """
     p = params
-    screen = DotPairing.within(points, tree, bases[every_nth(len(bases), SCREEN_BASES)])
     tangents = _tangents(votes.lines)
     plans, starts, matrices = [], [], []  # (peak, the point its fit must stay near)
     for k, peak in enumerate(votes.peaks):
@@ -1072,12 +1071,14 @@ def _ring_systems(points, tree, shape, first: _Votes, params: DetectionParams):
             if len(votes.peaks) == 0:
                 break
         bases = np.flatnonzero(unexplained)
-        index, quick = _screen(points, tree, votes, p, bases, search=k > 0)
+        screen = DotPairing.within(points, tree, bases[every_nth(len(bases), SCREEN_BASES)])
+        index, quick = _screen(screen, votes, p, search=k > 0)
         if quick is None:
             reason = ("no ring centre: no accumulator peak has dots paired by a rotation about "
                       "it (the crossing lines are chance alignments)")
             break
-        pairing = DotPairing.within(points, tree, bases[every_nth(len(bases), FIT_BASES)])
+        pairing = DotPairing.within(points, tree, bases[every_nth(len(bases), FIT_BASES)],
+                                    like=screen)
         fit = fit_rotation_field(pairing, quick.center, quick.matrix, p.angle is None,
                                  p.max_displacement)
         if fit.inliers == 0:  # the full fit lost its pairs: judge the quick fit's field

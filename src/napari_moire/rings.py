@@ -129,9 +129,16 @@ class DotPairing:
     unrotated: tuple | None = None
 
     @classmethod
-    def within(cls, points: np.ndarray, tree: cKDTree | None, query: np.ndarray) -> DotPairing:
-        """Pair the dots of one superimposed image among themselves."""
-        return cls(points[query], points, tree, query, TOLERANCE_WITHIN)
+    def within(cls, points: np.ndarray, tree: cKDTree | None, query: np.ndarray,
+               like: DotPairing | None = None) -> DotPairing:
+        """Pair the dots of one superimposed image among themselves; `like`: a pairing
+        of the same `points` whose partners' grid, extent and counts are reused."""
+        pairing = cls(points[query], points, tree, query, TOLERANCE_WITHIN)
+        if like is not None and like.partners is points and like.tree is tree:
+            for name in _OF_PARTNERS:
+                if name in like.__dict__:  # computed there: the cached_property's value
+                    pairing.__dict__[name] = like.__dict__[name]
+        return pairing
 
     @classmethod
     def between(cls, bases: np.ndarray, partners: np.ndarray, unrotated=None) -> DotPairing:
@@ -240,6 +247,9 @@ class DotPairing:
             ok &= idx != self.base_index[subset]
         return ok, self.partners[np.minimum(idx, len(self.partners) - 1)]
 
+
+#: The properties of a :class:`DotPairing` that depend on its partners (and tree) alone.
+_OF_PARTNERS = ("search_tree", "extent", "grid", "on_grid", "window_counts")
 
 #: Side (px) of the cells of :attr:`DotPairing.grid`, and their most: beyond, the tree.
 GRID_CELL, GRID_MOST = 2.0, 2**22
