@@ -726,6 +726,46 @@ def test_explorer_slider_does_not_wait_and_a_stale_centre_never_shows(viewer_wit
     np.testing.assert_allclose(shown[-1][0], newest, atol=1.0)
 
 
+def test_closing_the_explorer_quits_its_ring_search_and_starts_no_other(viewer_with,
+                                                                        run_widget, qtbot,
+                                                                        monkeypatch):
+    """Closed while a detection runs and another waits: the running one returns nothing
+    (it ends in its thread), the waiting one never starts, nothing is shown or raised."""
+    import threading
+
+    from napari_moire._qt import explorer
+
+    viewer = viewer_with("random_dots")
+    widget = explorer.ExplorerWidget(viewer)
+    run_widget(widget)
+    qtbot.waitUntil(lambda: not widget.detecting, timeout=30000)
+    names = [layer.name for layer in viewer.layers]
+    release, calls = threading.Event(), []
+    real = explorer.find_ring_centers
+
+    def held(data, *args, **kwargs):
+        calls.append(kwargs["angle"])
+        assert release.wait(30)
+        return real(data, *args, **kwargs)
+
+    monkeypatch.setattr(explorer, "find_ring_centers", held)
+    widget.parameters.angle.value = 4.0
+    qtbot.waitUntil(lambda: len(calls) == 1, timeout=5000)
+    widget.parameters.angle.value = 6.0  # waits for the running one
+    worker = widget._detector
+    returned, finished = [], []
+    worker.returned.connect(returned.append)
+    worker.finished.connect(lambda: finished.append(1))
+    widget.native.deleteLater()
+    qtbot.waitUntil(lambda: widget._closed, timeout=5000)
+    assert not widget.detecting
+    release.set()
+    qtbot.waitUntil(lambda: bool(finished), timeout=30000)
+    qtbot.wait(200)  # a waiting request would start now
+    assert calls == [4.0] and not returned
+    assert [layer.name for layer in viewer.layers] == names
+
+
 # -- one serializer per result type: the widgets' tables are the results' records ----------
 def test_the_tables_are_the_results_records(viewer_with, run_widget):
     from napari_moire._qt.stereo import StereoWidget

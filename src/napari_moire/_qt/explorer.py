@@ -10,7 +10,9 @@ centre only of where it is looked at from.
 The detection runs in a napari ``thread_worker``, so the slider never waits for it:
 one detection at a time, the newest request waiting for it (a newer angle, centre or
 shift replaces a waiting one), and a result is shown only when it belongs to the
-newest request — never one of an older Moiré over a newer one.
+newest request — never one of an older Moiré over a newer one. Closing the widget
+(or the viewer) drops the waiting request and quits the running one: its search
+ends in its thread (one call, a fraction of a second at 512²) and returns nothing.
 """
 
 from __future__ import annotations
@@ -100,6 +102,11 @@ class ExplorerWidget(SuperimposeWidget):
     def _on_destroyed(self, *_):
         if self._centre_layer is not None:
             self._centre_layer.events.data.disconnect(self.render_live)
+        self._ticket += 1  # nothing pending is shown, and nothing waiting starts
+        self._waiting = None
+        detector, self._detector = self._detector, None
+        if detector is not None:  # its search ends in its thread; its answer is dropped
+            detector.quit()
         super()._on_destroyed()
 
     def present(self, output, protect=()):
