@@ -678,14 +678,55 @@ def _paired_within(points, grid, p0, p1, own, tol):
 
 
 @njit(cache=True, nogil=True)
-def within_evidence(bases, selves, points, grid, q, matrix, tol, least, shifts, scales, window,
-                    origin, low, high):
+def _paired_on_pixels(points, pixels, at, p0, p1, own, tol):
+    """:func:`_paired_within` for `points` on distinct whole pixels, looked up in the
+    bool image `pixels` from ``(row, col)`` `at`: a point within `tol` of p lies
+    within ``ceil(tol)`` whole pixels of ``floor(p)``, and a pixel's point is the one
+    at its coordinates (the squared distances decide as there)."""
+    if not (np.isfinite(p0) and np.isfinite(p1)):
+        return 0
+    bound = tol**2
+    reach = np.ceil(tol)
+    # Clipped in floats first: a far probe's pixels may not fit an integer.
+    r_lo = max(np.floor(p0) - reach + 1.0 - at[0], 0.0)
+    r_hi = min(np.floor(p0) + reach - at[0], pixels.shape[0] - 1.0)
+    c_lo = max(np.floor(p1) - reach + 1.0 - at[1], 0.0)
+    c_hi = min(np.floor(p1) + reach - at[1], pixels.shape[1] - 1.0)
+    own0, own1 = points[own, 0], points[own, 1]
+    other = np.inf
+    for r in range(int(r_lo), int(r_hi) + 1):
+        for c in range(int(c_lo), int(c_hi) + 1):
+            if not pixels[r, c]:
+                continue
+            x0, x1 = r + at[0], c + at[1]
+            if x0 == own0 and x1 == own1:
+                continue
+            d0 = p0 - x0
+            d1 = p1 - x1
+            squared = d0 * d0 + d1 * d1
+            if squared < bound and squared < other:
+                other = squared
+    if other == np.inf:
+        return 0
+    d0 = p0 - own0
+    d1 = p1 - own1
+    squared = d0 * d0 + d1 * d1
+    if squared < other:
+        return 0
+    return -1 if squared == other else 1
+
+
+@njit(cache=True, nogil=True)
+def within_evidence(bases, selves, points, grid, pixels, at, q, matrix, tol, least, shifts,
+                    scales, window, origin, low, high):
     """``rings.ring_evidence`` within one image: of the `bases` that the field about `q`
     (M = `matrix`) moves by at least `least`, how many have their nearest dot below
     `tol` of their prediction moved by each of `shifts` (the field's own first, at
     (0, 0)) and of their displacement scaled by each of `scales` another than
     themselves (``points[selves[i]]``), searched on the dots' `grid`
-    (:func:`_paired_within`); the bases so moved; and the density sums of
+    (:func:`_paired_within`), or looked up in their `pixels` from `at` when they lie on
+    whole pixels (:func:`_paired_on_pixels`; `pixels` empty else); the bases so moved;
+    and the density sums of
     :func:`field_evidence` at their predictions. No counts (empty) where a base's own
     dot ties with the nearest other."""
     n = bases.shape[0]
@@ -714,7 +755,10 @@ def within_evidence(bases, selves, points, grid, q, matrix, tol, least, shifts, 
             else:
                 i, scale = keep[t], scales[k - fields]
                 p0, p1 = bases[i, 0] + scale * moves[t, 0], bases[i, 1] + scale * moves[t, 1]
-            paired = _paired_within(points, grid, p0, p1, selves[keep[t]], tol)
+            if pixels.shape[0]:
+                paired = _paired_on_pixels(points, pixels, at, p0, p1, selves[keep[t]], tol)
+            else:
+                paired = _paired_within(points, grid, p0, p1, selves[keep[t]], tol)
             if paired < 0:
                 return np.zeros(0, dtype=np.int64), m, sums
             counts[k] += paired

@@ -213,6 +213,27 @@ class DotPairing:
         return low, shape, starts, order
 
     @cached_property
+    def pixels(self):
+        """The partners on distinct whole pixels as a bool image, and the ``(row, col)``
+        of its ``[0, 0]``; an empty image when they are not (or span more than
+        :data:`GRID_MOST` pixels)."""
+        none = np.zeros((0, 0), dtype=bool), np.zeros(2)
+        if not len(self.partners):
+            return none
+        low, high = self.extent
+        shape = high - low + 1
+        if np.prod(shape) > GRID_MOST:
+            return none
+        cells = (self.partners - low).astype(np.int64)
+        if not np.array_equal(cells, self.partners - low):
+            return none
+        pixels = np.zeros(tuple(shape.astype(np.int64)), dtype=bool)
+        pixels[cells[:, 0], cells[:, 1]] = True
+        if np.count_nonzero(pixels) != len(cells):  # two on one pixel
+            return none
+        return pixels, low.astype(np.float64)
+
+    @cached_property
     def on_grid(self) -> bool:
         """Whether :meth:`find` searches the :attr:`grid` (partners over an extent of at
         most :data:`GRID_MOST` cells)."""
@@ -249,7 +270,7 @@ class DotPairing:
 
 
 #: The properties of a :class:`DotPairing` that depend on its partners (and tree) alone.
-_OF_PARTNERS = ("search_tree", "extent", "grid", "on_grid", "window_counts")
+_OF_PARTNERS = ("search_tree", "extent", "grid", "pixels", "on_grid", "window_counts")
 
 #: Side (px) of the cells of :attr:`DotPairing.grid`, and their most: beyond, the tree.
 GRID_CELL, GRID_MOST = 2.0, 2**22
@@ -449,7 +470,8 @@ def _evidence_within(pairing: DotPairing, center, matrix, tol: float, shifts):
     window, origin = pairing.window_counts
     counts, moved, sums = kernels(__package__).within_evidence(
         pairing.bases, pairing.base_index.astype(np.int64), pairing.partners,
-        _grid_or_none(pairing), np.asarray(center, dtype=np.float64), matrix, float(tol),
+        _grid_or_none(pairing), *pairing.pixels, np.asarray(center, dtype=np.float64), matrix,
+        float(tol),
         MIN_DISPLACEMENT, np.vstack([np.zeros((1, 2)), shifts]),
         np.asarray(NULL_SCALES, dtype=np.float64), window, origin.astype(np.float64),
         *pairing.extent)
