@@ -204,6 +204,7 @@ def within(points, every, grid, monkeypatch):
     monkeypatch.setattr(rings, "GRID_MOST", 2**22 if grid else 10)
     pairing = DotPairing.within(points, cKDTree(points), np.arange(0, len(points), every))
     assert pairing.on_grid == grid
+    pairing.pixels  # (cached) with this GRID_MOST
     return pairing
 
 
@@ -255,12 +256,16 @@ def test_within_one_image_the_compiled_fits_equal_the_tree_fits_bit_for_bit(reac
                        for a, b in zip(compiled, searched, strict=True))
 
 
+@pytest.mark.parametrize("offset", [0.0, 0.25])
 @pytest.mark.parametrize("angle", [3.0, -7.0])
-def test_within_one_image_the_compiled_evidence_equals_the_tree_evidence(angle, monkeypatch):
+def test_within_one_image_the_compiled_evidence_equals_the_tree_evidence(angle, offset,
+                                                                         monkeypatch):
+    # Dots on whole pixels are looked up in their image, others on the grid of cells.
     rng = np.random.default_rng(int(angle) + 50)
-    center = (50.0, 61.5)
-    points = moire_dots(120, angle, center, 9)
+    center = (50.0 + offset, 61.5 + offset)
+    points = moire_dots(120, angle, center, 9) + offset
     fast, tree = (within(points, 3, grid, monkeypatch) for grid in (True, False))
+    assert (fast.pixels[0].size > 0) == (offset == 0.0)
     for matrix in (rotation_matrix(angle) - np.eye(2), rotation_matrix(angle / 2) - np.eye(2)):
         for q in [np.array(center), *rng.uniform(-20, 140, (15, 2)),
                   *np.round(rng.uniform(0, 120, (5, 2)))]:

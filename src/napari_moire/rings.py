@@ -225,7 +225,7 @@ class DotPairing:
         if np.prod(shape) > GRID_MOST:
             return none
         cells = (self.partners - low).astype(np.int64)
-        if not np.array_equal(cells, self.partners - low):
+        if np.any(low % 1) or not np.array_equal(cells, self.partners - low):
             return none
         pixels = np.zeros(tuple(shape.astype(np.int64)), dtype=bool)
         pixels[cells[:, 0], cells[:, 1]] = True
