@@ -232,16 +232,19 @@ def test_within_one_image_the_grid_finds_what_the_tree_finds(step, monkeypatch):
         np.testing.assert_array_equal(partner[ok], want[ok])
 
 
+@pytest.mark.parametrize("offset", [0.0, 0.25])
 @pytest.mark.parametrize("reach", [np.inf, 12.0])
-def test_within_one_image_the_compiled_fits_equal_the_tree_fits_bit_for_bit(reach,
+def test_within_one_image_the_compiled_fits_equal_the_tree_fits_bit_for_bit(reach, offset,
                                                                             monkeypatch):
     # Whole and half-pixel starts put the predictions of whole-pixel dots at exactly one
-    # distance from two dots (the tree decides), others at none.
+    # distance from two dots (the tree decides), others at none. Dots on whole pixels
+    # are looked up in their image, others (offset) on the grid of cells.
     rng = np.random.default_rng(5)
     for n, angle in ((64, 5.0), (128, -8.0)):
-        center = (n / 2 - 0.5, n / 2 + 3.0)
-        points = moire_dots(n, angle, center, n)
+        center = (n / 2 - 0.5 + offset, n / 2 + 3.0 + offset)
+        points = moire_dots(n, angle, center, n) + offset
         fast, tree = (within(points, 1, grid, monkeypatch) for grid in (True, False))
+        assert (fast.pixels[0].size > 0) == (offset == 0.0)
         matrix = rotation_matrix(angle) - np.eye(2)
         starts = [np.array(center) + extra for extra in
                   [*rng.integers(-4, 5, (6, 2)), *(rng.integers(-4, 5, (6, 2)) + 0.5),

@@ -361,9 +361,9 @@ def _disparity_stencil(q0, q1, center, inverse, tol):
 
 
 @njit(cache=True, nogil=True)
-def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, grid, rotation,
-                  center, inverse, starts, inliers, matrix, matrix_inverse, radii, tols, first,
-                  answers, given):
+def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, grid, pixels,
+                  pixel_at, rotation, center, inverse, starts, inliers, matrix, matrix_inverse,
+                  radii, tols, first, answers, given):
     """The fixed points fitted from each of `starts` for the known M = `matrix` (the
     iterations of ``rings._fit_fields``, one per entry of `radii` and `tols`), each
     base's partner the nearest on the partners' `grid` (``(low, shape, starts, order,
@@ -373,7 +373,9 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
     `rotation` about `center`; A⁻¹ = `inverse`), ties broken on the grid (by the tree
     without one: ``starts`` empty). Within one image, ``selves[i]`` is base i's own
     index among the partners: a base whose nearest partner is itself has none
-    (``selves`` empty for dots known apart).
+    (``selves`` empty for dots known apart). Partners on whole pixels (within one
+    image) are sought in their bool image `pixels` from `pixel_at` instead of the grid
+    (:func:`_nearest_on_pixels`; `pixels` empty else).
 
     Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before), where the
     partners of its bases with two at exactly one distance are ``answers[given[j, 0]:
@@ -442,21 +444,31 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
                     held, tied = _first_held(flat_image, rows, cols, cells[near[t], 0],
                                              cells[near[t], 1], stencil, group)
                 if tied:
-                    k, even = -1, True  # without a grid, the tree decides
-                    if grid_starts.shape[0]:
+                    k, even, on_pixel = -1, True, False  # without a grid, the tree decides
+                    if pixels.shape[0]:
+                        on_pixel, even, p0, p1 = _nearest_on_pixels(
+                            pixels, pixel_at, predicted[t, 0], predicted[t, 1], tol)
+                        k = 0 if on_pixel else -1
+                    elif grid_starts.shape[0]:
                         k, even = _nearest_one(sorted_partners, grid_starts, grid_order, low,
                                                shape, size, predicted[t, 0], predicted[t, 1], tol)
                     if even:
+                        on_pixel = False
                         if answered < given[j, 1]:
                             k = answers[answered]
                             answered += 1
                         else:
                             state[j], undecided[j] = 2, it
                             ties[j, near[t]] = True
-                    if k >= 0 and selves.shape[0] and k == selves[near[t]]:
-                        k = -1
-                    if k >= 0:
-                        p0, p1 = partners[k, 0], partners[k, 1]
+                    if on_pixel:  # the base's own dot is the one at its pixel
+                        if selves.shape[0] and p0 == partners[selves[near[t]], 0] and \
+                                p1 == partners[selves[near[t]], 1]:
+                            k = -1
+                    else:
+                        if k >= 0 and selves.shape[0] and k == selves[near[t]]:
+                            k = -1
+                        if k >= 0:
+                            p0, p1 = partners[k, 0], partners[k, 1]
                 elif held >= 0:  # the partner's rotated position, as known_apart computes it
                     x0 = held // cols + origin[0] - center[0]
                     x1 = held % cols + origin[1] - center[1]
@@ -714,6 +726,36 @@ def _paired_on_pixels(points, pixels, at, p0, p1, own, tol):
     if squared < other:
         return 0
     return -1 if squared == other else 1
+
+
+@njit(cache=True, nogil=True)
+def _nearest_on_pixels(pixels, at, p0, p1, tol):
+    """:func:`_nearest_one` for points on distinct whole pixels, looked up in the bool
+    image `pixels` from ``(row, col)`` `at` (as :func:`_paired_on_pixels`): whether
+    one lies below `tol`, whether another ties with the nearest, and its coordinates."""
+    found, even, x0, x1 = False, False, 0.0, 0.0
+    if not (np.isfinite(p0) and np.isfinite(p1)):
+        return found, even, x0, x1
+    bound = tol**2
+    reach = np.ceil(tol)
+    r_lo = max(np.floor(p0) - reach + 1.0 - at[0], 0.0)
+    r_hi = min(np.floor(p0) + reach - at[0], pixels.shape[0] - 1.0)
+    c_lo = max(np.floor(p1) - reach + 1.0 - at[1], 0.0)
+    c_hi = min(np.floor(p1) + reach - at[1], pixels.shape[1] - 1.0)
+    best = np.inf
+    for r in range(int(r_lo), int(r_hi) + 1):
+        for c in range(int(c_lo), int(c_hi) + 1):
+            if not pixels[r, c]:
+                continue
+            d0 = p0 - (r + at[0])
+            d1 = p1 - (c + at[1])
+            squared = d0 * d0 + d1 * d1
+            if squared < bound:
+                if squared < best:
+                    best, found, even, x0, x1 = squared, True, False, r + at[0], c + at[1]
+                elif squared == best:
+                    even = True
+    return found, even, x0, x1
 
 
 @njit(cache=True, nogil=True)

@@ -780,8 +780,10 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
         rotation = (np.eye(2), np.zeros(2), np.eye(2))
     selves = np.zeros(0, dtype=np.int64) if pairing.base_index is None else \
         pairing.base_index.astype(np.int64)
+    pixels = pairing.pixels if pairing.base_index is not None and pairing.on_grid else \
+        (np.zeros((0, 0), dtype=bool), np.zeros(2))
     fixed = (on_lattice, *where, pairing.bases, pairing.partners, selves,
-             _grid_or_none(pairing), *rotation)
+             _grid_or_none(pairing), *pixels, *rotation)
     inverse = np.linalg.inv(matrix)
     points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
     inliers = np.zeros(len(points), dtype=np.int64)
