@@ -204,7 +204,7 @@ def within(points, every, grid, monkeypatch):
     monkeypatch.setattr(rings, "GRID_MOST", 2**22 if grid else 10)
     pairing = DotPairing.within(points, cKDTree(points), np.arange(0, len(points), every))
     assert pairing.on_grid == grid
-    pairing.pixels  # (cached) with this GRID_MOST
+    assert pairing.pixels is not None  # built (and cached) with this GRID_MOST
     return pairing
 
 

@@ -465,14 +465,14 @@ def _count_partners(pairing: DotPairing, probes: np.ndarray, tol: float) -> np.n
 
 def _evidence_within(pairing: DotPairing, center, matrix, tol: float, shifts):
     """:func:`ring_evidence` within one image by the compiled loop ``within_evidence``
-    on the dots' grid: the same counts and densities; None where a base's own dot
+    on the dots' grid (or their pixels): the same counts and densities; None where a base's own dot
     ties with its nearest other (the k-d tree decides)."""
     window, origin = pairing.window_counts
     counts, moved, sums = kernels(__package__).within_evidence(
         pairing.bases, pairing.base_index.astype(np.int64), pairing.partners,
-        _grid_or_none(pairing), *pairing.pixels, np.asarray(center, dtype=np.float64), matrix,
-        float(tol),
-        MIN_DISPLACEMENT, np.vstack([np.zeros((1, 2)), shifts]),
+        _grid_or_none(pairing, pairing.pixels), *pairing.pixels,
+        np.asarray(center, dtype=np.float64), matrix, float(tol), MIN_DISPLACEMENT,
+        np.vstack([np.zeros((1, 2)), shifts]),
         np.asarray(NULL_SCALES, dtype=np.float64), window, origin.astype(np.float64),
         *pairing.extent)
     if moved == 0:
@@ -538,10 +538,11 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     return (m, dist, group) if len(m) else None
 
 
-def _grid_or_none(pairing: DotPairing) -> tuple:
+def _grid_or_none(pairing: DotPairing, pixels=None) -> tuple:
     """The partners' :attr:`~DotPairing.grid` and its cell size for the compiled loops,
-    or an empty one (no cells) when :meth:`DotPairing.find` does not search it."""
-    if pairing.on_grid:
+    or an empty one (no cells) when :meth:`DotPairing.find` does not search it or the
+    loops look the partners up in their `pixels` image instead (not built then)."""
+    if pairing.on_grid and (pixels is None or not pixels[0].size):
         return (*pairing.grid, GRID_CELL)
     return (np.zeros(2), np.ones(2, dtype=np.int64), np.zeros(0, dtype=np.int32),
             np.zeros(0, dtype=np.int64), GRID_CELL)
@@ -783,7 +784,7 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     pixels = pairing.pixels if pairing.base_index is not None and pairing.on_grid else \
         (np.zeros((0, 0), dtype=bool), np.zeros(2))
     fixed = (on_lattice, *where, pairing.bases, pairing.partners, selves,
-             _grid_or_none(pairing), *pixels, *rotation)
+             _grid_or_none(pairing, pixels), *pixels, *rotation)
     inverse = np.linalg.inv(matrix)
     points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
     inliers = np.zeros(len(points), dtype=np.int64)
