@@ -361,9 +361,9 @@ def _disparity_stencil(q0, q1, center, inverse, tol):
 
 
 @njit(cache=True, nogil=True)
-def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, grid, rotation,
-                  center, inverse, starts, inliers, matrix, matrix_inverse, radii, tols, first,
-                  answers, given):
+def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, grid, pixels,
+                  pixel_at, rotation, center, inverse, starts, inliers, matrix, matrix_inverse,
+                  radii, tols, first, answers, given):
     """The fixed points fitted from each of `starts` for the known M = `matrix` (the
     iterations of ``rings._fit_fields``, one per entry of `radii` and `tols`), each
     base's partner the nearest on the partners' `grid` (``(low, shape, starts, order,
@@ -373,7 +373,9 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
     `rotation` about `center`; A⁻¹ = `inverse`), ties broken on the grid (by the tree
     without one: ``starts`` empty). Within one image, ``selves[i]`` is base i's own
     index among the partners: a base whose nearest partner is itself has none
-    (``selves`` empty for dots known apart).
+    (``selves`` empty for dots known apart). Partners on whole pixels (within one
+    image) are sought in their bool image `pixels` from `pixel_at` instead of the grid
+    (:func:`_nearest_on_pixels`; `pixels` empty else).
 
     Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before), where the
     partners of its bases with two at exactly one distance are ``answers[given[j, 0]:
@@ -442,21 +444,31 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
                     held, tied = _first_held(flat_image, rows, cols, cells[near[t], 0],
                                              cells[near[t], 1], stencil, group)
                 if tied:
-                    k, even = -1, True  # without a grid, the tree decides
-                    if grid_starts.shape[0]:
+                    k, even, on_pixel = -1, True, False  # without a grid, the tree decides
+                    if pixels.shape[0]:
+                        on_pixel, even, p0, p1 = _nearest_on_pixels(
+                            pixels, pixel_at, predicted[t, 0], predicted[t, 1], tol)
+                        k = 0 if on_pixel else -1
+                    elif grid_starts.shape[0]:
                         k, even = _nearest_one(sorted_partners, grid_starts, grid_order, low,
                                                shape, size, predicted[t, 0], predicted[t, 1], tol)
                     if even:
+                        on_pixel = False
                         if answered < given[j, 1]:
                             k = answers[answered]
                             answered += 1
                         else:
                             state[j], undecided[j] = 2, it
                             ties[j, near[t]] = True
-                    if k >= 0 and selves.shape[0] and k == selves[near[t]]:
-                        k = -1
-                    if k >= 0:
-                        p0, p1 = partners[k, 0], partners[k, 1]
+                    if on_pixel:  # the base's own dot is the one at its pixel
+                        if selves.shape[0] and p0 == partners[selves[near[t]], 0] and \
+                                p1 == partners[selves[near[t]], 1]:
+                            k = -1
+                    else:
+                        if k >= 0 and selves.shape[0] and k == selves[near[t]]:
+                            k = -1
+                        if k >= 0:
+                            p0, p1 = partners[k, 0], partners[k, 1]
                 elif held >= 0:  # the partner's rotated position, as known_apart computes it
                     x0 = held // cols + origin[0] - center[0]
                     x1 = held % cols + origin[1] - center[1]
@@ -678,14 +690,85 @@ def _paired_within(points, grid, p0, p1, own, tol):
 
 
 @njit(cache=True, nogil=True)
-def within_evidence(bases, selves, points, grid, q, matrix, tol, least, shifts, scales, window,
-                    origin, low, high):
+def _paired_on_pixels(points, pixels, at, p0, p1, own, tol):
+    """:func:`_paired_within` for `points` on distinct whole pixels, looked up in the
+    bool image `pixels` from ``(row, col)`` `at`: a point within `tol` of p lies
+    within ``ceil(tol)`` whole pixels of ``floor(p)``, and a pixel's point is the one
+    at its coordinates (the squared distances decide as there)."""
+    if not (np.isfinite(p0) and np.isfinite(p1)):
+        return 0
+    bound = tol**2
+    reach = np.ceil(tol)
+    # Clipped in floats first: a far probe's pixels may not fit an integer.
+    r_lo = max(np.floor(p0) - reach + 1.0 - at[0], 0.0)
+    r_hi = min(np.floor(p0) + reach - at[0], pixels.shape[0] - 1.0)
+    c_lo = max(np.floor(p1) - reach + 1.0 - at[1], 0.0)
+    c_hi = min(np.floor(p1) + reach - at[1], pixels.shape[1] - 1.0)
+    own0, own1 = points[own, 0], points[own, 1]
+    other = np.inf
+    for r in range(int(r_lo), int(r_hi) + 1):
+        for c in range(int(c_lo), int(c_hi) + 1):
+            if not pixels[r, c]:
+                continue
+            x0, x1 = r + at[0], c + at[1]
+            if x0 == own0 and x1 == own1:
+                continue
+            d0 = p0 - x0
+            d1 = p1 - x1
+            squared = d0 * d0 + d1 * d1
+            if squared < bound and squared < other:
+                other = squared
+    if other == np.inf:
+        return 0
+    d0 = p0 - own0
+    d1 = p1 - own1
+    squared = d0 * d0 + d1 * d1
+    if squared < other:
+        return 0
+    return -1 if squared == other else 1
+
+
+@njit(cache=True, nogil=True)
+def _nearest_on_pixels(pixels, at, p0, p1, tol):
+    """:func:`_nearest_one` for points on distinct whole pixels, looked up in the bool
+    image `pixels` from ``(row, col)`` `at` (as :func:`_paired_on_pixels`): whether
+    one lies below `tol`, whether another ties with the nearest, and its coordinates."""
+    found, even, x0, x1 = False, False, 0.0, 0.0
+    if not (np.isfinite(p0) and np.isfinite(p1)):
+        return found, even, x0, x1
+    bound = tol**2
+    reach = np.ceil(tol)
+    r_lo = max(np.floor(p0) - reach + 1.0 - at[0], 0.0)
+    r_hi = min(np.floor(p0) + reach - at[0], pixels.shape[0] - 1.0)
+    c_lo = max(np.floor(p1) - reach + 1.0 - at[1], 0.0)
+    c_hi = min(np.floor(p1) + reach - at[1], pixels.shape[1] - 1.0)
+    best = np.inf
+    for r in range(int(r_lo), int(r_hi) + 1):
+        for c in range(int(c_lo), int(c_hi) + 1):
+            if not pixels[r, c]:
+                continue
+            d0 = p0 - (r + at[0])
+            d1 = p1 - (c + at[1])
+            squared = d0 * d0 + d1 * d1
+            if squared < bound:
+                if squared < best:
+                    best, found, even, x0, x1 = squared, True, False, r + at[0], c + at[1]
+                elif squared == best:
+                    even = True
+    return found, even, x0, x1
+
+
+@njit(cache=True, nogil=True)
+def within_evidence(bases, selves, points, grid, pixels, at, q, matrix, tol, least, shifts,
+                    scales, window, origin, low, high):
     """``rings.ring_evidence`` within one image: of the `bases` that the field about `q`
     (M = `matrix`) moves by at least `least`, how many have their nearest dot below
     `tol` of their prediction moved by each of `shifts` (the field's own first, at
     (0, 0)) and of their displacement scaled by each of `scales` another than
     themselves (``points[selves[i]]``), searched on the dots' `grid`
-    (:func:`_paired_within`); the bases so moved; and the density sums of
+    (:func:`_paired_within`), or looked up in their `pixels` from `at` when they lie on
+    whole pixels (:func:`_paired_on_pixels`; `pixels` empty else); the bases so moved;
+    and the density sums of
     :func:`field_evidence` at their predictions. No counts (empty) where a base's own
     dot ties with the nearest other."""
     n = bases.shape[0]
@@ -714,7 +797,10 @@ def within_evidence(bases, selves, points, grid, q, matrix, tol, least, shifts, 
             else:
                 i, scale = keep[t], scales[k - fields]
                 p0, p1 = bases[i, 0] + scale * moves[t, 0], bases[i, 1] + scale * moves[t, 1]
-            paired = _paired_within(points, grid, p0, p1, selves[keep[t]], tol)
+            if pixels.shape[0]:
+                paired = _paired_on_pixels(points, pixels, at, p0, p1, selves[keep[t]], tol)
+            else:
+                paired = _paired_within(points, grid, p0, p1, selves[keep[t]], tol)
             if paired < 0:
                 return np.zeros(0, dtype=np.int64), m, sums
             counts[k] += paired
@@ -793,3 +879,49 @@ def normal_samples(pos, nrm, h, w, half, batch):
                 if 0 <= r < h and 0 <= c < w:
                     acc[int(r) * w + int(c)] += 1.0
     return acc
+
+
+@njit(cache=True, nogil=True)
+def window_peaks(raw, weights, outside):
+    """The peak of each window's offset histogram in ``hough.local_lines``: `raw`
+    ``(windows, side, side)`` pair counts, each with its point reflection added (o
+    and −o alike), blurred along both offset axes by the 3-tap `weights` as
+    ``scipy.ndimage.gaussian_filter(..., mode="constant")`` rounds it (the centre
+    tap times the cell, plus the outer tap times the sum of its neighbours), cells
+    `outside` the lengths zeroed; the first greatest cell ``(row, col)`` of each window
+    and, of the counts in the 3 × 3 cells around it, their sum and their sums
+    weighted by the row and column offset (−1, 0, 1)."""
+    n_win, side = raw.shape[0], raw.shape[1]
+    centre, outer = weights[1], weights[0]
+    peak_r = np.zeros(n_win, dtype=np.int64)
+    peak_c = np.zeros(n_win, dtype=np.int64)
+    totals = np.zeros((n_win, 3))
+    counts = np.empty((side, side))
+    across = np.empty((side, side))
+    for w in range(n_win):
+        for i in range(side):
+            for j in range(side):
+                counts[i, j] = float(raw[w, i, j]) + float(raw[w, side - 1 - i, side - 1 - j])
+        for i in range(side):
+            for j in range(side):
+                before = counts[i - 1, j] if i > 0 else 0.0
+                after = counts[i + 1, j] if i + 1 < side else 0.0
+                across[i, j] = counts[i, j] * centre + (before + after) * outer
+        best, at = -np.inf, 0
+        for i in range(side):
+            for j in range(side):
+                before = across[i, j - 1] if j > 0 else 0.0
+                after = across[i, j + 1] if j + 1 < side else 0.0
+                value = 0.0 if outside[i, j] else across[i, j] * centre + (before + after) * outer
+                if value > best:
+                    best, at = value, i * side + j
+        r, c = at // side, at % side
+        peak_r[w], peak_c[w] = r, c
+        for dr in range(-1, 2):
+            for dc in range(-1, 2):
+                if 0 <= r + dr < side and 0 <= c + dc < side:
+                    value = counts[r + dr, c + dc]
+                    totals[w, 0] += value
+                    totals[w, 1] += value * dr
+                    totals[w, 2] += value * dc
+    return peak_r, peak_c, totals

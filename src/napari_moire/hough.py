@@ -71,7 +71,7 @@ from .rings import (
     every_nth,
     fit_rotation_field,
     has_partner,
-    quick_fit,
+    quick_fits,
 )
 from .superimpose import Moire
 
@@ -497,38 +497,19 @@ def local_lines(
                                  tree, explained)
     if not raw.any():  # no pairs
         return _empty_lines()
-    raw = raw.reshape(n_win, side, side).astype(np.float64)
-    raw += raw[:, ::-1, ::-1]  # a pair has no first dot: count o and -o alike
-    smooth = ndimage.gaussian_filter(raw, (0, PEAK_SIGMA, PEAK_SIGMA), mode="constant",
-                                     truncate=2.0)
     rr, cc = np.mgrid[-d : d + 1, -d : d + 1]
     length = np.hypot(rr, cc)
-    smooth[:, (length < min_displacement) | (length > max_displacement)] = 0.0
-    best = smooth.reshape(n_win, -1).argmax(axis=1)
-    peak_r, peak_c = best // side, best % side
-
-    # Sub-pixel offset: centroid of the raw counts in the 3x3 cells around the peak.
-    dr, dc = (a.ravel() for a in np.mgrid[-1:2, -1:2])
-    nr, nc = peak_r[:, None] + dr, peak_c[:, None] + dc
-    inside = (nr >= 0) & (nr < side) & (nc >= 0) & (nc < side)
-    flat = raw.reshape(n_win, -1)
-    block = np.where(
-        inside,
-        np.take_along_axis(flat, np.clip(nr, 0, side - 1) * side + np.clip(nc, 0, side - 1), 1),
-        0.0,
-    )
-    counts = block.sum(axis=1)
+    # One compiled pass per window: o and -o alike, the blur, the peak, its 3x3 counts.
+    peak_r, peak_c, totals = kernels(__package__).window_peaks(
+        raw.reshape(n_win, side, side), _peak_weights(),
+        (length < min_displacement) | (length > max_displacement))
+    counts = totals[:, 0]
     keep = counts >= min_count
     if not keep.any():
         return _empty_lines()
-    block, counts = block[keep], counts[keep]
-    displacements = np.stack(
-        [
-            peak_r[keep] - d + (block * dr).sum(axis=1) / counts,
-            peak_c[keep] - d + (block * dc).sum(axis=1) / counts,
-        ],
-        axis=1,
-    )
+    totals, counts = totals[keep], counts[keep]
+    displacements = np.stack([peak_r[keep] - d + totals[:, 1] / counts,
+                              peak_c[keep] - d + totals[:, 2] / counts], axis=1)
     index = np.flatnonzero(keep)
     top = np.stack([index // n_wc, index % n_wc], axis=1) * window
     bottom = np.minimum(top + window, np.asarray(shape[:2]))
@@ -537,6 +518,14 @@ def local_lines(
     theta = np.round(np.arctan2(displacements[:, 0], displacements[:, 1]) / step) * step
     directions = np.stack([np.sin(theta), np.cos(theta)], axis=1)
     return LocalLines(positions, displacements, directions, np.rint(counts / 2).astype(np.int64))
+
+
+def _peak_weights() -> np.ndarray:
+    """The kernel of ``ndimage.gaussian_filter(sigma=PEAK_SIGMA, truncate=2.0)`` (3 taps:
+    its radius is ``int(2 PEAK_SIGMA + 0.5)``), computed as scipy computes it."""
+    x = np.arange(-1, 2)
+    phi = np.exp(-0.5 / (PEAK_SIGMA * PEAK_SIGMA) * x**2)
+    return phi / phi.sum()
 
 
 def _pixel_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d):
@@ -931,11 +920,17 @@ def _tukey(residual: np.ndarray, scale: float) -> np.ndarray:
     return (1.0 - u**2) ** 2
 
 
-def _intersect_normals(lines: LocalLines, q: np.ndarray, radius: float):
-    """Robust least-squares point nearest to the normals passing within `radius` of q."""
+def _tangents(lines: LocalLines) -> np.ndarray:
+    """The unit tangents of the lines (their displacements normalised)."""
+    return lines.displacements / np.linalg.norm(lines.displacements, axis=1, keepdims=True)
+
+
+def _intersect_normals(lines: LocalLines, q: np.ndarray, radius: float, tangents=None):
+    """Robust least-squares point nearest to the normals passing within `radius` of q;
+    `tangents`: :func:`_tangents` of the lines, when the caller has them."""
     if not len(lines):
         return q, np.zeros(0, dtype=bool)
-    tangents = lines.displacements / np.linalg.norm(lines.displacements, axis=1, keepdims=True)
+    tangents = _tangents(lines) if tangents is None else tangents
     near = np.zeros(len(lines), dtype=bool)
     for _ in range(5):
         dist = np.abs(np.sum(tangents * (q - lines.positions), axis=1))
@@ -983,32 +978,38 @@ def _start_rotations(lines: LocalLines, q0: np.ndarray, near: np.ndarray, angle)
     return [rotation_matrix(np.rad2deg(sense * theta)) - np.eye(2) for sense in (1.0, -1.0)], True
 
 
-def _screen(points, tree, votes: _Votes, params: DetectionParams, bases: np.ndarray,
-            search: bool = False):
-    """Quick fits from every peak on a few thousand of the `bases`; the best supported.
+def _screen(screen: DotPairing, votes: _Votes, params: DetectionParams, search: bool = False):
+    """Quick fits from every peak on the `screen` pairing (a few thousand of the dots as
+    bases); the best supported.
 
     With `search`, the strongest peaks also start fits along their normals
     (`ALONG_NORMALS`).
     Returns ``(index of the peak, fit or None)``.
     """
     p = params
-    screen = DotPairing.within(points, tree, bases[every_nth(len(bases), SCREEN_BASES)])
-    best = None
+    tangents = _tangents(votes.lines)
+    plans, starts, matrices = [], [], []  # (peak, the point its fit must stay near)
     for k, peak in enumerate(votes.peaks):
-        q0, near = _intersect_normals(votes.lines, peak, p.smoothing / 2.0)
+        q0, near = _intersect_normals(votes.lines, peak, p.smoothing / 2.0, tangents)
         if np.hypot(*(q0 - peak)) > p.smoothing:
             q0 = peak
-        starts = [(q0, peak)]  # (start, the point the fit must stay near)
+        tried = [(q0, peak)]  # (start, anchor)
         if search and p.angle is not None and k < SEARCHED_PEAKS and near.sum() >= 2:
             axis = _along_normals(votes.lines, near)
-            starts += [(peak + t * axis,) * 2 for t in ALONG_NORMALS]
-        fit = None
-        for start, anchor in starts:
-            matrices, fit_matrix = _start_rotations(votes.lines, start, near, p.angle)
-            f = quick_fit(screen, start, matrices, fit_matrix, p.max_displacement)
-            if (f is not None and np.hypot(*(f.center - anchor)) <= 2 * p.smoothing
-                    and (fit is None or f.inliers > fit.inliers)):
-                fit = f
+            tried += [(peak + t * axis,) * 2 for t in ALONG_NORMALS]
+        for start, anchor in tried:
+            plans.append((k, anchor))
+            starts.append(start)
+            matrices.append(_start_rotations(votes.lines, start, near, p.angle)[0])
+    # The quick fits of every start in one pass: each is the one it would be alone.
+    fits = quick_fits(screen, starts, matrices, p.angle is None, p.max_displacement)
+    chosen = [None] * len(votes.peaks)
+    for (k, anchor), f in zip(plans, fits, strict=True):
+        if (f is not None and np.hypot(*(f.center - anchor)) <= 2 * p.smoothing
+                and (chosen[k] is None or f.inliers > chosen[k].inliers)):
+            chosen[k] = f
+    best = None
+    for k, fit in enumerate(chosen):
         key = (0 if fit is None else fit.inliers, votes.scores[k])
         if best is None or key > best[0]:
             best = (key, k, fit)
@@ -1070,12 +1071,14 @@ def _ring_systems(points, tree, shape, first: _Votes, params: DetectionParams):
             if len(votes.peaks) == 0:
                 break
         bases = np.flatnonzero(unexplained)
-        index, quick = _screen(points, tree, votes, p, bases, search=k > 0)
+        screen = DotPairing.within(points, tree, bases[every_nth(len(bases), SCREEN_BASES)])
+        index, quick = _screen(screen, votes, p, search=k > 0)
         if quick is None:
             reason = ("no ring centre: no accumulator peak has dots paired by a rotation about "
                       "it (the crossing lines are chance alignments)")
             break
-        pairing = DotPairing.within(points, tree, bases[every_nth(len(bases), FIT_BASES)])
+        pairing = DotPairing.within(points, tree, bases[every_nth(len(bases), FIT_BASES)],
+                                    like=screen)
         fit = fit_rotation_field(pairing, quick.center, quick.matrix, p.angle is None,
                                  p.max_displacement)
         if fit.inliers == 0:  # the full fit lost its pairs: judge the quick fit's field

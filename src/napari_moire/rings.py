@@ -56,6 +56,7 @@ __all__ = [
     "known_apart",
     "offset_votes",
     "quick_fit",
+    "quick_fits",
     "ring_evidence",
     "rival_peaks",
 ]
@@ -128,9 +129,16 @@ class DotPairing:
     unrotated: tuple | None = None
 
     @classmethod
-    def within(cls, points: np.ndarray, tree: cKDTree | None, query: np.ndarray) -> DotPairing:
-        """Pair the dots of one superimposed image among themselves."""
-        return cls(points[query], points, tree, query, TOLERANCE_WITHIN)
+    def within(cls, points: np.ndarray, tree: cKDTree | None, query: np.ndarray,
+               like: DotPairing | None = None) -> DotPairing:
+        """Pair the dots of one superimposed image among themselves; `like`: a pairing
+        of the same `points` whose partners' grid, extent and counts are reused."""
+        pairing = cls(points[query], points, tree, query, TOLERANCE_WITHIN)
+        if like is not None and like.partners is points and like.tree is tree:
+            for name in _OF_PARTNERS:
+                if name in like.__dict__:  # computed there: the cached_property's value
+                    pairing.__dict__[name] = like.__dict__[name]
+        return pairing
 
     @classmethod
     def between(cls, bases: np.ndarray, partners: np.ndarray, unrotated=None) -> DotPairing:
@@ -205,6 +213,27 @@ class DotPairing:
         return low, shape, starts, order
 
     @cached_property
+    def pixels(self):
+        """The partners on distinct whole pixels as a bool image, and the ``(row, col)``
+        of its ``[0, 0]``; an empty image when they are not (or span more than
+        :data:`GRID_MOST` pixels)."""
+        none = np.zeros((0, 0), dtype=bool), np.zeros(2)
+        if not len(self.partners):
+            return none
+        low, high = self.extent
+        shape = high - low + 1
+        if np.prod(shape) > GRID_MOST:
+            return none
+        cells = (self.partners - low).astype(np.int64)
+        if np.any(low % 1) or not np.array_equal(cells, self.partners - low):
+            return none
+        pixels = np.zeros(tuple(shape.astype(np.int64)), dtype=bool)
+        pixels[cells[:, 0], cells[:, 1]] = True
+        if np.count_nonzero(pixels) != len(cells):  # two on one pixel
+            return none
+        return pixels, low.astype(np.float64)
+
+    @cached_property
     def on_grid(self) -> bool:
         """Whether :meth:`find` searches the :attr:`grid` (partners over an extent of at
         most :data:`GRID_MOST` cells)."""
@@ -239,6 +268,9 @@ class DotPairing:
             ok &= idx != self.base_index[subset]
         return ok, self.partners[np.minimum(idx, len(self.partners) - 1)]
 
+
+#: The properties of a :class:`DotPairing` that depend on its partners (and tree) alone.
+_OF_PARTNERS = ("search_tree", "extent", "grid", "pixels", "on_grid", "window_counts")
 
 #: Side (px) of the cells of :attr:`DotPairing.grid`, and their most: beyond, the tree.
 GRID_CELL, GRID_MOST = 2.0, 2**22
@@ -433,13 +465,14 @@ def _count_partners(pairing: DotPairing, probes: np.ndarray, tol: float) -> np.n
 
 def _evidence_within(pairing: DotPairing, center, matrix, tol: float, shifts):
     """:func:`ring_evidence` within one image by the compiled loop ``within_evidence``
-    on the dots' grid: the same counts and densities; None where a base's own dot
+    on the dots' grid (or their pixels): the same counts and densities; None where a base's own dot
     ties with its nearest other (the k-d tree decides)."""
     window, origin = pairing.window_counts
     counts, moved, sums = kernels(__package__).within_evidence(
         pairing.bases, pairing.base_index.astype(np.int64), pairing.partners,
-        _grid_or_none(pairing), np.asarray(center, dtype=np.float64), matrix, float(tol),
-        MIN_DISPLACEMENT, np.vstack([np.zeros((1, 2)), shifts]),
+        _grid_or_none(pairing, pairing.pixels), *pairing.pixels,
+        np.asarray(center, dtype=np.float64), matrix, float(tol), MIN_DISPLACEMENT,
+        np.vstack([np.zeros((1, 2)), shifts]),
         np.asarray(NULL_SCALES, dtype=np.float64), window, origin.astype(np.float64),
         *pairing.extent)
     if moved == 0:
@@ -505,10 +538,11 @@ def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
     return (m, dist, group) if len(m) else None
 
 
-def _grid_or_none(pairing: DotPairing) -> tuple:
+def _grid_or_none(pairing: DotPairing, pixels=None) -> tuple:
     """The partners' :attr:`~DotPairing.grid` and its cell size for the compiled loops,
-    or an empty one (no cells) when :meth:`DotPairing.find` does not search it."""
-    if pairing.on_grid:
+    or an empty one (no cells) when :meth:`DotPairing.find` does not search it or the
+    loops look the partners up in their `pixels` image instead (not built then)."""
+    if pairing.on_grid and (pixels is None or not pixels[0].size):
         return (*pairing.grid, GRID_CELL)
     return (np.zeros(2), np.ones(2, dtype=np.int64), np.zeros(0, dtype=np.int32),
             np.zeros(0, dtype=np.int64), GRID_CELL)
@@ -747,8 +781,10 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
         rotation = (np.eye(2), np.zeros(2), np.eye(2))
     selves = np.zeros(0, dtype=np.int64) if pairing.base_index is None else \
         pairing.base_index.astype(np.int64)
+    pixels = pairing.pixels if pairing.base_index is not None and pairing.on_grid else \
+        (np.zeros((0, 0), dtype=bool), np.zeros(2))
     fixed = (on_lattice, *where, pairing.bases, pairing.partners, selves,
-             _grid_or_none(pairing), *rotation)
+             _grid_or_none(pairing, pixels), *pixels, *rotation)
     inverse = np.linalg.inv(matrix)
     points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
     inliers = np.zeros(len(points), dtype=np.int64)
@@ -890,11 +926,20 @@ def quick_fit(pairing: DotPairing, start, matrices, fit_matrix: bool,
     RotationFit or None
         None when no start pairs a dot.
     """
-    best = None
-    for m0 in matrices:
-        fit = fit_rotation_field(pairing, start, m0, fit_matrix, reach, 1, False)
-        if fit.inliers and (best is None or fit.inliers > best.inliers):
-            best = fit
+    return quick_fits(pairing, [start], [matrices], fit_matrix, reach)[0]
+
+
+def quick_fits(pairing: DotPairing, starts, matrices, fit_matrix: bool, reach: float) -> list:
+    """:func:`quick_fit` from each of `starts`, with its own start matrices
+    (``matrices[k]`` for ``starts[k]``): the fits of all of them together
+    (:func:`_fit_fields`), each the one it would be alone."""
+    flat = [(k, m0) for k, mats in enumerate(matrices) for m0 in mats]
+    fits = _fit_fields(pairing, [starts[k] for k, _ in flat], [m0 for _, m0 in flat],
+                       fit_matrix, reach, 1) if flat else []
+    best = [None] * len(starts)
+    for (k, _), fit in zip(flat, fits, strict=True):
+        if fit.inliers and (best[k] is None or fit.inliers > best[k].inliers):
+            best[k] = fit
     return best
 
 
