@@ -299,12 +299,12 @@ def test_scales_without_rings_are_left_out_and_the_others_count_by_their_excess(
     unrelated = (np.argwhere(random_dots(left.shape, seed=9)).astype(np.float64), points[1])
     elsewhere = [np.argwhere(im).astype(np.float64) for im in shifted_pair(-4)]
     near = [np.argwhere(im).astype(np.float64) for im in shifted_pair(4)]
-    kept = across_scales(result, [unrelated, elsewhere], 5.0, c, 14)
+    kept = across_scales(result, [unrelated, elsewhere], 5.0, c)
     assert kept.vector.tolist() == result.vector.tolist() and kept.center.tolist() == \
         result.center.tolist()
     assert "averaged over the dots of 1 of 3 scales" in kept.reason
     # a scale whose fit from the answer is accepted counts, by its excess
-    moved = across_scales(result, [near], 5.0, c, 14)
+    moved = across_scales(result, [near], 5.0, c)
     fit = measure_points(*near, 5.0, c, 14, guess=result.vector)
     weights = np.array([result.support - result.chance, fit.support - fit.chance])
     assert fit.found and 3 < moved.disparity < 4
@@ -319,4 +319,4 @@ def test_a_result_not_found_is_not_averaged():
     nothing = measure_disparity(left, random_dots(left.shape, seed=11), angle=5.0)
     points = [np.argwhere(im).astype(np.float64) for im in (left, right)]
     assert not nothing.found
-    assert across_scales(nothing, [points], 5.0, image_center(left.shape), 14) is nothing
+    assert across_scales(nothing, [points], 5.0, image_center(left.shape)) is nothing

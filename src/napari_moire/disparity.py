@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from functools import cache
 
 import numpy as np
 
@@ -25,7 +24,7 @@ from ._validate import (
     image_extent,
     slice_by_slice,
 )
-from .dots import BLOB_SCALES, BLOB_SIGMA, BLOB_SIGMA_COARSE, dot_positions, to_dots
+from .dots import BLOB_SCALES, BLOB_SIGMA, BLOB_SIGMA_COARSE, blob_scales, dot_positions, to_dots
 from .geometry import (
     disparity_from_fixed_point,
     fixed_point_from_disparity,
@@ -47,6 +46,7 @@ from .rings import (
     RingEvidence,
     RotationFit,
     fit_ring_center,
+    fit_rotation_field,
     fit_rotation_fields,
     known_apart,
     offset_votes,
@@ -197,6 +197,14 @@ def _points(image, name: str, density: float, to_dots_options: dict,
     return dot_positions(gray, density=density, **options), gray.shape
 
 
+def _scale_points(image, density: float, to_dots_options: dict, sigmas) -> tuple:
+    """The "blobs" dots of one gray view (checked by :func:`_points` already) at each
+    of `sigmas`, made together (:func:`~napari_moire.dots.blob_scales`)."""
+    return blob_scales(np.asarray(image), sigmas, density,
+                       average=to_dots_options.get("average", 0),
+                       equalize=to_dots_options.get("equalize", False))
+
+
 #: Largest image (pixels) measured at once: about 1 GiB of working memory (the gray
 #: image, its blob response and the dots), which a laptop has to spare.
 MAX_PIXELS = 4096 * 4096
@@ -271,8 +279,22 @@ def _fine_dots_agree(left_points, right_points, coarse: DisparityResult, angle, 
     return evidence.significance >= FINE_AGREEMENT
 
 
+def _refit(left_points, right_points, start, matrix, angle: float, center) -> RotationFit | None:
+    """The ring centre fitted from `start` (M = `matrix`) on one scale's dots, with its
+    evidence; None where the acceptance rule refuses it.
+
+    What :func:`measure_points` decides from a ``guess``, without what only its answer
+    needs (the messages, the result).
+    """
+    if min(len(left_points), len(right_points)) < MIN_EXCESS:
+        return None
+    fit = fit_rotation_field(known_apart(left_points, right_points, angle, center), start,
+                             matrix, False, np.inf)
+    return fit if fit.evidence.accepted else None
+
+
 def across_scales(result: DisparityResult, scale_points, angle: float, center,
-                  max_disparity: int, ping=None) -> DisparityResult:
+                  ping=None) -> DisparityResult:
     """`result` with its disparity averaged over fits on the dots of other scales.
 
     The ring centre is fitted again from `result`'s answer on the left and right dots of
@@ -295,10 +317,10 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
         A found answer, on the dots of one scale (one not found is returned as it is).
     scale_points : sequence of (left_points, right_points)
         The dots of the other scales.
-    angle, center, max_disparity
+    angle, center
         As for :func:`measure_points`.
     ping : callable, optional
-        Called between the fits.
+        Called after each fit.
 
     Returns
     -------
@@ -308,13 +330,17 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
     """
     if not result.found:
         return result
+    ping = _nothing if ping is None else ping
+    center = np.asarray(center, dtype=np.float64)
+    start = fixed_point_from_disparity(result.vector, angle, center)
+    matrix = rotation_matrix(angle) - np.eye(2)
     vectors, weights = [result.vector], [result.support - result.chance]
     for left_points, right_points in scale_points:
-        fit = measure_points(left_points, right_points, angle, center, max_disparity,
-                             guess=result.vector, ping=ping)
-        if fit.found:
-            vectors.append(fit.vector)
-            weights.append(fit.support - fit.chance)
+        fit = _refit(left_points, right_points, start, matrix, angle, center)
+        ping()
+        if fit is not None:
+            vectors.append(disparity_from_fixed_point(fit.center, angle, center))
+            weights.append(fit.evidence.excess)
     vector = np.average(vectors, axis=0, weights=weights)
     return replace(result, disparity=float(vector[1]), vector=vector,
                    center=fixed_point_from_disparity(vector, angle, center),
@@ -608,17 +634,19 @@ def measure_disparity(
 
     # Gray views measured with "blobs" dots get a second chance with coarser ones, and
     # their answer averaged over the blobs of BLOB_SCALES; each scale's dots are made once,
-    # when a measurement first needs them.
+    # when a measurement first needs them, those of the scales needed at once together.
     gray_blobs = (estimator == "pairs" and to_dots_options.get("method", "blobs") == "blobs"
                   and np.asarray(left).dtype != bool and np.asarray(right).dtype != bool)
+    scales = {BLOB_SIGMA: (left_points, right_points)}
 
-    @cache
-    def points_at(sigma):
-        if sigma == BLOB_SIGMA:
-            return left_points, right_points
-        steps.ping()
-        return tuple(_points(view, name, density, to_dots_options, sigma)[0]
-                     for view, name in ((left, "left"), (right, "right")))
+    def points_at(sigmas):
+        missing = [s for s in sigmas if s not in scales]
+        if missing:
+            steps.ping()
+            views = [_scale_points(view, density, to_dots_options, missing)
+                     for view in (left, right)]
+            scales.update(zip(missing, zip(*views, strict=True), strict=True))
+        return [scales[s] for s in sigmas]
 
     def measure(mask=None):
         def inside(points):
@@ -635,7 +663,7 @@ def measure_disparity(
             result = measure_points(lp, rp, angle, c, max_disparity, guess, steps.ping)
         found_at = BLOB_SIGMA
         if gray_blobs and result.reason.startswith("no rings"):
-            coarse_left, coarse_right = points_at(BLOB_SIGMA_COARSE)
+            ((coarse_left, coarse_right),) = points_at([BLOB_SIGMA_COARSE])
             retry = measure_points(inside(coarse_left), inside(coarse_right), angle, c,
                                    max_disparity, guess, steps.ping)
             if retry.found and _fine_dots_agree(lp, rp, retry, angle, c):
@@ -643,8 +671,9 @@ def measure_disparity(
                                  f"{BLOB_SIGMA_COARSE:g} px; the fine ones: {result.reason})")
                 found_at = BLOB_SIGMA_COARSE
         if gray_blobs and result.found:
-            others = [tuple(map(inside, points_at(s))) for s in BLOB_SCALES if s != found_at]
-            result = across_scales(result, others, angle, c, max_disparity, steps.ping)
+            others = [tuple(map(inside, pair))
+                      for pair in points_at([s for s in BLOB_SCALES if s != found_at])]
+            result = across_scales(result, others, angle, c, steps.ping)
         steps.finished()
         return result
 

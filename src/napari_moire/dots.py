@@ -20,8 +20,8 @@ from ._validate import (
     slice_by_slice,
 )
 
-__all__ = ["random_dots", "to_dots", "dot_positions", "enhance", "park_miller_uniform",
-           "park_miller_state", "two_valued_dots"]
+__all__ = ["random_dots", "to_dots", "dot_positions", "blob_scales", "enhance",
+           "park_miller_uniform", "park_miller_state", "two_valued_dots"]
 
 _PM_MODULUS = 2**31 - 1
 _PM_MULTIPLIER = 16807
@@ -294,11 +294,45 @@ def dot_positions(image, method: str = "blobs", density: float = 0.05, *, averag
     if method != "blobs":
         return np.argwhere(to_dots(arr, method, density, average=average, equalize=equalize,
                                    bits=bits)).astype(np.float64)
+    return blob_scales(arr, (sigma,), density, average=average, equalize=equalize)[0]
+
+
+def blob_scales(image, sigmas, density: float = 0.05, *, average: int = 0,
+                equalize: bool = False) -> tuple:
+    """The ``"blobs"`` dots of a gray image at each scale of `sigmas`, the image checked
+    and enhanced once: ``dot_positions(image, density=density, sigma=s, average=average,
+    equalize=equalize)`` for each ``s``, bit for bit.
+
+    Parameters
+    ----------
+    image : array_like, 2-D
+        A gray (or RGB) image.
+    sigmas : sequence of float
+        Scales (px) of the Laplacian of Gaussian, e.g. :data:`BLOB_SCALES`.
+    density, average, equalize : optional
+        As for :func:`dot_positions`.
+
+    Returns
+    -------
+    tuple of ndarray (N, 2) of float64
+        One per scale, in the order of `sigmas`.
+
+    Examples
+    --------
+    >>> from skimage.data import camera
+    >>> gray = camera()[::4, ::4]
+    >>> scales = blob_scales(gray, BLOB_SCALES, density=0.02)
+    >>> [len(points) for points in scales]  # the coarsest has fewer maxima than asked for
+    [328, 328, 328, 328, 235]
+    >>> bool(np.array_equal(scales[2], dot_positions(gray, density=0.02, sigma=BLOB_SCALES[2])))
+    True
+    """
+    sigmas = [check_positive(s, "sigma") for s in sigmas]
     density = check_fraction(density, "density")
-    gray = enhance(arr, average=average, equalize=equalize)
+    gray = enhance(image, average=average, equalize=equalize)
     if np.ptp(gray) == 0 or min(gray.shape) < 3:
-        return np.zeros((0, 2))
-    return _blob_positions(gray, density, sigma)
+        return tuple(np.zeros((0, 2)) for _ in sigmas)
+    return tuple(_blob_positions(gray, density, s) for s in sigmas)
 
 
 @slice_by_slice("image", combine="stack", rgb=True)
