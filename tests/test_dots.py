@@ -9,7 +9,10 @@ from skimage.data import camera
 
 from napari_moire import enhance, random_dots, to_dots
 from napari_moire.dots import (
+    BLOB_SCALES,
     BLOB_SIGMA_COARSE,
+    _negative_log,
+    blob_scales,
     dot_positions,
     park_miller_state,
     park_miller_uniform,
@@ -342,3 +345,48 @@ def test_coarse_blobs_are_fewer_and_sigma_is_checked():
         for image, method in [(gray, "blobs"), (gray, "highpass"), (gray > 0.5, "blobs")]:
             with pytest.raises(ValueError, match="sigma"):
                 dot_positions(image, method=method, sigma=bad)
+
+
+# --- the blob response, and the dots of several scales at once -------------------------
+
+
+def test_the_blob_response_is_ndimage_s_laplacian_of_gaussian_bit_for_bit():
+    # Every size from one pixel (the reflection of a line shorter than the kernel wraps
+    # several times), magnitudes from 1e-3 to 1e3, whole and fractional values.
+    rng = np.random.default_rng(3)
+    for trial in range(60):
+        shape = (int(rng.integers(1, 40)), int(rng.integers(1, 40)))
+        image = rng.normal(size=shape) * 10.0 ** rng.uniform(-3, 3)
+        image = np.round(image) if trial % 3 == 0 else image
+        for sigma in (*BLOB_SCALES, 0.6, 3.5):
+            expected = -ndimage.gaussian_laplace(image, sigma, mode="reflect")
+            assert np.array_equal(_negative_log(image, sigma), expected), (shape, sigma)
+    view = rng.normal(size=(40, 60))[:, ::2]  # not contiguous: the same values
+    assert np.array_equal(_negative_log(view, 1.5), -ndimage.gaussian_laplace(view, 1.5))
+
+
+def test_blob_scales_are_the_dots_of_each_scale_in_the_order_asked(gray):
+    sigmas = BLOB_SCALES[::-1]
+    scales = blob_scales(gray, sigmas, density=0.2)
+    assert len(scales) == len(sigmas)
+    for sigma, points in zip(sigmas, scales, strict=True):
+        assert np.array_equal(points, dot_positions(gray, density=0.2, sigma=sigma))
+        response = -ndimage.gaussian_laplace(gray.astype(np.float64), sigma)
+        cells = np.rint(points).astype(int)
+        assert (response[cells[:, 0], cells[:, 1]] > 0).all()  # on bright blobs of σ
+    assert len(scales[0]) < len(scales[-1])  # coarser scales have fewer maxima
+    # the enhancement is applied once, to every scale
+    smoothed = blob_scales(gray, sigmas[:2], density=0.05, average=3, equalize=True)
+    enhanced = enhance(gray, average=3, equalize=True)
+    for sigma, points in zip(sigmas[:2], smoothed, strict=True):
+        assert np.array_equal(points, dot_positions(enhanced, density=0.05, sigma=sigma))
+        assert not np.array_equal(points, dot_positions(gray, density=0.05, sigma=sigma))
+
+
+def test_blob_scales_of_a_flat_image_are_empty_and_bad_scales_are_refused():
+    flat = blob_scales(np.full((20, 20), 7.0), BLOB_SCALES[:3])
+    assert [points.shape for points in flat] == [(0, 2)] * 3
+    with pytest.raises(ValueError, match="sigma"):
+        blob_scales(np.eye(20), (1.0, 0.0))
+    with pytest.raises(ValueError, match="density"):
+        blob_scales(np.eye(20), (1.0,), density=1.5)

@@ -569,6 +569,68 @@ def offset_counts(bases, partners, reach):
 
 
 @njit(cache=True, nogil=True)
+def _reflected(i, n):
+    """Index `i` of a line of `n` samples extended by reflection (``d c b a | a b c d |
+    d c b a``, ndimage's ``"reflect"``), however far beyond its ends."""
+    i %= 2 * n
+    return 2 * n - 1 - i if i >= n else i
+
+
+@njit(cache=True, nogil=True)
+def _correlate_symmetric(image, weights, axis, out):
+    """``ndimage.correlate1d(image, weights, axis, out, mode="reflect")`` for symmetric
+    `weights` of odd length, bit for bit: each output the centre tap's product, then
+    the sums of the taps' mirrored pairs times their weight added outermost first, as
+    ndimage's loop for symmetric filters adds them (here vectorised across the lines).
+    Along axis 1, `out` may be `image` (each line is copied before it is written)."""
+    rows, cols = image.shape
+    half = weights.shape[0] // 2
+    if axis == 0:
+        for r in range(rows):
+            row, at = out[r], image[r]
+            for c in range(cols):
+                row[c] = at[c] * weights[half]
+            for j in range(half, 0, -1):
+                above, below = image[_reflected(r - j, rows)], image[_reflected(r + j, rows)]
+                w = weights[half - j]
+                for c in range(cols):
+                    row[c] += (above[c] + below[c]) * w
+        return out
+    line = np.empty(cols + 2 * half)
+    for r in range(rows):
+        row, at = out[r], image[r]
+        for c in range(cols):
+            line[c + half] = at[c]
+        for c in range(half):
+            line[c] = at[_reflected(c - half, cols)]
+            line[cols + half + c] = at[_reflected(cols + c, cols)]
+        for c in range(cols):
+            row[c] = line[c + half] * weights[half]
+        for j in range(half, 0, -1):
+            w = weights[half - j]
+            before, after = line[half - j:half - j + cols], line[half + j:half + j + cols]
+            for c in range(cols):
+                row[c] += (before[c] + after[c]) * w
+    return out
+
+
+@njit(cache=True, nogil=True)
+def negative_log(image, smooth, second):
+    """−``ndimage.gaussian_laplace(image, sigma, mode="reflect")`` bit for bit, from the
+    1-D kernels of order 0 (`smooth`) and 2 (`second`) at sigma: its two sums of
+    separable correlations (:func:`_correlate_symmetric`), in its order."""
+    rows, cols = image.shape
+    along = _correlate_symmetric(image, second, 0, np.empty((rows, cols)))
+    _correlate_symmetric(along, smooth, 1, along)
+    across = _correlate_symmetric(image, smooth, 0, np.empty((rows, cols)))
+    _correlate_symmetric(across, second, 1, across)
+    for r in range(rows):
+        for c in range(cols):
+            along[r, c] = -(along[r, c] + across[r, c])
+    return along
+
+
+@njit(cache=True, nogil=True)
 def local_maxima(response):
     """The interior pixels ``(rows, cols)`` of `response`, row-major, that are at least
     their eight neighbours and above 1e-9 of its largest magnitude, and their values."""

@@ -228,14 +228,10 @@ def _gaussian_weights(sigma: float) -> tuple[np.ndarray, np.ndarray]:
 
 def _negative_log(gray: np.ndarray, sigma: float) -> np.ndarray:
     """−``ndimage.gaussian_laplace(gray, sigma, mode="reflect")`` bit for bit, by its own
-    four 1-D correlations with the kernels made once per `sigma`."""
-    smooth, second = _gaussian_weights(sigma)
-    response = ndimage.correlate1d(gray, second, 0, mode="reflect")
-    ndimage.correlate1d(response, smooth, 1, response, mode="reflect")
-    across = ndimage.correlate1d(gray, smooth, 0, mode="reflect")
-    ndimage.correlate1d(across, second, 1, across, mode="reflect")
-    response += across
-    return np.negative(response, out=response)
+    four 1-D correlations with the kernels made once per `sigma`, in one compiled call
+    (four calls of ndimage cost more than their work on a tile)."""
+    return kernels(__package__).negative_log(np.ascontiguousarray(gray, dtype=np.float64),
+                                             *_gaussian_weights(sigma))
 
 
 def _blob_positions(gray: np.ndarray, density: float, sigma: float = BLOB_SIGMA) -> np.ndarray:
