@@ -615,14 +615,15 @@ def _correlate_symmetric(image, weights, axis, out):
 
 
 @njit(cache=True, nogil=True)
-def negative_log(image, smooth, second):
+def negative_log(image, smooth, second, along, across):
     """−``ndimage.gaussian_laplace(image, sigma, mode="reflect")`` bit for bit, from the
     1-D kernels of order 0 (`smooth`) and 2 (`second`) at sigma: its two sums of
-    separable correlations (:func:`_correlate_symmetric`), in its order."""
+    separable correlations (:func:`_correlate_symmetric`), in its order, in `along`
+    (returned) and `across` (arrays of `image`'s shape, written over)."""
     rows, cols = image.shape
-    along = _correlate_symmetric(image, second, 0, np.empty((rows, cols)))
+    _correlate_symmetric(image, second, 0, along)
     _correlate_symmetric(along, smooth, 1, along)
-    across = _correlate_symmetric(image, smooth, 0, np.empty((rows, cols)))
+    _correlate_symmetric(image, smooth, 0, across)
     _correlate_symmetric(across, second, 1, across)
     for r in range(rows):
         for c in range(cols):

@@ -229,9 +229,11 @@ def _gaussian_weights(sigma: float) -> tuple[np.ndarray, np.ndarray]:
 def _negative_log(gray: np.ndarray, sigma: float) -> np.ndarray:
     """−``ndimage.gaussian_laplace(gray, sigma, mode="reflect")`` bit for bit, by its own
     four 1-D correlations with the kernels made once per `sigma`, in one compiled call
-    (four calls of ndimage cost more than their work on a tile)."""
-    return kernels(__package__).negative_log(np.ascontiguousarray(gray, dtype=np.float64),
-                                             *_gaussian_weights(sigma))
+    (four calls of ndimage cost more than their work on a tile) into arrays of numpy's
+    (its memory counted as numpy's)."""
+    gray = np.ascontiguousarray(gray, dtype=np.float64)
+    return kernels(__package__).negative_log(gray, *_gaussian_weights(sigma),
+                                             np.empty(gray.shape), np.empty(gray.shape))
 
 
 def _blob_positions(gray: np.ndarray, density: float, sigma: float = BLOB_SIGMA) -> np.ndarray:
