@@ -8,9 +8,14 @@ from skimage.data import camera
 from skimage.transform import resize
 
 from napari_moire import DisparityResult, depth_from_disparity, measure_disparity, random_dots
-from napari_moire.disparity import across_scales, default_max_disparity, measure_points
+from napari_moire.disparity import _refit, across_scales, default_max_disparity, measure_points
 from napari_moire.dots import BLOB_SCALES, dot_positions
-from napari_moire.geometry import fixed_point_from_disparity, image_center
+from napari_moire.geometry import (
+    disparity_from_fixed_point,
+    fixed_point_from_disparity,
+    image_center,
+    rotation_matrix,
+)
 from napari_moire.synthetic import random_dot_stereo_pair
 
 
@@ -312,6 +317,30 @@ def test_scales_without_rings_are_left_out_and_the_others_count_by_their_excess(
         (weights * [result.disparity, fit.disparity]).sum() / weights.sum(), abs=1e-12)
     assert (moved.found, moved.support, moved.confidence) == (True, result.support,
                                                               result.confidence)
+
+
+def test_the_refit_of_a_scale_decides_and_measures_as_measure_points_from_the_answer(
+        camera_pair):
+    left, right = camera_pair
+    c, reach = image_center(left.shape), default_max_disparity(left.shape, 5.0)
+    answer = measure_points(dot_positions(left), dot_positions(right), 5.0, c, reach)
+    start = fixed_point_from_disparity(answer.vector, 5.0, c)
+    matrix = rotation_matrix(5.0) - np.eye(2)
+    unrelated = dot_positions(np.random.default_rng(4).normal(size=left.shape))
+    cases = [(dot_positions(left, sigma=s), dot_positions(right, sigma=s)) for s in BLOB_SCALES]
+    cases += [(dot_positions(left), unrelated), (dot_positions(left)[:9], dot_positions(right))]
+    decided = []
+    for points in cases:
+        fit = _refit(*points, start, matrix, 5.0, c)
+        expected = measure_points(*points, 5.0, c, reach, guess=answer.vector)
+        decided.append(fit is not None)
+        assert decided[-1] == expected.found
+        if fit is not None:
+            assert disparity_from_fixed_point(fit.center, 5.0, c).tolist() == \
+                expected.vector.tolist()
+            assert fit.evidence.excess == expected.support - expected.chance
+    assert decided[:len(BLOB_SCALES)] == [True] * len(BLOB_SCALES)
+    assert decided[len(BLOB_SCALES):] == [False, False]  # unrelated dots; too few dots
 
 
 def test_a_result_not_found_is_not_averaged():
