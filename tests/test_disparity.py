@@ -8,9 +8,14 @@ from skimage.data import camera
 from skimage.transform import resize
 
 from napari_moire import DisparityResult, depth_from_disparity, measure_disparity, random_dots
-from napari_moire.disparity import across_scales, default_max_disparity, measure_points
+from napari_moire.disparity import _refit, across_scales, default_max_disparity, measure_points
 from napari_moire.dots import BLOB_SCALES, dot_positions
-from napari_moire.geometry import fixed_point_from_disparity, image_center
+from napari_moire.geometry import (
+    disparity_from_fixed_point,
+    fixed_point_from_disparity,
+    image_center,
+    rotation_matrix,
+)
 from napari_moire.synthetic import random_dot_stereo_pair
 
 
@@ -299,12 +304,12 @@ def test_scales_without_rings_are_left_out_and_the_others_count_by_their_excess(
     unrelated = (np.argwhere(random_dots(left.shape, seed=9)).astype(np.float64), points[1])
     elsewhere = [np.argwhere(im).astype(np.float64) for im in shifted_pair(-4)]
     near = [np.argwhere(im).astype(np.float64) for im in shifted_pair(4)]
-    kept = across_scales(result, [unrelated, elsewhere], 5.0, c, 14)
+    kept = across_scales(result, [unrelated, elsewhere], 5.0, c)
     assert kept.vector.tolist() == result.vector.tolist() and kept.center.tolist() == \
         result.center.tolist()
     assert "averaged over the dots of 1 of 3 scales" in kept.reason
     # a scale whose fit from the answer is accepted counts, by its excess
-    moved = across_scales(result, [near], 5.0, c, 14)
+    moved = across_scales(result, [near], 5.0, c)
     fit = measure_points(*near, 5.0, c, 14, guess=result.vector)
     weights = np.array([result.support - result.chance, fit.support - fit.chance])
     assert fit.found and 3 < moved.disparity < 4
@@ -314,9 +319,33 @@ def test_scales_without_rings_are_left_out_and_the_others_count_by_their_excess(
                                                               result.confidence)
 
 
+def test_the_refit_of_a_scale_decides_and_measures_as_measure_points_from_the_answer(
+        camera_pair):
+    left, right = camera_pair
+    c, reach = image_center(left.shape), default_max_disparity(left.shape, 5.0)
+    answer = measure_points(dot_positions(left), dot_positions(right), 5.0, c, reach)
+    start = fixed_point_from_disparity(answer.vector, 5.0, c)
+    matrix = rotation_matrix(5.0) - np.eye(2)
+    unrelated = dot_positions(np.random.default_rng(4).normal(size=left.shape))
+    cases = [(dot_positions(left, sigma=s), dot_positions(right, sigma=s)) for s in BLOB_SCALES]
+    cases += [(dot_positions(left), unrelated), (dot_positions(left)[:9], dot_positions(right))]
+    decided = []
+    for points in cases:
+        fit = _refit(*points, start, matrix, 5.0, c)
+        expected = measure_points(*points, 5.0, c, reach, guess=answer.vector)
+        decided.append(fit is not None)
+        assert decided[-1] == expected.found
+        if fit is not None:
+            assert disparity_from_fixed_point(fit.center, 5.0, c).tolist() == \
+                expected.vector.tolist()
+            assert fit.evidence.excess == expected.support - expected.chance
+    assert decided[:len(BLOB_SCALES)] == [True] * len(BLOB_SCALES)
+    assert decided[len(BLOB_SCALES):] == [False, False]  # unrelated dots; too few dots
+
+
 def test_a_result_not_found_is_not_averaged():
     left, right = shifted_pair(3)
     nothing = measure_disparity(left, random_dots(left.shape, seed=11), angle=5.0)
     points = [np.argwhere(im).astype(np.float64) for im in (left, right)]
     assert not nothing.found
-    assert across_scales(nothing, [points], 5.0, image_center(left.shape), 14) is nothing
+    assert across_scales(nothing, [points], 5.0, image_center(left.shape)) is nothing
