@@ -27,6 +27,8 @@ from ._validate import (
 )
 from .dots import BLOB_SIGMA, BLOB_SIGMA_COARSE, dot_positions, to_dots
 from .geometry import (
+    _disparity,
+    _fixed_points,
     disparity_from_fixed_point,
     fixed_point_from_disparity,
     image_center,
@@ -237,20 +239,18 @@ def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, c
     dots' regular spacing leaves around the answer falls back onto it, or pairs no
     more than chance.
     """
-    found = disparity_from_fixed_point(best.center, angle, center)
+    found = _disparity(best.center, angle, center)
     extent = np.ptp(left_points, axis=0).min()
     own = offset_votes(left_points, left_points,
                        max(votes.reach, min(2 * votes.reach, int(extent // 2))), most=1000)
-    starts = [*rival_peaks(votes, found), *(found + rival_peaks(own, (0.0, 0.0)))]
+    starts = np.concatenate([rival_peaks(votes, found), found + rival_peaks(own, (0.0, 0.0))])
     ratio, seen = 0.0, set()
-    fits = fit_rotation_fields(
-        pairing, [fixed_point_from_disparity(start, angle, center) for start in starts],
-        best.matrix)
+    fits = fit_rotation_fields(pairing, _fixed_points(starts, angle, center), best.matrix)
     for fit in fits:
         if not fit.inliers or fit.center.tobytes() in seen:  # starts that met: one answer
             continue
         seen.add(fit.center.tobytes())
-        apart = np.hypot(*(disparity_from_fixed_point(fit.center, angle, center) - found))
+        apart = np.hypot(*(_disparity(fit.center, angle, center) - found))
         if apart >= SECOND_APART:
             excess = ring_evidence(pairing, fit.center, fit.matrix).excess
             ratio = max(ratio, excess / best.evidence.excess)
@@ -307,6 +307,7 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
     called between these steps (the votes, the fit, the rival check).
     """
     ping = _nothing if ping is None else ping
+    angle, center = check_angle(angle), as_point(center, "center")
     left_points = np.asarray(left_points, dtype=np.float64).reshape(-1, 2)
     right_points = np.asarray(right_points, dtype=np.float64).reshape(-1, 2)
     for name, pts in (("left", left_points), ("right", right_points)):
@@ -341,7 +342,7 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
             f"ambiguous: another disparity pairs {100 * second:.0f} % as many dots beyond chance "
             "(repeated texture, or a single edge); no single answer", angle, center, ev, score,
             second)
-    vector = disparity_from_fixed_point(fit.center, angle, center)
+    vector = _disparity(fit.center, angle, center)
     return DisparityResult(
         disparity=float(vector[1]), vector=vector, center=fit.center.copy(), score=score,
         support=ev.support, chance=ev.chance, found=True,

@@ -96,6 +96,14 @@ def fixed_point_from_disparity(vector, angle: float, center) -> np.ndarray:
     return c + np.linalg.solve(_disparity_matrix(angle), delta)
 
 
+def _fixed_points(vectors: np.ndarray, angle: float, center: np.ndarray) -> np.ndarray:
+    """:func:`fixed_point_from_disparity` of each of the ``(n, 2)`` float `vectors`, for
+    checked arguments: one call of the solver over the stack, which solves each vector
+    as the single call does (bit for bit), without its per-call cost."""
+    matrix = np.broadcast_to(_disparity_matrix(angle), (len(vectors), 2, 2))
+    return center + np.linalg.solve(matrix, vectors[:, :, None])[:, :, 0]
+
+
 def disparity_from_fixed_point(fixed_point, angle: float, center) -> np.ndarray:
     """The disparity vector δ = (I − A⁻¹)(q* − c) of a detected ring centre q*.
 
@@ -110,7 +118,12 @@ def disparity_from_fixed_point(fixed_point, angle: float, center) -> np.ndarray:
     angle = check_angle(angle)
     q = as_point(fixed_point, "fixed_point")
     c = as_point(center, "center")
-    return _disparity_matrix(angle) @ (q - c)
+    return _disparity(q, angle, c)
+
+
+def _disparity(fixed_point: np.ndarray, angle: float, center: np.ndarray) -> np.ndarray:
+    """:func:`disparity_from_fixed_point` for a checked angle and float ``(2,)`` arrays."""
+    return _disparity_matrix(angle) @ (fixed_point - center)
 
 
 @lru_cache(maxsize=64)

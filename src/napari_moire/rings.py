@@ -30,7 +30,7 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import cv2
 import numpy as np
@@ -371,8 +371,7 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
     if len(bases) == 0 or len(pairing.partners) == 0:
         return RingEvidence.none(len(bases))
     matrix = np.asarray(matrix, dtype=np.float64)
-    # A field with disparity δ + k predicts A(p − δ − k − c) + c: the predictions move by −A k.
-    shifts = -NULL_OFFSETS @ (matrix + np.eye(2)).T
+    shifts = _null_shifts(matrix.tobytes())
     if pairing.base_index is not None and pairing.on_grid:
         evidence = _evidence_within(pairing, center, matrix, tol, shifts)
         if evidence is not None:
@@ -404,6 +403,20 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
                                                            tol))))
     return _evidence(int(counts[0]), chance, *_partner_density(pairing, predicted, shifts),
                      len(bases))
+
+
+@lru_cache(maxsize=64)
+def _null_shifts(matrix: bytes) -> np.ndarray:
+    """How the predictions of the null fields move, for M given by its bytes (a
+    measurement asks for one M many times; not to be written to)."""
+    # A field with disparity δ + k predicts A(p − δ − k − c) + c: the predictions move by −A k.
+    return -NULL_OFFSETS @ (np.frombuffer(matrix).reshape(2, 2) + np.eye(2)).T
+
+
+@lru_cache(maxsize=64)
+def _inverse(matrix: bytes) -> np.ndarray:
+    """M⁻¹ of the 2 × 2 M given by its bytes (not to be written to)."""
+    return np.linalg.inv(np.frombuffer(matrix).reshape(2, 2))
 
 
 def _evidence(support: int, chance: float, at_field: float, at_nulls: float,
@@ -749,7 +762,7 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
         pairing.base_index.astype(np.int64)
     fixed = (on_lattice, *where, pairing.bases, pairing.partners, selves,
              _grid_or_none(pairing), *rotation)
-    inverse = np.linalg.inv(matrix)
+    inverse = _inverse(matrix.tobytes())
     points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
     inliers = np.zeros(len(points), dtype=np.int64)
     first = np.zeros(len(points), dtype=np.int64)
@@ -930,7 +943,11 @@ class OffsetVotes:
     @property
     def background(self) -> float:
         """The typical count of an offset that explains nothing (the median cell)."""
-        return float(np.median(self.counts))
+        flat = self.counts.ravel()
+        if flat.size % 2 == 0:  # not from offset_votes (2 reach + 1 cells a side)
+            return float(np.median(flat))
+        # The middle of an odd number of counts, as np.median takes it, without its cost.
+        return float(np.partition(flat, flat.size // 2)[flat.size // 2])
 
 
 def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
@@ -971,7 +988,7 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
 #: Rough costs (ns) of the three ways to the offset histogram of whole-pixel dots, per
 #: gathered window cell, per enumerated pair, and per FFT cell and doubling (2-core Xeon):
 #: :func:`offset_votes` takes the cheapest; all three count exactly.
-WINDOW_COST, PAIR_COST, FFT_COST = 0.15, 6.0, 1.5
+WINDOW_COST, PAIR_COST, FFT_COST = 0.05, 6.0, 1.5
 #: Largest grid (cells) whose offset histogram :func:`_offsets_by_fft` computes: its
 #: float32 transforms then count exactly (rounding error < 0.05 with at most 3000
 #: bases) in about 16 bytes per cell.
