@@ -152,6 +152,59 @@ def test_compiled_fits_equal_the_searched_fits_bit_for_bit(reach, grid, monkeypa
                                                                       strict=True))
 
 
+@pytest.mark.parametrize("step", [0.0, 0.25])
+def test_coverage_marks_only_cells_whose_every_position_agrees(step):
+    """Cells marked 2 have a partner below the tolerance from every position in them,
+    cells marked 0 (and beyond the cells) none within it; probed at random positions,
+    at the cells' corners and edges (step 0.25) and from the partners at the tolerance."""
+    from napari_moire._compiled import kernels
+
+    rng = np.random.default_rng(int(step * 100) + 5)
+    for tol in (1.0, 1.5):
+        partners = rng.uniform(0, 40, (60, 2))
+        cells, low = kernels("napari_moire").coverage(partners, tol, 0.5)
+        angles = rng.uniform(0, 2 * np.pi, 4000)
+        probes = np.vstack([rng.uniform(-5, 45, (20000, 2)),
+                            partners[rng.integers(0, 60, 4000)]
+                            + tol * np.c_[np.cos(angles), np.sin(angles)]])
+        if step:
+            probes = np.round(probes / step) * step
+        at = np.floor((probes - low) / 0.5).astype(int)
+        inside = ((at >= 0) & (at < cells.shape)).all(axis=1)
+        mark = np.zeros(len(probes), dtype=int)
+        mark[inside] = cells[at[inside, 0], at[inside, 1]]
+        squared = ((probes[:, None] - partners[None]) ** 2).sum(axis=2).min(axis=1)
+        assert (squared[mark == 2] < tol**2).all() and (squared[mark == 0] >= tol**2).all()
+        assert (mark == 1).mean() < 0.5 and (mark == 2).any() and (mark == 0).any()
+
+
+@pytest.mark.parametrize("reach", [np.inf, 12.0])
+def test_compiled_fits_of_sub_pixel_dots_equal_the_searched_fits_bit_for_bit(reach):
+    """On the partners' grid, where the coverage spares the searches of bases without a
+    partner near their prediction."""
+    rng = np.random.default_rng(21)
+    from napari_moire.geometry import fixed_point_from_disparity
+
+    for angle in (5.0, -20.0):
+        scene = rng.uniform(0, 90, (300, 2))
+        left = scene + rng.normal(0, 0.2, scene.shape)
+        right = scene - [0.0, 2.3] + rng.normal(0, 0.2, scene.shape)
+        keep = (right >= 0).all(axis=1)
+        center = np.array([44.5, 44.5])
+        pairing = known_apart(left, right[keep], angle, center)
+        assert pairing.on_grid and pairing.lattice is None
+        matrix = rotation_matrix(angle) - np.eye(2)
+        starts = [fixed_point_from_disparity(np.array([r, c]) + rng.random(2), angle, center)
+                  for r, c in rng.integers(-4, 5, (12, 2))]
+        schedule = [(reach, 1.5), (2 * reach, 1.5), (4 * reach, 1.5)] + [(np.inf, 1.5)] * 8
+        compiled = _compiled_fits(pairing, starts, [matrix] * len(starts), schedule)
+        searched = _searched_fits(pairing, starts, [matrix] * len(starts), False, schedule)
+        assert [f.inliers for f in compiled] == [f.inliers for f in searched]
+        assert any(f.inliers for f in compiled)
+        assert all(np.array_equal(a.center, b.center) for a, b in zip(compiled, searched,
+                                                                      strict=True))
+
+
 def test_partner_density_is_the_mean_of_the_window_counts():
     rng = np.random.default_rng(3)
     pairing = known_apart(dots(rng, 300, whole=False), dots(rng, 300, whole=False))

@@ -313,11 +313,61 @@ def _first_held(flat_image, rows, cols, r0, c0, stencil, group):
     return cell, False
 
 
+#: Margin (px) by which :func:`coverage` keeps a cell's distances from the tolerance
+#: before it decides the cell: far above the rounding of the distances and the cells.
+COVERAGE_MARGIN = 1e-6
+
+
 @njit(cache=True, nogil=True)
-def _count_on_grid(points, grid, predicted, shifts, tol):
+def coverage(points, tol, size):
+    """Square cells of `size` px over `points` and `tol` around them, each marked 2 when
+    every position in it has one of the points closer than `tol`, 0 when none has one
+    within `tol`, 1 otherwise (both decided :data:`COVERAGE_MARGIN` clear of `tol`),
+    and the ``(row, col)`` of cell ``[0, 0]``'s corner. Beyond the cells: 0."""
+    pad = tol + 2.0 * size
+    low0, low1 = points[:, 0].min() - pad, points[:, 1].min() - pad
+    rows = int((points[:, 0].max() + pad - low0) / size) + 1
+    cols = int((points[:, 1].max() + pad - low1) / size) + 1
+    cells = np.zeros((rows, cols), dtype=np.uint8)
+    inner, outer = (tol - COVERAGE_MARGIN) ** 2, (tol + COVERAGE_MARGIN) ** 2
+    for k in range(points.shape[0]):
+        p0, p1 = points[k, 0], points[k, 1]
+        i_lo, i_hi = int((p0 - pad - low0) / size), int((p0 + pad - low0) / size)
+        j_lo, j_hi = int((p1 - pad - low1) / size), int((p1 + pad - low1) / size)
+        for i in range(max(i_lo, 0), min(i_hi, rows - 1) + 1):
+            top, bottom = low0 + i * size - p0, low0 + (i + 1) * size - p0
+            near0 = max(top, 0.0, -bottom)
+            far0 = max(abs(top), abs(bottom))
+            for j in range(max(j_lo, 0), min(j_hi, cols - 1) + 1):
+                left, right = low1 + j * size - p1, low1 + (j + 1) * size - p1
+                near1 = max(left, 0.0, -right)
+                far1 = max(abs(left), abs(right))
+                if far0 * far0 + far1 * far1 < inner:
+                    cells[i, j] = 2
+                elif near0 * near0 + near1 * near1 <= outer and cells[i, j] == 0:
+                    cells[i, j] = 1
+    return cells, np.array([low0, low1])
+
+
+@njit(cache=True, nogil=True)
+def _covered(cells, low, size, p0, p1):
+    """The :func:`coverage` mark of the cell of (p0, p1) (0 beyond the cells or not
+    finite); 1 (undecided) without a coverage (`size` 0)."""
+    if size <= 0.0:
+        return 1
+    a0, a1 = (p0 - low[0]) / size, (p1 - low[1]) / size
+    if not (0.0 <= a0 < cells.shape[0] and 0.0 <= a1 < cells.shape[1]):
+        return 0
+    return cells[int(a0), int(a1)]
+
+
+@njit(cache=True, nogil=True)
+def _count_on_grid(points, grid, predicted, shifts, tol, cover, cover_low, cover_size):
     """For each shift k, the predictions that, moved by ``shifts[k]``, have one of
     `points` at a squared distance below ``tol**2``, searched as by
-    :func:`nearest_in_grid` on its `grid` (``(low, shape, starts, order, size)``).
+    :func:`nearest_in_grid` on its `grid` (``(low, shape, starts, order, size)``),
+    where the points' :func:`coverage` for `tol` (`cover` from `cover_low`, cells of
+    `cover_size`; none for size 0) does not decide it.
 
     The points are read in grid order (:func:`_in_grid_order`)."""
     low, shape, starts, order, size = grid
@@ -329,6 +379,10 @@ def _count_on_grid(points, grid, predicted, shifts, tol):
         for i in range(predicted.shape[0]):
             p0, p1 = predicted[i, 0] + shifts[k, 0], predicted[i, 1] + shifts[k, 1]
             if not (np.isfinite(p0) and np.isfinite(p1)):
+                continue
+            decided = _covered(cover, cover_low, cover_size, p0, p1)
+            if decided != 1:
+                counts[k] += decided == 2
                 continue
             r_lo = int(max(np.floor((p0 - tol - low[0]) / size), 0.0))
             r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
@@ -361,9 +415,9 @@ def _disparity_stencil(q0, q1, center, inverse, tol):
 
 
 @njit(cache=True, nogil=True)
-def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, grid, rotation,
-                  center, inverse, starts, inliers, matrix, matrix_inverse, radii, tols, first,
-                  answers, given):
+def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, grid, cover,
+                  rotation, center, inverse, starts, inliers, matrix, matrix_inverse, radii, tols,
+                  first, answers, given):
     """The fixed points fitted from each of `starts` for the known M = `matrix` (the
     iterations of ``rings._fit_fields``, one per entry of `radii` and `tols`), each
     base's partner the nearest on the partners' `grid` (``(low, shape, starts, order,
@@ -373,7 +427,9 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
     `rotation` about `center`; A⁻¹ = `inverse`), ties broken on the grid (by the tree
     without one: ``starts`` empty). Within one image, ``selves[i]`` is base i's own
     index among the partners: a base whose nearest partner is itself has none
-    (``selves`` empty for dots known apart).
+    (``selves`` empty for dots known apart). On the grid, a base whose prediction lies
+    where the partners' `cover` (``(cells, low, size, tol)``, :func:`coverage`) has no
+    partner within the iteration's tolerance has none, without the search.
 
     Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before), where the
     partners of its bases with two at exactly one distance are ``answers[given[j, 0]:
@@ -385,6 +441,7 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
     those from before it.
     """
     low, shape, grid_starts, grid_order, size = grid
+    cover_cells, cover_low, cover_size, cover_tol = cover
     rows, cols = image.shape
     flat_image = image.ravel()
     n = bases.shape[0]
@@ -421,8 +478,9 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
             answered = given[j, 0] if it == first[j] else given[j, 1]
             count, s0, s1 = 0, 0.0, 0.0
             for t in range(m):
-                if not on_lattice:
-                    held, tied = -1, True  # every base's partner sought on the grid
+                if not on_lattice:  # every base's partner sought on the grid, if any is near
+                    held, tied = -1, not (tol == cover_tol and _covered(
+                        cover_cells, cover_low, cover_size, predicted[t, 0], predicted[t, 1]) == 0)
                 elif length <= 63 and cells[near[t], 0] - hi0 >= 0 and \
                         cells[near[t], 0] - lo0 < rows and cells[near[t], 1] - hi1 >= 0 and \
                         cells[near[t], 1] - lo1 < cols:
@@ -486,8 +544,8 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
 
 
 @njit(cache=True, nogil=True)
-def field_evidence(on_lattice, image, cells, bases, partners, grid, center, inverse, q, matrix,
-                   tol, offsets, shifts, window, origin, low, high):
+def field_evidence(on_lattice, image, cells, bases, partners, grid, cover, center, inverse, q,
+                   matrix, tol, offsets, shifts, window, origin, low, high):
     """The partner counts of ``rings._count_partners`` for the field about `q` and its
     nulls moved by each of `shifts` (the whole-pixel `offsets`), and the density sums
     of ``rings._partner_density`` (the field's partners at the predictions and those
@@ -510,7 +568,7 @@ def field_evidence(on_lattice, image, cells, bases, partners, grid, center, inve
             return np.zeros(0, dtype=np.int64), np.zeros(all_shifts.shape[0], dtype=np.int64)
         counts = count_paired(image, cells, offsets, stencil)
     else:
-        counts = _count_on_grid(partners, grid, predicted, all_shifts, tol)
+        counts = _count_on_grid(partners, grid, predicted, all_shifts, tol, *cover)
     span = 1.0
     for r in range(2):
         least, most = predicted[:, r].min(), predicted[:, r].max()

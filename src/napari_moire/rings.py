@@ -204,6 +204,16 @@ class DotPairing:
         np.cumsum(np.bincount(flat, minlength=shape[0] * shape[1]), out=starts[1:])
         return low, shape, starts, order
 
+    def coverage(self, tol: float) -> tuple:
+        """Where the partners decide a search within `tol` without one: cells of
+        :data:`COVER_CELL` px marked by ``_kernels.coverage`` (made once per `tol`), their
+        corner and size."""
+        made = self.__dict__.setdefault("_coverage", {})  # frozen: as cached_property does
+        if tol not in made:
+            made[tol] = (*kernels(__package__).coverage(self.partners, float(tol), COVER_CELL),
+                         COVER_CELL)
+        return made[tol]
+
     @cached_property
     def on_grid(self) -> bool:
         """Whether :meth:`find` searches the :attr:`grid` (partners over an extent of at
@@ -242,6 +252,9 @@ class DotPairing:
 
 #: Side (px) of the cells of :attr:`DotPairing.grid`, and their most: beyond, the tree.
 GRID_CELL, GRID_MOST = 2.0, 2**22
+#: Side (px) of the cells of :meth:`DotPairing.coverage`: a quarter of them lie across a
+#: circle of 1.5 px about a partner (searched), the others answer by one lookup.
+COVER_CELL = 0.5
 
 #: Bases used (a regular subsample) to fit a centre: the fit has two to four
 #: unknowns, and 6000 pairs pin the centre to ~0.1 px.
@@ -487,11 +500,13 @@ def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
         lattice = pairing.lattice
         where = (True, lattice[0], pairing.base_cells)
         rotation = (np.array(lattice[3]), np.array(lattice[4]))
+        cover = _NO_COVER
     else:
         where = (False, np.zeros((1, 1), dtype=bool), np.zeros((0, 2), dtype=np.int64))
         rotation = (np.zeros(2), np.eye(2))
+        cover = _cover(pairing, tol)
     counts, sums = kernels(__package__).field_evidence(
-        *where, pairing.bases, pairing.partners, _grid_or_none(pairing), *rotation,
+        *where, pairing.bases, pairing.partners, _grid_or_none(pairing), cover, *rotation,
         np.asarray(center, dtype=np.float64), matrix, float(tol), _FIELD_AND_NULLS, shifts,
         window, origin.astype(np.float64), *pairing.extent)
     if not len(counts):
@@ -537,6 +552,18 @@ def _is_lattice_rotation(pairing: DotPairing, matrix) -> bool:
     return all(abs(x) <= 1e-12 for x in (m00 + 1.0 - r00, m01 + 0.0 - r01, m10 + 0.0 - r10,
                                          m11 + 1.0 - r11))
 
+
+#: No :meth:`DotPairing.coverage` (cells of size 0): every search is made.
+_NO_COVER = (np.zeros((1, 1), dtype=np.uint8), np.zeros(2), 0.0)
+
+
+def _cover(pairing: DotPairing, tol: float) -> tuple:
+    """The partners' :meth:`~DotPairing.coverage` for `tol` where it costs less than the
+    searches it saves (dots known apart, at most twice as many partners as bases: its
+    cells cost about as much per partner as the searches per base), else none."""
+    if pairing.base_index is None and len(pairing.partners) <= 2 * len(pairing.bases):
+        return pairing.coverage(tol)
+    return _NO_COVER
 
 #: The field's own offset (0, 0) and the nulls', as whole pixels.
 _FIELD_AND_NULLS = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
@@ -760,8 +787,10 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
         rotation = (np.eye(2), np.zeros(2), np.eye(2))
     selves = np.zeros(0, dtype=np.int64) if pairing.base_index is None else \
         pairing.base_index.astype(np.int64)
+    # The searches on the grid skip what the coverage of the fits' last tolerance rules out.
+    cover = (_NO_COVER if on_lattice else _cover(pairing, tols[-1])) + (tols[-1],)
     fixed = (on_lattice, *where, pairing.bases, pairing.partners, selves,
-             _grid_or_none(pairing), *rotation)
+             _grid_or_none(pairing), cover, *rotation)
     inverse = _inverse(matrix.tobytes())
     points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
     inliers = np.zeros(len(points), dtype=np.int64)
