@@ -149,8 +149,8 @@ class DotPairing:
         if self.unrotated is None or self.base_index is not None:
             return None
         points, rotation, center = self.unrotated
-        if len(points) == 0 or len(self.bases) == 0 or np.any(points % 1) \
-                or np.any(self.bases % 1):
+        if len(points) == 0 or len(self.bases) == 0 or not _whole(points) \
+                or not _whole(self.bases):
             return None
         cells = points.astype(np.int64)
         origin = cells.min(axis=0) - LATTICE_BORDER
@@ -259,6 +259,12 @@ COVER_CELL = 0.5
 #: Bases used (a regular subsample) to fit a centre: the fit has two to four
 #: unknowns, and 6000 pairs pin the centre to ~0.1 px.
 FIT_BASES = 6000
+
+
+def _whole(values: np.ndarray) -> bool:
+    """Whether every value is a whole number (``not np.any(values % 1)``, whose float
+    remainder costs ten times as much; an infinity is not whole)."""
+    return bool((np.floor(values) == values).all()) and not np.isinf(values).any()
 
 
 def every_nth(n: int, most: int) -> np.ndarray:
@@ -1029,7 +1035,7 @@ def _whole_pixel_offsets(bases: np.ndarray, partners: np.ndarray, reach: int,
     """The histogram of the offsets ``base − partner`` within ``[−reach, reach]`` (flat,
     row-major) when the dots lie on whole pixels, by the cheapest of ``"windows"``,
     ``"fft"`` and ``"pairs"`` (or by `way`); None for sub-pixel dots (the pairs then)."""
-    if np.any(bases % 1) or np.any(partners % 1):
+    if not (_whole(bases) and _whole(partners)):
         return None
     lo = np.minimum(bases.min(axis=0), partners.min(axis=0)).astype(np.int64)
     extent = np.maximum(bases.max(axis=0), partners.max(axis=0)).astype(np.int64) - lo + 1
