@@ -508,8 +508,7 @@ def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
         rotation = (np.array(lattice[3]), np.array(lattice[4]))
         cover = _NO_COVER
     else:
-        where = (False, np.zeros((1, 1), dtype=bool), np.zeros((0, 2), dtype=np.int64))
-        rotation = (np.zeros(2), np.eye(2))
+        where, rotation = _OFF_LATTICE_EVIDENCE
         cover = _cover(pairing, tol)
     counts, sums = kernels(__package__).field_evidence(
         *where, pairing.bases, pairing.partners, _grid_or_none(pairing), cover, *rotation,
@@ -558,6 +557,13 @@ def _is_lattice_rotation(pairing: DotPairing, matrix) -> bool:
     return all(abs(x) <= 1e-12 for x in (m00 + 1.0 - r00, m01 + 0.0 - r01, m10 + 0.0 - r10,
                                          m11 + 1.0 - r11))
 
+
+#: What the compiled loops get for the lattice they do not read (dots off whole pixels):
+#: ``where`` and ``rotation`` of :func:`_compiled_evidence` and :func:`_compiled_fits`.
+_OFF_LATTICE_EVIDENCE = ((False, np.zeros((1, 1), dtype=bool), np.zeros((0, 2), dtype=np.int64)),
+                         (np.zeros(2), np.eye(2)))
+_OFF_LATTICE_FITS = ((np.zeros((1, 1), dtype=bool), np.zeros(2), np.zeros((0, 2), dtype=np.int64)),
+                     (np.eye(2), np.zeros(2), np.eye(2)))
 
 #: No :meth:`DotPairing.coverage` (cells of size 0): every search is made.
 _NO_COVER = (np.zeros((1, 1), dtype=np.uint8), np.zeros(2), 0.0)
@@ -789,8 +795,7 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
         where = (lattice[0], lattice[1].astype(np.float64), pairing.base_cells)
         rotation = tuple(np.array(x) for x in lattice[2:])
     else:
-        where = (np.zeros((1, 1), dtype=bool), np.zeros(2), np.zeros((0, 2), dtype=np.int64))
-        rotation = (np.eye(2), np.zeros(2), np.eye(2))
+        where, rotation = _OFF_LATTICE_FITS
     selves = np.zeros(0, dtype=np.int64) if pairing.base_index is None else \
         pairing.base_index.astype(np.int64)
     # The searches on the grid skip what the coverage of the fits' last tolerance rules out.
