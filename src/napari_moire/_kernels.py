@@ -682,13 +682,10 @@ def window_totals(image, at, side):
     whose corner they are: ``[k0, k1]`` counts ``image[at[i, 0] + k0, at[i, 1] + k1]``.
 
     Summed in the image's dtype over 255 windows at a time (bytes, the fastest sum, hold
-    255 single partners), then in int64. The rows are summed a multiple of 32 cells
-    wide (the image padded with empty columns): whole vectors, where a row's remainder
-    would be added cell by cell."""
-    width = -(-side // 32) * 32
-    rows, cols = image.shape
-    padded = np.zeros((rows, cols + width - side), dtype=image.dtype)
-    padded[:, :cols] = image
+    255 single partners), then in int64. The rows are summed :func:`window_width`
+    cells wide, whole vectors where a row's remainder would be added cell by cell: the
+    image holds that many cells right of each corner."""
+    width = window_width(side)
     totals = np.zeros((side, side), dtype=np.int64)
     part = np.zeros((side, width), dtype=image.dtype)
     for start in range(0, at.shape[0], 255):
@@ -696,12 +693,18 @@ def window_totals(image, at, side):
         for i in range(start, min(start + 255, at.shape[0])):
             r0, c0 = at[i, 0], at[i, 1]
             for k0 in range(side):
-                row = padded[r0 + k0, c0:c0 + width]
+                row = image[r0 + k0, c0:c0 + width]
                 into = part[k0]
                 for k1 in range(width):
                     into[k1] += row[k1]
         totals += part[:, :side]
     return totals
+
+
+@njit(cache=True, nogil=True)
+def window_width(side):
+    """`side` rounded up to a multiple of 32 cells (whole vectors of bytes)."""
+    return -(-side // 32) * 32
 
 
 @njit(cache=True, nogil=True)

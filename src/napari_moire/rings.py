@@ -1085,9 +1085,13 @@ def _offsets_by_windows(bases: np.ndarray, partners: np.ndarray, reach: int, ext
     """The offset histogram of whole-pixel dots (from (0, 0), within `extent`): the
     partners in the window of ``2 reach + 1`` px about each base, summed over the bases."""
     side = 2 * reach + 1
-    image = _count_image(partners + reach, tuple(np.asarray(extent) + 2 * reach), np.uint8)
+    loops = kernels(__package__)
+    # Empty columns on the right for the loop's rows of whole vectors.
+    shape = (int(extent[0]) + 2 * reach, int(extent[1]) + 2 * reach + loops.window_width(side)
+             - side)
+    image = _count_image(partners + reach, shape, np.uint8)
     # The window at b holds the partners at b − reach … b + reach: offset reach − k at [k].
-    counts = kernels(__package__).window_totals(image, bases.astype(np.int64), side)
+    counts = loops.window_totals(image, bases.astype(np.int64), side)
     return counts[::-1, ::-1].ravel()
 
 
