@@ -252,8 +252,9 @@ class DotPairing:
 
 #: Side (px) of the cells of :attr:`DotPairing.grid`, and their most: beyond, the tree.
 GRID_CELL, GRID_MOST = 2.0, 2**22
-#: Side (px) of the cells of :meth:`DotPairing.coverage`: a quarter of them lie across a
-#: circle of 1.5 px about a partner (searched), the others answer by one lookup.
+#: Side (px) of the cells of :meth:`DotPairing.coverage`: on real 48-px tiles about a
+#: fifth of them lie across a circle of 1.5 px about a partner (searched there), the
+#: others answer by one lookup.
 COVER_CELL = 0.5
 
 #: Bases used (a regular subsample) to fit a centre: the fit has two to four
@@ -576,6 +577,7 @@ def _cover(pairing: DotPairing, tol: float) -> tuple:
     if pairing.base_index is None and len(pairing.partners) <= 2 * len(pairing.bases):
         return pairing.coverage(tol)
     return _NO_COVER
+
 
 #: The field's own offset (0, 0) and the nulls', as whole pixels.
 _FIELD_AND_NULLS = np.vstack([[0, 0], NULL_OFFSETS.astype(np.int64)])
