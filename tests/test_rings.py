@@ -205,6 +205,23 @@ def test_compiled_fits_of_sub_pixel_dots_equal_the_searched_fits_bit_for_bit(rea
                                                                       strict=True))
 
 
+def test_vote_peaks_are_the_cells_a_dilation_leaves_above_the_background():
+    """The compiled 3 × 3 maxima (0 beyond the edges) of rival_peaks, as cv2.dilate finds
+    them, on plateaus, edges and negative counts too."""
+    import cv2
+
+    from napari_moire._compiled import kernels
+
+    rng = np.random.default_rng(17)
+    for k in range(500):
+        counts = rng.integers(0, 4, rng.integers(1, 12, 2)) - 1.5 * (k % 3 == 0)
+        background = float(np.median(counts)) if k % 2 else float(rng.choice([-2.0, 0.0, 0.5]))
+        around = cv2.dilate(counts, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_CONSTANT,
+                            borderValue=0.0)
+        np.testing.assert_array_equal(kernels("napari_moire").vote_peaks(counts, background),
+                                      np.argwhere((counts == around) & (counts > background)))
+
+
 def test_partner_density_is_the_mean_of_the_window_counts():
     rng = np.random.default_rng(3)
     pairing = known_apart(dots(rng, 300, whole=False), dots(rng, 300, whole=False))

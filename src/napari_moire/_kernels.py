@@ -655,6 +655,29 @@ def local_maxima(response):
 
 
 @njit(cache=True, nogil=True)
+def vote_peaks(counts, background):
+    """The cells ``(row, col)`` of `counts`, row-major, above `background` and at least
+    their eight neighbours, 0 beyond the edges (the 3 × 3 maxima that a dilation with a
+    constant 0 border leaves unchanged)."""
+    rows, cols = counts.shape
+    out = np.empty((rows * cols, 2), dtype=np.int64)
+    n = 0
+    for r in range(rows):
+        for c in range(cols):
+            v = counts[r, c]
+            if not v > background:
+                continue
+            peak = v >= 0.0 or (0 < r < rows - 1 and 0 < c < cols - 1)
+            for rr in range(max(r - 1, 0), min(r + 2, rows)):
+                for cc in range(max(c - 1, 0), min(c + 2, cols)):
+                    peak = peak and counts[rr, cc] <= v
+            if peak:
+                out[n, 0], out[n, 1] = r, c
+                n += 1
+    return out[:n]
+
+
+@njit(cache=True, nogil=True)
 def _vertex(before, at, after):
     """The vertex of the parabola through three samples (0 where it opens upwards or is
     flat), within half a sample."""

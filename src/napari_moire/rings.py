@@ -1097,16 +1097,12 @@ def _offsets_by_windows(bases: np.ndarray, partners: np.ndarray, reach: int, ext
     return counts[::-1, ::-1].ravel()
 
 
-_SQUARE_3 = np.ones((3, 3), dtype=np.uint8)
-
 
 def rival_peaks(votes: OffsetVotes, best, most: int = 3) -> np.ndarray:
     """Offsets of the strongest local maxima of `votes` at least ``SECOND_APART`` px
     from `best`, strongest first: where a second solution would start from."""
     counts = votes.counts
-    around = cv2.dilate(counts, _SQUARE_3, borderType=cv2.BORDER_CONSTANT, borderValue=0.0)
-    peaks = (counts == around) & (counts > votes.background)  # the 3 × 3 maxima, 0 outside
-    cells = np.argwhere(peaks)
+    cells = kernels(__package__).vote_peaks(counts, votes.background)  # 3 × 3, 0 outside
     offsets = votes.offset(cells)
     far = np.hypot(*(offsets - np.asarray(best, dtype=np.float64)).T) >= SECOND_APART
     cells, offsets = cells[far], offsets[far]
