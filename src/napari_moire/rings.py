@@ -30,7 +30,7 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import cv2
 import numpy as np
@@ -157,8 +157,8 @@ class DotPairing:
         if self.unrotated is None or self.base_index is not None:
             return None
         points, rotation, center = self.unrotated
-        if len(points) == 0 or len(self.bases) == 0 or np.any(points % 1) \
-                or np.any(self.bases % 1):
+        if len(points) == 0 or len(self.bases) == 0 or not _whole(points) \
+                or not _whole(self.bases):
             return None
         cells = points.astype(np.int64)
         origin = cells.min(axis=0) - LATTICE_BORDER
@@ -211,6 +211,16 @@ class DotPairing:
                           dtype=np.int32 if len(flat) < 2**31 else np.int64)
         np.cumsum(np.bincount(flat, minlength=shape[0] * shape[1]), out=starts[1:])
         return low, shape, starts, order
+
+    def coverage(self, tol: float) -> tuple:
+        """Where the partners decide a search within `tol` without one: cells of
+        :data:`COVER_CELL` px marked by ``_kernels.coverage`` (made once per `tol`), their
+        corner and size."""
+        made = self.__dict__.setdefault("_coverage", {})  # frozen: as cached_property does
+        if tol not in made:
+            made[tol] = (*kernels(__package__).coverage(self.partners, float(tol), COVER_CELL),
+                         COVER_CELL)
+        return made[tol]
 
     @cached_property
     def pixels(self):
@@ -274,10 +284,20 @@ _OF_PARTNERS = ("search_tree", "extent", "grid", "pixels", "on_grid", "window_co
 
 #: Side (px) of the cells of :attr:`DotPairing.grid`, and their most: beyond, the tree.
 GRID_CELL, GRID_MOST = 2.0, 2**22
+#: Side (px) of the cells of :meth:`DotPairing.coverage`: on real 48-px tiles about a
+#: fifth of them lie across a circle of 1.5 px about a partner (searched there), the
+#: others answer by one lookup.
+COVER_CELL = 0.5
 
 #: Bases used (a regular subsample) to fit a centre: the fit has two to four
 #: unknowns, and 6000 pairs pin the centre to ~0.1 px.
 FIT_BASES = 6000
+
+
+def _whole(values: np.ndarray) -> bool:
+    """Whether every value is a whole number (``not np.any(values % 1)``, whose float
+    remainder costs ten times as much; an infinity is not whole)."""
+    return bool((np.floor(values) == values).all()) and not np.isinf(values).any()
 
 
 def every_nth(n: int, most: int) -> np.ndarray:
@@ -403,8 +423,7 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
     if len(bases) == 0 or len(pairing.partners) == 0:
         return RingEvidence.none(len(bases))
     matrix = np.asarray(matrix, dtype=np.float64)
-    # A field with disparity δ + k predicts A(p − δ − k − c) + c: the predictions move by −A k.
-    shifts = -NULL_OFFSETS @ (matrix + np.eye(2)).T
+    shifts = _null_shifts(matrix.tobytes())
     if pairing.base_index is not None and pairing.on_grid:
         evidence = _evidence_within(pairing, center, matrix, tol, shifts)
         if evidence is not None:
@@ -436,6 +455,20 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
                                                            tol))))
     return _evidence(int(counts[0]), chance, *_partner_density(pairing, predicted, shifts),
                      len(bases))
+
+
+@lru_cache(maxsize=64)
+def _null_shifts(matrix: bytes) -> np.ndarray:
+    """How the predictions of the null fields move, for M given by its bytes (a
+    measurement asks for one M many times; not to be written to)."""
+    # A field with disparity δ + k predicts A(p − δ − k − c) + c: the predictions move by −A k.
+    return -NULL_OFFSETS @ (np.frombuffer(matrix).reshape(2, 2) + np.eye(2)).T
+
+
+@lru_cache(maxsize=64)
+def _inverse(matrix: bytes) -> np.ndarray:
+    """M⁻¹ of the 2 × 2 M given by its bytes (not to be written to)."""
+    return np.linalg.inv(np.frombuffer(matrix).reshape(2, 2))
 
 
 def _evidence(support: int, chance: float, at_field: float, at_nulls: float,
@@ -507,11 +540,12 @@ def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
         lattice = pairing.lattice
         where = (True, lattice[0], pairing.base_cells)
         rotation = (np.array(lattice[3]), np.array(lattice[4]))
+        cover = _NO_COVER
     else:
-        where = (False, np.zeros((1, 1), dtype=bool), np.zeros((0, 2), dtype=np.int64))
-        rotation = (np.zeros(2), np.eye(2))
+        where, rotation = _OFF_LATTICE_EVIDENCE
+        cover = _cover(pairing, tol)
     counts, sums = kernels(__package__).field_evidence(
-        *where, pairing.bases, pairing.partners, _grid_or_none(pairing), *rotation,
+        *where, pairing.bases, pairing.partners, _grid_or_none(pairing), cover, *rotation,
         np.asarray(center, dtype=np.float64), matrix, float(tol), _FIELD_AND_NULLS, shifts,
         window, origin.astype(np.float64), *pairing.extent)
     if not len(counts):
@@ -557,6 +591,26 @@ def _is_lattice_rotation(pairing: DotPairing, matrix) -> bool:
     (r00, r01), (r10, r11) = pairing.lattice[2]
     return all(abs(x) <= 1e-12 for x in (m00 + 1.0 - r00, m01 + 0.0 - r01, m10 + 0.0 - r10,
                                          m11 + 1.0 - r11))
+
+
+#: What the compiled loops get for the lattice they do not read (dots off whole pixels):
+#: ``where`` and ``rotation`` of :func:`_compiled_evidence` and :func:`_compiled_fits`.
+_OFF_LATTICE_EVIDENCE = ((False, np.zeros((1, 1), dtype=bool), np.zeros((0, 2), dtype=np.int64)),
+                         (np.zeros(2), np.eye(2)))
+_OFF_LATTICE_FITS = ((np.zeros((1, 1), dtype=bool), np.zeros(2), np.zeros((0, 2), dtype=np.int64)),
+                     (np.eye(2), np.zeros(2), np.eye(2)))
+
+#: No :meth:`DotPairing.coverage` (cells of size 0): every search is made.
+_NO_COVER = (np.zeros((1, 1), dtype=np.uint8), np.zeros(2), 0.0)
+
+
+def _cover(pairing: DotPairing, tol: float) -> tuple:
+    """The partners' :meth:`~DotPairing.coverage` for `tol` where it costs less than the
+    searches it saves (dots known apart, at most twice as many partners as bases: its
+    cells cost about as much per partner as the searches per base), else none."""
+    if pairing.base_index is None and len(pairing.partners) <= 2 * len(pairing.bases):
+        return pairing.coverage(tol)
+    return _NO_COVER
 
 
 #: The field's own offset (0, 0) and the nulls', as whole pixels.
@@ -777,15 +831,16 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
         where = (lattice[0], lattice[1].astype(np.float64), pairing.base_cells)
         rotation = tuple(np.array(x) for x in lattice[2:])
     else:
-        where = (np.zeros((1, 1), dtype=bool), np.zeros(2), np.zeros((0, 2), dtype=np.int64))
-        rotation = (np.eye(2), np.zeros(2), np.eye(2))
+        where, rotation = _OFF_LATTICE_FITS
     selves = np.zeros(0, dtype=np.int64) if pairing.base_index is None else \
         pairing.base_index.astype(np.int64)
     pixels = pairing.pixels if pairing.base_index is not None and pairing.on_grid else \
         (np.zeros((0, 0), dtype=bool), np.zeros(2))
+    # The searches on the grid skip what the coverage of the fits' last tolerance rules out.
+    cover = (_NO_COVER if on_lattice else _cover(pairing, tols[-1])) + (tols[-1],)
     fixed = (on_lattice, *where, pairing.bases, pairing.partners, selves,
-             _grid_or_none(pairing, pixels), *pixels, *rotation)
-    inverse = np.linalg.inv(matrix)
+             _grid_or_none(pairing, pixels), cover, *pixels, *rotation)
+    inverse = _inverse(matrix.tobytes())
     points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
     inliers = np.zeros(len(points), dtype=np.int64)
     first = np.zeros(len(points), dtype=np.int64)
@@ -975,7 +1030,11 @@ class OffsetVotes:
     @property
     def background(self) -> float:
         """The typical count of an offset that explains nothing (the median cell)."""
-        return float(np.median(self.counts))
+        flat = self.counts.ravel()
+        if flat.size % 2 == 0:  # not from offset_votes (2 reach + 1 cells a side)
+            return float(np.median(flat))
+        # The middle of an odd number of counts, as np.median takes it, without its cost.
+        return float(np.partition(flat, flat.size // 2)[flat.size // 2])
 
 
 def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
@@ -1016,7 +1075,7 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
 #: Rough costs (ns) of the three ways to the offset histogram of whole-pixel dots, per
 #: gathered window cell, per enumerated pair, and per FFT cell and doubling (2-core Xeon):
 #: :func:`offset_votes` takes the cheapest; all three count exactly.
-WINDOW_COST, PAIR_COST, FFT_COST = 0.15, 6.0, 1.5
+WINDOW_COST, PAIR_COST, FFT_COST = 0.05, 6.0, 1.5
 #: Largest grid (cells) whose offset histogram :func:`_offsets_by_fft` computes: its
 #: float32 transforms then count exactly (rounding error < 0.05 with at most 3000
 #: bases) in about 16 bytes per cell.
@@ -1028,7 +1087,7 @@ def _whole_pixel_offsets(bases: np.ndarray, partners: np.ndarray, reach: int,
     """The histogram of the offsets ``base − partner`` within ``[−reach, reach]`` (flat,
     row-major) when the dots lie on whole pixels, by the cheapest of ``"windows"``,
     ``"fft"`` and ``"pairs"`` (or by `way`); None for sub-pixel dots (the pairs then)."""
-    if np.any(bases % 1) or np.any(partners % 1):
+    if not (_whole(bases) and _whole(partners)):
         return None
     lo = np.minimum(bases.min(axis=0), partners.min(axis=0)).astype(np.int64)
     extent = np.maximum(bases.max(axis=0), partners.max(axis=0)).astype(np.int64) - lo + 1
@@ -1073,22 +1132,22 @@ def _offsets_by_windows(bases: np.ndarray, partners: np.ndarray, reach: int, ext
     """The offset histogram of whole-pixel dots (from (0, 0), within `extent`): the
     partners in the window of ``2 reach + 1`` px about each base, summed over the bases."""
     side = 2 * reach + 1
-    image = _count_image(partners + reach, tuple(np.asarray(extent) + 2 * reach), np.uint8)
+    loops = kernels(__package__)
+    # Empty columns on the right for the loop's rows of whole vectors.
+    shape = (int(extent[0]) + 2 * reach, int(extent[1]) + 2 * reach + loops.window_width(side)
+             - side)
+    image = _count_image(partners + reach, shape, np.uint8)
     # The window at b holds the partners at b − reach … b + reach: offset reach − k at [k].
-    counts = kernels(__package__).window_totals(image, bases.astype(np.int64), side)
+    counts = loops.window_totals(image, bases.astype(np.int64), side)
     return counts[::-1, ::-1].ravel()
 
-
-_SQUARE_3 = np.ones((3, 3), dtype=np.uint8)
 
 
 def rival_peaks(votes: OffsetVotes, best, most: int = 3) -> np.ndarray:
     """Offsets of the strongest local maxima of `votes` at least ``SECOND_APART`` px
     from `best`, strongest first: where a second solution would start from."""
     counts = votes.counts
-    around = cv2.dilate(counts, _SQUARE_3, borderType=cv2.BORDER_CONSTANT, borderValue=0.0)
-    peaks = (counts == around) & (counts > votes.background)  # the 3 × 3 maxima, 0 outside
-    cells = np.argwhere(peaks)
+    cells = kernels(__package__).vote_peaks(counts, votes.background)  # 3 × 3, 0 outside
     offsets = votes.offset(cells)
     far = np.hypot(*(offsets - np.asarray(best, dtype=np.float64)).T) >= SECOND_APART
     cells, offsets = cells[far], offsets[far]
