@@ -274,7 +274,7 @@ def within(points, every, grid, monkeypatch):
     monkeypatch.setattr(rings, "GRID_MOST", 2**22 if grid else 10)
     pairing = DotPairing.within(points, cKDTree(points), np.arange(0, len(points), every))
     assert pairing.on_grid == grid
-    assert pairing.pixels is not None  # built (and cached) with this GRID_MOST
+    _ = pairing.pixels  # built (and cached) with this GRID_MOST
     return pairing
 
 
@@ -283,6 +283,46 @@ def moire_dots(n, angle, center, seed):
 
     dots = random_dots((n, n), 0.08, seed=seed)
     return np.argwhere(superimpose(dots, dots, angle=angle, center=center)).astype(float)
+
+
+@pytest.mark.parametrize("tol", [float("nan"), float("inf"), -1.0, 0.0])
+def test_ring_evidence_refuses_a_tolerance_that_is_not_a_positive_number(tol):
+    points = moire_dots(64, 4.0, (32.0, 32.0), 1)
+    pairing = DotPairing.within(points, None, np.arange(len(points)))
+    with pytest.raises(ValueError, match="tol must be"):
+        ring_evidence(pairing, (32.0, 32.0), rotation_matrix(4.0) - np.eye(2), tol=tol)
+
+
+@pytest.mark.parametrize("grid", [True, False])
+def test_probes_far_beyond_the_dots_or_nan_find_no_partner(grid, monkeypatch):
+    """The searches clip a probe's cells in floats: one beyond 2⁶³ cells, or NaN, finds
+    nothing (and reads nothing outside the grid or the dots' pixels)."""
+    points = moire_dots(64, 4.0, (32.0, 32.0), 2)
+    pairing = within(points, 1, grid, monkeypatch)
+    far = np.array([[1e300, 5.0], [-1e300, 5.0], [5.0, 1e19], [5.0, -1e19], [np.nan, 5.0],
+                    [5.0, np.inf]])
+    if grid:  # (the tree refuses non-finite probes)
+        ok, _ = pairing.find(far, 1.5, subset=slice(0, len(far)))
+        assert not ok.any()
+    field = rotation_matrix(4.0) - np.eye(2)
+    assert ring_evidence(pairing, (1e300, 5.0), field).support == 0
+    assert ring_evidence(pairing, (32.0, 32.0), field).support > 0  # near ones are found
+
+
+def test_a_pairing_like_another_of_the_same_dots_reuses_what_depends_on_them_alone():
+    from functools import cached_property
+
+    from napari_moire.rings import _OF_PARTNERS
+
+    points = moire_dots(64, 4.0, (32.0, 32.0), 4)
+    first = DotPairing.within(points, None, np.arange(0, len(points), 2))
+    built = {name: getattr(first, name) for name in _OF_PARTNERS}
+    again = DotPairing.within(points, None, np.arange(1, len(points), 2), like=first)
+    assert all(again.__dict__[name] is built[name] for name in _OF_PARTNERS)
+    other = DotPairing.within(points.copy(), None, np.arange(len(points)), like=first)
+    assert not set(_OF_PARTNERS) & set(other.__dict__)  # other dots: nothing reused
+    cached = {n for n, v in vars(DotPairing).items() if isinstance(v, cached_property)}
+    assert set(_OF_PARTNERS) <= cached  # names of cached properties (a renamed one fails)
 
 
 @pytest.mark.parametrize("step", [0.0, 0.5])

@@ -198,6 +198,19 @@ def stencil_cells(d0, d1, tol):
     return cells[:n], dist[:n], group
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _cell_bounds(lo0, hi0, lo1, hi1, rows, cols):
+    """The cells ``r_lo .. r_hi`` × ``c_lo .. c_hi`` of a `rows` × `cols` grid that the
+    window [lo0, hi0] × [lo1, hi1] (in cells) touches; an empty range when it misses
+    the grid or a bound is NaN. Clipped in floats first: a far probe's cells may not
+    fit an integer."""
+    r_lo, r_hi = max(np.floor(lo0), 0.0), min(np.floor(hi0), rows - 1.0)
+    c_lo, c_hi = max(np.floor(lo1), 0.0), min(np.floor(hi1), cols - 1.0)
+    if not (r_lo <= r_hi and c_lo <= c_hi):
+        return 0, -1, 0, -1
+    return int(r_lo), int(r_hi), int(c_lo), int(c_hi)
+
+
 @njit(cache=True, nogil=True)
 def nearest_in_grid(points, starts, order, low, shape, size, probes, tol):
     """For each probe, the index of the nearest of `points` at a distance below `tol`
@@ -215,11 +228,9 @@ def nearest_in_grid(points, starts, order, low, shape, size, probes, tol):
         p0, p1 = probes[i, 0], probes[i, 1]
         if not (np.isfinite(p0) and np.isfinite(p1)):
             continue
-        # Cells clipped in floats first: a far probe's cells may not fit an integer.
-        r_lo = int(max(np.floor((p0 - tol - low[0]) / size), 0.0))
-        r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
-        c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
-        c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+        r_lo, r_hi, c_lo, c_hi = _cell_bounds(
+            (p0 - tol - low[0]) / size, (p0 + tol - low[0]) / size,
+            (p1 - tol - low[1]) / size, (p1 + tol - low[1]) / size, rows, cols)
         best = np.inf
         for r in range(r_lo, r_hi + 1):
             for c in range(c_lo, c_hi + 1):
@@ -256,11 +267,9 @@ def _nearest_one(sorted_points, starts, order, low, shape, size, p0, p1, tol):
     nearest, even = -1, False
     if not (np.isfinite(p0) and np.isfinite(p1)):
         return nearest, even
-    # Cells clipped in floats first: a far probe's cells may not fit an integer.
-    r_lo = int(max(np.floor((p0 - tol - low[0]) / size), 0.0))
-    r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
-    c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
-    c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+    r_lo, r_hi, c_lo, c_hi = _cell_bounds(
+        (p0 - tol - low[0]) / size, (p0 + tol - low[0]) / size,
+        (p1 - tol - low[1]) / size, (p1 + tol - low[1]) / size, rows, cols)
     if c_lo > c_hi:
         return nearest, even
     best = np.inf
@@ -384,10 +393,9 @@ def _count_on_grid(points, grid, predicted, shifts, tol, cover, cover_low, cover
             if decided != 1:
                 counts[k] += decided == 2
                 continue
-            r_lo = int(max(np.floor((p0 - tol - low[0]) / size), 0.0))
-            r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
-            c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
-            c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+            r_lo, r_hi, c_lo, c_hi = _cell_bounds(
+                (p0 - tol - low[0]) / size, (p0 + tol - low[0]) / size,
+                (p1 - tol - low[1]) / size, (p1 + tol - low[1]) / size, rows, cols)
             if c_lo > c_hi:
                 continue
             found = False
@@ -502,7 +510,8 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
                     held, tied = _first_held(flat_image, rows, cols, cells[near[t], 0],
                                              cells[near[t], 1], stencil, group)
                 if tied:
-                    k, even, on_pixel = -1, True, False  # without a grid, the tree decides
+                    # without pixels or a grid to search, the tree decides
+                    k, even, on_pixel = -1, True, False
                     if pixels.shape[0]:
                         on_pixel, even, p0, p1 = _nearest_on_pixels(
                             pixels, pixel_at, predicted[t, 0], predicted[t, 1], tol)
@@ -815,10 +824,9 @@ def _paired_within(points, grid, p0, p1, own, tol):
     bound = tol**2
     if not (np.isfinite(p0) and np.isfinite(p1)):
         return 0
-    r_lo = int(max(np.floor((p0 - tol - low[0]) / size), 0.0))
-    r_hi = int(min(np.floor((p0 + tol - low[0]) / size), rows - 1.0))
-    c_lo = int(max(np.floor((p1 - tol - low[1]) / size), 0.0))
-    c_hi = int(min(np.floor((p1 + tol - low[1]) / size), cols - 1.0))
+    r_lo, r_hi, c_lo, c_hi = _cell_bounds(
+        (p0 - tol - low[0]) / size, (p0 + tol - low[0]) / size,
+        (p1 - tol - low[1]) / size, (p1 + tol - low[1]) / size, rows, cols)
     other = np.inf
     for r in range(r_lo, r_hi + 1):
         for c in range(c_lo, c_hi + 1):
@@ -852,15 +860,14 @@ def _paired_on_pixels(points, pixels, at, p0, p1, own, tol):
         return 0
     bound = tol**2
     reach = np.ceil(tol)
-    # Clipped in floats first: a far probe's pixels may not fit an integer.
-    r_lo = max(np.floor(p0) - reach + 1.0 - at[0], 0.0)
-    r_hi = min(np.floor(p0) + reach - at[0], pixels.shape[0] - 1.0)
-    c_lo = max(np.floor(p1) - reach + 1.0 - at[1], 0.0)
-    c_hi = min(np.floor(p1) + reach - at[1], pixels.shape[1] - 1.0)
+    r_lo, r_hi, c_lo, c_hi = _cell_bounds(
+        np.floor(p0) - reach + 1.0 - at[0], np.floor(p0) + reach - at[0],
+        np.floor(p1) - reach + 1.0 - at[1], np.floor(p1) + reach - at[1], pixels.shape[0],
+        pixels.shape[1])
     own0, own1 = points[own, 0], points[own, 1]
     other = np.inf
-    for r in range(int(r_lo), int(r_hi) + 1):
-        for c in range(int(c_lo), int(c_hi) + 1):
+    for r in range(r_lo, r_hi + 1):
+        for c in range(c_lo, c_hi + 1):
             if not pixels[r, c]:
                 continue
             x0, x1 = r + at[0], c + at[1]
@@ -891,13 +898,13 @@ def _nearest_on_pixels(pixels, at, p0, p1, tol):
         return found, even, x0, x1
     bound = tol**2
     reach = np.ceil(tol)
-    r_lo = max(np.floor(p0) - reach + 1.0 - at[0], 0.0)
-    r_hi = min(np.floor(p0) + reach - at[0], pixels.shape[0] - 1.0)
-    c_lo = max(np.floor(p1) - reach + 1.0 - at[1], 0.0)
-    c_hi = min(np.floor(p1) + reach - at[1], pixels.shape[1] - 1.0)
+    r_lo, r_hi, c_lo, c_hi = _cell_bounds(
+        np.floor(p0) - reach + 1.0 - at[0], np.floor(p0) + reach - at[0],
+        np.floor(p1) - reach + 1.0 - at[1], np.floor(p1) + reach - at[1], pixels.shape[0],
+        pixels.shape[1])
     best = np.inf
-    for r in range(int(r_lo), int(r_hi) + 1):
-        for c in range(int(c_lo), int(c_hi) + 1):
+    for r in range(r_lo, r_hi + 1):
+        for c in range(c_lo, c_hi + 1):
             if not pixels[r, c]:
                 continue
             d0 = p0 - (r + at[0])
@@ -921,9 +928,8 @@ def within_evidence(bases, selves, points, grid, pixels, at, q, matrix, tol, lea
     themselves (``points[selves[i]]``), searched on the dots' `grid`
     (:func:`_paired_within`), or looked up in their `pixels` from `at` when they lie on
     whole pixels (:func:`_paired_on_pixels`; `pixels` empty else); the bases so moved;
-    and the density sums of
-    :func:`field_evidence` at their predictions. No counts (empty) where a base's own
-    dot ties with the nearest other."""
+    and the density sums of :func:`field_evidence` at their predictions. No counts
+    (empty) where a base's own dot ties with the nearest other."""
     n = bases.shape[0]
     keep = np.empty(n, dtype=np.int64)
     predicted = np.empty((n, 2))

@@ -925,12 +925,11 @@ def _tangents(lines: LocalLines) -> np.ndarray:
     return lines.displacements / np.linalg.norm(lines.displacements, axis=1, keepdims=True)
 
 
-def _intersect_normals(lines: LocalLines, q: np.ndarray, radius: float, tangents=None):
-    """Robust least-squares point nearest to the normals passing within `radius` of q;
-    `tangents`: :func:`_tangents` of the lines, when the caller has them."""
+def _intersect_normals(lines: LocalLines, q: np.ndarray, radius: float, tangents):
+    """Robust least-squares point nearest to the normals passing within `radius` of q
+    (`tangents`: :func:`_tangents` of the lines)."""
     if not len(lines):
         return q, np.zeros(0, dtype=bool)
-    tangents = _tangents(lines) if tangents is None else tangents
     near = np.zeros(len(lines), dtype=bool)
     for _ in range(5):
         dist = np.abs(np.sum(tangents * (q - lines.positions), axis=1))

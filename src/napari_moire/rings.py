@@ -39,7 +39,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from ._compiled import kernels
-from ._validate import check_angle
+from ._validate import check_angle, check_positive
 from .geometry import rotation_matrix
 
 __all__ = [
@@ -55,7 +55,6 @@ __all__ = [
     "has_partner",
     "known_apart",
     "offset_votes",
-    "quick_fit",
     "quick_fits",
     "ring_evidence",
     "rival_peaks",
@@ -418,7 +417,7 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
     -------
     RingEvidence
     """
-    tol = pairing.tolerance if tol is None else tol
+    tol = pairing.tolerance if tol is None else check_positive(tol, "tol")
     bases = pairing.bases
     if len(bases) == 0 or len(pairing.partners) == 0:
         return RingEvidence.none(len(bases))
@@ -968,26 +967,20 @@ def fit_ring_center(pairing: DotPairing, start, angle: float, reach: float = 12.
     return fit_rotation_field(pairing, np.asarray(start, dtype=np.float64), m, False, reach)
 
 
-def quick_fit(pairing: DotPairing, start, matrices, fit_matrix: bool,
-              reach: float) -> RotationFit | None:
-    """The best supported of one-iteration fits from `start`, one per start matrix.
+def quick_fits(pairing: DotPairing, starts, matrices, fit_matrix: bool, reach: float) -> list:
+    """For each of `starts`, the best supported of one-iteration fits from it, one per
+    start matrix of its own (``matrices[k]`` for ``starts[k]``).
 
-    The cheap screen of a candidate centre before its full fit: each M0 of
-    `matrices` (M = A − I) starts :func:`fit_rotation_field` for one iteration
-    without the evidence; the fit with the most inliers wins (the first on a tie).
+    The cheap screen of candidate centres before their full fits: each M0 of
+    ``matrices[k]`` (M = A − I) starts :func:`fit_rotation_field` for one iteration
+    without the evidence; the fit with the most inliers wins (the first on a tie). All
+    are fitted together (:func:`_fit_fields`), each the one it would be alone.
 
     Returns
     -------
-    RotationFit or None
-        None when no start pairs a dot.
+    list of RotationFit or None
+        None for a start from which no fit pairs a dot.
     """
-    return quick_fits(pairing, [start], [matrices], fit_matrix, reach)[0]
-
-
-def quick_fits(pairing: DotPairing, starts, matrices, fit_matrix: bool, reach: float) -> list:
-    """:func:`quick_fit` from each of `starts`, with its own start matrices
-    (``matrices[k]`` for ``starts[k]``): the fits of all of them together
-    (:func:`_fit_fields`), each the one it would be alone."""
     flat = [(k, m0) for k, mats in enumerate(matrices) for m0 in mats]
     fits = _fit_fields(pairing, [starts[k] for k, _ in flat], [m0 for _, m0 in flat],
                        fit_matrix, reach, 1) if flat else []

@@ -159,8 +159,9 @@ class BatchIdentifyResult:
 
 def references(items, names, s: Settings, progress=None) -> Bank:
     """Prepare every gallery image once (dots, partner maps and their spectra);
-    ``progress(0, len(items))`` after each step of it: each kind of an image's dots,
-    of its partner maps, and its spectra (none is compared yet)."""
+    ``progress(0, len(items))`` after each step of it: each filter and each kind of an
+    image's dots, each stage of its partner maps, its spectra and each stacked block
+    (none is compared yet)."""
     ping = None if progress is None else lambda: progress(0, len(items))
     feats = []
     for item, label in zip(items, names, strict=True):
