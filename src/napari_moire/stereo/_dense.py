@@ -386,8 +386,8 @@ def _units(core, shape, p: _Params) -> int:
 def _local_correlation(a: np.ndarray, b: np.ndarray, size: int = 9) -> np.ndarray:
     """Zero-mean normalised correlation of `a` and `b` over `size` x `size` windows."""
     compiled = kernels(__package__)
-    means = [cv2.blur(x, (size, size)) for x in (a, b, *compiled.products(a, b))]
-    return compiled.correlation(*means)
+    planes, squares = compiled.products(a, b)
+    return compiled.correlation(cv2.blur(planes, (size, size)), cv2.blur(squares, (size, size)))
 
 
 def confidence_features(left, warped, disparity, lr_difference, step) -> np.ndarray:
@@ -426,9 +426,8 @@ def _cues(texture, correlation, disparity, lr_difference, step) -> np.ndarray:
     cues = np.empty((5,) + texture.shape, dtype=np.float32)
     cues[0] = texture
     compiled = kernels(__package__)
-    known, values, squares = compiled.known_values(np.asarray(disparity, dtype=np.float32))
-    compiled.map_cues(cv2.blur(known, (5, 5)), cv2.blur(values, (5, 5)),
-                      cv2.blur(squares, (5, 5)), np.asarray(lr_difference, dtype=np.float32),
+    planes = compiled.known_values(np.asarray(disparity, dtype=np.float32))
+    compiled.map_cues(cv2.blur(planes, (5, 5)), np.asarray(lr_difference, dtype=np.float32),
                       np.asarray(step, dtype=np.float32), cues[1:4])
     cues[4] = correlation
     return cues

@@ -137,6 +137,89 @@ def fit_entries(entry_window, entry_dot, pair_start, vector, offsets, eligible, 
 
 
 @njit(cache=True, nogil=True)
+def prewarp_grid(coarse):
+    """The ``cv2.remap`` map of :func:`~napari_moire.stereo._refine.prewarp`: (x − d₀,
+    y) of each pixel, float32, d₀ = 0 where `coarse` is not finite (x − d₀ found in
+    the precision of `coarse`, as the array version)."""
+    rows, cols = coarse.shape
+    where = np.empty((rows, cols, 2), dtype=np.float32)
+    for r in range(rows):
+        for c in range(cols):
+            d = coarse[r, c]
+            where[r, c, 0] = np.float32(c) - (d if np.isfinite(d) else np.float32(0.0))
+            where[r, c, 1] = np.float32(r)
+    return where
+
+
+@njit(cache=True, nogil=True)
+def blob_maxima(response):
+    """The positive 3 × 3 maxima of `response` (edges replicated, as ``cv2.dilate``'s
+    peak: not below any neighbour), in raster order, for
+    :func:`~napari_moire.stereo._refine._blob_dots`: ``(flat index, response, (row,
+    col) px)``, each placed by a parabola through the response along each axis (an
+    offset of at most half a pixel, none where the response does not curve down), in
+    float64 as the array version."""
+    rows, cols = response.shape
+    across = np.empty((rows, cols), dtype=np.float32)  # the 3-wide maximum along rows
+    for r in range(rows):
+        for c in range(cols):
+            across[r, c] = max(max(response[r, max(c - 1, 0)], response[r, c]),
+                               response[r, min(c + 1, cols - 1)])
+    flat = np.empty(rows * cols, dtype=np.int64)
+    n = 0
+    for r in range(rows):
+        above, below = max(r - 1, 0), min(r + 1, rows - 1)
+        for c in range(cols):
+            v = response[r, c]
+            peak = max(max(across[above, c], across[r, c]), across[below, c])
+            flat[n] = r * cols + c
+            n += (v == peak) & (v > 0)
+    centre = np.empty(n)
+    position = np.empty((n, 2))
+    for k in range(n):
+        r, c = flat[k] // cols, flat[k] % cols
+        middle = np.float64(response[r, c])
+        centre[k] = middle
+        for axis in range(2):
+            if axis == 0:
+                before = np.float64(response[max(r - 1, 0), c])
+                after = np.float64(response[min(r + 1, rows - 1), c])
+                index = r
+            else:
+                before = np.float64(response[r, max(c - 1, 0)])
+                after = np.float64(response[r, min(c + 1, cols - 1)])
+                index = c
+            curvature = before - 2 * middle + after
+            offset = 0.5 * (before - after) / curvature if curvature < 0 else 0.0
+            position[k, axis] = index + min(max(offset, -0.5), 0.5)
+    return flat[:n].copy(), centre, position
+
+
+@njit(cache=True, nogil=True)
+def members(cells, first_row, first_col, rows, cols):
+    """(window, dot) index pairs of :func:`~napari_moire.stereo._refine._members`, by
+    dot and within a dot by window: a dot of cell (a, b) belongs to the windows
+    starting at cells (a − 1, b − 1), (a − 1, b), (a, b − 1) and (a, b) that lie in the
+    ``rows × cols`` grid of windows (the first at cell (first_row, first_col))."""
+    n = cells.shape[0]
+    window = np.empty(4 * n, dtype=np.int64)
+    dot = np.empty(4 * n, dtype=np.int64)
+    m = 0
+    for d in range(n):
+        for dr in (1, 0):
+            i = cells[d, 0] - first_row - dr
+            if i < 0 or i >= rows:
+                continue
+            for dc in (1, 0):
+                j = cells[d, 1] - first_col - dc
+                if 0 <= j < cols:
+                    window[m] = i * cols + j
+                    dot[m] = d
+                    m += 1
+    return window[:m].copy(), dot[:m].copy()
+
+
+@njit(cache=True, nogil=True)
 def near_pairs(bases, partners, reach):
     """The pairs of `bases` and `partners` (``(N, 2)`` points) within `reach` of each
     other: ``(pair_start, vector)``, the pairs of base b at
@@ -378,35 +461,35 @@ def strongest(key, response, n_keys, count):
 @njit(cache=True, nogil=True)
 def known_values(disparity):
     """Where `disparity` is known (1.0, else 0.0), its values (NaN as 0) and their
-    squares, float32: the planes the local spread of the map is blurred from."""
-    known = np.empty(disparity.shape, dtype=np.float32)
-    values = np.empty(disparity.shape, dtype=np.float32)
-    squares = np.empty(disparity.shape, dtype=np.float32)
+    squares, float32, as the three channels of one image (``cv2.blur`` blurs each
+    channel as it would alone, in one pass): the planes the local spread of the map is
+    blurred from."""
+    planes = np.empty(disparity.shape + (3,), dtype=np.float32)
     for r in range(disparity.shape[0]):
         for c in range(disparity.shape[1]):
             d = disparity[r, c]
             if np.isnan(d):
-                known[r, c] = 0.0
+                planes[r, c, 0] = 0.0
                 d = np.float32(0.0)
             else:
-                known[r, c] = 1.0
-            values[r, c] = d
-            squares[r, c] = d * d
-    return known, values, squares
+                planes[r, c, 0] = 1.0
+            planes[r, c, 1] = d
+            planes[r, c, 2] = d * d
+    return planes
 
 
 @njit(cache=True, nogil=True)
-def map_cues(known, values, squares, lr_difference, step, out):
+def map_cues(means, lr_difference, step, out):
     """The confidence cues of the map (float32, as the array version): ``out[0]`` the
-    local spread sqrt(max(E[d²] − E[d]², 0)) from the blurred planes of
+    local spread sqrt(max(E[d²] − E[d]², 0)) from the blurred channels of
     :func:`known_values` (count at least 1e-6), ``out[1]`` the left-right difference
     and ``out[2]`` |step| (NaN as 0)."""
     floor = np.float32(1e-6)
-    for r in range(known.shape[0]):
-        for c in range(known.shape[1]):
-            n = max(known[r, c], floor)
-            mean = values[r, c] / n
-            out[0, r, c] = np.sqrt(max(squares[r, c] / n - mean * mean, np.float32(0.0)))
+    for r in range(means.shape[0]):
+        for c in range(means.shape[1]):
+            n = max(means[r, c, 0], floor)
+            mean = means[r, c, 1] / n
+            out[0, r, c] = np.sqrt(max(means[r, c, 2] / n - mean * mean, np.float32(0.0)))
             e = lr_difference[r, c]
             out[1, r, c] = np.float32(0.0) if np.isnan(e) else e
             e = step[r, c]
@@ -444,31 +527,35 @@ def coarse_status(left_map, occluded, inconsistent, first_col, image_cols, low, 
 
 @njit(cache=True, nogil=True)
 def products(a, b):
-    """a·b, a² and b² (float32): the planes whose local means give a correlation."""
-    ab = np.empty(a.shape, dtype=np.float32)
-    aa = np.empty(a.shape, dtype=np.float32)
+    """a, b, a·b and a² as the four channels of one float32 image, and b² (the planes
+    whose local means give a correlation; ``cv2.blur`` blurs four channels at once
+    faster than one by one, each as it would alone)."""
+    planes = np.empty(a.shape + (4,), dtype=np.float32)
     bb = np.empty(a.shape, dtype=np.float32)
     for r in range(a.shape[0]):
         for c in range(a.shape[1]):
-            ab[r, c] = a[r, c] * b[r, c]
-            aa[r, c] = a[r, c] * a[r, c]
+            planes[r, c, 0] = a[r, c]
+            planes[r, c, 1] = b[r, c]
+            planes[r, c, 2] = a[r, c] * b[r, c]
+            planes[r, c, 3] = a[r, c] * a[r, c]
             bb[r, c] = b[r, c] * b[r, c]
-    return ab, aa, bb
+    return planes, bb
 
 
 @njit(cache=True, nogil=True)
-def correlation(ma, mb, mab, maa, mbb):
-    """Zero-mean normalised correlation from the local means of a, b, a·b, a², b²
-    (float32, as the array version): cov / sqrt(var_a · var_b), 0 where that product
-    is 1e-10 or less."""
-    out = np.zeros(ma.shape, dtype=np.float32)
+def correlation(means, mbb):
+    """Zero-mean normalised correlation from the local means of a, b, a·b, a² (the
+    channels of `means`, as :func:`products`) and b² (float32, as the array version):
+    cov / sqrt(var_a · var_b), 0 where that product is 1e-10 or less."""
+    out = np.zeros(mbb.shape, dtype=np.float32)
     floor = np.float32(1e-10)
     zero = np.float32(0.0)
-    for r in range(ma.shape[0]):
-        for c in range(ma.shape[1]):
-            cov = mab[r, c] - ma[r, c] * mb[r, c]
-            var = (max(maa[r, c] - ma[r, c] * ma[r, c], zero)
-                   * max(mbb[r, c] - mb[r, c] * mb[r, c], zero))
+    for r in range(mbb.shape[0]):
+        for c in range(mbb.shape[1]):
+            ma, mb = means[r, c, 0], means[r, c, 1]
+            cov = means[r, c, 2] - ma * mb
+            var = (max(means[r, c, 3] - ma * ma, zero)
+                   * max(mbb[r, c] - mb * mb, zero))
             if var > floor:
                 out[r, c] = cov / np.sqrt(var)
     return out

@@ -64,10 +64,9 @@ _DOT_SIGMA = 1.0
 
 def prewarp(right: np.ndarray, coarse: np.ndarray) -> np.ndarray:
     """The right image sampled at x − d₀(x) (cubic; d₀ = 0 where the map is NaN)."""
-    where = np.empty(coarse.shape + (2,), dtype=np.float32)
-    where[..., 0] = np.arange(coarse.shape[1], dtype=np.float32)[None, :] - np.where(
-        np.isfinite(coarse), coarse, 0)
-    where[..., 1] = np.arange(coarse.shape[0], dtype=np.float32)[:, None]
+    coarse = np.asarray(coarse)
+    where = kernels(__package__).prewarp_grid(  # x − d₀ in the map's precision, as numpy's
+        np.ascontiguousarray(coarse, dtype=np.result_type(coarse.dtype, np.float32)))
     return cv2.remap(np.asarray(right, dtype=np.float32), where, None, cv2.INTER_CUBIC,
                      borderMode=cv2.BORDER_REPLICATE)
 
@@ -135,21 +134,7 @@ def _blob_dots(image: np.ndarray):
     image = np.asarray(image, dtype=np.float32)
     response = -(cv2.sepFilter2D(image, cv2.CV_32F, second, gauss, borderType=border)
                  + cv2.sepFilter2D(image, cv2.CV_32F, gauss, second, borderType=border))
-    peak = cv2.dilate(response, np.ones((3, 3), np.uint8), borderType=border)
-    flat = np.flatnonzero((response == peak) & (response > 0))
-    rows, cols = np.divmod(flat, response.shape[1])
-    centre = response[rows, cols].astype(np.float64)
-    position = []
-    for axis, index in enumerate((rows, cols)):
-        last = response.shape[axis] - 1
-        lower, upper = np.maximum(index - 1, 0), np.minimum(index + 1, last)
-        steps = ((lower, cols), (upper, cols)) if axis == 0 else ((rows, lower), (rows, upper))
-        before, after = (response[at].astype(np.float64) for at in steps)
-        curvature = before - 2 * centre + after
-        with np.errstate(invalid="ignore", divide="ignore"):
-            offset = np.where(curvature < 0, 0.5 * (before - after) / curvature, 0.0)
-        position.append(index + np.clip(offset, -0.5, 0.5))
-    return flat, centre, np.column_stack(position)
+    return kernels(__package__).blob_maxima(response)
 
 
 def _cells(points: np.ndarray, origin, stride: int) -> np.ndarray:
@@ -206,19 +191,14 @@ _ITERATIONS, _LEAST_ITERATIONS = 11, 4
 
 
 def _members(cells, first, shape) -> tuple[np.ndarray, np.ndarray]:
-    """(window, dot) index pairs: the windows (grid `shape`, first cell `first`) of each dot.
+    """(window, dot) index pairs: the windows (grid `shape`, first cell `first`) of each
+    dot, grouped by dot (in order) and by window within a dot.
 
     A window of side 2 · stride starting at cell (a, b) covers cells a, a + 1 × b, b + 1.
     """
-    window, dot = [], []
-    for dr in (0, 1):
-        for dc in (0, 1):
-            i = cells[:, 0] - first[0] - dr
-            j = cells[:, 1] - first[1] - dc
-            inside = np.flatnonzero((i >= 0) & (i < shape[0]) & (j >= 0) & (j < shape[1]))
-            window.append(i[inside] * shape[1] + j[inside])
-            dot.append(inside)
-    return np.concatenate(window), np.concatenate(dot)
+    return kernels(__package__).members(np.ascontiguousarray(cells, dtype=np.int64),
+                                        int(first[0]), int(first[1]), int(shape[0]),
+                                        int(shape[1]))
 
 
 def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TOLERANCE_BETWEEN,
@@ -252,9 +232,7 @@ def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TO
     n_windows = int(np.prod(grid_shape))
     window, dot = _members(base_cells, first, grid_shape)
     keep = eligible.ravel()[window]
-    window, dot = window[keep], dot[keep]
-    order = np.argsort(dot * n_windows + window)  # entries grouped by dot
-    window, dot = window[order], dot[order]
+    window, dot = window[keep], dot[keep]  # entries grouped by dot
     n_bases = np.bincount(window, minlength=n_windows)
     offsets = np.vstack([[0.0, 0.0], NULL_OFFSETS])
     reach = max_step + tol + float(np.hypot(*NULL_OFFSETS.T).max())
