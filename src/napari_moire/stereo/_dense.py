@@ -484,7 +484,7 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     disparity = np.where(status == VALID, coarse[inner] + residual, np.nan).astype(np.float32)
     correlation = _local_correlation(left_gray, warped)
     confidence = _confidence(texture[inner], correlation[inner], disparity,
-                             difference[inner], np.nan_to_num(residual))
+                             difference[inner], residual)  # the cue takes a NaN step as 0
     if p.min_confidence > 0:
         status[(status == VALID) & (confidence < p.min_confidence)] = UNCONFIDENT
         disparity[status != VALID] = np.nan

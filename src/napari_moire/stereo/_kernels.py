@@ -289,11 +289,26 @@ def near_pairs(bases, partners, reach):
 
 
 @njit(cache=True, nogil=True)
-def density_sums(cells, at, window, n_windows, shifts, box):
-    """Per window, the count of `cells` in the box × box squares (centred as
-    ``cv2.boxFilter``'s) at the points `at` of its entries (`window`), and that count
-    summed over the points moved by each of `shifts` (``at − shift``): ``(field,
-    nulls)``, int64. `cells` and `at` are non-negative integer points of one raster."""
+def density_sums(partners, bases, residual, dot, window, n_windows, shifts, box, pad):
+    """Per window, the count of `partners` (to the nearest whole dot unit) in the
+    box × box squares (centred as ``cv2.boxFilter``'s) at the predicted partners of its
+    entries (``bases[dot] − residual[window]``, to the nearest whole unit), and that
+    count summed over the points moved by each of `shifts` (``at − shift``), divided
+    by their number: ``(field, nulls)``, float64. The raster starts `pad` units before
+    the points."""
+    n_entries = dot.shape[0]
+    cells = np.empty((partners.shape[0], 2), dtype=np.int64)
+    at = np.empty((n_entries, 2), dtype=np.int64)
+    for j in range(partners.shape[0]):
+        for axis in range(2):
+            cells[j, axis] = int(np.rint(partners[j, axis]))
+    for i in range(n_entries):
+        for axis in range(2):
+            at[i, axis] = int(np.rint(bases[dot[i], axis] - residual[window[i], axis]))
+    for axis in range(2):
+        low = min(cells[:, axis].min(), at[:, axis].min()) - pad
+        cells[:, axis] -= low
+        at[:, axis] -= low
     rows = max(cells[:, 0].max(), at[:, 0].max()) + 1
     cols = max(cells[:, 1].max(), at[:, 1].max()) + 1
     integral = np.zeros((rows + 1, cols + 1), dtype=np.int32)
@@ -326,7 +341,7 @@ def density_sums(cells, at, window, n_windows, shifts, box):
                     around += count
         field[window[i]] += here
         nulls[window[i]] += around
-    return field, nulls
+    return field.astype(np.float64), nulls / shifts.shape[0]
 
 
 @njit(cache=True, nogil=True, inline="always")

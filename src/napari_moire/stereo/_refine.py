@@ -245,30 +245,26 @@ def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TO
         np.ascontiguousarray(eligible.ravel()), float(tol), float(max_step + tol),
         _ITERATIONS, _LEAST_ITERATIONS)
     chance = counts[:, 1:].mean(axis=1)
-    at_field, at_nulls = _partner_density(partners, bases[dot] - residual[window], window,
-                                          n_windows)
+    at_field, at_nulls = _partner_density(partners, bases, residual, dot, window, n_windows)
     scale = np.where(at_nulls > 0, at_field / np.where(at_nulls > 0, at_nulls, 1.0), 1.0)
     return residual, counts[:, 0], np.maximum(chance, chance * scale), n_bases, fitted
 
 
-def _partner_density(partners, predicted, window, n_windows):
+def _partner_density(partners, bases, residual, dot, window, n_windows):
     """Per window: the partners' density (count in DENSITY_WINDOW² boxes, as
-    rings.ring_evidence) summed at the field's `predicted` partners, and its mean at
-    the null fields' (moved by each of NULL_OFFSETS)."""
-    if not len(partners) or not len(predicted):
+    rings.ring_evidence) summed at the field's predicted partners (``bases[dot] −
+    residual[window]`` of each entry), and its mean at the null fields' (moved by
+    each of NULL_OFFSETS)."""
+    if not len(partners) or not len(dot):
         return np.zeros(n_windows), np.zeros(n_windows)
     shifts = NULL_OFFSETS.astype(np.int64)
-    pad = DENSITY_WINDOW + int(np.abs(shifts).max()) + 4
-    cells = np.rint(partners).astype(np.int64)
-    at = np.rint(predicted).astype(np.int64)
     # Counts do not depend on where the raster starts: it starts `pad` before the
     # points, so a block's raster covers its own points only.
-    low = np.minimum(cells.min(axis=0), at.min(axis=0)) - pad
-    cells -= low
-    at -= low
-    field, nulls = kernels(__package__).density_sums(
-        cells, at, np.ascontiguousarray(window), n_windows, shifts, DENSITY_WINDOW)
-    return field.astype(np.float64), nulls / len(shifts)
+    pad = DENSITY_WINDOW + int(np.abs(shifts).max()) + 4
+    return kernels(__package__).density_sums(
+        np.ascontiguousarray(partners, dtype=np.float64),
+        np.ascontiguousarray(bases, dtype=np.float64), residual, dot, window, n_windows,
+        shifts, DENSITY_WINDOW, pad)
 
 
 def moire_residual(left_dots, warped, coarse, origin, box, shape, window, density):
