@@ -137,6 +137,22 @@ def fit_entries(entry_window, entry_dot, pair_start, vector, offsets, eligible, 
 
 
 @njit(cache=True, nogil=True)
+def view_map(fixed, invalid, unit, mirrored):
+    """StereoSGBM's fixed-point disparities in px (float32): ``fixed · unit`` (`unit` a
+    power of two: 1/16, times the grid's scale, so the product is exact), NaN where
+    `fixed` is `invalid` or below; columns in reverse order when `mirrored`."""
+    rows, cols = fixed.shape
+    out = np.empty((rows, cols), dtype=np.float32)
+    scale = np.float32(unit)
+    for r in range(rows):
+        for c in range(cols):
+            v = fixed[r, c]
+            d = np.float32(np.nan) if v <= invalid else np.float32(v) * scale
+            out[r, cols - 1 - c if mirrored else c] = d
+    return out
+
+
+@njit(cache=True, nogil=True)
 def prewarp_grid(coarse):
     """The ``cv2.remap`` map of :func:`~napari_moire.stereo._refine.prewarp`: (x − d₀,
     y) of each pixel, float32, d₀ = 0 where `coarse` is not finite (x − d₀ found in

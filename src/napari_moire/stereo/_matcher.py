@@ -59,13 +59,13 @@ def _matcher(min_disparity: int, max_disparity: int, channels: int):
 
 
 def _view_map(matcher, left: np.ndarray, right: np.ndarray, min_disparity: int,
-              ) -> np.ndarray:
-    """``matcher.compute(left, right)`` in px (float32, NaN where it has no answer)."""
+              scale: int = 1, mirrored: bool = False) -> np.ndarray:
+    """``matcher.compute(left, right)`` in px of a grid `scale` times finer (float32, NaN
+    where it has no answer), its columns reversed if `mirrored`."""
     fixed = matcher.compute(left, right)
-    out = fixed.astype(np.float32)
-    out *= np.float32(1 / 16)  # OpenCV's 4 fractional bits; exact (a power of two)
-    out[fixed <= (min_disparity - 1) * 16] = np.nan
-    return out
+    # OpenCV's 4 fractional bits, times the scale: exact (powers of two).
+    return kernels(__package__).view_map(fixed, (min_disparity - 1) * 16, scale / 16.0,
+                                         mirrored)
 
 
 @dataclass(frozen=True)
@@ -126,9 +126,7 @@ def sgbm(left: np.ndarray, right: np.ndarray, min_disparity: int, max_disparity:
         # The mirrored pair, mirrored back (disparities stay positive).
         small = [_pixel_means(a, offset, scale)[:, ::-1] for a in (right, left)]
         matcher = _matcher(low, high, channels)
-        coarse = _view_map(matcher, *map(np.ascontiguousarray, small), low)
-        coarse *= np.float32(scale)
-        return np.ascontiguousarray(coarse[:, ::-1])
+        return _view_map(matcher, *map(np.ascontiguousarray, small), low, scale, True)
 
     # One matcher per view: a matcher's working buffers are not shared across threads.
     def other():  # the right view is the shorter job: the other work goes with it
