@@ -440,7 +440,8 @@ def _confidence(texture, correlation, disparity, lr_difference, step) -> np.ndar
     z = np.clip(np.tensordot(weights, cues, axes=1) + np.float32(CONFIDENCE_MODEL[0]),
                 -50.0, 50.0)
     confidence = np.float32(1.0) / (np.float32(1.0) + np.exp(-z))
-    return np.where(np.isfinite(disparity), confidence, np.float32(np.nan)).astype(np.float32)
+    return np.where(np.isfinite(disparity), confidence, np.float32(np.nan)).astype(
+        np.float32, copy=False)
 
 
 def _block_steps(left8, right8, origin, core, shape, p: _Params):
@@ -481,7 +482,8 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     status = status[inner]
     with np.errstate(invalid="ignore"):
         status[(status == VALID) & (np.abs(residual) > MAX_STEP)] = REJECTED
-    disparity = np.where(status == VALID, coarse[inner] + residual, np.nan).astype(np.float32)
+    disparity = np.where(status == VALID, coarse[inner] + residual, np.nan).astype(
+        np.float32, copy=False)
     correlation = _local_correlation(left_gray, warped)
     confidence = _confidence(texture[inner], correlation[inner], disparity,
                              difference[inner], residual)  # the cue takes a NaN step as 0
