@@ -490,6 +490,35 @@ def strongest(key, response, n_keys, count):
 
 
 @njit(cache=True, nogil=True)
+def cell_dots(response, points, origin_row, origin_col, stride, count, upsample):
+    """The dots of :func:`~napari_moire.stereo._refine.window_dots` from the candidates
+    (`response`, `points` in px of an image whose ``[0, 0]`` is global pixel
+    ``(origin_row, origin_col)``): the `count` strongest of each global stride × stride
+    cell (as :func:`strongest`, ties to the first), as ``(dots in units of
+    1 / upsample px, cells)``."""
+    n = points.shape[0]
+    cells = np.empty((n, 2), dtype=np.int64)
+    for i in range(n):
+        cells[i, 0] = (int(np.floor(points[i, 0] + 0.5)) + origin_row) // stride
+        cells[i, 1] = (int(np.floor(points[i, 1] + 0.5)) + origin_col) // stride
+    if n == 0:
+        return np.zeros((0, 2)), cells
+    low0, low1 = cells[:, 0].min(), cells[:, 1].min()
+    span = cells[:, 1].max() + 1 - low1
+    key = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        key[i] = (cells[i, 0] - low0) * span + (cells[i, 1] - low1)
+    keep = strongest(key, response, key.max() + 1, count)
+    dots = np.empty((keep.shape[0], 2))
+    kept = np.empty((keep.shape[0], 2), dtype=np.int64)
+    for m in range(keep.shape[0]):
+        for axis in range(2):
+            dots[m, axis] = points[keep[m], axis] * upsample + (upsample - 1) / 2.0
+            kept[m, axis] = cells[keep[m], axis]
+    return dots, kept
+
+
+@njit(cache=True, nogil=True)
 def known_values(disparity):
     """Where `disparity` is known (1.0, else 0.0), its values (NaN as 0) and their
     squares, float32, as the three channels of one image (``cv2.blur`` blurs each

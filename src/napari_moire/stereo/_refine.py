@@ -137,22 +137,6 @@ def _blob_dots(image: np.ndarray):
     return kernels(__package__).blob_maxima(response)
 
 
-def _cells(points: np.ndarray, origin, stride: int) -> np.ndarray:
-    """Global ``(row, col)`` index of the stride × stride cell holding each point (px)."""
-    return (np.floor(points + 0.5).astype(np.int64) + np.asarray(origin)) // stride
-
-
-def _select(response, cells, count: int) -> np.ndarray:
-    """Indices of the `count` strongest candidates of each cell (ties to the first: the
-    candidates come in raster order)."""
-    if response.size == 0:
-        return np.zeros(0, dtype=np.int64)
-    key = (cells[:, 0] - cells[:, 0].min()) * (cells[:, 1].max() + 1 - cells[:, 1].min()) + (
-        cells[:, 1] - cells[:, 1].min())
-    return kernels(__package__).strongest(key, np.ascontiguousarray(response, np.float64),
-                                          int(key.max()) + 1, int(count))
-
-
 def window_dots(image, origin, stride: int, density: float):
     """The Moiré dots of a gray image: ``(N, 2)`` (row, col) in dot units, and their cells.
 
@@ -165,9 +149,9 @@ def window_dots(image, origin, stride: int, density: float):
     tolerances of :mod:`napari_moire.rings` are set.
     """
     _, response, points = _blob_dots(image)
-    cells = _cells(points, origin, stride)
-    keep = _select(response, cells, max(1, round(density * stride * stride)))
-    return points[keep] * _UPSAMPLE + (_UPSAMPLE - 1) / 2.0, cells[keep]
+    return kernels(__package__).cell_dots(response, points, int(origin[0]), int(origin[1]),
+                                          int(stride), max(1, round(density * stride * stride)),
+                                          _UPSAMPLE)
 
 
 def ring_rule(support, chance, bases) -> np.ndarray:
