@@ -3,6 +3,7 @@
 import doctest
 import importlib
 
+import cv2
 import numpy as np
 import pytest
 
@@ -19,6 +20,9 @@ from napari_moire.stereo import (
 from napari_moire.stereo._kernels import near_pairs
 from napari_moire.stereo._matcher import RightView, lr_check, sgbm
 from napari_moire.stereo._refine import (
+    _DOT_SIGMA,
+    _blob_dots,
+    _log_kernels,
     _members,
     fit_windows,
     moire_windows,
@@ -124,6 +128,47 @@ def test_near_pairs_are_all_pairs_within_reach_in_partner_order():
     assert near_pairs(empty, partners, reach)[1].shape == (0, 2)
     start, vector = near_pairs(bases, empty, reach)
     assert vector.shape == (0, 2) and not start.any()
+
+
+def test_window_dots_are_the_array_formulation_bit_for_bit():
+    # The compiled loops of the dots against what they replace: the positive maxima
+    # of cv2.dilate's 3x3 peak, the parabola vertex along each axis, and the strongest
+    # two of each global 12 x 12 cell by np.lexsort (ties to the first in raster order).
+    left, _ = textured_stereo_pair((120, 150), 9.3, seed=11)
+    image = np.asarray(left, dtype=np.float32)
+    flat, centre, points = _blob_dots(image)
+    gauss, second = _log_kernels(_DOT_SIGMA)
+    border = cv2.BORDER_REPLICATE
+    response = -(cv2.sepFilter2D(image, cv2.CV_32F, second, gauss, borderType=border)
+                 + cv2.sepFilter2D(image, cv2.CV_32F, gauss, second, borderType=border))
+    peak = cv2.dilate(response, np.ones((3, 3), np.uint8), borderType=border)
+    expected = np.flatnonzero((response == peak) & (response > 0))
+    np.testing.assert_array_equal(flat, expected)
+    rows, cols = np.divmod(expected, response.shape[1])
+    middle = response[rows, cols].astype(np.float64)
+    np.testing.assert_array_equal(centre, middle)
+    for axis, index in enumerate((rows, cols)):
+        step = np.eye(2, dtype=np.int64)[axis]
+        last = np.array(response.shape) - 1
+        lower = np.clip(np.column_stack([rows, cols]) - step, 0, last)
+        upper = np.clip(np.column_stack([rows, cols]) + step, 0, last)
+        before = response[lower[:, 0], lower[:, 1]].astype(np.float64)
+        after = response[upper[:, 0], upper[:, 1]].astype(np.float64)
+        curvature = before - 2 * middle + after
+        with np.errstate(invalid="ignore", divide="ignore"):
+            offset = np.where(curvature < 0, 0.5 * (before - after) / curvature, 0.0)
+        np.testing.assert_array_equal(points[:, axis], index + np.clip(offset, -0.5, 0.5))
+    origin, stride = (5, 7), 12
+    dots, cells = window_dots(image, origin, stride, 2 / 144)
+    all_cells = (np.floor(points + 0.5).astype(np.int64) + origin) // stride
+    key = all_cells[:, 0] * 1000 + all_cells[:, 1]
+    order = np.lexsort((np.arange(len(key)), -centre, key))
+    rank = np.empty(len(key), dtype=np.int64)
+    starts = np.r_[0, np.flatnonzero(np.diff(key[order])) + 1]
+    rank[order] = np.arange(len(key)) - np.repeat(starts, np.diff(np.r_[starts, len(key)]))
+    keep = np.flatnonzero(rank < 2)
+    np.testing.assert_array_equal(dots, points[keep] * 2 + 0.5)
+    np.testing.assert_array_equal(cells, all_cells[keep])
 
 
 def test_threads_give_the_same_map(pair, result):
