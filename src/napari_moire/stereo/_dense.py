@@ -386,8 +386,8 @@ def _units(core, shape, p: _Params) -> int:
 def _local_correlation(a: np.ndarray, b: np.ndarray, size: int = 9) -> np.ndarray:
     """Zero-mean normalised correlation of `a` and `b` over `size` x `size` windows."""
     compiled = kernels(__package__)
-    means = [cv2.blur(x, (size, size)) for x in (a, b, *compiled.products(a, b))]
-    return compiled.correlation(*means)
+    planes, squares = compiled.products(a, b)
+    return compiled.correlation(cv2.blur(planes, (size, size)), cv2.blur(squares, (size, size)))
 
 
 def confidence_features(left, warped, disparity, lr_difference, step) -> np.ndarray:
@@ -426,9 +426,8 @@ def _cues(texture, correlation, disparity, lr_difference, step) -> np.ndarray:
     cues = np.empty((5,) + texture.shape, dtype=np.float32)
     cues[0] = texture
     compiled = kernels(__package__)
-    known, values, squares = compiled.known_values(np.asarray(disparity, dtype=np.float32))
-    compiled.map_cues(cv2.blur(known, (5, 5)), cv2.blur(values, (5, 5)),
-                      cv2.blur(squares, (5, 5)), np.asarray(lr_difference, dtype=np.float32),
+    planes = compiled.known_values(np.asarray(disparity, dtype=np.float32))
+    compiled.map_cues(cv2.blur(planes, (5, 5)), np.asarray(lr_difference, dtype=np.float32),
                       np.asarray(step, dtype=np.float32), cues[1:4])
     cues[4] = correlation
     return cues
@@ -441,7 +440,8 @@ def _confidence(texture, correlation, disparity, lr_difference, step) -> np.ndar
     z = np.clip(np.tensordot(weights, cues, axes=1) + np.float32(CONFIDENCE_MODEL[0]),
                 -50.0, 50.0)
     confidence = np.float32(1.0) / (np.float32(1.0) + np.exp(-z))
-    return np.where(np.isfinite(disparity), confidence, np.float32(np.nan)).astype(np.float32)
+    return np.where(np.isfinite(disparity), confidence, np.float32(np.nan)).astype(
+        np.float32, copy=False)
 
 
 def _block_steps(left8, right8, origin, core, shape, p: _Params):
@@ -482,10 +482,11 @@ def _block_steps(left8, right8, origin, core, shape, p: _Params):
     status = status[inner]
     with np.errstate(invalid="ignore"):
         status[(status == VALID) & (np.abs(residual) > MAX_STEP)] = REJECTED
-    disparity = np.where(status == VALID, coarse[inner] + residual, np.nan).astype(np.float32)
+    disparity = np.where(status == VALID, coarse[inner] + residual, np.nan).astype(
+        np.float32, copy=False)
     correlation = _local_correlation(left_gray, warped)
     confidence = _confidence(texture[inner], correlation[inner], disparity,
-                             difference[inner], np.nan_to_num(residual))
+                             difference[inner], residual)  # the cue takes a NaN step as 0
     if p.min_confidence > 0:
         status[(status == VALID) & (confidence < p.min_confidence)] = UNCONFIDENT
         disparity[status != VALID] = np.nan

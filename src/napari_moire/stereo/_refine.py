@@ -64,10 +64,9 @@ _DOT_SIGMA = 1.0
 
 def prewarp(right: np.ndarray, coarse: np.ndarray) -> np.ndarray:
     """The right image sampled at x − d₀(x) (cubic; d₀ = 0 where the map is NaN)."""
-    where = np.empty(coarse.shape + (2,), dtype=np.float32)
-    where[..., 0] = np.arange(coarse.shape[1], dtype=np.float32)[None, :] - np.where(
-        np.isfinite(coarse), coarse, 0)
-    where[..., 1] = np.arange(coarse.shape[0], dtype=np.float32)[:, None]
+    coarse = np.asarray(coarse)
+    where = kernels(__package__).prewarp_grid(  # x − d₀ in the map's precision, as numpy's
+        np.ascontiguousarray(coarse, dtype=np.result_type(coarse.dtype, np.float32)))
     return cv2.remap(np.asarray(right, dtype=np.float32), where, None, cv2.INTER_CUBIC,
                      borderMode=cv2.BORDER_REPLICATE)
 
@@ -135,37 +134,7 @@ def _blob_dots(image: np.ndarray):
     image = np.asarray(image, dtype=np.float32)
     response = -(cv2.sepFilter2D(image, cv2.CV_32F, second, gauss, borderType=border)
                  + cv2.sepFilter2D(image, cv2.CV_32F, gauss, second, borderType=border))
-    peak = cv2.dilate(response, np.ones((3, 3), np.uint8), borderType=border)
-    flat = np.flatnonzero((response == peak) & (response > 0))
-    rows, cols = np.divmod(flat, response.shape[1])
-    centre = response[rows, cols].astype(np.float64)
-    position = []
-    for axis, index in enumerate((rows, cols)):
-        last = response.shape[axis] - 1
-        lower, upper = np.maximum(index - 1, 0), np.minimum(index + 1, last)
-        steps = ((lower, cols), (upper, cols)) if axis == 0 else ((rows, lower), (rows, upper))
-        before, after = (response[at].astype(np.float64) for at in steps)
-        curvature = before - 2 * centre + after
-        with np.errstate(invalid="ignore", divide="ignore"):
-            offset = np.where(curvature < 0, 0.5 * (before - after) / curvature, 0.0)
-        position.append(index + np.clip(offset, -0.5, 0.5))
-    return flat, centre, np.column_stack(position)
-
-
-def _cells(points: np.ndarray, origin, stride: int) -> np.ndarray:
-    """Global ``(row, col)`` index of the stride × stride cell holding each point (px)."""
-    return (np.floor(points + 0.5).astype(np.int64) + np.asarray(origin)) // stride
-
-
-def _select(response, cells, count: int) -> np.ndarray:
-    """Indices of the `count` strongest candidates of each cell (ties to the first: the
-    candidates come in raster order)."""
-    if response.size == 0:
-        return np.zeros(0, dtype=np.int64)
-    key = (cells[:, 0] - cells[:, 0].min()) * (cells[:, 1].max() + 1 - cells[:, 1].min()) + (
-        cells[:, 1] - cells[:, 1].min())
-    return kernels(__package__).strongest(key, np.ascontiguousarray(response, np.float64),
-                                          int(key.max()) + 1, int(count))
+    return kernels(__package__).blob_maxima(response)
 
 
 def window_dots(image, origin, stride: int, density: float):
@@ -180,9 +149,9 @@ def window_dots(image, origin, stride: int, density: float):
     tolerances of :mod:`napari_moire.rings` are set.
     """
     _, response, points = _blob_dots(image)
-    cells = _cells(points, origin, stride)
-    keep = _select(response, cells, max(1, round(density * stride * stride)))
-    return points[keep] * _UPSAMPLE + (_UPSAMPLE - 1) / 2.0, cells[keep]
+    return kernels(__package__).cell_dots(response, points, int(origin[0]), int(origin[1]),
+                                          int(stride), max(1, round(density * stride * stride)),
+                                          _UPSAMPLE)
 
 
 def ring_rule(support, chance, bases) -> np.ndarray:
@@ -206,19 +175,14 @@ _ITERATIONS, _LEAST_ITERATIONS = 11, 4
 
 
 def _members(cells, first, shape) -> tuple[np.ndarray, np.ndarray]:
-    """(window, dot) index pairs: the windows (grid `shape`, first cell `first`) of each dot.
+    """(window, dot) index pairs: the windows (grid `shape`, first cell `first`) of each
+    dot, grouped by dot (in order) and by window within a dot.
 
     A window of side 2 · stride starting at cell (a, b) covers cells a, a + 1 × b, b + 1.
     """
-    window, dot = [], []
-    for dr in (0, 1):
-        for dc in (0, 1):
-            i = cells[:, 0] - first[0] - dr
-            j = cells[:, 1] - first[1] - dc
-            inside = np.flatnonzero((i >= 0) & (i < shape[0]) & (j >= 0) & (j < shape[1]))
-            window.append(i[inside] * shape[1] + j[inside])
-            dot.append(inside)
-    return np.concatenate(window), np.concatenate(dot)
+    return kernels(__package__).members(np.ascontiguousarray(cells, dtype=np.int64),
+                                        int(first[0]), int(first[1]), int(shape[0]),
+                                        int(shape[1]))
 
 
 def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TOLERANCE_BETWEEN,
@@ -252,9 +216,7 @@ def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TO
     n_windows = int(np.prod(grid_shape))
     window, dot = _members(base_cells, first, grid_shape)
     keep = eligible.ravel()[window]
-    window, dot = window[keep], dot[keep]
-    order = np.argsort(dot * n_windows + window)  # entries grouped by dot
-    window, dot = window[order], dot[order]
+    window, dot = window[keep], dot[keep]  # entries grouped by dot
     n_bases = np.bincount(window, minlength=n_windows)
     offsets = np.vstack([[0.0, 0.0], NULL_OFFSETS])
     reach = max_step + tol + float(np.hypot(*NULL_OFFSETS.T).max())
@@ -267,30 +229,26 @@ def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TO
         np.ascontiguousarray(eligible.ravel()), float(tol), float(max_step + tol),
         _ITERATIONS, _LEAST_ITERATIONS)
     chance = counts[:, 1:].mean(axis=1)
-    at_field, at_nulls = _partner_density(partners, bases[dot] - residual[window], window,
-                                          n_windows)
+    at_field, at_nulls = _partner_density(partners, bases, residual, dot, window, n_windows)
     scale = np.where(at_nulls > 0, at_field / np.where(at_nulls > 0, at_nulls, 1.0), 1.0)
     return residual, counts[:, 0], np.maximum(chance, chance * scale), n_bases, fitted
 
 
-def _partner_density(partners, predicted, window, n_windows):
+def _partner_density(partners, bases, residual, dot, window, n_windows):
     """Per window: the partners' density (count in DENSITY_WINDOW² boxes, as
-    rings.ring_evidence) summed at the field's `predicted` partners, and its mean at
-    the null fields' (moved by each of NULL_OFFSETS)."""
-    if not len(partners) or not len(predicted):
+    rings.ring_evidence) summed at the field's predicted partners (``bases[dot] −
+    residual[window]`` of each entry), and its mean at the null fields' (moved by
+    each of NULL_OFFSETS)."""
+    if not len(partners) or not len(dot):
         return np.zeros(n_windows), np.zeros(n_windows)
     shifts = NULL_OFFSETS.astype(np.int64)
-    pad = DENSITY_WINDOW + int(np.abs(shifts).max()) + 4
-    cells = np.rint(partners).astype(np.int64)
-    at = np.rint(predicted).astype(np.int64)
     # Counts do not depend on where the raster starts: it starts `pad` before the
     # points, so a block's raster covers its own points only.
-    low = np.minimum(cells.min(axis=0), at.min(axis=0)) - pad
-    cells -= low
-    at -= low
-    field, nulls = kernels(__package__).density_sums(
-        cells, at, np.ascontiguousarray(window), n_windows, shifts, DENSITY_WINDOW)
-    return field.astype(np.float64), nulls / len(shifts)
+    pad = DENSITY_WINDOW + int(np.abs(shifts).max()) + 4
+    return kernels(__package__).density_sums(
+        np.ascontiguousarray(partners, dtype=np.float64),
+        np.ascontiguousarray(bases, dtype=np.float64), residual, dot, window, n_windows,
+        shifts, DENSITY_WINDOW, pad)
 
 
 def moire_residual(left_dots, warped, coarse, origin, box, shape, window, density):
