@@ -303,16 +303,18 @@ def test_scales_without_rings_are_left_out_and_the_others_count_by_their_excess(
     points = [np.argwhere(im).astype(np.float64) for im in (left, right)]
     unrelated = (np.argwhere(random_dots(left.shape, seed=9)).astype(np.float64), points[1])
     elsewhere = [np.argwhere(im).astype(np.float64) for im in shifted_pair(-4)]
-    near = [np.argwhere(im).astype(np.float64) for im in shifted_pair(4)]
-    kept = across_scales(result, [unrelated, elsewhere], 5.0, c)
+    a_pixel_off = [np.argwhere(im).astype(np.float64) for im in shifted_pair(4)]
+    assert measure_points(*a_pixel_off, 5.0, c, 14, guess=result.vector).found
+    kept = across_scales(result, [unrelated, elsewhere, a_pixel_off], 5.0, c)
     assert kept.vector.tolist() == result.vector.tolist() and kept.center.tolist() == \
         result.center.tolist()
-    assert "averaged over the dots of 1 of 3 scales" in kept.reason
-    # a scale whose fit from the answer is accepted counts, by its excess
+    assert "averaged over the dots of 1 of 4 scales" in kept.reason
+    # a scale whose fit from the answer is accepted and agrees counts, by its excess
+    near = (points[0], points[1] - [0.0, 0.3])  # d = 3.3
     moved = across_scales(result, [near], 5.0, c)
     fit = measure_points(*near, 5.0, c, 14, guess=result.vector)
     weights = np.array([result.support - result.chance, fit.support - fit.chance])
-    assert fit.found and 3 < moved.disparity < 4
+    assert fit.found and 3 < moved.disparity < 3.3
     assert moved.disparity == pytest.approx(
         (weights * [result.disparity, fit.disparity]).sum() / weights.sum(), abs=1e-12)
     assert (moved.found, moved.support, moved.confidence) == (True, result.support,

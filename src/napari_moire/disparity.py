@@ -279,6 +279,13 @@ def _fine_dots_agree(left_points, right_points, coarse: DisparityResult, angle, 
     return evidence.significance >= FINE_AGREEMENT
 
 
+#: Farthest (px) a scale's fit may land from the answer to count in its average: one
+#: farther measures another solution (another surface of the tile, a repetition), not
+#: the same one better. On the real tiles of the development scenes the accepted fits lie
+#: a median 0.08 px from the answer, 99 % within 0.37 px (benchmarks/study_scale_agreement.py).
+SCALE_AGREEMENT = 0.5
+
+
 def _refit(left_points, right_points, start, matrix, angle: float, center) -> RotationFit | None:
     """The ring centre fitted from `start` (M = `matrix`) on one scale's dots, with its
     evidence; None where the acceptance rule refuses it.
@@ -289,7 +296,7 @@ def _refit(left_points, right_points, start, matrix, angle: float, center) -> Ro
     if min(len(left_points), len(right_points)) < MIN_EXCESS:
         return None
     fit = fit_rotation_field(known_apart(left_points, right_points, angle, center), start,
-                             matrix, False, np.inf)
+                             matrix, fit_matrix=False, reach=np.inf)
     return fit if fit.evidence.accepted else None
 
 
@@ -300,11 +307,12 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
     The ring centre is fitted again from `result`'s answer on the left and right dots of
     each other scale (`scale_points`, pairs of ``(row, col)`` arrays, e.g. the blobs of
     the other scales of :data:`~napari_moire.dots.BLOB_SCALES`), without the search; the
-    fits that the acceptance rule accepts are averaged with `result`, each weighted by its
-    dots paired beyond chance: the mean offset of all their pairs, as one fit of the pooled
-    pairs would give it. A fit started at the answer converges within about a pixel of it
-    or pairs no more than chance, so every accepted fit measures the same solution. The
-    decision, its evidence and the confidence stay `result`'s; only the number is refined.
+    fits that the acceptance rule accepts and that land within :data:`SCALE_AGREEMENT` of
+    the answer are averaged with `result`, each weighted by its dots paired beyond chance:
+    the mean offset of all their pairs, as one fit of the pooled pairs would give it. A fit
+    farther away measures another solution (another surface, a repetition) and is left
+    out rather than blended into a number no scale measured. The decision, its evidence
+    and the confidence stay `result`'s; only the number is refined.
 
     On real views, what moves a scale's answer is mostly shared by all of its pairs (the
     two views' photometric and sampling differences act alike on nearby dots), not each
@@ -338,8 +346,11 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
     for left_points, right_points in scale_points:
         fit = _refit(left_points, right_points, start, matrix, angle, center)
         ping()
-        if fit is not None:
-            vectors.append(disparity_from_fixed_point(fit.center, angle, center))
+        if fit is None:
+            continue
+        vector = disparity_from_fixed_point(fit.center, angle, center)
+        if np.hypot(*(vector - result.vector)) <= SCALE_AGREEMENT:
+            vectors.append(vector)
             weights.append(fit.evidence.excess)
     vector = np.average(vectors, axis=0, weights=weights)
     return replace(result, disparity=float(vector[1]), vector=vector,

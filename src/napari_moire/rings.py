@@ -461,13 +461,17 @@ def _null_shifts(matrix: bytes) -> np.ndarray:
     """How the predictions of the null fields move, for M given by its bytes (a
     measurement asks for one M many times; not to be written to)."""
     # A field with disparity δ + k predicts A(p − δ − k − c) + c: the predictions move by −A k.
-    return -NULL_OFFSETS @ (np.frombuffer(matrix).reshape(2, 2) + np.eye(2)).T
+    shifts = -NULL_OFFSETS @ (np.frombuffer(matrix).reshape(2, 2) + np.eye(2)).T
+    shifts.flags.writeable = False
+    return shifts
 
 
 @lru_cache(maxsize=64)
 def _inverse(matrix: bytes) -> np.ndarray:
     """M⁻¹ of the 2 × 2 M given by its bytes (not to be written to)."""
-    return np.linalg.inv(np.frombuffer(matrix).reshape(2, 2))
+    inverse = np.linalg.inv(np.frombuffer(matrix).reshape(2, 2))
+    inverse.flags.writeable = False
+    return inverse
 
 
 def _evidence(support: int, chance: float, at_field: float, at_nulls: float,
