@@ -32,8 +32,8 @@ ZNCC of the tile against the whole right view, sub-pixel by cubic-spline samplin
 
 Sensor noise: the same tiles and controls with independent Gaussian noise of NOISE_LEVELS
 gray levels (of 255) added to each tile, napari-moire against skimage PC; napari-moire
-with its fine dots only (σ = 1 px blobs, the answers that did not need the coarse σ = 2
-px dots) and as it reports (the coarse dots' second chance included).
+with its fine dots only (the answers found on the σ = 1 px blobs, without the coarse
+σ = 2 px dots' second chance; still averaged over scales) and as it reports.
 
 Run: ``python benchmarks/bench_real_tiles.py`` (``--quick`` for every 4th tile).
 Writes the ``bench_real_tiles`` section of docs/benchmarks.md.
@@ -475,10 +475,11 @@ def report(results, conf_rows, probes, every, seed=0):
         "",
         "The coarse step alone is an integer; the fit alone (from zero disparity, so "
         "within its reach only) and the fit from the coarse step give the sub-pixel "
-        "number: the reported figure comes from the Moiré fit. One scale: the fit on the "
-        "σ = 1 px dots alone, as `measure_disparity` reported before it averaged over "
-        "scales (issue 9: the views' differences move all of one scale's pairs alike, "
-        "benchmarks/study_tile_conversion.py). Fine dots only: the answers "
+        "number: the reported figure comes from the Moiré fit, averaged over the dot "
+        "scales. One scale: the fit on the σ = 1 px dots alone (`measure_points`: no "
+        "average over scales and no coarse second chance; issue 9: the views' differences "
+        "move all of one scale's pairs alike, benchmarks/study_tile_conversion.py). Fine "
+        "dots only: the answers "
         "that the σ = 1 px blob dots found; where they find no rings, `measure_disparity` "
         "measures again on the σ = 2 px ones (`BLOB_SIGMA_COARSE`), which the reported "
         "column includes.",
@@ -488,7 +489,8 @@ def report(results, conf_rows, probes, every, seed=0):
         "The same tiles with independent Gaussian noise of σ gray levels (of 255) added to "
         "each tile of the pair: the real tiles, and the same-view control (the left view "
         "moved by a known sub-pixel shift, so the noise is the pair's only difference). "
-        "napari-moire as reported, and with its fine dots only (no coarse second chance); "
+        "napari-moire as reported, and with its fine dots only (no coarse second chance; "
+        "still averaged over scales); "
         "no answer counts as an infinite error in the median.",
         "",
         table(["scene", "noise (gray levels)", "real: napari-moire median |err|", "no answer",
@@ -503,7 +505,9 @@ def report(results, conf_rows, probes, every, seed=0):
         "napari-moire ahead), with its 90 % interval from a paired bootstrap of the "
         "tiles (2000 draws). Signed medians: the bias of each method's answers; a bias "
         "both share is the ground truth's offset from the images, which no method "
-        "removes. Median of pairs: the reported fit is the mean offset of its pairs; "
+        "removes. Median of pairs: the reported number is the mean offset of its pairs, "
+        "pooled over the accepted scales; this column is the median of the σ = 1 px pairs "
+        "at that answer; "
         "their median follows the dominant surface where a tile holds two surfaces "
         "about a pixel apart (Tsukuba's integer ground truth is the median of such a "
         "tile), at the cost of more noise elsewhere, which is why the mean is kept. "
@@ -556,7 +560,9 @@ def report(results, conf_rows, probes, every, seed=0):
         "offsets, median over the tiles: the part of napari-moire's spread that the pairs' "
         "own scatter (each dot's localisation noise, chance pairs) puts into their mean. What "
         "the spread has beyond it is shared by all of a tile's pairs (the two views' "
-        "differences, the ground truth), which more precise dots do not remove.",
+        "differences, the ground truth), which more precise dots do not remove; the dots "
+        "of other scales remove part of it (the reported answer is averaged over "
+        "`BLOB_SCALES`, the split halves use the σ = 1 px pairs alone).",
         "",
         table(["scene", "spread: napari-moire", "of it split-half noise", "skimage PC",
                "dots per tile (median)",

@@ -467,8 +467,9 @@ LADDER_TABLE = table(["rung", "what it computes", "knows"], [
     ["`pairs` (`measure_disparity`'s default)", "every left–right dot pair votes for the fixed "
      "point it implies (exact votes, no lines); the rotation field is then fitted on the "
      "pairs it explains, each left dot paired only with a rotated right dot: the mean "
-     "displacement of the matched dots; refused when another disparity explains nearly as "
-     "many", "which dot came from which image"],
+     "displacement of the matched dots (gray views: averaged over the blob scales); "
+     "refused when another disparity explains nearly as many",
+     "which dot came from which image"],
 ])
 
 

@@ -33,11 +33,13 @@ Variants (all but the last on the one-scale measurement):
    half or quarter whose 5 × 5 (or 3 × 3) gray patches around the two dots correlate best
    (zero-mean NCC) kept, their mean offset.
 6. Adopted: ``measure_disparity`` as it is now, the answer averaged over the dots of
-   ``BLOB_SCALES`` (σ = 1 to 2 px in quarter octaves, ``disparity.across_scales``).
+   ``BLOB_SCALES`` (σ = 1 to 2 px in quarter octaves, ``disparity.across_scales``; the
+   fits within ``SCALE_AGREEMENT`` of the answer).
 
-Result (seeds 0, 10, 20): the average over scales improves Tsukuba most (0.157 → 0.108
-px, interval clear of zero; phase correlation 0.095) while Motorcycle, Teddy and Books
-stay within their bootstrap noise, the control improves on every scene and the
+Result (seeds 0, 10, 20; measured before ``SCALE_AGREEMENT``, which leaves out 5 of 694
+fits, benchmarks/study_scale_agreement.py): the average over scales improves Tsukuba
+most (0.157 → 0.108 px, interval clear of zero; phase correlation 0.095) while
+Motorcycle, Teddy and Books stay within their bootstrap noise, the control improves on every scene and the
 2-gray-level noise rows pooled (0.154 → 0.140); the decision, hence no answer and false
 positives, is the one-scale measurement's. Local contrast normalisation at σ = 8 px also
 helps Tsukuba (0.123) within the others' noise, but less, by an amount that depends on

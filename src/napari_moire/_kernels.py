@@ -1,11 +1,14 @@
 """Compiled loops over dots on a pixel lattice or a grid of cells (numba), where numpy
 would evaluate every candidate of every dot (the first candidate that holds a partner
 ends a dot's search), and the rotation fits and their evidence (two dot images, or
-one image's dots among themselves), whose many small steps cost numpy more per call
-than their work; and two stages of ``hough``: the dot-pair offsets of each window,
-looked up in the dot image, and the normal votes. The answers are those of the array
-versions bit for bit: integer work, or float work in numpy's order (:func:`_times`),
-with the k-d tree's answers asked for where it would decide."""
+one image's dots among themselves; partners on whole pixels looked up in their image,
+the partners' coverage deciding where no search can), whose many small steps cost numpy
+more per call than their work; ``hough``'s stages: the dot-pair offsets of each window,
+looked up in the dot image, each window's blurred peak (``window_peaks``), the normal
+votes; the rival check's vote maxima; and the blob dots' −LoG, maxima and vertices. The
+answers are those of the array versions bit for bit: integer work, or float work in
+numpy's or scipy.ndimage's order (:func:`_times`), with the k-d tree's answers asked for
+where it would decide."""
 
 from __future__ import annotations
 

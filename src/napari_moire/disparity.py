@@ -72,20 +72,22 @@ class DisparityResult:
         The disparity vector δ as ``(row, col)`` (``right(p) = left(p + δ)``);
         its row component is the vertical disparity. NaN when not found.
     center : ndarray (2,)
-        The ring centre (fixed point), ``(row, col)``; NaN when not found.
+        The ring centre (fixed point), ``(row, col)``, of `vector` (for gray views the
+        disparity averaged over dot scales); NaN when not found.
     score : float
         Left–right dot pairs voting for the centre (the fixed-point accumulator at
         its peak); NaN with `guess`.
     support : int
         Left-image dots whose rotated right-image partner is where the fitted
-        rotation puts it.
+        rotation puts it (on the dots of the scale that found the rings).
     chance : float
         Partners found by chance (the same rotation field moved a few pixels
         aside); see :class:`~napari_moire.rings.RingEvidence`.
     found : bool
         Whether rings were found and the answer is unambiguous.
     reason : str
-        Why not, when ``found`` is False; else what the decision rested on.
+        Why not, when ``found`` is False; else what the decision rested on (for gray
+        views, ending with over how many dot scales the answer was averaged).
     angle : float
         The rotation used, degrees, counter-clockwise positive.
     rotation_center : ndarray (2,)
@@ -219,7 +221,7 @@ MAX_DEFAULT_DISPARITY = 64
 def default_max_disparity(shape, angle: float) -> int:
     """Largest |δ| (px, each coordinate) searched by default: the disparities whose
     ring centre lies within the image or half its size beyond its edges, where the
-    paper's accumulator would see it (|q* − c| = |δ| / (2 sin(θ/2)), METHOD.md §3),
+    paper's accumulator would see it (|q* − c| = |δ| / (2 sin(θ/2)), docs/method.md §4),
     at most half the image and ``MAX_DEFAULT_DISPARITY``."""
     rows, cols = shape[:2]
     rho = np.hypot(rows, cols) / 2.0 + max(rows, cols) / 2.0
@@ -489,7 +491,7 @@ def measure_disparity(
 
     The right image's dots are rotated by `angle` about `center` and superimposed
     on the left one's; the rings' centre q* is found and the disparity vector
-    follows in closed form, δ = (I − A⁻¹)(q* − c) (METHOD.md §3), for any
+    follows in closed form, δ = (I − A⁻¹)(q* − c) (docs/method.md §4), for any
     direction of δ.
 
     Parameters
@@ -535,7 +537,9 @@ def measure_disparity(
         ``progress(done, total)`` after each step: the dots of the left image, of
         the right one, and the measurement of the whole image and of each region
         (``total`` = 3 + regions); within a ``"pairs"`` measurement also between its
-        parts (the votes, the fit, the check for a rival), with the same ``done``.
+        parts (the votes, the fit, the check for a rival; for gray views also while
+        the dots of the other scales are made and after each scale's fit), with the
+        same ``done``.
         A callback that raises stops the call there (the exception propagates),
         e.g. to cancel it from a GUI. Stacks report per slice.
     **to_dots_options
@@ -588,7 +592,8 @@ def measure_disparity(
     one tile in eight; docs/benchmarks.md). Once found, the answer of gray views is
     fitted again, from where it is, on the blobs of each scale of
     :data:`~napari_moire.dots.BLOB_SCALES` (σ = 1 to 2 px in quarter octaves), and the
-    accepted fits are averaged, weighted by their dots beyond chance (``across_scales``):
+    accepted fits within :data:`SCALE_AGREEMENT` of the answer are averaged, weighted by
+    their dots beyond chance (``across_scales``):
     what the two views' differences put into all pairs of one scale alike is partly
     independent from scale to scale. The decision and its evidence stay those of the
     scale that found the rings.
@@ -654,9 +659,10 @@ def measure_disparity(
     def points_at(sigmas):
         missing = [s for s in sigmas if s not in scales]
         if missing:
-            steps.ping()
-            views = [_scale_points(view, density, to_dots_options, missing)
-                     for view in (left, right)]
+            views = []
+            for view in (left, right):
+                steps.ping()
+                views.append(_scale_points(view, density, to_dots_options, missing))
             scales.update(zip(missing, zip(*views, strict=True), strict=True))
         return [scales[s] for s in sigmas]
 

@@ -68,7 +68,7 @@ def fixed_point_from_disparity(vector, angle: float, center) -> np.ndarray:
     """Where the rings of a rotated stereo pair are centred, for a disparity vector.
 
     With ``right(p) = left(p + δ)`` and the right image rotated by `angle` about
-    `center` c, the ring centre is q* = c + (I − A⁻¹)⁻¹ δ (METHOD.md §3).
+    `center` c, the ring centre is q* = c + (I − A⁻¹)⁻¹ δ (docs/method.md §4).
 
     Parameters
     ----------

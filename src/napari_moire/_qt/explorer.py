@@ -2,7 +2,7 @@
 
 The paper's idea made tangible: rotating the right image about a point c and
 superimposing it on the left gives circular rings around the fixed point
-q* = c + (I − A⁻¹)⁻¹ δ (METHOD.md §3). Drag the ``rotation centre`` point or the
+q* = c + (I − A⁻¹)⁻¹ δ (docs/method.md §4). Drag the ``rotation centre`` point or the
 angle slider: the rings move, the detected ring centre follows them, and the
 disparity it implies stays the same — the disparity is a property of the pair, the
 centre only of where it is looked at from.
@@ -11,8 +11,9 @@ The detection runs in a napari ``thread_worker``, so the slider never waits for 
 one detection at a time, the newest request waiting for it (a newer angle, centre or
 shift replaces a waiting one), and a result is shown only when it belongs to the
 newest request — never one of an older Moiré over a newer one. Closing the widget
-(or the viewer) drops the waiting request and quits the running one: its search
-ends in its thread (one call, a fraction of a second at 512²) and returns nothing.
+(or the viewer) drops the waiting request and asks the running one to quit: its search
+(one call, a fraction of a second at 512²) runs to its end in its thread, and its
+answer is dropped.
 """
 
 from __future__ import annotations

@@ -1,7 +1,9 @@
-"""Compiled loops of the Moiré window fit (numba): the iterated nearest-partner means and
-the ring counts of every window, one pass over each window's candidate pairs instead of
-arrays over all of them. The sums run in the order of the array version (by base, then
-partner), so the answers are bit-identical to it."""
+"""Compiled loops of the per-pixel map (numba): the views' maps from SGBM's output, the
+left–right check, the pre-warp grid, the windows' dots (maxima, sub-pixel places, the
+strongest per cell) and their windows, the cues; and the Moiré window fit: the iterated
+nearest-partner means and the ring counts of every window, one pass over each window's
+candidate pairs instead of arrays over all of them. The sums run in the order of the
+array versions (for the fit: by base, then partner), so the answers are bit-identical."""
 
 from __future__ import annotations
 

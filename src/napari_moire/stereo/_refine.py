@@ -9,7 +9,7 @@ r = d − d₀ small (SGBM's answer is within a pixel where it is right). Then:
   negative Laplacian of Gaussian, placed to sub-pixel, the strongest of each
   stride × stride cell, :func:`window_dots`); the pre-warped window's dots,
   rotated about the window centre, make rings with the left window's whose
-  centre q* gives the residual δ = (I − A⁻¹)(q* − c) (METHOD.md §3; Hadi 2002,
+  centre q* gives the residual δ = (I − A⁻¹)(q* − c) (docs/method.md §4; Hadi 2002,
   eq. 5), kept when the rings stand out from chance (:func:`ring_rule`, the
   rule of :meth:`~napari_moire.rings.RingEvidence.reason`). All windows of a
   block are fitted at once (:func:`fit_windows`: with the dot images known
@@ -211,7 +211,7 @@ def fit_windows(bases, base_cells, partners, first, grid_shape, eligible, tol=TO
     the pairs, found by nearest neighbour within `tol` of p − r and iterated,
     and its chance level (``rings.NULL_OFFSETS``, the partners' density) is the
     same count at p − r − k: this computes both for all windows with sums per
-    window instead of a fit per window (Hadi 2002, §3; METHOD.md).
+    window instead of a fit per window (Hadi 2002, §3; docs/method.md §4).
     """
     n_windows = int(np.prod(grid_shape))
     window, dot = _members(base_cells, first, grid_shape)

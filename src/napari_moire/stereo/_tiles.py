@@ -19,7 +19,7 @@ image in two steps:
    q* is fitted directly from where the coarse guess puts it
    (:func:`~napari_moire.rings.fit_ring_center`, pairing left dots with rotated
    right dots only). The residual disparity vector is δ = (I − A⁻¹)(q* − c)
-   (METHOD.md §3) and d = D + δ_col. When the best-correlating window is
+   (docs/method.md §4) and d = D + δ_col. When the best-correlating window is
    sheared, the unsheared one is measured too, and the stronger rings win.
 
 A tile is valid only when its rings are real by the shared acceptance rule
