@@ -39,19 +39,20 @@ Variants (all but the last on the one-scale measurement):
 Result (seeds 0, 10, 20; measured before ``SCALE_AGREEMENT``, which leaves out 5 of 694
 fits, benchmarks/study_scale_agreement.py): the average over scales improves Tsukuba
 most (0.157 → 0.108 px, interval clear of zero; phase correlation 0.095) while
-Motorcycle, Teddy and Books stay within their bootstrap noise, the control improves on every scene and the
-2-gray-level noise rows pooled (0.154 → 0.140); the decision, hence no answer and false
-positives, is the one-scale measurement's. Local contrast normalisation at σ = 8 px also
-helps Tsukuba (0.123) within the others' noise, but less, by an amount that depends on
-its σ (none at 2 px, half at 16 px: a constant that could only be tuned), and on top of
-the σ = 1, 1.4, 2 px average it did not help (seed 0: Tsukuba 0.132 against 0.113).
-Whitening costs Motorcycle 0.1–0.2 px and the control 1.3–3.5×; ranking the maxima
-changes next to nothing; keeping the pairs whose gray patches agree costs Motorcycle
-0.02–0.03 px and the control on every scene. What is left on Tsukuba is a bias (signed
-median −0.10 px on its one-level tiles, phase correlation −0.05, direct ZNCC −0.14:
-ordered as the methods weight high frequencies, so presumably a difference of the two
-views that depends on frequency, which integer ground truth cannot arbitrate), not
-spread (0.088 against phase correlation's 0.090, bench_real_tiles).
+Motorcycle, Teddy and Books stay within their bootstrap noise, the control improves on
+every scene and the 2-gray-level noise rows pooled (0.154 → 0.140); the decision, hence
+no answer and false positives, is the one-scale measurement's. Local contrast
+normalisation at σ = 8 px also helps Tsukuba (0.123) within the others' noise, but less,
+by an amount that depends on its σ (none at 2 px, half at 16 px: a constant that could
+only be tuned), and on top of the σ = 1, 1.4, 2 px average it did not help (seed 0:
+Tsukuba 0.132 against 0.113). Whitening costs Motorcycle 0.1–0.2 px and the control
+1.3–3.5×; ranking the maxima changes next to nothing; keeping the pairs whose gray
+patches agree costs Motorcycle 0.02–0.03 px and the control on every scene. What is left
+on Tsukuba is a bias (signed median −0.10 px on its one-level tiles, phase correlation
+−0.05, direct ZNCC −0.14: ordered as the methods weight high frequencies, so presumably
+a difference of the two views that depends on frequency, which integer ground truth
+cannot arbitrate), not spread (0.088 against phase correlation's 0.090,
+bench_real_tiles).
 
 Run: ``python benchmarks/study_tile_conversion.py [--seeds 0] [--only NAME ...]``.
 """
