@@ -234,6 +234,35 @@ def test_ctrl_c_ends_with_one_line_and_exit_130(tmp_path):
     assert not (tmp_path / "demo").exists()
 
 
+@pytest.mark.parametrize("wrapped", [False, True])
+def test_a_ctrl_c_inside_a_compiled_loop_ends_as_one(wrapped, tmp_path, monkeypatch, capsys):
+    """A Ctrl-C that lands while a compiled loop calls back into Python comes out of the
+    loop as a SystemError caused by the KeyboardInterrupt (seen in CI): still exit 130,
+    one line, nothing written; any other SystemError is not swallowed."""
+    from napari_moire import cli
+
+    def interrupted(args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            if wrapped:
+                raise SystemError("CPUDispatcher(<function rotation_fits>) returned a result "
+                                  "with an exception set") from exc
+            raise
+
+    monkeypatch.setattr(cli, "cmd_demo", interrupted)
+    assert main(["demo", "--out", str(tmp_path / "demo")]) == 130
+    assert capsys.readouterr().err.strip() == "napari-moire: interrupted; nothing was written"
+    assert not (tmp_path / "demo").exists()
+
+    def broken(args):
+        raise SystemError("something else")
+
+    monkeypatch.setattr(cli, "cmd_demo", broken)
+    with pytest.raises(SystemError, match="something else"):
+        main(["demo", "--out", str(tmp_path / "demo")])
+
+
 def test_an_unreachable_scheduler_fails_within_its_stated_timeout(files, tmp_path, capsys):
     import time
 

@@ -735,6 +735,17 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split("\n"))
 
 
+def _interrupted(exc: BaseException | None) -> bool:
+    """Whether `exc` is a Ctrl-C or stems from one: a Ctrl-C that lands while a compiled
+    loop calls back into Python (numba unpickling a constant) reaches us as a
+    ``SystemError`` caused by the ``KeyboardInterrupt``."""
+    while exc is not None:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -743,7 +754,9 @@ def main(argv=None) -> int:
     try:
         code = args.run(args)
         return code
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as exc:
+        if not _interrupted(exc):
+            raise
         print("napari-moire: interrupted; nothing was written", file=sys.stderr)
         code = EXIT_INTERRUPTED
         return code
