@@ -853,6 +853,18 @@ def _paired_within(points, grid, p0, p1, own, tol):
     return -1 if squared == other else 1
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _pixel_bounds(pixels, at, p0, p1, tol):
+    """The pixels of the bool image `pixels` (its ``[0, 0]`` at ``(row, col)`` `at`) that
+    can hold a point within `tol` of (p0, p1): within ``ceil(tol)`` whole pixels of
+    ``floor(p)`` (:func:`_cell_bounds` of them)."""
+    reach = np.ceil(tol)
+    return _cell_bounds(
+        np.floor(p0) - reach + 1.0 - at[0], np.floor(p0) + reach - at[0],
+        np.floor(p1) - reach + 1.0 - at[1], np.floor(p1) + reach - at[1], pixels.shape[0],
+        pixels.shape[1])
+
+
 @njit(cache=True, nogil=True)
 def _paired_on_pixels(points, pixels, at, p0, p1, own, tol):
     """:func:`_paired_within` for `points` on distinct whole pixels, looked up in the
@@ -862,11 +874,7 @@ def _paired_on_pixels(points, pixels, at, p0, p1, own, tol):
     if not (np.isfinite(p0) and np.isfinite(p1)):
         return 0
     bound = tol**2
-    reach = np.ceil(tol)
-    r_lo, r_hi, c_lo, c_hi = _cell_bounds(
-        np.floor(p0) - reach + 1.0 - at[0], np.floor(p0) + reach - at[0],
-        np.floor(p1) - reach + 1.0 - at[1], np.floor(p1) + reach - at[1], pixels.shape[0],
-        pixels.shape[1])
+    r_lo, r_hi, c_lo, c_hi = _pixel_bounds(pixels, at, p0, p1, tol)
     own0, own1 = points[own, 0], points[own, 1]
     other = np.inf
     for r in range(r_lo, r_hi + 1):
@@ -900,11 +908,7 @@ def _nearest_on_pixels(pixels, at, p0, p1, tol):
     if not (np.isfinite(p0) and np.isfinite(p1)):
         return found, even, x0, x1
     bound = tol**2
-    reach = np.ceil(tol)
-    r_lo, r_hi, c_lo, c_hi = _cell_bounds(
-        np.floor(p0) - reach + 1.0 - at[0], np.floor(p0) + reach - at[0],
-        np.floor(p1) - reach + 1.0 - at[1], np.floor(p1) + reach - at[1], pixels.shape[0],
-        pixels.shape[1])
+    r_lo, r_hi, c_lo, c_hi = _pixel_bounds(pixels, at, p0, p1, tol)
     best = np.inf
     for r in range(r_lo, r_hi + 1):
         for c in range(c_lo, c_hi + 1):
