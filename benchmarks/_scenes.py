@@ -57,3 +57,27 @@ def each_scene(study, names) -> int:
             print(f"\n{name}: skipped, the scene is not available ({error})")
     return 0
 
+
+
+def cpu_rounds(peer, runs, measure, rounds):
+    """CPU seconds of `peer()` and of `measure()` inside each of `runs`, round by round.
+
+    `runs` maps a label to a context-manager factory (the variant's set-up); in each of
+    `rounds` rounds the peer runs once, then every variant, so that a change of the host's
+    load hits them alike. Returns ``(cpu, peer_result, results)``: ``cpu["peer"]`` and
+    ``cpu[label]`` are lists of seconds, the results are the last round's.
+    """
+    import time
+
+    cpu = {"peer": [], **{label: [] for label in runs}}
+    peer_result, results = None, {}
+    for _ in range(rounds):
+        start = time.process_time()
+        peer_result = peer()
+        cpu["peer"].append(time.process_time() - start)
+        for label, make in runs.items():
+            with make():
+                start = time.process_time()
+                results[label] = measure()
+                cpu[label].append(time.process_time() - start)
+    return cpu, peer_result, results

@@ -84,14 +84,13 @@ from __future__ import annotations
 
 import contextlib
 import sys
-import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _scenes import each_scene  # noqa: E402
+from _scenes import cpu_rounds, each_scene  # noqa: E402
 from bench_stereo import SCENES, load_scene, scores, search_width, sgbm_standard  # noqa: E402
 from napari_moire import disparity_map  # noqa: E402
 from napari_moire._compiled import kernels  # noqa: E402
@@ -213,19 +212,10 @@ def scene_study(name):
     for label, scales in SCALES.items():
         for how in ("windows", "pixels"):
             runs[f"{label} {how}"] = lambda scales=scales, how=how: variant(scales, how)
-    cpu = {k: [] for k in ["sgbm", *runs]}
     agreement = agreement_between_scales(left, right, top, SCALES["1+1.4+2"])
-    maps = {}
     disparity_map(left, right, top)  # warm-up: compiled kernels, caches
-    for _ in range(ROUNDS):
-        t0 = time.process_time()
-        peer = sgbm_standard(left, right, width)
-        cpu["sgbm"].append(time.process_time() - t0)
-        for label, make in runs.items():
-            with make():
-                t0 = time.process_time()
-                maps[label] = disparity_map(left, right, top).disparity
-                cpu[label].append(time.process_time() - t0)
+    cpu, peer, maps = cpu_rounds(lambda: sgbm_standard(left, right, width), runs,
+                                 lambda: disparity_map(left, right, top).disparity, ROUNDS)
     peer_coverage, peer_bad2, peer_median = scores(peer, truth, peer)
     base = np.asarray(cpu["default (sigma 1)"])
     print(f"\n{name}: SGBM bad-2 {peer_bad2:.2%}, median |error| {peer_median:.3f} px")
@@ -237,7 +227,7 @@ def scene_study(name):
         print(f"  {label:<22} {coverage / peer_coverage:13.3f}  {bad2:6.2%}  {median:6.3f}"
               f"  {median / peer_median if peer_median else float('inf'):5.2f}"
               f"  {np.median(times / base):11.2f}"
-              f"  {np.median(times / np.asarray(cpu['sgbm'])):8.2f}")
+              f"  {np.median(times / np.asarray(cpu['peer'])):8.2f}")
     print(f"  sigma 1, 1.4, 2: windows with enough dots {agreement[0]}, kept {agreement[1]}; "
           f"median |residual difference| to sigma 1 where both are kept: {agreement[2]} px")
     share, on_refined, on_rest = refined_split(left, right, top, truth, peer)

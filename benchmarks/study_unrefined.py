@@ -86,14 +86,13 @@ from __future__ import annotations
 
 import contextlib
 import sys
-import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _scenes import each_scene  # noqa: E402
+from _scenes import cpu_rounds, each_scene  # noqa: E402
 from bench_stereo import SCENES, load_scene, scores, search_width, sgbm_standard  # noqa: E402
 from napari_moire import disparity_map  # noqa: E402
 from napari_moire._compiled import kernels  # noqa: E402
@@ -317,19 +316,12 @@ def scene_study(name):
     characterise(name, left, right, top, truth, peer)
     runs = {"default": contextlib.nullcontext, "+ 48 px Moiré": lambda: variant("large"),
             "+ LK": lambda: variant("lk")}
-    cpu = {k: [] for k in ["sgbm", *runs]}
-    maps, seconds = {}, {}
     disparity_map(left, right, top)  # warm-up
-    for _ in range(ROUNDS):
-        t0 = time.process_time()
-        sgbm_standard(left, right, width)
-        cpu["sgbm"].append(time.process_time() - t0)
-        for label, make in runs.items():
-            with make():
-                t0 = time.process_time()
-                maps[label] = disparity_map(left, right, top).disparity
-                cpu[label].append(time.process_time() - t0)
-                seconds[label] = RECORD.get("second")
+    cpu, _, results = cpu_rounds(
+        lambda: sgbm_standard(left, right, width), runs,
+        lambda: (disparity_map(left, right, top).disparity, RECORD.get("second")), ROUNDS)
+    maps = {label: found for label, (found, _) in results.items()}
+    seconds = {label: second for label, (_, second) in results.items()}
     base = np.asarray(cpu["default"])
     common = np.isfinite(truth) & np.isfinite(peer)
     print("  variant         coverage/SGBM  bad-2   median  /SGBM  2nd-chance share  its median"
@@ -349,7 +341,7 @@ def scene_study(name):
         print(f"  {label:<15} {coverage / peer_coverage:13.3f}  {bad2:6.2%}  {median:6.3f}"
               f"  {median / peer_median if peer_median else np.inf:5.2f}  {share}  {its}"
               f"  {np.median(times / base):11.2f}"
-              f"  {np.median(times / np.asarray(cpu['sgbm'])):8.2f}")
+              f"  {np.median(times / np.asarray(cpu['peer'])):8.2f}")
 
 
 def main() -> int:
