@@ -365,6 +365,55 @@ def test_the_blob_response_is_ndimage_s_laplacian_of_gaussian_bit_for_bit():
     assert np.array_equal(_negative_log(view, 1.5), -ndimage.gaussian_laplace(view, 1.5))
 
 
+def blob_positions_from_ndimage(image, density, sigma):
+    """The blob dots from ndimage's −LoG with numpy: the interior 3 × 3 maxima above 1e-9
+    of the response's largest magnitude, the strongest ``round(density · pixels)`` of them
+    (all those tied at the threshold left out unless all fit), each moved to the vertices
+    of the parabolas through the response about it along its column and its row."""
+    response = -ndimage.gaussian_laplace(np.asarray(image, dtype=np.float64), sigma)
+    peak = response == ndimage.maximum_filter(response, size=3, mode="nearest")
+    peak &= response > 1e-9 * np.abs(response).max()
+    peak[[0, -1], :] = peak[:, [0, -1]] = False
+    rows, cols = np.nonzero(peak)
+    values = response[rows, cols]
+    wanted = max(int(round(density * response.size)), 1)
+    if wanted < len(values):
+        threshold = np.sort(values)[::-1][wanted - 1]
+        keep = values > threshold
+        if np.count_nonzero(values >= threshold) <= wanted:
+            keep = values >= threshold
+        rows, cols = rows[keep], cols[keep]
+
+    def vertex(before, at, after):
+        curvature = before - 2.0 * at + after
+        with np.errstate(divide="ignore", invalid="ignore"):
+            offset = np.where(curvature < 0, 0.5 * (before - after) / curvature, 0.0)
+        return np.clip(offset, -0.5, 0.5)
+
+    at = response[rows, cols]
+    return np.column_stack([
+        rows + vertex(response[rows - 1, cols], at, response[rows + 1, cols]),
+        cols + vertex(response[rows, cols - 1], at, response[rows, cols + 1])])
+
+
+def test_blob_dots_are_those_of_ndimage_s_response_bit_for_bit(gray):
+    # The compiled pass holds three rows of the response and room for an eighth of the
+    # pixels as maxima; a checkerboard's white squares are maxima (tied with their
+    # diagonal neighbours), half the pixels: the pass is made again with room for all.
+    rng = np.random.default_rng(5)
+    yy, xx = np.mgrid[0:40, 0:50]
+    board = ((yy + xx) % 2).astype(float)
+    images = [gray, rng.random((33, 70)), np.round(rng.random((48, 48)) * 4), board,
+              -((xx - 20.0) ** 2) - (yy - 20.0) ** 2, rng.random((3, 9)), rng.random((2, 9))]
+    for image in images:
+        for sigma in (*BLOB_SCALES, 0.6, 3.5):
+            for density in (0.001, 0.05, 0.9):
+                expected = blob_positions_from_ndimage(image, density, sigma)
+                points = dot_positions(image, density=density, sigma=sigma)
+                assert np.array_equal(points, expected), (image.shape, sigma, density)
+    assert len(dot_positions(board, density=0.9, sigma=0.6)) > board.size / 8
+
+
 def test_blob_scales_are_the_dots_of_each_scale_in_the_order_asked(gray):
     sigmas = BLOB_SCALES[::-1]
     scales = blob_scales(gray, sigmas, density=0.2)

@@ -695,58 +695,109 @@ def _reflected(i, n):
 
 
 @njit(cache=True, nogil=True)
-def _correlate_symmetric(image, weights, axis, out):
-    """``ndimage.correlate1d(image, weights, axis, out, mode="reflect")`` for symmetric
-    `weights` of odd length, bit for bit: each output the centre tap's product, then
-    the sums of the taps' mirrored pairs times their weight added outermost first, as
-    ndimage's loop for symmetric filters adds them (here vectorised across the lines).
-    Along axis 1, `out` may be `image` (each line is copied before it is written)."""
+def _log_row(image, r, smooth, second, lines, out):
+    """Row `r` of −``ndimage.gaussian_laplace(image, sigma, mode="reflect")`` bit for bit,
+    into `out`, from the 1-D kernels of order 0 (`smooth`) and 2 (`second`) at sigma.
+
+    ndimage sums two separable correlations (`second` down the columns then `smooth`
+    along the rows, and `smooth` then `second`); each output of a correlation with
+    symmetric weights is the centre tap's product, then the sums of the taps' mirrored
+    pairs times their weight added outermost first, as ndimage's loop for symmetric
+    filters adds them. Here the same sums of row `r` alone: its two column correlations
+    in the middle of ``lines[0]`` and ``lines[1]`` (their ends filled by reflection), its
+    two row correlations in `out` and ``lines[2]``. Slices, not offset indices, so that
+    the compiler vectorises the loops.
+    """
     rows, cols = image.shape
-    half = weights.shape[0] // 2
-    if axis == 0:
-        for r in range(rows):
-            row, at = out[r], image[r]
-            for c in range(cols):
-                row[c] = at[c] * weights[half]
-            for j in range(half, 0, -1):
-                above, below = image[_reflected(r - j, rows)], image[_reflected(r + j, rows)]
-                w = weights[half - j]
-                for c in range(cols):
-                    row[c] += (above[c] + below[c]) * w
-        return out
-    line = np.empty(cols + 2 * half)
-    for r in range(rows):
-        row, at = out[r], image[r]
+    half = smooth.shape[0] // 2
+    down_second, down_smooth = lines[0, half:half + cols], lines[1, half:half + cols]
+    across = lines[2, :cols]
+    at = image[r]
+    for c in range(cols):
+        down_second[c] = at[c] * second[half]
+        down_smooth[c] = at[c] * smooth[half]
+    for j in range(half, 0, -1):
+        above, below = image[_reflected(r - j, rows)], image[_reflected(r + j, rows)]
+        w_second, w_smooth = second[half - j], smooth[half - j]
         for c in range(cols):
-            line[c + half] = at[c]
+            pair = above[c] + below[c]
+            down_second[c] += pair * w_second
+            down_smooth[c] += pair * w_smooth
+    for line in (lines[0], lines[1]):
         for c in range(half):
-            line[c] = at[_reflected(c - half, cols)]
-            line[cols + half + c] = at[_reflected(cols + c, cols)]
+            line[c] = line[half + _reflected(c - half, cols)]
+            line[cols + half + c] = line[half + _reflected(cols + c, cols)]
+    for c in range(cols):
+        out[c] = down_second[c] * smooth[half]
+        across[c] = down_smooth[c] * second[half]
+    for j in range(half, 0, -1):
+        w_smooth, w_second = smooth[half - j], second[half - j]
+        second_before, second_after = lines[0, half - j:half - j + cols], \
+            lines[0, half + j:half + j + cols]
+        smooth_before, smooth_after = lines[1, half - j:half - j + cols], \
+            lines[1, half + j:half + j + cols]
         for c in range(cols):
-            row[c] = line[c + half] * weights[half]
-        for j in range(half, 0, -1):
-            w = weights[half - j]
-            before, after = line[half - j:half - j + cols], line[half + j:half + j + cols]
-            for c in range(cols):
-                row[c] += (before[c] + after[c]) * w
+            out[c] += (second_before[c] + second_after[c]) * w_smooth
+            across[c] += (smooth_before[c] + smooth_after[c]) * w_second
+    for c in range(cols):
+        out[c] = -(out[c] + across[c])
+
+
+@njit(cache=True, nogil=True)
+def _log_lines(cols, smooth):
+    """The working lines of :func:`_log_row` for rows of `cols` pixels."""
+    return np.empty((3, cols + smooth.shape[0] - 1))
+
+
+@njit(cache=True, nogil=True)
+def negative_log(image, smooth, second, out):
+    """−``ndimage.gaussian_laplace(image, sigma, mode="reflect")`` bit for bit, from the
+    1-D kernels of order 0 (`smooth`) and 2 (`second`) at sigma, row by row
+    (:func:`_log_row`), in `out` (returned)."""
+    lines = _log_lines(image.shape[1], smooth)
+    for r in range(image.shape[0]):
+        _log_row(image, r, smooth, second, lines, out[r])
     return out
 
 
 @njit(cache=True, nogil=True)
-def negative_log(image, smooth, second, along, across):
-    """−``ndimage.gaussian_laplace(image, sigma, mode="reflect")`` bit for bit, from the
-    1-D kernels of order 0 (`smooth`) and 2 (`second`) at sigma: its two sums of
-    separable correlations (:func:`_correlate_symmetric`), in its order, in `along`
-    (returned) and `across` (arrays of `image`'s shape, written over)."""
-    rows, cols = image.shape
-    _correlate_symmetric(image, second, 0, along)
-    _correlate_symmetric(along, smooth, 1, along)
-    _correlate_symmetric(image, smooth, 0, across)
-    _correlate_symmetric(across, second, 1, across)
-    for r in range(rows):
-        for c in range(cols):
-            along[r, c] = -(along[r, c] + across[r, c])
-    return along
+def _largest_magnitude(line, largest):
+    """The largest of `largest` and the magnitudes of `line`: four running maxima, as one
+    would wait on each comparison before the next."""
+    m0 = m1 = m2 = m3 = largest
+    n = line.shape[0] - line.shape[0] % 4
+    for c in range(0, n, 4):
+        x0, x1, x2, x3 = abs(line[c]), abs(line[c + 1]), abs(line[c + 2]), abs(line[c + 3])
+        m0 = x0 if x0 > m0 else m0
+        m1 = x1 if x1 > m1 else m1
+        m2 = x2 if x2 > m2 else m2
+        m3 = x3 if x3 > m3 else m3
+    for c in range(n, line.shape[0]):
+        x = abs(line[c])
+        m0 = x if x > m0 else m0
+    m0 = m0 if m0 > m1 else m1
+    m2 = m2 if m2 > m3 else m3
+    return m0 if m0 > m2 else m2
+
+
+@njit(cache=True, nogil=True)
+def _spread(line, out):
+    """The largest of each interior sample of `line` and its two neighbours, in `out`."""
+    for c in range(1, line.shape[0] - 1):
+        before, at, after = line[c - 1], line[c], line[c + 1]
+        most = before if before > at else at
+        out[c] = most if most > after else after
+
+
+@njit(cache=True, nogil=True)
+def _row_maxima(at, spread_above, spread_at, spread_below, flags):
+    """`flags` of the interior pixels of the row `at`: positive and at least their eight
+    neighbours, whose largest (with their own) is that of the rows' :func:`_spread`.
+    No branch per pixel, so that the compiler vectorises it."""
+    for c in range(1, at.shape[0] - 1):
+        most = spread_above[c] if spread_above[c] > spread_at[c] else spread_at[c]
+        most = most if most > spread_below[c] else spread_below[c]
+        flags[c] = (at[c] > 0.0) & (at[c] >= most)
 
 
 @njit(cache=True, nogil=True)
@@ -755,20 +806,19 @@ def local_maxima(response):
     their eight neighbours and above 1e-9 of its largest magnitude, and their values."""
     height, width = response.shape
     largest = 0.0
+    spread = np.empty((height, width))
     for r in range(height):
-        for c in range(width):
-            largest = max(largest, abs(response[r, c]))
+        largest = _largest_magnitude(response[r], largest)
+        _spread(response[r], spread[r])
     floor = 1e-9 * largest
+    flags = np.zeros(width, dtype=np.bool_)
     rows = np.empty(max(height - 2, 0) * max(width - 2, 0), dtype=np.int64)
     cols = np.empty_like(rows)
     n = 0
     for r in range(1, height - 1):
+        _row_maxima(response[r], spread[r - 1], spread[r], spread[r + 1], flags)
         for c in range(1, width - 1):
-            v = response[r, c]
-            if v > floor and v >= response[r - 1, c - 1] and v >= response[r - 1, c] and \
-                    v >= response[r - 1, c + 1] and v >= response[r, c - 1] and \
-                    v >= response[r, c + 1] and v >= response[r + 1, c - 1] and \
-                    v >= response[r + 1, c] and v >= response[r + 1, c + 1]:
+            if flags[c] and response[r, c] > floor:
                 rows[n], cols[n] = r, c
                 n += 1
     values = np.empty(n)
@@ -824,6 +874,66 @@ def parabola_vertices(response, rows, cols):
         out[i, 0] = r + _vertex(response[r - 1, c], at, response[r + 1, c])
         out[i, 1] = c + _vertex(response[r, c - 1], at, response[r, c + 1])
     return out
+
+
+@njit(cache=True, nogil=True)
+def _strongest(found, n, wanted):
+    """How many of the first `n` rows ``(value, …)`` of `found` are the `wanted` of
+    highest value, moved to its front in their order: all of them if there are no more,
+    and values tied at the threshold all left out unless all of them fit."""
+    if wanted >= n:
+        return n
+    threshold = np.partition(found[:n, 0].copy(), n - wanted)[n - wanted]
+    tied = 0
+    for i in range(n):
+        tied += found[i, 0] >= threshold
+    kept = 0
+    for i in range(n):
+        if found[i, 0] > threshold or (tied <= wanted and found[i, 0] == threshold):
+            found[kept] = found[i]
+            kept += 1
+    return kept
+
+
+@njit(cache=True, nogil=True)
+def blob_dots(image, smooth, second, wanted, found):
+    """The ``"blobs"`` dots of `image`: ``parabola_vertices(response, *local_maxima(
+    response)[:2])`` of its −LoG `response` (:func:`negative_log`, kernels `smooth` and
+    `second`) for the `wanted` maxima of highest response (:func:`_strongest`), in one
+    pass over the rows that keeps three rows of the response, not all of them.
+
+    Writes the maxima ``(value, row, col)`` into the rows of `found`, the dots first,
+    and returns how many dots; -1 when `found` has too few rows for the maxima.
+    """
+    rows, cols = image.shape
+    lines = _log_lines(cols, smooth)
+    response, spread = np.empty((3, cols)), np.empty((3, cols))
+    flags = np.zeros(cols, dtype=np.bool_)
+    largest = 0.0
+    n = 0
+    for r in range(rows):
+        _log_row(image, r, smooth, second, lines, response[r % 3])
+        largest = _largest_magnitude(response[r % 3], largest)
+        _spread(response[r % 3], spread[r % 3])
+        if r < 2:
+            continue
+        above, at, below = response[(r - 2) % 3], response[(r - 1) % 3], response[r % 3]
+        _row_maxima(at, spread[(r - 2) % 3], spread[(r - 1) % 3], spread[r % 3], flags)
+        for c in range(1, cols - 1):
+            if flags[c]:
+                if n == found.shape[0]:
+                    return -1
+                found[n, 0] = at[c]
+                found[n, 1] = r - 1 + _vertex(above[c], at[c], below[c])
+                found[n, 2] = c + _vertex(at[c - 1], at[c], at[c + 1])
+                n += 1
+    floor = 1e-9 * largest
+    above_floor = 0
+    for i in range(n):
+        if found[i, 0] > floor:
+            found[above_floor] = found[i]
+            above_floor += 1
+    return _strongest(found, above_floor, wanted)
 
 
 @njit(cache=True, nogil=True)

@@ -228,27 +228,36 @@ def _gaussian_weights(sigma: float) -> tuple[np.ndarray, np.ndarray]:
 
 def _negative_log(gray: np.ndarray, sigma: float) -> np.ndarray:
     """−``ndimage.gaussian_laplace(gray, sigma, mode="reflect")`` bit for bit, by its own
-    four 1-D correlations with the kernels made once per `sigma`, in one compiled call
-    (four calls of ndimage cost more than their work on a tile) into arrays of numpy's
-    (its memory counted as numpy's)."""
+    four 1-D correlations with the kernels made once per `sigma`, row by row in one
+    compiled call (four calls of ndimage cost more than their work on a tile), into an
+    array of numpy's (its memory counted as numpy's)."""
     gray = np.ascontiguousarray(gray, dtype=np.float64)
     return kernels(__package__).negative_log(gray, *_gaussian_weights(sigma),
-                                             np.empty(gray.shape), np.empty(gray.shape))
+                                             np.empty(gray.shape))
 
 
 def _blob_positions(gray: np.ndarray, density: float, sigma: float = BLOB_SIGMA) -> np.ndarray:
-    """Sub-pixel ``(row, col)`` of the strongest maxima of −LoG(`sigma`): the vertex of the
-    parabola through the response about each along its column and along its row."""
-    response = _negative_log(gray, float(sigma))
+    """Sub-pixel ``(row, col)`` of the strongest maxima of −LoG(`sigma`) (:func:`_negative_log`,
+    at least their eight neighbours, above 1e-9 of its largest magnitude; ties at the
+    threshold all left out): the vertex of the parabola through the response about each
+    along its column and along its row.
+
+    One compiled pass over the rows (``blob_dots``) that holds three rows of the
+    response, not the whole of it, and writes the maxima into an array of numpy's with
+    room for an eighth of the pixels (white noise has 7 % maxima at σ = 1 px, fewer at
+    coarser scales); where there are more (plateaus of ties), the pass is made again
+    with room for every pixel.
+    """
+    gray = np.ascontiguousarray(gray, dtype=np.float64)
+    weights = _gaussian_weights(float(sigma))
+    wanted = max(int(round(density * gray.size)), 1)
     loops = kernels(__package__)
-    rows, cols, values = loops.local_maxima(response)
-    k = min(max(int(round(density * gray.size)), 1), len(values))
-    if k < len(values):  # the strongest k; values tied at the threshold all left out
-        threshold = np.partition(values, len(values) - k)[len(values) - k]
-        keep = values > threshold if np.count_nonzero(values >= threshold) > k else \
-            values >= threshold
-        rows, cols = rows[keep], cols[keep]
-    return loops.parabola_vertices(response, rows, cols)
+    found = np.empty((gray.size // 8 + 1, 3))
+    n = loops.blob_dots(gray, *weights, wanted, found)
+    if n < 0:
+        found = np.empty((gray.size, 3))
+        n = loops.blob_dots(gray, *weights, wanted, found)
+    return found[:n, 1:].copy()
 
 
 def dot_positions(image, method: str = "blobs", density: float = 0.05, *, average: int = 0,
