@@ -439,3 +439,6 @@ def test_blob_scales_of_a_flat_image_are_empty_and_bad_scales_are_refused():
         blob_scales(np.eye(20), (1.0, 0.0))
     with pytest.raises(ValueError, match="density"):
         blob_scales(np.eye(20), (1.0,), density=1.5)
+    for call in (lambda s: blob_scales(s, (1.0,)), lambda s: dot_positions(s)):
+        with pytest.raises(ValueError, match="one slice of a stack"):
+            call(np.random.default_rng(0).random((3, 20, 20)))

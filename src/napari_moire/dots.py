@@ -164,6 +164,11 @@ def enhance(image, average: int = 0, equalize: bool = False) -> np.ndarray:
     >>> enhance(np.arange(16.0).reshape(4, 4), average=3).shape
     (4, 4)
     """
+    return _enhanced(image, average, equalize)
+
+
+def _enhanced(image, average: int, equalize: bool) -> np.ndarray:
+    """:func:`enhance` of one image (2-D or RGB; a stack is refused as not an image)."""
     gray = as_gray_image(image)
     average = check_average(average, gray.shape)
     equalize = check_flag(equalize, "equalize")
@@ -336,7 +341,7 @@ def blob_scales(image, sigmas, density: float = 0.05, *, average: int = 0,
     """
     sigmas = [check_positive(s, "sigma") for s in sigmas]
     density = check_fraction(density, "density")
-    gray = enhance(image, average=average, equalize=equalize)
+    gray = _enhanced(image, average, equalize)
     if np.ptp(gray) == 0 or min(gray.shape) < 3:
         return tuple(np.zeros((0, 2)) for _ in sigmas)
     return tuple(_blob_positions(gray, density, s) for s in sigmas)
