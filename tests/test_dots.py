@@ -358,7 +358,7 @@ def test_the_blob_response_is_ndimage_s_laplacian_of_gaussian_bit_for_bit():
         shape = (int(rng.integers(1, 40)), int(rng.integers(1, 40)))
         image = rng.normal(size=shape) * 10.0 ** rng.uniform(-3, 3)
         image = np.round(image) if trial % 3 == 0 else image
-        for sigma in (*BLOB_SCALES, 0.6, 3.5):
+        for sigma in (*BLOB_SCALES, 0.1, 0.2, 0.6, 3.5):  # 0.1: one tap, 0.2: three
             expected = -ndimage.gaussian_laplace(image, sigma, mode="reflect")
             assert np.array_equal(_negative_log(image, sigma), expected), (shape, sigma)
     view = rng.normal(size=(40, 60))[:, ::2]  # not contiguous: the same values
@@ -406,7 +406,7 @@ def test_blob_dots_are_those_of_ndimage_s_response_bit_for_bit(gray):
     images = [gray, rng.random((33, 70)), np.round(rng.random((48, 48)) * 4), board,
               -((xx - 20.0) ** 2) - (yy - 20.0) ** 2, rng.random((3, 9)), rng.random((2, 9))]
     for image in images:
-        for sigma in (*BLOB_SCALES, 0.6, 3.5):
+        for sigma in (*BLOB_SCALES, 0.1, 0.6, 3.5):
             for density in (0.001, 0.05, 0.9):
                 expected = blob_positions_from_ndimage(image, density, sigma)
                 points = dot_positions(image, density=density, sigma=sigma)

@@ -705,40 +705,54 @@ def _log_row(image, r, smooth, second, lines, out):
     pairs times their weight added outermost first, as ndimage's loop for symmetric
     filters adds them. Here the same sums of row `r` alone: its two column correlations
     in the middle of ``lines[0]`` and ``lines[1]`` (their ends filled by reflection), its
-    two row correlations in `out` and ``lines[2]``. Slices, not offset indices, so that
-    the compiler vectorises the loops.
+    two row correlations in `out` and ``lines[2]``, each starting with the centre's
+    product and the outermost pair in one pass. Slices, not offset indices, so that the
+    compiler vectorises the loops.
     """
     rows, cols = image.shape
     half = smooth.shape[0] // 2
+    at = image[r]
+    if half == 0:  # sigma below 1/8 px: one tap
+        for c in range(cols):
+            out[c] = -(at[c] * second[0] * smooth[0] + at[c] * smooth[0] * second[0])
+        return
     down_second, down_smooth = lines[0, half:half + cols], lines[1, half:half + cols]
     across = lines[2, :cols]
-    at = image[r]
-    for c in range(cols):
-        down_second[c] = at[c] * second[half]
-        down_smooth[c] = at[c] * smooth[half]
     for j in range(half, 0, -1):
         above, below = image[_reflected(r - j, rows)], image[_reflected(r + j, rows)]
         w_second, w_smooth = second[half - j], smooth[half - j]
-        for c in range(cols):
-            pair = above[c] + below[c]
-            down_second[c] += pair * w_second
-            down_smooth[c] += pair * w_smooth
+        if j == half:
+            centre_second, centre_smooth = second[half], smooth[half]
+            for c in range(cols):
+                pair = above[c] + below[c]
+                down_second[c] = at[c] * centre_second + pair * w_second
+                down_smooth[c] = at[c] * centre_smooth + pair * w_smooth
+        else:
+            for c in range(cols):
+                pair = above[c] + below[c]
+                down_second[c] += pair * w_second
+                down_smooth[c] += pair * w_smooth
     for line in (lines[0], lines[1]):
         for c in range(half):
             line[c] = line[half + _reflected(c - half, cols)]
             line[cols + half + c] = line[half + _reflected(cols + c, cols)]
-    for c in range(cols):
-        out[c] = down_second[c] * smooth[half]
-        across[c] = down_smooth[c] * second[half]
     for j in range(half, 0, -1):
         w_smooth, w_second = smooth[half - j], second[half - j]
         second_before, second_after = lines[0, half - j:half - j + cols], \
             lines[0, half + j:half + j + cols]
         smooth_before, smooth_after = lines[1, half - j:half - j + cols], \
             lines[1, half + j:half + j + cols]
-        for c in range(cols):
-            out[c] += (second_before[c] + second_after[c]) * w_smooth
-            across[c] += (smooth_before[c] + smooth_after[c]) * w_second
+        if j == half:
+            centre_smooth, centre_second = smooth[half], second[half]
+            for c in range(cols):
+                out[c] = down_second[c] * centre_smooth + \
+                    (second_before[c] + second_after[c]) * w_smooth
+                across[c] = down_smooth[c] * centre_second + \
+                    (smooth_before[c] + smooth_after[c]) * w_second
+        else:
+            for c in range(cols):
+                out[c] += (second_before[c] + second_after[c]) * w_smooth
+                across[c] += (smooth_before[c] + smooth_after[c]) * w_second
     for c in range(cols):
         out[c] = -(out[c] + across[c])
 
