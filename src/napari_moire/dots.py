@@ -234,8 +234,7 @@ def _gaussian_weights(sigma: float) -> tuple[np.ndarray, np.ndarray]:
 def _negative_log(gray: np.ndarray, sigma: float) -> np.ndarray:
     """−``ndimage.gaussian_laplace(gray, sigma, mode="reflect")`` bit for bit, by its own
     four 1-D correlations with the kernels made once per `sigma`, row by row in one
-    compiled call (four calls of ndimage cost more than their work on a tile), into an
-    array of numpy's (its memory counted as numpy's)."""
+    compiled call (four calls of ndimage cost more than their work on a tile)."""
     gray = np.ascontiguousarray(gray, dtype=np.float64)
     return kernels(__package__).negative_log(gray, *_gaussian_weights(sigma),
                                              np.empty(gray.shape))
@@ -248,10 +247,10 @@ def _blob_positions(gray: np.ndarray, density: float, sigma: float = BLOB_SIGMA)
     along its column and along its row.
 
     One compiled pass over the rows (``blob_dots``) that holds three rows of the
-    response, not the whole of it, and writes the maxima into an array of numpy's with
-    room for an eighth of the pixels (white noise has 7 % maxima at σ = 1 px, fewer at
-    coarser scales); where there are more (plateaus of ties), the pass is made again
-    with room for every pixel.
+    response, not the whole of it, and writes the maxima into an array with room for an
+    eighth of the pixels (white noise has 7 % maxima at σ = 1 px, fewer at coarser
+    scales); where there are more (plateaus of ties), the pass is made again with room
+    for every pixel.
     """
     gray = np.ascontiguousarray(gray, dtype=np.float64)
     weights = _gaussian_weights(float(sigma))
