@@ -111,7 +111,8 @@ def null_shifts(matrix):
 
 
 def _compiled_counts(pairing, center, matrix, tol):
-    evidence = _compiled_evidence(pairing, center, matrix, tol, null_shifts(matrix))
+    (evidence,) = _compiled_evidence(pairing, np.array([center]), matrix, tol,
+                                     null_shifts(matrix))
     return None if evidence is None else evidence[0]
 
 
@@ -132,12 +133,13 @@ def test_compiled_evidence_equals_the_tree_counts_and_the_density(angle, whole, 
     if grid:
         matrices.append(rotation_matrix(angle + 1) - np.eye(2))
     for matrix in matrices:
-        for q in rng.uniform(-40, 100, (20, 2)):
-            counts = _compiled_counts(pairing, q, matrix, 1.5)
-            assert counts is not None
+        centers = rng.uniform(-40, 100, (20, 2))  # counted together, each as on its own
+        compiled = _compiled_evidence(pairing, centers, matrix, 1.5, null_shifts(matrix))
+        for q, evidence in zip(centers, compiled, strict=True):
+            assert evidence is not None
+            counts, density = evidence
             np.testing.assert_array_equal(counts, _count_partners(
                 pairing, fields(pairing, q, matrix), 1.5))
-            density = _compiled_evidence(pairing, q, matrix, 1.5, null_shifts(matrix))[1]
             assert density == _partner_density(pairing, fields(pairing, q, matrix)[0],
                                                null_shifts(matrix))
 
@@ -151,6 +153,13 @@ def test_compiled_evidence_leaves_a_lattice_point_on_the_tolerance_to_the_tree()
     a = rotation_matrix(5.0)
     edge = c + np.linalg.solve(np.eye(2) - np.linalg.inv(a), np.array([1.5, 0.0]))
     assert _compiled_counts(whole, edge, matrix, 1.5) is None
+    # Among other fields, that one alone is left to the tree.
+    inside = c + np.linalg.solve(np.eye(2) - np.linalg.inv(a), np.array([0.3, 2.2]))
+    together = _compiled_evidence(whole, np.array([inside, edge, inside]), matrix, 1.5,
+                                  null_shifts(matrix))
+    assert together[1] is None and together[0] is not None
+    np.testing.assert_array_equal(together[0][0], _compiled_counts(whole, inside, matrix, 1.5))
+    np.testing.assert_array_equal(together[2][0], together[0][0])
 
 
 @pytest.mark.parametrize("grid", [True, False])
@@ -331,6 +340,22 @@ def test_vote_peaks_are_the_cells_a_dilation_leaves_above_the_background():
                             borderValue=0.0)
         np.testing.assert_array_equal(kernels("napari_moire").vote_peaks(counts, background),
                                       np.argwhere((counts == around) & (counts > background)))
+
+
+def test_vote_box_is_scipys_uniform_filter_bit_for_bit():
+    """The compiled 3 × 3 sums of offset_votes: scipy's uniform_filter (constant 0
+    border) times 9, the same floats (its running sums' rounding), on sparse, dense,
+    one-cell-wide and large-count histograms."""
+    from napari_moire._compiled import kernels
+
+    rng = np.random.default_rng(31)
+    for k in range(2000):
+        counts = rng.integers(0, int(rng.choice([2, 5, 30, 10**6])), rng.integers(1, 40, 2))
+        if k % 3 == 0:
+            counts[rng.random(counts.shape) < 0.7] = 0
+        want = ndimage.uniform_filter(counts.astype(np.float64), 3, mode="constant") * 9.0
+        got = kernels("napari_moire").vote_box(counts)
+        assert np.array_equal(got.view(np.int64), want.view(np.int64)), counts.shape
 
 
 def test_partner_density_is_the_mean_of_the_window_counts():

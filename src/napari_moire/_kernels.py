@@ -1431,3 +1431,70 @@ def known_apart_fit(bases, unrotated, rotation, center, start, matrix, matrix_in
         partners, grid, (cover_cells, cover_low, cover_size), np.zeros(2), np.eye(2), q[0],
         matrix, tol, offsets, shifts, window, origin.astype(np.float64), low, high)
     return True, q[0], inliers[0], counts, sums
+
+
+# ---------------------------------------------------------------------------------------
+# The fixed costs of a small measurement (a 48-px tile): steps that numpy or scipy make
+# in several calls whose set-up costs more than their work, made in one.
+# ---------------------------------------------------------------------------------------
+
+
+@njit(cache=True, nogil=True)
+def _uniform3(values, out, axis):
+    """``scipy.ndimage.uniform_filter1d(values, 3, axis, out, mode="constant")`` of a
+    float64 image, in scipy's order of operations (a running sum, each step adding
+    the difference of the sample entering and the one leaving, divided by 3 on
+    output): the same floats."""
+    rows, cols = values.shape
+    lines, length = (cols, rows) if axis == 0 else (rows, cols)
+    line = np.zeros(length + 2)
+    for k in range(lines):
+        for ll in range(length):
+            line[ll + 1] = values[ll, k] if axis == 0 else values[k, ll]
+        tmp = 0.0
+        for ll in range(3):
+            tmp += line[ll]
+        first = tmp / 3
+        if axis == 0:
+            out[0, k] = first
+        else:
+            out[k, 0] = first
+        for ll in range(1, length):
+            tmp += line[ll + 2] - line[ll - 1]
+            if axis == 0:
+                out[ll, k] = tmp / 3
+            else:
+                out[k, ll] = tmp / 3
+
+
+@njit(cache=True, nogil=True)
+def vote_box(cells):
+    """``scipy.ndimage.uniform_filter(cells.astype(np.float64), 3, mode="constant") *
+    9.0`` of an integer offset histogram (``rings.offset_votes``' 3 × 3 sums): the
+    same floats, bit for bit, without scipy's per-call set-up."""
+    values = cells.astype(np.float64)
+    across = np.empty_like(values)
+    _uniform3(values, across, 0)
+    out = np.empty_like(values)
+    _uniform3(across, out, 1)
+    return out * 9.0
+
+
+@njit(cache=True, nogil=True)
+def fields_evidence(on_lattice, image, cells, bases, partners, grid, cover, center, inverse, qs,
+                    matrix, tol, offsets, shifts, window, origin, low, high):
+    """:func:`field_evidence` of the field about each of the fixed points `qs` (one M):
+    whether it counted (False where it gives no counts), and its counts and density
+    sums as rows (zeros where it did not count)."""
+    fields = shifts.shape[0] + 1
+    decided = np.zeros(qs.shape[0], dtype=np.bool_)
+    counts = np.zeros((qs.shape[0], fields), dtype=np.int64)
+    sums = np.zeros((qs.shape[0], fields), dtype=np.int64)
+    for j in range(qs.shape[0]):
+        count, total = field_evidence(on_lattice, image, cells, bases, partners, grid, cover,
+                                      center, inverse, qs[j], matrix, tol, offsets, shifts,
+                                      window, origin, low, high)
+        if count.shape[0]:
+            decided[j] = True
+            counts[j], sums[j] = count, total
+    return decided, counts, sums

@@ -49,6 +49,7 @@ from .rings import (
     OffsetVotes,
     RingEvidence,
     RotationFit,
+    _evidences,
     fit_known_apart,
     fit_ring_center,
     fit_rotation_fields,
@@ -292,17 +293,18 @@ def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, c
     own = offset_votes(left_points, left_points,
                        max(votes.reach, min(2 * votes.reach, int(extent // 2))), most=1000)
     starts = np.concatenate([rival_peaks(votes, found), found + rival_peaks(own, (0.0, 0.0))])
-    ratio, seen = 0.0, set()
-    fits = fit_rotation_fields(pairing, _fixed_points(starts, angle, center), best.matrix)
-    for fit in fits:
+    centers, seen = [], set()
+    for fit in fit_rotation_fields(pairing, _fixed_points(starts, angle, center), best.matrix):
         if not fit.inliers or fit.center.tobytes() in seen:  # starts that met: one answer
             continue
         seen.add(fit.center.tobytes())
-        apart = np.hypot(*(_disparity(fit.center, angle, center) - found))
-        if apart >= SECOND_APART:
-            excess = ring_evidence(pairing, fit.center, fit.matrix).excess
-            ratio = max(ratio, excess / best.evidence.excess)
-    return ratio
+        if np.hypot(*(_disparity(fit.center, angle, center) - found)) >= SECOND_APART:
+            centers.append(fit.center)
+    if not centers:
+        return 0.0
+    # The rivals' evidence in one compiled call.
+    return max(0.0, *(evidence.excess / best.evidence.excess for evidence in _evidences(
+        pairing, np.array(centers), best.matrix, pairing.tolerance)))
 
 
 #: Least significance (sd) with which the fine dots must pair at the coarse dots' answer

@@ -36,7 +36,6 @@ from functools import cached_property, lru_cache
 import cv2
 import numpy as np
 from scipy import fft as sfft
-from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from ._compiled import kernels
@@ -448,20 +447,34 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
     """
     tol = pairing.tolerance if tol is None else check_positive(tol, "tol")
     center, matrix = _field(center, matrix)
+    return _evidences(pairing, center[None], matrix, tol)[0]
+
+
+def _evidences(pairing: DotPairing, centers: np.ndarray, matrix: np.ndarray,
+               tol: float) -> list:
+    """:func:`ring_evidence` of the field about each of `centers` (``(k, 2)`` floats, one
+    M = `matrix`, both checked), those that the compiled loop counts in one call."""
     bases = pairing.bases
     if len(bases) == 0 or len(pairing.partners) == 0:
-        return RingEvidence.none(len(bases))
+        return [RingEvidence.none(len(bases))] * len(centers)
     shifts = _null_shifts(matrix.tobytes())
-    if pairing.base_index is not None and pairing.on_grid:
-        evidence = _evidence_within(pairing, center, matrix, tol, shifts)
-        if evidence is not None:
-            return evidence
-    compiled = _compiled_evidence(pairing, center, matrix, tol, shifts)
-    if compiled is not None:
-        counts, (at_field, at_nulls) = compiled
-        return _evidence(int(counts[0]), float(counts[1:].mean()), at_field, at_nulls,
-                         len(bases))
-    displacement = _transformed(bases - np.asarray(center, dtype=np.float64), matrix)
+    if pairing.base_index is not None:
+        found = [_evidence_within(pairing, center, matrix, tol, shifts) for center in centers] \
+            if pairing.on_grid else [None] * len(centers)
+    else:
+        found = [None if compiled is None else
+                 _evidence(int(compiled[0][0]), float(compiled[0][1:].mean()), *compiled[1],
+                           len(bases))
+                 for compiled in _compiled_evidence(pairing, centers, matrix, tol, shifts)]
+    return [_searched_evidence(pairing, center, matrix, tol, shifts) if evidence is None
+            else evidence for center, evidence in zip(centers, found, strict=True)]
+
+
+def _searched_evidence(pairing: DotPairing, center, matrix, tol: float, shifts) -> RingEvidence:
+    """:func:`ring_evidence` by the partner searches of :meth:`DotPairing.find` (where the
+    compiled loops do not decide)."""
+    bases = pairing.bases
+    displacement = _transformed(bases - center, matrix)
     if pairing.base_index is not None:
         # Within one image a dot moved by less than MIN_DISPLACEMENT lands on its own
         # clump (edge dots are neighbours): no evidence of a rotation either way.
@@ -569,9 +582,10 @@ def _evidence_within(pairing: DotPairing, center, matrix, tol: float, shifts):
                      float(sums[1:].sum()) / cells / len(shifts), moved)
 
 
-def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
-    """The counts of :func:`_count_partners` for the field and its nulls, and the
-    densities of :func:`_partner_density`, by the compiled loop ``field_evidence``:
+def _compiled_evidence(pairing: DotPairing, centers, matrix, tol: float, shifts) -> list:
+    """For the field about each of `centers` (``(k, 2)``), the counts of
+    :func:`_count_partners` for it and its nulls and the densities of
+    :func:`_partner_density`, by the compiled loop ``fields_evidence`` (all in one call):
     searches on the partners' grid (dots known apart), or lookups in their pixel
     lattice when the field is its rotation (to 1e-12); None without either, or when a
     lattice point lies within 1e-9 px of the tolerance.
@@ -583,7 +597,7 @@ def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
     """
     on_lattice = _is_lattice_rotation(pairing, matrix)
     if pairing.base_index is not None or not (on_lattice or pairing.on_grid):
-        return None
+        return [None] * len(centers)
     window, origin = pairing.window_counts
     if on_lattice:
         lattice = pairing.lattice
@@ -593,15 +607,15 @@ def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
     else:
         where, rotation = _OFF_LATTICE_EVIDENCE
         cover = _cover(pairing, tol)
-    counts, sums = kernels(__package__).field_evidence(
+    decided, counts, sums = kernels(__package__).fields_evidence(
         *where, pairing.bases, pairing.partners, _grid_or_none(pairing), cover, *rotation,
-        np.asarray(center, dtype=np.float64), matrix, float(tol), _FIELD_AND_NULLS, shifts,
-        window, origin.astype(np.float64), *pairing.extent)
-    if not len(counts):
-        return None
+        np.ascontiguousarray(centers, dtype=np.float64).reshape(-1, 2), matrix, float(tol),
+        _FIELD_AND_NULLS, shifts, window, origin.astype(np.float64), *pairing.extent)
     cells = DENSITY_WINDOW**2
-    return counts.astype(np.float64), (float(sums[0]) / cells,
-                                       float(sums[1:].sum()) / cells / len(shifts))
+    counts = counts.astype(np.float64)
+    return [(counts[k], (float(sums[k, 0]) / cells,
+                         float(sums[k, 1:].sum()) / cells / len(shifts))) if ok else None
+            for k, ok in enumerate(decided.tolist())]
 
 
 def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
@@ -1180,7 +1194,8 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
         cells = cells.reshape(side, side)
         if upper:
             cells[:reach] = cells[reach + 1:][::-1, ::-1]
-        counts = ndimage.uniform_filter(cells.astype(np.float64), 3, mode="constant") * 9.0
+        # uniform_filter(cells, 3, mode="constant") * 9, without scipy's per-call cost
+        counts = kernels(__package__).vote_box(cells)
     return OffsetVotes(counts, reach)
 
 
