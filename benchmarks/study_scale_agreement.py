@@ -24,20 +24,21 @@ from napari_moire.geometry import disparity_from_fixed_point  # noqa: E402
 def distances(seed: int = 0) -> np.ndarray:
     """Distance (px) of every accepted refit from the answer it refines."""
     found, answer = [], {}
-    refit, across = disparity._refit, disparity.across_scales
+    refits, across = disparity._refits, disparity.across_scales
 
-    def recording_refit(left_points, right_points, start, matrix, angle, center):
-        fit = refit(left_points, right_points, start, matrix, angle, center)
-        if fit is not None:
-            vector = disparity_from_fixed_point(fit.center, angle, np.asarray(center, float))
-            found.append(float(np.hypot(*(vector - answer["vector"]))))
-        return fit
+    def recording_refits(scale_points, start, matrix, angle, center):
+        fits = refits(scale_points, start, matrix, angle, center)
+        for fit in fits:
+            if fit is not None:
+                vector = disparity_from_fixed_point(fit.center, angle, np.asarray(center, float))
+                found.append(float(np.hypot(*(vector - answer["vector"]))))
+        return fits
 
     def recording_across(result, *args, **kwargs):
         answer["vector"] = result.vector
         return across(result, *args, **kwargs)
 
-    disparity._refit, disparity.across_scales = recording_refit, recording_across
+    disparity._refits, disparity.across_scales = recording_refits, recording_across
     try:
         rng = np.random.default_rng(seed)
         for _name, left_rgb, right_rgb, gt in bench.scenes():
@@ -47,7 +48,7 @@ def distances(seed: int = 0) -> np.ndarray:
                                      right[r:r + bench.TILE, c - shift:c - shift + bench.TILE],
                                      angle=5)
     finally:
-        disparity._refit, disparity.across_scales = refit, across
+        disparity._refits, disparity.across_scales = refits, across
     return np.array(found)
 
 

@@ -8,7 +8,7 @@ from skimage.data import camera
 from skimage.transform import resize
 
 from napari_moire import DisparityResult, depth_from_disparity, measure_disparity, random_dots
-from napari_moire.disparity import _refit, across_scales, default_max_disparity, measure_points
+from napari_moire.disparity import _refits, across_scales, default_max_disparity, measure_points
 from napari_moire.dots import BLOB_SCALES, dot_positions
 from napari_moire.geometry import (
     disparity_from_fixed_point,
@@ -332,8 +332,7 @@ def test_the_refit_of_a_scale_decides_and_measures_as_measure_points_from_the_an
     cases = [(dot_positions(left, sigma=s), dot_positions(right, sigma=s)) for s in BLOB_SCALES]
     cases += [(dot_positions(left), unrelated), (dot_positions(left)[:9], dot_positions(right))]
     decided = []
-    for points in cases:
-        fit = _refit(*points, start, matrix, 5.0, c)
+    for points, fit in zip(cases, _refits(cases, start, matrix, 5.0, c), strict=True):
         expected = measure_points(*points, 5.0, c, reach, guess=answer.vector)
         decided.append(fit is not None)
         assert decided[-1] == expected.found

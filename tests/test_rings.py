@@ -282,6 +282,36 @@ def test_fit_known_apart_equals_the_fit_on_the_pairing_bit_for_bit(whole):
     assert any(accepted) and not all(accepted) and any(failed)
 
 
+def test_fit_known_apart_each_is_each_fit_on_its_own_pairing():
+    """Several dot sets fitted in one call: each the fit on its own pairing, bit for bit,
+    sets the compiled loop leaves to the pairing (whole pixels, no dots) among them."""
+    from napari_moire.geometry import fixed_point_from_disparity
+    from napari_moire.rings import fit_known_apart_each
+
+    rng = np.random.default_rng(41)
+    center, angle = np.array([30.0, 29.5]), 5.0
+    matrix = rotation_matrix(angle) - np.eye(2)
+    sets = []
+    for k in range(6):
+        scene = rng.uniform(0, 60, (int(rng.integers(50, 250)), 2))
+        left = scene + rng.normal(0, 0.2, scene.shape)
+        right = scene - [0.4, 2.3] + rng.normal(0, 0.2, scene.shape)
+        if k == 2:
+            left, right = np.floor(left), np.floor(right)
+        if k == 4:
+            right = rng.uniform(0, 60, (150, 2))  # unrelated: fails or pairs at chance
+        sets.append((left, right))
+    sets.append((np.zeros((0, 2)), sets[0][1]))
+    start = fixed_point_from_disparity(np.array([0.4, 2.3]), angle, center)
+    got = fit_known_apart_each(sets, angle, center, start, matrix)
+    for (left, right), fit in zip(sets, got, strict=True):
+        want = fit_rotation_field(known_apart(left, right, angle, center), start, matrix,
+                                  False, np.inf)
+        assert fit.center.tobytes() == want.center.tobytes()
+        assert (fit.inliers, fit.evidence) == (want.inliers, want.evidence)
+    assert fit_known_apart_each([], angle, center, start, matrix) == []
+
+
 def test_fit_known_apart_takes_the_pairings_way_for_what_the_pairing_refuses():
     """A NaN or infinite partner dot is refused as by the pairing (not read off a grid it
     cannot be on), and a start given as a column or a strided view is a (row, col) too."""

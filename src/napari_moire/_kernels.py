@@ -1498,3 +1498,29 @@ def fields_evidence(on_lattice, image, cells, bases, partners, grid, cover, cent
             decided[j] = True
             counts[j], sums[j] = count, total
     return decided, counts, sums
+
+
+@njit(cache=True, nogil=True)
+def known_apart_fits(bases, base_ends, unrotated, unrotated_ends, rotation, center, start,
+                     matrix, matrix_inverse, radii, tols, grid_cell, grid_most, offsets, shifts,
+                     half):
+    """:func:`known_apart_fit` of each of several dot sets (the scales of one view pair,
+    from one `start`): set j's bases are ``bases[base_ends[j]:base_ends[j + 1]]``, its
+    partners (before the rotation) ``unrotated[unrotated_ends[j]:unrotated_ends[j + 1]]``.
+    Returns each one's decision, fitted point, inliers, counts and density sums as rows
+    (zeros where it did not decide or failed)."""
+    sets, fields = base_ends.shape[0] - 1, shifts.shape[0] + 1
+    decided = np.zeros(sets, dtype=np.bool_)
+    points = np.zeros((sets, 2))
+    inliers = np.zeros(sets, dtype=np.int64)
+    counts = np.zeros((sets, fields), dtype=np.int64)
+    sums = np.zeros((sets, fields), dtype=np.int64)
+    for j in range(sets):
+        done, q, count, field_counts, field_sums = known_apart_fit(
+            bases[base_ends[j]:base_ends[j + 1]],
+            unrotated[unrotated_ends[j]:unrotated_ends[j + 1]], rotation, center, start,
+            matrix, matrix_inverse, radii, tols, grid_cell, grid_most, offsets, shifts, half)
+        decided[j], points[j], inliers[j] = done, q, count
+        if field_counts.shape[0]:
+            counts[j], sums[j] = field_counts, field_sums
+    return decided, points, inliers, counts, sums

@@ -27,6 +27,8 @@ from ._validate import (
 from .dots import BLOB_SCALES, BLOB_SIGMA, BLOB_SIGMA_COARSE, blob_scales, dot_positions, to_dots
 from .geometry import (
     _disparity,
+    _field_matrix,
+    _fixed_point,
     _fixed_points,
     disparity_from_fixed_point,
     fixed_point_from_disparity,
@@ -50,7 +52,7 @@ from .rings import (
     RingEvidence,
     RotationFit,
     _evidences,
-    fit_known_apart,
+    fit_known_apart_each,
     fit_ring_center,
     fit_rotation_fields,
     known_apart,
@@ -328,17 +330,21 @@ def _fine_dots_agree(left_points, right_points, coarse: DisparityResult, angle, 
 SCALE_AGREEMENT = 0.5
 
 
-def _refit(left_points, right_points, start, matrix, angle: float, center) -> RotationFit | None:
-    """The ring centre fitted from `start` (M = `matrix`) on one scale's dots, with its
-    evidence; None where the acceptance rule refuses it.
+def _refits(scale_points, start, matrix, angle: float, center) -> list:
+    """For each scale's ``(left_points, right_points)``, the ring centre fitted from
+    `start` (M = `matrix`) on its dots, with its evidence; None where the acceptance rule
+    refuses it. All in one compiled call (:func:`~napari_moire.rings.fit_known_apart_each`).
 
     What :func:`measure_points` decides from a ``guess``, without what only its answer
     needs (the messages, the result).
     """
-    if min(len(left_points), len(right_points)) < MIN_EXCESS:
-        return None
-    fit = fit_known_apart(left_points, right_points, angle, center, start, matrix)
-    return fit if fit.evidence.accepted else None
+    enough = [k for k, (left, right) in enumerate(scale_points)
+              if min(len(left), len(right)) >= MIN_EXCESS]
+    fits = [None] * len(scale_points)
+    for k, fit in zip(enough, fit_known_apart_each([scale_points[k] for k in enough], angle,
+                                                   center, start, matrix), strict=True):
+        fits[k] = fit if fit.evidence.accepted else None
+    return fits
 
 
 def across_scales(result: DisparityResult, scale_points, angle: float, center,
@@ -369,7 +375,7 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
     angle, center
         As for :func:`measure_points`.
     ping : callable, optional
-        Called after each fit.
+        Called after the fits.
 
     Returns
     -------
@@ -381,21 +387,20 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
         return result
     ping = _nothing if ping is None else ping
     center = np.asarray(center, dtype=np.float64)
-    start = fixed_point_from_disparity(result.vector, angle, center)
-    matrix = rotation_matrix(angle) - np.eye(2)
+    start = _fixed_point(result.vector, angle, center)
     vectors, weights = [result.vector], [result.support - result.chance]
-    for left_points, right_points in scale_points:
-        fit = _refit(left_points, right_points, start, matrix, angle, center)
-        ping()
+    fits = _refits(scale_points, start, _field_matrix(angle), angle, center)
+    ping()
+    for fit in fits:
         if fit is None:
             continue
-        vector = disparity_from_fixed_point(fit.center, angle, center)
+        vector = _disparity(fit.center, angle, center)
         if np.hypot(*(vector - result.vector)) <= SCALE_AGREEMENT:
             vectors.append(vector)
             weights.append(fit.evidence.excess)
     vector = np.average(vectors, axis=0, weights=weights)
     return replace(result, disparity=float(vector[1]), vector=vector,
-                   center=fixed_point_from_disparity(vector, angle, center),
+                   center=_fixed_point(vector, angle, center),
                    reason=f"{result.reason}; averaged over the dots of {len(vectors)} of "
                           f"{len(scale_points) + 1} scales")
 
@@ -587,7 +592,7 @@ def measure_disparity(
         the right one, and the measurement of the whole image and of each region
         (``total`` = 3 + regions); within a ``"pairs"`` measurement also between its
         parts (the votes, the fit, the check for a rival; for gray views also while
-        the dots of the other scales are made and after each scale's fit), with the
+        the dots of the other scales are made and after their fits), with the
         same ``done``.
         A callback that raises stops the call there (the exception propagates),
         e.g. to cancel it from a GUI. Stacks report per slice.

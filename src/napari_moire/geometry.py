@@ -93,7 +93,12 @@ def fixed_point_from_disparity(vector, angle: float, center) -> np.ndarray:
     angle = check_angle(angle)
     delta = as_point(vector, "vector")
     c = as_point(center, "center")
-    return c + np.linalg.solve(_disparity_matrix(angle), delta)
+    return _fixed_point(delta, angle, c)
+
+
+def _fixed_point(vector: np.ndarray, angle: float, center: np.ndarray) -> np.ndarray:
+    """:func:`fixed_point_from_disparity` for a checked angle and float ``(2,)`` arrays."""
+    return center + np.linalg.solve(_disparity_matrix(angle), vector)
 
 
 def _fixed_points(vectors: np.ndarray, angle: float, center: np.ndarray) -> np.ndarray:
@@ -124,6 +129,15 @@ def disparity_from_fixed_point(fixed_point, angle: float, center) -> np.ndarray:
 def _disparity(fixed_point: np.ndarray, angle: float, center: np.ndarray) -> np.ndarray:
     """:func:`disparity_from_fixed_point` for a checked angle and float ``(2,)`` arrays."""
     return _disparity_matrix(angle) @ (fixed_point - center)
+
+
+@lru_cache(maxsize=64)
+def _field_matrix(angle: float) -> np.ndarray:
+    """M = A − I of the rotation by a checked `angle` (read-only): the rotation field's
+    matrix, which a measurement passes to many fits."""
+    matrix = rotation_matrix(angle) - np.eye(2)
+    matrix.flags.writeable = False
+    return matrix
 
 
 @lru_cache(maxsize=64)

@@ -52,6 +52,7 @@ __all__ = [
     "RotationFit",
     "fit_ring_center",
     "fit_known_apart",
+    "fit_known_apart_each",
     "fit_rotation_field",
     "has_partner",
     "known_apart",
@@ -1045,29 +1046,52 @@ def fit_known_apart(bases, partners, angle: float, center, start, matrix) -> Rot
     RotationFit
         As :func:`fit_rotation_field` gives it.
     """
-    bases = np.asarray(bases, dtype=np.float64).reshape(-1, 2)
-    partners = np.asarray(partners, dtype=np.float64).reshape(-1, 2)
+    return fit_known_apart_each([(bases, partners)], angle, center, start, matrix)[0]
+
+
+def fit_known_apart_each(point_pairs, angle: float, center, start, matrix) -> list:
+    """:func:`fit_known_apart` of each ``(bases, partners)`` of `point_pairs` (e.g. the
+    dots of several scales of one view pair), from one start: those the compiled loop
+    decides in one call (``_kernels.known_apart_fits``), each as on its own.
+
+    Returns
+    -------
+    list of RotationFit
+        One per pair, with its evidence.
+    """
+    pairs = [(np.asarray(bases, dtype=np.float64).reshape(-1, 2),
+              np.asarray(partners, dtype=np.float64).reshape(-1, 2))
+             for bases, partners in point_pairs]
     center = np.asarray(center, dtype=np.float64)
     start = np.ascontiguousarray(start, dtype=np.float64).reshape(2)
     matrix = np.asarray(matrix, dtype=np.float64)
-    subsample = bases[every_nth(len(bases), FIT_BASES)]
+    subsamples = [bases[every_nth(len(bases), FIT_BASES)] for bases, _ in pairs]
     key = matrix.tobytes()
-    decided, q, inliers, counts, sums = kernels(__package__).known_apart_fit(
-        subsample, partners, rotation_matrix(angle), center, start, matrix, _inverse(key),
-        *_KNOWN_APART_SCHEDULE, GRID_CELL, float(GRID_MOST), _FIELD_AND_NULLS,
-        _null_shifts(key), DENSITY_WINDOW // 2)
-    if not decided:
-        return fit_rotation_field(known_apart(bases, partners, angle, center), start, matrix,
-                                  False, np.inf)
-    fit = RotationFit(q.copy(), matrix.copy(), int(inliers))
-    if not inliers:
-        return replace(fit, evidence=RingEvidence.none(len(subsample)))
-    counts = counts.astype(np.float64)
-    cells = DENSITY_WINDOW**2
-    return replace(fit, evidence=_evidence(int(counts[0]), float(counts[1:].mean()),
-                                           float(sums[0]) / cells,
-                                           float(sums[1:].sum()) / cells / (len(counts) - 1),
-                                           len(subsample)))
+    decided, q, inliers, counts, sums = kernels(__package__).known_apart_fits(
+        *_stacked(subsamples), *_stacked([partners for _, partners in pairs]),
+        rotation_matrix(angle), center, start, matrix, _inverse(key), *_KNOWN_APART_SCHEDULE,
+        GRID_CELL, float(GRID_MOST), _FIELD_AND_NULLS, _null_shifts(key), DENSITY_WINDOW // 2)
+    counts, cells, nulls = counts.astype(np.float64), DENSITY_WINDOW**2, len(NULL_OFFSETS)
+    fits = []
+    for k, ((bases, partners), subsample) in enumerate(zip(pairs, subsamples, strict=True)):
+        if not decided[k]:
+            fits.append(fit_rotation_field(known_apart(bases, partners, angle, center), start,
+                                           matrix, False, np.inf))
+        elif not inliers[k]:
+            fits.append(RotationFit(q[k].copy(), matrix.copy(), 0,
+                                    RingEvidence.none(len(subsample))))
+        else:
+            fits.append(RotationFit(q[k].copy(), matrix.copy(), int(inliers[k]), _evidence(
+                int(counts[k, 0]), float(counts[k, 1:].mean()), float(sums[k, 0]) / cells,
+                float(sums[k, 1:].sum()) / cells / nulls, len(subsample))))
+    return fits
+
+
+def _stacked(points: list) -> tuple:
+    """``(row, col)`` point sets as one array and the ends of each set in it."""
+    ends = np.zeros(len(points) + 1, dtype=np.int64)
+    np.cumsum([len(p) for p in points], out=ends[1:])
+    return np.concatenate(points) if points else np.zeros((0, 2)), ends
 
 
 def fit_ring_center(pairing: DotPairing, start, angle: float, reach: float = 12.0) -> RotationFit:
