@@ -16,6 +16,7 @@ from napari_moire.rings import (
     _compiled_fits,
     _count_partners,
     _evidence_within,
+    _filtered_window_counts,
     _partner_density,
     _searched_fits,
     _whole_pixel_offsets,
@@ -347,12 +348,13 @@ def test_box_counts_are_the_window_counts():
             points = np.round(points)
         if case % 5 == 0:
             points[:len(points) // 2] = points[0]  # many on one pixel
-        window, origin = _window_counts(points)
+        window, origin = _filtered_window_counts(points)
         got, at = kernels("napari_moire")._box_counts(points, DENSITY_WINDOW // 2)
         assert np.array_equal(at, origin)
         assert np.array_equal(got.astype(np.int64), window.astype(np.int64))
     got, _ = kernels("napari_moire")._box_counts(np.zeros((810, 2)), DENSITY_WINDOW // 2)
     assert got.size == 0 and _window_counts(np.zeros((810, 2)))[0].dtype == np.float32
+    assert _window_counts(points)[0].dtype == np.uint16  # the compiled counts
 
 
 def test_vote_peaks_are_the_cells_a_dilation_leaves_above_the_background():
@@ -372,6 +374,26 @@ def test_vote_peaks_are_the_cells_a_dilation_leaves_above_the_background():
                                       np.argwhere((counts == around) & (counts > background)))
 
 
+def test_the_partners_grid_is_their_stable_sort_by_cell():
+    """The compiled grid of a pairing's partners: numpy's stable argsort of their flat
+    cells and its prefix counts, on sub-pixel, whole-pixel and stacked dots."""
+    rng = np.random.default_rng(37)
+    for case in range(60):
+        partners = rng.uniform(-30, rng.uniform(1, 200), (int(rng.integers(1, 400)), 2))
+        if case % 3 == 0:
+            partners = np.round(partners)
+        if case % 4 == 0:
+            partners[: len(partners) // 2] = partners[0]  # many in one cell
+        low, shape, starts, order = DotPairing.between(partners[:3], partners).grid
+        cells = np.floor((partners - partners.min(axis=0)) / 2.0).astype(np.int64)
+        flat = cells[:, 0] * shape[1] + cells[:, 1]
+        assert np.array_equal(low, partners.min(axis=0))
+        assert shape.tolist() == (cells.max(axis=0) + 1).tolist()
+        assert np.array_equal(order, np.argsort(flat, kind="stable"))
+        assert starts.dtype == np.int32 and np.array_equal(
+            starts, np.concatenate([[0], np.cumsum(np.bincount(flat, minlength=starts.size - 1))]))
+
+
 def test_vote_box_is_scipys_uniform_filter_bit_for_bit():
     """The compiled 3 × 3 sums of offset_votes: scipy's uniform_filter (constant 0
     border) times 9, the same floats (its running sums' rounding), on sparse, dense,
@@ -386,6 +408,26 @@ def test_vote_box_is_scipys_uniform_filter_bit_for_bit():
         want = ndimage.uniform_filter(counts.astype(np.float64), 3, mode="constant") * 9.0
         got = kernels("napari_moire").vote_box(counts)
         assert np.array_equal(got.view(np.int64), want.view(np.int64)), counts.shape
+
+
+def test_rival_peaks_are_the_far_vote_peaks_strongest_first():
+    """rival_peaks by its definition: the 3 × 3 vote maxima above the background, those
+    SECOND_APART from the best, in a stable order of strength (ties: row-major)."""
+    from napari_moire._compiled import kernels
+    from napari_moire.rings import SECOND_APART, OffsetVotes, rival_peaks
+
+    rng = np.random.default_rng(43)
+    for k in range(400):
+        reach = int(rng.integers(1, 12))
+        votes = OffsetVotes(rng.integers(0, 4, (2 * reach + 1,) * 2).astype(np.float64), reach)
+        best = rng.choice([0.0, 1.0, -2.0, 0.37], 2) if k % 2 else np.zeros(2)
+        cells = kernels("napari_moire").vote_peaks(votes.counts, votes.background)
+        offsets = cells - float(reach)
+        far = np.hypot(*(offsets - best).T) >= SECOND_APART
+        strength = votes.counts[tuple(cells[far].T)]
+        most = int(rng.integers(1, 5))
+        want = offsets[far][np.argsort(-strength, kind="stable")[:most]]
+        np.testing.assert_array_equal(rival_peaks(votes, best, most), want)
 
 
 def test_partner_density_is_the_mean_of_the_window_counts():

@@ -1524,3 +1524,58 @@ def known_apart_fits(bases, base_ends, unrotated, unrotated_ends, rotation, cent
         if field_counts.shape[0]:
             counts[j], sums[j] = field_counts, field_sums
     return decided, points, inliers, counts, sums
+
+
+@njit(cache=True, nogil=True)
+def partner_grid(partners, size):
+    """``rings.DotPairing.grid`` of finite `partners` (at least one) in cells of `size`
+    px: their least ``(row, col)``, the grid's shape, the prefix counts of its flat cells
+    (int32) and the partners in a stable order by cell (a counting sort: the order of
+    numpy's stable argsort)."""
+    k = partners.shape[0]
+    low = np.array([partners[:, 0].min(), partners[:, 1].min()])
+    cells = np.empty((k, 2), dtype=np.int64)
+    shape = np.zeros(2, dtype=np.int64)
+    for i in range(k):
+        for r in range(2):
+            cells[i, r] = int(np.floor((partners[i, r] - low[r]) / size))
+            shape[r] = max(shape[r], cells[i, r] + 1)
+    starts = np.zeros(shape[0] * shape[1] + 1, dtype=np.int32)
+    for i in range(k):
+        starts[cells[i, 0] * shape[1] + cells[i, 1] + 1] += 1
+    for j in range(shape[0] * shape[1]):
+        starts[j + 1] += starts[j]
+    filled = starts[:-1].copy()
+    order = np.empty(k, dtype=np.int64)
+    for i in range(k):
+        flat = cells[i, 0] * shape[1] + cells[i, 1]
+        order[filled[flat]] = i
+        filled[flat] += 1
+    return low, shape, starts, order
+
+
+@njit(cache=True, nogil=True)
+def rival_offsets(counts, background, reach, best0, best1, apart, most):
+    """``rings.rival_peaks``: the offsets (cell − `reach`) of the :func:`vote_peaks` of
+    `counts` at least `apart` px from ``(best0, best1)`` (by ``np.hypot``), the `most`
+    strongest, strongest first (the first of equal ones first, as a stable sort)."""
+    cells = vote_peaks(counts, background)
+    far = np.empty(cells.shape[0], dtype=np.int64)
+    m = 0
+    for i in range(cells.shape[0]):
+        if np.hypot(cells[i, 0] - reach - best0, cells[i, 1] - reach - best1) >= apart:
+            far[m] = i
+            m += 1
+    chosen = min(most, m)
+    out = np.empty((chosen, 2))
+    taken = np.zeros(m, dtype=np.bool_)
+    for t in range(chosen):
+        pick, strongest = -1, 0.0
+        for i in range(m):
+            value = counts[cells[far[i], 0], cells[far[i], 1]]
+            if not taken[i] and (pick < 0 or value > strongest):
+                pick, strongest = i, value
+        taken[pick] = True
+        out[t, 0] = cells[far[pick], 0] - reach
+        out[t, 1] = cells[far[pick], 1] - reach
+    return out

@@ -31,7 +31,6 @@ from .geometry import (
     _fixed_point,
     _fixed_points,
     disparity_from_fixed_point,
-    fixed_point_from_disparity,
     image_center,
     rotation_matrix,
 )
@@ -456,15 +455,14 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
         ping()
         start, score = votes.best()
         if np.abs(start).max() >= max_disparity:
-            fit = fit_ring_center(pairing, fixed_point_from_disparity(start, angle, center), angle)
+            fit = fit_ring_center(pairing, _fixed_point(start, angle, center), angle)
             return _not_found(
                 f"no answer: the best disparity ({start[1]:+.0f}, vertical {start[0]:+.0f} px) "
                 f"lies on the edge of the search range (±{max_disparity} px); a larger "
                 "max_disparity or angle reaches further", angle, center, fit.evidence, score)
     else:
         start = guess
-    fit = fit_ring_center(pairing, fixed_point_from_disparity(start, angle, center), angle,
-                          reach=np.inf)
+    fit = fit_ring_center(pairing, _fixed_point(start, angle, center), angle, reach=np.inf)
     ping()
     ev = fit.evidence
     reason = ev.reason()

@@ -218,6 +218,8 @@ class DotPairing:
         """The partners binned in cells of :data:`GRID_CELL` px: their least ``(row,
         col)``, the grid's shape, and the partners of flat cell k,
         ``order[starts[k]:starts[k + 1]]``."""
+        if self.on_grid and len(self.partners) < 2**31:  # finite, in int32 counts
+            return kernels(__package__).partner_grid(self.partners, GRID_CELL)
         low = _least(self.partners)
         cells = np.floor((self.partners - low) / GRID_CELL).astype(np.int64)
         shape = _most(cells) + 1
@@ -750,7 +752,18 @@ def _partner_density(pairing: DotPairing, predicted: np.ndarray, shifts: np.ndar
 
 def _window_counts(partners: np.ndarray):
     """Partners in the DENSITY_WINDOW × DENSITY_WINDOW cells around each pixel cell, over
-    the partners' extent with an empty border, and the ``(row, col)`` cell of ``[0, 0]``."""
+    the partners' extent with an empty border, and the ``(row, col)`` cell of ``[0, 0]``:
+    by the compiled running sums of ``_kernels._box_counts`` (uint16, exact), else (sums
+    beyond uint16, dots not finite) by :func:`_filtered_window_counts`."""
+    if len(partners) and np.isfinite(partners).all():
+        window, origin = kernels(__package__)._box_counts(partners, DENSITY_WINDOW // 2)
+        if window.size:
+            return window, origin
+    return _filtered_window_counts(partners)
+
+
+def _filtered_window_counts(partners: np.ndarray):
+    """:func:`_window_counts` by ``cv2.boxFilter`` of the partners' counts per pixel."""
     half = DENSITY_WINDOW // 2
     cells = np.rint(partners).astype(np.int64)
     origin = _least(cells) - half - 1
@@ -1168,8 +1181,8 @@ class OffsetVotes:
 
     def best(self) -> tuple[np.ndarray, float]:
         """The most voted offset and its votes."""
-        cell = np.unravel_index(np.argmax(self.counts), self.counts.shape)
-        return self.offset(cell), float(self.counts[cell])
+        flat = int(np.argmax(self.counts))
+        return self.offset(divmod(flat, self.counts.shape[1])), float(self.counts.flat[flat])
 
     @property
     def background(self) -> float:
@@ -1301,9 +1314,8 @@ def _offsets_by_windows(bases: np.ndarray, partners: np.ndarray, reach: int, ext
 def rival_peaks(votes: OffsetVotes, best, most: int = 3) -> np.ndarray:
     """Offsets of the strongest local maxima of `votes` at least ``SECOND_APART`` px
     from `best`, strongest first: where a second solution would start from."""
-    counts = votes.counts
-    cells = kernels(__package__).vote_peaks(counts, votes.background)  # 3 × 3, 0 outside
-    offsets = votes.offset(cells)
-    far = np.hypot(*(offsets - np.asarray(best, dtype=np.float64)).T) >= SECOND_APART
-    cells, offsets = cells[far], offsets[far]
-    return offsets[np.argsort(-counts[tuple(cells.T)], kind="stable")[:most]]
+    best = np.asarray(best, dtype=np.float64)
+    # the 3 × 3 maxima (0 outside) above the background, the far ones, in one compiled call
+    return kernels(__package__).rival_offsets(votes.counts, votes.background, votes.reach,
+                                              float(best[0]), float(best[1]), SECOND_APART,
+                                              int(most))
