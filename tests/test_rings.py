@@ -354,7 +354,7 @@ def test_box_counts_are_the_window_counts():
         assert np.array_equal(got.astype(np.int64), window.astype(np.int64))
     got, _ = kernels("napari_moire")._box_counts(np.zeros((810, 2)), DENSITY_WINDOW // 2)
     assert got.size == 0 and _window_counts(np.zeros((810, 2)))[0].dtype == np.float32
-    assert _window_counts(points)[0].dtype == np.uint16  # the compiled counts
+    assert _window_counts(points)[0].dtype == np.uint8  # the compiled counts, as bytes
 
 
 def test_vote_peaks_are_the_cells_a_dilation_leaves_above_the_background():

@@ -397,7 +397,8 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
         if np.hypot(*(vector - result.vector)) <= SCALE_AGREEMENT:
             vectors.append(vector)
             weights.append(fit.evidence.excess)
-    vector = np.average(vectors, axis=0, weights=weights)
+    weights = np.array(weights, dtype=np.float64)
+    vector = (np.array(vectors) * weights[:, None]).sum(axis=0) / weights.sum()  # np.average
     return replace(result, disparity=float(vector[1]), vector=vector,
                    center=_fixed_point(vector, angle, center),
                    reason=f"{result.reason}; averaged over the dots of {len(vectors)} of "

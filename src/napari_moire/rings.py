@@ -402,7 +402,7 @@ class RingEvidence:
         """Fraction of the dots not paired by chance that the field explains, in [0, 1]:
         (support − chance) / (bases − chance); 1 when every dot has its partner."""
         room = self.bases - self.chance
-        return float(np.clip(self.excess / room, 0.0, 1.0)) if room > 0 else 0.0
+        return float(min(max(self.excess / room, 0.0), 1.0)) if room > 0 else 0.0
 
     @property
     def accepted(self) -> bool:
@@ -753,12 +753,13 @@ def _partner_density(pairing: DotPairing, predicted: np.ndarray, shifts: np.ndar
 def _window_counts(partners: np.ndarray):
     """Partners in the DENSITY_WINDOW × DENSITY_WINDOW cells around each pixel cell, over
     the partners' extent with an empty border, and the ``(row, col)`` cell of ``[0, 0]``:
-    by the compiled running sums of ``_kernels._box_counts`` (uint16, exact), else (sums
-    beyond uint16, dots not finite) by :func:`_filtered_window_counts`."""
+    by the compiled running sums of ``_kernels._box_counts`` (exact; as bytes where they
+    fit, as the loops that read them were compiled for), else (sums beyond uint16, dots
+    not finite) by :func:`_filtered_window_counts`."""
     if len(partners) and np.isfinite(partners).all():
         window, origin = kernels(__package__)._box_counts(partners, DENSITY_WINDOW // 2)
         if window.size:
-            return window, origin
+            return window.astype(np.uint8) if window.max() < 256 else window, origin
     return _filtered_window_counts(partners)
 
 
@@ -907,7 +908,7 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     if not (on_lattice or pairing.on_grid) or \
             any(mat is not matrices[0] and not np.array_equal(mat, matrix) for mat in matrices):
         return [None] * len(centers)
-    radii, tols = np.array(schedule, dtype=np.float64).T.copy()
+    radii, tols = _schedule_arrays(tuple(schedule))
     if on_lattice:
         lattice = pairing.lattice
         where = (lattice[0], lattice[1].astype(np.float64), pairing.base_cells)
@@ -935,8 +936,10 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
             answers, given)
         points[todo], inliers[todo], state[todo] = q, count, code
         resume, found, ends = [], [], []
-        for row, j, it in zip(np.flatnonzero(code >= 2).tolist(), todo[code >= 2].tolist(),
-                              at[code >= 2].tolist(), strict=True):
+        waiting = code >= 2
+        for row, j, it in zip(*((np.flatnonzero(waiting).tolist(), todo[waiting].tolist(),
+                                 at[waiting].tolist()) if waiting.any() else ((), (), ())),
+                              strict=True):
             first[j] = it
             if code[row] == 2:  # the tree's answers, as DotPairing.find gives them
                 pts = pairing.bases[ties[row]]
@@ -960,6 +963,15 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
         given = np.array([[0, *ends[:-1]], ends], dtype=np.int64).T.copy() if ends else None
     return [RotationFit(q.copy(), matrix.copy(), 0 if code else int(count))
             for q, count, code in zip(points, inliers.tolist(), state.tolist(), strict=True)]
+
+
+@lru_cache(maxsize=16)
+def _schedule_arrays(schedule: tuple) -> tuple:
+    """The radii and the tolerances of a fit's iterations (``(radius, tol)`` pairs) as
+    two float arrays, made once per schedule (not to be written to; writeable, as the
+    compiled loops were compiled for)."""
+    radii, tols = np.array(schedule, dtype=np.float64).T.copy()
+    return radii, tols
 
 
 def _searched_fits(pairing: DotPairing, centers, matrices, fit_matrix: bool,
