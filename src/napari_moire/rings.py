@@ -466,7 +466,7 @@ def _evidences(pairing: DotPairing, centers: np.ndarray, matrix: np.ndarray,
             if pairing.on_grid else [None] * len(centers)
     else:
         found = [None if compiled is None else
-                 _evidence(int(compiled[0][0]), float(compiled[0][1:].mean()), *compiled[1],
+                 _evidence(int(compiled[0][0]), _null_mean(compiled[0]), *compiled[1],
                            len(bases))
                  for compiled in _compiled_evidence(pairing, centers, matrix, tol, shifts)]
     return [_searched_evidence(pairing, center, matrix, tol, shifts) if evidence is None
@@ -534,6 +534,12 @@ def _inverse(matrix: bytes) -> np.ndarray:
     inverse = np.linalg.inv(np.frombuffer(matrix).reshape(2, 2))
     inverse.flags.writeable = False
     return inverse
+
+
+def _null_mean(counts: np.ndarray) -> float:
+    """``counts[1:].mean()`` of a field's counts and its nulls' (whole numbers: their sum
+    is exact, and so the same mean), without ``mean``'s per-call cost."""
+    return float(counts[1:].sum()) / (len(counts) - 1)
 
 
 def _evidence(support: int, chance: float, at_field: float, at_nulls: float,
@@ -1107,7 +1113,7 @@ def fit_known_apart_each(point_pairs, angle: float, center, start, matrix) -> li
                                     RingEvidence.none(len(subsample))))
         else:
             fits.append(RotationFit(q[k].copy(), matrix.copy(), int(inliers[k]), _evidence(
-                int(counts[k, 0]), float(counts[k, 1:].mean()), float(sums[k, 0]) / cells,
+                int(counts[k, 0]), _null_mean(counts[k]), float(sums[k, 0]) / cells,
                 float(sums[k, 1:].sum()) / cells / nulls, len(subsample))))
     return fits
 
