@@ -1085,6 +1085,13 @@ def fit_known_apart_each(point_pairs, angle: float, center, start, matrix) -> li
     dots of several scales of one view pair), from one start: those the compiled loop
     decides in one call (``_kernels.known_apart_fits``), each as on its own.
 
+    Parameters
+    ----------
+    point_pairs : sequence of (bases, partners)
+        One pair of dot sets per fit, as for :func:`fit_known_apart`.
+    angle, center, start, matrix
+        As for :func:`fit_known_apart`, shared by the fits.
+
     Returns
     -------
     list of RotationFit
