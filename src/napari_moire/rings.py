@@ -335,6 +335,12 @@ def every_nth(n: int, most: int) -> np.ndarray:
     return np.arange(0, n, max(1, -(-n // most)))
 
 
+def _thinned(points: np.ndarray, most: int) -> np.ndarray:
+    """``points[every_nth(len(points), most)]`` for the compiled loops, which only read
+    it: `points` themselves where none is left out."""
+    return points if len(points) <= most else points[every_nth(len(points), most)]
+
+
 def known_apart(bases, partners, angle: float | None = None, center=None) -> DotPairing:
     """The pairing of unrotated `bases` with rotated `partners` (``(row, col)`` dots),
     at most :data:`FIT_BASES` bases (a regular subsample).
@@ -550,7 +556,7 @@ def _evidence(support: int, chance: float, at_field: float, at_nulls: float,
     # scale their count by how much denser the partners are where the field predicts.
     if at_nulls > 0:
         chance = max(chance, chance * at_field / at_nulls)
-    return RingEvidence(support, chance, float(np.sqrt(max(chance, 1.0))), bases)
+    return RingEvidence(support, chance, math.sqrt(max(chance, 1.0)), bases)
 
 
 #: Side (px) of the window over which the partners' local density is measured.
@@ -1103,7 +1109,7 @@ def fit_known_apart_each(point_pairs, angle: float, center, start, matrix) -> li
     center = np.asarray(center, dtype=np.float64)
     start = np.ascontiguousarray(start, dtype=np.float64).reshape(2)
     matrix = np.asarray(matrix, dtype=np.float64)
-    subsamples = [bases[every_nth(len(bases), FIT_BASES)] for bases, _ in pairs]
+    subsamples = [_thinned(bases, FIT_BASES) for bases, _ in pairs]
     key = matrix.tobytes()
     decided, q, inliers, counts, sums = kernels(__package__).known_apart_fits(
         *_stacked(subsamples), *_stacked([partners for _, partners in pairs]),
@@ -1242,7 +1248,7 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
     reach = int(reach)
     itself = bases is partners
     bases = np.asarray(bases, dtype=np.float64).reshape(-1, 2)
-    bases = bases[every_nth(len(bases), most)]
+    bases = _thinned(bases, most)
     partners = np.asarray(partners, dtype=np.float64).reshape(-1, 2)
     # All of a dot set against itself: each pair's offset o has its reverse's −o, so the
     # rows of offsets >= 0 are counted and mirrored into the others.
