@@ -169,7 +169,7 @@ def as_dot_image(image, name: str = "dots", min_size: int = 1) -> np.ndarray:
                 f"e.g. {values[~np.isin(values, (0, 1))][0]}); convert gray images with "
                 "napari_moire.to_dots first, or pass `image > 0` if it is a 0/255 dot image"
             )
-    return np.array(arr != 0)
+    return arr != 0  # a new array
 
 
 def check_same_shape(a: np.ndarray, b: np.ndarray, names=("a", "b")) -> None:

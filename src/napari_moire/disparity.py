@@ -59,7 +59,7 @@ from .rings import (
     ring_evidence,
     rival_peaks,
 )
-from .superimpose import Moire
+from .superimpose import Moire, dot_cells
 
 __all__ = ["DisparityResult", "measure_disparity", "depth_from_disparity", "as_dots"]
 
@@ -197,7 +197,7 @@ def _points(image, name: str, density: float, to_dots_options: dict,
     if arr.dtype == bool:
         dots = as_dot_image(arr, name)
         check_sparse(dots, name)
-        return np.argwhere(dots).astype(np.float64), dots.shape
+        return dot_cells(dots).astype(np.float64), dots.shape
     gray = as_gray_image(arr, name)
     options = {"method": "blobs", **to_dots_options}
     if options["method"] == "blobs":
