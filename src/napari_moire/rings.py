@@ -613,24 +613,36 @@ def _compiled_evidence(pairing: DotPairing, centers, matrix, tol: float, shifts)
     on_lattice = _is_lattice_rotation(pairing, matrix)
     if pairing.base_index is not None or not (on_lattice or pairing.on_grid):
         return [None] * len(centers)
-    window, origin = pairing.window_counts
-    if on_lattice:
-        lattice = pairing.lattice
-        where = (True, lattice[0], pairing.base_cells)
-        rotation = (np.array(lattice[3]), np.array(lattice[4]))
-        cover = _NO_COVER
-    else:
-        where, rotation = _OFF_LATTICE_EVIDENCE
-        cover = _cover(pairing, tol)
+    fixed, after = _evidence_arguments(pairing, on_lattice, float(tol))
     decided, counts, sums = kernels(__package__).fields_evidence(
-        *where, pairing.bases, pairing.partners, _grid_or_none(pairing), cover, *rotation,
-        np.ascontiguousarray(centers, dtype=np.float64).reshape(-1, 2), matrix, float(tol),
-        _FIELD_AND_NULLS, shifts, window, origin.astype(np.float64), *pairing.extent)
+        *fixed, np.ascontiguousarray(centers, dtype=np.float64).reshape(-1, 2), matrix,
+        float(tol), _FIELD_AND_NULLS, shifts, *after)
     cells = DENSITY_WINDOW**2
     counts = counts.astype(np.float64)
     return [(counts[k], (float(sums[k, 0]) / cells,
                          float(sums[k, 1:].sum()) / cells / len(shifts))) if ok else None
             for k, ok in enumerate(decided.tolist())]
+
+
+def _evidence_arguments(pairing: DotPairing, on_lattice: bool, tol: float) -> tuple:
+    """What ``fields_evidence`` reads of the pairing (before and after the fields'
+    arguments), for its lattice or its grid and `tol`: made once per pairing and `tol`
+    (a measurement tests many fields on one pairing)."""
+    made = pairing.__dict__.setdefault("_evidence_arguments", {})  # as coverage does
+    if (on_lattice, tol) not in made:
+        window, origin = pairing.window_counts
+        if on_lattice:
+            lattice = pairing.lattice
+            where = (True, lattice[0], pairing.base_cells)
+            rotation = (np.array(lattice[3]), np.array(lattice[4]))
+            cover = _NO_COVER
+        else:
+            where, rotation = _OFF_LATTICE_EVIDENCE
+            cover = _cover(pairing, tol)
+        made[on_lattice, tol] = ((*where, pairing.bases, pairing.partners,
+                                  _grid_or_none(pairing), cover, *rotation),
+                                 (window, origin.astype(np.float64), *pairing.extent))
+    return made[on_lattice, tol]
 
 
 def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
@@ -921,20 +933,7 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
             any(mat is not matrices[0] and not np.array_equal(mat, matrix) for mat in matrices):
         return [None] * len(centers)
     radii, tols = _schedule_arrays(tuple(schedule))
-    if on_lattice:
-        lattice = pairing.lattice
-        where = (lattice[0], lattice[1].astype(np.float64), pairing.base_cells)
-        rotation = tuple(np.array(x) for x in lattice[2:])
-    else:
-        where, rotation = _OFF_LATTICE_FITS
-    selves = np.zeros(0, dtype=np.int64) if pairing.base_index is None else \
-        pairing.base_index.astype(np.int64)
-    pixels = pairing.pixels if pairing.base_index is not None and pairing.on_grid else \
-        (np.zeros((0, 0), dtype=bool), np.zeros(2))
-    # The searches on the grid skip what the coverage of the fits' last tolerance rules out.
-    cover = (_NO_COVER if on_lattice else _cover(pairing, tols[-1])) + (tols[-1],)
-    fixed = (on_lattice, *where, pairing.bases, pairing.partners, selves,
-             _grid_or_none(pairing, pixels), cover, *pixels, *rotation)
+    fixed = _fit_arguments(pairing, on_lattice, float(tols[-1]))
     inverse = _inverse(matrix.tobytes())
     points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
     inliers = np.zeros(len(points), dtype=np.int64)
@@ -984,6 +983,28 @@ def _schedule_arrays(schedule: tuple) -> tuple:
     compiled loops were compiled for)."""
     radii, tols = np.array(schedule, dtype=np.float64).T.copy()
     return radii, tols
+
+
+def _fit_arguments(pairing: DotPairing, on_lattice: bool, tol: float) -> tuple:
+    """What ``rotation_fits`` reads of the pairing, for its lattice or its grid, the
+    coverage for the fits' last tolerance `tol`: made once per pairing and `tol`."""
+    made = pairing.__dict__.setdefault("_fit_arguments", {})  # as coverage does
+    if (on_lattice, tol) not in made:
+        if on_lattice:
+            lattice = pairing.lattice
+            where = (lattice[0], lattice[1].astype(np.float64), pairing.base_cells)
+            rotation = tuple(np.array(x) for x in lattice[2:])
+        else:
+            where, rotation = _OFF_LATTICE_FITS
+        selves = np.zeros(0, dtype=np.int64) if pairing.base_index is None else \
+            pairing.base_index.astype(np.int64)
+        pixels = pairing.pixels if pairing.base_index is not None and pairing.on_grid else \
+            (np.zeros((0, 0), dtype=bool), np.zeros(2))
+        # The searches on the grid skip what the coverage of the last tolerance rules out.
+        cover = (_NO_COVER if on_lattice else _cover(pairing, tol)) + (tol,)
+        made[on_lattice, tol] = (on_lattice, *where, pairing.bases, pairing.partners, selves,
+                                 _grid_or_none(pairing, pixels), cover, *pixels, *rotation)
+    return made[on_lattice, tol]
 
 
 def _searched_fits(pairing: DotPairing, centers, matrices, fit_matrix: bool,
