@@ -16,6 +16,7 @@ from napari_moire.rings import (
     _compiled_fits,
     _count_partners,
     _evidence_within,
+    _filtered_window_counts,
     _partner_density,
     _searched_fits,
     _whole_pixel_offsets,
@@ -111,7 +112,8 @@ def null_shifts(matrix):
 
 
 def _compiled_counts(pairing, center, matrix, tol):
-    evidence = _compiled_evidence(pairing, center, matrix, tol, null_shifts(matrix))
+    (evidence,) = _compiled_evidence(pairing, np.array([center]), matrix, tol,
+                                     null_shifts(matrix))
     return None if evidence is None else evidence[0]
 
 
@@ -132,12 +134,13 @@ def test_compiled_evidence_equals_the_tree_counts_and_the_density(angle, whole, 
     if grid:
         matrices.append(rotation_matrix(angle + 1) - np.eye(2))
     for matrix in matrices:
-        for q in rng.uniform(-40, 100, (20, 2)):
-            counts = _compiled_counts(pairing, q, matrix, 1.5)
-            assert counts is not None
+        centers = rng.uniform(-40, 100, (20, 2))  # counted together, each as on its own
+        compiled = _compiled_evidence(pairing, centers, matrix, 1.5, null_shifts(matrix))
+        for q, evidence in zip(centers, compiled, strict=True):
+            assert evidence is not None
+            counts, density = evidence
             np.testing.assert_array_equal(counts, _count_partners(
                 pairing, fields(pairing, q, matrix), 1.5))
-            density = _compiled_evidence(pairing, q, matrix, 1.5, null_shifts(matrix))[1]
             assert density == _partner_density(pairing, fields(pairing, q, matrix)[0],
                                                null_shifts(matrix))
 
@@ -151,6 +154,13 @@ def test_compiled_evidence_leaves_a_lattice_point_on_the_tolerance_to_the_tree()
     a = rotation_matrix(5.0)
     edge = c + np.linalg.solve(np.eye(2) - np.linalg.inv(a), np.array([1.5, 0.0]))
     assert _compiled_counts(whole, edge, matrix, 1.5) is None
+    # Among other fields, that one alone is left to the tree.
+    inside = c + np.linalg.solve(np.eye(2) - np.linalg.inv(a), np.array([0.3, 2.2]))
+    together = _compiled_evidence(whole, np.array([inside, edge, inside]), matrix, 1.5,
+                                  null_shifts(matrix))
+    assert together[1] is None and together[0] is not None
+    np.testing.assert_array_equal(together[0][0], _compiled_counts(whole, inside, matrix, 1.5))
+    np.testing.assert_array_equal(together[2][0], together[0][0])
 
 
 @pytest.mark.parametrize("grid", [True, False])
@@ -273,6 +283,36 @@ def test_fit_known_apart_equals_the_fit_on_the_pairing_bit_for_bit(whole):
     assert any(accepted) and not all(accepted) and any(failed)
 
 
+def test_fit_known_apart_each_is_each_fit_on_its_own_pairing():
+    """Several dot sets fitted in one call: each the fit on its own pairing, bit for bit,
+    sets the compiled loop leaves to the pairing (whole pixels, no dots) among them."""
+    from napari_moire.geometry import fixed_point_from_disparity
+    from napari_moire.rings import fit_known_apart_each
+
+    rng = np.random.default_rng(41)
+    center, angle = np.array([30.0, 29.5]), 5.0
+    matrix = rotation_matrix(angle) - np.eye(2)
+    sets = []
+    for k in range(6):
+        scene = rng.uniform(0, 60, (int(rng.integers(50, 250)), 2))
+        left = scene + rng.normal(0, 0.2, scene.shape)
+        right = scene - [0.4, 2.3] + rng.normal(0, 0.2, scene.shape)
+        if k == 2:
+            left, right = np.floor(left), np.floor(right)
+        if k == 4:
+            right = rng.uniform(0, 60, (150, 2))  # unrelated: fails or pairs at chance
+        sets.append((left, right))
+    sets.append((np.zeros((0, 2)), sets[0][1]))
+    start = fixed_point_from_disparity(np.array([0.4, 2.3]), angle, center)
+    got = fit_known_apart_each(sets, angle, center, start, matrix)
+    for (left, right), fit in zip(sets, got, strict=True):
+        want = fit_rotation_field(known_apart(left, right, angle, center), start, matrix,
+                                  False, np.inf)
+        assert fit.center.tobytes() == want.center.tobytes()
+        assert (fit.inliers, fit.evidence) == (want.inliers, want.evidence)
+    assert fit_known_apart_each([], angle, center, start, matrix) == []
+
+
 def test_fit_known_apart_takes_the_pairings_way_for_what_the_pairing_refuses():
     """A NaN or infinite partner dot is refused as by the pairing (not read off a grid it
     cannot be on), and a start given as a column or a strided view is a (row, col) too."""
@@ -308,12 +348,13 @@ def test_box_counts_are_the_window_counts():
             points = np.round(points)
         if case % 5 == 0:
             points[:len(points) // 2] = points[0]  # many on one pixel
-        window, origin = _window_counts(points)
+        window, origin = _filtered_window_counts(points)
         got, at = kernels("napari_moire")._box_counts(points, DENSITY_WINDOW // 2)
         assert np.array_equal(at, origin)
         assert np.array_equal(got.astype(np.int64), window.astype(np.int64))
     got, _ = kernels("napari_moire")._box_counts(np.zeros((810, 2)), DENSITY_WINDOW // 2)
     assert got.size == 0 and _window_counts(np.zeros((810, 2)))[0].dtype == np.float32
+    assert _window_counts(points)[0].dtype == np.uint8  # the compiled counts, as bytes
 
 
 def test_vote_peaks_are_the_cells_a_dilation_leaves_above_the_background():
@@ -331,6 +372,62 @@ def test_vote_peaks_are_the_cells_a_dilation_leaves_above_the_background():
                             borderValue=0.0)
         np.testing.assert_array_equal(kernels("napari_moire").vote_peaks(counts, background),
                                       np.argwhere((counts == around) & (counts > background)))
+
+
+def test_the_partners_grid_is_their_stable_sort_by_cell():
+    """The compiled grid of a pairing's partners: numpy's stable argsort of their flat
+    cells and its prefix counts, on sub-pixel, whole-pixel and stacked dots."""
+    rng = np.random.default_rng(37)
+    for case in range(60):
+        partners = rng.uniform(-30, rng.uniform(1, 200), (int(rng.integers(1, 400)), 2))
+        if case % 3 == 0:
+            partners = np.round(partners)
+        if case % 4 == 0:
+            partners[: len(partners) // 2] = partners[0]  # many in one cell
+        low, shape, starts, order = DotPairing.between(partners[:3], partners).grid
+        cells = np.floor((partners - partners.min(axis=0)) / 2.0).astype(np.int64)
+        flat = cells[:, 0] * shape[1] + cells[:, 1]
+        assert np.array_equal(low, partners.min(axis=0))
+        assert shape.tolist() == (cells.max(axis=0) + 1).tolist()
+        assert np.array_equal(order, np.argsort(flat, kind="stable"))
+        assert starts.dtype == np.int32 and np.array_equal(
+            starts, np.concatenate([[0], np.cumsum(np.bincount(flat, minlength=starts.size - 1))]))
+
+
+def test_vote_box_is_scipys_uniform_filter_bit_for_bit():
+    """The compiled 3 × 3 sums of offset_votes: scipy's uniform_filter (constant 0
+    border) times 9, the same floats (its running sums' rounding), on sparse, dense,
+    one-cell-wide and large-count histograms."""
+    from napari_moire._compiled import kernels
+
+    rng = np.random.default_rng(31)
+    for k in range(2000):
+        counts = rng.integers(0, int(rng.choice([2, 5, 30, 10**6])), rng.integers(1, 40, 2))
+        if k % 3 == 0:
+            counts[rng.random(counts.shape) < 0.7] = 0
+        want = ndimage.uniform_filter(counts.astype(np.float64), 3, mode="constant") * 9.0
+        got = kernels("napari_moire").vote_box(counts)
+        assert np.array_equal(got.view(np.int64), want.view(np.int64)), counts.shape
+
+
+def test_rival_peaks_are_the_far_vote_peaks_strongest_first():
+    """rival_peaks by its definition: the 3 × 3 vote maxima above the background, those
+    SECOND_APART from the best, in a stable order of strength (ties: row-major)."""
+    from napari_moire._compiled import kernels
+    from napari_moire.rings import SECOND_APART, OffsetVotes, rival_peaks
+
+    rng = np.random.default_rng(43)
+    for k in range(400):
+        reach = int(rng.integers(1, 12))
+        votes = OffsetVotes(rng.integers(0, 4, (2 * reach + 1,) * 2).astype(np.float64), reach)
+        best = rng.choice([0.0, 1.0, -2.0, 0.37], 2) if k % 2 else np.zeros(2)
+        cells = kernels("napari_moire").vote_peaks(votes.counts, votes.background)
+        offsets = cells - float(reach)
+        far = np.hypot(*(offsets - best).T) >= SECOND_APART
+        strength = votes.counts[tuple(cells[far].T)]
+        most = int(rng.integers(1, 5))
+        want = offsets[far][np.argsort(-strength, kind="stable")[:most]]
+        np.testing.assert_array_equal(rival_peaks(votes, best, most), want)
 
 
 def test_partner_density_is_the_mean_of_the_window_counts():

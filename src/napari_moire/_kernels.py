@@ -1555,3 +1555,151 @@ def known_apart_fit(bases, unrotated, rotation, center, start, matrix, matrix_in
         partners, grid, (cover_cells, cover_low, cover_size), np.zeros(2), np.eye(2), q[0],
         matrix, tol, offsets, shifts, window, origin.astype(np.float64), low, high)
     return True, q[0], inliers[0], counts, sums
+
+
+# ---------------------------------------------------------------------------------------
+# The fixed costs of a small measurement (a 48-px tile): steps that numpy or scipy make
+# in several calls whose set-up costs more than their work, made in one.
+# ---------------------------------------------------------------------------------------
+
+
+@njit(cache=True, nogil=True)
+def _uniform3(values, out, axis):
+    """``scipy.ndimage.uniform_filter1d(values, 3, axis, out, mode="constant")`` of a
+    float64 image, in scipy's order of operations (a running sum, each step adding
+    the difference of the sample entering and the one leaving, divided by 3 on
+    output): the same floats."""
+    rows, cols = values.shape
+    lines, length = (cols, rows) if axis == 0 else (rows, cols)
+    line = np.zeros(length + 2)
+    for k in range(lines):
+        for ll in range(length):
+            line[ll + 1] = values[ll, k] if axis == 0 else values[k, ll]
+        tmp = 0.0
+        for ll in range(3):
+            tmp += line[ll]
+        first = tmp / 3
+        if axis == 0:
+            out[0, k] = first
+        else:
+            out[k, 0] = first
+        for ll in range(1, length):
+            tmp += line[ll + 2] - line[ll - 1]
+            if axis == 0:
+                out[ll, k] = tmp / 3
+            else:
+                out[k, ll] = tmp / 3
+
+
+@njit(cache=True, nogil=True)
+def vote_box(cells):
+    """``scipy.ndimage.uniform_filter(cells.astype(np.float64), 3, mode="constant") *
+    9.0`` of an integer offset histogram (``rings.offset_votes``' 3 × 3 sums): the
+    same floats, bit for bit, without scipy's per-call set-up."""
+    values = cells.astype(np.float64)
+    across = np.empty_like(values)
+    _uniform3(values, across, 0)
+    out = np.empty_like(values)
+    _uniform3(across, out, 1)
+    return out * 9.0
+
+
+@njit(cache=True, nogil=True)
+def fields_evidence(on_lattice, image, cells, bases, partners, grid, cover, center, inverse, qs,
+                    matrix, tol, offsets, shifts, window, origin, low, high):
+    """:func:`field_evidence` of the field about each of the fixed points `qs` (one M):
+    whether it counted (False where it gives no counts), and its counts and density
+    sums as rows (zeros where it did not count)."""
+    fields = shifts.shape[0] + 1
+    decided = np.zeros(qs.shape[0], dtype=np.bool_)
+    counts = np.zeros((qs.shape[0], fields), dtype=np.int64)
+    sums = np.zeros((qs.shape[0], fields), dtype=np.int64)
+    for j in range(qs.shape[0]):
+        count, total = field_evidence(on_lattice, image, cells, bases, partners, grid, cover,
+                                      center, inverse, qs[j], matrix, tol, offsets, shifts,
+                                      window, origin, low, high)
+        if count.shape[0]:
+            decided[j] = True
+            counts[j], sums[j] = count, total
+    return decided, counts, sums
+
+
+@njit(cache=True, nogil=True)
+def known_apart_fits(bases, base_ends, unrotated, unrotated_ends, rotation, center, start,
+                     matrix, matrix_inverse, radii, tols, grid_cell, grid_most, offsets, shifts,
+                     half):
+    """:func:`known_apart_fit` of each of several dot sets (the scales of one view pair,
+    from one `start`): set j's bases are ``bases[base_ends[j]:base_ends[j + 1]]``, its
+    partners (before the rotation) ``unrotated[unrotated_ends[j]:unrotated_ends[j + 1]]``.
+    Returns each one's decision, fitted point, inliers, counts and density sums as rows
+    (zeros where it did not decide or failed)."""
+    sets, fields = base_ends.shape[0] - 1, shifts.shape[0] + 1
+    decided = np.zeros(sets, dtype=np.bool_)
+    points = np.zeros((sets, 2))
+    inliers = np.zeros(sets, dtype=np.int64)
+    counts = np.zeros((sets, fields), dtype=np.int64)
+    sums = np.zeros((sets, fields), dtype=np.int64)
+    for j in range(sets):
+        done, q, count, field_counts, field_sums = known_apart_fit(
+            bases[base_ends[j]:base_ends[j + 1]],
+            unrotated[unrotated_ends[j]:unrotated_ends[j + 1]], rotation, center, start,
+            matrix, matrix_inverse, radii, tols, grid_cell, grid_most, offsets, shifts, half)
+        decided[j], points[j], inliers[j] = done, q, count
+        if field_counts.shape[0]:
+            counts[j], sums[j] = field_counts, field_sums
+    return decided, points, inliers, counts, sums
+
+
+@njit(cache=True, nogil=True)
+def partner_grid(partners, size):
+    """``rings.DotPairing.grid`` of finite `partners` (at least one) in cells of `size`
+    px: their least ``(row, col)``, the grid's shape, the prefix counts of its flat cells
+    (int32) and the partners in a stable order by cell (a counting sort: the order of
+    numpy's stable argsort)."""
+    k = partners.shape[0]
+    low = np.array([partners[:, 0].min(), partners[:, 1].min()])
+    cells = np.empty((k, 2), dtype=np.int64)
+    shape = np.zeros(2, dtype=np.int64)
+    for i in range(k):
+        for r in range(2):
+            cells[i, r] = int(np.floor((partners[i, r] - low[r]) / size))
+            shape[r] = max(shape[r], cells[i, r] + 1)
+    starts = np.zeros(shape[0] * shape[1] + 1, dtype=np.int32)
+    for i in range(k):
+        starts[cells[i, 0] * shape[1] + cells[i, 1] + 1] += 1
+    for j in range(shape[0] * shape[1]):
+        starts[j + 1] += starts[j]
+    filled = starts[:-1].copy()
+    order = np.empty(k, dtype=np.int64)
+    for i in range(k):
+        flat = cells[i, 0] * shape[1] + cells[i, 1]
+        order[filled[flat]] = i
+        filled[flat] += 1
+    return low, shape, starts, order
+
+
+@njit(cache=True, nogil=True)
+def rival_offsets(counts, background, reach, best0, best1, apart, most):
+    """``rings.rival_peaks``: the offsets (cell − `reach`) of the :func:`vote_peaks` of
+    `counts` at least `apart` px from ``(best0, best1)`` (by ``np.hypot``), the `most`
+    strongest, strongest first (the first of equal ones first, as a stable sort)."""
+    cells = vote_peaks(counts, background)
+    far = np.empty(cells.shape[0], dtype=np.int64)
+    m = 0
+    for i in range(cells.shape[0]):
+        if np.hypot(cells[i, 0] - reach - best0, cells[i, 1] - reach - best1) >= apart:
+            far[m] = i
+            m += 1
+    chosen = min(most, m)
+    out = np.empty((chosen, 2))
+    taken = np.zeros(m, dtype=np.bool_)
+    for t in range(chosen):
+        pick, strongest = -1, 0.0
+        for i in range(m):
+            value = counts[cells[far[i], 0], cells[far[i], 1]]
+            if not taken[i] and (pick < 0 or value > strongest):
+                pick, strongest = i, value
+        taken[pick] = True
+        out[t, 0] = cells[far[pick], 0] - reach
+        out[t, 1] = cells[far[pick], 1] - reach
+    return out

@@ -36,7 +36,6 @@ from functools import cached_property, lru_cache
 import cv2
 import numpy as np
 from scipy import fft as sfft
-from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from ._compiled import kernels
@@ -53,6 +52,7 @@ __all__ = [
     "RotationFit",
     "fit_ring_center",
     "fit_known_apart",
+    "fit_known_apart_each",
     "fit_rotation_field",
     "has_partner",
     "known_apart",
@@ -218,6 +218,8 @@ class DotPairing:
         """The partners binned in cells of :data:`GRID_CELL` px: their least ``(row,
         col)``, the grid's shape, and the partners of flat cell k,
         ``order[starts[k]:starts[k + 1]]``."""
+        if self.on_grid and len(self.partners) < 2**31:  # finite, in int32 counts
+            return kernels(__package__).partner_grid(self.partners, GRID_CELL)
         low = _least(self.partners)
         cells = np.floor((self.partners - low) / GRID_CELL).astype(np.int64)
         shape = _most(cells) + 1
@@ -333,6 +335,12 @@ def every_nth(n: int, most: int) -> np.ndarray:
     return np.arange(0, n, max(1, -(-n // most)))
 
 
+def _thinned(points: np.ndarray, most: int) -> np.ndarray:
+    """``points[every_nth(len(points), most)]`` for the compiled loops, which only read
+    it: `points` themselves where none is left out."""
+    return points if len(points) <= most else points[every_nth(len(points), most)]
+
+
 def known_apart(bases, partners, angle: float | None = None, center=None) -> DotPairing:
     """The pairing of unrotated `bases` with rotated `partners` (``(row, col)`` dots),
     at most :data:`FIT_BASES` bases (a regular subsample).
@@ -400,7 +408,7 @@ class RingEvidence:
         """Fraction of the dots not paired by chance that the field explains, in [0, 1]:
         (support − chance) / (bases − chance); 1 when every dot has its partner."""
         room = self.bases - self.chance
-        return float(np.clip(self.excess / room, 0.0, 1.0)) if room > 0 else 0.0
+        return float(min(max(self.excess / room, 0.0), 1.0)) if room > 0 else 0.0
 
     @property
     def accepted(self) -> bool:
@@ -448,20 +456,34 @@ def ring_evidence(pairing: DotPairing, center, matrix, tol: float | None = None)
     """
     tol = pairing.tolerance if tol is None else check_positive(tol, "tol")
     center, matrix = _field(center, matrix)
+    return _evidences(pairing, center[None], matrix, tol)[0]
+
+
+def _evidences(pairing: DotPairing, centers: np.ndarray, matrix: np.ndarray,
+               tol: float) -> list:
+    """:func:`ring_evidence` of the field about each of `centers` (``(k, 2)`` floats, one
+    M = `matrix`, both checked), those that the compiled loop counts in one call."""
     bases = pairing.bases
     if len(bases) == 0 or len(pairing.partners) == 0:
-        return RingEvidence.none(len(bases))
+        return [RingEvidence.none(len(bases))] * len(centers)
     shifts = _null_shifts(matrix.tobytes())
-    if pairing.base_index is not None and pairing.on_grid:
-        evidence = _evidence_within(pairing, center, matrix, tol, shifts)
-        if evidence is not None:
-            return evidence
-    compiled = _compiled_evidence(pairing, center, matrix, tol, shifts)
-    if compiled is not None:
-        counts, (at_field, at_nulls) = compiled
-        return _evidence(int(counts[0]), float(counts[1:].mean()), at_field, at_nulls,
-                         len(bases))
-    displacement = _transformed(bases - np.asarray(center, dtype=np.float64), matrix)
+    if pairing.base_index is not None:
+        found = [_evidence_within(pairing, center, matrix, tol, shifts) for center in centers] \
+            if pairing.on_grid else [None] * len(centers)
+    else:
+        found = [None if compiled is None else
+                 _evidence(int(compiled[0][0]), _null_mean(compiled[0]), *compiled[1],
+                           len(bases))
+                 for compiled in _compiled_evidence(pairing, centers, matrix, tol, shifts)]
+    return [_searched_evidence(pairing, center, matrix, tol, shifts) if evidence is None
+            else evidence for center, evidence in zip(centers, found, strict=True)]
+
+
+def _searched_evidence(pairing: DotPairing, center, matrix, tol: float, shifts) -> RingEvidence:
+    """:func:`ring_evidence` by the partner searches of :meth:`DotPairing.find` (where the
+    compiled loops do not decide)."""
+    bases = pairing.bases
+    displacement = _transformed(bases - center, matrix)
     if pairing.base_index is not None:
         # Within one image a dot moved by less than MIN_DISPLACEMENT lands on its own
         # clump (edge dots are neighbours): no evidence of a rotation either way.
@@ -520,6 +542,12 @@ def _inverse(matrix: bytes) -> np.ndarray:
     return inverse
 
 
+def _null_mean(counts: np.ndarray) -> float:
+    """``counts[1:].mean()`` of a field's counts and its nulls' (whole numbers: their sum
+    is exact, and so the same mean), without ``mean``'s per-call cost."""
+    return float(counts[1:].sum()) / (len(counts) - 1)
+
+
 def _evidence(support: int, chance: float, at_field: float, at_nulls: float,
               bases: int) -> RingEvidence:
     """The evidence of a field with `support` and the nulls' `chance`, given the partners'
@@ -528,7 +556,7 @@ def _evidence(support: int, chance: float, at_field: float, at_nulls: float,
     # scale their count by how much denser the partners are where the field predicts.
     if at_nulls > 0:
         chance = max(chance, chance * at_field / at_nulls)
-    return RingEvidence(support, chance, float(np.sqrt(max(chance, 1.0))), bases)
+    return RingEvidence(support, chance, math.sqrt(max(chance, 1.0)), bases)
 
 
 #: Side (px) of the window over which the partners' local density is measured.
@@ -569,9 +597,10 @@ def _evidence_within(pairing: DotPairing, center, matrix, tol: float, shifts):
                      float(sums[1:].sum()) / cells / len(shifts), moved)
 
 
-def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
-    """The counts of :func:`_count_partners` for the field and its nulls, and the
-    densities of :func:`_partner_density`, by the compiled loop ``field_evidence``:
+def _compiled_evidence(pairing: DotPairing, centers, matrix, tol: float, shifts) -> list:
+    """For the field about each of `centers` (``(k, 2)``), the counts of
+    :func:`_count_partners` for it and its nulls and the densities of
+    :func:`_partner_density`, by the compiled loop ``fields_evidence`` (all in one call):
     searches on the partners' grid (dots known apart), or lookups in their pixel
     lattice when the field is its rotation (to 1e-12); None without either, or when a
     lattice point lies within 1e-9 px of the tolerance.
@@ -583,25 +612,37 @@ def _compiled_evidence(pairing: DotPairing, center, matrix, tol: float, shifts):
     """
     on_lattice = _is_lattice_rotation(pairing, matrix)
     if pairing.base_index is not None or not (on_lattice or pairing.on_grid):
-        return None
-    window, origin = pairing.window_counts
-    if on_lattice:
-        lattice = pairing.lattice
-        where = (True, lattice[0], pairing.base_cells)
-        rotation = (np.array(lattice[3]), np.array(lattice[4]))
-        cover = _NO_COVER
-    else:
-        where, rotation = _OFF_LATTICE_EVIDENCE
-        cover = _cover(pairing, tol)
-    counts, sums = kernels(__package__).field_evidence(
-        *where, pairing.bases, pairing.partners, _grid_or_none(pairing), cover, *rotation,
-        np.asarray(center, dtype=np.float64), matrix, float(tol), _FIELD_AND_NULLS, shifts,
-        window, origin.astype(np.float64), *pairing.extent)
-    if not len(counts):
-        return None
+        return [None] * len(centers)
+    fixed, after = _evidence_arguments(pairing, on_lattice, float(tol))
+    decided, counts, sums = kernels(__package__).fields_evidence(
+        *fixed, np.ascontiguousarray(centers, dtype=np.float64).reshape(-1, 2), matrix,
+        float(tol), _FIELD_AND_NULLS, shifts, *after)
     cells = DENSITY_WINDOW**2
-    return counts.astype(np.float64), (float(sums[0]) / cells,
-                                       float(sums[1:].sum()) / cells / len(shifts))
+    counts = counts.astype(np.float64)
+    return [(counts[k], (float(sums[k, 0]) / cells,
+                         float(sums[k, 1:].sum()) / cells / len(shifts))) if ok else None
+            for k, ok in enumerate(decided.tolist())]
+
+
+def _evidence_arguments(pairing: DotPairing, on_lattice: bool, tol: float) -> tuple:
+    """What ``fields_evidence`` reads of the pairing (before and after the fields'
+    arguments), for its lattice or its grid and `tol`: made once per pairing and `tol`
+    (a measurement tests many fields on one pairing)."""
+    made = pairing.__dict__.setdefault("_evidence_arguments", {})  # as coverage does
+    if (on_lattice, tol) not in made:
+        window, origin = pairing.window_counts
+        if on_lattice:
+            lattice = pairing.lattice
+            where = (True, lattice[0], pairing.base_cells)
+            rotation = (np.array(lattice[3]), np.array(lattice[4]))
+            cover = _NO_COVER
+        else:
+            where, rotation = _OFF_LATTICE_EVIDENCE
+            cover = _cover(pairing, tol)
+        made[on_lattice, tol] = ((*where, pairing.bases, pairing.partners,
+                                  _grid_or_none(pairing), cover, *rotation),
+                                 (window, origin.astype(np.float64), *pairing.extent))
+    return made[on_lattice, tol]
 
 
 def _lattice_stencil(pairing: DotPairing, center, matrix, tol: float):
@@ -735,7 +776,19 @@ def _partner_density(pairing: DotPairing, predicted: np.ndarray, shifts: np.ndar
 
 def _window_counts(partners: np.ndarray):
     """Partners in the DENSITY_WINDOW × DENSITY_WINDOW cells around each pixel cell, over
-    the partners' extent with an empty border, and the ``(row, col)`` cell of ``[0, 0]``."""
+    the partners' extent with an empty border, and the ``(row, col)`` cell of ``[0, 0]``:
+    by the compiled running sums of ``_kernels._box_counts`` (exact; as bytes where they
+    fit, as the loops that read them were compiled for), else (sums beyond uint16, dots
+    not finite) by :func:`_filtered_window_counts`."""
+    if len(partners) and np.isfinite(partners).all():
+        window, origin = kernels(__package__)._box_counts(partners, DENSITY_WINDOW // 2)
+        if window.size:
+            return window.astype(np.uint8) if window.max() < 256 else window, origin
+    return _filtered_window_counts(partners)
+
+
+def _filtered_window_counts(partners: np.ndarray):
+    """:func:`_window_counts` by ``cv2.boxFilter`` of the partners' counts per pixel."""
     half = DENSITY_WINDOW // 2
     cells = np.rint(partners).astype(np.int64)
     origin = _least(cells) - half - 1
@@ -879,21 +932,8 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     if not (on_lattice or pairing.on_grid) or \
             any(mat is not matrices[0] and not np.array_equal(mat, matrix) for mat in matrices):
         return [None] * len(centers)
-    radii, tols = np.array(schedule, dtype=np.float64).T.copy()
-    if on_lattice:
-        lattice = pairing.lattice
-        where = (lattice[0], lattice[1].astype(np.float64), pairing.base_cells)
-        rotation = tuple(np.array(x) for x in lattice[2:])
-    else:
-        where, rotation = _OFF_LATTICE_FITS
-    selves = np.zeros(0, dtype=np.int64) if pairing.base_index is None else \
-        pairing.base_index.astype(np.int64)
-    pixels = pairing.pixels if pairing.base_index is not None and pairing.on_grid else \
-        (np.zeros((0, 0), dtype=bool), np.zeros(2))
-    # The searches on the grid skip what the coverage of the fits' last tolerance rules out.
-    cover = (_NO_COVER if on_lattice else _cover(pairing, tols[-1])) + (tols[-1],)
-    fixed = (on_lattice, *where, pairing.bases, pairing.partners, selves,
-             _grid_or_none(pairing, pixels), cover, *pixels, *rotation)
+    radii, tols = _schedule_arrays(tuple(schedule))
+    fixed = _fit_arguments(pairing, on_lattice, float(tols[-1]))
     inverse = _inverse(matrix.tobytes())
     points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
     inliers = np.zeros(len(points), dtype=np.int64)
@@ -907,8 +947,10 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
             answers, given)
         points[todo], inliers[todo], state[todo] = q, count, code
         resume, found, ends = [], [], []
-        for row, j, it in zip(np.flatnonzero(code >= 2).tolist(), todo[code >= 2].tolist(),
-                              at[code >= 2].tolist(), strict=True):
+        waiting = code >= 2
+        for row, j, it in zip(*((np.flatnonzero(waiting).tolist(), todo[waiting].tolist(),
+                                 at[waiting].tolist()) if waiting.any() else ((), (), ())),
+                              strict=True):
             first[j] = it
             if code[row] == 2:  # the tree's answers, as DotPairing.find gives them
                 pts = pairing.bases[ties[row]]
@@ -932,6 +974,37 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
         given = np.array([[0, *ends[:-1]], ends], dtype=np.int64).T.copy() if ends else None
     return [RotationFit(q.copy(), matrix.copy(), 0 if code else int(count))
             for q, count, code in zip(points, inliers.tolist(), state.tolist(), strict=True)]
+
+
+@lru_cache(maxsize=16)
+def _schedule_arrays(schedule: tuple) -> tuple:
+    """The radii and the tolerances of a fit's iterations (``(radius, tol)`` pairs) as
+    two float arrays, made once per schedule (not to be written to; writeable, as the
+    compiled loops were compiled for)."""
+    radii, tols = np.array(schedule, dtype=np.float64).T.copy()
+    return radii, tols
+
+
+def _fit_arguments(pairing: DotPairing, on_lattice: bool, tol: float) -> tuple:
+    """What ``rotation_fits`` reads of the pairing, for its lattice or its grid, the
+    coverage for the fits' last tolerance `tol`: made once per pairing and `tol`."""
+    made = pairing.__dict__.setdefault("_fit_arguments", {})  # as coverage does
+    if (on_lattice, tol) not in made:
+        if on_lattice:
+            lattice = pairing.lattice
+            where = (lattice[0], lattice[1].astype(np.float64), pairing.base_cells)
+            rotation = tuple(np.array(x) for x in lattice[2:])
+        else:
+            where, rotation = _OFF_LATTICE_FITS
+        selves = np.zeros(0, dtype=np.int64) if pairing.base_index is None else \
+            pairing.base_index.astype(np.int64)
+        pixels = pairing.pixels if pairing.base_index is not None and pairing.on_grid else \
+            (np.zeros((0, 0), dtype=bool), np.zeros(2))
+        # The searches on the grid skip what the coverage of the last tolerance rules out.
+        cover = (_NO_COVER if on_lattice else _cover(pairing, tol)) + (tol,)
+        made[on_lattice, tol] = (on_lattice, *where, pairing.bases, pairing.partners, selves,
+                                 _grid_or_none(pairing, pixels), cover, *pixels, *rotation)
+    return made[on_lattice, tol]
 
 
 def _searched_fits(pairing: DotPairing, centers, matrices, fit_matrix: bool,
@@ -1031,29 +1104,59 @@ def fit_known_apart(bases, partners, angle: float, center, start, matrix) -> Rot
     RotationFit
         As :func:`fit_rotation_field` gives it.
     """
-    bases = np.asarray(bases, dtype=np.float64).reshape(-1, 2)
-    partners = np.asarray(partners, dtype=np.float64).reshape(-1, 2)
+    return fit_known_apart_each([(bases, partners)], angle, center, start, matrix)[0]
+
+
+def fit_known_apart_each(point_pairs, angle: float, center, start, matrix) -> list:
+    """:func:`fit_known_apart` of each ``(bases, partners)`` of `point_pairs` (e.g. the
+    dots of several scales of one view pair), from one start: those the compiled loop
+    decides in one call (``_kernels.known_apart_fits``), each as on its own.
+
+    Parameters
+    ----------
+    point_pairs : sequence of (bases, partners)
+        One pair of dot sets per fit, as for :func:`fit_known_apart`.
+    angle, center, start, matrix
+        As for :func:`fit_known_apart`, shared by the fits.
+
+    Returns
+    -------
+    list of RotationFit
+        One per pair, with its evidence.
+    """
+    pairs = [(np.asarray(bases, dtype=np.float64).reshape(-1, 2),
+              np.asarray(partners, dtype=np.float64).reshape(-1, 2))
+             for bases, partners in point_pairs]
     center = np.asarray(center, dtype=np.float64)
     start = np.ascontiguousarray(start, dtype=np.float64).reshape(2)
     matrix = np.asarray(matrix, dtype=np.float64)
-    subsample = bases[every_nth(len(bases), FIT_BASES)]
+    subsamples = [_thinned(bases, FIT_BASES) for bases, _ in pairs]
     key = matrix.tobytes()
-    decided, q, inliers, counts, sums = kernels(__package__).known_apart_fit(
-        subsample, partners, rotation_matrix(angle), center, start, matrix, _inverse(key),
-        *_KNOWN_APART_SCHEDULE, GRID_CELL, float(GRID_MOST), _FIELD_AND_NULLS,
-        _null_shifts(key), DENSITY_WINDOW // 2)
-    if not decided:
-        return fit_rotation_field(known_apart(bases, partners, angle, center), start, matrix,
-                                  False, np.inf)
-    fit = RotationFit(q.copy(), matrix.copy(), int(inliers))
-    if not inliers:
-        return replace(fit, evidence=RingEvidence.none(len(subsample)))
-    counts = counts.astype(np.float64)
-    cells = DENSITY_WINDOW**2
-    return replace(fit, evidence=_evidence(int(counts[0]), float(counts[1:].mean()),
-                                           float(sums[0]) / cells,
-                                           float(sums[1:].sum()) / cells / (len(counts) - 1),
-                                           len(subsample)))
+    decided, q, inliers, counts, sums = kernels(__package__).known_apart_fits(
+        *_stacked(subsamples), *_stacked([partners for _, partners in pairs]),
+        rotation_matrix(angle), center, start, matrix, _inverse(key), *_KNOWN_APART_SCHEDULE,
+        GRID_CELL, float(GRID_MOST), _FIELD_AND_NULLS, _null_shifts(key), DENSITY_WINDOW // 2)
+    counts, cells, nulls = counts.astype(np.float64), DENSITY_WINDOW**2, len(NULL_OFFSETS)
+    fits = []
+    for k, ((bases, partners), subsample) in enumerate(zip(pairs, subsamples, strict=True)):
+        if not decided[k]:
+            fits.append(fit_rotation_field(known_apart(bases, partners, angle, center), start,
+                                           matrix, False, np.inf))
+        elif not inliers[k]:
+            fits.append(RotationFit(q[k].copy(), matrix.copy(), 0,
+                                    RingEvidence.none(len(subsample))))
+        else:
+            fits.append(RotationFit(q[k].copy(), matrix.copy(), int(inliers[k]), _evidence(
+                int(counts[k, 0]), _null_mean(counts[k]), float(sums[k, 0]) / cells,
+                float(sums[k, 1:].sum()) / cells / nulls, len(subsample))))
+    return fits
+
+
+def _stacked(points: list) -> tuple:
+    """``(row, col)`` point sets as one array and the ends of each set in it."""
+    ends = np.zeros(len(points) + 1, dtype=np.int64)
+    np.cumsum([len(p) for p in points], out=ends[1:])
+    return np.concatenate(points) if points else np.zeros((0, 2)), ends
 
 
 def fit_ring_center(pairing: DotPairing, start, angle: float, reach: float = 12.0) -> RotationFit:
@@ -1130,8 +1233,8 @@ class OffsetVotes:
 
     def best(self) -> tuple[np.ndarray, float]:
         """The most voted offset and its votes."""
-        cell = np.unravel_index(np.argmax(self.counts), self.counts.shape)
-        return self.offset(cell), float(self.counts[cell])
+        flat = int(np.argmax(self.counts))
+        return self.offset(divmod(flat, self.counts.shape[1])), float(self.counts.flat[flat])
 
     @property
     def background(self) -> float:
@@ -1166,7 +1269,7 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
     reach = int(reach)
     itself = bases is partners
     bases = np.asarray(bases, dtype=np.float64).reshape(-1, 2)
-    bases = bases[every_nth(len(bases), most)]
+    bases = _thinned(bases, most)
     partners = np.asarray(partners, dtype=np.float64).reshape(-1, 2)
     # All of a dot set against itself: each pair's offset o has its reverse's −o, so the
     # rows of offsets >= 0 are counted and mirrored into the others.
@@ -1180,7 +1283,8 @@ def offset_votes(bases, partners, reach: int, most: int = 3000) -> OffsetVotes:
         cells = cells.reshape(side, side)
         if upper:
             cells[:reach] = cells[reach + 1:][::-1, ::-1]
-        counts = ndimage.uniform_filter(cells.astype(np.float64), 3, mode="constant") * 9.0
+        # uniform_filter(cells, 3, mode="constant") * 9, without scipy's per-call cost
+        counts = kernels(__package__).vote_box(cells)
     return OffsetVotes(counts, reach)
 
 
@@ -1262,9 +1366,8 @@ def _offsets_by_windows(bases: np.ndarray, partners: np.ndarray, reach: int, ext
 def rival_peaks(votes: OffsetVotes, best, most: int = 3) -> np.ndarray:
     """Offsets of the strongest local maxima of `votes` at least ``SECOND_APART`` px
     from `best`, strongest first: where a second solution would start from."""
-    counts = votes.counts
-    cells = kernels(__package__).vote_peaks(counts, votes.background)  # 3 × 3, 0 outside
-    offsets = votes.offset(cells)
-    far = np.hypot(*(offsets - np.asarray(best, dtype=np.float64)).T) >= SECOND_APART
-    cells, offsets = cells[far], offsets[far]
-    return offsets[np.argsort(-counts[tuple(cells.T)], kind="stable")[:most]]
+    best = np.asarray(best, dtype=np.float64)
+    # the 3 × 3 maxima (0 outside) above the background, the far ones, in one compiled call
+    return kernels(__package__).rival_offsets(votes.counts, votes.background, votes.reach,
+                                              float(best[0]), float(best[1]), SECOND_APART,
+                                              int(most))
