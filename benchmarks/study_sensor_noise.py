@@ -1,8 +1,162 @@
-"""Study (issue 9): why does sensor noise make measure_disparity refuse real tiles?
+"""Study (issue 9): why do 1–2 gray levels of sensor noise make measure_disparity refuse real
+tiles, and what would fix it without a false positive more? Prints tables; writes no docs.
 
-RESULT PLACEHOLDER
+The tiles, cuts, same-view control and noise are those of ``bench_real_tiles.py`` with its
+very draws (its ``tiles``, ``control_tiles``, seeds ``seed``, ``seed + 1``, ``seed + 3`` in
+its order, so variant 0 reproduces its sensor-noise table exactly): 177 tiles of Motorcycle,
+Tsukuba, Teddy and Books, ``measure_disparity(left, right, angle=5)``, independent Gaussian
+noise of σ = 0, 1, 2, 4 gray levels (of 255) on each tile, real pairs and the control.
+Parts: ``diagnose`` (why the refusals), ``variants`` (each a patch of the product's functions
+for the duration of a run; src is untouched), ``timing`` and ``fp`` (bench_false_positives'
+``measure_disparity`` cases, its builders and seed, 1000 trials, plus one case of this study:
+two 48² tiles of one real scene ≥ 40 px apart with 0–4 gray levels of noise).
 
-Run: ``python benchmarks/study_sensor_noise.py [--part diagnose variants fp] [--every N]``.
+Diagnosis (real pairs; the numbers are the printed tables')
+----------------------------------------------------------
+* Reasons. No answer on 13 / 21 / 49 of the 177 tiles at σ = 1 / 2 / 4 (Motorcycle 8 / 13 /
+  18 of 35). Two causes: the fine (σ = 1 px) dots' fit short of SIGNIFICANCE (8 / 15 / 33
+  tiles), after which the coarse (σ = 2 px) second chance falls short of it too (4 / 13 /
+  21), of MIN_EXCESS (1 / 0 / 8), meets a rival (3 / 1 / 3) or finds an answer the fine
+  dots do not agree with (0 / 1 / 1); and a rival ≥ AMBIGUITY on the fine dots, after which
+  the product tries nothing else (5 / 6 / 16 tiles, and the 2 refusals without noise).
+  MIN_CONFIDENCE, the blend check (BLEND_TOLERANCE) and the edge of the search range
+  refuse none.
+* Numbers. The refused fine fits at σ = 2 pair a median 64 dots where 40.6 pair by chance
+  (3.6 sd, confidence 0.32); the found ones 79 against 39.6 (7.1 sd, 0.61). At 5 % density
+  and a 1.5 px partner radius chance pairs 35–40 % of the dots, so a fit must pair about
+  two thirds of them to reach 5 sd: the rule has little margin per dot, and noise takes
+  support away and adds dots. The rivals that refuse fine fits under noise are rivals of a
+  weakened answer (median ratio 0.68–0.77): the coarser dots, with a fifteenth of the
+  chance pairs, find the same answer without a rival (variant 16).
+* Dots that correspond (a right dot within 1.5 px of where the truth puts the left one;
+  chance: 5 px off), σ = 1 px blobs, median over tiles, σ = 0 → 1 / 2 / 4: Motorcycle 73 %
+  (chance 33 %) → 67 / 64 / 56 %, Tsukuba 80 → 76 / 73 / 64 %, Teddy 81 → 77 / 72 / 59 %,
+  Books 86 → 82 / 76 / 66 % (control: 89–92 % without noise). The coarser scales keep about
+  the same share with far less chance (σ = 2 px on Motorcycle: 75 % (5 %) → 65 / 52 / 48 %)
+  but hold a quarter of the dots (22–34 per tile). The dark blobs (maxima of +LoG, which
+  the product does not use) correspond as well as the bright ones at every scale and level
+  (Motorcycle σ = 1 px: 75 % → 67 / 58 / 56 %).
+* Where noise moves the dots (left real tiles, σ = 1 px blobs): at σ = 1, 75 % of the clean
+  dots survive (a noisy dot within 0.5 px) and 28 % of the noisy dots are new; at σ = 2,
+  60 % and 45 %; at σ = 4, 43 % and 61 %. Survival follows the clean response in units of
+  the noise's LoG standard deviation: 28 % below 2, 49 % at 2–3, 72 % at 4–6, 90 % above
+  12 (σ = 1). The lost and the new dots sit on weak detail: a local (7 × 7) gray-level sd of
+  3.0 gray levels around them against 9.2 around the survivors (σ = 1), so noise replaces
+  the density target's weakest dots by noise dots in the same low-texture parts.
+* The tiles' own noise (MAD of Immerkær's fine Laplacian): Motorcycle 0.60 gray levels,
+  Tsukuba 1.13, Teddy 1.47, Books 1.79 before any is added (1.24 / 2.16 / 4.20 on Motorcycle
+  with 1 / 2 / 4 added). The Middlebury tiles answer 97–100 % with more noise of their own
+  than Motorcycle has at σ = 1: what fails is detail at the level of the noise, not noise.
+* Flat tiles (the median of the tile's local 7 × 7 gray-level sd below 2 gray levels):
+  12 of Motorcycle's 35 tiles, 2 of Books', none of Tsukuba's and Teddy's. Motorcycle's
+  flat tiles lose 50 / 75 / 100 % at σ = 1 / 2 / 4 (its other tiles 9 / 17 / 26 %). On
+  the 14 flat tiles at σ = 2 the blobs of σ = 1 / 1.41 / 2 / 2.83 / 4 px correspond 46 /
+  34 / 28 / 36 / 37 % against chance 38 / 23 / 9 / 0 / 0 % (66–71 % without noise), with
+  115 / 71 / 33 / 16 / 6 dots: about 6–9 dots beyond chance at any scale, short of
+  MIN_EXCESS at the coarse scales and of SIGNIFICANCE at the fine ones. No rule on these
+  dots can answer them. Phase correlation still answers them: median |err| 0.297 px without noise,
+  0.292 / 0.379 / 0.585 px with (its other tiles: 0.219, then 0.209 / 0.228 / 0.259).
+
+Variants (no answer on the real tiles pooled at σ = 0 / 1 / 2 / 4, Motorcycle at σ = 1 / 2,
+pooled median |err| at σ = 0 / 2, control's no answer at σ = 2; the product first)
+-------------------------------------------------------------------------------------------
+====================================  =========================  ===========  =============  =====
+variant                               pooled no answer            Motorcycle   median |err|   ctrl
+====================================  =========================  ===========  =============  =====
+0 product                             1.1 / 7.3 / 11.9 / 27.7 %  22.9 / 37.1  0.100 / 0.140  10.7
+1a threshold 2 sd (MAD) of noise      0.6 / 6.2 / 11.3 / 26.6 %  17.1 / 34.3  0.102 / 0.137  10.7
+1b threshold 3 sd                     1.1 / 7.9 / 13.6 / 36.2 %  25.7 / 40.0  0.103 / 0.146  13.6
+1c threshold 4 sd                     1.1 / 7.3 / 21.5 / 42.4 %  25.7 / 48.6  0.104 / 0.164  20.9
+1d threshold 3 sd (Immerkær)          1.1 / 6.2 / 14.7 / 35.6 %  22.9 / 42.9  0.102 / 0.154  14.7
+2a pre-smoothing 0.5 px / gray level  1.1 / 7.3 / 13.6 / 52.5 %  25.7 / 42.9  0.103 / 0.143   9.0
+2b pre-smoothing 1 px / gray level    8.5 / 14.1 / 70.6 / 100 %  20.0 / 74.3  0.121 / inf    70.1
+3 ladder of scales                    1.1 / 5.6 / 10.2 / 24.3 %  17.1 / 31.4  0.100 / 0.136   9.0
+4 SIGNIFICANCE 4                      1.1 / 6.2 / 11.9 / 28.8 %  20.0 / 40.0  0.100 / 0.140  13.0
+5a sharp second chance (0.75 px)      1.1 / 5.6 / 10.7 / 22.6 %  17.1 / 37.1  0.100 / 0.140   9.6
+6 ladder + 5a                         1.1 / 4.5 / 9.0 / 19.2 %   11.4 / 31.4  0.100 / 0.136   7.3
+8 ladder + 5a + 1a                    0.6 / 4.0 / 8.5 / 18.1 %    5.7 / 28.6  0.102 / 0.133   8.5
+9 bright + dark dots, always          1.1 / 2.3 / 6.8 / 18.6 %    2.9 / 25.7  0.111 / 0.126   6.2
+12 dark dots as a second chance       1.1 / 3.4 / 7.9 / 19.2 %    5.7 / 28.6  0.100 / 0.134   6.2
+13 ladder, dark dots on every rung    1.1 / 2.8 / 7.3 / 15.8 %    2.9 / 25.7  0.100 / 0.130   5.1
+15 ladder, then dark dots (σ = 1, 2)  1.1 / 3.4 / 7.3 / 18.1 %    5.7 / 25.7  0.100 / 0.130   5.6
+16 as 15, also after a fine rival     0.0 / 0.6 / 4.5 / 9.6 %     2.9 / 20.0  0.100 / 0.127   4.0
+====================================  =========================  ===========  =============  =====
+
+(the printed tables have every scene, σ and the control; 5b, 7, 10, 11 and 14 are other
+combinations of the same pieces and add nothing beyond them). No variant makes a gross
+(> 1 px) answer on the real tiles or the control, except 1b and 1c (one each at σ = 4).
+
+* Dots chosen by a response threshold relative to the tile's noise (MAD of Immerkær's fine
+  Laplacian, times the LoG's noise gain) before the density target: 2 sd helps a little,
+  3–4 sd refuses more. The strong dots that remain clump on a tile's edges, where the
+  chance level (scaled to the partners' local density) stays high, so fewer dots lose
+  more support than chance (seen on a few of Motorcycle's tiles, not tabulated here).
+* Pre-smoothing matched to the estimated noise (a Gaussian of `factor` px per estimated
+  gray level) is worse at every strength: a Gaussian of s before a LoG of σ is a LoG of
+  √(σ² + s²), so it moves every scale of BLOB_SCALES coarser and loses the finest detail,
+  and since the Middlebury tiles carry 1–2 gray levels of their own it smooths them
+  without added noise too (2b: Teddy 22.9 % no answer at σ = 0). A per-tile choice of
+  scale from the noise estimate is the same thing; the ladder (3) lets the dots decide.
+* The decision is not too strict: at SIGNIFICANCE 4 hardly a tile more is answered (the
+  refused fits are at a median 3.6 sd, and some it accepts then meet a rival with no
+  second chance after it), and any lower level trades the look-elsewhere margin that the
+  false-positive table rests on. A sharper partner radius (0.75 px) for a second decision
+  helps a little (5a), as does searching every scale of BLOB_SCALES in turn rather than only
+  σ = 2 px (3, "ladder", the coarse second chance's rule: the fine dots must agree at 2 sd).
+* What helps most is more independent evidence, not another threshold: the dark blobs,
+  paired only among themselves (9, 12, 13, 15, 16). Measuring always on bright + dark dots
+  (9) halves the control's error (0.011 → 0.007 px pooled) but makes the real tiles worse
+  without noise (0.100 → 0.111 px; Tsukuba 0.108 → 0.128), so the dark dots serve best as a
+  second chance whose number is refitted on the bright dots (12–16: every answer the product
+  gives stays bit for bit). Dark dots on every rung of the ladder (13) found one of the 1000
+  unrelated real-scene tile pairs (a look at it: 5.6 sd, confidence 0.24, on the
+  σ = 1.41 px rung): too many tries; 15 and 16 try them once (σ = 1 px, with the
+  product's σ = 2 px retry).
+* The fine dots' rival is the largest cause left after the dark dots (16 tiles at σ = 4):
+  16 runs the same second chances after it as after "no rings" (each retry keeps its own
+  rival check, blend check and the fine dots' agreement). No answer falls from 1.1 to 0.0 %
+  without noise and from 7.3 / 11.9 / 27.7 % to 0.6 / 4.5 / 9.6 % at σ = 1 / 2 / 4 (σ = 2
+  by scene: Motorcycle 37.1 → 20.0 %, Tsukuba 10.0 → 2.5 %, Teddy 4.2 → 0 %, Books 3.7 →
+  0 %; control 10.7 → 4.0 %), with no gross answer, and the pooled median |err| at σ = 2
+  from 0.140 to 0.127 px (skimage PC 0.131, bench_real_tiles). Motorcycle's 7 tiles it
+  still refuses at σ = 2 are all flat tiles (median local sd 0.91–1.01 gray levels).
+
+False positives (1000 trials per case, ``--part fp``): the product, 15 and 16 are found on
+exactly the same unrelated pairs: brick texture from different places 0.3 % (the product's
+3), every other case 0 of 1000, including the study's unrelated real-scene tiles with
+noise; 13 found 1 of those (0.1 %). On pairs with a true answer, 15 and 16 find the
+textured patch on a flat background in 100 % of trials (product 92.1 %) and every
+photograph crop and photograph against itself, with 0 wrong (> 1 px) answers.
+
+Time (``--part timing``, best of 3 calls per tile, the variants in turn on each tile):
+the product takes 2.48 / 2.53 / 2.42 ms per tile on average at σ = 0 / 1 / 2; variant 16
+1.01 / 1.14 / 1.25 times that (15: 1.00 / 1.11 / 1.19), all of it on the tiles the product
+refuses (1.4–1.5 ms there, refusals are quick), which cost 2.5 / 4.5 / 4.7 times as much
+(about 6 ms: up to five more searches and a measurement on twice the dots). The tiles it
+answers take the same time as today (medians 2.52 / 2.65 / 2.59 against 2.50 / 2.61 /
+2.55 ms).
+
+What I would adopt: variant 16, in src as (a) the coarse second chance of
+``measure_disparity`` run after a fine-dot rival as well as after "no rings", on each scale
+of BLOB_SCALES in turn (σ = 1.19 … 2 px; today only σ = 2 px) with today's rule (the fine
+dots agree at FINE_AGREEMENT), and (b) where that finds nothing, one more measurement on the
+bright and the dark blobs of σ = 1 px (its own σ = 2 px retry included), the two kinds paired
+only within their kind, its number refitted on the bright dots of BLOB_SCALES as
+``across_scales`` does. The study pairs the kinds apart by moving the dark dots of both
+views DARK_APART image sizes along the columns (exact under any rotation about c:
+A(p + V) − A(r + V) = A(p − r), so every search, fit, chance level and check of the product
+runs unchanged), which would break ``labels`` (dots outside the image) and enlarges the
+partner grid; in src a kind per dot in ``known_apart`` / ``DotPairing``, the compiled
+partner search and ``offset_votes`` is the clean way. It changes no answer the product
+gives today and no false-positive rate measured. What it does not fix: Motorcycle at σ = 2
+keeps 20 % no answer (7 tiles): its flat tiles, whose detail is at the noise level, where
+the dots of every scale (σ = 1 to 4 px) leave 6–9 dots beyond chance. Dots cannot answer
+these; a measure that integrates every gray level (as
+phase correlation does) would have to, or the tile be larger.
+
+Run: ``python benchmarks/study_sensor_noise.py`` (all parts, about 25 min on 2 cores;
+``--part diagnose variants timing fp``, ``--variants NAME ...``, ``--only SCENE ...``,
+``--every N``, ``--trials N``).
 """
 
 from __future__ import annotations
@@ -156,13 +310,15 @@ def diagnose(tiles):
                 rec[f"match_{s}"] = correspondence(pl, pr, res)
                 rec[f"dark_{s}"] = correspondence(dots.dot_positions(-a, sigma=s),
                                                   dots.dot_positions(-b, sigma=s), res)
-            rec["texture"] = 255 * float(np.std(pairs["real", 0][0]))
+            rec["texture"] = float(np.median(local_texture(pairs["real", 0][0])))
             rec["pc"] = abs(bench.phase_skimage(a, b) - res)
             records.append(rec)
     print_refusals(records)
     print_evidence(records)
     print_correspondence(records)
     print_texture(records)
+    print_flat_scales(tiles)
+    print_noise(tiles)
     print_where(tiles)
     return records
 
@@ -236,13 +392,14 @@ def print_correspondence(records):
                 for s in BLOB_SCALES) + " |")
 
 
-#: A tile is "flat" below this standard deviation of its gray levels (of 255).
-FLAT = 5.0
+#: A tile is "flat" where the median of its local (7 × 7) standard deviation of gray levels
+#: is below this (gray levels of 255): most of it holds no detail above a little noise.
+FLAT = 2.0
 
 
 def print_texture(records):
-    print(f"\n## No answer on flat tiles (gray-level sd < {FLAT:g} of 255) and the others, real"
-          " pairs; skimage PC's median |err| on each")
+    print(f"\n## No answer on flat tiles (median local 7 x 7 gray-level sd < {FLAT:g} of 255) "
+          "and the others, real pairs; skimage PC's median |err| on each")
     print("| scene | flat tiles | σ | flat: no answer | PC median | others: no answer |"
           " PC median |")
     print("|---|---|---|---|---|---|---|")
@@ -261,6 +418,41 @@ def print_texture(records):
 
             print(f"| {scene} | {len(flat)} of {len(sel)} | {level} | {share(flat)} | {pc(flat)} |"
                   f" {share(rest)} | {pc(rest)} |")
+
+
+#: Scales (px) of the blobs looked at on the flat tiles: BLOB_SCALES' ends and beyond.
+FLAT_SCALES = (1.0, 1.41, 2.0, 2.83, 4.0)
+
+
+def print_flat_scales(tiles):
+    """On the flat real tiles: dots per view, share of left dots corresponding and chance,
+    median over the tiles, for blobs of FLAT_SCALES, without added noise and with σ = 2."""
+    flat = [p for _, p in tiles if np.median(local_texture(p["real", 0][0])) < FLAT]
+    print(f"\n## The {len(flat)} flat real tiles: dots, corresponding share, chance (medians)")
+    for level in (0, 2):
+        cells = []
+        for s in FLAT_SCALES:
+            rows = []
+            for p in flat:
+                a, b, res = p["real", level]
+                pl, pr = dots.dot_positions(a, sigma=s), dots.dot_positions(b, sigma=s)
+                rows.append((len(pl), *correspondence(pl, pr, res)))
+            n, hit, off = np.median(rows, axis=0)
+            cells.append(f"σ = {s:g} px: {n:.0f}, {100 * hit:.0f} %, {100 * off:.0f} %")
+        print(f"added noise {level}: " + "; ".join(cells))
+
+
+def print_noise(tiles):
+    """The tiles' own noise: the median over the real left tiles of :func:`noise_mad` (gray
+    levels of 255), without the added noise and with it."""
+    print("\n## Noise of the real left tiles (MAD of Immerkær's fine Laplacian, gray levels;"
+          " median over the tiles)")
+    for scene in dict.fromkeys(name for name, _ in tiles):
+        views = [p for n, p in tiles if n == scene]
+        noise = [255 * np.median([noise_mad(p["real", level][0]) for p in views])
+                 for level in LEVELS]
+        print(f"{scene}: " + ", ".join(f"added σ = {level}: {n:.2f}"
+                                       for level, n in zip(LEVELS, noise, strict=True)))
 
 
 def print_where(tiles):
@@ -419,14 +611,20 @@ def patched(obj, **attrs):
 PRODUCT = nm.measure_disparity
 
 
-def ladder(sigmas):
-    """measure_disparity, and where it finds no rings the search again on the blobs of each
-    of `sigmas` in turn (the coarse second chance's rule: the fine dots must agree), the first
-    found averaged over BLOB_SCALES."""
+#: The refusals after which the second chances of the variants run: no rings, and (with
+#: ``after=RETRIED``) a rival on the fine dots, after which the product tries nothing else.
+NO_RINGS = ("no rings",)
+RETRIED = ("no rings", "ambiguous: another disparity")
+
+
+def ladder(sigmas, after=NO_RINGS):
+    """measure_disparity, and where it refuses for one of the reasons `after` the search
+    again on the blobs of each of `sigmas` in turn (the coarse second chance's rule: the fine
+    dots must agree), the first found averaged over BLOB_SCALES."""
     def measure(left, right, angle=5.0, **kw):
         result = PRODUCT(left, right, angle=angle, **kw)
         if (result.found or kw or np.asarray(left).dtype == bool
-                or np.asarray(right).dtype == bool or not result.reason.startswith("no rings")):
+                or np.asarray(right).dtype == bool or not result.reason.startswith(after)):
             return result
         left, right = (np.asarray(v, dtype=np.float64) for v in (left, right))
         c = image_center(left.shape)
@@ -495,18 +693,18 @@ def variant(name):
     return applied(VARIANTS[name])
 
 
-def dark_second_chance(chain=PRODUCT, bright=(), typed=(), second=None):
-    """`chain` (a measure_disparity) under the `bright` patches, and where it finds no rings
-    `second` (default `chain`) under the `typed` patches (bright and dark dots,
-    :func:`typed_blobs`); the number of an answer found so is fitted again from there on
-    the bright dots of every scale of BLOB_SCALES, the fits the acceptance rule accepts
+def dark_second_chance(chain=PRODUCT, bright=(), typed=(), second=None, after=NO_RINGS):
+    """`chain` (a measure_disparity) under the `bright` patches, and where it refuses for one
+    of the reasons `after`, `second` (default `chain`) under the `typed` patches (bright and
+    dark dots, :func:`typed_blobs`); the number of an answer found so is fitted again from
+    there on the bright dots of every scale of BLOB_SCALES, the fits the acceptance rule accepts
     within SCALE_AGREEMENT averaged (weights: their dots beyond chance), the typed answer's
     own where none is."""
     def measure(left, right, angle=5.0, **kw):
         with applied(bright):
             result = chain(left, right, angle=angle, **kw)
         if (result.found or kw or np.asarray(left).dtype == bool
-                or np.asarray(right).dtype == bool or not result.reason.startswith("no rings")):
+                or np.asarray(right).dtype == bool or not result.reason.startswith(after)):
             return result
         with applied(typed):
             answer = (chain if second is None else second)(left, right, angle=angle, **kw)
@@ -549,6 +747,39 @@ def evaluate(tiles, name):
                     result.disparity - res if result.found else np.nan)
     return ({k: np.array(v) for k, v in errors.items()},
             [1000 * np.mean(times["real", level]) for level in (0, 2)])
+
+
+def timing(tiles, names, repeats=3):
+    """Time per real tile of each variant against the product's, the variants measured in
+    turn on each tile (the best of `repeats` calls), without noise and with σ = 2."""
+    print("\n## Time per real tile (best of 3 calls, variants in turn on each tile)")
+    print("| variant | σ | mean (ms) | median (ms) | mean vs product | on the tiles the product"
+          " refuses: mean (ms) | vs product |")
+    print("|---|---|---|---|---|---|---|")
+    for level in (0, 1, 2):
+        times = {name: [] for name in names}
+        refused = []
+        for _, pairs in tiles:
+            a, b, _ = pairs["real", level]
+            for name in names:
+                best = np.inf
+                with variant(name):
+                    for _ in range(repeats):
+                        t0 = time.perf_counter()
+                        result = nm.measure_disparity(a, b, angle=ANGLE)
+                        best = min(best, time.perf_counter() - t0)
+                times[name].append(1000 * best)
+                if name == names[0]:
+                    refused.append(not result.found)
+        base = np.array(times[names[0]])
+        refused = np.array(refused)
+        for name in names:
+            t = np.array(times[name])
+            print(f"| {name} | {level} | {t.mean():.2f} | {np.median(t):.2f} |"
+                  f" {t.mean() / base.mean():.2f}× | "
+                  + (f"{t[refused].mean():.2f} | {t[refused].mean() / base[refused].mean():.2f}× |"
+                     if refused.any() else "– | – |"))
+        sys.stdout.flush()
 
 
 def cell(e):
@@ -660,6 +891,10 @@ VARIANTS = {
     "9 bright + dark dots": [(dots, "_blob_positions", typed_blobs())],
     "10 bright + dark dots, threshold 2 sd": [
         (dots, "_blob_positions", typed_blobs(thresholded_blobs(2.0)))],
+    "11 bright + dark dots + 8": [
+        (dots, "_blob_positions", typed_blobs(thresholded_blobs(2.0))),
+        (disparity, "measure_points", sharp_second_chance(0.75)),
+        (nm, "measure_disparity", ladder(BLOB_SCALES[1:]))],
     "12 dark dots as a second chance": [(nm, "measure_disparity", dark_second_chance(
         typed=[(dots, "_blob_positions", typed_blobs())]))],
     "13 dark dots as a second chance + ladder": [(nm, "measure_disparity", dark_second_chance(
@@ -673,23 +908,28 @@ VARIANTS = {
     "15 ladder, then dark dots as a second chance": [(nm, "measure_disparity", dark_second_chance(
         ladder(BLOB_SCALES[1:]), typed=[(dots, "_blob_positions", typed_blobs())],
         second=PRODUCT))],
-    "11 bright + dark dots + 8": [
-        (dots, "_blob_positions", typed_blobs(thresholded_blobs(2.0))),
-        (disparity, "measure_points", sharp_second_chance(0.75)),
-        (nm, "measure_disparity", ladder(BLOB_SCALES[1:]))],
+    "16 as 15, also after a rival on the fine dots": [(nm, "measure_disparity",
+                                                       dark_second_chance(
+        ladder(BLOB_SCALES[1:], after=RETRIED), typed=[(dots, "_blob_positions", typed_blobs())],
+        second=PRODUCT, after=RETRIED))],
 }
+
+#: The variants timed and run on the false-positive cases by default.
+CANDIDATES = ["15 ladder, then dark dots as a second chance",
+              "16 as 15, also after a rival on the fine dots"]
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--part", nargs="+", default=["diagnose"])
+    parser.add_argument("--part", nargs="+", default=["diagnose", "variants", "timing", "fp"],
+                        choices=["diagnose", "variants", "timing", "fp"])
     parser.add_argument("--every", type=int, default=1)
     parser.add_argument("--variants", nargs="+", default=None)
     parser.add_argument("--trials", type=int, default=1000)
     parser.add_argument("--only", nargs="+", default=None, help="scenes")
     args = parser.parse_args()
     tiles = []
-    if {"diagnose", "variants"} & set(args.part):
+    if {"diagnose", "variants", "timing"} & set(args.part):
         t0 = time.perf_counter()
         tiles = [t for t in collect(every=args.every) if not args.only or t[0] in args.only]
         print(f"{len(tiles)} tiles ({time.perf_counter() - t0:.0f} s)")
@@ -697,8 +937,10 @@ def main():
         diagnose(tiles)
     if "variants" in args.part:
         print_variants(tiles, args.variants or list(VARIANTS))
+    if "timing" in args.part:
+        timing(tiles, ["0 product", *CANDIDATES])
     if "fp" in args.part:
-        false_positives(args.variants or list(VARIANTS), args.trials)
+        false_positives(args.variants or ["0 product", *CANDIDATES], args.trials)
     return 0
 
 
