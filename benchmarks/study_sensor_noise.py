@@ -244,9 +244,9 @@ def reason_kind(result):
 
 
 def steps(left, right):
-    """The two measurements measure_disparity makes before its average over scales: on the
-    σ = 1 px blobs, and (where those say "no rings") on the σ = 2 px ones, with the fine
-    dots' agreement; and the final result."""
+    """The two measurements measure_disparity makes before its average over scales, on the
+    σ = 1 px blobs and on the σ = 2 px ones (which it makes where the former say "no
+    rings"), and whether the fine dots agree with the coarse answer."""
     c = image_center(left.shape)
     reach = default_max_disparity(left.shape, ANGLE)
     fl, fr = dots.dot_positions(left), dots.dot_positions(right)
