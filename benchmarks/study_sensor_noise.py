@@ -129,12 +129,12 @@ textured patch on a flat background in 100 % of trials (product 92.1 %) and ever
 photograph crop and photograph against itself, with 0 wrong (> 1 px) answers.
 
 Time (``--part timing``, best of 3 calls per tile, the variants in turn on each tile):
-the product takes 2.48 / 2.53 / 2.42 ms per tile on average at σ = 0 / 1 / 2; variant 16
-1.01 / 1.14 / 1.25 times that (15: 1.00 / 1.11 / 1.19), all of it on the tiles the product
-refuses (1.4–1.5 ms there, refusals are quick), which cost 2.5 / 4.5 / 4.7 times as much
-(about 6 ms: up to five more searches and a measurement on twice the dots). The tiles it
-answers take the same time as today (medians 2.52 / 2.65 / 2.59 against 2.50 / 2.61 /
-2.55 ms).
+the product takes 2.54 / 2.66 / 2.54 ms per tile on average at σ = 0 / 1 / 2; variant 16
+1.00 / 1.15 / 1.25 times that (15: 1.00 / 1.12 / 1.19), all of it on the tiles the product
+refuses (1.5 ms there, refusals are quick), which cost 2.7 / 4.5 / 4.6 times as much
+(about 7 ms: up to five more searches and a measurement on twice the dots). The tiles it
+answers take the same time as today (medians 2.54 / 2.77 / 2.70 against 2.57 / 2.67 /
+2.62 ms). Timed while other work shared the 2 cores; an earlier run gave ratios within 0.01.
 
 What I would adopt: variant 16, in src as (a) the coarse second chance of
 ``measure_disparity`` run after a fine-dot rival as well as after "no rings", on each scale
