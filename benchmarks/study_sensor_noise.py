@@ -178,7 +178,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_real_tiles as bench  # noqa: E402
 import napari_moire as nm  # noqa: E402
 from _scenes import scenes  # noqa: E402
-from napari_moire import disparity, dots, rings  # noqa: E402
+from napari_moire import disparity, dots, geometry, rings  # noqa: E402
 from napari_moire.disparity import default_max_disparity, measure_points  # noqa: E402
 from napari_moire.dots import BLOB_SCALES, BLOB_SIGMA, BLOB_SIGMA_COARSE  # noqa: E402
 from napari_moire.geometry import image_center  # noqa: E402
@@ -663,14 +663,14 @@ def sharp_second_chance(tol=disparity.BLEND_TOLERANCE, then=None):
             sharp = inner(left_points, right_points, angle, center, max_disparity, guess, ping)
         if not sharp.found:
             return result
-        matrix = rings.rotation_matrix(angle) - np.eye(2)
+        matrix = geometry.rotation_matrix(angle) - np.eye(2)
         fit = rings.fit_known_apart(left_points, right_points, angle, center, sharp.center,
                                     matrix)
-        vector = disparity.disparity_from_fixed_point(fit.center, angle, center)
+        vector = geometry.disparity_from_fixed_point(fit.center, angle, center)
         if not fit.inliers or np.hypot(*(vector - sharp.vector)) > disparity.SCALE_AGREEMENT:
             vector = sharp.vector
         return replace(sharp, disparity=float(vector[1]), vector=vector,
-                       center=disparity.fixed_point_from_disparity(vector, angle, center),
+                       center=geometry.fixed_point_from_disparity(vector, angle, center),
                        reason=f"{sharp.reason}, partners within {tol:g} px")
     return measure
 
@@ -693,6 +693,15 @@ def variant(name):
     return applied(VARIANTS[name])
 
 
+def refit(left_points, right_points, start, matrix, angle, center):
+    """The ring centre fitted from `start` on one scale's dots, None where the acceptance
+    rule refuses it (what ``disparity.across_scales`` does with each scale's dots)."""
+    if min(len(left_points), len(right_points)) < rings.MIN_EXCESS:
+        return None
+    fit = rings.fit_known_apart(left_points, right_points, angle, center, start, matrix)
+    return fit if fit.evidence.accepted else None
+
+
 def dark_second_chance(chain=PRODUCT, bright=(), typed=(), second=None, after=NO_RINGS):
     """`chain` (a measure_disparity) under the `bright` patches, and where it refuses for one
     of the reasons `after`, `second` (default `chain`) under the `typed` patches (bright and
@@ -711,23 +720,23 @@ def dark_second_chance(chain=PRODUCT, bright=(), typed=(), second=None, after=NO
         if not answer.found:
             return result
         c = image_center(np.shape(left))
-        matrix = rings.rotation_matrix(angle) - np.eye(2)
-        start = disparity.fixed_point_from_disparity(answer.vector, angle, c)
+        matrix = geometry.rotation_matrix(angle) - np.eye(2)
+        start = geometry.fixed_point_from_disparity(answer.vector, angle, c)
         vectors, weights = [], []
         with applied(bright):
             views = [dots.blob_scales(np.asarray(v, dtype=np.float64), BLOB_SCALES)
                      for v in (left, right)]
         for pl, pr in zip(*views, strict=True):
-            fit = disparity._refit(pl, pr, start, matrix, angle, c)
+            fit = refit(pl, pr, start, matrix, angle, c)
             if fit is None:
                 continue
-            vector = disparity.disparity_from_fixed_point(fit.center, angle, c)
+            vector = geometry.disparity_from_fixed_point(fit.center, angle, c)
             if np.hypot(*(vector - answer.vector)) <= disparity.SCALE_AGREEMENT:
                 vectors.append(vector)
                 weights.append(fit.evidence.excess)
         vector = np.average(vectors, axis=0, weights=weights) if vectors else answer.vector
         return replace(answer, disparity=float(vector[1]), vector=vector,
-                       center=disparity.fixed_point_from_disparity(vector, angle, c),
+                       center=geometry.fixed_point_from_disparity(vector, angle, c),
                        reason=f"{answer.reason}; on bright and dark dots, the number from "
                               f"{len(vectors)} scales of bright dots")
     return measure
