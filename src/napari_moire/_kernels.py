@@ -489,8 +489,14 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
     near = np.empty(n, dtype=np.int64)
     predicted = np.empty((n, 2))
     sorted_partners = _in_grid_order(partners, grid_order)
+    # Each base's last answer on the pixels, where its probe was and how far (squared)
+    # it may move and keep it: the iterations of a fit move the probes by little.
+    kept, kept_at = np.empty((n, 2)), np.empty((n, 2))
+    kept_tol, kept_reach = np.empty(n), np.empty(n)
+    kept_found = np.zeros(n, dtype=np.bool_)
     for j in range(starts.shape[0]):
         q0, q1 = fits[j, 0], fits[j, 1]
+        kept_tol[:] = np.nan
         for it in range(first[j], radii.shape[0]):
             radius, tol = radii[it], tols[it]
             m = 0
@@ -512,6 +518,8 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
             lo0, hi0, lo1, hi1 = bounds[0], bounds[1], bounds[2], bounds[3]
             length = stencil.shape[0]
             answered = given[j, 0] if it == first[j] else given[j, 1]
+            # the answers on the pixels are kept for the next iteration if it has this tol
+            reuse = REUSE_REACH if it + 1 < radii.shape[0] and tols[it + 1] == tol else 0.0
             count, s0, s1 = 0, 0.0, 0.0
             for t in range(m):
                 held_row, held_col = 0, 0
@@ -549,8 +557,17 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
                     # without pixels or a grid to search, the tree decides
                     k, even, on_pixel = -1, True, False
                     if pixels.shape[0]:
-                        on_pixel, even, p0, p1 = _nearest_on_pixels(
-                            pixels, pixel_at, predicted[t, 0], predicted[t, 1], tol)
+                        i = near[t]
+                        moved0 = predicted[t, 0] - kept_at[i, 0]
+                        moved1 = predicted[t, 1] - kept_at[i, 1]
+                        if kept_tol[i] == tol and moved0 * moved0 + moved1 * moved1 < kept_reach[i]:
+                            on_pixel, even, p0, p1 = kept_found[i], False, kept[i, 0], kept[i, 1]
+                        else:
+                            on_pixel, even, p0, p1, kept_reach[i] = _nearest_on_pixels(
+                                pixels, pixel_at, predicted[t, 0], predicted[t, 1], tol, reuse)
+                            kept_tol[i], kept_found[i] = tol, on_pixel
+                            kept_at[i, 0], kept_at[i, 1] = predicted[t, 0], predicted[t, 1]
+                            kept[i, 0], kept[i, 1] = p0, p1
                         k = 0 if on_pixel else -1
                     elif grid_starts.shape[0]:
                         k, even = _nearest_one(sorted_partners, grid_starts, grid_order, low,
@@ -940,17 +957,29 @@ def _paired_on_pixels(points, pixels, at, p0, p1, own, tol):
     return -1 if squared == other else 1
 
 
+#: Distance (px) beyond the tolerance out to which :func:`_nearest_on_pixels` reads the
+#: pixels: a probe that moves less keeps its answer (the fits' next iterations move by
+#: hundredths of a pixel), up to it and within :data:`COVERAGE_MARGIN`.
+REUSE_REACH = 0.5
+
+
 @njit(cache=True, nogil=True, inline="always")  # a call would count references to pixels
-def _nearest_on_pixels(pixels, at, p0, p1, tol):
+def _nearest_on_pixels(pixels, at, p0, p1, tol, reach):
     """:func:`_nearest_one` for points on distinct whole pixels, looked up in the bool
     image `pixels` from ``(row, col)`` `at` (as :func:`_paired_on_pixels`): whether
-    one lies below `tol`, whether another ties with the nearest, and its coordinates."""
+    one lies below `tol`, whether another ties with the nearest, its coordinates, and
+    the squared distance (−1: none) that the probe may move and keep this answer, up
+    to `reach` (0: none asked for).
+
+    The answer holds while no pixel within ``tol + reach`` crosses `tol` and the
+    nearest stays nearer than the next, all :data:`COVERAGE_MARGIN` clear."""
     found, even, x0, x1 = False, False, 0.0, 0.0
     if not (np.isfinite(p0) and np.isfinite(p1)):
-        return found, even, x0, x1
+        return found, even, x0, x1, -1.0
     bound = tol**2
-    r_lo, r_hi, c_lo, c_hi = _pixel_bounds(pixels, at, p0, p1, tol)
-    best = np.inf
+    r_lo, r_hi, c_lo, c_hi = _pixel_bounds(pixels, at, p0, p1, tol + reach)
+    # the nearest and the next (equal: a tie), the farthest within tol, the nearest beyond
+    best, after, inner, outer = np.inf, np.inf, -1.0, np.inf
     for r in range(r_lo, r_hi + 1):
         for c in range(c_lo, c_hi + 1):
             if not pixels[r, c]:
@@ -960,10 +989,24 @@ def _nearest_on_pixels(pixels, at, p0, p1, tol):
             squared = d0 * d0 + d1 * d1
             if squared < bound:
                 if squared < best:
-                    best, found, even, x0, x1 = squared, True, False, r + at[0], c + at[1]
-                elif squared == best:
-                    even = True
-    return found, even, x0, x1
+                    after, best, x0, x1 = best, squared, r + at[0], c + at[1]
+                else:
+                    after = min(after, squared)
+                inner = max(inner, squared)
+            else:
+                outer = min(outer, squared)
+    found = best < np.inf
+    even = found and after == best
+    if even or reach == 0.0:
+        return found, even, x0, x1, -1.0
+    if found:
+        reach = min(reach, tol - np.sqrt(inner))
+        if after < np.inf:
+            reach = min(reach, 0.5 * (np.sqrt(after) - np.sqrt(best)))
+    if outer < np.inf:
+        reach = min(reach, np.sqrt(outer) - tol)
+    reach -= COVERAGE_MARGIN
+    return found, even, x0, x1, reach * reach if reach > 0.0 else -1.0
 
 
 @njit(cache=True, nogil=True)
@@ -1046,21 +1089,35 @@ def window_offsets(image, cells, window, n_wc, n_win, offsets, d):
     `offsets` o (whole pixels, each pair of dots once: o after (0, 0) in row-major order),
     the dots p of the bool `image` in w (`cells`, row-major) with a dot at p + o, in the
     cells ``(o_r + d, o_c + d)`` of a ``2d + 1`` square: the offset histogram of the dot
-    pairs of ``hough.local_lines``, each counted at its first dot's window."""
+    pairs of ``hough.local_lines``, each counted at its first dot's window (int32: a
+    window's pairs at one offset are at most its pixels)."""
     rows, cols = image.shape
     side = 2 * d + 1
-    raw = np.zeros((n_win, side, side), dtype=np.int64)
+    raw = np.zeros((n_win, side, side), dtype=np.int32)
     flat_raw = raw.ravel()
     flat_image = image.ravel()
     flat_offsets = offsets[:, 0] * cols + offsets[:, 1]
     into = (offsets[:, 0] + d) * side + offsets[:, 1] + d
+    # The offsets as runs along a row (consecutive columns): each dot adds one run of
+    # its image row to one run of its histogram row, a vector at a time.
+    runs = np.zeros(offsets.shape[0] + 1, dtype=np.int64)
+    n_runs = 0
+    for k in range(1, offsets.shape[0] + 1):
+        if k == offsets.shape[0] or offsets[k, 0] != offsets[k - 1, 0] or \
+                offsets[k, 1] != offsets[k - 1, 1] + 1:
+            n_runs += 1
+            runs[n_runs] = k
     for i in range(cells.shape[0]):
         r0, c0 = cells[i, 0], cells[i, 1]
         base = ((r0 // window) * n_wc + c0 // window) * side * side
         at = r0 * cols + c0
         if r0 + d < rows and c0 - d >= 0 and c0 + d < cols:
-            for k in range(offsets.shape[0]):
-                flat_raw[base + into[k]] += flat_image[at + flat_offsets[k]]
+            for u in range(n_runs):
+                first, length = runs[u], runs[u + 1] - runs[u]
+                source = flat_image[at + flat_offsets[first]:at + flat_offsets[first] + length]
+                into_run = flat_raw[base + into[first]:base + into[first] + length]
+                for j in range(length):
+                    into_run[j] += source[j]
         else:
             for k in range(offsets.shape[0]):
                 r, c = r0 + offsets[k, 0], c0 + offsets[k, 1]
