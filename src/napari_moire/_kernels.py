@@ -1133,9 +1133,10 @@ def normal_samples(pos, nrm, h, w, half, batch):
     of its samples falls in, one sample per row (or column) its normal crosses, taken
     at that row's centre, as many samples either side as the lines of its `batch`
     need to span ``2 half`` cells (the same floats as the arrays)."""
-    acc = np.zeros(h * w)
+    acc = np.zeros(h * w + 1)
     n = pos.shape[0]
     width = max(h, w) + 2
+    cells = np.empty(width, dtype=np.int64)
     for start in range(0, n, batch):
         stop = min(start + batch, n)
         step_min = np.inf
@@ -1151,16 +1152,20 @@ def normal_samples(pos, nrm, h, w, half, batch):
             t0 = (np.floor(u) + 0.5 - u) / along
             extent = h if major == 0 else w
             first = int(-np.floor(u) - 1 if along > 0 else np.floor(u) - extent)
-            for k in range(width):
-                j = first + k
-                if j < j_lo or j >= j_hi:
-                    continue
-                t = t0 + j * step
-                r = np.floor(pos[i, 0] + t * nrm[i, 0])
-                c = np.floor(pos[i, 1] + t * nrm[i, 1])
-                if 0 <= r < h and 0 <= c < w:
-                    acc[int(r) * w + int(c)] += 1.0
-    return acc
+            # the samples' cells first (a vector loop; beyond the grid: the spare cell
+            # h × w), then their votes
+            p0, p1, n0, n1 = pos[i, 0], pos[i, 1], nrm[i, 0], nrm[i, 1]
+            j_first = max(first, j_lo)
+            count = min(first + width, j_hi) - j_first
+            for q in range(count):
+                t = t0 + (j_first + q) * step
+                r = np.floor(p0 + t * n0)
+                c = np.floor(p1 + t * n1)
+                inside = (r >= 0.0) & (r < h) & (c >= 0.0) & (c < w)
+                cells[q] = int(r) * w + int(c) if inside else h * w
+            for q in range(count):
+                acc[cells[q]] += 1.0
+    return acc[:h * w]
 
 
 @njit(cache=True, nogil=True)
