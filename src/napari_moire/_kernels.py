@@ -462,7 +462,9 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
     where the partners' `cover` (``(cells, low, size, tol)``, :func:`coverage`) has no
     partner within the iteration's tolerance has none, without the search. Partners on
     whole pixels (within one image) are sought in their bool image `pixels` from
-    `pixel_at` instead of the grid (:func:`_nearest_on_pixels`; `pixels` empty else).
+    `pixel_at` instead of the grid (:func:`_nearest_on_pixels`; `pixels` empty else),
+    a base's answer there kept for the next iteration of its fit with the same
+    tolerance while its prediction moves less than the distance that keeps it.
 
     Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before), where the
     partners of its bases with two at exactly one distance are ``answers[given[j, 0]:
