@@ -1,6 +1,7 @@
 """Contract of napari_moire.disparity: measure_disparity and depth_from_disparity."""
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -319,6 +320,26 @@ def test_scales_without_rings_are_left_out_and_the_others_count_by_their_excess(
         (weights * [result.disparity, fit.disparity]).sum() / weights.sum(), abs=1e-12)
     assert (moved.found, moved.support, moved.confidence) == (True, result.support,
                                                               result.confidence)
+
+
+@pytest.mark.parametrize(("call", "message"), [
+    (lambda pts, res, c: measure_points(*pts, 5.0, c, 14, guess=(0.0, np.nan)),
+     "guess must be finite"),
+    (lambda pts, res, c: measure_points(*pts, 5.0, c, 14, guess=(1.0, 2.0, 3.0)),
+     "guess must be a (row, col) pair"),
+    (lambda pts, res, c: across_scales(res, [pts], 91.0, c), "angle must be"),
+    (lambda pts, res, c: across_scales(res, [pts], 0.0, c), "angle must be"),
+    (lambda pts, res, c: across_scales(res, [pts], 5.0, (np.nan, 1.0)), "center must be finite"),
+    (lambda pts, res, c: across_scales(res, [pts], 5.0, (1.0, 2.0, 3.0)),
+     "center must be a (row, col) pair"),
+])
+def test_the_measurements_of_dot_sets_refuse_a_bad_guess_angle_or_centre(call, message):
+    left, right = shifted_pair(3)
+    c = image_center(left.shape)
+    result = measure_disparity(left, right, angle=5.0)
+    points = [np.argwhere(im).astype(np.float64) for im in (left, right)]
+    with pytest.raises(ValueError, match=re.escape(message)):
+        call(points, result, c)
 
 
 def test_the_refit_of_a_scale_decides_and_measures_as_measure_points_from_the_answer(

@@ -691,3 +691,18 @@ def test_ring_evidence_refuses_a_field_that_is_not_one():
             ring_evidence(pairing, center, field)
     with pytest.raises(TypeError, match="array of numbers"):
         ring_evidence(pairing, "centre", matrix)
+
+
+def test_a_reach_given_as_a_numpy_scalar_fits_as_the_number_does():
+    from napari_moire.rings import fit_ring_center
+
+    rng = np.random.default_rng(3)
+    left = dots(rng, 300, whole=True)
+    center = np.array([31.5, 40.0])
+    pairing = known_apart(left, left + [0.0, -2.0], 5.0, center)
+    start = center + [40.0, 2.0]
+    expected = fit_ring_center(pairing, start, 5.0, reach=12)
+    for reach in (np.array(12.0), np.float32(12.0), np.int64(12)):
+        fit = fit_ring_center(pairing, start, 5.0, reach=reach)
+        assert fit.center.tolist() == expected.center.tolist()
+        assert fit.inliers == expected.inliers

@@ -385,7 +385,7 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
     if not result.found:
         return result
     ping = _nothing if ping is None else ping
-    center = np.asarray(center, dtype=np.float64)
+    angle, center = check_angle(angle), as_point(center, "center")
     start = _fixed_point(result.vector, angle, center)
     vectors, weights = [result.vector], [result.support - result.chance]
     fits = _refits(scale_points, start, _field_matrix(angle), angle, center)
@@ -462,7 +462,7 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
                 f"lies on the edge of the search range (±{max_disparity} px); a larger "
                 "max_disparity or angle reaches further", angle, center, fit.evidence, score)
     else:
-        start = guess
+        start = as_point(guess, "guess")
     fit = fit_ring_center(pairing, _fixed_point(start, angle, center), angle, reach=np.inf)
     ping()
     ev = fit.evidence

@@ -932,7 +932,7 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     if not (on_lattice or pairing.on_grid) or \
             any(mat is not matrices[0] and not np.array_equal(mat, matrix) for mat in matrices):
         return [None] * len(centers)
-    radii, tols = _schedule_arrays(tuple(schedule))
+    radii, tols = _schedule_arrays(tuple((float(r), float(t)) for r, t in schedule))
     fixed = _fit_arguments(pairing, on_lattice, float(tols[-1]))
     inverse = _inverse(matrix.tobytes())
     points = np.array([np.asarray(c, dtype=np.float64) for c in centers]).reshape(-1, 2)
