@@ -142,7 +142,7 @@ def as_gray_image(image, name: str = "image", min_size: int = 1,
             f"{min_size}x{min_size} px is needed"
         )
     gray = np.array(arr, dtype=np.float64)
-    peak = float(np.abs(gray).max())
+    peak = max(float(gray.max()), -float(gray.min()))  # |gray|.max() without its copy
     if rescale and (peak > MAX_MAGNITUDE or 0 < peak < 1 / MAX_MAGNITUDE):
         gray = np.ldexp(gray, -int(np.frexp(peak)[1]) + 1)  # exact: a power of two
     return gray
