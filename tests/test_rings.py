@@ -706,3 +706,65 @@ def test_a_reach_given_as_a_numpy_scalar_fits_as_the_number_does():
         fit = fit_ring_center(pairing, start, 5.0, reach=reach)
         assert fit.center.tolist() == expected.center.tolist()
         assert fit.inliers == expected.inliers
+
+
+def test_a_kept_pixel_partner_holds_wherever_its_probe_may_move():
+    # rotation_fits keeps a base's partner while its prediction moves less than the reach
+    # _nearest_on_pixels gives; a fresh lookup anywhere within it must give the same answer
+    # (found, no tie, the same pixel). Without the COVERAGE_MARGIN clearance, probes near
+    # a half-pixel between two pixels move onto the tie (a few in these 16 000).
+    from numba import njit
+
+    from napari_moire._compiled import kernels
+
+    near = kernels("napari_moire")._nearest_on_pixels
+
+    @njit(cache=False)
+    def broken(pixels, at, p0, p1, tol, directions):
+        found, tie, x0, x1, reach = near(pixels, at, p0, p1, tol, 0.5)
+        if reach <= 0.0:
+            return 0
+        bad, length = 0, np.sqrt(reach)
+        for k in range(directions.shape[0]):
+            for fraction in (1.0, 1.0 - 1e-12, 0.999, 0.5):
+                m0 = directions[k, 0] * length * fraction
+                m1 = directions[k, 1] * length * fraction
+                if not (m0 * m0 + m1 * m1 < reach):
+                    continue
+                g, t, z0, z1, _ = near(pixels, at, p0 + m0, p1 + m1, tol, 0.0)
+                if g != found or t or (found and (z0 != x0 or z1 != x1)):
+                    bad += 1
+        return bad
+
+    rng = np.random.default_rng(11)
+    turns = np.linspace(0, 2 * np.pi, 97)[:-1]
+    around = np.column_stack([np.cos(turns), np.sin(turns)])
+    failures = 0
+    for _ in range(400):
+        size, kind = int(rng.choice([16, 32, 64, 128])), rng.integers(3)
+        if kind == 0:
+            pixels = rng.random((size, size)) < rng.uniform(0.005, 0.3)
+        elif kind == 1:
+            pixels = np.zeros((size, size), bool)
+            pixels[::rng.integers(1, 5), ::rng.integers(1, 5)] = True
+        else:
+            pixels = rng.random((size, size)) < 0.01
+            c, r = rng.integers(0, size, 2), rng.integers(1, 6)
+            pixels[max(0, c[0] - r):c[0] + r, max(0, c[1] - r):c[1] + r] = True
+        at = rng.integers(-3, 400, 2).astype(np.float64) if rng.random() < 0.5 else np.zeros(2)
+        held = np.argwhere(pixels) + at
+        for _ in range(40):
+            tol = float(rng.choice([1.0, 2.0, np.sqrt(2.0), np.sqrt(5.0), 0.5, 3.0,
+                                    rng.uniform(0.2, 4.0)]))
+            p = at + rng.uniform(-2, size + 2, 2)
+            if rng.random() < 0.4:
+                p = np.round(p * 2) / 2
+            if rng.random() < 0.2:
+                p = np.round(p * 4) / 4 + rng.choice([0, 1e-7, -1e-7, 5e-7], 2)
+            towards = held - p
+            distance = np.hypot(*towards.T)
+            close = (distance < tol + 1) & (distance > 0)
+            towards = towards[close] / distance[close, None]
+            failures += broken(pixels, at, p[0], p[1], tol,
+                               np.vstack([around, towards, -towards])) > 0
+    assert failures == 0

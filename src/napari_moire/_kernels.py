@@ -331,7 +331,8 @@ def _first_held(flat_image, rows, cols, r0, c0, stencil, group):
 
 
 #: Margin (px) by which :func:`coverage` keeps a cell's distances from the tolerance
-#: before it decides the cell: far above the rounding of the distances and the cells.
+#: before it decides the cell, and by which :func:`_nearest_on_pixels` keeps a kept
+#: partner's reach clear of a change of answer: far above the rounding of the distances.
 COVERAGE_MARGIN = 1e-6
 
 
