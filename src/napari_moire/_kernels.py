@@ -776,8 +776,8 @@ def negative_log(image, smooth, second, out):
 
 @njit(cache=True, nogil=True)
 def _largest_magnitude(line, largest):
-    """The largest of `largest` and the magnitudes of `line`: four running maxima, as one
-    would wait on each comparison before the next."""
+    """The largest of `largest` and the magnitudes of `line`: four running maxima, so that
+    no comparison waits on the one before it (one running maximum would)."""
     m0 = m1 = m2 = m3 = largest
     n = line.shape[0] - line.shape[0] % 4
     for c in range(0, n, 4):
@@ -910,19 +910,26 @@ def _strongest(found, n, wanted):
 
 
 @njit(cache=True, nogil=True)
-def blob_dots(image, smooth, second, wanted, found):
-    """The ``"blobs"`` dots of `image`: ``parabola_vertices(response, *local_maxima(
-    response)[:2])`` of its −LoG `response` (:func:`negative_log`, kernels `smooth` and
-    `second`) for the `wanted` maxima of highest response (:func:`_strongest`), in one
-    pass over the rows that keeps three rows of the response, not all of them.
+def blob_dots(image, smooth, second, wanted, room):
+    """The ``"blobs"`` dots of `image`: the 3 × 3 maxima of its −LoG `response`
+    (:func:`negative_log`, kernels `smooth` and `second`) in the interior, positive and
+    above 1e-9 of its largest magnitude, each moved to the vertices of the parabolas
+    through the response about it along its column and its row (:func:`_vertex`), for
+    the `wanted` maxima of highest response (:func:`_strongest`), in one pass over the
+    rows that keeps three rows of the response, not all of them.
 
-    Writes the maxima ``(value, row, col)`` into the rows of `found`, the dots first,
-    and returns how many dots; -1 when `found` has too few rows for the maxima.
+    Returns the maxima ``(value, row, col)`` as the rows of an array, the dots first,
+    and how many dots. The array starts with `room` rows and grows while the pass goes
+    on (to an eighth more than the maxima so far would fill at their rate, at least a
+    quarter more, at most the interior's pixels): every flat area of positive gray
+    level is a plateau of tied maxima (ndimage's truncated kernels do not sum to 0, so
+    its response is a small positive constant there).
     """
     rows, cols = image.shape
     lines = _log_lines(cols, smooth)
     response, spread = np.empty((3, cols)), np.empty((3, cols))
     flags = np.zeros(cols, dtype=np.bool_)
+    found, most = np.empty((max(room, 1), 3)), max(rows - 2, 0) * max(cols - 2, 0)
     largest = 0.0
     n = 0
     for r in range(rows):
@@ -933,10 +940,13 @@ def blob_dots(image, smooth, second, wanted, found):
             continue
         above, at, below = response[(r - 2) % 3], response[(r - 1) % 3], response[r % 3]
         _row_maxima(at, spread[(r - 2) % 3], spread[(r - 1) % 3], spread[r % 3], flags)
+        if n + cols > found.shape[0]:
+            rate = n * (rows - 2) // (r - 1) + 2 * cols
+            grown = np.empty((min(max(found.shape[0] * 5 // 4, rate + rate // 8), most), 3))
+            grown[:n] = found[:n]
+            found = grown
         for c in range(1, cols - 1):
             if flags[c]:
-                if n == found.shape[0]:
-                    return -1
                 found[n, 0] = at[c]
                 found[n, 1] = r - 1 + _vertex(above[c], at[c], below[c])
                 found[n, 2] = c + _vertex(at[c - 1], at[c], at[c + 1])
@@ -947,7 +957,7 @@ def blob_dots(image, smooth, second, wanted, found):
         if found[i, 0] > floor:
             found[above_floor] = found[i]
             above_floor += 1
-    return _strongest(found, above_floor, wanted)
+    return found, _strongest(found, above_floor, wanted)
 
 
 @njit(cache=True, nogil=True)

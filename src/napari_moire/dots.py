@@ -249,18 +249,13 @@ def _blob_positions(gray: np.ndarray, density: float, sigma: float = BLOB_SIGMA)
     One compiled pass over the rows (``blob_dots``) that holds three rows of the
     response, not the whole of it, and writes the maxima into an array with room for an
     eighth of the pixels (white noise has 7 % maxima at σ = 1 px, fewer at coarser
-    scales); where there are more (plateaus of ties), the pass is made again with room
-    for every pixel.
+    scales), grown in the pass where there are more: every flat area of positive gray
+    level is a plateau of tied maxima (ndimage's truncated kernels do not sum to 0).
     """
     gray = np.ascontiguousarray(gray, dtype=np.float64)
     weights = _gaussian_weights(float(sigma))
     wanted = max(int(round(density * gray.size)), 1)
-    loops = kernels(__package__)
-    found = np.empty((gray.size // 8 + 1, 3))
-    n = loops.blob_dots(gray, *weights, wanted, found)
-    if n < 0:
-        found = np.empty((gray.size, 3))
-        n = loops.blob_dots(gray, *weights, wanted, found)
+    found, n = kernels(__package__).blob_dots(gray, *weights, wanted, gray.size // 8 + 1)
     return found[:n, 1:].copy()
 
 
