@@ -414,6 +414,36 @@ def test_blob_dots_are_those_of_ndimage_s_response_bit_for_bit(gray):
     assert len(dot_positions(board, density=0.9, sigma=0.6)) > board.size / 8
 
 
+def test_blob_dots_leave_out_maxima_at_or_below_a_billionth_of_the_largest_response():
+    # A spike of 1e8 over noise of 1e-3: the noise's maxima (about a hundred) are below
+    # 1e-9 of the spike's response. At sigma 0.1 (one tap) the response is the image
+    # times a constant, so the spike's column alone holds the largest magnitude: in the
+    # last three columns of 43, those that _largest_magnitude reads one at a time.
+    rng = np.random.default_rng(8)
+    for shape, spike, sigma in [((40, 40), (20, 20), 1.0), ((40, 43), (20, 41), 0.1)]:
+        image = rng.random(shape) * 1e-3
+        image[spike] = 1e8
+        points = dot_positions(image, density=0.5, sigma=sigma)
+        assert np.array_equal(np.rint(points), [spike]), (shape, sigma)
+        assert len(dot_positions(image[:, :spike[1] - 2], density=0.5, sigma=sigma)) > 20
+    # A maximum exactly at the floor (1e-9 of the largest) is left out: with one tap
+    # 1 · w and 1e9 · w are a billionth apart exactly.
+    image = np.zeros((20, 20))
+    image[5, 5], image[14, 14] = 1.0, 1e9
+    assert np.array_equal(dot_positions(image, density=0.5, sigma=0.1), [[14.0, 14.0]])
+    image[5, 5] = 1.0 + 2.0**-40  # just above it: kept
+    assert np.array_equal(dot_positions(image, density=0.5, sigma=0.1),
+                          [[5.0, 5.0], [14.0, 14.0]])
+
+
+def test_blob_dots_refuse_a_stack_and_say_to_pass_one_slice():
+    rng = np.random.default_rng(9)
+    for stack in (np.zeros((3, 20, 20)), rng.random((2, 20, 20, 3))):  # gray, RGB
+        for convert in (lambda a: dot_positions(a), lambda a: blob_scales(a, BLOB_SCALES)):
+            with pytest.raises(ValueError, match="pass one slice of a stack at a time"):
+                convert(stack)
+
+
 def test_blob_scales_are_the_dots_of_each_scale_in_the_order_asked(gray):
     sigmas = BLOB_SCALES[::-1]
     scales = blob_scales(gray, sigmas, density=0.2)
