@@ -161,24 +161,55 @@ def multiscale(lt, rt, sigmas=(1.0, 1.4, 2.0)):
 
 # --- 4. which maxima become dots ------------------------------------------------------
 
+def blob_maxima(response):
+    """The interior pixels ``(rows, cols)`` of `response`, row-major, that are positive,
+    at least their eight neighbours and above 1e-9 of its largest magnitude (the blob
+    dots' maxima), and their values."""
+    if min(response.shape) < 3:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, np.zeros(0)
+    inner = response[1:-1, 1:-1]
+    peak = (inner > 0.0) & (inner > 1e-9 * np.abs(response).max())
+    height, width = response.shape
+    for dr in (0, 1, 2):
+        for dc in (0, 1, 2):
+            peak &= inner >= response[dr:height - 2 + dr, dc:width - 2 + dc]
+    rows, cols = np.nonzero(peak)
+    return rows + 1, cols + 1, inner[rows, cols]
+
+
+def parabola_vertices(response, rows, cols):
+    """``(row, col)`` of each pixel moved to the vertices of the parabolas through the
+    `response` about it along its column and along its row (0 where one opens upwards
+    or is flat, within half a pixel): the blob dots' positions."""
+    def vertex(before, at, after):
+        curvature = before - 2.0 * at + after
+        with np.errstate(divide="ignore", invalid="ignore"):
+            offset = np.where(curvature < 0, 0.5 * (before - after) / curvature, 0.0)
+        return np.clip(offset, -0.5, 0.5)
+
+    at = response[rows, cols]
+    return np.column_stack([
+        rows + vertex(response[rows - 1, cols], at, response[rows + 1, cols]),
+        cols + vertex(response[rows, cols - 1], at, response[rows, cols + 1])])
+
+
 def uniform_ranking(scale=8.0):
     """_blob_positions with the maxima ranked by their response over the local RMS of the
     response (Gaussian `scale` px), positions unchanged: dots spread over the tile instead
     of gathering where its contrast is highest."""
     from napari_moire import dots
-    from napari_moire._compiled import kernels
 
     def blobs(gray, density, sigma=dots.BLOB_SIGMA):
-        response = dots._negative_log(gray, float(sigma))
-        loops = kernels("napari_moire")
-        rows, cols, values = loops.local_maxima(response)
+        response = -ndimage.gaussian_laplace(np.asarray(gray, dtype=np.float64), float(sigma))
+        rows, cols, values = blob_maxima(response)
         rms = np.sqrt(ndimage.gaussian_filter(response ** 2, scale, mode="reflect"))
         values = values / np.maximum(rms[rows, cols], 1e-12)
         k = min(max(int(round(density * gray.size)), 1), len(values))
         if k < len(values):
             keep = np.argsort(values)[::-1][:k]
             rows, cols = rows[np.sort(keep)], cols[np.sort(keep)]
-        return loops.parabola_vertices(response, rows, cols)
+        return parabola_vertices(response, rows, cols)
 
     return blobs
 

@@ -8,10 +8,11 @@ from skimage.color import rgb2gray
 from skimage.data import camera
 
 from napari_moire import enhance, random_dots, to_dots
+from napari_moire._compiled import kernels
 from napari_moire.dots import (
     BLOB_SCALES,
     BLOB_SIGMA_COARSE,
-    _negative_log,
+    _gaussian_weights,
     blob_scales,
     dot_positions,
     park_miller_state,
@@ -353,6 +354,16 @@ def test_coarse_blobs_are_fewer_and_sigma_is_checked():
 def test_the_blob_response_is_ndimage_s_laplacian_of_gaussian_bit_for_bit():
     # Every size from one pixel (the reflection of a line shorter than the kernel wraps
     # several times), magnitudes from 1e-3 to 1e3, whole and fractional values.
+    loops = kernels("napari_moire")
+
+    def negative_log(image, sigma):  # blob_dots' response, row by row
+        image = np.ascontiguousarray(image, dtype=np.float64)
+        smooth, second = _gaussian_weights(sigma)
+        lines, out = loops._log_lines(image.shape[1], smooth), np.empty(image.shape)
+        for r in range(image.shape[0]):
+            loops._log_row(image, r, smooth, second, lines, out[r])
+        return out
+
     rng = np.random.default_rng(3)
     for trial in range(60):
         shape = (int(rng.integers(1, 40)), int(rng.integers(1, 40)))
@@ -360,9 +371,9 @@ def test_the_blob_response_is_ndimage_s_laplacian_of_gaussian_bit_for_bit():
         image = np.round(image) if trial % 3 == 0 else image
         for sigma in (*BLOB_SCALES, 0.1, 0.2, 0.6, 3.5):  # 0.1: one tap, 0.2: three
             expected = -ndimage.gaussian_laplace(image, sigma, mode="reflect")
-            assert np.array_equal(_negative_log(image, sigma), expected), (shape, sigma)
+            assert np.array_equal(negative_log(image, sigma), expected), (shape, sigma)
     view = rng.normal(size=(40, 60))[:, ::2]  # not contiguous: the same values
-    assert np.array_equal(_negative_log(view, 1.5), -ndimage.gaussian_laplace(view, 1.5))
+    assert np.array_equal(negative_log(view, 1.5), -ndimage.gaussian_laplace(view, 1.5))
 
 
 def blob_positions_from_ndimage(image, density, sigma):

@@ -764,17 +764,6 @@ def _log_lines(cols, smooth):
 
 
 @njit(cache=True, nogil=True)
-def negative_log(image, smooth, second, out):
-    """−``ndimage.gaussian_laplace(image, sigma, mode="reflect")`` bit for bit, from the
-    1-D kernels of order 0 (`smooth`) and 2 (`second`) at sigma, row by row
-    (:func:`_log_row`), in `out` (returned)."""
-    lines = _log_lines(image.shape[1], smooth)
-    for r in range(image.shape[0]):
-        _log_row(image, r, smooth, second, lines, out[r])
-    return out
-
-
-@njit(cache=True, nogil=True)
 def _largest_magnitude(line, largest):
     """The largest of `largest` and the magnitudes of `line`: four running maxima, so that
     no comparison waits on the one before it (one running maximum would)."""
@@ -815,33 +804,6 @@ def _row_maxima(at, spread_above, spread_at, spread_below, flags):
 
 
 @njit(cache=True, nogil=True)
-def local_maxima(response):
-    """The interior pixels ``(rows, cols)`` of `response`, row-major, that are at least
-    their eight neighbours and above 1e-9 of its largest magnitude, and their values."""
-    height, width = response.shape
-    largest = 0.0
-    spread = np.empty((height, width))
-    for r in range(height):
-        largest = _largest_magnitude(response[r], largest)
-        _spread(response[r], spread[r])
-    floor = 1e-9 * largest
-    flags = np.zeros(width, dtype=np.bool_)
-    rows = np.empty(max(height - 2, 0) * max(width - 2, 0), dtype=np.int64)
-    cols = np.empty_like(rows)
-    n = 0
-    for r in range(1, height - 1):
-        _row_maxima(response[r], spread[r - 1], spread[r], spread[r + 1], flags)
-        for c in range(1, width - 1):
-            if flags[c] and response[r, c] > floor:
-                rows[n], cols[n] = r, c
-                n += 1
-    values = np.empty(n)
-    for i in range(n):
-        values[i] = response[rows[i], cols[i]]
-    return rows[:n], cols[:n], values
-
-
-@njit(cache=True, nogil=True)
 def vote_peaks(counts, background):
     """The cells ``(row, col)`` of `counts`, row-major, above `background` and at least
     their eight neighbours, 0 beyond the edges (the 3 × 3 maxima that a dilation with a
@@ -878,19 +840,6 @@ def _vertex(before, at, after):
 
 
 @njit(cache=True, nogil=True)
-def parabola_vertices(response, rows, cols):
-    """``(row, col)`` of each pixel moved to the vertices of the parabolas through the
-    `response` about it along its column and along its row (:func:`_vertex`)."""
-    out = np.empty((rows.shape[0], 2))
-    for i in range(rows.shape[0]):
-        r, c = rows[i], cols[i]
-        at = response[r, c]
-        out[i, 0] = r + _vertex(response[r - 1, c], at, response[r + 1, c])
-        out[i, 1] = c + _vertex(response[r, c - 1], at, response[r, c + 1])
-    return out
-
-
-@njit(cache=True, nogil=True)
 def _strongest(found, n, wanted):
     """How many of the first `n` rows ``(value, …)`` of `found` are the `wanted` of
     highest value, moved to its front in their order: all of them if there are no more,
@@ -912,7 +861,7 @@ def _strongest(found, n, wanted):
 @njit(cache=True, nogil=True)
 def blob_dots(image, smooth, second, wanted, room):
     """The ``"blobs"`` dots of `image`: the 3 × 3 maxima of its −LoG `response`
-    (:func:`negative_log`, kernels `smooth` and `second`) in the interior, positive and
+    (:func:`_log_row`, kernels `smooth` and `second`) in the interior, positive and
     above 1e-9 of its largest magnitude, each moved to the vertices of the parabolas
     through the response about it along its column and its row (:func:`_vertex`), for
     the `wanted` maxima of highest response (:func:`_strongest`), in one pass over the

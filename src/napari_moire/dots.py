@@ -231,20 +231,11 @@ def _gaussian_weights(sigma: float) -> tuple[np.ndarray, np.ndarray]:
                  for order in (0, 2))
 
 
-def _negative_log(gray: np.ndarray, sigma: float) -> np.ndarray:
-    """−``ndimage.gaussian_laplace(gray, sigma, mode="reflect")`` bit for bit, by its own
-    four 1-D correlations with the kernels made once per `sigma`, row by row in one
-    compiled call (four calls of ndimage cost more than their work on a tile)."""
-    gray = np.ascontiguousarray(gray, dtype=np.float64)
-    return kernels(__package__).negative_log(gray, *_gaussian_weights(sigma),
-                                             np.empty(gray.shape))
-
-
 def _blob_positions(gray: np.ndarray, density: float, sigma: float = BLOB_SIGMA) -> np.ndarray:
-    """Sub-pixel ``(row, col)`` of the strongest maxima of −LoG(`sigma`) (:func:`_negative_log`,
-    at least their eight neighbours, above 1e-9 of its largest magnitude; ties at the
-    threshold all left out): the vertex of the parabola through the response about each
-    along its column and along its row.
+    """Sub-pixel ``(row, col)`` of the strongest maxima of −LoG(`sigma`) (that of
+    ``ndimage.gaussian_laplace`` bit for bit, at least their eight neighbours, above 1e-9
+    of its largest magnitude; ties at the threshold all left out): the vertex of the
+    parabola through the response about each along its column and along its row.
 
     One compiled pass over the rows (``blob_dots``) that holds three rows of the
     response, not the whole of it, and writes the maxima into an array with room for an
