@@ -846,7 +846,7 @@ def _strongest(found, n, wanted):
     and values tied at the threshold all left out unless all of them fit."""
     if wanted >= n:
         return n
-    threshold = np.partition(found[:n, 0].copy(), n - wanted)[n - wanted]
+    threshold = np.partition(found[:n, 0], n - wanted)[n - wanted]  # a copy
     tied = 0
     for i in range(n):
         tied += found[i, 0] >= threshold
