@@ -8,10 +8,11 @@ from skimage.color import rgb2gray
 from skimage.data import camera
 
 from napari_moire import enhance, random_dots, to_dots
+from napari_moire._compiled import kernels
 from napari_moire.dots import (
     BLOB_SCALES,
     BLOB_SIGMA_COARSE,
-    _negative_log,
+    _gaussian_weights,
     blob_scales,
     dot_positions,
     park_miller_state,
@@ -353,6 +354,16 @@ def test_coarse_blobs_are_fewer_and_sigma_is_checked():
 def test_the_blob_response_is_ndimage_s_laplacian_of_gaussian_bit_for_bit():
     # Every size from one pixel (the reflection of a line shorter than the kernel wraps
     # several times), magnitudes from 1e-3 to 1e3, whole and fractional values.
+    loops = kernels("napari_moire")
+
+    def negative_log(image, sigma):  # blob_dots' response, row by row
+        image = np.ascontiguousarray(image, dtype=np.float64)
+        smooth, second = _gaussian_weights(sigma)
+        lines, out = loops._log_lines(image.shape[1], smooth), np.empty(image.shape)
+        for r in range(image.shape[0]):
+            loops._log_row(image, r, smooth, second, lines, out[r])
+        return out
+
     rng = np.random.default_rng(3)
     for trial in range(60):
         shape = (int(rng.integers(1, 40)), int(rng.integers(1, 40)))
@@ -360,9 +371,9 @@ def test_the_blob_response_is_ndimage_s_laplacian_of_gaussian_bit_for_bit():
         image = np.round(image) if trial % 3 == 0 else image
         for sigma in (*BLOB_SCALES, 0.1, 0.2, 0.6, 3.5):  # 0.1: one tap, 0.2: three
             expected = -ndimage.gaussian_laplace(image, sigma, mode="reflect")
-            assert np.array_equal(_negative_log(image, sigma), expected), (shape, sigma)
+            assert np.array_equal(negative_log(image, sigma), expected), (shape, sigma)
     view = rng.normal(size=(40, 60))[:, ::2]  # not contiguous: the same values
-    assert np.array_equal(_negative_log(view, 1.5), -ndimage.gaussian_laplace(view, 1.5))
+    assert np.array_equal(negative_log(view, 1.5), -ndimage.gaussian_laplace(view, 1.5))
 
 
 def blob_positions_from_ndimage(image, density, sigma):
@@ -412,6 +423,36 @@ def test_blob_dots_are_those_of_ndimage_s_response_bit_for_bit(gray):
                 points = dot_positions(image, density=density, sigma=sigma)
                 assert np.array_equal(points, expected), (image.shape, sigma, density)
     assert len(dot_positions(board, density=0.9, sigma=0.6)) > board.size / 8
+
+
+def test_blob_dots_leave_out_maxima_at_or_below_a_billionth_of_the_largest_response():
+    # A spike of 1e8 over noise of 1e-3: the noise's maxima (about a hundred) are below
+    # 1e-9 of the spike's response. At sigma 0.1 (one tap) the response is the image
+    # times a constant, so the spike's column alone holds the largest magnitude: in the
+    # last three columns of 43, those that _largest_magnitude reads one at a time.
+    rng = np.random.default_rng(8)
+    for shape, spike, sigma in [((40, 40), (20, 20), 1.0), ((40, 43), (20, 41), 0.1)]:
+        image = rng.random(shape) * 1e-3
+        image[spike] = 1e8
+        points = dot_positions(image, density=0.5, sigma=sigma)
+        assert np.array_equal(np.rint(points), [spike]), (shape, sigma)
+        assert len(dot_positions(image[:, :spike[1] - 2], density=0.5, sigma=sigma)) > 20
+    # A maximum exactly at the floor (1e-9 of the largest) is left out: with one tap
+    # 1 · w and 1e9 · w are a billionth apart exactly.
+    image = np.zeros((20, 20))
+    image[5, 5], image[14, 14] = 1.0, 1e9
+    assert np.array_equal(dot_positions(image, density=0.5, sigma=0.1), [[14.0, 14.0]])
+    image[5, 5] = 1.0 + 2.0**-40  # just above it: kept
+    assert np.array_equal(dot_positions(image, density=0.5, sigma=0.1),
+                          [[5.0, 5.0], [14.0, 14.0]])
+
+
+def test_blob_dots_refuse_a_stack_and_say_to_pass_one_slice():
+    rng = np.random.default_rng(9)
+    for stack in (np.zeros((3, 20, 20)), rng.random((2, 20, 20, 3))):  # gray, RGB
+        for convert in (lambda a: dot_positions(a), lambda a: blob_scales(a, BLOB_SCALES)):
+            with pytest.raises(ValueError, match="pass one slice of a stack at a time"):
+                convert(stack)
 
 
 def test_blob_scales_are_the_dots_of_each_scale_in_the_order_asked(gray):
