@@ -147,6 +147,13 @@ def test_match_checks_for_cancel_at_least_every_second_at_2048(make_napari_viewe
     for the best candidate's Moiré)."""
     from napari_moire._napari import match as match_module
 
+    # The compiled loops compile on their first call, once per install (seconds on a
+    # fresh one, during which no check can come): the same steps once before the timing.
+    first = make_napari_viewer()
+    _big_pair(first)
+    warm = MatchWidget(first)
+    for _message in warm.steps(**warm.arguments()):
+        pass
     viewer = make_napari_viewer()
     _big_pair(viewer)
     widget = MatchWidget(viewer)
