@@ -678,17 +678,19 @@ def offset_counts(bases, partners, reach, upper):
         cells[k, 1] = int(np.rint(partners[k, 1]))
     lo0, lo1 = cells[:, 0].min(), cells[:, 1].min()
     rows, cols = cells[:, 0].max() - lo0 + 1, cells[:, 1].max() - lo1 + 1
-    starts = np.zeros(rows * cols + 1, dtype=np.int32)
+    # Cell j's partners are order[starts[j]:starts[j + 1]]; counted one entry further on,
+    # starts[j + 1] holds cell j's start until cell j is filled, and its end after, with
+    # no copy of starts (4 bytes a pixel) to fill from.
+    starts = np.zeros(rows * cols + 2, dtype=np.int32)
     for k in range(n):
-        starts[(cells[k, 0] - lo0) * cols + cells[k, 1] - lo1 + 1] += 1
+        starts[(cells[k, 0] - lo0) * cols + cells[k, 1] - lo1 + 2] += 1
     for j in range(rows * cols):
-        starts[j + 1] += starts[j]
-    filled = starts[:-1].copy()
+        starts[j + 2] += starts[j + 1]
     order = np.empty(n, dtype=np.int64)
     for k in range(n):
         flat = (cells[k, 0] - lo0) * cols + cells[k, 1] - lo1
-        order[filled[flat]] = k
-        filled[flat] += 1
+        order[starts[flat + 1]] = k
+        starts[flat + 1] += 1
     for i in range(bases.shape[0]):
         b0, b1 = bases[i, 0], bases[i, 1]
         r0, c0 = int(np.rint(b0)) - lo0, int(np.rint(b1)) - lo1
