@@ -116,32 +116,43 @@ def check_unmasked(image, name: str):
 
 
 def as_gray_image(image, name: str = "image", min_size: int = 1,
-                  rescale: bool = True) -> np.ndarray:
+                  rescale: bool = True, copy: bool = True) -> np.ndarray:
     """Return a 2-D float64 copy of `image`; RGB(A) (last axis 3 or 4) goes to gray.
 
     With `rescale`, extreme magnitudes are scaled by a power of two (see
-    ``MAX_MAGNITUDE``); comparisons in the images' own units (SAD) pass False.
+    ``MAX_MAGNITUDE``); comparisons in the images' own units (SAD) pass False. Without
+    `copy`, a float64 2-D `image` may come back itself, for callers that only read it.
     """
     arr = _as_real_array(image, name)
-    if arr.ndim == 3 and arr.shape[-1] in (3, 4):
-        rgb = arr[..., :3].astype(np.float64)
-        arr = rgb @ np.array([0.2125, 0.7154, 0.0721])
-    if arr.ndim == 3 and arr.shape[-1] == 2:
+    shape = arr.shape[:2] if _is_rgb(arr) else arr.shape
+    if len(shape) == 3 and shape[-1] == 2:
         raise ValueError(
-            f"{name} has shape {arr.shape}: two channels (gray + alpha?) are not an image; "
+            f"{name} has shape {shape}: two channels (gray + alpha?) are not an image; "
             f"pass the gray channel, {name}[..., 0]"
         )
-    if arr.ndim != 2:
+    if len(shape) != 2:
         raise ValueError(
             f"{name} must be a 2-D image (or RGB/RGBA with 3/4 channels last), "
-            f"got shape {arr.shape}; pass one slice of a stack at a time"
+            f"got shape {shape}; pass one slice of a stack at a time"
         )
-    if min(arr.shape) < min_size:
+    if min(shape) < min_size:
         raise ValueError(
-            f"{name} is {arr.shape[0]}x{arr.shape[1]} px; at least "
+            f"{name} is {shape[0]}x{shape[1]} px; at least "
             f"{min_size}x{min_size} px is needed"
         )
-    gray = np.array(arr, dtype=np.float64)
+    return gray_values(arr, rescale, copy)
+
+
+def _is_rgb(arr: np.ndarray) -> bool:
+    return arr.ndim == 3 and arr.shape[-1] in (3, 4)
+
+
+def gray_values(arr: np.ndarray, rescale: bool = True, copy: bool = True) -> np.ndarray:
+    """:func:`as_gray_image` of an array that it has accepted, without its checks: for a
+    view checked once and converted again where it is needed again."""
+    if _is_rgb(arr):
+        arr = arr[..., :3].astype(np.float64) @ np.array([0.2125, 0.7154, 0.0721])
+    gray = np.array(arr, dtype=np.float64, copy=True if copy else None)
     peak = max(float(gray.max()), -float(gray.min()))  # |gray|.max() without its copy
     if rescale and (peak > MAX_MAGNITUDE or 0 < peak < 1 / MAX_MAGNITUDE):
         gray = np.ldexp(gray, -int(np.frexp(peak)[1]) + 1)  # exact: a power of two

@@ -21,10 +21,19 @@ from ._validate import (
     check_real,
     check_sparse,
     check_unmasked,
+    gray_values,
     image_extent,
     slice_by_slice,
 )
-from .dots import BLOB_SCALES, BLOB_SIGMA, BLOB_SIGMA_COARSE, blob_scales, dot_positions, to_dots
+from .dots import (
+    BLOB_SCALES,
+    BLOB_SIGMA,
+    BLOB_SIGMA_COARSE,
+    _blobs,
+    _enhanced_gray,
+    dot_positions,
+    to_dots,
+)
 from .geometry import (
     _disparity,
     _field_matrix,
@@ -185,32 +194,33 @@ def as_dots(image, name: str, density: float = 0.05, **to_dots_options) -> np.nd
     return to_dots(as_gray_image(arr, name), density=density, **to_dots_options)
 
 
-def _points(image, name: str, density: float, to_dots_options: dict,
-            sigma: float = BLOB_SIGMA):
-    """The dots of one view as ``(row, col)`` points, and the view's shape.
+def _points(image, name: str, density: float, to_dots_options: dict):
+    """The dots of one view as ``(row, col)`` points, the view's shape, and the view as an
+    array (None unless it gives "blobs" dots).
 
-    A bool image is a dot image already; any other image gives its "blobs" dots
-    at scale `sigma` with sub-pixel positions (or those of the `to_dots` method
-    asked for).
+    A bool image is a dot image already; any other image gives its "blobs" dots at
+    scale BLOB_SIGMA with sub-pixel positions (or those of the `to_dots` method asked
+    for). The view is checked here, once per measurement: the blobs of other scales
+    come from its gray values again (``gray_values``: a float64 view is read, not copied).
     """
     arr = np.asarray(check_unmasked(image, name))
     if arr.dtype == bool:
         dots = as_dot_image(arr, name)
         check_sparse(dots, name)
-        return dot_cells(dots).astype(np.float64), dots.shape
-    gray = as_gray_image(arr, name)
+        return dot_cells(dots).astype(np.float64), dots.shape, None
+    gray = as_gray_image(arr, name, copy=False)
     options = {"method": "blobs", **to_dots_options}
-    if options["method"] == "blobs":
-        options["sigma"] = sigma
-    return dot_positions(gray, density=density, **options), gray.shape
+    if options["method"] != "blobs":
+        return dot_positions(gray, density=density, **options), gray.shape, None
+    return _blob_points(gray, density, to_dots_options, [BLOB_SIGMA])[0], gray.shape, arr
 
 
-def _scale_points(image, density: float, to_dots_options: dict, sigmas) -> tuple:
-    """The "blobs" dots of one gray view (checked by :func:`_points` already) at each
-    of `sigmas`, made together (:func:`~napari_moire.dots.blob_scales`)."""
-    return blob_scales(np.asarray(image), sigmas, density,
-                       average=to_dots_options.get("average", 0),
-                       equalize=to_dots_options.get("equalize", False))
+def _blob_points(gray, density: float, to_dots_options: dict, sigmas) -> tuple:
+    """The "blobs" dots at each of `sigmas` of the gray image of a view that :func:`_points`
+    checked, made together (as :func:`~napari_moire.dots.blob_scales` makes them, without
+    its checks)."""
+    return _blobs(_enhanced_gray(gray, to_dots_options.get("average", 0),
+                                 to_dots_options.get("equalize", False)), sigmas, density)
 
 
 #: Largest image (pixels) measured at once: about 1 GiB of working memory (the gray
@@ -678,9 +688,9 @@ def measure_disparity(
     labels = None if labels is None else np.asarray(labels)
     values = _label_values(labels, extent)  # also refused before any work
     steps = _Steps(progress, 3 + len(values))
-    left_points, shape = _points(left, "left", density, to_dots_options)
+    left_points, shape, left_view = _points(left, "left", density, to_dots_options)
     steps.finished()
-    right_points, right_shape = _points(right, "right", density, to_dots_options)
+    right_points, right_shape, right_view = _points(right, "right", density, to_dots_options)
     steps.finished()
     if shape != right_shape:
         raise ValueError(f"left {shape} and right {right_shape} must have the same shape")
@@ -705,17 +715,17 @@ def measure_disparity(
     # Gray views measured with "blobs" dots get a second chance with coarser ones, and
     # their answer averaged over the blobs of BLOB_SCALES; each scale's dots are made once,
     # when a measurement first needs them, those of the scales needed at once together.
-    gray_blobs = (estimator == "pairs" and to_dots_options.get("method", "blobs") == "blobs"
-                  and np.asarray(left).dtype != bool and np.asarray(right).dtype != bool)
+    gray_blobs = estimator == "pairs" and left_view is not None and right_view is not None
     scales = {BLOB_SIGMA: (left_points, right_points)}
 
     def points_at(sigmas):
         missing = [s for s in sigmas if s not in scales]
         if missing:
             views = []
-            for view in (left, right):
+            for view in (left_view, right_view):
                 steps.ping()
-                views.append(_scale_points(view, density, to_dots_options, missing))
+                views.append(_blob_points(gray_values(view, copy=False), density,
+                                          to_dots_options, missing))
             scales.update(zip(missing, zip(*views, strict=True), strict=True))
         return [scales[s] for s in sigmas]
 

@@ -169,7 +169,12 @@ def enhance(image, average: int = 0, equalize: bool = False) -> np.ndarray:
 
 def _enhanced(image, average: int, equalize: bool) -> np.ndarray:
     """:func:`enhance` of one image (2-D or RGB; a stack is refused as not an image)."""
-    gray = as_gray_image(image)
+    return _enhanced_gray(as_gray_image(image), average, equalize)
+
+
+def _enhanced_gray(gray: np.ndarray, average: int, equalize: bool) -> np.ndarray:
+    """:func:`_enhanced` of a checked float64 gray image, which it only reads (`gray`
+    itself without averaging and equalisation)."""
     average = check_average(average, gray.shape)
     equalize = check_flag(equalize, "equalize")
     if average > 1:
@@ -326,7 +331,13 @@ def blob_scales(image, sigmas, density: float = 0.05, *, average: int = 0,
     """
     sigmas = [check_positive(s, "sigma") for s in sigmas]
     density = check_fraction(density, "density")
-    gray = _enhanced(image, average, equalize)
+    return _blobs(_enhanced_gray(as_gray_image(image, copy=False), average, equalize), sigmas,
+                  density)
+
+
+def _blobs(gray: np.ndarray, sigmas, density: float) -> tuple:
+    """:func:`blob_scales` of an enhanced gray image (:func:`_enhanced_gray`), for checked
+    `sigmas` and `density`."""
     if np.ptp(gray) == 0 or min(gray.shape) < 3:
         return tuple(np.zeros((0, 2)) for _ in sigmas)
     return tuple(_blob_positions(gray, density, s) for s in sigmas)
