@@ -340,6 +340,7 @@ def _blobs(gray: np.ndarray, sigmas, density: float) -> tuple:
     `sigmas` and `density`."""
     if np.ptp(gray) == 0 or min(gray.shape) < 3:
         return tuple(np.zeros((0, 2)) for _ in sigmas)
+    gray = np.ascontiguousarray(gray)  # once for all scales (a tile is a view of its image)
     return tuple(_blob_positions(gray, density, s) for s in sigmas)
 
 

@@ -948,15 +948,15 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
         points[todo], inliers[todo], state[todo] = q, count, code
         resume, found, ends = [], [], []
         waiting = code >= 2
-        for row, j, it in zip(*((np.flatnonzero(waiting).tolist(), todo[waiting].tolist(),
-                                 at[waiting].tolist()) if waiting.any() else ((), (), ())),
-                              strict=True):
+        rows = (np.flatnonzero(waiting).tolist(), todo[waiting].tolist(),
+                at[waiting].tolist()) if waiting.any() else ((), (), ())
+        tree_answers = _tree_answers(pairing, [
+            (pairing.bases[ties[row]], points[j], tols[it])
+            for row, j, it in zip(*rows, strict=True) if code[row] == 2], matrix)
+        for row, j, it in zip(*rows, strict=True):
             first[j] = it
-            if code[row] == 2:  # the tree's answers, as DotPairing.find gives them
-                pts = pairing.bases[ties[row]]
-                near, nearest = pairing.search_tree.query(
-                    pts + _transformed(pts - points[j], matrix), distance_upper_bound=tols[it])
-                found.append(np.where(np.isfinite(near), nearest, -1))
+            if code[row] == 2:
+                found.append(tree_answers.pop(0))
                 ends.append(sum(map(len, found)))
                 resume.append(j)
                 continue
@@ -974,6 +974,23 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
         given = np.array([[0, *ends[:-1]], ends], dtype=np.int64).T.copy() if ends else None
     return [RotationFit(q.copy(), matrix.copy(), 0 if code else int(count))
             for q, count, code in zip(points, inliers.tolist(), state.tolist(), strict=True)]
+
+
+def _tree_answers(pairing: DotPairing, waiting: list, matrix: np.ndarray) -> list:
+    """For each ``(bases, q, tol)`` of `waiting`, the partner of each of the bases under
+    the field about q with M = `matrix` as :meth:`DotPairing.find` gives it (-1: none
+    within `tol`), from the k-d tree: one query per tolerance for all of them."""
+    probes = [pts + _transformed(pts - q, matrix) for pts, q, _ in waiting]
+    answers = [None] * len(waiting)
+    for tol in dict.fromkeys(tol for _, _, tol in waiting):
+        ks = [k for k, (_, _, t) in enumerate(waiting) if t == tol]
+        near, nearest = pairing.search_tree.query(np.concatenate([probes[k] for k in ks]),
+                                                  distance_upper_bound=tol)
+        chosen = np.where(np.isfinite(near), nearest, -1)
+        ends = np.cumsum([len(probes[k]) for k in ks]).tolist()
+        for k, start, end in zip(ks, [0, *ends[:-1]], ends, strict=True):
+            answers[k] = chosen[start:end]
+    return answers
 
 
 @lru_cache(maxsize=16)
