@@ -483,3 +483,40 @@ def test_blob_scales_of_a_flat_image_are_empty_and_bad_scales_are_refused():
     for call in (lambda s: blob_scales(s, (1.0,)), lambda s: dot_positions(s)):
         with pytest.raises(ValueError, match="one slice of a stack"):
             call(np.random.default_rng(0).random((3, 20, 20)))
+
+
+class _Numpy1:
+    """numpy as version 1 (which pyproject allows) takes a copy argument: np.array refuses
+    ``copy=None`` and reads False as "if needed", np.asarray has none."""
+
+    def __getattr__(self, name):
+        return getattr(np, name)
+
+    @staticmethod
+    def array(obj, *args, copy=True, **kwargs):
+        if copy is None:
+            raise ValueError("NoneType copy mode not allowed.")
+        return np.array(obj, *args, copy=copy or None, **kwargs)
+
+    @staticmethod
+    def asarray(obj, dtype=None, order=None):
+        return np.asarray(obj, dtype, order)
+
+
+def test_gray_images_convert_with_numpy_1_and_float64_views_are_only_read(gray, monkeypatch,
+                                                                          unchanged):
+    from napari_moire import _validate
+
+    image = gray.astype(np.float64)
+    want = blob_scales(image, BLOB_SCALES[:2])
+    monkeypatch.setattr(_validate, "np", _Numpy1())
+    for kind in (image, image.astype(np.uint8), image[:, ::-1], np.dstack([image] * 3)):
+        with unchanged(kind):
+            assert _validate.as_gray_image(kind, copy=False).shape == image.shape
+            copy = _validate.as_gray_image(kind)
+        assert not np.shares_memory(copy, kind)
+    assert _validate.as_gray_image(image, copy=False) is image
+    with unchanged(image):
+        got = blob_scales(image, BLOB_SCALES[:2])
+    for points, expected in zip(got, want, strict=True):
+        assert np.array_equal(points, expected)

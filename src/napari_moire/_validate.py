@@ -152,7 +152,8 @@ def gray_values(arr: np.ndarray, rescale: bool = True, copy: bool = True) -> np.
     view checked once and converted again where it is needed again."""
     if _is_rgb(arr):
         arr = arr[..., :3].astype(np.float64) @ np.array([0.2125, 0.7154, 0.0721])
-    gray = np.array(arr, dtype=np.float64, copy=True if copy else None)
+    # np.asarray, not np.array(copy=None): numpy 1 (pyproject allows 1.24) refuses None
+    gray = np.array(arr, dtype=np.float64) if copy else np.asarray(arr, dtype=np.float64)
     peak = max(float(gray.max()), -float(gray.min()))  # |gray|.max() without its copy
     if rescale and (peak > MAX_MAGNITUDE or 0 < peak < 1 / MAX_MAGNITUDE):
         gray = np.ldexp(gray, -int(np.frexp(peak)[1]) + 1)  # exact: a power of two
