@@ -113,6 +113,22 @@ def test_gray_images_of_every_dtype_go_through_to_dots(camera_pair, dtype, scale
     assert result.disparity == pytest.approx(2, abs=0.15)
 
 
+def test_read_only_float64_views_go_to_the_loops_compiled_for_writeable_arrays(camera_pair,
+                                                                             unchanged):
+    from numba import types
+
+    from napari_moire._compiled import kernels
+
+    left, right = (np.ascontiguousarray(im) for im in camera_pair)
+    with unchanged(left, right):
+        result = measure_disparity(left, right, angle=5.0)
+    assert result.disparity == pytest.approx(2, abs=0.15)
+    # a read-only argument would have compiled blob_dots again (seconds) for its type
+    signatures = kernels("napari_moire").blob_dots.signatures
+    arrays = [t for sig in signatures for t in sig if isinstance(t, types.Array)]
+    assert arrays and all(t.mutable for t in arrays)
+
+
 def test_rgb_images_are_converted_to_gray(camera_pair):
     left, right = (np.repeat(im[..., None], 3, axis=-1) for im in camera_pair)
     assert measure_disparity(left, right, average=3).disparity == pytest.approx(2, abs=0.15)

@@ -236,6 +236,12 @@ def _gaussian_weights(sigma: float) -> tuple[np.ndarray, np.ndarray]:
                  for order in (0, 2))
 
 
+def _loop_array(gray: np.ndarray) -> np.ndarray:
+    """`gray` as the writeable C-ordered float64 array that ``blob_dots`` is compiled for
+    (a copy only where it is not): a read-only view would compile the loop once more."""
+    return np.require(gray, np.float64, "CW")
+
+
 def _blob_positions(gray: np.ndarray, density: float, sigma: float = BLOB_SIGMA) -> np.ndarray:
     """Sub-pixel ``(row, col)`` of the strongest maxima of −LoG(`sigma`) (that of
     ``ndimage.gaussian_laplace`` bit for bit, at least their eight neighbours, above 1e-9
@@ -248,7 +254,7 @@ def _blob_positions(gray: np.ndarray, density: float, sigma: float = BLOB_SIGMA)
     scales), grown in the pass where there are more: every flat area of positive gray
     level is a plateau of tied maxima (ndimage's truncated kernels do not sum to 0).
     """
-    gray = np.ascontiguousarray(gray, dtype=np.float64)
+    gray = _loop_array(gray)
     weights = _gaussian_weights(float(sigma))
     wanted = max(int(round(density * gray.size)), 1)
     found, n = kernels(__package__).blob_dots(gray, *weights, wanted, gray.size // 8 + 1)
@@ -340,7 +346,7 @@ def _blobs(gray: np.ndarray, sigmas, density: float) -> tuple:
     `sigmas` and `density`."""
     if np.ptp(gray) == 0 or min(gray.shape) < 3:
         return tuple(np.zeros((0, 2)) for _ in sigmas)
-    gray = np.ascontiguousarray(gray)  # once for all scales (a tile is a view of its image)
+    gray = _loop_array(gray)  # once for all scales (a tile is a view of its image)
     return tuple(_blob_positions(gray, density, s) for s in sigmas)
 
 
