@@ -193,6 +193,32 @@ def test_compiled_fits_equal_the_searched_fits_bit_for_bit(reach, grid, monkeypa
                                                                       strict=True))
 
 
+def test_the_tree_answers_of_several_fits_are_each_fit_s_own_query():
+    """One query per tolerance for all the fits waiting for the tree gives each fit the
+    answers (and their order) of its own query, ties included: whole-pixel dots probed
+    on pixel corners (a quarter turn about pixel edges), where partners tie."""
+    from scipy.spatial import cKDTree
+
+    from napari_moire.rings import _transformed, _tree_answers
+
+    rng = np.random.default_rng(5)
+    points = np.unique(rng.integers(0, 40, (300, 2)), axis=0).astype(np.float64)
+    pairing = DotPairing.within(points, cKDTree(points), np.arange(len(points)))
+    matrix = rotation_matrix(90.0).round() - np.eye(2)
+    waiting = [(points[rng.choice(len(points), rng.integers(0, 40))],
+                np.round(rng.uniform(0, 40, 2)) + [0.5, 0.0], np.float64(rng.choice([0.75, 1.5])))
+               for _ in range(30)]
+    tied = 0
+    for (bases, q, tol), got in zip(waiting, _tree_answers(pairing, waiting, matrix),
+                                    strict=True):
+        probes = bases + _transformed(bases - q, matrix)
+        near, nearest = pairing.search_tree.query(probes, distance_upper_bound=tol)
+        np.testing.assert_array_equal(got, np.where(np.isfinite(near), nearest, -1))
+        two, _ = pairing.search_tree.query(probes.reshape(-1, 2), k=2)
+        tied += int(np.count_nonzero((two[:, 0] == two[:, 1]) & (two[:, 0] <= tol)))
+    assert tied > 20 and len({tol for _, _, tol in waiting}) == 2
+
+
 @pytest.mark.parametrize("step", [0.0, 0.25])
 def test_coverage_marks_only_cells_whose_every_position_agrees(step):
     """Cells marked 2 have a partner below the tolerance from every position in them,
