@@ -206,7 +206,7 @@ def test_the_tree_answers_of_several_fits_are_each_fit_s_own_query():
     pairing = DotPairing.within(points, cKDTree(points), np.arange(len(points)))
     matrix = rotation_matrix(90.0).round() - np.eye(2)
     waiting = [(points[rng.choice(len(points), rng.integers(0, 40))],
-                np.round(rng.uniform(0, 40, 2)) + [0.5, 0.0], np.float64(rng.choice([0.75, 1.5])))
+                np.round(rng.uniform(0, 40, 2)) + [0.5, 0.0], np.float64(rng.choice([0.75, 1.6])))
                for _ in range(30)]
     tied = 0
     for (bases, q, tol), got in zip(waiting, _tree_answers(pairing, waiting, matrix),
