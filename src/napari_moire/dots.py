@@ -169,7 +169,12 @@ def enhance(image, average: int = 0, equalize: bool = False) -> np.ndarray:
 
 def _enhanced(image, average: int, equalize: bool) -> np.ndarray:
     """:func:`enhance` of one image (2-D or RGB; a stack is refused as not an image)."""
-    gray = as_gray_image(image)
+    return _enhanced_gray(as_gray_image(image), average, equalize)
+
+
+def _enhanced_gray(gray: np.ndarray, average: int, equalize: bool) -> np.ndarray:
+    """:func:`_enhanced` of a checked float64 gray image, which it only reads (`gray`
+    itself without averaging and equalisation)."""
     average = check_average(average, gray.shape)
     equalize = check_flag(equalize, "equalize")
     if average > 1:
@@ -231,6 +236,12 @@ def _gaussian_weights(sigma: float) -> tuple[np.ndarray, np.ndarray]:
                  for order in (0, 2))
 
 
+def _loop_array(gray: np.ndarray) -> np.ndarray:
+    """`gray` as the writeable C-ordered float64 array that ``blob_dots`` is compiled for
+    (a copy only where it is not): a read-only view would compile the loop once more."""
+    return np.require(gray, np.float64, "CW")
+
+
 def _blob_positions(gray: np.ndarray, density: float, sigma: float = BLOB_SIGMA) -> np.ndarray:
     """Sub-pixel ``(row, col)`` of the strongest maxima of −LoG(`sigma`) (that of
     ``ndimage.gaussian_laplace`` bit for bit, at least their eight neighbours, above 1e-9
@@ -243,7 +254,7 @@ def _blob_positions(gray: np.ndarray, density: float, sigma: float = BLOB_SIGMA)
     scales), grown in the pass where there are more: every flat area of positive gray
     level is a plateau of tied maxima (ndimage's truncated kernels do not sum to 0).
     """
-    gray = np.ascontiguousarray(gray, dtype=np.float64)
+    gray = _loop_array(gray)
     weights = _gaussian_weights(float(sigma))
     wanted = max(int(round(density * gray.size)), 1)
     found, n = kernels(__package__).blob_dots(gray, *weights, wanted, gray.size // 8 + 1)
@@ -326,9 +337,16 @@ def blob_scales(image, sigmas, density: float = 0.05, *, average: int = 0,
     """
     sigmas = [check_positive(s, "sigma") for s in sigmas]
     density = check_fraction(density, "density")
-    gray = _enhanced(image, average, equalize)
+    return _blobs(_enhanced_gray(as_gray_image(image, copy=False), average, equalize), sigmas,
+                  density)
+
+
+def _blobs(gray: np.ndarray, sigmas, density: float) -> tuple:
+    """:func:`blob_scales` of an enhanced gray image (:func:`_enhanced_gray`), for checked
+    `sigmas` and `density`."""
     if np.ptp(gray) == 0 or min(gray.shape) < 3:
         return tuple(np.zeros((0, 2)) for _ in sigmas)
+    gray = _loop_array(gray)  # once for all scales (a tile is a view of its image)
     return tuple(_blob_positions(gray, density, s) for s in sigmas)
 
 
