@@ -1176,7 +1176,8 @@ def window_offsets(image, cells, window, n_wc, n_win, offsets, d):
     the dots p of the bool `image` in w (`cells`, row-major) with a dot at p + o, in the
     cells ``(o_r + d, o_c + d)`` of a ``2d + 1`` square: the offset histogram of the dot
     pairs of ``hough.local_lines``, each counted at its first dot's window (int32: a
-    window's pairs at one offset are at most its pixels)."""
+    window's pairs at one offset are at most its pixels); `cells` whole numbers, of any
+    real dtype."""
     rows, cols = image.shape
     side = 2 * d + 1
     raw = np.zeros((n_win, side, side), dtype=np.int32)
@@ -1194,7 +1195,7 @@ def window_offsets(image, cells, window, n_wc, n_win, offsets, d):
             n_runs += 1
             runs[n_runs] = k
     for i in range(cells.shape[0]):
-        r0, c0 = cells[i, 0], cells[i, 1]
+        r0, c0 = int(cells[i, 0]), int(cells[i, 1])
         base = ((r0 // window) * n_wc + c0 // window) * side * side
         at = r0 * cols + c0
         if r0 + d < rows and c0 - d >= 0 and c0 + d < cols:
@@ -1252,6 +1253,43 @@ def normal_samples(pos, nrm, h, w, half, batch):
             for q in range(count):
                 acc[cells[q]] += 1.0
     return acc[:h * w]
+
+
+@njit(cache=True, nogil=True)
+def box_votes(votes, size):
+    """``scipy.ndimage.uniform_filter(votes, size, mode="constant") * size`` of the 2-D
+    float `votes` (``hough.normal_votes``' smoothing), in scipy's arithmetic: along the
+    rows' axis, then the columns', each output the running sum of the `size` samples
+    about it (zeros beyond the ends; the first one summed in order, then the sample
+    entering added and the one leaving subtracted) divided by `size`; `size` > 1 (scipy
+    copies for 1). The first pass runs down whole rows at a time (the same sums, column
+    by column)."""
+    rows, cols = votes.shape
+    half = size // 2
+    padded = np.zeros((rows + size, cols))
+    padded[half:half + rows] = votes
+    down = np.empty((rows, cols))
+    running = np.zeros(cols)
+    for k in range(size):
+        running += padded[k]
+    down[0] = running / size
+    for r in range(1, rows):
+        entering, leaving = padded[r + size - 1], padded[r - 1]
+        for c in range(cols):
+            running[c] += entering[c] - leaving[c]
+            down[r, c] = running[c] / size
+    out = np.empty((rows, cols))
+    line = np.zeros(cols + size)
+    for r in range(rows):
+        line[half:half + cols] = down[r]
+        total = 0.0
+        for k in range(size):
+            total += line[k]
+        out[r, 0] = total / size * size
+        for c in range(1, cols):
+            total += line[c + size - 1] - line[c - 1]
+            out[r, c] = total / size * size
+    return out
 
 
 @njit(cache=True, nogil=True)

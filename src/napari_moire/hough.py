@@ -46,7 +46,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from ._compiled import kernels
@@ -426,6 +425,7 @@ def local_lines(
     min_count: int = 2,
     tree: cKDTree | None = None,
     explained=(),
+    image: np.ndarray | None = None,
 ) -> LocalLines:
     """The dominant dot-pair offset of each window (the ``"moire"`` local stage).
 
@@ -454,6 +454,9 @@ def local_lines(
     explained : sequence of (center, matrix), optional
         Ring systems found already: dot pairs that one of them explains (offset
         within 1.5 px of M(p − q*) for either dot as p) are left out.
+    image : ndarray of bool, 2-D, optional
+        The dot image of `shape` whose ``np.argwhere`` `points` are, if the caller
+        has it: the pairs are looked up in it as it is, the points unchecked.
 
     Returns
     -------
@@ -491,7 +494,7 @@ def local_lines(
     n_wc = -(-int(shape[1]) // window)
     n_win = n_wr * n_wc
     raw = None if explained else _pixel_pair_offsets(points, shape, window, n_wc, n_win,
-                                                     float(max_displacement), d)
+                                                     float(max_displacement), d, image)
     if raw is None:
         raw = _tree_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d,
                                  tree, explained)
@@ -528,18 +531,21 @@ def _peak_weights() -> np.ndarray:
     return phi / phi.sum()
 
 
-def _pixel_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d):
+def _pixel_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d, image=None):
     """The pair-offset histogram of :func:`local_lines` (flat counts per window, each
-    pair at its first dot's window) by lookups in the dots' image, for distinct dots
-    on whole pixels of `shape` in row-major order (``np.argwhere`` of a dot image);
-    None for other dots (the k-d tree's pairs then)."""
-    cells = points.astype(np.int64)
-    flat = cells[:, 0] * int(shape[1]) + cells[:, 1]
-    if np.any(points != cells) or cells.min() < 0 or np.any(cells >= np.asarray(shape[:2])) \
-            or np.any(np.diff(flat) <= 0):
-        return None
-    image = np.zeros(tuple(int(n) for n in shape[:2]), dtype=np.uint8)
-    image.ravel()[flat] = 1
+    pair at its first dot's window) by lookups in the dots' image (`image`, or made
+    from the points), for distinct dots on whole pixels of `shape` in row-major order
+    (``np.argwhere`` of a dot image); None for other dots (the k-d tree's pairs then)."""
+    if image is None:
+        cells = points.astype(np.int64)
+        flat = cells[:, 0] * int(shape[1]) + cells[:, 1]
+        if np.any(points != cells) or cells.min() < 0 \
+                or np.any(cells >= np.asarray(shape[:2])) or np.any(np.diff(flat) <= 0):
+            return None
+        image = np.zeros(tuple(int(n) for n in shape[:2]), dtype=np.uint8)
+        image.ravel()[flat] = 1
+    else:
+        cells, image = points, np.ascontiguousarray(image).view(np.uint8)
     # The pairs query_pairs returns: after the first dot in row-major order, and at a
     # squared distance (exact, whole pixels) within max_displacement².
     rr, cc = np.mgrid[0 : d + 1, -d : d + 1]
@@ -652,7 +658,7 @@ def normal_votes(
     acc = acc.reshape(h, w)
     box = max(1, int(round(smoothing / bin_size)))
     if box > 1:
-        acc = ndimage.uniform_filter(acc, size=box, mode="constant") * box
+        acc = kernels(__package__).box_votes(acc, box)
     return acc
 
 
@@ -909,11 +915,13 @@ class _Votes:
     scores: np.ndarray
 
 
-def _vote(points, tree, shape, params: DetectionParams, n_peaks: int, explained=()) -> _Votes:
-    """Stages 1 and 2: local lines, normal votes, and the accumulator's peaks."""
+def _vote(points, tree, shape, params: DetectionParams, n_peaks: int, explained=(),
+          image=None) -> _Votes:
+    """Stages 1 and 2: local lines, normal votes, and the accumulator's peaks (`image`:
+    the dot image of the points, as :func:`local_lines` takes it)."""
     p = params
     lines = local_lines(points, shape, p.window, p.angle_step, p.max_displacement, tree=tree,
-                        explained=explained)
+                        explained=explained, image=image)
     acc = normal_votes(lines, shape, p.margin, p.smoothing, p.bin_size)
     peaks = accumulator_peaks(acc, p.threshold, _box(p) // 2, n_peaks)
     return _Votes(lines, acc, peaks * float(p.bin_size) + _origin(p), acc[tuple(peaks.T)])
@@ -1171,7 +1179,7 @@ def detect_and_refine(image: np.ndarray, params: DetectionParams) -> RingCenters
     points = dot_cells(image).astype(np.float64)
     tree = None  # built when a search needs it (ties, and the systems after the first)
     first = _vote(points, tree, image.shape, p,
-                  max(8, 3 * p.max_centers) if p.refine else p.max_centers)
+                  max(8, 3 * p.max_centers) if p.refine else p.max_centers, image=image)
     if len(first.peaks) == 0:
         reason = (_below_threshold(first.accumulator, p.threshold) if len(first.lines)
                   else "no ring centre: no local lines (too few dots, or no dot pairs)")
