@@ -210,7 +210,8 @@ def test_the_pair_offsets_looked_up_in_the_image_are_the_tree_pairs(shape, reach
     # the image's edges and for windows cut short by them.
     rng = np.random.default_rng(int(reach * 10))
     for density in (0.02, 0.1, 0.4):
-        points = np.argwhere(rng.random(shape) < density).astype(np.float64)
+        image = rng.random(shape) < density
+        points = np.argwhere(image).astype(np.float64)
         window, d = 16, int(np.ceil(reach))
         n_wc = -(-shape[1] // window)
         n_win = -(-shape[0] // window) * n_wc
@@ -219,6 +220,10 @@ def test_the_pair_offsets_looked_up_in_the_image_are_the_tree_pairs(shape, reach
             looked_up.ravel(), _tree_pair_offsets(points, shape, window, n_wc, n_win, reach, d,
                                                   None, ()))
         assert looked_up.sum() > 0
+        # In the caller's image (a view of one, too), as in the image made from the points.
+        for given in (image, np.asfortranarray(image)):
+            np.testing.assert_array_equal(_pixel_pair_offsets(
+                points, shape, window, n_wc, n_win, reach, d, given), looked_up)
     # Not the dots of an image in row-major order (the tree's pairs then).
     assert _pixel_pair_offsets(points[::-1], shape, window, n_wc, n_win, reach, d) is None
     assert _pixel_pair_offsets(points + 0.5, shape, window, n_wc, n_win, reach, d) is None
@@ -300,6 +305,27 @@ def test_the_compiled_normal_votes_equal_the_array_votes():
         batch = int(rng.choice([7, 256]))
         votes = normal_votes(lines, shape, margin, 1, bin_size, batch)
         np.testing.assert_array_equal(votes, array_votes(lines, shape, margin, bin_size, batch))
+
+
+def test_the_smoothed_votes_are_scipys_uniform_filter_bit_for_bit():
+    # Whole votes as normal_votes draws them and fractions (the running sums round),
+    # boxes wider than the accumulator, one row or column.
+    rng = np.random.default_rng(15)
+    lines = LocalLines(np.array([[10.0, 30.0], [30.0, 10.0], [5.0, 5.0]]), np.zeros((3, 2)),
+                       np.array([[1.0, 0.0], [0.0, 1.0], [0.6, 0.8]]), np.ones(3, np.int64))
+    raw = normal_votes(lines, (40, 50), margin=3, smoothing=1)
+    for box in (2, 5, 20):
+        np.testing.assert_array_equal(
+            normal_votes(lines, (40, 50), margin=3, smoothing=box),
+            ndimage.uniform_filter(raw, box, mode="constant") * box)
+    box_votes = kernels("napari_moire").box_votes
+    for trial in range(300):
+        votes = rng.integers(0, 40, tuple(int(x) for x in rng.integers(1, 70, 2))) / 1.0
+        if trial % 2:
+            votes /= rng.integers(1, 7)
+        box = int(rng.integers(2, 30))
+        np.testing.assert_array_equal(box_votes(votes, box),
+                                      ndimage.uniform_filter(votes, box, mode="constant") * box)
 
 
 def test_the_accumulator_peaks_are_those_of_skimages_peak_local_max():
