@@ -220,7 +220,7 @@ def test_the_pair_offsets_looked_up_in_the_image_are_the_tree_pairs(shape, reach
             looked_up.ravel(), _tree_pair_offsets(points, shape, window, n_wc, n_win, reach, d,
                                                   None, ()))
         assert looked_up.sum() > 0
-        # In the caller's image (a view of one, too), as in the image made from the points.
+        # In the caller's image (in C order or not), as in the image made from the points.
         for given in (image, np.asfortranarray(image)):
             np.testing.assert_array_equal(_pixel_pair_offsets(
                 points, shape, window, n_wc, n_win, reach, d, given), looked_up)

@@ -708,32 +708,37 @@ def test_a_reach_given_as_a_numpy_scalar_fits_as_the_number_does():
         assert fit.inliers == expected.inliers
 
 
-def test_a_kept_pixel_partner_holds_wherever_its_probe_may_move():
-    # rotation_fits keeps a base's partner while its prediction moves less than the reach
-    # _nearest_on_pixels gives; a fresh lookup anywhere within it must give the same answer
-    # (found, no tie, the same pixel). Without the COVERAGE_MARGIN clearance, probes near
-    # a half-pixel between two pixels move onto the tie (a few in these 16 000).
+def test_a_kept_pixel_answer_holds_wherever_its_probe_may_move():
+    # rotation_fits keeps a base's answer on the pixels while _kept_nearest says it holds
+    # (its prediction within the clearance _nearest_on_pixels gave, at any later
+    # tolerance); a fresh lookup anywhere there must give the same answer (a dot below
+    # the tolerance or none, no tie, the same pixel). Without the COVERAGE_MARGIN in the
+    # clearance, probes near a half-pixel between two pixels move onto the tie.
     from numba import njit
 
     from napari_moire._compiled import kernels
 
     near = kernels("napari_moire")._nearest_on_pixels
+    kept = kernels("napari_moire")._kept_nearest
 
     @njit(cache=False)
     def broken(pixels, at, p0, p1, tol, directions):
-        found, tie, x0, x1, reach = near(pixels, at, p0, p1, tol, 0.5)
-        if reach <= 0.0:
+        found, tie, x0, x1, clear = near(pixels, at, p0, p1, tol, 0.5)
+        if clear <= 0.0:
             return 0
-        bad, length = 0, np.sqrt(reach)
-        for k in range(directions.shape[0]):
-            for fraction in (1.0, 1.0 - 1e-12, 0.999, 0.5):
-                m0 = directions[k, 0] * length * fraction
-                m1 = directions[k, 1] * length * fraction
-                if not (m0 * m0 + m1 * m1 < reach):
-                    continue
-                g, t, z0, z1, _ = near(pixels, at, p0 + m0, p1 + m1, tol, 0.0)
-                if g != found or t or (found and (z0 != x0 or z1 != x1)):
-                    bad += 1
+        bad = 0
+        for later in (tol, 1.0, 1.5, 0.5 * tol, tol + 0.4):
+            length = clear if found else clear - later
+            for k in range(directions.shape[0]):
+                for fraction in (1.0, 1.0 - 1e-12, 0.999, 0.5):
+                    m0 = directions[k, 0] * length * fraction
+                    m1 = directions[k, 1] * length * fraction
+                    held, below = kept(p0, p1, found, x0, x1, clear, p0 + m0, p1 + m1, later)
+                    if not held:
+                        continue
+                    g, t, z0, z1, _ = near(pixels, at, p0 + m0, p1 + m1, later, 0.0)
+                    if g != below or t or (g and (z0 != x0 or z1 != x1)):
+                        bad += 1
         return bad
 
     rng = np.random.default_rng(11)

@@ -332,7 +332,7 @@ def _first_held(flat_image, rows, cols, r0, c0, stencil, group):
 
 #: Margin (px) by which :func:`coverage` keeps a cell's distances from the tolerance
 #: before it decides the cell, and by which :func:`_nearest_on_pixels` keeps a kept
-#: partner's reach clear of a change of answer: far above the rounding of the distances.
+#: answer's clearance short of a change of answer: far above the rounding of the distances.
 COVERAGE_MARGIN = 1e-6
 
 
@@ -464,8 +464,9 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
     partner within the iteration's tolerance has none, without the search. Partners on
     whole pixels (within one image) are sought in their bool image `pixels` from
     `pixel_at` instead of the grid (:func:`_nearest_on_pixels`; `pixels` empty else),
-    a base's answer there kept for the next iteration of its fit with the same
-    tolerance while its prediction moves less than the distance that keeps it.
+    a base's answer there kept for the later iterations of its fit, whatever their
+    tolerance, while its prediction stays within the clearance that keeps it
+    (:func:`_kept_nearest`).
 
     Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before), where the
     partners of its bases with two at exactly one distance are ``answers[given[j, 0]:
@@ -492,14 +493,15 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
     near = np.empty(n, dtype=np.int64)
     predicted = np.empty((n, 2))
     sorted_partners = _in_grid_order(partners, grid_order)
-    # Each base's last answer on the pixels, where its probe was and how far (squared)
-    # it may move and keep it: the iterations of a fit move the probes by little.
+    # Each base's last answer on the pixels: where its probe was, the nearest dot (if
+    # one was within the tolerance) and its clearance; the iterations of a fit move the
+    # probes by little.
     kept, kept_at = np.empty((n, 2)), np.empty((n, 2))
-    kept_tol, kept_reach = np.empty(n), np.empty(n)
+    kept_clear = np.empty(n)
     kept_found = np.zeros(n, dtype=np.bool_)
     for j in range(starts.shape[0]):
         q0, q1 = fits[j, 0], fits[j, 1]
-        kept_tol[:] = np.nan
+        kept_clear[:] = -1.0
         for it in range(first[j], radii.shape[0]):
             radius, tol = radii[it], tols[it]
             m = 0
@@ -521,8 +523,8 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
             lo0, hi0, lo1, hi1 = bounds[0], bounds[1], bounds[2], bounds[3]
             length = stencil.shape[0]
             answered = given[j, 0] if it == first[j] else given[j, 1]
-            # the answers on the pixels are kept for the next iteration if it has this tol
-            reuse = REUSE_REACH if it + 1 < radii.shape[0] and tols[it + 1] == tol else 0.0
+            # the answers on the pixels are kept if another iteration follows
+            reuse = REUSE_REACH if it + 1 < radii.shape[0] else 0.0
             count, s0, s1 = 0, 0.0, 0.0
             for t in range(m):
                 held_row, held_col = 0, 0
@@ -561,14 +563,15 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
                     k, even, on_pixel = -1, True, False
                     if pixels.shape[0]:
                         i = near[t]
-                        moved0 = predicted[t, 0] - kept_at[i, 0]
-                        moved1 = predicted[t, 1] - kept_at[i, 1]
-                        if kept_tol[i] == tol and moved0 * moved0 + moved1 * moved1 < kept_reach[i]:
-                            on_pixel, even, p0, p1 = kept_found[i], False, kept[i, 0], kept[i, 1]
+                        held, on_pixel = _kept_nearest(
+                            kept_at[i, 0], kept_at[i, 1], kept_found[i], kept[i, 0], kept[i, 1],
+                            kept_clear[i], predicted[t, 0], predicted[t, 1], tol)
+                        if held:
+                            even, p0, p1 = False, kept[i, 0], kept[i, 1]
                         else:
-                            on_pixel, even, p0, p1, kept_reach[i] = _nearest_on_pixels(
+                            on_pixel, even, p0, p1, kept_clear[i] = _nearest_on_pixels(
                                 pixels, pixel_at, predicted[t, 0], predicted[t, 1], tol, reuse)
-                            kept_tol[i], kept_found[i] = tol, on_pixel
+                            kept_found[i] = on_pixel
                             kept_at[i, 0], kept_at[i, 1] = predicted[t, 0], predicted[t, 1]
                             kept[i, 0], kept[i, 1] = p0, p1
                         k = 0 if on_pixel else -1
@@ -1044,8 +1047,8 @@ def _paired_on_pixels(points, pixels, at, p0, p1, own, tol):
 
 
 #: Distance (px) beyond the tolerance out to which :func:`_nearest_on_pixels` reads the
-#: pixels: a probe that moves less keeps its answer (the fits' next iterations move by
-#: hundredths of a pixel), up to it and within :data:`COVERAGE_MARGIN`.
+#: pixels where its answer is to be kept: a probe that then moves less keeps it (the
+#: fits' next iterations move by hundredths of a pixel), within its clearance.
 REUSE_REACH = 0.5
 
 
@@ -1054,18 +1057,21 @@ def _nearest_on_pixels(pixels, at, p0, p1, tol, reach):
     """:func:`_nearest_one` for points on distinct whole pixels, looked up in the bool
     image `pixels` from ``(row, col)`` `at` (as :func:`_paired_on_pixels`): whether
     one lies below `tol`, whether another ties with the nearest, its coordinates, and
-    the squared distance (−1: none) that the probe may move and keep this answer, up
-    to `reach` (0: none asked for).
+    the clearance of the answer (−1: none) for :func:`_kept_nearest`, the pixels read
+    out to `reach` beyond `tol` (0: the answer is not to be kept).
 
-    The answer holds while no pixel within ``tol + reach`` crosses `tol` and the
-    nearest stays nearer than the next, all :data:`COVERAGE_MARGIN` clear."""
+    Every pixel within ``ceil(tol + reach)`` of the probe is read. The clearance, all
+    :data:`COVERAGE_MARGIN` clear: with a dot below `tol`, half the gap between it and
+    the next nearest read (or the read radius), so that it stays the nearest while the
+    probe moves less; without one, the distance to the nearest read (or the read
+    radius), within which no dot lies."""
     found, even, x0, x1 = False, False, 0.0, 0.0
     if not (np.isfinite(p0) and np.isfinite(p1)):
         return found, even, x0, x1, -1.0
     bound = tol**2
     r_lo, r_hi, c_lo, c_hi = _pixel_bounds(pixels, at, p0, p1, tol + reach)
-    # the nearest and the next (equal: a tie), the farthest within tol, the nearest beyond
-    best, after, inner, outer = np.inf, np.inf, -1.0, np.inf
+    # the nearest and the next (equal: a tie) below tol, the nearest beyond
+    best, after, outer = np.inf, np.inf, np.inf
     for r in range(r_lo, r_hi + 1):
         for c in range(c_lo, c_hi + 1):
             if not pixels[r, c]:
@@ -1078,21 +1084,36 @@ def _nearest_on_pixels(pixels, at, p0, p1, tol, reach):
                     after, best, x0, x1 = best, squared, r + at[0], c + at[1]
                 else:
                     after = min(after, squared)
-                inner = max(inner, squared)
             else:
                 outer = min(outer, squared)
     found = best < np.inf
     even = found and after == best
     if even or reach == 0.0:
         return found, even, x0, x1, -1.0
+    clear = min(np.sqrt(min(after, outer)), np.ceil(tol + reach))
     if found:
-        reach = min(reach, tol - np.sqrt(inner))
-        if after < np.inf:
-            reach = min(reach, 0.5 * (np.sqrt(after) - np.sqrt(best)))
-    if outer < np.inf:
-        reach = min(reach, np.sqrt(outer) - tol)
-    reach -= COVERAGE_MARGIN
-    return found, even, x0, x1, reach * reach if reach > 0.0 else -1.0
+        clear = 0.5 * (clear - np.sqrt(best))
+    clear -= COVERAGE_MARGIN
+    return found, even, x0, x1, clear if clear > 0.0 else -1.0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _kept_nearest(at0, at1, found, x0, x1, clear, p0, p1, tol):
+    """Whether the answer of :func:`_nearest_on_pixels` at the probe (at0, at1) (`found`
+    the dot (x0, x1), with its clearance `clear`) holds at the probe (p0, p1) for `tol`, and
+    then whether a dot lies below `tol`: with a dot, while the probe moves less than the
+    clearance (the dot stays the nearest; its distance decides, as the lookup computes
+    it); without one, while it moves less than the clearance less `tol`."""
+    reach = clear if found else clear - tol
+    if reach <= 0.0:
+        return False, False
+    m0, m1 = p0 - at0, p1 - at1
+    if not m0 * m0 + m1 * m1 < reach * reach:
+        return False, False
+    if not found:
+        return True, False
+    d0, d1 = p0 - x0, p1 - x1
+    return True, d0 * d0 + d1 * d1 < tol**2
 
 
 @njit(cache=True, nogil=True)
