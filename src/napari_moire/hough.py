@@ -498,8 +498,6 @@ def local_lines(
     if raw is None:
         raw = _tree_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d,
                                  tree, explained)
-    if not raw.any():  # no pairs
-        return _empty_lines()
     rr, cc = np.mgrid[-d : d + 1, -d : d + 1]
     length = np.hypot(rr, cc)
     # One compiled pass per window: o and -o alike, the blur, the peak, its 3x3 counts.
@@ -508,7 +506,8 @@ def local_lines(
         (length < min_displacement) | (length > max_displacement))
     counts = totals[:, 0]
     keep = counts >= min_count
-    if not keep.any():
+    # No pairs at all (zero counts everywhere): kept only by a min_count of 0.
+    if not keep.any() or (min_count <= 0 and not raw.any()):
         return _empty_lines()
     totals, counts = totals[keep], counts[keep]
     displacements = np.stack([peak_r[keep] - d + totals[:, 1] / counts,
