@@ -14,6 +14,7 @@ from napari_moire.hough import (
     PEAK_SIGMA,
     LocalLines,
     _intersect_normals,
+    _local_lines,
     _peak_weights,
     _pixel_pair_offsets,
     _tangents,
@@ -147,6 +148,20 @@ def test_local_lines_are_tangent_to_the_rings(rings_at_40_90):
 def test_local_lines_of_too_few_points_is_empty():
     assert len(local_lines(np.zeros((0, 2)), (32, 32))) == 0
     assert len(local_lines(np.array([[5.0, 5.0]]), (32, 32))) == 0
+
+
+def test_local_lines_take_no_unchecked_dot_image(rings_at_40_90):
+    # The lookup in a caller's dot image trusts it to be the points' (the detection's
+    # own): the public function has no way in for an image that is not, and the
+    # private one gives the public one's lines for the points' image.
+    points = np.argwhere(rings_at_40_90).astype(np.float64)
+    other = np.roll(rings_at_40_90, 3, axis=1)
+    with pytest.raises(TypeError):
+        local_lines(points, rings_at_40_90.shape, image=other)
+    lines = local_lines(points, rings_at_40_90.shape)
+    given = _local_lines(points, rings_at_40_90.shape, rings_at_40_90, 16, 5.0, 12)
+    for name in ("positions", "displacements", "directions", "counts"):
+        np.testing.assert_array_equal(getattr(given, name), getattr(lines, name))
 
 
 def test_normal_votes_follow_the_normal_of_a_line():

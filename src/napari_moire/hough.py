@@ -425,7 +425,6 @@ def local_lines(
     min_count: int = 2,
     tree: cKDTree | None = None,
     explained=(),
-    image: np.ndarray | None = None,
 ) -> LocalLines:
     """The dominant dot-pair offset of each window (the ``"moire"`` local stage).
 
@@ -454,9 +453,6 @@ def local_lines(
     explained : sequence of (center, matrix), optional
         Ring systems found already: dot pairs that one of them explains (offset
         within 1.5 px of M(p − q*) for either dot as p) are left out.
-    image : ndarray of bool, 2-D, optional
-        The dot image of `shape` whose ``np.argwhere`` `points` are, if the caller
-        has it: the pairs are looked up in it as it is, the points unchecked.
 
     Returns
     -------
@@ -485,6 +481,15 @@ def local_lines(
     >>> lines.positions, np.abs(lines.displacements)
     (array([[7.5, 7.5]]), array([[0., 3.]]))
     """
+    return _local_lines(points, shape, None, window, angle_step, max_displacement,
+                        min_displacement, min_count, tree, explained)
+
+
+def _local_lines(points, shape, image, window, angle_step, max_displacement,
+                 min_displacement=2.0, min_count=2, tree=None, explained=()) -> LocalLines:
+    """:func:`local_lines`, the pairs looked up in `image` if given: the bool dot image of
+    `shape` whose ``np.argwhere`` `points` are, unchecked (private: an image that is not
+    the points' would give wrong lines, or read beyond it)."""
     points = np.asarray(points, dtype=np.float64)
     if len(points) < 2:
         return _empty_lines()
@@ -917,10 +922,10 @@ class _Votes:
 def _vote(points, tree, shape, params: DetectionParams, n_peaks: int, explained=(),
           image=None) -> _Votes:
     """Stages 1 and 2: local lines, normal votes, and the accumulator's peaks (`image`:
-    the dot image of the points, as :func:`local_lines` takes it)."""
+    the dot image of the points, as :func:`_local_lines` takes it)."""
     p = params
-    lines = local_lines(points, shape, p.window, p.angle_step, p.max_displacement, tree=tree,
-                        explained=explained, image=image)
+    lines = _local_lines(points, shape, image, p.window, p.angle_step, p.max_displacement,
+                         tree=tree, explained=explained)
     acc = normal_votes(lines, shape, p.margin, p.smoothing, p.bin_size)
     peaks = accumulator_peaks(acc, p.threshold, _box(p) // 2, n_peaks)
     return _Votes(lines, acc, peaks * float(p.bin_size) + _origin(p), acc[tuple(peaks.T)])
