@@ -333,14 +333,24 @@ def test_the_smoothed_votes_are_scipys_uniform_filter_bit_for_bit():
         np.testing.assert_array_equal(
             normal_votes(lines, (40, 50), margin=3, smoothing=box),
             ndimage.uniform_filter(raw, box, mode="constant") * box)
-    box_votes = kernels("napari_moire").box_votes
+    box_means = kernels("napari_moire").box_means
     for trial in range(300):
         votes = rng.integers(0, 40, tuple(int(x) for x in rng.integers(1, 70, 2))) / 1.0
         if trial % 2:
             votes /= rng.integers(1, 7)
         box = int(rng.integers(2, 30))
-        np.testing.assert_array_equal(box_votes(votes, box),
-                                      ndimage.uniform_filter(votes, box, mode="constant") * box)
+        np.testing.assert_array_equal(box_means(votes, box),
+                                      ndimage.uniform_filter(votes, box, mode="constant"))
+    # Any floats, NaN and infinities (scipy's running sums carry them to the line's
+    # end), even boxes (their origin), one row or column.
+    for trial in range(300):
+        shape = tuple(int(x) for x in rng.integers(1, 30, 2))
+        values = rng.normal(size=(1, shape[1]) if trial % 5 == 0 else shape) * 1e3
+        odd = rng.random(values.shape) < 0.03
+        values[odd] = rng.choice([np.nan, np.inf, -np.inf], int(odd.sum()))
+        box = int(rng.integers(2, 40))
+        np.testing.assert_array_equal(box_means(values, box),
+                                      ndimage.uniform_filter(values, box, mode="constant"))
 
 
 def test_the_accumulator_peaks_are_those_of_skimages_peak_local_max():

@@ -1277,18 +1277,19 @@ def normal_samples(pos, nrm, h, w, half, batch):
 
 
 @njit(cache=True, nogil=True)
-def box_votes(votes, size):
-    """``scipy.ndimage.uniform_filter(votes, size, mode="constant") * size`` of the 2-D
-    float `votes` (``hough.normal_votes``' smoothing), in scipy's arithmetic: along the
-    rows' axis, then the columns', each output the running sum of the `size` samples
-    about it (zeros beyond the ends; the first one summed in order, then the sample
-    entering added and the one leaving subtracted) divided by `size`; `size` > 1 (scipy
-    copies for 1). The first pass runs down whole rows at a time (the same sums, column
-    by column)."""
-    rows, cols = votes.shape
+def box_means(values, size):
+    """``scipy.ndimage.uniform_filter(values, size, mode="constant")`` of the 2-D float
+    `values`, in scipy's arithmetic: along the rows' axis, then the columns', each
+    output the running sum of the `size` samples about it (the first ``size // 2``
+    before it; zeros beyond the ends; the first one summed in order, then the sample
+    entering added and the one leaving subtracted) divided by `size`; `size` > 1
+    (scipy copies for 1). The first pass runs down whole rows at a time (the same
+    sums, column by column)."""
+    rows, cols = values.shape
+    out = np.zeros((rows, cols))
     half = size // 2
     padded = np.zeros((rows + size, cols))
-    padded[half:half + rows] = votes
+    padded[half:half + rows] = values
     down = np.empty((rows, cols))
     running = np.zeros(cols)
     for k in range(size):
@@ -1299,17 +1300,16 @@ def box_votes(votes, size):
         for c in range(cols):
             running[c] += entering[c] - leaving[c]
             down[r, c] = running[c] / size
-    out = np.empty((rows, cols))
     line = np.zeros(cols + size)
     for r in range(rows):
         line[half:half + cols] = down[r]
         total = 0.0
         for k in range(size):
             total += line[k]
-        out[r, 0] = total / size * size
+        out[r, 0] = total / size
         for c in range(1, cols):
             total += line[c + size - 1] - line[c - 1]
-            out[r, c] = total / size * size
+            out[r, c] = total / size
     return out
 
 
@@ -1647,44 +1647,11 @@ def known_apart_fit(bases, unrotated, rotation, center, start, matrix, matrix_in
 
 
 @njit(cache=True, nogil=True)
-def _uniform3(values, out, axis):
-    """``scipy.ndimage.uniform_filter1d(values, 3, axis, out, mode="constant")`` of a
-    float64 image, in scipy's order of operations (a running sum, each step adding
-    the difference of the sample entering and the one leaving, divided by 3 on
-    output): the same floats."""
-    rows, cols = values.shape
-    lines, length = (cols, rows) if axis == 0 else (rows, cols)
-    line = np.zeros(length + 2)
-    for k in range(lines):
-        for ll in range(length):
-            line[ll + 1] = values[ll, k] if axis == 0 else values[k, ll]
-        tmp = 0.0
-        for ll in range(3):
-            tmp += line[ll]
-        first = tmp / 3
-        if axis == 0:
-            out[0, k] = first
-        else:
-            out[k, 0] = first
-        for ll in range(1, length):
-            tmp += line[ll + 2] - line[ll - 1]
-            if axis == 0:
-                out[ll, k] = tmp / 3
-            else:
-                out[k, ll] = tmp / 3
-
-
-@njit(cache=True, nogil=True)
 def vote_box(cells):
     """``scipy.ndimage.uniform_filter(cells.astype(np.float64), 3, mode="constant") *
     9.0`` of an integer offset histogram (``rings.offset_votes``' 3 × 3 sums): the
-    same floats, bit for bit, without scipy's per-call set-up."""
-    values = cells.astype(np.float64)
-    across = np.empty_like(values)
-    _uniform3(values, across, 0)
-    out = np.empty_like(values)
-    _uniform3(across, out, 1)
-    return out * 9.0
+    same floats, bit for bit (:func:`box_means`), without scipy's per-call set-up."""
+    return box_means(cells.astype(np.float64), 3) * 9.0
 
 
 @njit(cache=True, nogil=True)

@@ -662,7 +662,8 @@ def normal_votes(
     acc = acc.reshape(h, w)
     box = max(1, int(round(smoothing / bin_size)))
     if box > 1:
-        acc = kernels(__package__).box_votes(acc, box)
+        # uniform_filter(acc, box, mode="constant") * box, in half scipy's time
+        acc = kernels(__package__).box_means(acc, box) * box
     return acc
 
 
