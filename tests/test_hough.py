@@ -353,6 +353,19 @@ def test_the_smoothed_votes_are_scipys_uniform_filter_bit_for_bit():
                                       ndimage.uniform_filter(values, box, mode="constant"))
 
 
+def test_the_smoothed_votes_of_an_empty_accumulator_are_empty():
+    # No cells: nothing written (with bounds checked, a write beyond the arrays raises).
+    from numba import njit
+
+    checked = njit(boundscheck=True, cache=False)(kernels("napari_moire").box_means.py_func)
+    for shape in ((0, 7), (7, 0), (0, 0)):
+        assert checked(np.zeros(shape), 4).shape == shape
+        np.testing.assert_array_equal(
+            normal_votes(LocalLines(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)),
+                                    np.zeros(0, np.int64)), shape, margin=0, smoothing=4),
+            np.zeros(shape))
+
+
 def test_the_accumulator_peaks_are_those_of_skimages_peak_local_max():
     # Plateaus of the box-smoothed votes (ties in strength and in place), flat and
     # single-cell images, floors above and below the values, any spacing and count.

@@ -1287,6 +1287,8 @@ def box_means(values, size):
     sums, column by column)."""
     rows, cols = values.shape
     out = np.zeros((rows, cols))
+    if rows == 0 or cols == 0:
+        return out
     half = size // 2
     padded = np.zeros((rows + size, cols))
     padded[half:half + rows] = values
