@@ -1277,18 +1277,17 @@ def normal_samples(pos, nrm, h, w, half, batch):
 
 
 @njit(cache=True, nogil=True)
-def box_means(values, size):
-    """``scipy.ndimage.uniform_filter(values, size, mode="constant")`` of the 2-D float
-    `values`, in scipy's arithmetic: along the rows' axis, then the columns', each
+def box_means(values, size, scale=1.0):
+    """``scipy.ndimage.uniform_filter(values, size, mode="constant") * scale`` of the 2-D
+    float `values`, in scipy's arithmetic: along the rows' axis, then the columns', each
     output the running sum of the `size` samples about it (the first ``size // 2``
     before it; zeros beyond the ends; the first one summed in order, then the sample
     entering added and the one leaving subtracted) divided by `size`; `size` > 1
     (scipy copies for 1). The first pass runs down whole rows at a time (the same
     sums, column by column)."""
     rows, cols = values.shape
-    out = np.zeros((rows, cols))
     if rows == 0 or cols == 0:
-        return out
+        return np.zeros((rows, cols))
     half = size // 2
     padded = np.zeros((rows + size, cols))
     padded[half:half + rows] = values
@@ -1302,16 +1301,17 @@ def box_means(values, size):
         for c in range(cols):
             running[c] += entering[c] - leaving[c]
             down[r, c] = running[c] / size
+    out = np.empty((rows, cols))
     line = np.zeros(cols + size)
     for r in range(rows):
         line[half:half + cols] = down[r]
         total = 0.0
         for k in range(size):
             total += line[k]
-        out[r, 0] = total / size
+        out[r, 0] = total / size * scale
         for c in range(1, cols):
             total += line[c + size - 1] - line[c - 1]
-            out[r, c] = total / size
+            out[r, c] = total / size * scale
     return out
 
 
@@ -1653,7 +1653,7 @@ def vote_box(cells):
     """``scipy.ndimage.uniform_filter(cells.astype(np.float64), 3, mode="constant") *
     9.0`` of an integer offset histogram (``rings.offset_votes``' 3 × 3 sums): the
     same floats, bit for bit (:func:`box_means`), without scipy's per-call set-up."""
-    return box_means(cells.astype(np.float64), 3) * 9.0
+    return box_means(cells.astype(np.float64), 3, 9.0)
 
 
 @njit(cache=True, nogil=True)

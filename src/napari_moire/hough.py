@@ -663,7 +663,7 @@ def normal_votes(
     box = max(1, int(round(smoothing / bin_size)))
     if box > 1:
         # uniform_filter(acc, box, mode="constant") * box, in half scipy's time
-        acc = kernels(__package__).box_means(acc, box) * box
+        acc = kernels(__package__).box_means(acc, box, float(box))
     return acc
 
 
