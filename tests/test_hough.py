@@ -150,6 +150,21 @@ def test_local_lines_of_too_few_points_is_empty():
     assert len(local_lines(np.array([[5.0, 5.0]]), (32, 32))) == 0
 
 
+def test_local_lines_need_a_positive_min_count():
+    # A window without pairs has no offset: no min_count may keep it (a line with a
+    # NaN displacement); a fraction of a pair asks for one.
+    points = np.array([[2.0, 2.0], [2.0, 5.0], [40.0, 40.0]])
+    for bad in (0, -1, 0.0):
+        with pytest.raises(ValueError, match="min_count"):
+            local_lines(points, (64, 64), min_count=bad)
+    with pytest.raises(TypeError, match="min_count"):
+        local_lines(points, (64, 64), min_count="2")
+    one = local_lines(points, (64, 64), min_count=1)
+    assert len(one) == 1 and np.all(np.isfinite(one.displacements))
+    np.testing.assert_array_equal(local_lines(points, (64, 64), min_count=0.5).displacements,
+                                  one.displacements)
+
+
 def test_local_lines_take_no_unchecked_dot_image(rings_at_40_90):
     # The lookup in a caller's dot image trusts it to be the points' (the detection's
     # own): the public function has no way in for an image that is not, and the

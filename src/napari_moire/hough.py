@@ -447,7 +447,7 @@ def local_lines(
         shorter than `min_displacement` cannot give a direction and are ignored.
     min_count : int
         Dot pairs within one pixel (3x3 cells) of a window's strongest offset
-        needed for a line.
+        needed for a line (> 0: a window without pairs has no line).
     tree : scipy.spatial.cKDTree, optional
         A tree of `points`, if the caller has one.
     explained : sequence of (center, matrix), optional
@@ -481,6 +481,7 @@ def local_lines(
     >>> lines.positions, np.abs(lines.displacements)
     (array([[7.5, 7.5]]), array([[0., 3.]]))
     """
+    min_count = check_positive(min_count, "min_count")
     return _local_lines(points, shape, None, window, angle_step, max_displacement,
                         min_displacement, min_count, tree, explained)
 
@@ -511,8 +512,7 @@ def _local_lines(points, shape, image, window, angle_step, max_displacement,
         (length < min_displacement) | (length > max_displacement))
     counts = totals[:, 0]
     keep = counts >= min_count
-    # No pairs at all (zero counts everywhere): kept only by a min_count of 0.
-    if not keep.any() or (min_count <= 0 and not raw.any()):
+    if not keep.any():
         return _empty_lines()
     totals, counts = totals[keep], counts[keep]
     displacements = np.stack([peak_r[keep] - d + totals[:, 1] / counts,
