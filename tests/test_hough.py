@@ -20,6 +20,8 @@ from napari_moire.hough import (
     _tangents,
     _tree_pair_offsets,
     accumulator_peaks,
+    detect_and_refine,
+    detection_params,
     local_lines,
     normal_votes,
 )
@@ -163,6 +165,16 @@ def test_local_lines_need_a_positive_min_count():
     assert len(one) == 1 and np.all(np.isfinite(one.displacements))
     np.testing.assert_array_equal(local_lines(points, (64, 64), min_count=0.5).displacements,
                                   one.displacements)
+
+
+def test_the_detection_finds_the_rings_in_a_dot_image_of_any_dtype(rings_at_40_90):
+    # Its pairs are looked up in the image it is given: as dots, whatever their dtype.
+    params = detection_params(rings_at_40_90.shape, max_centers=1, angle=5.0)
+    want = detect_and_refine(rings_at_40_90, params)
+    assert want.found
+    for dtype in (np.uint8, np.int64, np.float32, np.float64):
+        got = detect_and_refine(rings_at_40_90.astype(dtype), params)
+        np.testing.assert_array_equal(got.centers, want.centers)
 
 
 def test_local_lines_take_no_unchecked_dot_image(rings_at_40_90):

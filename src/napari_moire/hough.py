@@ -549,7 +549,7 @@ def _pixel_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d,
         image = np.zeros(tuple(int(n) for n in shape[:2]), dtype=np.uint8)
         image.ravel()[flat] = 1
     else:
-        cells, image = points, np.ascontiguousarray(image).view(np.uint8)
+        cells, image = points, np.ascontiguousarray(image, dtype=bool).view(np.uint8)
     # The pairs query_pairs returns: after the first dot in row-major order, and at a
     # squared distance (exact, whole pixels) within max_displacement².
     rr, cc = np.mgrid[0 : d + 1, -d : d + 1]
