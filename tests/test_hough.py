@@ -14,11 +14,14 @@ from napari_moire.hough import (
     PEAK_SIGMA,
     LocalLines,
     _intersect_normals,
+    _local_lines,
     _peak_weights,
     _pixel_pair_offsets,
     _tangents,
     _tree_pair_offsets,
     accumulator_peaks,
+    detect_and_refine,
+    detection_params,
     local_lines,
     normal_votes,
 )
@@ -149,6 +152,45 @@ def test_local_lines_of_too_few_points_is_empty():
     assert len(local_lines(np.array([[5.0, 5.0]]), (32, 32))) == 0
 
 
+def test_local_lines_need_a_positive_min_count():
+    # A window without pairs has no offset: no min_count may keep it (a line with a
+    # NaN displacement); a fraction of a pair asks for one.
+    points = np.array([[2.0, 2.0], [2.0, 5.0], [40.0, 40.0]])
+    for bad in (0, -1, 0.0):
+        with pytest.raises(ValueError, match="min_count"):
+            local_lines(points, (64, 64), min_count=bad)
+    with pytest.raises(TypeError, match="min_count"):
+        local_lines(points, (64, 64), min_count="2")
+    one = local_lines(points, (64, 64), min_count=1)
+    assert len(one) == 1 and np.all(np.isfinite(one.displacements))
+    np.testing.assert_array_equal(local_lines(points, (64, 64), min_count=0.5).displacements,
+                                  one.displacements)
+
+
+def test_the_detection_finds_the_rings_in_a_dot_image_of_any_dtype(rings_at_40_90):
+    # Its pairs are looked up in the image it is given: as dots, whatever their dtype.
+    params = detection_params(rings_at_40_90.shape, max_centers=1, angle=5.0)
+    want = detect_and_refine(rings_at_40_90, params)
+    assert want.found
+    for dtype in (np.uint8, np.int64, np.float32, np.float64):
+        got = detect_and_refine(rings_at_40_90.astype(dtype), params)
+        np.testing.assert_array_equal(got.centers, want.centers)
+
+
+def test_local_lines_take_no_unchecked_dot_image(rings_at_40_90):
+    # The lookup in a caller's dot image trusts it to be the points' (the detection's
+    # own): the public function has no way in for an image that is not, and the
+    # private one gives the public one's lines for the points' image.
+    points = np.argwhere(rings_at_40_90).astype(np.float64)
+    other = np.roll(rings_at_40_90, 3, axis=1)
+    with pytest.raises(TypeError):
+        local_lines(points, rings_at_40_90.shape, image=other)
+    lines = local_lines(points, rings_at_40_90.shape)
+    given = _local_lines(points, rings_at_40_90.shape, rings_at_40_90, 16, 5.0, 12)
+    for name in ("positions", "displacements", "directions", "counts"):
+        np.testing.assert_array_equal(getattr(given, name), getattr(lines, name))
+
+
 def test_normal_votes_follow_the_normal_of_a_line():
     from napari_moire.hough import LocalLines
 
@@ -210,7 +252,8 @@ def test_the_pair_offsets_looked_up_in_the_image_are_the_tree_pairs(shape, reach
     # the image's edges and for windows cut short by them.
     rng = np.random.default_rng(int(reach * 10))
     for density in (0.02, 0.1, 0.4):
-        points = np.argwhere(rng.random(shape) < density).astype(np.float64)
+        image = rng.random(shape) < density
+        points = np.argwhere(image).astype(np.float64)
         window, d = 16, int(np.ceil(reach))
         n_wc = -(-shape[1] // window)
         n_win = -(-shape[0] // window) * n_wc
@@ -219,6 +262,10 @@ def test_the_pair_offsets_looked_up_in_the_image_are_the_tree_pairs(shape, reach
             looked_up.ravel(), _tree_pair_offsets(points, shape, window, n_wc, n_win, reach, d,
                                                   None, ()))
         assert looked_up.sum() > 0
+        # In the caller's image (in C order or not), as in the image made from the points.
+        for given in (image, np.asfortranarray(image)):
+            np.testing.assert_array_equal(_pixel_pair_offsets(
+                points, shape, window, n_wc, n_win, reach, d, given), looked_up)
     # Not the dots of an image in row-major order (the tree's pairs then).
     assert _pixel_pair_offsets(points[::-1], shape, window, n_wc, n_win, reach, d) is None
     assert _pixel_pair_offsets(points + 0.5, shape, window, n_wc, n_win, reach, d) is None
@@ -300,6 +347,50 @@ def test_the_compiled_normal_votes_equal_the_array_votes():
         batch = int(rng.choice([7, 256]))
         votes = normal_votes(lines, shape, margin, 1, bin_size, batch)
         np.testing.assert_array_equal(votes, array_votes(lines, shape, margin, bin_size, batch))
+
+
+def test_the_smoothed_votes_are_scipys_uniform_filter_bit_for_bit():
+    # Whole votes as normal_votes draws them and fractions (the running sums round),
+    # boxes wider than the accumulator, one row or column.
+    rng = np.random.default_rng(15)
+    lines = LocalLines(np.array([[10.0, 30.0], [30.0, 10.0], [5.0, 5.0]]), np.zeros((3, 2)),
+                       np.array([[1.0, 0.0], [0.0, 1.0], [0.6, 0.8]]), np.ones(3, np.int64))
+    raw = normal_votes(lines, (40, 50), margin=3, smoothing=1)
+    for box in (2, 5, 20):
+        np.testing.assert_array_equal(
+            normal_votes(lines, (40, 50), margin=3, smoothing=box),
+            ndimage.uniform_filter(raw, box, mode="constant") * box)
+    box_means = kernels("napari_moire").box_means
+    for trial in range(300):
+        votes = rng.integers(0, 40, tuple(int(x) for x in rng.integers(1, 70, 2))) / 1.0
+        if trial % 2:
+            votes /= rng.integers(1, 7)
+        box = int(rng.integers(2, 30))
+        np.testing.assert_array_equal(box_means(votes, box),
+                                      ndimage.uniform_filter(votes, box, mode="constant"))
+    # Any floats, NaN and infinities (scipy's running sums carry them to the line's
+    # end), even boxes (their origin), one row or column.
+    for trial in range(300):
+        shape = tuple(int(x) for x in rng.integers(1, 30, 2))
+        values = rng.normal(size=(1, shape[1]) if trial % 5 == 0 else shape) * 1e3
+        odd = rng.random(values.shape) < 0.03
+        values[odd] = rng.choice([np.nan, np.inf, -np.inf], int(odd.sum()))
+        box = int(rng.integers(2, 40))
+        np.testing.assert_array_equal(box_means(values, box),
+                                      ndimage.uniform_filter(values, box, mode="constant"))
+
+
+def test_the_smoothed_votes_of_an_empty_accumulator_are_empty():
+    # No cells: nothing written (with bounds checked, a write beyond the arrays raises).
+    from numba import njit
+
+    checked = njit(boundscheck=True, cache=False)(kernels("napari_moire").box_means.py_func)
+    for shape in ((0, 7), (7, 0), (0, 0)):
+        assert checked(np.zeros(shape), 4).shape == shape
+        np.testing.assert_array_equal(
+            normal_votes(LocalLines(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)),
+                                    np.zeros(0, np.int64)), shape, margin=0, smoothing=4),
+            np.zeros(shape))
 
 
 def test_the_accumulator_peaks_are_those_of_skimages_peak_local_max():

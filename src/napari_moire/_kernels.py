@@ -332,7 +332,7 @@ def _first_held(flat_image, rows, cols, r0, c0, stencil, group):
 
 #: Margin (px) by which :func:`coverage` keeps a cell's distances from the tolerance
 #: before it decides the cell, and by which :func:`_nearest_on_pixels` keeps a kept
-#: partner's reach clear of a change of answer: far above the rounding of the distances.
+#: answer's clearance short of a change of answer: far above the rounding of the distances.
 COVERAGE_MARGIN = 1e-6
 
 
@@ -464,8 +464,9 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
     partner within the iteration's tolerance has none, without the search. Partners on
     whole pixels (within one image) are sought in their bool image `pixels` from
     `pixel_at` instead of the grid (:func:`_nearest_on_pixels`; `pixels` empty else),
-    a base's answer there kept for the next iteration of its fit with the same
-    tolerance while its prediction moves less than the distance that keeps it.
+    a base's answer there kept for the later iterations of its fit, whatever their
+    tolerance, while its prediction stays within the clearance that keeps it
+    (:func:`_kept_nearest`).
 
     Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before), where the
     partners of its bases with two at exactly one distance are ``answers[given[j, 0]:
@@ -492,14 +493,15 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
     near = np.empty(n, dtype=np.int64)
     predicted = np.empty((n, 2))
     sorted_partners = _in_grid_order(partners, grid_order)
-    # Each base's last answer on the pixels, where its probe was and how far (squared)
-    # it may move and keep it: the iterations of a fit move the probes by little.
+    # Each base's last answer on the pixels: where its probe was, the nearest dot (if
+    # one was within the tolerance) and its clearance; the iterations of a fit move the
+    # probes by little.
     kept, kept_at = np.empty((n, 2)), np.empty((n, 2))
-    kept_tol, kept_reach = np.empty(n), np.empty(n)
+    kept_clear = np.empty(n)
     kept_found = np.zeros(n, dtype=np.bool_)
     for j in range(starts.shape[0]):
         q0, q1 = fits[j, 0], fits[j, 1]
-        kept_tol[:] = np.nan
+        kept_clear[:] = -1.0
         for it in range(first[j], radii.shape[0]):
             radius, tol = radii[it], tols[it]
             m = 0
@@ -521,8 +523,8 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
             lo0, hi0, lo1, hi1 = bounds[0], bounds[1], bounds[2], bounds[3]
             length = stencil.shape[0]
             answered = given[j, 0] if it == first[j] else given[j, 1]
-            # the answers on the pixels are kept for the next iteration if it has this tol
-            reuse = REUSE_REACH if it + 1 < radii.shape[0] and tols[it + 1] == tol else 0.0
+            # the answers on the pixels are kept if another iteration follows
+            reuse = REUSE_REACH if it + 1 < radii.shape[0] else 0.0
             count, s0, s1 = 0, 0.0, 0.0
             for t in range(m):
                 held_row, held_col = 0, 0
@@ -561,14 +563,15 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
                     k, even, on_pixel = -1, True, False
                     if pixels.shape[0]:
                         i = near[t]
-                        moved0 = predicted[t, 0] - kept_at[i, 0]
-                        moved1 = predicted[t, 1] - kept_at[i, 1]
-                        if kept_tol[i] == tol and moved0 * moved0 + moved1 * moved1 < kept_reach[i]:
-                            on_pixel, even, p0, p1 = kept_found[i], False, kept[i, 0], kept[i, 1]
+                        held, on_pixel = _kept_nearest(
+                            kept_at[i, 0], kept_at[i, 1], kept_found[i], kept[i, 0], kept[i, 1],
+                            kept_clear[i], predicted[t, 0], predicted[t, 1], tol)
+                        if held:
+                            even, p0, p1 = False, kept[i, 0], kept[i, 1]
                         else:
-                            on_pixel, even, p0, p1, kept_reach[i] = _nearest_on_pixels(
+                            on_pixel, even, p0, p1, kept_clear[i] = _nearest_on_pixels(
                                 pixels, pixel_at, predicted[t, 0], predicted[t, 1], tol, reuse)
-                            kept_tol[i], kept_found[i] = tol, on_pixel
+                            kept_found[i] = on_pixel
                             kept_at[i, 0], kept_at[i, 1] = predicted[t, 0], predicted[t, 1]
                             kept[i, 0], kept[i, 1] = p0, p1
                         k = 0 if on_pixel else -1
@@ -1046,8 +1049,8 @@ def _paired_on_pixels(points, pixels, at, p0, p1, own, tol):
 
 
 #: Distance (px) beyond the tolerance out to which :func:`_nearest_on_pixels` reads the
-#: pixels: a probe that moves less keeps its answer (the fits' next iterations move by
-#: hundredths of a pixel), up to it and within :data:`COVERAGE_MARGIN`.
+#: pixels where its answer is to be kept: a probe that then moves less keeps it (the
+#: fits' next iterations move by hundredths of a pixel), within its clearance.
 REUSE_REACH = 0.5
 
 
@@ -1056,18 +1059,21 @@ def _nearest_on_pixels(pixels, at, p0, p1, tol, reach):
     """:func:`_nearest_one` for points on distinct whole pixels, looked up in the bool
     image `pixels` from ``(row, col)`` `at` (as :func:`_paired_on_pixels`): whether
     one lies below `tol`, whether another ties with the nearest, its coordinates, and
-    the squared distance (−1: none) that the probe may move and keep this answer, up
-    to `reach` (0: none asked for).
+    the clearance of the answer (−1: none) for :func:`_kept_nearest`, the pixels read
+    out to `reach` beyond `tol` (0: the answer is not to be kept).
 
-    The answer holds while no pixel within ``tol + reach`` crosses `tol` and the
-    nearest stays nearer than the next, all :data:`COVERAGE_MARGIN` clear."""
+    Every pixel within ``ceil(tol + reach)`` of the probe is read. The clearance, all
+    :data:`COVERAGE_MARGIN` clear: with a dot below `tol`, half the gap between it and
+    the next nearest read (or the read radius), so that it stays the nearest while the
+    probe moves less; without one, the distance to the nearest read (or the read
+    radius), within which no dot lies."""
     found, even, x0, x1 = False, False, 0.0, 0.0
     if not (np.isfinite(p0) and np.isfinite(p1)):
         return found, even, x0, x1, -1.0
     bound = tol**2
     r_lo, r_hi, c_lo, c_hi = _pixel_bounds(pixels, at, p0, p1, tol + reach)
-    # the nearest and the next (equal: a tie), the farthest within tol, the nearest beyond
-    best, after, inner, outer = np.inf, np.inf, -1.0, np.inf
+    # the nearest and the next (equal: a tie) below tol, the nearest beyond
+    best, after, outer = np.inf, np.inf, np.inf
     for r in range(r_lo, r_hi + 1):
         for c in range(c_lo, c_hi + 1):
             if not pixels[r, c]:
@@ -1080,21 +1086,36 @@ def _nearest_on_pixels(pixels, at, p0, p1, tol, reach):
                     after, best, x0, x1 = best, squared, r + at[0], c + at[1]
                 else:
                     after = min(after, squared)
-                inner = max(inner, squared)
             else:
                 outer = min(outer, squared)
     found = best < np.inf
     even = found and after == best
     if even or reach == 0.0:
         return found, even, x0, x1, -1.0
+    clear = min(np.sqrt(min(after, outer)), np.ceil(tol + reach))
     if found:
-        reach = min(reach, tol - np.sqrt(inner))
-        if after < np.inf:
-            reach = min(reach, 0.5 * (np.sqrt(after) - np.sqrt(best)))
-    if outer < np.inf:
-        reach = min(reach, np.sqrt(outer) - tol)
-    reach -= COVERAGE_MARGIN
-    return found, even, x0, x1, reach * reach if reach > 0.0 else -1.0
+        clear = 0.5 * (clear - np.sqrt(best))
+    clear -= COVERAGE_MARGIN
+    return found, even, x0, x1, clear if clear > 0.0 else -1.0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _kept_nearest(at0, at1, found, x0, x1, clear, p0, p1, tol):
+    """Whether the answer of :func:`_nearest_on_pixels` at the probe (at0, at1) (`found`
+    the dot (x0, x1), with its clearance `clear`) holds at the probe (p0, p1) for `tol`, and
+    then whether a dot lies below `tol`: with a dot, while the probe moves less than the
+    clearance (the dot stays the nearest; its distance decides, as the lookup computes
+    it); without one, while it moves less than the clearance less `tol`."""
+    reach = clear if found else clear - tol
+    if reach <= 0.0:
+        return False, False
+    m0, m1 = p0 - at0, p1 - at1
+    if not m0 * m0 + m1 * m1 < reach * reach:
+        return False, False
+    if not found:
+        return True, False
+    d0, d1 = p0 - x0, p1 - x1
+    return True, d0 * d0 + d1 * d1 < tol**2
 
 
 @njit(cache=True, nogil=True)
@@ -1178,7 +1199,8 @@ def window_offsets(image, cells, window, n_wc, n_win, offsets, d):
     the dots p of the bool `image` in w (`cells`, row-major) with a dot at p + o, in the
     cells ``(o_r + d, o_c + d)`` of a ``2d + 1`` square: the offset histogram of the dot
     pairs of ``hough.local_lines``, each counted at its first dot's window (int32: a
-    window's pairs at one offset are at most its pixels)."""
+    window's pairs at one offset are at most its pixels); `cells` whole numbers, of any
+    real dtype."""
     rows, cols = image.shape
     side = 2 * d + 1
     raw = np.zeros((n_win, side, side), dtype=np.int32)
@@ -1196,7 +1218,7 @@ def window_offsets(image, cells, window, n_wc, n_win, offsets, d):
             n_runs += 1
             runs[n_runs] = k
     for i in range(cells.shape[0]):
-        r0, c0 = cells[i, 0], cells[i, 1]
+        r0, c0 = int(cells[i, 0]), int(cells[i, 1])
         base = ((r0 // window) * n_wc + c0 // window) * side * side
         at = r0 * cols + c0
         if r0 + d < rows and c0 - d >= 0 and c0 + d < cols:
@@ -1254,6 +1276,45 @@ def normal_samples(pos, nrm, h, w, half, batch):
             for q in range(count):
                 acc[cells[q]] += 1.0
     return acc[:h * w]
+
+
+@njit(cache=True, nogil=True)
+def box_means(values, size, scale=1.0):
+    """``scipy.ndimage.uniform_filter(values, size, mode="constant") * scale`` of the 2-D
+    float `values`, in scipy's arithmetic: along the rows' axis, then the columns', each
+    output the running sum of the `size` samples about it (the first ``size // 2``
+    before it; zeros beyond the ends; the first one summed in order, then the sample
+    entering added and the one leaving subtracted) divided by `size`; `size` > 1
+    (scipy copies for 1). The first pass runs down whole rows at a time (the same
+    sums, column by column)."""
+    rows, cols = values.shape
+    if rows == 0 or cols == 0:
+        return np.zeros((rows, cols))
+    half = size // 2
+    padded = np.zeros((rows + size, cols))
+    padded[half:half + rows] = values
+    down = np.empty((rows, cols))
+    running = np.zeros(cols)
+    for k in range(size):
+        running += padded[k]
+    down[0] = running / size
+    for r in range(1, rows):
+        entering, leaving = padded[r + size - 1], padded[r - 1]
+        for c in range(cols):
+            running[c] += entering[c] - leaving[c]
+            down[r, c] = running[c] / size
+    out = np.empty((rows, cols))
+    line = np.zeros(cols + size)
+    for r in range(rows):
+        line[half:half + cols] = down[r]
+        total = 0.0
+        for k in range(size):
+            total += line[k]
+        out[r, 0] = total / size * scale
+        for c in range(1, cols):
+            total += line[c + size - 1] - line[c - 1]
+            out[r, c] = total / size * scale
+    return out
 
 
 @njit(cache=True, nogil=True)
@@ -1590,44 +1651,11 @@ def known_apart_fit(bases, unrotated, rotation, center, start, matrix, matrix_in
 
 
 @njit(cache=True, nogil=True)
-def _uniform3(values, out, axis):
-    """``scipy.ndimage.uniform_filter1d(values, 3, axis, out, mode="constant")`` of a
-    float64 image, in scipy's order of operations (a running sum, each step adding
-    the difference of the sample entering and the one leaving, divided by 3 on
-    output): the same floats."""
-    rows, cols = values.shape
-    lines, length = (cols, rows) if axis == 0 else (rows, cols)
-    line = np.zeros(length + 2)
-    for k in range(lines):
-        for ll in range(length):
-            line[ll + 1] = values[ll, k] if axis == 0 else values[k, ll]
-        tmp = 0.0
-        for ll in range(3):
-            tmp += line[ll]
-        first = tmp / 3
-        if axis == 0:
-            out[0, k] = first
-        else:
-            out[k, 0] = first
-        for ll in range(1, length):
-            tmp += line[ll + 2] - line[ll - 1]
-            if axis == 0:
-                out[ll, k] = tmp / 3
-            else:
-                out[k, ll] = tmp / 3
-
-
-@njit(cache=True, nogil=True)
 def vote_box(cells):
     """``scipy.ndimage.uniform_filter(cells.astype(np.float64), 3, mode="constant") *
     9.0`` of an integer offset histogram (``rings.offset_votes``' 3 × 3 sums): the
-    same floats, bit for bit, without scipy's per-call set-up."""
-    values = cells.astype(np.float64)
-    across = np.empty_like(values)
-    _uniform3(values, across, 0)
-    out = np.empty_like(values)
-    _uniform3(across, out, 1)
-    return out * 9.0
+    same floats, bit for bit (:func:`box_means`), without scipy's per-call set-up."""
+    return box_means(cells.astype(np.float64), 3, 9.0)
 
 
 @njit(cache=True, nogil=True)

@@ -46,7 +46,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from ._compiled import kernels
@@ -448,7 +447,7 @@ def local_lines(
         shorter than `min_displacement` cannot give a direction and are ignored.
     min_count : int
         Dot pairs within one pixel (3x3 cells) of a window's strongest offset
-        needed for a line.
+        needed for a line (> 0: a window without pairs has no line).
     tree : scipy.spatial.cKDTree, optional
         A tree of `points`, if the caller has one.
     explained : sequence of (center, matrix), optional
@@ -482,6 +481,16 @@ def local_lines(
     >>> lines.positions, np.abs(lines.displacements)
     (array([[7.5, 7.5]]), array([[0., 3.]]))
     """
+    min_count = check_positive(min_count, "min_count")
+    return _local_lines(points, shape, None, window, angle_step, max_displacement,
+                        min_displacement, min_count, tree, explained)
+
+
+def _local_lines(points, shape, image, window, angle_step, max_displacement,
+                 min_displacement=2.0, min_count=2, tree=None, explained=()) -> LocalLines:
+    """:func:`local_lines`, the pairs looked up in `image` if given: the bool dot image of
+    `shape` whose ``np.argwhere`` `points` are, unchecked (private: an image that is not
+    the points' would give wrong lines, or read beyond it)."""
     points = np.asarray(points, dtype=np.float64)
     if len(points) < 2:
         return _empty_lines()
@@ -491,12 +500,10 @@ def local_lines(
     n_wc = -(-int(shape[1]) // window)
     n_win = n_wr * n_wc
     raw = None if explained else _pixel_pair_offsets(points, shape, window, n_wc, n_win,
-                                                     float(max_displacement), d)
+                                                     float(max_displacement), d, image)
     if raw is None:
         raw = _tree_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d,
                                  tree, explained)
-    if not raw.any():  # no pairs
-        return _empty_lines()
     rr, cc = np.mgrid[-d : d + 1, -d : d + 1]
     length = np.hypot(rr, cc)
     # One compiled pass per window: o and -o alike, the blur, the peak, its 3x3 counts.
@@ -528,18 +535,21 @@ def _peak_weights() -> np.ndarray:
     return phi / phi.sum()
 
 
-def _pixel_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d):
+def _pixel_pair_offsets(points, shape, window, n_wc, n_win, max_displacement, d, image=None):
     """The pair-offset histogram of :func:`local_lines` (flat counts per window, each
-    pair at its first dot's window) by lookups in the dots' image, for distinct dots
-    on whole pixels of `shape` in row-major order (``np.argwhere`` of a dot image);
-    None for other dots (the k-d tree's pairs then)."""
-    cells = points.astype(np.int64)
-    flat = cells[:, 0] * int(shape[1]) + cells[:, 1]
-    if np.any(points != cells) or cells.min() < 0 or np.any(cells >= np.asarray(shape[:2])) \
-            or np.any(np.diff(flat) <= 0):
-        return None
-    image = np.zeros(tuple(int(n) for n in shape[:2]), dtype=np.uint8)
-    image.ravel()[flat] = 1
+    pair at its first dot's window) by lookups in the dots' image (`image`, or made
+    from the points), for distinct dots on whole pixels of `shape` in row-major order
+    (``np.argwhere`` of a dot image); None for other dots (the k-d tree's pairs then)."""
+    if image is None:
+        cells = points.astype(np.int64)
+        flat = cells[:, 0] * int(shape[1]) + cells[:, 1]
+        if np.any(points != cells) or cells.min() < 0 \
+                or np.any(cells >= np.asarray(shape[:2])) or np.any(np.diff(flat) <= 0):
+            return None
+        image = np.zeros(tuple(int(n) for n in shape[:2]), dtype=np.uint8)
+        image.ravel()[flat] = 1
+    else:
+        cells, image = points, np.ascontiguousarray(image, dtype=bool).view(np.uint8)
     # The pairs query_pairs returns: after the first dot in row-major order, and at a
     # squared distance (exact, whole pixels) within max_displacement².
     rr, cc = np.mgrid[0 : d + 1, -d : d + 1]
@@ -652,7 +662,8 @@ def normal_votes(
     acc = acc.reshape(h, w)
     box = max(1, int(round(smoothing / bin_size)))
     if box > 1:
-        acc = ndimage.uniform_filter(acc, size=box, mode="constant") * box
+        # uniform_filter(acc, box, mode="constant") * box, in half scipy's time
+        acc = kernels(__package__).box_means(acc, box, float(box))
     return acc
 
 
@@ -909,11 +920,13 @@ class _Votes:
     scores: np.ndarray
 
 
-def _vote(points, tree, shape, params: DetectionParams, n_peaks: int, explained=()) -> _Votes:
-    """Stages 1 and 2: local lines, normal votes, and the accumulator's peaks."""
+def _vote(points, tree, shape, params: DetectionParams, n_peaks: int, explained=(),
+          image=None) -> _Votes:
+    """Stages 1 and 2: local lines, normal votes, and the accumulator's peaks (`image`:
+    the dot image of the points, as :func:`_local_lines` takes it)."""
     p = params
-    lines = local_lines(points, shape, p.window, p.angle_step, p.max_displacement, tree=tree,
-                        explained=explained)
+    lines = _local_lines(points, shape, image, p.window, p.angle_step, p.max_displacement,
+                         tree=tree, explained=explained)
     acc = normal_votes(lines, shape, p.margin, p.smoothing, p.bin_size)
     peaks = accumulator_peaks(acc, p.threshold, _box(p) // 2, n_peaks)
     return _Votes(lines, acc, peaks * float(p.bin_size) + _origin(p), acc[tuple(peaks.T)])
@@ -1171,7 +1184,7 @@ def detect_and_refine(image: np.ndarray, params: DetectionParams) -> RingCenters
     points = dot_cells(image).astype(np.float64)
     tree = None  # built when a search needs it (ties, and the systems after the first)
     first = _vote(points, tree, image.shape, p,
-                  max(8, 3 * p.max_centers) if p.refine else p.max_centers)
+                  max(8, 3 * p.max_centers) if p.refine else p.max_centers, image=image)
     if len(first.peaks) == 0:
         reason = (_below_threshold(first.accumulator, p.threshold) if len(first.lines)
                   else "no ring centre: no local lines (too few dots, or no dot pairs)")
