@@ -12,16 +12,32 @@ Ctrl-C that arrived meanwhile is raised again when it is done. The compiled call
 themselves go straight to numba's dispatcher (nopython code does not see signals
 anyway): holding SIGINT around each of them cost two ``signal.signal`` calls per
 call, a tenth of a small measurement.
+
+Compiling is slow the first time only: numba caches what it compiled on disk (in
+the package's ``__pycache__``, else in the user's cache folder, or in
+``$NUMBA_CACHE_DIR``), and a later process loads it in a fraction of a second
+(``benchmarks/bench_first_run.py``). :func:`warm_up` is the one place that compiles
+the loops a core function needs, by calling it on small inputs; the dock widgets run
+it in a child process when they open (:func:`background_warm_up`): a compilation
+cannot be interrupted, holds numba's compiler lock and, in a thread, would share the
+interpreter with napari, while a process compiles on its own core and is simply
+ended when napari closes.
 """
 
 from __future__ import annotations
 
+import atexit
 import signal
+import subprocess
+import sys
 import threading
 from functools import cache
 from importlib import import_module
+from pathlib import Path
 
-__all__ = ["kernels"]
+import numpy as np
+
+__all__ = ["WARM_UPS", "background_warm_up", "kernels", "warm_up"]
 
 
 def _holding_interrupts(loop):
@@ -56,3 +72,189 @@ def kernels(package: str):
             # version fits the arguments, and only then.
             loop._compile_for_args = _holding_interrupts(loop._compile_for_args)
     return module
+
+
+def _pairs():
+    """A random-dot pair and a textured gray pair, 128², disparity 2.5 px."""
+    from .stereo import textured_stereo_pair
+    from .synthetic import random_dot_stereo_pair
+
+    return (random_dot_stereo_pair((128, 128), 2.5, seed=0),
+            textured_stereo_pair((128, 128), 2.5, seed=0))
+
+
+def _to_dots():
+    from .dots import DOT_METHODS, to_dots
+
+    gray = _pairs()[1][0]
+    for method in DOT_METHODS:
+        to_dots(gray, method)
+    to_dots(gray, average=3, equalize=True)
+
+
+def _superimpose():
+    from .superimpose import Moire
+
+    _to_dots()
+    Moire.from_dots(*_pairs()[0], 5.0)
+
+
+def _find_ring_centers():
+    from .hough import IMAGE_ESTIMATORS, find_ring_centers
+    from .superimpose import Moire
+
+    moire = Moire.from_dots(*_pairs()[0], 5.0)
+    for estimator in IMAGE_ESTIMATORS:
+        find_ring_centers(moire.image, 1, angle=5.0, estimator=estimator)
+    find_ring_centers(moire.image, 1)  # the rotation unknown
+
+
+def _measure_disparity():
+    from .disparity import measure_disparity
+    from .hough import ESTIMATORS
+
+    dots, gray = _pairs()
+    for estimator in ESTIMATORS:
+        measure_disparity(*dots, estimator=estimator)
+    measure_disparity(*gray)
+    labels = np.zeros((128, 128), dtype=np.int32)
+    labels[64:] = 1
+    measure_disparity(*dots, labels=labels)
+
+
+def _match():
+    from .matching import METHODS, match
+
+    gray = _pairs()[1]
+    for method in METHODS:
+        match(*gray, method=method)
+
+
+def _disparity_map():
+    from .stereo import REFINEMENTS, disparity_map, textured_stereo_pair
+
+    left, right = textured_stereo_pair((128, 192), 14.4, seed=7)
+    for refine in REFINEMENTS:  # in one block, and in four (their views are not contiguous)
+        disparity_map(left, right, 31, refine=refine)
+        disparity_map(left, right, 31, refine=refine, block=64)
+
+
+#: The core functions whose loops :func:`warm_up` compiles, each by calls on small inputs
+#: that take the paths of real ones (every estimator, method and refinement a widget offers).
+WARM_UPS = {"to_dots": _to_dots, "superimpose": _superimpose,
+            "find_ring_centers": _find_ring_centers, "measure_disparity": _measure_disparity,
+            "match": _match, "disparity_map": _disparity_map}
+
+
+def _check(functions) -> None:
+    unknown = [name for name in functions if name not in WARM_UPS]
+    if unknown:
+        raise ValueError(f"no warm-up for {', '.join(map(repr, unknown))}; choose from "
+                         f"{', '.join(WARM_UPS)}")
+
+
+def warm_up(*functions: str) -> None:
+    """Compile (or load from numba's cache) the loops the named core functions need.
+
+    Parameters
+    ----------
+    *functions : str
+        Names of :data:`WARM_UPS` (``"measure_disparity"``, ``"disparity_map"``, …);
+        none: all of them.
+
+    Notes
+    -----
+    The first call after an install compiles, tens of seconds for all of them; later
+    processes load the compiled code from the cache (see the module's notes).
+    """
+    _check(functions)
+    for name in functions or WARM_UPS:
+        WARM_UPS[name]()
+
+
+class _Background:
+    """The warm-ups of this process, one child process at a time, driven by a daemon
+    thread that only waits for them.
+
+    Work waits for all of them (:meth:`wait`), not only for its own: two processes
+    compiling the same loop race on numba's cache files."""
+
+    def __init__(self):
+        self._changed = threading.Condition()
+        self._wanted: list[str] = []
+        self._ended: set[str] = set()
+        self._process = None
+        self._driving = False
+        self._stopped = False
+
+    def start(self, names) -> None:
+        with self._changed:
+            self._wanted += [name for name in names if name not in self._wanted]
+            if self._driving or self._stopped or self.ready():
+                return
+            self._driving = True
+        threading.Thread(target=self._drive, name="napari-moire warm-up", daemon=True).start()
+
+    @staticmethod
+    def _command(names) -> list[str]:
+        folder = str(Path(__file__).resolve().parents[1])  # this very package, not another
+        code = ("import sys\n"
+                f"if {folder!r} not in sys.path: sys.path.insert(0, {folder!r})\n"
+                "from napari_moire._compiled import warm_up\n"
+                "warm_up(*sys.argv[1:])")
+        return [sys.executable, "-c", code, *names]
+
+    def _drive(self) -> None:
+        while True:
+            with self._changed:
+                names = [name for name in self._wanted if name not in self._ended]
+                if not names or self._stopped:
+                    self._driving = False
+                    self._changed.notify_all()
+                    return
+                try:
+                    self._process = subprocess.Popen(
+                        self._command(names), stdin=subprocess.DEVNULL,
+                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                except OSError:  # no interpreter to start: the work compiles in-process
+                    self._process = None
+            if self._process is not None:
+                self._process.wait()
+            with self._changed:
+                self._ended.update(names)
+                self._process = None
+                self._changed.notify_all()
+
+    def ready(self) -> bool:
+        """Whether no warm-up is waiting or running (or they were stopped)."""
+        with self._changed:
+            return self._stopped or set(self._wanted) <= self._ended
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait up to `timeout` seconds (None: for good) for :meth:`ready`; return it."""
+        with self._changed:
+            return self._changed.wait_for(self.ready, timeout)
+
+    def stop(self) -> None:
+        """End the running child and start no other (at exit: nothing waits for one)."""
+        with self._changed:
+            self._stopped = True
+            if self._process is not None:
+                self._process.terminate()
+            self._changed.notify_all()
+
+
+_BACKGROUND = _Background()
+atexit.register(_BACKGROUND.stop)
+
+
+def background_warm_up(*functions: str) -> _Background:
+    """Start :func:`warm_up` of `functions` in a child process; return the handle
+    (``.ready()``, ``.wait(timeout)``) shared by the whole process.
+
+    A name already warmed up (or warming up) in this process starts nothing; so
+    ``background_warm_up()`` only gives the handle.
+    """
+    _check(functions)
+    _BACKGROUND.start(functions)
+    return _BACKGROUND

@@ -17,7 +17,12 @@ import inspect
 
 from .layers import StageOutput
 
-__all__ = ["Cancelled", "cancellable", "check_cancelled", "core_defaults", "run_steps"]
+__all__ = ["Cancelled", "after_warm_up", "cancellable", "check_cancelled", "core_defaults",
+           "run_steps"]
+
+#: The message of a run waiting for the background warm-up.
+WAITING = ("waiting for the compiled loops (compiled once after an install, then loaded "
+           "from numba's cache)…")
 
 
 def core_defaults(func) -> dict:
@@ -65,6 +70,24 @@ def cancellable(event, steps, arguments):
         finally:
             _CANCEL.reset(token)
         yield message
+
+
+def after_warm_up(steps, **arguments):
+    """`steps` with `arguments`, once the background warm-up of the compiled loops ended.
+
+    A generator: while :func:`napari_moire._compiled.background_warm_up` runs, it yields
+    :data:`WAITING` and then waits, calling :func:`check_cancelled` every 0.1 s, so
+    Cancel ends a run that waits; a loop compiled meanwhile in the run itself would
+    hold it for seconds (one call, which nothing can interrupt).
+    """
+    from .._compiled import background_warm_up
+
+    warming = background_warm_up()
+    if not warming.ready():
+        yield WAITING
+        while not warming.wait(0.1):
+            check_cancelled()
+    return (yield from steps(**arguments))
 
 
 def run_steps(steps) -> StageOutput:

@@ -21,6 +21,11 @@ discarded, and the worker stops at its next step boundary or the next
 Input errors from the core (``ValueError`` / ``TypeError``) become napari
 notifications, never tracebacks.
 
+When a widget opens, the compiled loops of its core functions (``compiles``) start
+compiling in a child process (:func:`~.._compiled.background_warm_up`; tens of
+seconds once after an install, then loaded from numba's cache): a Run started
+meanwhile waits for them, and Cancel ends that wait at once.
+
 A new widget subclasses it, passes its widgets to ``__init__`` and sets
 ``steps``; override :meth:`arguments` to translate widget values. A widget with a
 ``table`` attribute (a :class:`~.table.ResultsTable`) gets its rows filled.
@@ -32,12 +37,14 @@ import inspect
 import json
 import os
 import threading
+from functools import partial
 from pathlib import Path
 
 from magicgui.widgets import ComboBox, Container, Label, ProgressBar, PushButton, Select
 
+from .._compiled import background_warm_up
 from .._napari.layers import StageOutput, add_outputs, is_moire, is_output, layer_kind
-from .._napari.steps import Cancelled, cancellable, run_steps
+from .._napari.steps import Cancelled, after_warm_up, cancellable, run_steps
 from .fields import core_value, form, form_fields
 from .table import ResultsTable
 
@@ -222,6 +229,9 @@ class StageWidget(Container):
     form = ""
     #: The core function whose defaults the fields take.
     core = None
+    #: The core functions whose compiled loops the runs need (names of
+    #: ``napari_moire._compiled.WARM_UPS``), compiled in the background when it opens.
+    compiles: tuple = ()
     #: Choices of the form's ``estimator`` builder, and of its ``choices = "name"`` fields.
     estimators = ()
     choices: dict = {}
@@ -282,6 +292,7 @@ class StageWidget(Container):
             event.connect(self.reset_choices)
         self.native.destroyed.connect(self._on_destroyed)
         self.reset_choices()
+        background_warm_up(*self.compiles)
 
     def _on_destroyed(self, *_):
         """The dock (or the viewer) was closed: stop listening, stop the worker."""
@@ -417,10 +428,10 @@ class StageWidget(Container):
             return None
         self._save_settings()
         protect = self.input_layers()
-        total = self.step_count(arguments)
+        total = self.step_count(arguments) + (not background_warm_up().ready())
         event = threading.Event()
         worker = create_worker(
-            cancellable, event, self.steps, arguments,
+            cancellable, event, partial(after_warm_up, self.steps), arguments,
             _progress={"total": total, "desc": self.title},
             _start_thread=False, _ignore_errors=True,
         )
@@ -446,7 +457,7 @@ class StageWidget(Container):
         try:
             arguments = self.arguments()
             self.check_work(arguments)
-            output = run_steps(self.steps(**arguments))
+            output = run_steps(after_warm_up(self.steps, **arguments))
         except (ValueError, TypeError) as exc:
             self._on_error(exc)
             return None

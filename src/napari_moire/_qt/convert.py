@@ -21,6 +21,7 @@ class ConvertWidget(StageWidget):
     steps = staticmethod(convert_steps)
     form = "convert"
     core = to_dots
+    compiles = ("to_dots",)
 
     def __init__(self, napari_viewer):
         self.density_label = Label(name="live_density", value="dot density: –")

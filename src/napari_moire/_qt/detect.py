@@ -18,5 +18,6 @@ class DetectWidget(StageWidget):
     steps = staticmethod(find_centers_steps)
     form = "detect"
     core = find_ring_centers
+    compiles = ("to_dots", "find_ring_centers")
     estimators = IMAGE_ESTIMATORS
     table_name = "ring_centres"

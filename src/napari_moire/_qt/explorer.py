@@ -39,6 +39,7 @@ class ExplorerWidget(SuperimposeWidget):
     """The Superimpose widget with a draggable rotation centre and live ring detection."""
 
     title = "Moiré explorer"
+    compiles = ("superimpose", "find_ring_centers")
 
     def __init__(self, napari_viewer):
         super().__init__(napari_viewer)

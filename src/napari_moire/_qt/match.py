@@ -45,6 +45,7 @@ class MatchWidget(StageWidget):
     steps = staticmethod(match_steps)
     form = "match"
     core = match
+    compiles = ("match",)
     table_name = "ranking"
 
     def __init__(self, napari_viewer):

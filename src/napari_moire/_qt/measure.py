@@ -79,5 +79,6 @@ class MeasureWidget(CameraStageWidget):
     steps = staticmethod(measure_steps)
     form = "measure"
     core = measure_disparity
+    compiles = ("measure_disparity",)
     estimators = ESTIMATORS
     table_name = "disparity"

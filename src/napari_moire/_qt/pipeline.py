@@ -18,4 +18,5 @@ class PipelineWidget(StageWidget):
     steps = staticmethod(pipeline_steps)
     form = "pipeline"
     core = measure_disparity
+    compiles = ("to_dots", "superimpose", "measure_disparity")
     table_name = "pipeline"

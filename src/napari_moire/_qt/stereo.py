@@ -27,6 +27,7 @@ class StereoWidget(CameraStageWidget):
     steps = staticmethod(disparity_map_steps)
     form = "stereo"
     core = disparity_map
+    compiles = ("disparity_map",)
     choices = {"refinements": REFINEMENTS}
     table_name = "disparity_map"
 

@@ -29,6 +29,7 @@ class SuperimposeWidget(StageWidget):
     steps = staticmethod(superimpose_steps)
     form = "superimpose"
     core = superimpose
+    compiles = ("superimpose",)
 
     def __init__(self, napari_viewer):
         super().__init__(napari_viewer)
