@@ -60,3 +60,95 @@ def test_only_a_compilation_holds_ctrl_c(monkeypatch):
     assert calls == []  # a compiled call goes straight to numba
     loop._compile_for_args(*args)  # where numba compiles: SIGINT held, then restored
     assert [a[0] for a in calls] == [signal.SIGINT, signal.SIGINT]
+
+
+# -- the warm-up ------------------------------------------------------------------------------
+#: In a fresh process: warm up every function, then calls as users make them (other sizes,
+#: dtypes, RGB, maps of several blocks, options left at their defaults); print the loops
+#: that compiled a new variant for them.
+CALLS_AFTER_WARM_UP = r"""
+import json
+
+import numpy as np
+from numba.core.dispatcher import Dispatcher
+
+import napari_moire as m
+from napari_moire._compiled import kernels, warm_up
+from napari_moire.synthetic import random_dot_stereo_pair
+
+
+def variants():
+    return {f"{package}.{name}": len(loop.overloads)
+            for package in ("napari_moire", "napari_moire.stereo")
+            for name, loop in vars(kernels(package)).items() if isinstance(loop, Dispatcher)}
+
+
+warm_up()
+before = variants()
+dots = random_dot_stereo_pair((512, 384), 3.2, seed=5)
+gray = m.textured_stereo_pair((300, 400), 4.3, seed=2)
+gray8 = tuple((image * 255).astype(np.uint8) for image in gray)
+rgb = tuple(np.stack([image] * 3, axis=-1) for image in gray8)
+for pair in (dots, tuple(d.astype(np.uint8) for d in dots), gray, gray8,
+             tuple(g.astype(np.float32) for g in gray)):
+    m.measure_disparity(*pair, 4.0)
+for image in (gray8[0], gray[0].astype(np.float32), rgb[0]):
+    m.to_dots(image)
+moire = m.Moire.from_dots(*dots, 6.0)
+m.find_ring_centers(moire.image, 2, angle=6.0)
+m.find_ring_centers(moire.image, 1)
+m.match(*gray8)
+m.match(*gray8, method="paper")
+left, right = m.textured_stereo_pair((400, 900), 20.5, seed=1)
+m.disparity_map(left, right, 64)
+m.disparity_map(*rgb, 32)
+m.disparity_map((left * 255).astype(np.uint8), (right * 255).astype(np.uint8), 64, refine="lk")
+after = variants()
+print(json.dumps({name: after[name] - before[name] for name in after
+                  if after[name] != before[name]}))
+"""
+
+
+def test_the_warm_up_compiles_every_loop_the_calls_need():
+    """Else the first real call compiles, seconds in one step that Cancel cannot split
+    (with a cold cache this process would first compile them all: a minute)."""
+    import json
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", CALLS_AFTER_WARM_UP], capture_output=True,
+                          text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert json.loads(done.stdout.splitlines()[-1]) == {}
+
+
+def test_unknown_functions_are_refused():
+    from napari_moire._compiled import background_warm_up, warm_up
+
+    with pytest.raises(ValueError, match="choose from to_dots"):
+        warm_up("disparity")
+    with pytest.raises(ValueError, match="'measure'"):
+        background_warm_up("measure")
+
+
+def test_a_background_warm_up_is_a_process_that_ends_when_stopped(tmp_path, monkeypatch):
+    """Cold, it compiles for many seconds; stopping it (at exit) ends it at once."""
+    import time
+
+    from napari_moire._compiled import _Background
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))  # the child's cache: empty
+    warming = _Background()
+    warming.start(["disparity_map"])
+    warming.start(["disparity_map"])  # asked again: nothing new
+    assert not warming.ready()
+    assert not warming.wait(1.0)
+    child = warming._process
+    assert child is not None and child.poll() is None
+    start = time.perf_counter()
+    warming.stop()
+    assert warming.wait(1.0) and warming.ready()
+    child.wait(timeout=1.0)
+    assert time.perf_counter() - start < 1.0
+    warming.start(["match"])  # stopped: starts nothing
+    assert warming._process is None

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from napari_moire import depth_from_disparity, disparity_map
+from napari_moire._compiled import warm_up
 from napari_moire._napari.stereo import disparity_map_layers
 from napari_moire._qt.stereo import StereoWidget
 from napari_moire.stereo import STATUS, count_steps, textured_stereo_pair
@@ -93,9 +94,8 @@ def test_cancel_stops_the_worker_within_a_second(make_napari_viewer, qtbot):
 
     viewer = make_napari_viewer()
     left, right = textured_stereo_pair((1500, 1500), DISPARITY, seed=1)
-    # The compiled loops compile on their first call, once per install (seconds on a
-    # fresh one, during which no step can end): a map of two blocks' width first.
-    disparity_map(left[:96, :900], right[:96, :900], 64)
+    # Warm: the compiled loops compiled (once per install; test_first_run.py: cold).
+    warm_up("disparity_map")
     viewer.add_image(left, name="left")
     viewer.add_image(right, name="right")
     widget = StereoWidget(viewer)  # the default search range
