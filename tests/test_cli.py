@@ -393,3 +393,42 @@ def test_center_estimators_and_refusals(files, capsys):
     code = main(["disparity", str(files / "left.png"), str(files / "right.png"),
                  "--threshold", "10"])  # pairs takes no threshold
     assert code == 2 and "threshold applies to the Hough-based" in capsys.readouterr().err
+
+
+def test_warm_up_compiles_the_functions_named_and_refuses_others(capsys):
+    assert main(["warm-up", "match"]) == 0
+    assert re.fullmatch(r"compiled loops of match ready in \d+\.\d s \(.*\)\n",
+                        capsys.readouterr().out)
+    assert main(["warm-up", "match", "disparity"]) == 2
+    error = capsys.readouterr().err
+    assert "no warm-up for 'disparity'" in error and "disparity_map" in error
+
+
+def test_a_slow_compilation_is_announced_once_on_a_terminal(files, monkeypatch):
+    """On a fresh install the first command compiles for tens of seconds: it says so."""
+    import time
+
+    from napari_moire import _compiled
+
+    err = Terminal()
+    monkeypatch.setattr(sys, "stderr", err)
+
+    monkeypatch.setattr(_compiled, "_spent", [0.0])
+    monkeypatch.setattr(_compiled, "SLOW_COMPILE", 0.2)
+    loop = _compiled.kernels("napari_moire").count_paired
+    # as numba's dispatcher does on a call it has no compiled version for: compile
+    monkeypatch.setattr(loop, "_compile_for_args",
+                        _compiled._holding_interrupts(lambda *args: time.sleep(0.3)))
+    real, compiled = _compiled.kernels, []
+
+    def compiling(package):  # the first two lookups compile for 0.3 s each
+        if len(compiled) < 2:
+            compiled.append(loop._compile_for_args())
+        return real(package)
+
+    monkeypatch.setattr("napari_moire.rings.kernels", compiling)
+    assert main(["disparity", str(files / "left.png"), str(files / "right.png")]) == 0
+    error = err.getvalue()
+    assert error.count("compiling its numba loops") == 1, error
+    assert "napari-moire warm-up" in error
+    assert _compiled.on_slow_compile is None  # only while a command runs

@@ -152,3 +152,20 @@ def test_a_background_warm_up_is_a_process_that_ends_when_stopped(tmp_path, monk
     assert time.perf_counter() - start < 1.0
     warming.start(["match"])  # stopped: starts nothing
     assert warming._process is None
+
+
+def test_the_slow_compile_hook_is_called_once_while_the_time_passes(monkeypatch):
+    import time
+
+    from napari_moire import _compiled
+
+    calls = []
+    monkeypatch.setattr(_compiled, "_spent", [0.0])
+    monkeypatch.setattr(_compiled, "SLOW_COMPILE", 0.2)
+    monkeypatch.setattr(_compiled, "on_slow_compile", lambda: calls.append(time.perf_counter()))
+    slow = _holding_interrupts(lambda: time.sleep(0.5))
+    start = time.perf_counter()
+    slow()
+    assert len(calls) == 1 and calls[0] - start < 0.4  # during the call, not after it
+    slow()
+    assert len(calls) == 1

@@ -31,6 +31,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from functools import cache
 from importlib import import_module
 from pathlib import Path
@@ -39,20 +40,43 @@ import numpy as np
 
 __all__ = ["WARM_UPS", "background_warm_up", "kernels", "warm_up"]
 
+#: Called once (in a timer's thread, without arguments) when this process has spent
+#: :data:`SLOW_COMPILE` seconds compiling loops: the CLI then says why it is slow.
+on_slow_compile = None
+SLOW_COMPILE = 2.0
+_spent = [0.0]  # seconds spent compiling (or loading compiled) loops so far
+
+
+def _watch():
+    """A started timer that calls :data:`on_slow_compile` when the time spent compiling
+    reaches :data:`SLOW_COMPILE`, or None (no hook, or it has been called)."""
+    if on_slow_compile is None or _spent[0] >= SLOW_COMPILE:
+        return None
+    timer = threading.Timer(SLOW_COMPILE - _spent[0], on_slow_compile)
+    timer.daemon = True
+    timer.start()
+    return timer
+
 
 def _holding_interrupts(loop):
     def call(*args):
-        if (threading.current_thread() is not threading.main_thread()
-                or signal.getsignal(signal.SIGINT) is None):
-            return loop(*args)
-        held = []
-        previous = signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
+        timer, start = _watch(), time.perf_counter()
         try:
-            return loop(*args)
+            if (threading.current_thread() is not threading.main_thread()
+                    or signal.getsignal(signal.SIGINT) is None):
+                return loop(*args)
+            held = []
+            previous = signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
+            try:
+                return loop(*args)
+            finally:
+                signal.signal(signal.SIGINT, previous)
+                if held:
+                    signal.raise_signal(signal.SIGINT)  # as if it came now: the usual handler
         finally:
-            signal.signal(signal.SIGINT, previous)
-            if held:
-                signal.raise_signal(signal.SIGINT)  # as if it came now: the usual handler
+            _spent[0] += time.perf_counter() - start
+            if timer is not None:
+                timer.cancel()
 
     call.__name__ = call.__qualname__ = getattr(loop, "__name__", "loop")
     call.__doc__ = getattr(loop, "__doc__", None)
@@ -170,6 +194,11 @@ def warm_up(*functions: str) -> None:
     _check(functions)
     for name in functions or WARM_UPS:
         WARM_UPS[name]()
+        _WARMED.add(name)
+
+
+#: The functions warmed up in this process (its loops are compiled in its memory).
+_WARMED: set[str] = set()
 
 
 class _Background:
@@ -256,5 +285,5 @@ def background_warm_up(*functions: str) -> _Background:
     ``background_warm_up()`` only gives the handle.
     """
     _check(functions)
-    _BACKGROUND.start(functions)
+    _BACKGROUND.start([name for name in functions if name not in _WARMED])
     return _BACKGROUND

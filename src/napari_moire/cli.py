@@ -701,6 +701,40 @@ def _add_noise_experiment(sub) -> None:
     noise.set_defaults(run=cmd_noise_experiment)
 
 
+def cmd_warm_up(args) -> int:
+    import time
+
+    from . import _compiled
+
+    _compiled.on_slow_compile = None  # asked for: no notice
+    start = time.perf_counter()
+    _compiled.warm_up(*args.functions)
+    print(f"compiled loops of {', '.join(args.functions) or 'every function'} ready in "
+          f"{time.perf_counter() - start:.1f} s (numba's cache keeps them for later runs)")
+    return EXIT_OK
+
+
+def _add_warm_up(sub) -> None:
+    """`napari-moire warm-up`."""
+    from ._compiled import WARM_UPS
+
+    warm = sub.add_parser(
+        "warm-up", help="compile the numba loops now (done once after an install; the "
+                        "first run of a command does it otherwise)")
+    warm.add_argument("functions", nargs="*", metavar="FUNCTION",
+                      help=f"only these: {', '.join(WARM_UPS)} (default: all)")
+    warm.set_defaults(run=cmd_warm_up)
+
+
+def _first_run_notice() -> None:
+    """Said on a terminal (as the progress is), not into a script's log."""
+    if not _is_terminal():
+        return
+    print("napari-moire: compiling its numba loops, once after an install (tens of seconds; "
+          "`napari-moire warm-up` does it ahead); later runs load them from numba's cache",
+          file=sys.stderr, flush=True)
+
+
 def _add_gui(sub) -> None:
     """`napari-moire gui`."""
     from .samples import SAMPLES
@@ -713,7 +747,7 @@ def _add_gui(sub) -> None:
 
 #: The subcommands, in the order of ``napari-moire --help``: each adds its parser.
 COMMANDS = (_add_demo, _add_disparity, _add_center, _add_disparity_map, _add_identify,
-            _add_noise_experiment, _add_gui)
+            _add_noise_experiment, _add_warm_up, _add_gui)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -751,6 +785,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     args.outputs = []
     code = EXIT_BAD_INPUT
+    from . import _compiled
+
+    _compiled.on_slow_compile = _first_run_notice
     try:
         code = args.run(args)
         return code
@@ -771,6 +808,7 @@ def main(argv=None) -> int:
         print(f"napari-moire: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     finally:
+        _compiled.on_slow_compile = None
         if code not in (EXIT_OK, EXIT_NO_RINGS):
             for output in args.outputs:
                 output.discard()
