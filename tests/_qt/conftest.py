@@ -6,6 +6,17 @@ import numpy as np
 import pytest
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _compiled_loops():
+    """Every compiled loop compiled (or loaded from numba's cache) in this process before
+    the first widget test, so no widget starts a background warm-up: on a fresh install
+    that is a minute, which a test's run would wait for (test_first_run.py runs a fresh
+    install's first run, in a process of its own)."""
+    from napari_moire._compiled import warm_up
+
+    warm_up()
+
+
 @pytest.fixture(autouse=True)
 def _fresh_settings(tmp_path, monkeypatch):
     """Each test starts with the widgets' default parameters (nothing remembered)."""
