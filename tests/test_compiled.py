@@ -1,6 +1,7 @@
 """The compiled loops' home: a Ctrl-C during a loop's call (its compilation) is not lost."""
 
 import signal
+from pathlib import Path
 
 import pytest
 
@@ -169,3 +170,29 @@ def test_the_slow_compile_hook_is_called_once_while_the_time_passes(monkeypatch)
     assert len(calls) == 1 and calls[0] - start < 0.4  # during the call, not after it
     slow()
     assert len(calls) == 1
+
+
+def test_with_no_writable_cache_folder_the_loops_cache_in_the_temporary_one(tmp_path):
+    """A read-only install and home: numba alone refuses to define a cached loop
+    (RuntimeError "cannot cache function … no locator available")."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import numba.core.caching as caching\n"
+        "def refuse(self): raise OSError('read-only')\n"
+        "caching.InTreeCacheLocator.ensure_cache_path = refuse\n"
+        "caching.UserWideCacheLocator.ensure_cache_path = refuse\n"
+        "import numpy as np, numba\n"
+        "from napari_moire._compiled import kernels\n"
+        "image = np.zeros((10, 10), dtype=bool); image[3, 4] = True\n"
+        "print(kernels('napari_moire').count_paired(image, np.array([[5, 5]]),\n"
+        "      np.array([[0, 0]]), np.array([[2, 1]])).tolist(), numba.config.CACHE_DIR)\n")
+    env = {key: value for key, value in os.environ.items() if key != "NUMBA_CACHE_DIR"}
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env={**env, "TMPDIR": str(tmp_path)}, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    counts, folder = done.stdout.split()
+    assert counts == "[1]" and folder.startswith(str(tmp_path))
+    assert any(p.suffix == ".nbi" for p in Path(folder).rglob("*"))

@@ -14,22 +14,24 @@ anyway): holding SIGINT around each of them cost two ``signal.signal`` calls per
 call, a tenth of a small measurement.
 
 Compiling is slow the first time only: numba caches what it compiled on disk (in
-the package's ``__pycache__``, else in the user's cache folder, or in
-``$NUMBA_CACHE_DIR``), and a later process loads it in a fraction of a second
-(``benchmarks/bench_first_run.py``). :func:`warm_up` is the one place that compiles
-the loops a core function needs, by calling it on small inputs; the dock widgets run
-it in a child process when they open (:func:`background_warm_up`): a compilation
-cannot be interrupted, holds numba's compiler lock and, in a thread, would share the
-interpreter with napari, while a process compiles on its own core and is simply
-ended when napari closes.
+``$NUMBA_CACHE_DIR``, else the package's ``__pycache__``, else the user's cache
+folder; when none can be written, in the temporary folder), and a later process
+loads it in a fraction of a second (``benchmarks/bench_first_run.py``).
+:func:`warm_up` is the one place that compiles the loops a core function needs, by
+calling it on small inputs; the dock widgets run it in a child process when they
+open (:func:`background_warm_up`): a compilation cannot be interrupted, holds
+numba's compiler lock and, in a thread, would share the interpreter with napari,
+while a process compiles on its own core and is simply ended when napari closes.
 """
 
 from __future__ import annotations
 
 import atexit
+import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from functools import cache
@@ -83,13 +85,29 @@ def _holding_interrupts(loop):
     return call
 
 
+def _cache_in_temp() -> None:
+    """numba's cache in a folder of the temporary directory, the same for every process of
+    this user: the package's folder and the user's cache folder are read-only (a shared
+    install, a container), where numba would refuse to define a cached loop at all."""
+    import numba
+
+    user = os.getuid() if hasattr(os, "getuid") else os.getlogin()
+    numba.config.CACHE_DIR = str(Path(tempfile.gettempdir()) / f"napari-moire-numba-{user}")
+
+
 @cache
 def kernels(package: str):
     """The ``_kernels`` module of `package` (``napari_moire`` or a subpackage), its loops
     compiling with Ctrl-C held (see the module's notes)."""
     from numba.core.dispatcher import Dispatcher
 
-    module = import_module("._kernels", package)
+    try:
+        module = import_module("._kernels", package)
+    except RuntimeError as exc:  # numba found no folder it can write its cache to
+        if "no locator available" not in str(exc):
+            raise
+        _cache_in_temp()
+        module = import_module("._kernels", package)
     for loop in vars(module).values():
         if isinstance(loop, Dispatcher):
             # numba's dispatcher calls this (looked up on the instance) when no compiled
