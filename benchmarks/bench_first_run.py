@@ -152,7 +152,7 @@ def main(argv=None) -> int:
         print(case, results[case], flush=True)
     results["cli"] = measure_cli()
     print("cli", results["cli"], flush=True)
-    labels = {**{case: f"`{case}`" for case in CALLS},
+    labels = {**{case: "`{}`,{}".format(*case.split(",", 1)) for case in CALLS},
               **{f"warm_up {name}": f"`warm_up(\"{name}\")` (a widget's)" for name in WARM_UPS},
               "warm_up": "`warm_up()`, all (`napari-moire warm-up`)",
               "cli": f"`napari-moire disparity` on two {CLI_SIZE}² PNGs (the whole command)"}
