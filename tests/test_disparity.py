@@ -1,6 +1,7 @@
 """Contract of napari_moire.disparity: measure_disparity and depth_from_disparity."""
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -8,7 +9,7 @@ from skimage.data import camera
 from skimage.transform import resize
 
 from napari_moire import DisparityResult, depth_from_disparity, measure_disparity, random_dots
-from napari_moire.disparity import _refit, across_scales, default_max_disparity, measure_points
+from napari_moire.disparity import _refits, across_scales, default_max_disparity, measure_points
 from napari_moire.dots import BLOB_SCALES, dot_positions
 from napari_moire.geometry import (
     disparity_from_fixed_point,
@@ -321,6 +322,26 @@ def test_scales_without_rings_are_left_out_and_the_others_count_by_their_excess(
                                                               result.confidence)
 
 
+@pytest.mark.parametrize(("call", "message"), [
+    (lambda pts, res, c: measure_points(*pts, 5.0, c, 14, guess=(0.0, np.nan)),
+     "guess must be finite"),
+    (lambda pts, res, c: measure_points(*pts, 5.0, c, 14, guess=(1.0, 2.0, 3.0)),
+     "guess must be a (row, col) pair"),
+    (lambda pts, res, c: across_scales(res, [pts], 91.0, c), "angle must be"),
+    (lambda pts, res, c: across_scales(res, [pts], 0.0, c), "angle must be"),
+    (lambda pts, res, c: across_scales(res, [pts], 5.0, (np.nan, 1.0)), "center must be finite"),
+    (lambda pts, res, c: across_scales(res, [pts], 5.0, (1.0, 2.0, 3.0)),
+     "center must be a (row, col) pair"),
+])
+def test_the_measurements_of_dot_sets_refuse_a_bad_guess_angle_or_centre(call, message):
+    left, right = shifted_pair(3)
+    c = image_center(left.shape)
+    result = measure_disparity(left, right, angle=5.0)
+    points = [np.argwhere(im).astype(np.float64) for im in (left, right)]
+    with pytest.raises(ValueError, match=re.escape(message)):
+        call(points, result, c)
+
+
 def test_the_refit_of_a_scale_decides_and_measures_as_measure_points_from_the_answer(
         camera_pair):
     left, right = camera_pair
@@ -332,8 +353,7 @@ def test_the_refit_of_a_scale_decides_and_measures_as_measure_points_from_the_an
     cases = [(dot_positions(left, sigma=s), dot_positions(right, sigma=s)) for s in BLOB_SCALES]
     cases += [(dot_positions(left), unrelated), (dot_positions(left)[:9], dot_positions(right))]
     decided = []
-    for points in cases:
-        fit = _refit(*points, start, matrix, 5.0, c)
+    for points, fit in zip(cases, _refits(cases, start, matrix, 5.0, c), strict=True):
         expected = measure_points(*points, 5.0, c, reach, guess=answer.vector)
         decided.append(fit is not None)
         assert decided[-1] == expected.found

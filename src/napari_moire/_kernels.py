@@ -331,7 +331,8 @@ def _first_held(flat_image, rows, cols, r0, c0, stencil, group):
 
 
 #: Margin (px) by which :func:`coverage` keeps a cell's distances from the tolerance
-#: before it decides the cell: far above the rounding of the distances and the cells.
+#: before it decides the cell, and by which :func:`_nearest_on_pixels` keeps a kept
+#: partner's reach clear of a change of answer: far above the rounding of the distances.
 COVERAGE_MARGIN = 1e-6
 
 
@@ -462,7 +463,9 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
     where the partners' `cover` (``(cells, low, size, tol)``, :func:`coverage`) has no
     partner within the iteration's tolerance has none, without the search. Partners on
     whole pixels (within one image) are sought in their bool image `pixels` from
-    `pixel_at` instead of the grid (:func:`_nearest_on_pixels`; `pixels` empty else).
+    `pixel_at` instead of the grid (:func:`_nearest_on_pixels`; `pixels` empty else),
+    a base's answer there kept for the next iteration of its fit with the same
+    tolerance while its prediction moves less than the distance that keeps it.
 
     Fit j starts at iteration ``first[j]`` (with ``inliers[j]`` from before), where the
     partners of its bases with two at exactly one distance are ``answers[given[j, 0]:
@@ -489,8 +492,14 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
     near = np.empty(n, dtype=np.int64)
     predicted = np.empty((n, 2))
     sorted_partners = _in_grid_order(partners, grid_order)
+    # Each base's last answer on the pixels, where its probe was and how far (squared)
+    # it may move and keep it: the iterations of a fit move the probes by little.
+    kept, kept_at = np.empty((n, 2)), np.empty((n, 2))
+    kept_tol, kept_reach = np.empty(n), np.empty(n)
+    kept_found = np.zeros(n, dtype=np.bool_)
     for j in range(starts.shape[0]):
         q0, q1 = fits[j, 0], fits[j, 1]
+        kept_tol[:] = np.nan
         for it in range(first[j], radii.shape[0]):
             radius, tol = radii[it], tols[it]
             m = 0
@@ -512,6 +521,8 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
             lo0, hi0, lo1, hi1 = bounds[0], bounds[1], bounds[2], bounds[3]
             length = stencil.shape[0]
             answered = given[j, 0] if it == first[j] else given[j, 1]
+            # the answers on the pixels are kept for the next iteration if it has this tol
+            reuse = REUSE_REACH if it + 1 < radii.shape[0] and tols[it + 1] == tol else 0.0
             count, s0, s1 = 0, 0.0, 0.0
             for t in range(m):
                 held_row, held_col = 0, 0
@@ -549,8 +560,17 @@ def rotation_fits(on_lattice, image, origin, cells, bases, partners, selves, gri
                     # without pixels or a grid to search, the tree decides
                     k, even, on_pixel = -1, True, False
                     if pixels.shape[0]:
-                        on_pixel, even, p0, p1 = _nearest_on_pixels(
-                            pixels, pixel_at, predicted[t, 0], predicted[t, 1], tol)
+                        i = near[t]
+                        moved0 = predicted[t, 0] - kept_at[i, 0]
+                        moved1 = predicted[t, 1] - kept_at[i, 1]
+                        if kept_tol[i] == tol and moved0 * moved0 + moved1 * moved1 < kept_reach[i]:
+                            on_pixel, even, p0, p1 = kept_found[i], False, kept[i, 0], kept[i, 1]
+                        else:
+                            on_pixel, even, p0, p1, kept_reach[i] = _nearest_on_pixels(
+                                pixels, pixel_at, predicted[t, 0], predicted[t, 1], tol, reuse)
+                            kept_tol[i], kept_found[i] = tol, on_pixel
+                            kept_at[i, 0], kept_at[i, 1] = predicted[t, 0], predicted[t, 1]
+                            kept[i, 0], kept[i, 1] = p0, p1
                         k = 0 if on_pixel else -1
                     elif grid_starts.shape[0]:
                         k, even = _nearest_one(sorted_partners, grid_starts, grid_order, low,
@@ -695,86 +715,112 @@ def _reflected(i, n):
 
 
 @njit(cache=True, nogil=True)
-def _correlate_symmetric(image, weights, axis, out):
-    """``ndimage.correlate1d(image, weights, axis, out, mode="reflect")`` for symmetric
-    `weights` of odd length, bit for bit: each output the centre tap's product, then
-    the sums of the taps' mirrored pairs times their weight added outermost first, as
-    ndimage's loop for symmetric filters adds them (here vectorised across the lines).
-    Along axis 1, `out` may be `image` (each line is copied before it is written)."""
+def _log_row(image, r, smooth, second, lines, out):
+    """Row `r` of −``ndimage.gaussian_laplace(image, sigma, mode="reflect")`` bit for bit,
+    into `out`, from the 1-D kernels of order 0 (`smooth`) and 2 (`second`) at sigma.
+
+    ndimage sums two separable correlations (`second` down the columns then `smooth`
+    along the rows, and `smooth` then `second`); each output of a correlation with
+    symmetric weights is the centre tap's product, then the sums of the taps' mirrored
+    pairs times their weight added outermost first, as ndimage's loop for symmetric
+    filters adds them. Here the same sums of row `r` alone: its two column correlations
+    in the middle of ``lines[0]`` and ``lines[1]`` (their ends filled by reflection), its
+    two row correlations in `out` and ``lines[2]``, each starting with the centre's
+    product and the outermost pair in one pass. Slices, not offset indices, so that the
+    compiler vectorises the loops.
+    """
     rows, cols = image.shape
-    half = weights.shape[0] // 2
-    if axis == 0:
-        for r in range(rows):
-            row, at = out[r], image[r]
-            for c in range(cols):
-                row[c] = at[c] * weights[half]
-            for j in range(half, 0, -1):
-                above, below = image[_reflected(r - j, rows)], image[_reflected(r + j, rows)]
-                w = weights[half - j]
-                for c in range(cols):
-                    row[c] += (above[c] + below[c]) * w
-        return out
-    line = np.empty(cols + 2 * half)
-    for r in range(rows):
-        row, at = out[r], image[r]
+    half = smooth.shape[0] // 2
+    at = image[r]
+    if half == 0:  # sigma below 1/8 px: one tap
         for c in range(cols):
-            line[c + half] = at[c]
+            out[c] = -(at[c] * second[0] * smooth[0] + at[c] * smooth[0] * second[0])
+        return
+    down_second, down_smooth = lines[0, half:half + cols], lines[1, half:half + cols]
+    across = lines[2, :cols]
+    for j in range(half, 0, -1):
+        above, below = image[_reflected(r - j, rows)], image[_reflected(r + j, rows)]
+        w_second, w_smooth = second[half - j], smooth[half - j]
+        if j == half:
+            centre_second, centre_smooth = second[half], smooth[half]
+            for c in range(cols):
+                pair = above[c] + below[c]
+                down_second[c] = at[c] * centre_second + pair * w_second
+                down_smooth[c] = at[c] * centre_smooth + pair * w_smooth
+        else:
+            for c in range(cols):
+                pair = above[c] + below[c]
+                down_second[c] += pair * w_second
+                down_smooth[c] += pair * w_smooth
+    for line in (lines[0], lines[1]):
         for c in range(half):
-            line[c] = at[_reflected(c - half, cols)]
-            line[cols + half + c] = at[_reflected(cols + c, cols)]
-        for c in range(cols):
-            row[c] = line[c + half] * weights[half]
-        for j in range(half, 0, -1):
-            w = weights[half - j]
-            before, after = line[half - j:half - j + cols], line[half + j:half + j + cols]
+            line[c] = line[half + _reflected(c - half, cols)]
+            line[cols + half + c] = line[half + _reflected(cols + c, cols)]
+    for j in range(half, 0, -1):
+        w_smooth, w_second = smooth[half - j], second[half - j]
+        second_before, second_after = lines[0, half - j:half - j + cols], \
+            lines[0, half + j:half + j + cols]
+        smooth_before, smooth_after = lines[1, half - j:half - j + cols], \
+            lines[1, half + j:half + j + cols]
+        if j == half:
+            centre_smooth, centre_second = smooth[half], second[half]
             for c in range(cols):
-                row[c] += (before[c] + after[c]) * w
-    return out
+                out[c] = down_second[c] * centre_smooth + \
+                    (second_before[c] + second_after[c]) * w_smooth
+                across[c] = down_smooth[c] * centre_second + \
+                    (smooth_before[c] + smooth_after[c]) * w_second
+        else:
+            for c in range(cols):
+                out[c] += (second_before[c] + second_after[c]) * w_smooth
+                across[c] += (smooth_before[c] + smooth_after[c]) * w_second
+    for c in range(cols):
+        out[c] = -(out[c] + across[c])
 
 
 @njit(cache=True, nogil=True)
-def negative_log(image, smooth, second, along, across):
-    """−``ndimage.gaussian_laplace(image, sigma, mode="reflect")`` bit for bit, from the
-    1-D kernels of order 0 (`smooth`) and 2 (`second`) at sigma: its two sums of
-    separable correlations (:func:`_correlate_symmetric`), in its order, in `along`
-    (returned) and `across` (arrays of `image`'s shape, written over)."""
-    rows, cols = image.shape
-    _correlate_symmetric(image, second, 0, along)
-    _correlate_symmetric(along, smooth, 1, along)
-    _correlate_symmetric(image, smooth, 0, across)
-    _correlate_symmetric(across, second, 1, across)
-    for r in range(rows):
-        for c in range(cols):
-            along[r, c] = -(along[r, c] + across[r, c])
-    return along
+def _log_lines(cols, smooth):
+    """The working lines of :func:`_log_row` for rows of `cols` pixels."""
+    return np.empty((3, cols + smooth.shape[0] - 1))
 
 
 @njit(cache=True, nogil=True)
-def local_maxima(response):
-    """The interior pixels ``(rows, cols)`` of `response`, row-major, that are at least
-    their eight neighbours and above 1e-9 of its largest magnitude, and their values."""
-    height, width = response.shape
-    largest = 0.0
-    for r in range(height):
-        for c in range(width):
-            largest = max(largest, abs(response[r, c]))
-    floor = 1e-9 * largest
-    rows = np.empty(max(height - 2, 0) * max(width - 2, 0), dtype=np.int64)
-    cols = np.empty_like(rows)
-    n = 0
-    for r in range(1, height - 1):
-        for c in range(1, width - 1):
-            v = response[r, c]
-            if v > floor and v >= response[r - 1, c - 1] and v >= response[r - 1, c] and \
-                    v >= response[r - 1, c + 1] and v >= response[r, c - 1] and \
-                    v >= response[r, c + 1] and v >= response[r + 1, c - 1] and \
-                    v >= response[r + 1, c] and v >= response[r + 1, c + 1]:
-                rows[n], cols[n] = r, c
-                n += 1
-    values = np.empty(n)
-    for i in range(n):
-        values[i] = response[rows[i], cols[i]]
-    return rows[:n], cols[:n], values
+def _largest_magnitude(line, largest):
+    """The largest of `largest` and the magnitudes of `line`: four running maxima, so that
+    no comparison waits on the one before it (one running maximum would)."""
+    m0 = m1 = m2 = m3 = largest
+    n = line.shape[0] - line.shape[0] % 4
+    for c in range(0, n, 4):
+        x0, x1, x2, x3 = abs(line[c]), abs(line[c + 1]), abs(line[c + 2]), abs(line[c + 3])
+        m0 = x0 if x0 > m0 else m0
+        m1 = x1 if x1 > m1 else m1
+        m2 = x2 if x2 > m2 else m2
+        m3 = x3 if x3 > m3 else m3
+    for c in range(n, line.shape[0]):
+        x = abs(line[c])
+        m0 = x if x > m0 else m0
+    m0 = m0 if m0 > m1 else m1
+    m2 = m2 if m2 > m3 else m3
+    return m0 if m0 > m2 else m2
+
+
+@njit(cache=True, nogil=True)
+def _spread(line, out):
+    """The largest of each interior sample of `line` and its two neighbours, in `out`."""
+    for c in range(1, line.shape[0] - 1):
+        before, at, after = line[c - 1], line[c], line[c + 1]
+        most = before if before > at else at
+        out[c] = most if most > after else after
+
+
+@njit(cache=True, nogil=True)
+def _row_maxima(at, spread_above, spread_at, spread_below, flags):
+    """`flags` of the interior pixels of the row `at`: positive and at least their eight
+    neighbours, whose largest (with their own) is that of the rows' :func:`_spread`.
+    No branch per pixel, so that the compiler vectorises it."""
+    for c in range(1, at.shape[0] - 1):
+        most = spread_above[c] if spread_above[c] > spread_at[c] else spread_at[c]
+        most = most if most > spread_below[c] else spread_below[c]
+        flags[c] = (at[c] > 0.0) & (at[c] >= most)
 
 
 @njit(cache=True, nogil=True)
@@ -814,16 +860,73 @@ def _vertex(before, at, after):
 
 
 @njit(cache=True, nogil=True)
-def parabola_vertices(response, rows, cols):
-    """``(row, col)`` of each pixel moved to the vertices of the parabolas through the
-    `response` about it along its column and along its row (:func:`_vertex`)."""
-    out = np.empty((rows.shape[0], 2))
-    for i in range(rows.shape[0]):
-        r, c = rows[i], cols[i]
-        at = response[r, c]
-        out[i, 0] = r + _vertex(response[r - 1, c], at, response[r + 1, c])
-        out[i, 1] = c + _vertex(response[r, c - 1], at, response[r, c + 1])
-    return out
+def _strongest(found, n, wanted):
+    """How many of the first `n` rows ``(value, …)`` of `found` are the `wanted` of
+    highest value, moved to its front in their order: all of them if there are no more,
+    and values tied at the threshold all left out unless all of them fit."""
+    if wanted >= n:
+        return n
+    threshold = np.partition(found[:n, 0], n - wanted)[n - wanted]  # a copy
+    tied = 0
+    for i in range(n):
+        tied += found[i, 0] >= threshold
+    kept = 0
+    for i in range(n):
+        if found[i, 0] > threshold or (tied <= wanted and found[i, 0] == threshold):
+            found[kept] = found[i]
+            kept += 1
+    return kept
+
+
+@njit(cache=True, nogil=True)
+def blob_dots(image, smooth, second, wanted, room):
+    """The ``"blobs"`` dots of `image`: the 3 × 3 maxima of its −LoG `response`
+    (:func:`_log_row`, kernels `smooth` and `second`) in the interior, positive and
+    above 1e-9 of its largest magnitude, each moved to the vertices of the parabolas
+    through the response about it along its column and its row (:func:`_vertex`), for
+    the `wanted` maxima of highest response (:func:`_strongest`), in one pass over the
+    rows that keeps three rows of the response, not all of them.
+
+    Returns the maxima ``(value, row, col)`` as the rows of an array, the dots first,
+    and how many dots. The array starts with `room` rows and grows while the pass goes
+    on (to an eighth more than the maxima so far would fill at their rate, at least a
+    quarter more, at most the interior's pixels): every flat area of positive gray
+    level is a plateau of tied maxima (ndimage's truncated kernels do not sum to 0, so
+    its response is a small positive constant there).
+    """
+    rows, cols = image.shape
+    lines = _log_lines(cols, smooth)
+    response, spread = np.empty((3, cols)), np.empty((3, cols))
+    flags = np.zeros(cols, dtype=np.bool_)
+    found, most = np.empty((max(room, 1), 3)), max(rows - 2, 0) * max(cols - 2, 0)
+    largest = 0.0
+    n = 0
+    for r in range(rows):
+        _log_row(image, r, smooth, second, lines, response[r % 3])
+        largest = _largest_magnitude(response[r % 3], largest)
+        _spread(response[r % 3], spread[r % 3])
+        if r < 2:
+            continue
+        above, at, below = response[(r - 2) % 3], response[(r - 1) % 3], response[r % 3]
+        _row_maxima(at, spread[(r - 2) % 3], spread[(r - 1) % 3], spread[r % 3], flags)
+        if n + cols > found.shape[0]:
+            rate = n * (rows - 2) // (r - 1) + 2 * cols
+            grown = np.empty((min(max(found.shape[0] * 5 // 4, rate + rate // 8), most), 3))
+            grown[:n] = found[:n]
+            found = grown
+        for c in range(1, cols - 1):
+            if flags[c]:
+                found[n, 0] = at[c]
+                found[n, 1] = r - 1 + _vertex(above[c], at[c], below[c])
+                found[n, 2] = c + _vertex(at[c - 1], at[c], at[c + 1])
+                n += 1
+    floor = 1e-9 * largest
+    above_floor = 0
+    for i in range(n):
+        if found[i, 0] > floor:
+            found[above_floor] = found[i]
+            above_floor += 1
+    return found, _strongest(found, above_floor, wanted)
 
 
 @njit(cache=True, nogil=True)
@@ -940,17 +1043,29 @@ def _paired_on_pixels(points, pixels, at, p0, p1, own, tol):
     return -1 if squared == other else 1
 
 
+#: Distance (px) beyond the tolerance out to which :func:`_nearest_on_pixels` reads the
+#: pixels: a probe that moves less keeps its answer (the fits' next iterations move by
+#: hundredths of a pixel), up to it and within :data:`COVERAGE_MARGIN`.
+REUSE_REACH = 0.5
+
+
 @njit(cache=True, nogil=True, inline="always")  # a call would count references to pixels
-def _nearest_on_pixels(pixels, at, p0, p1, tol):
+def _nearest_on_pixels(pixels, at, p0, p1, tol, reach):
     """:func:`_nearest_one` for points on distinct whole pixels, looked up in the bool
     image `pixels` from ``(row, col)`` `at` (as :func:`_paired_on_pixels`): whether
-    one lies below `tol`, whether another ties with the nearest, and its coordinates."""
+    one lies below `tol`, whether another ties with the nearest, its coordinates, and
+    the squared distance (−1: none) that the probe may move and keep this answer, up
+    to `reach` (0: none asked for).
+
+    The answer holds while no pixel within ``tol + reach`` crosses `tol` and the
+    nearest stays nearer than the next, all :data:`COVERAGE_MARGIN` clear."""
     found, even, x0, x1 = False, False, 0.0, 0.0
     if not (np.isfinite(p0) and np.isfinite(p1)):
-        return found, even, x0, x1
+        return found, even, x0, x1, -1.0
     bound = tol**2
-    r_lo, r_hi, c_lo, c_hi = _pixel_bounds(pixels, at, p0, p1, tol)
-    best = np.inf
+    r_lo, r_hi, c_lo, c_hi = _pixel_bounds(pixels, at, p0, p1, tol + reach)
+    # the nearest and the next (equal: a tie), the farthest within tol, the nearest beyond
+    best, after, inner, outer = np.inf, np.inf, -1.0, np.inf
     for r in range(r_lo, r_hi + 1):
         for c in range(c_lo, c_hi + 1):
             if not pixels[r, c]:
@@ -960,10 +1075,24 @@ def _nearest_on_pixels(pixels, at, p0, p1, tol):
             squared = d0 * d0 + d1 * d1
             if squared < bound:
                 if squared < best:
-                    best, found, even, x0, x1 = squared, True, False, r + at[0], c + at[1]
-                elif squared == best:
-                    even = True
-    return found, even, x0, x1
+                    after, best, x0, x1 = best, squared, r + at[0], c + at[1]
+                else:
+                    after = min(after, squared)
+                inner = max(inner, squared)
+            else:
+                outer = min(outer, squared)
+    found = best < np.inf
+    even = found and after == best
+    if even or reach == 0.0:
+        return found, even, x0, x1, -1.0
+    if found:
+        reach = min(reach, tol - np.sqrt(inner))
+        if after < np.inf:
+            reach = min(reach, 0.5 * (np.sqrt(after) - np.sqrt(best)))
+    if outer < np.inf:
+        reach = min(reach, np.sqrt(outer) - tol)
+    reach -= COVERAGE_MARGIN
+    return found, even, x0, x1, reach * reach if reach > 0.0 else -1.0
 
 
 @njit(cache=True, nogil=True)
@@ -1046,21 +1175,35 @@ def window_offsets(image, cells, window, n_wc, n_win, offsets, d):
     `offsets` o (whole pixels, each pair of dots once: o after (0, 0) in row-major order),
     the dots p of the bool `image` in w (`cells`, row-major) with a dot at p + o, in the
     cells ``(o_r + d, o_c + d)`` of a ``2d + 1`` square: the offset histogram of the dot
-    pairs of ``hough.local_lines``, each counted at its first dot's window."""
+    pairs of ``hough.local_lines``, each counted at its first dot's window (int32: a
+    window's pairs at one offset are at most its pixels)."""
     rows, cols = image.shape
     side = 2 * d + 1
-    raw = np.zeros((n_win, side, side), dtype=np.int64)
+    raw = np.zeros((n_win, side, side), dtype=np.int32)
     flat_raw = raw.ravel()
     flat_image = image.ravel()
     flat_offsets = offsets[:, 0] * cols + offsets[:, 1]
     into = (offsets[:, 0] + d) * side + offsets[:, 1] + d
+    # The offsets as runs along a row (consecutive columns): each dot adds one run of
+    # its image row to one run of its histogram row, a vector at a time.
+    runs = np.zeros(offsets.shape[0] + 1, dtype=np.int64)
+    n_runs = 0
+    for k in range(1, offsets.shape[0] + 1):
+        if k == offsets.shape[0] or offsets[k, 0] != offsets[k - 1, 0] or \
+                offsets[k, 1] != offsets[k - 1, 1] + 1:
+            n_runs += 1
+            runs[n_runs] = k
     for i in range(cells.shape[0]):
         r0, c0 = cells[i, 0], cells[i, 1]
         base = ((r0 // window) * n_wc + c0 // window) * side * side
         at = r0 * cols + c0
         if r0 + d < rows and c0 - d >= 0 and c0 + d < cols:
-            for k in range(offsets.shape[0]):
-                flat_raw[base + into[k]] += flat_image[at + flat_offsets[k]]
+            for u in range(n_runs):
+                first, length = runs[u], runs[u + 1] - runs[u]
+                source = flat_image[at + flat_offsets[first]:at + flat_offsets[first] + length]
+                into_run = flat_raw[base + into[first]:base + into[first] + length]
+                for j in range(length):
+                    into_run[j] += source[j]
         else:
             for k in range(offsets.shape[0]):
                 r, c = r0 + offsets[k, 0], c0 + offsets[k, 1]
@@ -1076,9 +1219,10 @@ def normal_samples(pos, nrm, h, w, half, batch):
     of its samples falls in, one sample per row (or column) its normal crosses, taken
     at that row's centre, as many samples either side as the lines of its `batch`
     need to span ``2 half`` cells (the same floats as the arrays)."""
-    acc = np.zeros(h * w)
+    acc = np.zeros(h * w + 1)
     n = pos.shape[0]
     width = max(h, w) + 2
+    cells = np.empty(width, dtype=np.int64)
     for start in range(0, n, batch):
         stop = min(start + batch, n)
         step_min = np.inf
@@ -1094,16 +1238,20 @@ def normal_samples(pos, nrm, h, w, half, batch):
             t0 = (np.floor(u) + 0.5 - u) / along
             extent = h if major == 0 else w
             first = int(-np.floor(u) - 1 if along > 0 else np.floor(u) - extent)
-            for k in range(width):
-                j = first + k
-                if j < j_lo or j >= j_hi:
-                    continue
-                t = t0 + j * step
-                r = np.floor(pos[i, 0] + t * nrm[i, 0])
-                c = np.floor(pos[i, 1] + t * nrm[i, 1])
-                if 0 <= r < h and 0 <= c < w:
-                    acc[int(r) * w + int(c)] += 1.0
-    return acc
+            # the samples' cells first (a vector loop; beyond the grid: the spare cell
+            # h × w), then their votes
+            p0, p1, n0, n1 = pos[i, 0], pos[i, 1], nrm[i, 0], nrm[i, 1]
+            j_first = max(first, j_lo)
+            count = min(first + width, j_hi) - j_first
+            for q in range(count):
+                t = t0 + (j_first + q) * step
+                r = np.floor(p0 + t * n0)
+                c = np.floor(p1 + t * n1)
+                inside = (r >= 0.0) & (r < h) & (c >= 0.0) & (c < w)
+                cells[q] = int(r) * w + int(c) if inside else h * w
+            for q in range(count):
+                acc[cells[q]] += 1.0
+    return acc[:h * w]
 
 
 @njit(cache=True, nogil=True)
@@ -1431,3 +1579,151 @@ def known_apart_fit(bases, unrotated, rotation, center, start, matrix, matrix_in
         partners, grid, (cover_cells, cover_low, cover_size), np.zeros(2), np.eye(2), q[0],
         matrix, tol, offsets, shifts, window, origin.astype(np.float64), low, high)
     return True, q[0], inliers[0], counts, sums
+
+
+# ---------------------------------------------------------------------------------------
+# The fixed costs of a small measurement (a 48-px tile): steps that numpy or scipy make
+# in several calls whose set-up costs more than their work, made in one.
+# ---------------------------------------------------------------------------------------
+
+
+@njit(cache=True, nogil=True)
+def _uniform3(values, out, axis):
+    """``scipy.ndimage.uniform_filter1d(values, 3, axis, out, mode="constant")`` of a
+    float64 image, in scipy's order of operations (a running sum, each step adding
+    the difference of the sample entering and the one leaving, divided by 3 on
+    output): the same floats."""
+    rows, cols = values.shape
+    lines, length = (cols, rows) if axis == 0 else (rows, cols)
+    line = np.zeros(length + 2)
+    for k in range(lines):
+        for ll in range(length):
+            line[ll + 1] = values[ll, k] if axis == 0 else values[k, ll]
+        tmp = 0.0
+        for ll in range(3):
+            tmp += line[ll]
+        first = tmp / 3
+        if axis == 0:
+            out[0, k] = first
+        else:
+            out[k, 0] = first
+        for ll in range(1, length):
+            tmp += line[ll + 2] - line[ll - 1]
+            if axis == 0:
+                out[ll, k] = tmp / 3
+            else:
+                out[k, ll] = tmp / 3
+
+
+@njit(cache=True, nogil=True)
+def vote_box(cells):
+    """``scipy.ndimage.uniform_filter(cells.astype(np.float64), 3, mode="constant") *
+    9.0`` of an integer offset histogram (``rings.offset_votes``' 3 × 3 sums): the
+    same floats, bit for bit, without scipy's per-call set-up."""
+    values = cells.astype(np.float64)
+    across = np.empty_like(values)
+    _uniform3(values, across, 0)
+    out = np.empty_like(values)
+    _uniform3(across, out, 1)
+    return out * 9.0
+
+
+@njit(cache=True, nogil=True)
+def fields_evidence(on_lattice, image, cells, bases, partners, grid, cover, center, inverse, qs,
+                    matrix, tol, offsets, shifts, window, origin, low, high):
+    """:func:`field_evidence` of the field about each of the fixed points `qs` (one M):
+    whether it counted (False where it gives no counts), and its counts and density
+    sums as rows (zeros where it did not count)."""
+    fields = shifts.shape[0] + 1
+    decided = np.zeros(qs.shape[0], dtype=np.bool_)
+    counts = np.zeros((qs.shape[0], fields), dtype=np.int64)
+    sums = np.zeros((qs.shape[0], fields), dtype=np.int64)
+    for j in range(qs.shape[0]):
+        count, total = field_evidence(on_lattice, image, cells, bases, partners, grid, cover,
+                                      center, inverse, qs[j], matrix, tol, offsets, shifts,
+                                      window, origin, low, high)
+        if count.shape[0]:
+            decided[j] = True
+            counts[j], sums[j] = count, total
+    return decided, counts, sums
+
+
+@njit(cache=True, nogil=True)
+def known_apart_fits(bases, base_ends, unrotated, unrotated_ends, rotation, center, start,
+                     matrix, matrix_inverse, radii, tols, grid_cell, grid_most, offsets, shifts,
+                     half):
+    """:func:`known_apart_fit` of each of several dot sets (the scales of one view pair,
+    from one `start`): set j's bases are ``bases[base_ends[j]:base_ends[j + 1]]``, its
+    partners (before the rotation) ``unrotated[unrotated_ends[j]:unrotated_ends[j + 1]]``.
+    Returns each one's decision, fitted point, inliers, counts and density sums as rows
+    (zeros where it did not decide or failed)."""
+    sets, fields = base_ends.shape[0] - 1, shifts.shape[0] + 1
+    decided = np.zeros(sets, dtype=np.bool_)
+    points = np.zeros((sets, 2))
+    inliers = np.zeros(sets, dtype=np.int64)
+    counts = np.zeros((sets, fields), dtype=np.int64)
+    sums = np.zeros((sets, fields), dtype=np.int64)
+    for j in range(sets):
+        done, q, count, field_counts, field_sums = known_apart_fit(
+            bases[base_ends[j]:base_ends[j + 1]],
+            unrotated[unrotated_ends[j]:unrotated_ends[j + 1]], rotation, center, start,
+            matrix, matrix_inverse, radii, tols, grid_cell, grid_most, offsets, shifts, half)
+        decided[j], points[j], inliers[j] = done, q, count
+        if field_counts.shape[0]:
+            counts[j], sums[j] = field_counts, field_sums
+    return decided, points, inliers, counts, sums
+
+
+@njit(cache=True, nogil=True)
+def partner_grid(partners, size):
+    """``rings.DotPairing.grid`` of finite `partners` (at least one) in cells of `size`
+    px: their least ``(row, col)``, the grid's shape, the prefix counts of its flat cells
+    (int32) and the partners in a stable order by cell (a counting sort: the order of
+    numpy's stable argsort)."""
+    k = partners.shape[0]
+    low = np.array([partners[:, 0].min(), partners[:, 1].min()])
+    cells = np.empty((k, 2), dtype=np.int64)
+    shape = np.zeros(2, dtype=np.int64)
+    for i in range(k):
+        for r in range(2):
+            cells[i, r] = int(np.floor((partners[i, r] - low[r]) / size))
+            shape[r] = max(shape[r], cells[i, r] + 1)
+    starts = np.zeros(shape[0] * shape[1] + 1, dtype=np.int32)
+    for i in range(k):
+        starts[cells[i, 0] * shape[1] + cells[i, 1] + 1] += 1
+    for j in range(shape[0] * shape[1]):
+        starts[j + 1] += starts[j]
+    filled = starts[:-1].copy()
+    order = np.empty(k, dtype=np.int64)
+    for i in range(k):
+        flat = cells[i, 0] * shape[1] + cells[i, 1]
+        order[filled[flat]] = i
+        filled[flat] += 1
+    return low, shape, starts, order
+
+
+@njit(cache=True, nogil=True)
+def rival_offsets(counts, background, reach, best0, best1, apart, most):
+    """``rings.rival_peaks``: the offsets (cell − `reach`) of the :func:`vote_peaks` of
+    `counts` at least `apart` px from ``(best0, best1)`` (by ``np.hypot``), the `most`
+    strongest, strongest first (the first of equal ones first, as a stable sort)."""
+    cells = vote_peaks(counts, background)
+    far = np.empty(cells.shape[0], dtype=np.int64)
+    m = 0
+    for i in range(cells.shape[0]):
+        if np.hypot(cells[i, 0] - reach - best0, cells[i, 1] - reach - best1) >= apart:
+            far[m] = i
+            m += 1
+    chosen = min(most, m)
+    out = np.empty((chosen, 2))
+    taken = np.zeros(m, dtype=np.bool_)
+    for t in range(chosen):
+        pick, strongest = -1, 0.0
+        for i in range(m):
+            value = counts[cells[far[i], 0], cells[far[i], 1]]
+            if not taken[i] and (pick < 0 or value > strongest):
+                pick, strongest = i, value
+        taken[pick] = True
+        out[t, 0] = cells[far[pick], 0] - reach
+        out[t, 1] = cells[far[pick], 1] - reach
+    return out

@@ -27,9 +27,10 @@ from ._validate import (
 from .dots import BLOB_SCALES, BLOB_SIGMA, BLOB_SIGMA_COARSE, blob_scales, dot_positions, to_dots
 from .geometry import (
     _disparity,
+    _field_matrix,
+    _fixed_point,
     _fixed_points,
     disparity_from_fixed_point,
-    fixed_point_from_disparity,
     image_center,
     rotation_matrix,
 )
@@ -49,7 +50,8 @@ from .rings import (
     OffsetVotes,
     RingEvidence,
     RotationFit,
-    fit_known_apart,
+    _evidences,
+    fit_known_apart_each,
     fit_ring_center,
     fit_rotation_fields,
     known_apart,
@@ -57,7 +59,7 @@ from .rings import (
     ring_evidence,
     rival_peaks,
 )
-from .superimpose import Moire
+from .superimpose import Moire, dot_cells
 
 __all__ = ["DisparityResult", "measure_disparity", "depth_from_disparity", "as_dots"]
 
@@ -195,7 +197,7 @@ def _points(image, name: str, density: float, to_dots_options: dict,
     if arr.dtype == bool:
         dots = as_dot_image(arr, name)
         check_sparse(dots, name)
-        return np.argwhere(dots).astype(np.float64), dots.shape
+        return dot_cells(dots).astype(np.float64), dots.shape
     gray = as_gray_image(arr, name)
     options = {"method": "blobs", **to_dots_options}
     if options["method"] == "blobs":
@@ -292,17 +294,18 @@ def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, c
     own = offset_votes(left_points, left_points,
                        max(votes.reach, min(2 * votes.reach, int(extent // 2))), most=1000)
     starts = np.concatenate([rival_peaks(votes, found), found + rival_peaks(own, (0.0, 0.0))])
-    ratio, seen = 0.0, set()
-    fits = fit_rotation_fields(pairing, _fixed_points(starts, angle, center), best.matrix)
-    for fit in fits:
+    centers, seen = [], set()
+    for fit in fit_rotation_fields(pairing, _fixed_points(starts, angle, center), best.matrix):
         if not fit.inliers or fit.center.tobytes() in seen:  # starts that met: one answer
             continue
         seen.add(fit.center.tobytes())
-        apart = np.hypot(*(_disparity(fit.center, angle, center) - found))
-        if apart >= SECOND_APART:
-            excess = ring_evidence(pairing, fit.center, fit.matrix).excess
-            ratio = max(ratio, excess / best.evidence.excess)
-    return ratio
+        if np.hypot(*(_disparity(fit.center, angle, center) - found)) >= SECOND_APART:
+            centers.append(fit.center)
+    if not centers:
+        return 0.0
+    # The rivals' evidence in one compiled call.
+    return max(0.0, *(evidence.excess / best.evidence.excess for evidence in _evidences(
+        pairing, np.array(centers), best.matrix, pairing.tolerance)))
 
 
 #: Least significance (sd) with which the fine dots must pair at the coarse dots' answer
@@ -326,17 +329,21 @@ def _fine_dots_agree(left_points, right_points, coarse: DisparityResult, angle, 
 SCALE_AGREEMENT = 0.5
 
 
-def _refit(left_points, right_points, start, matrix, angle: float, center) -> RotationFit | None:
-    """The ring centre fitted from `start` (M = `matrix`) on one scale's dots, with its
-    evidence; None where the acceptance rule refuses it.
+def _refits(scale_points, start, matrix, angle: float, center) -> list:
+    """For each scale's ``(left_points, right_points)``, the ring centre fitted from
+    `start` (M = `matrix`) on its dots, with its evidence; None where the acceptance rule
+    refuses it. All in one compiled call (:func:`~napari_moire.rings.fit_known_apart_each`).
 
     What :func:`measure_points` decides from a ``guess``, without what only its answer
     needs (the messages, the result).
     """
-    if min(len(left_points), len(right_points)) < MIN_EXCESS:
-        return None
-    fit = fit_known_apart(left_points, right_points, angle, center, start, matrix)
-    return fit if fit.evidence.accepted else None
+    enough = [k for k, (left, right) in enumerate(scale_points)
+              if min(len(left), len(right)) >= MIN_EXCESS]
+    fits = [None] * len(scale_points)
+    for k, fit in zip(enough, fit_known_apart_each([scale_points[k] for k in enough], angle,
+                                                   center, start, matrix), strict=True):
+        fits[k] = fit if fit.evidence.accepted else None
+    return fits
 
 
 def across_scales(result: DisparityResult, scale_points, angle: float, center,
@@ -367,7 +374,7 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
     angle, center
         As for :func:`measure_points`.
     ping : callable, optional
-        Called after each fit.
+        Called after the fits.
 
     Returns
     -------
@@ -378,22 +385,22 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
     if not result.found:
         return result
     ping = _nothing if ping is None else ping
-    center = np.asarray(center, dtype=np.float64)
-    start = fixed_point_from_disparity(result.vector, angle, center)
-    matrix = rotation_matrix(angle) - np.eye(2)
+    angle, center = check_angle(angle), as_point(center, "center")
+    start = _fixed_point(result.vector, angle, center)
     vectors, weights = [result.vector], [result.support - result.chance]
-    for left_points, right_points in scale_points:
-        fit = _refit(left_points, right_points, start, matrix, angle, center)
-        ping()
+    fits = _refits(scale_points, start, _field_matrix(angle), angle, center)
+    ping()
+    for fit in fits:
         if fit is None:
             continue
-        vector = disparity_from_fixed_point(fit.center, angle, center)
+        vector = _disparity(fit.center, angle, center)
         if np.hypot(*(vector - result.vector)) <= SCALE_AGREEMENT:
             vectors.append(vector)
             weights.append(fit.evidence.excess)
-    vector = np.average(vectors, axis=0, weights=weights)
+    weights = np.array(weights, dtype=np.float64)
+    vector = (np.array(vectors) * weights[:, None]).sum(axis=0) / weights.sum()  # np.average
     return replace(result, disparity=float(vector[1]), vector=vector,
-                   center=fixed_point_from_disparity(vector, angle, center),
+                   center=_fixed_point(vector, angle, center),
                    reason=f"{result.reason}; averaged over the dots of {len(vectors)} of "
                           f"{len(scale_points) + 1} scales")
 
@@ -449,15 +456,14 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
         ping()
         start, score = votes.best()
         if np.abs(start).max() >= max_disparity:
-            fit = fit_ring_center(pairing, fixed_point_from_disparity(start, angle, center), angle)
+            fit = fit_ring_center(pairing, _fixed_point(start, angle, center), angle)
             return _not_found(
                 f"no answer: the best disparity ({start[1]:+.0f}, vertical {start[0]:+.0f} px) "
                 f"lies on the edge of the search range (±{max_disparity} px); a larger "
                 "max_disparity or angle reaches further", angle, center, fit.evidence, score)
     else:
-        start = guess
-    fit = fit_ring_center(pairing, fixed_point_from_disparity(start, angle, center), angle,
-                          reach=np.inf)
+        start = as_point(guess, "guess")
+    fit = fit_ring_center(pairing, _fixed_point(start, angle, center), angle, reach=np.inf)
     ping()
     ev = fit.evidence
     reason = ev.reason()
@@ -585,7 +591,7 @@ def measure_disparity(
         the right one, and the measurement of the whole image and of each region
         (``total`` = 3 + regions); within a ``"pairs"`` measurement also between its
         parts (the votes, the fit, the check for a rival; for gray views also while
-        the dots of the other scales are made and after each scale's fit), with the
+        the dots of the other scales are made and after their fits), with the
         same ``done``.
         A callback that raises stops the call there (the exception propagates),
         e.g. to cancel it from a GUI. Stacks report per slice.
