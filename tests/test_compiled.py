@@ -64,18 +64,44 @@ def test_only_a_compilation_holds_ctrl_c(monkeypatch):
 
 
 # -- the warm-up ------------------------------------------------------------------------------
-#: In a fresh process: warm up every function, then calls as users make them (other sizes,
-#: dtypes, RGB, maps of several blocks, options left at their defaults); print the loops
-#: that compiled a new variant for them.
+#: In a fresh process: for each function, calls as users make them (other sizes, dtypes, RGB,
+#: maps of several blocks, options left at their defaults) after the warm-up of that function
+#: alone, in fresh ``_kernels`` modules (their loops loaded from numba's cache, none from
+#: another function's warm-up); print the loops that compiled a new variant for the calls.
 CALLS_AFTER_WARM_UP = r"""
 import json
+import sys
 
 import numpy as np
 from numba.core.dispatcher import Dispatcher
 
 import napari_moire as m
-from napari_moire._compiled import kernels, warm_up
+from napari_moire._compiled import WARM_UPS, kernels, warm_up
 from napari_moire.synthetic import random_dot_stereo_pair
+
+dots = random_dot_stereo_pair((512, 384), 3.2, seed=5)
+gray = m.textured_stereo_pair((300, 400), 4.3, seed=2)
+gray8 = tuple((image * 255).astype(np.uint8) for image in gray)
+rgb = tuple(np.stack([image] * 3, axis=-1) for image in gray8)
+moire = m.Moire.from_dots(*dots, 6.0)
+left, right = m.textured_stereo_pair((400, 900), 20.5, seed=1)
+CALLS = {
+    "to_dots": lambda: [m.to_dots(image) for image in (gray8[0], gray[0].astype(np.float32),
+                                                       rgb[0])],
+    "superimpose": lambda: (m.superimpose(*dots, 6.0), m.Moire.from_dots(*dots, 6.0)),
+    "find_ring_centers": lambda: (m.find_ring_centers(moire.image, 2, angle=6.0),
+                                  m.find_ring_centers(moire.image, 1)),
+    "measure_disparity": lambda: [
+        m.measure_disparity(*pair, 4.0)
+        for pair in (dots, tuple(d.astype(np.uint8) for d in dots), gray, gray8,
+                     tuple(g.astype(np.float32) for g in gray))],
+    "match": lambda: (m.match(*gray8), m.match(*gray8, method="paper")),
+    "disparity_map": lambda: (
+        m.disparity_map(left, right, 64), m.disparity_map(*rgb, 32),
+        m.disparity_map((left * 255).astype(np.uint8), (right * 255).astype(np.uint8), 64,
+                        refine="lk")),
+}
+assert set(CALLS) == set(WARM_UPS), set(CALLS) ^ set(WARM_UPS)
 
 
 def variants():
@@ -84,35 +110,25 @@ def variants():
             for name, loop in vars(kernels(package)).items() if isinstance(loop, Dispatcher)}
 
 
-warm_up()
-before = variants()
-dots = random_dot_stereo_pair((512, 384), 3.2, seed=5)
-gray = m.textured_stereo_pair((300, 400), 4.3, seed=2)
-gray8 = tuple((image * 255).astype(np.uint8) for image in gray)
-rgb = tuple(np.stack([image] * 3, axis=-1) for image in gray8)
-for pair in (dots, tuple(d.astype(np.uint8) for d in dots), gray, gray8,
-             tuple(g.astype(np.float32) for g in gray)):
-    m.measure_disparity(*pair, 4.0)
-for image in (gray8[0], gray[0].astype(np.float32), rgb[0]):
-    m.to_dots(image)
-moire = m.Moire.from_dots(*dots, 6.0)
-m.find_ring_centers(moire.image, 2, angle=6.0)
-m.find_ring_centers(moire.image, 1)
-m.match(*gray8)
-m.match(*gray8, method="paper")
-left, right = m.textured_stereo_pair((400, 900), 20.5, seed=1)
-m.disparity_map(left, right, 64)
-m.disparity_map(*rgb, 32)
-m.disparity_map((left * 255).astype(np.uint8), (right * 255).astype(np.uint8), 64, refine="lk")
-after = variants()
-print(json.dumps({name: after[name] - before[name] for name in after
-                  if after[name] != before[name]}))
+compiled = {}
+for function, calls in CALLS.items():
+    kernels.cache_clear()  # the callers look their loops up in kernels() at each call
+    for package in ("napari_moire._kernels", "napari_moire.stereo._kernels"):
+        sys.modules.pop(package, None)
+    warm_up(function)
+    before = variants()
+    calls()
+    after = variants()
+    compiled[function] = {name: after[name] - before[name] for name in after
+                          if after[name] != before[name]}
+print(json.dumps(compiled))
 """
 
 
-def test_the_warm_up_compiles_every_loop_the_calls_need():
-    """Else the first real call compiles, seconds in one step that Cancel cannot split
-    (with a cold cache this process would first compile them all: a minute)."""
+def test_each_warm_up_compiles_every_loop_its_function_needs():
+    """A run waits for the warm-up of its own functions only: else its first real call
+    compiles, seconds in one step that Cancel cannot split (with a cold cache this
+    process would first compile them all: a minute)."""
     import json
     import subprocess
     import sys
@@ -120,7 +136,8 @@ def test_the_warm_up_compiles_every_loop_the_calls_need():
     done = subprocess.run([sys.executable, "-c", CALLS_AFTER_WARM_UP], capture_output=True,
                           text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-3000:]
-    assert json.loads(done.stdout.splitlines()[-1]) == {}
+    compiled = json.loads(done.stdout.splitlines()[-1])
+    assert compiled == dict.fromkeys(compiled, {}), compiled
 
 
 def test_unknown_functions_are_refused():
@@ -143,12 +160,12 @@ def test_a_background_warm_up_is_a_process_that_ends_when_stopped(tmp_path, monk
     warming.start(["disparity_map"])
     warming.start(["disparity_map"])  # asked again: nothing new
     assert not warming.ready()
-    assert not warming.wait(1.0)
+    assert not warming.wait(None, 1.0)
     child = warming._process
     assert child is not None and child.poll() is None
     start = time.perf_counter()
     warming.stop()
-    assert warming.wait(1.0) and warming.ready()
+    assert warming.wait(None, 1.0) and warming.ready()
     child.wait(timeout=1.0)
     assert time.perf_counter() - start < 1.0
     warming.start(["match"])  # stopped: starts nothing

@@ -28,7 +28,11 @@ from __future__ import annotations
 
 import atexit
 import os
+import queue
+import re
+import shutil
 import signal
+import stat
 import subprocess
 import sys
 import tempfile
@@ -85,14 +89,44 @@ def _holding_interrupts(loop):
     return call
 
 
+def _private_folder() -> str:
+    """A folder of the temporary directory that only this user can write, for numba's cache.
+
+    The same for every process of the user (``napari-moire-numba-<uid>``, made with mode
+    0700) when it is a real folder (no link) owned by the user that no one else can
+    enter; else (someone made it first, it was opened up, or the platform has no user
+    ids) a new private folder for this process, removed at exit. numba loads code from
+    its cache (pickled index files), so a folder others can write would let them plant it.
+    """
+    if hasattr(os, "getuid"):
+        folder = os.path.join(tempfile.gettempdir(), f"napari-moire-numba-{os.getuid()}")
+        try:
+            os.mkdir(folder, 0o700)
+        except FileExistsError:
+            pass
+        except OSError:
+            folder = None
+        if folder is not None and _is_private(folder):
+            return folder
+    folder = tempfile.mkdtemp(prefix="napari-moire-numba-")
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder
+
+
+def _is_private(folder: str) -> bool:
+    """Whether `folder` is a folder (not a link to one) of this user, closed to the others."""
+    info = os.lstat(folder)
+    return (stat.S_ISDIR(info.st_mode) and info.st_uid == os.getuid()
+            and not info.st_mode & 0o077)
+
+
 def _cache_in_temp() -> None:
-    """numba's cache in a folder of the temporary directory, the same for every process of
-    this user: the package's folder and the user's cache folder are read-only (a shared
-    install, a container), where numba would refuse to define a cached loop at all."""
+    """numba's cache in :func:`_private_folder`: the package's folder and the user's cache
+    folder are read-only (a shared install, a container), where numba would refuse to
+    define a cached loop at all."""
     import numba
 
-    user = os.getuid() if hasattr(os, "getuid") else os.getlogin()
-    numba.config.CACHE_DIR = str(Path(tempfile.gettempdir()) / f"napari-moire-numba-{user}")
+    numba.config.CACHE_DIR = _private_folder()
 
 
 @cache
@@ -149,6 +183,7 @@ def _find_ring_centers():
     for estimator in IMAGE_ESTIMATORS:
         find_ring_centers(moire.image, 1, angle=5.0, estimator=estimator)
     find_ring_centers(moire.image, 1)  # the rotation unknown
+    find_ring_centers(moire.image, 2, angle=5.0)  # the dots a first centre left (k-d tree)
 
 
 def _measure_disparity():
@@ -218,18 +253,60 @@ def warm_up(*functions: str) -> None:
 #: The functions warmed up in this process (its loops are compiled in its memory).
 _WARMED: set[str] = set()
 
+#: Seconds a background warm-up may spend on one function (its child reports each one as
+#: it ends) before it is ended and the runs needing the rest compile in their own process.
+#: Cold, one function takes 13–22 s on a 2-core machine (``benchmarks/bench_first_run.py``).
+WARM_UP_TIMEOUT = 120.0
+
+#: The child's program (``python -P -c``: not the working folder first on ``sys.path``,
+#: where a ``numba.py`` would be imported instead). It ends when its stdin closes (the
+#: parent exited or was killed) and prints each function's name when it is warmed up.
+_CHILD = """\
+import os, sys, threading
+
+
+def orphaned():
+    sys.stdin.buffer.read()
+    os._exit(1)
+
+
+threading.Thread(target=orphaned, daemon=True).start()
+if {folder!r} not in sys.path:
+    sys.path.insert(0, {folder!r})
+from napari_moire._compiled import warm_up
+
+for name in sys.argv[1:]:
+    warm_up(name)
+    print(name, flush=True)
+"""
+
+
+def _interpreter() -> str | None:
+    """``sys.executable`` if it is a Python interpreter that can run the child, else None:
+    a frozen application (PyInstaller, napari's bundle) or a program embedding Python
+    (there it is the program itself, which a ``-c`` would start again)."""
+    executable = sys.executable
+    if (getattr(sys, "frozen", False) or not executable or not os.path.isfile(executable)
+            or not re.match(r"(python|pypy)", Path(executable).name.lower())):
+        return None
+    return executable
+
 
 class _Background:
-    """The warm-ups of this process, one child process at a time, driven by a daemon
-    thread that only waits for them.
+    """The warm-ups of this process, one child process at a time (two compiling the same
+    loop would race on numba's cache files), driven by a daemon thread that reads what
+    the child reports: each function is ready as soon as its own warm-up ended, so work
+    waits for its functions only (:meth:`wait`).
 
-    Work waits for all of them (:meth:`wait`), not only for its own: two processes
-    compiling the same loop race on numba's cache files."""
+    A child that fails, or reports nothing for :data:`WARM_UP_TIMEOUT` seconds (it is
+    then killed), leaves its remaining functions to the work itself, which compiles them
+    in its process (:meth:`failure` says why)."""
 
     def __init__(self):
         self._changed = threading.Condition()
         self._wanted: list[str] = []
         self._ended: set[str] = set()
+        self._failed: dict[str, str] = {}
         self._process = None
         self._driving = False
         self._stopped = False
@@ -243,44 +320,91 @@ class _Background:
         threading.Thread(target=self._drive, name="napari-moire warm-up", daemon=True).start()
 
     @staticmethod
-    def _command(names) -> list[str]:
+    def _command(names) -> list[str] | None:
+        """The child's command line, or None when this process has no interpreter to start."""
+        executable = _interpreter()
+        if executable is None:
+            return None
         folder = str(Path(__file__).resolve().parents[1])  # this very package, not another
-        code = ("import sys\n"
-                f"if {folder!r} not in sys.path: sys.path.insert(0, {folder!r})\n"
-                "from napari_moire._compiled import warm_up\n"
-                "warm_up(*sys.argv[1:])")
-        return [sys.executable, "-c", code, *names]
+        return [executable, "-P", "-c", _CHILD.format(folder=folder), *names]
 
     def _drive(self) -> None:
         while True:
             with self._changed:
-                names = [name for name in self._wanted if name not in self._ended]
+                names = [name for name in self._wanted
+                         if name not in self._ended and name not in self._failed]
                 if not names or self._stopped:
                     self._driving = False
                     self._changed.notify_all()
                     return
+                command = self._command(names)
                 try:
+                    if command is None:
+                        raise OSError("no Python interpreter to start (a frozen or embedded "
+                                      f"application: {sys.executable or 'none'})")
                     self._process = subprocess.Popen(
-                        self._command(names), stdin=subprocess.DEVNULL,
-                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-                except OSError:  # no interpreter to start: the work compiles in-process
-                    self._process = None
-            if self._process is not None:
-                self._process.wait()
-            with self._changed:
-                self._ended.update(names)
-                self._process = None
-                self._changed.notify_all()
+                        command, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                        stderr=subprocess.DEVNULL, text=True)
+                except OSError as exc:
+                    self._failed.update(dict.fromkeys(names, str(exc)))
+                    continue
+                process = self._process
+            self._follow(process, names)
 
-    def ready(self) -> bool:
-        """Whether no warm-up is waiting or running (or they were stopped)."""
-        with self._changed:
-            return self._stopped or set(self._wanted) <= self._ended
+    def _follow(self, process, names) -> None:
+        """Mark `names` ready as `process` reports them; the rest failed when it ends."""
+        lines = queue.SimpleQueue()
 
-    def wait(self, timeout: float | None = None) -> bool:
-        """Wait up to `timeout` seconds (None: for good) for :meth:`ready`; return it."""
+        def read():
+            for line in process.stdout:
+                lines.put(line.strip())
+            lines.put(None)
+
+        threading.Thread(target=read, daemon=True).start()
+        waiting, reason = list(names), None
+        while waiting:
+            try:
+                line = lines.get(timeout=WARM_UP_TIMEOUT)
+            except queue.Empty:
+                process.kill()
+                reason = f"took over {WARM_UP_TIMEOUT:g} s for {waiting[0]}"
+                break
+            if line is None:
+                reason = f"ended with exit code {process.wait()}"
+                break
+            if line in waiting:
+                waiting.remove(line)
+                with self._changed:
+                    self._ended.add(line)
+                    self._changed.notify_all()
+        process.wait()
+        process.stdin.close()
+        process.stdout.close()
         with self._changed:
-            return self._changed.wait_for(self.ready, timeout)
+            self._failed.update(dict.fromkeys(waiting, f"the background warm-up {reason}"))
+            self._process = None
+            self._changed.notify_all()
+
+    def _pending(self, names) -> set[str]:
+        names = set(self._wanted) if names is None else set(names) & set(self._wanted)
+        return set() if self._stopped else names - self._ended - set(self._failed)
+
+    def ready(self, names=None) -> bool:
+        """Whether no warm-up of `names` (None: of any function) is waiting or running."""
+        with self._changed:
+            return not self._pending(names)
+
+    def wait(self, names=None, timeout: float | None = None) -> bool:
+        """Wait up to `timeout` seconds (None: until it ends, at most
+        :data:`WARM_UP_TIMEOUT` per function) for :meth:`ready`; return it."""
+        with self._changed:
+            return self._changed.wait_for(lambda: not self._pending(names), timeout)
+
+    def failure(self, names) -> str | None:
+        """Why the warm-up of one of `names` did not happen (their work compiles them
+        itself), or None."""
+        with self._changed:
+            return next((self._failed[name] for name in names if name in self._failed), None)
 
     def stop(self) -> None:
         """End the running child and start no other (at exit: nothing waits for one)."""
@@ -297,10 +421,13 @@ atexit.register(_BACKGROUND.stop)
 
 def background_warm_up(*functions: str) -> _Background:
     """Start :func:`warm_up` of `functions` in a child process; return the handle
-    (``.ready()``, ``.wait(timeout)``) shared by the whole process.
+    (``.ready(names)``, ``.wait(names, timeout)``, ``.failure(names)``) shared by the
+    whole process.
 
     A name already warmed up (or warming up) in this process starts nothing; so
-    ``background_warm_up()`` only gives the handle.
+    ``background_warm_up()`` only gives the handle. Where ``sys.executable`` is no
+    Python interpreter (a frozen application) nothing starts and
+    ``.failure(names)`` says so.
     """
     _check(functions)
     _BACKGROUND.start([name for name in functions if name not in _WARMED])

@@ -926,7 +926,8 @@ def _compiled_fits(pairing: DotPairing, centers, matrices, schedule) -> list:
     an iteration with a stencil point on the tolerance made by :func:`_searched_fits`;
     the loop goes on from there. All None
     without a lattice or a grid, or for several rotations."""
-    matrix = np.asarray(matrices[0], dtype=np.float64) if len(matrices) else None
+    # a copy: writeable whatever the caller's (a read-only one is another compiled variant)
+    matrix = np.array(matrices[0], dtype=np.float64) if len(matrices) else None
     on_lattice = matrix is not None and pairing.lattice_index is not None and \
         _is_lattice_rotation(pairing, matrix)
     if not (on_lattice or pairing.on_grid) or \

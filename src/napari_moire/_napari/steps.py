@@ -18,7 +18,7 @@ import inspect
 from .layers import StageOutput
 
 __all__ = ["Cancelled", "after_warm_up", "cancellable", "check_cancelled", "core_defaults",
-           "run_steps"]
+           "run_steps", "warm_up_steps"]
 
 #: The message of a run waiting for the background warm-up.
 WAITING = ("waiting for the compiled loops (compiled once after an install, then loaded "
@@ -72,22 +72,47 @@ def cancellable(event, steps, arguments):
         yield message
 
 
-def after_warm_up(steps, **arguments):
-    """`steps` with `arguments`, once the background warm-up of the compiled loops ended.
+def warm_up_steps(names) -> int:
+    """How many messages :func:`after_warm_up` adds for the core functions `names`: two
+    while their background warm-up runs (:data:`WAITING`, then the outcome), one when it
+    failed (that the run compiles them itself), else none."""
+    from .._compiled import background_warm_up
 
-    A generator: while :func:`napari_moire._compiled.background_warm_up` runs, it yields
-    :data:`WAITING` and then waits, calling :func:`check_cancelled` every 0.1 s, so
-    Cancel ends a run that waits; a loop compiled meanwhile in the run itself would
-    hold it for seconds (one call, which nothing can interrupt).
+    warming = background_warm_up()
+    if not warming.ready(names):
+        return 2
+    return int(warming.failure(names) is not None)
+
+
+def after_warm_up(steps, names, **arguments):
+    """`steps` with `arguments`, once the background warm-up of the compiled loops of the
+    core functions `names` ended.
+
+    A generator: while :func:`napari_moire._compiled.background_warm_up` of one of
+    `names` runs, it yields :data:`WAITING` and then waits, calling
+    :func:`check_cancelled` every 0.1 s, so Cancel ends a run that waits; a loop
+    compiled meanwhile in the run itself would hold it for seconds (one call, which
+    nothing can interrupt). The wait is bounded (``_compiled.WARM_UP_TIMEOUT`` per
+    function): when the warm-up failed, hung or could not start, the run says so and
+    compiles the loops itself.
     """
     from .._compiled import background_warm_up
 
     warming = background_warm_up()
-    if not warming.ready():
+    if not warming.ready(names):
         yield WAITING
-        while not warming.wait(0.1):
+        while not warming.wait(names, 0.1):
             check_cancelled()
+        failure = warming.failure(names)
+        yield "compiled loops ready" if failure is None else _compiling_here(failure)
+    elif warming.failure(names) is not None:
+        yield _compiling_here(warming.failure(names))
     return (yield from steps(**arguments))
+
+
+def _compiling_here(failure: str) -> str:
+    return (f"{failure}: compiling the loops in this run (tens of seconds, once after an "
+            "install; Cancel takes effect after it)")
 
 
 def run_steps(steps) -> StageOutput:

@@ -44,7 +44,7 @@ from magicgui.widgets import ComboBox, Container, Label, ProgressBar, PushButton
 
 from .._compiled import background_warm_up
 from .._napari.layers import StageOutput, add_outputs, is_moire, is_output, layer_kind
-from .._napari.steps import Cancelled, after_warm_up, cancellable, run_steps
+from .._napari.steps import Cancelled, after_warm_up, cancellable, run_steps, warm_up_steps
 from .fields import core_value, form, form_fields
 from .table import ResultsTable
 
@@ -428,10 +428,10 @@ class StageWidget(Container):
             return None
         self._save_settings()
         protect = self.input_layers()
-        total = self.step_count(arguments) + (not background_warm_up().ready())
+        total = self.step_count(arguments) + warm_up_steps(self.compiles)
         event = threading.Event()
         worker = create_worker(
-            cancellable, event, partial(after_warm_up, self.steps), arguments,
+            cancellable, event, partial(after_warm_up, self.steps, self.compiles), arguments,
             _progress={"total": total, "desc": self.title},
             _start_thread=False, _ignore_errors=True,
         )
@@ -457,7 +457,7 @@ class StageWidget(Container):
         try:
             arguments = self.arguments()
             self.check_work(arguments)
-            output = run_steps(after_warm_up(self.steps, **arguments))
+            output = run_steps(after_warm_up(self.steps, self.compiles, **arguments))
         except (ValueError, TypeError) as exc:
             self._on_error(exc)
             return None
