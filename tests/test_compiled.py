@@ -213,3 +213,165 @@ def test_with_no_writable_cache_folder_the_loops_cache_in_the_temporary_one(tmp_
     counts, folder = done.stdout.split()
     assert counts == "[1]" and folder.startswith(str(tmp_path))
     assert any(p.suffix == ".nbi" for p in Path(folder).rglob("*"))
+
+
+# -- the temporary cache folder ---------------------------------------------------------------
+@pytest.mark.skipif(not hasattr(__import__("os"), "getuid"), reason="POSIX user ids")
+def test_the_temporary_cache_folder_is_the_users_own_or_a_new_private_one(tmp_path,
+                                                                         monkeypatch):
+    """numba loads code from its cache: a folder another user made or can write is refused."""
+    import os
+    import stat
+    import tempfile
+
+    from napari_moire._compiled import _private_folder
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    shared = tmp_path / f"napari-moire-numba-{os.getuid()}"
+    assert _private_folder() == str(shared)  # made now, 0700
+    info = shared.lstat()
+    assert stat.S_ISDIR(info.st_mode) and info.st_uid == os.getuid()
+    assert not info.st_mode & 0o077
+    assert _private_folder() == str(shared)  # the same for the next process
+
+    def refused():
+        folder = _private_folder()
+        assert folder != str(shared) and Path(folder).parent == tmp_path
+        assert not Path(folder).stat().st_mode & 0o077  # mkdtemp's: private, this process's
+        return folder
+
+    shared.chmod(0o777)  # opened up: anyone could plant an index
+    refused()
+    shared.rmdir()
+    (tmp_path / "elsewhere").mkdir(mode=0o700)
+    shared.symlink_to(tmp_path / "elsewhere")  # a link made beforehand
+    refused()
+    # made by another user (here: the folder of a user id that is not the one who made it)
+    other = os.getuid() + 1
+    (tmp_path / f"napari-moire-numba-{other}").mkdir(mode=0o700)
+    monkeypatch.setattr(os, "getuid", lambda: other)
+    refused()
+
+
+# -- the background warm-up's child -----------------------------------------------------------
+def _child_says(monkeypatch, code: str):
+    """A :class:`_Background` whose child is ``python -c code`` (names as its arguments)."""
+    import sys
+
+    from napari_moire._compiled import _Background
+
+    monkeypatch.setattr(_Background, "_command",
+                        staticmethod(lambda names: [sys.executable, "-c", code, *names]))
+    return _Background()
+
+
+def test_a_run_waits_for_its_own_functions_and_a_hung_child_is_ended(monkeypatch):
+    import time
+
+    from napari_moire import _compiled
+
+    monkeypatch.setattr(_compiled, "WARM_UP_TIMEOUT", 1.5)
+    warming = _child_says(monkeypatch, "import time; print('to_dots', flush=True); "
+                                       "time.sleep(60)")
+    start = time.perf_counter()
+    warming.start(["to_dots", "match"])
+    assert warming.wait(["to_dots"], 10) and warming.failure(["to_dots"]) is None
+    assert time.perf_counter() - start < 1.0  # not after the other one
+    assert not warming.ready(["match"]) and not warming.ready()
+    child = warming._process
+    assert warming.wait(["match"], 10)
+    assert 1.5 <= time.perf_counter() - start < 3.0
+    assert warming.failure(["match"]) == "the background warm-up took over 1.5 s for match"
+    assert child.poll() is not None  # killed
+    assert warming.failure(["to_dots"]) is None and warming.ready()
+
+
+def test_a_failed_or_impossible_child_leaves_the_loops_to_the_run(monkeypatch, tmp_path):
+    import sys
+
+    from napari_moire import _compiled
+
+    warming = _child_says(monkeypatch, "import sys; sys.exit(3)")
+    warming.start(["match"])
+    assert warming.wait(["match"], 10)
+    assert warming.failure(["to_dots", "match"]) == "the background warm-up ended with exit code 3"
+    warming.start(["match"])  # failed: not tried again
+    assert warming.ready() and warming._process is None
+    # a frozen application (napari's bundle), or Python embedded in another program
+    monkeypatch.undo()
+    monkeypatch.setattr(sys, "frozen", True, raising=False)
+    assert _compiled._interpreter() is None
+    monkeypatch.setattr(sys, "frozen", False)
+    program = tmp_path / "napari"
+    program.write_text("")
+    monkeypatch.setattr(sys, "executable", str(program))
+    assert _compiled._interpreter() is None
+    warming = _compiled._Background()
+    warming.start(["match"])
+    assert warming.wait(["match"], 10)
+    assert "no Python interpreter to start" in warming.failure(["match"])
+
+
+def test_the_child_does_not_import_modules_from_the_working_folder(tmp_path, monkeypatch):
+    """``python -c`` puts the working folder first on sys.path: a numba.py there would run."""
+    from napari_moire._compiled import _Background
+
+    for name in ("numba", "numpy", "napari_moire"):
+        (tmp_path / f"{name}.py").write_text(
+            f"open({str(tmp_path / 'imported')!r}, 'a').write({name!r})\n")
+    monkeypatch.chdir(tmp_path)
+    warming = _Background()
+    warming.start(["match"])
+    assert warming.wait(["match"], 300)
+    assert warming.failure(["match"]) is None
+    assert not (tmp_path / "imported").exists()
+
+
+def _ended(pid: int) -> bool:
+    """Whether process `pid` ended (gone, or a zombie its new parent has not reaped)."""
+    import os
+
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    stat = Path(f"/proc/{pid}/stat")
+    return stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] == "Z"
+
+
+def test_the_child_ends_when_its_parent_is_killed(tmp_path):
+    """No atexit runs in a killed napari: the child sees its stdin pipe close."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    parent = subprocess.Popen(
+        [sys.executable, "-c",
+         "import time\n"
+         "from napari_moire._compiled import _BACKGROUND, background_warm_up\n"
+         "background_warm_up('disparity_map')\n"
+         "while _BACKGROUND._process is None: time.sleep(0.01)\n"
+         "print(_BACKGROUND._process.pid, flush=True)\n"
+         "time.sleep(600)\n"],
+        env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)},  # empty: compiling a while
+        stdout=subprocess.PIPE, text=True)
+    child = None
+    try:
+        child = int(parent.stdout.readline())
+        time.sleep(1.5)  # the child is importing numba, compiling
+        assert not _ended(child)
+        parent.kill()
+        parent.wait(5)
+        end = time.perf_counter() + 5
+        while time.perf_counter() < end and not _ended(child):
+            time.sleep(0.05)
+        assert _ended(child), "the warm-up's child outlived its killed parent"
+    finally:
+        parent.kill()
+        if child is not None:
+            try:
+                os.kill(child, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
