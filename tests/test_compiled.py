@@ -375,3 +375,36 @@ def test_the_child_ends_when_its_parent_is_killed(tmp_path):
                 os.kill(child, signal.SIGKILL)
             except ProcessLookupError:
                 pass
+
+
+def test_a_run_says_it_waits_and_compiles_itself_when_the_warm_up_failed(monkeypatch):
+    """The messages (and so the progress steps) a widget's run adds for the warm-up."""
+    from napari_moire import _compiled
+    from napari_moire._napari.steps import WAITING, after_warm_up, run_steps, warm_up_steps
+
+    def steps(value):
+        yield "the work"
+        return value
+
+    def messages(names):
+        generator, said = after_warm_up(steps, names, value=7), []
+        while True:
+            try:
+                said.append(next(generator))
+            except StopIteration as stop:
+                assert stop.value == 7
+                return said
+
+    warming = _child_says(monkeypatch, "import sys, time; time.sleep(0.5); "
+                                       "print(sys.argv[1], flush=True); sys.exit(1)")
+    monkeypatch.setattr(_compiled, "_BACKGROUND", warming)
+    warming.start(["to_dots", "match"])
+    assert warm_up_steps(["to_dots"]) == 2 and warm_up_steps([]) == 0
+    assert messages(["to_dots"]) == [WAITING, "compiled loops ready", "the work"]
+    assert warming.wait(None, 10)
+    failed = messages(["match", "to_dots"])
+    assert warm_up_steps(["match"]) == len(failed) - 1 == 1
+    assert failed[0].startswith("the background warm-up ended with exit code 1: compiling "
+                                "the loops in this run")
+    assert messages(["to_dots"]) == ["the work"] and warm_up_steps(["to_dots"]) == 0
+    assert run_steps(after_warm_up(steps, ["to_dots"], value=7)) == 7

@@ -13,15 +13,19 @@ themselves go straight to numba's dispatcher (nopython code does not see signals
 anyway): holding SIGINT around each of them cost two ``signal.signal`` calls per
 call, a tenth of a small measurement.
 
-Compiling is slow the first time only: numba caches what it compiled on disk (in
-``$NUMBA_CACHE_DIR``, else the package's ``__pycache__``, else the user's cache
-folder; when none can be written, in the temporary folder), and a later process
-loads it in a fraction of a second (``benchmarks/bench_first_run.py``).
+Compiling is slow the first time only: numba caches what it compiled on disk, in
+the first of these it can write: ``$NUMBA_CACHE_DIR``; the package's ``__pycache__``
+folders; numba's folder in the user's cache folder; else (a read-only install and
+home, where numba would refuse to define a cached loop) :func:`_private_folder` of
+the temporary folder. A later process loads it in a fraction of a second
+(``benchmarks/bench_first_run.py``).
 :func:`warm_up` is the one place that compiles the loops a core function needs, by
 calling it on small inputs; the dock widgets run it in a child process when they
 open (:func:`background_warm_up`): a compilation cannot be interrupted, holds
 numba's compiler lock and, in a thread, would share the interpreter with napari,
-while a process compiles on its own core and is simply ended when napari closes.
+while a process compiles on its own core and is simply ended when napari closes
+(or dies). A run waits for its own functions' warm-up only, at most
+:data:`WARM_UP_TIMEOUT` seconds per function.
 """
 
 from __future__ import annotations
