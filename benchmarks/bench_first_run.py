@@ -1,7 +1,7 @@
 """The first run after an install: what compiling the numba loops costs, and what it saves.
 
 napari-moire's loops are compiled by numba on their first call and kept in numba's
-cache on disk (next to the sources, else in the user's cache folder). Each case runs
+cache on disk (where: README, Install). Each case runs
 in fresh processes whose cache is an empty folder (``NUMBA_CACHE_DIR``), as on a
 machine that never ran napari-moire:
 
