@@ -286,6 +286,18 @@ def test_a_run_waits_for_its_own_functions_and_a_hung_child_is_ended(monkeypatch
     assert warming.failure(["to_dots"]) is None and warming.ready()
 
 
+def test_the_functions_a_run_waits_for_go_first_in_the_next_child(monkeypatch):
+    warming = _child_says(monkeypatch, "import sys, time\n"
+                                       "for name in sys.argv[1:]:\n"
+                                       "    time.sleep(1.0); print(name, flush=True)")
+    warming.start(["to_dots"])
+    warming.start(["match", "superimpose", "disparity_map"])  # queued behind it
+    assert warming.wait(["disparity_map"], 10)  # to_dots, then disparity_map
+    assert warming.ready(["to_dots"]) and not warming.ready(["match"])
+    assert not warming.ready(["superimpose"])
+    assert warming.wait(None, 10) and warming.failure(["match", "superimpose"]) is None
+
+
 def test_a_failed_or_impossible_child_leaves_the_loops_to_the_run(monkeypatch, tmp_path):
     import sys
 

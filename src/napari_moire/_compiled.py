@@ -381,7 +381,11 @@ class _Background:
                 with self._changed:
                     self._ended.add(line)
                     self._changed.notify_all()
-        process.wait()
+        try:
+            process.wait(WARM_UP_TIMEOUT)  # it has nothing more to do
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
         process.stdin.close()
         process.stdout.close()
         with self._changed:
@@ -400,8 +404,12 @@ class _Background:
 
     def wait(self, names=None, timeout: float | None = None) -> bool:
         """Wait up to `timeout` seconds (None: until it ends, at most
-        :data:`WARM_UP_TIMEOUT` per function) for :meth:`ready`; return it."""
+        :data:`WARM_UP_TIMEOUT` per function) for :meth:`ready`; return it. `names` not
+        started yet go first in the next child."""
         with self._changed:
+            if names is not None:
+                first = [name for name in self._wanted if name in names]
+                self._wanted = first + [name for name in self._wanted if name not in first]
             return self._changed.wait_for(lambda: not self._pending(names), timeout)
 
     def failure(self, names) -> str | None:
