@@ -350,7 +350,8 @@ class _Background:
                         command, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                         stderr=subprocess.DEVNULL, text=True)
                 except OSError as exc:
-                    self._failed.update(dict.fromkeys(names, str(exc)))
+                    self._failed.update(dict.fromkeys(
+                        names, f"the background warm-up could not start: {exc}"))
                     continue
                 process = self._process
             self._follow(process, names)
