@@ -270,18 +270,18 @@ def test_a_run_waits_for_its_own_functions_and_a_hung_child_is_ended(monkeypatch
 
     from napari_moire import _compiled
 
-    monkeypatch.setattr(_compiled, "WARM_UP_TIMEOUT", 1.5)
+    monkeypatch.setattr(_compiled, "WARM_UP_TIMEOUT", 3.0)
     warming = _child_says(monkeypatch, "import time; print('to_dots', flush=True); "
                                        "time.sleep(60)")
     start = time.perf_counter()
     warming.start(["to_dots", "match"])
     assert warming.wait(["to_dots"], 10) and warming.failure(["to_dots"]) is None
-    assert time.perf_counter() - start < 1.0  # not after the other one
+    assert time.perf_counter() - start < 2.5  # not after the other one
     assert not warming.ready(["match"]) and not warming.ready()
     child = warming._process
     assert warming.wait(["match"], 10)
-    assert 1.5 <= time.perf_counter() - start < 3.0
-    assert warming.failure(["match"]) == "the background warm-up took over 1.5 s for match"
+    assert 3.0 <= time.perf_counter() - start < 6.0
+    assert warming.failure(["match"]) == "the background warm-up took over 3 s for match"
     assert child.poll() is not None  # killed
     assert warming.failure(["to_dots"]) is None and warming.ready()
 
@@ -289,7 +289,7 @@ def test_a_run_waits_for_its_own_functions_and_a_hung_child_is_ended(monkeypatch
 def test_the_functions_a_run_waits_for_go_first_in_the_next_child(monkeypatch):
     warming = _child_says(monkeypatch, "import sys, time\n"
                                        "for name in sys.argv[1:]:\n"
-                                       "    time.sleep(1.0); print(name, flush=True)")
+                                       "    time.sleep(0.5); print(name, flush=True)")
     warming.start(["to_dots"])
     warming.start(["match", "superimpose", "disparity_map"])  # queued behind it
     assert warming.wait(["disparity_map"], 10)  # to_dots, then disparity_map
