@@ -1,6 +1,7 @@
 """The compiled loops' home: a Ctrl-C during a loop's call (its compilation) is not lost."""
 
 import signal
+import sys
 from pathlib import Path
 
 import pytest
@@ -169,7 +170,9 @@ def test_a_background_warm_up_is_a_process_that_ends_when_stopped(tmp_path, monk
     child.wait(timeout=1.0)
     assert time.perf_counter() - start < 1.0
     warming.start(["match"])  # stopped: starts nothing
-    assert warming._process is None
+    time.sleep(0.3)
+    assert warming._process in (None, child)  # (its driver may not have seen it end yet)
+    assert warming.wait(None, 1.0) and warming.ready(["match"])
 
 
 def test_the_slow_compile_hook_is_called_once_while_the_time_passes(monkeypatch):
@@ -351,6 +354,8 @@ def _ended(pid: int) -> bool:
     return stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] == "Z"
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"),
+                    reason="looks the child up with os.kill(pid, 0) and /proc (Linux)")
 def test_the_child_ends_when_its_parent_is_killed(tmp_path):
     """No atexit runs in a killed napari: the child sees its stdin pipe close."""
     import os

@@ -13,6 +13,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from napari_moire._napari.steps import WAITING
 
 SCRIPT = r"""
@@ -72,6 +74,8 @@ def _gone(pid: int, timeout: float) -> bool:
     return False
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"),
+                    reason="looks the child up with os.kill(pid, 0), which ends it on Windows")
 def test_cancel_and_close_during_the_first_compilation(tmp_path):
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"),
            "NAPARI_MOIRE_SETTINGS": str(tmp_path / "settings")}
