@@ -419,9 +419,12 @@ def test_a_run_says_it_waits_and_compiles_itself_when_the_warm_up_failed(monkeyp
     assert warm_up_steps(["to_dots"]) == 2 and warm_up_steps([]) == 0
     assert messages(["to_dots"]) == [WAITING, "compiled loops ready", "the work"]
     assert warming.wait(None, 10)
+    counted = warm_up_steps(["match"])
     failed = messages(["match", "to_dots"])
-    assert warm_up_steps(["match"]) == len(failed) - 1 == 1
+    assert counted == len(failed) - 1 == 1
     assert failed[0].startswith("the background warm-up ended with exit code 1: compiling "
                                 "the loops in this run")
+    # that run compiled them: the next ones say nothing of it (not on every run)
+    assert messages(["match"]) == ["the work"] and warm_up_steps(["match"]) == 0
     assert messages(["to_dots"]) == ["the work"] and warm_up_steps(["to_dots"]) == 0
     assert run_steps(after_warm_up(steps, ["to_dots"], value=7)) == 7

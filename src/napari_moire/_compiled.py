@@ -419,6 +419,14 @@ class _Background:
         with self._changed:
             return next((self._failed[name] for name in names if name in self._failed), None)
 
+    def compiled_here(self, names) -> None:
+        """The work compiled the loops of `names` whose warm-up failed: no later work
+        says it compiles them (their failure is reported once)."""
+        with self._changed:
+            for name in names:
+                if self._failed.pop(name, None) is not None:
+                    self._ended.add(name)
+
     def stop(self) -> None:
         """End the running child and start no other (at exit: nothing waits for one)."""
         with self._changed:

@@ -94,7 +94,7 @@ def after_warm_up(steps, names, **arguments):
     compiled meanwhile in the run itself would hold it for seconds (one call, which
     nothing can interrupt). The wait is bounded (``_compiled.WARM_UP_TIMEOUT`` per
     function): when the warm-up failed, hung or could not start, the run says so and
-    compiles the loops itself.
+    compiles the loops itself (the first run that ends does: later ones say nothing).
     """
     from .._compiled import background_warm_up
 
@@ -107,7 +107,9 @@ def after_warm_up(steps, names, **arguments):
         yield "compiled loops ready" if failure is None else _compiling_here(failure)
     elif warming.failure(names) is not None:
         yield _compiling_here(warming.failure(names))
-    return (yield from steps(**arguments))
+    output = yield from steps(**arguments)
+    warming.compiled_here(names)
+    return output
 
 
 def _compiling_here(failure: str) -> str:
