@@ -268,6 +268,24 @@ def _child_says(monkeypatch, code: str):
     return _Background()
 
 
+def test_a_function_warmed_up_in_this_process_starts_no_child(monkeypatch):
+    """Its loops are in this process's memory (the widget tests warm up every function
+    first, so no widget of theirs starts a child and waits for it)."""
+    from napari_moire import _compiled
+
+    warming = _child_says(monkeypatch, "import time; time.sleep(60)")
+    monkeypatch.setattr(_compiled, "_BACKGROUND", warming)
+    monkeypatch.setattr(_compiled, "_WARMED", set())
+    _compiled.warm_up("to_dots")
+    assert _compiled.background_warm_up("to_dots") is warming
+    assert warming.ready() and warming._process is None
+    _compiled.background_warm_up("match")  # not warmed up here: its child starts
+    try:
+        assert not warming.ready(["match"]) and warming.ready(["to_dots"])
+    finally:
+        warming.stop()
+
+
 def test_a_run_waits_for_its_own_functions_and_a_hung_child_is_ended(monkeypatch):
     import time
 
