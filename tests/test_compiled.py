@@ -218,6 +218,30 @@ def test_with_no_writable_cache_folder_the_loops_cache_in_the_temporary_one(tmp_
     assert any(p.suffix == ".nbi" for p in Path(folder).rglob("*"))
 
 
+def test_with_no_writable_folder_at_all_the_error_says_what_to_do(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import tempfile\n"
+        "import numba.core.caching as caching\n"
+        "def refuse(self): raise OSError('read-only')\n"
+        "caching.InTreeCacheLocator.ensure_cache_path = refuse\n"
+        "caching.UserWideCacheLocator.ensure_cache_path = refuse\n"
+        f"tempfile.tempdir = {str(tmp_path / 'absent')!r}  # as one that cannot be written\n"
+        "from napari_moire._compiled import kernels\n"
+        "try:\n"
+        "    kernels('napari_moire')\n"
+        "except RuntimeError as exc:\n"
+        "    print(exc)\n")
+    env = {key: value for key, value in os.environ.items() if key != "NUMBA_CACHE_DIR"}
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "set NUMBA_CACHE_DIR to a writable folder" in done.stdout, done.stdout
+
+
 # -- the temporary cache folder ---------------------------------------------------------------
 @pytest.mark.skipif(not hasattr(__import__("os"), "getuid"), reason="POSIX user ids")
 def test_the_temporary_cache_folder_is_the_users_own_or_a_new_private_one(tmp_path,

@@ -130,7 +130,13 @@ def _cache_in_temp() -> None:
     define a cached loop at all."""
     import numba
 
-    numba.config.CACHE_DIR = _private_folder()
+    try:
+        numba.config.CACHE_DIR = _private_folder()
+    except OSError as exc:  # no writable temporary folder either
+        raise RuntimeError(
+            "numba can write the compiled loops' cache nowhere (the install, the user's "
+            f"cache folder and the temporary folder are read-only: {exc}); set "
+            "NUMBA_CACHE_DIR to a writable folder") from exc
 
 
 @cache
