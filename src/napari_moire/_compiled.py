@@ -24,8 +24,8 @@ calling it on small inputs; the dock widgets run it in a child process when they
 open (:func:`background_warm_up`): a compilation cannot be interrupted, holds
 numba's compiler lock and, in a thread, would share the interpreter with napari,
 while a process compiles on its own core and is simply ended when napari closes
-(or dies). A run waits for its own functions' warm-up only, at most
-:data:`WARM_UP_TIMEOUT` seconds per function.
+(or dies). A run waits for its own functions' warm-up (and for the child compiling
+before theirs, if one is), at most :data:`WARM_UP_TIMEOUT` seconds per function.
 """
 
 from __future__ import annotations
@@ -306,7 +306,8 @@ class _Background:
     """The warm-ups of this process, one child process at a time (two compiling the same
     loop would race on numba's cache files), driven by a daemon thread that reads what
     the child reports: each function is ready as soon as its own warm-up ended, so work
-    waits for its functions only (:meth:`wait`).
+    waits for its functions (:meth:`wait`; those not in the running child go first in
+    the next one, which starts when it ends).
 
     A child that fails, or reports nothing for :data:`WARM_UP_TIMEOUT` seconds (it is
     then killed), leaves its remaining functions to the work itself, which compiles them
