@@ -100,3 +100,4 @@ def test_cancel_and_close_during_the_first_compilation(tmp_path):
     assert result["close"] < 5.0
     assert exited < 5.0, f"the process took {exited:.1f} s to exit"
     assert _gone(result["child"], 5.0), "the warm-up's process outlived napari"
+    assert "Traceback" not in errors and "Exception" not in errors, errors[-3000:]
