@@ -166,7 +166,8 @@ def main(argv=None) -> int:
         "**same process** says. A dock widget compiles its functions' loops in a child "
         "process when it opens (`warm_up(…)` rows; the child reports each function as it "
         "ends); a Run started before its own functions' warm-up ends waits for that one "
-        "only, and Cancel ends the wait at once.\n\n"
+        "(and for a child compiling before it, one at a time), and Cancel ends the wait "
+        "at once.\n\n"
         + table(["case", "first process", "next process", "same process"], rows))
     first = results["measure_disparity, random dots 256²"]
     headlines = [("first call after an install, measure_disparity on 256² dots (numba "
