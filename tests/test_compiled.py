@@ -384,6 +384,25 @@ def test_the_child_does_not_import_modules_from_the_working_folder(tmp_path, mon
     assert not (tmp_path / "imported").exists()
 
 
+def test_the_child_exits_cleanly():
+    """Its pipe-watching thread must not abort the interpreter's exit ("Fatal Python error:
+    could not acquire lock for stdin", SIGABRT: a core dump or crash report per child)."""
+    import subprocess
+
+    from napari_moire._compiled import _Background
+
+    child = subprocess.Popen(_Background._command(["match"]), stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        said = child.stdout.read()  # to its end: stdin stays open meanwhile
+        errors = child.stderr.read()
+        assert child.wait(60) == 0, errors[-2000:]
+    finally:
+        child.kill()
+        child.stdin.close()
+    assert said == "match\n" and "Fatal" not in errors
+
+
 def _ended(pid: int) -> bool:
     """Whether process `pid` ended (gone, or a zombie its new parent has not reaped)."""
     import os

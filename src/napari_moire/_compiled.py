@@ -275,8 +275,9 @@ _CHILD = """\
 import os, sys, threading
 
 
-def orphaned():
-    sys.stdin.buffer.read()
+def orphaned():  # the raw fd: a buffered read would hold a lock that aborts the exit
+    while os.read(sys.stdin.fileno(), 4096):
+        pass
     os._exit(1)
 
 
