@@ -280,6 +280,33 @@ def test_the_temporary_cache_folder_is_the_users_own_or_a_new_private_one(tmp_pa
     refused()
 
 
+@pytest.mark.skipif(not hasattr(__import__("os"), "getuid"), reason="POSIX user ids")
+def test_a_child_without_the_shared_temporary_cache_fails_rather_than_compile_for_nothing(
+        tmp_path, monkeypatch):
+    """Its own temporary folder would be removed with it: the run would compile again."""
+    import os
+    import sys
+
+    from napari_moire import _compiled
+
+    refused = ("import numba.core.caching as caching\n"
+               "def refuse(self): raise OSError('read-only')\n"
+               "caching.InTreeCacheLocator.ensure_cache_path = refuse\n"
+               "caching.UserWideCacheLocator.ensure_cache_path = refuse\n")
+    command = _compiled._Background._command(["to_dots"])
+    command[command.index("-c") + 1] = refused + command[command.index("-c") + 1]
+    monkeypatch.setattr(_compiled._Background, "_command", staticmethod(lambda names: command))
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    (tmp_path / f"napari-moire-numba-{os.getuid()}").mkdir(mode=0o700)
+    (tmp_path / f"napari-moire-numba-{os.getuid()}").chmod(0o777)  # opened up: refused
+    warming = _compiled._Background()
+    warming.start(["to_dots"])
+    assert warming.wait(["to_dots"], 120)
+    assert warming.failure(["to_dots"]) == "the background warm-up ended with exit code 1"
+    assert sys.modules["napari_moire._compiled"]._PER_PROCESS_CACHE  # this process: may
+
+
 # -- the background warm-up's child -----------------------------------------------------------
 def _child_says(monkeypatch, code: str):
     """A :class:`_Background` whose child is ``python -c code`` (names as its arguments)."""

@@ -112,9 +112,18 @@ def _private_folder() -> str:
             folder = None
         if folder is not None and _is_private(folder):
             return folder
+    if not _PER_PROCESS_CACHE:
+        raise OSError("no temporary cache folder shared with the process that started this one")
     folder = tempfile.mkdtemp(prefix="napari-moire-numba-")
     atexit.register(shutil.rmtree, folder, ignore_errors=True)
     return folder
+
+
+#: Whether :func:`_private_folder` may give a folder of this process alone. Not in the
+#: background warm-up's child: what it compiled there would be removed with it, and the
+#: run it was for would compile it all again, uncancellably, after "compiled loops ready";
+#: so the child fails, and the run says it compiles the loops itself.
+_PER_PROCESS_CACHE = True
 
 
 def _is_private(folder: str) -> bool:
@@ -284,7 +293,10 @@ def orphaned():  # the raw fd: a buffered read would hold a lock that aborts the
 threading.Thread(target=orphaned, daemon=True).start()
 if {folder!r} not in sys.path:
     sys.path.insert(0, {folder!r})
+from napari_moire import _compiled
 from napari_moire._compiled import warm_up
+
+_compiled._PER_PROCESS_CACHE = False
 
 for name in sys.argv[1:]:
     warm_up(name)
