@@ -54,6 +54,7 @@ from .rings import (
     fit_known_apart_each,
     fit_ring_center,
     fit_rotation_fields,
+    kinds_apart,
     known_apart,
     offset_votes,
     ring_evidence,
@@ -205,12 +206,14 @@ def _points(image, name: str, density: float, to_dots_options: dict,
     return dot_positions(gray, density=density, **options), gray.shape
 
 
-def _scale_points(image, density: float, to_dots_options: dict, sigmas) -> tuple:
+def _scale_points(image, density: float, to_dots_options: dict, sigmas,
+                  dark: bool = False) -> tuple:
     """The "blobs" dots of one gray view (checked by :func:`_points` already) at each
-    of `sigmas`, made together (:func:`~napari_moire.dots.blob_scales`)."""
+    of `sigmas`, made together (:func:`~napari_moire.dots.blob_scales`); with `dark`,
+    its dark blobs."""
     return blob_scales(np.asarray(image), sigmas, density,
                        average=to_dots_options.get("average", 0),
-                       equalize=to_dots_options.get("equalize", False))
+                       equalize=to_dots_options.get("equalize", False), dark=dark)
 
 
 #: Largest image (pixels) measured at once: about 1 GiB of working memory (the gray
@@ -315,6 +318,20 @@ def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, c
 FINE_AGREEMENT = 2.0
 
 
+#: The refusals of the fine dots after which :func:`measure_disparity` gives gray views
+#: their second chances: no rings, and a rival. Under sensor noise the rival is mostly
+#: one of an answer the noise weakened (its excess 0.68–0.77 of the answer's), which the
+#: coarser dots, with far fewer chance pairs, find without one
+#: (benchmarks/study_sensor_noise.py).
+RETRIED = ("no rings", "ambiguous: another disparity")
+
+#: The scales of the second chances, in turn: BLOB_SIGMA_COARSE first (its Laplacian of
+#: Gaussian passes the least pixel noise), then the other scales of BLOB_SCALES from
+#: fine to coarse; each scale's dots sit on other detail, and noise moves them apart.
+SECOND_SCALES = (BLOB_SIGMA_COARSE,
+                 *(s for s in BLOB_SCALES if s not in (BLOB_SIGMA, BLOB_SIGMA_COARSE)))
+
+
 def _fine_dots_agree(left_points, right_points, coarse: DisparityResult, angle, center) -> bool:
     """Whether the fine dots pair beyond chance (FINE_AGREEMENT) under the coarse answer."""
     evidence = ring_evidence(known_apart(left_points, right_points, angle, center),
@@ -347,7 +364,7 @@ def _refits(scale_points, start, matrix, angle: float, center) -> list:
 
 
 def across_scales(result: DisparityResult, scale_points, angle: float, center,
-                  ping=None) -> DisparityResult:
+                  ping=None, own: bool = True) -> DisparityResult:
     """`result` with its disparity averaged over fits on the dots of other scales.
 
     The ring centre is fitted again from `result`'s answer on the left and right dots of
@@ -375,6 +392,11 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
         As for :func:`measure_points`.
     ping : callable, optional
         Called after the fits.
+    own : bool, optional
+        Whether `result`'s own answer counts in the average; False: the number is
+        that of the fits on `scale_points` alone (`result`'s where none is accepted),
+        for an answer found on other dots than those of `scale_points` (the bright
+        and dark blobs of :func:`measure_disparity`'s last second chance).
 
     Returns
     -------
@@ -387,7 +409,7 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
     ping = _nothing if ping is None else ping
     angle, center = check_angle(angle), as_point(center, "center")
     start = _fixed_point(result.vector, angle, center)
-    vectors, weights = [result.vector], [result.support - result.chance]
+    vectors, weights = ([result.vector], [result.support - result.chance]) if own else ([], [])
     fits = _refits(scale_points, start, _field_matrix(angle), angle, center)
     ping()
     for fit in fits:
@@ -397,12 +419,15 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
         if np.hypot(*(vector - result.vector)) <= SCALE_AGREEMENT:
             vectors.append(vector)
             weights.append(fit.evidence.excess)
+    if not vectors:
+        return replace(result, reason=f"{result.reason}; no fit on the dots of the "
+                                      f"{len(scale_points)} scales accepts it")
     weights = np.array(weights, dtype=np.float64)
     vector = (np.array(vectors) * weights[:, None]).sum(axis=0) / weights.sum()  # np.average
     return replace(result, disparity=float(vector[1]), vector=vector,
                    center=_fixed_point(vector, angle, center),
                    reason=f"{result.reason}; averaged over the dots of {len(vectors)} of "
-                          f"{len(scale_points) + 1} scales")
+                          f"{len(scale_points) + own} scales")
 
 
 def _nothing() -> None:
@@ -702,22 +727,37 @@ def measure_disparity(
     if threshold is None and estimator != "pairs":
         threshold = default_threshold(estimator)
 
-    # Gray views measured with "blobs" dots get a second chance with coarser ones, and
-    # their answer averaged over the blobs of BLOB_SCALES; each scale's dots are made once,
-    # when a measurement first needs them, those of the scales needed at once together.
+    # Gray views measured with "blobs" dots get second chances on other dots, and their
+    # answer averaged over the blobs of BLOB_SCALES; each scale's dots (bright, or dark:
+    # the key's second entry) are made once, when a measurement first needs them, those
+    # of the scales needed at once together.
     gray_blobs = (estimator == "pairs" and to_dots_options.get("method", "blobs") == "blobs"
                   and np.asarray(left).dtype != bool and np.asarray(right).dtype != bool)
-    scales = {BLOB_SIGMA: (left_points, right_points)}
+    scales = {(BLOB_SIGMA, False): (left_points, right_points)}
 
-    def points_at(sigmas):
-        missing = [s for s in sigmas if s not in scales]
+    def points_at(sigmas, dark=False):
+        missing = [s for s in sigmas if (s, dark) not in scales]
         if missing:
             views = []
             for view in (left, right):
                 steps.ping()
-                views.append(_scale_points(view, density, to_dots_options, missing))
-            scales.update(zip(missing, zip(*views, strict=True), strict=True))
-        return [scales[s] for s in sigmas]
+                views.append(_scale_points(view, density, to_dots_options, missing, dark))
+            scales.update(zip([(s, dark) for s in missing], zip(*views, strict=True),
+                              strict=True))
+        return [scales[s, dark] for s in sigmas]
+
+    def coarser(fine: DisparityResult, fine_points, retries) -> tuple:
+        """The first of the dots `retries` (``(sigma, (left, right))``) whose answer
+        the `fine_points` agree with (:func:`_fine_dots_agree`), and its σ; `fine`
+        and None where none is."""
+        for sigma, (coarse_left, coarse_right) in retries:
+            retry = measure_points(coarse_left, coarse_right, angle, c, max_disparity, guess,
+                                   steps.ping)
+            if retry.found and _fine_dots_agree(*fine_points, retry, angle, c):
+                reason = (f"{retry.reason}, on the coarse dots (σ = {sigma:.3g} px; the fine "
+                          f"ones: {fine.reason})")
+                return replace(retry, reason=reason), sigma
+        return fine, None
 
     def measure(mask=None):
         def inside(points):
@@ -733,20 +773,45 @@ def measure_disparity(
         else:
             result = measure_points(lp, rp, angle, c, max_disparity, guess, steps.ping)
         found_at = BLOB_SIGMA
-        if gray_blobs and result.reason.startswith("no rings"):
-            ((coarse_left, coarse_right),) = points_at([BLOB_SIGMA_COARSE])
-            retry = measure_points(inside(coarse_left), inside(coarse_right), angle, c,
-                                   max_disparity, guess, steps.ping)
-            if retry.found and _fine_dots_agree(lp, rp, retry, angle, c):
-                result = replace(retry, reason=f"{retry.reason}, on the coarse dots (σ = "
-                                 f"{BLOB_SIGMA_COARSE:g} px; the fine ones: {result.reason})")
-                found_at = BLOB_SIGMA_COARSE
+        if gray_blobs and result.reason.startswith(RETRIED):
+            # Second chances: the bright blobs of each other scale in turn, then the bright
+            # and the dark blobs together, each kind paired only with its own.
+            retries = zip(SECOND_SCALES, [tuple(map(inside, pair))
+                                          for pair in points_at(SECOND_SCALES)], strict=True)
+            result, found_at = coarser(result, (lp, rp), retries)
+            if found_at is None:  # averaged over the scales' bright dots where found
+                steps.finished()
+                return both_kinds(result, inside)
         if gray_blobs and result.found:
             others = [tuple(map(inside, pair))
                       for pair in points_at([s for s in BLOB_SCALES if s != found_at])]
             result = across_scales(result, others, angle, c, steps.ping)
         steps.finished()
         return result
+
+    def both_kinds(fine: DisparityResult, inside) -> DisparityResult:
+        """The last second chance: the bright and the dark blobs of BLOB_SIGMA paired each
+        with its own kind (:func:`~napari_moire.rings.kinds_apart`; twice the independent
+        evidence where noise weakens each), with their own coarse retry on those of
+        BLOB_SIGMA_COARSE; an answer's number fitted again on the bright blobs of every
+        scale of BLOB_SCALES (`fine` with what was tried where there is none)."""
+        def typed(sigma):
+            ((bl, br),), ((dl, dr),) = points_at([sigma]), points_at([sigma], dark=True)
+            return kinds_apart([(inside(bl), inside(br)), (inside(dl), inside(dr))],
+                               max_disparity)
+
+        points = typed(BLOB_SIGMA)
+        answer = measure_points(*points, angle, c, max_disparity, guess, steps.ping)
+        if answer.reason.startswith("no rings"):
+            answer = coarser(answer, points, [(BLOB_SIGMA_COARSE, typed(BLOB_SIGMA_COARSE))])[0]
+        if not answer.found:
+            return replace(fine, reason=f"{fine.reason}; nor on the blobs of σ = "
+                                        f"{min(SECOND_SCALES):.3g}–{max(SECOND_SCALES):.3g} px,"
+                                        f" nor on the bright and dark ones ({answer.reason})")
+        answer = replace(answer, reason=f"{answer.reason}, on the bright and dark dots (the "
+                                        f"bright ones: {fine.reason})")
+        bright = [tuple(map(inside, pair)) for pair in points_at(BLOB_SCALES)]
+        return across_scales(answer, bright, angle, c, steps.ping, own=False)
 
     result = measure()
     if labels is None:

@@ -295,10 +295,11 @@ def dot_positions(image, method: str = "blobs", density: float = 0.05, *, averag
 
 
 def blob_scales(image, sigmas, density: float = 0.05, *, average: int = 0,
-                equalize: bool = False) -> tuple:
+                equalize: bool = False, dark: bool = False) -> tuple:
     """The ``"blobs"`` dots of a gray image at each scale of `sigmas`, the image checked
     and enhanced once: ``dot_positions(image, density=density, sigma=s, average=average,
-    equalize=equalize)`` for each ``s``, bit for bit.
+    equalize=equalize)`` for each ``s``, bit for bit; with `dark`, the dark blobs instead
+    (the maxima of +LoG: the bright blobs of the enhanced image negated).
 
     Parameters
     ----------
@@ -308,6 +309,9 @@ def blob_scales(image, sigmas, density: float = 0.05, *, average: int = 0,
         Scales (px) of the Laplacian of Gaussian, e.g. :data:`BLOB_SCALES`.
     density, average, equalize : optional
         As for :func:`dot_positions`.
+    dark : bool, optional
+        The dark blobs (:func:`~napari_moire.measure_disparity` pairs them among
+        themselves when the bright ones find no answer).
 
     Returns
     -------
@@ -329,6 +333,8 @@ def blob_scales(image, sigmas, density: float = 0.05, *, average: int = 0,
     gray = _enhanced(image, average, equalize)
     if np.ptp(gray) == 0 or min(gray.shape) < 3:
         return tuple(np.zeros((0, 2)) for _ in sigmas)
+    if check_flag(dark, "dark"):
+        gray = -gray
     return tuple(_blob_positions(gray, density, s) for s in sigmas)
 
 

@@ -55,6 +55,7 @@ __all__ = [
     "fit_known_apart_each",
     "fit_rotation_field",
     "has_partner",
+    "kinds_apart",
     "known_apart",
     "offset_votes",
     "quick_fits",
@@ -357,6 +358,57 @@ def known_apart(bases, partners, angle: float | None = None, center=None) -> Dot
         unrotated = (partners, rotation_matrix(angle), center)
         partners = _transformed(partners - center, unrotated[1]) + center
     return DotPairing.between(bases[every_nth(len(bases), FIT_BASES)], partners, unrotated)
+
+
+def kinds_apart(kinds, reach: int) -> tuple[np.ndarray, np.ndarray]:
+    """The dots of two views, of several kinds, as one left and one right dot set in
+    which a dot pairs only with dots of its own kind.
+
+    Each kind's dots (both views') are moved by the same vector V_k along the longer
+    axis of the dots' extent, far enough that no search of a measurement reaches from one
+    kind to another. Nothing else changes: a rotation by A about c maps a dot moved by V
+    to its image moved by AV, so a right dot r + V predicted from a left dot p + V
+    satisfies A(p + V − c) − A(r + V − c) = A(p − r) — the offsets, votes, fits, ring
+    centres, chance levels (the same dots a few pixels aside) and rival checks of the dots
+    of each kind are exactly those of the kind alone, pooled over the kinds.
+
+    Parameters
+    ----------
+    kinds : sequence of (left_points, right_points)
+        The ``(row, col)`` dots of each kind in the left and the right view (e.g. the
+        bright and the dark blobs).
+    reach : int
+        The measurement's largest disparity (px, each coordinate).
+
+    Returns
+    -------
+    left_points, right_points : ndarray (N, 2), (K, 2)
+        The dots of every kind, kind after kind, each kind moved by its V_k.
+
+    Notes
+    -----
+    V_k = k · (2 (s + 3 reach) + 64) px, s the largest extent of the dots: a pair of two
+    kinds is then more than twice the extent and the reach apart, beyond the reach of
+    the offset votes and of the search for a repeat within one view (2 · `reach`), of the
+    fits' drift from their starts (at most 1.5 px in each of 11 iterations), the null
+    fields' offsets (≤ 6.7 px) and the partner-density window.
+
+    Examples
+    --------
+    >>> bright = np.array([[10.0, 10.0]]), np.array([[10.0, 12.0]])
+    >>> dark = np.array([[20.0, 30.0]]), np.array([[20.0, 32.0]])
+    >>> left, right = kinds_apart([bright, dark], reach=4)
+    >>> left[1] - [20.0, 30.0], right[1] - [20.0, 32.0]
+    (array([  0., 132.]), array([  0., 132.]))
+    """
+    sets = [[np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in pair] for pair in kinds]
+    every = np.concatenate([p for pair in sets for p in pair] + [np.zeros((0, 2))])
+    span = np.ptp(every, axis=0) if len(every) else np.zeros(2)
+    axis = int(np.argmax(span))
+    step = np.zeros(2)
+    step[axis] = 2.0 * (float(np.ceil(span.max())) + 3 * int(reach)) + 64.0
+    return tuple(np.concatenate([pair[view] + k * step for k, pair in enumerate(sets)]
+                                + [np.zeros((0, 2))]) for view in (0, 1))
 
 
 @dataclass(frozen=True)
