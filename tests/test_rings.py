@@ -24,6 +24,7 @@ from napari_moire.rings import (
     fit_known_apart,
     fit_rotation_field,
     fit_rotation_fields,
+    kinds_apart,
     known_apart,
     offset_votes,
     ring_evidence,
@@ -768,3 +769,44 @@ def test_a_kept_pixel_partner_holds_wherever_its_probe_may_move():
             failures += broken(pixels, at, p[0], p[1], tol,
                                np.vstack([around, towards, -towards])) > 0
     assert failures == 0
+
+
+def test_dots_of_two_kinds_pair_only_with_their_own_kind():
+    """Left bright dots reappear as right dark ones (another disparity), the kinds' own
+    dots are unrelated: only a pairing that ignores the kinds finds rings."""
+    from napari_moire.disparity import measure_points
+
+    rng = np.random.default_rng(5)
+    shape, angle, wrong = (96, 96), 5.0, np.array([0.0, 3.0])
+    center = (np.array(shape) - 1) / 2
+    bright_left, dark_left, bright_right = (rng.uniform(8, 88, (250, 2)) for _ in range(3))
+    dark_right = bright_left - wrong  # right(p) = left(p + wrong), across the kinds
+    kinds = [(bright_left, bright_right), (dark_left, dark_right)]
+    apart = measure_points(*kinds_apart(kinds, 8), angle, center, 8)
+    ignored = measure_points(np.vstack([bright_left, dark_left]),
+                             np.vstack([bright_right, dark_right]), angle, center, 8)
+    assert ignored.found and ignored.vector == pytest.approx(wrong, abs=0.05)
+    assert not apart.found and apart.reason.startswith("no rings")
+    # Within the kinds the same dots answer: each kind's own right dots moved by +2 px.
+    truth = np.array([0.0, 2.0])
+    kinds = [(bright_left, bright_left - truth), (dark_left, dark_left - truth)]
+    both = measure_points(*kinds_apart(kinds, 8), angle, center, 8)
+    assert both.found and both.vector == pytest.approx(truth, abs=1e-6)
+    assert both.support == pytest.approx(500, abs=5)
+
+
+@pytest.mark.parametrize("shape", [(40, 120), (120, 40)])
+def test_kinds_apart_keeps_each_kinds_offsets_and_moves_the_kinds_beyond_every_search(shape):
+    rng = np.random.default_rng(1)
+    reach = 10
+    kinds = [(rng.uniform(0, shape, (30, 2)), rng.uniform(0, shape, (20, 2))) for _ in range(3)]
+    left, right = kinds_apart(kinds, reach)
+    assert len(left) == 90 and len(right) == 60
+    step = left[30] - kinds[1][0][0]
+    assert np.array_equal(left[30:60] - kinds[1][0], np.broadcast_to(step, (30, 2)))
+    assert np.array_equal(right[20:40] - kinds[1][1], np.broadcast_to(step, (20, 2)))
+    assert np.array_equal(left[:30], kinds[0][0]) and np.array_equal(right[:20], kinds[0][1])
+    # along the longer axis (the shorter extent, which the rival search reads, is kept)
+    assert step[np.argmin(shape)] == 0
+    gap = step.max() - max(shape)  # least distance of two dots of different kinds
+    assert gap > max(shape) + 6 * reach  # beyond a fit's reach from any of the kind's dots

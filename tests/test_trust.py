@@ -229,3 +229,19 @@ def test_no_found_result_on_unrelated_inputs(seed, angle, sense, kind):
 
     result = nm.measure_disparity(make(), make(), angle=sense * angle)
     assert not result.found, result
+
+
+def test_second_chances_answer_noisy_tiles_that_the_fine_and_coarse_dots_refuse():
+    rng = np.random.default_rng(0)
+    results = [nm.measure_disparity(*noisy_views(rng, 1.3, 3.0)) for _ in range(32)]
+    found = [r for r in results if r.found]
+    # answered by a chance after the σ = 1 and 2 px dots: refused without the ladder
+    later = [r for r in found if "bright and dark dots" in r.reason
+             or "on the coarse dots (σ = 1." in r.reason]
+    # measured: 31 of 32 found (17 without the ladder), 14 of them by the ladder (9 on the
+    # bright and dark dots), |err| at most 0.56 px, median 0.10 px
+    assert len(found) >= 27 and len(later) >= 10
+    assert all(abs(r.disparity - 1.3) < 0.8 for r in found)
+    assert np.median([abs(r.disparity - 1.3) for r in found]) < 0.2
+    refused = [r for r in results if not r.found]
+    assert all("nor on the bright and dark ones" in r.reason for r in refused)
