@@ -243,5 +243,6 @@ def test_second_chances_answer_noisy_tiles_that_the_fine_and_coarse_dots_refuse(
     assert len(found) >= 27 and len(later) >= 10
     assert all(abs(r.disparity - 1.3) < 0.8 for r in found)
     assert np.median([abs(r.disparity - 1.3) for r in found]) < 0.2
-    refused = [r for r in results if not r.found]
-    assert all("nor on the bright and dark ones" in r.reason for r in refused)
+    # a refusal keeps the fine dots' reason and evidence
+    assert all(r.reason.startswith(("no rings", "ambiguous")) and r.support > 0
+               for r in results if not r.found)

@@ -660,18 +660,26 @@ def measure_disparity(
     itself, explains :data:`~napari_moire.rings.AMBIGUITY` as many dots.
 
     Gray views are measured on their σ = 1 px blob dots (:func:`dot_positions`);
-    where these find no rings (with ``"pairs"`` and the ``"blobs"`` method), the
-    measurement is made once more on the σ = 2 px blobs
-    (:data:`~napari_moire.dots.BLOB_SIGMA_COARSE`), whose Laplacian of Gaussian
-    passes an eighth of the pixel noise: sensor noise moves the fine blobs of a
-    weakly textured view between the two images, not the coarse ones. The same
-    acceptance rule decides, and ``.reason`` says when the coarse dots gave the
-    answer (on real stereo tiles with 2 gray levels of noise, the answers of about
-    one tile in eight; docs/benchmarks.md). Once found, the answer of gray views is
+    where these find no rings or a rival (with ``"pairs"`` and the ``"blobs"``
+    method; :data:`RETRIED`), the measurement is made again on the blobs of each
+    other scale of :data:`~napari_moire.dots.BLOB_SCALES` in turn
+    (:data:`SECOND_SCALES`: σ = 2 px first, whose Laplacian of Gaussian passes an
+    eighth of the pixel noise, then 1.19 to 1.68 px): sensor noise moves the fine
+    blobs of a weakly textured view between the two images, not the coarse ones. An
+    answer stands where the fine dots pair beyond chance under it
+    (:data:`FINE_AGREEMENT`). Where none does, once more on the bright and the dark
+    σ = 1 px blobs together, each paired only with its own kind
+    (:func:`~napari_moire.rings.kinds_apart`), with their own σ = 2 px retry. The
+    same acceptance rule and checks decide every time, and ``.reason`` says which
+    dots gave the answer (a refusal gives the σ = 1 px dots' reason and evidence;
+    benchmarks/study_sensor_noise.py; on
+    real stereo tiles with 2 gray levels of noise the second chances answer about
+    one tile in five; docs/benchmarks.md). Once found, the answer of gray views is
     fitted again, from where it is, on the blobs of each scale of
     :data:`~napari_moire.dots.BLOB_SCALES` (σ = 1 to 2 px in quarter octaves), and the
     accepted fits within :data:`SCALE_AGREEMENT` of the answer are averaged, weighted by
-    their dots beyond chance (``across_scales``):
+    their dots beyond chance (``across_scales``; for an answer of the bright and dark
+    dots, the bright fits alone):
     what the two views' differences put into all pairs of one scale alike is partly
     independent from scale to scale. The decision and its evidence stay those of the
     scale that found the rings.
@@ -794,7 +802,8 @@ def measure_disparity(
         with its own kind (:func:`~napari_moire.rings.kinds_apart`; twice the independent
         evidence where noise weakens each), with their own coarse retry on those of
         BLOB_SIGMA_COARSE; an answer's number fitted again on the bright blobs of every
-        scale of BLOB_SCALES (`fine` with what was tried where there is none)."""
+        scale of BLOB_SCALES; `fine` where there is none (its reason: the evidence of the
+        dots every measurement rests on)."""
         def typed(sigma):
             ((bl, br),), ((dl, dr),) = points_at([sigma]), points_at([sigma], dark=True)
             return kinds_apart([(inside(bl), inside(br)), (inside(dl), inside(dr))],
@@ -805,9 +814,7 @@ def measure_disparity(
         if answer.reason.startswith("no rings"):
             answer = coarser(answer, points, [(BLOB_SIGMA_COARSE, typed(BLOB_SIGMA_COARSE))])[0]
         if not answer.found:
-            return replace(fine, reason=f"{fine.reason}; nor on the blobs of σ = "
-                                        f"{min(SECOND_SCALES):.3g}–{max(SECOND_SCALES):.3g} px,"
-                                        f" nor on the bright and dark ones ({answer.reason})")
+            return fine
         answer = replace(answer, reason=f"{answer.reason}, on the bright and dark dots (the "
                                         f"bright ones: {fine.reason})")
         bright = [tuple(map(inside, pair)) for pair in points_at(BLOB_SCALES)]
