@@ -32,8 +32,9 @@ ZNCC of the tile against the whole right view, sub-pixel by cubic-spline samplin
 
 Sensor noise: the same tiles and controls with independent Gaussian noise of NOISE_LEVELS
 gray levels (of 255) added to each tile, napari-moire against skimage PC; napari-moire
-with its fine dots only (the answers found on the σ = 1 px blobs, without the coarse
-σ = 2 px dots' second chance; still averaged over scales) and as it reports.
+with its fine dots only (the answers found on the σ = 1 px blobs, without the second
+chances on the other scales' and the dark blobs; still averaged over scales) and as it
+reports.
 
 Run: ``python benchmarks/bench_real_tiles.py`` (``--quick`` for every 4th tile).
 Writes the ``bench_real_tiles`` section of docs/benchmarks.md.
@@ -229,9 +230,10 @@ NOISE_LEVELS = (1, 2, 4)
 
 def moire_answer(result):
     """napari-moire's answer (NaN: none) and its answer from the fine dots alone (NaN where
-    only the coarse dots' second chance found rings)."""
+    only a second chance, on the coarse or on the bright and dark dots, found rings)."""
     final = result.disparity if result.found else np.nan
-    return final, final if "coarse dots" not in result.reason else np.nan
+    second = "coarse dots" in result.reason or "bright and dark dots" in result.reason
+    return final, np.nan if second else final
 
 
 def noisy_errors(lt, rt, residual, sigma, rng):
@@ -477,19 +479,20 @@ def report(results, conf_rows, probes, every, seed=0):
         "within its reach only) and the fit from the coarse step give the sub-pixel "
         "number: the reported figure comes from the Moiré fit, averaged over the dot "
         "scales. One scale: the fit on the σ = 1 px dots alone (`measure_points`: no "
-        "average over scales and no coarse second chance; issue 9: the views' differences "
+        "average over scales and no second chances; issue 9: the views' differences "
         "move all of one scale's pairs alike, benchmarks/study_tile_conversion.py). Fine "
         "dots only: the answers "
-        "that the σ = 1 px blob dots found; where they find no rings, `measure_disparity` "
-        "measures again on the σ = 2 px ones (`BLOB_SIGMA_COARSE`), which the reported "
-        "column includes.",
+        "that the σ = 1 px blob dots found; where they find no rings or a rival, "
+        "`measure_disparity` measures again on the blobs of the other scales (σ = 2 px "
+        "first) and then on the bright and dark σ = 1 px blobs, each kind paired with its "
+        "own (`SECOND_SCALES`, `rings.kinds_apart`), which the reported column includes.",
         "",
         "### Sensor noise",
         "",
         "The same tiles with independent Gaussian noise of σ gray levels (of 255) added to "
         "each tile of the pair: the real tiles, and the same-view control (the left view "
         "moved by a known sub-pixel shift, so the noise is the pair's only difference). "
-        "napari-moire as reported, and with its fine dots only (no coarse second chance; "
+        "napari-moire as reported, and with its fine dots only (no second chances; "
         "still averaged over scales); "
         "no answer counts as an infinite error in the median.",
         "",
