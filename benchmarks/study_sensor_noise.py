@@ -60,6 +60,13 @@ Diagnosis (real pairs; the numbers are the printed tables')
 Variants (no answer on the real tiles pooled at σ = 0 / 1 / 2 / 4, Motorcycle at σ = 1 / 2,
 pooled median |err| at σ = 0 / 2, control's no answer at σ = 2; the product first)
 -------------------------------------------------------------------------------------------
+Measured before variant 16 was adopted: "0 product" below is measure_disparity as it was at
+commit 213097a (the σ = 1 px dots, the σ = 2 px dots after "no rings"), and the variants
+were patches of it. Since the adoption "0 product" (and "16", its alias) is variant 16;
+the patches 3, 6–8 and 11–15, made of that version's ladder and dark-dot helpers, duplicate
+parts of the product now and were removed (run them from 213097a); the others patch the
+new product.
+
 ====================================  =========================  ===========  =============  =====
 variant                               pooled no answer            Motorcycle   median |err|   ctrl
 ====================================  =========================  ===========  =============  =====
@@ -128,30 +135,34 @@ noise; 13 found 1 of those (0.1 %). On pairs with a true answer, 15 and 16 find 
 textured patch on a flat background in 100 % of trials (product 92.1 %) and every
 photograph crop and photograph against itself, with 0 wrong (> 1 px) answers.
 
-Time (``--part timing``, best of 3 calls per tile, the variants in turn on each tile):
-the product takes 2.54 / 2.66 / 2.54 ms per tile on average at σ = 0 / 1 / 2; variant 16
+Time (before the adoption; ``--part timing`` now times the product by the stage that
+answered): the product took 2.54 / 2.66 / 2.54 ms per tile on average at σ = 0 / 1 / 2; variant 16
 1.00 / 1.15 / 1.25 times that (15: 1.00 / 1.12 / 1.19), all of it on the tiles the product
 refuses (1.5 ms there, refusals are quick), which cost 2.7 / 4.5 / 4.6 times as much
 (about 7 ms: up to five more searches and a measurement on twice the dots). The tiles it
 answers take the same time as today (medians 2.54 / 2.77 / 2.70 against 2.57 / 2.67 /
 2.62 ms). Timed while other work shared the 2 cores; an earlier run gave ratios within 0.01.
 
-What I would adopt: variant 16, in src as (a) the coarse second chance of
+Adopted (measure_disparity's second chances): variant 16, in src as (a) the coarse second chance of
 ``measure_disparity`` run after a fine-dot rival as well as after "no rings", on each scale
 of BLOB_SCALES in turn (σ = 1.19 … 2 px; today only σ = 2 px) with today's rule (the fine
 dots agree at FINE_AGREEMENT), and (b) where that finds nothing, one more measurement on the
 bright and the dark blobs of σ = 1 px (its own σ = 2 px retry included), the two kinds paired
 only within their kind, its number refitted on the bright dots of BLOB_SCALES as
-``across_scales`` does. The study pairs the kinds apart by moving the dark dots of both
-views DARK_APART image sizes along the columns (exact under any rotation about c:
-A(p + V) − A(r + V) = A(p − r), so every search, fit, chance level and check of the product
-runs unchanged), which would break ``labels`` (dots outside the image) and enlarges the
-partner grid; in src a kind per dot in ``known_apart`` / ``DotPairing``, the compiled
-partner search and ``offset_votes`` is the clean way. It changes no answer the product
-gives today and no false-positive rate measured. What it does not fix: Motorcycle at σ = 2
-keeps 20 % no answer (7 tiles): its flat tiles, whose detail is at the noise level, where
-the dots of every scale (σ = 1 to 4 px) leave 6–9 dots beyond chance. Dots cannot answer
-these; a measure that integrates every gray level (as
+``across_scales`` does (``across_scales(..., own=False)``). The study paired the kinds
+apart by moving the dark dots of both views DARK_APART image sizes along the columns (exact
+under any rotation about c: A(p + V) − A(r + V) = A(p − r), so every search, fit, chance
+level and check runs unchanged); src does the same in one place, ``rings.kinds_apart``,
+after a ``labels`` region's dots are chosen and with the least safe V along the dots' longer
+axis, so no compiled loop changes. Two differences from the patch: after a fine-dot rival
+the σ = 2 px dots are tried first, as after "no rings" (``SECOND_SCALES``), and the bright
+dots' refit starts from the bright-and-dark answer itself rather than from its average over
+the bright-and-dark scales; on every 2nd tile the answers differ on 25 of 712 pairs, by
+0.005–0.4 px, no answer 24 against 25, pooled median |err| at σ = 4 0.161 against 0.175
+px. It changes no answer the product gave before and no false-positive rate measured.
+What it does not fix: Motorcycle at σ = 2 keeps 20 % no answer (7 tiles): its flat tiles,
+whose detail is at the noise level, where the dots of every scale (σ = 1 to 4 px) leave 6–9
+dots beyond chance. Dots cannot answer these; a measure that integrates every gray level (as
 phase correlation does) would have to, or the tile be larger.
 
 Run: ``python benchmarks/study_sensor_noise.py`` (all parts, about 25 min on 2 cores;
@@ -608,41 +619,6 @@ def patched(obj, **attrs):
             setattr(obj, k, v)
 
 
-PRODUCT = nm.measure_disparity
-
-
-#: The refusals after which the second chances of the variants run: no rings, and (with
-#: ``after=RETRIED``) a rival on the fine dots, after which the product tries nothing else.
-NO_RINGS = ("no rings",)
-RETRIED = ("no rings", "ambiguous: another disparity")
-
-
-def ladder(sigmas, after=NO_RINGS):
-    """measure_disparity, and where it refuses for one of the reasons `after` the search
-    again on the blobs of each of `sigmas` in turn (the coarse second chance's rule: the fine
-    dots must agree), the first found averaged over BLOB_SCALES."""
-    def measure(left, right, angle=5.0, **kw):
-        result = PRODUCT(left, right, angle=angle, **kw)
-        if (result.found or kw or np.asarray(left).dtype == bool
-                or np.asarray(right).dtype == bool or not result.reason.startswith(after)):
-            return result
-        left, right = (np.asarray(v, dtype=np.float64) for v in (left, right))
-        c = image_center(left.shape)
-        reach = default_max_disparity(left.shape, angle)
-        scales = dict(zip(BLOB_SCALES, zip(dots.blob_scales(left, BLOB_SCALES),
-                                           dots.blob_scales(right, BLOB_SCALES),
-                                           strict=True), strict=True))
-        fl, fr = scales[BLOB_SIGMA]
-        for s in sigmas:
-            retry = disparity.measure_points(*scales[s], angle, c, reach)
-            if retry.found and disparity._fine_dots_agree(fl, fr, retry, angle, c):
-                others = [p for t, p in scales.items() if t != s]
-                retry = replace(retry, reason=f"{retry.reason}, on σ = {s:.2f} px")
-                return disparity.across_scales(retry, others, angle, c)
-        return result
-    return measure
-
-
 def sharp_second_chance(tol=disparity.BLEND_TOLERANCE, then=None):
     """``disparity.measure_points``, and where it finds no rings the same search, fit,
     decision and rival check once more on partners within `tol` px (a sharper test: chance
@@ -693,55 +669,6 @@ def variant(name):
     return applied(VARIANTS[name])
 
 
-def refit(left_points, right_points, start, matrix, angle, center):
-    """The ring centre fitted from `start` on one scale's dots, None where the acceptance
-    rule refuses it (what ``disparity.across_scales`` does with each scale's dots)."""
-    if min(len(left_points), len(right_points)) < rings.MIN_EXCESS:
-        return None
-    fit = rings.fit_known_apart(left_points, right_points, angle, center, start, matrix)
-    return fit if fit.evidence.accepted else None
-
-
-def dark_second_chance(chain=PRODUCT, bright=(), typed=(), second=None, after=NO_RINGS):
-    """`chain` (a measure_disparity) under the `bright` patches, and where it refuses for one
-    of the reasons `after`, `second` (default `chain`) under the `typed` patches (bright and
-    dark dots, :func:`typed_blobs`); the number of an answer found so is fitted again from
-    there on the bright dots of every scale of BLOB_SCALES, the fits the acceptance rule accepts
-    within SCALE_AGREEMENT averaged (weights: their dots beyond chance), the typed answer's
-    own where none is."""
-    def measure(left, right, angle=5.0, **kw):
-        with applied(bright):
-            result = chain(left, right, angle=angle, **kw)
-        if (result.found or kw or np.asarray(left).dtype == bool
-                or np.asarray(right).dtype == bool or not result.reason.startswith(after)):
-            return result
-        with applied(typed):
-            answer = (chain if second is None else second)(left, right, angle=angle, **kw)
-        if not answer.found:
-            return result
-        c = image_center(np.shape(left))
-        matrix = geometry.rotation_matrix(angle) - np.eye(2)
-        start = geometry.fixed_point_from_disparity(answer.vector, angle, c)
-        vectors, weights = [], []
-        with applied(bright):
-            views = [dots.blob_scales(np.asarray(v, dtype=np.float64), BLOB_SCALES)
-                     for v in (left, right)]
-        for pl, pr in zip(*views, strict=True):
-            fit = refit(pl, pr, start, matrix, angle, c)
-            if fit is None:
-                continue
-            vector = geometry.disparity_from_fixed_point(fit.center, angle, c)
-            if np.hypot(*(vector - answer.vector)) <= disparity.SCALE_AGREEMENT:
-                vectors.append(vector)
-                weights.append(fit.evidence.excess)
-        vector = np.average(vectors, axis=0, weights=weights) if vectors else answer.vector
-        return replace(answer, disparity=float(vector[1]), vector=vector,
-                       center=geometry.fixed_point_from_disparity(vector, angle, c),
-                       reason=f"{answer.reason}; on bright and dark dots, the number from "
-                              f"{len(vectors)} scales of bright dots")
-    return measure
-
-
 def evaluate(tiles, name):
     """Errors (NaN: no answer) per (scene, condition, level), and the mean time per call
     on the real pairs without noise and with σ = 2 (ms)."""
@@ -758,36 +685,40 @@ def evaluate(tiles, name):
             [1000 * np.mean(times["real", level]) for level in (0, 2)])
 
 
-def timing(tiles, names, repeats=3):
-    """Time per real tile of each variant against the product's, the variants measured in
-    turn on each tile (the best of `repeats` calls), without noise and with σ = 2."""
-    print("\n## Time per real tile (best of 3 calls, variants in turn on each tile)")
-    print("| variant | σ | mean (ms) | median (ms) | mean vs product | on the tiles the product"
-          " refuses: mean (ms) | vs product |")
-    print("|---|---|---|---|---|---|---|")
+#: How a product answer came, by its reason: the σ = 1 px dots, the σ = 2 px dots after
+#: "no rings" (the two steps before variant 16's adoption), or a later second chance.
+STAGES = ("σ = 1 px dots", "σ = 2 px after no rings", "later second chances", "refused")
+
+
+def stage(result):
+    """Which of STAGES gave `result`."""
+    if not result.found:
+        return STAGES[3]
+    if "bright and dark dots" in result.reason or "coarse dots (σ = 1." in result.reason \
+            or "(σ = 2 px; the fine ones: ambiguous" in result.reason:
+        return STAGES[2]
+    return STAGES[1] if "coarse dots (σ = 2 px" in result.reason else STAGES[0]
+
+
+def timing(tiles, repeats=3):
+    """The product's time per real tile (the best of `repeats` calls) at σ = 0, 1, 2, by
+    the stage that answered (STAGES)."""
+    print("\n## Time per real tile (best of 3 calls), by the stage that answered")
+    print("| σ | " + " | ".join(f"{s}: tiles, mean (ms), median (ms)" for s in STAGES) + " |")
+    print("|---|" + "---|" * len(STAGES))
     for level in (0, 1, 2):
-        times = {name: [] for name in names}
-        refused = []
+        times = {s: [] for s in STAGES}
         for _, pairs in tiles:
             a, b, _ = pairs["real", level]
-            for name in names:
-                best = np.inf
-                with variant(name):
-                    for _ in range(repeats):
-                        t0 = time.perf_counter()
-                        result = nm.measure_disparity(a, b, angle=ANGLE)
-                        best = min(best, time.perf_counter() - t0)
-                times[name].append(1000 * best)
-                if name == names[0]:
-                    refused.append(not result.found)
-        base = np.array(times[names[0]])
-        refused = np.array(refused)
-        for name in names:
-            t = np.array(times[name])
-            print(f"| {name} | {level} | {t.mean():.2f} | {np.median(t):.2f} |"
-                  f" {t.mean() / base.mean():.2f}× | "
-                  + (f"{t[refused].mean():.2f} | {t[refused].mean() / base[refused].mean():.2f}× |"
-                     if refused.any() else "– | – |"))
+            best = np.inf
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                result = nm.measure_disparity(a, b, angle=ANGLE)
+                best = min(best, time.perf_counter() - t0)
+            times[stage(result)].append(1000 * best)
+        print(f"| {level} | " + " | ".join(
+            f"{len(t)}, {np.mean(t):.2f}, {np.median(t):.2f}" if t else "0, –, –"
+            for t in times.values()) + " |")
         sys.stdout.flush()
 
 
@@ -885,48 +816,15 @@ VARIANTS = {
                                        thresholded_blobs(3.0, "immerkaer"))],
     "2a smoothing 0.5 px per gray level": [(dots, "_blob_positions", smoothed_blobs(0.5))],
     "2b smoothing 1 px per gray level": [(dots, "_blob_positions", smoothed_blobs(1.0))],
-    "3 ladder of scales": [(nm, "measure_disparity", ladder(BLOB_SCALES[1:]))],
     "4 SIGNIFICANCE 4": [(rings, "SIGNIFICANCE", 4.0)],
     "5a sharp second chance 0.75 px": [(disparity, "measure_points", sharp_second_chance(0.75))],
     "5b sharp second chance 1.0 px": [(disparity, "measure_points", sharp_second_chance(1.0))],
-    "6 ladder + sharp 0.75 px": [(disparity, "measure_points", sharp_second_chance(0.75)),
-                                 (nm, "measure_disparity", ladder(BLOB_SCALES[1:]))],
-    "7 ladder + threshold 2 sd": [(dots, "_blob_positions", thresholded_blobs(2.0)),
-                                  (nm, "measure_disparity", ladder(BLOB_SCALES[1:]))],
-    "8 ladder + sharp + threshold 2 sd": [
-        (dots, "_blob_positions", thresholded_blobs(2.0)),
-        (disparity, "measure_points", sharp_second_chance(0.75)),
-        (nm, "measure_disparity", ladder(BLOB_SCALES[1:]))],
     "9 bright + dark dots": [(dots, "_blob_positions", typed_blobs())],
     "10 bright + dark dots, threshold 2 sd": [
         (dots, "_blob_positions", typed_blobs(thresholded_blobs(2.0)))],
-    "11 bright + dark dots + 8": [
-        (dots, "_blob_positions", typed_blobs(thresholded_blobs(2.0))),
-        (disparity, "measure_points", sharp_second_chance(0.75)),
-        (nm, "measure_disparity", ladder(BLOB_SCALES[1:]))],
-    "12 dark dots as a second chance": [(nm, "measure_disparity", dark_second_chance(
-        typed=[(dots, "_blob_positions", typed_blobs())]))],
-    "13 dark dots as a second chance + ladder": [(nm, "measure_disparity", dark_second_chance(
-        ladder(BLOB_SCALES[1:]), typed=[(dots, "_blob_positions", typed_blobs())]))],
-    "14 dark dots as a second chance + 8": [(nm, "measure_disparity", dark_second_chance(
-        ladder(BLOB_SCALES[1:]),
-        bright=[(dots, "_blob_positions", thresholded_blobs(2.0)),
-                (disparity, "measure_points", sharp_second_chance(0.75))],
-        typed=[(dots, "_blob_positions", typed_blobs(thresholded_blobs(2.0))),
-               (disparity, "measure_points", sharp_second_chance(0.75))]))],
-    "15 ladder, then dark dots as a second chance": [(nm, "measure_disparity", dark_second_chance(
-        ladder(BLOB_SCALES[1:]), typed=[(dots, "_blob_positions", typed_blobs())],
-        second=PRODUCT))],
-    "16 as 15, also after a rival on the fine dots": [(nm, "measure_disparity",
-                                                       dark_second_chance(
-        ladder(BLOB_SCALES[1:], after=RETRIED), typed=[(dots, "_blob_positions", typed_blobs())],
-        second=PRODUCT, after=RETRIED))],
+    # Adopted (measure_disparity's second chances): the product since then.
+    "16 as 15, also after a rival on the fine dots": [],
 }
-
-#: The variants timed and run on the false-positive cases by default.
-CANDIDATES = ["15 ladder, then dark dots as a second chance",
-              "16 as 15, also after a rival on the fine dots"]
-
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -947,9 +845,9 @@ def main():
     if "variants" in args.part:
         print_variants(tiles, args.variants or list(VARIANTS))
     if "timing" in args.part:
-        timing(tiles, ["0 product", *CANDIDATES])
+        timing(tiles)
     if "fp" in args.part:
-        false_positives(args.variants or ["0 product", *CANDIDATES], args.trials)
+        false_positives(args.variants or ["0 product"], args.trials)
     return 0
 
 
