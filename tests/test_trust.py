@@ -246,3 +246,20 @@ def test_second_chances_answer_noisy_tiles_that_the_fine_and_coarse_dots_refuse(
     # a refusal keeps the fine dots' reason and evidence
     assert all(r.reason.startswith(("no rings", "ambiguous")) and r.support > 0
                for r in results if not r.found)
+
+
+def test_unrelated_noisy_tiles_stay_unanswered_after_every_second_chance():
+    # two moon tiles at least 40 px apart, each with its own noise: every one of them is
+    # refused by the fine dots and so goes through every second chance
+    rng = np.random.default_rng(3)
+    for _ in range(60):
+        while True:
+            rows, cols = (rng.integers(0, n - 48, 2) for n in MOON.shape)
+            if np.hypot(rows[0] - rows[1], cols[0] - cols[1]) >= 40:
+                break
+        noise = rng.uniform(0, 4 / 255)
+        a, b = (MOON[r:r + 48, c:c + 48] + rng.normal(0, noise, (48, 48))
+                for r, c in zip(rows, cols, strict=True))
+        result = nm.measure_disparity(a, b, angle=5.0)
+        assert not result.found, result.reason
+        assert result.reason.startswith(("no rings", "ambiguous"))
