@@ -672,9 +672,9 @@ def measure_disparity(
     (:func:`~napari_moire.rings.kinds_apart`), with their own σ = 2 px retry. The
     same acceptance rule and checks decide every time, and ``.reason`` says which
     dots gave the answer (a refusal gives the σ = 1 px dots' reason and evidence;
-    benchmarks/study_sensor_noise.py; on
-    real stereo tiles with 2 gray levels of noise the second chances answer about
-    one tile in six, and leave one in twenty unanswered; docs/benchmarks.md). Once found, the answer of gray views is
+    benchmarks/study_sensor_noise.py; on real stereo tiles with 2 gray levels of
+    noise the second chances answer about one tile in six, and leave one in twenty
+    unanswered; docs/benchmarks.md). Once found, the answer of gray views is
     fitted again, from where it is, on the blobs of each scale of
     :data:`~napari_moire.dots.BLOB_SCALES` (σ = 1 to 2 px in quarter octaves), and the
     accepted fits within :data:`SCALE_AGREEMENT` of the answer are averaged, weighted by
