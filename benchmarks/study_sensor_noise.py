@@ -135,13 +135,17 @@ noise; 13 found 1 of those (0.1 %). On pairs with a true answer, 15 and 16 find 
 textured patch on a flat background in 100 % of trials (product 92.1 %) and every
 photograph crop and photograph against itself, with 0 wrong (> 1 px) answers.
 
-Time (before the adoption; ``--part timing`` now times the product by the stage that
-answered): the product took 2.54 / 2.66 / 2.54 ms per tile on average at σ = 0 / 1 / 2; variant 16
-1.00 / 1.15 / 1.25 times that (15: 1.00 / 1.12 / 1.19), all of it on the tiles the product
-refuses (1.5 ms there, refusals are quick), which cost 2.7 / 4.5 / 4.6 times as much
-(about 7 ms: up to five more searches and a measurement on twice the dots). The tiles it
-answers take the same time as today (medians 2.54 / 2.77 / 2.70 against 2.57 / 2.67 /
-2.62 ms). Timed while other work shared the 2 cores; an earlier run gave ratios within 0.01.
+Time, before the adoption (the variants in turn on each tile, best of 3 calls): the product
+took 2.54 / 2.66 / 2.54 ms per tile on average at σ = 0 / 1 / 2; variant 16 1.00 / 1.15 /
+1.25 times that (15: 1.00 / 1.12 / 1.19), all of it on the tiles the product refused (1.5
+ms there, refusals are quick), which cost 2.7 / 4.5 / 4.6 times as much (about 7 ms: up to
+five more searches and a measurement on twice the dots); the tiles it answered took the
+same time. After it (``--part timing``: the product by the stage that answered, best of 3
+calls per tile, σ = 0 / 1 / 2; a faster machine state than the run before): answers of the
+σ = 1 px dots 1.88 / 1.93 / 1.96 ms (170 / 155 / 139 tiles), of the σ = 2 px dots after "no
+rings" 2.06 / 2.10 / 2.16 ms (5 / 9 / 17), of the later second chances 2.50 / 3.45 / 3.86 ms
+(2 / 12 / 13), refusals – / 4.43 / 3.62 ms (0 / 1 / 8). Timed while other work shared the 2
+cores.
 
 Adopted (measure_disparity's second chances): variant 16, in src as (a) the coarse second chance of
 ``measure_disparity`` run after a fine-dot rival as well as after "no rings", on each scale
