@@ -473,6 +473,21 @@ def test_blob_scales_are_the_dots_of_each_scale_in_the_order_asked(gray):
         assert not np.array_equal(points, dot_positions(gray, density=0.05, sigma=sigma))
 
 
+def test_dark_blobs_are_the_bright_blobs_of_the_enhanced_image_negated(gray):
+    dark = blob_scales(gray, BLOB_SCALES[:2], density=0.05, average=3, dark=True)
+    negated = -enhance(gray, average=3)
+    for sigma, points in zip(BLOB_SCALES[:2], dark, strict=True):
+        assert np.array_equal(points, dot_positions(negated, density=0.05, sigma=sigma))
+        response = ndimage.gaussian_laplace(enhance(gray, average=3), sigma)
+        cells = np.rint(points).astype(int)
+        assert (response[cells[:, 0], cells[:, 1]] > 0).all()  # on dark blobs of σ
+    # not the bright ones, and a flag must be one
+    bright = blob_scales(gray, BLOB_SCALES[:1], density=0.05, average=3)[0]
+    assert not np.isin(np.rint(dark[0]) @ [1, 10**6], np.rint(bright) @ [1, 10**6]).any()
+    with pytest.raises(TypeError, match="dark must be True or False"):
+        blob_scales(gray, (1.0,), dark="yes")
+
+
 def test_blob_scales_of_a_flat_image_are_empty_and_bad_scales_are_refused():
     flat = blob_scales(np.full((20, 20), 7.0), BLOB_SCALES[:3])
     assert [points.shape for points in flat] == [(0, 2)] * 3

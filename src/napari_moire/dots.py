@@ -330,10 +330,11 @@ def blob_scales(image, sigmas, density: float = 0.05, *, average: int = 0,
     """
     sigmas = [check_positive(s, "sigma") for s in sigmas]
     density = check_fraction(density, "density")
+    dark = check_flag(dark, "dark")
     gray = _enhanced(image, average, equalize)
     if np.ptp(gray) == 0 or min(gray.shape) < 3:
         return tuple(np.zeros((0, 2)) for _ in sigmas)
-    if check_flag(dark, "dark"):
+    if dark:
         gray = -gray
     return tuple(_blob_positions(gray, density, s) for s in sigmas)
 
