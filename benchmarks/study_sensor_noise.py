@@ -156,7 +156,9 @@ only within their kind, its number refitted on the bright dots of BLOB_SCALES as
 ``across_scales`` does (``across_scales(..., own=False)``). The study paired the kinds
 apart by moving the dark dots of both views DARK_APART image sizes along the columns (exact
 under any rotation about c: A(p + V) − A(r + V) = A(p − r), so every search, fit, chance
-level and check runs unchanged); src does the same in one place, ``rings.kinds_apart``,
+level and check runs unchanged, except the partners' density, counted on whole-pixel
+cells that the moved partners fall into otherwise: about 1 % on the chance level); src does
+the same in one place, ``rings.kinds_apart``,
 after a ``labels`` region's dots are chosen and with the least safe V along the dots' longer
 axis, so no compiled loop changes. Two differences from the patch: after a fine-dot rival
 the σ = 2 px dots are tried first, as after "no rings" (``SECOND_SCALES``), and the bright

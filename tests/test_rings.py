@@ -810,3 +810,27 @@ def test_kinds_apart_keeps_each_kinds_offsets_and_moves_the_kinds_beyond_every_s
     assert step[np.argmin(shape)] == 0
     gap = step.max() - max(shape)  # least distance of two dots of different kinds
     assert gap > max(shape) + 6 * reach  # beyond a fit's reach from any of the kind's dots
+
+
+def test_a_kind_moved_apart_measures_as_it_does_in_place():
+    from napari_moire import random_dots
+    from napari_moire.disparity import measure_points
+
+    rng = np.random.default_rng(4)
+    scene = random_dots((96, 130), seed=4)
+    # sub-pixel dots, as blobs are (whole-pixel ones lie exactly on the tolerance, where
+    # the rounding of other coordinates decides), 3 px apart
+    left, right = (np.argwhere(view) + rng.normal(0, 0.2, (np.count_nonzero(view), 2))
+                   for view in (scene[:, 10:106], scene[:, 13:109]))
+    center = np.array([47.5, 47.5])
+    none = np.zeros((0, 2))
+    here = measure_points(left, right, 5.0, center, 14)
+    moved = measure_points(*kinds_apart([(none, none), (left, right)], 14), 5.0, center, 14)
+    assert here.found and moved.found
+    # the same pairs, fit and rival starts; the partners' density, on whole-pixel cells
+    # that the rotated partners moved by AV fall into otherwise, scales the chance level
+    # (measured: 151.7 against 153.9 dots, the rival 0.102 against 0.099)
+    assert moved.vector == pytest.approx(here.vector, abs=1e-9)
+    assert moved.support == here.support
+    assert moved.chance == pytest.approx(here.chance, rel=0.03)
+    assert moved.second == pytest.approx(here.second, abs=0.01)

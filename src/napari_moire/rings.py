@@ -369,8 +369,12 @@ def kinds_apart(kinds, reach: int) -> tuple[np.ndarray, np.ndarray]:
     kind to another. Nothing else changes: a rotation by A about c maps a dot moved by V
     to its image moved by AV, so a right dot r + V predicted from a left dot p + V
     satisfies A(p + V − c) − A(r + V − c) = A(p − r) — the offsets, votes, fits, ring
-    centres, chance levels (the same dots a few pixels aside) and rival checks of the dots
-    of each kind are exactly those of the kind alone, pooled over the kinds.
+    centres, the chance pairs (the same dots a few pixels aside) and the rival starts of
+    the dots of each kind are those of the kind alone, pooled over the kinds. Only the
+    partners' local density, which scales the chance level (:class:`RingEvidence`), is
+    counted on whole-pixel cells that the rotated partners, moved by AV, fall into
+    differently: the chance level of a kind moved apart is that of the kind binned
+    otherwise (about 1 % off in the tests).
 
     Parameters
     ----------
