@@ -134,6 +134,8 @@ exactly the same unrelated pairs: brick texture from different places 0.3 % (the
 noise; 13 found 1 of those (0.1 %). On pairs with a true answer, 15 and 16 find the
 textured patch on a flat background in 100 % of trials (product 92.1 %) and every
 photograph crop and photograph against itself, with 0 wrong (> 1 px) answers.
+After the adoption the product gives the same table (brick 0.3 %, every other unrelated
+case 0 of 1000, the textured patch 100 %, 0 wrong).
 
 Time, before the adoption (the variants in turn on each tile, best of 3 calls): the product
 took 2.54 / 2.66 / 2.54 ms per tile on average at σ = 0 / 1 / 2; variant 16 1.00 / 1.15 /
