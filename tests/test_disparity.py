@@ -236,6 +236,22 @@ def test_progress_reports_every_step_and_changes_nothing():
     assert moire == [(1, 3), (2, 3), (3, 3)]
 
 
+def test_progress_reaches_its_total_only_when_the_second_chances_are_done():
+    """A refused gray pair goes through every second chance (the last one on the bright
+    and dark dots); all of it belongs to the measurement's step, before its `done`."""
+    rng = np.random.default_rng(3)
+    left, right = rng.random((64, 64)), rng.random((64, 64))
+    labels = np.ones(left.shape, np.int32)
+    labels[32:] = 2
+    calls = []
+    result = measure_disparity(left, right, 5.0, labels, progress=lambda *a: calls.append(a))
+    assert not result.found and result.reason.startswith("no rings")
+    done = [d for d, _ in calls]
+    assert done == sorted(done) and calls[-1] == (5, 5)
+    assert done.count(5) == 1  # the last call only: none while the last region is measured
+    assert done.count(2) > 10  # the whole image's parts, its second chances among them
+
+
 def test_a_progress_callback_that_raises_stops_the_measurement():
     left, right = random_dot_stereo_pair((128, 160), 3.0, seed=4)[:2]
 

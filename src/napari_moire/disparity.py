@@ -788,8 +788,9 @@ def measure_disparity(
                                           for pair in points_at(SECOND_SCALES)], strict=True)
             result, found_at = coarser(result, (lp, rp), retries)
             if found_at is None:  # averaged over the scales' bright dots where found
+                result = both_kinds(result, inside)
                 steps.finished()
-                return both_kinds(result, inside)
+                return result
         if gray_blobs and result.found:
             others = [tuple(map(inside, pair))
                       for pair in points_at([s for s in BLOB_SCALES if s != found_at])]
