@@ -5,6 +5,8 @@ never found. Inputs come from numpy's default_rng and scikit-image, not from the
 package's own generators, so that nothing here is tuned to them.
 """
 
+import re
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -13,6 +15,7 @@ from skimage import data
 from skimage.color import rgb2gray
 
 import napari_moire as nm
+from napari_moire import disparity
 from napari_moire.cli import main
 from napari_moire.rings import MIN_CONFIDENCE, MIN_EXCESS, SIGNIFICANCE, RingEvidence
 
@@ -236,11 +239,16 @@ def test_second_chances_answer_noisy_tiles_that_the_fine_and_coarse_dots_refuse(
     results = [nm.measure_disparity(*noisy_views(rng, 1.3, 3.0)) for _ in range(32)]
     found = [r for r in results if r.found]
     # answered by a chance after the σ = 1 and 2 px dots: refused without the ladder
-    later = [r for r in found if "bright and dark dots" in r.reason
-             or "on the coarse dots (σ = 1." in r.reason]
+    between = [r for r in found if "on the coarse dots (σ = 1." in r.reason]
+    kinds = [r for r in found if "bright and dark dots" in r.reason]
+    later = between + kinds
     # measured: 31 of 32 found (17 without the ladder), 14 of them by the ladder (9 on the
-    # bright and dark dots), |err| at most 0.56 px, median 0.10 px
-    assert len(found) >= 27 and len(later) >= 10
+    # bright and dark dots, 5 on the σ = 1.41 and 1.68 px ones), |err| at most 0.56 px,
+    # median 0.10 px
+    assert len(found) >= 27 and len(later) >= 10 and len(between) >= 3
+    # the bright and dark dots' answer refitted on the bright dots of all 5 scales alone
+    assert all(re.search(r"(averaged over the dots of [1-5] of 5 scales|no fit on the dots of "
+                         r"the 5 scales accepts it)$", r.reason) for r in kinds)
     assert all(abs(r.disparity - 1.3) < 0.8 for r in found)
     assert np.median([abs(r.disparity - 1.3) for r in found]) < 0.2
     # a refusal keeps the fine dots' reason and evidence
@@ -248,7 +256,7 @@ def test_second_chances_answer_noisy_tiles_that_the_fine_and_coarse_dots_refuse(
                for r in results if not r.found)
 
 
-def test_unrelated_noisy_tiles_stay_unanswered_after_every_second_chance():
+def test_unrelated_noisy_tiles_stay_unanswered_after_every_second_chance(monkeypatch):
     # two moon tiles at least 40 px apart, each with its own noise: every one of them is
     # refused by the fine dots and so goes through every second chance
     rng = np.random.default_rng(3)
@@ -263,3 +271,8 @@ def test_unrelated_noisy_tiles_stay_unanswered_after_every_second_chance():
         result = nm.measure_disparity(a, b, angle=5.0)
         assert not result.found, result.reason
         assert result.reason.startswith(("no rings", "ambiguous"))
+        # the refusal is the fine dots' own, as without the second chances
+        monkeypatch.setattr(disparity, "RETRIED", ())
+        fine = nm.measure_disparity(a, b, angle=5.0)
+        monkeypatch.undo()
+        assert repr(result) == repr(fine)
