@@ -252,6 +252,25 @@ def test_progress_reaches_its_total_only_when_the_second_chances_are_done():
     assert done.count(2) > 10  # the whole image's parts, its second chances among them
 
 
+def test_a_guess_as_far_as_the_kinds_are_apart_pairs_no_kind_with_another():
+    """Right is left with its contrast inverted: its dark blobs are left's bright ones.
+    The bright and dark dots' second chance must not pair them from a far `guess`."""
+    from napari_moire.dots import blob_scales
+    from napari_moire.rings import kinds_apart
+
+    rng = np.random.default_rng(0)
+    left = rng.random((48, 48))
+    right = 1.0 - left
+    bright, dark = ([blob_scales(v, (1.0,), 0.05, dark=kind)[0] for v in (left, right)]
+                    for kind in (False, True))
+    moved = kinds_apart([bright, dark], default_max_disparity(left.shape, 5.0))[0]
+    apart = moved[len(bright[0])] - dark[0][0]  # how far apart without the guess
+    assert not measure_disparity(left, right).found
+    for guess in (-apart, apart):
+        result = measure_disparity(left, right, guess=guess)
+        assert not result.found, result.reason
+
+
 def test_a_progress_callback_that_raises_stops_the_measurement():
     left, right = random_dot_stereo_pair((128, 160), 3.0, seed=4)[:2]
 

@@ -805,10 +805,13 @@ def measure_disparity(
         BLOB_SIGMA_COARSE; an answer's number fitted again on the bright blobs of every
         scale of BLOB_SCALES; `fine` where there is none (its reason: the evidence of the
         dots every measurement rests on)."""
+        # The fits start from `guess` where given: the kinds apart beyond it too.
+        reach = max_disparity if guess is None else max(max_disparity,
+                                                        int(np.ceil(np.abs(guess).max())))
+
         def typed(sigma):
             ((bl, br),), ((dl, dr),) = points_at([sigma]), points_at([sigma], dark=True)
-            return kinds_apart([(inside(bl), inside(br)), (inside(dl), inside(dr))],
-                               max_disparity)
+            return kinds_apart([(inside(bl), inside(br)), (inside(dl), inside(dr))], reach)
 
         points = typed(BLOB_SIGMA)
         answer = measure_points(*points, angle, c, max_disparity, guess, steps.ping)

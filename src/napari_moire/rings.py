@@ -382,7 +382,8 @@ def kinds_apart(kinds, reach: int) -> tuple[np.ndarray, np.ndarray]:
         The ``(row, col)`` dots of each kind in the left and the right view (e.g. the
         bright and the dark blobs).
     reach : int
-        The measurement's largest disparity (px, each coordinate).
+        The measurement's largest disparity (px, each coordinate): its search range,
+        or its fits' start (a ``guess``) where that lies farther.
 
     Returns
     -------
