@@ -114,6 +114,32 @@ def test_a_noiseless_periodic_texture_is_ambiguous_not_answered():
         assert not result.found, result
 
 
+def test_a_sparse_periodic_texture_beyond_the_search_range_is_ambiguous_not_aliased():
+    # 48² tiles of a period-17 × 14 texture moved 11 px, beyond the search range (6 px):
+    # the σ = 1 px dots are too few, and the bright and dark dots found the alias
+    # +5.9 px (11 − 17) at 17 sd when their rival was looked for at repeats up to
+    # 12 px only; the period (17 px) is within half the tile
+    yy, xx = np.mgrid[0:48, 0:88]
+    pattern = np.sin(2 * np.pi * xx / 17) + np.sin(2 * np.pi * yy / 14)
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        left, right = (pattern[:, s:s + 48] + rng.normal(0, 6 / 255, (48, 48))
+                       for s in (20, 9))
+        result = nm.measure_disparity(left, right)
+        assert not result.found and result.reason.startswith(disparity.RIVAL), result
+        # both disparities named: the alias (17 − 11 px) and its repeat a period (14 px)
+        # above or below
+        named = re.search(r"\(([-+.\d]+), vertical ([-+.\d]+) px, against ([-+.\d]+), "
+                          r"vertical ([-+.\d]+) px\)", result.reason)
+        rival, rival_rows, alias, alias_rows = map(float, named.groups())
+        assert abs(alias - 6) < 0.5 and abs(alias_rows) < 0.5, result.reason
+        assert abs(rival - 6) < 0.5 and abs(abs(rival_rows) - 14) < 0.5, result.reason
+        assert "on the bright and dark dots" in result.reason
+        # a search range that reaches the period refuses it on the fine dots alike
+        wide = nm.measure_disparity(left, right, max_disparity=20)
+        assert not wide.found and wide.reason.startswith(disparity.RIVAL), wide
+
+
 def test_two_surfaces_2_px_apart_are_ambiguous_not_averaged():
     cam = data.camera() / 255.0
     left = cam[200:328, 200:328]

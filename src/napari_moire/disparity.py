@@ -282,20 +282,29 @@ def _blended(pairing, best: RotationFit, angle, center) -> list:
     return []
 
 
-def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, center) -> float:
+#: How a refusal for a rival (:func:`_rival`, :data:`~napari_moire.rings.AMBIGUITY`)
+#: begins.
+RIVAL = "ambiguous: another disparity"
+
+
+def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, center,
+           whole_tile: bool = False) -> tuple:
     """How nearly a second solution explains the dots: the largest excess over chance,
-    relative to `best`'s, of the fits that converge at least SECOND_APART px away.
+    relative to `best`'s, of the fits that converge at least SECOND_APART px away, and
+    that fit's disparity vector (None without one).
 
     They start from the other peaks of the votes, and from the best disparity plus
     each strong repeat of the left image within itself (a repeated texture makes an
-    alias there even beyond the search range). A fit started on the halo that the
-    dots' regular spacing leaves around the answer falls back onto it, or pairs no
-    more than chance.
+    alias there even beyond the search range). The repeats are looked for up to twice
+    the search range, or with `whole_tile` up to half the dots' extent (the longest
+    period that leaves two copies overlapping by half; no longer than that either
+    way). A fit started on the halo that the dots' regular spacing leaves around the
+    answer falls back onto it, or pairs no more than chance.
     """
     found = _disparity(best.center, angle, center)
     extent = min(np.ptp(left_points[:, 0]), np.ptp(left_points[:, 1]))
-    own = offset_votes(left_points, left_points,
-                       max(votes.reach, min(2 * votes.reach, int(extent // 2))), most=1000)
+    repeats = int(extent // 2) if whole_tile else min(2 * votes.reach, int(extent // 2))
+    own = offset_votes(left_points, left_points, max(votes.reach, repeats), most=1000)
     starts = np.concatenate([rival_peaks(votes, found), found + rival_peaks(own, (0.0, 0.0))])
     centers, seen = [], set()
     for fit in fit_rotation_fields(pairing, _fixed_points(starts, angle, center), best.matrix):
@@ -305,10 +314,12 @@ def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, c
         if np.hypot(*(_disparity(fit.center, angle, center) - found)) >= SECOND_APART:
             centers.append(fit.center)
     if not centers:
-        return 0.0
+        return 0.0, None
     # The rivals' evidence in one compiled call.
-    return max(0.0, *(evidence.excess / best.evidence.excess for evidence in _evidences(
-        pairing, np.array(centers), best.matrix, pairing.tolerance)))
+    ratios = [evidence.excess / best.evidence.excess for evidence in _evidences(
+        pairing, np.array(centers), best.matrix, pairing.tolerance)]
+    strongest = int(np.argmax(ratios))
+    return max(0.0, ratios[strongest]), _disparity(centers[strongest], angle, center)
 
 
 #: Least significance (sd) with which the fine dots must pair at the coarse dots' answer
@@ -323,7 +334,7 @@ FINE_AGREEMENT = 2.0
 #: one of an answer the noise weakened (its excess 0.68–0.77 of the answer's), which the
 #: coarser dots, with far fewer chance pairs, find without one
 #: (benchmarks/study_sensor_noise.py).
-RETRIED = ("no rings", "ambiguous: another disparity")
+RETRIED = ("no rings", RIVAL)
 
 #: The scales of the second chances, in turn: BLOB_SIGMA_COARSE first (its Laplacian of
 #: Gaussian passes the least pixel noise), then the other scales of BLOB_SCALES from
@@ -453,7 +464,7 @@ class _Steps:
 
 
 def measure_points(left_points, right_points, angle: float, center, max_disparity: int,
-                   guess=None, ping=None) -> DisparityResult:
+                   guess=None, ping=None, *, whole_tile: bool = False) -> DisparityResult:
     """Measure the disparity of two dot sets (``(row, col)``, sub-pixel allowed).
 
     The right dots are rotated by `angle` about `center`; every left–right pair of
@@ -463,8 +474,12 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
     accepted by :meth:`~napari_moire.rings.RingEvidence.reason`, unless another
     disparity explains nearly as many dots (:data:`~napari_moire.rings.AMBIGUITY`),
     the answer blends two solutions less than ``SECOND_APART`` apart (:func:`_blended`)
-    or it lies on the edge of the search range. ``ping()``, when given, is
-    called between these steps (the votes, the fit, the rival check).
+    or it lies on the edge of the search range. The rival of a repeated texture is
+    looked for at the repeats of the left dots up to twice `max_disparity`, or with
+    `whole_tile` at every repeat the dots can show (:func:`_rival`; for the answers
+    of :func:`measure_disparity`'s second chances, on dots that find no answer
+    otherwise). ``ping()``, when given, is called between these steps (the votes,
+    the fit, the rival check).
     """
     ping = _nothing if ping is None else ping
     angle, center = check_angle(angle), as_point(center, "center")
@@ -495,10 +510,13 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
     if reason:
         return _not_found(reason, angle, center, ev, score)
     if guess is None:
-        second = _rival(pairing, left_points, votes, fit, angle, center)
+        second, rival = _rival(pairing, left_points, votes, fit, angle, center, whole_tile)
     if second >= AMBIGUITY:
+        found = _disparity(fit.center, angle, center)
+        both = (f" ({rival[1]:+.1f}, vertical {rival[0]:+.1f} px, against {found[1]:+.1f}, "
+                f"vertical {found[0]:+.1f} px)") if whole_tile else ""
         return _not_found(
-            f"ambiguous: another disparity pairs {100 * second:.0f} % as many dots beyond chance "
+            f"{RIVAL}{both} pairs {100 * second:.0f} % as many dots beyond chance "
             "(repeated texture, or a single edge); no single answer", angle, center, ev, score,
             second)
     blended = _blended(pairing, fit, angle, center)
@@ -754,17 +772,20 @@ def measure_disparity(
                               strict=True))
         return [scales[s, dark] for s in sigmas]
 
-    def coarser(fine: DisparityResult, fine_points, retries) -> tuple:
+    def coarser(fine: DisparityResult, fine_points, retries, rivals: list) -> tuple:
         """The first of the dots `retries` (``(sigma, (left, right))``) whose answer
         the `fine_points` agree with (:func:`_fine_dots_agree`), and its σ; `fine`
-        and None where none is."""
+        and None where none is. A retry refused for a rival (over the whole tile) is
+        appended to `rivals`."""
         for sigma, (coarse_left, coarse_right) in retries:
             retry = measure_points(coarse_left, coarse_right, angle, c, max_disparity, guess,
-                                   steps.ping)
+                                   steps.ping, whole_tile=True)
+            retry = replace(retry, reason=f"{retry.reason}, on the coarse dots (σ = "
+                                          f"{sigma:.3g} px; the fine ones: {fine.reason})")
             if retry.found and _fine_dots_agree(*fine_points, retry, angle, c):
-                reason = (f"{retry.reason}, on the coarse dots (σ = {sigma:.3g} px; the fine "
-                          f"ones: {fine.reason})")
-                return replace(retry, reason=reason), sigma
+                return retry, sigma
+            if retry.reason.startswith(RIVAL):
+                rivals.append(retry)
         return fine, None
 
     def measure(mask=None):
@@ -786,9 +807,12 @@ def measure_disparity(
             # and the dark blobs together, each kind paired only with its own.
             retries = zip(SECOND_SCALES, [tuple(map(inside, pair))
                                           for pair in points_at(SECOND_SCALES)], strict=True)
-            result, found_at = coarser(result, (lp, rp), retries)
+            rivals = []
+            result, found_at = coarser(result, (lp, rp), retries, rivals)
             if found_at is None:  # averaged over the scales' bright dots where found
-                result = both_kinds(result, inside)
+                result = both_kinds(result, inside, rivals)
+                if not result.found and not result.reason.startswith(RIVAL) and rivals:
+                    result = rivals[0]  # no rings on the fine dots, a rival on others
                 steps.finished()
                 return result
         if gray_blobs and result.found:
@@ -798,13 +822,14 @@ def measure_disparity(
         steps.finished()
         return result
 
-    def both_kinds(fine: DisparityResult, inside) -> DisparityResult:
+    def both_kinds(fine: DisparityResult, inside, rivals: list) -> DisparityResult:
         """The last second chance: the bright and the dark blobs of BLOB_SIGMA paired each
         with its own kind (:func:`~napari_moire.rings.kinds_apart`; twice the independent
         evidence where noise weakens each), with their own coarse retry on those of
-        BLOB_SIGMA_COARSE; an answer's number fitted again on the bright blobs of every
-        scale of BLOB_SCALES; `fine` where there is none (its reason: the evidence of the
-        dots every measurement rests on)."""
+        BLOB_SIGMA_COARSE where they find no rings; an answer's number fitted again on the
+        bright blobs of every scale of BLOB_SCALES; `fine` where there is none (its
+        reason: the evidence of the dots every measurement rests on), a refusal for a
+        rival appended to `rivals`."""
         # The fits start from `guess` where given: the kinds apart beyond it too.
         reach = max_disparity if guess is None else max(max_disparity,
                                                         int(np.ceil(np.abs(guess).max())))
@@ -814,9 +839,16 @@ def measure_disparity(
             return kinds_apart([(inside(bl), inside(br)), (inside(dl), inside(dr))], reach)
 
         points = typed(BLOB_SIGMA)
-        answer = measure_points(*points, angle, c, max_disparity, guess, steps.ping)
+        answer = measure_points(*points, angle, c, max_disparity, guess, steps.ping,
+                                whole_tile=True)
+        kinds_rivals = []
         if answer.reason.startswith("no rings"):
-            answer = coarser(answer, points, [(BLOB_SIGMA_COARSE, typed(BLOB_SIGMA_COARSE))])[0]
+            answer = coarser(answer, points, [(BLOB_SIGMA_COARSE, typed(BLOB_SIGMA_COARSE))],
+                             kinds_rivals)[0]
+        elif answer.reason.startswith(RIVAL):
+            kinds_rivals.append(answer)
+        rivals.extend(replace(r, reason=f"{r.reason}, on the bright and dark dots (the bright "
+                                        f"ones: {fine.reason})") for r in kinds_rivals)
         if not answer.found:
             return fine
         answer = replace(answer, reason=f"{answer.reason}, on the bright and dark dots (the "
