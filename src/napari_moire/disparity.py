@@ -687,12 +687,17 @@ def measure_disparity(
     answer stands where the fine dots pair beyond chance under it
     (:data:`FINE_AGREEMENT`). Where none does, once more on the bright and the dark
     σ = 1 px blobs together, each paired only with its own kind
-    (:func:`~napari_moire.rings.kinds_apart`), with their own σ = 2 px retry. The
-    same acceptance rule and checks decide every time, and ``.reason`` says which
-    dots gave the answer (a refusal gives the σ = 1 px dots' reason and evidence;
-    benchmarks/study_sensor_noise.py; on real stereo tiles with 2 gray levels of
-    noise the second chances answer about one tile in six, and leave one in twenty
-    unanswered; docs/benchmarks.md). Once found, the answer of gray views is
+    (:func:`~napari_moire.rings.kinds_apart`), with their own σ = 2 px retry where
+    they find no rings. The same acceptance rule and checks decide every time, but
+    the rival of a second chance is looked for at every repeat the tile shows (up to
+    half its extent, ``measure_points(whole_tile=True)``): their fewer dots on a
+    sparse periodic texture moved beyond the search range otherwise answer an alias.
+    ``.reason`` says which dots gave the answer; a refusal gives the σ = 1 px dots'
+    reason and evidence, except that where these find no rings and a second chance
+    meets a rival, the tile is refused as ambiguous by that rival, named with the
+    answer it rivals (benchmarks/study_sensor_noise.py; on real stereo tiles with 2
+    gray levels of noise the second chances answer about one tile in six, and leave
+    one in twenty unanswered; docs/benchmarks.md). Once found, the answer of gray views is
     fitted again, from where it is, on the blobs of each scale of
     :data:`~napari_moire.dots.BLOB_SCALES` (σ = 1 to 2 px in quarter octaves), and the
     accepted fits within :data:`SCALE_AGREEMENT` of the answer are averaged, weighted by

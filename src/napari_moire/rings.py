@@ -394,9 +394,11 @@ def kinds_apart(kinds, reach: int) -> tuple[np.ndarray, np.ndarray]:
     -----
     V_k = k · (2 (s + 3 reach) + 64) px, s the largest extent of the dots: a pair of two
     kinds is then more than twice the extent and the reach apart, beyond the reach of
-    the offset votes and of the search for a repeat within one view (2 · `reach`), of the
-    fits' drift from their starts (at most 1.5 px in each of 11 iterations), the null
-    fields' offsets (≤ 6.7 px) and the partner-density window.
+    the offset votes and of the search for a repeat within one view (2 · `reach`, or half
+    the extent), of the fits' drift from their starts (at most 1.5 px in each of 11
+    iterations), the null fields' offsets (≤ 6.7 px) and the partner-density window. The
+    dots' extent across the moved axis, which caps the search for a repeat, is that of
+    the kinds in place.
 
     Examples
     --------
