@@ -296,16 +296,18 @@ def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, c
     They start from the other peaks of the votes, and from the best disparity plus
     each strong repeat of the left image within itself (a repeated texture makes an
     alias there even beyond the search range). The repeats are looked for up to twice
-    the search range, or with `whole_tile` up to half the dots' extent (the longest
-    period that leaves two copies overlapping by half; no longer than that either
-    way). A fit started on the halo that the dots' regular spacing leaves around the
+    the search range, and with `whole_tile` also up to half the dots' extent (the
+    longest period that leaves two copies overlapping by half; no longer than that
+    either way): the strongest repeats of the wider search are others than the near
+    ones it also holds. A fit started on the halo that the dots' regular spacing leaves around the
     answer falls back onto it, or pairs no more than chance.
     """
     found = _disparity(best.center, angle, center)
     extent = min(np.ptp(left_points[:, 0]), np.ptp(left_points[:, 1]))
-    repeats = int(extent // 2) if whole_tile else min(2 * votes.reach, int(extent // 2))
-    own = offset_votes(left_points, left_points, max(votes.reach, repeats), most=1000)
-    starts = np.concatenate([rival_peaks(votes, found), found + rival_peaks(own, (0.0, 0.0))])
+    reaches = [min(2 * votes.reach, int(extent // 2))] + [int(extent // 2)] * whole_tile
+    repeats = [rival_peaks(offset_votes(left_points, left_points, max(votes.reach, reach),
+                                        most=1000), (0.0, 0.0)) for reach in reaches]
+    starts = np.concatenate([rival_peaks(votes, found), *(found + r for r in repeats)])
     centers, seen = [], set()
     for fit in fit_rotation_fields(pairing, _fixed_points(starts, angle, center), best.matrix):
         if not fit.inliers or fit.center.tobytes() in seen:  # starts that met: one answer
