@@ -477,7 +477,7 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
     disparity explains nearly as many dots (:data:`~napari_moire.rings.AMBIGUITY`),
     the answer blends two solutions less than ``SECOND_APART`` apart (:func:`_blended`)
     or it lies on the edge of the search range. The rival of a repeated texture is
-    looked for at the repeats of the left dots up to twice `max_disparity`, or with
+    looked for at the repeats of the left dots up to twice `max_disparity`, and with
     `whole_tile` at every repeat the dots can show (:func:`_rival`; for the answers
     of :func:`measure_disparity`'s second chances, on dots that find no answer
     otherwise). ``ping()``, when given, is called between these steps (the votes,
