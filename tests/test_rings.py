@@ -24,6 +24,7 @@ from napari_moire.rings import (
     fit_known_apart,
     fit_rotation_field,
     fit_rotation_fields,
+    kinds_apart,
     known_apart,
     offset_votes,
     ring_evidence,
@@ -799,3 +800,68 @@ def test_a_kept_pixel_answer_holds_wherever_its_probe_may_move():
             failures += broken(pixels, at, p[0], p[1], tol,
                                np.vstack([around, towards, -towards])) > 0
     assert failures == 0
+
+
+def test_dots_of_two_kinds_pair_only_with_their_own_kind():
+    """Left bright dots reappear as right dark ones (another disparity), the kinds' own
+    dots are unrelated: only a pairing that ignores the kinds finds rings."""
+    from napari_moire.disparity import measure_points
+
+    rng = np.random.default_rng(5)
+    shape, angle, wrong = (96, 96), 5.0, np.array([0.0, 3.0])
+    center = (np.array(shape) - 1) / 2
+    bright_left, dark_left, bright_right = (rng.uniform(8, 88, (250, 2)) for _ in range(3))
+    dark_right = bright_left - wrong  # right(p) = left(p + wrong), across the kinds
+    kinds = [(bright_left, bright_right), (dark_left, dark_right)]
+    apart = measure_points(*kinds_apart(kinds, 8), angle, center, 8)
+    ignored = measure_points(np.vstack([bright_left, dark_left]),
+                             np.vstack([bright_right, dark_right]), angle, center, 8)
+    assert ignored.found and ignored.vector == pytest.approx(wrong, abs=0.05)
+    assert not apart.found and apart.reason.startswith("no rings")
+    # Within the kinds the same dots answer: each kind's own right dots moved by +2 px.
+    truth = np.array([0.0, 2.0])
+    kinds = [(bright_left, bright_left - truth), (dark_left, dark_left - truth)]
+    both = measure_points(*kinds_apart(kinds, 8), angle, center, 8)
+    assert both.found and both.vector == pytest.approx(truth, abs=1e-6)
+    assert both.support == pytest.approx(500, abs=5)
+
+
+@pytest.mark.parametrize("shape", [(40, 120), (120, 40)])
+def test_kinds_apart_keeps_each_kinds_offsets_and_moves_the_kinds_beyond_every_search(shape):
+    rng = np.random.default_rng(1)
+    reach = 10
+    kinds = [(rng.uniform(0, shape, (30, 2)), rng.uniform(0, shape, (20, 2))) for _ in range(3)]
+    left, right = kinds_apart(kinds, reach)
+    assert len(left) == 90 and len(right) == 60
+    step = left[30] - kinds[1][0][0]
+    assert np.array_equal(left[30:60] - kinds[1][0], np.broadcast_to(step, (30, 2)))
+    assert np.array_equal(right[20:40] - kinds[1][1], np.broadcast_to(step, (20, 2)))
+    assert np.array_equal(left[:30], kinds[0][0]) and np.array_equal(right[:20], kinds[0][1])
+    # along the longer axis (the shorter extent, which the rival search reads, is kept)
+    assert step[np.argmin(shape)] == 0
+    gap = step.max() - max(shape)  # least distance of two dots of different kinds
+    assert gap > max(shape) + 6 * reach  # beyond a fit's reach from any of the kind's dots
+
+
+def test_a_kind_moved_apart_measures_as_it_does_in_place():
+    from napari_moire import random_dots
+    from napari_moire.disparity import measure_points
+
+    rng = np.random.default_rng(4)
+    scene = random_dots((96, 130), seed=4)
+    # sub-pixel dots, as blobs are (whole-pixel ones lie exactly on the tolerance, where
+    # the rounding of other coordinates decides), 3 px apart
+    left, right = (np.argwhere(view) + rng.normal(0, 0.2, (np.count_nonzero(view), 2))
+                   for view in (scene[:, 10:106], scene[:, 13:109]))
+    center = np.array([47.5, 47.5])
+    none = np.zeros((0, 2))
+    here = measure_points(left, right, 5.0, center, 14)
+    moved = measure_points(*kinds_apart([(none, none), (left, right)], 14), 5.0, center, 14)
+    assert here.found and moved.found
+    # the same pairs, fit and rival starts; the partners' density, on whole-pixel cells
+    # that the rotated partners moved by AV fall into otherwise, scales the chance level
+    # (measured: 151.7 against 153.9 dots, the rival 0.102 against 0.099)
+    assert moved.vector == pytest.approx(here.vector, abs=1e-9)
+    assert moved.support == here.support
+    assert moved.chance == pytest.approx(here.chance, rel=0.03)
+    assert moved.second == pytest.approx(here.second, abs=0.01)

@@ -5,6 +5,8 @@ never found. Inputs come from numpy's default_rng and scikit-image, not from the
 package's own generators, so that nothing here is tuned to them.
 """
 
+import re
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -13,6 +15,7 @@ from skimage import data
 from skimage.color import rgb2gray
 
 import napari_moire as nm
+from napari_moire import disparity
 from napari_moire.cli import main
 from napari_moire.rings import MIN_CONFIDENCE, MIN_EXCESS, SIGNIFICANCE, RingEvidence
 
@@ -109,6 +112,32 @@ def test_a_noiseless_periodic_texture_is_ambiguous_not_answered():
         result = nm.measure_disparity(pattern[:, 40:], pattern[:, 40 - shift:168 - shift])
         # Any answer would be one of shift + k·23 picked arbitrarily.
         assert not result.found, result
+
+
+def test_a_sparse_periodic_texture_beyond_the_search_range_is_ambiguous_not_aliased():
+    # 48² tiles of a period-17 × 14 texture moved 11 px, beyond the search range (6 px):
+    # the σ = 1 px dots are too few, and the bright and dark dots found the alias
+    # +5.9 px (11 − 17) at 17 sd when their rival was looked for at repeats up to
+    # 12 px only; the period (17 px) is within half the tile
+    yy, xx = np.mgrid[0:48, 0:88]
+    pattern = np.sin(2 * np.pi * xx / 17) + np.sin(2 * np.pi * yy / 14)
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        left, right = (pattern[:, s:s + 48] + rng.normal(0, 6 / 255, (48, 48))
+                       for s in (20, 9))
+        result = nm.measure_disparity(left, right)
+        assert not result.found and result.reason.startswith(disparity.RIVAL), result
+        # both disparities named: the alias (17 − 11 px) and its repeat a period (14 px)
+        # above or below
+        named = re.search(r"\(([-+.\d]+), vertical ([-+.\d]+) px, against ([-+.\d]+), "
+                          r"vertical ([-+.\d]+) px\)", result.reason)
+        rival, rival_rows, alias, alias_rows = map(float, named.groups())
+        assert abs(alias - 6) < 0.5 and abs(alias_rows) < 0.5, result.reason
+        assert abs(rival - 6) < 0.5 and abs(abs(rival_rows) - 14) < 0.5, result.reason
+        assert "on the bright and dark dots" in result.reason
+        # a search range that reaches the period refuses it on the fine dots alike
+        wide = nm.measure_disparity(left, right, max_disparity=20)
+        assert not wide.found and wide.reason.startswith(disparity.RIVAL), wide
 
 
 def test_two_surfaces_2_px_apart_are_ambiguous_not_averaged():
@@ -229,3 +258,47 @@ def test_no_found_result_on_unrelated_inputs(seed, angle, sense, kind):
 
     result = nm.measure_disparity(make(), make(), angle=sense * angle)
     assert not result.found, result
+
+
+def test_second_chances_answer_noisy_tiles_that_the_fine_and_coarse_dots_refuse():
+    rng = np.random.default_rng(0)
+    results = [nm.measure_disparity(*noisy_views(rng, 1.3, 3.0)) for _ in range(32)]
+    found = [r for r in results if r.found]
+    # answered by a chance after the σ = 1 and 2 px dots: refused without the ladder
+    between = [r for r in found if "on the coarse dots (σ = 1." in r.reason]
+    kinds = [r for r in found if "bright and dark dots" in r.reason]
+    later = between + kinds
+    # measured: 31 of 32 found (17 without the ladder), 14 of them by the ladder (9 on the
+    # bright and dark dots, 5 on the σ = 1.41 and 1.68 px ones), |err| at most 0.56 px,
+    # median 0.10 px
+    assert len(found) >= 27 and len(later) >= 10 and len(between) >= 3
+    # the bright and dark dots' answer refitted on the bright dots of all 5 scales alone
+    assert all(re.search(r"(averaged over the dots of [1-5] of 5 scales|no fit on the dots of "
+                         r"the 5 scales accepts it)$", r.reason) for r in kinds)
+    assert all(abs(r.disparity - 1.3) < 0.8 for r in found)
+    assert np.median([abs(r.disparity - 1.3) for r in found]) < 0.2
+    # a refusal keeps the fine dots' reason and evidence
+    assert all(r.reason.startswith(("no rings", "ambiguous")) and r.support > 0
+               for r in results if not r.found)
+
+
+def test_unrelated_noisy_tiles_stay_unanswered_after_every_second_chance(monkeypatch):
+    # two moon tiles at least 40 px apart, each with its own noise: every one of them is
+    # refused by the fine dots and so goes through every second chance
+    rng = np.random.default_rng(3)
+    for _ in range(60):
+        while True:
+            rows, cols = (rng.integers(0, n - 48, 2) for n in MOON.shape)
+            if np.hypot(rows[0] - rows[1], cols[0] - cols[1]) >= 40:
+                break
+        noise = rng.uniform(0, 4 / 255)
+        a, b = (MOON[r:r + 48, c:c + 48] + rng.normal(0, noise, (48, 48))
+                for r, c in zip(rows, cols, strict=True))
+        result = nm.measure_disparity(a, b, angle=5.0)
+        assert not result.found, result.reason
+        assert result.reason.startswith(("no rings", "ambiguous"))
+        # the refusal is the fine dots' own, as without the second chances
+        monkeypatch.setattr(disparity, "RETRIED", ())
+        fine = nm.measure_disparity(a, b, angle=5.0)
+        monkeypatch.undo()
+        assert repr(result) == repr(fine)

@@ -63,6 +63,7 @@ from .rings import (
     fit_known_apart_each,
     fit_ring_center,
     fit_rotation_fields,
+    kinds_apart,
     known_apart,
     offset_votes,
     ring_evidence,
@@ -215,12 +216,14 @@ def _points(image, name: str, density: float, to_dots_options: dict):
     return _blob_points(gray, density, to_dots_options, [BLOB_SIGMA])[0], gray.shape, arr
 
 
-def _blob_points(gray, density: float, to_dots_options: dict, sigmas) -> tuple:
+def _blob_points(gray, density: float, to_dots_options: dict, sigmas,
+                 dark: bool = False) -> tuple:
     """The "blobs" dots at each of `sigmas` of the gray image of a view that :func:`_points`
     checked, made together (as :func:`~napari_moire.dots.blob_scales` makes them, without
-    its checks)."""
+    its checks); with `dark`, its dark blobs."""
     return _blobs(_enhanced_gray(gray, to_dots_options.get("average", 0),
-                                 to_dots_options.get("equalize", False)), sigmas, density)
+                                 to_dots_options.get("equalize", False)), sigmas, density,
+                  dark)
 
 
 #: Largest image (pixels) measured at once: about 1 GiB of working memory (the gray
@@ -289,21 +292,32 @@ def _blended(pairing, best: RotationFit, angle, center) -> list:
     return []
 
 
-def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, center) -> float:
+#: How a refusal for a rival (:func:`_rival`, :data:`~napari_moire.rings.AMBIGUITY`)
+#: begins.
+RIVAL = "ambiguous: another disparity"
+
+
+def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, center,
+           whole_tile: bool = False) -> tuple:
     """How nearly a second solution explains the dots: the largest excess over chance,
-    relative to `best`'s, of the fits that converge at least SECOND_APART px away.
+    relative to `best`'s, of the fits that converge at least SECOND_APART px away, and
+    that fit's disparity vector (None without one).
 
     They start from the other peaks of the votes, and from the best disparity plus
     each strong repeat of the left image within itself (a repeated texture makes an
-    alias there even beyond the search range). A fit started on the halo that the
-    dots' regular spacing leaves around the answer falls back onto it, or pairs no
-    more than chance.
+    alias there even beyond the search range). The repeats are looked for up to twice
+    the search range, and with `whole_tile` also up to half the dots' extent (the
+    longest period that leaves two copies overlapping by half; no longer than that
+    either way): the strongest repeats of the wider search are others than the near
+    ones it also holds. A fit started on the halo that the dots' regular spacing leaves around the
+    answer falls back onto it, or pairs no more than chance.
     """
     found = _disparity(best.center, angle, center)
     extent = min(np.ptp(left_points[:, 0]), np.ptp(left_points[:, 1]))
-    own = offset_votes(left_points, left_points,
-                       max(votes.reach, min(2 * votes.reach, int(extent // 2))), most=1000)
-    starts = np.concatenate([rival_peaks(votes, found), found + rival_peaks(own, (0.0, 0.0))])
+    reaches = [min(2 * votes.reach, int(extent // 2))] + [int(extent // 2)] * whole_tile
+    repeats = [rival_peaks(offset_votes(left_points, left_points, max(votes.reach, reach),
+                                        most=1000), (0.0, 0.0)) for reach in reaches]
+    starts = np.concatenate([rival_peaks(votes, found), *(found + r for r in repeats)])
     centers, seen = [], set()
     for fit in fit_rotation_fields(pairing, _fixed_points(starts, angle, center), best.matrix):
         if not fit.inliers or fit.center.tobytes() in seen:  # starts that met: one answer
@@ -312,10 +326,12 @@ def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, c
         if np.hypot(*(_disparity(fit.center, angle, center) - found)) >= SECOND_APART:
             centers.append(fit.center)
     if not centers:
-        return 0.0
+        return 0.0, None
     # The rivals' evidence in one compiled call.
-    return max(0.0, *(evidence.excess / best.evidence.excess for evidence in _evidences(
-        pairing, np.array(centers), best.matrix, pairing.tolerance)))
+    ratios = [evidence.excess / best.evidence.excess for evidence in _evidences(
+        pairing, np.array(centers), best.matrix, pairing.tolerance)]
+    strongest = int(np.argmax(ratios))
+    return max(0.0, ratios[strongest]), _disparity(centers[strongest], angle, center)
 
 
 #: Least significance (sd) with which the fine dots must pair at the coarse dots' answer
@@ -323,6 +339,20 @@ def _rival(pairing, left_points, votes: OffsetVotes, best: RotationFit, angle, c
 #: still pair beyond chance, where an answer the coarse dots found in the outline of a
 #: texture (two patches of one shape) leaves them at chance.
 FINE_AGREEMENT = 2.0
+
+
+#: The refusals of the fine dots after which :func:`measure_disparity` gives gray views
+#: their second chances: no rings, and a rival. Under sensor noise the rival is mostly
+#: one of an answer the noise weakened (its excess 0.68–0.77 of the answer's), which the
+#: coarser dots, with far fewer chance pairs, find without one
+#: (benchmarks/study_sensor_noise.py).
+RETRIED = ("no rings", RIVAL)
+
+#: The scales of the second chances, in turn: BLOB_SIGMA_COARSE first (its Laplacian of
+#: Gaussian passes the least pixel noise), then the other scales of BLOB_SCALES from
+#: fine to coarse; each scale's dots sit on other detail, and noise moves them apart.
+SECOND_SCALES = (BLOB_SIGMA_COARSE,
+                 *(s for s in BLOB_SCALES if s not in (BLOB_SIGMA, BLOB_SIGMA_COARSE)))
 
 
 def _fine_dots_agree(left_points, right_points, coarse: DisparityResult, angle, center) -> bool:
@@ -357,7 +387,7 @@ def _refits(scale_points, start, matrix, angle: float, center) -> list:
 
 
 def across_scales(result: DisparityResult, scale_points, angle: float, center,
-                  ping=None) -> DisparityResult:
+                  ping=None, own: bool = True) -> DisparityResult:
     """`result` with its disparity averaged over fits on the dots of other scales.
 
     The ring centre is fitted again from `result`'s answer on the left and right dots of
@@ -385,6 +415,11 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
         As for :func:`measure_points`.
     ping : callable, optional
         Called after the fits.
+    own : bool, optional
+        Whether `result`'s own answer counts in the average; False: the number is
+        that of the fits on `scale_points` alone (`result`'s where none is accepted),
+        for an answer found on other dots than those of `scale_points` (the bright
+        and dark blobs of :func:`measure_disparity`'s last second chance).
 
     Returns
     -------
@@ -397,7 +432,7 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
     ping = _nothing if ping is None else ping
     angle, center = check_angle(angle), as_point(center, "center")
     start = _fixed_point(result.vector, angle, center)
-    vectors, weights = [result.vector], [result.support - result.chance]
+    vectors, weights = ([result.vector], [result.support - result.chance]) if own else ([], [])
     fits = _refits(scale_points, start, _field_matrix(angle), angle, center)
     ping()
     for fit in fits:
@@ -407,12 +442,15 @@ def across_scales(result: DisparityResult, scale_points, angle: float, center,
         if np.hypot(*(vector - result.vector)) <= SCALE_AGREEMENT:
             vectors.append(vector)
             weights.append(fit.evidence.excess)
+    if not vectors:
+        return replace(result, reason=f"{result.reason}; no fit on the dots of the "
+                                      f"{len(scale_points)} scales accepts it")
     weights = np.array(weights, dtype=np.float64)
     vector = (np.array(vectors) * weights[:, None]).sum(axis=0) / weights.sum()  # np.average
     return replace(result, disparity=float(vector[1]), vector=vector,
                    center=_fixed_point(vector, angle, center),
                    reason=f"{result.reason}; averaged over the dots of {len(vectors)} of "
-                          f"{len(scale_points) + 1} scales")
+                          f"{len(scale_points) + own} scales")
 
 
 def _nothing() -> None:
@@ -438,7 +476,7 @@ class _Steps:
 
 
 def measure_points(left_points, right_points, angle: float, center, max_disparity: int,
-                   guess=None, ping=None) -> DisparityResult:
+                   guess=None, ping=None, *, whole_tile: bool = False) -> DisparityResult:
     """Measure the disparity of two dot sets (``(row, col)``, sub-pixel allowed).
 
     The right dots are rotated by `angle` about `center`; every left–right pair of
@@ -448,8 +486,12 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
     accepted by :meth:`~napari_moire.rings.RingEvidence.reason`, unless another
     disparity explains nearly as many dots (:data:`~napari_moire.rings.AMBIGUITY`),
     the answer blends two solutions less than ``SECOND_APART`` apart (:func:`_blended`)
-    or it lies on the edge of the search range. ``ping()``, when given, is
-    called between these steps (the votes, the fit, the rival check).
+    or it lies on the edge of the search range. The rival of a repeated texture is
+    looked for at the repeats of the left dots up to twice `max_disparity`, and with
+    `whole_tile` at every repeat the dots can show (:func:`_rival`; for the answers
+    of :func:`measure_disparity`'s second chances, on dots that find no answer
+    otherwise). ``ping()``, when given, is called between these steps (the votes,
+    the fit, the rival check).
     """
     ping = _nothing if ping is None else ping
     angle, center = check_angle(angle), as_point(center, "center")
@@ -480,10 +522,13 @@ def measure_points(left_points, right_points, angle: float, center, max_disparit
     if reason:
         return _not_found(reason, angle, center, ev, score)
     if guess is None:
-        second = _rival(pairing, left_points, votes, fit, angle, center)
+        second, rival = _rival(pairing, left_points, votes, fit, angle, center, whole_tile)
     if second >= AMBIGUITY:
+        found = _disparity(fit.center, angle, center)
+        both = (f" ({rival[1]:+.1f}, vertical {rival[0]:+.1f} px, against {found[1]:+.1f}, "
+                f"vertical {found[0]:+.1f} px)") if whole_tile else ""
         return _not_found(
-            f"ambiguous: another disparity pairs {100 * second:.0f} % as many dots beyond chance "
+            f"{RIVAL}{both} pairs {100 * second:.0f} % as many dots beyond chance "
             "(repeated texture, or a single edge); no single answer", angle, center, ev, score,
             second)
     blended = _blended(pairing, fit, angle, center)
@@ -645,18 +690,31 @@ def measure_disparity(
     itself, explains :data:`~napari_moire.rings.AMBIGUITY` as many dots.
 
     Gray views are measured on their σ = 1 px blob dots (:func:`dot_positions`);
-    where these find no rings (with ``"pairs"`` and the ``"blobs"`` method), the
-    measurement is made once more on the σ = 2 px blobs
-    (:data:`~napari_moire.dots.BLOB_SIGMA_COARSE`), whose Laplacian of Gaussian
-    passes an eighth of the pixel noise: sensor noise moves the fine blobs of a
-    weakly textured view between the two images, not the coarse ones. The same
-    acceptance rule decides, and ``.reason`` says when the coarse dots gave the
-    answer (on real stereo tiles with 2 gray levels of noise, the answers of about
-    one tile in eight; docs/benchmarks.md). Once found, the answer of gray views is
+    where these find no rings or a rival (with ``"pairs"`` and the ``"blobs"``
+    method; :data:`RETRIED`), the measurement is made again on the blobs of each
+    other scale of :data:`~napari_moire.dots.BLOB_SCALES` in turn
+    (:data:`SECOND_SCALES`: σ = 2 px first, whose Laplacian of Gaussian passes an
+    eighth of the pixel noise, then 1.19 to 1.68 px): sensor noise moves the fine
+    blobs of a weakly textured view between the two images, not the coarse ones. An
+    answer stands where the fine dots pair beyond chance under it
+    (:data:`FINE_AGREEMENT`). Where none does, once more on the bright and the dark
+    σ = 1 px blobs together, each paired only with its own kind
+    (:func:`~napari_moire.rings.kinds_apart`), with their own σ = 2 px retry where
+    they find no rings. The same acceptance rule and checks decide every time, but
+    the rival of a second chance is looked for at every repeat the tile shows (up to
+    half its extent, ``measure_points(whole_tile=True)``): their fewer dots on a
+    sparse periodic texture moved beyond the search range otherwise answer an alias.
+    ``.reason`` says which dots gave the answer; a refusal gives the σ = 1 px dots'
+    reason and evidence, except that where these find no rings and a second chance
+    meets a rival, the tile is refused as ambiguous by that rival, named with the
+    answer it rivals (benchmarks/study_sensor_noise.py; on real stereo tiles with 2
+    gray levels of noise the second chances answer about one tile in six, and leave
+    one in twenty unanswered; docs/benchmarks.md). Once found, the answer of gray views is
     fitted again, from where it is, on the blobs of each scale of
     :data:`~napari_moire.dots.BLOB_SCALES` (σ = 1 to 2 px in quarter octaves), and the
     accepted fits within :data:`SCALE_AGREEMENT` of the answer are averaged, weighted by
-    their dots beyond chance (``across_scales``):
+    their dots beyond chance (``across_scales``; for an answer of the bright and dark
+    dots, the bright fits alone):
     what the two views' differences put into all pairs of one scale alike is partly
     independent from scale to scale. The decision and its evidence stay those of the
     scale that found the rings.
@@ -712,22 +770,40 @@ def measure_disparity(
     if threshold is None and estimator != "pairs":
         threshold = default_threshold(estimator)
 
-    # Gray views measured with "blobs" dots get a second chance with coarser ones, and
-    # their answer averaged over the blobs of BLOB_SCALES; each scale's dots are made once,
-    # when a measurement first needs them, those of the scales needed at once together.
+    # Gray views measured with "blobs" dots get second chances on other dots, and their
+    # answer averaged over the blobs of BLOB_SCALES; each scale's dots (bright, or dark:
+    # the key's second entry) are made once, when a measurement first needs them, those
+    # of the scales needed at once together.
     gray_blobs = estimator == "pairs" and left_view is not None and right_view is not None
-    scales = {BLOB_SIGMA: (left_points, right_points)}
+    scales = {(BLOB_SIGMA, False): (left_points, right_points)}
 
-    def points_at(sigmas):
-        missing = [s for s in sigmas if s not in scales]
+    def points_at(sigmas, dark=False):
+        missing = [s for s in sigmas if (s, dark) not in scales]
         if missing:
             views = []
             for view in (left_view, right_view):
                 steps.ping()
                 views.append(_blob_points(gray_values(view, copy=False), density,
-                                          to_dots_options, missing))
-            scales.update(zip(missing, zip(*views, strict=True), strict=True))
-        return [scales[s] for s in sigmas]
+                                          to_dots_options, missing, dark))
+            scales.update(zip([(s, dark) for s in missing], zip(*views, strict=True),
+                              strict=True))
+        return [scales[s, dark] for s in sigmas]
+
+    def coarser(fine: DisparityResult, fine_points, retries, rivals: list) -> tuple:
+        """The first of the dots `retries` (``(sigma, (left, right))``) whose answer
+        the `fine_points` agree with (:func:`_fine_dots_agree`), and its σ; `fine`
+        and None where none is. A retry refused for a rival (over the whole tile) is
+        appended to `rivals`."""
+        for sigma, (coarse_left, coarse_right) in retries:
+            retry = measure_points(coarse_left, coarse_right, angle, c, max_disparity, guess,
+                                   steps.ping, whole_tile=True)
+            retry = replace(retry, reason=f"{retry.reason}, on the coarse dots (σ = "
+                                          f"{sigma:.3g} px; the fine ones: {fine.reason})")
+            if retry.found and _fine_dots_agree(*fine_points, retry, angle, c):
+                return retry, sigma
+            if retry.reason.startswith(RIVAL):
+                rivals.append(retry)
+        return fine, None
 
     def measure(mask=None):
         def inside(points):
@@ -743,20 +819,59 @@ def measure_disparity(
         else:
             result = measure_points(lp, rp, angle, c, max_disparity, guess, steps.ping)
         found_at = BLOB_SIGMA
-        if gray_blobs and result.reason.startswith("no rings"):
-            ((coarse_left, coarse_right),) = points_at([BLOB_SIGMA_COARSE])
-            retry = measure_points(inside(coarse_left), inside(coarse_right), angle, c,
-                                   max_disparity, guess, steps.ping)
-            if retry.found and _fine_dots_agree(lp, rp, retry, angle, c):
-                result = replace(retry, reason=f"{retry.reason}, on the coarse dots (σ = "
-                                 f"{BLOB_SIGMA_COARSE:g} px; the fine ones: {result.reason})")
-                found_at = BLOB_SIGMA_COARSE
+        if gray_blobs and result.reason.startswith(RETRIED):
+            # Second chances: the bright blobs of each other scale in turn, then the bright
+            # and the dark blobs together, each kind paired only with its own.
+            retries = zip(SECOND_SCALES, [tuple(map(inside, pair))
+                                          for pair in points_at(SECOND_SCALES)], strict=True)
+            rivals = []
+            result, found_at = coarser(result, (lp, rp), retries, rivals)
+            if found_at is None:  # averaged over the scales' bright dots where found
+                result = both_kinds(result, inside, rivals)
+                if not result.found and not result.reason.startswith(RIVAL) and rivals:
+                    result = rivals[0]  # no rings on the fine dots, a rival on others
+                steps.finished()
+                return result
         if gray_blobs and result.found:
             others = [tuple(map(inside, pair))
                       for pair in points_at([s for s in BLOB_SCALES if s != found_at])]
             result = across_scales(result, others, angle, c, steps.ping)
         steps.finished()
         return result
+
+    def both_kinds(fine: DisparityResult, inside, rivals: list) -> DisparityResult:
+        """The last second chance: the bright and the dark blobs of BLOB_SIGMA paired each
+        with its own kind (:func:`~napari_moire.rings.kinds_apart`; twice the independent
+        evidence where noise weakens each), with their own coarse retry on those of
+        BLOB_SIGMA_COARSE where they find no rings; an answer's number fitted again on the
+        bright blobs of every scale of BLOB_SCALES; `fine` where there is none (its
+        reason: the evidence of the dots every measurement rests on), a refusal for a
+        rival appended to `rivals`."""
+        # The fits start from `guess` where given: the kinds apart beyond it too.
+        reach = max_disparity if guess is None else max(max_disparity,
+                                                        int(np.ceil(np.abs(guess).max())))
+
+        def typed(sigma):
+            ((bl, br),), ((dl, dr),) = points_at([sigma]), points_at([sigma], dark=True)
+            return kinds_apart([(inside(bl), inside(br)), (inside(dl), inside(dr))], reach)
+
+        points = typed(BLOB_SIGMA)
+        answer = measure_points(*points, angle, c, max_disparity, guess, steps.ping,
+                                whole_tile=True)
+        kinds_rivals = []
+        if answer.reason.startswith("no rings"):
+            answer = coarser(answer, points, [(BLOB_SIGMA_COARSE, typed(BLOB_SIGMA_COARSE))],
+                             kinds_rivals)[0]
+        elif answer.reason.startswith(RIVAL):
+            kinds_rivals.append(answer)
+        rivals.extend(replace(r, reason=f"{r.reason}, on the bright and dark dots (the bright "
+                                        f"ones: {fine.reason})") for r in kinds_rivals)
+        if not answer.found:
+            return fine
+        answer = replace(answer, reason=f"{answer.reason}, on the bright and dark dots (the "
+                                        f"bright ones: {fine.reason})")
+        bright = [tuple(map(inside, pair)) for pair in points_at(BLOB_SCALES)]
+        return across_scales(answer, bright, angle, c, steps.ping, own=False)
 
     result = measure()
     if labels is None:

@@ -306,10 +306,11 @@ def dot_positions(image, method: str = "blobs", density: float = 0.05, *, averag
 
 
 def blob_scales(image, sigmas, density: float = 0.05, *, average: int = 0,
-                equalize: bool = False) -> tuple:
+                equalize: bool = False, dark: bool = False) -> tuple:
     """The ``"blobs"`` dots of a gray image at each scale of `sigmas`, the image checked
     and enhanced once: ``dot_positions(image, density=density, sigma=s, average=average,
-    equalize=equalize)`` for each ``s``, bit for bit.
+    equalize=equalize)`` for each ``s``, bit for bit; with `dark`, the dark blobs instead
+    (the maxima of +LoG: the bright blobs of the enhanced image negated).
 
     Parameters
     ----------
@@ -319,6 +320,9 @@ def blob_scales(image, sigmas, density: float = 0.05, *, average: int = 0,
         Scales (px) of the Laplacian of Gaussian, e.g. :data:`BLOB_SCALES`.
     density, average, equalize : optional
         As for :func:`dot_positions`.
+    dark : bool, optional
+        The dark blobs (:func:`~napari_moire.measure_disparity` pairs them among
+        themselves when the bright ones find no answer).
 
     Returns
     -------
@@ -337,16 +341,17 @@ def blob_scales(image, sigmas, density: float = 0.05, *, average: int = 0,
     """
     sigmas = [check_positive(s, "sigma") for s in sigmas]
     density = check_fraction(density, "density")
+    dark = check_flag(dark, "dark")
     return _blobs(_enhanced_gray(as_gray_image(image, copy=False), average, equalize), sigmas,
-                  density)
+                  density, dark)
 
 
-def _blobs(gray: np.ndarray, sigmas, density: float) -> tuple:
+def _blobs(gray: np.ndarray, sigmas, density: float, dark: bool = False) -> tuple:
     """:func:`blob_scales` of an enhanced gray image (:func:`_enhanced_gray`), for checked
-    `sigmas` and `density`."""
+    `sigmas`, `density` and `dark`."""
     if np.ptp(gray) == 0 or min(gray.shape) < 3:
         return tuple(np.zeros((0, 2)) for _ in sigmas)
-    gray = _loop_array(gray)  # once for all scales (a tile is a view of its image)
+    gray = _loop_array(-gray if dark else gray)  # once for all scales (a tile is a view)
     return tuple(_blob_positions(gray, density, s) for s in sigmas)
 
 
