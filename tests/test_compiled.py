@@ -192,53 +192,48 @@ def test_the_slow_compile_hook_is_called_once_while_the_time_passes(monkeypatch)
     assert len(calls) == 1
 
 
+def _run_with_numba_caches_refused(code: str, **environment):
+    """`code` run in a fresh Python where numba can write its cache next to neither the
+    sources nor the user's cache folder (a read-only install and home), without
+    NUMBA_CACHE_DIR; the finished process, checked to have exited cleanly."""
+    import os
+    import subprocess
+
+    refused = ("import numba.core.caching as caching\n"
+               "def refuse(self): raise OSError('read-only')\n"
+               "caching.InTreeCacheLocator.ensure_cache_path = refuse\n"
+               "caching.UserWideCacheLocator.ensure_cache_path = refuse\n")
+    env = {key: value for key, value in os.environ.items() if key != "NUMBA_CACHE_DIR"}
+    done = subprocess.run([sys.executable, "-c", refused + code], capture_output=True,
+                          text=True, env={**env, **environment}, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return done
+
+
 def test_with_no_writable_cache_folder_the_loops_cache_in_the_temporary_one(tmp_path):
     """A read-only install and home: numba alone refuses to define a cached loop
     (RuntimeError "cannot cache function … no locator available")."""
-    import os
-    import subprocess
-    import sys
-
-    code = (
-        "import numba.core.caching as caching\n"
-        "def refuse(self): raise OSError('read-only')\n"
-        "caching.InTreeCacheLocator.ensure_cache_path = refuse\n"
-        "caching.UserWideCacheLocator.ensure_cache_path = refuse\n"
+    done = _run_with_numba_caches_refused(
         "import numpy as np, numba\n"
         "from napari_moire._compiled import kernels\n"
         "image = np.zeros((10, 10), dtype=bool); image[3, 4] = True\n"
         "print(kernels('napari_moire').count_paired(image, np.array([[5, 5]]),\n"
-        "      np.array([[0, 0]]), np.array([[2, 1]])).tolist(), numba.config.CACHE_DIR)\n")
-    env = {key: value for key, value in os.environ.items() if key != "NUMBA_CACHE_DIR"}
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          env={**env, "TMPDIR": str(tmp_path)}, timeout=300)
-    assert done.returncode == 0, done.stderr[-2000:]
+        "      np.array([[0, 0]]), np.array([[2, 1]])).tolist(), numba.config.CACHE_DIR)\n",
+        TMPDIR=str(tmp_path))
     counts, folder = done.stdout.split()
     assert counts == "[1]" and folder.startswith(str(tmp_path))
     assert any(p.suffix == ".nbi" for p in Path(folder).rglob("*"))
 
 
 def test_with_no_writable_folder_at_all_the_error_says_what_to_do(tmp_path):
-    import os
-    import subprocess
-    import sys
-
-    code = (
+    done = _run_with_numba_caches_refused(
         "import tempfile\n"
-        "import numba.core.caching as caching\n"
-        "def refuse(self): raise OSError('read-only')\n"
-        "caching.InTreeCacheLocator.ensure_cache_path = refuse\n"
-        "caching.UserWideCacheLocator.ensure_cache_path = refuse\n"
         f"tempfile.tempdir = {str(tmp_path / 'absent')!r}  # as one that cannot be written\n"
         "from napari_moire._compiled import kernels\n"
         "try:\n"
         "    kernels('napari_moire')\n"
         "except RuntimeError as exc:\n"
         "    print(exc)\n")
-    env = {key: value for key, value in os.environ.items() if key != "NUMBA_CACHE_DIR"}
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          env=env, timeout=300)
-    assert done.returncode == 0, done.stderr[-2000:]
     assert "set NUMBA_CACHE_DIR to a writable folder" in done.stdout, done.stdout
 
 
